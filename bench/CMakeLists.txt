@@ -1,0 +1,6 @@
+# Benchmarks: bench/<module>/ holds Google Benchmark binaries (docs/benchmarks.md has the figures).
+foreach(module core sim capture calibration fit viewer)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()

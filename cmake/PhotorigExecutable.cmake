@@ -1,0 +1,7 @@
+# photorig_add_executable(NAME <target> SRCS ... [LINK ...])
+function(photorig_add_executable)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;LINK" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SRCS})
+  target_link_libraries(${ARG_NAME} PRIVATE photorig_warnings ${ARG_LINK})
+  set_target_properties(${ARG_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+endfunction()

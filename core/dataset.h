@@ -1,0 +1,86 @@
+#pragma once
+// A multi-light image set, whatever folder it came from: a photorig capture set, an RTI
+// folder with an .lp file, or a DiLiGenT folder. OpenDataset() detects the format, checks
+// every image header (present, readable, one size) and returns images + lights + mask;
+// LoadStack() decodes the images in parallel, once.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/calibration_file.h"
+#include "core/image.h"
+#include "core/image_io.h"
+#include "core/lights.h"
+
+namespace photorig::core {
+
+enum class DatasetFormat { kCaptureSet, kLp, kDiligent };
+const char* ToString(DatasetFormat format);
+
+struct Dataset {
+  DatasetFormat format = DatasetFormat::kLp;
+  std::filesystem::path root;        // the folder
+  std::filesystem::path descriptor;  // capture.json, the .lp file or light_directions.txt
+  std::vector<std::filesystem::path> images;  // one per light, resolved paths
+  LightSet lights;                   // same order as images
+  std::vector<double> exposure_scale;  // per image: multiply samples by this (1 unless exposures differ)
+  std::optional<std::filesystem::path> mask;
+  std::optional<CameraGeometry> camera;  // from a capture set's calibration
+  std::optional<std::filesystem::path> flat_field;
+  ReadOptions read;                  // how images are decoded
+  ImageInfo info;                    // of the first image (all share size and depth)
+  bool has_intensities = false;      // per-light RGB intensities came from the data
+
+  int size() const { return static_cast<int>(images.size()); }
+};
+
+struct OpenDatasetOptions {
+  // Decoding of 8-bit images (kAuto = sRGB).
+  ReadOptions::Decode decode = ReadOptions::Decode::kAuto;
+  // Read every image's header to check presence, readability and size (cheap; on by default).
+  bool check_images = true;
+};
+
+// `path` may be a folder (detected: capture.json, else DiLiGenT's light_directions.txt +
+// filenames.txt, else a single *.lp) or a file (capture.json or an .lp). InputError naming
+// the file and line on anything malformed.
+Dataset OpenDataset(const std::filesystem::path& path, const OpenDatasetOptions& options = {});
+
+// --- .lp files -------------------------------------------------------------------------------
+
+struct LpEntry {
+  std::string file;             // as written (may contain spaces; relative to the .lp's folder)
+  Eigen::Vector3d direction;    // unit, x right, y up, z toward the camera
+  int line = 0;
+};
+
+// First line: count N; then N lines "file lx ly lz". CRLF, blank lines and '#' comments are
+// accepted; a count that disagrees with the lines, non-numeric or non-finite values and zero
+// vectors are InputErrors naming file:line.
+std::vector<LpEntry> ReadLp(const std::filesystem::path& path);
+// Writes an .lp atomically; directions are normalised.
+void WriteLp(const std::filesystem::path& path, const std::vector<LpEntry>& entries);
+
+// --- decoding --------------------------------------------------------------------------------
+
+struct LoadStackOptions {
+  int threads = 0;                 // 0 = all cores
+  std::vector<int> indices;        // images to load (dataset order); empty = all
+  int channels = 3;                // 1 or 3
+  bool progress = true;            // show a progress reporter on stderr
+  // Storage: 16-bit for 8/16-bit files, float for float files, unless forced.
+  std::optional<StackStorage> storage;
+};
+
+// Decodes the selected images in parallel into one stack (normalised linear values, exposure
+// scale applied for float storage only — see Dataset::exposure_scale).
+ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options = {});
+
+// The mask as one byte per pixel (1 = sample), all ones when the dataset has none.
+// InputError when the mask's size differs from the images'.
+std::vector<uint8_t> LoadMask(const Dataset& dataset);
+
+}  // namespace photorig::core

@@ -1,0 +1,5 @@
+photorig_add_test(MODULE core NAME image_io SRCS image_io_test.cpp LINK photorig_core)
+photorig_add_test(MODULE core NAME readers SRCS readers_test.cpp LINK photorig_core)
+photorig_add_test(MODULE core NAME contracts SRCS contracts_test.cpp LINK photorig_core)
+photorig_add_test(MODULE core NAME progress SRCS progress_test.cpp LINK photorig_core)
+photorig_add_test(MODULE core NAME real_data SRCS real_data_test.cpp LINK photorig_core LABELS real-data)
