@@ -153,10 +153,14 @@ Calibration ReadCalibration(const std::filesystem::path& path) {
     const JsonReader l = leds.At(i);
     LedCalibration led;
     led.id = static_cast<int>(l.At("id").Int());
-    const Eigen::Vector3d d = l.At("direction").Vec3();
-    if (d.norm() < 1e-9) l.At("direction").Fail("a non-zero direction");
-    led.direction_in_sample = d.normalized();
-    if (l.Has("intensity")) led.intensity = l.At("intensity").Vec3().cast<float>();
+    Eigen::Vector3d d = l.At("direction").Vec3();
+    if (!NormalizeDirection(&d)) l.At("direction").Fail("a non-zero direction");
+    led.direction_in_sample = d;
+    if (l.Has("intensity")) {
+      const Eigen::Vector3d v = l.At("intensity").Vec3();
+      if ((v.array() < 0).any() || (v.array() > 1e30).any()) l.At("intensity").Fail("RGB intensities in [0, 1e30]");
+      led.intensity = v.cast<float>();
+    }
     if (l.Has("position_mm")) led.position_in_sample_mm = l.At("position_mm").Vec3();
     if (l.Has("position_sigma_mm")) led.position_sigma_mm = l.At("position_sigma_mm").Number();
     led.confidence = l.Number("confidence", 1.0);

@@ -7,6 +7,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/json_util.h"
+#include "core/lights.h"
 
 namespace photorig::core {
 namespace {
@@ -124,14 +125,14 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
     if (!led_ids.insert(led.id).second) l.At("id").Fail("a unique LED id (this one is duplicated)");
     if (l.Has("intensity")) {
       const Eigen::Vector3d v = l.At("intensity").Vec3();
-      if ((v.array() < 0).any()) l.At("intensity").Fail("non-negative RGB intensities");
+      if ((v.array() < 0).any() || (v.array() > 1e30).any()) l.At("intensity").Fail("RGB intensities in [0, 1e30]");
       led.intensity = v.cast<float>();
     }
     if (l.Has("position_mm")) led.position_mm = l.At("position_mm").Vec3();
     if (l.Has("direction")) {
-      const Eigen::Vector3d d = l.At("direction").Vec3();
-      if (d.norm() < 1e-9) l.At("direction").Fail("a non-zero direction vector");
-      led.direction = d.normalized();
+      Eigen::Vector3d d = l.At("direction").Vec3();
+      if (!NormalizeDirection(&d)) l.At("direction").Fail("a non-zero direction vector");
+      led.direction = d;
     }
     set.leds.push_back(led);
   }

@@ -97,23 +97,7 @@ Dataset OpenLp(const fs::path& lp, const OpenDatasetOptions& options) {
 }
 
 std::vector<Eigen::Vector3d> ReadTriples(const fs::path& file, const std::string& what, bool unit) {
-  std::vector<Eigen::Vector3d> out;
-  for (const TextLine& line : ReadTextLines(file)) {
-    const auto fields = SplitFields(line.text);
-    if (fields.size() != 3) {
-      ThrowInput(file, line.number, "expected 3 numbers (" + what + "), found " + std::to_string(fields.size()) + " fields");
-    }
-    Eigen::Vector3d v;
-    for (int i = 0; i < 3; ++i) v[i] = ParseFinite(fields[i], file, line.number, what);
-    if (unit) {
-      if (v.norm() < 1e-9) ThrowInput(file, line.number, "zero vector; expected a light direction");
-      v.normalize();
-    } else if ((v.array() < 0).any()) {
-      ThrowInput(file, line.number, "negative " + what + "; expected non-negative RGB values");
-    }
-    out.push_back(v);
-  }
-  return out;
+  return ParseVectorLines(ReadFile(file), file, what, unit);
 }
 
 Dataset OpenDiligent(const fs::path& dir, const OpenDatasetOptions& options) {
@@ -226,8 +210,10 @@ const char* ToString(DatasetFormat format) {
   return "?";
 }
 
-std::vector<LpEntry> ReadLp(const fs::path& path) {
-  const std::vector<TextLine> lines = ReadTextLines(path);
+std::vector<LpEntry> ReadLp(const fs::path& path) { return ParseLp(ReadFile(path), path); }
+
+std::vector<LpEntry> ParseLp(std::string_view text, const fs::path& path) {
+  const std::vector<TextLine> lines = SplitTextLines(text);
   if (lines.empty()) ThrowInput(path, 0, "empty .lp file; expected a count line followed by 'file lx ly lz' lines");
   const auto head = SplitFields(lines[0].text);
   if (head.size() != 1) ThrowInput(path, lines[0].number, "expected the image count alone on the first line");
@@ -251,8 +237,7 @@ std::vector<LpEntry> ReadLp(const fs::path& path) {
     for (int k = 0; k < 3; ++k) {
       e.direction[k] = ParseFinite(fields[fields.size() - 3 + k], path, line.number, std::string("l") + "xyz"[k]);
     }
-    if (e.direction.norm() < 1e-9) ThrowInput(path, line.number, "zero light vector; expected a direction");
-    e.direction.normalize();
+    if (!NormalizeDirection(&e.direction)) ThrowInput(path, line.number, "zero light vector; expected a direction");
     // The file name is everything before the three numbers: it may contain spaces.
     const char* name_end = fields[fields.size() - 4].data() + fields[fields.size() - 4].size();
     e.file = std::string(line.text.data(), name_end);

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/calibration_file.h"
@@ -61,6 +62,8 @@ struct LpEntry {
 // accepted; a count that disagrees with the lines, non-numeric or non-finite values and zero
 // vectors are InputErrors naming file:line.
 std::vector<LpEntry> ReadLp(const std::filesystem::path& path);
+// The same for text in memory; `source` names it in errors.
+std::vector<LpEntry> ParseLp(std::string_view text, const std::filesystem::path& source);
 // Writes an .lp atomically; directions are normalised.
 void WriteLp(const std::filesystem::path& path, const std::vector<LpEntry>& entries);
 

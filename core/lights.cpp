@@ -8,6 +8,16 @@ namespace photorig::core {
 
 const char* ToString(LightModel model) { return model == LightModel::kPoint ? "point" : "directional"; }
 
+bool NormalizeDirection(Eigen::Vector3d* v) {
+  if (!v->allFinite()) return false;
+  const double scale = v->cwiseAbs().maxCoeff();
+  if (!(scale > 1e-300)) return false;
+  const Eigen::Vector3d u = (*v / scale).normalized();
+  if (!u.allFinite()) return false;
+  *v = u;
+  return true;
+}
+
 double LightSet::ElevationDegrees(int k) const {
   const double z = std::clamp(lights.at(k).direction_in_sample.normalized().z(), -1.0, 1.0);
   return std::asin(z) * 180.0 / M_PI;

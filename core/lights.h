@@ -18,6 +18,10 @@ enum class LightModel {
 };
 const char* ToString(LightModel model);
 
+// Normalises a finite direction without overflow (scales by its largest component first).
+// Returns false, leaving *v unchanged, for a zero or non-finite vector.
+bool NormalizeDirection(Eigen::Vector3d* v);
+
 struct Light {
   Eigen::Vector3d direction_in_sample = Eigen::Vector3d::UnitZ();  // unit; for kPoint: toward the
                                                                     // light from the sample origin

@@ -5,11 +5,34 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/lights.h"
 
 namespace photorig::core {
 
-std::vector<TextLine> ReadTextLines(const std::filesystem::path& path) {
-  const std::string contents = ReadFile(path);
+std::vector<TextLine> ReadTextLines(const std::filesystem::path& path) { return SplitTextLines(ReadFile(path)); }
+
+std::vector<Eigen::Vector3d> ParseVectorLines(std::string_view contents, const std::filesystem::path& file,
+                                              const std::string& what, bool unit) {
+  std::vector<Eigen::Vector3d> out;
+  for (const TextLine& line : SplitTextLines(contents)) {
+    const auto fields = SplitFields(line.text);
+    if (fields.size() != 3) {
+      ThrowInput(file, line.number,
+                 "expected 3 numbers (" + what + "), found " + std::to_string(fields.size()) + " fields");
+    }
+    Eigen::Vector3d v;
+    for (int i = 0; i < 3; ++i) v[i] = ParseFinite(fields[i], file, line.number, what);
+    if (unit) {
+      if (!NormalizeDirection(&v)) ThrowInput(file, line.number, "zero vector; expected a light direction");
+    } else if ((v.array() < 0).any()) {
+      ThrowInput(file, line.number, "negative " + what + "; expected non-negative RGB values");
+    }
+    out.push_back(v);
+  }
+  return out;
+}
+
+std::vector<TextLine> SplitTextLines(std::string_view contents) {
   std::vector<TextLine> lines;
   int number = 0;
   std::size_t start = 0;

@@ -2,6 +2,7 @@
 // Line-oriented text parsing shared by the .lp, DiLiGenT and other plain-text readers:
 // CRLF and LF endings, '#' comments, blank lines, numbers checked to be finite.
 
+#include <Eigen/Core>
 #include <filesystem>
 #include <string>
 #include <string_view>
@@ -16,6 +17,13 @@ struct TextLine {
 
 // All non-blank, non-comment lines of a file (InputError if it cannot be read).
 std::vector<TextLine> ReadTextLines(const std::filesystem::path& path);
+// The same for text already in memory.
+std::vector<TextLine> SplitTextLines(std::string_view contents);
+
+// Lines of exactly three finite numbers ("x y z"), as in DiLiGenT's light files. `unit`
+// normalises each (a zero vector is an error); otherwise negative values are errors.
+std::vector<Eigen::Vector3d> ParseVectorLines(std::string_view contents, const std::filesystem::path& source,
+                                              const std::string& what, bool unit);
 
 // Splits on blanks (spaces, tabs).
 std::vector<std::string_view> SplitFields(std::string_view text);

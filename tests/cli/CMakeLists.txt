@@ -1,0 +1,2 @@
+photorig_add_test(MODULE cli NAME info SRCS info_test.cpp LINK photorig_core nlohmann_json::nlohmann_json)
+add_dependencies(test_cli_info photorig)
