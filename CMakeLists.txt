@@ -28,8 +28,10 @@ if(PHOTORIG_BUILD_TESTS)
 endif()
 
 # Dependency layers: each folder only uses folders listed above it.
+set(PHOTORIG_MODULES "core;rig-config;sim;capture;calibration;fit;viewer;cli" CACHE STRING
+    "Modules to build (a subset for partial builds, e.g. \"core;rig-config\")")
 foreach(module core rig-config sim capture calibration fit viewer cli)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+  if(module IN_LIST PHOTORIG_MODULES AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
 endforeach()

@@ -7,7 +7,8 @@ seconds=${1:-60}
 here=$(cd "$(dirname "$0")/../.." && pwd)
 build="$here/build-fuzz"
 CC=clang-14 CXX=clang++-14 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DPHOTORIG_BUILD_FUZZERS=ON -DPHOTORIG_BUILD_BENCH=OFF
+  -DPHOTORIG_BUILD_FUZZERS=ON -DPHOTORIG_BUILD_BENCH=OFF \
+  "-DPHOTORIG_MODULES=core;rig-config"
 ninja -C "$build" fuzzlp fuzzcapturejson fuzzcalibrationjson fuzzvectorlines fuzzrigyaml
 mkdir -p "$build/crashes"
 for pair in lp:fuzzlp capture_json:fuzzcapturejson calibration_json:fuzzcalibrationjson \
