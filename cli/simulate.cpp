@@ -1,7 +1,73 @@
+// photorig simulate RIG.yaml -o OUT [--material NAME|FILE] [--seed N]: renders a capture of a
+// rig with a known answer — a capture set, the recorded device sequence and the ground truth
+// (docs/simulator.md).
+#include <iostream>
+#include <memory>
+
 #include "cli/commands.h"
+#include "core/error.h"
+#include "rig-config/rig.h"
+#include "sim/simulate.h"
 
 namespace photorig::cli {
+namespace {
 
-void RegisterSimulate(CLI::App& app) { RegisterNotBuilt(app, "simulate", "simulate a capture of a rig with known ground truth", "issue 4"); }
+struct SimulateArgs {
+  std::string rig = rigconfig::kDefaultRigName;
+  std::string out;
+  std::string material = "textured";
+  uint64_t seed = 1;
+  int threads = 0;
+  bool exact = false;
+  bool no_noise = false;
+  bool no_recording = false;
+  int supersampling = 4;
+};
+
+void Run(const SimulateArgs& a) {
+  const rigconfig::Rig rig = rigconfig::LoadRigOrBundled(a.rig);
+  sim::SimulateOptions o;
+  o.scene.seed = a.seed;
+  o.scene.threads = a.threads;
+  o.scene.supersampling = a.supersampling;
+  o.scene.material = sim::LoadMaterialSpec(a.material);
+  if (a.exact) {
+    o.scene.intrinsics_sigma = 0;
+    o.scene.pose_sigma_mm = 0;
+    o.scene.pose_sigma_deg = 0;
+    o.scene.led_position_sigma_mm = 0;
+    o.scene.led_intensity_sigma = 0;
+  }
+  o.noise = !a.no_noise;
+  o.write_recording = !a.no_recording;
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "options"}, why);
+  const sim::SimulateSummary s = sim::Simulate(rig, o, a.out);
+  std::cout << s.BriefReport() << "\n";
+}
+
+}  // namespace
+
+void RegisterSimulate(CLI::App& app) {
+  auto args = std::make_shared<SimulateArgs>();
+  CLI::App* sub = app.add_subcommand(
+      "simulate",
+      "simulate a capture of a rig with known ground truth: OUT/capture (a capture set), OUT/recording (the "
+      "frames and GPIO events the devices would deliver) and OUT/truth");
+  sub->add_option("rig", args->rig,
+                  "rig description (YAML) or a bundled rig: arc-8, dome-24 (default), dome-40");
+  sub->add_option("-o,--out", args->out, "output folder (created)")->required();
+  sub->add_option("--material", args->material,
+                  "material preset (textured, matte, glossy, flat) or a JSON file with its fields")
+      ->capture_default_str();
+  sub->add_option("--seed", args->seed, "random seed: the same seed gives the same bytes")->capture_default_str();
+  sub->add_option("--threads", args->threads, "render threads (0 = all cores)")->capture_default_str();
+  sub->add_option("--supersampling", args->supersampling, "n x n samples per board/sphere pixel, 1..16")
+      ->capture_default_str();
+  sub->add_flag("--exact", args->exact, "the truth equals the rig description (no pose/LED/intrinsics errors)");
+  sub->add_flag("--no-noise", args->no_noise, "no shot or read noise (quantisation and black level stay)");
+  sub->add_flag("--no-recording", args->no_recording, "skip OUT/recording (capture set and truth only)");
+  sub->callback([args] { Run(*args); });
+}
 
 }  // namespace photorig::cli

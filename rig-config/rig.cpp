@@ -302,7 +302,8 @@ class Parser {
   void ParseCamera(const Value& value, Camera* cam) {
     Map m = MakeMap(value, "camera settings");
     if (auto v = m.Optional("device")) cam->device = v->String();
-    cam->width = m.Required("width", "an integer in [16, 16384] (pixels)").Int(16, 16384);
+    const Value width = m.Required("width", "an integer in [16, 16384] (pixels)");
+    cam->width = width.Int(16, 16384);
     cam->height = m.Required("height", "an integer in [16, 16384] (pixels)").Int(16, 16384);
     if (auto v = m.Optional("pixel_format")) {
       const std::string s = v->Choice({"YUYV", "GREY", "Y16", "RGB24"});
@@ -310,6 +311,9 @@ class Parser {
                           : s == "GREY" ? PixelFormat::kGrey
                           : s == "Y16"  ? PixelFormat::kY16
                                         : PixelFormat::kRgb24;
+    }
+    if (cam->pixel_format == PixelFormat::kYuyv && cam->width % 2 != 0) {
+      width.Fail("YUYV packs pixel pairs; expected an even width, got " + std::to_string(cam->width));
     }
     cam->transfer = BitsPerSample(cam->pixel_format) == 16 ? Transfer::kLinear : Transfer::kSrgb;
     if (auto v = m.Optional("transfer")) {

@@ -215,6 +215,8 @@ TEST(RigParserErrors, WrongTypes) {
 }
 
 TEST(RigParserErrors, OutOfRange) {
+  ExpectError("camera:\n  width: 65\n  height: 48\n" + kLeds, {2, 10, "camera.width", "expected an even width, got 65"});
+  EXPECT_NO_THROW(ParseRig("camera:\n  width: 65\n  height: 48\n  pixel_format: GREY\n" + kLeds, "grey.yaml"));
   ExpectError("camera:\n  width: 8\n  height: 48\n" + kLeds, {2, 10, "camera.width", "value 8 out of range; expected an integer in [16, 16384]"});
   ExpectError(Camera("  fps: 0\n") + kLeds, {4, 8, "camera.fps", "expected (0, 1000] frames per second"});
   ExpectError(Camera("  exposure_us: 0.5\n") + kLeds, {4, 16, "camera.exposure_us", "value 0.5 out of range"});

@@ -1,0 +1,72 @@
+#pragma once
+// `photorig simulate`: renders what a rig's camera and GPIO lines would deliver for a known
+// material, and writes (docs/simulator.md describes every file):
+//
+//   OUT/capture/    a capture set (core/capture_set.h) as photorig's capture writes it:
+//                   capture.json, frames/<state>.png (16-bit linear), mask.png;
+//   OUT/recording/  the recorded device sequence (format "photorig.recording/1"):
+//                   recording.json + frames/<seq>.raw in the camera's pixel format, and the
+//                   GPIO line events — what the replay devices of capture/ serve;
+//   OUT/truth/      truth.json, calibration.json (the true geometry as calibration/ would
+//                   write it), material.exr (image-space truth maps), flat_field.exr.
+//
+// The same rig, options and seed give byte-identical files (the simulated clock starts at
+// start_time_ns; no wall-clock time is written).
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "rig-config/rig.h"
+#include "sim/scene.h"
+
+namespace photorig::sim {
+
+struct SimulateOptions {
+  SceneOptions scene;  // geometry/radiometry truth, material, seed, threads
+  // Sensor noise (sensor units: 1.0 = saturation).
+  bool noise = true;
+  double full_well_e = 4000;   // electrons at saturation (shot noise), > 0
+  double read_noise_e = 3.0;   // read noise, electrons rms, >= 0
+  double black_level = 0.004;  // offset added to every value, [0, 0.5)
+  // Timing (the simulated CLOCK_MONOTONIC).
+  int64_t start_time_ns = 1000000000;
+  double frame_jitter_us = 50;        // timestamp jitter, 1σ, µs
+  double delivery_delay_frames = 1.0; // a frame reaches the daemon this many intervals after
+                                      // its exposure starts (readout + driver queue), >= 0
+  double switch_delay_us = 300;       // daemon: frame received → GPIO lines written, µs
+  double led_latency_us = 800;        // GPIO written → LED light changes, µs
+  // What to write.
+  bool write_capture = true;
+  bool write_recording = true;
+  bool write_truth = true;
+
+  bool IsValid(std::string* why) const;
+};
+
+struct SimulateSummary {
+  bool ok = false;              // false = not run
+  int leds = 0;
+  int states = 0;               // lighting states of the sequence
+  int recorded_frames = 0;      // frames in the recording
+  int capture_frames = 0;       // frames in the capture set
+  int width = 0, height = 0;
+  double scene_seconds = 0;     // building the scene (G-buffer, material)
+  double render_seconds = 0;    // rendering the state images
+  double frame_seconds = 0;     // noise, encoding, decoding, averaging
+  double write_seconds = 0;     // files
+  double total_seconds = 0;
+  std::filesystem::path out;
+
+  std::string BriefReport() const;
+};
+
+// Simulates `rig` into out_dir (created; existing files of the same names are replaced).
+// InputError for options that do not fit the rig; SystemError for file failures.
+SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& options,
+                         const std::filesystem::path& out_dir);
+
+inline constexpr const char* kRecordingFormat = "photorig.recording/1";
+inline constexpr const char* kTruthFormat = "photorig.simtruth/1";
+
+}  // namespace photorig::sim
