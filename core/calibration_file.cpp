@@ -109,7 +109,10 @@ nlohmann::json ToJson(const Calibration& c) {
 }
 
 Calibration ReadCalibration(const std::filesystem::path& path) {
-  const nlohmann::json doc = JsonReader::Parse(ReadFile(path), path);
+  return CalibrationFromJson(JsonReader::Parse(ReadFile(path), path), path);
+}
+
+Calibration CalibrationFromJson(const nlohmann::json& doc, const std::filesystem::path& path) {
   const JsonReader r(doc, path);
   if (!doc.is_object()) r.Fail("a JSON object (a photorig calibration)");
   if (r.At("format").String() != kCalibrationFormat)

@@ -68,6 +68,8 @@ struct Calibration {
 };
 
 Calibration ReadCalibration(const std::filesystem::path& path);
+// The same for a parsed document; `source` names it in errors.
+Calibration CalibrationFromJson(const nlohmann::json& doc, const std::filesystem::path& source);
 void WriteCalibration(const std::filesystem::path& path, const Calibration& calibration);
 nlohmann::json ToJson(const Calibration& calibration);
 

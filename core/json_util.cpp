@@ -21,6 +21,9 @@ nlohmann::json JsonReader::Parse(const std::string& text, const std::filesystem:
       }
     }
     throw InputError(InputLocation{file.string(), line, column, ""}, std::string("invalid JSON: ") + e.what());
+  } catch (const nlohmann::json::exception& e) {
+    // e.g. out_of_range for a number literal too large for a double.
+    throw InputError(InputLocation{file.string(), 0, 0, ""}, std::string("invalid JSON: ") + e.what());
   }
 }
 

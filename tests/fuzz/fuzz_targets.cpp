@@ -54,10 +54,10 @@ int FuzzCaptureJson(std::string_view text) {
 
 int FuzzCalibrationJson(std::string_view text) {
   return Guard([&] {
-    // ReadCalibration reads a file; write the input to a private temp file.
-    static const std::string path = "/tmp/photorig_fuzz_calibration_" + std::to_string(::getpid()) + ".json";
-    core::WriteFileAtomic(path, text);
-    const core::Calibration c = core::ReadCalibration(path);
+    const auto j = core::JsonReader::Parse(std::string(text), "calibration.json");
+    const core::Calibration c = core::CalibrationFromJson(j, "calibration.json");
+    // What parsed must serialise (no NaN reaches a file) and parse again.
+    core::CalibrationFromJson(core::ToJson(c), "again.json");
     for (const auto& led : c.leds) {
       if (!led.direction_in_sample.allFinite()) __builtin_trap();
     }

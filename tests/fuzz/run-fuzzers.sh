@@ -16,5 +16,7 @@ for pair in lp:fuzzlp capture_json:fuzzcapturejson calibration_json:fuzzcalibrat
   corpus=${pair%%:*}; exe=${pair##*:}
   work="$build/corpus-$corpus"; mkdir -p "$work"; cp -n "$here/tests/fuzz/corpus/$corpus/"* "$work/" || true
   echo "== $exe ($seconds s)"
-  "$build/fuzz/$exe" -max_total_time="$seconds" -artifact_prefix="$build/crashes/$exe-" "$work"
+  "$build/fuzz/$exe" -max_total_time="$seconds" -artifact_prefix="$build/crashes/$exe-" "$work" \
+    || { echo "!! $exe found a crasher (see $build/crashes/)"; failed=1; }
 done
+exit ${failed:-0}
