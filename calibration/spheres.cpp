@@ -1,0 +1,339 @@
+#include "calibration/spheres.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace photorig::calibration {
+namespace {
+
+bool Fail(std::string* why, const std::string& m) {
+  if (why) *why = m;
+  return false;
+}
+
+// Kåsa's algebraic circle fit, then a few Gauss–Newton steps on the geometric distance.
+std::optional<SphereCircle> FitCircle(const std::vector<Eigen::Vector2d>& pts) {
+  if (pts.size() < 5) return std::nullopt;
+  Eigen::MatrixXd a(pts.size(), 3);
+  Eigen::VectorXd b(pts.size());
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& p : pts) mean += p;
+  mean /= static_cast<double>(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const Eigen::Vector2d p = pts[i] - mean;
+    a(i, 0) = p.x();
+    a(i, 1) = p.y();
+    a(i, 2) = 1;
+    b(i) = -(p.x() * p.x() + p.y() * p.y());
+  }
+  const Eigen::Vector3d s = a.colPivHouseholderQr().solve(b);
+  Eigen::Vector2d c(-s(0) / 2, -s(1) / 2);
+  double r2 = c.squaredNorm() - s(2);
+  if (!(r2 > 0)) return std::nullopt;
+  double r = std::sqrt(r2);
+  for (int it = 0; it < 10; ++it) {
+    Eigen::Matrix3d jtj = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d jtr = Eigen::Vector3d::Zero();
+    for (const auto& q : pts) {
+      const Eigen::Vector2d p = q - mean;
+      const Eigen::Vector2d d = p - c;
+      const double n = d.norm();
+      if (n < 1e-12) continue;
+      const Eigen::Vector3d j(-d.x() / n, -d.y() / n, -1);
+      const double res = n - r;
+      jtj += j * j.transpose();
+      jtr += j * res;
+    }
+    const Eigen::Vector3d step = jtj.ldlt().solve(-jtr);
+    if (!step.allFinite()) break;
+    c += step.head<2>();
+    r += step(2);
+    if (step.norm() < 1e-10) break;
+  }
+  if (!(r > 0) || !c.allFinite()) return std::nullopt;
+  return SphereCircle{c + mean, r};
+}
+
+cv::Mat Luminance(const core::Image& image, int x0, int y0, int w, int h) {
+  cv::Mat m(h, w, CV_32F);
+  const int c = image.channels();
+  for (int y = 0; y < h; ++y) {
+    float* row = m.ptr<float>(y);
+    for (int x = 0; x < w; ++x) {
+      if (c >= 3) {
+        row[x] = 0.2126f * image.at(x0 + x, y0 + y, 0) + 0.7152f * image.at(x0 + x, y0 + y, 1) +
+                 0.0722f * image.at(x0 + x, y0 + y, 2);
+      } else {
+        row[x] = image.at(x0 + x, y0 + y, 0);
+      }
+    }
+  }
+  return m;
+}
+
+}  // namespace
+
+std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& mask) {
+  std::vector<Eigen::Vector2d> pts;
+  const auto v = [&](int x, int y) { return mask.at(x, y, 0) > 0.5f ? 1.0 : 0.0; };
+  for (int y = 0; y < mask.height(); ++y) {
+    for (int x = 0; x + 1 < mask.width(); ++x) {
+      if (v(x, y) != v(x + 1, y)) pts.emplace_back(x + 0.5, y);
+    }
+  }
+  for (int y = 0; y + 1 < mask.height(); ++y) {
+    for (int x = 0; x < mask.width(); ++x) {
+      if (v(x, y) != v(x, y + 1)) pts.emplace_back(x, y + 0.5);
+    }
+  }
+  if (pts.size() < 10) return std::nullopt;
+  return FitCircle(pts);
+}
+
+bool FindSphereOptions::IsValid(std::string* why) const {
+  if (min_radius_px < 0 || max_radius_px < 0) return Fail(why, "min_radius_px, max_radius_px: must be >= 0");
+  if (max_radius_px > 0 && min_radius_px > max_radius_px) return Fail(why, "min_radius_px: must not exceed max_radius_px");
+  return true;
+}
+
+std::optional<SphereCircle> FindSphere(const core::Image& image, const FindSphereOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "sphere search"}, why);
+  if (image.empty()) return std::nullopt;
+  cv::Mat lum = Luminance(image, 0, 0, image.width(), image.height());
+  // Work on a copy at most ~800 px wide (Hough is quadratic in the radius range).
+  const double scale = std::min(1.0, 800.0 / std::max(image.width(), image.height()));
+  cv::Mat small;
+  cv::resize(lum, small, cv::Size(), scale, scale, cv::INTER_AREA);
+  double lo, hi;
+  cv::minMaxLoc(small, &lo, &hi);
+  cv::Mat u8;
+  small.convertTo(u8, CV_8U, 255.0 / std::max(1e-6, hi - lo), -lo * 255.0 / std::max(1e-6, hi - lo));
+  cv::GaussianBlur(u8, u8, cv::Size(0, 0), 2.0);
+  const double short_side = std::min(u8.cols, u8.rows);
+  const int rmin = static_cast<int>(options.min_radius_px > 0 ? options.min_radius_px * scale : short_side / 20);
+  const int rmax = static_cast<int>(options.max_radius_px > 0 ? options.max_radius_px * scale : short_side / 2);
+  std::vector<cv::Vec3f> circles;
+  cv::HoughCircles(u8, circles, cv::HOUGH_GRADIENT, 1.0, short_side, 60, 20, rmin, rmax);
+  if (circles.empty()) return std::nullopt;
+  SphereCircle guess{{circles[0][0] / scale, circles[0][1] / scale}, circles[0][2] / scale};
+  // Refine: the strongest radial gradient along rays around the guess, full resolution.
+  cv::Mat blurred;
+  cv::GaussianBlur(lum, blurred, cv::Size(0, 0), 1.0);
+  std::vector<Eigen::Vector2d> edge;
+  const int rays = 180;
+  for (int k = 0; k < rays; ++k) {
+    const double a = 2 * M_PI * k / rays;
+    const Eigen::Vector2d dir(std::cos(a), std::sin(a));
+    double best = 0, best_r = -1;
+    float prev = -1;
+    for (double r = guess.radius_px * 0.85; r <= guess.radius_px * 1.15; r += 0.5) {
+      const Eigen::Vector2d p = guess.centre_px + r * dir;
+      if (p.x() < 1 || p.y() < 1 || p.x() >= lum.cols - 2 || p.y() >= lum.rows - 2) break;
+      cv::Mat patch;
+      cv::getRectSubPix(blurred, cv::Size(1, 1), cv::Point2f(static_cast<float>(p.x()), static_cast<float>(p.y())), patch);
+      const float val = patch.at<float>(0, 0);
+      if (prev >= 0) {
+        const double g = std::abs(val - prev);
+        if (g > best) best = g, best_r = r - 0.25;
+      }
+      prev = val;
+    }
+    if (best_r > 0) edge.push_back(guess.centre_px + best_r * dir);
+  }
+  auto fit = FitCircle(edge);
+  if (!fit) return guess;
+  // Trim the worst quarter of edge points (highlights near the rim) and fit again.
+  std::vector<std::pair<double, Eigen::Vector2d>> res;
+  for (const auto& p : edge) res.push_back({std::abs((p - fit->centre_px).norm() - fit->radius_px), p});
+  std::sort(res.begin(), res.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<Eigen::Vector2d> kept;
+  for (std::size_t i = 0; i < res.size() * 3 / 4; ++i) kept.push_back(res[i].second);
+  auto refit = FitCircle(kept);
+  return refit ? refit : fit;
+}
+
+SphereCircle ProjectSphere(const core::CameraIntrinsics& in, const Eigen::Vector3d& c, double radius_mm) {
+  const double d = c.norm();
+  PHOTORIG_CHECK_GT(d, radius_mm);
+  const Eigen::Vector3d axis = c / d;
+  const double sin_t = radius_mm / d, cos_t = std::sqrt(1 - sin_t * sin_t);
+  Eigen::Vector3d u = axis.cross(Eigen::Vector3d::UnitX());
+  if (u.norm() < 1e-6) u = axis.cross(Eigen::Vector3d::UnitY());
+  u.normalize();
+  const Eigen::Vector3d v = axis.cross(u);
+  std::vector<Eigen::Vector2d> pts;
+  for (int k = 0; k < 72; ++k) {
+    const double a = 2 * M_PI * k / 72;
+    const Eigen::Vector3d ray = cos_t * axis + sin_t * (std::cos(a) * u + std::sin(a) * v);
+    pts.push_back(in.Project(ray));
+  }
+  auto fit = FitCircle(pts);
+  PHOTORIG_CHECK(fit.has_value());
+  return *fit;
+}
+
+Eigen::Vector3d SphereCentreFromCircle(const core::CameraIntrinsics& in, const SphereCircle& circle, double radius_mm) {
+  Eigen::MatrixXd a(72, 3);
+  for (int k = 0; k < 72; ++k) {
+    const double t = 2 * M_PI * k / 72;
+    const Eigen::Vector2d p = circle.centre_px + circle.radius_px * Eigen::Vector2d(std::cos(t), std::sin(t));
+    a.row(k) = in.Unproject(p.x(), p.y()).normalized().transpose();
+  }
+  // Outline rays r satisfy r·axis = cos θ: solve r·w = 1, axis = w/|w|, cos θ = 1/|w|.
+  const Eigen::Vector3d w = a.colPivHouseholderQr().solve(Eigen::VectorXd::Ones(72));
+  const double cos_t = std::min(1.0 - 1e-12, 1.0 / w.norm());
+  const double sin_t = std::sqrt(1 - cos_t * cos_t);
+  return w.normalized() * (radius_mm / sin_t);
+}
+
+bool HighlightOptions::IsValid(std::string* why) const {
+  if (!(inner_fraction > 0 && inner_fraction <= 1)) return Fail(why, "inner_fraction: must be in (0, 1]");
+  if (!(threshold_fraction > 0 && threshold_fraction < 1)) return Fail(why, "threshold_fraction: must be in (0, 1)");
+  if (!(min_contrast >= 0)) return Fail(why, "min_contrast: must be >= 0");
+  if (!(noise_sigmas >= 0)) return Fail(why, "noise_sigmas: must be >= 0");
+  if (!(saturation > 0)) return Fail(why, "saturation: must be > 0");
+  if (!(smooth_sigma_px >= 0 && smooth_sigma_px <= 10)) return Fail(why, "smooth_sigma_px: must be in [0, 10]");
+  return true;
+}
+
+Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, const HighlightOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "highlight options"}, why);
+  Highlight h;
+  const double r = circle.radius_px;
+  const int x0 = std::max(0, static_cast<int>(std::floor(circle.centre_px.x() - r - 1)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(circle.centre_px.y() - r - 1)));
+  const int x1 = std::min(image.width() - 1, static_cast<int>(std::ceil(circle.centre_px.x() + r + 1)));
+  const int y1 = std::min(image.height() - 1, static_cast<int>(std::ceil(circle.centre_px.y() + r + 1)));
+  if (r <= 1 || x1 <= x0 || y1 <= y0) {
+    h.note = "sphere outside the image";
+    return h;
+  }
+  const int w = x1 - x0 + 1, hh = y1 - y0 + 1;
+  const cv::Mat lum = Luminance(image, x0, y0, w, hh);
+  cv::Mat smooth = lum;
+  if (o.smooth_sigma_px > 0) cv::GaussianBlur(lum, smooth, cv::Size(0, 0), o.smooth_sigma_px);
+  const double cx = circle.centre_px.x() - x0, cy = circle.centre_px.y() - y0;
+  const double r_in2 = std::pow(r * o.inner_fraction, 2);
+  std::vector<float> inside;
+  inside.reserve(std::size_t(w) * hh);
+  cv::Mat in_mask(hh, w, CV_8U, cv::Scalar(0));
+  float peak = -1e30f;
+  int px = -1, py = -1;
+  for (int y = 0; y < hh; ++y) {
+    for (int x = 0; x < w; ++x) {
+      if ((x - cx) * (x - cx) + (y - cy) * (y - cy) > r_in2) continue;
+      in_mask.at<uint8_t>(y, x) = 1;
+      inside.push_back(lum.at<float>(y, x));
+      const float s = smooth.at<float>(y, x);
+      if (s > peak) peak = s, px = x, py = y;
+    }
+  }
+  if (inside.size() < 10 || px < 0) {
+    h.note = "sphere too small";
+    return h;
+  }
+  std::vector<float> sorted = inside;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double bg = sorted[sorted.size() / 2];
+  for (float& v : sorted) v = static_cast<float>(std::abs(v - bg));
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double noise = 1.4826 * sorted[sorted.size() / 2];
+  h.peak = peak;
+  h.background = bg;
+  const double needed = std::max(o.min_contrast, o.noise_sigmas * noise);
+  if (peak - bg < needed) {
+    h.note = "no highlight (contrast " + std::to_string(peak - bg) + " < " + std::to_string(needed) + ")";
+    return h;
+  }
+  const double t = bg + o.threshold_fraction * (peak - bg);
+  // The blob: 8-connected pixels above the threshold, grown from the peak.
+  cv::Mat blob(hh, w, CV_8U, cv::Scalar(0));
+  std::deque<std::pair<int, int>> queue{{px, py}};
+  blob.at<uint8_t>(py, px) = 1;
+  double sw = 0, sx = 0, sy = 0;
+  int sat = 0, area = 0;
+  std::vector<Eigen::Vector2d> blob_px;
+  while (!queue.empty()) {
+    const auto [x, y] = queue.front();
+    queue.pop_front();
+    const double v = std::min<double>(lum.at<float>(y, x), o.saturation);
+    if (lum.at<float>(y, x) >= o.saturation) ++sat;
+    const double wgt = std::max(0.0, v - t) + 1e-9;
+    sw += wgt, sx += wgt * x, sy += wgt * y;
+    ++area;
+    blob_px.emplace_back(x, y);
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int nx = x + dx, ny = y + dy;
+        if (nx < 0 || ny < 0 || nx >= w || ny >= hh || blob.at<uint8_t>(ny, nx) || !in_mask.at<uint8_t>(ny, nx)) continue;
+        if (smooth.at<float>(ny, nx) < t) continue;
+        blob.at<uint8_t>(ny, nx) = 1;
+        queue.emplace_back(nx, ny);
+      }
+    }
+  }
+  h.found = true;
+  h.pixel = {x0 + sx / sw, y0 + sy / sw};
+  h.area_px = area;
+  h.saturated_px = sat;
+  h.rim_fraction = (h.pixel - circle.centre_px).norm() / r;
+  // Uniqueness: the brightest pixel outside the (dilated) blob.
+  cv::Mat grown;
+  cv::dilate(blob, grown, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(7, 7)));
+  float second = static_cast<float>(bg);
+  for (int y = 0; y < hh; ++y)
+    for (int x = 0; x < w; ++x)
+      if (in_mask.at<uint8_t>(y, x) && !grown.at<uint8_t>(y, x)) second = std::max(second, smooth.at<float>(y, x));
+  const double uniqueness = std::clamp((peak - second) / (peak - bg), 0.0, 1.0);
+  double rmax = 0.5;
+  const Eigen::Vector2d c_local(sx / sw, sy / sw);
+  for (const auto& p : blob_px) rmax = std::max(rmax, (p - c_local).norm() + 0.5);
+  const double compactness = std::clamp(area / (M_PI * rmax * rmax), 0.0, 1.0);
+  const double contrast = 1.0 - std::exp(-(peak - bg) / (2.0 * needed));
+  const double rim = h.rim_fraction < 0.85 ? 1.0 : std::max(0.0, 1.0 - (h.rim_fraction - 0.85) / 0.15);
+  h.confidence = std::clamp(contrast * uniqueness * std::sqrt(compactness) * rim, 0.0, 1.0);
+  if (uniqueness < 0.5) h.note += "a second bright blob; ";
+  if (rim < 1) h.note += "grazing (near the rim); ";
+  if (sat > 0) h.note += std::to_string(sat) + " saturated pixels; ";
+  return h;
+}
+
+std::optional<Eigen::Vector3d> ReflectOrthographic(const SphereCircle& circle, const Eigen::Vector2d& pixel) {
+  const double nx = (pixel.x() - circle.centre_px.x()) / circle.radius_px;
+  const double ny = -(pixel.y() - circle.centre_px.y()) / circle.radius_px;
+  const double r2 = nx * nx + ny * ny;
+  if (r2 >= 1) return std::nullopt;
+  const Eigen::Vector3d n(nx, ny, std::sqrt(1 - r2));
+  const Eigen::Vector3d v = Eigen::Vector3d::UnitZ();
+  return (2 * n.dot(v) * n - v).normalized();
+}
+
+std::optional<SphereReflection> ReflectPerspective(const core::CameraIntrinsics& in, const Eigen::Vector3d& c,
+                                                   double radius_mm, const Eigen::Vector2d& pixel) {
+  const Eigen::Vector3d d = in.Unproject(pixel.x(), pixel.y()).normalized();
+  const double b = d.dot(c);
+  const double disc = b * b - c.squaredNorm() + radius_mm * radius_mm;
+  if (disc < 0) return std::nullopt;
+  const double t = b - std::sqrt(disc);
+  if (t <= 0) return std::nullopt;
+  SphereReflection s;
+  s.point_in_cam = t * d;
+  s.normal_in_cam = (s.point_in_cam - c).normalized();
+  const Eigen::Vector3d v = -d;
+  s.light_dir_in_cam = (2 * s.normal_in_cam.dot(v) * s.normal_in_cam - v).normalized();
+  return s;
+}
+
+double ReflectionAngleSigma(double radius_px, double rim_fraction, double pixel_sigma) {
+  const double rho = std::min(rim_fraction, 0.99);
+  return 2 * pixel_sigma / (radius_px * std::sqrt(1 - rho * rho));
+}
+
+}  // namespace photorig::calibration

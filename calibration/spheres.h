@@ -1,0 +1,98 @@
+#pragma once
+// Mirror spheres: find the sphere's circle in the image, find the LED's highlight on it
+// (sub-pixel, adaptive threshold, robust to saturated blobs, grazing and missing highlights,
+// with a confidence), and reflect the view ray to a light direction — orthographic (when
+// the camera is unknown) or with the perspective-correct sphere geometry.
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/calibration_file.h"
+#include "core/image.h"
+
+namespace photorig::calibration {
+
+// The sphere's outline in the image (pixels; pixel centres at integers).
+struct SphereCircle {
+  Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();
+  double radius_px = 0;
+};
+
+// Least-squares circle through the boundary of a mask (non-zero = sphere), sub-pixel:
+// boundary points are where the mask crosses 0.5 between neighbours. nullopt when the
+// mask has fewer than 10 boundary points.
+std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& mask);
+
+struct FindSphereOptions {
+  // Radius range searched, pixels; 0 = from the image size (1/20 to 1/2 of the short side).
+  double min_radius_px = 0;
+  double max_radius_px = 0;
+  bool IsValid(std::string* why) const;
+};
+// Finds the most prominent circle (Hough on the gradient, then a sub-pixel edge fit) in an
+// image where the sphere stands out from its background — e.g. the per-pixel maximum over
+// the light images. nullopt when none is found.
+std::optional<SphereCircle> FindSphere(const core::Image& image, const FindSphereOptions& options = {});
+
+// The image of a sphere of `radius_mm` centred at `centre_in_cam` (mm, camera frame): the
+// outline is a cone's section; returned as its best-fitting circle.
+SphereCircle ProjectSphere(const core::CameraIntrinsics& intrinsics, const Eigen::Vector3d& centre_in_cam,
+                           double radius_mm);
+// Inverse: the sphere's centre (camera frame, mm) from its outline circle and true radius,
+// exact for a perspective camera (the outline rays form a cone around the centre's ray).
+Eigen::Vector3d SphereCentreFromCircle(const core::CameraIntrinsics& intrinsics, const SphereCircle& circle,
+                                       double radius_mm);
+
+struct HighlightOptions {
+  // Search inside radius × inner_fraction (the rim reflects grazing light badly), (0, 1].
+  double inner_fraction = 0.97;
+  // Blob: pixels above background + threshold_fraction × (peak − background), (0, 1).
+  double threshold_fraction = 0.5;
+  // No highlight when peak − background < max(min_contrast, noise_sigmas × noise); values
+  // are the image's (normalised 0..1 for files).
+  double min_contrast = 0.05;
+  double noise_sigmas = 8.0;
+  // Samples at or above this are saturated (their blob's centroid is taken unweighted).
+  double saturation = 0.98;
+  // Gaussian pre-smoothing for peak finding, σ in pixels, [0, 10].
+  double smooth_sigma_px = 1.0;
+  bool IsValid(std::string* why) const;
+};
+
+struct Highlight {
+  bool found = false;
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  // sub-pixel centroid
+  double confidence = 0;      // 0..1: contrast, compactness, distance from the rim, uniqueness
+  double peak = 0;            // brightest (smoothed) value
+  double background = 0;      // median inside the sphere
+  int area_px = 0;            // blob pixels
+  int saturated_px = 0;
+  double rim_fraction = 0;    // distance from the centre / radius
+  std::string note;           // why not found, or what lowered the confidence
+};
+
+Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, const HighlightOptions& options = {});
+
+// Orthographic mirror reflection: the light direction in the image-aligned frame (x right,
+// y up, z toward the camera) for a highlight at `pixel` on `circle`. nullopt outside it.
+std::optional<Eigen::Vector3d> ReflectOrthographic(const SphereCircle& circle, const Eigen::Vector2d& pixel);
+
+struct SphereReflection {
+  Eigen::Vector3d point_in_cam = Eigen::Vector3d::Zero();      // surface point of the highlight, mm
+  Eigen::Vector3d normal_in_cam = Eigen::Vector3d::UnitZ();
+  Eigen::Vector3d light_dir_in_cam = Eigen::Vector3d::UnitZ();  // unit, from the point toward the LED
+};
+// Perspective-correct: the view ray through `pixel` meets the sphere (centre, radius, camera
+// frame, mm); the light direction is the mirror reflection of V = −ray about the normal.
+// nullopt when the ray misses the sphere.
+std::optional<SphereReflection> ReflectPerspective(const core::CameraIntrinsics& intrinsics,
+                                                   const Eigen::Vector3d& centre_in_cam, double radius_mm,
+                                                   const Eigen::Vector2d& pixel);
+
+// Angular 1σ of a reflected direction (radians) for a highlight position 1σ of `pixel_sigma`,
+// at `rim_fraction` of an image radius of `radius_px` (d(2·asin ρ)/dρ · σ/r).
+double ReflectionAngleSigma(double radius_px, double rim_fraction, double pixel_sigma);
+
+}  // namespace photorig::calibration

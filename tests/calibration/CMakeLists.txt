@@ -1,0 +1,7 @@
+# Calibration tests: synthetic ground truth (always run) and real photographs (skip with 77
+# when ../shared/data is absent).
+
+
+photorig_add_test(MODULE calibration NAME real_tags SRCS real_tags_test.cpp LINK photorig_calibration LABELS real-data)
+photorig_add_test(MODULE calibration NAME real_chessboard SRCS real_chessboard_test.cpp LINK photorig_calibration LABELS real-data)
+
