@@ -1,0 +1,160 @@
+#include "capture/convert.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <array>
+#include <cerrno>
+#include <cstring>
+
+#include "core/error.h"
+#include "core/image_io.h"
+
+namespace photorig::capture {
+namespace {
+
+const std::array<float, 256>& SrgbTable() {
+  static const std::array<float, 256> table = [] {
+    std::array<float, 256> t{};
+    for (int i = 0; i < 256; ++i) t[i] = core::SrgbToLinear(i / 255.0f);
+    return t;
+  }();
+  return table;
+}
+const std::array<float, 256>& LinearTable() {
+  static const std::array<float, 256> table = [] {
+    std::array<float, 256> t{};
+    for (int i = 0; i < 256; ++i) t[i] = i / 255.0f;
+    return t;
+  }();
+  return table;
+}
+
+void Short(const RawFrame& f, std::size_t need) {
+  core::ThrowErrno("frame " + std::to_string(f.sequence) + " (" + FourccText(f.format.fourcc) + ") has " +
+                       std::to_string(f.bytes.size()) + " bytes, expected " + std::to_string(need),
+                   EBADMSG);
+}
+
+// 8-bit interleaved Mat (rows contiguous) → float image through a table.
+void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* out) {
+  const int c = m.channels();
+  for (int y = 0; y < m.rows; ++y) {
+    const uint8_t* src = m.ptr<uint8_t>(y);
+    float* dst = out->data() + std::size_t(y) * m.cols * c;
+    for (int i = 0; i < m.cols * c; ++i) dst[i] = table[src[i]];
+  }
+}
+
+}  // namespace
+
+std::string FourccText(uint32_t fourcc) {
+  std::string s(4, ' ');
+  for (int i = 0; i < 4; ++i) s[i] = static_cast<char>((fourcc >> (8 * i)) & 0xff);
+  return s;
+}
+
+std::optional<uint32_t> ParseFourcc(const std::string& text) {
+  if (text == "YUYV") return kFourccYuyv;
+  if (text == "MJPG" || text == "MJPEG") return kFourccMjpeg;
+  if (text == "GREY") return kFourccGrey;
+  if (text == "Y16" || text == "Y16 ") return kFourccY16;
+  if (text == "RGB3" || text == "RGB24") return kFourccRgb24;
+  if (text == "RGGB") return kFourccBayerRggb8;
+  if (text == "GRBG") return kFourccBayerGrbg8;
+  if (text == "GBRG") return kFourccBayerGbrg8;
+  if (text == "BA81") return kFourccBayerBggr8;
+  return std::nullopt;
+}
+
+int FourccBytesPerPixel(uint32_t fourcc) {
+  switch (fourcc) {
+    case kFourccYuyv:
+    case kFourccY16: return 2;
+    case kFourccRgb24: return 3;
+    case kFourccGrey:
+    case kFourccBayerRggb8:
+    case kFourccBayerGrbg8:
+    case kFourccBayerGbrg8:
+    case kFourccBayerBggr8: return 1;
+    default: return 0;
+  }
+}
+
+int ChannelsOf(uint32_t fourcc) { return (fourcc == kFourccGrey || fourcc == kFourccY16) ? 1 : 3; }
+
+void ConvertToLinear(const RawFrame& frame, const ConvertOptions& options, core::Image* out) {
+  const int w = frame.format.width, h = frame.format.height;
+  const int channels = ChannelsOf(frame.format.fourcc);
+  if (out->width() != w || out->height() != h || out->channels() != channels) *out = core::Image(w, h, channels);
+  const auto& table8 = options.srgb_8bit ? SrgbTable() : LinearTable();
+  const int bpp = FourccBytesPerPixel(frame.format.fourcc);
+  const int stride = frame.format.bytes_per_line > 0 ? frame.format.bytes_per_line : w * bpp;
+  if (frame.format.fourcc != kFourccMjpeg && frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) {
+    Short(frame, std::size_t(stride) * h);
+  }
+  uint8_t* data = const_cast<uint8_t*>(frame.bytes.data());  // cv::Mat wants non-const; never written
+  switch (frame.format.fourcc) {
+    case kFourccYuyv: {
+      cv::Mat yuyv(h, w, CV_8UC2, data, stride), rgb;
+      cv::cvtColor(yuyv, rgb, cv::COLOR_YUV2RGB_YUYV);
+      FromU8(rgb, table8, out);
+      break;
+    }
+    case kFourccRgb24: {
+      cv::Mat rgb(h, w, CV_8UC3, data, stride);
+      FromU8(rgb.isContinuous() ? rgb : rgb.clone(), table8, out);
+      break;
+    }
+    case kFourccGrey: {
+      cv::Mat g(h, w, CV_8UC1, data, stride);
+      FromU8(g.isContinuous() ? g : g.clone(), table8, out);
+      break;
+    }
+    case kFourccY16: {
+      for (int y = 0; y < h; ++y) {
+        const uint8_t* src = data + std::size_t(y) * stride;
+        float* dst = out->data() + std::size_t(y) * w;
+        for (int x = 0; x < w; ++x) {
+          uint16_t v;
+          std::memcpy(&v, src + 2 * x, 2);  // little-endian, as V4L2 defines Y16
+          dst[x] = v * (1.0f / 65535.0f);
+        }
+      }
+      break;
+    }
+    case kFourccMjpeg: {
+      cv::Mat buf(1, static_cast<int>(frame.bytes.size()), CV_8UC1, data);
+      cv::Mat bgr = cv::imdecode(buf, cv::IMREAD_COLOR);
+      if (bgr.empty() || bgr.cols != w || bgr.rows != h) {
+        core::ThrowErrno("frame " + std::to_string(frame.sequence) + ": MJPEG data does not decode to " +
+                             std::to_string(w) + "x" + std::to_string(h),
+                         EBADMSG);
+      }
+      cv::Mat rgb;
+      cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+      FromU8(rgb, table8, out);
+      break;
+    }
+    case kFourccBayerRggb8:
+    case kFourccBayerGrbg8:
+    case kFourccBayerGbrg8:
+    case kFourccBayerBggr8: {
+      // OpenCV names Bayer patterns by the second row's first two pixels; for an RGGB
+      // sensor that is COLOR_BayerBG2RGB.
+      int code = cv::COLOR_BayerBG2RGB;
+      if (frame.format.fourcc == kFourccBayerGrbg8) code = cv::COLOR_BayerGB2RGB;
+      if (frame.format.fourcc == kFourccBayerGbrg8) code = cv::COLOR_BayerGR2RGB;
+      if (frame.format.fourcc == kFourccBayerBggr8) code = cv::COLOR_BayerRG2RGB;
+      cv::Mat raw(h, w, CV_8UC1, data, stride), rgb;
+      cv::cvtColor(raw, rgb, code);
+      FromU8(rgb, LinearTable(), out);  // raw sensor data is linear
+      break;
+    }
+    default:
+      core::ThrowErrno("unsupported pixel format " + FourccText(frame.format.fourcc), EINVAL);
+  }
+}
+
+}  // namespace photorig::capture

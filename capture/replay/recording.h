@@ -1,0 +1,78 @@
+#pragma once
+// A recorded device sequence (format "photorig.recording/1", docs/formats.md "Capture"):
+// the frames a camera delivered for each lighting state — raw bytes in the camera's pixel
+// format, with their timestamps and sequence numbers — plus the GPIO line events. The
+// simulator writes OUT/recording/; the replay backend serves it back through the fake
+// V4L2 device and the fake LEDs.
+//
+//   recording.json   {"format": "photorig.recording/1",
+//                     "camera": {"width", "height", "pixel_format", "fps", "bytes_per_line"},
+//                     "states": [{"name", "leds": [ids], "exposure_us",
+//                                 "frames": [{"file", "timestamp_ns", "sequence"}]}],
+//                     "gpio_events": [{"t_ns", "led", "chip", "line", "level"}]}
+//   frames/*.raw     one frame each, exactly as dequeued (bytes_per_line × height bytes)
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "capture/frame.h"
+#include "capture/leds.h"
+#include "rig-config/rig.h"
+
+namespace photorig::capture {
+
+inline constexpr const char* kRecordingFormat = "photorig.recording/1";
+
+struct RecordedFrame {
+  std::string file;               // relative to the recording folder
+  int64_t timestamp_ns = 0;
+  int64_t sequence = 0;
+  std::vector<uint8_t> bytes;     // loaded by ReadRecording
+};
+
+struct RecordedState {
+  std::string name;
+  std::vector<int> leds;          // ids lit, ascending; empty = dark
+  double exposure_us = 0;
+  std::vector<RecordedFrame> frames;  // at least one
+};
+
+struct Recording {
+  FrameFormat format;
+  double fps = 30;
+  std::vector<RecordedState> states;
+  std::vector<LedEvent> gpio_events;
+
+  // The state recorded with exactly these LEDs lit (any order) and the exposure closest to
+  // exposure_us; nullptr when no state has these LEDs.
+  const RecordedState* Find(const std::vector<int>& leds, double exposure_us) const;
+};
+
+// Reads DIR/recording.json (DIR may also be the simulator's OUT folder holding
+// recording/) and every frame. InputError naming file and key on anything malformed, a
+// frame file that is missing or whose size does not match the format.
+Recording ReadRecording(const std::filesystem::path& dir);
+
+// Writes a recording (frames first, recording.json last, each atomically).
+void WriteRecording(const std::filesystem::path& dir, const Recording& recording);
+
+struct SynthRecordingOptions {
+  int width = 64;                 // pixels, even for YUYV
+  int height = 48;
+  uint32_t fourcc = kFourccYuyv;
+  double fps = 30;
+  int frames_per_state = 1;       // distinct recorded frames per state (noise differs)
+  bool include_dark = true;       // a recorded all-off state
+  uint32_t seed = 1;
+};
+
+// A recording for `rig` whose every state (each LED alone at each exposure, and dark) has
+// content no other state has: a per-state base level and pattern, so tests can tell which
+// state a captured frame came from. Used by tests, benchmarks and `photorigd --backend
+// replay` when no recording is given.
+Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOptions& options);
+
+}  // namespace photorig::capture

@@ -1,0 +1,286 @@
+#include "capture/sequencer.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/log.h"
+
+namespace photorig::capture {
+namespace {
+
+// One (state, bracket) pair: what one switch leads to.
+struct Shot {
+  int state = 0;
+  int bracket = 0;
+  std::vector<int> leds;
+  double exposure_us = 0;
+  int frames = 1;
+};
+
+struct Aborted {};
+
+}  // namespace
+
+bool SequencerOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (settle_frames < 0 || settle_frames > 100) return fail("settle_frames: " + std::to_string(settle_frames) + " not in [0, 100]");
+  if (!(settle_ms >= 0 && settle_ms <= 10000)) return fail("settle_ms: not in [0, 10000]");
+  if (frames_per_state < 1 || frames_per_state > 256) return fail("frames_per_state: " + std::to_string(frames_per_state) + " not in [1, 256]");
+  if (dark_frames < 0 || dark_frames > 256) return fail("dark_frames: not in [0, 256]");
+  if (frame_timeout.count() < 0) return fail("frame_timeout: negative");
+  if (max_timeouts < 0 || max_timeouts > 100) return fail("max_timeouts: not in [0, 100]");
+  if (max_restarts < 0 || max_restarts > 10) return fail("max_restarts: not in [0, 10]");
+  if (max_corrupt < 0) return fail("max_corrupt: negative");
+  if (!(hdr_saturation > 0 && hdr_saturation <= 1)) return fail("hdr_saturation: not in (0, 1]");
+  return true;
+}
+
+SequencerOptions SequencerOptionsFromRig(const rigconfig::Rig& rig) {
+  SequencerOptions o;
+  o.settle_frames = rig.sequence.settle_frames;
+  o.settle_ms = rig.sequence.settle_ms;
+  o.frames_per_state = rig.sequence.frames_per_state;
+  o.dark_frames = rig.sequence.dark_frames;
+  o.convert.srgb_8bit = rig.camera.transfer == rigconfig::Transfer::kSrgb;
+  return o;
+}
+
+std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig) {
+  std::vector<core::CaptureState> states;
+  const std::vector<double> exposures = rig.Exposures();
+  if (rig.sequence.dark_frames > 0) states.push_back({"dark-start", "dark", {}, exposures});
+  for (int index : rig.CaptureOrder()) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "led%02d", rig.leds[index].id);
+    states.push_back({name, "light", {rig.leds[index].id}, exposures});
+  }
+  if (rig.sequence.dark_frames > 0) states.push_back({"dark-end", "dark", {}, exposures});
+  return states;
+}
+
+std::string SequenceSummary::BriefReport() const {
+  std::ostringstream s;
+  s << "capture: " << states_done << "/" << states_total << " states, " << frames_kept << " frames kept, "
+    << frames_discarded << " discarded, " << frames_dropped << " dropped by the driver, " << corrupt << " corrupt, "
+    << timeouts << " timeouts, " << restarts << " restarts, " << seconds << " s";
+  if (aborted) s << "; aborted";
+  if (!error.empty()) s << "; FAILED: " << error;
+  return s.str();
+}
+
+core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector<double>& exposures_us, int reference,
+                     double saturation) {
+  PHOTORIG_CHECK(!brackets.empty());
+  PHOTORIG_CHECK_EQ(brackets.size(), exposures_us.size());
+  const std::size_t n = brackets[0].size();
+  for (const auto& b : brackets) PHOTORIG_CHECK_EQ(b.size(), n);
+  const int shortest = static_cast<int>(std::min_element(exposures_us.begin(), exposures_us.end()) - exposures_us.begin());
+  const double ref = exposures_us[reference];
+  core::Image out(brackets[0].width(), brackets[0].height(), brackets[0].channels());
+  for (std::size_t i = 0; i < n; ++i) {
+    double sum = 0, wsum = 0;
+    for (std::size_t b = 0; b < brackets.size(); ++b) {
+      const double v = brackets[b].data()[i];
+      if (v >= saturation) continue;
+      // Hat weight, small but non-zero at black so that a dark pixel still gets a value.
+      const double w = std::max(1e-3, std::min(v, 1.0 - v));
+      sum += w * v / exposures_us[b];
+      wsum += w;
+    }
+    const double value = wsum > 0 ? sum / wsum * ref : brackets[shortest].data()[i] * ref / exposures_us[shortest];
+    out.data()[i] = static_cast<float>(value);
+  }
+  return out;
+}
+
+SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
+                            const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
+                            const std::function<void(StateResult&&)>& sink,
+                            const std::function<void(const CaptureEvent&)>& progress,
+                            const std::atomic<bool>* abort) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  SequenceSummary summary;
+  summary.states_total = static_cast<int>(todo.size());
+  const auto t_begin = std::chrono::steady_clock::now();
+  auto emit = [&](const std::string& phase, int state, const std::string& message) {
+    if (!progress) return;
+    CaptureEvent e;
+    e.phase = phase;
+    e.state = state;
+    e.state_name = state >= 0 ? states[state].name : "";
+    e.done = summary.states_done;
+    e.total = summary.states_total;
+    e.message = message;
+    progress(e);
+  };
+
+  std::vector<Shot> shots;
+  for (int s : todo) {
+    PHOTORIG_CHECK(s >= 0 && s < static_cast<int>(states.size()));
+    const auto& st = states[s];
+    PHOTORIG_CHECK(!st.exposures_us.empty());
+    for (std::size_t b = 0; b < st.exposures_us.size(); ++b) {
+      Shot shot;
+      shot.state = s;
+      shot.bracket = static_cast<int>(b);
+      shot.leds = st.leds;
+      shot.exposure_us = st.exposures_us[b];
+      shot.frames = (st.kind == "dark" && options.dark_frames > 0) ? options.dark_frames : options.frames_per_state;
+      shots.push_back(shot);
+    }
+  }
+
+  LedOffGuard guard(leds);
+  try {
+    if (shots.empty()) {
+      summary.seconds = 0;
+      return summary;
+    }
+    const double period_ms = 1000.0 / std::max(1e-3, camera->fps());
+    RawFrame frame;
+    int64_t last_seq = -1;
+    int64_t t_switch = 0;
+    auto switch_to = [&](const Shot& shot) {
+      if (std::abs(camera->exposure_us() - shot.exposure_us) > 0.5) camera->SetExposure(shot.exposure_us);
+      leds->Set(shot.leds);
+      t_switch = MonotonicNs();
+      emit("switch", shot.state, "");
+    };
+    camera->Start();
+    switch_to(shots[0]);
+
+    std::vector<core::Image> brackets;
+    std::vector<double> bracket_exposures;
+    core::CaptureFrame meta;
+    core::Image converted;
+    for (std::size_t si = 0; si < shots.size(); ++si) {
+      const Shot& shot = shots[si];
+      const auto timeout = options.frame_timeout.count() > 0
+                               ? options.frame_timeout
+                               : std::chrono::milliseconds(static_cast<int64_t>(
+                                     std::max(1000.0, 5 * period_ms + 2 * shot.exposure_us / 1000.0)));
+      if (shot.bracket == 0) {
+        brackets.clear();
+        bracket_exposures.clear();
+        meta = core::CaptureFrame();
+        meta.state = shot.state;
+      }
+      core::Image sum;
+      int kept = 0, after = 0, timeouts = 0, restarts = 0, corrupt = 0;
+      const std::size_t seq_mark = meta.sequence.size();
+      while (kept < shot.frames) {
+        if (abort != nullptr && abort->load()) throw Aborted{};
+        if (!camera->Next(timeout, &frame)) {
+          ++summary.timeouts;
+          emit("warning", shot.state, "no frame within " + std::to_string(timeout.count()) + " ms");
+          if (++timeouts <= options.max_timeouts) continue;
+          if (++restarts > options.max_restarts) {
+            core::ThrowErrno("camera: no frame after " + std::to_string(timeouts) + " timeouts of " +
+                                 std::to_string(timeout.count()) + " ms and " + std::to_string(restarts - 1) +
+                                 " stream restart(s)",
+                             ETIMEDOUT);
+          }
+          ++summary.restarts;
+          camera->Stop();
+          camera->Start();
+          last_seq = -1;
+          timeouts = 0;
+          after = 0;
+          kept = 0;
+          sum = core::Image();
+          meta.sequence.resize(seq_mark);
+          switch_to(shot);
+          continue;
+        }
+        if (frame.sequence <= last_seq) {  // queued before the switch
+          ++summary.frames_discarded;
+          continue;
+        }
+        if (last_seq >= 0 && frame.sequence > last_seq + 1) summary.frames_dropped += frame.sequence - last_seq - 1;
+        last_seq = frame.sequence;
+        ++after;
+        if (after <= options.settle_frames || frame.start_ns < t_switch ||
+            frame.start_ns < t_switch + static_cast<int64_t>(options.settle_ms * 1e6)) {
+          ++summary.frames_discarded;
+          continue;
+        }
+        if (frame.error) {
+          ++summary.corrupt;
+          if (++corrupt > options.max_corrupt) core::ThrowErrno("camera: too many corrupt buffers", EIO);
+          continue;
+        }
+        ++kept;
+        if (kept == 1 && shot.bracket == 0) meta.timestamp_ns = frame.timestamp_ns;
+        meta.sequence.push_back(frame.sequence);
+        ++summary.frames_kept;
+        // Switch to the next shot before converting, so that the next exposure starts lit.
+        if (kept == shot.frames) {
+          if (si + 1 < shots.size()) {
+            switch_to(shots[si + 1]);
+          } else {
+            leds->AllOff();
+          }
+        }
+        ConvertToLinear(frame, options.convert, &converted);
+        if (sum.empty()) sum = core::Image(converted.width(), converted.height(), converted.channels());
+        float* acc = sum.data();
+        const float* src = converted.data();
+        for (std::size_t i = 0; i < sum.size(); ++i) acc[i] += src[i];
+      }
+      const float inv = 1.0f / static_cast<float>(shot.frames);
+      for (std::size_t i = 0; i < sum.size(); ++i) sum.data()[i] *= inv;
+      brackets.push_back(std::move(sum));
+      bracket_exposures.push_back(shot.exposure_us);
+      const bool last_bracket = si + 1 == shots.size() || shots[si + 1].state != shot.state;
+      if (!last_bracket) continue;
+      StateResult result;
+      result.state = shot.state;
+      meta.frames_averaged = shot.frames;
+      if (brackets.size() == 1) {
+        result.image = std::move(brackets[0]);
+        meta.exposure_us = bracket_exposures[0];
+        meta.hdr = false;
+      } else {
+        const int reference = static_cast<int>(
+            std::min_element(bracket_exposures.begin(), bracket_exposures.end()) - bracket_exposures.begin());
+        result.image = MergeHdr(brackets, bracket_exposures, reference, options.hdr_saturation);
+        meta.exposure_us = bracket_exposures[reference];
+        meta.hdr = true;
+      }
+      result.frame = meta;
+      sink(std::move(result));
+      ++summary.states_done;
+      emit("state_done", shot.state, "");
+    }
+  } catch (const Aborted&) {
+    summary.aborted = true;
+  } catch (const core::SystemError& e) {
+    summary.error = e.what();
+    summary.error_code = e.code();
+  } catch (const std::exception& e) {
+    summary.error = e.what();
+    summary.error_code = EIO;
+  }
+  try {
+    leds->AllOff();
+  } catch (const std::exception& e) {
+    if (summary.error.empty()) summary.error = std::string("LEDs: ") + e.what();
+  }
+  try {
+    camera->Stop();
+  } catch (const std::exception& e) {
+    PHOTORIG_LOG(kWarning) << e.what();
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_begin).count();
+  return summary;
+}
+
+}  // namespace photorig::capture

@@ -1,0 +1,105 @@
+#pragma once
+// The sequencer: for each lighting state of a plan, switch the LEDs (and the exposure, per
+// bracket), discard the frames exposed before the switch took effect — by timestamp and
+// sequence number, never by a fixed sleep — drop the settle frames, average N frames, merge
+// brackets to HDR, retry dropped or corrupt frames and timeouts, and report progress.
+//
+// Frame selection after a switch at time t (MonotonicNs() once the LEDs and exposure are
+// set), with s = the last sequence number dequeued before it:
+//   - a frame with sequence ≤ s was queued before the switch: discarded;
+//   - the frames after it are counted from 1 (the one exposing during the switch is #1);
+//     frames #1..settle_frames are discarded, and so is any frame whose exposure started
+//     before t + settle_ms;
+//   - the next frames_per_state frames are kept (a corrupt one is replaced).
+// So settle_frames must cover the partial frame plus the camera's latency (in frames).
+// The LEDs of the next state are switched as soon as the last kept frame is dequeued,
+// before it is converted, so a sequence takes states × (settle + kept) frame periods.
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "capture/convert.h"
+#include "capture/frame.h"
+#include "capture/leds.h"
+#include "core/capture_set.h"
+#include "core/image.h"
+#include "rig-config/rig.h"
+
+namespace photorig::capture {
+
+struct SequencerOptions {
+  int settle_frames = 2;          // frames dropped after each switch (the partial one included), [0, 100]
+  double settle_ms = 0;           // frames exposed earlier than this after a switch are dropped too, [0, 10000]
+  int frames_per_state = 1;       // frames averaged per state and bracket, [1, 256]
+  int dark_frames = 1;            // frames averaged for a "dark" state (0 = frames_per_state), [0, 256]
+  // Longest wait for one frame; 0 = max(1 s, 5 frame periods + 2 exposures).
+  std::chrono::milliseconds frame_timeout{0};
+  int max_timeouts = 3;           // per shot, before the stream is restarted, [0, 100]
+  int max_restarts = 1;           // stream restarts per shot before the state fails, [0, 10]
+  int max_corrupt = 10;           // corrupt buffers replaced per shot before the state fails
+  double hdr_saturation = 0.98;   // samples at or above this are not used in an HDR merge, (0, 1]
+  ConvertOptions convert;
+
+  bool IsValid(std::string* why) const;
+};
+// The sequencer options of a rig description.
+SequencerOptions SequencerOptionsFromRig(const rigconfig::Rig& rig);
+
+// The planned states of a capture of `rig`: "dark-start" (when dark_frames > 0), one
+// "ledNN" state per LED in capture order, "dark-end"; each with the rig's exposures.
+std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig);
+
+// What the sequencer hands over for one state.
+struct StateResult {
+  int state = 0;
+  core::Image image;              // linear; HDR-merged values scaled to frame.exposure_us
+  core::CaptureFrame frame;       // metadata (file left empty: the writer names it)
+};
+
+struct CaptureEvent {
+  std::string phase;              // "switch", "state_done", "warning"
+  int state = -1;
+  std::string state_name;
+  int done = 0;                   // states finished in this run
+  int total = 0;                  // states to do in this run
+  std::string message;
+};
+
+struct SequenceSummary {
+  int states_total = 0;
+  int states_done = 0;
+  int64_t frames_kept = 0;
+  int64_t frames_discarded = 0;   // pre-switch and settle frames
+  int64_t frames_dropped = 0;     // sequence gaps seen (lost by the driver)
+  int64_t corrupt = 0;
+  int timeouts = 0;
+  int restarts = 0;
+  bool aborted = false;
+  std::string error;              // empty on success
+  int error_code = 0;             // errno of a device failure (ENODEV: unplugged)
+  double seconds = 0;
+
+  bool ok() const { return error.empty() && !aborted; }
+  std::string BriefReport() const;
+};
+
+// Captures `todo` (indices into states), in that order. Every result goes to `sink` (which
+// may throw to stop the run — the error lands in the summary). Device failures end the run
+// with the summary's error set; the LEDs are switched off on every path. `abort` is polled
+// between frames.
+SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
+                            const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
+                            const std::function<void(StateResult&&)>& sink,
+                            const std::function<void(const CaptureEvent&)>& progress,
+                            const std::atomic<bool>* abort);
+
+// Merges bracketed images (same size) of exposures exposures_us into one image scaled to
+// exposures_us[reference]: per sample, a hat-weighted mean of value / exposure over the
+// unsaturated brackets; where every bracket is saturated, the shortest one's value.
+core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector<double>& exposures_us,
+                     int reference, double saturation);
+
+}  // namespace photorig::capture
