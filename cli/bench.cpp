@@ -1,7 +1,132 @@
+// photorig bench trade DATASET: speed against accuracy. Runs a grid of models × quality
+// presets (× lambda) on one decoded dataset and writes a CSV and an SVG plot of fit time
+// against held-out relative MSE.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <sstream>
+
 #include "cli/commands.h"
+#include "core/dataset.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "fit/fit.h"
 
 namespace photorig::cli {
+namespace {
 
-void RegisterBench(CLI::App& app) { RegisterNotBuilt(app, "bench", "measure speed against accuracy", "issue 3"); }
+struct TradeOptions {
+  std::string dataset;
+  std::string output = "trade";
+  std::vector<std::string> models = {"phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3"};
+  std::vector<std::string> qualities = {"fast", "balanced", "best"};
+  std::string normals = "auto";
+  int holdout = 8;
+  int threads = 0;
+};
+
+struct Row {
+  std::string model, quality;
+  double seconds, fit_rel_mse, held_rel_mse, held_psnr;
+};
+
+std::string Svg(const std::vector<Row>& rows, const std::string& title) {
+  const double w = 720, h = 480, ml = 70, mr = 160, mt = 40, mb = 60;
+  double tmin = 1e300, tmax = 0, emin = 1e300, emax = 0;
+  for (const auto& r : rows) {
+    tmin = std::min(tmin, r.seconds), tmax = std::max(tmax, r.seconds);
+    emin = std::min(emin, r.held_rel_mse), emax = std::max(emax, r.held_rel_mse);
+  }
+  tmin = std::max(tmin, 1e-4), emin = std::max(emin, 1e-6);
+  const double lt0 = std::floor(std::log10(tmin)), lt1 = std::max(lt0 + 1, std::ceil(std::log10(tmax)));
+  const double le0 = std::floor(std::log10(emin)), le1 = std::max(le0 + 1, std::ceil(std::log10(emax)));
+  auto px = [&](double t) { return ml + (std::log10(std::max(t, 1e-4)) - lt0) / (lt1 - lt0) * (w - ml - mr); };
+  auto py = [&](double e) { return h - mb - (std::log10(std::max(e, 1e-6)) - le0) / (le1 - le0) * (h - mt - mb); };
+  const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf"};
+  std::vector<std::string> models;
+  for (const auto& r : rows)
+    if (std::find(models.begin(), models.end(), r.model) == models.end()) models.push_back(r.model);
+  std::ostringstream s;
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << w << "\" height=\"" << h << "\" font-family=\"sans-serif\" font-size=\"12\">\n"
+    << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"" << ml << "\" y=\"24\" font-size=\"15\">" << title << "</text>\n"
+    << "<rect x=\"" << ml << "\" y=\"" << mt << "\" width=\"" << (w - ml - mr) << "\" height=\"" << (h - mt - mb)
+    << "\" fill=\"none\" stroke=\"black\"/>\n";
+  for (double d = lt0; d <= lt1; d += 1)
+    s << "<text x=\"" << px(std::pow(10, d)) << "\" y=\"" << (h - mb + 16) << "\" text-anchor=\"middle\">" << std::pow(10, d) << " s</text>\n";
+  for (double d = le0; d <= le1; d += 1)
+    s << "<text x=\"" << (ml - 6) << "\" y=\"" << py(std::pow(10, d)) + 4 << "\" text-anchor=\"end\">" << 100 * std::pow(10, d) << "%</text>\n";
+  s << "<text x=\"" << (ml + (w - ml - mr) / 2) << "\" y=\"" << (h - 16) << "\" text-anchor=\"middle\">fit time (s, log)</text>\n"
+    << "<text x=\"16\" y=\"" << (mt + (h - mt - mb) / 2) << "\" transform=\"rotate(-90 16 " << (mt + (h - mt - mb) / 2)
+    << ")\" text-anchor=\"middle\">held-out relative MSE (log)</text>\n";
+  for (std::size_t m = 0; m < models.size(); ++m) {
+    const char* c = colors[m % 7];
+    s << "<text x=\"" << (w - mr + 14) << "\" y=\"" << (mt + 16 + 18 * m) << "\" fill=\"" << c << "\">● " << models[m] << "</text>\n";
+    for (const auto& r : rows) {
+      if (r.model != models[m]) continue;
+      s << "<circle cx=\"" << px(r.seconds) << "\" cy=\"" << py(r.held_rel_mse) << "\" r=\"5\" fill=\"" << c << "\"><title>"
+        << r.model << " " << r.quality << ": " << r.seconds << " s, " << 100 * r.held_rel_mse << "%</title></circle>\n"
+        << "<text x=\"" << px(r.seconds) + 7 << "\" y=\"" << py(r.held_rel_mse) - 5 << "\" font-size=\"9\" fill=\"" << c << "\">"
+        << r.quality << "</text>\n";
+    }
+  }
+  s << "</svg>\n";
+  return s.str();
+}
+
+void RunTrade(const TradeOptions& o) {
+  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::LoadStackOptions load;
+  load.threads = o.threads;
+  load.progress = false;
+  const auto t0 = std::chrono::steady_clock::now();
+  const core::ImageStack stack = core::LoadStack(dataset, load);
+  const std::vector<uint8_t> mask = core::LoadMask(dataset);
+  const double decode = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::vector<Row> rows;
+  std::ostringstream csv;
+  csv << "model,quality,fit_seconds,decode_seconds,fit_rel_mse,held_out_rel_mse,held_out_psnr_db\n";
+  for (const auto& m : o.models) {
+    for (const auto& q : o.qualities) {
+      fit::FitOptions options;
+      std::string why;
+      if (!fit::ApplyQuality(q, &options, &why)) throw core::InputError({"", 0, 0, "--qualities"}, why);
+      const auto kind = fit::ParseModelName(m);
+      if (!kind) throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
+      options.model = *kind;
+      options.holdout = o.holdout;
+      options.threads = o.threads;
+      if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
+      if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
+      const fit::FitResult r = fit::FitLoaded(dataset, stack, mask, options);
+      Row row{m, q, r.summary.seconds, r.summary.fit.RelMse(), r.summary.held_out.RelMse(), r.summary.held_out.Psnr()};
+      rows.push_back(row);
+      csv << m << "," << q << "," << row.seconds << "," << decode << "," << row.fit_rel_mse << "," << row.held_rel_mse
+          << "," << row.held_psnr << "\n";
+      std::cout << m << " " << q << ": " << row.seconds << " s, held-out rel MSE " << 100 * row.held_rel_mse << "%\n";
+    }
+  }
+  core::WriteFileAtomic(o.output + ".csv", csv.str());
+  core::WriteFileAtomic(o.output + ".svg", Svg(rows, "photorig bench trade: " + dataset.root.filename().string() +
+                                                         " (holdout " + std::to_string(o.holdout) + ")"));
+  std::cout << "wrote " << o.output << ".csv and " << o.output << ".svg (decode " << decode << " s, once)\n";
+}
+
+}  // namespace
+
+void RegisterBench(CLI::App& app) {
+  CLI::App* bench = app.add_subcommand("bench", "benchmarks of the fit");
+  bench->require_subcommand(1);
+  auto o = std::make_shared<TradeOptions>();
+  CLI::App* trade = bench->add_subcommand("trade", "grid of models x quality presets: CSV + SVG plot of time vs held-out error");
+  trade->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
+  trade->add_option("-o,--output", o->output, "output prefix (writes PREFIX.csv and PREFIX.svg)")->capture_default_str();
+  trade->add_option("--models", o->models, "models to run")->delimiter(',');
+  trade->add_option("--qualities", o->qualities, "quality presets to run")->delimiter(',');
+  trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
+  trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
+  trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  trade->callback([o] { RunTrade(*o); });
+}
 
 }  // namespace photorig::cli

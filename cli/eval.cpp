@@ -1,7 +1,50 @@
+// photorig eval MATERIAL DATASET: scores a saved material on any set with the same geometry.
+#include <iostream>
+
 #include "cli/commands.h"
+#include "core/fs.h"
+#include "core/material.h"
+#include "fit/fit.h"
 
 namespace photorig::cli {
+namespace {
 
-void RegisterEval(CLI::App& app) { RegisterNotBuilt(app, "eval", "score a saved material on a data set", "issue 3"); }
+struct EvalCliOptions {
+  std::string material;
+  std::string dataset;
+  std::string report;
+  int threads = 0;
+  bool json = false;
+};
+
+void RunEval(const EvalCliOptions& o) {
+  const core::Material material = core::ReadMaterial(o.material);
+  fit::EvalOptions options;
+  options.threads = o.threads;
+  const nlohmann::json j = fit::EvaluateMaterial(material, o.dataset, options);
+  if (!o.report.empty()) core::WriteFileAtomic(o.report, j.dump(2) + "\n");
+  if (o.json) {
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  const auto& all = j["overall"];
+  std::cout << "eval " << material.model << " on " << o.dataset << ": rel MSE "
+            << 100.0 * all["rel_mse"].get<double>() << "%, PSNR " << all["psnr_db"].get<double>()
+            << " dB, RMSE " << all["rmse_srgb8"].get<double>() << " sRGB8 over " << j["per_light"].size()
+            << " lights\n";
+}
+
+}  // namespace
+
+void RegisterEval(CLI::App& app) {
+  auto o = std::make_shared<EvalCliOptions>();
+  CLI::App* sub = app.add_subcommand("eval", "score a saved material on a multi-light set with the same geometry");
+  sub->add_option("material", o->material, "material file (.exr)")->required();
+  sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
+  sub->add_option("--report", o->report, "write the metrics as JSON here");
+  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  sub->add_flag("--json", o->json, "print the metrics as JSON");
+  sub->callback([o] { RunEval(*o); });
+}
 
 }  // namespace photorig::cli

@@ -1,7 +1,144 @@
+// photorig fit DATASET -o MATERIAL.exr: the paper's pipeline and its baselines (docs/fit.md).
+#include <chrono>
+#include <iostream>
+
 #include "cli/commands.h"
+#include "core/dataset.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/material.h"
+#include "fit/fit.h"
 
 namespace photorig::cli {
+namespace {
 
-void RegisterFit(CLI::App& app) { RegisterNotBuilt(app, "fit", "fit a relightable material to a multi-light image set", "issue 3"); }
+struct FitCliOptions {
+  std::string dataset;
+  std::string output;
+  std::string model = "phong+srf";
+  std::string normals = "auto";
+  std::string quality = "balanced";
+  std::string report;
+  std::string html;
+  bool no_html = false;
+  int holdout = 0;
+  bool loo = false;
+  int threads = 0;
+  std::string lobe = "paper";
+  std::string loss = "none";
+  bool per_channel_n = false;
+  double lambda = -1;
+  int light_stride = 1;
+  int sample_pixels = 0;
+  bool progress = false;
+};
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+void RunFit(const FitCliOptions& o) {
+  const auto start = Clock::now();
+  fit::FitOptions options;
+  std::string why;
+  if (!fit::ApplyQuality(o.quality, &options, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
+  const auto model = fit::ParseModelName(o.model);
+  if (!model) throw core::InputError({"", 0, 0, "--model"}, "'" + o.model + "': expected phong+srf, phong, ptm, ptm-lrgb, hsh2 or hsh3");
+  options.model = *model;
+  if (o.normals == "auto") options.normals.mode = fit::NormalsOptions::Mode::kAuto;
+  else if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
+  else if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
+  else {
+    options.normals.mode = fit::NormalsOptions::Mode::kFile;
+    options.normals.file = o.normals;
+    if (!std::filesystem::exists(options.normals.file))
+      throw core::InputError({o.normals, 0, 0, "--normals"}, "expected auto, flat, ps or an existing normal-map file");
+  }
+  if (o.lobe == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
+  else if (o.lobe == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
+  else throw core::InputError({"", 0, 0, "--lobe"}, "'" + o.lobe + "': expected paper or pooled");
+  options.lobe.loss = o.loss;
+  options.lobe.shared_exponent = !o.per_channel_n;
+  if (o.sample_pixels > 0) options.lobe.sample_pixels = o.sample_pixels;
+  if (o.lambda >= 0) options.linear.lambda = o.lambda;
+  options.holdout = o.holdout;
+  options.loo = o.loo;
+  options.threads = o.threads;
+  options.light_stride = o.light_stride;
+  if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
+
+  auto t = Clock::now();
+  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  const double t_open = Since(t);
+  t = Clock::now();
+  core::LoadStackOptions load;
+  load.threads = o.threads;
+  load.progress = o.progress;
+  load.channels = 3;
+  const core::ImageStack stack = core::LoadStack(dataset, load);
+  const std::vector<uint8_t> mask = core::LoadMask(dataset);
+  const double t_decode = Since(t);
+
+  fit::FitResult result = fit::FitLoaded(dataset, stack, mask, options);
+  nlohmann::json& report = result.summary.report;
+  report["timings_s"]["open"] = t_open;
+  report["timings_s"]["decode"] = t_decode;
+  report["stack_bytes"] = stack.bytes();
+
+  t = Clock::now();
+  core::WriteMaterial(o.output, result.material);
+  report["timings_s"]["write"] = Since(t);
+  report["material"] = std::filesystem::path(o.output).filename().string();
+  report["timings_s"]["total"] = Since(start);
+
+  std::filesystem::path report_path = o.report;
+  if (report_path.empty()) {
+    report_path = o.output;
+    report_path.replace_extension(".report.json");
+  }
+  core::WriteFileAtomic(report_path, report.dump(2) + "\n");
+  if (!o.no_html) {
+    std::filesystem::path html = o.html;
+    if (html.empty()) {
+      html = report_path;
+      html.replace_extension(".html");
+    }
+    std::vector<int> shown = result.held_out_lights;
+    if (shown.empty() && !result.fit_lights.empty()) shown = {result.fit_lights.front()};
+    if (shown.size() > 16) shown.resize(16);
+    fit::WriteHtmlReport(html, report, result.material, result.inputs, shown);
+  }
+  std::cout << result.summary.BriefReport() << "\n";
+  std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
+            << report["normals"]["reason"].get<std::string>() << ")\n";
+  if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
+  std::cout << "geometry: " << report["geometry"]["light_model_note"].get<std::string>() << "\n";
+  std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
+}
+
+}  // namespace
+
+void RegisterFit(CLI::App& app) {
+  auto o = std::make_shared<FitCliOptions>();
+  CLI::App* sub = app.add_subcommand("fit", "fit a relightable material to a multi-light image set");
+  sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
+  sub->add_option("-o,--output", o->output, "material file (.exr)")->required();
+  sub->add_option("--model", o->model, "phong+srf (the paper), phong, ptm, ptm-lrgb, hsh2, hsh3")->capture_default_str();
+  sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
+  sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)");
+  sub->add_flag("--loo", o->loo, "predict each held-out light from a fit on all other lights");
+  sub->add_option("--quality", o->quality, "fast, balanced or best (docs/fit.md)")->capture_default_str();
+  sub->add_option("--report", o->report, "report JSON (default: beside the material, .report.json)");
+  sub->add_option("--html", o->html, "HTML report (default: beside the report, .html)");
+  sub->add_flag("--no-html", o->no_html, "do not write the HTML report");
+  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  sub->add_option("--lobe", o->lobe, "lobe fit: paper (image means) or pooled (sampled pixels)")->capture_default_str();
+  sub->add_option("--loss", o->loss, "robust loss of the lobe fit: none, huber, cauchy")->capture_default_str();
+  sub->add_flag("--per-channel-n", o->per_channel_n, "one Phong exponent per colour channel");
+  sub->add_option("--lambda", o->lambda, "Tikhonov weight of the per-pixel systems (relative, default 1e-3)");
+  sub->add_option("--light-stride", o->light_stride, "fit every N-th of the non-held-out lights");
+  sub->add_option("--sample-pixels", o->sample_pixels, "pixels sampled for the lobe fit (overrides --quality)");
+  sub->add_flag("--progress", o->progress, "progress bar while decoding");
+  sub->callback([o] { RunFit(*o); });
+}
 
 }  // namespace photorig::cli

@@ -1,7 +1,65 @@
+// photorig render MATERIAL --light x,y,z [--view x,y,z] -o OUT.png|exr: the CPU reconstruction
+// (fit::Reconstructor, the code the metrics use) for any light.
+#include <iostream>
+
 #include "cli/commands.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/material.h"
+#include "fit/models.h"
 
 namespace photorig::cli {
+namespace {
 
-void RegisterRender(CLI::App& app) { RegisterNotBuilt(app, "render", "render a material under any light on the CPU", "issue 3"); }
+struct RenderCliOptions {
+  std::string material;
+  std::vector<double> light;
+  std::vector<double> view;
+  std::string output;
+  double exposure = 1.0;
+};
+
+Eigen::Vector3f ToVector(const std::vector<double>& v, const char* option) {
+  if (v.size() != 3) throw core::InputError({"", 0, 0, option}, "expected three numbers x,y,z");
+  Eigen::Vector3f out{static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2])};
+  if (!out.allFinite() || !(out.norm() > 1e-9f)) throw core::InputError({"", 0, 0, option}, "expected a finite non-zero vector");
+  return out.normalized();
+}
+
+void RunRender(const RenderCliOptions& o) {
+  const core::Material material = core::ReadMaterial(o.material);
+  const fit::Reconstructor recon(material);
+  const Eigen::Vector3f light = ToVector(o.light, "--light");
+  std::optional<Eigen::Vector3f> view;
+  if (!o.view.empty()) view = ToVector(o.view, "--view");
+  core::Image image = recon.Render(light, view);
+  if (o.exposure != 1.0)
+    for (std::size_t i = 0; i < image.size(); ++i) image.data()[i] *= float(o.exposure);
+  const std::string ext = std::filesystem::path(o.output).extension().string();
+  core::WriteOptions wo;
+  if (ext == ".exr") {
+    wo.bits = 32;
+  } else {
+    wo.bits = 8;  // PNG/JPEG: clamped to [0,1], sRGB-encoded
+    wo.encode = core::WriteOptions::Encode::kSrgb;
+  }
+  core::WriteImage(o.output, image.view(), wo);
+  std::cout << "rendered " << material.model << " " << image.width() << "x" << image.height() << " for L = ("
+            << light.x() << ", " << light.y() << ", " << light.z() << ") -> " << o.output << "\n";
+}
+
+}  // namespace
+
+void RegisterRender(CLI::App& app) {
+  auto o = std::make_shared<RenderCliOptions>();
+  CLI::App* sub = app.add_subcommand("render", "render a material for any light on the CPU (equation 5)");
+  sub->add_option("material", o->material, "material file (.exr)")->required();
+  sub->add_option("--light", o->light, "light direction x,y,z (sample frame, toward the light)")
+      ->required()->delimiter(',')->expected(3);
+  sub->add_option("--view", o->view, "view direction x,y,z (default: the material's)")->delimiter(',')->expected(3);
+  sub->add_option("-o,--output", o->output, "output image: .png (8-bit sRGB, clamped) or .exr (float, linear)")->required();
+  sub->add_option("--exposure", o->exposure, "multiply the radiance by this before writing");
+  sub->callback([o] { RunRender(*o); });
+}
 
 }  // namespace photorig::cli

@@ -1,0 +1,328 @@
+#include "fit/fit.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/image_io.h"
+#include "core/log.h"
+
+namespace photorig::fit {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+nlohmann::json MetricsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held) {
+  nlohmann::json j;
+  j["fit"] = Combine(fit).ToJson();
+  j["held_out"] = Combine(held).ToJson();
+  nlohmann::json per = nlohmann::json::array();
+  for (const auto& s : fit) {
+    auto e = s.ToJson();
+    e["set"] = "fit";
+    per.push_back(e);
+  }
+  for (const auto& s : held) {
+    auto e = s.ToJson();
+    e["set"] = "held_out";
+    per.push_back(e);
+  }
+  j["per_light"] = per;
+  return j;
+}
+
+const char* ModeName(NormalsOptions::Mode m) {
+  switch (m) {
+    case NormalsOptions::Mode::kFlat: return "flat";
+    case NormalsOptions::Mode::kPs: return "ps";
+    case NormalsOptions::Mode::kAuto: return "auto";
+    case NormalsOptions::Mode::kFile: return "file";
+  }
+  return "?";
+}
+
+}  // namespace
+
+bool FitOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  std::string sub;
+  if (!normals.IsValid(&sub)) return fail("normals: " + sub);
+  if (!lobe.IsValid(&sub)) return fail("lobe: " + sub);
+  if (!linear.IsValid(&sub)) return fail("linear: " + sub);
+  if (holdout < 0 || holdout == 1) return fail("holdout = " + std::to_string(holdout) + ": expected 0 or >= 2");
+  if (loo && holdout < 2) return fail("loo needs holdout >= 2 (the lights to predict)");
+  if (fit_metrics_stride < 1) return fail("fit_metrics_stride must be >= 1");
+  if (light_stride < 1) return fail("light_stride must be >= 1");
+  if (threads < 0) return fail("threads must be >= 0");
+  if (!(validity.saturation > validity.black)) return fail("validity: saturation must exceed black");
+  return true;
+}
+
+bool ApplyQuality(const std::string& preset, FitOptions* o, std::string* why) {
+  if (preset == "fast") {
+    o->lobe.sample_pixels = 256;
+    o->lobe.max_iterations = 20;
+    o->lobe.function_tolerance = o->lobe.parameter_tolerance = 1e-6;
+    o->linear.band_rows = 32;
+    o->fit_metrics_stride = 16;
+  } else if (preset == "balanced") {
+    o->lobe.sample_pixels = 1024;
+    o->lobe.max_iterations = 100;
+    o->lobe.function_tolerance = o->lobe.parameter_tolerance = 1e-10;
+    o->linear.band_rows = 16;
+    o->fit_metrics_stride = 4;
+  } else if (preset == "best") {
+    o->lobe.sample_pixels = 8192;
+    o->lobe.max_iterations = 500;
+    o->lobe.function_tolerance = o->lobe.parameter_tolerance = 1e-14;
+    o->linear.band_rows = 16;
+    o->fit_metrics_stride = 1;
+  } else {
+    if (why) *why = "--quality '" + preset + "': expected fast, balanced or best";
+    return false;
+  }
+  o->quality = preset;
+  return true;
+}
+
+ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const FitOptions& options) {
+  const auto start = Clock::now();
+  ModelFit out;
+  out.material = NewMaterial(options.model, inputs);
+  if (options.model == ModelKind::kPhongSrf || options.model == ModelKind::kPhong) {
+    LobeFitOptions lobe = options.lobe;
+    lobe.threads = std::max(1, lobe.threads);
+    out.lobe = FitLobe(inputs, lights, lobe);
+    out.material.params.update(out.lobe.params.ToJson());
+  }
+  if (LinearTerms(options.model) > 0) {
+    LinearFitOptions lin = options.linear;
+    if (lin.threads == 0) lin.threads = options.threads;
+    out.linear = FitLinear(inputs, lights, &out.lobe.params, lin, &out.material);
+  }
+  if (options.model == ModelKind::kPtm || options.model == ModelKind::kPtmLrgb) out.material.params["basis"] = "ptm6";
+  if (options.model == ModelKind::kHsh2 || options.model == ModelKind::kHsh3) {
+    out.material.params["basis"] = "hsh";
+    out.material.params["order"] = options.model == ModelKind::kHsh2 ? 2 : 3;
+  }
+  out.seconds = Since(start);
+  return out;
+}
+
+std::string FitSummary::BriefReport() const {
+  if (!run) return "fit: not run";
+  std::ostringstream s;
+  s << "fit " << model << ": fitted lights rel MSE " << 100.0 * fit.RelMse() << "% (PSNR " << fit.Psnr()
+    << " dB, RMSE " << fit.Rmse8() << " sRGB8)";
+  if (held_out.samples > 0)
+    s << "; held-out rel MSE " << 100.0 * held_out.RelMse() << "% (PSNR " << held_out.Psnr() << " dB, RMSE "
+      << held_out.Rmse8() << ")";
+  if (loo.samples > 0) s << "; leave-one-out rel MSE " << 100.0 * loo.RelMse() << "%";
+  s << "; " << seconds << " s";
+  return s.str();
+}
+
+FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack, const std::vector<uint8_t>& mask,
+                    const FitOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
+  const auto start = Clock::now();
+  FitResult result;
+  nlohmann::json& report = result.summary.report;
+  report["format"] = "photorig.fit-report/1";
+  report["dataset"] = {{"path", dataset.root.filename().string()},
+                       {"format", core::ToString(dataset.format)},
+                       {"lights", dataset.size()},
+                       {"width", stack.width()},
+                       {"height", stack.height()}};
+  report["model"] = ModelName(options.model);
+  report["quality"] = options.quality;
+
+  PrepareInputsOptions prep;
+  prep.validity = options.validity;
+  auto t = Clock::now();
+  result.inputs = PrepareInputs(dataset, stack, mask, prep);
+  FitInputs& in = result.inputs;
+  report["timings_s"]["prepare"] = Since(t);
+  report["geometry"] = {{"light_model", core::ToString(in.light_model)},
+                        {"light_model_note", in.light_model_note},
+                        {"per_pixel_view", in.per_pixel_view},
+                        {"mask_pixels", in.mask_pixels}};
+
+  std::vector<int> all_fit, held;
+  SplitHoldout(dataset.size(), options.holdout, &all_fit, &held);
+  std::vector<int>& fit = result.fit_lights;
+  for (std::size_t i = 0; i < all_fit.size(); ++i)
+    if (int(i) % options.light_stride == 0) fit.push_back(all_fit[i]);
+  result.held_out_lights = held;
+  report["lights"] = {{"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
+  if (fit.size() < 3) {
+    PHOTORIG_LOG(kWarning) << "fit: only " << fit.size() << " lights to fit";
+  }
+
+  // Normals.
+  t = Clock::now();
+  NormalsOptions nopt = options.normals;
+  if (nopt.threads == 0) nopt.threads = options.threads;
+  const bool needs_normals = options.model == ModelKind::kPhongSrf || options.model == ModelKind::kPhong;
+  NormalsSummary ns;
+  if (needs_normals || nopt.mode == NormalsOptions::Mode::kFile) {
+    ns = EstimateNormals(nopt, fit, &in);
+  } else {
+    ns.run = true;
+    ns.mode = "flat";
+    ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
+  }
+  report["timings_s"]["normals"] = Since(t);
+  report["normals"] = {{"requested", ModeName(options.normals.mode)}, {"used", ns.mode}, {"reason", ns.reason},
+                       {"ps_mean_spread_deg", ns.mean_spread_deg}, {"flat_residual", ns.flat_residual},
+                       {"ps_residual", ns.ps_residual}, {"failed_pixels", ns.failed_pixels}};
+
+  // Model.
+  t = Clock::now();
+  ModelFit mf = FitModel(in, fit, options);
+  report["timings_s"]["lobe"] = mf.lobe.seconds;
+  report["timings_s"]["linear"] = mf.linear.seconds;
+  report["timings_s"]["model"] = Since(t);
+  if (mf.lobe.run) {
+    report["lobe"] = {{"mode", mf.lobe.mode}, {"params", mf.lobe.params.ToJson()},
+                      {"observations", mf.lobe.observations}, {"iterations", mf.lobe.iterations},
+                      {"initial_cost", mf.lobe.initial_cost}, {"final_cost", mf.lobe.final_cost},
+                      {"termination", mf.lobe.termination}, {"converged", mf.lobe.converged},
+                      {"note", mf.lobe.lobe_note}};
+  }
+  if (mf.linear.run) {
+    report["linear"] = {{"pixels", mf.linear.pixels}, {"samples", mf.linear.samples},
+                        {"weighted_samples", mf.linear.weighted_samples}, {"no_data_pixels", mf.linear.no_data_pixels},
+                        {"ill_conditioned_pixels", mf.linear.ill_conditioned_pixels},
+                        {"cond_log10_mean", mf.linear.cond_log10_mean}, {"cond_log10_max", mf.linear.cond_log10_max},
+                        {"lambda", options.linear.lambda}};
+  }
+  report["bytes_per_pixel"] = BytesPerPixel(options.model);
+  result.material = std::move(mf.material);
+  result.material.provenance = {{"tool", "photorig fit"}, {"dataset", dataset.root.filename().string()},
+                                {"quality", options.quality}, {"normals", ns.mode},
+                                {"holdout", options.holdout}};
+
+  // Metrics.
+  t = Clock::now();
+  const Reconstructor recon(result.material);
+  const auto fit_stats = ScoreLights(recon, in, fit, options.threads, options.fit_metrics_stride);
+  const auto held_stats = ScoreLights(recon, in, held, options.threads, 1);
+  report["metrics"] = MetricsJson(fit_stats, held_stats);
+  report["metrics"]["fit_pixel_stride"] = options.fit_metrics_stride;
+  result.summary.fit = Combine(fit_stats);
+  result.summary.held_out = Combine(held_stats);
+  report["timings_s"]["metrics"] = Since(t);
+
+  if (options.loo) {
+    t = Clock::now();
+    std::vector<ErrorStats> loo_stats;
+    for (int k : held) {
+      std::vector<int> others;
+      for (int j = 0; j < dataset.size(); ++j)
+        if (j != k) others.push_back(j);
+      ModelFit one = FitModel(in, others, options);
+      const Reconstructor r(one.material);
+      loo_stats.push_back(ScoreLights(r, in, {k}, options.threads, 1)[0]);
+    }
+    result.summary.loo = Combine(loo_stats);
+    nlohmann::json per = nlohmann::json::array();
+    for (const auto& s : loo_stats) per.push_back(s.ToJson());
+    report["metrics"]["loo"] = {{"overall", result.summary.loo.ToJson()}, {"per_light", per}};
+    report["timings_s"]["loo"] = Since(t);
+  }
+  result.summary.run = true;
+  result.summary.model = ModelName(options.model);
+  result.summary.seconds = Since(start);
+  report["timings_s"]["fit_total"] = result.summary.seconds;
+  return result;
+}
+
+nlohmann::json EvaluateMaterial(const core::Material& material, const std::filesystem::path& dataset_path,
+                                const EvalOptions& options) {
+  const auto start = Clock::now();
+  const Reconstructor recon(material);
+  const core::Dataset dataset = core::OpenDataset(dataset_path);
+  if (dataset.info.width != material.width() || dataset.info.height != material.height())
+    core::ThrowInput(dataset_path, 0,
+                     "images are " + std::to_string(dataset.info.width) + "x" + std::to_string(dataset.info.height) +
+                         ", the material is " + std::to_string(material.width()) + "x" +
+                         std::to_string(material.height()) + ": eval needs the same geometry");
+  core::LoadStackOptions lso;
+  lso.threads = options.threads;
+  lso.progress = options.progress;
+  const core::ImageStack stack = core::LoadStack(dataset, lso);
+  // Score on the material's own mask (what it was fitted on).
+  std::vector<uint8_t> mask(std::size_t(material.width()) * material.height());
+  for (int y = 0; y < material.height(); ++y)
+    for (int x = 0; x < material.width(); ++x) mask[std::size_t(y) * material.width() + x] = recon.Masked(x, y);
+  PrepareInputsOptions prep;
+  prep.validity = options.validity;
+  FitInputs in = PrepareInputs(dataset, stack, mask, prep);
+  std::vector<int> all(dataset.size());
+  for (int k = 0; k < dataset.size(); ++k) all[k] = k;
+  const auto stats = ScoreLights(recon, in, all, options.threads, 1);
+  nlohmann::json j;
+  j["format"] = "photorig.eval-report/1";
+  j["model"] = material.model;
+  j["dataset"] = dataset.root.filename().string();
+  j["overall"] = Combine(stats).ToJson();
+  nlohmann::json per = nlohmann::json::array();
+  for (const auto& s : stats) per.push_back(s.ToJson());
+  j["per_light"] = per;
+  j["geometry"] = {{"light_model", core::ToString(in.light_model)}, {"light_model_note", in.light_model_note}};
+  j["seconds"] = Since(start);
+  return j;
+}
+
+void WriteHtmlReport(const std::filesystem::path& html, const nlohmann::json& report, const core::Material& material,
+                     const FitInputs& inputs, const std::vector<int>& lights) {
+  const Reconstructor recon(material);
+  const std::filesystem::path dir = html.parent_path() / (html.stem().string() + "_files");
+  std::filesystem::create_directories(dir);
+  std::ostringstream h;
+  h << "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>photorig fit report</title>\n"
+    << "<style>body{font-family:sans-serif;margin:1em}img{width:256px;image-rendering:pixelated}"
+    << "td{vertical-align:top;padding:4px}pre{background:#f4f4f4;padding:8px}</style></head><body>\n"
+    << "<h1>photorig fit: " << report.value("model", std::string("?")) << "</h1>\n";
+  const auto& m = report["metrics"];
+  h << "<p>fitted lights: rel MSE " << 100.0 * m["fit"]["rel_mse"].get<double>() << "%, PSNR "
+    << m["fit"]["psnr_db"].get<double>() << " dB; held-out: rel MSE "
+    << 100.0 * m["held_out"]["rel_mse"].get<double>() << "%, PSNR " << m["held_out"]["psnr_db"].get<double>()
+    << " dB</p>\n<p>Heat map: |measured − predicted| summed over RGB, black = 0, white ≥ 0.1 (linear).</p>\n"
+    << "<table><tr><th>light</th><th>measured</th><th>reconstructed</th><th>error</th></tr>\n";
+  // Exposure for display: the 99th percentile of the measured images maps to 1.
+  for (int k : lights) {
+    const core::Image meas = MeasuredLight(inputs, k);
+    const core::Image pred = PredictLight(recon, inputs, k);
+    core::Image heat(inputs.width, inputs.height, 3, 0.0f);
+    for (int y = 0; y < inputs.height; ++y)
+      for (int x = 0; x < inputs.width; ++x) {
+        float e = 0;
+        for (int c = 0; c < 3; ++c) e += std::fabs(meas.at(x, y, c) - pred.at(x, y, c));
+        const float v = std::min(1.0f, e / 0.1f);
+        heat.at(x, y, 0) = v, heat.at(x, y, 1) = v * v, heat.at(x, y, 2) = v * v * v;
+      }
+    core::WriteOptions wo;
+    wo.bits = 8;
+    const std::string base = "light" + std::to_string(k);
+    core::WriteImage(dir / (base + "_measured.png"), meas.view(), wo);
+    core::WriteImage(dir / (base + "_reconstructed.png"), pred.view(), wo);
+    core::WriteImage(dir / (base + "_error.png"), heat.view(), wo);
+    const std::string rel = dir.filename().string() + "/" + base;
+    h << "<tr><td>" << k << "</td><td><img src=\"" << rel << "_measured.png\"></td><td><img src=\"" << rel
+      << "_reconstructed.png\"></td><td><img src=\"" << rel << "_error.png\"></td></tr>\n";
+  }
+  h << "</table>\n<h2>report.json</h2><pre>" << report.dump(2) << "</pre>\n</body></html>\n";
+  core::WriteFileAtomic(html, h.str());
+}
+
+}  // namespace photorig::fit

@@ -1,0 +1,104 @@
+#pragma once
+// photorig fit: dataset → material (+ report). The pipeline of the seed paper (global
+// Blinn-Phong lobe by LM, then the per-pixel residual s(P)·H) and the baselines (phong, PTM,
+// PTM-LRGB, HSH2, HSH3) on identical inputs, masks and metrics.
+//
+// Stages (timed in the report): open, decode (parallel, once), normals, lobe, linear
+// (residual / baseline coefficients), metrics, write.
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/dataset.h"
+#include "core/image.h"
+#include "core/material.h"
+#include "fit/inputs.h"
+#include "fit/linear_fit.h"
+#include "fit/lobe_fit.h"
+#include "fit/metrics.h"
+#include "fit/models.h"
+#include "fit/normals.h"
+
+namespace photorig::fit {
+
+struct FitOptions {
+  ModelKind model = ModelKind::kPhongSrf;
+  NormalsOptions normals;
+  LobeFitOptions lobe;
+  LinearFitOptions linear;
+  SampleValidity validity;
+  // Lights 0, K, 2K, ... are held out of the fit and scored apart (0 = none; K >= 2).
+  int holdout = 0;
+  // Leave-one-out: each held-out light is predicted by a fit on ALL other lights (needs
+  // holdout >= 2; one extra fit per held-out light).
+  bool loo = false;
+  // Score the fitted lights on every `fit_metrics_stride`-th masked pixel (1 = all); held-out
+  // lights are always scored on every pixel.
+  int fit_metrics_stride = 1;
+  // Use only every `light_stride`-th light of the set (image subset; 1 = all).
+  int light_stride = 1;
+  // Worker threads for decoding and fitting; 0 = all cores.
+  int threads = 0;
+  bool progress = false;     // progress bars on stderr while decoding
+  std::string quality = "balanced";  // preset name, informational (see ApplyQuality)
+
+  bool IsValid(std::string* why) const;
+};
+
+// Applies a --quality preset: "fast", "balanced" or "best" (docs/fit.md lists the knobs).
+// Returns false (and why) for an unknown name.
+bool ApplyQuality(const std::string& preset, FitOptions* options, std::string* why);
+
+// The result of fitting one model on a light subset of prepared inputs.
+struct ModelFit {
+  core::Material material;
+  LobeFitSummary lobe;
+  LinearFitSummary linear;
+  double seconds = 0;
+};
+ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const FitOptions& options);
+
+struct FitSummary {
+  bool run = false;
+  std::string model;
+  ErrorStats fit;        // aggregate over fitted lights
+  ErrorStats held_out;   // aggregate over held-out lights (samples 0 when none)
+  ErrorStats loo;        // aggregate over held-out lights, leave-one-out (when requested)
+  double seconds = 0;    // wall, whole pipeline
+  nlohmann::json report; // everything (docs/formats.md "Fit report")
+
+  std::string BriefReport() const;
+};
+
+struct FitResult {
+  core::Material material;
+  FitSummary summary;
+  FitInputs inputs;  // as used (normals included); refers to the caller's stack
+  std::vector<int> fit_lights, held_out_lights;
+};
+
+// Runs the pipeline on a loaded dataset (core::OpenDataset + core::LoadStack + core::LoadMask;
+// the CLI times those stages and adds them to the report). The stack must outlive the result.
+FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack, const std::vector<uint8_t>& mask,
+                    const FitOptions& options);
+
+struct EvalOptions {
+  int threads = 0;
+  SampleValidity validity;
+  bool progress = false;
+};
+
+// Scores a saved material on every light of a dataset with the same image size; the report
+// holds per-light and overall metrics (same JSON layout as the fit report's "metrics").
+nlohmann::json EvaluateMaterial(const core::Material& material, const std::filesystem::path& dataset,
+                                const EvalOptions& options);
+
+// A small HTML report beside `html`: measured vs predicted images and an error heat map for
+// each light in `lights` (PNG files in "<html stem>_files/").
+void WriteHtmlReport(const std::filesystem::path& html, const nlohmann::json& report, const core::Material& material,
+                     const FitInputs& inputs, const std::vector<int>& lights);
+
+}  // namespace photorig::fit

@@ -1,0 +1,108 @@
+#include "fit/inputs.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/error.h"
+
+namespace photorig::fit {
+
+FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& stack,
+                        std::vector<uint8_t> mask, const PrepareInputsOptions& options) {
+  PHOTORIG_CHECK_EQ(stack.count(), dataset.size());
+  PHOTORIG_CHECK_EQ(stack.channels(), 3);
+  FitInputs in;
+  in.stack = &stack;
+  in.width = stack.width();
+  in.height = stack.height();
+  in.validity = options.validity;
+  PHOTORIG_CHECK_EQ(static_cast<int64_t>(mask.size()), in.pixels());
+  in.mask = std::move(mask);
+  in.row_begin = in.height;
+  in.row_end = 0;
+  for (int y = 0; y < in.height; ++y) {
+    int64_t row_count = 0;
+    for (int x = 0; x < in.width; ++x) row_count += in.mask[std::size_t(y) * in.width + x] != 0;
+    if (row_count > 0) {
+      in.row_begin = std::min(in.row_begin, y);
+      in.row_end = y + 1;
+      in.mask_pixels += row_count;
+    }
+  }
+  if (in.mask_pixels == 0) in.row_begin = in.row_end = 0;
+
+  const int k_count = stack.count();
+  in.gain.resize(k_count);
+  in.light_dir.resize(k_count);
+  for (int k = 0; k < k_count; ++k) {
+    const core::Light& light = dataset.lights.lights[k];
+    // 16-bit stacks carry no exposure scale (LoadStack applies it to float storage only).
+    const double exposure =
+        stack.storage() == core::StackStorage::kUInt16 && !dataset.exposure_scale.empty()
+            ? dataset.exposure_scale[k]
+            : 1.0;
+    for (int c = 0; c < 3; ++c) {
+      const double intensity = std::max(1e-9, static_cast<double>(light.intensity[c]));
+      in.gain[k][c] = static_cast<float>(exposure / intensity);
+    }
+    in.light_dir[k] = light.direction_in_sample.normalized().cast<float>();
+  }
+
+  in.camera = dataset.camera;
+  if (dataset.camera) {
+    in.per_pixel_view = true;
+    in.views.resize(3 * in.pixels());
+    for (int y = 0; y < in.height; ++y)
+      for (int x = 0; x < in.width; ++x) {
+        const Eigen::Vector3d v = dataset.camera->ViewDirInSample(x + 0.5, y + 0.5);
+        float* out = &in.views[3 * (std::size_t(y) * in.width + x)];
+        out[0] = float(v.x()), out[1] = float(v.y()), out[2] = float(v.z());
+      }
+  }
+
+  if (dataset.lights.model == core::LightModel::kPoint && options.use_point_lights) {
+    bool all_positions = true;
+    for (const auto& l : dataset.lights.lights) all_positions &= l.position_in_sample_mm.has_value();
+    if (!all_positions) {
+      in.light_model_note = "point lights without positions for every LED: directional used";
+    } else if (!dataset.camera) {
+      in.light_model_note =
+          "point lights but no camera calibration (pixel to mm mapping unknown): directional used";
+    } else {
+      in.light_model = core::LightModel::kPoint;
+      in.light_pos_mm.resize(k_count);
+      for (int k = 0; k < k_count; ++k)
+        in.light_pos_mm[k] = dataset.lights.lights[k].position_in_sample_mm->cast<float>();
+      in.points_mm.assign(3 * in.pixels(), 0.0f);
+      for (int y = 0; y < in.height; ++y)
+        for (int x = 0; x < in.width; ++x) {
+          const auto q = dataset.camera->PointOnSample(x + 0.5, y + 0.5);
+          float* out = &in.points_mm[3 * (std::size_t(y) * in.width + x)];
+          if (q) out[0] = float(q->x()), out[1] = float(q->y()), out[2] = float(q->z());
+        }
+      in.light_model_note = "point lights: per-pixel L from LED positions";
+    }
+  } else if (dataset.lights.model == core::LightModel::kPoint) {
+    in.light_model_note = "point lights: directional approximation requested";
+  } else {
+    in.light_model_note = "directional lights";
+  }
+
+  in.normals.assign(3 * in.pixels(), 0.0f);
+  for (int64_t p = 0; p < in.pixels(); ++p) in.normals[3 * p + 2] = 1.0f;
+  in.flat_normals = true;
+  return in;
+}
+
+void SplitHoldout(int count, int holdout, std::vector<int>* fit, std::vector<int>* held_out) {
+  fit->clear();
+  held_out->clear();
+  for (int k = 0; k < count; ++k) {
+    if (holdout >= 2 && k % holdout == 0)
+      held_out->push_back(k);
+    else
+      fit->push_back(k);
+  }
+}
+
+}  // namespace photorig::fit

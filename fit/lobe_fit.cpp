@@ -1,0 +1,330 @@
+#include "fit/lobe_fit.h"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <sstream>
+
+#include "core/blinn_phong.h"
+#include "core/error.h"
+#include "fit/parallel.h"
+
+namespace photorig::fit {
+namespace {
+
+struct Observation {
+  double target[3];
+  int offset;
+  int count;
+};
+
+struct Observations {
+  std::vector<Observation> obs;
+  std::vector<float> nl, nh;
+};
+
+// Masked pixel indices, `wanted` of them spread evenly (all when wanted >= mask size).
+std::vector<int64_t> SamplePixels(const FitInputs& in, int wanted) {
+  std::vector<int64_t> all;
+  all.reserve(in.mask_pixels);
+  for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
+    if (in.mask[p]) all.push_back(p);
+  if (int64_t(all.size()) <= wanted) return all;
+  std::vector<int64_t> out;
+  out.reserve(wanted);
+  const double step = double(all.size()) / wanted;
+  for (int i = 0; i < wanted; ++i) out.push_back(all[std::size_t(i * step + step / 2)]);
+  return out;
+}
+
+void Cosines(const FitInputs& in, int k, int64_t p, float* nl, float* nh) {
+  float l[3], v[3], h[3];
+  in.LightAt(k, p, l);
+  in.ViewAt(p, v);
+  core::HalfVector(l, v, h);
+  const float* n = in.NormalAt(p);
+  *nl = core::Dot3(n, l);
+  *nh = core::Dot3(n, h);
+}
+
+Observations BuildPaper(const FitInputs& in, const std::vector<int>& lights, int sample_pixels, int threads) {
+  Observations o;
+  const bool uniform = in.flat_normals && in.light_model == core::LightModel::kDirectional && !in.per_pixel_view;
+  std::vector<int64_t> pixels;
+  if (uniform) {
+    pixels = SamplePixels(in, 1);
+  } else {
+    pixels = SamplePixels(in, sample_pixels);
+  }
+  if (pixels.empty()) return o;
+  const int per = static_cast<int>(pixels.size());
+  o.obs.resize(lights.size());
+  o.nl.resize(lights.size() * per);
+  o.nh.resize(lights.size() * per);
+  ParallelFor(static_cast<int>(lights.size()), threads, [&](int i, int) {
+    const int k = lights[i];
+    Observation& ob = o.obs[i];
+    ob.offset = i * per;
+    ob.count = per;
+    double sum[3] = {0, 0, 0};
+    int64_t n = 0;
+    auto add = [&](int64_t p) {
+      for (int c = 0; c < 3; ++c) sum[c] += in.Stored(k, p, c) * in.gain[k][c];
+      ++n;
+    };
+    if (uniform) {
+      // The paper: the mean intensity of the image over the sample (its BRDF sample).
+      for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
+        if (in.mask[p]) add(p);
+    } else {
+      for (int64_t p : pixels) add(p);
+    }
+    for (int c = 0; c < 3; ++c) ob.target[c] = n > 0 ? sum[c] / double(n) : 0.0;
+    for (int j = 0; j < per; ++j) Cosines(in, k, pixels[j], &o.nl[ob.offset + j], &o.nh[ob.offset + j]);
+  });
+  return o;
+}
+
+Observations BuildPooled(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
+  Observations o;
+  const auto pixels = SamplePixels(in, sample_pixels);
+  for (int k : lights)
+    for (int64_t p : pixels) {
+      float mx = 0;
+      for (int c = 0; c < 3; ++c) mx = std::max(mx, in.Stored(k, p, c));
+      if (mx >= in.validity.saturation || mx <= in.validity.black) continue;
+      Observation ob;
+      for (int c = 0; c < 3; ++c) ob.target[c] = in.Stored(k, p, c) * in.gain[k][c];
+      ob.offset = static_cast<int>(o.nl.size());
+      ob.count = 1;
+      float nl, nh;
+      Cosines(in, k, p, &nl, &nh);
+      o.nl.push_back(nl);
+      o.nh.push_back(nh);
+      o.obs.push_back(ob);
+    }
+  return o;
+}
+
+// Means of the diffuse and specular shapes of one observation for exponent n.
+void Shapes(const Observations& o, const Observation& ob, double n, double* d, double* s) {
+  double sd = 0, ss = 0;
+  for (int j = 0; j < ob.count; ++j) {
+    const double nl = o.nl[ob.offset + j], nh = o.nh[ob.offset + j];
+    if (!(nl > 0)) continue;
+    sd += nl;
+    ss += core::ClampedPow(nh, n);
+  }
+  *d = sd / ob.count;
+  *s = ss / ob.count;
+}
+
+// min Σ (kd d + ks s − t)² with kd, ks >= 0, from the 2×2 normal equations.
+void Nnls2(double dd, double ds, double ss, double dt, double st, double tt, double* kd, double* ks,
+           double* cost) {
+  auto eval = [&](double a, double b) { return a * a * dd + 2 * a * b * ds + b * b * ss - 2 * a * dt - 2 * b * st + tt; };
+  double best = tt, ba = 0, bb = 0;  // both zero
+  const double det = dd * ss - ds * ds;
+  if (det > 1e-18 * std::max(1.0, dd * ss)) {
+    const double a = (dt * ss - st * ds) / det, b = (st * dd - dt * ds) / det;
+    if (a >= 0 && b >= 0 && eval(a, b) < best) best = eval(a, b), ba = a, bb = b;
+  }
+  if (dd > 0) {
+    const double a = std::max(0.0, dt / dd);
+    if (eval(a, 0) < best) best = eval(a, 0), ba = a, bb = 0;
+  }
+  if (ss > 0) {
+    const double b = std::max(0.0, st / ss);
+    if (eval(0, b) < best) best = eval(0, b), ba = 0, bb = b;
+  }
+  *kd = ba, *ks = bb, *cost = std::max(0.0, best);
+}
+
+struct ChannelSums {
+  double dd = 0, ds = 0, ss = 0, dt = 0, st = 0, tt = 0;
+};
+
+}  // namespace
+
+bool LobeFitOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (loss != "none" && loss != "huber" && loss != "cauchy")
+    return fail("loss = '" + loss + "': expected none, huber or cauchy");
+  if (!(loss_scale > 0)) return fail("loss_scale = " + std::to_string(loss_scale) + ": expected > 0");
+  if (sample_pixels < 1) return fail("sample_pixels = " + std::to_string(sample_pixels) + ": expected >= 1");
+  if (max_iterations < 0) return fail("max_iterations = " + std::to_string(max_iterations) + ": expected >= 0");
+  if (!(function_tolerance >= 0) || !(parameter_tolerance >= 0) || !(gradient_tolerance >= 0))
+    return fail("tolerances must be >= 0");
+  if (!(drop_cost_fraction >= 0 && drop_cost_fraction < 1))
+    return fail("drop_cost_fraction = " + std::to_string(drop_cost_fraction) + ": expected in [0, 1)");
+  if (threads < 1) return fail("threads = " + std::to_string(threads) + ": expected >= 1");
+  return true;
+}
+
+std::string LobeFitSummary::BriefReport() const {
+  if (!run) return "lobe fit: not run";
+  std::ostringstream s;
+  s << "lobe fit (" << mode << "): kd [" << params.kd[0] << " " << params.kd[1] << " " << params.kd[2]
+    << "] ks [" << params.ks[0] << " " << params.ks[1] << " " << params.ks[2] << "] n [" << params.n[0]
+    << " " << params.n[1] << " " << params.n[2] << "], " << observations << " observations, "
+    << iterations << " iterations, cost " << initial_cost << " -> " << final_cost << " (" << termination
+    << "); " << lobe_note << "; " << seconds << " s";
+  return s.str();
+}
+
+LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, const LobeFitOptions& options) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  const auto start = std::chrono::steady_clock::now();
+  LobeFitSummary summary;
+  summary.run = true;
+  summary.mode = options.mode == LobeFitOptions::Mode::kPaper ? "paper" : "pooled";
+  const Observations o = options.mode == LobeFitOptions::Mode::kPaper
+                             ? BuildPaper(in, lights, options.sample_pixels, options.threads)
+                             : BuildPooled(in, lights, options.sample_pixels);
+  summary.observations = static_cast<int64_t>(o.obs.size());
+  if (o.obs.empty()) {
+    summary.params.lobe = false;
+    summary.lobe_note = "no observations (empty mask or no valid samples): kd = ks = 0";
+    summary.termination = "no data";
+    return summary;
+  }
+
+  // Diffuse-only solution: the reference for dropping the lobe.
+  double kd0[3], cost0 = 0;
+  {
+    double dd[3] = {0, 0, 0}, dt[3] = {0, 0, 0}, tt[3] = {0, 0, 0};
+    for (const auto& ob : o.obs) {
+      double d, s;
+      Shapes(o, ob, 1.0, &d, &s);
+      for (int c = 0; c < 3; ++c) dd[c] += d * d, dt[c] += d * ob.target[c], tt[c] += ob.target[c] * ob.target[c];
+    }
+    for (int c = 0; c < 3; ++c) {
+      kd0[c] = dd[c] > 0 ? std::max(0.0, dt[c] / dd[c]) : 0.0;
+      cost0 += 0.5 * std::max(0.0, tt[c] - 2 * kd0[c] * dt[c] + kd0[c] * kd0[c] * dd[c]);
+    }
+  }
+
+  // Grid over n (log-spaced, 1 .. 1e4) with kd, ks by NNLS.
+  double best_cost[3] = {1e300, 1e300, 1e300}, best_n[3] = {1, 1, 1}, best_kd[3] = {0, 0, 0}, best_ks[3] = {0, 0, 0};
+  double best_shared = 1e300, shared_n = 1, shared_kd[3] = {0, 0, 0}, shared_ks[3] = {0, 0, 0};
+  constexpr int kGrid = 33;
+  for (int gi = 0; gi < kGrid; ++gi) {
+    const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
+    ChannelSums cs[3];
+    for (const auto& ob : o.obs) {
+      double d, s;
+      Shapes(o, ob, n, &d, &s);
+      for (int c = 0; c < 3; ++c) {
+        const double t = ob.target[c];
+        cs[c].dd += d * d, cs[c].ds += d * s, cs[c].ss += s * s, cs[c].dt += d * t, cs[c].st += s * t, cs[c].tt += t * t;
+      }
+    }
+    double total = 0, kd[3], ks[3];
+    for (int c = 0; c < 3; ++c) {
+      double cost;
+      Nnls2(cs[c].dd, cs[c].ds, cs[c].ss, cs[c].dt, cs[c].st, cs[c].tt, &kd[c], &ks[c], &cost);
+      total += cost;
+      if (cost < best_cost[c]) best_cost[c] = cost, best_n[c] = n, best_kd[c] = kd[c], best_ks[c] = ks[c];
+    }
+    if (total < best_shared) {
+      best_shared = total, shared_n = n;
+      for (int c = 0; c < 3; ++c) shared_kd[c] = kd[c], shared_ks[c] = ks[c];
+    }
+  }
+
+  double kd[3], ks[3], u[3];
+  const int np = options.shared_exponent ? 1 : 3;
+  for (int c = 0; c < 3; ++c) {
+    kd[c] = options.shared_exponent ? shared_kd[c] : best_kd[c];
+    ks[c] = options.shared_exponent ? shared_ks[c] : best_ks[c];
+    u[c] = core::ParameterFromExponent(options.shared_exponent ? shared_n : best_n[c]);
+  }
+
+  ceres::Problem::Options problem_options;
+  ceres::Problem problem(problem_options);
+  for (const auto& ob : o.obs) {
+    ceres::LossFunction* loss = nullptr;
+    if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
+    if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
+    if (np == 1) {
+      auto* f = new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<1>, 3, 3, 3, 1>(f), loss, kd, ks, u);
+    } else {
+      auto* f = new LobeCost<3>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<3>, 3, 3, 3, 3>(f), loss, kd, ks, u);
+    }
+  }
+  for (int c = 0; c < 3; ++c) {
+    problem.SetParameterLowerBound(kd, c, 0.0);
+    problem.SetParameterLowerBound(ks, c, 0.0);
+  }
+  ceres::Solver::Options so;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = options.max_iterations;
+  so.function_tolerance = options.function_tolerance;
+  so.parameter_tolerance = options.parameter_tolerance;
+  so.gradient_tolerance = options.gradient_tolerance;
+  so.num_threads = options.threads;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  ceres::Solver::Summary cs;
+  ceres::Solve(so, &problem, &cs);
+  summary.iterations = static_cast<int>(cs.iterations.size());
+  summary.initial_cost = cs.initial_cost;
+  summary.final_cost = cs.final_cost;
+  summary.termination = cs.message;
+  summary.converged = cs.termination_type == ceres::CONVERGENCE;
+
+  bool finite = true;
+  for (int c = 0; c < 3; ++c) finite &= std::isfinite(kd[c]) && std::isfinite(ks[c]) && std::isfinite(u[c]);
+  BlinnPhongParams& p = summary.params;
+  // Cost comparison in plain squared error (a robust loss changes Ceres' cost scale).
+  double full_cost = 0;
+  if (finite) {
+    for (const auto& ob : o.obs) {
+      for (int c = 0; c < 3; ++c) {
+        const double n = core::ExponentFromParameter(u[np == 1 ? 0 : c]);
+        double d, s;
+        Shapes(o, ob, n, &d, &s);
+        const double r = kd[c] * d + ks[c] * s - ob.target[c];
+        full_cost += 0.5 * r * r;
+      }
+    }
+  }
+  const bool drop = !finite || cost0 - full_cost <= options.drop_cost_fraction * cost0 ||
+                    std::max({ks[0], ks[1], ks[2]}) <= 1e-9;
+  if (drop) {
+    for (int c = 0; c < 3; ++c) p.kd[c] = kd0[c], p.ks[c] = 0.0, p.n[c] = 1.0;
+    p.lobe = false;
+    std::ostringstream note;
+    note << "lobe dropped: ks -> 0 (the lobe lowers the cost by "
+         << (cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0) << "% < "
+         << 100.0 * options.drop_cost_fraction << "%); n unidentified, fixed at 1";
+    if (!finite) note << "; LM returned non-finite parameters";
+    summary.lobe_note = note.str();
+    summary.final_cost = cost0;
+  } else {
+    for (int c = 0; c < 3; ++c) {
+      p.kd[c] = kd[c];
+      p.ks[c] = ks[c];
+      p.n[c] = core::ClampExponent(core::ExponentFromParameter(u[np == 1 ? 0 : c]));
+    }
+    p.lobe = true;
+    std::ostringstream note;
+    note << "lobe kept: lowers the cost by " << (cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0) << "%";
+    summary.lobe_note = note.str();
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace photorig::fit

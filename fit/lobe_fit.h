@@ -1,0 +1,82 @@
+#pragma once
+// The global Blinn-Phong lobe (paper eq. 2) by Levenberg-Marquardt (Ceres).
+//
+//  - Paper mode (the paper's BTF procedure): one observation per image and channel, the mean
+//    radiance over the mask. The model is the mean of f_r over the same pixels, each with its
+//    own N, L, V (for a flat sample under directional light all pixels agree and this is the
+//    paper's fit on the sample's BRDF). Where normals or lights vary per pixel the means are
+//    taken over `sample_pixels` pixels spread over the mask, for model and data alike.
+//  - Pooled mode: every valid sample of `sample_pixels` pixels is its own observation.
+//
+// kd, ks >= 0 by bounds; n = ExponentFromParameter(u) stays in (1, 1e4) smoothly; n shared
+// by the channels or per channel. Initialised by a grid over n with kd, ks by non-negative
+// linear least squares, then refined by LM. When the lobe explains (almost) nothing, it is
+// dropped: ks = 0, n = 1 (unidentified), lobe = false, and the summary says so.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "fit/inputs.h"
+#include "fit/models.h"
+
+namespace photorig::fit {
+
+struct LobeFitOptions {
+  enum class Mode { kPaper, kPooled };
+  Mode mode = Mode::kPaper;
+  // One n for R, G, B (true) or one per channel.
+  bool shared_exponent = true;
+  // Robust loss on each observation: "none", "huber" or "cauchy", with scale loss_scale
+  // (radiance units).
+  std::string loss = "none";
+  double loss_scale = 0.05;
+  // Pixels sampled over the mask (paper mode with varying N/L/V, and pooled mode). >= 1.
+  int sample_pixels = 1024;
+  // LM stopping: iterations and tolerances (Ceres semantics).
+  int max_iterations = 100;
+  double function_tolerance = 1e-10;
+  double parameter_tolerance = 1e-10;
+  double gradient_tolerance = 1e-12;
+  // The lobe is dropped when removing it raises the cost by less than this fraction.
+  double drop_cost_fraction = 1e-3;
+  int threads = 1;  // Ceres threads
+
+  bool IsValid(std::string* why) const;
+};
+
+struct LobeFitSummary {
+  bool run = false;
+  BlinnPhongParams params;
+  std::string mode;            // "paper" or "pooled"
+  int64_t observations = 0;    // residual blocks
+  int iterations = 0;
+  double initial_cost = 0;     // after the grid initialisation
+  double final_cost = 0;
+  std::string termination;     // Ceres' termination message
+  bool converged = false;
+  std::string lobe_note;       // why the lobe was kept or dropped
+  double seconds = 0;
+
+  std::string BriefReport() const;
+};
+
+LobeFitSummary FitLobe(const FitInputs& inputs, const std::vector<int>& lights, const LobeFitOptions& options);
+
+// The Ceres cost of one observation: target (3 channels) against the mean of f_r over
+// `count` (N·L, N·H) pairs. Exposed for the GradientChecker test. kNParams = 1 (shared n)
+// or 3 (per channel). Parameters: kd[3], ks[3], u[kNParams] with n = ExponentFromParameter(u).
+template <int kNParams>
+struct LobeCost {
+  const float* nl = nullptr;
+  const float* nh = nullptr;
+  int count = 1;
+  double target[3] = {0, 0, 0};
+
+  template <typename T>
+  bool operator()(const T* kd, const T* ks, const T* u, T* residual) const;
+};
+
+}  // namespace photorig::fit
+
+#include "fit/lobe_fit_impl.h"

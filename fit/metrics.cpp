@@ -1,0 +1,111 @@
+#include "fit/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/image_io.h"
+#include "fit/parallel.h"
+
+namespace photorig::fit {
+namespace {
+
+// Linear [0,1] (16-bit index) → 8-bit sRGB code.
+const uint8_t* Srgb8Table() {
+  static const std::vector<uint8_t> table = [] {
+    std::vector<uint8_t> t(65536);
+    for (int i = 0; i < 65536; ++i)
+      t[i] = static_cast<uint8_t>(std::lround(255.0f * core::LinearToSrgb(i / 65535.0f)));
+    return t;
+  }();
+  return table.data();
+}
+
+inline int Srgb8(const uint8_t* table, float v) {
+  const float c = std::min(1.0f, std::max(0.0f, v));
+  return table[static_cast<int>(c * 65535.0f + 0.5f)];
+}
+
+}  // namespace
+
+double ErrorStats::Psnr() const {
+  if (samples == 0) return 0.0;
+  const double mse = sse / double(samples);
+  if (!(mse > 1e-20)) return 200.0;
+  return std::min(200.0, 10.0 * std::log10(1.0 / mse));
+}
+
+double ErrorStats::Rmse8() const { return samples > 0 ? std::sqrt(sse8 / double(samples)) : 0.0; }
+
+nlohmann::json ErrorStats::ToJson() const {
+  nlohmann::json j = {{"rel_mse", RelMse()}, {"psnr_db", Psnr()}, {"rmse_srgb8", Rmse8()}, {"samples", samples}};
+  if (light >= 0) j["light"] = light;
+  return j;
+}
+
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const std::vector<int>& lights,
+                                    int threads, int pixel_stride) {
+  std::vector<ErrorStats> out(lights.size());
+  const uint8_t* table = Srgb8Table();
+  std::vector<int64_t> pix;
+  int64_t seen = 0;
+  for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
+    if (in.mask[p] && (seen++ % std::max(1, pixel_stride)) == 0) pix.push_back(p);
+  ParallelFor(static_cast<int>(lights.size()), threads, [&](int i, int) {
+    const int k = lights[i];
+    ErrorStats st;
+    st.light = k;
+    for (int64_t p : pix) {
+      float s[3], mx = 0;
+      for (int c = 0; c < 3; ++c) mx = std::max(mx, s[c] = in.Stored(k, p, c));
+      if (mx >= in.validity.saturation) continue;
+      float l[3], v[3], rgb[3];
+      in.LightAt(k, p, l);
+      in.ViewAt(p, v);
+      const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
+      model.RenderPixel(x, y, l, v, rgb);
+      for (int c = 0; c < 3; ++c) {
+        const double meas = s[c] * in.gain[k][c];
+        const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
+        st.sse += (meas - pred) * (meas - pred);
+        st.ssr += meas * meas;
+        const double d8 = Srgb8(table, float(meas)) - Srgb8(table, float(pred));
+        st.sse8 += d8 * d8;
+      }
+      st.samples += 3;
+    }
+    out[i] = st;
+  });
+  return out;
+}
+
+ErrorStats Combine(const std::vector<ErrorStats>& per_light) {
+  ErrorStats total;
+  for (const auto& s : per_light) total.Add(s);
+  return total;
+}
+
+core::Image PredictLight(const Reconstructor& model, const FitInputs& in, int k) {
+  core::Image out(in.width, in.height, 3, 0.0f);
+  for (int64_t p = 0; p < in.pixels(); ++p) {
+    if (!in.mask[p]) continue;
+    float l[3], v[3], rgb[3];
+    in.LightAt(k, p, l);
+    in.ViewAt(p, v);
+    const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
+    model.RenderPixel(x, y, l, v, rgb);
+    for (int c = 0; c < 3; ++c) out.at(x, y, c) = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
+  }
+  return out;
+}
+
+core::Image MeasuredLight(const FitInputs& in, int k) {
+  core::Image out(in.width, in.height, 3, 0.0f);
+  for (int64_t p = 0; p < in.pixels(); ++p) {
+    if (!in.mask[p]) continue;
+    const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
+    for (int c = 0; c < 3; ++c) out.at(x, y, c) = in.Stored(k, p, c) * in.gain[k][c];
+  }
+  return out;
+}
+
+}  // namespace photorig::fit

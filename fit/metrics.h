@@ -1,0 +1,42 @@
+#pragma once
+// Metrics on identical inputs for every model: relative MSE Σ(I−Î)²/ΣI² over masked pixels
+// and channels (the paper's "MSE"), PSNR with peak 1.0 in normalised linear units, and RMSE
+// in 8-bit sRGB codes (clamped to [0,1], as RTI tools compare). I is the measured radiance
+// (stored sample × gain), Î the model's Reconstructor::RenderPixel. Saturated samples are
+// not scored (their true value is unknown); black samples are.
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <vector>
+
+#include "core/image.h"
+#include "fit/inputs.h"
+#include "fit/models.h"
+
+namespace photorig::fit {
+
+struct ErrorStats {
+  int light = -1;        // dataset index, -1 for an aggregate
+  int64_t samples = 0;   // scored pixel-channel samples
+  double sse = 0;        // Σ (I − Î)²
+  double ssr = 0;        // Σ I²
+  double sse8 = 0;       // Σ (sRGB8(I) − sRGB8(Î))²
+
+  double RelMse() const { return ssr > 0 ? sse / ssr : 0.0; }
+  double Psnr() const;   // 10 log10(1 / (sse / samples)); capped at 200 dB
+  double Rmse8() const;  // sqrt(sse8 / samples)
+  void Add(const ErrorStats& o) { samples += o.samples, sse += o.sse, ssr += o.ssr, sse8 += o.sse8; }
+  nlohmann::json ToJson() const;
+};
+
+// Per-light statistics for `lights`, every `pixel_stride`-th masked pixel (1 = all).
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs,
+                                    const std::vector<int>& lights, int threads, int pixel_stride = 1);
+ErrorStats Combine(const std::vector<ErrorStats>& per_light);
+
+// Model prediction and measurement of light k as images (0 off the mask), for reports.
+core::Image PredictLight(const Reconstructor& model, const FitInputs& inputs, int k);
+core::Image MeasuredLight(const FitInputs& inputs, int k);
+
+}  // namespace photorig::fit

@@ -1,0 +1,230 @@
+#include "fit/models.h"
+
+#include <algorithm>
+
+#include "core/blinn_phong.h"
+#include "core/error.h"
+
+namespace photorig::fit {
+namespace {
+
+const char* const kChannelLetters[3] = {"R", "G", "B"};
+
+}  // namespace
+
+const char* ModelName(ModelKind kind) {
+  switch (kind) {
+    case ModelKind::kPhongSrf: return "phong+srf";
+    case ModelKind::kPhong: return "phong";
+    case ModelKind::kPtm: return "ptm";
+    case ModelKind::kPtmLrgb: return "ptm-lrgb";
+    case ModelKind::kHsh2: return "hsh2";
+    case ModelKind::kHsh3: return "hsh3";
+  }
+  return "?";
+}
+
+std::optional<ModelKind> ParseModelName(const std::string& name) {
+  for (ModelKind k : AllModels())
+    if (name == ModelName(k)) return k;
+  if (name == "paper") return ModelKind::kPhongSrf;
+  return std::nullopt;
+}
+
+std::vector<ModelKind> AllModels() {
+  return {ModelKind::kPhongSrf, ModelKind::kPhong, ModelKind::kPtm, ModelKind::kPtmLrgb,
+          ModelKind::kHsh2, ModelKind::kHsh3};
+}
+
+int LinearTerms(ModelKind kind) {
+  switch (kind) {
+    case ModelKind::kPhongSrf: return 3;
+    case ModelKind::kPhong: return 0;
+    case ModelKind::kPtm: return 6;
+    case ModelKind::kPtmLrgb: return 6;
+    case ModelKind::kHsh2: return 4;
+    case ModelKind::kHsh3: return 9;
+  }
+  return 0;
+}
+
+std::vector<std::string> MaterialChannels(ModelKind kind) {
+  std::vector<std::string> names = {"mask", "normal.x", "normal.y", "normal.z"};
+  switch (kind) {
+    case ModelKind::kPhongSrf:
+      for (const char* c : kChannelLetters)
+        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
+      names.push_back("cond");
+      break;
+    case ModelKind::kPhong:
+      break;
+    case ModelKind::kPtm:
+    case ModelKind::kHsh2:
+    case ModelKind::kHsh3: {
+      const std::string prefix = kind == ModelKind::kPtm ? "ptm." : "hsh.";
+      for (const char* c : kChannelLetters)
+        for (int j = 0; j < LinearTerms(kind); ++j) names.push_back(prefix + c + "." + std::to_string(j));
+      break;
+    }
+    case ModelKind::kPtmLrgb:
+      for (int j = 0; j < 6; ++j) names.push_back("ptm.Y." + std::to_string(j));
+      for (const char* c : kChannelLetters) names.push_back(std::string("rgb.") + c);
+      break;
+  }
+  return names;
+}
+
+int BytesPerPixel(ModelKind kind) { return 4 * static_cast<int>(MaterialChannels(kind).size()); }
+
+int LinearBasis(ModelKind kind, const float* l, float* out) {
+  switch (kind) {
+    case ModelKind::kPtm:
+    case ModelKind::kPtmLrgb: PtmBasis(l, out); return 6;
+    case ModelKind::kHsh2: HshBasis(2, l, out); return 4;
+    case ModelKind::kHsh3: HshBasis(3, l, out); return 9;
+    default: PHOTORIG_CHECK(false && "not a linear model");
+  }
+  return 0;
+}
+
+nlohmann::json BlinnPhongParams::ToJson() const {
+  return {{"kd", kd}, {"ks", ks}, {"n", n}, {"lobe", lobe}};
+}
+
+BlinnPhongParams BlinnPhongParams::FromJson(const nlohmann::json& params, const std::string& source) {
+  BlinnPhongParams p;
+  auto read3 = [&](const char* key, std::array<double, 3>* out) {
+    if (!params.contains(key) || !params[key].is_array() || params[key].size() != 3)
+      core::ThrowInput(source, 0, std::string("material params: '") + key + "' must be [r,g,b]");
+    for (int c = 0; c < 3; ++c) {
+      if (!params[key][c].is_number())
+        core::ThrowInput(source, 0, std::string("material params: '") + key + "' must hold numbers");
+      (*out)[c] = params[key][c].get<double>();
+    }
+  };
+  read3("kd", &p.kd);
+  read3("ks", &p.ks);
+  read3("n", &p.n);
+  p.lobe = params.value("lobe", true);
+  for (double& n : p.n) n = core::ClampExponent(n);
+  return p;
+}
+
+Reconstructor::Reconstructor(const core::Material& material) : material_(&material) {
+  const std::string source = material.source.string();
+  const auto kind = ParseModelName(material.model);
+  if (!kind) core::ThrowInput(source, 0, "unknown material model '" + material.model + "'");
+  kind_ = *kind;
+  for (const std::string& name : MaterialChannels(kind_)) material.RequireChannel(name);
+  mask_ = material.RequireChannel("mask");
+  normal_ = material.RequireChannel("normal.x");
+  const auto names = MaterialChannels(kind_);
+  if (kind_ != ModelKind::kPhong) first_ = material.RequireChannel(names[4]);
+  if (kind_ == ModelKind::kPtmLrgb) rgb_ = material.RequireChannel("rgb.R");
+  // Channels of one map must be consecutive in the file (WriteMaterial keeps our order).
+  for (std::size_t i = 4; i < names.size(); ++i)
+    if (material.FindChannel(names[i]) != first_ + int(i) - 4 && kind_ != ModelKind::kPhong)
+      core::ThrowInput(source, 0, "material channels out of the documented order at '" + names[i] + "'");
+  if (kind_ == ModelKind::kPhongSrf || kind_ == ModelKind::kPhong)
+    lobe_ = BlinnPhongParams::FromJson(material.params, source);
+  const auto& params = material.params;
+  if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
+    view_ = Eigen::Vector3f(params["view"][0].get<float>(), params["view"][1].get<float>(),
+                            params["view"][2].get<float>());
+    if (view_.norm() > 0) view_.normalize();
+  }
+  if (params.contains("camera") && params["camera"].is_object()) {
+    const auto& cam = params["camera"];
+    try {
+      fx_ = cam.at("fx").get<double>();
+      fy_ = cam.at("fy").get<double>();
+      cx_ = cam.at("cx").get<double>();
+      cy_ = cam.at("cy").get<double>();
+      const auto& r = cam.at("cam_from_sample").at("rotation");
+      const auto& t = cam.at("cam_from_sample").at("translation_mm");
+      for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 3; ++j) cam_from_sample_r_(i, j) = r.at(i).at(j).get<double>();
+        cam_from_sample_t_(i) = t.at(i).get<double>();
+      }
+      camera_ = true;
+    } catch (const nlohmann::json::exception& e) {
+      core::ThrowInput(source, 0, std::string("material params 'camera': ") + e.what());
+    }
+  }
+}
+
+void Reconstructor::ViewAt(int x, int y, float* v) const {
+  if (!camera_) {
+    v[0] = view_.x(), v[1] = view_.y(), v[2] = view_.z();
+    return;
+  }
+  // Ray through the pixel centre, in the sample frame; V points back along it to the camera.
+  const Eigen::Vector3d ray_in_cam((x + 0.5 - cx_) / fx_, (y + 0.5 - cy_) / fy_, 1.0);
+  const Eigen::Vector3d ray_in_sample = cam_from_sample_r_.transpose() * ray_in_cam;
+  const Eigen::Vector3d vv = -ray_in_sample.normalized();
+  v[0] = float(vv.x()), v[1] = float(vv.y()), v[2] = float(vv.z());
+}
+
+void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, float* rgb) const {
+  const float* px = &material_->data()[(std::size_t(y) * material_->width() + x) * material_->channels()];
+  switch (kind_) {
+    case ModelKind::kPhongSrf:
+    case ModelKind::kPhong: {
+      const float* normal = px + normal_;
+      float half[3];
+      core::HalfVector(l, v, half);
+      const float nl = core::Dot3(normal, l);
+      const float nh = core::Dot3(normal, half);
+      for (int c = 0; c < 3; ++c) {
+        float f = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]),
+                                              float(lobe_.n[c]));
+        if (kind_ == ModelKind::kPhongSrf) f = core::SrfReconstruct(f, px + first_ + 3 * c, half);
+        rgb[c] = f;
+      }
+      return;
+    }
+    case ModelKind::kPtm:
+    case ModelKind::kHsh2:
+    case ModelKind::kHsh3: {
+      float b[9];
+      const int m = LinearBasis(kind_, l, b);
+      for (int c = 0; c < 3; ++c) {
+        const float* a = px + first_ + m * c;
+        float f = 0;
+        for (int j = 0; j < m; ++j) f += a[j] * b[j];
+        rgb[c] = f;
+      }
+      return;
+    }
+    case ModelKind::kPtmLrgb: {
+      float b[6];
+      PtmBasis(l, b);
+      float lum = 0;
+      for (int j = 0; j < 6; ++j) lum += px[first_ + j] * b[j];
+      for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_ + c] * lum;
+      return;
+    }
+  }
+}
+
+core::Image Reconstructor::Render(const Eigen::Vector3f& light,
+                                  const std::optional<Eigen::Vector3f>& view) const {
+  core::Image out(width(), height(), 3, 0.0f);
+  const Eigen::Vector3f l = light.normalized();
+  for (int y = 0; y < height(); ++y)
+    for (int x = 0; x < width(); ++x) {
+      if (!Masked(x, y)) continue;
+      float v[3];
+      if (view) {
+        v[0] = view->x(), v[1] = view->y(), v[2] = view->z();
+      } else {
+        ViewAt(x, y, v);
+      }
+      float rgb[3];
+      RenderPixel(x, y, l.data(), v, rgb);
+      for (int c = 0; c < 3; ++c) out.at(x, y, c) = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
+    }
+  return out;
+}
+
+}  // namespace photorig::fit

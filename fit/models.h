@@ -1,0 +1,121 @@
+#pragma once
+// Material models: their names, their channel layouts in the material EXR, and the ONE CPU
+// reconstruction (Reconstructor::RenderPixel) that `photorig render`, `photorig eval` and the
+// fit's metrics all use. The layouts are documented in docs/formats.md ("Material models").
+//
+//  model       channels (besides "mask", "normal.x|y|z")          params (JSON header)
+//  phong+srf   s.R.x s.R.y s.R.z s.G.* s.B.*, cond                 kd, ks, n, lobe, view, light_model
+//  phong       (none)                                             kd, ks, n, lobe, view, light_model
+//  ptm         ptm.R.0..5, ptm.G.0..5, ptm.B.0..5                 basis "ptm6"
+//  ptm-lrgb    ptm.Y.0..5, rgb.R, rgb.G, rgb.B                    basis "ptm6"
+//  hsh2        hsh.R.0..3, hsh.G.0..3, hsh.B.0..3                 basis "hsh", order 2
+//  hsh3        hsh.R.0..8, hsh.G.0..8, hsh.B.0..8                 basis "hsh", order 3
+//
+// Reconstruction for light L (unit, sample frame) and view V:
+//  phong(+srf): f_c = BlinnPhong(N, L, V; kd_c, ks_c, n_c) (+ s_c . H),  H = normalize(L + V)
+//  ptm:         f_c = sum_j a_cj b_j(L),   b = (Lx², Ly², Lx·Ly, Lx, Ly, 1)
+//  ptm-lrgb:    f_c = rgb_c · sum_j a_Yj b_j(L)
+//  hsh:         f_c = sum_j a_cj h_j(θ, φ) of L (hemispherical harmonics; 0 below the horizon
+//               is NOT imposed: the basis is evaluated at θ clamped to 90°)
+// Floats, unclamped, linear RGB at unit light intensity.
+
+#include <nlohmann/json.hpp>
+
+#include <Eigen/Core>
+
+#include <array>
+#include <cmath>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/material.h"
+
+namespace photorig::fit {
+
+enum class ModelKind { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3 };
+
+const char* ModelName(ModelKind kind);  // "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3"
+std::optional<ModelKind> ParseModelName(const std::string& name);
+std::vector<ModelKind> AllModels();
+
+// Number of per-pixel linear terms per colour channel (0 for phong).
+int LinearTerms(ModelKind kind);
+// Bytes per pixel of the stored maps (float32), the size a viewer uploads.
+int BytesPerPixel(ModelKind kind);
+// Every channel the model's material holds, in file order.
+std::vector<std::string> MaterialChannels(ModelKind kind);
+
+// The global Blinn-Phong lobe (paper eq. 2): per channel kd, ks, n.
+struct BlinnPhongParams {
+  std::array<double, 3> kd = {0, 0, 0};
+  std::array<double, 3> ks = {0, 0, 0};
+  std::array<double, 3> n = {1, 1, 1};
+  bool lobe = true;  // false when ks -> 0 and the lobe was dropped (ks = 0, n fixed)
+
+  nlohmann::json ToJson() const;
+  static BlinnPhongParams FromJson(const nlohmann::json& params, const std::string& source);
+};
+
+// --- bases -------------------------------------------------------------------------------------
+
+// PTM biquadratic basis at light (lx, ly): 6 terms.
+inline void PtmBasis(const float* l, float* b) {
+  const float u = l[0], v = l[1];
+  b[0] = u * u, b[1] = v * v, b[2] = u * v, b[3] = u, b[4] = v, b[5] = 1.0f;
+}
+
+// Hemispherical harmonics (Gautron et al. 2004) of order 2 (4 terms) or 3 (9 terms) at light l.
+inline void HshBasis(int order, const float* l, float* h) {
+  constexpr float kPi = 3.14159265358979f;
+  const float z = std::min(1.0f, std::max(0.0f, l[2]));  // cos θ, θ clamped to [0, 90°]
+  const float phi = std::atan2(l[1], l[0]);
+  const float t = std::sqrt(std::max(0.0f, z - z * z));
+  h[0] = 1.0f / std::sqrt(2.0f * kPi);
+  h[1] = std::sqrt(6.0f / kPi) * std::cos(phi) * t;
+  h[2] = std::sqrt(3.0f / (2.0f * kPi)) * (-1.0f + 2.0f * z);
+  h[3] = std::sqrt(6.0f / kPi) * std::sin(phi) * t;
+  if (order < 3) return;
+  h[4] = std::sqrt(30.0f / kPi) * std::cos(2.0f * phi) * (-z + z * z);
+  h[5] = std::sqrt(30.0f / kPi) * std::cos(phi) * (-1.0f + 2.0f * z) * t;
+  h[6] = std::sqrt(5.0f / (2.0f * kPi)) * (1.0f - 6.0f * z + 6.0f * z * z);
+  h[7] = std::sqrt(30.0f / kPi) * std::sin(phi) * (-1.0f + 2.0f * z) * t;
+  h[8] = std::sqrt(30.0f / kPi) * (-z + z * z) * std::sin(2.0f * phi);
+}
+
+// Basis of a linear model (ptm*, hsh*) at light l; returns the term count.
+int LinearBasis(ModelKind kind, const float* l, float* out);
+
+// --- reconstruction ----------------------------------------------------------------------------
+
+// The CPU reconstruction of a saved (or freshly fitted) material. Construction validates the
+// model name and channels (InputError naming material.source otherwise).
+class Reconstructor {
+ public:
+  explicit Reconstructor(const core::Material& material);
+
+  ModelKind kind() const { return kind_; }
+  int width() const { return material_->width(); }
+  int height() const { return material_->height(); }
+  bool Masked(int x, int y) const { return material_->at(x, y, mask_) > 0.5f; }
+  const BlinnPhongParams& lobe() const { return lobe_; }
+  // View direction at pixel (x, y): from params "view" or the "camera" object.
+  void ViewAt(int x, int y, float* v) const;
+  // Linear RGB at pixel (x, y) for unit light direction l and view v (sample frame).
+  void RenderPixel(int x, int y, const float* l, const float* v, float* rgb) const;
+  // A whole image for a directional light (per-pixel view where calibrated); 0 off the mask.
+  core::Image Render(const Eigen::Vector3f& light, const std::optional<Eigen::Vector3f>& view) const;
+
+ private:
+  const core::Material* material_;
+  ModelKind kind_;
+  BlinnPhongParams lobe_;
+  int mask_ = -1, normal_ = -1, first_ = -1, rgb_ = -1;
+  Eigen::Vector3f view_ = Eigen::Vector3f::UnitZ();
+  bool camera_ = false;
+  Eigen::Matrix3d cam_from_sample_r_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d cam_from_sample_t_ = Eigen::Vector3d::Zero();
+  double fx_ = 1, fy_ = 1, cx_ = 0, cy_ = 0;
+};
+
+}  // namespace photorig::fit

@@ -1,0 +1,129 @@
+// Real photographs (../shared/data, skipped with 77 when absent): normals against DiLiGenT's
+// ground truth, held-out errors of the paper model and the PTM baseline against the
+// reference figures of issue 3, and the CLI end to end (fit, render, eval).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/dataset.h"
+#include "core/fs.h"
+#include "core/material.h"
+#include "fit/fit.h"
+#include "tests/testing/testing.h"
+
+namespace photorig::fit {
+namespace {
+
+// Reference (issue 3): a plain trimmed Lambertian fit gets 2.15° on diligent_ball.
+constexpr double kBallNormalMeanDegTol = 3.0;
+// Reference held-out relative MSE (another implementation): paper 6.5 %, PTM 9.9 % on
+// diligent_ball --holdout 8; paper 0.87 %, PTM 3.1 % on uw_psm_chrome/gray --holdout 4.
+// We require at most the reference + 1 percentage point.
+constexpr double kBallPaperTol = 0.075, kBallPtmTol = 0.109;
+constexpr double kGrayPaperTol = 0.0187, kGrayPtmTol = 0.041;
+
+struct Loaded {
+  core::Dataset dataset;
+  core::ImageStack stack;
+  std::vector<uint8_t> mask;
+};
+
+Loaded Load(const std::filesystem::path& path) {
+  Loaded l;
+  l.dataset = core::OpenDataset(path);
+  core::LoadStackOptions o;
+  o.progress = false;
+  l.stack = core::LoadStack(l.dataset, o);
+  l.mask = core::LoadMask(l.dataset);
+  return l;
+}
+
+FitOptions Options(ModelKind kind, int holdout) {
+  FitOptions o;
+  o.model = kind;
+  o.holdout = holdout;
+  o.normals.mode = NormalsOptions::Mode::kAuto;
+  return o;
+}
+
+TEST(RealDataTest, DiligentBallNormalsMatchGroundTruth) {
+  PHOTORIG_REQUIRE_DATA(ball, "diligent_ball");
+  const Loaded l = Load(ball);
+  const FitResult r = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPhongSrf, 8));
+  ASSERT_EQ(r.summary.report["normals"]["used"], "ps") << r.summary.report["normals"].dump();
+  const std::vector<float> gt = ReadNormalMap(ball / "Normal_gt.png", r.inputs.width, r.inputs.height);
+  double sum = 0;
+  int64_t count = 0;
+  for (int64_t p = 0; p < r.inputs.pixels(); ++p) {
+    if (!r.inputs.mask[p]) continue;
+    const float* n = r.inputs.NormalAt(p);
+    const double d = std::clamp(double(n[0] * gt[3 * p] + n[1] * gt[3 * p + 1] + n[2] * gt[3 * p + 2]), -1.0, 1.0);
+    sum += std::acos(d) * 180.0 / M_PI;
+    ++count;
+  }
+  const double mean = sum / count;
+  RecordProperty("normal_mean_error_deg", std::to_string(mean));
+  EXPECT_LT(mean, kBallNormalMeanDegTol);
+}
+
+TEST(RealDataTest, DiligentBallHeldOutErrorsBeatTheReference) {
+  PHOTORIG_REQUIRE_DATA(ball, "diligent_ball");
+  const Loaded l = Load(ball);
+  const FitResult paper = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPhongSrf, 8));
+  const FitResult ptm = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPtm, 8));
+  std::cout << "diligent_ball holdout 8: " << paper.summary.BriefReport() << "\n  " << ptm.summary.BriefReport() << "\n";
+  EXPECT_LT(paper.summary.held_out.RelMse(), kBallPaperTol);
+  EXPECT_LT(ptm.summary.held_out.RelMse(), kBallPtmTol);
+  EXPECT_LT(paper.summary.held_out.RelMse(), ptm.summary.held_out.RelMse());
+}
+
+TEST(RealDataTest, UwGrayHeldOutErrorsBeatTheReference) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const Loaded l = Load(uw / "gray");
+  const FitResult paper = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPhongSrf, 4));
+  const FitResult ptm = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPtm, 4));
+  std::cout << "uw gray holdout 4: " << paper.summary.BriefReport() << "\n  " << ptm.summary.BriefReport() << "\n";
+  EXPECT_LT(paper.summary.held_out.RelMse(), kGrayPaperTol);
+  EXPECT_LT(ptm.summary.held_out.RelMse(), kGrayPtmTol);
+}
+
+TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const auto bin = ::photorig::testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  ::photorig::testing::TempDir tmp;
+  const auto mat = tmp / "gray.exr";
+  std::string out;
+  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
+                                                " --holdout 4",
+                                            &out),
+            0)
+      << out;
+  EXPECT_TRUE(std::filesystem::exists(tmp / "gray.report.json")) << out;
+  EXPECT_TRUE(std::filesystem::exists(tmp / "gray.report.html")) << out;
+  const core::Material m = core::ReadMaterial(mat);
+  EXPECT_EQ(m.model, "phong+srf");
+  EXPECT_GE(m.FindChannel("s.G.y"), 0);
+  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " render " + mat.string() + " --light 0.3,0.2,0.9 -o " +
+                                                (tmp / "r.png").string(),
+                                            &out),
+            0)
+      << out;
+  EXPECT_TRUE(std::filesystem::exists(tmp / "r.png"));
+  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " eval " + mat.string() + " " + (uw / "gray").string() +
+                                                " --report " + (tmp / "eval.json").string(),
+                                            &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("rel MSE"), std::string::npos) << out;
+  // Bad input exits 2 with a message naming the option.
+  EXPECT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
+                                                " --quality ultra",
+                                            &out),
+            2)
+      << out;
+  EXPECT_NE(out.find("--quality"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace photorig::fit
