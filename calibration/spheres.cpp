@@ -98,6 +98,7 @@ std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& m
 bool FindSphereOptions::IsValid(std::string* why) const {
   if (min_radius_px < 0 || max_radius_px < 0) return Fail(why, "min_radius_px, max_radius_px: must be >= 0");
   if (max_radius_px > 0 && min_radius_px > max_radius_px) return Fail(why, "min_radius_px: must not exceed max_radius_px");
+  if (polarity < -1 || polarity > 1) return Fail(why, "polarity: must be -1, 0 or +1");
   return true;
 }
 
@@ -139,7 +140,7 @@ std::optional<SphereCircle> FindSphere(const core::Image& image, const FindSpher
       cv::getRectSubPix(blurred, cv::Size(1, 1), cv::Point2f(static_cast<float>(p.x()), static_cast<float>(p.y())), patch);
       const float val = patch.at<float>(0, 0);
       if (prev >= 0) {
-        const double g = std::abs(val - prev);
+        const double g = options.polarity == 0 ? std::abs(val - prev) : options.polarity * (val - prev);
         if (g > best) best = g, best_r = r - 0.25;
       }
       prev = val;
@@ -148,14 +149,24 @@ std::optional<SphereCircle> FindSphere(const core::Image& image, const FindSpher
   }
   auto fit = FitCircle(edge);
   if (!fit) return guess;
-  // Trim the worst quarter of edge points (highlights near the rim) and fit again.
-  std::vector<std::pair<double, Eigen::Vector2d>> res;
-  for (const auto& p : edge) res.push_back({std::abs((p - fit->centre_px).norm() - fit->radius_px), p});
-  std::sort(res.begin(), res.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::vector<Eigen::Vector2d> kept;
-  for (std::size_t i = 0; i < res.size() * 3 / 4; ++i) kept.push_back(res[i].second);
-  auto refit = FitCircle(kept);
-  return refit ? refit : fit;
+  // Robust refit: drop edge points far from the circle (a shadow or a highlight at the rim
+  // hides the outline there) by a median-absolute-deviation rule, a few times.
+  for (int pass = 0; pass < 5; ++pass) {
+    std::vector<double> res;
+    for (const auto& p : edge) res.push_back(std::abs((p - fit->centre_px).norm() - fit->radius_px));
+    std::vector<double> sorted = res;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double limit = std::max(0.5, 3.0 * 1.4826 * sorted[sorted.size() / 2]);
+    std::vector<Eigen::Vector2d> kept;
+    for (std::size_t i = 0; i < edge.size(); ++i)
+      if (res[i] <= limit) kept.push_back(edge[i]);
+    if (kept.size() < 10 || kept.size() == edge.size()) break;
+    auto refit = FitCircle(kept);
+    if (!refit) break;
+    fit = refit;
+    edge = kept;
+  }
+  return fit;
 }
 
 SphereCircle ProjectSphere(const core::CameraIntrinsics& in, const Eigen::Vector3d& c, double radius_mm) {

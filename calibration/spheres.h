@@ -29,6 +29,9 @@ struct FindSphereOptions {
   // Radius range searched, pixels; 0 = from the image size (1/20 to 1/2 of the short side).
   double min_radius_px = 0;
   double max_radius_px = 0;
+  // Outline polarity: +1 the sphere is darker than its surround (a black or chrome sphere on
+  // a lit target), −1 brighter, 0 either (the strongest edge).
+  int polarity = 0;
   bool IsValid(std::string* why) const;
 };
 // Finds the most prominent circle (Hough on the gradient, then a sub-pixel edge fit) in an

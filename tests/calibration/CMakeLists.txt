@@ -5,3 +5,4 @@
 photorig_add_test(MODULE calibration NAME real_tags SRCS real_tags_test.cpp LINK photorig_calibration LABELS real-data)
 photorig_add_test(MODULE calibration NAME real_chessboard SRCS real_chessboard_test.cpp LINK photorig_calibration LABELS real-data)
 
+photorig_add_test(MODULE calibration NAME real_spheres SRCS real_spheres_test.cpp LINK photorig_calibration LABELS real-data)

@@ -1,0 +1,138 @@
+// Mirror spheres on real photographs.
+//  - simplertidome_marble_sphere: 40 JPEGs of a black glass sphere; the hidden .relight file
+//    (ReLight) holds the sphere circle, the highlight pixel of every image and the directions.
+//    Highlights within a median of 1 px, directions within a median of 1°.
+//  - uw_psm_chrome: 12 images + mask of a chrome sphere; reference_lights_xiumingzhang.txt is
+//    another implementation's result (not the truth): the differences are reported.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <future>
+#include <nlohmann/json.hpp>
+
+#include "calibration/lights.h"
+#include "calibration/spheres.h"
+#include "core/fs.h"
+#include "core/image_io.h"
+#include "core/text_reader.h"
+#include "tests/testing/testing.h"
+
+namespace photorig::calibration {
+namespace {
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
+  PHOTORIG_REQUIRE_DATA(dir, "simplertidome_marble_sphere");
+  const nlohmann::json relight = nlohmann::json::parse(core::ReadFile(dir / ".relight"));
+  const auto& sphere = relight["spheres"][0];
+  const SphereCircle reference{{sphere["center"][0].get<double>(), sphere["center"][1].get<double>()},
+                               sphere["radius"].get<double>()};
+  const auto& images = relight["images"];
+  ASSERT_EQ(images.size(), sphere["lights"].size());
+  // Load at full resolution; the mean image (a black sphere on a lit platform, highlights
+  // averaged away) for the sphere search.
+  std::vector<core::Image> frames(images.size());
+  {
+    // Two decoders at once (JPEG decoding dominates this test).
+    auto load = [&](std::size_t first) {
+      for (std::size_t k = first; k < images.size(); k += 2)
+        frames[k] = core::ReadImage(dir / images[k]["filename"].get<std::string>(), {core::ReadOptions::Decode::kAuto, 1});
+    };
+    auto other = std::async(std::launch::async, load, 1);
+    load(0);
+    other.get();
+  }
+  core::Image mean_image(frames[0].width(), frames[0].height(), 1);
+  for (const auto& f : frames)
+    for (std::size_t i = 0; i < f.size(); ++i) mean_image.data()[i] += f.data()[i] / static_cast<float>(images.size());
+  // The platform under the sphere is a larger circle: bound the radius (a user gives the same
+  // hint on the command line).
+  FindSphereOptions fso;
+  fso.min_radius_px = 150;
+  fso.max_radius_px = 500;
+  const auto found = FindSphere(mean_image, fso);
+  ASSERT_TRUE(found.has_value());
+  const double centre_err = (found->centre_px - reference.centre_px).norm();
+  const double radius_err = found->radius_px - reference.radius_px;
+  std::printf("sphere: found centre (%.2f, %.2f) r %.2f; ReLight (%.2f, %.2f) r %.2f: centre %.2f px, radius %+.2f px\n",
+              found->centre_px.x(), found->centre_px.y(), found->radius_px, reference.centre_px.x(),
+              reference.centre_px.y(), reference.radius_px, centre_err, radius_err);
+  // ReLight's circle passes through three points a user clicked; ours is fitted to the whole
+  // outline (steepest edge of the mean image). They differ by a few pixels.
+  EXPECT_LT(centre_err, 10.0);
+  EXPECT_LT(std::abs(radius_err), 10.0);
+
+  std::vector<double> px_err, deg_err, deg_err_ref_circle;
+  int found_count = 0;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const Highlight h = FindHighlight(frames[k], *found);
+    const Eigen::Vector2d ref_px(sphere["lights"][k][0].get<double>(), sphere["lights"][k][1].get<double>());
+    const auto& d = images[k]["direction"];
+    const Eigen::Vector3d ref_dir(d["x"].get<double>(), d["y"].get<double>(), d["z"].get<double>());
+    if (!h.found) {
+      std::printf("  image %2zu: no highlight (%s)\n", k, h.note.c_str());
+      continue;
+    }
+    ++found_count;
+    px_err.push_back((h.pixel - ref_px).norm());
+    const auto dir_ours = ReflectOrthographic(*found, h.pixel);
+    const auto dir_refc = ReflectOrthographic(reference, h.pixel);
+    if (dir_ours) deg_err.push_back(AngleDeg(*dir_ours, ref_dir));
+    if (dir_refc) deg_err_ref_circle.push_back(AngleDeg(*dir_refc, ref_dir));
+    if (px_err.back() > 2)
+      std::printf("  image %2zu: highlight (%.1f, %.1f) vs (%.1f, %.1f): %.2f px, confidence %.2f %s\n", k, h.pixel.x(),
+                  h.pixel.y(), ref_px.x(), ref_px.y(), px_err.back(), h.confidence, h.note.c_str());
+  }
+  std::printf("marble: %d/%zu highlights; median %.3f px (max %.2f) from ReLight; directions median %.3f° (max %.2f°), "
+              "with ReLight's circle %.3f°\n",
+              found_count, frames.size(), Median(px_err), *std::max_element(px_err.begin(), px_err.end()),
+              Median(deg_err), *std::max_element(deg_err.begin(), deg_err.end()), Median(deg_err_ref_circle));
+  EXPECT_GE(found_count, 38);
+  EXPECT_LT(Median(px_err), 1.0);
+  // Directions on ReLight's own circle compare our highlight → reflection with theirs; on our
+  // circle they also carry the circle difference above.
+  EXPECT_LT(Median(deg_err_ref_circle), 1.0);
+  EXPECT_LT(Median(deg_err), 4.0);
+}
+
+TEST(RealSpheres, ChromeDirectionsAgainstAnotherImplementation) {
+  PHOTORIG_REQUIRE_DATA(dir, "uw_psm_chrome");
+  const core::Image mask = core::ReadImage(dir / "chrome" / "chrome.mask.png", {core::ReadOptions::Decode::kLinear, 1});
+  const auto circle = CircleFromMask(mask.view());
+  ASSERT_TRUE(circle.has_value());
+  std::printf("chrome sphere from mask: centre (%.2f, %.2f) r %.2f px\n", circle->centre_px.x(), circle->centre_px.y(),
+              circle->radius_px);
+  // Reference: first line the count, then one "x y z" per image (x right, y up, z toward camera).
+  const std::string text = core::ReadFile(dir / "reference_lights_xiumingzhang.txt");
+  std::istringstream in(text);
+  int n = 0;
+  in >> n;
+  ASSERT_EQ(n, 12);
+  std::vector<double> diffs;
+  for (int k = 0; k < n; ++k) {
+    Eigen::Vector3d ref;
+    in >> ref.x() >> ref.y() >> ref.z();
+    const core::Image img =
+        core::ReadImage(dir / "chrome" / ("chrome." + std::to_string(k) + ".png"), {core::ReadOptions::Decode::kAuto, 1});
+    const Highlight h = FindHighlight(img, *circle);
+    ASSERT_TRUE(h.found) << "image " << k << ": " << h.note;
+    const auto d = ReflectOrthographic(*circle, h.pixel);
+    ASSERT_TRUE(d.has_value());
+    diffs.push_back(AngleDeg(*d, ref.normalized()));
+    std::printf("  chrome.%d: highlight (%.2f, %.2f) conf %.2f -> (%.3f, %.3f, %.3f) vs (%.3f, %.3f, %.3f): %.2f°\n", k,
+                h.pixel.x(), h.pixel.y(), h.confidence, d->x(), d->y(), d->z(), ref.x(), ref.y(), ref.z(), diffs.back());
+  }
+  std::printf("uw_psm_chrome: median %.2f°, max %.2f° from reference_lights_xiumingzhang.txt\n", Median(diffs),
+              *std::max_element(diffs.begin(), diffs.end()));
+  // Another implementation, not the truth: a loose bound that still catches a wrong frame or a
+  // missed highlight (those give tens of degrees).
+  EXPECT_LT(Median(diffs), 10.0);
+}
+
+}  // namespace
+}  // namespace photorig::calibration
