@@ -385,6 +385,8 @@ int FakeV4l2Device::DoIoctl(unsigned long request, void* arg) {
     case VIDIOC_STREAMOFF: {
       if (*static_cast<int*>(arg) != V4L2_BUF_TYPE_VIDEO_CAPTURE) return Fail(EINVAL);
       streaming_ = false;
+      // A stall that was reached is over after a restart (the camera recovered).
+      if (options_.stall_at_sequence >= 0 && next_k_ >= options_.stall_at_sequence) options_.stall_at_sequence = -1;
       queued_.clear();
       done_.clear();
       for (auto& b : buffers_) b.state = Buffer::kUser;  // every buffer returns to the application

@@ -56,7 +56,8 @@ struct FakeV4l2Options {
   std::set<int64_t> drop_sequences;     // these frames are never delivered
   int drop_every = 0;                   // > 0: every Nth frame (sequence % N == N-1) is dropped
   std::set<int64_t> corrupt_sequences;  // delivered with V4L2_BUF_FLAG_ERROR
-  int64_t stall_at_sequence = -1;       // ≥ 0: no frame for stall_ms before this one
+  int64_t stall_at_sequence = -1;       // ≥ 0: no frame for stall_ms before this one (once: a
+                                        // STREAMOFF after it was reached ends it)
   double stall_ms = 0;
   int64_t unplug_at_sequence = -1;      // ≥ 0: the device vanishes when this frame is due
   bool timestamps_at_start = true;      // SOE timestamps (false: end of frame)

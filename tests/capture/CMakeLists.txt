@@ -1,0 +1,5 @@
+photorig_add_test(MODULE capture NAME leds SRCS leds_test.cpp LINK photorig_capture TIMEOUT 60)
+photorig_add_test(MODULE capture NAME v4l2 SRCS v4l2_test.cpp LINK photorig_capture opencv_core opencv_imgcodecs TIMEOUT 60)
+photorig_add_test(MODULE capture NAME sequencer SRCS sequencer_test.cpp LINK photorig_capture TIMEOUT 120)
+photorig_add_test(MODULE capture NAME daemon SRCS daemon_test.cpp LINK photorig_capture TIMEOUT 180)
+add_dependencies(test_capture_daemon photorigd)
