@@ -26,9 +26,9 @@ struct MaterialSpec {
   Eigen::Vector3d ks{0.30, 0.30, 0.30};  // specular albedo, [0, 10]
   double exponent = 60;               // Blinn-Phong n, [1, 10^4]
   double s_amplitude = 0.04;          // max |s| component, [0, 1]
-  double height_amplitude_mm = 0.25;  // bump height, [0, 10]
-  double bump_radius_mm = 1.2;        // bump size (Gaussian sigma), > 0
-  double bump_density_per_mm2 = 0.15; // bumps per mm², [0, 10]
+  double height_amplitude_mm = 0.5;   // bump height, [0, 10]
+  double bump_radius_mm = 0.6;        // bump size (Gaussian sigma), > 0
+  double bump_density_per_mm2 = 0.3;  // bumps per mm², [0, 10]
 
   bool IsValid(std::string* why) const;
 };

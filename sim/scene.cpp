@@ -54,6 +54,15 @@ Eigen::Isometry3d CamFromSampleOfMount(const rigconfig::CameraMount& mount) {
   return sample_from_cam.inverse();
 }
 
+double SampleResponse(const Eigen::Vector3d& normal, const Eigen::Vector3d& light, const Eigen::Vector3d& view,
+                      double kd, double ks, double exponent, const Eigen::Vector3d& s) {
+  const double nl = normal.dot(light);
+  if (nl <= 0) return 0;
+  const Eigen::Vector3d half = core::HalfVector(light, view);
+  const double fr = core::BlinnPhongFromCosines(nl, normal.dot(half), kd, ks, exponent);
+  return std::max(0.0, core::SrfReconstruct(fr, s.data(), half.data()));
+}
+
 namespace {
 
 // Ray–sphere intersection: nearest t > 0, or < 0 when missed. `d` need not be unit.
@@ -341,12 +350,9 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
             const double d2 = lv.squaredNorm();
             const Eigen::Vector3d L = lv / std::sqrt(d2);
             if (N.dot(L) <= 0 || material_->Shadowed(P.x(), P.y(), led.pos)) continue;
-            const Eigen::Vector3d H = core::HalfVector(L, V);
-            const double nl = N.dot(L), nh = N.dot(H);
             for (int c = 0; c < 3; ++c) {
-              const double fr = core::BlinnPhongFromCosines<double>(nl, nh, albedo_[p][c], m.ks[c], m.exponent);
-              const Eigen::Vector3f sc = material_->S(P.x(), P.y(), c);
-              const double f = std::max(0.0, core::SrfReconstruct<double>(fr, sc.cast<double>().eval().data(), H.data()));
+              const double f = SampleResponse(N, L, V, albedo_[p][c], m.ks[c], m.exponent,
+                                              material_->S(P.x(), P.y(), c).cast<double>());
               colour[c] += static_cast<float>(f / d2) * led.intensity[c];
             }
           }

@@ -135,6 +135,12 @@ class Scene {
   std::vector<SphereSample> sphere_samples_;
 };
 
+// The sample's response f* for one colour channel — the renderer's shading, exposed for the
+// physics tests: BlinnPhong(N, L, V; kd, ks, n) + s·H (core/blinn_phong.h), clamped at 0
+// (a surface does not emit). Unit vectors, sample frame; 0 when N·L <= 0.
+double SampleResponse(const Eigen::Vector3d& normal, const Eigen::Vector3d& light, const Eigen::Vector3d& view,
+                      double kd, double ks, double exponent, const Eigen::Vector3d& s);
+
 // Projects the rig's camera mount to cam_from_sample (no perturbation).
 Eigen::Isometry3d CamFromSampleOfMount(const rigconfig::CameraMount& mount);
 

@@ -563,7 +563,8 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     core::WriteFileAtomic(truth_dir / "truth.json", truth.dump(1));
     calib.flat_field = "flat_field.exr";
     core::WriteCalibration(truth_dir / "calibration.json", calib);
-    WriteFloatImage(truth_dir / "flat_field.exr", scene.Vignetting());
+    // A fixed DateTime keeps the file byte-identical between runs (OpenEXR would stamp now).
+    WriteFloatImage(truth_dir / "flat_field.exr", scene.Vignetting(), {{"DateTime", "1970:01:01 00:00:01"}});
     const core::Image maps = scene.TruthMaps();
     core::Material material(w, h, Scene::TruthChannelNames());
     std::copy(maps.data(), maps.data() + maps.size(), material.data());

@@ -1,0 +1,3 @@
+photorig_add_test(MODULE sim NAME apriltag SRCS apriltag_test.cpp LINK photorig_sim apriltag::apriltag)
+photorig_add_test(MODULE sim NAME physics SRCS physics_test.cpp LINK photorig_sim)
+photorig_add_test(MODULE sim NAME simulate SRCS simulate_test.cpp LINK photorig_sim)
