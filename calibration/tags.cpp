@@ -106,8 +106,9 @@ std::vector<TagDetection> TagDetector::Detect(const core::ImageView<const uint8_
     t.id = det->id;
     t.hamming = det->hamming;
     t.decision_margin = det->decision_margin;
-    t.centre = {det->c[0], det->c[1]};
-    for (int k = 0; k < 4; ++k) t.corners[k] = {det->p[k][0], det->p[k][1]};
+    // AprilTag puts pixel (0, 0)'s centre at (0.5, 0.5); photorig (like OpenCV) at (0, 0).
+    t.centre = {det->c[0] - kAprilTagPixelOffset, det->c[1] - kAprilTagPixelOffset};
+    for (int k = 0; k < 4; ++k) t.corners[k] = {det->p[k][0] - kAprilTagPixelOffset, det->p[k][1] - kAprilTagPixelOffset};
     out.push_back(t);
   }
   apriltag_detections_destroy(detections);

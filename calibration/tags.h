@@ -37,6 +37,10 @@ struct TagDetectorOptions {
   bool IsValid(std::string* why) const;
 };
 
+// AprilTag's own coordinates put the centre of pixel (0, 0) at (0.5, 0.5); TagDetection
+// subtracts this so that it matches OpenCV and the rest of photorig (centre at (0, 0)).
+inline constexpr double kAprilTagPixelOffset = 0.5;
+
 // One detected tag. Corners are in pixels (x right, y down, the centre of the top-left pixel
 // is (0, 0)), in AprilTag's order: counter-clockwise in the image starting at the tag's
 // bottom-left (tag frame: (-1,-1), (1,-1), (1,1), (-1,1) with tag y pointing up on print).

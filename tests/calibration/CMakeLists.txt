@@ -1,4 +1,5 @@
 # Calibration tests: synthetic ground truth (always run) and real photographs (skip with 77
+photorig_add_test(MODULE calibration NAME synthetic SRCS synthetic_test.cpp synthetic.cpp LINK photorig_calibration)
 # when ../shared/data is absent).
 
 

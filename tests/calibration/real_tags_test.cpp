@@ -29,7 +29,8 @@ std::vector<Expected> ReadExpected(const std::filesystem::path& path) {
     if (std::sscanf(line.c_str(), "%d, (%lf %lf), (%lf %lf), (%lf %lf), (%lf %lf)", &e.id, &v[0], &v[1], &v[2], &v[3],
                     &v[4], &v[5], &v[6], &v[7]) != 9)
       continue;
-    for (int k = 0; k < 4; ++k) e.corners[k] = {v[2 * k], v[2 * k + 1]};
+    // Upstream's files are in AprilTag's raw convention (pixel centres at +0.5); ours at 0.
+    for (int k = 0; k < 4; ++k) e.corners[k] = {v[2 * k] - kAprilTagPixelOffset, v[2 * k + 1] - kAprilTagPixelOffset};
     out.push_back(e);
   }
   return out;
