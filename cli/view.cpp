@@ -1,7 +1,162 @@
+// photorig view MATERIAL [DATASET]: real-time relighting, or --snapshot for an offscreen frame.
+#include <cmath>
+#include <iostream>
+#include <map>
+#include <sstream>
+
 #include "cli/commands.h"
+#include "core/error.h"
+#include "core/material.h"
+#include "viewer/viewer.h"
 
 namespace photorig::cli {
+namespace {
 
-void RegisterView(CLI::App& app) { RegisterNotBuilt(app, "view", "relight a material in real time", "issue 7"); }
+struct ViewArgs {
+  std::string material;
+  std::string dataset;
+  std::string snapshot;
+  std::string light = "0,0,1";
+  std::string view;
+  std::string size;
+  std::string window = "1280x800";
+  std::string mode = "full";
+  std::string geometry = "plane";
+  std::string tone = "clamp";
+  std::string precision;
+  float exposure = 0.0f;
+  float residual_gain = 1.0f;
+  float error_gain = 4.0f;
+  int max_texture_size = 0;
+  int frames = 0;
+  bool no_vsync = false;
+  bool no_overlay = false;
+};
+
+std::array<float, 3> ParseVector(const std::string& text, const std::string& option) {
+  std::array<float, 3> v{};
+  std::stringstream s(text);
+  std::string part;
+  int i = 0;
+  while (std::getline(s, part, ',')) {
+    if (i >= 3) break;
+    try {
+      std::size_t used = 0;
+      v[i] = std::stof(part, &used);
+      if (used != part.size()) throw std::invalid_argument(part);
+    } catch (const std::exception&) {
+      throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected x,y,z (three numbers), got '" + text + "'");
+    }
+    ++i;
+  }
+  if (i != 3 || std::getline(s, part, ','))
+    throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected x,y,z (three numbers), got '" + text + "'");
+  if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) || v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
+    throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected a finite non-zero vector, got '" + text + "'");
+  return v;
+}
+
+void ParseSize(const std::string& text, const std::string& option, int* w, int* h) {
+  const auto x = text.find('x');
+  try {
+    if (x == std::string::npos) throw std::invalid_argument(text);
+    std::size_t a = 0, b = 0;
+    *w = std::stoi(text.substr(0, x), &a);
+    *h = std::stoi(text.substr(x + 1), &b);
+    if (a != x || b != text.size() - x - 1 || *w < 1 || *h < 1) throw std::invalid_argument(text);
+  } catch (const std::exception&) {
+    throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected WxH with positive integers, got '" + text + "'");
+  }
+}
+
+template <typename E>
+E ParseEnum(const std::string& text, const std::string& option, const std::map<std::string, E>& names) {
+  auto it = names.find(text);
+  if (it != names.end()) return it->second;
+  std::string list;
+  for (const auto& [k, v] : names) list += (list.empty() ? "" : ", ") + k;
+  throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected one of " + list + ", got '" + text + "'");
+}
+
+void Run(const ViewArgs& a) {
+  using namespace photorig::viewer;
+  const core::Material material = core::ReadMaterial(a.material);
+  RenderSettings settings;
+  settings.light = ParseVector(a.light, "--light");
+  if (!a.view.empty()) settings.view = ParseVector(a.view, "--view");
+  settings.mode = ParseEnum<DisplayMode>(a.mode, "--mode",
+                                         {{"full", DisplayMode::kFull}, {"phong", DisplayMode::kPhong},
+                                          {"residual", DisplayMode::kResidual}, {"normals", DisplayMode::kNormals},
+                                          {"photo", DisplayMode::kPhoto}, {"error", DisplayMode::kError}});
+  settings.geometry = ParseEnum<Geometry>(a.geometry, "--geometry", {{"plane", Geometry::kPlane}, {"sphere", Geometry::kSphere}});
+  settings.tone = ParseEnum<ToneMap>(a.tone, "--tone",
+                                     {{"clamp", ToneMap::kClamp}, {"reinhard", ToneMap::kReinhard}, {"aces", ToneMap::kAces}});
+  settings.exposure_ev = a.exposure;
+  settings.residual_gain = a.residual_gain;
+  settings.error_gain = a.error_gain;
+  const std::map<std::string, TexturePrecision> precisions = {{"half", TexturePrecision::kHalf},
+                                                              {"float", TexturePrecision::kFloat}};
+  std::optional<std::filesystem::path> dataset;
+  if (!a.dataset.empty()) dataset = a.dataset;
+
+  if (!a.snapshot.empty()) {
+    SnapshotOptions options;
+    options.output = a.snapshot;
+    options.render = settings;
+    if (!a.size.empty()) ParseSize(a.size, "--size", &options.width, &options.height);
+    if (!a.precision.empty()) options.precision = ParseEnum(a.precision, "--precision", precisions);
+    options.max_texture_size = a.max_texture_size;
+    options.dataset = dataset;
+    std::string why;
+    if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "--snapshot"}, why);
+    const SnapshotSummary summary = Snapshot(material, options);
+    for (const auto& m : summary.messages) std::cerr << "photorig view: " << m << "\n";
+    std::cout << "wrote " << a.snapshot << ": " << summary.BriefReport() << "\n";
+    return;
+  }
+  ViewerOptions options;
+  options.initial = settings;
+  ParseSize(a.window, "--window", &options.width, &options.height);
+  if (!a.precision.empty()) options.precision = ParseEnum(a.precision, "--precision", precisions);
+  options.dataset = dataset;
+  options.vsync = !a.no_vsync;
+  options.overlay = !a.no_overlay;
+  options.max_frames = a.frames;
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "--window"}, why);
+  const ViewSummary summary = RunViewer(material, options);
+  std::cout << summary.BriefReport() << "\n";
+}
+
+}  // namespace
+
+void RegisterView(CLI::App& app) {
+  auto args = std::make_shared<ViewArgs>();
+  CLI::App* sub = app.add_subcommand("view", "relight a material in real time (GLFW + OpenGL 3.3), or --snapshot to a PNG");
+  sub->footer(
+      "Controls: left drag = light, right drag = view, arrows = light (Ctrl: view; Shift: fine), 1-6 or M = mode,\n"
+      "G = plane/sphere, A/D/W/S = spin the sphere, +/- = exposure, 0 = reset exposure, T = tone map,\n"
+      "[ ] = residual/error gain, C = side-by-side photo on/off, H = overlay, R = reset, Q/Esc = quit.\n"
+      "Needs a display; on a headless machine run under `xvfb-run -a`. See docs/viewer.md.");
+  sub->add_option("material", args->material, "material .exr written by `photorig fit`")->required();
+  sub->add_option("dataset", args->dataset, "the captured dataset (enables side-by-side photo and error modes)");
+  sub->add_option("--snapshot", args->snapshot, "render one frame offscreen to this .png (or .exr) and exit");
+  sub->add_option("--light", args->light, "light direction x,y,z (sample frame; normalised)")->capture_default_str();
+  sub->add_option("--view", args->view, "view direction x,y,z (default: the material's)");
+  sub->add_option("--size", args->size, "snapshot size WxH (default: the material's size; 512x512 for a sphere)");
+  sub->add_option("--window", args->window, "window size WxH")->capture_default_str();
+  sub->add_option("--mode", args->mode, "full | phong | residual | normals | photo | error")->capture_default_str();
+  sub->add_option("--geometry", args->geometry, "plane | sphere")->capture_default_str();
+  sub->add_option("--tone", args->tone, "tone map: clamp | reinhard | aces")->capture_default_str();
+  sub->add_option("--exposure", args->exposure, "exposure in stops (EV)")->capture_default_str();
+  sub->add_option("--residual-gain", args->residual_gain, "residual mode: 0.5 + gain * s.H")->capture_default_str();
+  sub->add_option("--error-gain", args->error_gain, "error mode: |render - photo| * gain")->capture_default_str();
+  sub->add_option("--precision", args->precision, "texture precision half | float (default: float for --snapshot, half interactive)");
+  sub->add_option("--max-texture-size", args->max_texture_size, "cap the texture size below GL_MAX_TEXTURE_SIZE (0 = GL's)");
+  sub->add_option("--frames", args->frames, "interactive: close after this many frames (0 = run until closed)");
+  sub->add_flag("--no-vsync", args->no_vsync, "interactive: do not wait for vertical sync");
+  sub->add_flag("--no-overlay", args->no_overlay, "interactive: start with the overlay hidden");
+  sub->callback([args] { Run(*args); });
+}
 
 }  // namespace photorig::cli

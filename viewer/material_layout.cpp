@@ -1,0 +1,274 @@
+#include "viewer/material_layout.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "core/blinn_phong.h"
+#include "core/error.h"
+
+namespace photorig::viewer {
+namespace {
+
+const char* const kColour[3] = {"R", "G", "B"};
+
+std::array<float, 3> ReadTriple(const nlohmann::json& params, const char* key, const std::string& source) {
+  if (!params.contains(key) || !params[key].is_array() || params[key].size() != 3)
+    core::ThrowInput(source, 0, std::string("material params: '") + key + "' must be [r,g,b]");
+  std::array<float, 3> out{};
+  for (int c = 0; c < 3; ++c) {
+    if (!params[key][c].is_number())
+      core::ThrowInput(source, 0, std::string("material params: '") + key + "' must hold numbers");
+    out[c] = params[key][c].get<float>();
+    if (!std::isfinite(out[c]))
+      core::ThrowInput(source, 0, std::string("material params: '") + key + "' must be finite");
+  }
+  return out;
+}
+
+}  // namespace
+
+const char* ModelName(Model model) {
+  switch (model) {
+    case Model::kPhongSrf: return "phong+srf";
+    case Model::kPhong: return "phong";
+    case Model::kPtm: return "ptm";
+    case Model::kPtmLrgb: return "ptm-lrgb";
+    case Model::kHsh2: return "hsh2";
+    case Model::kHsh3: return "hsh3";
+  }
+  return "?";
+}
+
+std::optional<Model> ParseModel(const std::string& name) {
+  for (Model m : AllModels())
+    if (name == ModelName(m)) return m;
+  if (name == "paper") return Model::kPhongSrf;
+  return std::nullopt;
+}
+
+std::vector<Model> AllModels() {
+  return {Model::kPhongSrf, Model::kPhong, Model::kPtm, Model::kPtmLrgb, Model::kHsh2, Model::kHsh3};
+}
+
+bool IsPhong(Model model) { return model == Model::kPhongSrf || model == Model::kPhong; }
+
+int BasisTerms(Model model) {
+  switch (model) {
+    case Model::kPtm:
+    case Model::kPtmLrgb: return 6;
+    case Model::kHsh2: return 4;
+    case Model::kHsh3: return 9;
+    default: return 0;
+  }
+}
+
+std::vector<std::string> CoefficientChannels(Model model) {
+  std::vector<std::string> names;
+  switch (model) {
+    case Model::kPhongSrf:
+      for (const char* c : kColour)
+        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
+      break;
+    case Model::kPhong: break;
+    case Model::kPtm:
+    case Model::kHsh2:
+    case Model::kHsh3: {
+      const std::string prefix = model == Model::kPtm ? "ptm." : "hsh.";
+      for (const char* c : kColour)
+        for (int j = 0; j < BasisTerms(model); ++j) names.push_back(prefix + c + "." + std::to_string(j));
+      break;
+    }
+    case Model::kPtmLrgb:
+      for (int j = 0; j < 6; ++j) names.push_back("ptm.Y." + std::to_string(j));
+      for (const char* c : kColour) names.push_back(std::string("rgb.") + c);
+      break;
+  }
+  return names;
+}
+
+void PtmBasis(const float* l, float* b) {
+  const float u = l[0], v = l[1];
+  b[0] = u * u, b[1] = v * v, b[2] = u * v, b[3] = u, b[4] = v, b[5] = 1.0f;
+}
+
+void HshBasis(int order, const float* l, float* h) {
+  constexpr float kPi = 3.14159265358979f;
+  const float z = std::min(1.0f, std::max(0.0f, l[2]));  // cos θ, θ clamped to [0, 90°]
+  const float phi = std::atan2(l[1], l[0]);
+  const float t = std::sqrt(std::max(0.0f, z - z * z));
+  h[0] = 1.0f / std::sqrt(2.0f * kPi);
+  h[1] = std::sqrt(6.0f / kPi) * std::cos(phi) * t;
+  h[2] = std::sqrt(3.0f / (2.0f * kPi)) * (-1.0f + 2.0f * z);
+  h[3] = std::sqrt(6.0f / kPi) * std::sin(phi) * t;
+  if (order < 3) return;
+  h[4] = std::sqrt(30.0f / kPi) * std::cos(2.0f * phi) * (-z + z * z);
+  h[5] = std::sqrt(30.0f / kPi) * std::cos(phi) * (-1.0f + 2.0f * z) * t;
+  h[6] = std::sqrt(5.0f / (2.0f * kPi)) * (1.0f - 6.0f * z + 6.0f * z * z);
+  h[7] = std::sqrt(30.0f / kPi) * std::sin(phi) * (-1.0f + 2.0f * z) * t;
+  h[8] = std::sqrt(30.0f / kPi) * (-z + z * z) * std::sin(2.0f * phi);
+}
+
+void LightBasis(Model model, const float* l, float* out) {
+  switch (model) {
+    case Model::kPtm:
+    case Model::kPtmLrgb: PtmBasis(l, out); return;
+    case Model::kHsh2: HshBasis(2, l, out); return;
+    case Model::kHsh3: HshBasis(3, l, out); return;
+    default: return;
+  }
+}
+
+bool PackOptions::IsValid(std::string* why) const {
+  if (max_texture_size < 1) {
+    if (why) *why = "PackOptions::max_texture_size = " + std::to_string(max_texture_size) + ", must be >= 1";
+    return false;
+  }
+  return true;
+}
+
+std::string PackSummary::BriefReport() const {
+  if (!ok) return "material not packed";
+  std::ostringstream s;
+  s << "packed (downsample " << downsample << ")";
+  if (!message.empty()) s << ": " << message;
+  return s.str();
+}
+
+PackedMaterial PackMaterial(const core::Material& material, const PackOptions& options, PackSummary* summary) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  const std::string source = material.source.string();
+  const auto model = ParseModel(material.model);
+  if (!model) {
+    core::ThrowInput(source, 0, "unknown material model '" + material.model +
+                                    "' (the viewer knows phong+srf, phong, ptm, ptm-lrgb, hsh2, hsh3)");
+  }
+  if (material.width() < 1 || material.height() < 1) core::ThrowInput(source, 0, "material has no pixels");
+  PackedMaterial out;
+  out.model = *model;
+  const int mask = material.RequireChannel("mask");
+  const int normal[3] = {material.RequireChannel("normal.x"), material.RequireChannel("normal.y"),
+                         material.RequireChannel("normal.z")};
+  const std::vector<std::string> coef_names = CoefficientChannels(*model);
+  std::vector<int> coef;
+  for (const auto& name : coef_names) coef.push_back(material.RequireChannel(name));
+  out.coefficients = static_cast<int>(coef.size());
+
+  const auto& params = material.params;
+  if (IsPhong(*model)) {
+    out.lobe.kd = ReadTriple(params, "kd", source);
+    out.lobe.ks = ReadTriple(params, "ks", source);
+    out.lobe.n = ReadTriple(params, "n", source);
+    for (float& n : out.lobe.n) n = static_cast<float>(core::ClampExponent(double(n)));
+  }
+  if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
+    const auto v = ReadTriple(params, "view", source);
+    const float norm = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    if (norm > 0) out.view = {v[0] / norm, v[1] / norm, v[2] / norm};
+  }
+  if (params.contains("camera") && params["camera"].is_object()) {
+    const auto& cam = params["camera"];
+    PixelCamera c;
+    try {
+      c.fx = cam.at("fx").get<float>();
+      c.fy = cam.at("fy").get<float>();
+      c.cx = cam.at("cx").get<float>();
+      c.cy = cam.at("cy").get<float>();
+      const auto& r = cam.at("cam_from_sample").at("rotation");
+      // sample_from_cam = cam_from_sample^T
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) c.sample_from_cam[j * 3 + i] = r.at(i).at(j).get<float>();
+    } catch (const nlohmann::json::exception& e) {
+      core::ThrowInput(source, 0, std::string("material params 'camera': ") + e.what());
+    }
+    out.camera = c;
+  }
+
+  // Downsample by powers of two until both sides fit the GL limit.
+  int factor = 1;
+  while ((material.width() + factor - 1) / factor > options.max_texture_size ||
+         (material.height() + factor - 1) / factor > options.max_texture_size)
+    factor *= 2;
+  out.source_width = material.width();
+  out.source_height = material.height();
+  out.downsample = factor;
+  out.width = (material.width() + factor - 1) / factor;
+  out.height = (material.height() + factor - 1) / factor;
+  std::string message;
+  if (factor > 1) {
+    std::ostringstream s;
+    s << "material " << material.width() << "x" << material.height() << " exceeds GL_MAX_TEXTURE_SIZE "
+      << options.max_texture_size << ": downsampled by " << factor << " to " << out.width << "x" << out.height;
+    message = s.str();
+  }
+
+  const int planes = 1 + out.coefficient_planes();
+  out.planes.assign(planes, std::vector<float>(std::size_t(out.width) * out.height * 4, 0.0f));
+  std::vector<float> acc(std::size_t(4) * planes);
+  for (int y = 0; y < out.height; ++y) {
+    for (int x = 0; x < out.width; ++x) {
+      std::fill(acc.begin(), acc.end(), 0.0f);
+      int count = 0;
+      for (int sy = y * factor; sy < std::min(material.height(), (y + 1) * factor); ++sy) {
+        for (int sx = x * factor; sx < std::min(material.width(), (x + 1) * factor); ++sx) {
+          ++count;
+          const float m = material.at(sx, sy, mask);
+          for (int a = 0; a < 3; ++a) acc[a] += material.at(sx, sy, normal[a]);
+          acc[3] += m;
+          for (int i = 0; i < out.coefficients; ++i) acc[4 + i] += material.at(sx, sy, coef[i]);
+          acc[4 + out.coefficients] += m;
+        }
+      }
+      const std::size_t o = (std::size_t(y) * out.width + x) * 4;
+      const float inv = 1.0f / float(count);
+      if (factor > 1) {
+        float norm = std::sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+        if (!(norm > 0)) acc[0] = acc[1] = 0, acc[2] = norm = 1;
+        for (int a = 0; a < 3; ++a) out.planes[0][o + a] = acc[a] / norm;
+      } else {
+        for (int a = 0; a < 3; ++a) out.planes[0][o + a] = acc[a];
+      }
+      out.planes[0][o + 3] = acc[3] * inv;
+      for (int i = 0; i <= out.coefficients; ++i)
+        out.planes[1 + i / 4][o + i % 4] = acc[4 + i] * (factor > 1 ? inv : 1.0f);
+    }
+  }
+
+  // Flat sample: every masked pixel carries the very same normal.
+  std::optional<std::array<float, 3>> flat;
+  bool is_flat = true;
+  for (std::size_t i = 0; i < std::size_t(out.width) * out.height && is_flat; ++i) {
+    const float* p = &out.planes[0][i * 4];
+    if (!(p[3] > 0.5f)) continue;
+    if (!flat) {
+      flat = std::array<float, 3>{p[0], p[1], p[2]};
+    } else if (p[0] != (*flat)[0] || p[1] != (*flat)[1] || p[2] != (*flat)[2]) {
+      is_flat = false;
+    }
+  }
+  if (is_flat) out.flat_normal = flat.value_or(std::array<float, 3>{0, 0, 1});
+
+  if (summary) {
+    summary->ok = true;
+    summary->downsample = factor;
+    summary->message = message;
+  }
+  return out;
+}
+
+FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::array<float, 3>& light,
+                                     const std::array<float, 3>& view) {
+  FrameConstants k;
+  core::HalfVector(light.data(), view.data(), k.half.data());
+  if (material.flat_normal && IsPhong(material.model)) {
+    const float nl = core::Dot3(material.flat_normal->data(), light.data());
+    const float nh = core::Dot3(material.flat_normal->data(), k.half.data());
+    for (int c = 0; c < 3; ++c)
+      k.flat_fr[c] = core::BlinnPhongFromCosines(nl, nh, material.lobe.kd[c], material.lobe.ks[c], material.lobe.n[c]);
+  }
+  LightBasis(material.model, light.data(), k.basis.data());
+  return k;
+}
+
+}  // namespace photorig::viewer

@@ -1,0 +1,99 @@
+#pragma once
+// How a material file becomes GPU textures: the model's layout (mirrors fit/models.h, whose
+// CPU reconstruction the viewer's shaders are held to by tests/viewer/parity_test.cpp), the
+// packing of its per-pixel terms into RGBA textures, downsampling to the GL size limit, and
+// the per-frame quantities that are the same for every pixel (half vector, flat-normal f_r,
+// the light basis of the linear models). No GL here: everything is testable on the CPU.
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/material.h"
+
+namespace photorig::viewer {
+
+enum class Model { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3 };
+
+// "phong+srf" (also "paper"), "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3".
+const char* ModelName(Model model);
+std::optional<Model> ParseModel(const std::string& name);
+std::vector<Model> AllModels();
+bool IsPhong(Model model);  // phong or phong+srf
+
+// Per-pixel coefficient channels of the model in file order (besides mask and normals), e.g.
+// s.R.x s.R.y s.R.z s.G.x ... for phong+srf (9), ptm.R.0..5 ptm.G.0..5 ptm.B.0..5 for ptm.
+std::vector<std::string> CoefficientChannels(Model model);
+// Number of light-basis terms (6 for ptm*, 4 / 9 for hsh2 / hsh3; 0 for the Phong models).
+int BasisTerms(Model model);
+
+// Light bases, the same formulas as fit/models.h (PtmBasis, HshBasis). `l` unit, sample frame.
+void PtmBasis(const float* l, float* b);
+void HshBasis(int order, const float* l, float* h);
+// The model's basis at light l into out[0..BasisTerms) (no-op for Phong models).
+void LightBasis(Model model, const float* l, float* out);
+
+// The global Blinn-Phong lobe (paper eq. 2) from the material's params JSON.
+struct Lobe {
+  std::array<float, 3> kd = {0, 0, 0};
+  std::array<float, 3> ks = {0, 0, 0};
+  std::array<float, 3> n = {1, 1, 1};  // clamped to [core::kMinExponent, core::kMaxExponent]
+};
+
+// A perspective camera over the sample (params "camera"): the view direction differs per pixel.
+struct PixelCamera {
+  float fx = 1, fy = 1, cx = 0, cy = 0;                    // pixels, of the material's full size
+  std::array<float, 9> sample_from_cam = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major rotation
+};
+
+// The material packed for upload: `textures` RGBA planes of width × height floats each.
+//  - plane 0: normal.x, normal.y, normal.z, mask;
+//  - planes 1..: the coefficient channels in file order followed by the mask, four per plane
+//    (slot i of the coefficients is plane 1 + i / 4, component i % 4).
+struct PackedMaterial {
+  Model model = Model::kPhongSrf;
+  int width = 0, height = 0;              // of the textures (after downsampling)
+  int source_width = 0, source_height = 0;  // of the file
+  int downsample = 1;                     // factor applied (1, 2, 4, ...)
+  int coefficients = 0;                   // number of coefficient slots (without the mask)
+  std::vector<std::vector<float>> planes; // RGBA, row 0 = the material's row 0 (top)
+  Lobe lobe;                              // Phong models only
+  std::array<float, 3> view = {0, 0, 1};  // params "view" (unit)
+  std::optional<PixelCamera> camera;
+  // Set when every masked pixel has the same normal (a flat sample, the paper's setting):
+  // then f_r is one value per frame and the shader needs no normal fetch.
+  std::optional<std::array<float, 3>> flat_normal;
+
+  int coefficient_planes() const { return (coefficients + 1 + 3) / 4; }  // +1: the mask slot
+};
+
+struct PackOptions {
+  // Largest texture side the GL allows (GL_MAX_TEXTURE_SIZE); larger materials are box-
+  // downsampled by powers of two until both sides fit. Must be >= 1.
+  int max_texture_size = 16384;
+  bool IsValid(std::string* why) const;
+};
+
+struct PackSummary {
+  bool ok = false;
+  int downsample = 1;
+  std::string message;  // e.g. "material 20000x10 exceeds GL_MAX_TEXTURE_SIZE 16384: downsampled by 2"
+  std::string BriefReport() const;
+};
+
+// Validates the model name, channels and params (InputError naming material.source) and packs.
+PackedMaterial PackMaterial(const core::Material& material, const PackOptions& options,
+                            PackSummary* summary = nullptr);
+
+// What is the same for every pixel of a frame with a directional light and one view vector,
+// computed on the CPU with core/blinn_phong.h exactly as the CPU renderer does.
+struct FrameConstants {
+  std::array<float, 3> half = {0, 0, 1};  // normalize(L + V), 0 when L = -V
+  std::array<float, 3> flat_fr = {0, 0, 0};  // f_r per channel for the flat normal (if any)
+  std::array<float, 9> basis = {};        // the linear models' light basis
+};
+FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::array<float, 3>& light,
+                                     const std::array<float, 3>& view);
+
+}  // namespace photorig::viewer

@@ -1,0 +1,312 @@
+#include "viewer/shaders.h"
+
+#include <sstream>
+
+namespace photorig::viewer {
+namespace {
+
+// Shared prelude: the Blinn-Phong lobe mirrors core/blinn_phong.h guard for guard, the bases
+// mirror fit/models.h (PtmBasis, HshBasis), sRGB mirrors core::LinearToSrgb.
+const char* const kRelightBody = R"GLSL(
+in vec2 v_uv;
+out vec4 o_color;
+
+uniform sampler2D u_normal_mask;            // normal.xyz, mask
+uniform sampler2D u_coef[COEF_PLANES];      // coefficients in file order, then the mask
+#if PHOTO
+uniform sampler2D u_photo;                  // linear RGB, normalised like the fit's input
+#endif
+uniform vec3 u_light;        // L, unit (plane: sample frame; sphere: display frame)
+uniform vec3 u_view;         // V, unit
+uniform vec3 u_half;         // normalize(L + V), computed once per frame on the CPU
+uniform vec3 u_flat_fr;      // f_r for the flat normal, computed once per frame on the CPU
+uniform vec3 u_flat_normal;
+uniform vec3 u_kd;
+uniform vec3 u_ks;
+uniform vec3 u_n;
+uniform float u_basis[9];    // light basis of ptm / hsh, once per frame
+uniform int u_mode;
+uniform float u_exposure_scale;  // 2^EV
+uniform int u_tonemap;
+uniform int u_encode;            // 1: sRGB-encode the output
+uniform float u_residual_gain;
+uniform float u_error_gain;
+uniform vec3 u_background;
+uniform vec2 u_source_size;      // the material file's size in pixels
+uniform vec4 u_intrinsics;       // fx, fy, cx, cy (per-pixel view)
+uniform mat3 u_sample_from_cam;
+uniform mat3 u_object_from_world;  // sphere spin
+
+const float kPi = 3.14159265358979;
+
+float ClampedPow(float c, float e) { return c > 0.0 ? exp(e * log(c)) : 0.0; }
+
+vec3 HalfVector(vec3 l, vec3 v) {
+  vec3 h = l + v;
+  float n2 = dot(h, h);
+  return n2 > 1e-24 ? h * (1.0 / sqrt(n2)) : vec3(0.0);
+}
+
+vec3 BlinnPhong(vec3 n, vec3 l, vec3 h) {
+  float nl = dot(n, l);
+  if (!(nl > 0.0)) return vec3(0.0);
+  float nh = dot(n, h);
+  return u_kd * nl + u_ks * vec3(ClampedPow(nh, u_n.r), ClampedPow(nh, u_n.g), ClampedPow(nh, u_n.b));
+}
+
+void PtmBasis(vec3 l, out float b[9]) {
+  b[0] = l.x * l.x; b[1] = l.y * l.y; b[2] = l.x * l.y; b[3] = l.x; b[4] = l.y; b[5] = 1.0;
+  b[6] = 0.0; b[7] = 0.0; b[8] = 0.0;
+}
+
+void HshBasis(int order, vec3 l, out float h[9]) {
+  float z = min(1.0, max(0.0, l.z));
+  float phi = (l.x == 0.0 && l.y == 0.0) ? 0.0 : atan(l.y, l.x);
+  float t = sqrt(max(0.0, z - z * z));
+  h[0] = 1.0 / sqrt(2.0 * kPi);
+  h[1] = sqrt(6.0 / kPi) * cos(phi) * t;
+  h[2] = sqrt(3.0 / (2.0 * kPi)) * (-1.0 + 2.0 * z);
+  h[3] = sqrt(6.0 / kPi) * sin(phi) * t;
+  h[4] = 0.0; h[5] = 0.0; h[6] = 0.0; h[7] = 0.0; h[8] = 0.0;
+  if (order < 3) return;
+  h[4] = sqrt(30.0 / kPi) * cos(2.0 * phi) * (-z + z * z);
+  h[5] = sqrt(30.0 / kPi) * cos(phi) * (-1.0 + 2.0 * z) * t;
+  h[6] = sqrt(5.0 / (2.0 * kPi)) * (1.0 - 6.0 * z + 6.0 * z * z);
+  h[7] = sqrt(30.0 / kPi) * sin(phi) * (-1.0 + 2.0 * z) * t;
+  h[8] = sqrt(30.0 / kPi) * (-z + z * z) * sin(2.0 * phi);
+}
+
+float Srgb(float v) {
+  if (v <= 0.0) return 0.0;
+  return v <= 0.0031308 ? v * 12.92 : 1.055 * pow(v, 1.0 / 2.4) - 0.055;
+}
+
+vec3 Display(vec3 c) {
+  c *= u_exposure_scale;
+  if (u_tonemap == 1) {
+    c = c / (vec3(1.0) + max(c, vec3(0.0)));
+  } else if (u_tonemap == 2) {  // Narkowicz's ACES fit
+    c = max(c, vec3(0.0));
+    c = (c * (2.51 * c + 0.03)) / (c * (2.43 * c + 0.59) + 0.14);
+  }
+  c = clamp(c, 0.0, 1.0);
+  return u_encode == 1 ? vec3(Srgb(c.r), Srgb(c.g), Srgb(c.b)) : c;
+}
+
+float Finite(float v) { return (isnan(v) || isinf(v)) ? 0.0 : v; }
+
+#define COEF(i) C[(i) / 4][(i) % 4]
+
+void main() {
+  vec2 uv = v_uv;
+  vec3 L = u_light;
+  vec3 V = u_view;
+  vec3 H = u_half;
+#if SPHERE
+  vec2 s = vec2(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0);
+  float r2 = dot(s, s);
+  if (r2 > 1.0) { o_color = vec4(u_background, 1.0); return; }
+  vec3 no = u_object_from_world * vec3(s, sqrt(1.0 - r2));   // sphere normal, object frame
+  uv = vec2(0.5 + atan(no.x, no.z) / (2.0 * kPi), acos(clamp(no.y, -1.0, 1.0)) / kPi);
+  vec3 t = vec3(no.z, 0.0, -no.x);
+  t = dot(t, t) > 1e-12 ? normalize(t) : vec3(1.0, 0.0, 0.0);
+  vec3 b = cross(no, t);
+  vec3 lo = u_object_from_world * u_light;
+  vec3 vo = u_object_from_world * u_view;
+  L = vec3(dot(lo, t), dot(lo, b), dot(lo, no));   // tangent (sample) frame
+  V = vec3(dot(vo, t), dot(vo, b), dot(vo, no));
+  H = HalfVector(L, V);
+#endif
+  vec4 C[COEF_PLANES];
+  FETCH_COEFFICIENTS
+  float mask = COEF(COEF_COUNT);
+#if FLAT && !SPHERE
+  vec3 N = u_flat_normal;
+#else
+  vec3 N = texture(u_normal_mask, uv).xyz;
+#endif
+  if (!(mask > 0.5)) { o_color = vec4(u_background, 1.0); return; }
+#if PER_PIXEL_VIEW && !SPHERE
+  vec2 px = uv * u_source_size;
+  vec3 ray = u_sample_from_cam * vec3((px.x - u_intrinsics.z) / u_intrinsics.x,
+                                      (px.y - u_intrinsics.w) / u_intrinsics.y, 1.0);
+  V = -normalize(ray);
+  H = HalfVector(L, V);
+#endif
+#if NAIVE
+  H = HalfVector(L, V);
+#endif
+  vec3 fr = vec3(0.0);
+  vec3 res = vec3(0.0);
+  vec3 f;
+#if MODEL_PHONG_SRF || MODEL_PHONG
+#if FLAT && !SPHERE && !PER_PIXEL_VIEW
+  fr = u_flat_fr;
+#else
+  fr = BlinnPhong(N, L, H);
+#endif
+#if MODEL_PHONG_SRF
+  res = vec3(dot(vec3(COEF(0), COEF(1), COEF(2)), H), dot(vec3(COEF(3), COEF(4), COEF(5)), H),
+             dot(vec3(COEF(6), COEF(7), COEF(8)), H));
+#endif
+  f = fr + res;
+#else
+  float bas[9];
+#if SPHERE || NAIVE
+#if MODEL_PTM || MODEL_PTM_LRGB
+  PtmBasis(L, bas);
+#else
+  HshBasis(BASIS_TERMS == 9 ? 3 : 2, L, bas);
+#endif
+#else
+  for (int j = 0; j < 9; ++j) bas[j] = u_basis[j];
+#endif
+  LINEAR_MODEL
+  fr = f;
+#endif
+  f = vec3(Finite(f.r), Finite(f.g), Finite(f.b));
+  vec3 outc;
+  if (u_mode == 1) {
+    outc = Display(fr);
+  } else if (u_mode == 2) {
+    outc = clamp(vec3(0.5) + u_residual_gain * res, 0.0, 1.0);
+  } else if (u_mode == 3) {
+    outc = clamp(vec3(0.5) + 0.5 * N, 0.0, 1.0);
+#if PHOTO
+  } else if (u_mode == 4) {
+    outc = Display(texture(u_photo, uv).rgb);
+  } else if (u_mode == 5) {
+    outc = Display(abs(f - texture(u_photo, uv).rgb) * u_error_gain);
+#endif
+  } else {
+    outc = Display(f);
+  }
+  o_color = vec4(outc, 1.0);
+}
+)GLSL";
+
+const char* ModelDefine(Model model) {
+  switch (model) {
+    case Model::kPhongSrf: return "MODEL_PHONG_SRF";
+    case Model::kPhong: return "MODEL_PHONG";
+    case Model::kPtm: return "MODEL_PTM";
+    case Model::kPtmLrgb: return "MODEL_PTM_LRGB";
+    case Model::kHsh2: return "MODEL_HSH2";
+    case Model::kHsh3: return "MODEL_HSH3";
+  }
+  return "MODEL_UNKNOWN";
+}
+
+// The linear models' per-channel sums, unrolled in the CPU's order (j = 0, 1, ...).
+std::string LinearModelCode(Model model) {
+  std::ostringstream s;
+  const int m = BasisTerms(model);
+  if (model == Model::kPtmLrgb) {
+    s << "float lum = 0.0;";
+    for (int j = 0; j < m; ++j) s << " lum += COEF(" << j << ") * bas[" << j << "];";
+    s << " f = vec3(COEF(6), COEF(7), COEF(8)) * lum;";
+    return s.str();
+  }
+  s << "f = vec3(0.0);";
+  for (int c = 0; c < 3; ++c)
+    for (int j = 0; j < m; ++j) s << " f[" << c << "] += COEF(" << c * m + j << ") * bas[" << j << "];";
+  return s.str();
+}
+
+}  // namespace
+
+const char* ToString(Geometry geometry) { return geometry == Geometry::kPlane ? "plane" : "sphere"; }
+
+const char* ToString(DisplayMode mode) {
+  switch (mode) {
+    case DisplayMode::kFull: return "full";
+    case DisplayMode::kPhong: return "phong";
+    case DisplayMode::kResidual: return "residual";
+    case DisplayMode::kNormals: return "normals";
+    case DisplayMode::kPhoto: return "photo";
+    case DisplayMode::kError: return "error";
+  }
+  return "?";
+}
+
+const char* ToString(ToneMap tone) {
+  switch (tone) {
+    case ToneMap::kClamp: return "clamp";
+    case ToneMap::kReinhard: return "reinhard";
+    case ToneMap::kAces: return "aces";
+  }
+  return "?";
+}
+
+std::string ShaderKey::ToString() const {
+  std::ostringstream s;
+  s << ModelName(model) << (flat ? " flat" : " normals") << (per_pixel_view ? " perspective" : "") << " "
+    << viewer::ToString(geometry) << (photo ? " +photo" : "") << (naive ? " naive" : "");
+  return s.str();
+}
+
+const std::string& RelightVertexShader() {
+  static const std::string source = R"GLSL(#version 330 core
+out vec2 v_uv;
+void main() {
+  // Triangle strip over the viewport: (0,0) (1,0) (0,1) (1,1); v_uv.y = 0 at the top row.
+  vec2 c = vec2(float(gl_VertexID & 1), float((gl_VertexID >> 1) & 1));
+  v_uv = vec2(c.x, 1.0 - c.y);
+  gl_Position = vec4(c * 2.0 - 1.0, 0.0, 1.0);
+}
+)GLSL";
+  return source;
+}
+
+std::string RelightFragmentShader(const ShaderKey& key) {
+  std::ostringstream s;
+  s << "#version 330 core\n";
+  for (Model m : AllModels()) s << "#define " << ModelDefine(m) << " " << (m == key.model ? 1 : 0) << "\n";
+  s << "#define COEF_PLANES " << key.coefficient_planes << "\n"
+    << "#define COEF_COUNT " << key.coefficients << "\n"
+    << "#define BASIS_TERMS " << BasisTerms(key.model) << "\n"
+    << "#define FLAT " << (key.flat ? 1 : 0) << "\n"
+    << "#define PER_PIXEL_VIEW " << (key.per_pixel_view ? 1 : 0) << "\n"
+    << "#define SPHERE " << (key.geometry == Geometry::kSphere ? 1 : 0) << "\n"
+    << "#define PHOTO " << (key.photo ? 1 : 0) << "\n"
+    << "#define NAIVE " << (key.naive ? 1 : 0) << "\n";
+  s << "#define FETCH_COEFFICIENTS";
+  for (int i = 0; i < key.coefficient_planes; ++i) s << " C[" << i << "] = texture(u_coef[" << i << "], uv);";
+  s << "\n#define LINEAR_MODEL " << (IsPhong(key.model) ? std::string() : LinearModelCode(key.model)) << "\n";
+  s << kRelightBody;
+  return s.str();
+}
+
+const std::string& TextVertexShader() {
+  static const std::string source = R"GLSL(#version 330 core
+layout(location = 0) in vec2 a_pos;   // pixels, origin top left
+layout(location = 1) in vec2 a_uv;
+layout(location = 2) in vec4 a_color;
+uniform vec2 u_viewport;
+out vec2 v_uv;
+out vec4 v_color;
+void main() {
+  v_uv = a_uv;
+  v_color = a_color;
+  gl_Position = vec4(a_pos.x / u_viewport.x * 2.0 - 1.0, 1.0 - a_pos.y / u_viewport.y * 2.0, 0.0, 1.0);
+}
+)GLSL";
+  return source;
+}
+
+const std::string& TextFragmentShader() {
+  static const std::string source = R"GLSL(#version 330 core
+in vec2 v_uv;
+in vec4 v_color;
+uniform sampler2D u_font;
+out vec4 o_color;
+void main() {
+  // uv < 0 marks the background box (no glyph lookup).
+  float a = v_uv.x < 0.0 ? 1.0 : texture(u_font, v_uv).r;
+  o_color = vec4(v_color.rgb, v_color.a * a);
+}
+)GLSL";
+  return source;
+}
+
+}  // namespace photorig::viewer

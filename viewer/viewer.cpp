@@ -1,0 +1,583 @@
+#include "viewer/viewer.h"
+
+#define GLFW_INCLUDE_NONE
+#include <GLFW/glfw3.h>
+#include <epoxy/gl.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <iomanip>
+#include <map>
+#include <sstream>
+
+#include "core/dataset.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "viewer/font.h"
+#include "viewer/gl_context.h"
+
+namespace photorig::viewer {
+namespace {
+
+constexpr double kRadToDeg = 57.29577951308232;
+
+struct Rect {
+  int x = 0, y = 0, width = 0, height = 0;
+};
+
+// The largest rectangle of the content's aspect ratio centred in `area` (GL coordinates).
+Rect FitRect(int content_w, int content_h, const Rect& area) {
+  const double scale = std::min(double(area.width) / content_w, double(area.height) / content_h);
+  Rect r;
+  r.width = std::max(1, int(std::lround(content_w * scale)));
+  r.height = std::max(1, int(std::lround(content_h * scale)));
+  r.x = area.x + (area.width - r.width) / 2;
+  r.y = area.y + (area.height - r.height) / 2;
+  return r;
+}
+
+std::array<float, 3> Normalized(std::array<float, 3> v) {
+  const float n = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  if (n > 0) v = {v[0] / n, v[1] / n, v[2] / n};
+  return v;
+}
+
+// Cursor → a direction on the upper hemisphere (x right, y up, z toward the viewer).
+std::array<float, 3> HemisphereFromCursor(double cx, double cy, int width, int height) {
+  const double radius = 0.5 * std::min(width, height);
+  double x = (cx - 0.5 * width) / radius, y = (0.5 * height - cy) / radius;
+  double r2 = x * x + y * y;
+  if (r2 > 0.999) {
+    const double s = std::sqrt(0.999 / r2);
+    x *= s, y *= s, r2 = 0.999;
+  }
+  return {float(x), float(y), float(std::sqrt(1.0 - r2))};
+}
+
+// Moves a direction by azimuth / elevation steps (degrees), keeping it above the horizon.
+std::array<float, 3> Nudge(const std::array<float, 3>& d, double d_azimuth, double d_elevation) {
+  double el = std::asin(std::clamp(double(d[2]), -1.0, 1.0)) * kRadToDeg;
+  double az = std::atan2(double(d[1]), double(d[0])) * kRadToDeg;
+  el = std::clamp(el + d_elevation, 1.0, 90.0);
+  az += d_azimuth;
+  const double e = el / kRadToDeg, a = az / kRadToDeg;
+  return {float(std::cos(e) * std::cos(a)), float(std::cos(e) * std::sin(a)), float(std::sin(e))};
+}
+
+std::string FormatDirection(const std::array<float, 3>& d) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << d[0] << " " << d[1] << " " << d[2];
+  const double el = std::asin(std::clamp(double(d[2]), -1.0, 1.0)) * kRadToDeg;
+  const double az = std::atan2(double(d[1]), double(d[0])) * kRadToDeg;
+  s << std::setprecision(0) << " (EL " << el << " AZ " << az << ")";
+  return s.str();
+}
+
+// The overlay: lines of text in the bitmap font over a translucent box, top left.
+class Overlay {
+ public:
+  Overlay() {
+    program_ = BuildProgram(TextVertexShader(), TextFragmentShader(), "overlay text");
+    const FontAtlas atlas = BuildFontAtlas();
+    atlas_w_ = atlas.width;
+    atlas_h_ = atlas.height;
+    glGenTextures(1, &font_);
+    glBindTexture(GL_TEXTURE_2D, font_);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_R8, atlas.width, atlas.height, 0, GL_RED, GL_UNSIGNED_BYTE, atlas.pixels.data());
+    glGenVertexArrays(1, &vao_);
+    glGenBuffers(1, &vbo_);
+    glBindVertexArray(vao_);
+    glBindBuffer(GL_ARRAY_BUFFER, vbo_);
+    glEnableVertexAttribArray(0);
+    glEnableVertexAttribArray(1);
+    glEnableVertexAttribArray(2);
+    glVertexAttribPointer(0, 2, GL_FLOAT, GL_FALSE, 8 * sizeof(float), reinterpret_cast<void*>(0));
+    glVertexAttribPointer(1, 2, GL_FLOAT, GL_FALSE, 8 * sizeof(float), reinterpret_cast<void*>(2 * sizeof(float)));
+    glVertexAttribPointer(2, 4, GL_FLOAT, GL_FALSE, 8 * sizeof(float), reinterpret_cast<void*>(4 * sizeof(float)));
+    glBindVertexArray(0);
+  }
+  ~Overlay() {
+    glDeleteProgram(program_);
+    glDeleteTextures(1, &font_);
+    glDeleteBuffers(1, &vbo_);
+    glDeleteVertexArrays(1, &vao_);
+  }
+  Overlay(const Overlay&) = delete;
+  Overlay& operator=(const Overlay&) = delete;
+
+  void Draw(const std::vector<std::string>& lines, int viewport_w, int viewport_h, int scale) {
+    std::vector<float> v;
+    auto quad = [&](float x0, float y0, float x1, float y1, float u0, float v0, float u1, float v1, float a) {
+      const float c[4] = {1.0f, 1.0f, 1.0f, a};
+      const float bg[4] = {0.0f, 0.0f, 0.0f, a};
+      const float* col = u0 < 0 ? bg : c;
+      const float corners[6][4] = {{x0, y0, u0, v0}, {x1, y0, u1, v0}, {x0, y1, u0, v1},
+                                   {x1, y0, u1, v0}, {x1, y1, u1, v1}, {x0, y1, u0, v1}};
+      for (const auto& k : corners) v.insert(v.end(), {k[0], k[1], k[2], k[3], col[0], col[1], col[2], col[3]});
+    };
+    std::size_t longest = 0;
+    for (const auto& l : lines) longest = std::max(longest, l.size());
+    const float pad = 4.0f * scale;
+    quad(0, 0, longest * kCellWidth * scale + 2 * pad, lines.size() * kCellHeight * scale + 2 * pad, -1, -1, -1, -1, 0.6f);
+    for (std::size_t row = 0; row < lines.size(); ++row) {
+      for (std::size_t i = 0; i < lines[row].size(); ++i) {
+        int cc = 0, cr = 0;
+        AtlasCell(lines[row][i], &cc, &cr);
+        const float x0 = pad + i * kCellWidth * scale, y0 = pad + row * kCellHeight * scale;
+        const float u0 = float(cc * kCellWidth) / atlas_w_, v0 = float(cr * kCellHeight) / atlas_h_;
+        const float u1 = float((cc + 1) * kCellWidth) / atlas_w_, v1 = float((cr + 1) * kCellHeight) / atlas_h_;
+        quad(x0, y0, x0 + kCellWidth * scale, y0 + kCellHeight * scale, u0, v0, u1, v1, 1.0f);
+      }
+    }
+    glViewport(0, 0, viewport_w, viewport_h);
+    glEnable(GL_BLEND);
+    glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
+    glUseProgram(program_);
+    glUniform2f(glGetUniformLocation(program_, "u_viewport"), float(viewport_w), float(viewport_h));
+    glUniform1i(glGetUniformLocation(program_, "u_font"), 0);
+    glActiveTexture(GL_TEXTURE0);
+    glBindTexture(GL_TEXTURE_2D, font_);
+    glBindVertexArray(vao_);
+    glBindBuffer(GL_ARRAY_BUFFER, vbo_);
+    glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(v.size() * sizeof(float)), v.data(), GL_STREAM_DRAW);
+    glDrawArrays(GL_TRIANGLES, 0, GLsizei(v.size() / 8));
+    glBindVertexArray(0);
+    glDisable(GL_BLEND);
+  }
+
+ private:
+  GLuint program_ = 0, font_ = 0, vao_ = 0, vbo_ = 0;
+  int atlas_w_ = 1, atlas_h_ = 1;
+};
+
+std::unique_ptr<GlContext> RequireContext(const GlContextOptions& options) {
+  std::string why;
+  auto context = GlContext::Create(options, &why);
+  if (!context) throw std::runtime_error(why);
+  return context;
+}
+
+PackedMaterial PackForContext(const core::Material& material, const GlContext& context, int max_texture_size,
+                              std::vector<std::string>* messages) {
+  PackOptions pack;
+  pack.max_texture_size = context.max_texture_size() > 0 ? context.max_texture_size() : 16384;
+  if (max_texture_size > 0) pack.max_texture_size = std::min(pack.max_texture_size, max_texture_size);
+  PackSummary summary;
+  PackedMaterial packed = PackMaterial(material, pack, &summary);
+  if (!summary.message.empty()) {
+    PHOTORIG_LOG(kWarning) << material.source.string() << ": " << summary.message;
+    if (messages) messages->push_back(summary.message);
+  }
+  return packed;
+}
+
+}  // namespace
+
+// --- snapshot ----------------------------------------------------------------------------------
+
+bool SnapshotOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (width < 0 || height < 0) return fail("snapshot size must be positive (got " + std::to_string(width) + "x" + std::to_string(height) + ")");
+  if (width > 16384 || height > 16384) return fail("snapshot size must be at most 16384x16384");
+  const auto& l = render.light;
+  if (!(std::isfinite(l[0]) && std::isfinite(l[1]) && std::isfinite(l[2])) || l[0] * l[0] + l[1] * l[1] + l[2] * l[2] < 1e-12f)
+    return fail("light must be a finite non-zero vector");
+  if (render.view) {
+    const auto& v = *render.view;
+    if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) || v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
+      return fail("view must be a finite non-zero vector");
+  }
+  if (!std::isfinite(render.exposure_ev) || std::abs(render.exposure_ev) > 30) return fail("exposure must be within ±30 EV");
+  if ((render.mode == DisplayMode::kPhoto || render.mode == DisplayMode::kError) && !dataset)
+    return fail(std::string("mode '") + ToString(render.mode) + "' needs a dataset");
+  if (max_texture_size < 0) return fail("max_texture_size must be >= 0");
+  return true;
+}
+
+std::string SnapshotSummary::BriefReport() const {
+  if (!ok) return "snapshot not run";
+  std::ostringstream s;
+  s << width << "x" << height << " on " << gl_renderer << " [" << shader << "] in " << std::fixed << std::setprecision(1)
+    << milliseconds << " ms";
+  if (downsample > 1) s << ", material downsampled by " << downsample;
+  if (photo_index >= 0) s << ", photo #" << photo_index;
+  return s.str();
+}
+
+int NearestLight(const core::Dataset& dataset, const std::array<float, 3>& light, double* angle_degrees) {
+  const auto l = Normalized(light);
+  int best = -1;
+  double best_dot = -2;
+  for (int k = 0; k < dataset.lights.size(); ++k) {
+    const auto& d = dataset.lights.lights[k].direction_in_sample;
+    const double dot = d.x() * l[0] + d.y() * l[1] + d.z() * l[2];
+    if (dot > best_dot) best_dot = dot, best = k;
+  }
+  if (angle_degrees) *angle_degrees = std::acos(std::clamp(best_dot, -1.0, 1.0)) * kRadToDeg;
+  return best;
+}
+
+NearestPhoto LoadNearestPhoto(const core::Dataset& dataset, const std::array<float, 3>& light) {
+  NearestPhoto out;
+  out.index = NearestLight(dataset, light, &out.angle_degrees);
+  if (out.index < 0) core::ThrowInput(dataset.descriptor, 0, "dataset has no lights");
+  core::ReadOptions read = dataset.read;
+  read.channels = 3;
+  out.image = core::ReadImage(dataset.images[out.index], read);
+  const double scale = out.index < int(dataset.exposure_scale.size()) ? dataset.exposure_scale[out.index] : 1.0;
+  const Eigen::Vector3f intensity = dataset.lights.lights[out.index].intensity;
+  float* p = out.image.data();
+  for (std::size_t i = 0; i < out.image.size(); i += 3)
+    for (int c = 0; c < 3; ++c) p[i + c] = float(p[i + c] * scale / std::max(1e-6f, intensity[c]));
+  return out;
+}
+
+core::Image RenderOffscreen(const core::Material& material, const SnapshotOptions& options, SnapshotSummary* summary) {
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "snapshot"}, why);
+  SnapshotSummary local;
+  SnapshotSummary& s = summary ? *summary : local;
+  GlContextOptions gl;
+  gl.width = 16;
+  gl.height = 16;
+  auto context = RequireContext(gl);
+  s.gl_renderer = context->renderer();
+  PackedMaterial packed = PackForContext(material, *context, options.max_texture_size, &s.messages);
+  s.downsample = packed.downsample;
+  const bool sphere = options.render.geometry == Geometry::kSphere;
+  int width = options.width, height = options.height;
+  if (width == 0 && height == 0) {
+    width = sphere ? 512 : packed.width;
+    height = sphere ? 512 : packed.height;
+  } else if (width == 0 || height == 0) {
+    // One side given: keep the material's aspect ratio.
+    const double aspect = sphere ? 1.0 : double(packed.width) / packed.height;
+    if (width == 0) width = std::max(1, int(std::lround(height * aspect)));
+    if (height == 0) height = std::max(1, int(std::lround(width / aspect)));
+  }
+  std::optional<core::Dataset> dataset;
+  Renderer renderer(std::move(packed), options.precision);
+  if (options.dataset) {
+    dataset = core::OpenDataset(*options.dataset);
+    NearestPhoto photo = LoadNearestPhoto(*dataset, options.render.light);
+    s.photo_index = photo.index;
+    renderer.SetPhoto(photo.image);
+  }
+  context->ThrowOnErrors("material upload");
+  const auto start = std::chrono::steady_clock::now();
+  OffscreenTarget target(width, height);
+  target.Bind();
+  const auto& bg = options.render.background;
+  glClearColor(bg[0], bg[1], bg[2], 1.0f);
+  glClear(GL_COLOR_BUFFER_BIT);
+  RenderSettings settings = options.render;
+  settings.light = Normalized(settings.light);
+  if (settings.view) settings.view = Normalized(*settings.view);
+  const Rect rect = sphere ? FitRect(1, 1, Rect{0, 0, width, height})
+                           : FitRect(renderer.material().width, renderer.material().height, Rect{0, 0, width, height});
+  renderer.Draw(settings, rect.x, rect.y, rect.width, rect.height);
+  core::Image image = target.ReadRgb();
+  context->ThrowOnErrors("snapshot draw");
+  s.milliseconds = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  ShaderKey key;
+  s.shader = std::string(ModelName(renderer.material().model)) + (renderer.material().flat_normal ? " flat" : " normals") +
+             " " + ToString(options.render.geometry);
+  s.width = width;
+  s.height = height;
+  s.ok = true;
+  return image;
+}
+
+SnapshotSummary Snapshot(const core::Material& material, const SnapshotOptions& options) {
+  SnapshotSummary summary;
+  core::Image image = RenderOffscreen(material, options, &summary);
+  core::WriteOptions write;
+  // The shader already produced display values (sRGB-encoded unless settings.srgb is off):
+  // write them as they are.
+  write.bits = 8;
+  const std::string ext = options.output.extension().string();
+  if (ext == ".exr") write.bits = 32;
+  if (ext == ".tif" || ext == ".tiff") write.bits = 16;
+  write.encode = core::WriteOptions::Encode::kLinear;
+  write.metadata["photorig:light"] = FormatDirection(options.render.light);
+  core::WriteImage(options.output, image.view(), write);
+  return summary;
+}
+
+// --- interactive -------------------------------------------------------------------------------
+
+bool ViewerOptions::IsValid(std::string* why) const {
+  if (width < 64 || height < 64 || width > 16384 || height > 16384) {
+    if (why) *why = "window size must be within 64..16384 (got " + std::to_string(width) + "x" + std::to_string(height) + ")";
+    return false;
+  }
+  if (max_frames < 0) {
+    if (why) *why = "max_frames must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+std::string ViewSummary::BriefReport() const {
+  if (!ok) return "viewer not run";
+  std::ostringstream s;
+  s << frames << " frames, " << std::fixed << std::setprecision(2) << mean_frame_ms << " ms/frame on " << gl_renderer;
+  return s.str();
+}
+
+namespace {
+
+struct ViewState {
+  RenderSettings settings;
+  bool overlay = true;
+  bool compare = true;
+  bool has_dataset = false;
+  bool quit = false;
+};
+
+void OnKey(GLFWwindow* window, int key, int /*scancode*/, int action, int mods) {
+  if (action != GLFW_PRESS && action != GLFW_REPEAT) return;
+  auto* st = static_cast<ViewState*>(glfwGetWindowUserPointer(window));
+  RenderSettings& s = st->settings;
+  const bool shift = (mods & GLFW_MOD_SHIFT) != 0;
+  const double step = shift ? 1.0 : 5.0;
+  auto& target = (mods & GLFW_MOD_CONTROL) ? *(s.view ? &*s.view : (s.view = std::array<float, 3>{0, 0, 1}, &*s.view))
+                                           : s.light;
+  switch (key) {
+    case GLFW_KEY_ESCAPE:
+    case GLFW_KEY_Q: st->quit = true; break;
+    case GLFW_KEY_LEFT: target = Nudge(target, step, 0); break;
+    case GLFW_KEY_RIGHT: target = Nudge(target, -step, 0); break;
+    case GLFW_KEY_UP: target = Nudge(target, 0, step); break;
+    case GLFW_KEY_DOWN: target = Nudge(target, 0, -step); break;
+    case GLFW_KEY_1: s.mode = DisplayMode::kFull; break;
+    case GLFW_KEY_2: s.mode = DisplayMode::kPhong; break;
+    case GLFW_KEY_3: s.mode = DisplayMode::kResidual; break;
+    case GLFW_KEY_4: s.mode = DisplayMode::kNormals; break;
+    case GLFW_KEY_5: if (st->has_dataset) s.mode = DisplayMode::kPhoto; break;
+    case GLFW_KEY_6: if (st->has_dataset) s.mode = DisplayMode::kError; break;
+    case GLFW_KEY_M: {
+      const int count = st->has_dataset ? 6 : 4;
+      s.mode = static_cast<DisplayMode>((static_cast<int>(s.mode) + 1) % count);
+      break;
+    }
+    case GLFW_KEY_G: s.geometry = s.geometry == Geometry::kPlane ? Geometry::kSphere : Geometry::kPlane; break;
+    case GLFW_KEY_EQUAL:
+    case GLFW_KEY_KP_ADD: s.exposure_ev += 0.25f; break;
+    case GLFW_KEY_MINUS:
+    case GLFW_KEY_KP_SUBTRACT: s.exposure_ev -= 0.25f; break;
+    case GLFW_KEY_0: s.exposure_ev = 0; break;
+    case GLFW_KEY_T: s.tone = static_cast<ToneMap>((static_cast<int>(s.tone) + 1) % 3); break;
+    case GLFW_KEY_RIGHT_BRACKET: s.residual_gain *= 2; s.error_gain *= 2; break;
+    case GLFW_KEY_LEFT_BRACKET: s.residual_gain /= 2; s.error_gain /= 2; break;
+    case GLFW_KEY_A: s.sphere_yaw -= 0.1f; break;
+    case GLFW_KEY_D: s.sphere_yaw += 0.1f; break;
+    case GLFW_KEY_W: s.sphere_pitch -= 0.1f; break;
+    case GLFW_KEY_S: s.sphere_pitch += 0.1f; break;
+    case GLFW_KEY_C: st->compare = !st->compare; break;
+    case GLFW_KEY_H: st->overlay = !st->overlay; break;
+    case GLFW_KEY_R: s.light = {0, 0, 1}, s.view.reset(), s.exposure_ev = 0, s.sphere_yaw = s.sphere_pitch = 0; break;
+    default: break;
+  }
+}
+
+}  // namespace
+
+ViewSummary RunViewer(const core::Material& material, const ViewerOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "view"}, why);
+  ViewSummary summary;
+  std::optional<core::Dataset> dataset;
+  if (options.dataset) dataset = core::OpenDataset(*options.dataset);
+  GlContextOptions gl;
+  gl.width = options.width;
+  gl.height = options.height;
+  gl.visible = true;
+  gl.vsync = options.vsync;
+  gl.title = "photorig view - " + material.source.filename().string();
+  auto context = RequireContext(gl);
+  summary.gl_renderer = context->renderer();
+  PHOTORIG_LOG(kInfo) << "OpenGL " << context->version() << " on " << context->renderer()
+                      << (context->has_debug_output() ? " (KHR_debug on)" : "");
+  Renderer renderer(PackForContext(material, *context, 0, nullptr), options.precision);
+  Overlay overlay;
+  context->ThrowOnErrors("viewer set-up");
+
+  ViewState state;
+  state.settings = options.initial;
+  state.settings.background = {0.08f, 0.08f, 0.09f};
+  state.overlay = options.overlay;
+  state.has_dataset = dataset.has_value();
+  glfwSetWindowUserPointer(context->window(), &state);
+  glfwSetKeyCallback(context->window(), OnKey);
+
+  std::map<int, core::Image> photos;  // a small cache of decoded photos
+  std::deque<int> photo_order;
+  int photo_index = -1;
+  double photo_angle = 0;
+  std::deque<double> frame_ms;
+  double total_ms = 0;
+  auto last = std::chrono::steady_clock::now();
+  while (!glfwWindowShouldClose(context->window()) && !state.quit &&
+         (options.max_frames == 0 || summary.frames < options.max_frames)) {
+    glfwPollEvents();
+    int win_w = 0, win_h = 0, fb_w = 0, fb_h = 0;
+    glfwGetWindowSize(context->window(), &win_w, &win_h);
+    glfwGetFramebufferSize(context->window(), &fb_w, &fb_h);
+    if (fb_w <= 0 || fb_h <= 0) continue;  // minimised
+    double cx = 0, cy = 0;
+    glfwGetCursorPos(context->window(), &cx, &cy);
+    if (glfwGetMouseButton(context->window(), GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS)
+      state.settings.light = HemisphereFromCursor(cx, cy, win_w, win_h);
+    if (glfwGetMouseButton(context->window(), GLFW_MOUSE_BUTTON_RIGHT) == GLFW_PRESS)
+      state.settings.view = HemisphereFromCursor(cx, cy, win_w, win_h);
+
+    const bool compare = dataset && state.compare;
+    if (dataset) {
+      double angle = 0;
+      const int k = NearestLight(*dataset, state.settings.light, &angle);
+      photo_angle = angle;
+      if (k != photo_index && k >= 0) {
+        auto it = photos.find(k);
+        if (it == photos.end()) {
+          NearestPhoto p = LoadNearestPhoto(*dataset, state.settings.light);
+          it = photos.emplace(k, std::move(p.image)).first;
+          photo_order.push_back(k);
+          if (photo_order.size() > 16) photos.erase(photo_order.front()), photo_order.pop_front();
+        }
+        renderer.SetPhoto(it->second);
+        photo_index = k;
+      }
+    }
+
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    glViewport(0, 0, fb_w, fb_h);
+    glClearColor(state.settings.background[0], state.settings.background[1], state.settings.background[2], 1.0f);
+    glClear(GL_COLOR_BUFFER_BIT);
+    const bool sphere = state.settings.geometry == Geometry::kSphere;
+    const int cw = sphere ? 1 : renderer.material().width, ch = sphere ? 1 : renderer.material().height;
+    if (compare) {
+      RenderSettings left = state.settings, right = state.settings;
+      if (left.mode == DisplayMode::kPhoto || left.mode == DisplayMode::kError) left.mode = DisplayMode::kFull;
+      right.mode = state.settings.mode == DisplayMode::kError ? DisplayMode::kError : DisplayMode::kPhoto;
+      const Rect a = FitRect(cw, ch, Rect{0, 0, fb_w / 2, fb_h});
+      const Rect b = FitRect(cw, ch, Rect{fb_w / 2, 0, fb_w - fb_w / 2, fb_h});
+      renderer.Draw(left, a.x, a.y, a.width, a.height);
+      renderer.Draw(right, b.x, b.y, b.width, b.height);
+    } else {
+      RenderSettings s = state.settings;
+      if (!renderer.has_photo() && (s.mode == DisplayMode::kPhoto || s.mode == DisplayMode::kError)) s.mode = DisplayMode::kFull;
+      const Rect r = FitRect(cw, ch, Rect{0, 0, fb_w, fb_h});
+      renderer.Draw(s, r.x, r.y, r.width, r.height);
+    }
+    if (state.overlay) {
+      double mean = 0;
+      for (double ms : frame_ms) mean += ms;
+      mean = frame_ms.empty() ? 0 : mean / frame_ms.size();
+      std::ostringstream l1, l2, l3, l4;
+      l1 << "LIGHT " << FormatDirection(state.settings.light);
+      l2 << "MODE " << ToString(state.settings.mode) << "  " << ModelName(renderer.material().model) << "  "
+         << ToString(state.settings.geometry) << "  TONE " << ToString(state.settings.tone) << "  EV " << std::showpos
+         << std::fixed << std::setprecision(2) << state.settings.exposure_ev;
+      l3 << "FRAME " << std::fixed << std::setprecision(2) << mean << " MS";
+      if (mean > 0) l3 << " (" << std::setprecision(0) << 1000.0 / mean << " FPS)";
+      std::vector<std::string> lines = {l1.str(), l2.str(), l3.str()};
+      if (state.settings.view) lines.push_back("VIEW " + FormatDirection(*state.settings.view));
+      if (dataset && photo_index >= 0) {
+        l4 << "PHOTO #" << photo_index << " (" << std::fixed << std::setprecision(1) << photo_angle << " DEG AWAY)";
+        lines.push_back(l4.str());
+      }
+      overlay.Draw(lines, fb_w, fb_h, fb_h >= 1000 ? 3 : 2);
+    }
+    glfwSwapBuffers(context->window());
+    if (summary.frames % 60 == 0) context->ThrowOnErrors("frame " + std::to_string(summary.frames));
+    const auto now = std::chrono::steady_clock::now();
+    const double ms = std::chrono::duration<double, std::milli>(now - last).count();
+    last = now;
+    frame_ms.push_back(ms);
+    if (frame_ms.size() > 30) frame_ms.pop_front();
+    total_ms += ms;
+    ++summary.frames;
+  }
+  context->ThrowOnErrors("viewer");
+  summary.mean_frame_ms = summary.frames ? total_ms / summary.frames : 0;
+  summary.ok = true;
+  return summary;
+}
+
+// --- benchmark ---------------------------------------------------------------------------------
+
+bool FrameBenchOptions::IsValid(std::string* why) const {
+  if (width < 1 || height < 1 || frames < 1 || warmup < 0) {
+    if (why) *why = "FrameBenchOptions: width, height, frames must be >= 1 and warmup >= 0";
+    return false;
+  }
+  return true;
+}
+
+std::string FrameBenchSummary::BriefReport() const {
+  if (!ok) return "benchmark not run";
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1) << fps << " fps (" << std::setprecision(2) << mean_ms << " ms/frame) on "
+    << gl_renderer << " [" << shader << "]";
+  return s.str();
+}
+
+FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBenchOptions& options) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  FrameBenchSummary summary;
+  GlContextOptions gl;
+  gl.width = options.width;
+  gl.height = options.height;
+  gl.debug = false;  // synchronous debug output costs time; errors are still checked below
+  auto context = RequireContext(gl);
+  summary.gl_renderer = context->renderer();
+  Renderer renderer(PackForContext(material, *context, 0, nullptr), options.precision);
+  std::unique_ptr<OffscreenTarget> target;
+  if (!options.swap) target = std::make_unique<OffscreenTarget>(options.width, options.height);
+  RenderSettings settings;
+  settings.geometry = options.geometry;
+  settings.hoist = !options.naive;
+  const Rect rect = options.geometry == Geometry::kSphere
+                        ? FitRect(1, 1, Rect{0, 0, options.width, options.height})
+                        : Rect{0, 0, options.width, options.height};  // fill the frame
+  auto frame = [&](int i) {
+    const double a = 0.05 * i;
+    settings.light = Normalized({float(0.6 * std::cos(a)), float(0.6 * std::sin(a)), 0.8f});
+    if (target) target->Bind(); else glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    renderer.Draw(settings, rect.x, rect.y, rect.width, rect.height);
+    if (options.swap) glfwSwapBuffers(context->window());
+  };
+  for (int i = 0; i < options.warmup; ++i) frame(i);
+  glFinish();
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < options.frames; ++i) {
+    frame(options.warmup + i);
+    glFinish();  // llvmpipe renders lazily: make each frame complete before the next
+  }
+  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  context->ThrowOnErrors("benchmark");
+  summary.mean_ms = ms / options.frames;
+  summary.fps = 1000.0 / summary.mean_ms;
+  summary.shader = std::string(ModelName(renderer.material().model)) +
+                   (options.naive ? " naive" : (renderer.material().flat_normal ? " flat, hoisted" : " normals, hoisted")) +
+                   " " + ToString(options.geometry) + " " + ToString(options.precision);
+  summary.ok = true;
+  return summary;
+}
+
+}  // namespace photorig::viewer

@@ -1,0 +1,119 @@
+#pragma once
+// photorig::viewer — real-time relighting of a fitted material (the paper's section 4,
+// equation 5, and every other model the fit writes) with GLFW + OpenGL 3.3 core, and the
+// offscreen snapshot that `photorig view --snapshot` and the parity tests use.
+// docs/viewer.md is the user guide (controls, modes, performance).
+
+#include <array>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "core/material.h"
+#include "viewer/renderer.h"
+
+namespace photorig::core {
+struct Dataset;
+}
+
+namespace photorig::viewer {
+
+// --- snapshot ----------------------------------------------------------------------------------
+
+struct SnapshotOptions {
+  std::filesystem::path output;  // .png (8-bit display values) or .exr/.tif (float display values)
+  RenderSettings render;         // light, view, mode, geometry, exposure, tone map, ...
+  int width = 0;                 // 0: the material's width (plane) or 512 (sphere)
+  int height = 0;                // 0: the material's height (plane) or 512 (sphere)
+  TexturePrecision precision = TexturePrecision::kFloat;
+  int max_texture_size = 0;      // 0: GL_MAX_TEXTURE_SIZE; a smaller value forces downsampling
+  // A dataset for DisplayMode::kPhoto / kError (the nearest captured photo is used).
+  std::optional<std::filesystem::path> dataset;
+  bool IsValid(std::string* why) const;
+};
+
+struct SnapshotSummary {
+  bool ok = false;               // false: not run
+  std::string gl_renderer;       // GL_RENDERER of the context used
+  std::string shader;            // the shader specialisation (ShaderKey::ToString)
+  int width = 0, height = 0;
+  int downsample = 1;            // > 1 when the material exceeded the texture limit
+  int photo_index = -1;          // nearest photo used (kPhoto / kError)
+  double milliseconds = 0;       // draw + read back
+  std::vector<std::string> messages;  // warnings (downsampling, ...)
+  std::string BriefReport() const;
+};
+
+// Renders one frame offscreen and writes it. Throws core::InputError for bad files and
+// options, std::runtime_error (with GLFW's reason) when no GL 3.3 context can be created,
+// ShaderError on shader or GL errors.
+SnapshotSummary Snapshot(const core::Material& material, const SnapshotOptions& options);
+
+// Renders to an image without writing it (same rules as Snapshot; tests and benchmarks).
+core::Image RenderOffscreen(const core::Material& material, const SnapshotOptions& options,
+                            SnapshotSummary* summary = nullptr);
+
+// --- nearest captured photo --------------------------------------------------------------------
+
+struct NearestPhoto {
+  int index = -1;           // in dataset order
+  double angle_degrees = 0; // between the requested light and the photo's
+  core::Image image;        // linear RGB, × exposure scale, ÷ the light's RGB intensity
+};
+// The photo whose light is closest in angle to `light` (dataset sample frame).
+NearestPhoto LoadNearestPhoto(const core::Dataset& dataset, const std::array<float, 3>& light);
+int NearestLight(const core::Dataset& dataset, const std::array<float, 3>& light, double* angle_degrees);
+
+// --- interactive -------------------------------------------------------------------------------
+
+struct ViewerOptions {
+  int width = 1280;                   // window size, screen pixels
+  int height = 800;
+  RenderSettings initial;             // starting light, view, mode, ...
+  TexturePrecision precision = TexturePrecision::kHalf;
+  std::optional<std::filesystem::path> dataset;  // enables side-by-side photo and error modes
+  bool vsync = true;
+  bool overlay = true;
+  int max_frames = 0;                 // > 0: close after that many frames (scripts, tests)
+  bool IsValid(std::string* why) const;
+};
+
+struct ViewSummary {
+  bool ok = false;
+  int frames = 0;
+  double mean_frame_ms = 0;
+  std::string gl_renderer;
+  std::string BriefReport() const;
+};
+
+// Opens the window and runs until it is closed (or max_frames). Controls: docs/viewer.md.
+ViewSummary RunViewer(const core::Material& material, const ViewerOptions& options);
+
+// --- benchmark ---------------------------------------------------------------------------------
+
+struct FrameBenchOptions {
+  int width = 1920;
+  int height = 1080;
+  int frames = 120;           // timed frames (the light moves every frame)
+  int warmup = 10;
+  Geometry geometry = Geometry::kPlane;
+  TexturePrecision precision = TexturePrecision::kHalf;
+  bool swap = false;          // draw to the window and swap buffers (else an offscreen target + glFinish)
+  bool naive = false;         // disable the per-frame hoisting (the straightforward shader, for comparison)
+  bool IsValid(std::string* why) const;
+};
+
+struct FrameBenchSummary {
+  bool ok = false;
+  double fps = 0;
+  double mean_ms = 0;
+  std::string gl_renderer;
+  std::string shader;
+  std::string BriefReport() const;
+};
+
+FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBenchOptions& options);
+
+}  // namespace photorig::viewer
