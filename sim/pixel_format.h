@@ -26,8 +26,17 @@ int FormatChannels(rigconfig::PixelFormat format);
 std::vector<uint8_t> EncodeFrame(const core::ImageView<const float>& linear, rigconfig::PixelFormat format,
                                  rigconfig::Transfer transfer);
 
+// The same into a caller-owned buffer of exactly that size (rows are independent, so bands of
+// rows may be encoded concurrently into their slices).
+void EncodeFrameInto(const core::ImageView<const float>& linear, rigconfig::PixelFormat format,
+                     rigconfig::Transfer transfer, uint8_t* out);
+
 // Decodes bytes to normalised linear values × 65535 (FormatChannels() channels per pixel).
 std::vector<uint16_t> DecodeFrame(const std::vector<uint8_t>& bytes, int width, int height,
                                   rigconfig::PixelFormat format, rigconfig::Transfer transfer);
+
+// Decodes `rows` packed rows (width pixels each) into out (rows × width × FormatChannels()).
+void DecodeRowsInto(const uint8_t* bytes, int width, int rows, rigconfig::PixelFormat format,
+                    rigconfig::Transfer transfer, uint16_t* out);
 
 }  // namespace photorig::sim

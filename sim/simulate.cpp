@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <future>
+#include <memory>
 #include <random>
 #include <sstream>
 
@@ -314,20 +315,35 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
             }
           }
         });
-        std::vector<uint8_t> bytes = EncodeFrame(frame.view(), format, cam.transfer);
+        auto bytes = std::make_shared<std::vector<uint8_t>>(std::size_t(w) * h * rigconfig::BytesPerPixel(format));
+        ParallelFor(h, options.scene.threads, [&](int j0, int j1) {
+          EncodeFrameInto(frame.view().Rows(j0, j1 - j0), format, cam.transfer,
+                          bytes->data() + std::size_t(j0) * w * rigconfig::BytesPerPixel(format));
+        }, 32);
         const bool kept = f >= seq.settle_frames;
         if (kept && state.in_capture && options.write_capture) {
-          const std::vector<uint16_t> decoded = DecodeFrame(bytes, w, h, format, cam.transfer);
-          for (std::size_t i = 0; i < acc.size(); ++i) acc[i] += decoded[i];
+          const int bpl = w * rigconfig::BytesPerPixel(format);
+          ParallelFor(h, options.scene.threads, [&](int j0, int j1) {
+            std::vector<uint16_t> decoded(std::size_t(w) * channels * (j1 - j0));
+            DecodeRowsInto(bytes->data() + std::size_t(j0) * bpl, w, j1 - j0, format, cam.transfer, decoded.data());
+            uint32_t* a = acc.data() + std::size_t(j0) * w * channels;
+            for (std::size_t i = 0; i < decoded.size(); ++i) a[i] += decoded[i];
+          }, 32);
           if (cframe.sequence.empty()) cframe.timestamp_ns = t0;
           cframe.sequence.push_back(sequence_number);
         }
         summary.frame_seconds += Seconds(t_frame);
         const std::string file = "frames/" + FrameFileName(sequence_number);
         if (options.write_recording) {
+          // Written in the background (fsync is slow); at most a few files in flight.
           const auto t_write = Clock::now();
-          core::WriteFileAtomic(recording_dir / file,
-                                std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+          pending_writes.push_back(std::async(std::launch::async, [path = recording_dir / file, bytes] {
+            core::WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(bytes->data()), bytes->size()));
+          }));
+          while (pending_writes.size() > 3) {
+            pending_writes.front().get();
+            pending_writes.erase(pending_writes.begin());
+          }
           summary.write_seconds += Seconds(t_write);
         }
         json blend = json::array();
@@ -340,7 +356,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
                               {"settled", weight >= 1},
                               {"blend", blend},
                               {"exposure_us", exposure},
-                              {"bytes", bytes.size()}});
+                              {"bytes", bytes->size()}});
         state_frames.push_back(sequence_number);
         last_arrival_ns = t0 + static_cast<int64_t>(options.delivery_delay_frames * frame_interval_ns);
         ++sequence_number;
@@ -361,21 +377,26 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     const double shortest = *std::min_element(ex.begin(), ex.end());
     core::Image merged(w, h, channels);
     const double norm = 1.0 / (65535.0 * state.kept_frames);
-    for (std::size_t i = 0; i < merged.size(); ++i) {
-      double best = -1, best_exposure = 0;
-      for (std::size_t b = 0; b < ex.size(); ++b) {
-        const double v = bracket_sums[b][i] * norm;
-        if (v < 0.95 && ex[b] > best_exposure) {
-          best = v;
+    if (ex.size() == 1) {
+      const uint32_t* a = bracket_sums[0].data();
+      for (std::size_t i = 0; i < merged.size(); ++i) merged.data()[i] = static_cast<float>(a[i] * norm);
+    } else {
+      for (std::size_t i = 0; i < merged.size(); ++i) {
+        double best = -1, best_exposure = 0;
+        for (std::size_t b = 0; b < ex.size(); ++b) {
+          const double v = bracket_sums[b][i] * norm;
+          if (v < 0.95 && ex[b] > best_exposure) {
+            best = v;
+            best_exposure = ex[b];
+          }
+        }
+        if (best < 0) {  // saturated in every bracket: the shortest one
+          const std::size_t b = std::min_element(ex.begin(), ex.end()) - ex.begin();
+          best = bracket_sums[b][i] * norm;
           best_exposure = ex[b];
         }
+        merged.data()[i] = static_cast<float>(std::min(1.0, best * shortest / best_exposure));
       }
-      if (best < 0) {  // saturated in every bracket: the shortest one
-        const std::size_t b = std::min_element(ex.begin(), ex.end()) - ex.begin();
-        best = bracket_sums[b][i] * norm;
-        best_exposure = ex[b];
-      }
-      merged.data()[i] = static_cast<float>(std::min(1.0, best * shortest / best_exposure));
     }
     cframe.file = "frames/" + state.capture.name + ".png";
     cframe.exposure_us = shortest;
@@ -391,10 +412,10 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
       core::WriteOptions o;
       o.bits = 16;
       o.encode = core::WriteOptions::Encode::kLinear;
-      o.metadata = {{"png:compressionLevel", "1"}};
+      o.metadata = {{"png:compressionLevel", "0"}};  // noisy 16-bit data barely compresses; zlib would cost 3x the time
       core::WriteImage(png, img.view(), o);
     }));
-    if (pending_writes.size() >= 2) {
+    while (pending_writes.size() > 3) {
       pending_writes.front().get();
       pending_writes.erase(pending_writes.begin());
     }
