@@ -40,6 +40,7 @@ Backend::Backend(const rigconfig::Rig& rig, BackendOptions options) : rig_(rig),
     if (so.width <= 0) so.width = rig_.camera.width;
     if (so.height <= 0) so.height = rig_.camera.height;
     if (so.fps <= 0) so.fps = rig_.camera.fps;
+    if (so.fourcc == 0) so.fourcc = *ParseFourcc(rigconfig::ToString(rig_.camera.pixel_format));
     recording_ = std::make_shared<Recording>(SynthesizeRecording(rig_, so));
   }
   auto fake = std::make_unique<FakeLedDriver>(lines, options_.replay.led_log);

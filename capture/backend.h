@@ -29,7 +29,8 @@ struct ReplayOptions {
   int64_t stall_at_sequence = -1;
   double stall_ms = 0;
   int64_t unplug_at_sequence = -1;
-  SynthRecordingOptions synth;      // used when recording is empty (width/height/fps 0 → rig's)
+  // Used when recording is empty; width, height, fps and fourcc 0 take the rig's camera.
+  SynthRecordingOptions synth{0, 0, 0, 0, 1, true, 1};
 
   bool IsValid(std::string* why) const;
 };

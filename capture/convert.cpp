@@ -47,7 +47,46 @@ void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* 
   }
 }
 
+// sum[i] += table[src[i]] over a contiguous 8-bit Mat, rows split across threads.
+void AddU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* sum) {
+  const int row_elems = m.cols * m.channels();
+  cv::parallel_for_(cv::Range(0, m.rows), [&](const cv::Range& r) {
+    for (int y = r.start; y < r.end; ++y) {
+      const uint8_t* src = m.ptr<uint8_t>(y);
+      float* dst = sum->data() + std::size_t(y) * row_elems;
+      for (int i = 0; i < row_elems; ++i) dst[i] += table[src[i]];
+    }
+  }, 2);
+}
+
 }  // namespace
+
+void AccumulateLinear(const RawFrame& frame, const ConvertOptions& options, core::Image* sum, core::Image* scratch) {
+  const int w = frame.format.width, h = frame.format.height;
+  const int channels = ChannelsOf(frame.format.fourcc);
+  if (sum->empty()) *sum = core::Image(w, h, channels);
+  PHOTORIG_CHECK(sum->width() == w && sum->height() == h && sum->channels() == channels);
+  const auto& table8 = options.srgb_8bit ? SrgbTable() : LinearTable();
+  const int stride = frame.format.bytes_per_line > 0 ? frame.format.bytes_per_line : w * FourccBytesPerPixel(frame.format.fourcc);
+  uint8_t* data = const_cast<uint8_t*>(frame.bytes.data());  // cv::Mat wants non-const; never written
+  const bool fast = frame.format.fourcc == kFourccYuyv || frame.format.fourcc == kFourccRgb24 ||
+                    frame.format.fourcc == kFourccGrey;
+  if (fast) {
+    const int bpp = FourccBytesPerPixel(frame.format.fourcc);
+    if (frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) Short(frame, std::size_t(stride) * h);
+    if (frame.format.fourcc == kFourccYuyv) {
+      thread_local cv::Mat rgb;
+      cv::cvtColor(cv::Mat(h, w, CV_8UC2, data, stride), rgb, cv::COLOR_YUV2RGB_YUYV);
+      AddU8(rgb, table8, sum);
+    } else {
+      cv::Mat m(h, w, frame.format.fourcc == kFourccRgb24 ? CV_8UC3 : CV_8UC1, data, stride);
+      AddU8(m.isContinuous() ? m : m.clone(), table8, sum);
+    }
+    return;
+  }
+  ConvertToLinear(frame, options, scratch);
+  for (std::size_t i = 0; i < sum->size(); ++i) sum->data()[i] += scratch->data()[i];
+}
 
 std::string FourccText(uint32_t fourcc) {
   std::string s(4, ' ');

@@ -12,11 +12,17 @@ struct ConvertOptions {
   bool srgb_8bit = true;
 };
 
-// YUYV (BT.601 full range, OpenCV), MJPEG (decoded by OpenCV), RGB24, raw Bayer 8-bit
+// YUYV (BT.601 limited range, as OpenCV converts it), MJPEG (decoded by OpenCV), RGB24, raw Bayer 8-bit
 // (demosaiced by OpenCV, linear), GREY and Y16 → linear float, values in [0, 1].
 // Colour formats give 3 channels (R, G, B), GREY and Y16 give 1. `out` is resized when its
 // size differs. Throws core::SystemError(EBADMSG) on a short or undecodable frame.
 void ConvertToLinear(const RawFrame& frame, const ConvertOptions& options, core::Image* out);
 int ChannelsOf(uint32_t fourcc);
+
+// *sum += the linear image of `frame` (what averaging N frames does N times). An empty
+// *sum is first sized and zeroed. 8-bit formats go from OpenCV's 8-bit RGB straight into
+// the sum through a table, in parallel, without an intermediate float image; `scratch`
+// holds the float image for the other formats.
+void AccumulateLinear(const RawFrame& frame, const ConvertOptions& options, core::Image* sum, core::Image* scratch);
 
 }  // namespace photorig::capture

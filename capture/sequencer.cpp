@@ -4,6 +4,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <sstream>
 
 #include "core/error.h"
@@ -145,6 +146,7 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
       return summary;
     }
     const double period_ms = 1000.0 / std::max(1e-3, camera->fps());
+    const int64_t period_ns = std::max<int64_t>(1, static_cast<int64_t>(period_ms * 1e6));
     RawFrame frame;
     int64_t last_seq = -1;
     int64_t t_switch = 0;
@@ -174,7 +176,9 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
         meta.state = shot.state;
       }
       core::Image sum;
-      int kept = 0, after = 0, timeouts = 0, restarts = 0, corrupt = 0;
+      int kept = 0, timeouts = 0, restarts = 0, corrupt = 0;
+      constexpr int64_t kUnset = std::numeric_limits<int64_t>::min();
+      int64_t base_seq = kUnset;
       const std::size_t seq_mark = meta.sequence.size();
       while (kept < shot.frames) {
         if (abort != nullptr && abort->load()) throw Aborted{};
@@ -193,7 +197,7 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
           camera->Start();
           last_seq = -1;
           timeouts = 0;
-          after = 0;
+          base_seq = kUnset;
           kept = 0;
           sum = core::Image();
           meta.sequence.resize(seq_mark);
@@ -206,8 +210,19 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
         }
         if (last_seq >= 0 && frame.sequence > last_seq + 1) summary.frames_dropped += frame.sequence - last_seq - 1;
         last_seq = frame.sequence;
-        ++after;
-        if (after <= options.settle_frames || frame.start_ns < t_switch ||
+        // Exposed entirely before the switch (a backlog of a slow consumer): not counted.
+        if (frame.start_ns + period_ns <= t_switch) {
+          ++summary.frames_discarded;
+          continue;
+        }
+        // Position after the switch, counted by sequence number from the first frame seen:
+        // the frame exposing during the switch is #1. Dropped frames still count — the
+        // camera's latency is in frames of time, not in frames delivered.
+        if (base_seq == kUnset) {
+          const int64_t pos = frame.start_ns < t_switch ? 1 : 2 + (frame.start_ns - t_switch) / period_ns;
+          base_seq = frame.sequence - pos;
+        }
+        if (frame.sequence - base_seq <= options.settle_frames || frame.start_ns < t_switch ||
             frame.start_ns < t_switch + static_cast<int64_t>(options.settle_ms * 1e6)) {
           ++summary.frames_discarded;
           continue;
@@ -229,11 +244,7 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
             leds->AllOff();
           }
         }
-        ConvertToLinear(frame, options.convert, &converted);
-        if (sum.empty()) sum = core::Image(converted.width(), converted.height(), converted.channels());
-        float* acc = sum.data();
-        const float* src = converted.data();
-        for (std::size_t i = 0; i < sum.size(); ++i) acc[i] += src[i];
+        AccumulateLinear(frame, options.convert, &sum, &converted);
       }
       const float inv = 1.0f / static_cast<float>(shot.frames);
       for (std::size_t i = 0; i < sum.size(); ++i) sum.data()[i] *= inv;

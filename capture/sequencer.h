@@ -5,11 +5,12 @@
 // brackets to HDR, retry dropped or corrupt frames and timeouts, and report progress.
 //
 // Frame selection after a switch at time t (MonotonicNs() once the LEDs and exposure are
-// set), with s = the last sequence number dequeued before it:
+// set), with s = the last sequence number dequeued before it and P = the frame period:
 //   - a frame with sequence ≤ s was queued before the switch: discarded;
-//   - the frames after it are counted from 1 (the one exposing during the switch is #1);
-//     frames #1..settle_frames are discarded, and so is any frame whose exposure started
-//     before t + settle_ms;
+//   - a frame whose exposure ended by t (start + P ≤ t: a backlog) is discarded, uncounted;
+//   - the others are numbered by sequence number from the frame exposing during the switch
+//     (#1; dropped frames keep their numbers); #1..settle_frames are discarded, and so is
+//     any frame whose exposure started before t + settle_ms;
 //   - the next frames_per_state frames are kept (a corrupt one is replaced).
 // So settle_frames must cover the partial frame plus the camera's latency (in frames).
 // The LEDs of the next state are switched as soon as the last kept frame is dequeued,

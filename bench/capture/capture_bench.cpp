@@ -122,8 +122,7 @@ void BM_Stream1280x960Yuyv60(benchmark::State& state) {
       if (last >= 0) gaps += f.sequence - last - 1;
       last = f.sequence;
       const auto t0 = std::chrono::steady_clock::now();
-      ConvertToLinear(f, {}, &img);
-      for (std::size_t k = 0; k < acc.size(); ++k) acc.data()[k] += img.data()[k];
+      AccumulateLinear(f, {}, &acc, &img);
       convert_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       ++got;
     }
@@ -149,7 +148,19 @@ void BM_ConvertYuyv1280x960(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data());
   }
 }
-BENCHMARK(BM_ConvertYuyv1280x960)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ConvertYuyv1280x960)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_AccumulateYuyv1280x960(benchmark::State& state) {
+  RawFrame f;
+  f.format = {kFourccYuyv, 1280, 960, 2560, 2560 * 960};
+  f.bytes.assign(2560 * 960, 100);
+  core::Image sum, scratch;
+  for (auto _ : state) {
+    AccumulateLinear(f, {}, &sum, &scratch);
+    benchmark::DoNotOptimize(sum.data());
+  }
+}
+BENCHMARK(BM_AccumulateYuyv1280x960)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace photorig::capture

@@ -3,3 +3,5 @@ photorig_add_test(MODULE capture NAME v4l2 SRCS v4l2_test.cpp LINK photorig_capt
 photorig_add_test(MODULE capture NAME sequencer SRCS sequencer_test.cpp LINK photorig_capture TIMEOUT 120)
 photorig_add_test(MODULE capture NAME daemon SRCS daemon_test.cpp LINK photorig_capture TIMEOUT 180)
 add_dependencies(test_capture_daemon photorigd)
+photorig_add_test(MODULE capture NAME daemon-kill SRCS daemon_kill_test.cpp LINK photorig_capture TIMEOUT 240)
+add_dependencies(test_capture_daemon_kill photorigd)

@@ -40,7 +40,7 @@ struct TestRigOptions {
   std::string pixel_format = "YUYV";
   int width = 32;
   int height = 24;
-  double fps = 200;
+  double fps = 100;
   int settle_frames = 2;
   int frames_per_state = 1;
   int dark_frames = 1;

@@ -8,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <cerrno>
+#include <random>
 
 #include "capture/convert.h"
 #include "capture/v4l2/fake_v4l2_device.h"
@@ -300,6 +301,21 @@ TEST(Convert, FormatsToLinear) {
   EXPECT_NEAR(out.at(4, 4, 2), 0.0, 0.02);
   // A short frame is an error, not a crash.
   EXPECT_THROW(ConvertToLinear(Frame(kFourccYuyv, 4, 4, {1, 2, 3}), {}, &out), core::SystemError);
+}
+
+TEST(Convert, AccumulateMatchesConvert) {
+  std::mt19937 rng(3);
+  for (uint32_t fourcc : {kFourccYuyv, kFourccRgb24, kFourccGrey, kFourccY16}) {
+    std::vector<uint8_t> bytes(std::size_t(16) * 8 * FourccBytesPerPixel(fourcc));
+    for (auto& b : bytes) b = static_cast<uint8_t>(rng());
+    const RawFrame f = Frame(fourcc, 16, 8, bytes);
+    core::Image one, sum, scratch;
+    ConvertToLinear(f, {}, &one);
+    AccumulateLinear(f, {}, &sum, &scratch);
+    AccumulateLinear(f, {}, &sum, &scratch);
+    ASSERT_EQ(sum.size(), one.size()) << FourccText(fourcc);
+    for (std::size_t i = 0; i < one.size(); ++i) ASSERT_NEAR(sum.data()[i], 2 * one.data()[i], 1e-6) << FourccText(fourcc);
+  }
 }
 
 TEST(Convert, Mjpeg) {
