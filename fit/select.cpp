@@ -1,0 +1,209 @@
+#include "fit/select.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "fit/residual_fit.h"
+
+namespace photorig::fit {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// d(linear)/d(code) of the sRGB decode at code value e in [0, 1].
+double SrgbDecodeSlope(double e) {
+  return e <= 0.04045 ? 1.0 / 12.92 : 2.4 / 1.055 * std::pow((e + 0.055) / 1.055, 1.4);
+}
+double SrgbEncode(double v) {
+  v = std::clamp(v, 0.0, 1.0);
+  return v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
+}
+
+// Relative MSE of quantisation noise over the unsaturated samples of `lights`.
+double QuantisationFloor(const FitInputs& in, const std::vector<int>& lights, const SelectOptions& o) {
+  if (o.bits_per_sample >= 32) return 0.0;
+  const double step = o.bits_per_sample <= 8 ? 1.0 / 255.0 : 1.0 / 65535.0;
+  const bool srgb = o.bits_per_sample <= 8 && o.srgb;
+  double noise = 0, signal = 0;
+  for (int k : lights)
+    for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p) {
+      if (!in.mask[p]) continue;
+      float s[3];
+      for (int c = 0; c < 3; ++c) s[c] = in.Stored(k, p, c);
+      if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
+      for (int c = 0; c < 3; ++c) {
+        const double slope = srgb ? SrgbDecodeSlope(SrgbEncode(s[c])) : 1.0;
+        const double sigma = in.gain[k][c] * slope * step;
+        const double value = in.gain[k][c] * s[c];
+        noise += sigma * sigma / 12.0;
+        signal += value * value;
+      }
+    }
+  return signal > 0 ? noise / signal : 0.0;
+}
+
+}  // namespace
+
+bool SelectOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (folds < 0 || folds == 1) return fail("folds = " + std::to_string(folds) + ": expected 0 (automatic) or >= 2");
+  if (max_pixels < 100) return fail("max_pixels = " + std::to_string(max_pixels) + ": expected >= 100");
+  if (!(tolerance >= 0 && tolerance <= 1)) return fail("tolerance must be in [0, 1]");
+  if (threads < 0) return fail("threads must be >= 0");
+  return true;
+}
+
+std::string SelectSummary::BriefReport() const {
+  if (!run) return "model selection: not run";
+  std::ostringstream s;
+  s << "model selection: " << folds << "-fold cross-validation over " << fit_lights << " fitted lights, " << pixels
+    << " pixels, " << std::setprecision(3) << seconds << " s; noise floor " << 100.0 * noise_floor << "% ("
+    << noise_floor_source << ")\n";
+  s << "  model               CV rel MSE   CV RMSE8  B/px\n";
+  for (const auto& c : scores) {
+    s << (c.kind == chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(18) << ModelName(c.kind)
+      << std::right << std::setw(10) << std::setprecision(4) << 100.0 * c.cv.RelMse() << "%" << std::setw(11)
+      << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel << "\n";
+  }
+  s << "chosen: " << ModelName(chosen) << " — " << why;
+  return s.str();
+}
+
+nlohmann::json SelectSummary::ToJson() const {
+  nlohmann::json j;
+  j["chosen"] = ModelName(chosen);
+  j["why"] = why;
+  j["folds"] = folds;
+  j["pixels"] = pixels;
+  j["fit_lights"] = fit_lights;
+  j["best_cv_rel_mse"] = best_cv;
+  j["threshold_rel_mse"] = threshold;
+  j["noise_floor_rel_mse"] = noise_floor;
+  j["noise_floor_source"] = noise_floor_source;
+  j["seconds"] = seconds;
+  nlohmann::json c = nlohmann::json::array();
+  for (const auto& e : scores)
+    c.push_back({{"model", ModelName(e.kind)}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
+                 {"acceptable", e.acceptable}, {"seconds", e.seconds}});
+  j["candidates"] = c;
+  return j;
+}
+
+SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
+                          const LobeFitOptions& lobe_options, const LinearFitOptions& linear_options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "model selection options"}, why);
+  const auto start = Clock::now();
+  SelectSummary out;
+  const int n = int(fit_lights.size());
+  if (n < 2) throw core::InputError({"", 0, 0, "--model auto"}, "model selection needs at least 2 fitted lights");
+  int folds = options.folds == 0 ? (n <= 16 ? n : 6) : options.folds;
+  folds = std::clamp(folds, 2, n);
+  out.folds = folds;
+  out.fit_lights = n;
+
+  // Pixel subsample: every stride-th masked pixel.
+  FitInputs sub = inputs;
+  const int64_t stride = std::max<int64_t>(1, (inputs.mask_pixels + options.max_pixels - 1) / options.max_pixels);
+  int64_t seen = 0, kept = 0;
+  for (int64_t p = 0; p < sub.pixels(); ++p) {
+    if (!sub.mask[p]) continue;
+    if (seen++ % stride == 0) ++kept;
+    else sub.mask[p] = 0;
+  }
+  sub.mask_pixels = kept;
+  out.pixels = kept;
+
+  std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
+  std::vector<CandidateScore> scores(candidates.size());
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    scores[i].kind = candidates[i];
+    scores[i].bytes_per_pixel = BytesPerPixel(candidates[i]);
+  }
+  const bool any_lobe = std::any_of(candidates.begin(), candidates.end(), UsesLobe);
+  LobeFitOptions lobe = lobe_options;
+  lobe.threads = std::max(1, lobe.threads);
+  LinearFitOptions linear = linear_options;
+  if (linear.threads == 0) linear.threads = options.threads;
+
+  for (int f = 0; f < folds; ++f) {
+    std::vector<int> train, val;
+    for (int i = 0; i < n; ++i) (i % folds == f ? val : train).push_back(fit_lights[i]);
+    if (train.empty() || val.empty()) continue;
+    BlinnPhongParams lobe_params;
+    double lobe_seconds = 0;
+    if (any_lobe) {
+      const auto t = Clock::now();
+      lobe_params = FitLobe(sub, train, lobe).params;
+      lobe_seconds = Since(t);
+    }
+    for (auto& sc : scores) {
+      const auto t = Clock::now();
+      core::Material mat = NewMaterial(sc.kind, sub);
+      if (UsesLobe(sc.kind)) mat.params.update(lobe_params.ToJson());
+      if (IsResidualModel(sc.kind)) {
+        FitResidual(sub, train, &lobe_params, linear, &mat);
+      } else if (LinearTerms(sc.kind) > 0) {
+        FitLinear(sub, train, &lobe_params, linear, &mat);
+      }
+      const Reconstructor recon(mat);
+      sc.cv.Add(Combine(ScoreLights(recon, sub, val, options.threads, 1)));
+      sc.seconds += Since(t) + (UsesLobe(sc.kind) ? lobe_seconds : 0.0);
+    }
+  }
+
+  // Noise floor.
+  out.noise_floor = QuantisationFloor(sub, fit_lights, options);
+  std::ostringstream src;
+  src << "no repeated or dark frames in this dataset: quantisation of " << options.bits_per_sample << "-bit"
+      << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
+  out.noise_floor_source = src.str();
+
+  std::sort(scores.begin(), scores.end(),
+            [](const CandidateScore& a, const CandidateScore& b) { return a.cv.RelMse() < b.cv.RelMse(); });
+  out.best_cv = scores.front().cv.RelMse();
+  out.threshold = out.best_cv * (1.0 + options.tolerance);
+  const bool floor_decides = options.use_noise_floor && out.noise_floor > out.threshold;
+  if (floor_decides) out.threshold = out.noise_floor;
+  const CandidateScore* pick = nullptr;
+  for (auto& sc : scores) {
+    sc.acceptable = sc.cv.RelMse() <= out.threshold;
+    if (sc.acceptable && (!pick || sc.bytes_per_pixel < pick->bytes_per_pixel)) pick = &sc;
+  }
+  PHOTORIG_CHECK(pick != nullptr);
+  out.chosen = pick->kind;
+  const CandidateScore& best = scores.front();
+  std::ostringstream w;
+  w << std::setprecision(4);
+  if (pick == &best) {
+    w << "lowest cross-validated error (" << 100.0 * best.cv.RelMse() << "%) and no cheaper model within "
+      << 100.0 * options.tolerance << "%";
+    if (scores.size() > 1)
+      w << " (next: " << ModelName(scores[1].kind) << " " << 100.0 * scores[1].cv.RelMse() << "% at "
+        << scores[1].bytes_per_pixel << " B/px)";
+  } else if (floor_decides) {
+    w << "at the noise floor (" << 100.0 * pick->cv.RelMse() << "% <= " << 100.0 * out.noise_floor
+      << "%) and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
+      << ModelName(best.kind);
+  } else {
+    w << "the cheapest model within " << 100.0 * options.tolerance << "% of the best cross-validated error: "
+      << 100.0 * pick->cv.RelMse() << "% at " << pick->bytes_per_pixel << " B/px vs " << ModelName(best.kind) << " "
+      << 100.0 * best.cv.RelMse() << "% at " << best.bytes_per_pixel << " B/px";
+  }
+  out.why = w.str();
+  out.scores = std::move(scores);
+  out.run = true;
+  out.seconds = Since(start);
+  return out;
+}
+
+}  // namespace photorig::fit

@@ -1,0 +1,89 @@
+#pragma once
+// Model selection (`photorig fit --model auto`, docs/model-selection.md): every candidate
+// model is scored by k-fold cross-validation over the FITTED lights only (the lights held out
+// by --holdout are never seen here), on a pixel subsample, and the cheapest model (bytes per
+// pixel of its maps) whose cross-validated error is within `tolerance` of the best — or at or
+// below the noise floor — is chosen.
+//
+//   E_m   = Σ_folds Σ (I − Î_m)² / Σ I² over the validation lights of every fold (relative MSE)
+//   E*    = min_m E_m
+//   T     = max(E* · (1 + tolerance), noise floor)          (floor only when use_noise_floor)
+//   chosen = argmin_{m : E_m <= T} bytes_per_pixel(m), ties to the lower E_m.
+//
+// Noise floor: from repeated or dark frames when the dataset has them (none of the supported
+// layouts does yet), else the quantisation floor of the stored samples: step Δ of the file
+// (1/255 in sRGB code values for 8-bit, 1/65535 for 16-bit, 0 for float), σ² = (gain·dI/dv·Δ)²/12
+// per sample, as a relative MSE Σσ²/ΣI² over the same samples. It is a LOWER bound on the
+// noise (shot and read noise come on top), so it only decides when the models already fit
+// to the quantisation level.
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "fit/inputs.h"
+#include "fit/linear_fit.h"
+#include "fit/lobe_fit.h"
+#include "fit/metrics.h"
+#include "fit/models.h"
+
+namespace photorig::fit {
+
+struct SelectOptions {
+  // Models to compare; empty = every model (AllModels()).
+  std::vector<ModelKind> candidates;
+  // Folds over the fitted lights (interleaved: light i of the fit list goes to fold i mod k).
+  // 0 = automatic: one fold per light (leave-one-light-out) up to 16 fitted lights, else 6.
+  // Clamped to the number of fitted lights; >= 2 otherwise.
+  int folds = 0;
+  // Cross-validation runs on at most this many masked pixels (an even spread over the mask;
+  // the per-pixel terms of every model are independent per pixel). >= 100.
+  int max_pixels = 20000;
+  // Relative tolerance on the cross-validated error (0.01 = 1%). Range [0, 1].
+  double tolerance = 0.01;
+  // Accept every model at or below the noise floor (see above).
+  bool use_noise_floor = true;
+  // Stored sample depth of the dataset (8, 16 or 32 = float) and whether 8-bit files are sRGB
+  // coded: the quantisation noise floor.
+  int bits_per_sample = 16;
+  bool srgb = true;
+  // Worker threads; 0 = all cores.
+  int threads = 0;
+
+  bool IsValid(std::string* why) const;
+};
+
+struct CandidateScore {
+  ModelKind kind = ModelKind::kPhongSrf;
+  ErrorStats cv;           // summed over the validation lights of all folds
+  int bytes_per_pixel = 0;
+  bool acceptable = false; // E_m <= T
+  double seconds = 0;      // fitting + scoring, all folds
+};
+
+struct SelectSummary {
+  bool run = false;
+  ModelKind chosen = ModelKind::kPhongSrf;
+  std::vector<CandidateScore> scores;  // sorted by cross-validated error, best first
+  int folds = 0;
+  int64_t pixels = 0;                  // masked pixels used
+  int fit_lights = 0;
+  double best_cv = 0;                  // E*
+  double threshold = 0;                // T
+  double noise_floor = 0;              // relative MSE
+  std::string noise_floor_source;
+  std::string why;                     // one sentence: why the chosen model
+  double seconds = 0;
+
+  std::string BriefReport() const;     // several lines: the table and the reason
+  nlohmann::json ToJson() const;
+};
+
+// Scores the candidates on `inputs` (normals already estimated) over `fit_lights`.
+// `lobe` and `linear` are the fit options used for every candidate.
+SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
+                          const LobeFitOptions& lobe, const LinearFitOptions& linear);
+
+}  // namespace photorig::fit

@@ -1,0 +1,197 @@
+// Model selection (fit/select.h) and the residual models it added (lambert,
+// phong+srf+albedo, phong+srf2): on synthetic spheres whose true model is known, the
+// cross-validation picks a model that is as good as the best and no larger than needed; the
+// lights held out by --holdout never influence it; each new model reproduces data it can
+// represent.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/blinn_phong.h"
+#include "fit/fit.h"
+#include "tests/fit/synthetic.h"
+
+namespace photorig::fit {
+namespace {
+
+using testing::MakeSynthetic;
+using testing::SyntheticOptions;
+
+constexpr double kExactHeldOutRelMse = 0.002;  // exact-model data (noise 0.002): held-out < 0.2 %
+
+double Albedo(int x, int y, int c) {
+  return 0.25 + 0.2 * std::sin(0.7 * x + 0.3 * c) * std::cos(0.5 * y);  // in [0.05, 0.45]
+}
+
+// Lambertian sphere with a per-pixel albedo texture.
+SyntheticOptions LambertSphere() {
+  SyntheticOptions so;
+  so.sphere = true;
+  so.noise = 0.002;
+  so.lights = 30;
+  so.min_elevation_deg = 30;
+  return so;
+}
+
+// A textured sphere under one global lobe: Blinn-Phong + per-pixel albedo.
+SyntheticOptions TexturedGlossySphere() {
+  SyntheticOptions so = LambertSphere();
+  so.lights = 40;
+  return so;
+}
+
+testing::Synthetic MakeLambert(SyntheticOptions so) {
+  const double cx = so.width / 2.0, cy = so.height / 2.0, r = std::min(so.width, so.height) / 2.0 - 1;
+  so.shade = [=](int x, int y, int, const Eigen::Vector3d& l) {
+    const double u = (x + 0.5 - cx) / r, v = -(y + 0.5 - cy) / r;
+    const Eigen::Vector3d n(u, v, std::sqrt(std::max(0.0, 1 - u * u - v * v)));
+    const double nl = std::max(0.0, n.dot(l));
+    return Eigen::Vector3d(Albedo(x, y, 0) * nl, Albedo(x, y, 1) * nl, Albedo(x, y, 2) * nl);
+  };
+  return MakeSynthetic(so);
+}
+
+testing::Synthetic MakeTexturedGlossy(SyntheticOptions so) {
+  const double cx = so.width / 2.0, cy = so.height / 2.0, r = std::min(so.width, so.height) / 2.0 - 1;
+  so.shade = [=](int x, int y, int, const Eigen::Vector3d& l) {
+    const double u = (x + 0.5 - cx) / r, v = -(y + 0.5 - cy) / r;
+    const Eigen::Vector3d n(u, v, std::sqrt(std::max(0.0, 1 - u * u - v * v)));
+    const Eigen::Vector3d view = Eigen::Vector3d::UnitZ();
+    Eigen::Vector3d rgb;
+    for (int c = 0; c < 3; ++c)
+      rgb[c] = core::BlinnPhong<double>(n, l, view, 0.0, 0.35, 30.0) + Albedo(x, y, c) * std::max(0.0, n.dot(l));
+    return rgb;
+  };
+  return MakeSynthetic(so);
+}
+
+FitOptions AutoOptions() {
+  FitOptions o;
+  o.auto_model = true;
+  o.normals.mode = NormalsOptions::Mode::kAuto;
+  o.threads = 2;
+  o.holdout = 5;
+  o.select.folds = 4;
+  o.select.max_pixels = 600;
+  return o;
+}
+
+const nlohmann::json& Candidate(const nlohmann::json& selection, const std::string& model) {
+  for (const auto& c : selection["candidates"])
+    if (c["model"] == model) return c;
+  static const nlohmann::json none;
+  ADD_FAILURE() << "no candidate " << model;
+  return none;
+}
+
+TEST(SelectTest, OptionsAreValidated) {
+  SelectOptions o;
+  std::string why;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
+  o.folds = 1;
+  EXPECT_FALSE(o.IsValid(&why));
+  o.folds = 0;
+  o.tolerance = -0.1;
+  EXPECT_FALSE(o.IsValid(&why));
+  o.tolerance = 0.01;
+  o.max_pixels = 10;
+  EXPECT_FALSE(o.IsValid(&why));
+}
+
+TEST(SelectTest, NewModelsHaveDistinctNamesAndChannelLayouts) {
+  for (ModelKind k : {ModelKind::kLambert, ModelKind::kPhongSrfAlbedo, ModelKind::kPhongSrf2}) {
+    ASSERT_TRUE(ParseModelName(ModelName(k)).has_value());
+    EXPECT_EQ(*ParseModelName(ModelName(k)), k);
+    EXPECT_TRUE(IsResidualModel(k));
+    EXPECT_EQ(int(MaterialChannels(k).size()), 4 + 3 * LinearTerms(k));
+    EXPECT_EQ(BytesPerPixel(k), 4 * (4 + 3 * LinearTerms(k)));
+  }
+  EXPECT_LT(BytesPerPixel(ModelKind::kLambert), BytesPerPixel(ModelKind::kPhongSrf));
+}
+
+TEST(SelectTest, LambertReproducesATexturedLambertianSphere) {
+  const testing::Synthetic syn = MakeLambert(LambertSphere());
+  FitOptions o = AutoOptions();
+  o.auto_model = false;
+  o.model = ModelKind::kLambert;
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  EXPECT_LT(r.summary.held_out.RelMse(), kExactHeldOutRelMse);
+  // A single global lobe cannot represent the texture.
+  o.model = ModelKind::kPhong;
+  const FitResult phong = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  EXPECT_GT(phong.summary.held_out.RelMse(), 5 * r.summary.held_out.RelMse());
+}
+
+TEST(SelectTest, AlbedoAndQuadraticResidualsReproduceATexturedGlossySphere) {
+  const testing::Synthetic syn = MakeTexturedGlossy(TexturedGlossySphere());
+  FitOptions o = AutoOptions();
+  o.auto_model = false;
+  o.model = ModelKind::kPhongSrfAlbedo;
+  const FitResult albedo = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  EXPECT_LT(albedo.summary.held_out.RelMse(), kExactHeldOutRelMse);
+  o.model = ModelKind::kPhongSrf;
+  const FitResult paper = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  EXPECT_LT(albedo.summary.held_out.RelMse(), paper.summary.held_out.RelMse());
+  o.model = ModelKind::kPhongSrf2;
+  const FitResult quad = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  EXPECT_TRUE(std::isfinite(quad.summary.held_out.RelMse()));
+  EXPECT_LT(quad.summary.fit.RelMse(), paper.summary.fit.RelMse() * 1.001);  // nests s·H
+}
+
+TEST(SelectTest, AutoChoosesTheCheapestModelWithinToleranceOfTheBest) {
+  const testing::Synthetic syn = MakeLambert(LambertSphere());
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
+  ASSERT_TRUE(r.summary.report.contains("selection"));
+  const auto& sel = r.summary.report["selection"];
+  const std::string chosen = sel["chosen"];
+  EXPECT_EQ(r.summary.model, chosen);
+  const double best = sel["best_cv_rel_mse"];
+  const double chosen_cv = Candidate(sel, chosen)["cv"]["rel_mse"];
+  EXPECT_LE(chosen_cv, std::max(best * 1.01, sel["noise_floor_rel_mse"].get<double>()) + 1e-15);
+  for (const auto& c : sel["candidates"])
+    if (c["acceptable"].get<bool>()) EXPECT_GE(c["bytes_per_pixel"].get<int>(), BytesPerPixel(*ParseModelName(chosen)));
+  // The data are exactly Lambertian: lambert is within tolerance and the cheapest.
+  EXPECT_EQ(chosen, "lambert") << sel["brief"].get<std::string>();
+  EXPECT_LT(r.summary.held_out.RelMse(), kExactHeldOutRelMse);
+}
+
+TEST(SelectTest, AutoPrefersTheAlbedoTermOnATexturedGlossySphere) {
+  const testing::Synthetic syn = MakeTexturedGlossy(TexturedGlossySphere());
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
+  const auto& sel = r.summary.report["selection"];
+  const std::string chosen = sel["chosen"];
+  // Neither a global lobe nor a texture without a lobe fits; the paper's s·H cannot carry an
+  // albedo texture. The winner must beat the paper's model on held-out lights.
+  EXPECT_NE(chosen, "phong");
+  EXPECT_NE(chosen, "lambert");
+  EXPECT_NE(chosen, "phong+srf") << sel["brief"].get<std::string>();
+  EXPECT_LT(Candidate(sel, chosen)["cv"]["rel_mse"].get<double>(), Candidate(sel, "phong+srf")["cv"]["rel_mse"].get<double>());
+}
+
+TEST(SelectTest, HeldOutLightsNeverInfluenceTheSelection) {
+  testing::Synthetic a = MakeTexturedGlossy(TexturedGlossySphere());
+  testing::Synthetic b = MakeTexturedGlossy(TexturedGlossySphere());
+  const FitOptions o = AutoOptions();
+  std::vector<int> fit, held;
+  SplitHoldout(b.dataset.size(), o.holdout, &fit, &held);
+  ASSERT_FALSE(held.empty());
+  for (int k : held)  // replace every held-out image by a constant grey
+    for (int y = 0; y < b.stack.height(); ++y)
+      for (int x = 0; x < b.stack.width(); ++x)
+        for (int c = 0; c < 3; ++c) b.stack.U16(k).at(x, y, c) = 30000;
+  const FitResult ra = FitLoaded(a.dataset, a.stack, a.mask, o);
+  const FitResult rb = FitLoaded(b.dataset, b.stack, b.mask, o);
+  // Normals are estimated from the fitted lights only, so the whole selection is identical.
+  const auto& sa = ra.summary.report["selection"]["candidates"];
+  const auto& sb = rb.summary.report["selection"]["candidates"];
+  ASSERT_EQ(sa.size(), sb.size());
+  for (std::size_t i = 0; i < sa.size(); ++i) {
+    EXPECT_EQ(sa[i]["model"], sb[i]["model"]);
+    EXPECT_EQ(sa[i]["cv"]["sse"].get<double>(), sb[i]["cv"]["sse"].get<double>());
+  }
+  EXPECT_EQ(ra.summary.model, rb.summary.model);
+  EXPECT_NE(ra.summary.held_out.sse, rb.summary.held_out.sse);  // the corruption was real
+}
+
+}  // namespace
+}  // namespace photorig::fit
