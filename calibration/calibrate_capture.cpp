@@ -1,0 +1,345 @@
+#include "calibration/calibrate_capture.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "calibration/radiometry.h"
+#include "calibration/report.h"
+#include "core/capture_set.h"
+#include "core/dataset.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "rig-config/rig.h"
+
+namespace photorig::calibration {
+namespace fs = std::filesystem;
+namespace {
+
+// rigconfig::ToJson writes empty lists (sequence.order, exposure brackets) that the strict
+// YAML parser refuses ("at least 1"); an absent key means the same default.
+nlohmann::json PruneEmptyArrays(nlohmann::json j) {
+  if (!j.is_object()) return j;
+  for (auto it = j.begin(); it != j.end();) {
+    if (it->is_array() && it->empty()) {
+      it = j.erase(it);
+    } else {
+      *it = PruneEmptyArrays(*it);
+      ++it;
+    }
+  }
+  return j;
+}
+
+}  // namespace
+
+bool CalibrateCaptureOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (!(highlight_sigma_px > 0)) return fail("highlight_sigma_px: must be > 0");
+  if (!(min_confidence >= 0 && min_confidence <= 1)) return fail("min_confidence: must be in [0, 1]");
+  if (!force_light_model.empty() && force_light_model != "directional" && force_light_model != "point")
+    return fail("force_light_model: '" + force_light_model + "' is not directional or point");
+  return tags.IsValid(why) && intrinsics_options.IsValid(why) && pose.IsValid(why) && highlight.IsValid(why) &&
+         light_model.IsValid(why);
+}
+
+std::string CalibrateCaptureSummary::BriefReport() const {
+  std::ostringstream s;
+  s << (usable ? "calibrated" : "calibration failed: " + message) << "; " << tags_found << " tags; "
+    << intrinsics.BriefReport() << "; " << pose.BriefReport() << "; " << highlights_used << " highlights used, "
+    << highlights_missing << " missing; lights: " << light_model.reason;
+  if (!calibration_file.empty()) s << "; wrote " << calibration_file.string();
+  return s.str();
+}
+
+std::vector<std::pair<std::string, Eigen::Vector3d>> LpDirections(const core::Calibration& c,
+                                                                  const std::vector<std::string>& files,
+                                                                  const std::vector<int>& ids) {
+  std::vector<std::pair<std::string, Eigen::Vector3d>> out;
+  const Eigen::Matrix3d cam_from_sample =
+      c.camera ? Eigen::Matrix3d(c.camera->cam_from_sample.linear()) : Eigen::Matrix3d(Eigen::Vector3d(1, -1, -1).asDiagonal());
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    for (const auto& led : c.leds) {
+      if (led.id != ids[i]) continue;
+      out.push_back({files[i], ImageAlignedFromCam(cam_from_sample * led.direction_in_sample).normalized()});
+    }
+  }
+  return out;
+}
+
+CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const CalibrateCaptureOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate options"}, why);
+  CalibrateCaptureSummary s;
+  const core::CaptureSet set = core::ReadCaptureSet(capture_dir);
+  const fs::path dir = fs::is_directory(capture_dir) ? capture_dir : capture_dir.parent_path();
+  const fs::path capture_json = dir / "capture.json";
+  // The rig snapshot is JSON, which is YAML: the strict rig parser reads it back.
+  std::optional<rigconfig::Rig> rig;
+  if (!set.rig.empty()) rig = rigconfig::ParseRig(PruneEmptyArrays(set.rig).dump(), capture_json.string() + " (rig)");
+
+  // --- the board frame -------------------------------------------------------------------
+  int board_frame = -1;
+  for (std::size_t i = 0; i < set.frames.size(); ++i)
+    if (set.states[set.frames[i].state].kind == "board") board_frame = static_cast<int>(i);
+  TagBoard board;
+  if (!o.board_file.empty()) {
+    board = ReadBoard(o.board_file);
+  } else if (rig && BoardFromRig(*rig)) {
+    board = *BoardFromRig(*rig);
+  } else {
+    core::ThrowInput(capture_json, 0, "the rig has no apriltag_board; give a board definition (--board)");
+  }
+  if (board_frame < 0) core::ThrowInput(capture_json, 0, "no frame of kind \"board\" in the capture set");
+  const core::Image board_image = core::ReadImage(dir / set.frames[board_frame].file);
+  const int width = board_image.width(), height = board_image.height();
+  const TagDetector detector(o.tags);
+  // The frames are linear; AprilTag expects what a camera delivers: re-encode as sRGB.
+  const GreyImage board_grey = ToGrey(board_image, true);
+  const auto detections = detector.Detect(board_grey.view());
+  ViewObservations board_view = BoardObservations(detections, board, set.frames[board_frame].file);
+  s.tags_found = board_view.size() / 4;
+
+  // --- intrinsics ------------------------------------------------------------------------
+  core::CameraIntrinsics guess;
+  guess.width = width;
+  guess.height = height;
+  if (rig) {
+    const auto& gi = rig->camera.intrinsics;
+    guess.fx = gi.fx, guess.fy = gi.fy, guess.cx = gi.cx, guess.cy = gi.cy;
+    guess.distortion.assign(gi.distortion.begin(), gi.distortion.end());
+    guess.distortion_model = "brown5";
+  } else {
+    guess.fx = guess.fy = width, guess.cx = width / 2.0, guess.cy = height / 2.0;
+  }
+  core::CameraIntrinsics intrinsics = guess;
+  if (o.intrinsics) {
+    intrinsics = *o.intrinsics;
+    s.intrinsics.usable = true;
+    s.intrinsics.intrinsics = intrinsics;
+    s.intrinsics.message = "given";
+    s.notes.push_back("intrinsics given, not estimated");
+  } else {
+    std::vector<ViewObservations> views;
+    for (const auto& p : o.intrinsics_images) {
+      const GreyImage g = ReadGrey(p.string());
+      views.push_back(BoardObservations(detector.Detect(g.view()), board, p.filename().string()));
+    }
+    views.push_back(board_view);
+    if (views.size() < 3) {
+      // One or two views of a plane cannot separate the focal length from the distance (the
+      // board on the sample is nearly fronto-parallel): keep the rig's intrinsics.
+      s.intrinsics.usable = true;
+      s.intrinsics.intrinsics = guess;
+      s.intrinsics.message = "the rig's intrinsics_guess";
+      s.intrinsics.model_reason = "fewer than 3 board views: intrinsics not estimated";
+      s.notes.push_back("intrinsics: the rig's intrinsics_guess (" + std::to_string(views.size()) +
+                        " board view(s); at least 3 at different tilts are needed to estimate them: "
+                        "--intrinsics-images or `photorig calibrate intrinsics`)");
+    } else {
+      IntrinsicsOptions io = o.intrinsics_options;
+      io.guess = guess;
+      s.intrinsics = CalibrateIntrinsics(views, width, height, io);
+      if (s.intrinsics.usable) {
+        intrinsics = s.intrinsics.intrinsics;
+      } else {
+        s.notes.push_back("intrinsics not estimated (" + s.intrinsics.message + "); using the rig's guess");
+      }
+    }
+  }
+
+  // --- pose -------------------------------------------------------------------------------
+  s.pose = EstimatePose(board_view, intrinsics, o.pose);
+  if (!s.pose.usable) {
+    s.message = "no pose from the board frame: " + s.pose.message + " (" + std::to_string(s.tags_found) + " tags found)";
+    return s;
+  }
+  core::CameraGeometry camera{intrinsics, s.pose.cam_from_sample};
+  const Eigen::Isometry3d sample_from_cam = camera.cam_from_sample.inverse();
+
+  // --- lights -----------------------------------------------------------------------------
+  struct LightFrame {
+    int led;
+    fs::path file;
+  };
+  std::vector<LightFrame> light_frames;
+  for (const auto& f : set.frames) {
+    const auto& st = set.states[f.state];
+    if (st.kind == "light" && st.leds.size() == 1) light_frames.push_back({st.leds[0], dir / f.file});
+  }
+  if (light_frames.empty()) core::ThrowInput(capture_json, 0, "no single-LED light frames");
+  std::vector<rigconfig::MirrorSphere> spheres;
+  if (rig) spheres = rig->targets.spheres;
+  std::vector<std::vector<LightRay>> rays(light_frames.size());
+  std::vector<double> mean_conf(light_frames.size(), 0.0);
+  std::vector<core::Image> images;
+  for (std::size_t k = 0; k < light_frames.size(); ++k) {
+    images.push_back(core::ReadImage(light_frames[k].file));
+    for (const auto& sp : spheres) {
+      const Eigen::Vector3d c = camera.cam_from_sample * sp.centre_mm;
+      if (c.z() <= sp.radius_mm) continue;
+      const SphereCircle circle = ProjectSphere(intrinsics, c, sp.radius_mm);
+      const Highlight h = FindHighlight(images.back(), circle, o.highlight);
+      if (!h.found || h.confidence < o.min_confidence) {
+        ++s.highlights_missing;
+        continue;
+      }
+      const auto refl = ReflectPerspective(intrinsics, c, sp.radius_mm, h.pixel);
+      if (!refl) {
+        ++s.highlights_missing;
+        continue;
+      }
+      rays[k].push_back({sample_from_cam * refl->point_in_cam, sample_from_cam.linear() * refl->light_dir_in_cam,
+                         ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px), h.confidence});
+      mean_conf[k] += h.confidence;
+      ++s.highlights_used;
+    }
+    if (!rays[k].empty()) mean_conf[k] /= rays[k].size();
+  }
+  core::Calibration cal;
+  cal.camera = camera;
+  const bool measured = s.highlights_used > 0;
+  std::vector<Eigen::Vector3d> rig_positions;
+  for (const auto& lf : light_frames) {
+    const core::CaptureLed* led = set.FindLed(lf.led);
+    rig_positions.push_back(led && led->position_mm ? *led->position_mm : Eigen::Vector3d(0, 0, 1000));
+  }
+  const Eigen::Vector2d sample_centre = rig ? rig->sample.centre_mm : Eigen::Vector2d::Zero();
+  const Eigen::Vector2d sample_size = rig ? rig->sample.size_mm : Eigen::Vector2d(40, 40);
+  s.light_model = measured ? ChooseLightModel(rays, o.light_model)
+                           : ChooseLightModelFromPositions(rig_positions, sample_centre, sample_size, o.light_model);
+  if (!o.force_light_model.empty()) {
+    s.light_model.model = o.force_light_model == "point" ? core::LightModel::kPoint : core::LightModel::kDirectional;
+    s.light_model.reason = "forced " + o.force_light_model + " (the data said: " + s.light_model.reason + ")";
+  }
+  cal.light_model = s.light_model.model;
+  cal.light_model_reason = s.light_model.reason;
+  nlohmann::json led_errors = nlohmann::json::array();
+  ReportData report;
+  for (std::size_t k = 0; k < light_frames.size(); ++k) {
+    core::LedCalibration lc;
+    lc.id = light_frames[k].led;
+    double residual = 0;
+    std::optional<NearLightEstimate> near;
+    if (rays[k].size() >= 2) near = TriangulateRays(rays[k]);
+    if (cal.light_model == core::LightModel::kPoint) {
+      if (near && near->ok) {
+        lc.position_in_sample_mm = near->position_mm;
+        lc.position_sigma_mm = near->sigma_mm;
+        residual = near->rms_angle_deg;
+        lc.source = "spheres";
+      } else {
+        lc.position_in_sample_mm = rig_positions[k];
+        lc.source = "rig";
+        if (!rays[k].empty()) residual = AngleDeg(rays[k][0].direction, rig_positions[k] - rays[k][0].origin_mm);
+      }
+      lc.direction_in_sample = lc.position_in_sample_mm->normalized();
+    } else if (!rays[k].empty()) {
+      lc.direction_in_sample = MeanDirection(rays[k], &residual);
+      lc.source = rays[k].size() > 1 ? "spheres" : "sphere";
+    } else {
+      lc.direction_in_sample = rig_positions[k].normalized();
+      lc.source = "rig";
+    }
+    lc.confidence = rays[k].empty() ? (measured ? 0.0 : 1.0) : mean_conf[k];
+    nlohmann::json e = {{"id", lc.id}, {"rays", rays[k].size()}, {"residual_deg", residual}};
+    if (near && near->ok) e["near_rms_deg"] = near->rms_angle_deg, e["near_sigma_mm"] = near->sigma_mm;
+    led_errors.push_back(e);
+    report.leds.push_back({lc.id, lc.direction_in_sample, residual, lc.confidence, lc.source});
+    cal.leds.push_back(lc);
+  }
+
+  // --- intensities: the sample's robust median ----------------------------------------------
+  {
+    IntensityInput in;
+    const int step = std::max(1, static_cast<int>(std::sqrt(double(width) * height / 20000.0)));
+    for (int y = 0; y < height; y += step) {
+      for (int x = 0; x < width; x += step) {
+        const auto p = camera.PointOnSample(x, y);
+        if (!p || std::abs(p->x() - sample_centre.x()) > sample_size.x() / 2 ||
+            std::abs(p->y() - sample_centre.y()) > sample_size.y() / 2)
+          continue;
+        in.pixels.push_back(y * width + x);
+        in.points_mm.push_back(*p);
+      }
+    }
+    core::LightSet lights = cal.Lights([&] {
+      std::vector<int> ids;
+      for (const auto& lf : light_frames) ids.push_back(lf.led);
+      return ids;
+    }(), capture_json);
+    std::vector<const core::Image*> ptrs;
+    for (const auto& im : images) ptrs.push_back(&im);
+    if (!in.pixels.empty()) {
+      const auto intens = EstimateIntensities(ptrs, lights, in);
+      for (std::size_t k = 0; k < cal.leds.size(); ++k) cal.leds[k].intensity = intens[k];
+    } else {
+      s.notes.push_back("the sample is not in view: intensities left at 1");
+    }
+  }
+
+  // --- output --------------------------------------------------------------------------------
+  const fs::path out = o.output.empty() ? dir / "calibration.json" : o.output;
+  // Flat field from a "white" frame, when the capture has one.
+  for (const auto& f : set.frames) {
+    if (set.states[f.state].kind != "white") continue;
+    const FlatFieldSummary ff = FitFlatField(core::ReadImage(dir / f.file));
+    s.notes.push_back(ff.BriefReport());
+    if (ff.usable) {
+      const fs::path flat = out.parent_path() / "flat_field.exr";
+      core::WriteOptions wo;
+      wo.bits = 32;
+      core::WriteImage(flat, ff.flat.view(), wo);
+      cal.flat_field = flat.filename().string();
+    }
+    break;
+  }
+  nlohmann::json views = nlohmann::json::array();
+  for (std::size_t i = 0; i < s.intrinsics.view_names.size(); ++i)
+    views.push_back({{"name", s.intrinsics.view_names[i]}, {"rms_px", s.intrinsics.view_rms_px[i]},
+                     {"kept", static_cast<bool>(s.intrinsics.view_kept[i])}});
+  cal.errors = {{"intrinsics", {{"rms_px", s.intrinsics.rms_px},
+                                {"model_reason", s.intrinsics.model_reason},
+                                {"views", views}}},
+                {"pose", {{"rms_px", s.pose.rms_px},
+                          {"points", s.pose.points_used},
+                          {"rotation_sigma_deg", s.pose.rotation_sigma_deg},
+                          {"translation_sigma_mm", s.pose.translation_sigma_mm}}},
+                {"light_model", {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
+                                 {"near_reduced_chi2", s.light_model.near_reduced_chi2},
+                                 {"directional_rms_deg", s.light_model.directional_rms_deg},
+                                 {"near_rms_deg", s.light_model.near_rms_deg}}},
+                {"leds", led_errors},
+                {"notes", s.notes}};
+  fs::create_directories(out.parent_path().empty() ? fs::path(".") : out.parent_path());
+  core::WriteCalibration(out, cal);
+  s.calibration_file = out;
+  if (!o.lp_output.empty()) {
+    std::vector<core::LpEntry> entries;
+    for (std::size_t k = 0; k < light_frames.size(); ++k) {
+      const fs::path rel = fs::relative(light_frames[k].file, o.lp_output.parent_path().empty() ? fs::path(".")
+                                                                                                 : o.lp_output.parent_path());
+      const Eigen::Vector3d d = ImageAlignedFromCam(camera.cam_from_sample.linear() * cal.leds[k].direction_in_sample);
+      entries.push_back({rel.string(), d.normalized(), 0});
+    }
+    core::WriteLp(o.lp_output, entries);
+  }
+  if (o.write_report) {
+    report.summary_lines = {s.intrinsics.BriefReport(), s.pose.BriefReport(), "Lights: " + s.light_model.reason};
+    for (const auto& n : s.notes) report.summary_lines.push_back(n);
+    report.view_names = s.intrinsics.view_names;
+    report.view_rms_px = s.intrinsics.view_rms_px;
+    report.view_kept = s.intrinsics.view_kept;
+    WriteReport(o.report_dir.empty() ? out.parent_path() / "calibration-report" : o.report_dir, report);
+  }
+  s.calibration = cal;
+  s.usable = true;
+  s.message = "ok";
+  return s;
+}
+
+}  // namespace photorig::calibration

@@ -1,0 +1,71 @@
+#pragma once
+// `photorig calibrate CAPTURE_DIR`: everything from one capture set — the board frame gives
+// the pose (and, with extra board images, the intrinsics), the mirror spheres in the light
+// frames give a ray per LED and sphere, the rays give directions or near-light positions
+// (the model the data requires), the sample gives per-LED intensities, a "white" frame
+// gives the flat field. Writes calibration.json beside capture.json (or at `output`), an
+// optional .lp, and the report.
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "calibration/board.h"
+#include "calibration/intrinsics.h"
+#include "calibration/lights.h"
+#include "calibration/pose.h"
+#include "calibration/spheres.h"
+#include "calibration/tags.h"
+#include "core/calibration_file.h"
+
+namespace photorig::calibration {
+
+struct CalibrateCaptureOptions {
+  std::filesystem::path output;            // calibration.json path; empty = beside capture.json
+  std::filesystem::path board_file;        // board definition; empty = the rig's board
+  std::vector<std::filesystem::path> intrinsics_images;  // extra board views for the intrinsics
+  std::optional<core::CameraIntrinsics> intrinsics;       // given intrinsics (skips estimation)
+  std::filesystem::path lp_output;         // also write an .lp (image-aligned frame); empty = no
+  std::filesystem::path report_dir;        // empty = <output dir>/calibration-report
+  bool write_report = true;
+  std::string force_light_model;           // "", "directional" or "point"
+  double highlight_sigma_px = 0.1;         // assumed 1σ of a highlight position, pixels, > 0
+  double min_confidence = 0.2;             // highlights below this are not used, [0, 1]
+  TagDetectorOptions tags;
+  IntrinsicsOptions intrinsics_options;
+  PoseOptions pose;
+  HighlightOptions highlight;
+  LightModelOptions light_model;
+
+  bool IsValid(std::string* why) const;
+};
+
+struct CalibrateCaptureSummary {
+  bool usable = false;
+  std::string message = "not run";
+  std::filesystem::path calibration_file;
+  core::Calibration calibration;
+  IntrinsicsSummary intrinsics;
+  PoseSummary pose;
+  LightModelChoice light_model;
+  int tags_found = 0;
+  int highlights_used = 0;
+  int highlights_missing = 0;
+  std::vector<std::string> notes;
+
+  std::string BriefReport() const;
+};
+
+// InputError for a malformed capture set or options; the calibration is written only when
+// the pose was found.
+CalibrateCaptureSummary CalibrateCapture(const std::filesystem::path& capture_dir,
+                                         const CalibrateCaptureOptions& options = {});
+
+// The lights of a calibration as .lp entries (image-aligned frame: x right, y up, z toward
+// the camera, i.e. the camera's frame with y and z flipped), one per LED in `files` order.
+std::vector<std::pair<std::string, Eigen::Vector3d>> LpDirections(const core::Calibration& calibration,
+                                                                  const std::vector<std::string>& files,
+                                                                  const std::vector<int>& led_ids);
+
+}  // namespace photorig::calibration
