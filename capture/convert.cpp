@@ -4,8 +4,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 
 #include "core/error.h"
@@ -47,6 +49,52 @@ void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* 
   }
 }
 
+// BT.601 full range Y'CbCr 4:2:2 → 8-bit R'G'B' codes, rounded and clamped, in the same
+// arithmetic as the simulator's decoder (sim/pixel_format.cpp), so replayed frames decode
+// to the same values.
+void YuyvFullRange(const uint8_t* data, int stride, int w, int h, cv::Mat* rgb) {
+  struct Tables {
+    std::array<double, 256> rv, gu, gv, bu;
+  };
+  static const Tables t = [] {
+    Tables x{};
+    for (int i = 0; i < 256; ++i) {
+      const double c = i - 128.0;
+      x.rv[i] = 1.402 * c;
+      x.gu[i] = 0.344136 * c;
+      x.gv[i] = 0.714136 * c;
+      x.bu[i] = 1.772 * c;
+    }
+    return x;
+  }();
+  rgb->create(h, w, CV_8UC3);
+  auto code = [](double v) -> uint8_t { return static_cast<uint8_t>(std::clamp<long>(std::lround(v), 0, 255)); };
+  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& r) {
+    for (int y = r.start; y < r.end; ++y) {
+      const uint8_t* p = data + std::size_t(y) * stride;
+      uint8_t* o = rgb->ptr<uint8_t>(y);
+      for (int x = 0; x + 1 < w; x += 2, p += 4, o += 6) {
+        const uint8_t cb = p[1], cr = p[3];
+        for (int k = 0; k < 2; ++k) {
+          const double yv = p[2 * k];
+          o[3 * k + 0] = code(yv + t.rv[cr]);
+          o[3 * k + 1] = code(yv - t.gu[cb] - t.gv[cr]);
+          o[3 * k + 2] = code(yv + t.bu[cb]);
+        }
+      }
+    }
+  }, 2);
+}
+
+void YuyvToRgb8(const RawFrame& frame, int stride, const ConvertOptions& options, cv::Mat* rgb) {
+  uint8_t* data = const_cast<uint8_t*>(frame.bytes.data());  // cv::Mat wants non-const; never written
+  if (options.yuv_full_range) {
+    YuyvFullRange(data, stride, frame.format.width, frame.format.height, rgb);
+  } else {
+    cv::cvtColor(cv::Mat(frame.format.height, frame.format.width, CV_8UC2, data, stride), *rgb, cv::COLOR_YUV2RGB_YUYV);
+  }
+}
+
 // sum[i] += table[src[i]] over a contiguous 8-bit Mat, rows split across threads.
 void AddU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* sum) {
   const int row_elems = m.cols * m.channels();
@@ -76,7 +124,7 @@ void AccumulateLinear(const RawFrame& frame, const ConvertOptions& options, core
     if (frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) Short(frame, std::size_t(stride) * h);
     if (frame.format.fourcc == kFourccYuyv) {
       thread_local cv::Mat rgb;
-      cv::cvtColor(cv::Mat(h, w, CV_8UC2, data, stride), rgb, cv::COLOR_YUV2RGB_YUYV);
+      YuyvToRgb8(frame, stride, options, &rgb);
       AddU8(rgb, table8, sum);
     } else {
       cv::Mat m(h, w, frame.format.fourcc == kFourccRgb24 ? CV_8UC3 : CV_8UC1, data, stride);
@@ -136,8 +184,8 @@ void ConvertToLinear(const RawFrame& frame, const ConvertOptions& options, core:
   uint8_t* data = const_cast<uint8_t*>(frame.bytes.data());  // cv::Mat wants non-const; never written
   switch (frame.format.fourcc) {
     case kFourccYuyv: {
-      cv::Mat yuyv(h, w, CV_8UC2, data, stride), rgb;
-      cv::cvtColor(yuyv, rgb, cv::COLOR_YUV2RGB_YUYV);
+      cv::Mat rgb;
+      YuyvToRgb8(frame, stride, options, &rgb);
       FromU8(rgb, table8, out);
       break;
     }

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -43,9 +45,12 @@ const RecordedState* Recording::Find(const std::vector<int>& leds, double exposu
   std::vector<int> want = leds;
   std::sort(want.begin(), want.end());
   const RecordedState* best = nullptr;
-  for (const auto& s : states) {
-    if (s.leds != want) continue;
-    if (best == nullptr || std::abs(s.exposure_us - exposure_us) < std::abs(best->exposure_us - exposure_us)) best = &s;
+  // A "board" state (every LED lit at a short exposure) only when nothing else matches.
+  for (int pass = 0; pass < 2 && best == nullptr; ++pass) {
+    for (const auto& s : states) {
+      if (s.leds != want || (pass == 0) == (s.kind == "board")) continue;
+      if (best == nullptr || std::abs(s.exposure_us - exposure_us) < std::abs(best->exposure_us - exposure_us)) best = &s;
+    }
   }
   return best;
 }
@@ -70,7 +75,9 @@ Recording ReadRecording(const fs::path& dir_in) {
   r.format.height = Get<int>(cam, "height", file, "camera.");
   const auto pf = Get<std::string>(cam, "pixel_format", file, "camera.");
   const auto fourcc = ParseFourcc(pf);
-  if (!fourcc) throw core::InputError({file.string(), 0, 0, "camera.pixel_format"}, "unknown pixel format \"" + pf + "\"");
+  if (!fourcc || FourccBytesPerPixel(*fourcc) == 0) {
+    throw core::InputError({file.string(), 0, 0, "camera.pixel_format"}, "expected YUYV, GREY, Y16 or RGB24, got \"" + pf + "\"");
+  }
   r.format.fourcc = *fourcc;
   r.fps = Get<double>(cam, "fps", file, "camera.");
   if (!(r.fps > 0 && r.fps <= 10000)) throw core::InputError({file.string(), 0, 0, "camera.fps"}, "expected (0, 10000]");
@@ -79,47 +86,84 @@ Recording ReadRecording(const fs::path& dir_in) {
   }
   const int bpp = FourccBytesPerPixel(r.format.fourcc);
   r.format.bytes_per_line = cam.value("bytes_per_line", r.format.width * bpp);
+  if (r.format.bytes_per_line < r.format.width * bpp) {
+    throw core::InputError({file.string(), 0, 0, "camera.bytes_per_line"}, "smaller than width × bytes per pixel");
+  }
   r.format.image_size = r.format.bytes_per_line * r.format.height;
+  const std::size_t frame_bytes = std::size_t(r.format.bytes_per_line) * r.format.height;
+
+  // frames[]: by sequence number.
+  struct FrameInfo {
+    RecordedFrame frame;
+    double exposure_us = 0;
+  };
+  std::map<int64_t, FrameInfo> frames;
+  if (!j.contains("frames") || !j["frames"].is_array()) throw core::InputError({file.string(), 0, 0, "frames"}, "expected an array");
+  for (std::size_t k = 0; k < j["frames"].size(); ++k) {
+    const json& f = j["frames"][k];
+    const std::string where = "frames[" + std::to_string(k) + "].";
+    FrameInfo info;
+    info.frame.sequence = Get<int64_t>(f, "sequence", file, where);
+    info.frame.file = Get<std::string>(f, "file", file, where);
+    if (!SafeRelative(info.frame.file)) throw core::InputError({file.string(), 0, 0, where + "file"}, "expected a relative path inside the recording");
+    info.frame.timestamp_ns = f.value("timestamp_ns", int64_t{0});
+    info.frame.settled = f.value("settled", true);
+    info.exposure_us = Get<double>(f, "exposure_us", file, where);
+    if (!frames.emplace(info.frame.sequence, info).second) {
+      throw core::InputError({file.string(), 0, 0, where + "sequence"}, "duplicated sequence number");
+    }
+  }
   if (!j.contains("states") || !j["states"].is_array() || j["states"].empty()) {
     throw core::InputError({file.string(), 0, 0, "states"}, "expected a non-empty array");
   }
   for (std::size_t i = 0; i < j["states"].size(); ++i) {
     const json& s = j["states"][i];
     const std::string where = "states[" + std::to_string(i) + "].";
-    RecordedState st;
-    st.name = s.value("name", "state" + std::to_string(i));
-    st.leds = Get<std::vector<int>>(s, "leds", file, where);
-    std::sort(st.leds.begin(), st.leds.end());
-    st.exposure_us = Get<double>(s, "exposure_us", file, where);
-    const json frames = s.contains("frames") ? s["frames"] : json();
-    if (!frames.is_array() || frames.empty()) throw core::InputError({file.string(), 0, 0, where + "frames"}, "expected a non-empty array");
-    for (std::size_t k = 0; k < frames.size(); ++k) {
-      const std::string fw = where + "frames[" + std::to_string(k) + "].";
-      RecordedFrame f;
-      f.file = Get<std::string>(frames[k], "file", file, fw);
-      if (!SafeRelative(f.file)) throw core::InputError({file.string(), 0, 0, fw + "file"}, "expected a relative path inside the recording");
-      f.timestamp_ns = frames[k].value("timestamp_ns", int64_t{0});
-      f.sequence = frames[k].value("sequence", int64_t(k));
-      const std::string data = core::ReadFile(dir / f.file);
-      if (bpp > 0 && data.size() < std::size_t(r.format.bytes_per_line) * r.format.height) {
-        throw core::InputError({(dir / f.file).string(), 0, 0, fw + "file"},
-                               "has " + std::to_string(data.size()) + " bytes, expected " +
-                                   std::to_string(std::size_t(r.format.bytes_per_line) * r.format.height));
+    const auto name = Get<std::string>(s, "name", file, where);
+    auto leds = Get<std::vector<int>>(s, "leds", file, where);
+    std::sort(leds.begin(), leds.end());
+    const auto seqs = Get<std::vector<int64_t>>(s, "frames", file, where);
+    // Group by exposure, keeping the settled frames (all of them when none is settled).
+    std::vector<RecordedState> by_exposure;
+    for (int64_t q : seqs) {
+      const auto it = frames.find(q);
+      if (it == frames.end()) throw core::InputError({file.string(), 0, 0, where + "frames"}, "sequence " + std::to_string(q) + " is not in frames[]");
+      RecordedState* st = nullptr;
+      for (auto& e : by_exposure) {
+        if (e.exposure_us == it->second.exposure_us) st = &e;
       }
-      f.bytes.assign(data.begin(), data.end());
-      st.frames.push_back(std::move(f));
+      if (st == nullptr) {
+        by_exposure.push_back({name, s.value("kind", "light"), leds, it->second.exposure_us, {}});
+        st = &by_exposure.back();
+      }
+      st->frames.push_back(it->second.frame);
     }
-    r.states.push_back(std::move(st));
+    for (auto& st : by_exposure) {
+      const bool any_settled = std::any_of(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return f.settled; });
+      if (any_settled) {
+        st.frames.erase(std::remove_if(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return !f.settled; }),
+                        st.frames.end());
+      }
+      for (auto& f : st.frames) {
+        const std::string data = core::ReadFile(dir / f.file);
+        if (data.size() != frame_bytes) {
+          throw core::InputError({(dir / f.file).string(), 0, 0, where + "frames"},
+                                 "has " + std::to_string(data.size()) + " bytes, expected " + std::to_string(frame_bytes));
+        }
+        f.bytes.assign(data.begin(), data.end());
+      }
+      r.states.push_back(std::move(st));
+    }
   }
   if (j.contains("gpio_events") && j["gpio_events"].is_array()) {
     for (const auto& e : j["gpio_events"]) {
       LedEvent ev;
-      ev.t_ns = e.value("t_ns", int64_t{0});
+      ev.t_ns = e.value("timestamp_ns", int64_t{0});
       ev.id = e.value("led", 0);
       ev.chip = e.value("chip", "");
       ev.line = e.value("line", 0);
-      ev.level = e.value("level", 0);
-      ev.lit = e.value("lit", ev.level != 0);
+      ev.level = e.value("value", 0);
+      ev.lit = e.value("on", false);
       r.gpio_events.push_back(ev);
     }
   }
@@ -128,20 +172,27 @@ Recording ReadRecording(const fs::path& dir_in) {
 
 void WriteRecording(const fs::path& dir, const Recording& rec) {
   fs::create_directories(dir / "frames");
+  json frames = json::array();
   json states = json::array();
+  std::map<std::string, std::size_t> state_index;
   for (const auto& s : rec.states) {
-    json frames = json::array();
+    auto it = state_index.find(s.name);
+    if (it == state_index.end()) {
+      it = state_index.emplace(s.name, states.size()).first;
+      states.push_back({{"name", s.name}, {"kind", s.kind}, {"leds", s.leds}, {"frames", json::array()}});
+    }
     for (const auto& f : s.frames) {
       PHOTORIG_CHECK(SafeRelative(f.file));
       fs::create_directories((dir / f.file).parent_path());
       core::WriteFileAtomic(dir / f.file, std::string_view(reinterpret_cast<const char*>(f.bytes.data()), f.bytes.size()));
-      frames.push_back({{"file", f.file}, {"timestamp_ns", f.timestamp_ns}, {"sequence", f.sequence}});
+      frames.push_back({{"sequence", f.sequence}, {"timestamp_ns", f.timestamp_ns}, {"file", f.file}, {"state", s.name},
+                        {"settled", f.settled}, {"exposure_us", s.exposure_us}, {"bytes", f.bytes.size()}});
+      states[it->second]["frames"].push_back(f.sequence);
     }
-    states.push_back({{"name", s.name}, {"leds", s.leds}, {"exposure_us", s.exposure_us}, {"frames", frames}});
   }
   json events = json::array();
   for (const auto& e : rec.gpio_events) {
-    events.push_back({{"t_ns", e.t_ns}, {"led", e.id}, {"chip", e.chip}, {"line", e.line}, {"level", e.level}, {"lit", e.lit}});
+    events.push_back({{"timestamp_ns", e.t_ns}, {"led", e.id}, {"chip", e.chip}, {"line", e.line}, {"value", e.level}, {"on", e.lit}});
   }
   std::string pf = FourccText(rec.format.fourcc);
   if (rec.format.fourcc == kFourccY16) pf = "Y16";
@@ -152,8 +203,11 @@ void WriteRecording(const fs::path& dir, const Recording& rec) {
                     {"height", rec.format.height},
                     {"pixel_format", pf},
                     {"fps", rec.fps},
-                    {"bytes_per_line", rec.format.bytes_per_line}}},
+                    {"bytes_per_line", rec.format.bytes_per_line},
+                    {"ycbcr", rec.format.fourcc == kFourccYuyv ? "bt601-full" : "none"},
+                    {"timestamp", "start of exposure"}}},
                   {"states", states},
+                  {"frames", frames},
                   {"gpio_events", events}};
   core::WriteFileAtomic(dir / "recording.json", j.dump(1));
 }
@@ -181,16 +235,20 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
       RecordedState st;
       st.leds = sets[si];
       st.exposure_us = e;
-      st.name = (sets[si].empty() ? std::string("dark") : "led" + std::to_string(sets[si][0])) + "-e" +
-                std::to_string(static_cast<int64_t>(e));
+      char name[32];
+      std::snprintf(name, sizeof(name), "led%02d", sets[si].empty() ? 0 : sets[si][0]);
+      st.name = sets[si].empty() ? std::string("dark") : std::string(name);
+      st.kind = sets[si].empty() ? "dark" : "light";
       // A level unique to the state (dark is near black), scaled by exposure; a pattern
       // unique to the state in x so that no two states share an image.
       const double level = sets[si].empty() ? 6.0 : 30.0 + 190.0 * double(si) / double(sets.size());
       const double scale = e / ref;
       for (int k = 0; k < o.frames_per_state; ++k) {
         RecordedFrame f;
-        f.file = "frames/" + st.name + "-" + std::to_string(k) + ".raw";
         f.sequence = seq++;
+        char file[32];
+        std::snprintf(file, sizeof(file), "frames/%06lld.raw", static_cast<long long>(f.sequence));
+        f.file = file;
         f.timestamp_ns = static_cast<int64_t>(f.sequence * 1e9 / o.fps);
         f.bytes.assign(std::size_t(rec.format.bytes_per_line) * o.height, 0);
         std::uniform_int_distribution<int> noise(-2, 2);

@@ -1,16 +1,18 @@
 #pragma once
-// A recorded device sequence (format "photorig.recording/1", docs/formats.md "Capture"):
-// the frames a camera delivered for each lighting state — raw bytes in the camera's pixel
-// format, with their timestamps and sequence numbers — plus the GPIO line events. The
-// simulator writes OUT/recording/; the replay backend serves it back through the fake
-// V4L2 device and the fake LEDs.
+// A recorded device sequence (format "photorig.recording/1", written by the simulator and
+// documented in docs/simulator.md, "OUT/recording/"): the raw frames a camera delivered —
+// bytes in the camera's pixel format, with timestamps and sequence numbers — for each lighting
+// state, and the GPIO line events. The replay backend serves it back through the fake V4L2
+// device and the fake LEDs. What this reader uses of recording.json:
 //
-//   recording.json   {"format": "photorig.recording/1",
-//                     "camera": {"width", "height", "pixel_format", "fps", "bytes_per_line"},
-//                     "states": [{"name", "leds": [ids], "exposure_us",
-//                                 "frames": [{"file", "timestamp_ns", "sequence"}]}],
-//                     "gpio_events": [{"t_ns", "led", "chip", "line", "level"}]}
-//   frames/*.raw     one frame each, exactly as dequeued (bytes_per_line × height bytes)
+//   camera       width, height, pixel_format (YUYV, GREY, Y16, RGB24), bytes_per_line, fps
+//   states[]     name, kind, leds (ids lit), frames (the sequence numbers recorded in it)
+//   frames[]     sequence, timestamp_ns, file, state, settled, exposure_us
+//   gpio_events[] timestamp_ns, chip, line, value, led, on
+//   frames/NNNNNN.raw  bytes_per_line × height bytes, as V4L2 delivers them
+//
+// A state's frames are grouped by exposure; the replay serves the settled ones (light on
+// for the whole exposure) in turn, or all of them when none is settled.
 
 #include <cstdint>
 #include <filesystem>
@@ -28,16 +30,19 @@ inline constexpr const char* kRecordingFormat = "photorig.recording/1";
 
 struct RecordedFrame {
   std::string file;               // relative to the recording folder
-  int64_t timestamp_ns = 0;
+  int64_t timestamp_ns = 0;       // start of exposure
   int64_t sequence = 0;
+  bool settled = true;            // the state's light was on for the whole exposure
   std::vector<uint8_t> bytes;     // loaded by ReadRecording
 };
 
+// One state at one exposure (a bracketed state gives one per bracket, same name).
 struct RecordedState {
   std::string name;
+  std::string kind = "light";     // "dark", "light", "board", ...
   std::vector<int> leds;          // ids lit, ascending; empty = dark
   double exposure_us = 0;
-  std::vector<RecordedFrame> frames;  // at least one
+  std::vector<RecordedFrame> frames;  // the frames served: settled ones (all when none is)
 };
 
 struct Recording {
@@ -56,7 +61,7 @@ struct Recording {
 // frame file that is missing or whose size does not match the format.
 Recording ReadRecording(const std::filesystem::path& dir);
 
-// Writes a recording (frames first, recording.json last, each atomically).
+// Writes a recording in the same format (frames first, recording.json last, atomically).
 void WriteRecording(const std::filesystem::path& dir, const Recording& recording);
 
 struct SynthRecordingOptions {
