@@ -1,7 +1,326 @@
+// photorig demo [-o DIR]: the whole pipeline on the bundled default rig, with no hardware.
+//
+//   simulate → photorigd (replay backend) → capture over the socket → calibrate → fit →
+//   render previews → an HTML report → (the viewer, where a display exists)
+//
+// Each step runs the very command a user would type, printed before it runs, so any step can
+// be repeated by hand. The daemon is a real process on a real Unix socket; the recording it
+// replays is the simulator's. Ground truth for comparison is in DIR/sim/truth/.
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
 #include "cli/commands.h"
+#include "core/error.h"
+#include "core/fs.h"
+
+extern char** environ;
 
 namespace photorig::cli {
+namespace {
 
-void RegisterDemo(CLI::App& app) { RegisterNotBuilt(app, "demo", "run the whole pipeline on the bundled rig", "issue 9"); }
+namespace fs = std::filesystem;
+
+struct DemoOptions {
+  std::string out = "demo-out";
+  std::string rig = "dome-24";
+  int seed = 1;
+  int holdout = 4;
+  std::string model = "auto";
+  bool view = true;       // open the viewer when a display exists
+  bool keep = false;      // keep an existing output folder's contents
+};
+
+fs::path SelfDir() {
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? fs::path(".") : self.parent_path();
+}
+
+std::string Quote(const std::string& s) {
+  if (s.find_first_of(" \t'\"$\\") == std::string::npos) return s;
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+std::string Join(const std::vector<std::string>& argv) {
+  std::string s;
+  for (const auto& a : argv) s += (s.empty() ? "" : " ") + Quote(a);
+  return s;
+}
+
+// Spawns argv; stdout/stderr go to the terminal, or to `log` when given.
+pid_t Spawn(const std::vector<std::string>& argv, const fs::path& log = {}) {
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  if (!log.empty()) {
+    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  }
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) core::ThrowErrno("start " + argv[0], rc);
+  return pid;
+}
+
+int Wait(pid_t pid) {
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) core::ThrowErrno("waitpid");
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+class Steps {
+ public:
+  explicit Steps(int total) : total_(total), start_(std::chrono::steady_clock::now()) {}
+
+  // Runs one command of the pipeline; a failure stops the demo with the command named.
+  void Run(const std::string& title, const std::vector<std::string>& argv) {
+    ++index_;
+    std::printf("\n[%d/%d] %s\n  $ %s\n", index_, total_, title.c_str(), Join(argv).c_str());
+    std::fflush(stdout);
+    const auto t0 = std::chrono::steady_clock::now();
+    const int rc = Wait(Spawn(argv));
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    timings_.push_back({title, s});
+    if (rc != 0) {
+      core::ThrowErrno("demo step '" + title + "' failed (exit code " + std::to_string(rc) + "): " + Join(argv), EIO);
+    }
+    std::printf("  (%.1f s)\n", s);
+  }
+  void Note(const std::string& title, double seconds) { timings_.push_back({title, seconds}); }
+  double Elapsed() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+  const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }
+  int next() { return ++index_; }
+  int total() const { return total_; }
+
+ private:
+  int total_;
+  int index_ = 0;
+  std::chrono::steady_clock::time_point start_;
+  std::vector<std::pair<std::string, double>> timings_;
+};
+
+// The daemon, stopped (SIGTERM, then SIGKILL) when this goes out of scope.
+class Daemon {
+ public:
+  Daemon(const std::vector<std::string>& argv, const fs::path& socket, const fs::path& log) : socket_(socket) {
+    pid_ = Spawn(argv, log);
+    // Ready when the socket exists; give up after 20 s.
+    for (int i = 0; i < 400; ++i) {
+      std::error_code ec;
+      if (fs::exists(socket_, ec)) return;
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        core::ThrowErrno("photorigd exited at start; see " + log.string(), EIO);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    core::ThrowErrno("photorigd did not open its socket " + socket_.string() + " within 20 s; see " + log.string(),
+                     ETIMEDOUT);
+  }
+  ~Daemon() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGTERM);
+    for (int i = 0; i < 100; ++i) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ::kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+  }
+  Daemon(const Daemon&) = delete;
+  Daemon& operator=(const Daemon&) = delete;
+
+ private:
+  fs::path socket_;
+  pid_t pid_ = -1;
+};
+
+nlohmann::json ReadJsonOr(const fs::path& p) {
+  std::ifstream in(p);
+  if (!in) return nlohmann::json::object();
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const std::exception&) {
+    return nlohmann::json::object();
+  }
+}
+
+std::string Html(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '<') o += "&lt;";
+    else if (c == '>') o += "&gt;";
+    else if (c == '&') o += "&amp;";
+    else o += c;
+  }
+  return o;
+}
+
+std::string Rel(const fs::path& p, const fs::path& base) { return fs::relative(p, base).generic_string(); }
+
+// The demo's index page: what ran, how long, what was found, and links to each report.
+void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, const fs::path& capture,
+                const fs::path& material_report, const std::vector<std::pair<std::string, fs::path>>& previews) {
+  const nlohmann::json report = ReadJsonOr(material_report);
+  const nlohmann::json calibration = ReadJsonOr(capture / "calibration.json");
+  std::ostringstream h;
+  h << "<!doctype html><html><head><meta charset=utf-8><title>photorig demo</title><style>"
+       "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
+       "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}"
+       "img{image-rendering:pixelated;border:1px solid #ccc;margin:2px}</style></head><body>";
+  h << "<h1>photorig demo</h1><p>Rig <code>" << Html(o.rig) << "</code>, seed " << o.seed << ", total "
+    << static_cast<int>(steps.Elapsed()) << " s. Ground truth: <code>sim/truth/</code>.</p>";
+  h << "<h2>Steps</h2><table><tr><th>step</th><th>seconds</th></tr>";
+  for (const auto& [title, s] : steps.timings()) h << "<tr><td>" << Html(title) << "</td><td>" << s << "</td></tr>";
+  h << "</table>";
+  h << "<h2>Model</h2>";
+  if (report.is_object() && !report.empty()) {
+    h << "<p>Chosen model: <b>" << Html(report.value("model", "?")) << "</b></p>";
+    if (report.contains("selection")) {
+      h << "<pre>" << Html(report["selection"].dump(2)) << "</pre>";
+    }
+    if (report.contains("metrics")) h << "<h3>Metrics</h3><pre>" << Html(report["metrics"].dump(2).substr(0, 4000)) << "</pre>";
+  } else {
+    h << "<p>(no fit report)</p>";
+  }
+  h << "<p>Fit report: <a href='" << Rel(fs::path(material_report).replace_extension(".html"), out)
+    << "'>captured vs relit images and error maps</a>; <a href='" << Rel(material_report, out) << "'>report.json</a></p>";
+  h << "<h2>Calibration</h2>";
+  if (calibration.is_object() && !calibration.empty()) {
+    h << "<p>Light model: <b>" << Html(calibration.value("light_model", "?")) << "</b> — "
+      << Html(calibration.value("light_model_reason", "")) << "</p>";
+  }
+  for (const auto& e : fs::directory_iterator(capture)) {
+    if (e.path().extension() == ".html") h << "<p><a href='" << Rel(e.path(), out) << "'>" << e.path().filename().string() << "</a></p>";
+  }
+  h << "<h2>Relit previews</h2>";
+  for (const auto& [label, p] : previews) {
+    h << "<figure style='display:inline-block'><img src='" << Rel(p, out) << "' width=320><figcaption>" << Html(label)
+      << "</figcaption></figure>";
+  }
+  h << "</body></html>\n";
+  core::WriteFileAtomic(out / "index.html", h.str());
+}
+
+void RunDemo(const DemoOptions& o) {
+  const fs::path out = fs::absolute(o.out);
+  const fs::path bin = SelfDir();
+  const std::string photorig = (bin / "photorig").string();
+  const std::string photorigd = (bin / "photorigd").string();
+  if (!fs::exists(photorigd)) core::ThrowErrno("photorigd not found beside photorig (" + photorigd + ")", ENOENT);
+  if (!o.keep && fs::exists(out)) {
+    // Only a previous demo's folder is replaced: refuse anything else.
+    if (!fs::exists(out / "index.html") && !fs::is_empty(out))
+      throw core::InputError({out.string(), 0, 0, "-o"}, "folder exists and is not a photorig demo output; choose another -o");
+    fs::remove_all(out);
+  }
+  fs::create_directories(out);
+  const fs::path sim = out / "sim";
+  const fs::path captures = out / "captures";
+  const fs::path capture = captures / "demo";
+  const fs::path socket = out / "photorigd.sock";
+  const fs::path material = out / "material.exr";
+  const fs::path report = out / "material.report.json";
+  fs::create_directories(captures);
+
+  std::printf("photorig demo: the whole pipeline on the bundled rig '%s', no hardware.\n"
+              "Output: %s\n", o.rig.c_str(), out.c_str());
+  Steps steps(7);
+  steps.Run("simulate the rig: recorded device sequence + ground truth",
+            {photorig, "simulate", o.rig, "-o", sim.string(), "--seed", std::to_string(o.seed)});
+  {
+    const std::vector<std::string> daemon_argv = {photorigd, "--rig", o.rig, "--backend", "replay", "--recording",
+                                                  (sim / "recording").string(), "--socket", socket.string(),
+                                                  "--data-root", captures.string()};
+    std::printf("\n[%d/%d] start the capture daemon (replaying the recording through the fake GPIO and V4L2 devices)\n"
+                "  $ %s &\n", steps.next(), steps.total(), Join(daemon_argv).c_str());
+    const auto t0 = std::chrono::steady_clock::now();
+    Daemon daemon(daemon_argv, socket, out / "photorigd.log");
+    steps.Note("start photorigd", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    steps.Run("capture through the daemon's socket", {photorig, "capture", "--socket", socket.string(), "start", "demo"});
+  }
+  steps.Run("calibrate camera and lights from the captured board and sphere frames",
+            {photorig, "calibrate", capture.string()});
+  std::vector<std::string> fit = {photorig, "fit", capture.string(), "-o", material.string(), "--report", report.string(),
+                                  "--holdout", std::to_string(o.holdout)};
+  if (o.model != "auto") fit.insert(fit.end(), {"--model", o.model});
+  steps.Run("fit the material (lights 0, " + std::to_string(o.holdout) + ", ... held out and scored apart)", fit);
+
+  std::vector<std::pair<std::string, fs::path>> previews;
+  const std::vector<std::pair<std::string, std::string>> lights = {
+      {"light from the right, 30 deg", "0.866,0,0.5"}, {"light from the top, 60 deg", "0,0.5,0.866"},
+      {"grazing light from the left, 10 deg", "-0.985,0,0.174"}};
+  {
+    const int step = steps.next();
+    std::printf("\n[%d/%d] render relit previews on the CPU\n", step, steps.total());
+    const auto t0 = std::chrono::steady_clock::now();
+    int i = 0;
+    for (const auto& [label, l] : lights) {
+      const fs::path png = out / ("relit_" + std::to_string(i++) + ".png");
+      const std::vector<std::string> argv = {photorig, "render", material.string(), "--light", l, "-o", png.string()};
+      std::printf("  $ %s\n", Join(argv).c_str());
+      if (Wait(Spawn(argv)) != 0) core::ThrowErrno("render failed: " + Join(argv), EIO);
+      previews.push_back({label, png});
+    }
+    steps.Note("render previews", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  WriteIndex(o, out, steps, capture, report, previews);
+
+  std::printf("\nphotorig demo: done in %.1f s.\n", steps.Elapsed());
+  std::printf("  report        %s\n", (out / "index.html").c_str());
+  std::printf("  capture set   %s\n", capture.c_str());
+  std::printf("  calibration   %s\n", (capture / "calibration.json").c_str());
+  std::printf("  material      %s\n", material.c_str());
+  std::printf("  fit report    %s\n", report.c_str());
+  std::printf("  ground truth  %s\n", (sim / "truth").c_str());
+  std::printf("  relight it    %s view %s %s\n", photorig.c_str(), material.c_str(), capture.c_str());
+  const char* display = std::getenv("DISPLAY");
+  if (o.view && display != nullptr && *display != '\0' && isatty(STDIN_FILENO)) {
+    std::printf("\nOpening the viewer (close its window to finish).\n");
+    Wait(Spawn({photorig, "view", material.string(), capture.string()}));
+  }
+}
+
+}  // namespace
+
+void RegisterDemo(CLI::App& app) {
+  auto o = std::make_shared<DemoOptions>();
+  CLI::App* sub = app.add_subcommand("demo", "run the whole pipeline on the bundled default rig (no hardware)");
+  sub->add_option("-o,--out", o->out, "output folder (a previous demo's output there is replaced)")->capture_default_str();
+  sub->add_option("--rig", o->rig, "rig description: a bundled name or a YAML file")->capture_default_str();
+  sub->add_option("--seed", o->seed, "simulator seed")->capture_default_str();
+  sub->add_option("--holdout", o->holdout, "hold out every K-th light from the fit")->capture_default_str()->check(CLI::Range(2, 1000));
+  sub->add_option("--model", o->model, "model to fit (auto chooses)")->capture_default_str();
+  sub->add_flag("!--no-view", o->view, "do not open the viewer at the end");
+  sub->callback([o] { RunDemo(*o); });
+}
 
 }  // namespace photorig::cli

@@ -1,17 +1,15 @@
 #include "core/dataset.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
-#include <mutex>
 #include <sstream>
-#include <thread>
 
 #include "core/capture_set.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/parallel.h"
 #include "core/progress.h"
 #include "core/text_reader.h"
 
@@ -291,47 +289,32 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
   if (indices.empty()) {
     for (int i = 0; i < dataset.size(); ++i) indices.push_back(i);
   }
-  const StackStorage storage =
-      options.storage.value_or(dataset.info.is_float ? StackStorage::kFloat : StackStorage::kUInt16);
+  // Exposure differences need float storage (scaled values may exceed 1).
+  const bool scaled = std::any_of(dataset.exposure_scale.begin(), dataset.exposure_scale.end(),
+                                  [](double s) { return s != 1.0; });
+  const StackStorage storage = options.storage.value_or(dataset.info.is_float || scaled ? StackStorage::kFloat
+                                                                                        : StackStorage::kUInt16);
   ImageStack stack(static_cast<int>(indices.size()), dataset.info.width, dataset.info.height, options.channels, storage);
   ProgressOptions popts;
   popts.quiet = !options.progress;
   Progress progress("decode", static_cast<int64_t>(indices.size()), popts);
   ReadOptions read = dataset.read;
   read.channels = options.channels;
-  std::atomic<std::size_t> next{0};
-  std::mutex error_mutex;
-  std::exception_ptr error;
-  auto worker = [&] {
-    for (std::size_t i; (i = next.fetch_add(1)) < indices.size();) {
-      try {
-        const int k = indices[i];
-        PHOTORIG_CHECK_LT(k, dataset.size());
-        if (storage == StackStorage::kUInt16) {
-          ReadImageInto(dataset.images[k], read, stack.U16(static_cast<int>(i)));
-        } else {
-          Image image = ReadImage(dataset.images[k], read);
-          auto out = stack.F32(static_cast<int>(i));
-          if (image.width() != out.width() || image.height() != out.height())
-            ThrowInput(dataset.images[k], 0, "image size differs from the set's");
-          const float scale = static_cast<float>(dataset.exposure_scale.empty() ? 1.0 : dataset.exposure_scale[k]);
-          for (std::size_t j = 0; j < image.size(); ++j) out.data()[j] = image.data()[j] * scale;
-        }
-        progress.Advance();
-      } catch (...) {
-        std::lock_guard lock(error_mutex);
-        if (!error) error = std::current_exception();
-        next.store(indices.size());
-      }
+  ParallelFor(static_cast<int>(indices.size()), options.threads, [&](int i, int) {
+    const int k = indices[i];
+    PHOTORIG_CHECK_LT(k, dataset.size());
+    if (storage == StackStorage::kUInt16) {
+      ReadImageInto(dataset.images[k], read, stack.U16(i));
+    } else {
+      Image image = ReadImage(dataset.images[k], read);
+      auto out = stack.F32(i);
+      if (image.width() != out.width() || image.height() != out.height())
+        ThrowInput(dataset.images[k], 0, "image size differs from the set's");
+      const float scale = static_cast<float>(dataset.exposure_scale.empty() ? 1.0 : dataset.exposure_scale[k]);
+      for (std::size_t j = 0; j < image.size(); ++j) out.data()[j] = image.data()[j] * scale;
     }
-  };
-  int threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
-  threads = std::max(1, std::min<int>(threads, static_cast<int>(indices.size())));
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
+    progress.Advance();
+  });
   return stack;
 }
 

@@ -74,7 +74,8 @@ struct LoadStackOptions {
   std::vector<int> indices;        // images to load (dataset order); empty = all
   int channels = 3;                // 1 or 3
   bool progress = true;            // show a progress reporter on stderr
-  // Storage: 16-bit for 8/16-bit files, float for float files, unless forced.
+  // Storage: 16-bit for 8/16-bit files of one exposure, float for float files or when the
+  // exposures differ (Dataset::exposure_scale is applied in float storage only), unless forced.
   std::optional<StackStorage> storage;
 };
 

@@ -1,0 +1,105 @@
+// End to end: `photorig demo` (simulate → photorigd replay → capture over the socket →
+// calibrate → fit → render) and a check of what it recovered against the simulator's truth.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+
+#include "core/calibration_file.h"
+#include "core/capture_set.h"
+#include "core/image_io.h"
+#include "core/material.h"
+#include "tests/testing/testing.h"
+
+namespace photorig {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Named tolerances of the end-to-end check (the calibration and fit tests hold the tighter,
+// per-module figures; these catch a pipeline whose pieces no longer fit together).
+constexpr double kFocalRelTolerance = 0.01;        // 1% of fx
+constexpr double kPrincipalPointTolerancePx = 5;   // cx, cy
+constexpr double kMedianLightAngleToleranceDeg = 1.0;
+constexpr double kHeldOutRelMseTolerance = 0.10;   // held-out relative MSE of the chosen model
+constexpr double kMaxSeconds = 120;                // the demo's budget on the 2-core machine
+
+nlohmann::json ReadJson(const fs::path& p) {
+  std::ifstream in(p);
+  EXPECT_TRUE(in.good()) << p;
+  return nlohmann::json::parse(in);
+}
+
+double AngleDeg(Eigen::Vector3d a, Eigen::Vector3d b) {
+  return std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0)) * 180.0 / M_PI;
+}
+
+TEST(EndToEnd, DemoRecoversTheSimulatedTruth) {
+  testing::TempDir dir;
+  const fs::path out = dir / "demo";
+  std::string log;
+  const auto t0 = std::chrono::steady_clock::now();
+  const int rc = testing::RunCommand((testing::BinDir() / "photorig").string() + " demo --no-view -o " + out.string(), &log);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_EQ(rc, 0) << log;
+  std::printf("demo took %.1f s\n", seconds);
+  EXPECT_LT(seconds, kMaxSeconds) << "informational budget (the benchmark is the reference)";
+
+  // Everything the demo says it wrote is there.
+  for (const char* f : {"index.html", "material.exr", "material.report.json", "captures/demo/capture.json",
+                        "captures/demo/calibration.json", "sim/truth/truth.json", "relit_0.png"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  EXPECT_NE(log.find("photorig demo: done"), std::string::npos) << log;
+
+  // The capture is complete and every state has a frame.
+  const core::CaptureSet set = core::ReadCaptureSet(out / "captures/demo");
+  EXPECT_TRUE(set.complete);
+  EXPECT_TRUE(set.MissingStates().empty());
+
+  const nlohmann::json truth = ReadJson(out / "sim/truth/truth.json");
+  const core::Calibration cal = core::ReadCalibration(out / "captures/demo/calibration.json");
+
+  // Camera.
+  ASSERT_TRUE(cal.camera.has_value());
+  const double fx = truth["camera"]["fx"].get<double>();
+  EXPECT_NEAR(cal.camera->intrinsics.fx, fx, kFocalRelTolerance * fx);
+  EXPECT_NEAR(cal.camera->intrinsics.cx, truth["camera"]["cx"].get<double>(), kPrincipalPointTolerancePx);
+  EXPECT_NEAR(cal.camera->intrinsics.cy, truth["camera"]["cy"].get<double>(), kPrincipalPointTolerancePx);
+
+  // Lights: median angle between calibrated and true directions (from the sample centre).
+  std::vector<double> angles;
+  for (const auto& t : truth["leds"]) {
+    const int id = t["id"].get<int>();
+    const Eigen::Vector3d true_dir(t["direction"][0].get<double>(), t["direction"][1].get<double>(),
+                                   t["direction"][2].get<double>());
+    for (const auto& led : cal.leds) {
+      if (led.id == id) angles.push_back(AngleDeg(led.direction_in_sample, true_dir));
+    }
+  }
+  ASSERT_EQ(angles.size(), truth["leds"].size());
+  std::sort(angles.begin(), angles.end());
+  const double median = angles[angles.size() / 2];
+  std::printf("light directions: median error %.3f deg, max %.3f deg\n", median, angles.back());
+  EXPECT_LT(median, kMedianLightAngleToleranceDeg);
+
+  // Material: the chosen model predicts the held-out lights.
+  const nlohmann::json report = ReadJson(out / "material.report.json");
+  ASSERT_TRUE(report.contains("metrics")) << report.dump().substr(0, 500);
+  const auto& held = report["metrics"]["held_out"];
+  const double rel = held["rel_mse"].get<double>();
+  std::printf("model %s: held-out relative MSE %.4f\n", report.value("model", "?").c_str(), rel);
+  EXPECT_TRUE(std::isfinite(rel));
+  EXPECT_LT(rel, kHeldOutRelMseTolerance);
+  const core::Material material = core::ReadMaterial(out / "material.exr");
+  EXPECT_EQ(material.width(), set.camera.width);
+
+  // Previews are real images of the material's size.
+  const core::ImageInfo info = core::ReadImageInfo(out / "relit_0.png");
+  EXPECT_EQ(info.width, material.width());
+}
+
+}  // namespace
+}  // namespace photorig
