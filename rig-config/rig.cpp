@@ -290,7 +290,7 @@ class Parser {
     ParseLeds(m.Required("leds", "a list of LEDs (id, line, position_mm, ...)"), &rig.leds);
     if (auto v = m.Optional("sequence")) ParseSequence(*v, rig, &rig.sequence);
     if (auto v = m.Optional("sample")) ParseSample(*v, &rig.sample);
-    if (auto v = m.Optional("targets")) ParseTargets(*v, rig, &rig.targets);
+    if (auto v = m.Optional("targets")) ParseTargets(*v, &rig.targets);
     m.Finish();
     if (rig.name.empty()) rig.name = std::filesystem::path(file_).stem().string();
     return rig;
@@ -439,7 +439,7 @@ class Parser {
     m.Finish();
   }
 
-  void ParseTargets(const Value& value, const Rig& rig, Targets* targets) {
+  void ParseTargets(const Value& value, Targets* targets) {
     Map m = MakeMap(value, "targets: apriltag_board, mirror_spheres");
     if (auto v = m.Optional("apriltag_board")) {
       Map b = MakeMap(*v, "an AprilTag board: family, tag_size_mm, rows, cols, spacing_mm, first_id, centre_mm");
@@ -484,7 +484,6 @@ class Parser {
       }
     }
     m.Finish();
-    (void)rig;
   }
 
   std::string file_;

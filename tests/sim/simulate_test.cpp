@@ -267,6 +267,24 @@ TEST(SimMaterial, PresetsAndFileErrors) {
   EXPECT_THROW(LoadMaterialSpec("no-such-material"), core::InputError);
 }
 
+TEST(SimSimulate, RigWithoutTargetsAndMonoY16) {
+  const rigconfig::Rig rig = rigconfig::ParseRig(
+      "camera: {width: 48, height: 32, pixel_format: Y16, intrinsics_guess: {fx: 60, fy: 60, cx: 23.5, cy: 15.5},"
+      " mount: {position_mm: [0, 0, 100]}}\n"
+      "leds: [{id: 3, line: 1, position_mm: [0, 50, 80]}]\n"
+      "sample: {size_mm: [200, 200]}\n",
+      "bare.yaml");
+  testing::TempDir out;
+  const SimulateSummary s = Simulate(rig, Options(9), out.path());
+  EXPECT_EQ(s.states, 3);
+  const core::ImageInfo info = core::ReadImageInfo(out.path() / "capture/frames/led03.png");
+  EXPECT_EQ(info.channels, 1);
+  const nlohmann::json truth = nlohmann::json::parse(core::ReadFile(out.path() / "truth/truth.json"));
+  EXPECT_TRUE(truth["board"]["tags"].empty());
+  EXPECT_EQ(truth["sample_pixels"].get<int>(), 48 * 32);  // the sample fills the view
+  EXPECT_EQ(fs::file_size(out.path() / "recording/frames/000000.raw"), 48u * 32u * 2u);
+}
+
 TEST(SimSimulate, RejectsBadOptions) {
   const rigconfig::Rig rig = rigconfig::ParseRig(TinyRig("GREY"), "tiny.yaml");
   testing::TempDir out;
