@@ -162,6 +162,24 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
     for (int r = 0; r < M; ++r)
       for (int c2 = r; c2 < M; ++c2) A(r, c2) = A(c2, r) = double(a[q++]);
     const double trace = A.trace();
+    const Eigen::Matrix<double, M, M> A_data = A;  // conditioning of the data, before λ
+    if (ctx.cond >= 0) {
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, M, M>> eig;
+      if constexpr (M == 3) {
+        eig.computeDirect(A_data, Eigen::EigenvaluesOnly);
+      } else {
+        eig.compute(A_data, Eigen::EigenvaluesOnly);
+      }
+      const double lo = std::max(eig.eigenvalues().minCoeff(), 1e-300);
+      const double hi = std::max(eig.eigenvalues().maxCoeff(), lo);
+      double cond = std::log10(hi / lo);
+      if (!std::isfinite(cond)) cond = kCondNoData;
+      cond = std::min<double>(cond, kCondNoData);
+      out[ctx.cond] = float(cond);
+      stats->cond_sum += cond;
+      stats->cond_max = std::max(stats->cond_max, cond);
+      if (cond > ctx.options->ill_conditioned_log10) ++stats->ill;
+    }
     const double lam = lambda * trace / M + 1e-12 * std::max(trace, 1.0);
     A.diagonal().array() += lam;
     Eigen::LLT<Eigen::Matrix<double, M, M>> llt(A);
@@ -182,23 +200,6 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
         const double r = sum_y > 0 ? double(a[kSums + c]) / sum_y : 1.0;
         out[ctx.rgb + c] = std::isfinite(r) ? float(r) : 1.0f;
       }
-    }
-    if (ctx.cond >= 0) {
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, M, M>> eig;
-      if constexpr (M == 3) {
-        eig.computeDirect(A, Eigen::EigenvaluesOnly);
-      } else {
-        eig.compute(A, Eigen::EigenvaluesOnly);
-      }
-      const double lo = std::max(eig.eigenvalues().minCoeff(), 1e-300);
-      const double hi = std::max(eig.eigenvalues().maxCoeff(), lo);
-      double cond = std::log10(hi / lo);
-      if (!std::isfinite(cond)) cond = kCondNoData;
-      cond = std::min<double>(cond, kCondNoData);
-      out[ctx.cond] = float(cond);
-      stats->cond_sum += cond;
-      stats->cond_max = std::max(stats->cond_max, cond);
-      if (cond > ctx.options->ill_conditioned_log10) ++stats->ill;
     }
   }
 }
@@ -286,7 +287,7 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
       case ModelKind::kPtmLrgb: SolveBandAny<6, false, true>(ctx, y0, y1, st); break;
       case ModelKind::kHsh2: SolveBandAny<4, false, false>(ctx, y0, y1, st); break;
       case ModelKind::kHsh3: SolveBandAny<9, false, false>(ctx, y0, y1, st); break;
-      case ModelKind::kPhong: break;
+      default: break;  // no per-pixel linear terms (phong) or fitted by FitResidual
     }
   });
   BandStats total;

@@ -300,15 +300,17 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
       }
     }
   }
-  const bool drop = !finite || cost0 - full_cost <= options.drop_cost_fraction * cost0 ||
+  double energy = 0;  // 0.5 Σ target², the scale the lobe's contribution is judged on
+  for (const auto& ob : o.obs)
+    for (int c = 0; c < 3; ++c) energy += 0.5 * ob.target[c] * ob.target[c];
+  const bool drop = !finite || cost0 - full_cost <= options.drop_cost_fraction * energy ||
                     std::max({ks[0], ks[1], ks[2]}) <= 1e-9;
   if (drop) {
     for (int c = 0; c < 3; ++c) p.kd[c] = kd0[c], p.ks[c] = 0.0, p.n[c] = 1.0;
     p.lobe = false;
     std::ostringstream note;
-    note << "lobe dropped: ks -> 0 (the lobe lowers the cost by "
-         << (cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0) << "% < "
-         << 100.0 * options.drop_cost_fraction << "%); n unidentified, fixed at 1";
+    note << "lobe dropped: ks -> 0 (the lobe explains " << (energy > 0 ? 100.0 * (cost0 - full_cost) / energy : 0.0)
+         << "% of the data energy < " << 100.0 * options.drop_cost_fraction << "%); n unidentified, fixed at 1";
     if (!finite) note << "; LM returned non-finite parameters";
     summary.lobe_note = note.str();
     summary.final_cost = cost0;
@@ -320,7 +322,9 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
     }
     p.lobe = true;
     std::ostringstream note;
-    note << "lobe kept: lowers the cost by " << (cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0) << "%";
+    note << "lobe kept: explains " << (energy > 0 ? 100.0 * (cost0 - full_cost) / energy : 0.0)
+         << "% of the data energy, lowers the diffuse-only cost by "
+         << (cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0) << "%";
     summary.lobe_note = note.str();
   }
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -38,8 +38,9 @@ struct LobeFitOptions {
   double function_tolerance = 1e-10;
   double parameter_tolerance = 1e-10;
   double gradient_tolerance = 1e-12;
-  // The lobe is dropped when removing it raises the cost by less than this fraction.
-  double drop_cost_fraction = 1e-3;
+  // The lobe is dropped when it lowers the cost of the diffuse-only fit by less than this
+  // fraction of the data energy (0.5 Σ target²). [0, 1).
+  double drop_cost_fraction = 1e-7;
   int threads = 1;  // Ceres threads
 
   bool IsValid(std::string* why) const;

@@ -20,6 +20,9 @@ const char* ModelName(ModelKind kind) {
     case ModelKind::kPtmLrgb: return "ptm-lrgb";
     case ModelKind::kHsh2: return "hsh2";
     case ModelKind::kHsh3: return "hsh3";
+    case ModelKind::kLambert: return "lambert";
+    case ModelKind::kPhongSrfAlbedo: return "phong+srf+albedo";
+    case ModelKind::kPhongSrf2: return "phong+srf2";
   }
   return "?";
 }
@@ -33,7 +36,19 @@ std::optional<ModelKind> ParseModelName(const std::string& name) {
 
 std::vector<ModelKind> AllModels() {
   return {ModelKind::kPhongSrf, ModelKind::kPhong, ModelKind::kPtm, ModelKind::kPtmLrgb,
-          ModelKind::kHsh2, ModelKind::kHsh3};
+          ModelKind::kHsh2, ModelKind::kHsh3, ModelKind::kLambert, ModelKind::kPhongSrfAlbedo,
+          ModelKind::kPhongSrf2};
+}
+
+bool UsesLobe(ModelKind kind) {
+  return kind == ModelKind::kPhongSrf || kind == ModelKind::kPhong || kind == ModelKind::kPhongSrfAlbedo ||
+         kind == ModelKind::kPhongSrf2;
+}
+
+bool UsesNormals(ModelKind kind) { return UsesLobe(kind) || kind == ModelKind::kLambert; }
+
+bool IsResidualModel(ModelKind kind) {
+  return kind == ModelKind::kLambert || kind == ModelKind::kPhongSrfAlbedo || kind == ModelKind::kPhongSrf2;
 }
 
 int LinearTerms(ModelKind kind) {
@@ -44,6 +59,9 @@ int LinearTerms(ModelKind kind) {
     case ModelKind::kPtmLrgb: return 6;
     case ModelKind::kHsh2: return 4;
     case ModelKind::kHsh3: return 9;
+    case ModelKind::kLambert: return 1;
+    case ModelKind::kPhongSrfAlbedo: return 4;
+    case ModelKind::kPhongSrf2: return 6;
   }
   return 0;
 }
@@ -69,6 +87,19 @@ std::vector<std::string> MaterialChannels(ModelKind kind) {
     case ModelKind::kPtmLrgb:
       for (int j = 0; j < 6; ++j) names.push_back("ptm.Y." + std::to_string(j));
       for (const char* c : kChannelLetters) names.push_back(std::string("rgb.") + c);
+      break;
+    case ModelKind::kLambert:
+      for (const char* c : kChannelLetters) names.push_back(std::string("albedo.") + c);
+      break;
+    case ModelKind::kPhongSrfAlbedo:
+      for (const char* c : kChannelLetters) {
+        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
+        names.push_back(std::string("a.") + c);
+      }
+      break;
+    case ModelKind::kPhongSrf2:
+      for (const char* c : kChannelLetters)
+        for (int j = 0; j < 6; ++j) names.push_back(std::string("q.") + c + "." + std::to_string(j));
       break;
   }
   return names;
@@ -116,17 +147,17 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
   if (!kind) core::ThrowInput(source, 0, "unknown material model '" + material.model + "'");
   kind_ = *kind;
   for (const std::string& name : MaterialChannels(kind_)) material.RequireChannel(name);
+  // EXR stores channels sorted by name: every channel is looked up, no order is assumed.
   mask_ = material.RequireChannel("mask");
-  normal_ = material.RequireChannel("normal.x");
+  for (int a = 0; a < 3; ++a) normal_[a] = material.RequireChannel(std::string("normal.") + "xyz"[a]);
   const auto names = MaterialChannels(kind_);
-  if (kind_ != ModelKind::kPhong) first_ = material.RequireChannel(names[4]);
-  if (kind_ == ModelKind::kPtmLrgb) rgb_ = material.RequireChannel("rgb.R");
-  // Channels of one map must be consecutive in the file (WriteMaterial keeps our order).
+  terms_ = LinearTerms(kind_);
+  // Coefficients: every model channel after mask and normals except "cond" and "rgb.*".
   for (std::size_t i = 4; i < names.size(); ++i)
-    if (material.FindChannel(names[i]) != first_ + int(i) - 4 && kind_ != ModelKind::kPhong)
-      core::ThrowInput(source, 0, "material channels out of the documented order at '" + names[i] + "'");
-  if (kind_ == ModelKind::kPhongSrf || kind_ == ModelKind::kPhong)
-    lobe_ = BlinnPhongParams::FromJson(material.params, source);
+    if (names[i] != "cond" && names[i].rfind("rgb.", 0) != 0) coef_.push_back(material.RequireChannel(names[i]));
+  if (kind_ == ModelKind::kPtmLrgb)
+    for (int c = 0; c < 3; ++c) rgb_[c] = material.RequireChannel(std::string("rgb.") + kChannelLetters[c]);
+  if (UsesLobe(kind_)) lobe_ = BlinnPhongParams::FromJson(material.params, source);
   const auto& params = material.params;
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     view_ = Eigen::Vector3f(params["view"][0].get<float>(), params["view"][1].get<float>(),
@@ -170,7 +201,7 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
   switch (kind_) {
     case ModelKind::kPhongSrf:
     case ModelKind::kPhong: {
-      const float* normal = px + normal_;
+      const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
       float half[3];
       core::HalfVector(l, v, half);
       const float nl = core::Dot3(normal, l);
@@ -178,7 +209,10 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
       for (int c = 0; c < 3; ++c) {
         float f = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]),
                                               float(lobe_.n[c]));
-        if (kind_ == ModelKind::kPhongSrf) f = core::SrfReconstruct(f, px + first_ + 3 * c, half);
+        if (kind_ == ModelKind::kPhongSrf) {
+          const float sc[3] = {px[coef_[3 * c]], px[coef_[3 * c + 1]], px[coef_[3 * c + 2]]};
+          f = core::SrfReconstruct(f, sc, half);
+        }
         rgb[c] = f;
       }
       return;
@@ -189,9 +223,9 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
       float b[9];
       const int m = LinearBasis(kind_, l, b);
       for (int c = 0; c < 3; ++c) {
-        const float* a = px + first_ + m * c;
+        const int* a = &coef_[std::size_t(m) * c];
         float f = 0;
-        for (int j = 0; j < m; ++j) f += a[j] * b[j];
+        for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
         rgb[c] = f;
       }
       return;
@@ -200,8 +234,27 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
       float b[6];
       PtmBasis(l, b);
       float lum = 0;
-      for (int j = 0; j < 6; ++j) lum += px[first_ + j] * b[j];
-      for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_ + c] * lum;
+      for (int j = 0; j < 6; ++j) lum += px[coef_[j]] * b[j];
+      for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_[c]] * lum;
+      return;
+    }
+    case ModelKind::kLambert:
+    case ModelKind::kPhongSrfAlbedo:
+    case ModelKind::kPhongSrf2: {
+      const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
+      float half[3], b[6];
+      core::HalfVector(l, v, half);
+      const int m = ResidualBasis(kind_, normal, l, half, b);
+      const float nl = core::Dot3(normal, l);
+      const float nh = core::Dot3(normal, half);
+      for (int c = 0; c < 3; ++c) {
+        float f = kind_ == ModelKind::kLambert
+                      ? 0.0f
+                      : core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]), float(lobe_.n[c]));
+        const int* a = &coef_[std::size_t(m) * c];
+        for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
+        rgb[c] = f;
+      }
       return;
     }
   }

@@ -10,6 +10,9 @@
 //  ptm-lrgb    ptm.Y.0..5, rgb.R, rgb.G, rgb.B                    basis "ptm6"
 //  hsh2        hsh.R.0..3, hsh.G.0..3, hsh.B.0..3                 basis "hsh", order 2
 //  hsh3        hsh.R.0..8, hsh.G.0..8, hsh.B.0..8                 basis "hsh", order 3
+//  lambert     albedo.R, albedo.G, albedo.B                       (none)
+//  phong+srf+albedo  s.R.x s.R.y s.R.z a.R, s.G.* a.G, s.B.* a.B  kd, ks, n, lobe, view, light_model
+//  phong+srf2  q.R.0..5, q.G.0..5, q.B.0..5                       kd, ks, n, lobe, view, light_model
 //
 // Reconstruction for light L (unit, sample frame) and view V:
 //  phong(+srf): f_c = BlinnPhong(N, L, V; kd_c, ks_c, n_c) (+ s_c . H),  H = normalize(L + V)
@@ -17,6 +20,10 @@
 //  ptm-lrgb:    f_c = rgb_c · sum_j a_Yj b_j(L)
 //  hsh:         f_c = sum_j a_cj h_j(θ, φ) of L (hemispherical harmonics; 0 below the horizon
 //               is NOT imposed: the basis is evaluated at θ clamped to 90°)
+//  lambert:     f_c = albedo_c · max(N·L, 0)
+//  phong+srf+albedo: f_c = BlinnPhong(...) + s_c · H + a_c · max(N·L, 0)
+//  phong+srf2:  f_c = BlinnPhong(...) + Σ_j q_cj r_j(H),  r = (Hx, Hy, Hz, Hx², Hy², Hx·Hy)
+// (the last three were added for model selection, docs/model-selection.md)
 // Floats, unclamped, linear RGB at unit light intensity.
 
 #include <nlohmann/json.hpp>
@@ -33,11 +40,18 @@
 
 namespace photorig::fit {
 
-enum class ModelKind { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3 };
+enum class ModelKind { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2 };
 
 const char* ModelName(ModelKind kind);  // "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3"
 std::optional<ModelKind> ParseModelName(const std::string& name);
 std::vector<ModelKind> AllModels();
+// The global Blinn-Phong lobe is part of the model (phong, phong+srf, phong+srf+albedo, phong+srf2).
+bool UsesLobe(ModelKind kind);
+// The model reads per-pixel normals (the lobe models and lambert).
+bool UsesNormals(ModelKind kind);
+// Models whose per-pixel terms are fitted by FitResidual (fit/residual_fit.h), not FitLinear:
+// lambert, phong+srf+albedo, phong+srf2.
+bool IsResidualModel(ModelKind kind);
 
 // Number of per-pixel linear terms per colour channel (0 for phong).
 int LinearTerms(ModelKind kind);
@@ -86,6 +100,21 @@ inline void HshBasis(int order, const float* l, float* h) {
 // Basis of a linear model (ptm*, hsh*) at light l; returns the term count.
 int LinearBasis(ModelKind kind, const float* l, float* out);
 
+// Per-pixel basis of a residual model (IsResidualModel) from normal n, light l and half vector
+// h; returns the term count (1, 4 or 6).
+inline int ResidualBasis(ModelKind kind, const float* n, const float* l, const float* h, float* out) {
+  const float nl = std::max(0.0f, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
+  switch (kind) {
+    case ModelKind::kLambert: out[0] = nl; return 1;
+    case ModelKind::kPhongSrfAlbedo: out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl; return 4;
+    case ModelKind::kPhongSrf2:
+      out[0] = h[0], out[1] = h[1], out[2] = h[2];
+      out[3] = h[0] * h[0], out[4] = h[1] * h[1], out[5] = h[0] * h[1];
+      return 6;
+    default: return 0;
+  }
+}
+
 // --- reconstruction ----------------------------------------------------------------------------
 
 // The CPU reconstruction of a saved (or freshly fitted) material. Construction validates the
@@ -110,7 +139,11 @@ class Reconstructor {
   const core::Material* material_;
   ModelKind kind_;
   BlinnPhongParams lobe_;
-  int mask_ = -1, normal_ = -1, first_ = -1, rgb_ = -1;
+  int mask_ = -1;
+  int normal_[3] = {-1, -1, -1};
+  int rgb_[3] = {-1, -1, -1};
+  int terms_ = 0;
+  std::vector<int> coef_;  // channel index of coefficient j of colour c at [c * terms_ + j] (LRGB: j only)
   Eigen::Vector3f view_ = Eigen::Vector3f::UnitZ();
   bool camera_ = false;
   Eigen::Matrix3d cam_from_sample_r_ = Eigen::Matrix3d::Identity();

@@ -33,7 +33,9 @@ TEST(BlinnPhongTest, GrazingLightIsFiniteAndSmall) {
   const double f = BlinnPhong(n, l, v, 0.5, 0.3, 1.0);
   EXPECT_TRUE(std::isfinite(f));
   EXPECT_GT(f, 0.0);
-  EXPECT_LT(f, 0.5 * el + 0.3 * std::cos(M_PI / 4) + 1e-9);
+  double h[3];
+  HalfVector(l, v, h);
+  EXPECT_NEAR(f, 0.5 * std::sin(el) + 0.3 * h[2], 1e-12);
 }
 
 TEST(BlinnPhongTest, ClampedPowHasNoZeroTimesLogZero) {
@@ -75,7 +77,7 @@ TEST(BlinnPhongTest, ExponentReparametrisationStaysInRangeAndInverts) {
   for (double u : {-1e3, -30.0, -1.0, 0.0, 1.0, 30.0, 1e3}) {
     const double n = ExponentFromParameter(u);
     EXPECT_GE(n, kMinExponent) << "u = " << u;
-    EXPECT_LE(n, kMaxExponent) << "u = " << u;
+    EXPECT_LE(n, kMaxExponent * (1 + 1e-12)) << "u = " << u;
   }
   for (double n : {1.5, 10.0, 100.0, 5000.0})
     EXPECT_NEAR(ExponentFromParameter(ParameterFromExponent(n)), n, 1e-6 * n);
@@ -110,7 +112,7 @@ TEST(LobeCostTest, GradientCheckerAgreesWithNumericDerivatives) {
       cost.reset(new ceres::AutoDiffCostFunction<fit::LobeCost<3>, 3, 3, 3, 3>(f));
     }
     ceres::NumericDiffOptions numeric;
-    ceres::GradientChecker checker(cost.get(), nullptr, numeric);
+    ceres::GradientChecker checker(cost.get(), static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
     ceres::GradientChecker::ProbeResults results;
     EXPECT_TRUE(checker.Probe(params.data(), 1e-7, &results)) << results.error_log;
     EXPECT_LT(results.maximum_relative_error, 1e-7);

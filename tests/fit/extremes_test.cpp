@@ -159,7 +159,7 @@ TEST_P(ExtremesTest, EveryModelStaysFiniteAndReports) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Matrix, ExtremesTest, ::testing::Range(0, static_cast<int>(Cases().size())),
-                         [](const ::testing::TestParamInfo<int>& info) { return Cases()[info.param].name; });
+                         [](const ::testing::TestParamInfo<int>& param) { return Cases()[param.param].name; });
 
 TEST(ExtremesReportTest, KsZeroDropsTheLobeAndSaysSo) {
   SyntheticOptions o;

@@ -6,6 +6,7 @@
 
 #include "fit/fit.h"
 #include "tests/fit/synthetic.h"
+#include "tests/testing/testing.h"
 
 namespace photorig::fit {
 namespace {
@@ -151,8 +152,11 @@ TEST(GroundTruthTest, LinearBaselinesRecoverTheirOwnModels) {
       for (int c = 0; c < 3; ++c) {
         const double tint = kind == ModelKind::kPtmLrgb ? 0.6 + 0.2 * c : 1.0;
         for (int j = 0; j < m; ++j) {
-          const double a = kind == ModelKind::kPtmLrgb ? (j == m - 1 ? 0.3 : 0.05 * std::sin(j + 1.0))
-                                                       : 0.05 * std::sin(j + 3 * c + 0.1 * x + 0.07 * y) + (j == 0 ? 0.3 : 0.0);
+          // The constant term (PTM: last, HSH: first) keeps the data positive (no clipping).
+          const int constant = (kind == ModelKind::kPtm || kind == ModelKind::kPtmLrgb) ? m - 1 : 0;
+          const double scale = kind == ModelKind::kPtm || kind == ModelKind::kPtmLrgb ? 1.0 : 0.4;
+          const double a = kind == ModelKind::kPtmLrgb ? (j == constant ? 0.3 : 0.05 * std::sin(j + 1.0))
+                                                       : 0.04 * std::sin(j + 3 * c + 0.1 * x + 0.07 * y) + (j == constant ? 0.3 / scale : 0.0);
           rgb[c] += tint * a * b[j];
         }
       }
@@ -176,6 +180,42 @@ TEST(GroundTruthTest, SixteenBitAndFloatStacksAgree) {
   const auto o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
   const FitResult ra = FitLoaded(a.dataset, a.stack, a.mask, o), rb = FitLoaded(b.dataset, b.stack, b.mask, o);
   EXPECT_NEAR(ra.summary.held_out.RelMse(), rb.summary.held_out.RelMse(), 1e-4);
+}
+
+}  // namespace
+}  // namespace photorig::fit
+
+namespace photorig::fit {
+namespace {
+
+// The EXR round trip (channels come back sorted by name) renders exactly what was fitted.
+TEST(GroundTruthTest, SavedMaterialsRenderLikeFittedOnes) {
+  SyntheticOptions so;
+  so.s_amplitude = 0.03;
+  so.width = 20;
+  so.height = 16;
+  const auto syn = MakeSynthetic(so);
+  ::photorig::testing::TempDir tmp;
+  for (ModelKind kind : {ModelKind::kPhongSrf, ModelKind::kPhong, ModelKind::kPtm, ModelKind::kPtmLrgb,
+                         ModelKind::kHsh2, ModelKind::kHsh3}) {
+    FitOptions o;
+    o.model = kind;
+    o.normals.mode = NormalsOptions::Mode::kFlat;
+    const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+    const auto path = tmp / (std::string("m") + std::to_string(int(kind)) + ".exr");
+    core::WriteMaterial(path, r.material);
+    const core::Material back = core::ReadMaterial(path);
+    EXPECT_EQ(back.model, r.material.model);
+    const Reconstructor a(r.material), b(back);
+    const float l[3] = {0.3f, -0.2f, 0.932737905f}, v[3] = {0, 0, 1};
+    for (int y = 0; y < so.height; y += 3)
+      for (int x = 0; x < so.width; x += 3) {
+        float ra[3], rb[3];
+        a.RenderPixel(x, y, l, v, ra);
+        b.RenderPixel(x, y, l, v, rb);
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(ra[c], rb[c], 1e-6f) << ModelName(kind) << " at " << x << "," << y;
+      }
+  }
 }
 
 }  // namespace

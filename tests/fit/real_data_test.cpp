@@ -95,7 +95,7 @@ TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
   const auto mat = tmp / "gray.exr";
   std::string out;
   ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
-                                                " --holdout 4",
+                                                " --holdout 4 --model phong+srf",
                                             &out),
             0)
       << out;

@@ -1,0 +1,176 @@
+// Fit benchmarks (docs/benchmarks.md, "Fit"). Uses diligent_ball from $PHOTORIG_DATA (or the
+// configured data folder) when present, else a synthetic stack of the same shape.
+//
+//  BM_StreamingRead/threads   a plain read of the same samples the residual stage visits
+//                             (masked rows, fit lights, 3 channels, same band order)
+//  BM_ResidualStage/threads   the paper's residual stage (fit::FitLinear, phong+srf)
+//  BM_Decode/threads          core::LoadStack of the whole set
+//  BM_LobeFit                 the Ceres paper-mode lobe fit
+//  BM_FitEndToEnd             decode + normals + lobe + residual + metrics
+// items_per_second = pixel-samples (one pixel of one image, RGB) per second.
+#include <benchmark/benchmark.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <memory>
+
+#include "core/dataset.h"
+#include "fit/fit.h"
+#include "fit/parallel.h"
+
+namespace photorig::fit {
+namespace {
+
+std::filesystem::path DataDir() {
+  if (const char* env = std::getenv("PHOTORIG_DATA")) return env;
+  return PHOTORIG_DEFAULT_DATA;
+}
+
+struct Fixture {
+  core::Dataset dataset;
+  core::ImageStack stack;
+  std::vector<uint8_t> mask;
+  FitInputs inputs;
+  std::vector<int> lights;
+  BlinnPhongParams lobe;
+  bool real = false;
+};
+
+Fixture& Get() {
+  static std::unique_ptr<Fixture> f = [] {
+    auto fx = std::make_unique<Fixture>();
+    const auto ball = DataDir() / "diligent_ball";
+    if (std::filesystem::exists(ball)) {
+      fx->dataset = core::OpenDataset(ball);
+      core::LoadStackOptions o;
+      o.progress = false;
+      fx->stack = core::LoadStack(fx->dataset, o);
+      fx->mask = core::LoadMask(fx->dataset);
+      fx->real = true;
+    } else {
+      // Synthetic stand-in: 96 lights, 612×512, a disc mask of ~16k pixels, random values.
+      const int w = 612, h = 512, k = 96;
+      fx->stack = core::ImageStack(k, w, h, 3, core::StackStorage::kUInt16);
+      fx->mask.assign(std::size_t(w) * h, 0);
+      uint32_t state = 1;
+      for (int i = 0; i < k; ++i) {
+        core::Light l;
+        const double el = 0.3 + 1.2 * i / k, az = i * 2.4;
+        l.direction_in_sample = Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+        fx->dataset.lights.lights.push_back(l);
+        fx->dataset.images.push_back("synthetic.png");
+        auto v = fx->stack.U16(i);
+        for (int y = 0; y < h; ++y)
+          for (int x = 0; x < w * 3; ++x) v.row(y)[x] = uint16_t((state = state * 1664525u + 1013904223u) >> 18);
+      }
+      fx->dataset.exposure_scale.assign(k, 1.0);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+          fx->mask[std::size_t(y) * w + x] = (x - 306) * (x - 306) + (y - 256) * (y - 256) < 71 * 71;
+    }
+    fx->inputs = PrepareInputs(fx->dataset, fx->stack, fx->mask);
+    std::vector<int> held;
+    SplitHoldout(fx->dataset.size(), 8, &fx->lights, &held);
+    NormalsOptions no;
+    no.mode = NormalsOptions::Mode::kPs;
+    EstimateNormals(no, fx->lights, &fx->inputs);
+    fx->lobe = FitLobe(fx->inputs, fx->lights, LobeFitOptions{}).params;
+    return fx;
+  }();
+  return *f;
+}
+
+int64_t PixelSamples(const Fixture& f) { return f.inputs.mask_pixels * int64_t(f.lights.size()); }
+
+void BM_StreamingRead(benchmark::State& state) {
+  Fixture& f = Get();
+  const FitInputs& in = f.inputs;
+  const int threads = static_cast<int>(state.range(0));
+  const int band_rows = 16;
+  const int bands = (in.row_end - in.row_begin + band_rows - 1) / band_rows;
+  const uint16_t* base = in.stack->U16(0).data();
+  const std::size_t ppi = in.stack->pixels_per_image();
+  for (auto _ : state) {
+    std::atomic<uint64_t> total{0};
+    ParallelFor(bands, threads, [&](int band, int) {
+      const int y0 = in.row_begin + band * band_rows, y1 = std::min(in.row_end, y0 + band_rows);
+      std::vector<int64_t> pix;
+      for (int64_t p = int64_t(y0) * in.width; p < int64_t(y1) * in.width; ++p)
+        if (in.mask[p]) pix.push_back(p);
+      std::vector<float> acc(pix.size(), 0.0f);
+      for (int k : f.lights) {
+        const uint16_t* img = base + std::size_t(k) * ppi * 3;
+        for (std::size_t i = 0; i < pix.size(); ++i) {
+          const uint16_t* s = img + 3 * pix[i];
+          acc[i] += float(s[0]) + float(s[1]) + float(s[2]);
+        }
+      }
+      double sum = 0;
+      for (float a : acc) sum += a;
+      total += uint64_t(sum);
+    });
+    benchmark::DoNotOptimize(total.load());
+  }
+  state.SetItemsProcessed(state.iterations() * PixelSamples(f));
+  state.SetLabel(f.real ? "diligent_ball" : "synthetic");
+}
+BENCHMARK(BM_StreamingRead)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+void BM_ResidualStage(benchmark::State& state) {
+  Fixture& f = Get();
+  LinearFitOptions o;
+  o.threads = static_cast<int>(state.range(0));
+  core::Material m = NewMaterial(ModelKind::kPhongSrf, f.inputs);
+  for (auto _ : state) {
+    const LinearFitSummary s = FitLinear(f.inputs, f.lights, &f.lobe, o, &m);
+    benchmark::DoNotOptimize(s.pixels);
+  }
+  state.SetItemsProcessed(state.iterations() * PixelSamples(f));
+  state.SetLabel(f.real ? "diligent_ball" : "synthetic");
+}
+BENCHMARK(BM_ResidualStage)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+void BM_Decode(benchmark::State& state) {
+  Fixture& f = Get();
+  if (!f.real) {
+    state.SkipWithError("diligent_ball absent");
+    return;
+  }
+  core::LoadStackOptions o;
+  o.progress = false;
+  o.threads = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    const core::ImageStack s = core::LoadStack(f.dataset, o);
+    benchmark::DoNotOptimize(s.bytes());
+  }
+}
+BENCHMARK(BM_Decode)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(2);
+
+void BM_LobeFit(benchmark::State& state) {
+  Fixture& f = Get();
+  for (auto _ : state) benchmark::DoNotOptimize(FitLobe(f.inputs, f.lights, LobeFitOptions{}).final_cost);
+}
+BENCHMARK(BM_LobeFit)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+void BM_FitEndToEnd(benchmark::State& state) {
+  Fixture& f = Get();
+  if (!f.real) {
+    state.SkipWithError("diligent_ball absent");
+    return;
+  }
+  FitOptions o;
+  o.holdout = 8;
+  for (auto _ : state) {
+    core::LoadStackOptions lo;
+    lo.progress = false;
+    const core::ImageStack s = core::LoadStack(f.dataset, lo);
+    const FitResult r = FitLoaded(f.dataset, s, f.mask, o);
+    benchmark::DoNotOptimize(r.summary.fit.sse);
+  }
+}
+BENCHMARK(BM_FitEndToEnd)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
+}  // namespace photorig::fit
+
+BENCHMARK_MAIN();
