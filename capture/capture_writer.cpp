@@ -13,6 +13,10 @@ bool CaptureWriterOptions::IsValid(std::string* why) const {
     if (why) *why = "image_format: \"" + image_format + "\" is not one of png, tiff, exr";
     return false;
   }
+  if (png_compression < 0 || png_compression > 9) {
+    if (why) *why = "png_compression: not in [0, 9]";
+    return false;
+  }
   if (queue_depth < 1 || queue_depth > 64) {
     if (why) *why = "queue_depth: not in [1, 64]";
     return false;
@@ -85,6 +89,7 @@ void CaptureWriter::WriteOne(StateResult& r) {
   core::WriteOptions wo;
   wo.bits = ext == "exr" ? 32 : 16;
   wo.encode = core::WriteOptions::Encode::kLinear;
+  if (ext == "png") wo.metadata["png:compressionLevel"] = std::to_string(options_.png_compression);
   wo.metadata["photorig:state"] = name;
   wo.metadata["photorig:exposure_us"] = std::to_string(r.frame.exposure_us);
   core::WriteImage(dir_ / file, r.image.view(), wo);

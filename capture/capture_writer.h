@@ -20,6 +20,9 @@ namespace photorig::capture {
 
 struct CaptureWriterOptions {
   std::string image_format = "png";  // "png" | "tiff" | "exr"; HDR states are always "exr"
+  // zlib level of PNG frames, [0, 9]. 0 (stored): noisy 16-bit frames compress by ~15 % only,
+  // and a 1280×960 RGB frame costs ~120 ms at level 0, ~390 ms at 1, ~500 ms at 6 here.
+  int png_compression = 0;
   int queue_depth = 3;               // results waiting for the disk before Push() blocks, [1, 64]
   // Fault injection (tests, `photorigd --inject-disk-full-after`): frame writes from the
   // Nth (0-based) on fail with ENOSPC, as on a full disk. -1: off.
