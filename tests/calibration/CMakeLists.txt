@@ -6,3 +6,6 @@ photorig_add_test(MODULE calibration NAME capture SRCS capture_test.cpp syntheti
 photorig_add_test(MODULE calibration NAME real_tags SRCS real_tags_test.cpp LINK photorig_calibration LABELS real-data)
 photorig_add_test(MODULE calibration NAME real_chessboard SRCS real_chessboard_test.cpp LINK photorig_calibration LABELS real-data)
 photorig_add_test(MODULE calibration NAME real_spheres SRCS real_spheres_test.cpp LINK photorig_calibration LABELS real-data)
+if(TARGET photorig_sim)
+  photorig_add_test(MODULE calibration NAME simulated_rig SRCS sim_test.cpp LINK photorig_calibration photorig_sim)
+endif()
