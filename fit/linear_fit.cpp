@@ -80,6 +80,10 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
     }
     shared_n = ne[0] == ne[1] && ne[1] == ne[2];
   }
+  // Below this N·H the specular term is < e^-20 ≈ 2e-9 of ks: skip exp/log there (most
+  // samples for a sharp lobe; the hot loop's cost is otherwise the pow).
+  float spec_cut[3];
+  for (int c = 0; c < 3; ++c) spec_cut[c] = std::exp(-20.0f / std::max(1.0f, ne[c]));
 
   for (int k : *ctx.lights) {
     const Sample* img = base + std::size_t(k) * ppi * 3;
@@ -120,10 +124,11 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
         if (!(nl > 0.0f)) continue;
         const float nh = nrm[0] * h[0] + nrm[1] * h[1] + nrm[2] * h[2];
         if (shared_n) {
-          const float spec = core::ClampedPow(nh, ne[0]);
+          const float spec = nh > spec_cut[0] ? core::ClampedPow(nh, ne[0]) : 0.0f;
           for (int c = 0; c < 3; ++c) t[c] = ic[c] - (kd[c] * nl + ks[c] * spec);
         } else {
-          for (int c = 0; c < 3; ++c) t[c] = ic[c] - (kd[c] * nl + ks[c] * core::ClampedPow(nh, ne[c]));
+          for (int c = 0; c < 3; ++c)
+            t[c] = ic[c] - (kd[c] * nl + (nh > spec_cut[c] ? ks[c] * core::ClampedPow(nh, ne[c]) : 0.0f));
         }
       } else if constexpr (kLrgb) {
         t[0] = (ic[0] + ic[1] + ic[2]) * (1.0f / 3.0f);
