@@ -23,7 +23,9 @@ struct CaptureWriterOptions {
   // zlib level of PNG frames, [0, 9]. 0 (stored): noisy 16-bit frames compress by ~15 % only,
   // and a 1280×960 RGB frame costs ~120 ms at level 0, ~390 ms at 1, ~500 ms at 6 here.
   int png_compression = 0;
-  int queue_depth = 3;               // results waiting for the disk before Push() blocks, [1, 64]
+  // Results waiting for the disk before Push() blocks the sequencer, [1, 64]. Deep enough that a
+  // short sequence never waits for the disk: 16 × a 1280×960 RGB float image ≈ 240 MB at most.
+  int queue_depth = 16;
   // Fault injection (tests, `photorigd --inject-disk-full-after`): frame writes from the
   // Nth (0-based) on fail with ENOSPC, as on a full disk. -1: off.
   int fail_after_frames = -1;

@@ -9,3 +9,5 @@ if(TARGET photorig_sim)
   photorig_add_test(MODULE capture NAME sim-replay SRCS sim_replay_test.cpp LINK photorig_capture photorig_sim TIMEOUT 120)
   add_dependencies(test_capture_sim_replay photorigd)
 endif()
+# CliClientStartsListsAndSwitches runs build/bin/photorig when it exists (a full build) and
+# skips otherwise; no dependency here, so building this test does not build every module.

@@ -207,5 +207,30 @@ TEST_F(DaemonTest, SigtermMidCaptureAbortsAndSwitchesOff) {
   test::ExpectOneStateAtATime(ReadLedLog(tmp_ / "leds.log"), LightStates());
 }
 
+TEST_F(DaemonTest, CliClientStartsListsAndSwitches) {
+  const auto photorig = testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(photorig)) GTEST_SKIP() << "photorig not built";
+  auto d = Start();
+  const std::string base = photorig.string() + " ";
+  const std::string sock = " --socket " + socket().string();
+  std::string out;
+  EXPECT_EQ(testing::RunCommand(base + "capture" + sock + " start cli1", &out), 0) << out;
+  EXPECT_NE(out.find("complete"), std::string::npos) << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture" + sock + " list", &out), 0) << out;
+  EXPECT_NE(out.find("cli1"), std::string::npos) << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture" + sock + " start cli1", &out), 2) << "exists is bad input: " << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture" + sock + " start ../up", &out), 2) << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture" + sock + " status", &out), 0) << out;
+  EXPECT_NE(out.find("idle"), std::string::npos) << out;
+  EXPECT_EQ(testing::RunCommand(base + "leds" + sock + " set 1", &out), 0) << out;
+  DaemonClient c(socket());
+  EXPECT_EQ(c.Call({{"cmd", "status"}})["leds_lit"], json({1}));
+  EXPECT_EQ(testing::RunCommand(base + "leds" + sock + " off", &out), 0) << out;
+  EXPECT_EQ(c.Call({{"cmd", "status"}})["leds_lit"], json::array());
+  EXPECT_EQ(testing::RunCommand(base + "leds" + sock + " set 42", &out), 2) << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture --socket " + (tmp_ / "none.sock").string() + " status", &out), 1) << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture --help", &out), 0) << out;
+}
+
 }  // namespace
 }  // namespace photorig::capture
