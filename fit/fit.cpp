@@ -299,17 +299,35 @@ void WriteHtmlReport(const std::filesystem::path& html, const nlohmann::json& re
     << 100.0 * m["held_out"]["rel_mse"].get<double>() << "%, PSNR " << m["held_out"]["psnr_db"].get<double>()
     << " dB</p>\n<p>Heat map: |measured − predicted| summed over RGB, black = 0, white ≥ 0.1 (linear).</p>\n"
     << "<table><tr><th>light</th><th>measured</th><th>reconstructed</th><th>error</th></tr>\n";
-  // Exposure for display: the 99th percentile of the measured images maps to 1.
+  // Images are cropped to the mask's bounding box (small files, fast to write).
+  int x0 = inputs.width, x1 = 0;
+  for (int y = inputs.row_begin; y < inputs.row_end; ++y)
+    for (int x = 0; x < inputs.width; ++x)
+      if (inputs.mask[std::size_t(y) * inputs.width + x]) x0 = std::min(x0, x), x1 = std::max(x1, x + 1);
+  if (x1 <= x0) x0 = 0, x1 = inputs.width;
+  const int y0 = inputs.row_end > inputs.row_begin ? inputs.row_begin : 0;
+  const int y1 = inputs.row_end > inputs.row_begin ? inputs.row_end : inputs.height;
+  const int cw = x1 - x0, chh = y1 - y0;
   for (int k : lights) {
-    const core::Image meas = MeasuredLight(inputs, k);
-    const core::Image pred = PredictLight(recon, inputs, k);
-    core::Image heat(inputs.width, inputs.height, 3, 0.0f);
-    for (int y = 0; y < inputs.height; ++y)
-      for (int x = 0; x < inputs.width; ++x) {
+    core::Image meas(cw, chh, 3, 0.0f), pred(cw, chh, 3, 0.0f), heat(cw, chh, 3, 0.0f);
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) {
+        const int64_t p = int64_t(y) * inputs.width + x;
+        if (!inputs.mask[p]) continue;
+        float l[3], v[3], rgb[3];
+        inputs.LightAt(k, p, l);
+        inputs.ViewAt(p, v);
+        recon.RenderPixel(x, y, l, v, rgb);
         float e = 0;
-        for (int c = 0; c < 3; ++c) e += std::fabs(meas.at(x, y, c) - pred.at(x, y, c));
-        const float v = std::min(1.0f, e / 0.1f);
-        heat.at(x, y, 0) = v, heat.at(x, y, 1) = v * v, heat.at(x, y, 2) = v * v * v;
+        for (int c = 0; c < 3; ++c) {
+          const float measured = inputs.Stored(k, p, c) * inputs.gain[k][c];
+          const float q = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
+          meas.at(x - x0, y - y0, c) = measured;
+          pred.at(x - x0, y - y0, c) = q;
+          e += std::fabs(measured - q);
+        }
+        const float hv = std::min(1.0f, e / 0.1f);
+        heat.at(x - x0, y - y0, 0) = hv, heat.at(x - x0, y - y0, 1) = hv * hv, heat.at(x - x0, y - y0, 2) = hv * hv * hv;
       }
     core::WriteOptions wo;
     wo.bits = 8;
