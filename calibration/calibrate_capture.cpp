@@ -334,6 +334,11 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     report.view_names = s.intrinsics.view_names;
     report.view_rms_px = s.intrinsics.view_rms_px;
     report.view_kept = s.intrinsics.view_kept;
+    if (report.view_names.empty()) {  // intrinsics not estimated: the board frame's pose fit
+      report.view_names = {set.frames[board_frame].file};
+      report.view_rms_px = {s.pose.rms_px};
+      report.view_kept = {true};
+    }
     WriteReport(o.report_dir.empty() ? out.parent_path() / "calibration-report" : o.report_dir, report);
   }
   s.calibration = cal;

@@ -36,9 +36,9 @@ std::string Fmt(double v, int prec = 2) {
 cv::Mat BarChart(const std::string& title, const std::string& unit, const std::vector<std::string>& labels,
                  const std::vector<double>& values, const std::vector<bool>& bad) {
   const int n = static_cast<int>(values.size());
-  const int left = 60, right = 20, top = 40, bottom = 70;
+  const int left = 60, right = 20, top = 40, bottom = 74;  // 2 px gap + 70 px labels + 2
   const int bar_w = std::clamp(600 / std::max(1, n), 8, 40);
-  const int w = left + right + bar_w * n, h = 320;
+  const int w = left + right + bar_w * n, h = 330;  // bottom: room for the 70 px rotated labels
   cv::Mat m(h, std::max(w, 360), CV_8UC3, cv::Scalar(255, 255, 255));
   double vmax = 1e-9;
   for (double v : values) vmax = std::max(vmax, v);
@@ -69,16 +69,18 @@ cv::Mat BarChart(const std::string& title, const std::string& unit, const std::v
 
 // LEDs seen from above: azimuth around the circle, elevation 0° at the rim and 90° at the centre.
 cv::Mat Dome(const std::vector<ReportLed>& leds) {
-  const int size = 460, c = size / 2, r = 200;
-  cv::Mat m(size, size, CV_8UC3, cv::Scalar(255, 255, 255));
-  for (int el = 0; el < 90; el += 30) cv::circle(m, {c, c}, r * (90 - el) / 90, kGrid, 1, cv::LINE_AA);
-  cv::line(m, {c - r, c}, {c + r, c}, kGrid, 1);
-  cv::line(m, {c, c - r}, {c, c + r}, kGrid, 1);
-  Text(m, "+x", {c + r + 4, c + 4}, 0.4);
-  Text(m, "+y", {c - 8, c - r - 6}, 0.4);
-  Text(m, "0 deg", {c + r - 40, c - 4}, 0.35);
-  Text(m, "30", {c + r * 2 / 3 - 14, c - 4}, 0.35);
-  Text(m, "60", {c + r / 3 - 14, c - 4}, 0.35);
+  const int size = 460, r = 200;
+  const int c = size / 2;  // x of the centre; y is 20 px lower, under the title
+  cv::Mat m(size + 20, size, CV_8UC3, cv::Scalar(255, 255, 255));
+  cv::Mat plot = m(cv::Rect(0, 20, size, size));
+  for (int el = 0; el < 90; el += 30) cv::circle(plot, {c, c}, r * (90 - el) / 90, kGrid, 1, cv::LINE_AA);
+  cv::line(plot, {c - r, c}, {c + r, c}, kGrid, 1);
+  cv::line(plot, {c, c - r}, {c, c + r}, kGrid, 1);
+  Text(plot, "+x", {c + r + 4, c + 4}, 0.4);
+  Text(plot, "+y", {c - 8, c - r - 6}, 0.4);
+  Text(plot, "0 deg", {c + r - 40, c - 4}, 0.35);
+  Text(plot, "30", {c + r * 2 / 3 - 14, c - 4}, 0.35);
+  Text(plot, "60", {c + r / 3 - 14, c - 4}, 0.35);
   for (const ReportLed& l : leds) {
     const Eigen::Vector3d d = l.direction.normalized();
     const double el = std::asin(std::clamp(d.z(), -1.0, 1.0)) * 180 / M_PI;
@@ -86,8 +88,8 @@ cv::Mat Dome(const std::vector<ReportLed>& leds) {
     const double rr = r * (90 - std::max(0.0, el)) / 90;
     const cv::Point p(c + static_cast<int>(rr * std::cos(az)), c - static_cast<int>(rr * std::sin(az)));
     const cv::Scalar col = l.confidence >= 0.5 ? kBar : kBad;
-    cv::circle(m, p, 5, col, cv::FILLED, cv::LINE_AA);
-    Text(m, std::to_string(l.id), p + cv::Point(6, -4), 0.35);
+    cv::circle(plot, p, 5, col, cv::FILLED, cv::LINE_AA);
+    Text(plot, std::to_string(l.id), p + cv::Point(6, -4), 0.35);
   }
   Text(m, "LEDs over the sample (seen from above; red = low confidence)", {8, 18}, 0.42);
   return m;
