@@ -4,8 +4,10 @@
 #include <GLFW/glfw3.h>
 #include <epoxy/gl.h>
 
+#include <chrono>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 
 namespace photorig::viewer {
 namespace {
@@ -59,7 +61,14 @@ std::unique_ptr<GlContext> GlContext::Create(const GlContextOptions& options, st
   }
   glfwSetErrorCallback(GlfwError);
   g_glfw_error.clear();
-  if (!glfwInit()) {
+  // An X server that resets when its last client leaves (Xvfb without -noreset) refuses
+  // connections for a moment: retry briefly before giving up.
+  bool initialised = glfwInit() == GLFW_TRUE;
+  for (int attempt = 0; attempt < 5 && !initialised; ++attempt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    initialised = glfwInit() == GLFW_TRUE;
+  }
+  if (!initialised) {
     if (why) *why = "cannot initialise GLFW (no display? run under `xvfb-run -a`): " + g_glfw_error;
     return nullptr;
   }
@@ -94,6 +103,8 @@ std::unique_ptr<GlContext> GlContext::Create(const GlContextOptions& options, st
   }
   return context;
 }
+
+void GlContext::MakeCurrent() const { glfwMakeContextCurrent(window_); }
 
 GlContext::~GlContext() {
   if (window_) glfwDestroyWindow(window_);

@@ -30,6 +30,7 @@ class GlContext {
   GlContext& operator=(const GlContext&) = delete;
 
   GLFWwindow* window() const { return window_; }
+  void MakeCurrent() const;
   const std::string& renderer() const { return renderer_; }  // GL_RENDERER, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"
   const std::string& version() const { return version_; }    // GL_VERSION
   int max_texture_size() const { return max_texture_size_; }

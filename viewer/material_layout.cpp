@@ -36,6 +36,9 @@ const char* ModelName(Model model) {
     case Model::kPtmLrgb: return "ptm-lrgb";
     case Model::kHsh2: return "hsh2";
     case Model::kHsh3: return "hsh3";
+    case Model::kLambert: return "lambert";
+    case Model::kPhongSrfAlbedo: return "phong+srf+albedo";
+    case Model::kPhongSrf2: return "phong+srf2";
   }
   return "?";
 }
@@ -48,10 +51,22 @@ std::optional<Model> ParseModel(const std::string& name) {
 }
 
 std::vector<Model> AllModels() {
-  return {Model::kPhongSrf, Model::kPhong, Model::kPtm, Model::kPtmLrgb, Model::kHsh2, Model::kHsh3};
+  return {Model::kPhongSrf, Model::kPhong,   Model::kPtm,           Model::kPtmLrgb, Model::kHsh2,
+          Model::kHsh3,     Model::kLambert, Model::kPhongSrfAlbedo, Model::kPhongSrf2};
 }
 
-bool IsPhong(Model model) { return model == Model::kPhongSrf || model == Model::kPhong; }
+bool IsPhong(Model model) {
+  return model == Model::kPhongSrf || model == Model::kPhong || model == Model::kPhongSrfAlbedo ||
+         model == Model::kPhongSrf2;
+}
+
+bool IsLightBasisModel(Model model) {
+  return model == Model::kPtm || model == Model::kPtmLrgb || model == Model::kHsh2 || model == Model::kHsh3;
+}
+
+bool IsResidualModel(Model model) {
+  return model == Model::kLambert || model == Model::kPhongSrfAlbedo || model == Model::kPhongSrf2;
+}
 
 int BasisTerms(Model model) {
   switch (model) {
@@ -59,6 +74,9 @@ int BasisTerms(Model model) {
     case Model::kPtmLrgb: return 6;
     case Model::kHsh2: return 4;
     case Model::kHsh3: return 9;
+    case Model::kLambert: return 1;
+    case Model::kPhongSrfAlbedo: return 4;
+    case Model::kPhongSrf2: return 6;
     default: return 0;
   }
 }
@@ -82,6 +100,19 @@ std::vector<std::string> CoefficientChannels(Model model) {
     case Model::kPtmLrgb:
       for (int j = 0; j < 6; ++j) names.push_back("ptm.Y." + std::to_string(j));
       for (const char* c : kColour) names.push_back(std::string("rgb.") + c);
+      break;
+    case Model::kLambert:
+      for (const char* c : kColour) names.push_back(std::string("albedo.") + c);
+      break;
+    case Model::kPhongSrfAlbedo:
+      for (const char* c : kColour) {
+        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
+        names.push_back(std::string("a.") + c);
+      }
+      break;
+    case Model::kPhongSrf2:
+      for (const char* c : kColour)
+        for (int j = 0; j < 6; ++j) names.push_back(std::string("q.") + c + "." + std::to_string(j));
       break;
   }
   return names;
@@ -115,6 +146,19 @@ void LightBasis(Model model, const float* l, float* out) {
     case Model::kPtmLrgb: PtmBasis(l, out); return;
     case Model::kHsh2: HshBasis(2, l, out); return;
     case Model::kHsh3: HshBasis(3, l, out); return;
+    default: return;
+  }
+}
+
+void ResidualBasis(Model model, const float* n, const float* l, const float* h, float* out) {
+  const float nl = std::max(0.0f, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
+  switch (model) {
+    case Model::kLambert: out[0] = nl; return;
+    case Model::kPhongSrfAlbedo: out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl; return;
+    case Model::kPhongSrf2:
+      out[0] = h[0], out[1] = h[1], out[2] = h[2];
+      out[3] = h[0] * h[0], out[4] = h[1] * h[1], out[5] = h[0] * h[1];
+      return;
     default: return;
   }
 }
@@ -268,6 +312,8 @@ FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::
       k.flat_fr[c] = core::BlinnPhongFromCosines(nl, nh, material.lobe.kd[c], material.lobe.ks[c], material.lobe.n[c]);
   }
   LightBasis(material.model, light.data(), k.basis.data());
+  if (material.flat_normal && IsResidualModel(material.model))
+    ResidualBasis(material.model, material.flat_normal->data(), light.data(), k.half.data(), k.basis.data());
   return k;
 }
 

@@ -14,25 +14,32 @@
 
 namespace photorig::viewer {
 
-enum class Model { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3 };
+enum class Model { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2 };
 
-// "phong+srf" (also "paper"), "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3".
+// "phong+srf" (also "paper"), "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3", "lambert",
+// "phong+srf+albedo", "phong+srf2".
 const char* ModelName(Model model);
 std::optional<Model> ParseModel(const std::string& name);
 std::vector<Model> AllModels();
-bool IsPhong(Model model);  // phong or phong+srf
+bool IsPhong(Model model);          // uses the global Blinn-Phong lobe (kd, ks, n in params)
+bool IsLightBasisModel(Model model);  // ptm, ptm-lrgb, hsh2, hsh3: f = coefficients · basis(L)
+bool IsResidualModel(Model model);    // lambert, phong+srf+albedo, phong+srf2: basis(N, L, H)
 
 // Per-pixel coefficient channels of the model in file order (besides mask and normals), e.g.
 // s.R.x s.R.y s.R.z s.G.x ... for phong+srf (9), ptm.R.0..5 ptm.G.0..5 ptm.B.0..5 for ptm.
 std::vector<std::string> CoefficientChannels(Model model);
-// Number of light-basis terms (6 for ptm*, 4 / 9 for hsh2 / hsh3; 0 for the Phong models).
+// Terms per colour channel: 6 for ptm*, 4 / 9 for hsh2 / hsh3, 1 / 4 / 6 for lambert /
+// phong+srf+albedo / phong+srf2; 0 for phong and phong+srf (whose s·H is handled apart).
 int BasisTerms(Model model);
 
 // Light bases, the same formulas as fit/models.h (PtmBasis, HshBasis). `l` unit, sample frame.
 void PtmBasis(const float* l, float* b);
 void HshBasis(int order, const float* l, float* h);
-// The model's basis at light l into out[0..BasisTerms) (no-op for Phong models).
+// The model's basis at light l into out[0..BasisTerms) (no-op for other models).
 void LightBasis(Model model, const float* l, float* out);
+// The residual models' basis (fit/models.h ResidualBasis) from normal n, light l, half h:
+// lambert (N·L⁺), phong+srf+albedo (Hx, Hy, Hz, N·L⁺), phong+srf2 (Hx, Hy, Hz, Hx², Hy², HxHy).
+void ResidualBasis(Model model, const float* n, const float* l, const float* h, float* out);
 
 // The global Blinn-Phong lobe (paper eq. 2) from the material's params JSON.
 struct Lobe {
@@ -91,7 +98,8 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
 struct FrameConstants {
   std::array<float, 3> half = {0, 0, 1};  // normalize(L + V), 0 when L = -V
   std::array<float, 3> flat_fr = {0, 0, 0};  // f_r per channel for the flat normal (if any)
-  std::array<float, 9> basis = {};        // the linear models' light basis
+  std::array<float, 9> basis = {};        // the light basis (ptm, hsh) or, for a flat sample,
+                                          // the residual models' basis
 };
 FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::array<float, 3>& light,
                                      const std::array<float, 3>& view);

@@ -89,7 +89,9 @@ Renderer::Renderer(PackedMaterial material, TexturePrecision precision) : materi
   for (std::size_t i = 0; i < textures_.size(); ++i) {
     glBindTexture(GL_TEXTURE_2D, textures_[i]);
     glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
-    glTexImage2D(GL_TEXTURE_2D, 0, internal, material_.width, material_.height, 0, GL_RGBA, GL_FLOAT,
+    // Normals stay 32-bit: with n up to 10^4, pow(N·H, n) turns a half-float normal's 5e-4
+    // error into several 8-bit codes. (Flat samples never read this plane.)
+    glTexImage2D(GL_TEXTURE_2D, 0, i == 0 ? GL_RGBA32F : internal, material_.width, material_.height, 0, GL_RGBA, GL_FLOAT,
                  material_.planes[i].data());
   }
   glGenVertexArrays(1, &vao_);
@@ -224,7 +226,7 @@ void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int
   glBindVertexArray(0);
 }
 
-OffscreenTarget::OffscreenTarget(int width, int height) : width_(width), height_(height) {
+OffscreenTarget::OffscreenTarget(int width, int height, bool float_color) : width_(width), height_(height) {
   PHOTORIG_CHECK_GE(width, 1);
   PHOTORIG_CHECK_GE(height, 1);
   glGenTextures(1, &color_);
@@ -232,7 +234,8 @@ OffscreenTarget::OffscreenTarget(int width, int height) : width_(width), height_
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA32F, width, height, 0, GL_RGBA, GL_FLOAT, nullptr);
+  glTexImage2D(GL_TEXTURE_2D, 0, float_color ? GL_RGBA32F : GL_RGBA8, width, height, 0, GL_RGBA,
+               float_color ? GL_FLOAT : GL_UNSIGNED_BYTE, nullptr);
   glGenFramebuffers(1, &fbo_);
   glBindFramebuffer(GL_FRAMEBUFFER, fbo_);
   glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, color_, 0);

@@ -16,7 +16,8 @@
 
 namespace photorig::viewer {
 
-enum class TexturePrecision { kHalf, kFloat };  // RGBA16F or RGBA32F maps
+// RGBA16F or RGBA32F coefficient maps (the normal map is always RGBA32F).
+enum class TexturePrecision { kHalf, kFloat };
 const char* ToString(TexturePrecision precision);
 
 struct RenderSettings {
@@ -77,10 +78,11 @@ class Renderer {
   int wrap_ = -1;
 };
 
-// An offscreen RGBA32F colour target; ReadRgb() returns its pixels top row first.
+// An offscreen colour target, RGBA32F (snapshots: no quantisation before the file) or RGBA8
+// (what a window's framebuffer holds; benchmarks). ReadRgb() returns its pixels top row first.
 class OffscreenTarget {
  public:
-  OffscreenTarget(int width, int height);
+  OffscreenTarget(int width, int height, bool float_color = true);
   ~OffscreenTarget();
   OffscreenTarget(const OffscreenTarget&) = delete;
   OffscreenTarget& operator=(const OffscreenTarget&) = delete;

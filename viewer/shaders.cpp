@@ -150,6 +150,37 @@ void main() {
              dot(vec3(COEF(6), COEF(7), COEF(8)), H));
 #endif
   f = fr + res;
+#elif MODEL_LAMBERT || MODEL_PHONG_SRF_ALBEDO || MODEL_PHONG_SRF2
+  float bas[9];
+#if FLAT && !SPHERE && !PER_PIXEL_VIEW && !NAIVE
+  for (int j = 0; j < 9; ++j) bas[j] = u_basis[j];   // N, L and H are the same for every pixel
+#else
+  float nl = max(0.0, dot(N, L));
+#if MODEL_LAMBERT
+  bas[0] = nl;
+#else
+  bas[0] = H.x; bas[1] = H.y; bas[2] = H.z;
+#if MODEL_PHONG_SRF_ALBEDO
+  bas[3] = nl;
+#else
+  bas[3] = H.x * H.x; bas[4] = H.y * H.y; bas[5] = H.x * H.y;
+#endif
+#endif
+#endif
+#if MODEL_LAMBERT
+  LINEAR_MODEL
+  f = res;
+  fr = f;
+  res = vec3(0.0);
+#else
+#if FLAT && !SPHERE && !PER_PIXEL_VIEW && !NAIVE
+  fr = u_flat_fr;
+#else
+  fr = BlinnPhong(N, L, H);
+#endif
+  LINEAR_MODEL
+  f = fr + res;
+#endif
 #else
   float bas[9];
 #if SPHERE || NAIVE
@@ -193,6 +224,9 @@ const char* ModelDefine(Model model) {
     case Model::kPtmLrgb: return "MODEL_PTM_LRGB";
     case Model::kHsh2: return "MODEL_HSH2";
     case Model::kHsh3: return "MODEL_HSH3";
+    case Model::kLambert: return "MODEL_LAMBERT";
+    case Model::kPhongSrfAlbedo: return "MODEL_PHONG_SRF_ALBEDO";
+    case Model::kPhongSrf2: return "MODEL_PHONG_SRF2";
   }
   return "MODEL_UNKNOWN";
 }
@@ -201,6 +235,12 @@ const char* ModelDefine(Model model) {
 std::string LinearModelCode(Model model) {
   std::ostringstream s;
   const int m = BasisTerms(model);
+  if (IsResidualModel(model)) {  // f_r (0 for lambert) + Σ_j q_cj r_j(N, L, H)
+    s << "res = vec3(0.0);";
+    for (int c = 0; c < 3; ++c)
+      for (int j = 0; j < m; ++j) s << " res[" << c << "] += COEF(" << c * m + j << ") * bas[" << j << "];";
+    return s.str();
+  }
   if (model == Model::kPtmLrgb) {
     s << "float lum = 0.0;";
     for (int j = 0; j < m; ++j) s << " lum += COEF(" << j << ") * bas[" << j << "];";
@@ -272,7 +312,8 @@ std::string RelightFragmentShader(const ShaderKey& key) {
     << "#define NAIVE " << (key.naive ? 1 : 0) << "\n";
   s << "#define FETCH_COEFFICIENTS";
   for (int i = 0; i < key.coefficient_planes; ++i) s << " C[" << i << "] = texture(u_coef[" << i << "], uv);";
-  s << "\n#define LINEAR_MODEL " << (IsPhong(key.model) ? std::string() : LinearModelCode(key.model)) << "\n";
+  const bool linear = IsLightBasisModel(key.model) || IsResidualModel(key.model);
+  s << "\n#define LINEAR_MODEL " << (linear ? LinearModelCode(key.model) : std::string()) << "\n";
   s << kRelightBody;
   return s.str();
 }

@@ -12,6 +12,9 @@
 #include <iomanip>
 #include <map>
 #include <sstream>
+#include <thread>
+
+#include <sys/resource.h>
 
 #include "core/dataset.h"
 #include "core/error.h"
@@ -167,6 +170,20 @@ std::unique_ptr<GlContext> RequireContext(const GlContextOptions& options) {
   return context;
 }
 
+// One hidden context for every offscreen render of the process (creating a context costs far
+// more than a small render). Not thread-safe: GL contexts are current per thread anyway.
+GlContext& OffscreenContext() {
+  static std::unique_ptr<GlContext> context;
+  if (!context) {
+    GlContextOptions gl;
+    gl.width = 16;
+    gl.height = 16;
+    context = RequireContext(gl);
+  }
+  context->MakeCurrent();
+  return *context;
+}
+
 PackedMaterial PackForContext(const core::Material& material, const GlContext& context, int max_texture_size,
                               std::vector<std::string>* messages) {
   PackOptions pack;
@@ -250,10 +267,8 @@ core::Image RenderOffscreen(const core::Material& material, const SnapshotOption
   if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "snapshot"}, why);
   SnapshotSummary local;
   SnapshotSummary& s = summary ? *summary : local;
-  GlContextOptions gl;
-  gl.width = 16;
-  gl.height = 16;
-  auto context = RequireContext(gl);
+  GlContext* context = &OffscreenContext();
+  context->TakeErrors();  // errors of earlier users of the context are not this render's
   s.gl_renderer = context->renderer();
   PackedMaterial packed = PackForContext(material, *context, options.max_texture_size, &s.messages);
   s.downsample = packed.downsample;
@@ -531,7 +546,8 @@ bool FrameBenchOptions::IsValid(std::string* why) const {
 std::string FrameBenchSummary::BriefReport() const {
   if (!ok) return "benchmark not run";
   std::ostringstream s;
-  s << std::fixed << std::setprecision(1) << fps << " fps (" << std::setprecision(2) << mean_ms << " ms/frame) on "
+  s << std::fixed << std::setprecision(1) << fps << " fps (" << std::setprecision(2) << mean_ms << " ms/frame; "
+    << cpu_ms << " CPU ms/frame, ~" << std::setprecision(1) << fps_idle_estimate << " fps on " << cores << " idle cores) on "
     << gl_renderer << " [" << shader << "]";
   return s.str();
 }
@@ -548,10 +564,12 @@ FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBen
   summary.gl_renderer = context->renderer();
   Renderer renderer(PackForContext(material, *context, 0, nullptr), options.precision);
   std::unique_ptr<OffscreenTarget> target;
-  if (!options.swap) target = std::make_unique<OffscreenTarget>(options.width, options.height);
+  // RGBA8, like a window's framebuffer (a float target would cost 4x the stores).
+  if (!options.swap) target = std::make_unique<OffscreenTarget>(options.width, options.height, false);
   RenderSettings settings;
   settings.geometry = options.geometry;
   settings.hoist = !options.naive;
+  settings.srgb = options.srgb;
   const Rect rect = options.geometry == Geometry::kSphere
                         ? FitRect(1, 1, Rect{0, 0, options.width, options.height})
                         : Rect{0, 0, options.width, options.height};  // fill the frame
@@ -564,12 +582,21 @@ FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBen
   };
   for (int i = 0; i < options.warmup; ++i) frame(i);
   glFinish();
+  auto cpu_seconds = [] {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+  };
+  const double cpu_start = cpu_seconds();
   const auto start = std::chrono::steady_clock::now();
   for (int i = 0; i < options.frames; ++i) {
     frame(options.warmup + i);
     glFinish();  // llvmpipe renders lazily: make each frame complete before the next
   }
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  summary.cpu_ms = (cpu_seconds() - cpu_start) * 1000.0 / options.frames;
+  summary.cores = std::max(1u, std::thread::hardware_concurrency());
+  summary.fps_idle_estimate = summary.cpu_ms > 0 ? 1000.0 * summary.cores / summary.cpu_ms : 0;
   context->ThrowOnErrors("benchmark");
   summary.mean_ms = ms / options.frames;
   summary.fps = 1000.0 / summary.mean_ms;

@@ -102,13 +102,19 @@ struct FrameBenchOptions {
   TexturePrecision precision = TexturePrecision::kHalf;
   bool swap = false;          // draw to the window and swap buffers (else an offscreen target + glFinish)
   bool naive = false;         // disable the per-frame hoisting (the straightforward shader, for comparison)
+  bool srgb = true;           // false: skip the sRGB encoding (to measure its share)
   bool IsValid(std::string* why) const;
 };
 
 struct FrameBenchSummary {
   bool ok = false;
-  double fps = 0;
-  double mean_ms = 0;
+  double fps = 0;            // wall clock: frames / elapsed seconds
+  double mean_ms = 0;        // wall-clock milliseconds per frame
+  // CPU time of the whole process (every llvmpipe thread) per frame, and the frame rate that
+  // would give on `cores` otherwise idle cores (a load-independent figure on a shared machine).
+  double cpu_ms = 0;
+  int cores = 1;
+  double fps_idle_estimate = 0;
   std::string gl_renderer;
   std::string shader;
   std::string BriefReport() const;

@@ -1,0 +1,405 @@
+// GL tests of the viewer: run under `xvfb-run -a` (tests/viewer/CMakeLists.txt) on Mesa's
+// llvmpipe. Every test skips (the binary then exits 77) only where no OpenGL 3.3 context can be
+// created at all.
+#include <gtest/gtest.h>
+
+#include <epoxy/gl.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/material.h"
+#include "tests/testing/testing.h"
+#include "tests/viewer/synthetic.h"
+#include "viewer/gl_context.h"
+#include "viewer/renderer.h"
+#include "viewer/viewer.h"
+
+#ifdef PHOTORIG_HAVE_FIT
+#include "fit/models.h"
+#endif
+
+namespace photorig::viewer {
+namespace {
+
+using testing::MakeMaterial;
+using testing::ReferenceRender;
+using testing::SyntheticOptions;
+
+bool HaveGl(std::string* why) {
+  static std::string reason;
+  static const bool ok = [] { return GlContext::Create(GlContextOptions{}, &reason) != nullptr; }();
+  *why = reason;
+  return ok;
+}
+
+#define REQUIRE_GL()                                                                      \
+  do {                                                                                    \
+    std::string why_;                                                                     \
+    if (!HaveGl(&why_)) GTEST_SKIP() << "no OpenGL 3.3 context: " << why_;                \
+  } while (0)
+
+// 8-bit code of a linear value as core::WriteImage writes it (clamp, sRGB, round).
+int CpuCode(float linear) { return int(std::lround(core::LinearToSrgb(std::clamp(linear, 0.0f, 1.0f)) * 255.0f)); }
+int GlCode(float display) { return int(std::lround(std::clamp(display, 0.0f, 1.0f) * 255.0f)); }
+
+// Largest per-sample difference, in 8-bit codes, between the GL display image and the CPU image.
+int MaxCodeDifference(const core::Image& gl, const core::Image& cpu, std::string* where) {
+  EXPECT_EQ(gl.width(), cpu.width());
+  EXPECT_EQ(gl.height(), cpu.height());
+  int worst = 0;
+  for (int y = 0; y < std::min(gl.height(), cpu.height()); ++y)
+    for (int x = 0; x < std::min(gl.width(), cpu.width()); ++x)
+      for (int c = 0; c < 3; ++c) {
+        const int d = std::abs(GlCode(gl.at(x, y, c)) - CpuCode(cpu.at(x, y, c)));
+        if (d > worst) {
+          worst = d;
+          *where = "pixel (" + std::to_string(x) + "," + std::to_string(y) + ") channel " + std::to_string(c) +
+                   ": gl " + std::to_string(gl.at(x, y, c)) + " cpu " + std::to_string(cpu.at(x, y, c));
+        }
+      }
+  return worst;
+}
+
+struct ParityCase {
+  Model model;
+  bool flat;
+  bool camera;
+  TexturePrecision precision;
+};
+
+class Parity : public ::testing::TestWithParam<ParityCase> {};
+
+TEST_P(Parity, GlEqualsCpuWithinOneCode) {
+  REQUIRE_GL();
+  const ParityCase pc = GetParam();
+  SyntheticOptions o;
+  o.model = pc.model;
+  o.flat = pc.flat;
+  o.camera = pc.camera;
+  const core::Material m = MakeMaterial(o);
+  const std::vector<std::array<float, 3>> lights = {{0, 0, 1}, {0.5f, 0.3f, 0.8f}, {-0.7f, 0.1f, 0.3f}, {0.2f, -0.9f, 0.1f}, {0.3f, 0.2f, -0.5f}};
+  const std::vector<std::optional<std::array<float, 3>>> views = {std::nullopt, std::array<float, 3>{0.3f, -0.2f, 0.9f}};
+  for (const auto& l : lights)
+    for (const auto& v : views) {
+      SnapshotOptions so;
+      so.render.light = l;
+      so.render.view = v;
+      so.precision = pc.precision;
+      SnapshotSummary summary;
+      const core::Image gl = RenderOffscreen(m, so, &summary);
+      const core::Image cpu = ReferenceRender(m, l, v);
+      std::string where;
+      const int diff = MaxCodeDifference(gl, cpu, &where);
+      EXPECT_LE(diff, 1) << ModelName(pc.model) << " L=(" << l[0] << "," << l[1] << "," << l[2] << ") "
+                         << (v ? "view given" : "material view") << ": " << where;
+#ifdef PHOTORIG_HAVE_FIT
+      // The fit's own CPU reconstruction (the code `photorig render` runs).
+      const fit::Reconstructor recon(m);
+      std::optional<Eigen::Vector3f> ev;
+      if (v) ev = Eigen::Vector3f((*v)[0], (*v)[1], (*v)[2]).normalized();
+      const core::Image fit_cpu = recon.Render(Eigen::Vector3f(l[0], l[1], l[2]).normalized(), ev);
+      EXPECT_LE(MaxCodeDifference(gl, fit_cpu, &where), 1) << "vs fit::Reconstructor: " << where;
+#endif
+    }
+}
+
+std::vector<ParityCase> AllCases() {
+  std::vector<ParityCase> cases;
+  for (Model m : AllModels())
+    for (bool flat : {true, false}) cases.push_back({m, flat, false, TexturePrecision::kFloat});
+  cases.push_back({Model::kPhongSrf, true, false, TexturePrecision::kHalf});
+  cases.push_back({Model::kPhongSrf, false, false, TexturePrecision::kHalf});
+  cases.push_back({Model::kPtm, true, false, TexturePrecision::kHalf});
+  cases.push_back({Model::kPhongSrf, true, true, TexturePrecision::kFloat});
+  cases.push_back({Model::kPhong, false, true, TexturePrecision::kFloat});
+  return cases;
+}
+
+INSTANTIATE_TEST_SUITE_P(AllModels, Parity, ::testing::ValuesIn(AllCases()), [](const auto& info) {
+  std::string name = ModelName(info.param.model);
+  for (char& c : name)
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  return name + (info.param.flat ? "_flat" : "_normals") + (info.param.camera ? "_camera" : "") +
+         (info.param.precision == TexturePrecision::kHalf ? "_half" : "_float");
+});
+
+TEST(Gl, ContextIsCoreProfileWithErrorReporting) {
+  REQUIRE_GL();
+  std::string why;
+  auto context = GlContext::Create(GlContextOptions{}, &why);
+  ASSERT_TRUE(context) << why;
+  GLint major = 0, minor = 0, profile = 0;
+  glGetIntegerv(GL_MAJOR_VERSION, &major);
+  glGetIntegerv(GL_MINOR_VERSION, &minor);
+  glGetIntegerv(GL_CONTEXT_PROFILE_MASK, &profile);
+  EXPECT_GE(major * 10 + minor, 33);
+  EXPECT_TRUE(profile & GL_CONTEXT_CORE_PROFILE_BIT);
+  EXPECT_GT(context->max_texture_size(), 0);
+  EXPECT_TRUE(context->TakeErrors().empty());
+  glBindTexture(GL_TEXTURE_2D, 987654);  // not a name from glGenTextures: an error in core profile
+  const auto errors = context->TakeErrors();
+  ASSERT_FALSE(errors.empty());
+  EXPECT_THROW(
+      {
+        glBindTexture(GL_TEXTURE_2D, 987654);
+        context->ThrowOnErrors("test");
+      },
+      std::runtime_error);
+  std::cout << "renderer: " << context->renderer() << ", KHR_debug " << (context->has_debug_output() ? "on" : "absent") << "\n";
+}
+
+TEST(Gl, ShaderCompileAndLinkLogsAreReported) {
+  REQUIRE_GL();
+  std::string why;
+  auto context = GlContext::Create(GlContextOptions{}, &why);
+  ASSERT_TRUE(context) << why;
+  try {
+    BuildProgram(RelightVertexShader(), "#version 330 core\nout vec4 o; void main() { o = vec4(undefined_name); }\n", "broken");
+    FAIL() << "expected ShaderError";
+  } catch (const ShaderError& e) {
+    EXPECT_NE(std::string(e.what()).find("compile failed (broken, fragment)"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("undefined_name"), std::string::npos) << e.what();
+  }
+  try {  // compiles, but a stage without main() cannot link
+    BuildProgram(RelightVertexShader(), "#version 330 core\nout vec4 o; void Shade() { o = vec4(1.0); }\n", "mislinked");
+    FAIL() << "expected ShaderError";
+  } catch (const ShaderError& e) {
+    EXPECT_NE(std::string(e.what()).find("link failed (mislinked)"), std::string::npos) << e.what();
+  }
+  context->TakeErrors();
+}
+
+TEST(Gl, EveryShaderSpecialisationCompiles) {
+  REQUIRE_GL();
+  std::string why;
+  auto context = GlContext::Create(GlContextOptions{}, &why);
+  ASSERT_TRUE(context) << why;
+  for (Model model : AllModels()) {
+    SyntheticOptions o;
+    o.model = model;
+    o.width = 8, o.height = 8;
+    Renderer renderer(PackMaterial(MakeMaterial(o), PackOptions{}), TexturePrecision::kHalf);
+    EXPECT_EQ(renderer.CompileAll(), 16) << ModelName(model);
+  }
+  EXPECT_TRUE(context->TakeErrors().empty());
+}
+
+TEST(Gl, DisplayModesShowWhatTheyPromise) {
+  REQUIRE_GL();
+  SyntheticOptions o;
+  o.holes = false;
+  core::Material m = MakeMaterial(o);
+  const int s0 = m.FindChannel("s.R.x");
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x)
+      for (int i = 0; i < 9; ++i) m.at(x, y, s0 + i) = x < m.width() / 2 ? 0.0f : 0.2f;
+  SnapshotOptions so;
+  so.render.light = {0, 0, 1};
+  so.render.mode = DisplayMode::kResidual;
+  const core::Image res = RenderOffscreen(m, so);
+  EXPECT_EQ(GlCode(res.at(1, 1, 0)), 128);                                  // s = 0: mid grey
+  EXPECT_EQ(GlCode(res.at(m.width() - 1, 1, 0)), GlCode(0.5f + 0.2f));      // H = (0,0,1): s·H = s.z
+  so.render.mode = DisplayMode::kNormals;
+  const core::Image nrm = RenderOffscreen(m, so);
+  EXPECT_EQ(GlCode(nrm.at(3, 3, 0)), 128);
+  EXPECT_EQ(GlCode(nrm.at(3, 3, 2)), 255);
+  so.render.mode = DisplayMode::kPhong;
+  const core::Image phong = RenderOffscreen(m, so);
+  EXPECT_EQ(GlCode(phong.at(1, 1, 0)), GlCode(phong.at(m.width() - 1, 1, 0)));  // no residual in f_r
+  so.render.mode = DisplayMode::kFull;
+  so.render.exposure_ev = 1.0f;
+  so.render.tone = ToneMap::kReinhard;
+  const core::Image tone = RenderOffscreen(m, so);
+  const core::Image cpu = ReferenceRender(m, so.render.light, std::nullopt);
+  const float e = 2.0f * cpu.at(1, 1, 1);
+  EXPECT_NEAR(tone.at(1, 1, 1), core::LinearToSrgb(e / (1 + e)), 1.0f / 255);
+}
+
+TEST(Gl, SphereCentreSeesTheMaterialHeadOn) {
+  REQUIRE_GL();
+  SyntheticOptions o;
+  o.holes = false;
+  o.width = o.height = 16;
+  core::Material m = MakeMaterial(o);
+  for (int y = 0; y < 16; ++y)  // a uniform material, so the sphere's texture lookup does not matter
+    for (int x = 0; x < 16; ++x)
+      for (int c = 4; c < m.channels(); ++c) m.at(x, y, c) = m.at(0, 0, c);
+  SnapshotOptions so;
+  so.render.light = {0.3f, 0.4f, 0.866f};
+  so.render.geometry = Geometry::kSphere;
+  so.width = so.height = 65;
+  const core::Image sphere = RenderOffscreen(m, so);
+  const core::Image cpu = ReferenceRender(m, so.render.light, std::nullopt);
+  for (int c = 0; c < 3; ++c) EXPECT_LE(std::abs(GlCode(sphere.at(32, 32, c)) - CpuCode(cpu.at(0, 0, c))), 1);
+  EXPECT_EQ(GlCode(sphere.at(0, 0, 0)), 0);  // off the sphere: background
+  // The limb facing away from the light is darker than the lit side.
+  EXPECT_GT(sphere.at(32 + 18, 32 - 18, 1), sphere.at(32 - 18, 32 + 18, 1));
+}
+
+// --- through the command line ----------------------------------------------------------------
+
+std::string Photorig() { return (photorig::testing::BinDir() / "photorig").string(); }
+
+TEST(Cli, SnapshotEqualsRenderWithinOneCode) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  SyntheticOptions o;
+  o.flat = false;
+  core::Material m = MakeMaterial(o);
+  core::WriteMaterial(dir / "m.exr", m);
+  const std::string light = "0.4,-0.3,0.85";
+  std::string out;
+  const int rc = photorig::testing::RunCommand(
+      Photorig() + " view " + (dir / "m.exr").string() + " --snapshot " + (dir / "gl.png").string() + " --light=" + light, &out);
+  ASSERT_EQ(rc, 0) << out;
+  const core::Image gl = core::ReadImage(dir / "gl.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
+  // The core-based reference, written the way `photorig render` writes (8-bit, sRGB).
+  const core::Image cpu = ReferenceRender(m, {0.4f, -0.3f, 0.85f}, std::nullopt);
+  core::WriteOptions wo;
+  wo.bits = 8;
+  core::WriteImage(dir / "cpu.png", cpu.view(), wo);
+  const core::Image cpu_png = core::ReadImage(dir / "cpu.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
+  auto max_diff = [](const core::Image& a, const core::Image& b) {
+    EXPECT_EQ(a.width(), b.width());
+    EXPECT_EQ(a.height(), b.height());
+    float worst = 0;
+    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i) worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+    return worst;
+  };
+  EXPECT_LE(max_diff(gl, cpu_png), 1.0f / 255 + 1e-6f);
+  const int render_rc = photorig::testing::RunCommand(
+      Photorig() + " render " + (dir / "m.exr").string() + " --light=" + light + " -o " + (dir / "render.png").string(), &out);
+  if (render_rc == 3) {
+    std::cout << "photorig render is not built yet; compared with the core-based reference only\n";
+    return;
+  }
+  ASSERT_EQ(render_rc, 0) << out;
+  const core::Image rendered = core::ReadImage(dir / "render.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
+  EXPECT_LE(max_diff(gl, rendered), 1.0f / 255 + 1e-6f) << "GL snapshot vs photorig render";
+}
+
+TEST(Cli, BadFilesGetClearErrors) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  std::string out;
+  auto view = [&](const std::string& file) {
+    return photorig::testing::RunCommand(Photorig() + " view " + file + " --snapshot " + (dir / "x.png").string(), &out);
+  };
+  EXPECT_EQ(view((dir / "missing.exr").string()), 2);
+  EXPECT_NE(out.find("not found"), std::string::npos) << out;
+
+  core::WriteMaterial(dir / "good.exr", MakeMaterial(SyntheticOptions{}));
+  {
+    std::ifstream in(dir / "good.exr", std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::ofstream cut(dir / "truncated.exr", std::ios::binary);
+    cut.write(bytes.data(), std::streamsize(bytes.size() / 2));
+  }
+  EXPECT_EQ(view((dir / "truncated.exr").string()), 2) << out;
+  EXPECT_NE(out.find("truncated.exr"), std::string::npos) << out;
+
+  core::Image img(8, 8, 3, 0.5f);
+  core::WriteImage(dir / "foreign.exr", img.view(), core::WriteOptions{32});
+  EXPECT_EQ(view((dir / "foreign.exr").string()), 2) << out;
+  EXPECT_NE(out.find("not a photorig material"), std::string::npos) << out;
+
+  photorig::testing::WriteText(dir / "text.exr", "hello, I am not an image\n");
+  EXPECT_EQ(view((dir / "text.exr").string()), 2) << out;
+  EXPECT_NE(out.find("text.exr"), std::string::npos) << out;
+
+  core::Material odd = MakeMaterial(SyntheticOptions{});
+  odd.model = "mystery";
+  core::WriteMaterial(dir / "odd.exr", odd);
+  EXPECT_EQ(view((dir / "odd.exr").string()), 2) << out;
+  EXPECT_NE(out.find("mystery"), std::string::npos) << out;
+
+  EXPECT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "good.exr").string() + " --snapshot " +
+                                              (dir / "x.png").string() + " --light=1,2",
+                                          &out),
+            2);
+  EXPECT_NE(out.find("--light"), std::string::npos) << out;
+}
+
+TEST(Cli, OversizedMaterialsAreDownsampledWithAMessage) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  SyntheticOptions o;
+  o.width = 64;
+  o.height = 20;
+  core::WriteMaterial(dir / "big.exr", MakeMaterial(o));
+  std::string out;
+  ASSERT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "big.exr").string() + " --max-texture-size 16 --snapshot " +
+                                              (dir / "small.png").string(),
+                                          &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("downsampled by 4"), std::string::npos) << out;
+  const core::ImageInfo info = core::ReadImageInfo(dir / "small.png");
+  EXPECT_EQ(info.width, 16);
+  EXPECT_EQ(info.height, 5);
+}
+
+TEST(Cli, InteractiveViewerRunsAFewFrames) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  core::WriteMaterial(dir / "m.exr", MakeMaterial(SyntheticOptions{}));
+  std::string out;
+  ASSERT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "m.exr").string() +
+                                              " --frames 5 --no-vsync --window 320x240 --geometry sphere",
+                                          &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("5 frames"), std::string::npos) << out;
+}
+
+TEST(Cli, NearestPhotoAndErrorModesWithADataset) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  SyntheticOptions o;
+  o.holes = false;
+  const core::Material m = MakeMaterial(o);
+  core::WriteMaterial(dir / "m.exr", m);
+  // A tiny .lp dataset whose photos ARE the reference renders: the error must be ~0.
+  const std::vector<std::array<float, 3>> lights = {{0, 0, 1}, {0.6f, 0, 0.8f}, {0, 0.6f, 0.8f}};
+  std::string lp = "3\n";
+  for (std::size_t k = 0; k < lights.size(); ++k) {
+    const core::Image img = ReferenceRender(m, lights[k], std::nullopt);
+    core::WriteOptions wo;
+    wo.bits = 16;
+    const std::string name = "img" + std::to_string(k) + ".tif";
+    core::WriteImage(dir / name, img.view(), wo);
+    lp += name + " " + std::to_string(lights[k][0]) + " " + std::to_string(lights[k][1]) + " " + std::to_string(lights[k][2]) + "\n";
+  }
+  photorig::testing::WriteText(dir / "set.lp", lp);
+  SnapshotOptions so;
+  so.render.light = {0.55f, 0.05f, 0.83f};  // nearest: light 1
+  so.render.mode = DisplayMode::kPhoto;
+  so.dataset = dir / "set.lp";
+  SnapshotSummary summary;
+  const core::Image photo = RenderOffscreen(m, so, &summary);
+  EXPECT_EQ(summary.photo_index, 1);
+  const core::Image expect = ReferenceRender(m, lights[1], std::nullopt);
+  std::string where;
+  EXPECT_LE(MaxCodeDifference(photo, expect, &where), 1) << where;
+  so.render.light = lights[2];
+  so.render.mode = DisplayMode::kError;
+  so.render.error_gain = 1.0f;
+  const core::Image err = RenderOffscreen(m, so, &summary);
+  EXPECT_EQ(summary.photo_index, 2);
+  int worst = 0;
+  for (std::size_t i = 0; i < err.size(); ++i) worst = std::max(worst, GlCode(err.data()[i]));
+  EXPECT_LE(worst, 8) << "error mode against the photo of the same light";  // sRGB of 16-bit + half-float noise
+  std::string out;
+  EXPECT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "m.exr").string() + " --mode error --snapshot " +
+                                              (dir / "x.png").string(),
+                                          &out),
+            2)
+      << out;
+  EXPECT_NE(out.find("needs a dataset"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace photorig::viewer
