@@ -62,6 +62,13 @@ std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig) {
     std::snprintf(name, sizeof(name), "led%02d", rig.leds[index].id);
     states.push_back({name, "light", {rig.leds[index].id}, exposures});
   }
+  if (rig.targets.board) {
+    // Every LED at once at 1/N of the exposure: the board evenly lit for AprilTag detection
+    // (the simulator records the same state, so replays serve it).
+    core::CaptureState board{"board", "board", {}, {std::max(1.0, exposures.front() / double(rig.leds.size()))}};
+    for (const auto& led : rig.leds) board.leds.push_back(led.id);
+    states.push_back(board);
+  }
   if (rig.sequence.dark_frames > 0) states.push_back({"dark-end", "dark", {}, exposures});
   return states;
 }
