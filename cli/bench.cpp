@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <iostream>
+#include <map>
+#include <numeric>
 #include <sstream>
 
 #include "cli/commands.h"
@@ -92,8 +94,9 @@ void RunTrade(const TradeOptions& o) {
       std::string why;
       if (!fit::ApplyQuality(q, &options, &why)) throw core::InputError({"", 0, 0, "--qualities"}, why);
       const auto kind = fit::ParseModelName(m);
-      if (!kind) throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
-      options.model = *kind;
+      if (!kind && m != "auto") throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
+      if (kind) options.model = *kind;
+      options.auto_model = m == "auto";  // model selection (docs/model-selection.md)
       options.holdout = o.holdout;
       options.threads = o.threads;
       if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
@@ -103,13 +106,100 @@ void RunTrade(const TradeOptions& o) {
       rows.push_back(row);
       csv << m << "," << q << "," << row.seconds << "," << decode << "," << row.fit_rel_mse << "," << row.held_rel_mse
           << "," << row.held_psnr << "\n";
-      std::cout << m << " " << q << ": " << row.seconds << " s, held-out rel MSE " << 100 * row.held_rel_mse << "%\n";
+      std::cout << m << " " << q << ": " << row.seconds << " s, held-out rel MSE " << 100 * row.held_rel_mse << "%"
+                << (options.auto_model ? " (chose " + r.summary.model + ")" : std::string()) << "\n";
     }
   }
   core::WriteFileAtomic(o.output + ".csv", csv.str());
   core::WriteFileAtomic(o.output + ".svg", Svg(rows, "photorig bench trade: " + dataset.root.filename().string() +
                                                          " (holdout " + std::to_string(o.holdout) + ")"));
   std::cout << "wrote " << o.output << ".csv and " << o.output << ".svg (decode " << decode << " s, once)\n";
+}
+
+// photorig bench loo DATASET: leave-one-out over lights (relight-cli's protocol) for every model
+// and for --model auto. For each predicted light k (every `every`-th light): normals, model
+// selection (auto) and the fit see only the other lights; k is scored on every masked pixel.
+struct LooOptions {
+  std::string dataset;
+  std::string output = "loo";
+  std::vector<std::string> models = {"auto",  "lambert", "phong", "phong+srf", "phong+srf+albedo", "phong+srf2",
+                                     "ptm",   "ptm-lrgb", "hsh2", "hsh3"};
+  std::string quality = "balanced";
+  int every = 1;
+  int cv_pixels = 20000;
+  int threads = 0;
+};
+
+void RunLoo(const LooOptions& o) {
+  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::LoadStackOptions load;
+  load.threads = o.threads;
+  const core::ImageStack stack = core::LoadStack(dataset, load);
+  const std::vector<uint8_t> mask = core::LoadMask(dataset);
+  fit::FitOptions base;
+  std::string why;
+  if (!fit::ApplyQuality(o.quality, &base, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
+  base.threads = o.threads;
+  const fit::FitInputs prepared = fit::PrepareInputs(dataset, stack, mask);
+  struct Acc {
+    fit::ErrorStats stats;
+    double seconds = 0;
+    std::map<std::string, int> chosen;
+  };
+  std::map<std::string, Acc> acc;
+  std::ostringstream csv;
+  csv << "light,model,chosen,rel_mse,rmse_srgb8,seconds\n";
+  for (int k = 0; k < dataset.size(); k += std::max(1, o.every)) {
+    std::vector<int> others;
+    for (int j = 0; j < dataset.size(); ++j)
+      if (j != k) others.push_back(j);
+    fit::FitInputs in = prepared;
+    fit::NormalsOptions nopt = base.normals;
+    nopt.threads = o.threads;
+    fit::EstimateNormals(nopt, others, &in);
+    for (const auto& m : o.models) {
+      const auto t0 = std::chrono::steady_clock::now();
+      fit::FitOptions options = base;
+      if (m == "auto") {
+        fit::SelectOptions sel;
+        sel.threads = o.threads;
+        sel.max_pixels = o.cv_pixels;
+        sel.bits_per_sample = dataset.info.bits_per_sample;
+        sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+        options.model = fit::SelectModel(in, others, sel, base.lobe, base.linear).chosen;
+      } else {
+        const auto kind = fit::ParseModelName(m);
+        if (!kind) throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
+        options.model = *kind;
+      }
+      const fit::ModelFit mf = fit::FitModel(in, others, options);
+      const fit::Reconstructor recon(mf.material);
+      const fit::ErrorStats e = fit::ScoreLights(recon, in, {k}, o.threads, 1)[0];
+      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      Acc& a = acc[m];
+      a.stats.Add(e);
+      a.seconds += sec;
+      ++a.chosen[fit::ModelName(options.model)];
+      csv << k << "," << m << "," << fit::ModelName(options.model) << "," << e.RelMse() << "," << e.Rmse8() << "," << sec
+          << "\n";
+    }
+    std::cout << "light " << k << " done\n" << std::flush;
+  }
+  std::ostringstream md;
+  md << "| model | LOO rel MSE | LOO RMSE (sRGB8) | bytes/px | s per light | chosen |\n|---|---|---|---|---|---|\n";
+  for (const auto& m : o.models) {
+    const Acc& a = acc[m];
+    std::string chosen;
+    for (const auto& [name, n] : a.chosen) chosen += (chosen.empty() ? "" : ", ") + name + " ×" + std::to_string(n);
+    const auto kind = fit::ParseModelName(m);
+    const int lights = std::accumulate(a.chosen.begin(), a.chosen.end(), 0, [](int s, const auto& e) { return s + e.second; });
+    md << "| " << m << " | " << 100 * a.stats.RelMse() << "% | " << a.stats.Rmse8() << " | "
+       << (kind ? std::to_string(fit::BytesPerPixel(*kind)) : std::string("-")) << " | " << a.seconds / std::max(1, lights)
+       << " | " << (m == "auto" ? chosen : std::string()) << " |\n";
+  }
+  core::WriteFileAtomic(o.output + ".csv", csv.str());
+  core::WriteFileAtomic(o.output + ".md", md.str());
+  std::cout << md.str() << "wrote " << o.output << ".csv and " << o.output << ".md\n";
 }
 
 }  // namespace
@@ -127,6 +217,17 @@ void RegisterBench(CLI::App& app) {
   trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
   trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");
   trade->callback([o] { RunTrade(*o); });
+
+  auto l = std::make_shared<LooOptions>();
+  CLI::App* loo = bench->add_subcommand("loo", "leave-one-light-out error of every model and of --model auto (docs/model-selection.md)");
+  loo->add_option("dataset", l->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
+  loo->add_option("-o,--output", l->output, "output prefix (writes PREFIX.csv and PREFIX.md)")->capture_default_str();
+  loo->add_option("--models", l->models, "models to run (auto = model selection on the other lights)")->delimiter(',');
+  loo->add_option("--quality", l->quality, "quality preset")->capture_default_str();
+  loo->add_option("--every", l->every, "predict every N-th light only")->capture_default_str();
+  loo->add_option("--cv-pixels", l->cv_pixels, "auto: pixels used by the cross-validation")->capture_default_str();
+  loo->add_option("--threads", l->threads, "worker threads (0 = all cores)");
+  loo->callback([l] { RunLoo(*l); });
 }
 
 }  // namespace photorig::cli

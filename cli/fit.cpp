@@ -1,4 +1,5 @@
-// photorig fit DATASET -o MATERIAL.exr: the paper's pipeline and its baselines (docs/fit.md).
+// photorig fit DATASET -o MATERIAL.exr: the paper's pipeline and its baselines (docs/fit.md);
+// --model auto (the default) chooses among them (docs/model-selection.md).
 #include <chrono>
 #include <iostream>
 
@@ -15,7 +16,14 @@ namespace {
 struct FitCliOptions {
   std::string dataset;
   std::string output;
-  std::string model = "phong+srf";
+  std::string model = "auto";
+  int cv_folds = 0;
+  int cv_pixels = 20000;
+  double select_tolerance = 0.01;
+  std::string candidates;
+  bool no_noise_floor = false;
+  std::string select_metric = "rmse8";
+  std::string cv_split = "direction";
   std::string normals = "auto";
   std::string quality = "balanced";
   std::string report;
@@ -41,9 +49,34 @@ void RunFit(const FitCliOptions& o) {
   fit::FitOptions options;
   std::string why;
   if (!fit::ApplyQuality(o.quality, &options, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
-  const auto model = fit::ParseModelName(o.model);
-  if (!model) throw core::InputError({"", 0, 0, "--model"}, "'" + o.model + "': expected phong+srf, phong, ptm, ptm-lrgb, hsh2 or hsh3");
-  options.model = *model;
+  std::string model_names = "auto";
+  for (fit::ModelKind k : fit::AllModels()) model_names += std::string(", ") + fit::ModelName(k);
+  if (o.model == "auto") {
+    options.auto_model = true;
+  } else {
+    const auto model = fit::ParseModelName(o.model);
+    if (!model) throw core::InputError({"", 0, 0, "--model"}, "'" + o.model + "': expected " + model_names);
+    options.model = *model;
+  }
+  options.select.folds = o.cv_folds;
+  options.select.max_pixels = o.cv_pixels;
+  options.select.tolerance = o.select_tolerance;
+  options.select.use_noise_floor = !o.no_noise_floor;
+  if (o.select_metric == "rmse8") options.select.metric = fit::SelectOptions::Metric::kRmse8;
+  else if (o.select_metric == "rel-mse") options.select.metric = fit::SelectOptions::Metric::kRelMse;
+  else throw core::InputError({"", 0, 0, "--select-metric"}, "'" + o.select_metric + "': expected rmse8 or rel-mse");
+  if (o.cv_split == "direction") options.select.fold_mode = fit::SelectOptions::FoldMode::kDirection;
+  else if (o.cv_split == "interleaved") options.select.fold_mode = fit::SelectOptions::FoldMode::kInterleaved;
+  else throw core::InputError({"", 0, 0, "--cv-split"}, "'" + o.cv_split + "': expected direction or interleaved");
+  for (std::size_t at = 0; !o.candidates.empty() && at <= o.candidates.size();) {
+    const std::size_t comma = std::min(o.candidates.find(',', at), o.candidates.size());
+    const std::string name = o.candidates.substr(at, comma - at);
+    const auto kind = fit::ParseModelName(name);
+    if (!kind) throw core::InputError({"", 0, 0, "--candidates"}, "'" + name + "': expected " + model_names);
+    options.select.candidates.push_back(*kind);
+    at = comma + 1;
+  }
+  if (!options.select.IsValid(&why)) throw core::InputError({"", 0, 0, "model selection"}, why);
   if (o.normals == "auto") options.normals.mode = fit::NormalsOptions::Mode::kAuto;
   else if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
   else if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
@@ -104,9 +137,10 @@ void RunFit(const FitCliOptions& o) {
     }
     std::vector<int> shown = result.held_out_lights;
     if (shown.empty() && !result.fit_lights.empty()) shown = {result.fit_lights.front()};
-    if (shown.size() > 16) shown.resize(16);
+    if (shown.size() > 12) shown.resize(12);
     fit::WriteHtmlReport(html, report, result.material, result.inputs, shown);
   }
+  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
   std::cout << result.summary.BriefReport() << "\n";
   std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
             << report["normals"]["reason"].get<std::string>() << ")\n";
@@ -122,7 +156,17 @@ void RegisterFit(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("fit", "fit a relightable material to a multi-light image set");
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("-o,--output", o->output, "material file (.exr)")->required();
-  sub->add_option("--model", o->model, "phong+srf (the paper), phong, ptm, ptm-lrgb, hsh2, hsh3")->capture_default_str();
+  sub->add_option("--model", o->model,
+                  "auto (chosen by cross-validation, docs/model-selection.md), phong+srf (the paper), phong, ptm, "
+                  "ptm-lrgb, hsh2, hsh3, lambert, phong+srf+albedo, phong+srf2")
+      ->capture_default_str();
+  sub->add_option("--cv-folds", o->cv_folds, "--model auto: folds over the fitted lights (0 = leave-one-light-out up to 16 lights, else 6)")->capture_default_str();
+  sub->add_option("--cv-pixels", o->cv_pixels, "--model auto: masked pixels used by the cross-validation (at most)")->capture_default_str();
+  sub->add_option("--select-tolerance", o->select_tolerance, "--model auto: relative tolerance on the CV error (0.01 = 1%)")->capture_default_str();
+  sub->add_option("--candidates", o->candidates, "--model auto: comma-separated models to compare (default: all)");
+  sub->add_flag("--no-noise-floor", o->no_noise_floor, "--model auto: ignore the noise floor");
+  sub->add_option("--select-metric", o->select_metric, "--model auto: error compared, rmse8 (sRGB 8-bit RMSE) or rel-mse")->capture_default_str();
+  sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")->capture_default_str();
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)");
   sub->add_flag("--loo", o->loo, "predict each held-out light from a fit on all other lights");

@@ -9,6 +9,7 @@
 #include "core/fs.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "fit/residual_fit.h"
 
 namespace photorig::fit {
 namespace {
@@ -96,13 +97,17 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
   const auto start = Clock::now();
   ModelFit out;
   out.material = NewMaterial(options.model, inputs);
-  if (options.model == ModelKind::kPhongSrf || options.model == ModelKind::kPhong) {
+  if (UsesLobe(options.model)) {
     LobeFitOptions lobe = options.lobe;
     lobe.threads = std::max(1, lobe.threads);
     out.lobe = FitLobe(inputs, lights, lobe);
     out.material.params.update(out.lobe.params.ToJson());
   }
-  if (LinearTerms(options.model) > 0) {
+  if (IsResidualModel(options.model)) {
+    LinearFitOptions lin = options.linear;
+    if (lin.threads == 0) lin.threads = options.threads;
+    out.linear = FitResidual(inputs, lights, &out.lobe.params, lin, &out.material);
+  } else if (LinearTerms(options.model) > 0) {
     LinearFitOptions lin = options.linear;
     if (lin.threads == 0) lin.threads = options.threads;
     out.linear = FitLinear(inputs, lights, &out.lobe.params, lin, &out.material);
@@ -171,7 +176,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   t = Clock::now();
   NormalsOptions nopt = options.normals;
   if (nopt.threads == 0) nopt.threads = options.threads;
-  const bool needs_normals = options.model == ModelKind::kPhongSrf || options.model == ModelKind::kPhong;
+  const bool needs_normals = UsesNormals(options.model) || options.auto_model;
   NormalsSummary ns;
   if (needs_normals || nopt.mode == NormalsOptions::Mode::kFile) {
     ns = EstimateNormals(nopt, fit, &in);
@@ -185,9 +190,25 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
                        {"ps_mean_spread_deg", ns.mean_spread_deg}, {"flat_residual", ns.flat_residual},
                        {"ps_residual", ns.ps_residual}, {"failed_pixels", ns.failed_pixels}};
 
+  // Model selection (--model auto): on the fitted lights only.
+  FitOptions chosen = options;
+  if (options.auto_model) {
+    t = Clock::now();
+    SelectOptions sel = options.select;
+    if (sel.threads == 0) sel.threads = options.threads;
+    sel.bits_per_sample = dataset.info.bits_per_sample;
+    sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+    const SelectSummary ss = SelectModel(in, fit, sel, options.lobe, options.linear);
+    chosen.model = ss.chosen;
+    report["selection"] = ss.ToJson();
+    report["selection"]["brief"] = ss.BriefReport();
+    report["model"] = ModelName(ss.chosen);
+    report["timings_s"]["selection"] = Since(t);
+  }
+
   // Model.
   t = Clock::now();
-  ModelFit mf = FitModel(in, fit, options);
+  ModelFit mf = FitModel(in, fit, chosen);
   report["timings_s"]["lobe"] = mf.lobe.seconds;
   report["timings_s"]["linear"] = mf.linear.seconds;
   report["timings_s"]["model"] = Since(t);
@@ -205,7 +226,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
                         {"cond_log10_mean", mf.linear.cond_log10_mean}, {"cond_log10_max", mf.linear.cond_log10_max},
                         {"lambda", options.linear.lambda}};
   }
-  report["bytes_per_pixel"] = BytesPerPixel(options.model);
+  report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
   result.material = std::move(mf.material);
   result.material.provenance = {{"tool", "photorig fit"}, {"dataset", dataset.root.filename().string()},
                                 {"quality", options.quality}, {"normals", ns.mode},
@@ -229,7 +250,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
       std::vector<int> others;
       for (int j = 0; j < dataset.size(); ++j)
         if (j != k) others.push_back(j);
-      ModelFit one = FitModel(in, others, options);
+      ModelFit one = FitModel(in, others, chosen);
       const Reconstructor r(one.material);
       loo_stats.push_back(ScoreLights(r, in, {k}, options.threads, 1)[0]);
     }
@@ -240,7 +261,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     report["timings_s"]["loo"] = Since(t);
   }
   result.summary.run = true;
-  result.summary.model = ModelName(options.model);
+  result.summary.model = ModelName(chosen.model);
   result.summary.seconds = Since(start);
   report["timings_s"]["fit_total"] = result.summary.seconds;
   return result;

@@ -21,6 +21,7 @@
 #include "fit/metrics.h"
 #include "fit/models.h"
 #include "fit/normals.h"
+#include "fit/select.h"
 
 namespace photorig::fit {
 
@@ -44,6 +45,10 @@ struct FitOptions {
   int threads = 0;
   bool progress = false;     // progress bars on stderr while decoding
   std::string quality = "balanced";  // preset name, informational (see ApplyQuality)
+  // --model auto: choose `model` by cross-validation over the fitted lights (fit/select.h);
+  // the report gets a "selection" object.
+  bool auto_model = false;
+  SelectOptions select;
 
   bool IsValid(std::string* why) const;
 };

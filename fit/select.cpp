@@ -6,6 +6,8 @@
 #include <iomanip>
 #include <sstream>
 
+#include <Eigen/Core>
+
 #include "core/error.h"
 #include "core/log.h"
 #include "fit/residual_fit.h"
@@ -48,6 +50,54 @@ double QuantisationFloor(const FitInputs& in, const std::vector<int>& lights, co
   return signal > 0 ? noise / signal : 0.0;
 }
 
+// Fold of each fitted light: k-means (deterministic farthest-point start, 20 rounds) on the
+// lights' (x, y) direction at the mask's centre row, or interleaved.
+std::vector<int> AssignFolds(const FitInputs& in, const std::vector<int>& lights, int folds, SelectOptions::FoldMode mode) {
+  const int n = int(lights.size());
+  std::vector<int> fold(n);
+  if (mode == SelectOptions::FoldMode::kInterleaved || folds >= n) {
+    for (int i = 0; i < n; ++i) fold[i] = i % folds;
+    return fold;
+  }
+  const int64_t p = int64_t((in.row_begin + in.row_end) / 2) * in.width + in.width / 2;
+  std::vector<Eigen::Vector2d> xy(n);
+  for (int i = 0; i < n; ++i) {
+    float l[3];
+    in.LightAt(lights[i], p, l);
+    xy[i] = Eigen::Vector2d(l[0], l[1]);
+  }
+  std::vector<Eigen::Vector2d> centre;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& q : xy) mean += q / n;
+  std::vector<double> dist(n);
+  for (int i = 0; i < n; ++i) dist[i] = (xy[i] - mean).squaredNorm();
+  for (int c = 0; c < folds; ++c) {
+    const int far = int(std::max_element(dist.begin(), dist.end()) - dist.begin());
+    centre.push_back(xy[far]);
+    for (int i = 0; i < n; ++i) dist[i] = std::min(c == 0 ? 1e300 : dist[i], (xy[i] - xy[far]).squaredNorm());
+  }
+  for (int round = 0; round < 20; ++round) {
+    for (int i = 0; i < n; ++i) {
+      int best = 0;
+      for (int c = 1; c < folds; ++c)
+        if ((xy[i] - centre[c]).squaredNorm() < (xy[i] - centre[best]).squaredNorm()) best = c;
+      fold[i] = best;
+    }
+    for (int c = 0; c < folds; ++c) {
+      Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+      int count = 0;
+      for (int i = 0; i < n; ++i)
+        if (fold[i] == c) sum += xy[i], ++count;
+      if (count > 0) centre[c] = sum / count;
+    }
+  }
+  return fold;
+}
+
+double Error(const ErrorStats& e, SelectOptions::Metric m) {
+  return m == SelectOptions::Metric::kRmse8 ? e.Rmse8() : e.RelMse();
+}
+
 }  // namespace
 
 bool SelectOptions::IsValid(std::string* why) const {
@@ -59,17 +109,24 @@ bool SelectOptions::IsValid(std::string* why) const {
   if (max_pixels < 100) return fail("max_pixels = " + std::to_string(max_pixels) + ": expected >= 100");
   if (!(tolerance >= 0 && tolerance <= 1)) return fail("tolerance must be in [0, 1]");
   if (threads < 0) return fail("threads must be >= 0");
+  if (min_extra_lights < 0) return fail("min_extra_lights must be >= 0");
   return true;
 }
 
 std::string SelectSummary::BriefReport() const {
   if (!run) return "model selection: not run";
   std::ostringstream s;
+  const bool rmse = metric == "rmse_srgb8";
   s << "model selection: " << folds << "-fold cross-validation over " << fit_lights << " fitted lights, " << pixels
-    << " pixels, " << std::setprecision(3) << seconds << " s; noise floor " << 100.0 * noise_floor << "% ("
-    << noise_floor_source << ")\n";
+    << " pixels, " << std::setprecision(3) << seconds << " s; criterion " << metric << "; noise floor "
+    << (rmse ? noise_floor : 100.0 * noise_floor) << (rmse ? " sRGB8" : "%") << " (" << noise_floor_source << ")\n";
   s << "  model               CV rel MSE   CV RMSE8  B/px\n";
   for (const auto& c : scores) {
+    if (!c.eligible) {
+      s << "  " << std::left << std::setw(18) << ModelName(c.kind) << std::right
+        << " (not scored: too many terms for the lights)\n";
+      continue;
+    }
     s << (c.kind == chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(18) << ModelName(c.kind)
       << std::right << std::setw(10) << std::setprecision(4) << 100.0 * c.cv.RelMse() << "%" << std::setw(11)
       << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel << "\n";
@@ -85,15 +142,16 @@ nlohmann::json SelectSummary::ToJson() const {
   j["folds"] = folds;
   j["pixels"] = pixels;
   j["fit_lights"] = fit_lights;
-  j["best_cv_rel_mse"] = best_cv;
-  j["threshold_rel_mse"] = threshold;
-  j["noise_floor_rel_mse"] = noise_floor;
+  j["metric"] = metric;
+  j["best_cv"] = best_cv;
+  j["threshold"] = threshold;
+  j["noise_floor"] = noise_floor;
   j["noise_floor_source"] = noise_floor_source;
   j["seconds"] = seconds;
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores)
     c.push_back({{"model", ModelName(e.kind)}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
-                 {"acceptable", e.acceptable}, {"seconds", e.seconds}});
+                 {"acceptable", e.acceptable}, {"eligible", e.eligible}, {"seconds", e.seconds}});
   j["candidates"] = c;
   return j;
 }
@@ -125,10 +183,19 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
 
   std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
   std::vector<CandidateScore> scores(candidates.size());
+  const std::vector<int> fold_of = AssignFolds(inputs, fit_lights, folds, options.fold_mode);
+  int largest_fold = 0;
+  for (int f = 0; f < folds; ++f)
+    largest_fold = std::max<int>(largest_fold, int(std::count(fold_of.begin(), fold_of.end(), f)));
+  const int min_train = n - largest_fold;  // lights in the smallest training set
   for (std::size_t i = 0; i < candidates.size(); ++i) {
     scores[i].kind = candidates[i];
     scores[i].bytes_per_pixel = BytesPerPixel(candidates[i]);
+    scores[i].eligible = LinearTerms(candidates[i]) + options.min_extra_lights <= min_train;
   }
+  if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
+    throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
+                                                          ") for any candidate model; fit a model by name");
   const bool any_lobe = std::any_of(candidates.begin(), candidates.end(), UsesLobe);
   LobeFitOptions lobe = lobe_options;
   lobe.threads = std::max(1, lobe.threads);
@@ -137,7 +204,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
 
   for (int f = 0; f < folds; ++f) {
     std::vector<int> train, val;
-    for (int i = 0; i < n; ++i) (i % folds == f ? val : train).push_back(fit_lights[i]);
+    for (int i = 0; i < n; ++i) (fold_of[i] == f ? val : train).push_back(fit_lights[i]);
     if (train.empty() || val.empty()) continue;
     BlinnPhongParams lobe_params;
     double lobe_seconds = 0;
@@ -147,6 +214,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       lobe_seconds = Since(t);
     }
     for (auto& sc : scores) {
+      if (!sc.eligible) continue;
       const auto t = Clock::now();
       core::Material mat = NewMaterial(sc.kind, sub);
       if (UsesLobe(sc.kind)) mat.params.update(lobe_params.ToJson());
@@ -168,15 +236,23 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
   out.noise_floor_source = src.str();
 
-  std::sort(scores.begin(), scores.end(),
-            [](const CandidateScore& a, const CandidateScore& b) { return a.cv.RelMse() < b.cv.RelMse(); });
-  out.best_cv = scores.front().cv.RelMse();
+  const SelectOptions::Metric metric = options.metric;
+  // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones).
+  if (metric == SelectOptions::Metric::kRmse8)
+    out.noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
+  out.metric = metric == SelectOptions::Metric::kRmse8 ? "rmse_srgb8" : "rel_mse";
+  std::stable_sort(scores.begin(), scores.end(), [metric](const CandidateScore& a, const CandidateScore& b) {
+    if (a.eligible != b.eligible) return a.eligible;
+    return Error(a.cv, metric) < Error(b.cv, metric);
+  });
+  auto err = [metric](const CandidateScore& c) { return Error(c.cv, metric); };
+  out.best_cv = err(scores.front());
   out.threshold = out.best_cv * (1.0 + options.tolerance);
   const bool floor_decides = options.use_noise_floor && out.noise_floor > out.threshold;
   if (floor_decides) out.threshold = out.noise_floor;
   const CandidateScore* pick = nullptr;
   for (auto& sc : scores) {
-    sc.acceptable = sc.cv.RelMse() <= out.threshold;
+    sc.acceptable = sc.eligible && err(sc) <= out.threshold;
     if (sc.acceptable && (!pick || sc.bytes_per_pixel < pick->bytes_per_pixel)) pick = &sc;
   }
   PHOTORIG_CHECK(pick != nullptr);
@@ -184,20 +260,26 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   const CandidateScore& best = scores.front();
   std::ostringstream w;
   w << std::setprecision(4);
+  const bool rmse = metric == SelectOptions::Metric::kRmse8;
+  auto Pct = [rmse](double e) {
+    std::ostringstream q;
+    q << std::setprecision(4) << (rmse ? e : 100.0 * e) << (rmse ? " sRGB8" : "%");
+    return q.str();
+  };
   if (pick == &best) {
-    w << "lowest cross-validated error (" << 100.0 * best.cv.RelMse() << "%) and no cheaper model within "
+    w << "lowest cross-validated error (" << Pct(err(best)) << ") and no cheaper model within "
       << 100.0 * options.tolerance << "%";
-    if (scores.size() > 1)
-      w << " (next: " << ModelName(scores[1].kind) << " " << 100.0 * scores[1].cv.RelMse() << "% at "
+    if (scores.size() > 1 && scores[1].eligible)
+      w << " (next: " << ModelName(scores[1].kind) << " " << Pct(err(scores[1])) << " at "
         << scores[1].bytes_per_pixel << " B/px)";
   } else if (floor_decides) {
-    w << "at the noise floor (" << 100.0 * pick->cv.RelMse() << "% <= " << 100.0 * out.noise_floor
-      << "%) and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
+    w << "at the noise floor (" << Pct(err(*pick)) << " <= " << Pct(out.noise_floor)
+      << ") and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
       << ModelName(best.kind);
   } else {
     w << "the cheapest model within " << 100.0 * options.tolerance << "% of the best cross-validated error: "
-      << 100.0 * pick->cv.RelMse() << "% at " << pick->bytes_per_pixel << " B/px vs " << ModelName(best.kind) << " "
-      << 100.0 * best.cv.RelMse() << "% at " << best.bytes_per_pixel << " B/px";
+      << Pct(err(*pick)) << " at " << pick->bytes_per_pixel << " B/px vs " << ModelName(best.kind) << " "
+      << Pct(err(best)) << " at " << best.bytes_per_pixel << " B/px";
   }
   out.why = w.str();
   out.scores = std::move(scores);

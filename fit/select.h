@@ -5,7 +5,8 @@
 // pixel of its maps) whose cross-validated error is within `tolerance` of the best — or at or
 // below the noise floor — is chosen.
 //
-//   E_m   = Σ_folds Σ (I − Î_m)² / Σ I² over the validation lights of every fold (relative MSE)
+//   E_m   = Σ_folds Σ (I − Î_m)² / Σ I² over the validation lights of every fold (relative MSE;
+//           or the RMSE in 8-bit sRGB codes, SelectOptions::metric)
 //   E*    = min_m E_m
 //   T     = max(E* · (1 + tolerance), noise floor)          (floor only when use_noise_floor)
 //   chosen = argmin_{m : E_m <= T} bytes_per_pixel(m), ties to the lower E_m.
@@ -34,15 +35,29 @@ namespace photorig::fit {
 struct SelectOptions {
   // Models to compare; empty = every model (AllModels()).
   std::vector<ModelKind> candidates;
-  // Folds over the fitted lights (interleaved: light i of the fit list goes to fold i mod k).
+  // Folds over the fitted lights (see fold_mode).
   // 0 = automatic: one fold per light (leave-one-light-out) up to 16 fitted lights, else 6.
   // Clamped to the number of fitted lights; >= 2 otherwise.
   int folds = 0;
+  // How fitted lights are grouped into folds: kDirection = k-means on the lights' (x, y)
+  // direction components (each fold is a region of the dome, so cross-validation also measures
+  // extrapolation to unsampled directions, which is what new lights in a viewer and lights held
+  // out at the edge of a set ask for); kInterleaved = light i of the fit list in fold i mod k.
+  // Identical for leave-one-light-out.
+  enum class FoldMode { kDirection, kInterleaved } fold_mode = FoldMode::kDirection;
   // Cross-validation runs on at most this many masked pixels (an even spread over the mask;
   // the per-pixel terms of every model are independent per pixel). >= 100.
   int max_pixels = 20000;
   // Relative tolerance on the cross-validated error (0.01 = 1%). Range [0, 1].
   double tolerance = 0.01;
+  // The error compared: relative MSE in linear radiance (kRelMse, dominated by the brightest
+  // samples, i.e. highlights) or RMSE in 8-bit sRGB codes (kRmse8, closer to what a viewer
+  // shows and to what RTI tools report).
+  enum class Metric { kRelMse, kRmse8 } metric = Metric::kRmse8;
+  // A model with M per-pixel terms per channel is a candidate only when every training fold
+  // holds at least M + min_extra_lights lights: near M = lights least squares interpolates the
+  // noise, and cross-validation, which fits on fewer lights than the final fit, cannot see it.
+  int min_extra_lights = 2;
   // Accept every model at or below the noise floor (see above).
   bool use_noise_floor = true;
   // Stored sample depth of the dataset (8, 16 or 32 = float) and whether 8-bit files are sRGB
@@ -60,6 +75,7 @@ struct CandidateScore {
   ErrorStats cv;           // summed over the validation lights of all folds
   int bytes_per_pixel = 0;
   bool acceptable = false; // E_m <= T
+  bool eligible = true;    // enough lights for its terms (min_extra_lights); else not scored
   double seconds = 0;      // fitting + scoring, all folds
 };
 
@@ -70,6 +86,7 @@ struct SelectSummary {
   int folds = 0;
   int64_t pixels = 0;                  // masked pixels used
   int fit_lights = 0;
+  std::string metric;                  // "rel_mse" or "rmse_srgb8"
   double best_cv = 0;                  // E*
   double threshold = 0;                // T
   double noise_floor = 0;              // relative MSE
