@@ -14,8 +14,10 @@ namespace {
 
 TEST_F(DaemonTest, SigkillAtRandomMomentsThenResumeCompletesTheSet) {
   test::TestRigOptions ro;
-  ro.leds = 12;
-  ro.fps = 300;
+  // Long enough (24 states at 60 fps, about 1.2 s of capture) that most of the 20 kills,
+  // 0-120 ms after each (re)start, land mid-capture however fast the machine is.
+  ro.leds = 24;
+  ro.fps = 60;
   Prepare(ro);
   const auto dir = tmp_ / "data" / "k";
   std::mt19937 rng(::testing::UnitTest::GetInstance()->random_seed() + 12345);

@@ -118,12 +118,12 @@ std::vector<ParityCase> AllCases() {
   return cases;
 }
 
-INSTANTIATE_TEST_SUITE_P(AllModels, Parity, ::testing::ValuesIn(AllCases()), [](const auto& info) {
-  std::string name = ModelName(info.param.model);
+INSTANTIATE_TEST_SUITE_P(AllModels, Parity, ::testing::ValuesIn(AllCases()), [](const auto& test_info) {
+  std::string name = ModelName(test_info.param.model);
   for (char& c : name)
     if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-  return name + (info.param.flat ? "_flat" : "_normals") + (info.param.camera ? "_camera" : "") +
-         (info.param.precision == TexturePrecision::kHalf ? "_half" : "_float");
+  return name + (test_info.param.flat ? "_flat" : "_normals") + (test_info.param.camera ? "_camera" : "") +
+         (test_info.param.precision == TexturePrecision::kHalf ? "_half" : "_float");
 });
 
 TEST(Gl, ContextIsCoreProfileWithErrorReporting) {
