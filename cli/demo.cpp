@@ -203,11 +203,24 @@ void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, c
   h << "</table>";
   h << "<h2>Model</h2>";
   if (report.is_object() && !report.empty()) {
-    h << "<p>Chosen model: <b>" << Html(report.value("model", "?")) << "</b></p>";
-    if (report.contains("selection")) {
-      h << "<pre>" << Html(report["selection"].dump(2)) << "</pre>";
+    h << "<p>Chosen model: <b>" << Html(report.value("model", "?")) << "</b>";
+    if (report.contains("selection") && report["selection"].contains("why"))
+      h << " — " << Html(report["selection"]["why"].get<std::string>());
+    h << "</p>";
+    if (report.contains("selection") && report["selection"].contains("candidates")) {
+      h << "<table><tr><th>candidate</th><th>cross-validated rel. MSE</th><th>RMSE (8-bit sRGB)</th><th>bytes/pixel</th></tr>";
+      for (const auto& c : report["selection"]["candidates"]) {
+        if (!c.contains("cv")) continue;
+        h << "<tr><td>" << Html(c.value("model", "?")) << "</td><td>" << 100.0 * c["cv"].value("rel_mse", 0.0)
+          << " %</td><td>" << c["cv"].value("rmse_srgb8", 0.0) << "</td><td>" << c.value("bytes_per_pixel", 0) << "</td></tr>";
+      }
+      h << "</table>";
     }
-    if (report.contains("metrics")) h << "<h3>Metrics</h3><pre>" << Html(report["metrics"].dump(2).substr(0, 4000)) << "</pre>";
+    if (report.contains("metrics")) {
+      const auto& m = report["metrics"];
+      h << "<p>Fitted lights: rel. MSE " << 100.0 * m["fit"].value("rel_mse", 0.0) << " %; held-out lights: rel. MSE "
+        << 100.0 * m["held_out"].value("rel_mse", 0.0) << " %, PSNR " << m["held_out"].value("psnr_db", 0.0) << " dB.</p>";
+    }
   } else {
     h << "<p>(no fit report)</p>";
   }
@@ -218,8 +231,11 @@ void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, c
     h << "<p>Light model: <b>" << Html(calibration.value("light_model", "?")) << "</b> — "
       << Html(calibration.value("light_model_reason", "")) << "</p>";
   }
-  for (const auto& e : fs::directory_iterator(capture)) {
-    if (e.path().extension() == ".html") h << "<p><a href='" << Rel(e.path(), out) << "'>" << e.path().filename().string() << "</a></p>";
+  const fs::path cal_report = capture / "calibration-report";
+  if (fs::exists(cal_report / "report.html"))
+    h << "<p><a href='" << Rel(cal_report / "report.html", out) << "'>calibration report</a></p>";
+  for (const char* plot : {"reprojection.png", "dome.png", "residuals.png"}) {
+    if (fs::exists(cal_report / plot)) h << "<img src='" << Rel(cal_report / plot, out) << "' width=340>";
   }
   h << "<h2>Relit previews</h2>";
   for (const auto& [label, p] : previews) {
