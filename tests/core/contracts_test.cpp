@@ -15,6 +15,7 @@ namespace photorig::core {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::ExpectInputError;
 
 CaptureSet SampleSet() {
   CaptureSet set;
@@ -29,17 +30,6 @@ CaptureSet SampleSet() {
   }
   set.states.push_back({"dark-start", "dark", {}, {10000}});
   return set;
-}
-
-template <typename F>
-void ExpectInputError(F&& f, std::initializer_list<std::string> fragments) {
-  try {
-    f();
-    FAIL() << "no error raised";
-  } catch (const InputError& e) {
-    const std::string what = e.what();
-    for (const auto& s : fragments) EXPECT_NE(what.find(s), std::string::npos) << "'" << s << "' not in: " << what;
-  }
 }
 
 TEST(CaptureSet, RoundTripAndMissingStates) {

@@ -12,23 +12,12 @@ namespace photorig::core {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::ExpectInputError;
 
 void WritePng(const fs::path& p, int w = 8, int h = 6, float v = 0.5f) {
   fs::create_directories(p.parent_path());
   Image im(w, h, 3, v);
   WriteImage(p, im.view(), {.bits = 16});
-}
-
-// Expects an InputError whose message contains every fragment.
-template <typename F>
-void ExpectInputError(F&& f, std::initializer_list<std::string> fragments) {
-  try {
-    f();
-    FAIL() << "no error raised";
-  } catch (const InputError& e) {
-    const std::string what = e.what();
-    for (const auto& s : fragments) EXPECT_NE(what.find(s), std::string::npos) << "'" << s << "' not in: " << what;
-  }
 }
 
 class LpTest : public ::testing::Test {

@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
+
 #include <filesystem>
+#include <initializer_list>
 #include <optional>
 #include <string>
 
@@ -38,6 +41,19 @@ std::filesystem::path BinDir();
 
 // Runs a shell command, capturing stdout+stderr; returns the exit status.
 int RunCommand(const std::string& command, std::string* output);
+
+// Expects f() to throw core::InputError whose message contains every fragment (a file:line,
+// a key, the expected form), and says which fragment is missing otherwise.
+template <typename F>
+void ExpectInputError(F&& f, std::initializer_list<std::string> fragments) {
+  try {
+    f();
+    ADD_FAILURE() << "no error raised";
+  } catch (const core::InputError& e) {
+    const std::string what = e.what();
+    for (const auto& s : fragments) EXPECT_NE(what.find(s), std::string::npos) << "'" << s << "' not in: " << what;
+  }
+}
 
 }  // namespace photorig::testing
 
