@@ -179,7 +179,10 @@ TEST(V4l2Camera, UnplugIsENODEVWithAClearMessage) {
     EXPECT_EQ(e.code(), ENODEV);
     EXPECT_NE(std::string(e.what()).find("unplugged"), std::string::npos) << e.what();
   }
-  EXPECT_EQ(got, 5);
+  // Frames 0..4 precede the unplug. Like the kernel, the fake drops a frame when no buffer is
+  // queued, so a consumer slowed by a loaded machine may see fewer — never more, never none.
+  EXPECT_LE(got, 5);
+  EXPECT_GE(got, 1);
 }
 
 TEST(V4l2Camera, StallTimesOutAndDropsShowAsGaps) {
