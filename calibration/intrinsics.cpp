@@ -1,4 +1,5 @@
 #include "calibration/intrinsics.h"
+#include "calibration/format.h"
 
 #include <algorithm>
 #include <cmath>
@@ -104,13 +105,7 @@ bool PoseOf(const ViewObservations& v, const core::CameraIntrinsics& in, cv::Mat
   return true;
 }
 
-std::string Fmt(double v, int prec = 3) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(prec);
-  s << v;
-  return s.str();
-}
+std::string Fmt(double v, int prec = 3) { return FormatFixed(v, prec); }
 
 }  // namespace
 

@@ -1,4 +1,5 @@
 #include "calibration/lights.h"
+#include "calibration/format.h"
 
 #include <Eigen/Dense>
 #include <cmath>
@@ -9,13 +10,7 @@
 namespace photorig::calibration {
 namespace {
 
-std::string Fmt(double v, int prec = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(prec);
-  s << v;
-  return s.str();
-}
+std::string Fmt(double v, int prec = 2) { return FormatFixed(v, prec); }
 
 }  // namespace
 

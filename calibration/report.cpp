@@ -1,4 +1,5 @@
 #include "calibration/report.h"
+#include "calibration/format.h"
 
 #include <algorithm>
 #include <cmath>
@@ -24,13 +25,7 @@ void Text(cv::Mat& m, const std::string& s, cv::Point p, double scale = 0.45, cv
   cv::putText(m, s, p, cv::FONT_HERSHEY_SIMPLEX, scale, c, 1, cv::LINE_AA);
 }
 
-std::string Fmt(double v, int prec = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(prec);
-  s << v;
-  return s.str();
-}
+std::string Fmt(double v, int prec = 2) { return FormatFixed(v, prec); }
 
 // A bar chart of values with labels under the bars; bars flagged `bad` are red.
 cv::Mat BarChart(const std::string& title, const std::string& unit, const std::vector<std::string>& labels,
