@@ -9,6 +9,7 @@
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/fit.h"
+#include "fit/stream_fit.h"
 
 namespace photorig::cli {
 namespace {
@@ -39,10 +40,64 @@ struct FitCliOptions {
   int light_stride = 1;
   int sample_pixels = 0;
   bool progress = false;
+  // Streaming fit (fit/stream_fit.h, docs/fit.md "Streaming fit").
+  std::string stream = "auto";
+  int64_t max_memory_mib = 768;
+  int band_rows = 64;
+  int reduce = 0;
+  std::string exr_compression = "auto";
 };
 
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
+  fit::StreamFitOptions s;
+  if (o.stream == "auto") s.mode = fit::StreamFitOptions::Mode::kAuto;
+  else if (o.stream == "always") s.mode = fit::StreamFitOptions::Mode::kAlways;
+  else if (o.stream == "never") s.mode = fit::StreamFitOptions::Mode::kNever;
+  else throw core::InputError({"", 0, 0, "--stream"}, "'" + o.stream + "': expected auto, always or never");
+  s.max_memory_mib = o.max_memory_mib;
+  s.band_rows = o.band_rows;
+  s.reduce = o.reduce;
+  s.compression = o.exr_compression;
+  std::string why;
+  if (!s.IsValid(&why)) throw core::InputError({"", 0, 0, "--max-memory/--band-rows/--reduce/--exr-compression"}, why);
+  return s;
+}
+
+// The two-pass streaming fit: it writes the material itself, band by band.
+void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, const fit::StreamFitOptions& stream,
+                     const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
+                     Clock::time_point start) {
+  fit::StreamFitResult r = fit::FitStreaming(dataset, options, stream, o.output);
+  nlohmann::json& report = r.summary.fit.report;
+  report["timings_s"]["open"] = t_open;
+  report["streaming"]["reason"] = decision.reason;
+  report["material"] = std::filesystem::path(o.output).filename().string();
+  report["timings_s"]["total"] = Since(start);
+  std::filesystem::path report_path = o.report;
+  if (report_path.empty()) {
+    report_path = o.output;
+    report_path.replace_extension(".report.json");
+  }
+  core::WriteFileAtomic(report_path, report.dump(2) + "\n");
+  if (!o.no_html) {
+    std::filesystem::path html = o.html;
+    if (html.empty()) {
+      html = report_path;
+      html.replace_extension(".html");
+    }
+    fit::WriteHtmlReport(html, report, r.preview, r.preview_inputs, r.shown_lights);
+  }
+  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
+  std::cout << r.summary.BriefReport() << "\n";
+  std::cout << "memory: " << decision.reason << "\n";
+  std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
+            << report["normals"]["reason"].get<std::string>() << ")\n";
+  if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
+  std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
+}
 
 void RunFit(const FitCliOptions& o) {
   const auto start = Clock::now();
@@ -102,6 +157,9 @@ void RunFit(const FitCliOptions& o) {
   auto t = Clock::now();
   const core::Dataset dataset = core::OpenDataset(o.dataset);
   const double t_open = Since(t);
+  const fit::StreamFitOptions stream = StreamOptions(o);
+  const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
+  if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
   t = Clock::now();
   core::LoadStackOptions load;
   load.threads = o.threads;
@@ -116,6 +174,7 @@ void RunFit(const FitCliOptions& o) {
   report["timings_s"]["open"] = t_open;
   report["timings_s"]["decode"] = t_decode;
   report["stack_bytes"] = stack.bytes();
+  report["memory_plan"] = decision.reason;
 
   t = Clock::now();
   core::WriteMaterial(o.output, result.material);
@@ -182,6 +241,17 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--light-stride", o->light_stride, "fit every N-th of the non-held-out lights");
   sub->add_option("--sample-pixels", o->sample_pixels, "pixels sampled for the lobe fit (overrides --quality)");
   sub->add_flag("--progress", o->progress, "progress bar while decoding");
+  sub->add_option("--stream", o->stream,
+                  "streaming fit (two passes over the files, bounded memory): auto (when the in-memory fit would "
+                  "exceed --max-memory), always, never")
+      ->capture_default_str();
+  sub->add_option("--max-memory", o->max_memory_mib, "memory budget of the in-memory fit, MiB (--stream auto)")
+      ->capture_default_str();
+  sub->add_option("--band-rows", o->band_rows, "streaming: image rows decoded and fitted together")->capture_default_str();
+  sub->add_option("--reduce", o->reduce, "streaming: pass-1 reduction 1, 2, 4, 8 (0 = auto)")->capture_default_str();
+  sub->add_option("--exr-compression", o->exr_compression,
+                  "streaming: material compression auto (zip up to 256 MiB, else none), zip, zips, rle, piz, none")
+      ->capture_default_str();
   sub->callback([o] { RunFit(*o); });
 }
 

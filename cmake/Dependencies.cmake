@@ -36,6 +36,10 @@ photorig_require(Ceres_FOUND "Ceres Solver" "libceres-dev")
 find_package(OpenImageIO QUIET CONFIG)
 photorig_require(OpenImageIO_FOUND "OpenImageIO" "libopenimageio-dev")
 
+# libjpeg(-turbo), directly: core/image_stream.cpp streams and DCT-scales large JPEGs.
+find_package(JPEG QUIET)
+photorig_require(JPEG_FOUND "libjpeg" "libjpeg-dev")
+
 find_package(glfw3 3.3 QUIET)
 photorig_require(glfw3_FOUND "GLFW 3.3" "libglfw3-dev")
 pkg_check_modules(EPOXY QUIET IMPORTED_TARGET epoxy)

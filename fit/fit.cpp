@@ -100,7 +100,7 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
   if (UsesLobe(options.model)) {
     LobeFitOptions lobe = options.lobe;
     lobe.threads = std::max(1, lobe.threads);
-    out.lobe = FitLobe(inputs, lights, lobe);
+    out.lobe = options.given_lobe ? *options.given_lobe : FitLobe(inputs, lights, lobe);
     out.material.params.update(out.lobe.params.ToJson());
   }
   if (IsResidualModel(options.model)) {

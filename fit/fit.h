@@ -49,6 +49,9 @@ struct FitOptions {
   // the report gets a "selection" object.
   bool auto_model = false;
   SelectOptions select;
+  // When set, FitModel uses this lobe instead of fitting one (the streaming fit fits the lobe
+  // once on reduced images, then the per-pixel terms band by band; fit/stream_fit.h).
+  const LobeFitSummary* given_lobe = nullptr;
 
   bool IsValid(std::string* why) const;
 };

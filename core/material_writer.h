@@ -1,0 +1,54 @@
+#pragma once
+// Writes a material EXR (core/material.h, "photorig.material/1") band by band, for materials
+// too large to hold in memory: the header (model, params, provenance, channel names) is fixed
+// at Open; rows are appended top to bottom; Commit() closes the file and renames it into
+// place. Until then the file exists only under a temporary name (removed if the writer is
+// destroyed uncommitted), so nothing half-written is ever left under the final name.
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace photorig::core {
+
+struct MaterialWriterOptions {
+  // OpenEXR compression: "zip" (as WriteMaterial; ~40 MB/s of input on this machine's cores),
+  // "zips", "rle", "piz" or "none" (fastest, largest).
+  std::string compression = "zip";
+
+  bool IsValid(std::string* why) const;
+};
+
+class MaterialWriter {
+ public:
+  MaterialWriter(const std::filesystem::path& path, int width, int height, std::vector<std::string> channel_names,
+                 const std::string& model, const nlohmann::json& params, const nlohmann::json& provenance,
+                 const MaterialWriterOptions& options = {});
+  ~MaterialWriter();
+  MaterialWriter(const MaterialWriter&) = delete;
+  MaterialWriter& operator=(const MaterialWriter&) = delete;
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int channels() const { return static_cast<int>(names_.size()); }
+  int next_row() const { return next_row_; }
+
+  // Appends `rows` rows (rows × width × channels floats, packed). Non-finite samples are a bug.
+  void WriteRows(int rows, const float* data);
+  // After the last row: closes and renames the file into place.
+  void Commit();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::filesystem::path path_;
+  int width_ = 0;
+  int height_ = 0;
+  std::vector<std::string> names_;
+  int next_row_ = 0;
+};
+
+}  // namespace photorig::core

@@ -1,0 +1,106 @@
+#pragma once
+// The streaming fit: `photorig fit` for image sets too large to decode into memory (41
+// JPEGs of 12 megapixels are 2.9 GiB as a 16-bit stack). Memory stays bounded by a few bands
+// of rows, whatever the image size. Same models, options, report and material as FitLoaded
+// (fit/fit.h); docs/fit.md "Streaming fit" describes it.
+//
+//  Pass 1 — the global terms, on reduced images: every fitted image is decoded once at
+//    1/`reduce` size (JPEG: the decoder's DCT scaling, block means of the sRGB codes; other
+//    files: linear box means). On these reduced FitInputs run, as in FitLoaded, the normals
+//    decision (--normals auto), model selection (--model auto) and the lobe fit (paper mode:
+//    the image means over the mask; pooled: sampled pixels).
+//  Pass 2 — the per-pixel terms, in bands of `band_rows` rows: all used images are open at
+//    once and decoded top to bottom, band by band (core::ImageRowReader); each band becomes a
+//    FitInputs of its own, on which the in-memory code runs unchanged (photometric stereo for
+//    ps normals, FitModelWithLobe with the pass-1 lobe, ScoreLights for fitted and held-out
+//    lights); the band's material rows go straight to the EXR (core::MaterialWriter: a
+//    temporary file renamed into place at the end), and a point-sampled preview of the
+//    material and of the shown lights is kept for the HTML report.
+//
+// What differs from FitLoaded, by design: the lobe, the normals verdict and the model choice
+// come from the reduced images (the report states the factor and, for the paper lobe on a
+// uniform set, the largest difference between the reduced and the exact full-resolution
+// image means, measured in pass 2); --loo is not supported.
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/dataset.h"
+#include "core/image.h"
+#include "core/material.h"
+#include "fit/fit.h"
+#include "fit/inputs.h"
+
+namespace photorig::fit {
+
+struct StreamFitOptions {
+  enum class Mode {
+    kAuto,    // stream when the in-memory fit would need more than max_memory_mib
+    kAlways,  // always stream
+    kNever,   // never stream (FitLoaded)
+  };
+  Mode mode = Mode::kAuto;
+  // Memory budget for the choice (MiB): the in-memory estimate (decoded stack + per-pixel maps,
+  // StreamDecision) above this streams. >= 16.
+  int64_t max_memory_mib = 768;
+  // Rows of every image decoded, fitted and written together. Memory ∝ lights × band_rows ×
+  // width × 6 bytes (16-bit storage); larger bands amortise per-band overheads. [1, 4096].
+  int band_rows = 64;
+  // Pass-1 reduction factor: 1, 2, 4 or 8, or 0 = auto (the largest factor that keeps the
+  // reduced image at least 256 pixels on its short side).
+  int reduce = 0;
+  // Material EXR compression: "auto" (zip when the material is at most zip_max_mib
+  // uncompressed, else none: zlib runs at ~40 MB/s, 14 CPU-s for a 12-MP phong+srf material),
+  // or one of core::MaterialWriterOptions' names (zip, zips, rle, piz, none).
+  std::string compression = "auto";
+  int64_t zip_max_mib = 256;
+  // HTML preview: material and shown lights point-sampled to at most this width (pixels).
+  int preview_width = 512;
+
+  bool IsValid(std::string* why) const;
+};
+
+// Memory the in-memory path would need and the streaming path will need, and the verdict.
+struct StreamDecision {
+  bool stream = false;
+  int64_t in_memory_bytes = 0;  // decoded stack + per-pixel maps (normals, views, material)
+  int64_t streaming_bytes = 0;  // reduced stack + band buffers + mask + preview
+  std::string reason;           // for the report and the console
+};
+StreamDecision DecideStreaming(const core::Dataset& dataset, const FitOptions& options,
+                               const StreamFitOptions& stream);
+
+struct StreamFitSummary {
+  bool run = false;
+  FitSummary fit;            // same fields and report layout as FitLoaded's ("streaming" added)
+  int reduce = 0;            // pass-1 factor used
+  int bands = 0;             // bands of rows fitted (with masked pixels)
+  double lobe_mean_max_rel_diff = -1;  // reduced vs exact image means (paper lobe, uniform); -1 = n/a
+  std::string compression;   // of the material written
+
+  std::string BriefReport() const;
+};
+
+struct StreamFitResult {
+  StreamFitSummary summary;
+  // Point-sampled preview for WriteHtmlReport: a material and inputs at preview size, holding
+  // the measured samples of `shown_lights` only.
+  core::Material preview;
+  std::unique_ptr<core::ImageStack> preview_stack;
+  FitInputs preview_inputs;  // refers to *preview_stack
+  std::vector<int> fit_lights, held_out_lights, shown_lights;
+};
+
+// Fits `dataset` (as opened by core::OpenDataset) in two passes over its files and writes
+// the material to `material_path` (atomically). `shown_lights_max` limits the preview's
+// lights (held-out lights first, else the first fitted light). InputError for options the
+// streaming fit does not support (--loo).
+StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+                             const std::filesystem::path& material_path, int shown_lights_max = 12);
+
+}  // namespace photorig::fit

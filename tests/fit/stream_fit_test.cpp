@@ -1,0 +1,366 @@
+// The streaming fit (fit/stream_fit.h) against the in-memory fit on the same files, and the
+// streaming readers and writer it is built on (core/image_stream.h, core/material_writer.h).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "core/dataset.h"
+#include "core/image_io.h"
+#include "core/image_stream.h"
+#include "core/material_writer.h"
+#include "fit/fit.h"
+#include "fit/stream_fit.h"
+#include "tests/fit/synthetic.h"
+#include "tests/testing/testing.h"
+
+namespace photorig::fit {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::MakeSynthetic;
+using testing::SyntheticOptions;
+
+// reduce = 1 (pass 1 at full size): the lobe is the in-memory lobe and the per-pixel
+// solves see identical samples; only float rounding of the per-band geometry differs.
+constexpr double kExactTol = 1e-5;
+// reduce = 4 (box means): the lobe sees block means over the mask's interior blocks.
+constexpr double kReducedLobeRelTol = 0.02;   // kd, ks within 2 %
+constexpr double kReducedExponentRelTol = 0.05;
+constexpr double kReducedSAbsTol = 0.01;      // s within 0.01 (s amplitude 0.04)
+// JPEG DCT scaling against box means of the full decode, in 16-bit linear units.
+constexpr double kDctMeanTol = 0.01 * 65535;
+
+// Writes a synthetic stack as image files (16-bit PNG, or 8-bit sRGB `ext`) with an .lp and,
+// when the mask is not full, mask.png.
+fs::path WriteSet(const testing::Synthetic& syn, const fs::path& dir, const std::string& ext = ".png", int bits = 16) {
+  fs::create_directories(dir);
+  std::vector<core::LpEntry> entries;
+  const auto& st = syn.stack;
+  for (int k = 0; k < st.count(); ++k) {
+    core::Image img(st.width(), st.height(), 3);
+    for (int y = 0; y < st.height(); ++y)
+      for (int x = 0; x < st.width(); ++x)
+        for (int c = 0; c < 3; ++c) img.at(x, y, c) = st.Value(k, x, y, c);
+    const std::string name = "img " + std::to_string(k) + ext;  // a space, as .lp files allow
+    core::WriteOptions wo;
+    wo.bits = bits;
+    core::WriteImage(dir / name, img.view(), wo);
+    core::LpEntry e;
+    e.file = name;
+    e.direction = syn.dataset.lights.lights[k].direction_in_sample;
+    entries.push_back(e);
+  }
+  core::WriteLp(dir / "set.lp", entries);
+  if (std::find(syn.mask.begin(), syn.mask.end(), 0) != syn.mask.end()) {
+    core::Image m(st.width(), st.height(), 1);
+    for (std::size_t p = 0; p < syn.mask.size(); ++p) m.data()[p] = syn.mask[p];
+    core::WriteOptions wo;
+    wo.bits = 8;
+    wo.encode = core::WriteOptions::Encode::kLinear;
+    core::WriteImage(dir / "mask.png", m.view(), wo);
+  }
+  return dir;
+}
+
+FitOptions Options(ModelKind model, NormalsOptions::Mode normals) {
+  FitOptions o;
+  o.model = model;
+  o.normals.mode = normals;
+  o.threads = 2;
+  o.holdout = 5;
+  o.fit_metrics_stride = 1;
+  return o;
+}
+
+StreamFitOptions Forced(int band_rows, int reduce) {
+  StreamFitOptions s;
+  s.mode = StreamFitOptions::Mode::kAlways;
+  s.band_rows = band_rows;
+  s.reduce = reduce;
+  return s;
+}
+
+FitResult InMemory(const core::Dataset& d, const core::ImageStack& stack, const FitOptions& o) {
+  return FitLoaded(d, stack, core::LoadMask(d), o);
+}
+
+core::ImageStack Load(const core::Dataset& d) {
+  core::LoadStackOptions lo;
+  lo.progress = false;
+  return core::LoadStack(d, lo);
+}
+
+// Largest |a − b| over the channels both materials hold (by name) and every pixel.
+double MaxChannelDiff(const core::Material& a, const core::Material& b, const std::string& prefix = "") {
+  EXPECT_EQ(a.width(), b.width());
+  EXPECT_EQ(a.height(), b.height());
+  // OpenEXR stores channels sorted by name: compare the sets.
+  auto sorted = [](std::vector<std::string> v) {
+    std::sort(v.begin(), v.end());
+    return v;
+  };
+  EXPECT_EQ(sorted(a.channel_names()), sorted(b.channel_names()));
+  double worst = 0;
+  for (int ca = 0; ca < a.channels(); ++ca) {
+    const std::string& name = a.channel_names()[ca];
+    if (name.rfind(prefix, 0) != 0) continue;
+    const int cb = b.FindChannel(name);
+    if (cb < 0) continue;
+    for (int y = 0; y < a.height(); ++y)
+      for (int x = 0; x < a.width(); ++x) worst = std::max(worst, double(std::fabs(a.at(x, y, ca) - b.at(x, y, cb))));
+  }
+  return worst;
+}
+
+SyntheticOptions FlatTextured() {
+  SyntheticOptions so;
+  so.width = 61;  // odd sizes: partial bands and partial reduction blocks
+  so.height = 45;
+  so.s_amplitude = 0.04;
+  so.noise = 0.002;
+  return so;
+}
+
+TEST(StreamFitTest, MatchesTheInMemoryFitExactlyAtFullSizePass1) {
+  photorig::testing::TempDir tmp;
+  const auto syn = MakeSynthetic(FlatTextured());
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  const core::ImageStack stack = Load(d);
+  const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
+  const FitResult mem = InMemory(d, stack, o);
+  const StreamFitResult str = FitStreaming(d, o, Forced(7, 1), tmp / "m.exr");
+  ASSERT_TRUE(str.summary.run);
+  EXPECT_GT(str.summary.bands, 1);
+  const core::Material m = core::ReadMaterial(tmp / "m.exr");
+  EXPECT_EQ(m.model, mem.material.model);
+  EXPECT_EQ(m.provenance.value("streamed", false), true);
+  EXPECT_LT(MaxChannelDiff(mem.material, m), kExactTol);
+  const auto a = BlinnPhongParams::FromJson(mem.material.params, "memory");
+  const auto b = BlinnPhongParams::FromJson(m.params, "stream");
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(a.kd[c], b.kd[c], kExactTol);
+    EXPECT_NEAR(a.ks[c], b.ks[c], kExactTol);
+    EXPECT_NEAR(a.n[c], b.n[c], kExactTol * a.n[c]);
+  }
+  // Same metrics, the held-out ones on every pixel.
+  EXPECT_NEAR(str.summary.fit.held_out.RelMse(), mem.summary.held_out.RelMse(), 1e-6);
+  EXPECT_EQ(str.summary.fit.held_out.samples, mem.summary.held_out.samples);
+  EXPECT_NEAR(str.summary.fit.fit.RelMse(), mem.summary.fit.RelMse(), 1e-6);
+  // The image means the paper lobe saw are the exact ones.
+  EXPECT_LT(str.summary.lobe_mean_max_rel_diff, 1e-9);
+  // The report has every key the in-memory report has.
+  for (const auto& [key, value] : mem.summary.report.items()) EXPECT_TRUE(str.summary.fit.report.contains(key)) << key;
+  EXPECT_TRUE(str.summary.fit.report.contains("streaming"));
+}
+
+TEST(StreamFitTest, ReducedPass1KeepsTheLobeAndResidualClose) {
+  photorig::testing::TempDir tmp;
+  const SyntheticOptions so = FlatTextured();
+  const auto syn = MakeSynthetic(so);
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  const core::ImageStack stack = Load(d);
+  const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
+  const FitResult mem = InMemory(d, stack, o);
+  const StreamFitResult str = FitStreaming(d, o, Forced(16, 4), tmp / "m.exr");
+  EXPECT_EQ(str.summary.reduce, 4);
+  const core::Material m = core::ReadMaterial(tmp / "m.exr");
+  const auto a = BlinnPhongParams::FromJson(mem.material.params, "memory");
+  const auto b = BlinnPhongParams::FromJson(m.params, "stream");
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(b.kd[c], a.kd[c], kReducedLobeRelTol * a.kd[c]) << c;
+    EXPECT_NEAR(b.ks[c], a.ks[c], kReducedLobeRelTol * a.ks[c]) << c;
+    EXPECT_NEAR(b.n[c], a.n[c], kReducedExponentRelTol * a.n[c]) << c;
+  }
+  EXPECT_LT(MaxChannelDiff(mem.material, m, "s."), kReducedSAbsTol);
+  EXPECT_LT(MaxChannelDiff(mem.material, m, "normal."), 1e-6);
+  EXPECT_LT(MaxChannelDiff(mem.material, m, "mask"), 1e-6);
+  EXPECT_GE(str.summary.lobe_mean_max_rel_diff, 0.0);
+  EXPECT_LT(str.summary.lobe_mean_max_rel_diff, 0.02);
+  EXPECT_NEAR(str.summary.fit.held_out.RelMse(), mem.summary.held_out.RelMse(),
+              0.1 * mem.summary.held_out.RelMse() + 1e-5);
+}
+
+TEST(StreamFitTest, SphereGetsTheSamePerPixelPhotometricStereo) {
+  photorig::testing::TempDir tmp;
+  SyntheticOptions so;
+  so.width = so.height = 56;
+  so.sphere = true;
+  so.noise = 0.001;
+  const auto syn = MakeSynthetic(so);
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  ASSERT_TRUE(d.mask.has_value());
+  const core::ImageStack stack = Load(d);
+  const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto);
+  const FitResult mem = InMemory(d, stack, o);
+  ASSERT_EQ(mem.summary.report["normals"]["used"], "ps");
+  const StreamFitResult str = FitStreaming(d, o, Forced(9, 2), tmp / "m.exr");
+  EXPECT_EQ(str.summary.fit.report["normals"]["used"], "ps") << str.summary.fit.report["normals"].dump();
+  const core::Material m = core::ReadMaterial(tmp / "m.exr");
+  // PS is per pixel: band by band it gives the same normals.
+  EXPECT_LT(MaxChannelDiff(mem.material, m, "normal."), 1e-5);
+  EXPECT_LT(MaxChannelDiff(mem.material, m, "mask"), 1e-6);
+  EXPECT_NEAR(str.summary.fit.held_out.RelMse(), mem.summary.held_out.RelMse(),
+              0.2 * mem.summary.held_out.RelMse() + 1e-4);
+}
+
+TEST(StreamFitTest, CalibratedCameraViewsMatchBandByBand) {
+  photorig::testing::TempDir tmp;
+  const auto syn = MakeSynthetic(FlatTextured());
+  core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  core::CameraGeometry cam;
+  cam.intrinsics = {d.info.width, d.info.height, 80, 80, 30.2, 21.7, {-0.05, 0.01, 0, 0, 0}, "brown5"};
+  cam.cam_from_sample.translation() = Eigen::Vector3d(2, -3, 150);
+  cam.cam_from_sample.linear() = Eigen::AngleAxisd(3.1, Eigen::Vector3d(1, 0.1, 0).normalized()).toRotationMatrix();
+  d.camera = cam;
+  const core::ImageStack stack = Load(d);
+  const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
+  const FitResult mem = InMemory(d, stack, o);
+  ASSERT_TRUE(mem.summary.report["geometry"]["per_pixel_view"].get<bool>());
+  const StreamFitResult str = FitStreaming(d, o, Forced(5, 1), tmp / "m.exr");
+  const core::Material m = core::ReadMaterial(tmp / "m.exr");
+  EXPECT_EQ(m.params["camera"], mem.material.params["camera"]);
+  // Views enter H, so s only agrees when every band used its own rows' views.
+  EXPECT_LT(MaxChannelDiff(mem.material, m, "s."), 1e-4);
+  EXPECT_NEAR(str.summary.fit.held_out.RelMse(), mem.summary.held_out.RelMse(), 1e-5);
+}
+
+TEST(StreamFitTest, OtherModelsStreamToo) {
+  photorig::testing::TempDir tmp;
+  const auto syn = MakeSynthetic(FlatTextured());
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  const core::ImageStack stack = Load(d);
+  for (ModelKind kind : {ModelKind::kPtm, ModelKind::kHsh3, ModelKind::kPhongSrf2}) {
+    const FitOptions o = Options(kind, NormalsOptions::Mode::kFlat);
+    const FitResult mem = InMemory(d, stack, o);
+    FitStreaming(d, o, Forced(8, 1), tmp / "m.exr");
+    const core::Material m = core::ReadMaterial(tmp / "m.exr");
+    EXPECT_EQ(m.model, ModelName(kind));
+    EXPECT_LT(MaxChannelDiff(mem.material, m), 1e-4) << ModelName(kind);
+  }
+}
+
+TEST(StreamFitTest, RowReaderGivesLoadStackSamples) {
+  photorig::testing::TempDir tmp;
+  SyntheticOptions so = FlatTextured();
+  so.lights = 3;
+  const auto syn = MakeSynthetic(so);
+  for (const auto& [ext, bits] : std::vector<std::pair<std::string, int>>{{".png", 16}, {".png", 8}, {".jpg", 8}}) {
+    const fs::path dir = tmp / ("set" + std::to_string(bits) + ext.substr(1));
+    const core::Dataset d = core::OpenDataset(WriteSet(syn, dir, ext, bits));
+    const core::ImageStack stack = Load(d);
+    for (int k = 0; k < d.size(); ++k) {
+      auto r = core::ImageRowReader::Open(d.images[k], d.read, d.info.width, d.info.height, core::StackStorage::kUInt16);
+      std::vector<uint16_t> rows(std::size_t(d.info.width) * 3 * 10);
+      r->Skip(3);
+      r->Read(10, rows.data());
+      int64_t diff = 0;
+      for (int y = 0; y < 10; ++y)
+        for (int x = 0; x < d.info.width; ++x)
+          for (int c = 0; c < 3; ++c)
+            diff = std::max<int64_t>(diff, std::abs(int(rows[(std::size_t(y) * d.info.width + x) * 3 + c]) -
+                                                    int(stack.U16(k).at(x, y + 3, c))));
+      EXPECT_EQ(diff, 0) << ext << " " << bits << " bits, image " << k;
+      EXPECT_EQ(r->next_row(), 13);
+    }
+    // Reduced decode: DCT scaling for JPEG, box means otherwise; both near the box means.
+    const int f = 4, rw = (d.info.width + f - 1) / f, rh = (d.info.height + f - 1) / f;
+    std::vector<uint16_t> red(std::size_t(rw) * rh * 3);
+    const bool dct = core::ReadImageReduced(d.images[0], d.read, d.info.width, d.info.height, f,
+                                            core::StackStorage::kUInt16, 1.0f, red.data(), nullptr);
+    EXPECT_EQ(dct, ext == ".jpg");
+    double worst = 0;
+    for (int ry = 0; ry < rh - 1; ++ry)
+      for (int rx = 0; rx < rw - 1; ++rx)
+        for (int c = 0; c < 3; ++c) {
+          double mean = 0;
+          for (int y = ry * f; y < ry * f + f; ++y)
+            for (int x = rx * f; x < rx * f + f; ++x) mean += stack.U16(0).at(x, y, c);
+          mean /= f * f;
+          worst = std::max(worst, std::fabs(mean - red[(std::size_t(ry) * rw + rx) * 3 + c]));
+        }
+    EXPECT_LT(worst, dct ? kDctMeanTol : 0.51) << ext;
+  }
+}
+
+TEST(StreamFitTest, CorruptImageLeavesNoMaterial) {
+  photorig::testing::TempDir tmp;
+  SyntheticOptions so = FlatTextured();
+  so.width = 64, so.height = 64, so.lights = 8;
+  const auto syn = MakeSynthetic(so);
+  const fs::path dir = WriteSet(syn, tmp / "set", ".jpg", 8);
+  const core::Dataset d = core::OpenDataset(dir);
+  // Truncate one JPEG after its header: pass 1 or pass 2 must fail with an InputError.
+  const fs::path victim = d.images[6];
+  const auto size = fs::file_size(victim);
+  fs::resize_file(victim, size / 3);
+  FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
+  o.holdout = 0;
+  EXPECT_THROW(FitStreaming(d, o, Forced(8, 1), tmp / "m.exr"), core::InputError);
+  EXPECT_FALSE(fs::exists(tmp / "m.exr"));
+  for (const auto& e : fs::directory_iterator(tmp.path())) EXPECT_EQ(e.path().extension(), "") << e.path();
+}
+
+TEST(StreamFitTest, MaterialWriterIsAtomic) {
+  photorig::testing::TempDir tmp;
+  {
+    core::MaterialWriter w(tmp / "a.exr", 4, 3, {"mask", "x"}, "phong", {{"k", 1}}, {});
+    const std::vector<float> rows(4 * 2 * 2, 0.5f);
+    w.WriteRows(2, rows.data());
+    EXPECT_FALSE(fs::exists(tmp / "a.exr"));
+  }  // destroyed uncommitted
+  EXPECT_TRUE(fs::is_empty(tmp.path()));
+  core::MaterialWriterOptions wo;
+  wo.compression = "none";
+  core::MaterialWriter w(tmp / "b.exr", 4, 3, {"mask", "x"}, "phong", {{"k", 1}}, {{"p", 2}}, wo);
+  std::vector<float> rows(4 * 3 * 2);
+  for (std::size_t i = 0; i < rows.size(); ++i) rows[i] = float(i);
+  w.WriteRows(1, rows.data());
+  w.WriteRows(2, rows.data() + 8);
+  w.Commit();
+  const core::Material m = core::ReadMaterial(tmp / "b.exr");
+  EXPECT_EQ(m.model, "phong");
+  EXPECT_EQ(m.params["k"], 1);
+  EXPECT_EQ(m.at(3, 2, 1), 23.0f);
+  core::MaterialWriterOptions bad;
+  bad.compression = "lzma";
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("lzma"), std::string::npos);
+}
+
+TEST(StreamFitTest, DecisionFollowsTheBudget) {
+  core::Dataset d;
+  d.info.width = 4608, d.info.height = 2592;
+  d.images.assign(41, "x.jpg");
+  d.lights.lights.resize(41);
+  d.exposure_scale.assign(41, 1.0);
+  FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto);
+  StreamFitOptions s;
+  const StreamDecision big = DecideStreaming(d, o, s);
+  EXPECT_TRUE(big.stream) << big.reason;
+  EXPECT_GT(big.in_memory_bytes, int64_t(41) * 4608 * 2592 * 6);  // the 16-bit stack alone
+  EXPECT_LT(big.streaming_bytes, int64_t(768) << 20) << big.reason;
+  d.info.width = 612, d.info.height = 512;
+  d.images.assign(96, "x.png");
+  d.lights.lights.resize(96);
+  d.exposure_scale.assign(96, 1.0);
+  const StreamDecision ball = DecideStreaming(d, o, s);
+  EXPECT_FALSE(ball.stream) << ball.reason;
+  s.mode = StreamFitOptions::Mode::kAlways;
+  EXPECT_TRUE(DecideStreaming(d, o, s).stream);
+  s.band_rows = 0;
+  std::string why;
+  EXPECT_FALSE(s.IsValid(&why));
+  EXPECT_NE(why.find("band_rows"), std::string::npos);
+}
+
+TEST(StreamFitTest, LooIsRefusedWithAReason) {
+  core::Dataset d;
+  FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
+  o.loo = true;
+  photorig::testing::ExpectInputError([&] { FitStreaming(d, o, Forced(8, 1), "never.exr"); }, {"--loo", "max-memory"});
+}
+
+}  // namespace
+}  // namespace photorig::fit
