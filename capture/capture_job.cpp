@@ -90,7 +90,9 @@ CaptureJobSummary RunCaptureJob(const rigconfig::Rig& rig, LedDriver* leds, Fram
                                 {"corrupt", summary.sequence.corrupt},
                                 {"timeouts", summary.sequence.timeouts},
                                 {"restarts", summary.sequence.restarts},
-                                {"seconds", summary.sequence.seconds}};
+                                {"capture_seconds", summary.sequence.capture_seconds},
+                                {"seconds", summary.sequence.seconds},
+                                {"realtime", summary.sequence.realtime}};
   try {
     writer.Finish(status, summary.error, stats);
   } catch (const core::SystemError& e) {

@@ -3,10 +3,16 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
+#include <deque>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
+#include "capture/thread_priority.h"
 #include "core/error.h"
 #include "core/log.h"
 
@@ -23,6 +29,150 @@ struct Shot {
 };
 
 struct Aborted {};
+
+// A kept raw frame (or a reset) on its way from the capture thread to the conversion stage.
+struct StageItem {
+  int shot = 0;
+  bool reset = false;          // the stream restarted: drop what was accumulated for `shot`
+  bool last_of_shot = false;
+  RawFrame frame;
+  core::CaptureFrame meta;     // with the last frame of a state's last bracket
+};
+
+// The conversion stage: one thread that converts and averages the kept frames, merges the
+// brackets of a state and hands each finished state to the sink, so that the capture
+// thread only dequeues, sorts frames and switches LEDs — it is never late for a frame
+// because a conversion, an HDR merge or a full writer queue held it up. The queue is
+// bounded (Push blocks), so memory is too; raw frame buffers are recycled.
+class ConvertStage {
+ public:
+  ConvertStage(const std::vector<Shot>& shots, const SequencerOptions& options,
+               std::function<void(StateResult&&)> deliver)
+      : shots_(shots), options_(options), deliver_(std::move(deliver)), thread_([this] { Loop(); }) {}
+  ~ConvertStage() { Finish(); }
+  ConvertStage(const ConvertStage&) = delete;
+  ConvertStage& operator=(const ConvertStage&) = delete;
+
+  // Queues an item; blocks while `queue_frames` wait. Rethrows the stage's first error.
+  // Returns the seconds it waited.
+  double Push(StageItem&& item) {
+    std::unique_lock lock(mutex_);
+    double waited = 0;
+    if (!error_ && static_cast<int>(queue_.size()) >= options_.queue_frames) {
+      const auto t0 = std::chrono::steady_clock::now();
+      cv_.wait(lock, [&] { return error_ || static_cast<int>(queue_.size()) < options_.queue_frames; });
+      waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+    if (error_) std::rethrow_exception(error_);
+    queue_.push_back(std::move(item));
+    cv_.notify_all();
+    return waited;
+  }
+  // A frame whose bytes keep the capacity of an earlier one (no page faults per frame).
+  RawFrame TakeBuffer() {
+    std::lock_guard lock(mutex_);
+    if (pool_.empty()) return RawFrame();
+    RawFrame f = std::move(pool_.back());
+    pool_.pop_back();
+    return f;
+  }
+  void RethrowIfFailed() {
+    std::lock_guard lock(mutex_);
+    if (error_) std::rethrow_exception(error_);
+  }
+  // Converts what is queued (the states captured in full reach the sink), then stops.
+  void Finish() {
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+  std::exception_ptr error() const {
+    std::lock_guard lock(mutex_);
+    return error_;
+  }
+
+ private:
+  void Loop() {
+    LowerThisThreadPriority(options_.conversion_nice);
+    std::unique_lock lock(mutex_);
+    for (;;) {
+      cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stopped and drained
+      StageItem item = std::move(queue_.front());
+      queue_.pop_front();
+      cv_.notify_all();
+      const bool failed = error_ != nullptr;
+      lock.unlock();
+      std::exception_ptr err;
+      if (!failed) {
+        try {
+          Process(&item);
+        } catch (...) {
+          err = std::current_exception();
+        }
+      }
+      lock.lock();
+      if (err && !error_) error_ = err;
+      if (item.frame.bytes.capacity() > 0 && pool_.size() < 8) pool_.push_back(std::move(item.frame));
+      cv_.notify_all();
+    }
+  }
+
+  void Process(StageItem* item) {
+    const Shot& shot = shots_[item->shot];
+    if (item->reset) {
+      sum_ = core::Image();
+      return;
+    }
+    AccumulateLinear(item->frame, options_.convert, &sum_, &scratch_);
+    if (!item->last_of_shot) return;
+    const float inv = 1.0f / static_cast<float>(shot.frames);
+    for (std::size_t i = 0; i < sum_.size(); ++i) sum_.data()[i] *= inv;
+    brackets_.push_back(std::move(sum_));
+    sum_ = core::Image();
+    bracket_exposures_.push_back(shot.exposure_us);
+    const bool last_bracket = item->shot + 1 == static_cast<int>(shots_.size()) || shots_[item->shot + 1].state != shot.state;
+    if (!last_bracket) return;
+    StateResult result;
+    result.state = shot.state;
+    core::CaptureFrame meta = std::move(item->meta);
+    meta.frames_averaged = shot.frames;
+    if (brackets_.size() == 1) {
+      result.image = std::move(brackets_[0]);
+      meta.exposure_us = bracket_exposures_[0];
+      meta.hdr = false;
+    } else {
+      const int reference = static_cast<int>(
+          std::min_element(bracket_exposures_.begin(), bracket_exposures_.end()) - bracket_exposures_.begin());
+      result.image = MergeHdr(brackets_, bracket_exposures_, reference, options_.hdr_saturation);
+      meta.exposure_us = bracket_exposures_[reference];
+      meta.hdr = true;
+    }
+    brackets_.clear();
+    bracket_exposures_.clear();
+    result.frame = std::move(meta);
+    deliver_(std::move(result));
+  }
+
+  const std::vector<Shot>& shots_;
+  const SequencerOptions& options_;
+  std::function<void(StateResult&&)> deliver_;
+  // Stage thread only.
+  core::Image sum_, scratch_;
+  std::vector<core::Image> brackets_;
+  std::vector<double> bracket_exposures_;
+  // Shared, under mutex_.
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<StageItem> queue_;
+  std::vector<RawFrame> pool_;
+  bool stop_ = false;
+  std::exception_ptr error_;
+  std::thread thread_;  // last: started once everything above is constructed
+};
 
 }  // namespace
 
@@ -118,15 +268,21 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
   SequenceSummary summary;
   summary.states_total = static_cast<int>(todo.size());
   const auto t_begin = std::chrono::steady_clock::now();
+  auto since_begin = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t_begin).count(); };
+  // Events come from the capture thread ("switch", "warning") and the conversion stage
+  // ("state_done"): one at a time.
+  std::mutex emit_mutex;
+  std::atomic<int> states_done{0};
   auto emit = [&](const std::string& phase, int state, const std::string& message) {
     if (!progress) return;
     CaptureEvent e;
     e.phase = phase;
     e.state = state;
     e.state_name = state >= 0 ? states[state].name : "";
-    e.done = summary.states_done;
     e.total = summary.states_total;
     e.message = message;
+    std::lock_guard lock(emit_mutex);
+    e.done = states_done.load();
     progress(e);
   };
 
@@ -147,11 +303,37 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
   }
 
   LedOffGuard guard(leds);
-  try {
-    if (shots.empty()) {
-      summary.seconds = 0;
-      return summary;
+  if (shots.empty()) return summary;
+  // Threads started below (the conversion stage, the sink's) drop back to SCHED_OTHER.
+  const RealtimeScope realtime(options.realtime_priority);
+  summary.realtime = realtime.active();
+  if (options.realtime_priority > 0 && !summary.realtime) {
+    PHOTORIG_LOG(kInfo) << "capture thread at normal priority: SCHED_FIFO " << options.realtime_priority
+                        << " not permitted (CAP_SYS_NICE or LimitRTPRIO); frames may be late when the CPU is busy";
+  }
+  ConvertStage stage(shots, options, [&](StateResult&& result) {
+    const int state = result.state;
+    sink(std::move(result));
+    ++states_done;
+    emit("state_done", state, "");
+  });
+  auto fail = [&](const std::exception_ptr& e) {
+    try {
+      std::rethrow_exception(e);
+    } catch (const Aborted&) {
+      summary.aborted = true;
+    } catch (const core::SystemError& x) {
+      summary.error = x.what();
+      summary.error_code = x.code();
+    } catch (const std::exception& x) {
+      summary.error = x.what();
+      summary.error_code = EIO;
+    } catch (...) {
+      summary.error = "unknown error";
+      summary.error_code = EIO;
     }
+  };
+  try {
     const double period_ms = 1000.0 / std::max(1e-3, camera->fps());
     const int64_t period_ns = std::max<int64_t>(1, static_cast<int64_t>(period_ms * 1e6));
     RawFrame frame;
@@ -166,10 +348,7 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
     camera->Start();
     switch_to(shots[0]);
 
-    std::vector<core::Image> brackets;
-    std::vector<double> bracket_exposures;
     core::CaptureFrame meta;
-    core::Image converted;
     for (std::size_t si = 0; si < shots.size(); ++si) {
       const Shot& shot = shots[si];
       const auto timeout = options.frame_timeout.count() > 0
@@ -177,18 +356,17 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
                                : std::chrono::milliseconds(static_cast<int64_t>(
                                      std::max(1000.0, 5 * period_ms + 2 * shot.exposure_us / 1000.0)));
       if (shot.bracket == 0) {
-        brackets.clear();
-        bracket_exposures.clear();
         meta = core::CaptureFrame();
         meta.state = shot.state;
       }
-      core::Image sum;
+      const bool last_bracket = si + 1 == shots.size() || shots[si + 1].state != shot.state;
       int kept = 0, timeouts = 0, restarts = 0, corrupt = 0;
       constexpr int64_t kUnset = std::numeric_limits<int64_t>::min();
       int64_t base_seq = kUnset;
       const std::size_t seq_mark = meta.sequence.size();
       while (kept < shot.frames) {
         if (abort != nullptr && abort->load()) throw Aborted{};
+        stage.RethrowIfFailed();
         if (!camera->Next(timeout, &frame)) {
           ++summary.timeouts;
           emit("warning", shot.state, "no frame within " + std::to_string(timeout.count()) + " ms");
@@ -205,12 +383,19 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
           last_seq = -1;
           timeouts = 0;
           base_seq = kUnset;
+          if (kept > 0) {
+            StageItem reset;
+            reset.shot = static_cast<int>(si);
+            reset.reset = true;
+            stage.Push(std::move(reset));
+          }
           kept = 0;
-          sum = core::Image();
           meta.sequence.resize(seq_mark);
           switch_to(shot);
           continue;
         }
+        summary.max_dequeue_lag_ms =
+            std::max(summary.max_dequeue_lag_ms, (MonotonicNs() - frame.start_ns - period_ns) / 1e6);
         if (frame.sequence <= last_seq) {  // queued before the switch
           ++summary.frames_discarded;
           continue;
@@ -243,61 +428,44 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
         if (kept == 1 && shot.bracket == 0) meta.timestamp_ns = frame.timestamp_ns;
         meta.sequence.push_back(frame.sequence);
         ++summary.frames_kept;
-        // Switch to the next shot before converting, so that the next exposure starts lit.
-        if (kept == shot.frames) {
+        StageItem item;
+        item.shot = static_cast<int>(si);
+        item.last_of_shot = kept == shot.frames;
+        // Switch to the next shot at once, so that the next exposure starts lit; the
+        // conversion happens on the stage, while the next frames expose.
+        if (item.last_of_shot) {
           if (si + 1 < shots.size()) {
             switch_to(shots[si + 1]);
           } else {
             leds->AllOff();
+            summary.capture_seconds = since_begin();
           }
+          if (last_bracket) item.meta = meta;
         }
-        AccumulateLinear(frame, options.convert, &sum, &converted);
+        item.frame = std::move(frame);
+        frame = stage.TakeBuffer();
+        summary.queue_wait_seconds += stage.Push(std::move(item));
       }
-      const float inv = 1.0f / static_cast<float>(shot.frames);
-      for (std::size_t i = 0; i < sum.size(); ++i) sum.data()[i] *= inv;
-      brackets.push_back(std::move(sum));
-      bracket_exposures.push_back(shot.exposure_us);
-      const bool last_bracket = si + 1 == shots.size() || shots[si + 1].state != shot.state;
-      if (!last_bracket) continue;
-      StateResult result;
-      result.state = shot.state;
-      meta.frames_averaged = shot.frames;
-      if (brackets.size() == 1) {
-        result.image = std::move(brackets[0]);
-        meta.exposure_us = bracket_exposures[0];
-        meta.hdr = false;
-      } else {
-        const int reference = static_cast<int>(
-            std::min_element(bracket_exposures.begin(), bracket_exposures.end()) - bracket_exposures.begin());
-        result.image = MergeHdr(brackets, bracket_exposures, reference, options.hdr_saturation);
-        meta.exposure_us = bracket_exposures[reference];
-        meta.hdr = true;
-      }
-      result.frame = meta;
-      sink(std::move(result));
-      ++summary.states_done;
-      emit("state_done", shot.state, "");
     }
-  } catch (const Aborted&) {
-    summary.aborted = true;
-  } catch (const core::SystemError& e) {
-    summary.error = e.what();
-    summary.error_code = e.code();
-  } catch (const std::exception& e) {
-    summary.error = e.what();
-    summary.error_code = EIO;
+  } catch (...) {
+    fail(std::current_exception());
   }
   try {
     leds->AllOff();
   } catch (const std::exception& e) {
     if (summary.error.empty()) summary.error = std::string("LEDs: ") + e.what();
   }
+  if (summary.capture_seconds == 0) summary.capture_seconds = since_begin();
   try {
     camera->Stop();
   } catch (const std::exception& e) {
     PHOTORIG_LOG(kWarning) << e.what();
   }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_begin).count();
+  // What was captured is converted and handed over, whatever ended the run.
+  stage.Finish();
+  if (const std::exception_ptr e = stage.error(); e && summary.error.empty()) fail(e);
+  summary.states_done = states_done.load();
+  summary.seconds = since_begin();
   return summary;
 }
 

@@ -14,7 +14,9 @@
 //   - the next frames_per_state frames are kept (a corrupt one is replaced).
 // So settle_frames must cover the partial frame plus the camera's latency (in frames).
 // The LEDs of the next state are switched as soon as the last kept frame is dequeued,
-// before it is converted, so a sequence takes states × (settle + kept) frame periods.
+// and kept frames are converted on a second thread (behind a bounded queue), so a
+// sequence takes states × (settle + kept) frame periods as long as conversion and the
+// sink keep up on average.
 
 #include <atomic>
 #include <chrono>
@@ -42,6 +44,18 @@ struct SequencerOptions {
   int max_restarts = 1;           // stream restarts per shot before the state fails, [0, 10]
   int max_corrupt = 10;           // corrupt buffers replaced per shot before the state fails
   double hdr_saturation = 0.98;   // samples at or above this are not used in an HDR merge, (0, 1]
+  // Kept raw frames waiting for conversion before the capture thread blocks, [1, 1024]. The
+  // capture thread only dequeues, sorts frames and switches LEDs; a second thread converts,
+  // averages, merges and hands states to the sink. 32 × a 1280×960 YUYV frame ≈ 79 MB.
+  int queue_frames = 32;
+  // Added to the conversion thread's nice value, [0, 19], so that the capture thread wins
+  // the CPU within the process whenever a frame is due (capture/thread_priority.h).
+  int conversion_nice = 10;
+  // SCHED_FIFO priority of the capture thread for the run, [0, 99]; 0 = leave it. Needs
+  // CAP_SYS_NICE or RLIMIT_RTPRIO (without, the run goes on at normal priority). Only this
+  // keeps frames on time when other processes load every core; the thread sleeps in poll()
+  // between frames, so it never holds a core.
+  int realtime_priority = 0;
   ConvertOptions convert;
 
   bool IsValid(std::string* why) const;
@@ -81,6 +95,16 @@ struct SequenceSummary {
   bool aborted = false;
   std::string error;              // empty on success
   int error_code = 0;             // errno of a device failure (ENODEV: unplugged)
+  // Wall time from the start until the last frame was dequeued and the LEDs switched off:
+  // what the camera bounds (states × (settle + kept frames) periods at best).
+  double capture_seconds = 0;
+  // Where a slow run lost its time: the longest a frame waited in the driver after its
+  // exposure ended before the capture thread dequeued it (ms; > 4 buffers' worth of frame
+  // periods means drops), and the time the capture thread waited on a full conversion queue.
+  double max_dequeue_lag_ms = 0;
+  double queue_wait_seconds = 0;
+  bool realtime = false;          // the capture thread ran SCHED_FIFO (realtime_priority took effect)
+  // Wall time until every finished state was handed to the sink (conversion drained).
   double seconds = 0;
 
   bool ok() const { return error.empty() && !aborted; }
@@ -89,8 +113,10 @@ struct SequenceSummary {
 
 // Captures `todo` (indices into states), in that order. Every result goes to `sink` (which
 // may throw to stop the run — the error lands in the summary). Device failures end the run
-// with the summary's error set; the LEDs are switched off on every path. `abort` is polled
-// between frames.
+// with the summary's error set; the LEDs are switched off on every path; the states
+// captured in full before the end are still converted and handed to the sink. `abort` is
+// polled between frames. `sink` is called from the sequencer's conversion thread, and
+// `progress` from it ("state_done") and from the caller's thread: never two at a time.
 SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
                             const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
                             const std::function<void(StateResult&&)>& sink,

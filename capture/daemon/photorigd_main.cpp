@@ -20,6 +20,8 @@ int main(int argc, char** argv) {
   capture::DaemonOptions daemon;
   std::string socket, data_root, recording, led_log, image_format = "png", log_level;
   int frame_timeout_ms = 0;
+  int realtime_priority = 10;
+  int png_compression = 0;
   std::vector<int64_t> drop_seq, corrupt_seq;
   app.add_option("--rig", rig_arg, "rig description (YAML file or bundled rig name)")->capture_default_str();
   app.add_option("--backend", backend.kind, "hw (libgpiod + V4L2) or replay (fakes replaying a recording)")
@@ -31,6 +33,13 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"png", "tiff", "exr"}))
       ->capture_default_str();
   app.add_option("--frame-timeout-ms", frame_timeout_ms, "longest wait for one frame (0: from the frame rate)");
+  app.add_option("--png-compression", png_compression, "zlib level of PNG frames, 0 (fastest) to 9")
+      ->check(CLI::Range(0, 9))
+      ->capture_default_str();
+  app.add_option("--realtime-priority", realtime_priority,
+                 "SCHED_FIFO priority of the capture thread during a capture (0: normal; needs CAP_SYS_NICE or LimitRTPRIO)")
+      ->check(CLI::Range(0, 99))
+      ->capture_default_str();
   app.add_option("--buffers", backend.buffer_count, "V4L2 mmap buffers")->capture_default_str();
   auto* replay = app.add_option_group("replay", "--backend replay: the recording and injected faults");
   replay->add_option("--recording", recording, "recording folder (the simulator's OUT/recording); default: synthesised from the rig");
@@ -68,7 +77,9 @@ int main(int argc, char** argv) {
     daemon.data_root = data_root;
     daemon.sequencer = capture::SequencerOptionsFromRig(rig);
     daemon.sequencer.frame_timeout = std::chrono::milliseconds(frame_timeout_ms);
+    daemon.sequencer.realtime_priority = realtime_priority;
     daemon.writer.image_format = image_format;
+    daemon.writer.png_compression = png_compression;
     capture::Daemon::InstallSignalHandlers();
     capture::Backend devices(rig, backend);  // LEDs requested and switched off here
     capture::Daemon server(rig, &devices, daemon);
