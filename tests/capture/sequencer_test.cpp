@@ -9,7 +9,14 @@
 #include "capture/sequencer.h"
 #include "core/capture_set.h"
 #include "core/image_io.h"
+#include "capture/thread_priority.h"
 #include "tests/capture/capture_test_util.h"
+
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include <thread>
 
 namespace photorig::capture {
 namespace {
@@ -302,6 +309,89 @@ TEST(Sequencer, GreyAndY16AndTiff) {
           << pf << " " << f.file;
     }
   }
+}
+
+
+// The sink runs on the conversion stage, not on the capture thread: a slow sink (a busy
+// disk) delays nothing the camera does, every state still arrives, in plan order, with the
+// recorded content of its LEDs.
+TEST(Sequencer, SlowSinkGetsEveryStateInOrderOffTheCaptureThread) {
+  TestRigOptions ro;
+  ro.frames_per_state = 2;
+  ro.dark_frames = 2;
+  const auto rig = TestRig(ro);
+  Backend backend(rig, {});
+  auto camera = backend.OpenCamera();
+  const auto states = PlanStates(rig);
+  std::vector<int> todo;
+  for (int i = 0; i < static_cast<int>(states.size()); ++i) todo.push_back(i);
+  const std::thread::id caller = std::this_thread::get_id();
+  std::vector<StateResult> got;
+  bool on_caller_thread = false;
+  SequencerOptions o = SequencerOptionsFromRig(rig);
+  o.queue_frames = 2;  // the capture thread blocks on the stage now and then: still correct
+  const SequenceSummary s = RunSequence(states, todo, o, backend.leds(), camera.get(), [&](StateResult&& r) {
+    on_caller_thread |= std::this_thread::get_id() == caller;
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    got.push_back(std::move(r));
+  }, {}, nullptr);
+  ASSERT_TRUE(s.ok()) << s.BriefReport();
+  EXPECT_FALSE(on_caller_thread);
+  EXPECT_EQ(s.states_done, static_cast<int>(states.size()));
+  EXPECT_GE(s.seconds, s.capture_seconds);
+  ASSERT_EQ(got.size(), states.size());
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    EXPECT_EQ(got[i].state, static_cast<int>(i));
+    EXPECT_EQ(got[i].frame.frames_averaged, 2);
+    EXPECT_EQ(got[i].frame.sequence.size(), 2u);
+    EXPECT_LT(test::MaxDiff(got[i].image, test::ExpectedImage(*backend.recording(), states[i].leds, got[i].frame.exposure_us)),
+              1e-5)
+        << states[i].name;
+  }
+  EXPECT_TRUE(backend.fake_leds()->Lit().empty());
+}
+
+TEST(Sequencer, SinkErrorEndsTheRunWithTheLedsOff) {
+  const auto rig = TestRig();
+  Backend backend(rig, {});
+  auto camera = backend.OpenCamera();
+  const auto states = PlanStates(rig);
+  std::vector<int> todo;
+  for (int i = 0; i < static_cast<int>(states.size()); ++i) todo.push_back(i);
+  int delivered = 0;
+  const SequenceSummary s = RunSequence(states, todo, SequencerOptionsFromRig(rig), backend.leds(), camera.get(),
+                                        [&](StateResult&&) {
+                                          if (++delivered == 2) throw std::runtime_error("sink refused state 2");
+                                        },
+                                        {}, nullptr);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.error.find("sink refused"), std::string::npos) << s.error;
+  EXPECT_EQ(s.states_done, 1);
+  EXPECT_EQ(delivered, 2) << "no state is delivered after the sink failed";
+  EXPECT_TRUE(backend.fake_leds()->Lit().empty());
+}
+
+TEST(ThreadPriority, BackgroundThreadsAreNicedAndRealtimeIsScoped) {
+  std::thread t([] {
+    const id_t tid = static_cast<id_t>(::syscall(SYS_gettid));
+    const int before = ::getpriority(PRIO_PROCESS, tid);
+    const int after = LowerThisThreadPriority(5);
+    EXPECT_EQ(after, std::min(19, before + 5));
+    EXPECT_EQ(::getpriority(PRIO_PROCESS, tid), after);
+    EXPECT_EQ(LowerThisThreadPriority(0), after);
+  });
+  t.join();
+  const RealtimeScope none(0);
+  EXPECT_FALSE(none.active());
+  int policy = -1;
+  sched_param p{};
+  {
+    const RealtimeScope rt(5);  // takes effect only with the privilege; either way scoped
+    ASSERT_EQ(pthread_getschedparam(pthread_self(), &policy, &p), 0);
+    EXPECT_EQ(policy == SCHED_FIFO, rt.active());
+  }
+  ASSERT_EQ(pthread_getschedparam(pthread_self(), &policy, &p), 0);
+  EXPECT_EQ(policy, SCHED_OTHER);
 }
 
 }  // namespace
