@@ -57,6 +57,8 @@ bool FitOptions::IsValid(std::string* why) const {
   if (!normals.IsValid(&sub)) return fail("normals: " + sub);
   if (!lobe.IsValid(&sub)) return fail("lobe: " + sub);
   if (!linear.IsValid(&sub)) return fail("linear: " + sub);
+  if (!ward.IsValid(&sub)) return fail("ward: " + sub);
+  if (!multi.IsValid(&sub)) return fail("multi: " + sub);
   if (holdout < 0 || holdout == 1) return fail("holdout = " + std::to_string(holdout) + ": expected 0 or >= 2");
   if (loo && holdout < 2) return fail("loo needs holdout >= 2 (the lights to predict)");
   if (fit_metrics_stride < 1) return fail("fit_metrics_stride must be >= 1");
@@ -103,7 +105,13 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
     out.lobe = options.given_lobe ? *options.given_lobe : FitLobe(inputs, lights, lobe);
     out.material.params.update(out.lobe.params.ToJson());
   }
-  if (IsResidualModel(options.model)) {
+  if (IsExtendedModel(options.model)) {
+    ExtendedFitOptions eo;
+    eo.lobe = options.lobe, eo.linear = options.linear, eo.ward = options.ward, eo.multi = options.multi;
+    eo.threads = options.threads;
+    out.extended = FitExtendedModel(inputs, lights, eo, &out.material);
+    out.linear = out.extended.residual;
+  } else if (IsResidualModel(options.model)) {
     LinearFitOptions lin = options.linear;
     if (lin.threads == 0) lin.threads = options.threads;
     out.linear = FitResidual(inputs, lights, &out.lobe.params, lin, &out.material);
@@ -226,6 +234,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
                         {"cond_log10_mean", mf.linear.cond_log10_mean}, {"cond_log10_max", mf.linear.cond_log10_max},
                         {"lambda", options.linear.lambda}};
   }
+  if (mf.extended.run) report["extended"] = mf.extended.ToJson();
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
   result.material = std::move(mf.material);
   result.material.provenance = {{"tool", "photorig fit"}, {"dataset", dataset.root.filename().string()},

@@ -15,6 +15,7 @@
 #include "core/dataset.h"
 #include "core/image.h"
 #include "core/material.h"
+#include "fit/extended_models.h"
 #include "fit/inputs.h"
 #include "fit/linear_fit.h"
 #include "fit/lobe_fit.h"
@@ -30,6 +31,8 @@ struct FitOptions {
   NormalsOptions normals;
   LobeFitOptions lobe;
   LinearFitOptions linear;
+  WardFitOptions ward;       // ward+srf
+  MultiLobeOptions multi;    // multi-phong+srf
   SampleValidity validity;
   // Lights 0, K, 2K, ... are held out of the fit and scored apart (0 = none; K >= 2).
   int holdout = 0;
@@ -65,6 +68,7 @@ struct ModelFit {
   core::Material material;
   LobeFitSummary lobe;
   LinearFitSummary linear;
+  ExtendedFitSummary extended;  // ward+srf, multi-phong+srf
   double seconds = 0;
 };
 ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const FitOptions& options);

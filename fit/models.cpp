@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "core/blinn_phong.h"
+#include "core/ward.h"
 #include "core/error.h"
 
 namespace photorig::fit {
@@ -23,6 +24,8 @@ const char* ModelName(ModelKind kind) {
     case ModelKind::kLambert: return "lambert";
     case ModelKind::kPhongSrfAlbedo: return "phong+srf+albedo";
     case ModelKind::kPhongSrf2: return "phong+srf2";
+    case ModelKind::kWardSrf: return "ward+srf";
+    case ModelKind::kMultiPhongSrf: return "multi-phong+srf";
   }
   return "?";
 }
@@ -37,15 +40,17 @@ std::optional<ModelKind> ParseModelName(const std::string& name) {
 std::vector<ModelKind> AllModels() {
   return {ModelKind::kPhongSrf, ModelKind::kPhong, ModelKind::kPtm, ModelKind::kPtmLrgb,
           ModelKind::kHsh2, ModelKind::kHsh3, ModelKind::kLambert, ModelKind::kPhongSrfAlbedo,
-          ModelKind::kPhongSrf2};
+          ModelKind::kPhongSrf2, ModelKind::kWardSrf, ModelKind::kMultiPhongSrf};
 }
+
+bool IsExtendedModel(ModelKind kind) { return kind == ModelKind::kWardSrf || kind == ModelKind::kMultiPhongSrf; }
 
 bool UsesLobe(ModelKind kind) {
   return kind == ModelKind::kPhongSrf || kind == ModelKind::kPhong || kind == ModelKind::kPhongSrfAlbedo ||
          kind == ModelKind::kPhongSrf2;
 }
 
-bool UsesNormals(ModelKind kind) { return UsesLobe(kind) || kind == ModelKind::kLambert; }
+bool UsesNormals(ModelKind kind) { return UsesLobe(kind) || kind == ModelKind::kLambert || IsExtendedModel(kind); }
 
 bool IsResidualModel(ModelKind kind) {
   return kind == ModelKind::kLambert || kind == ModelKind::kPhongSrfAlbedo || kind == ModelKind::kPhongSrf2;
@@ -62,6 +67,8 @@ int LinearTerms(ModelKind kind) {
     case ModelKind::kLambert: return 1;
     case ModelKind::kPhongSrfAlbedo: return 4;
     case ModelKind::kPhongSrf2: return 6;
+    case ModelKind::kWardSrf: return 3;
+    case ModelKind::kMultiPhongSrf: return 3;
   }
   return 0;
 }
@@ -101,11 +108,20 @@ std::vector<std::string> MaterialChannels(ModelKind kind) {
       for (const char* c : kChannelLetters)
         for (int j = 0; j < 6; ++j) names.push_back(std::string("q.") + c + "." + std::to_string(j));
       break;
+    case ModelKind::kWardSrf:
+    case ModelKind::kMultiPhongSrf:
+      for (const char* c : kChannelLetters)
+        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
+      if (kind == ModelKind::kMultiPhongSrf) names.push_back("label");
+      break;
   }
   return names;
 }
 
-int BytesPerPixel(ModelKind kind) { return 4 * static_cast<int>(MaterialChannels(kind).size()); }
+int BytesPerPixel(ModelKind kind) {
+  const int floats = static_cast<int>(MaterialChannels(kind).size());
+  return kind == ModelKind::kMultiPhongSrf ? 4 * (floats - 1) + 1 : 4 * floats;
+}
 
 int LinearBasis(ModelKind kind, const float* l, float* out) {
   switch (kind) {
@@ -141,6 +157,57 @@ BlinnPhongParams BlinnPhongParams::FromJson(const nlohmann::json& params, const 
   return p;
 }
 
+nlohmann::json WardParams::ToJson() const {
+  return {{"ward", {{"kd", kd}, {"ks", ks}, {"alpha_x", alpha_x}, {"alpha_y", alpha_y}, {"phi_rad", phi}}}};
+}
+
+WardParams WardParams::FromJson(const nlohmann::json& params, const std::string& source) {
+  if (!params.contains("ward") || !params["ward"].is_object())
+    core::ThrowInput(source, 0, "material params: 'ward' must be an object {kd, ks, alpha_x, alpha_y, phi_rad}");
+  const auto& w = params["ward"];
+  WardParams p;
+  auto read3 = [&](const char* key, std::array<double, 3>* out) {
+    if (!w.contains(key) || !w[key].is_array() || w[key].size() != 3)
+      core::ThrowInput(source, 0, std::string("material params 'ward': '") + key + "' must be [r,g,b]");
+    for (int c = 0; c < 3; ++c) {
+      if (!w[key][c].is_number())
+        core::ThrowInput(source, 0, std::string("material params 'ward': '") + key + "' must hold numbers");
+      (*out)[c] = w[key][c].get<double>();
+    }
+  };
+  auto read1 = [&](const char* key) {
+    if (!w.contains(key) || !w[key].is_number())
+      core::ThrowInput(source, 0, std::string("material params 'ward': '") + key + "' must be a number");
+    return w[key].get<double>();
+  };
+  read3("kd", &p.kd);
+  read3("ks", &p.ks);
+  p.alpha_x = core::ClampWardAlpha(read1("alpha_x"));
+  p.alpha_y = core::ClampWardAlpha(read1("alpha_y"));
+  p.phi = read1("phi_rad");
+  if (!std::isfinite(p.phi)) core::ThrowInput(source, 0, "material params 'ward': 'phi_rad' must be finite");
+  return p;
+}
+
+std::vector<BlinnPhongParams> LobesFromJson(const nlohmann::json& params, const std::string& source) {
+  if (!params.contains("lobes") || !params["lobes"].is_array() || params["lobes"].empty() ||
+      params["lobes"].size() > std::size_t(kMaxLobes))
+    core::ThrowInput(source, 0, "material params: 'lobes' must be an array of 1.." + std::to_string(kMaxLobes) +
+                                    " objects {kd, ks, n, lobe}");
+  std::vector<BlinnPhongParams> out;
+  for (const auto& l : params["lobes"]) {
+    if (!l.is_object()) core::ThrowInput(source, 0, "material params: 'lobes' entries must be objects");
+    out.push_back(BlinnPhongParams::FromJson(l, source));
+  }
+  return out;
+}
+
+nlohmann::json LobesToJson(const std::vector<BlinnPhongParams>& lobes) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& l : lobes) a.push_back(l.ToJson());
+  return {{"lobes", a}};
+}
+
 Reconstructor::Reconstructor(const core::Material& material) : material_(&material) {
   const std::string source = material.source.string();
   const auto kind = ParseModelName(material.model);
@@ -154,7 +221,13 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
   terms_ = LinearTerms(kind_);
   // Coefficients: every model channel after mask and normals except "cond" and "rgb.*".
   for (std::size_t i = 4; i < names.size(); ++i)
-    if (names[i] != "cond" && names[i].rfind("rgb.", 0) != 0) coef_.push_back(material.RequireChannel(names[i]));
+    if (names[i] != "cond" && names[i] != "label" && names[i].rfind("rgb.", 0) != 0)
+      coef_.push_back(material.RequireChannel(names[i]));
+  if (kind_ == ModelKind::kWardSrf) ward_ = WardParams::FromJson(material.params, source);
+  if (kind_ == ModelKind::kMultiPhongSrf) {
+    lobes_ = LobesFromJson(material.params, source);
+    label_ = material.RequireChannel("label");
+  }
   if (kind_ == ModelKind::kPtmLrgb)
     for (int c = 0; c < 3; ++c) rgb_[c] = material.RequireChannel(std::string("rgb.") + kChannelLetters[c]);
   if (UsesLobe(kind_)) lobe_ = BlinnPhongParams::FromJson(material.params, source);
@@ -257,7 +330,45 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
       }
       return;
     }
+    case ModelKind::kWardSrf:
+    case ModelKind::kMultiPhongSrf: {
+      const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
+      float half[3];
+      core::HalfVector(l, v, half);
+      float lobe[3];
+      if (kind_ == ModelKind::kWardSrf) {
+        WardLobe(ward_, normal, l, v, lobe);
+      } else {
+        const int label = std::clamp(int(std::lround(px[label_])), 0, int(lobes_.size()) - 1);
+        PhongLobe(lobes_[label], normal, l, half, lobe);
+      }
+      for (int c = 0; c < 3; ++c) {
+        const float sc[3] = {px[coef_[3 * c]], px[coef_[3 * c + 1]], px[coef_[3 * c + 2]]};
+        rgb[c] = core::SrfReconstruct(lobe[c], sc, half);
+      }
+      return;
+    }
   }
+}
+
+void WardLobe(const WardParams& w, const float* n, const float* l, const float* v, float* rgb) {
+  const float nl = core::Dot3(n, l);
+  if (!(nl > 0.0f)) {
+    rgb[0] = rgb[1] = rgb[2] = 0.0f;
+    return;
+  }
+  float half[3], x[3], y[3];
+  core::HalfVector(l, v, half);
+  core::WardTangentFrame(n, float(w.phi), x, y);
+  const float shape = core::WardSpecularShape(core::Dot3(half, x), core::Dot3(half, y), core::Dot3(half, n), nl,
+                                              core::Dot3(n, v), float(w.alpha_x), float(w.alpha_y));
+  for (int c = 0; c < 3; ++c) rgb[c] = float(w.kd[c]) * nl + float(w.ks[c]) * shape;
+}
+
+void PhongLobe(const BlinnPhongParams& p, const float* n, const float* l, const float* half, float* rgb) {
+  const float nl = core::Dot3(n, l), nh = core::Dot3(n, half);
+  for (int c = 0; c < 3; ++c)
+    rgb[c] = core::BlinnPhongFromCosines(nl, nh, float(p.kd[c]), p.lobe ? float(p.ks[c]) : 0.0f, float(p.n[c]));
 }
 
 core::Image Reconstructor::Render(const Eigen::Vector3f& light,

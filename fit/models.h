@@ -13,6 +13,8 @@
 //  lambert     albedo.R, albedo.G, albedo.B                       (none)
 //  phong+srf+albedo  s.R.x s.R.y s.R.z a.R, s.G.* a.G, s.B.* a.B  kd, ks, n, lobe, view, light_model
 //  phong+srf2  q.R.0..5, q.G.0..5, q.B.0..5                       kd, ks, n, lobe, view, light_model
+//  ward+srf    s.R.x s.R.y s.R.z s.G.* s.B.*                      ward {kd, ks, alpha_x, alpha_y, phi}, view
+//  multi-phong+srf  s.R.x .. s.B.z, label                         lobes [{kd, ks, n, lobe}, ...], view
 //
 // Reconstruction for light L (unit, sample frame) and view V:
 //  phong(+srf): f_c = BlinnPhong(N, L, V; kd_c, ks_c, n_c) (+ s_c . H),  H = normalize(L + V)
@@ -23,7 +25,9 @@
 //  lambert:     f_c = albedo_c · max(N·L, 0)
 //  phong+srf+albedo: f_c = BlinnPhong(...) + s_c · H + a_c · max(N·L, 0)
 //  phong+srf2:  f_c = BlinnPhong(...) + Σ_j q_cj r_j(H),  r = (Hx, Hy, Hz, Hx², Hy², Hx·Hy)
-// (the last three were added for model selection, docs/model-selection.md)
+//  ward+srf:    f_c = Ward(N, L, V; kd_c, ks_c, αx, αy, φ) + s_c · H   (core/ward.h)
+//  multi-phong+srf: f_c = BlinnPhong(...; lobes[label(P)]) + s_c · H   (label = round(channel))
+// (the last five were added for model selection, docs/model-selection.md)
 // Floats, unclamped, linear RGB at unit light intensity.
 
 #include <nlohmann/json.hpp>
@@ -40,7 +44,11 @@
 
 namespace photorig::fit {
 
-enum class ModelKind { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2 };
+enum class ModelKind {
+  kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2,
+  kWardSrf,        // anisotropic Ward lobe (one global tangent angle) + s·H (fit/extended_models.h)
+  kMultiPhongSrf,  // 1..4 Blinn-Phong lobes, one per pixel cluster (label channel) + s·H
+};
 
 const char* ModelName(ModelKind kind);  // "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3"
 std::optional<ModelKind> ParseModelName(const std::string& name);
@@ -49,13 +57,16 @@ std::vector<ModelKind> AllModels();
 bool UsesLobe(ModelKind kind);
 // The model reads per-pixel normals (the lobe models and lambert).
 bool UsesNormals(ModelKind kind);
+// Models fitted by FitExtendedModel (fit/extended_models.h): ward+srf, multi-phong+srf.
+bool IsExtendedModel(ModelKind kind);
 // Models whose per-pixel terms are fitted by FitResidual (fit/residual_fit.h), not FitLinear:
 // lambert, phong+srf+albedo, phong+srf2.
 bool IsResidualModel(ModelKind kind);
 
 // Number of per-pixel linear terms per colour channel (0 for phong).
 int LinearTerms(ModelKind kind);
-// Bytes per pixel of the stored maps (float32), the size a viewer uploads.
+// Bytes per pixel of the stored maps (float32), the size a viewer uploads; the "label" channel
+// of multi-phong+srf counts as one byte (an integer 0..3; the EXR stores it as a float).
 int BytesPerPixel(ModelKind kind);
 // Every channel the model's material holds, in file order.
 std::vector<std::string> MaterialChannels(ModelKind kind);
@@ -70,6 +81,24 @@ struct BlinnPhongParams {
   nlohmann::json ToJson() const;
   static BlinnPhongParams FromJson(const nlohmann::json& params, const std::string& source);
 };
+
+// The global anisotropic Ward lobe (core/ward.h): per channel kd, ks; shared αx, αy and the
+// tangent angle φ (radians, sample frame, from +x toward +y; φ ≡ φ + π). Fits store the
+// canonical form αx >= αy, φ in [0, π): φ is the direction the highlight is stretched along.
+struct WardParams {
+  std::array<double, 3> kd = {0, 0, 0};
+  std::array<double, 3> ks = {0, 0, 0};
+  double alpha_x = 0.2, alpha_y = 0.2;
+  double phi = 0;
+
+  nlohmann::json ToJson() const;  // {"ward": {"kd", "ks", "alpha_x", "alpha_y", "phi_rad"}}
+  static WardParams FromJson(const nlohmann::json& params, const std::string& source);
+};
+
+// The lobes of multi-phong+srf: params "lobes" (array of BlinnPhongParams JSON, 1..kMaxLobes).
+inline constexpr int kMaxLobes = 4;
+std::vector<BlinnPhongParams> LobesFromJson(const nlohmann::json& params, const std::string& source);
+nlohmann::json LobesToJson(const std::vector<BlinnPhongParams>& lobes);
 
 // --- bases -------------------------------------------------------------------------------------
 
@@ -115,6 +144,11 @@ inline int ResidualBasis(ModelKind kind, const float* n, const float* l, const f
   }
 }
 
+// The lobes alone, per colour channel (no per-pixel terms): Ward at normal n, light l, view v;
+// Blinn-Phong at n, l and half vector `half` (ks taken as 0 when the lobe was dropped).
+void WardLobe(const WardParams& ward, const float* n, const float* l, const float* v, float* rgb);
+void PhongLobe(const BlinnPhongParams& lobe, const float* n, const float* l, const float* half, float* rgb);
+
 // --- reconstruction ----------------------------------------------------------------------------
 
 // The CPU reconstruction of a saved (or freshly fitted) material. Construction validates the
@@ -128,6 +162,8 @@ class Reconstructor {
   int height() const { return material_->height(); }
   bool Masked(int x, int y) const { return material_->at(x, y, mask_) > 0.5f; }
   const BlinnPhongParams& lobe() const { return lobe_; }
+  const WardParams& ward() const { return ward_; }
+  const std::vector<BlinnPhongParams>& lobes() const { return lobes_; }  // multi-phong+srf
   // View direction at pixel (x, y): from params "view" or the "camera" object.
   void ViewAt(int x, int y, float* v) const;
   // Linear RGB at pixel (x, y) for unit light direction l and view v (sample frame).
@@ -139,6 +175,9 @@ class Reconstructor {
   const core::Material* material_;
   ModelKind kind_;
   BlinnPhongParams lobe_;
+  WardParams ward_;
+  std::vector<BlinnPhongParams> lobes_;
+  int label_ = -1;
   int mask_ = -1;
   int normal_[3] = {-1, -1, -1};
   int rgb_[3] = {-1, -1, -1};

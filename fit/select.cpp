@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/log.h"
+#include "fit/extended_models.h"
 #include "fit/residual_fit.h"
 
 namespace photorig::fit {
@@ -196,7 +197,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
     throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
                                                           ") for any candidate model; fit a model by name");
-  const bool any_lobe = std::any_of(candidates.begin(), candidates.end(), UsesLobe);
+  const bool any_lobe = std::any_of(candidates.begin(), candidates.end(),
+                                    [](ModelKind k) { return UsesLobe(k) || k == ModelKind::kWardSrf; });
   LobeFitOptions lobe = lobe_options;
   lobe.threads = std::max(1, lobe.threads);
   LinearFitOptions linear = linear_options;
@@ -218,14 +220,20 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       const auto t = Clock::now();
       core::Material mat = NewMaterial(sc.kind, sub);
       if (UsesLobe(sc.kind)) mat.params.update(lobe_params.ToJson());
-      if (IsResidualModel(sc.kind)) {
+      if (IsExtendedModel(sc.kind)) {
+        ExtendedFitOptions eo;
+        eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
+        eo.threads = options.threads;
+        eo.phong_start = &lobe_params;
+        FitExtendedModel(sub, train, eo, &mat);
+      } else if (IsResidualModel(sc.kind)) {
         FitResidual(sub, train, &lobe_params, linear, &mat);
       } else if (LinearTerms(sc.kind) > 0) {
         FitLinear(sub, train, &lobe_params, linear, &mat);
       }
       const Reconstructor recon(mat);
       sc.cv.Add(Combine(ScoreLights(recon, sub, val, options.threads, 1)));
-      sc.seconds += Since(t) + (UsesLobe(sc.kind) ? lobe_seconds : 0.0);
+      sc.seconds += Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobe_seconds : 0.0);
     }
   }
 

@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "fit/extended_models.h"
 #include "fit/inputs.h"
 #include "fit/linear_fit.h"
 #include "fit/lobe_fit.h"
@@ -64,6 +65,9 @@ struct SelectOptions {
   // coded: the quantisation noise floor.
   int bits_per_sample = 16;
   bool srgb = true;
+  // Options of the extended candidates (ward+srf, multi-phong+srf) inside each fold.
+  WardFitOptions ward;
+  MultiLobeOptions multi;
   // Worker threads; 0 = all cores.
   int threads = 0;
 

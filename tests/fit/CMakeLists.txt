@@ -3,4 +3,5 @@ photorig_add_test(MODULE fit NAME ground_truth SRCS ground_truth_test.cpp LINK p
 photorig_add_test(MODULE fit NAME extremes SRCS extremes_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME real_data SRCS real_data_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME select SRCS select_test.cpp LINK photorig_fit)
+photorig_add_test(MODULE fit NAME extended_models SRCS extended_models_test.cpp LINK photorig_fit Ceres::ceres)
 photorig_add_test(MODULE fit NAME stream_fit SRCS stream_fit_test.cpp LINK photorig_fit)

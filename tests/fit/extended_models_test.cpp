@@ -1,0 +1,208 @@
+// The extended models (fit/extended_models.h): the anisotropic Ward lobe (core/ward.h) and
+// several Blinn-Phong lobes with a per-pixel label. Physics of the Ward formula, derivatives of
+// its Ceres functor against numeric ones (GradientChecker), recovery of a known lobe, of a known
+// number of materials, and the save → load → render round trip.
+#include <gtest/gtest.h>
+
+#include <ceres/ceres.h>
+#include <ceres/gradient_checker.h>
+
+#include <cmath>
+
+#include "core/ward.h"
+#include "fit/extended_models.h"
+#include "fit/fit.h"
+#include "tests/fit/synthetic.h"
+#include "tests/testing/testing.h"
+
+namespace photorig::fit {
+namespace {
+
+using testing::MakeSynthetic;
+using testing::SyntheticOptions;
+
+constexpr double kPi = 3.14159265358979323846;
+
+// A flat brushed sample: anisotropic Ward lobe, axis at 30°.
+constexpr double kAx = 0.30, kAy = 0.08, kPhi = 30 * kPi / 180;
+constexpr double kKd[3] = {0.20, 0.15, 0.10}, kKs[3] = {0.50, 0.50, 0.45};
+
+testing::Synthetic MakeBrushed(int lights = 60, double noise = 0.001) {
+  SyntheticOptions so;
+  so.width = 24, so.height = 20;
+  so.lights = lights;
+  so.noise = noise;
+  so.min_elevation_deg = 20;
+  so.shade = [](int, int, int, const Eigen::Vector3d& l) {
+    const double n[3] = {0, 0, 1}, v[3] = {0, 0, 1};
+    Eigen::Vector3d rgb;
+    for (int c = 0; c < 3; ++c) rgb[c] = core::Ward<double>(n, l.data(), v, kKd[c], kKs[c], kAx, kAy, kPhi);
+    return rgb;
+  };
+  return MakeSynthetic(so);
+}
+
+// Two materials side by side: a glossy reddish lobe (left) and a broad bluish one (right).
+testing::Synthetic MakeTwoMaterials() {
+  SyntheticOptions so;
+  so.width = 32, so.height = 24;
+  so.lights = 40;
+  so.noise = 0.001;
+  so.shade = [w = so.width](int x, int, int, const Eigen::Vector3d& l) {
+    const Eigen::Vector3d n = Eigen::Vector3d::UnitZ(), v = Eigen::Vector3d::UnitZ();
+    const bool left = x < w / 2;
+    const double kd[3] = {left ? 0.45 : 0.10, left ? 0.15 : 0.20, left ? 0.10 : 0.40};
+    Eigen::Vector3d rgb;
+    for (int c = 0; c < 3; ++c) rgb[c] = core::BlinnPhong<double>(n, l, v, kd[c], left ? 0.6 : 0.15, left ? 120.0 : 6.0);
+    return rgb;
+  };
+  return MakeSynthetic(so);
+}
+
+FitOptions Named(ModelKind kind) {
+  FitOptions o;
+  o.model = kind;
+  o.normals.mode = NormalsOptions::Mode::kFlat;
+  o.threads = 2;
+  o.holdout = 5;
+  return o;
+}
+
+TEST(WardTest, IsReciprocalAndNonNegative) {
+  const double n[3] = {0.1, -0.2, std::sqrt(1 - 0.05)};
+  const double a[3] = {0.3, 0.2, std::sqrt(1 - 0.13)}, b[3] = {-0.5, 0.1, std::sqrt(1 - 0.26)};
+  // Ward's BRDF is f / (N·L); reciprocity: f(a → b)/(N·a) = f(b → a)/(N·b).
+  const double fab = core::Ward<double>(n, a, b, 0.0, 1.0, 0.1, 0.4, 0.7);
+  const double fba = core::Ward<double>(n, b, a, 0.0, 1.0, 0.1, 0.4, 0.7);
+  EXPECT_GT(fab, 0.0);
+  EXPECT_NEAR(fab / core::Dot3(n, a), fba / core::Dot3(n, b), 1e-12);
+  const double below[3] = {0, 0.6, -0.8};
+  EXPECT_EQ(core::Ward<double>(n, below, b, 0.3, 1.0, 0.1, 0.4, 0.7), 0.0);
+}
+
+TEST(WardTest, IsotropicLimitIsCloseToBlinnPhong) {
+  // α² = 2/n: near the mirror direction the two lobes agree to a few percent of the peak.
+  const double n = 200, alpha = std::sqrt(2.0 / n);
+  const double nrm[3] = {0, 0, 1}, v[3] = {0, 0, 1};
+  for (double deg : {0.0, 3.0, 6.0}) {
+    const double t = 2 * deg * kPi / 180;  // light angle for a half-vector angle `deg`
+    const double l[3] = {std::sin(t), 0, std::cos(t)};
+    const double ward = core::Ward<double>(nrm, l, v, 0.0, 1.0, alpha, alpha, 0.3);
+    const double phong = core::BlinnPhong<double>(nrm, l, v, 0.0, 1.0, n) ;
+    EXPECT_NEAR(ward / std::sqrt(l[2]), phong, 0.05) << deg;
+  }
+}
+
+TEST(WardTest, AxisAngleStretchesTheHighlight) {
+  const double nrm[3] = {0, 0, 1}, v[3] = {0, 0, 1};
+  const double t = 0.2;
+  const double along[3] = {std::sin(t), 0, std::cos(t)}, across[3] = {0, std::sin(t), std::cos(t)};
+  // αx > αy along x (φ = 0): the highlight extends further along x.
+  EXPECT_GT(core::Ward<double>(nrm, along, v, 0.0, 1.0, 0.3, 0.05, 0.0),
+            10 * core::Ward<double>(nrm, across, v, 0.0, 1.0, 0.3, 0.05, 0.0));
+  // φ = 90° swaps the axes.
+  EXPECT_NEAR(core::Ward<double>(nrm, along, v, 0.0, 1.0, 0.3, 0.05, kPi / 2),
+              core::Ward<double>(nrm, across, v, 0.0, 1.0, 0.3, 0.05, 0.0), 1e-9);
+}
+
+TEST(WardTest, CostDerivativesMatchNumericOnes) {
+  // Three pixels of a curved patch, two lights.
+  const float n[9] = {0, 0, 1, 0.2f, 0, 0.9797959f, 0, -0.3f, 0.9539392f};
+  const float l[9] = {0.3f, 0.2f, 0.9327379f, 0.3f, 0.2f, 0.9327379f, 0.3f, 0.2f, 0.9327379f};
+  const float v[9] = {0, 0, 1, 0, 0, 1, 0, 0, 1};
+  for (bool aniso : {true, false}) {
+    auto* f = new WardCost;
+    f->n = n, f->l = l, f->v = v, f->count = 3, f->anisotropic = aniso;
+    f->target[0] = 0.2, f->target[1] = 0.3, f->target[2] = 0.1;
+    ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3> cost(f);
+    ceres::NumericDiffOptions nd;
+    ceres::GradientChecker checker(&cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), nd);
+    double kd[3] = {0.2, 0.3, 0.1}, ks[3] = {0.5, 0.4, 0.3};
+    double shape[3] = {core::WardParameterFromAlpha(0.15), core::WardParameterFromAlpha(0.35), 0.4};
+    const double* params[3] = {kd, ks, shape};
+    ceres::GradientChecker::ProbeResults results;
+    EXPECT_TRUE(checker.Probe(params, 1e-6, &results)) << results.error_log;
+  }
+}
+
+TEST(WardTest, FitRecoversAKnownAnisotropicLobe) {
+  const testing::Synthetic syn = MakeBrushed(60, 0.0005);
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(ModelKind::kWardSrf));
+  const WardParams w = WardParams::FromJson(r.material.params, "material");
+  EXPECT_NEAR(w.alpha_x, kAx, 0.03);
+  EXPECT_NEAR(w.alpha_y, kAy, 0.01);
+  EXPECT_NEAR(w.phi, kPhi, 3 * kPi / 180);
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(w.kd[c], kKd[c], 0.02);
+  EXPECT_LT(r.summary.held_out.RelMse(), 2e-4);
+  // One isotropic Blinn-Phong lobe cannot: the paper's model is far worse on held-out lights.
+  const FitResult paper = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(ModelKind::kPhongSrf));
+  EXPECT_GT(paper.summary.held_out.RelMse(), 5 * r.summary.held_out.RelMse());
+}
+
+TEST(MultiLobeTest, FindsTwoMaterialsAndTheirLabels) {
+  const testing::Synthetic syn = MakeTwoMaterials();
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(ModelKind::kMultiPhongSrf));
+  ASSERT_TRUE(r.summary.report.contains("extended"));
+  EXPECT_EQ(r.material.params["lobe_count"].get<int>(), 2) << r.summary.report["extended"].dump();
+  const int label = r.material.RequireChannel("label");
+  // The two halves get two labels (up to their order).
+  int agree = 0, total = 0;
+  const float left = r.material.at(2, 2, label);
+  for (int y = 0; y < r.material.height(); ++y)
+    for (int x = 0; x < r.material.width(); ++x) {
+      const bool same = r.material.at(x, y, label) == left;
+      agree += same == (x < r.material.width() / 2);
+      ++total;
+    }
+  EXPECT_GE(agree, total * 98 / 100);
+  const auto lobes = LobesFromJson(r.material.params, "material");
+  ASSERT_EQ(lobes.size(), 2u);
+  const int l = int(std::lround(left));
+  EXPECT_NEAR(lobes[l].n[0], 120.0, 25.0);
+  EXPECT_LT(lobes[1 - l].n[0], 40.0);  // the broad lobe (n = 6; kd·N·L and a broad lobe trade off)
+  const FitResult paper = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(ModelKind::kPhongSrf));
+  EXPECT_LT(r.summary.held_out.RelMse(), 0.2 * paper.summary.held_out.RelMse());
+}
+
+TEST(MultiLobeTest, OneMaterialNeedsOneLobe) {
+  const testing::Synthetic syn = MakeBrushed(40, 0.002);  // one material (anisotropic, but uniform)
+  FitOptions o = Named(ModelKind::kMultiPhongSrf);
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  EXPECT_EQ(r.material.params["lobe_count"].get<int>(), 1) << r.summary.report["extended"].dump();
+}
+
+TEST(ExtendedModelsTest, SavedMaterialsRenderAsFitted) {
+  photorig::testing::TempDir dir;
+  for (ModelKind kind : {ModelKind::kWardSrf, ModelKind::kMultiPhongSrf}) {
+    const testing::Synthetic syn = kind == ModelKind::kWardSrf ? MakeBrushed(30) : MakeTwoMaterials();
+    const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(kind));
+    const auto path = dir.path() / (std::string(ModelName(kind)) + ".exr");
+    core::WriteMaterial(path, r.material);
+    const core::Material back = core::ReadMaterial(path);
+    const Reconstructor a(r.material), b(back);
+    const float l[3] = {0.3f, -0.2f, 0.9327379f}, v[3] = {0, 0, 1};
+    for (int y = 0; y < back.height(); y += 3)
+      for (int x = 0; x < back.width(); x += 3) {
+        float pa[3], pb[3];
+        a.RenderPixel(x, y, l, v, pa);
+        b.RenderPixel(x, y, l, v, pb);
+        for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(pa[c], pb[c]) << ModelName(kind);
+      }
+    EXPECT_EQ(BytesPerPixel(kind), kind == ModelKind::kWardSrf ? 52 : 53);
+  }
+}
+
+TEST(ExtendedModelsTest, OptionsAreValidated) {
+  std::string why;
+  MultiLobeOptions m;
+  EXPECT_TRUE(m.IsValid(&why)) << why;
+  m.max_lobes = 5;
+  EXPECT_FALSE(m.IsValid(&why));
+  WardFitOptions w;
+  EXPECT_TRUE(w.IsValid(&why)) << why;
+  w.phi_starts = 0;
+  EXPECT_FALSE(w.IsValid(&why));
+}
+
+}  // namespace
+}  // namespace photorig::fit
