@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/pixel_format.h"
 
 namespace photorig::capture {
 namespace {
@@ -50,51 +51,12 @@ void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* 
   }
 }
 
-// BT.601 full range Y'CbCr 4:2:2 → 8-bit R'G'B' codes, rounded and clamped, in the same
-// arithmetic as the simulator's decoder (sim/pixel_format.cpp), so replayed frames decode
-// to the same values.
+// BT.601 full range Y'CbCr 4:2:2 → 8-bit R'G'B' codes by core/pixel_format.h, the
+// arithmetic the simulator encodes with, so replayed frames decode to the simulated values.
 void YuyvFullRange(const uint8_t* data, int stride, int w, int h, cv::Mat* rgb) {
-  // lround(y + c) for an integer y ≥ 0 is y + floor(c) + (frac(c) ≥ 0.5) wherever the result
-  // is positive, and clamps to 0 otherwise: integer offsets per chroma value give the same
-  // codes without floating point per pixel.
-  struct Tables {
-    std::array<int16_t, 256> r, b;
-    std::vector<int16_t> g;  // [cb * 256 + cr]
-    std::array<uint8_t, 1024> clamp;  // index value + 384
-  };
-  static const Tables t = [] {
-    Tables x{};
-    auto offset = [](double c) {
-      const double f = std::floor(c);
-      return static_cast<int16_t>(f + (c - f >= 0.5 ? 1 : 0));
-    };
-    x.g.resize(256 * 256);
-    for (int i = 0; i < 256; ++i) {
-      x.r[i] = offset(1.402 * (i - 128.0));
-      x.b[i] = offset(1.772 * (i - 128.0));
-      for (int k = 0; k < 256; ++k) x.g[i * 256 + k] = offset(-0.344136 * (i - 128.0) - 0.714136 * (k - 128.0));
-    }
-    for (int i = 0; i < 1024; ++i) x.clamp[i] = static_cast<uint8_t>(std::clamp(i - 384, 0, 255));
-    return x;
-  }();
   rgb->create(h, w, CV_8UC3);
-  const uint8_t* clamp = t.clamp.data() + 384;
   cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
-    for (int y = rows.start; y < rows.end; ++y) {
-      const uint8_t* p = data + std::size_t(y) * stride;
-      uint8_t* o = rgb->ptr<uint8_t>(y);
-      for (int x = 0; x + 1 < w; x += 2, p += 4, o += 6) {
-        const int cb = p[1], cr = p[3];
-        const int dr = t.r[cr], dg = t.g[cb * 256 + cr], db = t.b[cb];
-        const int y0 = p[0], y1 = p[2];
-        o[0] = clamp[y0 + dr];
-        o[1] = clamp[y0 + dg];
-        o[2] = clamp[y0 + db];
-        o[3] = clamp[y1 + dr];
-        o[4] = clamp[y1 + dg];
-        o[5] = clamp[y1 + db];
-      }
-    }
+    for (int y = rows.start; y < rows.end; ++y) core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb->ptr<uint8_t>(y));
   }, 2);
 }
 
@@ -215,11 +177,7 @@ void ConvertToLinear(const RawFrame& frame, const ConvertOptions& options, core:
       for (int y = 0; y < h; ++y) {
         const uint8_t* src = data + std::size_t(y) * stride;
         float* dst = out->data() + std::size_t(y) * w;
-        for (int x = 0; x < w; ++x) {
-          uint16_t v;
-          std::memcpy(&v, src + 2 * x, 2);  // little-endian, as V4L2 defines Y16
-          dst[x] = v * (1.0f / 65535.0f);
-        }
+        for (int x = 0; x < w; ++x) dst[x] = core::ReadY16(src, x) * (1.0f / 65535.0f);
       }
       break;
     }

@@ -5,6 +5,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/pixel_format.h"
 
 namespace photorig::sim {
 
@@ -36,8 +37,6 @@ inline uint8_t Encode8(float linear, const uint8_t* table) {
   return table[static_cast<int>(std::clamp(linear, 0.0f, 1.0f) * 65535.0f + 0.5f)];
 }
 
-uint8_t Clamp8(double v) { return static_cast<uint8_t>(std::clamp<long>(std::lround(v), 0, 255)); }
-
 }  // namespace
 
 std::vector<uint8_t> EncodeFrame(const core::ImageView<const float>& linear, PixelFormat format, Transfer transfer) {
@@ -61,9 +60,7 @@ void EncodeFrameInto(const core::ImageView<const float>& linear, PixelFormat for
         for (int x = 0; x < w; ++x) {
           float v = std::clamp(row[x], 0.0f, 1.0f);
           if (transfer == Transfer::kSrgb) v = core::LinearToSrgb(v);
-          const auto q = static_cast<uint16_t>(std::lround(v * 65535.0f));
-          o[2 * x] = static_cast<uint8_t>(q & 0xff);
-          o[2 * x + 1] = static_cast<uint8_t>(q >> 8);
+          core::WriteY16(static_cast<uint16_t>(std::lround(v * 65535.0f)), o, x);
         }
         break;
       case PixelFormat::kRgb24:
@@ -72,18 +69,9 @@ void EncodeFrameInto(const core::ImageView<const float>& linear, PixelFormat for
       case PixelFormat::kYuyv: {
         PHOTORIG_CHECK_EQ(w % 2, 0);
         for (int x = 0; x < w; x += 2) {
-          double yy[2], cb = 0, cr = 0;
-          for (int k = 0; k < 2; ++k) {
-            const float* p = row + 3 * (x + k);
-            const double r = Encode8(p[0], table), g = Encode8(p[1], table), b = Encode8(p[2], table);
-            yy[k] = 0.299 * r + 0.587 * g + 0.114 * b;
-            cb += 128 - 0.168736 * r - 0.331264 * g + 0.5 * b;
-            cr += 128 + 0.5 * r - 0.418688 * g - 0.081312 * b;
-          }
-          o[2 * x] = Clamp8(yy[0]);
-          o[2 * x + 1] = Clamp8(cb / 2);
-          o[2 * x + 2] = Clamp8(yy[1]);
-          o[2 * x + 3] = Clamp8(cr / 2);
+          uint8_t rgb[6];
+          for (int k = 0; k < 6; ++k) rgb[k] = Encode8(row[3 * x + k], table);
+          core::EncodeYuyvPair(rgb, o + 2 * x);
         }
         break;
       }
@@ -112,7 +100,7 @@ void DecodeRowsInto(const uint8_t* bytes, int width, int rows, PixelFormat forma
       break;
     case PixelFormat::kY16:
       for (std::size_t i = 0; i < n; ++i) {
-        const uint16_t q = static_cast<uint16_t>(bytes[2 * i] | (bytes[2 * i + 1] << 8));
+        const uint16_t q = core::ReadY16(bytes, static_cast<int>(i));
         out[i] = transfer == Transfer::kSrgb
                      ? static_cast<uint16_t>(std::lround(core::SrgbToLinear(q / 65535.0f) * 65535.0f))
                      : q;
@@ -121,20 +109,16 @@ void DecodeRowsInto(const uint8_t* bytes, int width, int rows, PixelFormat forma
     case PixelFormat::kRgb24:
       for (std::size_t i = 0; i < 3 * n; ++i) out[i] = decode8(bytes[i]);
       break;
-    case PixelFormat::kYuyv:
+    case PixelFormat::kYuyv: {
       PHOTORIG_CHECK_EQ(width % 2, 0);
-      for (std::size_t i = 0; i < n; i += 2) {
-        const uint8_t* p = bytes + 2 * i;
-        const double cb = p[1] - 128.0, cr = p[3] - 128.0;
-        for (int k = 0; k < 2; ++k) {
-          const double yv = p[2 * k];
-          uint16_t* o = out + 3 * (i + k);
-          o[0] = decode8(yv + 1.402 * cr);
-          o[1] = decode8(yv - 0.344136 * cb - 0.714136 * cr);
-          o[2] = decode8(yv + 1.772 * cb);
-        }
+      std::vector<uint8_t> rgb(3 * std::size_t(width));
+      for (int y = 0; y < rows; ++y) {
+        core::DecodeYuyvRow(bytes + 2 * std::size_t(width) * y, width, rgb.data());
+        uint16_t* o = out + 3 * std::size_t(width) * y;
+        for (std::size_t i = 0; i < rgb.size(); ++i) o[i] = decode8(rgb[i]);
       }
       break;
+    }
   }
 }
 

@@ -14,6 +14,7 @@
 #include "capture/v4l2/fake_v4l2_device.h"
 #include "capture/v4l2/v4l2_camera.h"
 #include "core/error.h"
+#include "core/pixel_format.h"
 #include "tests/capture/capture_test_util.h"
 
 namespace photorig::capture {
@@ -319,6 +320,46 @@ TEST(Convert, AccumulateMatchesConvert) {
     ASSERT_EQ(sum.size(), one.size()) << FourccText(fourcc);
     for (std::size_t i = 0; i < one.size(); ++i) ASSERT_NEAR(sum.data()[i], 2 * one.data()[i], 1e-6) << FourccText(fourcc);
   }
+}
+
+// core/pixel_format.h is the one YUYV definition (simulator encode, capture decode): every
+// Y'CbCr triple decodes within one code of the BT.601 full-range formula, and a neutral
+// grey pair survives encode → decode exactly.
+TEST(Convert, SharedYuyvDefinition) {
+  int worst = 0;
+  std::vector<uint8_t> row(4 * 128), rgb(6 * 128);
+  for (int cb = 0; cb < 256; ++cb) {
+    for (int cr = 0; cr < 256; ++cr) {
+      for (int y = 0; y < 256; y += 2) {
+        uint8_t* p = row.data() + 2 * y;
+        p[0] = static_cast<uint8_t>(y);
+        p[1] = static_cast<uint8_t>(cb);
+        p[2] = static_cast<uint8_t>(y + 1);
+        p[3] = static_cast<uint8_t>(cr);
+      }
+      core::DecodeYuyvRow(row.data(), 256, rgb.data());
+      for (int y = 0; y < 256; ++y) {
+        const double want[3] = {y + 1.402 * (cr - 128.0), y - 0.344136 * (cb - 128.0) - 0.714136 * (cr - 128.0),
+                                y + 1.772 * (cb - 128.0)};
+        for (int c = 0; c < 3; ++c) {
+          const int w = static_cast<int>(std::clamp<long>(std::lround(want[c]), 0, 255));
+          worst = std::max(worst, std::abs(int(rgb[3 * y + c]) - w));
+        }
+      }
+    }
+  }
+  EXPECT_LE(worst, 1);
+  for (int g = 0; g < 256; ++g) {
+    const uint8_t in[6] = {uint8_t(g), uint8_t(g), uint8_t(g), uint8_t(g), uint8_t(g), uint8_t(g)};
+    uint8_t yuyv[4], out[6];
+    core::EncodeYuyvPair(in, yuyv);
+    core::DecodeYuyvRow(yuyv, 2, out);
+    for (int k = 0; k < 6; ++k) ASSERT_EQ(out[k], g) << "grey " << g;
+  }
+  uint8_t y16[4] = {};
+  core::WriteY16(0xBEEF, y16, 1);
+  EXPECT_EQ(y16[2], 0xEF);
+  EXPECT_EQ(core::ReadY16(y16, 1), 0xBEEF);
 }
 
 TEST(Convert, Mjpeg) {
