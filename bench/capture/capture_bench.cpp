@@ -15,9 +15,11 @@
 //  - BM_Stream1280x960Yuyv60: the V4L2 backend on the fake device at 60 fps, 1280×960
 //    YUYV, every frame dequeued and converted to linear RGB. Target: no frame dropped.
 //  - BM_ConvertYuyv1280x960 / BM_AccumulateYuyv1280x960: the conversion alone.
-//  - BM_EncodeFrame1280x960: one 1280×960 RGB state written as the writer writes it
-//    (format 0 PNG level 0, 1 PNG level 1, 2 PNG level 6, 3 TIFF, 4 EXR float): ms per
-//    frame and the encode throughput in MB/s of 16-bit RGB (7.4 MB a frame).
+//  - BM_EncodeFrame1280x960: one 1280×960 RGB state through core::WriteImage: format 0 PNG
+//    level 0 with libpng's adaptive row filters (the writer's old default), 1 PNG level 1,
+//    2 PNG level 6, 3 TIFF zip (OIIO's default), 4 EXR float, 5 PNG level 0 without filters
+//    (the writer's default now), 6 TIFF uncompressed (the writer's TIFF default now), 7 PNG
+//    level 1 without filters: CPU ms per frame and MB/s of 16-bit RGB (7.4 MB a frame).
 //  - BM_CaptureJsonRewrite: one atomic capture.json replace (temp, fsync, rename) of a
 //    42-state set, the writer's per-frame cost for "a kill loses at most the frame in flight".
 #include <benchmark/benchmark.h>
@@ -243,7 +245,7 @@ core::Image NoisyFrame(int w, int h) {
   return img;
 }
 
-// Arg: 0 PNG level 0, 1 PNG level 1, 2 PNG level 6, 3 TIFF, 4 EXR.
+// Arg: the format numbers of the header comment.
 void BM_EncodeFrame1280x960(benchmark::State& state) {
   const int format = static_cast<int>(state.range(0));
   const core::Image img = NoisyFrame(1280, 960);
