@@ -96,7 +96,17 @@ void AccumulateLinear(const RawFrame& frame, const ConvertOptions& options, core
   if (fast) {
     const int bpp = FourccBytesPerPixel(frame.format.fourcc);
     if (frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) Short(frame, std::size_t(stride) * h);
-    if (frame.format.fourcc == kFourccYuyv) {
+    if (frame.format.fourcc == kFourccYuyv && options.yuv_full_range) {
+      // Row by row through a small buffer: the 8-bit RGB never makes a round trip to memory.
+      cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
+        std::vector<uint8_t> rgb(3 * std::size_t(w));
+        for (int y = rows.start; y < rows.end; ++y) {
+          core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb.data());
+          float* dst = sum->data() + std::size_t(y) * w * 3;
+          for (std::size_t i = 0; i < rgb.size(); ++i) dst[i] += table8[rgb[i]];
+        }
+      }, 2);
+    } else if (frame.format.fourcc == kFourccYuyv) {
       thread_local cv::Mat rgb;
       YuyvToRgb8(frame, stride, options, &rgb);
       AddU8(rgb, table8, sum);
