@@ -94,8 +94,8 @@ void Run(const ViewArgs& a) {
   settings.exposure_ev = a.exposure;
   settings.residual_gain = a.residual_gain;
   settings.error_gain = a.error_gain;
-  const std::map<std::string, TexturePrecision> precisions = {{"half", TexturePrecision::kHalf},
-                                                              {"float", TexturePrecision::kFloat}};
+  const std::map<std::string, TexturePrecision> precisions = {
+      {"half", TexturePrecision::kHalf}, {"float", TexturePrecision::kFloat}, {"quantised", TexturePrecision::kQuantised}};
   std::optional<std::filesystem::path> dataset;
   if (!a.dataset.empty()) dataset = a.dataset;
 
@@ -151,7 +151,7 @@ void RegisterView(CLI::App& app) {
   sub->add_option("--exposure", args->exposure, "exposure in stops (EV)")->capture_default_str();
   sub->add_option("--residual-gain", args->residual_gain, "residual mode: 0.5 + gain * s.H")->capture_default_str();
   sub->add_option("--error-gain", args->error_gain, "error mode: |render - photo| * gain")->capture_default_str();
-  sub->add_option("--precision", args->precision, "texture precision half | float (default: float for --snapshot, half interactive)");
+  sub->add_option("--precision", args->precision, "texture precision half | float | quantised (14-bit, one fetch per 9 coefficients; default: float for --snapshot, half interactive)");
   sub->add_option("--max-texture-size", args->max_texture_size, "cap the texture size below GL_MAX_TEXTURE_SIZE (0 = GL's)");
   sub->add_option("--frames", args->frames, "interactive: close after this many frames (0 = run until closed)");
   sub->add_flag("--no-vsync", args->no_vsync, "interactive: do not wait for vertical sync");

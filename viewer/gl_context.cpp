@@ -81,6 +81,7 @@ std::unique_ptr<GlContext> GlContext::Create(const GlContextOptions& options, st
   glfwWindowHint(GLFW_OPENGL_DEBUG_CONTEXT, options.debug ? GLFW_TRUE : GLFW_FALSE);
   glfwWindowHint(GLFW_VISIBLE, options.visible ? GLFW_TRUE : GLFW_FALSE);
   glfwWindowHint(GLFW_DOUBLEBUFFER, GLFW_TRUE);
+  glfwWindowHint(GLFW_SRGB_CAPABLE, GLFW_TRUE);  // lets the renderer sRGB-encode on store (renderer.h)
   context->window_ = glfwCreateWindow(options.width, options.height, options.title.c_str(), nullptr, nullptr);
   if (!context->window_) {
     if (why) *why = "cannot create an OpenGL 3.3 core context: " + g_glfw_error;

@@ -317,4 +317,49 @@ FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::
   return k;
 }
 
+bool BenefitsFromQuantisation(const PackedMaterial& material) { return material.coefficients >= 4; }
+
+QuantisedCoefficients QuantiseCoefficients(const PackedMaterial& material) {
+  using Q = QuantisedCoefficients;
+  constexpr std::uint32_t kMaxCode = (1u << Q::kBits) - 1;
+  Q q;
+  const int n = material.coefficients;
+  q.words = std::max(1, (n + Q::kSlotsPerWord - 1) / Q::kSlotsPerWord);
+  const std::size_t pixels = std::size_t(material.width) * material.height;
+  auto value = [&](std::size_t p, int i) { return material.planes[1 + i / 4][p * 4 + i % 4]; };
+  auto masked = [&](std::size_t p) { return value(p, n) > 0.5f; };
+  q.offset.assign(std::size_t(n), 0.0f);
+  q.scale.assign(std::size_t(n), 0.0f);
+  for (int i = 0; i < n; ++i) {
+    float lo = 0, hi = 0;
+    bool any = false;
+    for (std::size_t p = 0; p < pixels; ++p) {
+      if (!masked(p)) continue;
+      const float v = value(p, i);
+      lo = any ? std::min(lo, v) : v;
+      hi = any ? std::max(hi, v) : v;
+      any = true;
+    }
+    q.offset[std::size_t(i)] = lo;
+    q.scale[std::size_t(i)] = hi > lo ? (hi - lo) / float(kMaxCode) : 0.0f;
+  }
+  q.texels.assign(std::size_t(q.words), std::vector<std::uint32_t>(pixels * 4, 0u));
+  for (std::size_t p = 0; p < pixels; ++p) {
+    if (!masked(p)) continue;  // all codes 0 and no mask bit
+    q.texels[0][p * 4 + 3] |= 1u << (126 - 96);
+    for (int i = 0; i < n; ++i) {
+      const float s = q.scale[std::size_t(i)];
+      const float v = value(p, i);
+      const std::uint32_t code =
+          s > 0 ? std::uint32_t(std::clamp(std::lround((v - q.offset[std::size_t(i)]) / s), 0L, long(kMaxCode))) : 0u;
+      q.max_error = std::max(q.max_error, std::abs(q.offset[std::size_t(i)] + s * float(code) - v));
+      std::uint32_t* t = &q.texels[std::size_t(i / Q::kSlotsPerWord)][p * 4];
+      const int bit = Q::kBits * (i % Q::kSlotsPerWord);
+      t[bit / 32] |= code << (bit % 32);
+      if (bit % 32 + Q::kBits > 32) t[bit / 32 + 1] |= code >> (32 - bit % 32);
+    }
+  }
+  return q;
+}
+
 }  // namespace photorig::viewer

@@ -6,6 +6,7 @@
 // the light basis of the linear models). No GL here: everything is testable on the CPU.
 
 #include <array>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -103,5 +104,25 @@ struct FrameConstants {
 };
 FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::array<float, 3>& light,
                                      const std::array<float, 3>& view);
+
+// The coefficients quantised to 14-bit fixed point, nine to a 128-bit texel (RGBA32UI), so
+// that the paper's model (9 s values + mask) costs one texture fetch per pixel instead of three
+// RGBA16F ones (docs/viewer.md, "Performance"). Slot i lies in word i / 9 at bits
+// [14·(i % 9), 14·(i % 9) + 14) of its 128 bits (little-endian over the four uints); the mask is
+// bit 126 of word 0. Value = offset[i] + scale[i] · code, code in [0, 16383], with offset / scale
+// the slot's minimum / (range / 16383) over the masked pixels: the error is at most scale[i] / 2,
+// never more than a half float's at the slot's largest magnitude (range <= 2 max |v|).
+struct QuantisedCoefficients {
+  static constexpr int kBits = 14;
+  static constexpr int kSlotsPerWord = 9;
+  int words = 0;                         // 128-bit texels per pixel: ceil(coefficients / 9), >= 1
+  std::vector<std::vector<std::uint32_t>> texels;  // per word: width × height × 4 uints
+  std::vector<float> offset, scale;      // per coefficient slot
+  float max_error = 0;                   // largest |decoded − packed value| over all slots
+};
+QuantisedCoefficients QuantiseCoefficients(const PackedMaterial& material);
+// Whether the viewer uses QuantiseCoefficients for this material: it has at least 4
+// coefficients (fewer fit one RGBA16F plane with the mask, one fetch already).
+bool BenefitsFromQuantisation(const PackedMaterial& material);
 
 }  // namespace photorig::viewer

@@ -2,10 +2,14 @@
 
 #include <epoxy/gl.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <sstream>
 
 #include "core/error.h"
+#include "core/image_io.h"
+#include "viewer/gl_texture.h"
 
 namespace photorig::viewer {
 namespace {
@@ -42,19 +46,16 @@ GLuint Compile(GLenum type, const std::string& source, const std::string& name) 
   return shader;
 }
 
-void SetFilter(const std::vector<GLuint>& textures, GLint filter, GLint wrap_s) {
-  for (GLuint t : textures) {
-    glBindTexture(GL_TEXTURE_2D, t);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, filter);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, filter);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, wrap_s);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-  }
-}
-
 }  // namespace
 
-const char* ToString(TexturePrecision precision) { return precision == TexturePrecision::kHalf ? "half" : "float"; }
+const char* ToString(TexturePrecision precision) {
+  switch (precision) {
+    case TexturePrecision::kHalf: return "half";
+    case TexturePrecision::kFloat: return "float";
+    case TexturePrecision::kQuantised: return "quantised";
+  }
+  return "?";
+}
 
 unsigned int BuildProgram(const std::string& vertex, const std::string& fragment, const std::string& name) {
   const GLuint vs = Compile(GL_VERTEX_SHADER, vertex, name);
@@ -81,71 +82,174 @@ unsigned int BuildProgram(const std::string& vertex, const std::string& fragment
   return program;
 }
 
+// Uniform locations of one relighting program, looked up once when it is built.
+struct Renderer::Uniforms {
+  explicit Uniforms(GLuint p) {
+    auto loc = [p](const char* name) { return glGetUniformLocation(p, name); };
+    light = loc("u_light"), view = loc("u_view"), half = loc("u_half"), flat_fr = loc("u_flat_fr");
+    flat_normal = loc("u_flat_normal"), kd = loc("u_kd"), ks = loc("u_ks"), n = loc("u_n");
+    basis = loc("u_basis"), exposure = loc("u_exposure_scale"), residual_gain = loc("u_residual_gain");
+    error_gain = loc("u_error_gain"), background = loc("u_background"), source_size = loc("u_source_size");
+    intrinsics = loc("u_intrinsics"), sample_from_cam = loc("u_sample_from_cam");
+    object_from_world = loc("u_object_from_world"), qoffset = loc("u_qoffset"), qscale = loc("u_qscale");
+  }
+  GLint light, view, half, flat_fr, flat_normal, kd, ks, n, basis, exposure, residual_gain, error_gain, background,
+      source_size, intrinsics, sample_from_cam, object_from_world, qoffset, qscale;
+};
+
+namespace {
+
+// Sampled intermediate → viewport (rows flipped: the intermediate holds GL rows bottom-up).
+const char* const kPresentFragment = R"GLSL(#version 330 core
+in vec2 v_uv;
+out vec4 o_color;
+uniform sampler2D u_image;
+uniform int u_encode;  // 1: sRGB-encode in the shader (target cannot)
+float Srgb(float v) {
+  if (v <= 0.0) return 0.0;
+  return v <= 0.0031308 ? v * 12.92 : 1.055 * pow(v, 1.0 / 2.4) - 0.055;
+}
+void main() {
+  vec3 c = texture(u_image, vec2(v_uv.x, 1.0 - v_uv.y)).rgb;
+  if (u_encode == 1) c = vec3(Srgb(c.r), Srgb(c.g), Srgb(c.b));
+  o_color = vec4(c, 1.0);
+}
+)GLSL";
+
+// Whether the bound draw framebuffer's colour buffer is sRGB (encodes on store when enabled).
+bool DrawTargetIsSrgb() {
+  GLint bound = 0;
+  glGetIntegerv(GL_DRAW_FRAMEBUFFER_BINDING, &bound);
+  GLint encoding = GL_LINEAR;
+  glGetFramebufferAttachmentParameteriv(GL_DRAW_FRAMEBUFFER, bound == 0 ? GL_BACK_LEFT : GL_COLOR_ATTACHMENT0,
+                                        GL_FRAMEBUFFER_ATTACHMENT_COLOR_ENCODING, &encoding);
+  while (glGetError() != GL_NO_ERROR) {
+  }  // a driver without the query: treat as linear
+  return encoding == GL_SRGB;
+}
+
+bool ShowsDisplayValues(DisplayMode mode) { return mode != DisplayMode::kResidual && mode != DisplayMode::kNormals; }
+
+}  // namespace
+
 Renderer::Renderer(PackedMaterial material, TexturePrecision precision) : material_(std::move(material)) {
-  const GLint internal = precision == TexturePrecision::kHalf ? GL_RGBA16F : GL_RGBA32F;
+  const bool quantise = precision == TexturePrecision::kQuantised && BenefitsFromQuantisation(material_);
+  const GLint internal = precision == TexturePrecision::kFloat ? GL_RGBA32F : GL_RGBA16F;
   textures_.resize(material_.planes.size());
-  glGenTextures(GLsizei(textures_.size()), textures_.data());
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   for (std::size_t i = 0; i < textures_.size(); ++i) {
-    glBindTexture(GL_TEXTURE_2D, textures_[i]);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
+    TextureSpec spec;
+    spec.width = material_.width, spec.height = material_.height;
     // Normals stay 32-bit: with n up to 10^4, pow(N·H, n) turns a half-float normal's 5e-4
     // error into several 8-bit codes. (Flat samples never read this plane.)
-    glTexImage2D(GL_TEXTURE_2D, 0, i == 0 ? GL_RGBA32F : internal, material_.width, material_.height, 0, GL_RGBA, GL_FLOAT,
-                 material_.planes[i].data());
+    spec.internal_format = i == 0 ? GL_RGBA32F : internal;
+    spec.format = GL_RGBA, spec.type = GL_FLOAT, spec.data = material_.planes[i].data();
+    textures_[i] = UploadTexture(spec);
+  }
+  if (quantise) {
+    QuantisedCoefficients q = QuantiseCoefficients(material_);
+    for (const auto& texels : q.texels) {
+      TextureSpec spec;
+      spec.width = material_.width, spec.height = material_.height;
+      spec.internal_format = GL_RGBA32UI, spec.format = GL_RGBA_INTEGER, spec.type = GL_UNSIGNED_INT;
+      spec.data = texels.data();
+      words_.push_back(UploadTexture(spec));  // integer textures: nearest only
+    }
+    qoffset_ = std::move(q.offset);
+    qscale_ = std::move(q.scale);
+    quantisation_error_ = q.max_error;
   }
   glGenVertexArrays(1, &vao_);
 }
 
 Renderer::~Renderer() {
-  for (auto& [key, program] : programs_) glDeleteProgram(program);
+  for (auto& [key, program] : programs_) glDeleteProgram(program.id);
   if (!textures_.empty()) glDeleteTextures(GLsizei(textures_.size()), textures_.data());
+  if (!words_.empty()) glDeleteTextures(GLsizei(words_.size()), words_.data());
+  for (int i = 0; i < 2; ++i) {
+    if (inter_fbo_[i]) glDeleteFramebuffers(1, &inter_fbo_[i]);
+    if (inter_tex_[i]) glDeleteTextures(1, &inter_tex_[i]);
+  }
+  if (present_program_) glDeleteProgram(present_program_);
   if (photo_) glDeleteTextures(1, &photo_);
   if (vao_) glDeleteVertexArrays(1, &vao_);
 }
 
 void Renderer::SetPhoto(const core::Image& photo) {
   PHOTORIG_CHECK_EQ(photo.channels(), 3);
-  if (!photo_) glGenTextures(1, &photo_);
-  glBindTexture(GL_TEXTURE_2D, photo_);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB16F, photo.width(), photo.height(), 0, GL_RGB, GL_FLOAT, photo.data());
+  TextureSpec spec;
+  spec.width = photo.width(), spec.height = photo.height();
+  spec.internal_format = GL_RGB16F, spec.format = GL_RGB, spec.type = GL_FLOAT, spec.data = photo.data();
+  spec.filter = GL_LINEAR;
+  photo_ = UploadTexture(spec, photo_);
 }
 
-unsigned int Renderer::Program(const ShaderKey& key) {
+const Renderer::Program& Renderer::GetProgram(const ShaderKey& key) {
   auto it = programs_.find(key);
   if (it != programs_.end()) return it->second;
-  const GLuint program = BuildProgram(RelightVertexShader(), RelightFragmentShader(key), key.ToString());
-  glUseProgram(program);
-  glUniform1i(glGetUniformLocation(program, "u_normal_mask"), 0);
+  Program p;
+  p.id = BuildProgram(RelightVertexShader(), RelightFragmentShader(key), key.ToString());
+  glUseProgram(p.id);
+  glUniform1i(glGetUniformLocation(p.id, "u_normal_mask"), 0);
   for (int i = 0; i < key.coefficient_planes; ++i) {
     const std::string name = "u_coef[" + std::to_string(i) + "]";
-    glUniform1i(glGetUniformLocation(program, name.c_str()), 1 + i);
+    glUniform1i(glGetUniformLocation(p.id, name.c_str()), 1 + i);
   }
-  glUniform1i(glGetUniformLocation(program, "u_photo"), 1 + key.coefficient_planes);
-  programs_.emplace(key, program);
-  return program;
+  const int words_unit = 1 + key.coefficient_planes;
+  for (int i = 0; i < key.quantised_words; ++i) {
+    const std::string name = "u_words[" + std::to_string(i) + "]";
+    glUniform1i(glGetUniformLocation(p.id, name.c_str()), words_unit + i);
+  }
+  glUniform1i(glGetUniformLocation(p.id, "u_photo"), words_unit + int(words_.size()));
+  p.uniforms = std::make_shared<const Uniforms>(p.id);
+  return programs_.emplace(key, std::move(p)).first->second;
 }
 
 int Renderer::CompileAll() {
   int count = 0;
+  auto base = [&] {
+    ShaderKey key;
+    key.model = material_.model;
+    key.coefficient_planes = material_.coefficient_planes();
+    key.coefficients = material_.coefficients;
+    return key;
+  };
+  // Geometry × normals × view × photo in the full mode (tone map and encoding varied along).
   for (Geometry g : {Geometry::kPlane, Geometry::kSphere})
     for (bool flat : {false, true})
       for (bool perspective : {false, true})
         for (bool photo : {false, true}) {
-          ShaderKey key{material_.model, material_.coefficient_planes(), material_.coefficients, flat, perspective, g, photo, !flat && !photo};
-          Program(key);
+          ShaderKey key = base();
+          key.flat = flat, key.per_pixel_view = perspective, key.geometry = g, key.photo = photo;
+          key.naive = !flat && !photo;
+          key.tone = static_cast<ToneMap>(count % 3);
+          key.encode = (count / 3) % 2 == 0;
+          GetProgram(key);
           ++count;
         }
+  // The other display modes (the photo ones with a photo).
+  for (DisplayMode mode : {DisplayMode::kPhong, DisplayMode::kResidual, DisplayMode::kNormals, DisplayMode::kPhoto,
+                           DisplayMode::kError}) {
+    ShaderKey key = base();
+    key.mode = mode;
+    key.photo = mode == DisplayMode::kPhoto || mode == DisplayMode::kError;
+    GetProgram(key);
+    ++count;
+  }
+  // The quantised fetch, plane only.
+  if (!words_.empty())
+    for (bool flat : {false, true})
+      for (bool perspective : {false, true}) {
+        ShaderKey key = base();
+        key.flat = flat, key.per_pixel_view = perspective, key.encode = false;
+        key.quantised_words = int(words_.size());
+        GetProgram(key);
+        ++count;
+      }
   return count;
 }
 
-void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int height) {
+void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool target_srgb, int x, int y, int width,
+                     int height) {
   const bool sphere = settings.geometry == Geometry::kSphere;
   const bool wants_photo = settings.mode == DisplayMode::kPhoto || settings.mode == DisplayMode::kError;
   ShaderKey key;
@@ -157,14 +261,23 @@ void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int
   key.per_pixel_view = material_.camera.has_value() && !settings.view && !sphere;
   key.geometry = settings.geometry;
   key.photo = wants_photo && photo_ != 0;
-  const GLuint program = Program(key);
+  key.mode = settings.mode;
+  if (wants_photo && !key.photo) key.mode = DisplayMode::kFull;
+  key.tone = settings.tone;
+  // Encode on store where the target can (the naive baseline always encodes in the shader).
+  const bool store_encodes = settings.srgb && settings.framebuffer_srgb && target_srgb && settings.hoist &&
+                             ShowsDisplayValues(key.mode);
+  key.encode = settings.srgb && !store_encodes;
+  key.quantised_words = one_to_one && !words_.empty() && settings.hoist ? int(words_.size()) : 0;
+  const Program& program = GetProgram(key);
+  const Uniforms& u = *program.uniforms;
+  last_shader_ = key.ToString();
 
   // One texel per pixel: nearest sampling reproduces the CPU render exactly; else bilinear.
-  const bool one_to_one = !sphere && width == material_.width && height == material_.height;
   const GLint filter = one_to_one ? GL_NEAREST : GL_LINEAR;
   const GLint wrap = sphere ? GL_REPEAT : GL_CLAMP_TO_EDGE;
   if (filter != filter_ || wrap != wrap_) {
-    SetFilter(textures_, filter, wrap);
+    for (GLuint t : textures_) SetTextureSampling(t, filter, wrap);
     filter_ = filter;
     wrap_ = wrap;
   }
@@ -174,30 +287,33 @@ void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int
   // Once per frame, what is the same for every pixel (docs/viewer.md, "Performance").
   const FrameConstants k = ComputeFrameConstants(material_, light, view);
 
-  glUseProgram(program);
-  auto loc = [&](const char* name) { return glGetUniformLocation(program, name); };
-  glUniform3fv(loc("u_light"), 1, light.data());
-  glUniform3fv(loc("u_view"), 1, view.data());
-  glUniform3fv(loc("u_half"), 1, k.half.data());
-  glUniform3fv(loc("u_flat_fr"), 1, k.flat_fr.data());
+  glUseProgram(program.id);
+  glUniform3fv(u.light, 1, light.data());
+  glUniform3fv(u.view, 1, view.data());
+  glUniform3fv(u.half, 1, k.half.data());
+  glUniform3fv(u.flat_fr, 1, k.flat_fr.data());
   const std::array<float, 3> flat = material_.flat_normal.value_or(std::array<float, 3>{0, 0, 1});
-  glUniform3fv(loc("u_flat_normal"), 1, flat.data());
-  glUniform3fv(loc("u_kd"), 1, material_.lobe.kd.data());
-  glUniform3fv(loc("u_ks"), 1, material_.lobe.ks.data());
-  glUniform3fv(loc("u_n"), 1, material_.lobe.n.data());
-  glUniform1fv(loc("u_basis"), 9, k.basis.data());
-  glUniform1i(loc("u_mode"), static_cast<int>(settings.mode));
-  glUniform1f(loc("u_exposure_scale"), std::exp2(settings.exposure_ev));
-  glUniform1i(loc("u_tonemap"), static_cast<int>(settings.tone));
-  glUniform1i(loc("u_encode"), settings.srgb ? 1 : 0);
-  glUniform1f(loc("u_residual_gain"), settings.residual_gain);
-  glUniform1f(loc("u_error_gain"), settings.error_gain);
-  glUniform3fv(loc("u_background"), 1, settings.background.data());
-  glUniform2f(loc("u_source_size"), float(material_.source_width), float(material_.source_height));
+  glUniform3fv(u.flat_normal, 1, flat.data());
+  glUniform3fv(u.kd, 1, material_.lobe.kd.data());
+  glUniform3fv(u.ks, 1, material_.lobe.ks.data());
+  glUniform3fv(u.n, 1, material_.lobe.n.data());
+  glUniform1fv(u.basis, 9, k.basis.data());
+  glUniform1f(u.exposure, std::exp2(settings.exposure_ev));
+  glUniform1f(u.residual_gain, settings.residual_gain);
+  glUniform1f(u.error_gain, settings.error_gain);
+  std::array<float, 3> background = settings.background;  // a display value
+  if (store_encodes)
+    for (float& c : background) c = core::SrgbToLinear(c);
+  glUniform3fv(u.background, 1, background.data());
+  glUniform2f(u.source_size, float(material_.source_width), float(material_.source_height));
   if (material_.camera) {
     const PixelCamera& c = *material_.camera;
-    glUniform4f(loc("u_intrinsics"), c.fx, c.fy, c.cx, c.cy);
-    glUniformMatrix3fv(loc("u_sample_from_cam"), 1, GL_TRUE, c.sample_from_cam.data());
+    glUniform4f(u.intrinsics, c.fx, c.fy, c.cx, c.cy);
+    glUniformMatrix3fv(u.sample_from_cam, 1, GL_TRUE, c.sample_from_cam.data());
+  }
+  if (key.quantised_words > 0) {
+    glUniform1fv(u.qoffset, GLsizei(qoffset_.size()), qoffset_.data());
+    glUniform1fv(u.qscale, GLsizei(qscale_.size()), qscale_.data());
   }
   // object_from_world = Rx(pitch)^T · Ry(yaw)^T: the sphere spins under a fixed light.
   const float cy = std::cos(settings.sphere_yaw), sy = std::sin(settings.sphere_yaw);
@@ -207,35 +323,94 @@ void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int
   float m[9];
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) m[i * 3 + j] = ry[i * 3 + 0] * rx[0 * 3 + j] + ry[i * 3 + 1] * rx[1 * 3 + j] + ry[i * 3 + 2] * rx[2 * 3 + j];
-  glUniformMatrix3fv(loc("u_object_from_world"), 1, GL_TRUE, m);
+  glUniformMatrix3fv(u.object_from_world, 1, GL_TRUE, m);
 
   for (std::size_t i = 0; i < textures_.size(); ++i) {
     glActiveTexture(GL_TEXTURE0 + GLenum(i));
     glBindTexture(GL_TEXTURE_2D, textures_[i]);
   }
+  for (std::size_t i = 0; i < words_.size(); ++i) {
+    glActiveTexture(GL_TEXTURE0 + GLenum(textures_.size() + i));
+    glBindTexture(GL_TEXTURE_2D, words_[i]);
+  }
   if (key.photo) {
-    glActiveTexture(GL_TEXTURE0 + GLenum(textures_.size()));
+    glActiveTexture(GL_TEXTURE0 + GLenum(textures_.size() + words_.size()));
     glBindTexture(GL_TEXTURE_2D, photo_);
   }
   glActiveTexture(GL_TEXTURE0);
   glViewport(x, y, width, height);
   glDisable(GL_BLEND);
   glDisable(GL_DEPTH_TEST);
+  if (store_encodes) glEnable(GL_FRAMEBUFFER_SRGB); else glDisable(GL_FRAMEBUFFER_SRGB);
   glBindVertexArray(vao_);
   glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
   glBindVertexArray(0);
+  glDisable(GL_FRAMEBUFFER_SRGB);
 }
 
-OffscreenTarget::OffscreenTarget(int width, int height, bool float_color) : width_(width), height_(height) {
-  PHOTORIG_CHECK_GE(width, 1);
-  PHOTORIG_CHECK_GE(height, 1);
-  glGenTextures(1, &color_);
-  glBindTexture(GL_TEXTURE_2D, color_);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  glTexImage2D(GL_TEXTURE_2D, 0, float_color ? GL_RGBA32F : GL_RGBA8, width, height, 0, GL_RGBA,
-               float_color ? GL_FLOAT : GL_UNSIGNED_BYTE, nullptr);
+void Renderer::Present(bool srgb_texture, bool target_srgb, bool encode, int x, int y, int width, int height) {
+  if (!present_program_) {
+    present_program_ = BuildProgram(RelightVertexShader(), kPresentFragment, "present");
+    present_texture_loc_ = glGetUniformLocation(present_program_, "u_image");
+    present_encode_loc_ = glGetUniformLocation(present_program_, "u_encode");
+  }
+  glUseProgram(present_program_);
+  glUniform1i(present_texture_loc_, 0);
+  // An sRGB intermediate samples as linear light (filtered in linear space): store-encode it
+  // again, or encode in the shader where the target cannot. A raw one is copied as it is.
+  const bool store_encodes = srgb_texture && target_srgb;
+  glUniform1i(present_encode_loc_, srgb_texture && !store_encodes && encode ? 1 : 0);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, inter_tex_[srgb_texture ? 1 : 0]);
+  glViewport(x, y, width, height);
+  glDisable(GL_BLEND);
+  if (store_encodes) glEnable(GL_FRAMEBUFFER_SRGB); else glDisable(GL_FRAMEBUFFER_SRGB);
+  glBindVertexArray(vao_);
+  glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
+  glBindVertexArray(0);
+  glDisable(GL_FRAMEBUFFER_SRGB);
+}
+
+void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int height) {
+  const bool sphere = settings.geometry == Geometry::kSphere;
+  const bool one_to_one = !sphere && width == material_.width && height == material_.height;
+  const bool target_srgb = DrawTargetIsSrgb();
+  const bool upscale = !sphere && !one_to_one && settings.shade_at_material_size &&
+                       std::int64_t(width) * height > std::int64_t(material_.width) * material_.height;
+  if (!upscale) {
+    Shade(settings, one_to_one, target_srgb, x, y, width, height);
+    return;
+  }
+  // Shade once per material texel into the intermediate, then one bilinear draw to the viewport.
+  GLint target = 0;
+  glGetIntegerv(GL_DRAW_FRAMEBUFFER_BINDING, &target);
+  const bool srgb_inter = settings.srgb && settings.framebuffer_srgb && settings.hoist && ShowsDisplayValues(settings.mode);
+  const int i = srgb_inter ? 1 : 0;
+  if (!inter_fbo_[i]) {
+    TextureSpec spec;
+    spec.width = material_.width, spec.height = material_.height;
+    spec.internal_format = srgb_inter ? GL_SRGB8_ALPHA8 : GL_RGBA8;
+    spec.filter = GL_LINEAR;
+    inter_tex_[i] = UploadTexture(spec);
+    glGenFramebuffers(1, &inter_fbo_[i]);
+    glBindFramebuffer(GL_FRAMEBUFFER, inter_fbo_[i]);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, inter_tex_[i], 0);
+    if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+      throw ShaderError("intermediate framebuffer incomplete");
+  }
+  glBindFramebuffer(GL_FRAMEBUFFER, inter_fbo_[i]);
+  Shade(settings, true, srgb_inter, 0, 0, material_.width, material_.height);
+  glBindFramebuffer(GL_FRAMEBUFFER, GLuint(target));
+  Present(srgb_inter, target_srgb, settings.srgb, x, y, width, height);
+}
+
+OffscreenTarget::OffscreenTarget(int width, int height, TargetFormat format)
+    : width_(width), height_(height), format_(format) {
+  TextureSpec spec;
+  spec.width = width, spec.height = height;
+  spec.internal_format = format == TargetFormat::kFloat ? GL_RGBA32F : format == TargetFormat::kSrgb8 ? GL_SRGB8_ALPHA8 : GL_RGBA8;
+  spec.type = format == TargetFormat::kFloat ? GL_FLOAT : GL_UNSIGNED_BYTE;
+  color_ = UploadTexture(spec);
   glGenFramebuffers(1, &fbo_);
   glBindFramebuffer(GL_FRAMEBUFFER, fbo_);
   glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, color_, 0);
@@ -262,7 +437,13 @@ core::Image OffscreenTarget::ReadRgb() const {
   glBindFramebuffer(GL_FRAMEBUFFER, fbo_);
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
   std::vector<float> rgba(std::size_t(width_) * height_ * 4);
-  glReadPixels(0, 0, width_, height_, GL_RGBA, GL_FLOAT, rgba.data());
+  if (format_ == TargetFormat::kFloat) {
+    glReadPixels(0, 0, width_, height_, GL_RGBA, GL_FLOAT, rgba.data());
+  } else {  // the stored codes, not decoded
+    std::vector<unsigned char> codes(rgba.size());
+    glReadPixels(0, 0, width_, height_, GL_RGBA, GL_UNSIGNED_BYTE, codes.data());
+    for (std::size_t i = 0; i < codes.size(); ++i) rgba[i] = float(codes[i]) / 255.0f;
+  }
   core::Image out(width_, height_, 3);
   for (int y = 0; y < height_; ++y) {
     const float* row = &rgba[std::size_t(height_ - 1 - y) * width_ * 4];  // GL rows go bottom-up

@@ -16,8 +16,14 @@
 
 namespace photorig::viewer {
 
-// RGBA16F or RGBA32F coefficient maps (the normal map is always RGBA32F).
-enum class TexturePrecision { kHalf, kFloat };
+// RGBA16F or RGBA32F coefficient maps (the normal map is always RGBA32F), or kQuantised:
+// 14-bit fixed point, nine coefficients to one RGBA32UI texel (QuantisedCoefficients; one
+// fetch for the paper's model, 16 instead of 24 bytes per pixel), used where the shader
+// samples one texel per pixel, with RGBA16F maps for the other paths (sphere, filtered
+// resampling); models with fewer than 4 coefficients keep their one RGBA16F plane. On Mesa's
+// llvmpipe an RGBA32UI fetch costs about as much as three RGBA16F ones (docs/benchmarks.md,
+// "Viewer"), so kHalf stays the interactive default.
+enum class TexturePrecision { kHalf, kFloat, kQuantised };
 const char* ToString(TexturePrecision precision);
 
 struct RenderSettings {
@@ -35,6 +41,13 @@ struct RenderSettings {
   float sphere_yaw = 0.0f;         // radians, spins the sphere about its vertical axis
   float sphere_pitch = 0.0f;       // radians, tilts it
   bool hoist = true;               // false: H, f_r and bases per pixel (benchmark baseline)
+  // Plane, viewport larger than the material: shade at the material's own size into a texture
+  // and draw that scaled (bilinear) to the viewport, instead of shading every viewport pixel
+  // from bilinearly sampled maps. Interactive viewer and benchmark; snapshots shade per pixel.
+  bool shade_at_material_size = false;
+  // Let the framebuffer sRGB-encode on store (GL_FRAMEBUFFER_SRGB) when the bound target is
+  // sRGB-capable and the mode shows display values; else the shader encodes (a pow per channel).
+  bool framebuffer_srgb = true;
 };
 
 // A program specialisation failed to compile or link, or GL reported an error.
@@ -58,8 +71,13 @@ class Renderer {
   void SetPhoto(const core::Image& photo);
   bool has_photo() const { return photo_ != 0; }
 
-  // Draws into the bound framebuffer's viewport (x, y, width, height), GL window coordinates.
+  // Draws into the bound draw framebuffer's viewport (x, y, width, height), GL window
+  // coordinates. Leaves GL_FRAMEBUFFER_SRGB disabled and the target framebuffer bound.
   void Draw(const RenderSettings& settings, int x, int y, int width, int height);
+  // The specialisation the last Draw used (ShaderKey::ToString), for reports.
+  const std::string& last_shader() const { return last_shader_; }
+  // Max quantisation error of the coefficients (kQuantised), 0 otherwise.
+  float quantisation_error() const { return quantisation_error_; }
   // Compiles every specialisation this material can use (tests; catches shader bugs early).
   int CompileAll();
 
@@ -67,22 +85,47 @@ class Renderer {
   struct KeyLess {
     bool operator()(const ShaderKey& a, const ShaderKey& b) const { return a.ToString() < b.ToString(); }
   };
-  unsigned int Program(const ShaderKey& key);
+  struct Uniforms;  // locations, looked up once per program (renderer.cpp)
+  struct Program {
+    unsigned int id = 0;
+    std::shared_ptr<const Uniforms> uniforms;
+  };
+  const Program& GetProgram(const ShaderKey& key);
+  // One relighting pass into the bound framebuffer; `target_srgb`: it encodes on store.
+  void Shade(const RenderSettings& settings, bool one_to_one, bool target_srgb, int x, int y, int width, int height);
+  // Draws the intermediate texture scaled into the bound framebuffer (rows flipped back).
+  void Present(bool srgb_texture, bool target_srgb, bool encode, int x, int y, int width, int height);
 
   PackedMaterial material_;
   std::vector<unsigned int> textures_;  // plane 0 (normal, mask), then the coefficient planes
+  std::vector<unsigned int> words_;     // kQuantised: the RGBA32UI texels
+  std::vector<float> qoffset_, qscale_;
+  float quantisation_error_ = 0;
   unsigned int photo_ = 0;
   unsigned int vao_ = 0;
-  std::map<ShaderKey, unsigned int, KeyLess> programs_;
+  std::map<ShaderKey, Program, KeyLess> programs_;
   int filter_ = -1;  // current GL_TEXTURE_MIN/MAG_FILTER of the maps
   int wrap_ = -1;
+  // Intermediate targets at the material's size (shade_at_material_size): [0] RGBA8 for raw
+  // display values, [1] SRGB8_ALPHA8 for encoded-on-store output.
+  unsigned int inter_fbo_[2] = {0, 0}, inter_tex_[2] = {0, 0};
+  unsigned int present_program_ = 0;
+  int present_texture_loc_ = -1, present_encode_loc_ = -1;
+  std::string last_shader_;
 };
 
-// An offscreen colour target, RGBA32F (snapshots: no quantisation before the file) or RGBA8
-// (what a window's framebuffer holds; benchmarks). ReadRgb() returns its pixels top row first.
+// An offscreen colour target's format: RGBA32F (snapshots: no quantisation before the file),
+// RGBA8 (a plain window framebuffer) or SRGB8_ALPHA8 (an sRGB-capable window framebuffer, the
+// one the viewer asks for; the renderer lets it encode on store).
+enum class TargetFormat { kFloat, kRgba8, kSrgb8 };
+
+// An offscreen colour target. ReadRgb() returns its pixels top row first (8-bit targets: the
+// stored codes / 255, i.e. display values).
 class OffscreenTarget {
  public:
-  OffscreenTarget(int width, int height, bool float_color = true);
+  OffscreenTarget(int width, int height, TargetFormat format);
+  OffscreenTarget(int width, int height, bool float_color = true)
+      : OffscreenTarget(width, height, float_color ? TargetFormat::kFloat : TargetFormat::kRgba8) {}
   ~OffscreenTarget();
   OffscreenTarget(const OffscreenTarget&) = delete;
   OffscreenTarget& operator=(const OffscreenTarget&) = delete;
@@ -93,6 +136,7 @@ class OffscreenTarget {
 
  private:
   int width_, height_;
+  TargetFormat format_;
   unsigned int fbo_ = 0, color_ = 0;
 };
 

@@ -12,7 +12,13 @@ in vec2 v_uv;
 out vec4 o_color;
 
 uniform sampler2D u_normal_mask;            // normal.xyz, mask
+#if QUANTISED_WORDS
+uniform usampler2D u_words[QUANTISED_WORDS];  // 14-bit codes, nine per texel, mask bit 126
+uniform float u_qoffset[COEF_COUNT];
+uniform float u_qscale[COEF_COUNT];
+#else
 uniform sampler2D u_coef[COEF_PLANES];      // coefficients in file order, then the mask
+#endif
 #if PHOTO
 uniform sampler2D u_photo;                  // linear RGB, normalised like the fit's input
 #endif
@@ -25,10 +31,7 @@ uniform vec3 u_kd;
 uniform vec3 u_ks;
 uniform vec3 u_n;
 uniform float u_basis[9];    // light basis of ptm / hsh, once per frame
-uniform int u_mode;
 uniform float u_exposure_scale;  // 2^EV
-uniform int u_tonemap;
-uniform int u_encode;            // 1: sRGB-encode the output
 uniform float u_residual_gain;
 uniform float u_error_gain;
 uniform vec3 u_background;
@@ -83,14 +86,18 @@ float Srgb(float v) {
 
 vec3 Display(vec3 c) {
   c *= u_exposure_scale;
-  if (u_tonemap == 1) {
-    c = c / (vec3(1.0) + max(c, vec3(0.0)));
-  } else if (u_tonemap == 2) {  // Narkowicz's ACES fit
-    c = max(c, vec3(0.0));
-    c = (c * (2.51 * c + 0.03)) / (c * (2.43 * c + 0.59) + 0.14);
-  }
+#if TONE == 1
+  c = c / (vec3(1.0) + max(c, vec3(0.0)));
+#elif TONE == 2  // Narkowicz's ACES fit
+  c = max(c, vec3(0.0));
+  c = (c * (2.51 * c + 0.03)) / (c * (2.43 * c + 0.59) + 0.14);
+#endif
   c = clamp(c, 0.0, 1.0);
-  return u_encode == 1 ? vec3(Srgb(c.r), Srgb(c.g), Srgb(c.b)) : c;
+#if ENCODE
+  return vec3(Srgb(c.r), Srgb(c.g), Srgb(c.b));
+#else
+  return c;
+#endif
 }
 
 float Finite(float v) { return (isnan(v) || isinf(v)) ? 0.0 : v; }
@@ -197,21 +204,19 @@ void main() {
 #endif
   f = vec3(Finite(f.r), Finite(f.g), Finite(f.b));
   vec3 outc;
-  if (u_mode == 1) {
-    outc = Display(fr);
-  } else if (u_mode == 2) {
-    outc = clamp(vec3(0.5) + u_residual_gain * res, 0.0, 1.0);
-  } else if (u_mode == 3) {
-    outc = clamp(vec3(0.5) + 0.5 * N, 0.0, 1.0);
-#if PHOTO
-  } else if (u_mode == 4) {
-    outc = Display(texture(u_photo, uv).rgb);
-  } else if (u_mode == 5) {
-    outc = Display(abs(f - texture(u_photo, uv).rgb) * u_error_gain);
+#if MODE == 1
+  outc = Display(fr);
+#elif MODE == 2
+  outc = clamp(vec3(0.5) + u_residual_gain * res, 0.0, 1.0);
+#elif MODE == 3
+  outc = clamp(vec3(0.5) + 0.5 * N, 0.0, 1.0);
+#elif MODE == 4 && PHOTO
+  outc = Display(texture(u_photo, uv).rgb);
+#elif MODE == 5 && PHOTO
+  outc = Display(abs(f - texture(u_photo, uv).rgb) * u_error_gain);
+#else
+  outc = Display(f);
 #endif
-  } else {
-    outc = Display(f);
-  }
   o_color = vec4(outc, 1.0);
 }
 )GLSL";
@@ -281,7 +286,9 @@ const char* ToString(ToneMap tone) {
 std::string ShaderKey::ToString() const {
   std::ostringstream s;
   s << ModelName(model) << (flat ? " flat" : " normals") << (per_pixel_view ? " perspective" : "") << " "
-    << viewer::ToString(geometry) << (photo ? " +photo" : "") << (naive ? " naive" : "");
+    << viewer::ToString(geometry) << (photo ? " +photo" : "") << (naive ? " naive" : "") << " mode "
+    << viewer::ToString(mode) << " tone " << viewer::ToString(tone) << (encode ? " srgb" : " linear-out");
+  if (quantised_words > 0) s << " quantised " << quantised_words;
   return s.str();
 }
 
@@ -310,8 +317,29 @@ std::string RelightFragmentShader(const ShaderKey& key) {
     << "#define SPHERE " << (key.geometry == Geometry::kSphere ? 1 : 0) << "\n"
     << "#define PHOTO " << (key.photo ? 1 : 0) << "\n"
     << "#define NAIVE " << (key.naive ? 1 : 0) << "\n";
+  s << "#define QUANTISED_WORDS " << key.quantised_words << "\n"
+    << "#define MODE " << static_cast<int>(key.mode) << "\n"
+    << "#define TONE " << static_cast<int>(key.tone) << "\n"
+    << "#define ENCODE " << (key.encode ? 1 : 0) << "\n";
   s << "#define FETCH_COEFFICIENTS";
-  for (int i = 0; i < key.coefficient_planes; ++i) s << " C[" << i << "] = texture(u_coef[" << i << "], uv);";
+  if (key.quantised_words > 0) {
+    // One RGBA32UI fetch per nine coefficients; each 14-bit field decoded as offset + scale · code
+    // (QuantisedCoefficients), the mask from bit 126 of word 0.
+    using Q = QuantisedCoefficients;
+    for (int w = 0; w < key.quantised_words; ++w) s << " uvec4 W" << w << " = texture(u_words[" << w << "], uv);";
+    for (int i = 0; i < key.coefficients; ++i) {
+      const int w = i / Q::kSlotsPerWord, bit = Q::kBits * (i % Q::kSlotsPerWord), lo = bit % 32;
+      const char comp = "xyzw"[bit / 32];
+      std::ostringstream field;
+      field << "(W" << w << "." << comp << " >> " << lo << "u)";
+      if (lo + Q::kBits > 32) field << " | (W" << w << "." << "xyzw"[bit / 32 + 1] << " << " << 32 - lo << "u)";
+      s << " C[" << i / 4 << "][" << i % 4 << "] = u_qoffset[" << i << "] + u_qscale[" << i << "] * float((" << field.str()
+        << ") & " << ((1u << Q::kBits) - 1) << "u);";
+    }
+    s << " C[" << key.coefficients / 4 << "][" << key.coefficients % 4 << "] = float((W0.w >> 30u) & 1u);";
+  } else {
+    for (int i = 0; i < key.coefficient_planes; ++i) s << " C[" << i << "] = texture(u_coef[" << i << "], uv);";
+  }
   const bool linear = IsLightBasisModel(key.model) || IsResidualModel(key.model);
   s << "\n#define LINEAR_MODEL " << (linear ? LinearModelCode(key.model) : std::string()) << "\n";
   s << kRelightBody;

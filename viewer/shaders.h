@@ -37,6 +37,13 @@ struct ShaderKey {
   Geometry geometry = Geometry::kPlane;
   bool photo = false;          // a photo texture is bound (modes kPhoto, kError)
   bool naive = false;          // no per-frame hoisting: H, f_r and the light basis per pixel
+  // Compile-time output path (uniform branches cost every pixel on a software rasteriser,
+  // which runs both sides of an `if` under a mask):
+  DisplayMode mode = DisplayMode::kFull;
+  ToneMap tone = ToneMap::kClamp;
+  bool encode = true;          // sRGB-encode in the shader (false: linear out, for an sRGB
+                               // framebuffer that encodes on store, or for raw output)
+  int quantised_words = 0;     // > 0: coefficients from QuantisedCoefficients (RGBA32UI texels)
 
   bool operator==(const ShaderKey&) const = default;
   std::string ToString() const;

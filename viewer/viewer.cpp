@@ -22,6 +22,7 @@
 #include "core/log.h"
 #include "viewer/font.h"
 #include "viewer/gl_context.h"
+#include "viewer/gl_texture.h"
 
 namespace photorig::viewer {
 namespace {
@@ -88,15 +89,10 @@ class Overlay {
     const FontAtlas atlas = BuildFontAtlas();
     atlas_w_ = atlas.width;
     atlas_h_ = atlas.height;
-    glGenTextures(1, &font_);
-    glBindTexture(GL_TEXTURE_2D, font_);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-    glTexImage2D(GL_TEXTURE_2D, 0, GL_R8, atlas.width, atlas.height, 0, GL_RED, GL_UNSIGNED_BYTE, atlas.pixels.data());
+    TextureSpec spec;
+    spec.width = atlas.width, spec.height = atlas.height;
+    spec.internal_format = GL_R8, spec.format = GL_RED, spec.data = atlas.pixels.data();
+    font_ = UploadTexture(spec);
     glGenVertexArrays(1, &vao_);
     glGenBuffers(1, &vbo_);
     glBindVertexArray(vao_);
@@ -293,7 +289,7 @@ core::Image RenderOffscreen(const core::Material& material, const SnapshotOption
   }
   context->ThrowOnErrors("material upload");
   const auto start = std::chrono::steady_clock::now();
-  OffscreenTarget target(width, height);
+  OffscreenTarget target(width, height, options.target);
   target.Bind();
   const auto& bg = options.render.background;
   glClearColor(bg[0], bg[1], bg[2], 1.0f);
@@ -307,9 +303,7 @@ core::Image RenderOffscreen(const core::Material& material, const SnapshotOption
   core::Image image = target.ReadRgb();
   context->ThrowOnErrors("snapshot draw");
   s.milliseconds = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  ShaderKey key;
-  s.shader = std::string(ModelName(renderer.material().model)) + (renderer.material().flat_normal ? " flat" : " normals") +
-             " " + ToString(options.render.geometry);
+  s.shader = renderer.last_shader();
   s.width = width;
   s.height = height;
   s.ok = true;
@@ -434,6 +428,7 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
   ViewState state;
   state.settings = options.initial;
   state.settings.background = {0.08f, 0.08f, 0.09f};
+  state.settings.shade_at_material_size = true;  // a material smaller than the window: shade once per texel
   state.overlay = options.overlay;
   state.has_dataset = dataset.has_value();
   glfwSetWindowUserPointer(context->window(), &state);
@@ -562,17 +557,24 @@ FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBen
   gl.debug = false;  // synchronous debug output costs time; errors are still checked below
   auto context = RequireContext(gl);
   summary.gl_renderer = context->renderer();
-  Renderer renderer(PackForContext(material, *context, 0, nullptr), options.precision);
+  Renderer renderer(PackForContext(material, *context, 0, nullptr),
+                    options.naive ? TexturePrecision::kHalf : options.precision);
   std::unique_ptr<OffscreenTarget> target;
-  // RGBA8, like a window's framebuffer (a float target would cost 4x the stores).
-  if (!options.swap) target = std::make_unique<OffscreenTarget>(options.width, options.height, false);
+  // 8-bit, like the window's framebuffer (a float target would cost 4x the stores); sRGB-capable
+  // as the viewer's window is (GlContext asks for GLFW_SRGB_CAPABLE).
+  if (!options.swap)
+    target = std::make_unique<OffscreenTarget>(options.width, options.height,
+                                               options.framebuffer_srgb ? TargetFormat::kSrgb8 : TargetFormat::kRgba8);
   RenderSettings settings;
   settings.geometry = options.geometry;
   settings.hoist = !options.naive;
   settings.srgb = options.srgb;
+  settings.framebuffer_srgb = options.framebuffer_srgb && !options.naive;
+  settings.shade_at_material_size = options.shade_at_material_size && !options.naive;
+  // The sphere fits the frame's height; the plane fills the frame (stretched if need be).
   const Rect rect = options.geometry == Geometry::kSphere
                         ? FitRect(1, 1, Rect{0, 0, options.width, options.height})
-                        : Rect{0, 0, options.width, options.height};  // fill the frame
+                        : Rect{0, 0, options.width, options.height};
   auto frame = [&](int i) {
     const double a = 0.05 * i;
     settings.light = Normalized({float(0.6 * std::cos(a)), float(0.6 * std::sin(a)), 0.8f});
@@ -600,9 +602,7 @@ FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBen
   context->ThrowOnErrors("benchmark");
   summary.mean_ms = ms / options.frames;
   summary.fps = 1000.0 / summary.mean_ms;
-  summary.shader = std::string(ModelName(renderer.material().model)) +
-                   (options.naive ? " naive" : (renderer.material().flat_normal ? " flat, hoisted" : " normals, hoisted")) +
-                   " " + ToString(options.geometry) + " " + ToString(options.precision);
+  summary.shader = renderer.last_shader();
   summary.ok = true;
   return summary;
 }

@@ -28,6 +28,9 @@ struct SnapshotOptions {
   int width = 0;                 // 0: the material's width (plane) or 512 (sphere)
   int height = 0;                // 0: the material's height (plane) or 512 (sphere)
   TexturePrecision precision = TexturePrecision::kFloat;
+  // kFloat: display values as floats. kSrgb8: the 8-bit sRGB target the interactive viewer
+  // draws to (encoded on store, see RenderSettings::framebuffer_srgb), read back as codes / 255.
+  TargetFormat target = TargetFormat::kFloat;
   int max_texture_size = 0;      // 0: GL_MAX_TEXTURE_SIZE; a smaller value forces downsampling
   // A dataset for DisplayMode::kPhoto / kError (the nearest captured photo is used).
   std::optional<std::filesystem::path> dataset;
@@ -101,8 +104,12 @@ struct FrameBenchOptions {
   Geometry geometry = Geometry::kPlane;
   TexturePrecision precision = TexturePrecision::kHalf;
   bool swap = false;          // draw to the window and swap buffers (else an offscreen target + glFinish)
-  bool naive = false;         // disable the per-frame hoisting (the straightforward shader, for comparison)
+  // The straightforward shader, for comparison: everything per pixel (H, f_r, bases), RGBA16F
+  // maps (precision is ignored), sRGB pow in the shader, every viewport pixel shaded.
+  bool naive = false;
   bool srgb = true;           // false: skip the sRGB encoding (to measure its share)
+  bool framebuffer_srgb = true;        // RenderSettings::framebuffer_srgb (sRGB target)
+  bool shade_at_material_size = true;  // RenderSettings::shade_at_material_size
   bool IsValid(std::string* why) const;
 };
 

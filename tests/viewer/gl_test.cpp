@@ -68,6 +68,8 @@ struct ParityCase {
   bool flat;
   bool camera;
   TexturePrecision precision;
+  // kSrgb8: the interactive path (8-bit sRGB target encoding on store, quantised maps).
+  TargetFormat target = TargetFormat::kFloat;
 };
 
 class Parity : public ::testing::TestWithParam<ParityCase> {};
@@ -88,6 +90,7 @@ TEST_P(Parity, GlEqualsCpuWithinOneCode) {
       so.render.light = l;
       so.render.view = v;
       so.precision = pc.precision;
+      so.target = pc.target;
       SnapshotSummary summary;
       const core::Image gl = RenderOffscreen(m, so, &summary);
       const core::Image cpu = ReferenceRender(m, l, v);
@@ -115,6 +118,14 @@ std::vector<ParityCase> AllCases() {
   cases.push_back({Model::kPtm, true, false, TexturePrecision::kHalf});
   cases.push_back({Model::kPhongSrf, true, true, TexturePrecision::kFloat});
   cases.push_back({Model::kPhong, false, true, TexturePrecision::kFloat});
+  // What the interactive viewer and the benchmark draw: half maps, sRGB target encoding on
+  // store; and the quantised maps (--precision quantised).
+  for (Model m : AllModels())
+    for (bool flat : {true, false}) cases.push_back({m, flat, false, TexturePrecision::kHalf, TargetFormat::kSrgb8});
+  cases.push_back({Model::kPhongSrf, true, true, TexturePrecision::kHalf, TargetFormat::kSrgb8});
+  for (Model m : {Model::kPhongSrf, Model::kPtm, Model::kHsh3, Model::kPhongSrf2})
+    for (bool flat : {true, false}) cases.push_back({m, flat, false, TexturePrecision::kQuantised, TargetFormat::kSrgb8});
+  cases.push_back({Model::kPhongSrf, true, false, TexturePrecision::kQuantised, TargetFormat::kFloat});
   return cases;
 }
 
@@ -122,8 +133,8 @@ INSTANTIATE_TEST_SUITE_P(AllModels, Parity, ::testing::ValuesIn(AllCases()), [](
   std::string name = ModelName(test_info.param.model);
   for (char& c : name)
     if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-  return name + (test_info.param.flat ? "_flat" : "_normals") + (test_info.param.camera ? "_camera" : "") +
-         (test_info.param.precision == TexturePrecision::kHalf ? "_half" : "_float");
+  return name + (test_info.param.flat ? "_flat" : "_normals") + (test_info.param.camera ? "_camera" : "") + "_" +
+         ToString(test_info.param.precision) + (test_info.param.target == TargetFormat::kSrgb8 ? "_srgb8" : "");
 });
 
 TEST(Gl, ContextIsCoreProfileWithErrorReporting) {
@@ -181,8 +192,10 @@ TEST(Gl, EveryShaderSpecialisationCompiles) {
     SyntheticOptions o;
     o.model = model;
     o.width = 8, o.height = 8;
-    Renderer renderer(PackMaterial(MakeMaterial(o), PackOptions{}), TexturePrecision::kHalf);
-    EXPECT_EQ(renderer.CompileAll(), 16) << ModelName(model);
+    const PackedMaterial packed = PackMaterial(MakeMaterial(o), PackOptions{});
+    const int expected = 16 + 5 + (BenefitsFromQuantisation(packed) ? 4 : 0);
+    Renderer renderer(packed, TexturePrecision::kQuantised);
+    EXPECT_EQ(renderer.CompileAll(), expected) << ModelName(model);
   }
   EXPECT_TRUE(context->TakeErrors().empty());
 }
@@ -237,6 +250,30 @@ TEST(Gl, SphereCentreSeesTheMaterialHeadOn) {
   EXPECT_EQ(GlCode(sphere.at(0, 0, 0)), 0);  // off the sphere: background
   // The limb facing away from the light is darker than the lit side.
   EXPECT_GT(sphere.at(32 + 18, 32 - 18, 1), sphere.at(32 - 18, 32 + 18, 1));
+}
+
+TEST(Gl, ShadingAtMaterialSizeThenScalingKeepsTexelCentres) {
+  REQUIRE_GL();
+  SyntheticOptions o;
+  o.width = 20, o.height = 12;
+  const core::Material m = MakeMaterial(o);
+  SnapshotOptions so;
+  so.render.light = {0.4f, -0.2f, 0.9f};
+  so.precision = TexturePrecision::kQuantised;
+  so.target = TargetFormat::kSrgb8;
+  SnapshotSummary one_summary, big_summary;
+  const core::Image one = RenderOffscreen(m, so, &one_summary);
+  so.render.shade_at_material_size = true;
+  so.width = 3 * o.width, so.height = 3 * o.height;
+  const core::Image big = RenderOffscreen(m, so, &big_summary);
+  EXPECT_NE(one_summary.shader.find("quantised"), std::string::npos) << one_summary.shader;
+  // Pixel 3i+1 of the 3x image samples the intermediate exactly at texel i's centre.
+  int worst = 0;
+  for (int y = 0; y < o.height; ++y)
+    for (int x = 0; x < o.width; ++x)
+      for (int c = 0; c < 3; ++c)
+        worst = std::max(worst, std::abs(GlCode(big.at(3 * x + 1, 3 * y + 1, c)) - GlCode(one.at(x, y, c))));
+  EXPECT_LE(worst, 1);
 }
 
 // --- through the command line ----------------------------------------------------------------

@@ -132,6 +132,40 @@ TEST(Layout, HshBasisIsOrthonormalOnTheHemisphere) {
     for (int j = 0; j < 9; ++j) EXPECT_NEAR(gram[i][j], i == j ? 1.0 : 0.0, 2e-3) << i << "," << j;
 }
 
+TEST(Layout, QuantisedCoefficientsDecodeWithinHalfAStep) {
+  for (Model model : AllModels()) {
+    SyntheticOptions o;
+    o.model = model;
+    const PackedMaterial p = PackMaterial(MakeMaterial(o), PackOptions{});
+    const QuantisedCoefficients q = QuantiseCoefficients(p);
+    SCOPED_TRACE(ModelName(model));
+    ASSERT_EQ(q.words, std::max(1, (p.coefficients + 8) / 9));
+    ASSERT_EQ(int(q.offset.size()), p.coefficients);
+    float worst = 0;
+    for (std::size_t px = 0; px < std::size_t(p.width) * p.height; ++px) {
+      const bool mask = p.planes[1 + p.coefficients / 4][px * 4 + p.coefficients % 4] > 0.5f;
+      EXPECT_EQ((q.texels[0][px * 4 + 3] >> 30) & 1u, mask ? 1u : 0u);
+      if (!mask) continue;
+      for (int i = 0; i < p.coefficients; ++i) {
+        // Decode as the shader does (viewer/shaders.cpp FETCH_COEFFICIENTS).
+        const std::uint32_t* t = &q.texels[std::size_t(i / 9)][px * 4];
+        const int bit = 14 * (i % 9);
+        std::uint32_t code = t[bit / 32] >> (bit % 32);
+        if (bit % 32 + 14 > 32) code |= t[bit / 32 + 1] << (32 - bit % 32);
+        code &= 16383u;
+        const float v = q.offset[std::size_t(i)] + q.scale[std::size_t(i)] * float(code);
+        const float want = p.planes[1 + i / 4][px * 4 + i % 4];
+        EXPECT_LE(std::abs(v - want), 0.5f * q.scale[std::size_t(i)] * 1.0001f + 1e-7f);
+        worst = std::max(worst, std::abs(v - want));
+      }
+    }
+    EXPECT_FLOAT_EQ(worst, q.max_error);
+    if (p.coefficients > 0) {
+      EXPECT_LT(q.max_error, 1e-4f);  // synthetic ranges are within ±1.2
+    }
+  }
+}
+
 TEST(Shaders, EverySpecialisationNamesItsModelAndFetchesItsPlanes) {
   for (Model model : AllModels()) {
     SyntheticOptions o;
