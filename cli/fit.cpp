@@ -46,6 +46,8 @@ struct FitCliOptions {
   int band_rows = 64;
   int reduce = 0;
   std::string exr_compression = "auto";
+  bool exact_pass1 = false;
+  int64_t metric_pixels = -1;
 };
 
 using Clock = std::chrono::steady_clock;
@@ -61,6 +63,8 @@ fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
   s.band_rows = o.band_rows;
   s.reduce = o.reduce;
   s.compression = o.exr_compression;
+  s.reduce_dct = !o.exact_pass1;
+  if (o.metric_pixels >= 0) s.held_out_metric_pixels = o.metric_pixels;
   std::string why;
   if (!s.IsValid(&why)) throw core::InputError({"", 0, 0, "--max-memory/--band-rows/--reduce/--exr-compression"}, why);
   return s;
@@ -161,12 +165,14 @@ void RunFit(const FitCliOptions& o) {
   const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
   if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
   t = Clock::now();
+  const std::vector<uint8_t> mask = core::LoadMask(dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
   load.progress = o.progress;
   load.channels = 3;
+  // The fit reads only masked pixels: decode the mask's bounding rows (PNG stops after them).
+  core::MaskRows(mask, dataset.info.width, &load.row_begin, &load.row_end);
   const core::ImageStack stack = core::LoadStack(dataset, load);
-  const std::vector<uint8_t> mask = core::LoadMask(dataset);
   const double t_decode = Since(t);
 
   fit::FitResult result = fit::FitLoaded(dataset, stack, mask, options);
@@ -247,6 +253,10 @@ void RegisterFit(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--max-memory", o->max_memory_mib, "memory budget of the in-memory fit, MiB (--stream auto)")
       ->capture_default_str();
+  sub->add_flag("--exact-pass1", o->exact_pass1,
+                "streaming: decode JPEGs fully in pass 1 (exact linear image means; default: DCT scaling)");
+  sub->add_option("--metric-pixels", o->metric_pixels,
+                  "streaming: score each held-out light on at most N masked pixels (default 1048576; 0 = all)");
   sub->add_option("--band-rows", o->band_rows, "streaming: image rows decoded and fitted together")->capture_default_str();
   sub->add_option("--reduce", o->reduce, "streaming: pass-1 reduction 1, 2, 4, 8 (0 = auto)")->capture_default_str();
   sub->add_option("--exr-compression", o->exr_compression,

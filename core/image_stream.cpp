@@ -13,9 +13,11 @@
 #include <csetjmp>
 #include <cstring>
 #include <fstream>
+#include <mutex>
 #include <vector>
 
 #include "core/error.h"
+#include "core/log.h"
 
 namespace photorig::core {
 namespace OIIO = OIIO_NAMESPACE;
@@ -109,6 +111,14 @@ struct Jpeg {
     if (!JpegOpenHeader(&j->state)) ThrowInput(path, 0, std::string("not a readable JPEG: ") + j->state.err.message);
     const J_COLOR_SPACE cs = j->state.cinfo.jpeg_color_space;
     if (cs == JCS_CMYK || cs == JCS_YCCK) return nullptr;
+    if (denom == 1 && jpeg_has_multiple_scans(&j->state.cinfo)) {
+      static std::once_flag once;
+      std::call_once(once, [&] {
+        PHOTORIG_LOG(kWarning) << path.filename().string()
+                               << " is a progressive JPEG: each open one holds its whole coefficient buffer "
+                                  "(about 3 bytes a pixel) while it is read in bands";
+      });
+    }
     if (!JpegStart(&j->state, denom)) ThrowInput(path, 0, std::string("not a readable JPEG: ") + j->state.err.message);
     return j;
   }
@@ -302,13 +312,14 @@ std::unique_ptr<ImageRowReader> ImageRowReader::Open(const std::filesystem::path
 }
 
 bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read, int width, int height, int factor,
-                      StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32) {
+                      StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32,
+                      bool jpeg_dct) {
   PHOTORIG_CHECK(factor == 1 || factor == 2 || factor == 4 || factor == 8);
   PHOTORIG_CHECK((storage == StackStorage::kUInt16) == (out_u16 != nullptr));
   PHOTORIG_CHECK((storage == StackStorage::kFloat) == (out_f32 != nullptr));
   const int rw = (width + factor - 1) / factor, rh = (height + factor - 1) / factor;
   const float scale = storage == StackStorage::kFloat ? exposure_scale : 1.0f;
-  if (factor > 1 && IsJpegFile(path)) {
+  if (factor > 1 && jpeg_dct && IsJpegFile(path)) {
     if (auto jpeg = Jpeg::Open(path, factor)) {
       // The decoder's scaled size must be the block grid of the full image.
       const int full_w = static_cast<int>(jpeg->state.cinfo.image_width);

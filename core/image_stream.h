@@ -55,8 +55,11 @@ class ImageRowReader {
 // pixels, 3 channels, written into `out` (that size, storage as for ImageRowReader). JPEG: DCT
 // scaling; others: mean of each factor × factor block in linear space (edge blocks: the
 // pixels that exist). Returns true when the JPEG DCT path was used.
+// `jpeg_dct` false: JPEGs too are decoded fully and box-averaged (exact linear means, about
+// twice the time of the DCT path).
 bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read, int width, int height,
-                      int factor, StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32);
+                      int factor, StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32,
+                      bool jpeg_dct = true);
 
 // Whether the file is a JPEG (by its first bytes).
 bool IsJpegFile(const std::filesystem::path& path);

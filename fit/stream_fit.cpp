@@ -130,14 +130,32 @@ std::string Mib(int64_t bytes) {
 // uniform set), per channel.
 std::vector<std::array<double, 4>> MaskSums(const FitInputs& in, const std::vector<int>& lights, int threads) {
   std::vector<std::array<double, 4>> out(lights.size(), {0, 0, 0, 0});
+  const bool u16 = in.stack->storage() == core::StackStorage::kUInt16;
+  const std::size_t ppi = in.stack->pixels_per_image();
+  const uint16_t* base16 = u16 ? in.stack->U16(0).data() : nullptr;
+  const float* base32 = u16 ? nullptr : in.stack->F32(0).data();
+  const int64_t p0 = int64_t(in.row_begin) * in.width, p1 = int64_t(in.row_end) * in.width;
   ParallelFor(static_cast<int>(lights.size()), threads, [&](int i, int) {
     const int k = lights[i];
     double s[3] = {0, 0, 0};
     int64_t n = 0;
-    for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p) {
-      if (!in.mask[p]) continue;
-      for (int c = 0; c < 3; ++c) s[c] += in.Stored(k, p, c);
-      ++n;
+    if (u16) {
+      // Integer sums: exact, and several times faster than the generic accessor.
+      uint64_t si[3] = {0, 0, 0};
+      const uint16_t* img = base16 + std::size_t(k) * ppi * 3;
+      for (int64_t p = p0; p < p1; ++p) {
+        const uint64_t m = in.mask[p];
+        si[0] += m * img[3 * p], si[1] += m * img[3 * p + 1], si[2] += m * img[3 * p + 2];
+        n += int64_t(m);
+      }
+      for (int c = 0; c < 3; ++c) s[c] = double(si[c]) / 65535.0;
+    } else {
+      const float* img = base32 + std::size_t(k) * ppi * 3;
+      for (int64_t p = p0; p < p1; ++p) {
+        if (!in.mask[p]) continue;
+        for (int c = 0; c < 3; ++c) s[c] += img[3 * p + c];
+        ++n;
+      }
     }
     for (int c = 0; c < 3; ++c) out[i][c] = s[c] * in.gain[k][c];
     out[i][3] = double(n);
@@ -164,6 +182,8 @@ bool StreamFitOptions::IsValid(std::string* why) const {
   }
   if (zip_max_mib < 0) return fail("zip_max_mib must be >= 0");
   if (preview_width < 16) return fail("preview_width = " + std::to_string(preview_width) + ": expected >= 16");
+  if (fit_metric_pixels < 0 || held_out_metric_pixels < 0) return fail("metric pixel limits must be >= 0 (0 = all)");
+  if (tile_pixels < 1) return fail("tile_pixels must be >= 1");
   return true;
 }
 
@@ -292,7 +312,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
       const bool dct = core::ReadImageReduced(
           dataset.images[k], dataset.read, width, height, reduce, storage, scale,
           storage == core::StackStorage::kUInt16 ? reduced_stack.U16(k).data() : nullptr,
-          storage == core::StackStorage::kFloat ? reduced_stack.F32(k).data() : nullptr);
+          storage == core::StackStorage::kFloat ? reduced_stack.F32(k).data() : nullptr, stream.reduce_dct);
       if (dct) ++dct_count;
       progress.Advance();
     });
@@ -386,6 +406,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   }
   report["timings_s"]["lobe"] = Since(t);
   chosen.given_lobe = &lobe;
+  // Residual tiles small enough for the cache at this width.
+  chosen.linear.band_rows = std::max(1, std::min(chosen.linear.band_rows, stream.tile_pixels / width));
   const bool uniform_paper = UsesLobe(chosen.model) && chosen.lobe.mode == LobeFitOptions::Mode::kPaper &&
                              reduced_in.flat_normals && !band_ps && reduced_in.light_model == core::LightModel::kDirectional &&
                              !reduced_in.per_pixel_view;
@@ -445,6 +467,12 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     const float scale = dataset.exposure_scale.empty() ? 1.0f : static_cast<float>(dataset.exposure_scale[k]);
     readers[k] = core::ImageRowReader::Open(dataset.images[k], dataset.read, width, height, storage, scale);
   }
+  const int64_t mask_pixels = std::count(mask.begin(), mask.end(), uint8_t(1));
+  auto stride_for = [&](int64_t limit, int64_t at_least) {
+    return limit > 0 ? std::max<int64_t>(at_least, (mask_pixels + limit - 1) / limit) : at_least;
+  };
+  const int fit_stride = static_cast<int>(stride_for(stream.fit_metric_pixels, options.fit_metrics_stride));
+  const int held_stride = static_cast<int>(stride_for(stream.held_out_metric_pixels, 1));
   std::vector<ErrorStats> fit_stats(fit.size()), held_stats(held.size());
   for (std::size_t i = 0; i < fit.size(); ++i) fit_stats[i].light = fit[i];
   for (std::size_t i = 0; i < held.size(); ++i) held_stats[i].light = held[i];
@@ -542,10 +570,10 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     }
     tb = Clock::now();
     const Reconstructor recon(mf.material);
-    const auto fs = ScoreLights(recon, band_in, fit, threads, options.fit_metrics_stride);
+    const auto fs = ScoreLights(recon, band_in, fit, threads, fit_stride);
     for (std::size_t i = 0; i < fit.size(); ++i) fit_stats[i].Add(fs[i]);
     if (!held.empty()) {
-      const auto hs = ScoreLights(recon, band_in, held, threads, 1);
+      const auto hs = ScoreLights(recon, band_in, held, threads, held_stride);
       for (std::size_t i = 0; i < held.size(); ++i) held_stats[i].Add(hs[i]);
     }
     if (uniform_paper) {
@@ -588,7 +616,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   }
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
   report["metrics"] = StatsJson(fit_stats, held_stats);
-  report["metrics"]["fit_pixel_stride"] = options.fit_metrics_stride;
+  report["metrics"]["fit_pixel_stride"] = fit_stride;
+  report["metrics"]["held_out_pixel_stride"] = held_stride;
   if (uniform_paper) {
     double worst = 0;
     for (std::size_t i = 0; i < fit.size(); ++i)
@@ -604,6 +633,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
                          {"bands_fitted", summary.bands},
                          {"reduce", reduce},
                          {"reduce_jpeg_dct_images", dct_count.load()},
+                         {"residual_tile_rows", chosen.linear.band_rows},
                          {"compression", summary.compression},
                          {"preview_step", step},
                          {"in_memory_bytes_estimate", decision.in_memory_bytes},

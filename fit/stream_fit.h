@@ -59,8 +59,21 @@ struct StreamFitOptions {
   // or one of core::MaterialWriterOptions' names (zip, zips, rle, piz, none).
   std::string compression = "auto";
   int64_t zip_max_mib = 256;
+  // Pass 1 for JPEGs: the decoder's DCT scaling (true; block means of sRGB codes, so the image
+  // means the lobe sees are biased low by the texture's and noise's contrast — the report's
+  // streaming.lobe_means_max_rel_diff) or a full decode box-averaged in linear space (false;
+  // exact means, ~2x the pass-1 decode time).
+  bool reduce_dct = true;
   // HTML preview: material and shown lights point-sampled to at most this width (pixels).
   int preview_width = 512;
+  // Metrics: at most this many masked pixels per light are scored (every N-th; the fitted
+  // lights also by FitOptions::fit_metrics_stride). 0 = all. Rendering a sample costs ~100 ns,
+  // so scoring 41 lights on every pixel of 12 MP would cost as much as the fit.
+  int64_t fit_metric_pixels = int64_t(1) << 18;
+  int64_t held_out_metric_pixels = int64_t(1) << 20;
+  // Residual tiles (LinearFitOptions::band_rows) are capped at this many pixels, so that a
+  // tile's accumulators (64 B a pixel for phong+srf) stay in the core's L2 cache for wide images.
+  int tile_pixels = 4096;
 
   bool IsValid(std::string* why) const;
 };
