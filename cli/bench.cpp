@@ -3,6 +3,8 @@
 // against held-out relative MSE.
 #include <algorithm>
 #include <chrono>
+#include <ctime>
+#include <iomanip>
 #include <cmath>
 #include <iostream>
 #include <map>
@@ -21,7 +23,8 @@ namespace {
 struct TradeOptions {
   std::string dataset;
   std::string output = "trade";
-  std::vector<std::string> models = {"phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3"};
+  std::vector<std::string> models = {"auto", "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3", "lambert",
+                                     "phong+srf+albedo", "phong+srf2", "ward+srf", "multi-phong+srf"};
   std::vector<std::string> qualities = {"fast", "balanced", "best"};
   std::string normals = "auto";
   int holdout = 8;
@@ -31,7 +34,30 @@ struct TradeOptions {
 struct Row {
   std::string model, quality;
   double seconds, fit_rel_mse, held_rel_mse, held_psnr;
+  double held_rmse8 = 0, cpu_seconds = 0;
+  int bytes_per_pixel = 0;
+  std::string chosen;  // auto: the model it chose
+  bool pareto = false;
 };
+
+double CpuSeconds() { return double(std::clock()) / CLOCKS_PER_SEC; }
+
+// Pareto front over (fit time, bytes per pixel, held-out RMSE8): a row is on it when no other
+// row is at least as good in all three and better in one.
+void MarkPareto(std::vector<Row>* rows) {
+  for (auto& a : *rows) {
+    a.pareto = true;
+    for (const auto& b : *rows) {
+      if (&a == &b) continue;
+      const bool no_worse = b.seconds <= a.seconds && b.bytes_per_pixel <= a.bytes_per_pixel && b.held_rmse8 <= a.held_rmse8;
+      const bool better = b.seconds < a.seconds || b.bytes_per_pixel < a.bytes_per_pixel || b.held_rmse8 < a.held_rmse8;
+      if (no_worse && better) {
+        a.pareto = false;
+        break;
+      }
+    }
+  }
+}
 
 std::string Svg(const std::vector<Row>& rows, const std::string& title) {
   const double w = 720, h = 480, ml = 70, mr = 160, mt = 40, mb = 60;
@@ -87,7 +113,8 @@ void RunTrade(const TradeOptions& o) {
   const double decode = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::vector<Row> rows;
   std::ostringstream csv;
-  csv << "model,quality,fit_seconds,decode_seconds,fit_rel_mse,held_out_rel_mse,held_out_psnr_db\n";
+  csv << "model,quality,fit_seconds,decode_seconds,fit_rel_mse,held_out_rel_mse,held_out_psnr_db,held_out_rmse8,"
+         "cpu_seconds,bytes_per_pixel,chosen,pareto\n";
   for (const auto& m : o.models) {
     for (const auto& q : o.qualities) {
       fit::FitOptions options;
@@ -101,19 +128,40 @@ void RunTrade(const TradeOptions& o) {
       options.threads = o.threads;
       if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
       if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
+      const double cpu0 = CpuSeconds();
       const fit::FitResult r = fit::FitLoaded(dataset, stack, mask, options);
       Row row{m, q, r.summary.seconds, r.summary.fit.RelMse(), r.summary.held_out.RelMse(), r.summary.held_out.Psnr()};
+      row.held_rmse8 = r.summary.held_out.Rmse8();
+      row.cpu_seconds = CpuSeconds() - cpu0;
+      row.bytes_per_pixel = r.summary.report.value("bytes_per_pixel", 0);
+      row.chosen = r.summary.model;
       rows.push_back(row);
-      csv << m << "," << q << "," << row.seconds << "," << decode << "," << row.fit_rel_mse << "," << row.held_rel_mse
-          << "," << row.held_psnr << "\n";
       std::cout << m << " " << q << ": " << row.seconds << " s, held-out rel MSE " << 100 * row.held_rel_mse << "%"
                 << (options.auto_model ? " (chose " + r.summary.model + ")" : std::string()) << "\n";
     }
   }
+  MarkPareto(&rows);
+  std::ostringstream md;
+  md << "| model | quality | fit s (wall) | CPU s | B/px | held-out RMSE8 | held-out rel MSE | Pareto |\n"
+     << "|---|---|---|---|---|---|---|---|\n";
+  std::vector<const Row*> sorted;
+  for (const auto& r : rows) sorted.push_back(&r);
+  std::stable_sort(sorted.begin(), sorted.end(), [](const Row* a, const Row* b) { return a->held_rmse8 < b->held_rmse8; });
+  md.setf(std::ios::fixed);
+  for (const Row* r : sorted)
+    md << "| " << r->model << (r->model == "auto" ? " (" + r->chosen + ")" : std::string()) << " | " << r->quality
+       << " | " << std::setprecision(2) << r->seconds << " | " << r->cpu_seconds << " | " << r->bytes_per_pixel << " | "
+       << std::setprecision(3) << r->held_rmse8 << " | " << 100 * r->held_rel_mse << "% | " << (r->pareto ? "yes" : "")
+       << " |\n";
+  for (const auto& row : rows)
+    csv << row.model << "," << row.quality << "," << row.seconds << "," << decode << "," << row.fit_rel_mse << ","
+        << row.held_rel_mse << "," << row.held_psnr << "," << row.held_rmse8 << "," << row.cpu_seconds << ","
+        << row.bytes_per_pixel << "," << row.chosen << "," << (row.pareto ? 1 : 0) << "\n";
+  core::WriteFileAtomic(o.output + ".md", md.str());
   core::WriteFileAtomic(o.output + ".csv", csv.str());
   core::WriteFileAtomic(o.output + ".svg", Svg(rows, "photorig bench trade: " + dataset.root.filename().string() +
                                                          " (holdout " + std::to_string(o.holdout) + ")"));
-  std::cout << "wrote " << o.output << ".csv and " << o.output << ".svg (decode " << decode << " s, once)\n";
+  std::cout << md.str() << "wrote " << o.output << ".csv, .md and .svg (decode " << decode << " s, once)\n";
 }
 
 // photorig bench loo DATASET: leave-one-out over lights (relight-cli's protocol) for every model

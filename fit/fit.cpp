@@ -206,6 +206,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     if (sel.threads == 0) sel.threads = options.threads;
     sel.bits_per_sample = dataset.info.bits_per_sample;
     sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+    if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found)
+      sel.dark_variance = dn.variance, sel.dark_source = dn.source;
     const SelectSummary ss = SelectModel(in, fit, sel, options.lobe, options.linear);
     chosen.model = ss.chosen;
     report["selection"] = ss.ToJson();

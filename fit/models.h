@@ -41,6 +41,7 @@
 #include <vector>
 
 #include "core/material.h"
+#include "core/rti_basis.h"
 
 namespace photorig::fit {
 
@@ -102,29 +103,10 @@ nlohmann::json LobesToJson(const std::vector<BlinnPhongParams>& lobes);
 
 // --- bases -------------------------------------------------------------------------------------
 
-// PTM biquadratic basis at light (lx, ly): 6 terms.
-inline void PtmBasis(const float* l, float* b) {
-  const float u = l[0], v = l[1];
-  b[0] = u * u, b[1] = v * v, b[2] = u * v, b[3] = u, b[4] = v, b[5] = 1.0f;
-}
-
-// Hemispherical harmonics (Gautron et al. 2004) of order 2 (4 terms) or 3 (9 terms) at light l.
-inline void HshBasis(int order, const float* l, float* h) {
-  constexpr float kPi = 3.14159265358979f;
-  const float z = std::min(1.0f, std::max(0.0f, l[2]));  // cos θ, θ clamped to [0, 90°]
-  const float phi = std::atan2(l[1], l[0]);
-  const float t = std::sqrt(std::max(0.0f, z - z * z));
-  h[0] = 1.0f / std::sqrt(2.0f * kPi);
-  h[1] = std::sqrt(6.0f / kPi) * std::cos(phi) * t;
-  h[2] = std::sqrt(3.0f / (2.0f * kPi)) * (-1.0f + 2.0f * z);
-  h[3] = std::sqrt(6.0f / kPi) * std::sin(phi) * t;
-  if (order < 3) return;
-  h[4] = std::sqrt(30.0f / kPi) * std::cos(2.0f * phi) * (-z + z * z);
-  h[5] = std::sqrt(30.0f / kPi) * std::cos(phi) * (-1.0f + 2.0f * z) * t;
-  h[6] = std::sqrt(5.0f / (2.0f * kPi)) * (1.0f - 6.0f * z + 6.0f * z * z);
-  h[7] = std::sqrt(30.0f / kPi) * std::sin(phi) * (-1.0f + 2.0f * z) * t;
-  h[8] = std::sqrt(30.0f / kPi) * (-z + z * z) * std::sin(2.0f * phi);
-}
+// PTM biquadratic basis (6 terms) and hemispherical harmonics of order 2 (4) or 3 (9) at light
+// l: the one definition in core/rti_basis.h, shared with viewer/.
+using core::HshBasis;
+using core::PtmBasis;
 
 // Basis of a linear model (ptm*, hsh*) at light l; returns the term count.
 int LinearBasis(ModelKind kind, const float* l, float* out);

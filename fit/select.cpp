@@ -3,12 +3,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <iomanip>
 #include <sstream>
 
 #include <Eigen/Core>
 
+#include "core/capture_set.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/log.h"
 #include "fit/extended_models.h"
 #include "fit/residual_fit.h"
@@ -49,6 +52,37 @@ double QuantisationFloor(const FitInputs& in, const std::vector<int>& lights, co
       }
     }
   return signal > 0 ? noise / signal : 0.0;
+}
+
+// Noise floor from the dark-frame variance (stored units) plus quantisation, over the unsaturated
+// samples of `lights`: relative MSE Σσ²/ΣI² and the RMSE in 8-bit sRGB codes it causes (σ mapped
+// through the slope of the sRGB encode at each sample's value).
+void DarkFloor(const FitInputs& in, const std::vector<int>& lights, const SelectOptions& o, double* rel_mse,
+               double* rmse8) {
+  const double step = o.bits_per_sample >= 32 ? 0.0 : (o.bits_per_sample <= 8 ? 1.0 / 255.0 : 1.0 / 65535.0);
+  const bool srgb = o.bits_per_sample <= 8 && o.srgb;
+  double noise = 0, signal = 0, noise8 = 0;
+  int64_t count = 0;
+  for (int k : lights)
+    for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p) {
+      if (!in.mask[p]) continue;
+      float s[3];
+      for (int c = 0; c < 3; ++c) s[c] = in.Stored(k, p, c);
+      if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
+      for (int c = 0; c < 3; ++c) {
+        const double slope = srgb ? SrgbDecodeSlope(SrgbEncode(s[c])) : 1.0;
+        const double var = std::max(0.0, o.dark_variance[c]) + (slope * step) * (slope * step) / 12.0;
+        const double g = in.gain[k][c];
+        const double value = std::clamp(g * s[c], 0.0, 1.0);
+        const double enc = value <= 0.0031308 ? 12.92 : 1.055 / 2.4 * std::pow(value, 1.0 / 2.4 - 1.0);
+        noise += g * g * var;
+        signal += g * s[c] * g * s[c];
+        noise8 += 255.0 * 255.0 * enc * enc * g * g * var;
+        ++count;
+      }
+    }
+  *rel_mse = signal > 0 ? noise / signal : 0.0;
+  *rmse8 = count > 0 ? std::sqrt(noise8 / double(count)) : 0.0;
 }
 
 // Fold of each fitted light: k-means (deterministic farthest-point start, 20 rounds) on the
@@ -101,6 +135,61 @@ double Error(const ErrorStats& e, SelectOptions::Metric m) {
 
 }  // namespace
 
+DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint8_t>& mask) {
+  DarkNoise out;
+  if (dataset.format != core::DatasetFormat::kCaptureSet) return out;
+  const core::CaptureSet set = core::ReadCaptureSet(dataset.descriptor);
+  std::vector<std::string> names;
+  std::vector<core::Image> frames;
+  core::ReadOptions ro = dataset.read;
+  ro.channels = 3;
+  for (const core::CaptureFrame& f : set.frames) {
+    if (set.states[f.state].kind != "dark") continue;
+    const auto path = dataset.root / f.file;
+    if (!std::filesystem::is_regular_file(path)) continue;
+    core::Image img = core::ReadImage(path, ro);
+    if (img.width() != dataset.info.width || img.height() != dataset.info.height) continue;
+    frames.push_back(std::move(img));
+    names.push_back(set.states[f.state].name);
+  }
+  if (frames.empty()) return out;
+  const int w = frames[0].width(), h = frames[0].height();
+  const bool use_mask = mask.size() == std::size_t(w) * h;
+  std::array<double, 3> sum = {0, 0, 0}, sum2 = {0, 0, 0};
+  int64_t n = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (use_mask && !mask[std::size_t(y) * w + x]) continue;
+      for (int c = 0; c < 3; ++c) {
+        if (frames.size() >= 2) {
+          for (std::size_t i = 0; i + 1 < frames.size(); ++i) {
+            const double d = frames[i + 1].at(x, y, c) - frames[i].at(x, y, c);
+            sum2[c] += d * d / 2.0;
+          }
+        } else {
+          sum[c] += frames[0].at(x, y, c);
+          sum2[c] += double(frames[0].at(x, y, c)) * frames[0].at(x, y, c);
+        }
+      }
+      ++n;
+    }
+  if (n == 0) return out;
+  const double pairs = frames.size() >= 2 ? double(frames.size() - 1) : 1.0;
+  for (int c = 0; c < 3; ++c) {
+    out.variance[c] = frames.size() >= 2 ? sum2[c] / (double(n) * pairs)
+                                         : std::max(0.0, sum2[c] / n - (sum[c] / n) * (sum[c] / n));
+  }
+  out.found = true;
+  out.frames = int(frames.size());
+  std::ostringstream s;
+  s << frames.size() << " dark frame" << (frames.size() > 1 ? "s" : "") << " (";
+  for (std::size_t i = 0; i < names.size(); ++i) s << (i ? ", " : "") << names[i];
+  s << "): " << (frames.size() >= 2 ? "temporal variance of consecutive differences" : "spatial variance (upper bound)")
+    << ", sigma " << std::sqrt(out.variance[1]) * 255.0 << "/255 (green)";
+  out.source = s.str();
+  return out;
+}
+
 bool SelectOptions::IsValid(std::string* why) const {
   auto fail = [&](const std::string& m) {
     if (why) *why = m;
@@ -149,6 +238,7 @@ nlohmann::json SelectSummary::ToJson() const {
   j["noise_floor"] = noise_floor;
   j["noise_floor_source"] = noise_floor_source;
   j["seconds"] = seconds;
+  if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores)
     c.push_back({{"model", ModelName(e.kind)}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
@@ -204,6 +294,21 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   LinearFitOptions linear = linear_options;
   if (linear.threads == 0) linear.threads = options.threads;
 
+  // multi-phong+srf: its number of lobes is chosen once, by its own cross-validation over the
+  // fitted lights (as the final fit will), and kept fixed in the folds below (cost: k lobe fits
+  // per fold instead of the whole choice).
+  MultiLobeOptions multi = options.multi;
+  if (multi.lobes == 0 && std::find(candidates.begin(), candidates.end(), ModelKind::kMultiPhongSrf) != candidates.end()) {
+    ExtendedFitOptions eo;
+    eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
+    eo.threads = options.threads;
+    core::Material mat = NewMaterial(ModelKind::kMultiPhongSrf, sub);
+    const ExtendedFitSummary es = FitExtendedModel(sub, fit_lights, eo, &mat);
+    multi.lobes = std::max(1, es.lobes);
+    out.multi_lobes = multi.lobes;
+    out.multi_why = es.why;
+  }
+
   for (int f = 0; f < folds; ++f) {
     std::vector<int> train, val;
     for (int i = 0; i < n; ++i) (fold_of[i] == f ? val : train).push_back(fit_lights[i]);
@@ -222,7 +327,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       if (UsesLobe(sc.kind)) mat.params.update(lobe_params.ToJson());
       if (IsExtendedModel(sc.kind)) {
         ExtendedFitOptions eo;
-        eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
+        eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = multi;
         eo.threads = options.threads;
         eo.phong_start = &lobe_params;
         FitExtendedModel(sub, train, eo, &mat);
@@ -238,16 +343,24 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   }
 
   // Noise floor.
-  out.noise_floor = QuantisationFloor(sub, fit_lights, options);
-  std::ostringstream src;
-  src << "no repeated or dark frames in this dataset: quantisation of " << options.bits_per_sample << "-bit"
-      << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
-  out.noise_floor_source = src.str();
-
   const SelectOptions::Metric metric = options.metric;
-  // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones).
-  if (metric == SelectOptions::Metric::kRmse8)
-    out.noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
+  const bool dark = options.dark_variance[0] >= 0;
+  if (dark) {
+    double rel = 0, rmse8 = 0;
+    DarkFloor(sub, fit_lights, options, &rel, &rmse8);
+    out.noise_floor = metric == SelectOptions::Metric::kRmse8 ? rmse8 : rel;
+    out.noise_floor_source = options.dark_source + " plus quantisation of " +
+                             std::to_string(options.bits_per_sample) + "-bit samples";
+  } else {
+    out.noise_floor = QuantisationFloor(sub, fit_lights, options);
+    std::ostringstream src;
+    src << "no repeated or dark frames in this dataset: quantisation of " << options.bits_per_sample << "-bit"
+        << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
+    out.noise_floor_source = src.str();
+    // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones).
+    if (metric == SelectOptions::Metric::kRmse8)
+      out.noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
+  }
   out.metric = metric == SelectOptions::Metric::kRmse8 ? "rmse_srgb8" : "rel_mse";
   std::stable_sort(scores.begin(), scores.end(), [metric](const CandidateScore& a, const CandidateScore& b) {
     if (a.eligible != b.eligible) return a.eligible;

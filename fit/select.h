@@ -20,10 +20,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "core/dataset.h"
 #include "fit/extended_models.h"
 #include "fit/inputs.h"
 #include "fit/linear_fit.h"
@@ -65,6 +67,10 @@ struct SelectOptions {
   // coded: the quantisation noise floor.
   int bits_per_sample = 16;
   bool srgb = true;
+  // Temporal noise variance per channel of the stored (normalised) samples, from the dataset's
+  // dark frames (EstimateDarkNoise); negative = unknown (quantisation floor only).
+  std::array<double, 3> dark_variance = {-1, -1, -1};
+  std::string dark_source;  // where dark_variance came from (for the report)
   // Options of the extended candidates (ward+srf, multi-phong+srf) inside each fold.
   WardFitOptions ward;
   MultiLobeOptions multi;
@@ -96,11 +102,25 @@ struct SelectSummary {
   double noise_floor = 0;              // relative MSE
   std::string noise_floor_source;
   std::string why;                     // one sentence: why the chosen model
+  int multi_lobes = 0;                 // multi-phong+srf: lobes used in the folds (0 = not a candidate)
+  std::string multi_why;
   double seconds = 0;
 
   std::string BriefReport() const;     // several lines: the table and the reason
   nlohmann::json ToJson() const;
 };
+
+// Noise of a capture set's dark frames (states of kind "dark" with a frame; docs/formats.md):
+// with two or more, the temporal variance σ² = mean((d_i − d_j)²)/2 over the masked pixels of
+// consecutive pairs (fixed-pattern offsets cancel); with one, its spatial variance over the
+// mask (an upper bound: fixed pattern included). In stored normalised units, per channel.
+struct DarkNoise {
+  bool found = false;
+  std::array<double, 3> variance = {0, 0, 0};
+  int frames = 0;
+  std::string source;  // e.g. "2 dark frames (dark-start, dark-end): temporal variance"
+};
+DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint8_t>& mask);
 
 // Scores the candidates on `inputs` (normals already estimated) over `fit_lights`.
 // `lobe` and `linear` are the fit options used for every candidate.

@@ -5,6 +5,8 @@
 #include <sstream>
 
 #include "core/blinn_phong.h"
+#include "core/rti_basis.h"
+#include "core/ward.h"
 #include "core/error.h"
 
 namespace photorig::viewer {
@@ -39,6 +41,8 @@ const char* ModelName(Model model) {
     case Model::kLambert: return "lambert";
     case Model::kPhongSrfAlbedo: return "phong+srf+albedo";
     case Model::kPhongSrf2: return "phong+srf2";
+    case Model::kWardSrf: return "ward+srf";
+    case Model::kMultiPhongSrf: return "multi-phong+srf";
   }
   return "?";
 }
@@ -52,7 +56,8 @@ std::optional<Model> ParseModel(const std::string& name) {
 
 std::vector<Model> AllModels() {
   return {Model::kPhongSrf, Model::kPhong,   Model::kPtm,           Model::kPtmLrgb, Model::kHsh2,
-          Model::kHsh3,     Model::kLambert, Model::kPhongSrfAlbedo, Model::kPhongSrf2};
+          Model::kHsh3,     Model::kLambert, Model::kPhongSrfAlbedo, Model::kPhongSrf2,
+          Model::kWardSrf,  Model::kMultiPhongSrf};
 }
 
 bool IsPhong(Model model) {
@@ -114,31 +119,20 @@ std::vector<std::string> CoefficientChannels(Model model) {
       for (const char* c : kColour)
         for (int j = 0; j < 6; ++j) names.push_back(std::string("q.") + c + "." + std::to_string(j));
       break;
+    case Model::kWardSrf:
+    case Model::kMultiPhongSrf:
+      for (const char* c : kColour)
+        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
+      if (model == Model::kMultiPhongSrf) names.push_back("label");
+      break;
   }
   return names;
 }
 
-void PtmBasis(const float* l, float* b) {
-  const float u = l[0], v = l[1];
-  b[0] = u * u, b[1] = v * v, b[2] = u * v, b[3] = u, b[4] = v, b[5] = 1.0f;
-}
+// One definition of the bases for fit/ and viewer/ (core/rti_basis.h).
+void PtmBasis(const float* l, float* b) { core::PtmBasis(l, b); }
 
-void HshBasis(int order, const float* l, float* h) {
-  constexpr float kPi = 3.14159265358979f;
-  const float z = std::min(1.0f, std::max(0.0f, l[2]));  // cos θ, θ clamped to [0, 90°]
-  const float phi = std::atan2(l[1], l[0]);
-  const float t = std::sqrt(std::max(0.0f, z - z * z));
-  h[0] = 1.0f / std::sqrt(2.0f * kPi);
-  h[1] = std::sqrt(6.0f / kPi) * std::cos(phi) * t;
-  h[2] = std::sqrt(3.0f / (2.0f * kPi)) * (-1.0f + 2.0f * z);
-  h[3] = std::sqrt(6.0f / kPi) * std::sin(phi) * t;
-  if (order < 3) return;
-  h[4] = std::sqrt(30.0f / kPi) * std::cos(2.0f * phi) * (-z + z * z);
-  h[5] = std::sqrt(30.0f / kPi) * std::cos(phi) * (-1.0f + 2.0f * z) * t;
-  h[6] = std::sqrt(5.0f / (2.0f * kPi)) * (1.0f - 6.0f * z + 6.0f * z * z);
-  h[7] = std::sqrt(30.0f / kPi) * std::sin(phi) * (-1.0f + 2.0f * z) * t;
-  h[8] = std::sqrt(30.0f / kPi) * (-z + z * z) * std::sin(2.0f * phi);
-}
+void HshBasis(int order, const float* l, float* h) { core::HshBasis(order, l, h); }
 
 void LightBasis(Model model, const float* l, float* out) {
   switch (model) {
@@ -205,6 +199,36 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
     out.lobe.ks = ReadTriple(params, "ks", source);
     out.lobe.n = ReadTriple(params, "n", source);
     for (float& n : out.lobe.n) n = static_cast<float>(core::ClampExponent(double(n)));
+  }
+  if (*model == Model::kWardSrf) {  // fit/models.h WardParams
+    if (!params.contains("ward") || !params["ward"].is_object())
+      core::ThrowInput(source, 0, "material params: 'ward' must be an object {kd, ks, alpha_x, alpha_y, phi_rad}");
+    const auto& w = params["ward"];
+    out.lobe.kd = ReadTriple(w, "kd", source);
+    out.lobe.ks = ReadTriple(w, "ks", source);
+    for (int i = 0; i < 3; ++i) {
+      const char* key = i == 0 ? "alpha_x" : (i == 1 ? "alpha_y" : "phi_rad");
+      if (!w.contains(key) || !w[key].is_number() || !std::isfinite(w[key].get<double>()))
+        core::ThrowInput(source, 0, std::string("material params 'ward': '") + key + "' must be a finite number");
+      out.ward[i] = w[key].get<float>();
+    }
+    for (int i = 0; i < 2; ++i) out.ward[i] = float(core::ClampWardAlpha(double(out.ward[i])));
+  }
+  if (*model == Model::kMultiPhongSrf) {  // fit/models.h LobesFromJson
+    if (!params.contains("lobes") || !params["lobes"].is_array() || params["lobes"].empty() ||
+        params["lobes"].size() > 4)
+      core::ThrowInput(source, 0, "material params: 'lobes' must be an array of 1..4 objects {kd, ks, n}");
+    for (const auto& l : params["lobes"]) {
+      Lobe lobe;
+      lobe.kd = ReadTriple(l, "kd", source);
+      lobe.ks = ReadTriple(l, "ks", source);
+      lobe.n = ReadTriple(l, "n", source);
+      for (float& n : lobe.n) n = static_cast<float>(core::ClampExponent(double(n)));
+      if (l.contains("lobe") && l["lobe"].is_boolean() && !l["lobe"].get<bool>()) lobe.ks = {0, 0, 0};
+      out.lobes.push_back(lobe);
+    }
+    while (out.lobes.size() < 4) out.lobes.push_back(out.lobes.back());
+    out.lobe = out.lobes[0];
   }
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     const auto v = ReadTriple(params, "view", source);

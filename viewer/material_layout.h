@@ -15,7 +15,11 @@
 
 namespace photorig::viewer {
 
-enum class Model { kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2 };
+enum class Model {
+  kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2,
+  kWardSrf,        // Ward lobe (core/ward.h) + s·H; params "ward"
+  kMultiPhongSrf,  // one Blinn-Phong lobe per "label" + s·H; params "lobes"
+};
 
 // "phong+srf" (also "paper"), "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3", "lambert",
 // "phong+srf+albedo", "phong+srf2".
@@ -66,7 +70,9 @@ struct PackedMaterial {
   int downsample = 1;                     // factor applied (1, 2, 4, ...)
   int coefficients = 0;                   // number of coefficient slots (without the mask)
   std::vector<std::vector<float>> planes; // RGBA, row 0 = the material's row 0 (top)
-  Lobe lobe;                              // Phong models only
+  Lobe lobe;                              // Phong models only (ward+srf: kd, ks)
+  std::array<float, 3> ward = {0.2f, 0.2f, 0.0f};  // ward+srf: alpha_x, alpha_y, phi (rad)
+  std::vector<Lobe> lobes;                // multi-phong+srf: 4, the last repeated past the file's count
   std::array<float, 3> view = {0, 0, 1};  // params "view" (unit)
   std::optional<PixelCamera> camera;
   // Set when every masked pixel has the same normal (a flat sample, the paper's setting):

@@ -297,6 +297,19 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glUniform3fv(u.kd, 1, material_.lobe.kd.data());
   glUniform3fv(u.ks, 1, material_.lobe.ks.data());
   glUniform3fv(u.n, 1, material_.lobe.n.data());
+  if (material_.model == Model::kWardSrf)
+    glUniform3fv(glGetUniformLocation(program.id, "u_ward"), 1, material_.ward.data());
+  if (!material_.lobes.empty()) {  // multi-phong+srf: one lobe per label (4, padded)
+    float lkd[12], lks[12], ln[12];
+    for (int i = 0; i < 4; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const Lobe& lobe = material_.lobes[std::min<std::size_t>(std::size_t(i), material_.lobes.size() - 1)];
+        lkd[3 * i + c] = lobe.kd[c], lks[3 * i + c] = lobe.ks[c], ln[3 * i + c] = lobe.n[c];
+      }
+    glUniform3fv(glGetUniformLocation(program.id, "u_lobe_kd"), 4, lkd);
+    glUniform3fv(glGetUniformLocation(program.id, "u_lobe_ks"), 4, lks);
+    glUniform3fv(glGetUniformLocation(program.id, "u_lobe_n"), 4, ln);
+  }
   glUniform1fv(u.basis, 9, k.basis.data());
   glUniform1f(u.exposure, std::exp2(settings.exposure_ev));
   glUniform1f(u.residual_gain, settings.residual_gain);

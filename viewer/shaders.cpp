@@ -30,6 +30,10 @@ uniform vec3 u_flat_normal;
 uniform vec3 u_kd;
 uniform vec3 u_ks;
 uniform vec3 u_n;
+uniform vec3 u_ward;         // ward+srf: alpha_x, alpha_y, phi (core/ward.h)
+uniform vec3 u_lobe_kd[4];   // multi-phong+srf: the lobe of each label
+uniform vec3 u_lobe_ks[4];
+uniform vec3 u_lobe_n[4];
 uniform float u_basis[9];    // light basis of ptm / hsh, once per frame
 uniform float u_exposure_scale;  // 2^EV
 uniform float u_residual_gain;
@@ -55,6 +59,28 @@ vec3 BlinnPhong(vec3 n, vec3 l, vec3 h) {
   if (!(nl > 0.0)) return vec3(0.0);
   float nh = dot(n, h);
   return u_kd * nl + u_ks * vec3(ClampedPow(nh, u_n.r), ClampedPow(nh, u_n.g), ClampedPow(nh, u_n.b));
+}
+
+// core/ward.h, guard for guard: tangent from the global angle, projected onto the plane ⊥ N.
+vec3 WardLobe(vec3 n, vec3 l, vec3 v, vec3 h) {
+  float nl = dot(n, l);
+  if (!(nl > 0.0)) return vec3(0.0);
+  vec3 t = vec3(cos(u_ward.z), sin(u_ward.z), 0.0);
+  vec3 px = t - dot(t, n) * n;
+  if (!(dot(px, px) > 1e-8)) {
+    t = vec3(-sin(u_ward.z), cos(u_ward.z), 0.0);
+    px = t - dot(t, n) * n;
+  }
+  vec3 x = px * (1.0 / sqrt(dot(px, px)));
+  vec3 y = cross(n, x);
+  float hn = dot(h, n);
+  float spec = 0.0;
+  if (hn > 0.0) {
+    float ax = dot(h, x) / u_ward.x, ay = dot(h, y) / u_ward.y;
+    float e = (ax * ax + ay * ay) / (hn * hn);
+    if (!(e > 60.0)) spec = sqrt(nl / max(dot(n, v), 0.05)) * exp(-e);
+  }
+  return u_kd * nl + u_ks * spec;
 }
 
 void PtmBasis(vec3 l, out float b[9]) {
@@ -157,6 +183,20 @@ void main() {
              dot(vec3(COEF(6), COEF(7), COEF(8)), H));
 #endif
   f = fr + res;
+#elif MODEL_WARD_SRF || MODEL_MULTI_PHONG_SRF
+#if MODEL_WARD_SRF
+  fr = WardLobe(N, L, V, H);
+#else
+  int lab = clamp(int(floor(COEF(9) + 0.5)), 0, 3);
+  float nl = dot(N, L);
+  float nh = dot(N, H);
+  vec3 ln = u_lobe_n[lab];
+  fr = nl > 0.0 ? u_lobe_kd[lab] * nl + u_lobe_ks[lab] * vec3(ClampedPow(nh, ln.r), ClampedPow(nh, ln.g), ClampedPow(nh, ln.b))
+                : vec3(0.0);
+#endif
+  res = vec3(dot(vec3(COEF(0), COEF(1), COEF(2)), H), dot(vec3(COEF(3), COEF(4), COEF(5)), H),
+             dot(vec3(COEF(6), COEF(7), COEF(8)), H));
+  f = fr + res;
 #elif MODEL_LAMBERT || MODEL_PHONG_SRF_ALBEDO || MODEL_PHONG_SRF2
   float bas[9];
 #if FLAT && !SPHERE && !PER_PIXEL_VIEW && !NAIVE
@@ -232,6 +272,8 @@ const char* ModelDefine(Model model) {
     case Model::kLambert: return "MODEL_LAMBERT";
     case Model::kPhongSrfAlbedo: return "MODEL_PHONG_SRF_ALBEDO";
     case Model::kPhongSrf2: return "MODEL_PHONG_SRF2";
+    case Model::kWardSrf: return "MODEL_WARD_SRF";
+    case Model::kMultiPhongSrf: return "MODEL_MULTI_PHONG_SRF";
   }
   return "MODEL_UNKNOWN";
 }

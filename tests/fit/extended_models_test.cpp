@@ -8,7 +8,10 @@
 #include <ceres/gradient_checker.h>
 
 #include <cmath>
+#include <random>
 
+#include "core/capture_set.h"
+#include "core/image_io.h"
 #include "core/ward.h"
 #include "fit/extended_models.h"
 #include "fit/fit.h"
@@ -202,6 +205,63 @@ TEST(ExtendedModelsTest, OptionsAreValidated) {
   EXPECT_TRUE(w.IsValid(&why)) << why;
   w.phi_starts = 0;
   EXPECT_FALSE(w.IsValid(&why));
+}
+
+TEST(ExtendedModelsTest, AutoChoosesTheLobeTheSampleNeeds) {
+  // Brushed sample: ward+srf; two materials: multi-phong+srf (against the paper's model and PTM).
+  for (bool brushed : {true, false}) {
+    const testing::Synthetic syn = brushed ? MakeBrushed(40, 0.001) : MakeTwoMaterials();
+    FitOptions o = Named(ModelKind::kPhongSrf);
+    o.auto_model = true;
+    o.select.folds = 4;
+    o.select.max_pixels = 400;
+    o.select.candidates = {ModelKind::kPhongSrf, ModelKind::kPtm, ModelKind::kWardSrf, ModelKind::kMultiPhongSrf};
+    const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+    const auto& sel = r.summary.report["selection"];
+    EXPECT_EQ(r.summary.model, brushed ? "ward+srf" : "multi-phong+srf") << sel["brief"].get<std::string>();
+  }
+}
+
+TEST(DarkNoiseTest, TemporalVarianceOfDarkFramesIgnoresTheFixedPattern) {
+  photorig::testing::TempDir dir;
+  const int w = 40, h = 30;
+  const double sigma = 0.01;
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0.0, 1.0);
+  core::CaptureSet set;
+  set.camera.width = w, set.camera.height = h;
+  for (int i = 0; i < 2; ++i) {
+    core::CaptureState st;
+    st.name = i == 0 ? "dark-start" : "dark-end";
+    st.kind = "dark";
+    set.states.push_back(st);
+    core::Image img(w, h, 3, 0.0f);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        for (int c = 0; c < 3; ++c)  // fixed pattern (the same in both) + temporal noise
+          img.at(x, y, c) = float(0.05 + 0.02 * ((x * 7 + y * 3) % 5) + sigma * g(rng));
+    std::filesystem::create_directories(dir.path() / "frames");
+    core::WriteOptions wo;
+    wo.bits = 16;
+    core::WriteImage(dir.path() / "frames" / (st.name + ".png"), img.view(), wo);
+    core::CaptureFrame f;
+    f.state = i;
+    f.file = "frames/" + st.name + ".png";
+    set.frames.push_back(f);
+  }
+  core::WriteCaptureSet(dir.path(), set);
+  core::Dataset d;
+  d.format = core::DatasetFormat::kCaptureSet;
+  d.root = dir.path();
+  d.descriptor = dir.path() / "capture.json";
+  d.info.width = w, d.info.height = h;
+  const DarkNoise dn = EstimateDarkNoise(d, std::vector<uint8_t>(std::size_t(w) * h, 1));
+  ASSERT_TRUE(dn.found);
+  EXPECT_EQ(dn.frames, 2);
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(std::sqrt(dn.variance[c]), sigma, 0.15 * sigma) << dn.source;
+  // Not a capture set: nothing found (the quantisation floor is used).
+  d.format = core::DatasetFormat::kLp;
+  EXPECT_FALSE(EstimateDarkNoise(d, {}).found);
 }
 
 }  // namespace

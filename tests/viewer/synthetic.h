@@ -2,11 +2,13 @@
 // Synthetic materials for the viewer tests: every model, flat or per-pixel normals, with or
 // without a perspective camera, deterministic pseudo-random maps (no data files needed).
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
 
 #include "core/blinn_phong.h"
+#include "core/ward.h"
 #include "core/image.h"
 #include "core/material.h"
 #include "viewer/material_layout.h"
@@ -53,6 +55,8 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
           case Model::kLambert: v = 0.6f + 0.3f * u(rng); break;
           case Model::kPhongSrfAlbedo: v = (i % 4 == 3) ? 0.3f + 0.1f * u(rng) : 0.15f * u(rng); break;
           case Model::kPhongSrf2: v = 0.15f * u(rng); break;
+          case Model::kWardSrf: v = 0.15f * u(rng); break;
+          case Model::kMultiPhongSrf: v = i < 9 ? 0.15f * u(rng) : float((x + 2 * y) % 3); break;
           default: v = (i % BasisTerms(o.model) == 0) ? 1.0f + 0.2f * u(rng) : 0.3f * u(rng); break;
         }
         m.at(x, y, 4 + i) = v;
@@ -67,6 +71,13 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
     m.params["n"] = {12.0, 25.0, 60.0};
     m.params["lobe"] = true;
   }
+  if (o.model == Model::kWardSrf)
+    m.params["ward"] = {{"kd", {0.45, 0.40, 0.30}}, {"ks", {0.5, 0.6, 0.7}}, {"alpha_x", 0.35}, {"alpha_y", 0.12},
+                        {"phi_rad", 0.6}};
+  if (o.model == Model::kMultiPhongSrf)
+    m.params["lobes"] = {{{"kd", {0.55, 0.45, 0.35}}, {"ks", {0.3, 0.35, 0.4}}, {"n", {12.0, 25.0, 60.0}}, {"lobe", true}},
+                         {{"kd", {0.2, 0.5, 0.3}}, {"ks", {0.6, 0.5, 0.4}}, {"n", {80.0, 80.0, 80.0}}, {"lobe", true}},
+                         {{"kd", {0.7, 0.2, 0.1}}, {"ks", {0.1, 0.1, 0.1}}, {"n", {4.0, 4.0, 4.0}}, {"lobe", true}}};
   if (o.camera) {
     // Looking straight down from 300 mm, slightly off-centre principal point.
     m.params["camera"] = {{"fx", 60.0}, {"fy", 62.0}, {"cx", o.width * 0.45}, {"cy", o.height * 0.55},
@@ -109,7 +120,18 @@ inline core::Image ReferenceRender(const core::Material& m, const std::array<flo
       float a[27];
       for (int i = 0; i < coefs; ++i) a[i] = m.at(x, y, 4 + i);
       float rgb[3] = {0, 0, 0};
-      if (IsResidualModel(model)) {
+      if (model == Model::kWardSrf || model == Model::kMultiPhongSrf) {
+        float h[3];
+        core::HalfVector(l.data(), v.data(), h);
+        const float nl = core::Dot3(n, l.data()), nh = core::Dot3(n, h);
+        const int lab = model == Model::kMultiPhongSrf ? std::clamp(int(std::lround(a[9])), 0, 3) : 0;
+        for (int c = 0; c < 3; ++c) {
+          rgb[c] = model == Model::kWardSrf
+                       ? core::Ward(n, l.data(), v.data(), p.lobe.kd[c], p.lobe.ks[c], p.ward[0], p.ward[1], p.ward[2])
+                       : core::BlinnPhongFromCosines(nl, nh, p.lobes[lab].kd[c], p.lobes[lab].ks[c], p.lobes[lab].n[c]);
+          rgb[c] = core::SrfReconstruct(rgb[c], a + 3 * c, h);
+        }
+      } else if (IsResidualModel(model)) {
         float h[3], r[6];
         core::HalfVector(l.data(), v.data(), h);
         ResidualBasis(model, n, l.data(), h, r);
