@@ -40,6 +40,10 @@ photorig_require(OpenImageIO_FOUND "OpenImageIO" "libopenimageio-dev")
 find_package(JPEG QUIET)
 photorig_require(JPEG_FOUND "libjpeg" "libjpeg-dev")
 
+# libpng, directly: core/image_io.cpp decodes 8/16-bit PNGs row by row (LoadStack's hot path).
+find_package(PNG QUIET)
+photorig_require(PNG_FOUND "libpng" "libpng-dev")
+
 find_package(glfw3 3.3 QUIET)
 photorig_require(glfw3_FOUND "GLFW 3.3" "libglfw3-dev")
 pkg_check_modules(EPOXY QUIET IMPORTED_TARGET epoxy)

@@ -4,4 +4,4 @@ photorig_add_library(NAME photorig_core
     json_util.cpp lights.cpp log.cpp material.cpp progress.cpp text_reader.cpp
     image_stream.cpp material_writer.cpp
   PUBLIC_LINK Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE_LINK OpenImageIO::OpenImageIO JPEG::JPEG)
+  PRIVATE_LINK OpenImageIO::OpenImageIO JPEG::JPEG PNG::PNG)

@@ -300,22 +300,40 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
   Progress progress("decode", static_cast<int64_t>(indices.size()), popts);
   ReadOptions read = dataset.read;
   read.channels = options.channels;
+  const int row_begin = std::clamp(options.row_begin, 0, dataset.info.height);
+  const int row_end = options.row_end < 0 ? dataset.info.height : std::clamp(options.row_end, row_begin, dataset.info.height);
   ParallelFor(static_cast<int>(indices.size()), options.threads, [&](int i, int) {
     const int k = indices[i];
     PHOTORIG_CHECK_LT(k, dataset.size());
     if (storage == StackStorage::kUInt16) {
-      ReadImageInto(dataset.images[k], read, stack.U16(i));
+      ReadImageRowsInto(dataset.images[k], read, stack.U16(i), row_begin, row_end);
     } else {
       Image image = ReadImage(dataset.images[k], read);
       auto out = stack.F32(i);
       if (image.width() != out.width() || image.height() != out.height())
         ThrowInput(dataset.images[k], 0, "image size differs from the set's");
       const float scale = static_cast<float>(dataset.exposure_scale.empty() ? 1.0 : dataset.exposure_scale[k]);
-      for (std::size_t j = 0; j < image.size(); ++j) out.data()[j] = image.data()[j] * scale;
+      const std::size_t row_values = std::size_t(image.width()) * image.channels();
+      for (std::size_t j = row_begin * row_values; j < row_end * row_values; ++j) out.data()[j] = image.data()[j] * scale;
     }
     progress.Advance();
   });
   return stack;
+}
+
+void MaskRows(const std::vector<uint8_t>& mask, int width, int* row_begin, int* row_end) {
+  PHOTORIG_CHECK(width > 0);
+  const int height = static_cast<int>(mask.size() / std::size_t(width));
+  *row_begin = *row_end = 0;
+  bool any = false;
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* m = &mask[std::size_t(y) * width];
+    if (std::any_of(m, m + width, [](uint8_t v) { return v != 0; })) {
+      if (!any) *row_begin = y;
+      *row_end = y + 1;
+      any = true;
+    }
+  }
 }
 
 std::vector<uint8_t> LoadMask(const Dataset& dataset) {

@@ -77,6 +77,11 @@ struct LoadStackOptions {
   // Storage: 16-bit for 8/16-bit files of one exposure, float for float files or when the
   // exposures differ (Dataset::exposure_scale is applied in float storage only), unless forced.
   std::optional<StackStorage> storage;
+  // Decode only rows [row_begin, row_end) of every image (row_end < 0: through the last row);
+  // the stack's other rows stay 0. PNGs stop decoding after row_end - 1, so a fit that reads
+  // only its mask's bounding rows (MaskRows) passes them here and decodes less.
+  int row_begin = 0;
+  int row_end = -1;
 };
 
 // Decodes the selected images in parallel into one stack (normalised linear values, exposure
@@ -86,5 +91,9 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options = {
 // The mask as one byte per pixel (1 = sample), all ones when the dataset has none.
 // InputError when the mask's size differs from the images'.
 std::vector<uint8_t> LoadMask(const Dataset& dataset);
+
+// The bounding rows [*row_begin, *row_end) of the set pixels of a width-wide mask
+// (both 0 when none is set).
+void MaskRows(const std::vector<uint8_t>& mask, int width, int* row_begin, int* row_end);
 
 }  // namespace photorig::core

@@ -2,10 +2,14 @@
 
 #include <OpenImageIO/imagebuf.h>
 #include <OpenImageIO/imageio.h>
+#include <png.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <csetjmp>
+#include <cstdio>
+#include <cstring>
 #include <vector>
 
 #include "core/fs.h"
@@ -76,6 +80,79 @@ void Remap(const T* in, int in_channels, T* out, int out_channels, std::size_t p
   }
 }
 
+// libpng directly, for the common case of LoadStack (8/16-bit grey or RGB PNG, no alpha, not
+// interlaced): OIIO's PNG path decodes the whole image into its own buffer and converts it
+// again (about twice libpng's own time, measured on diligent_ball), and cannot stop after the
+// last row wanted. libpng reports errors by longjmp: every libpng call sits in a method whose
+// only locals are trivial, and C++ objects live outside them.
+class PngRows {
+ public:
+  PngRows() = default;
+  PngRows(const PngRows&) = delete;
+  PngRows& operator=(const PngRows&) = delete;
+  ~PngRows() {
+    if (png_) png_destroy_read_struct(&png_, info_ ? &info_ : nullptr, nullptr);
+    if (file_) std::fclose(file_);
+  }
+
+  // Opens the file and reads its header. False when it is not a PNG this path takes (the
+  // caller falls back to OIIO, which reports any error).
+  bool Open(const char* path) {
+    file_ = std::fopen(path, "rb");
+    if (!file_) return false;
+    std::setvbuf(file_, nullptr, _IOFBF, 1 << 16);
+    unsigned char sig[8];
+    if (std::fread(sig, 1, 8, file_) != 8 || png_sig_cmp(sig, 0, 8) != 0) return false;
+    png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, this, &PngRows::OnError, &PngRows::OnWarning);
+    if (!png_) return false;
+    info_ = png_create_info_struct(png_);
+    if (!info_) return false;
+    if (setjmp(png_jmpbuf(png_))) return false;
+    png_init_io(png_, file_);
+    png_set_sig_bytes(png_, 8);
+    png_read_info(png_, info_);
+    width_ = static_cast<int>(png_get_image_width(png_, info_));
+    height_ = static_cast<int>(png_get_image_height(png_, info_));
+    bits_ = png_get_bit_depth(png_, info_);
+    const int type = png_get_color_type(png_, info_);
+    if (png_get_interlace_type(png_, info_) != PNG_INTERLACE_NONE) return false;
+    if (bits_ != 8 && bits_ != 16) return false;
+    if (type != PNG_COLOR_TYPE_GRAY && type != PNG_COLOR_TYPE_RGB) return false;
+    if (png_get_valid(png_, info_, PNG_INFO_tRNS)) return false;  // alpha: OIIO associates it
+    channels_ = type == PNG_COLOR_TYPE_RGB ? 3 : 1;
+    if (bits_ == 16) png_set_swap(png_);  // PNG is big-endian
+    png_read_update_info(png_, info_);
+    return png_get_rowbytes(png_, info_) == std::size_t(width_) * channels_ * (bits_ / 8);
+  }
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int bits() const { return bits_; }
+  int channels() const { return channels_; }
+  const char* error() const { return error_; }
+
+  // Decodes the next row into `row` (rowbytes); false on a corrupt or truncated file.
+  bool ReadRow(unsigned char* row) {
+    if (setjmp(png_jmpbuf(png_))) return false;
+    png_read_row(png_, row, nullptr);
+    return true;
+  }
+
+ private:
+  static void OnError(png_structp png, png_const_charp message) {
+    auto* self = static_cast<PngRows*>(png_get_error_ptr(png));
+    std::snprintf(self->error_, sizeof(self->error_), "%s", message);
+    longjmp(png_jmpbuf(png), 1);
+  }
+  static void OnWarning(png_structp, png_const_charp) {}
+
+  std::FILE* file_ = nullptr;
+  png_structp png_ = nullptr;
+  png_infop info_ = nullptr;
+  int width_ = 0, height_ = 0, bits_ = 0, channels_ = 0;
+  char error_[256] = "unknown libpng error";
+};
+
 }  // namespace
 
 const char* ToString(Transfer transfer) { return transfer == Transfer::kSrgb ? "sRGB" : "linear"; }
@@ -126,61 +203,101 @@ Image ReadImage(const std::filesystem::path& path, const ReadOptions& options, I
 
 void ReadImageInto(const std::filesystem::path& path, const ReadOptions& options, const ImageView<uint16_t>& out,
                    ImageInfo* info_out) {
+  ReadImageRowsInto(path, options, out, 0, out.height(), info_out);
+}
+
+void ReadImageRowsInto(const std::filesystem::path& path, const ReadOptions& options, const ImageView<uint16_t>& out,
+                       int row_begin, int row_end, ImageInfo* info_out) {
+  const auto size_error = [&](int width, int height, int channels) {
+    ThrowInput(path, 0,
+               "image is " + std::to_string(width) + "x" + std::to_string(height) + " with " +
+                   std::to_string(channels) + " channels; expected " + std::to_string(out.width()) + "x" +
+                   std::to_string(out.height()) + " with " + std::to_string(out.channels()) +
+                   " (all images of a set must have one size)");
+  };
+  row_begin = std::clamp(row_begin, 0, out.height());
+  row_end = std::clamp(row_end, row_begin, out.height());
+  const int rows = row_end - row_begin;
+  const uint16_t* table = SrgbToLinearU16Table();
+  // Stores `rows` decoded rows (file channels `in_channels`, 8 or 16 bits) from `src` into out
+  // rows [y0, y0 + n): channel mapping, then the 8-bit table or the 16-bit transfer.
+  std::vector<uint16_t> mapped;
+  std::vector<uint8_t> mapped8;
+  auto store = [&](const void* src, int bits, int in_channels, int y0, int n, Transfer transfer) {
+    const int out_channels = out.channels();
+    const std::size_t pixels = std::size_t(out.width()) * n;
+    const bool srgb = transfer == Transfer::kSrgb;
+    if (bits == 8) {
+      const uint8_t* s8 = static_cast<const uint8_t*>(src);
+      if (out_channels != in_channels) {
+        mapped8.resize(pixels * out_channels);
+        Remap<uint8_t, int>(s8, in_channels, mapped8.data(), out_channels, pixels);
+        s8 = mapped8.data();
+      }
+      for (int y = 0; y < n; ++y) {
+        uint16_t* row = out.row(y0 + y);
+        const uint8_t* r = s8 + std::size_t(y) * out.width() * out_channels;
+        for (int i = 0; i < out.width() * out_channels; ++i) row[i] = srgb ? table[r[i]] : uint16_t(r[i] * 257);
+      }
+      return;
+    }
+    const uint16_t* s16 = static_cast<const uint16_t*>(src);
+    if (out_channels != in_channels) {
+      mapped.resize(pixels * out_channels);
+      Remap<uint16_t, uint32_t>(s16, in_channels, mapped.data(), out_channels, pixels);
+      s16 = mapped.data();
+    }
+    for (int y = 0; y < n; ++y) {
+      uint16_t* row = out.row(y0 + y);
+      const uint16_t* r = s16 + std::size_t(y) * out.width() * out_channels;
+      if (r != row) std::copy_n(r, out.width() * out_channels, row);
+      if (srgb)
+        for (int i = 0; i < out.width() * out_channels; ++i)
+          row[i] = static_cast<uint16_t>(std::lround(SrgbToLinear(row[i] / 65535.0f) * 65535.0f));
+    }
+  };
+
+  if (!info_out) {
+    PngRows png;
+    if (png.Open(path.string().c_str())) {
+      const int out_channels = OutputChannels(path, png.channels(), options.channels);
+      if (png.width() != out.width() || png.height() != out.height() || out_channels != out.channels())
+        size_error(png.width(), png.height(), out_channels);
+      // Same rule as DecideTransfer: kAuto decodes 8-bit as sRGB, 16-bit as linear.
+      const Transfer transfer = options.decode == ReadOptions::Decode::kLinear ? Transfer::kLinear
+                                : options.decode == ReadOptions::Decode::kSrgb ? Transfer::kSrgb
+                                : png.bits() == 8                               ? Transfer::kSrgb
+                                                                                : Transfer::kLinear;
+      const std::size_t row_bytes = std::size_t(png.width()) * png.channels() * (png.bits() / 8);
+      // 16-bit rows with the output's layout go straight into the output.
+      const bool direct = png.bits() == 16 && png.channels() == out.channels();
+      std::vector<unsigned char> row(row_bytes);
+      for (int y = 0; y < row_end; ++y) {
+        unsigned char* target = direct && y >= row_begin ? reinterpret_cast<unsigned char*>(out.row(y)) : row.data();
+        if (!png.ReadRow(target)) ThrowInput(path, 0, std::string("truncated or corrupt image: ") + png.error());
+        if (y >= row_begin) store(target, png.bits(), png.channels(), y, 1, transfer);
+      }
+      return;  // rows after row_end are not read (nor their checksums checked)
+    }
+  }
+
   auto in = Open(path);
   const OIIO::ImageSpec spec = in->spec();
   ImageInfo info = MakeInfo(*in, spec, options);
   const int out_channels = OutputChannels(path, spec.nchannels, options.channels);
-  if (spec.width != out.width() || spec.height != out.height() || out_channels != out.channels()) {
-    ThrowInput(path, 0,
-               "image is " + std::to_string(spec.width) + "x" + std::to_string(spec.height) + " with " +
-                   std::to_string(out_channels) + " channels; expected " + std::to_string(out.width()) + "x" +
-                   std::to_string(out.height()) + " with " + std::to_string(out.channels()) +
-                   " (all images of a set must have one size)");
-  }
-  const std::size_t pixels = std::size_t(spec.width) * spec.height;
-  const bool direct = out.contiguous() && out_channels == spec.nchannels;
-  if (spec.format.size() == 1) {
-    // 8-bit: read bytes, then decode through the table (sRGB or linear scale).
-    std::vector<uint8_t> raw(pixels * spec.nchannels);
-    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::UINT8, raw.data()))
-      ThrowInput(path, 0, "truncated or corrupt image: " + in->geterror());
-    std::vector<uint8_t> mapped;
-    const uint8_t* src = raw.data();
-    if (out_channels != spec.nchannels) {
-      mapped.resize(pixels * out_channels);
-      Remap<uint8_t, int>(raw.data(), spec.nchannels, mapped.data(), out_channels, pixels);
-      src = mapped.data();
-    }
-    const uint16_t* table = SrgbToLinearU16Table();
-    const bool srgb = info.transfer == Transfer::kSrgb;
-    for (int y = 0; y < out.height(); ++y) {
-      uint16_t* row = out.row(y);
-      const uint8_t* s = src + std::size_t(y) * out.width() * out_channels;
-      for (int i = 0; i < out.width() * out_channels; ++i) row[i] = srgb ? table[s[i]] : uint16_t(s[i] * 257);
-    }
-  } else {
-    std::vector<uint16_t> raw;
-    uint16_t* target = direct ? out.data() : nullptr;
-    if (!direct) {
-      raw.resize(pixels * spec.nchannels);
-      target = raw.data();
-    }
+  if (spec.width != out.width() || spec.height != out.height() || out_channels != out.channels())
+    size_error(spec.width, spec.height, out_channels);
+  if (rows > 0) {
+    const std::size_t pixels = std::size_t(spec.width) * rows;
+    const bool eight = spec.format.size() == 1;
     // OIIO converts float → uint16 with clamping to [0,1].
-    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::UINT16, target))
+    std::vector<uint16_t> raw16(eight ? 0 : pixels * spec.nchannels);
+    std::vector<uint8_t> raw8(eight ? pixels * spec.nchannels : 0);
+    void* target = eight ? static_cast<void*>(raw8.data()) : static_cast<void*>(raw16.data());
+    if (!in->read_scanlines(0, 0, row_begin, row_end, 0, 0, spec.nchannels,
+                            eight ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::UINT16, target))
       ThrowInput(path, 0, "truncated or corrupt image: " + in->geterror());
-    if (!direct) {
-      std::vector<uint16_t> mapped(pixels * out_channels);
-      Remap<uint16_t, uint32_t>(raw.data(), spec.nchannels, mapped.data(), out_channels, pixels);
-      for (int y = 0; y < out.height(); ++y)
-        std::copy_n(mapped.data() + std::size_t(y) * out.width() * out_channels, out.width() * out_channels, out.row(y));
-    }
-    if (info.transfer == Transfer::kSrgb) {
-      for (int y = 0; y < out.height(); ++y) {
-        uint16_t* row = out.row(y);
-        for (int i = 0; i < out.width() * out_channels; ++i)
-          row[i] = static_cast<uint16_t>(std::lround(SrgbToLinear(row[i] / 65535.0f) * 65535.0f));
-      }
-    }
+    store(target, eight ? 8 : 16, spec.nchannels, row_begin, rows, info.transfer);
   }
   if (info_out) *info_out = std::move(info);
 }

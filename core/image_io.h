@@ -50,6 +50,13 @@ Image ReadImage(const std::filesystem::path& path, const ReadOptions& options = 
 void ReadImageInto(const std::filesystem::path& path, const ReadOptions& options,
                    const ImageView<uint16_t>& out, ImageInfo* info = nullptr);
 
+// As ReadImageInto, but only rows [row_begin, row_end) of the file are decoded into the same
+// rows of `out` (its other rows are not written; the range is clamped to the image). PNGs are
+// decoded sequentially and reading stops after row_end - 1, so a mask's bounding rows cost
+// only the rows up to its last one (8/16-bit grey or RGB PNGs go through libpng directly).
+void ReadImageRowsInto(const std::filesystem::path& path, const ReadOptions& options,
+                       const ImageView<uint16_t>& out, int row_begin, int row_end, ImageInfo* info = nullptr);
+
 struct WriteOptions {
   // 8 or 16 for integer formats (PNG, TIFF, JPEG), 16 (half) or 32 (float) for EXR.
   int bits = 16;

@@ -35,6 +35,9 @@ struct SampleValidity {
 
 struct FitInputs {
   const core::ImageStack* stack = nullptr;  // not owned; K images of width × height × 3
+  // First image row the stack holds: 0 for whole images; a streaming caller may point `stack`
+  // at a band of rows [stack_row0, stack_row0 + stack->height()) and fit only those rows.
+  int stack_row0 = 0;
   int width = 0;
   int height = 0;
   std::vector<uint8_t> mask;  // width*height, 1 = sample
@@ -89,7 +92,8 @@ struct FitInputs {
 
   // Stored (normalised) value of light k, pixel p, channel c (any storage; not for hot loops).
   float Stored(int k, int64_t p, int c) const {
-    const std::size_t i = (std::size_t(k) * stack->pixels_per_image() + p) * 3 + c;
+    const std::size_t i =
+        (std::size_t(k) * stack->pixels_per_image() + std::size_t(p - int64_t(stack_row0) * width)) * 3 + c;
     return stack->storage() == core::StackStorage::kUInt16 ? stack->U16(0).data()[i] * (1.0f / 65535.0f)
                                                            : stack->F32(0).data()[i];
   }

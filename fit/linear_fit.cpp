@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <mutex>
 #include <sstream>
 
@@ -42,6 +43,302 @@ const uint16_t* StackBase<uint16_t>(const core::ImageStack& stack) { return stac
 template <>
 const float* StackBase<float>(const core::ImageStack& stack) { return stack.F32(0).data(); }
 
+// log10 of the condition number of a symmetric positive semi-definite 3×3 matrix, without
+// trigonometry (Eigen's computeDirect costs more than the rest of a pixel's solve): the
+// largest eigenvalue by Newton's method on the characteristic polynomial from trace(A) (an
+// upper bound, so the iteration decreases monotonically onto it), then the other two from
+// the deflated quadratic x² − (p − λmax)·x + det/λmax.
+double Log10Cond3(const Eigen::Matrix3d& a) {
+  const double p = a.trace();
+  const double q = a(0, 0) * a(1, 1) - a(0, 1) * a(0, 1) + a(0, 0) * a(2, 2) - a(0, 2) * a(0, 2) +
+                   a(1, 1) * a(2, 2) - a(1, 2) * a(1, 2);
+  const double r = a.determinant();
+  if (!(p > 0)) return kCondNoData;
+  double x = p;
+  for (int it = 0; it < 100; ++it) {
+    const double f = ((x - p) * x + q) * x - r;
+    const double df = (3 * x - 2 * p) * x + q;
+    if (!(df > 0)) break;
+    const double step = f / df;
+    x -= step;
+    if (std::fabs(step) <= 1e-15 * p) break;
+  }
+  const double hi = x;
+  const double b = std::max(0.0, p - hi), c = std::max(0.0, r / hi);
+  const double mid = 0.5 * (b + std::sqrt(std::max(0.0, b * b - 4 * c)));
+  const double lo = mid > 0 ? c / mid : 0.0;
+  return std::log10(hi / std::max(lo, 1e-300));
+}
+
+// Solves one pixel's accumulated normal equations `a` (layout of SolveBand: the upper
+// triangle of AᵀWA, kC right-hand sides of M, LRGB sums, then the valid-sample count) and
+// writes its coefficients (and cond / rgb) to the material.
+template <int M, bool kLrgb, typename Acc>
+void SolvePixel(const Context& ctx, const Acc* a, int64_t pixel, BandStats* stats) {
+  constexpr int kA = M * (M + 1) / 2;
+  constexpr int kC = kLrgb ? 1 : 3;
+  constexpr int kSums = kA + kC * M;
+  constexpr int kStride = kSums + (kLrgb ? 4 : 0) + 1;
+  core::Material& mat = *ctx.material;
+  float* out = mat.data() + std::size_t(pixel) * mat.channels();
+  ++stats->pixels;
+  const int64_t count = int64_t(a[kStride - 1]);
+  stats->weighted += count;
+  if (count == 0) {
+    ++stats->no_data;
+    if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
+    if (kLrgb) out[ctx.rgb] = out[ctx.rgb + 1] = out[ctx.rgb + 2] = 0.0f;
+    return;  // coefficients stay 0
+  }
+  Eigen::Matrix<double, M, M> A;
+  int q = 0;
+  for (int r = 0; r < M; ++r)
+    for (int c2 = r; c2 < M; ++c2) A(r, c2) = A(c2, r) = double(a[q++]);
+  const double trace = A.trace();
+  if (ctx.cond >= 0) {
+    // Conditioning of the data, before λ.
+    double cond;
+    if constexpr (M == 3) {
+      cond = Log10Cond3(A);
+    } else {
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, M, M>> eig(A, Eigen::EigenvaluesOnly);
+      const double lo = std::max(eig.eigenvalues().minCoeff(), 1e-300);
+      const double hi = std::max(eig.eigenvalues().maxCoeff(), lo);
+      cond = std::log10(hi / lo);
+    }
+    if (!std::isfinite(cond)) cond = kCondNoData;
+    cond = std::min<double>(cond, kCondNoData);
+    out[ctx.cond] = float(cond);
+    stats->cond_sum += cond;
+    stats->cond_max = std::max(stats->cond_max, cond);
+    if (cond > ctx.options->ill_conditioned_log10) ++stats->ill;
+  }
+  const double lam = ctx.options->lambda * trace / M + 1e-12 * std::max(trace, 1.0);
+  A.diagonal().array() += lam;
+  Eigen::LLT<Eigen::Matrix<double, M, M>> llt(A);
+  if (llt.info() != Eigen::Success) {
+    ++stats->no_data;
+    if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
+    return;
+  }
+  for (int c = 0; c < kC; ++c) {
+    Eigen::Matrix<double, M, 1> rhs;
+    for (int r = 0; r < M; ++r) rhs(r) = double(a[kA + c * M + r]);
+    const Eigen::Matrix<double, M, 1> x = llt.solve(rhs);
+    for (int r = 0; r < M; ++r) out[ctx.first + c * M + r] = std::isfinite(x(r)) ? float(x(r)) : 0.0f;
+  }
+  if constexpr (kLrgb) {
+    const double sum_y = double(a[kSums + 3]);
+    for (int c = 0; c < 3; ++c) {
+      const double r = sum_y > 0 ? double(a[kSums + c]) / sum_y : 1.0;
+      out[ctx.rgb + c] = std::isfinite(r) ? float(r) : 1.0f;
+    }
+  }
+}
+
+// Masked pixels of rows [y0, y1) as runs of consecutive pixels: (first pixel index, length).
+void MaskRuns(const FitInputs& in, int y0, int y1, std::vector<std::pair<int64_t, int>>* runs) {
+  runs->clear();
+  for (int y = y0; y < y1; ++y) {
+    const uint8_t* m = &in.mask[std::size_t(y) * in.width];
+    for (int x = 0; x < in.width;) {
+      if (!m[x]) {
+        ++x;
+        continue;
+      }
+      int e = x + 1;
+      while (e < in.width && m[e]) ++e;
+      runs->emplace_back(int64_t(y) * in.width + x, e - x);
+      x = e;
+    }
+  }
+}
+
+// 4-lane float vectors (GCC/Clang vector extensions: SSE2 on x86-64, NEON on ARM).
+typedef float V4 __attribute__((vector_size(16)));
+typedef int32_t V4i __attribute__((vector_size(16)));
+inline V4 Load4(const float* p) {
+  V4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void Store4(float* p, V4 v) { std::memcpy(p, &v, sizeof v); }
+inline void Add4(float* p, V4 v) { Store4(p, Load4(p) + v); }
+
+// The inner loop of SolveSrfBandConst over one run of `len` pixels: weights (0 or 1, as a
+// multiplier: no branch), δ and the normal-equation sums into acc[j] + i0 (6 of AᵀWA, 9
+// right-hand sides, count). Four pixels a step, then a scalar tail doing the same sums.
+template <typename Sample>
+void Accumulate(const Sample* s, int len, const float* nl_in, const float* const* spec, const float* g,
+                const float* kd, const float* hh, const float* h, float sat_f, float black_f, float* const* acc,
+                std::size_t i0) {
+  float* a[16];
+  for (int j = 0; j < 16; ++j) a[j] = acc[j] + i0;
+  int x = 0;
+  const V4 zero = {0, 0, 0, 0}, one = {1, 1, 1, 1};
+  const V4 vsat = zero + sat_f, vblack = zero + black_f;
+  for (; x + 4 <= len; x += 4) {
+    const Sample* p = s + 3 * x;
+    const V4 c0 = {float(p[0]), float(p[3]), float(p[6]), float(p[9])};
+    const V4 c1 = {float(p[1]), float(p[4]), float(p[7]), float(p[10])};
+    const V4 c2 = {float(p[2]), float(p[5]), float(p[8]), float(p[11])};
+    const V4 m01 = c0 > c1 ? c0 : c1;
+    const V4 mx = m01 > c2 ? m01 : c2;
+    const V4 nl = Load4(nl_in + x);
+    const V4i valid = (mx < vsat) & (mx > vblack) & (nl > zero);
+    const V4 w = valid ? one : zero;
+    const V4 t0 = w * (c0 * g[0] - (kd[0] * nl + Load4(spec[0] + x)));
+    const V4 t1 = w * (c1 * g[1] - (kd[1] * nl + Load4(spec[1] + x)));
+    const V4 t2 = w * (c2 * g[2] - (kd[2] * nl + Load4(spec[2] + x)));
+    for (int j = 0; j < 6; ++j) Add4(a[j] + x, w * hh[j]);
+    for (int r = 0; r < 3; ++r) {
+      Add4(a[6 + r] + x, h[r] * t0);
+      Add4(a[9 + r] + x, h[r] * t1);
+      Add4(a[12 + r] + x, h[r] * t2);
+    }
+    Add4(a[15] + x, w);
+  }
+  for (; x < len; ++x) {
+    const float c[3] = {float(s[3 * x]), float(s[3 * x + 1]), float(s[3 * x + 2])};
+    const float mx = std::max(c[0], std::max(c[1], c[2]));
+    const float nl = nl_in[x];
+    const float w = mx < sat_f && mx > black_f && nl > 0.0f ? 1.0f : 0.0f;
+    float t[3];
+    for (int ch = 0; ch < 3; ++ch) t[ch] = w * (c[ch] * g[ch] - (kd[ch] * nl + spec[ch][x]));
+    for (int j = 0; j < 6; ++j) a[j][x] += w * hh[j];
+    for (int ch = 0; ch < 3; ++ch)
+      for (int r = 0; r < 3; ++r) a[6 + 3 * ch + r][x] += h[r] * t[ch];
+    a[15][x] += w;
+  }
+}
+
+// The paper's residual stage for directional lights and an orthographic view (H and the 6
+// products H·Hᵀ are constants of each light): the same sums as SolveBand<3, true, ...> in
+// the same order, but structure-of-arrays accumulators, masked runs read contiguously and
+// the weights (0 or 1) applied as a multiplier, so the inner loop has no branch and
+// vectorises. The specular pow is evaluated (scalar) only where N·H exceeds the cut-off.
+template <typename Sample>
+void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
+  const FitInputs& in = *ctx.in;
+  // Tiles of at most kTile pixels (masked runs, long ones split): a tile's 16 accumulator
+  // arrays (16 KiB) stay in L1 while every light streams through them.
+  constexpr int kTile = 256;
+  constexpr int kStride = 16;  // 6 (AᵀWA) + 9 (3 right-hand sides) + count, as SolveBand<3>
+  std::vector<std::pair<int64_t, int>> runs, split;
+  MaskRuns(in, y0, y1, &runs);
+  for (const auto& r : runs)
+    for (int x = 0; x < r.second; x += kTile) split.emplace_back(r.first + x, std::min(kTile, r.second - x));
+  runs.swap(split);
+  if (runs.empty()) return;
+  // Accumulators and per-pixel normals, one array each (structure of arrays).
+  std::vector<float> store((kStride + 3) * kTile);
+  float* acc[kStride];
+  for (int j = 0; j < kStride; ++j) acc[j] = store.data() + std::size_t(j) * kTile;
+  float* nx = store.data() + std::size_t(kStride) * kTile;
+  float* ny = nx + kTile;
+  float* nz = ny + kTile;
+  constexpr bool kU16 = std::is_same_v<Sample, uint16_t>;
+  const float scale = kU16 ? 1.0f / 65535.0f : 1.0f;
+  const float sat_f = in.validity.saturation / scale;
+  const float black_f = in.validity.black / scale;
+  const Sample* base = StackBase<Sample>(*in.stack);
+  const int64_t row_off = int64_t(in.stack_row0) * in.width;  // the stack may start at a later row
+  const std::size_t ppi = in.stack->pixels_per_image();
+  float kd[3], ks[3], ne[3], cut[3];
+  for (int c = 0; c < 3; ++c) {
+    kd[c] = float(ctx.lobe->kd[c]);
+    ks[c] = ctx.lobe->lobe ? float(ctx.lobe->ks[c]) : 0.0f;
+    ne[c] = float(ctx.lobe->n[c]);
+    // Below this N·H the specular term is < e^-20 ≈ 2e-9 of ks: no exp/log there.
+    cut[c] = std::exp(-20.0f / std::max(1.0f, ne[c]));
+  }
+  const bool shared_n = ne[0] == ne[1] && ne[1] == ne[2];
+  const float cut_min = std::min(cut[0], std::min(cut[1], cut[2]));
+  // Per-run scratch: N·L, N·H and the specular term of each channel.
+  const int longest = kTile;
+  std::vector<float> scratch(5 * std::size_t(longest));
+  float* s_nl = scratch.data();
+  float* s_spec[3] = {s_nl + longest, s_nl + 2 * longest, s_nl + 3 * longest};
+  float* s_nh = s_nl + 4 * longest;
+
+  const std::vector<int>& lights = *ctx.lights;
+  for (std::size_t r0 = 0; r0 < runs.size();) {
+  std::size_t r1 = r0, n_pix = 0;
+  while (r1 < runs.size() && n_pix + std::size_t(runs[r1].second) <= std::size_t(kTile)) n_pix += runs[r1++].second;
+  const auto tile_begin = runs.begin() + r0, tile_end = runs.begin() + r1;
+  r0 = r1;
+  std::fill(store.begin(), store.begin() + std::size_t(kStride) * kTile, 0.0f);
+  {
+    std::size_t i = 0;
+    for (auto r = tile_begin; r != tile_end; ++r)
+      for (int x = 0; x < r->second; ++x, ++i) {
+        const float* n = in.NormalAt(r->first + x);
+        nx[i] = n[0], ny[i] = n[1], nz[i] = n[2];
+      }
+  }
+  for (std::size_t li = 0; li < lights.size(); ++li) {
+    const int k = lights[li];
+    const Sample* img = base + std::size_t(k) * ppi * 3;
+    // The next light's samples of this band, prefetched while this light is accumulated (the
+    // images are ~2 MB apart: each run is a fresh stream the hardware prefetcher has not seen).
+    const Sample* next_img = li + 1 < lights.size() ? base + std::size_t(lights[li + 1]) * ppi * 3 : nullptr;
+    const float g[3] = {in.gain[k][0] * scale, in.gain[k][1] * scale, in.gain[k][2] * scale};
+    float l[3], v[3], h[3];
+    in.LightAt(k, 0, l);
+    in.ViewAt(0, v);
+    core::HalfVector(l, v, h);
+    const float hh[6] = {h[0] * h[0], h[0] * h[1], h[0] * h[2], h[1] * h[1], h[1] * h[2], h[2] * h[2]};
+    const float h0 = h[0], h1 = h[1], h2 = h[2];
+    const float l0 = l[0], l1 = l[1], l2 = l[2];
+    std::size_t i0 = 0;
+    for (auto run_it = tile_begin; run_it != tile_end; ++run_it) {
+      const auto& run = *run_it;
+      const int len = run.second;
+      const Sample* s = img + 3 * (run.first - row_off);
+      if (next_img) {
+        const char* p = reinterpret_cast<const char*>(next_img + 3 * (run.first - row_off));
+        for (std::size_t b = 0; b < 3 * sizeof(Sample) * std::size_t(len); b += 64) __builtin_prefetch(p + b, 0, 1);
+      }
+      const float* rx = nx + i0;
+      const float* ry = ny + i0;
+      const float* rz = nz + i0;
+      // Cosines; the (rare) specular terms above the cut-off.
+      bool any_spec = false;
+      for (int x = 0; x < len; ++x) {
+        s_nl[x] = rx[x] * l0 + ry[x] * l1 + rz[x] * l2;
+        const float nh = rx[x] * h0 + ry[x] * h1 + rz[x] * h2;
+        s_nh[x] = nh;
+        any_spec |= nh > cut_min;
+      }
+      for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f);
+      if (any_spec) {
+        for (int x = 0; x < len; ++x) {
+          const float nh = s_nh[x];
+          if (!(nh > cut_min) || !(s_nl[x] > 0.0f)) continue;
+          if (shared_n) {
+            const float sp = nh > cut[0] ? core::ClampedPow(nh, ne[0]) : 0.0f;
+            for (int c = 0; c < 3; ++c) s_spec[c][x] = ks[c] * sp;
+          } else {
+            for (int c = 0; c < 3; ++c) s_spec[c][x] = nh > cut[c] ? ks[c] * core::ClampedPow(nh, ne[c]) : 0.0f;
+          }
+        }
+      }
+      Accumulate(s, len, s_nl, s_spec, g, kd, hh, h, sat_f, black_f, acc, i0);
+      i0 += std::size_t(len);
+    }
+  }
+
+  stats->samples += int64_t(n_pix) * int64_t(lights.size());
+  std::size_t i = 0;
+  for (auto r = tile_begin; r != tile_end; ++r)
+    for (int x = 0; x < r->second; ++x, ++i) {
+      float a[kStride];
+      for (int j = 0; j < kStride; ++j) a[j] = acc[j][i];
+      SolvePixel<3, false>(ctx, a, r->first + x, stats);
+    }
+  }
+}
+
 template <int M, bool kSrf, bool kLrgb, typename Sample, typename Acc>
 void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
   constexpr int kA = M * (M + 1) / 2;
@@ -67,6 +364,7 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
   const float sat_f = in.validity.saturation / scale;
   const float black_f = in.validity.black / scale;
   const Sample* base = StackBase<Sample>(*in.stack);
+  const int64_t row_off = int64_t(in.stack_row0) * width;  // the stack may start at a later row
   const std::size_t ppi = in.stack->pixels_per_image();
   const bool const_geometry = in.light_model == core::LightModel::kDirectional && !in.per_pixel_view;
 
@@ -101,7 +399,7 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
     }
     for (std::size_t i = 0; i < n_pix; ++i) {
       const int64_t p = pix[i];
-      const Sample* s = img + 3 * p;
+      const Sample* s = img + 3 * (p - row_off);
       const float s0 = float(s[0]), s1 = float(s[1]), s2 = float(s[2]);
       const float mx = std::max(s0, std::max(s1, s2));
       if (mx >= sat_f || mx <= black_f) continue;
@@ -146,71 +444,22 @@ void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
   }
 
   // Solve per pixel.
-  const double lambda = ctx.options->lambda;
-  core::Material& mat = *ctx.material;
-  const int nch = mat.channels();
   stats->samples += int64_t(n_pix) * int64_t(ctx.lights->size());
-  for (std::size_t i = 0; i < n_pix; ++i) {
-    const Acc* a = &acc[i * kStride];
-    float* out = mat.data() + std::size_t(pix[i]) * nch;
-    ++stats->pixels;
-    const int64_t count = int64_t(a[kStride - 1]);
-    stats->weighted += count;
-    if (count == 0) {
-      ++stats->no_data;
-      if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
-      if (kLrgb) out[ctx.rgb] = out[ctx.rgb + 1] = out[ctx.rgb + 2] = 0.0f;
-      continue;  // coefficients stay 0
-    }
-    Eigen::Matrix<double, M, M> A;
-    int q = 0;
-    for (int r = 0; r < M; ++r)
-      for (int c2 = r; c2 < M; ++c2) A(r, c2) = A(c2, r) = double(a[q++]);
-    const double trace = A.trace();
-    const Eigen::Matrix<double, M, M> A_data = A;  // conditioning of the data, before λ
-    if (ctx.cond >= 0) {
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, M, M>> eig;
-      if constexpr (M == 3) {
-        eig.computeDirect(A_data, Eigen::EigenvaluesOnly);
-      } else {
-        eig.compute(A_data, Eigen::EigenvaluesOnly);
-      }
-      const double lo = std::max(eig.eigenvalues().minCoeff(), 1e-300);
-      const double hi = std::max(eig.eigenvalues().maxCoeff(), lo);
-      double cond = std::log10(hi / lo);
-      if (!std::isfinite(cond)) cond = kCondNoData;
-      cond = std::min<double>(cond, kCondNoData);
-      out[ctx.cond] = float(cond);
-      stats->cond_sum += cond;
-      stats->cond_max = std::max(stats->cond_max, cond);
-      if (cond > ctx.options->ill_conditioned_log10) ++stats->ill;
-    }
-    const double lam = lambda * trace / M + 1e-12 * std::max(trace, 1.0);
-    A.diagonal().array() += lam;
-    Eigen::LLT<Eigen::Matrix<double, M, M>> llt(A);
-    if (llt.info() != Eigen::Success) {
-      ++stats->no_data;
-      if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
-      continue;
-    }
-    for (int c = 0; c < kC; ++c) {
-      Eigen::Matrix<double, M, 1> rhs;
-      for (int r = 0; r < M; ++r) rhs(r) = double(a[kA + c * M + r]);
-      const Eigen::Matrix<double, M, 1> x = llt.solve(rhs);
-      for (int r = 0; r < M; ++r) out[ctx.first + c * M + r] = std::isfinite(x(r)) ? float(x(r)) : 0.0f;
-    }
-    if constexpr (kLrgb) {
-      const double sum_y = double(a[kSums + 3]);
-      for (int c = 0; c < 3; ++c) {
-        const double r = sum_y > 0 ? double(a[kSums + c]) / sum_y : 1.0;
-        out[ctx.rgb + c] = std::isfinite(r) ? float(r) : 1.0f;
-      }
-    }
-  }
+  for (std::size_t i = 0; i < n_pix; ++i) SolvePixel<M, kLrgb>(ctx, &acc[i * kStride], pix[i], stats);
 }
 
 template <int M, bool kSrf, bool kLrgb>
 void SolveBandAny(const Context& ctx, int y0, int y1, BandStats* stats) {
+  if constexpr (kSrf) {
+    const FitInputs& in = *ctx.in;
+    if (in.light_model == core::LightModel::kDirectional && !in.per_pixel_view) {
+      if (in.stack->storage() == core::StackStorage::kUInt16)
+        SolveSrfBandConst<uint16_t>(ctx, y0, y1, stats);
+      else
+        SolveSrfBandConst<float>(ctx, y0, y1, stats);
+      return;
+    }
+  }
   if (ctx.in->stack->storage() == core::StackStorage::kUInt16)
     SolveBand<M, kSrf, kLrgb, uint16_t, std::conditional_t<kSrf, float, double>>(ctx, y0, y1, stats);
   else

@@ -50,6 +50,7 @@ LinearFitSummary FitResidual(const FitInputs& in, const std::vector<int>& lights
   const uint16_t* base16 = u16 ? in.stack->U16(0).data() : nullptr;
   const float* base32 = u16 ? nullptr : in.stack->F32(0).data();
   const std::size_t ppi = in.stack->pixels_per_image();
+  const int64_t row_off = int64_t(in.stack_row0) * in.width;  // the stack may start at a later row
 
   const int rows = in.row_end - in.row_begin;
   const int bands = rows <= 0 ? 0 : (rows + options.band_rows - 1) / options.band_rows;
@@ -70,7 +71,7 @@ LinearFitSummary FitResidual(const FitInputs& in, const std::vector<int>& lights
       const float g[3] = {in.gain[k][0] * scale, in.gain[k][1] * scale, in.gain[k][2] * scale};
       for (std::size_t i = 0; i < pix.size(); ++i) {
         const int64_t p = pix[i];
-        const std::size_t at = (std::size_t(k) * ppi + std::size_t(p)) * 3;
+        const std::size_t at = (std::size_t(k) * ppi + std::size_t(p - row_off)) * 3;
         float s[3];
         for (int c = 0; c < 3; ++c) s[c] = u16 ? float(base16[at + c]) : base32[at + c];
         const float mx = std::max(s[0], std::max(s[1], s[2])) * scale;

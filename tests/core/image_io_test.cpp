@@ -145,5 +145,36 @@ TEST(ImageIo, WriteIsAtomicAndLeavesNoTemporaries) {
   EXPECT_EQ(files, 1);
 }
 
+
+// ReadImageRowsInto decodes only the rows asked for (the others are not written), with the
+// values ReadImageInto gives; the libpng path (8-bit sRGB, 16-bit linear, grey → RGB) agrees
+// with OIIO's float decode.
+TEST(ImageIo, RowRangeReadsOnlyThoseRowsWithTheFullReadsValues) {
+  testing::TempDir dir;
+  Image rgb16(13, 11, 3), grey8(13, 11, 1);
+  for (std::size_t i = 0; i < rgb16.size(); ++i) rgb16.data()[i] = float((i * 2654435761u) % 65536) / 65535.0f;
+  for (std::size_t i = 0; i < grey8.size(); ++i) grey8.data()[i] = float((i * 37) % 256) / 255.0f;
+  WriteImage(dir / "c.png", rgb16.view(), {.bits = 16});
+  WriteImage(dir / "g.png", grey8.view(), {.bits = 8, .encode = WriteOptions::Encode::kLinear});
+  ReadOptions three;
+  three.channels = 3;
+  for (const char* name : {"c.png", "g.png"}) {
+    std::vector<uint16_t> full(13 * 11 * 3), part(13 * 11 * 3, 0xABCD);
+    ReadImageInto(dir / name, three, ImageView<uint16_t>(full.data(), 13, 11, 3));
+    ReadImageRowsInto(dir / name, three, ImageView<uint16_t>(part.data(), 13, 11, 3), 3, 7);
+    const Image ref = ReadImage(dir / name, three);  // OIIO, float
+    for (int y = 0; y < 11; ++y)
+      for (int i = 0; i < 13 * 3; ++i) {
+        const std::size_t at = std::size_t(y) * 13 * 3 + i;
+        ASSERT_NEAR(full[at] / 65535.0, ref.data()[at], 0.6 / 65535 + 1e-6) << name << " row " << y << " value " << i;
+        if (y >= 3 && y < 7) {
+          ASSERT_EQ(part[at], full[at]) << name << " row " << y;
+        } else {
+          ASSERT_EQ(part[at], 0xABCD) << name << " row " << y << " was written";
+        }
+      }
+  }
+}
+
 }  // namespace
 }  // namespace photorig::core

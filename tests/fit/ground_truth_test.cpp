@@ -182,6 +182,47 @@ TEST(GroundTruthTest, SixteenBitAndFloatStacksAgree) {
   EXPECT_NEAR(ra.summary.held_out.RelMse(), rb.summary.held_out.RelMse(), 1e-4);
 }
 
+
+// The paper's residual stage has a vectorised kernel for directional lights and an
+// orthographic view; a per-pixel view of (0,0,1) everywhere takes the general kernel on the
+// same numbers. Both must give the same s maps and conditioning (same sums, same order).
+TEST(GroundTruthTest, ResidualFastKernelMatchesTheGeneralOne) {
+  for (const bool u16 : {true, false}) {
+    SyntheticOptions so;
+    so.sphere = true;  // varied normals, attached shadows, a disc mask (runs of every length)
+    so.width = 301;    // a run longer than the kernel's 256-pixel tile
+    so.height = 37;
+    so.s_amplitude = 0.03;
+    so.noise = 0.002;
+    so.u16 = u16;
+    const auto syn = MakeSynthetic(so);
+    FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kPs);
+    const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+    ASSERT_TRUE(r.summary.report.contains("lobe"));
+    const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
+    FitInputs general = r.inputs;
+    general.per_pixel_view = true;
+    general.views.assign(3 * general.pixels(), 0.0f);
+    for (int64_t p = 0; p < general.pixels(); ++p) general.views[3 * p + 2] = 1.0f;
+    LinearFitOptions lo;
+    lo.threads = 2;
+    core::Material fast = NewMaterial(ModelKind::kPhongSrf, r.inputs);
+    core::Material slow = NewMaterial(ModelKind::kPhongSrf, general);
+    const LinearFitSummary sf = FitLinear(r.inputs, r.fit_lights, &lobe, lo, &fast);
+    const LinearFitSummary ss = FitLinear(general, r.fit_lights, &lobe, lo, &slow);
+    EXPECT_EQ(sf.weighted_samples, ss.weighted_samples);
+    EXPECT_EQ(sf.no_data_pixels, ss.no_data_pixels);
+    EXPECT_GT(sf.weighted_samples, 0);
+    for (const char* name : {"s.R.x", "s.G.y", "s.B.z", "cond"}) {
+      const int c = fast.RequireChannel(name);
+      double worst = 0;
+      for (int y = 0; y < fast.height(); ++y)
+        for (int x = 0; x < fast.width(); ++x) worst = std::max(worst, double(std::fabs(fast.at(x, y, c) - slow.at(x, y, c))));
+      EXPECT_LT(worst, 1e-5) << name << (u16 ? " (16-bit)" : " (float)");
+    }
+  }
+}
+
 }  // namespace
 }  // namespace photorig::fit
 
