@@ -100,6 +100,12 @@ double SolveWard(const WardObservations& o, const WardFitOptions& options, bool 
     problem.SetParameterLowerBound(x->kd, c, 0.0);
     problem.SetParameterLowerBound(x->ks, c, 0.0);
   }
+  // |u| <= 20 keeps the sigmoid and its derivative finite (α within 1e-8 of the range ends).
+  for (int i = 0; i < 2; ++i) {
+    x->shape[i] = std::clamp(x->shape[i], -20.0, 20.0);
+    problem.SetParameterLowerBound(x->shape, i, -20.0);
+    problem.SetParameterUpperBound(x->shape, i, 20.0);
+  }
   if (!anisotropic) problem.SetManifold(x->shape, new ceres::SubsetManifold(3, {1, 2}));
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_QR;
