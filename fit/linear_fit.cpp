@@ -260,6 +260,7 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
   float* s_nl = scratch.data();
   float* s_spec[3] = {s_nl + longest, s_nl + 2 * longest, s_nl + 3 * longest};
   float* s_nh = s_nl + 4 * longest;
+  const std::vector<float> zeros(kTile, 0.0f);
 
   const std::vector<int>& lights = *ctx.lights;
   for (std::size_t r0 = 0; r0 < runs.size();) {
@@ -310,8 +311,10 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
         s_nh[x] = nh;
         any_spec |= nh > cut_min;
       }
-      for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f);
+      // Without a specular sample in the run, the terms are read from a zero buffer.
+      const float* spec[3] = {zeros.data(), zeros.data(), zeros.data()};
       if (any_spec) {
+        for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f), spec[c] = s_spec[c];
         for (int x = 0; x < len; ++x) {
           const float nh = s_nh[x];
           if (!(nh > cut_min) || !(s_nl[x] > 0.0f)) continue;
@@ -323,7 +326,7 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
           }
         }
       }
-      Accumulate(s, len, s_nl, s_spec, g, kd, hh, h, sat_f, black_f, acc, i0);
+      Accumulate(s, len, s_nl, spec, g, kd, hh, h, sat_f, black_f, acc, i0);
       i0 += std::size_t(len);
     }
   }

@@ -5,6 +5,7 @@
 //                             (masked rows, fit lights, 3 channels, same band order)
 //  BM_ResidualStage/threads   the paper's residual stage (fit::FitLinear, phong+srf)
 //  BM_Decode/threads          core::LoadStack of the whole set
+//  BM_DecodeMaskRows/threads  the same, only the mask's bounding rows (what `photorig fit` decodes)
 //  BM_LobeFit                 the Ceres paper-mode lobe fit
 //  BM_FitEndToEnd             decode + normals + lobe + residual + metrics
 // items_per_second = pixel-samples (one pixel of one image, RGB) per second.
@@ -146,6 +147,24 @@ void BM_Decode(benchmark::State& state) {
 }
 BENCHMARK(BM_Decode)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(2);
 
+void BM_DecodeMaskRows(benchmark::State& state) {
+  Fixture& f = Get();
+  if (!f.real) {
+    state.SkipWithError("diligent_ball absent");
+    return;
+  }
+  core::LoadStackOptions o;
+  o.progress = false;
+  o.threads = static_cast<int>(state.range(0));
+  core::MaskRows(f.mask, f.dataset.info.width, &o.row_begin, &o.row_end);
+  for (auto _ : state) {
+    const core::ImageStack s = core::LoadStack(f.dataset, o);
+    benchmark::DoNotOptimize(s.bytes());
+  }
+  state.SetLabel("rows " + std::to_string(o.row_begin) + ".." + std::to_string(o.row_end));
+}
+BENCHMARK(BM_DecodeMaskRows)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(2);
+
 void BM_LobeFit(benchmark::State& state) {
   Fixture& f = Get();
   for (auto _ : state) benchmark::DoNotOptimize(FitLobe(f.inputs, f.lights, LobeFitOptions{}).final_cost);
@@ -163,6 +182,7 @@ void BM_FitEndToEnd(benchmark::State& state) {
   for (auto _ : state) {
     core::LoadStackOptions lo;
     lo.progress = false;
+    core::MaskRows(f.mask, f.dataset.info.width, &lo.row_begin, &lo.row_end);
     const core::ImageStack s = core::LoadStack(f.dataset, lo);
     const FitResult r = FitLoaded(f.dataset, s, f.mask, o);
     benchmark::DoNotOptimize(r.summary.fit.sse);
