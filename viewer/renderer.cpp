@@ -92,9 +92,10 @@ struct Renderer::Uniforms {
     error_gain = loc("u_error_gain"), background = loc("u_background"), source_size = loc("u_source_size");
     intrinsics = loc("u_intrinsics"), sample_from_cam = loc("u_sample_from_cam");
     object_from_world = loc("u_object_from_world"), qoffset = loc("u_qoffset"), qscale = loc("u_qscale");
+    ward = loc("u_ward"), lobe_kd = loc("u_lobe_kd"), lobe_ks = loc("u_lobe_ks"), lobe_n = loc("u_lobe_n");
   }
   GLint light, view, half, flat_fr, flat_normal, kd, ks, n, basis, exposure, residual_gain, error_gain, background,
-      source_size, intrinsics, sample_from_cam, object_from_world, qoffset, qscale;
+      source_size, intrinsics, sample_from_cam, object_from_world, qoffset, qscale, ward, lobe_kd, lobe_ks, lobe_n;
 };
 
 namespace {
@@ -298,7 +299,7 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glUniform3fv(u.ks, 1, material_.lobe.ks.data());
   glUniform3fv(u.n, 1, material_.lobe.n.data());
   if (material_.model == Model::kWardSrf)
-    glUniform3fv(glGetUniformLocation(program.id, "u_ward"), 1, material_.ward.data());
+    glUniform3fv(u.ward, 1, material_.ward.data());
   if (!material_.lobes.empty()) {  // multi-phong+srf: one lobe per label (4, padded)
     float lkd[12], lks[12], ln[12];
     for (int i = 0; i < 4; ++i)
@@ -306,9 +307,9 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
         const Lobe& lobe = material_.lobes[std::min<std::size_t>(std::size_t(i), material_.lobes.size() - 1)];
         lkd[3 * i + c] = lobe.kd[c], lks[3 * i + c] = lobe.ks[c], ln[3 * i + c] = lobe.n[c];
       }
-    glUniform3fv(glGetUniformLocation(program.id, "u_lobe_kd"), 4, lkd);
-    glUniform3fv(glGetUniformLocation(program.id, "u_lobe_ks"), 4, lks);
-    glUniform3fv(glGetUniformLocation(program.id, "u_lobe_n"), 4, ln);
+    glUniform3fv(u.lobe_kd, 4, lkd);
+    glUniform3fv(u.lobe_ks, 4, lks);
+    glUniform3fv(u.lobe_n, 4, ln);
   }
   glUniform1fv(u.basis, 9, k.basis.data());
   glUniform1f(u.exposure, std::exp2(settings.exposure_ev));

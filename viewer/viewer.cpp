@@ -86,6 +86,8 @@ class Overlay {
  public:
   Overlay() {
     program_ = BuildProgram(TextVertexShader(), TextFragmentShader(), "overlay text");
+    viewport_loc_ = glGetUniformLocation(program_, "u_viewport");
+    font_loc_ = glGetUniformLocation(program_, "u_font");
     const FontAtlas atlas = BuildFontAtlas();
     atlas_w_ = atlas.width;
     atlas_h_ = atlas.height;
@@ -142,8 +144,8 @@ class Overlay {
     glEnable(GL_BLEND);
     glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
     glUseProgram(program_);
-    glUniform2f(glGetUniformLocation(program_, "u_viewport"), float(viewport_w), float(viewport_h));
-    glUniform1i(glGetUniformLocation(program_, "u_font"), 0);
+    glUniform2f(viewport_loc_, float(viewport_w), float(viewport_h));
+    glUniform1i(font_loc_, 0);
     glActiveTexture(GL_TEXTURE0);
     glBindTexture(GL_TEXTURE_2D, font_);
     glBindVertexArray(vao_);
@@ -156,6 +158,7 @@ class Overlay {
 
  private:
   GLuint program_ = 0, font_ = 0, vao_ = 0, vbo_ = 0;
+  GLint viewport_loc_ = -1, font_loc_ = -1;
   int atlas_w_ = 1, atlas_h_ = 1;
 };
 
