@@ -93,6 +93,8 @@ VIEWER_BENCH(Hsh3, {Model::kHsh3});
 VIEWER_BENCH(Lambert, {Model::kLambert});
 VIEWER_BENCH(PhongSrfAlbedo, {Model::kPhongSrfAlbedo});
 VIEWER_BENCH(PhongSrf2, {Model::kPhongSrf2});
+VIEWER_BENCH(WardSrf, {Model::kWardSrf});
+VIEWER_BENCH(MultiPhongSrf, {Model::kMultiPhongSrf});
 // The paper's model: what each step is worth.
 VIEWER_BENCH(PhongSrf_Quantised, {.precision = TexturePrecision::kQuantised});
 VIEWER_BENCH(Ptm_Quantised, {.model = Model::kPtm, .precision = TexturePrecision::kQuantised});
