@@ -1,5 +1,7 @@
 // photorig fit DATASET -o MATERIAL.exr: the paper's pipeline and its baselines (docs/fit.md);
 // --model auto (the default) chooses among them (docs/model-selection.md).
+#include <malloc.h>
+
 #include <chrono>
 #include <iostream>
 
@@ -74,6 +76,11 @@ fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
 void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, const fit::StreamFitOptions& stream,
                      const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
                      Clock::time_point start) {
+  // Each band allocates a few maps of ~10-20 MB (material rows, normals) and frees them; keep
+  // glibc from returning them to the kernel between bands (page faults and zeroing were ~10%
+  // of the CPU time on 12-MP images).
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   fit::StreamFitResult r = fit::FitStreaming(dataset, options, stream, o.output);
   nlohmann::json& report = r.summary.fit.report;
   report["timings_s"]["open"] = t_open;
