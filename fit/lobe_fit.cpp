@@ -112,11 +112,12 @@ Observations BuildPooled(const FitInputs& in, const std::vector<int>& lights, in
 // Means of the diffuse and specular shapes of one observation for exponent n.
 void Shapes(const Observations& o, const Observation& ob, double n, double* d, double* s) {
   double sd = 0, ss = 0;
+  const double cut = std::exp(-20.0 / n);  // below: term < 2e-9, skipped (as LobeCost does)
   for (int j = 0; j < ob.count; ++j) {
     const double nl = o.nl[ob.offset + j], nh = o.nh[ob.offset + j];
     if (!(nl > 0)) continue;
     sd += nl;
-    ss += core::ClampedPow(nh, n);
+    if (nh > cut) ss += core::ClampedPow(nh, n);
   }
   *d = sd / ob.count;
   *s = ss / ob.count;
