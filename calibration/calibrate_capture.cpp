@@ -44,7 +44,7 @@ bool CalibrateCaptureOptions::IsValid(std::string* why) const {
   if (!force_light_model.empty() && force_light_model != "directional" && force_light_model != "point")
     return fail("force_light_model: '" + force_light_model + "' is not directional or point");
   return tags.IsValid(why) && intrinsics_options.IsValid(why) && pose.IsValid(why) && highlight.IsValid(why) &&
-         light_model.IsValid(why);
+         outline.IsValid(why) && light_model.IsValid(why);
 }
 
 std::string CalibrateCaptureSummary::BriefReport() const {
@@ -125,11 +125,25 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     s.notes.push_back("intrinsics given, not estimated");
   } else {
     std::vector<ViewObservations> views;
+    // Hand-held board views: this capture set's, then those of the other capture sets given.
+    auto add_board_views = [&](const core::CaptureSet& cs, const fs::path& cs_dir, const std::string& label) {
+      for (const auto& f : cs.frames) {
+        if (cs.states[f.state].kind != "board_view") continue;
+        const GreyImage g = ToGrey(core::ReadImage(cs_dir / f.file), true);
+        views.push_back(BoardObservations(detector.Detect(g.view()), board, label + f.file));
+      }
+    };
+    add_board_views(set, dir, "");
+    for (const auto& other : o.intrinsics_captures) {
+      const fs::path other_dir = fs::is_directory(other) ? other : other.parent_path();
+      add_board_views(core::ReadCaptureSet(other), other_dir, other_dir.filename().string() + "/");
+    }
     for (const auto& p : o.intrinsics_images) {
       const GreyImage g = ReadGrey(p.string());
       views.push_back(BoardObservations(detector.Detect(g.view()), board, p.filename().string()));
     }
     views.push_back(board_view);
+    s.board_views = static_cast<int>(views.size());
     if (views.size() < 3) {
       // One or two views of a plane cannot separate the focal length from the distance (the
       // board on the sample is nearly fronto-parallel): keep the rig's intrinsics.
@@ -139,7 +153,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
       s.intrinsics.model_reason = "fewer than 3 board views: intrinsics not estimated";
       s.notes.push_back("intrinsics: the rig's intrinsics_guess (" + std::to_string(views.size()) +
                         " board view(s); at least 3 at different tilts are needed to estimate them: "
-                        "--intrinsics-images or `photorig calibrate intrinsics`)");
+                        "board_view frames, --intrinsics-from, --intrinsics-images or `photorig calibrate intrinsics`)");
     } else {
       IntrinsicsOptions io = o.intrinsics_options;
       io.guess = guess;
@@ -174,13 +188,39 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   if (light_frames.empty()) core::ThrowInput(capture_json, 0, "no single-LED light frames");
   std::vector<rigconfig::MirrorSphere> spheres;
   if (rig) spheres = rig->targets.spheres;
+  // The spheres' centres (camera frame): placed by the pose, their directions refined by
+  // their outlines in the board frame.
+  std::vector<Eigen::Vector3d> sphere_in_cam;
+  for (std::size_t si = 0; si < spheres.size(); ++si) {
+    const auto& sp = spheres[si];
+    Eigen::Vector3d c = camera.cam_from_sample * sp.centre_mm;
+    if (o.sphere_outline && c.z() > sp.radius_mm) {
+      const SphereCircle predicted = ProjectSphere(intrinsics, c, sp.radius_mm);
+      const SphereOutline outline = MeasureSphereOutline(board_image, intrinsics, predicted, o.outline);
+      const double shift_rad = outline.ok ? AngleDeg(outline.axis_in_cam, c) * M_PI / 180 : 0;
+      std::ostringstream n;
+      n.precision(3);
+      if (outline.ok && shift_rad < 0.2 * sp.radius_mm / c.norm()) {
+        c = outline.axis_in_cam * c.norm();
+        n << "sphere " << si << ": centre direction from its outline (" << outline.edge_px.size() << " points, "
+          << outline.rejected << " dropped, rms " << outline.rms_px << " px), " << shift_rad * intrinsics.fx
+          << " px from the pose's prediction";
+      } else {
+        n << "sphere " << si << ": placed by the pose only (outline: "
+          << (outline.ok ? "too far from the prediction" : outline.note) << ")";
+      }
+      s.notes.push_back(n.str());
+    }
+    sphere_in_cam.push_back(c);
+  }
   std::vector<std::vector<LightRay>> rays(light_frames.size());
   std::vector<double> mean_conf(light_frames.size(), 0.0);
   std::vector<core::Image> images;
   for (std::size_t k = 0; k < light_frames.size(); ++k) {
     images.push_back(core::ReadImage(light_frames[k].file));
-    for (const auto& sp : spheres) {
-      const Eigen::Vector3d c = camera.cam_from_sample * sp.centre_mm;
+    for (std::size_t si = 0; si < spheres.size(); ++si) {
+      const auto& sp = spheres[si];
+      const Eigen::Vector3d c = sphere_in_cam[si];
       if (c.z() <= sp.radius_mm) continue;
       const SphereCircle circle = ProjectSphere(intrinsics, c, sp.radius_mm);
       const Highlight h = FindHighlight(images.back(), circle, o.highlight);

@@ -25,6 +25,10 @@ struct CalibrateCaptureOptions {
   std::filesystem::path output;            // calibration.json path; empty = beside capture.json
   std::filesystem::path board_file;        // board definition; empty = the rig's board
   std::vector<std::filesystem::path> intrinsics_images;  // extra board views for the intrinsics
+  // Other capture sets whose "board_view" frames (hand-held board views) join the
+  // intrinsics views — e.g. an intrinsics session captured once per lens. The capture set's
+  // own "board_view" frames are always used.
+  std::vector<std::filesystem::path> intrinsics_captures;
   std::optional<core::CameraIntrinsics> intrinsics;       // given intrinsics (skips estimation)
   std::filesystem::path lp_output;         // also write an .lp (image-aligned frame); empty = no
   std::filesystem::path report_dir;        // empty = <output dir>/calibration-report
@@ -36,6 +40,11 @@ struct CalibrateCaptureOptions {
   IntrinsicsOptions intrinsics_options;
   PoseOptions pose;
   HighlightOptions highlight;
+  // Each sphere's centre direction from its outline in the board frame (the pose gives only
+  // its distance): a tenth of a pixel of pose error at the sphere moves the normals, and so
+  // the reflected rays, by far more than the highlight's own error. false = the pose only.
+  bool sphere_outline = true;
+  SphereOutlineOptions outline;
   LightModelOptions light_model;
 
   bool IsValid(std::string* why) const;
@@ -49,7 +58,8 @@ struct CalibrateCaptureSummary {
   IntrinsicsSummary intrinsics;
   PoseSummary pose;
   LightModelChoice light_model;
-  int tags_found = 0;
+  int tags_found = 0;                // on the board frame (the sample plane)
+  int board_views = 0;               // intrinsics views given (board_view frames, images, the board frame)
   int highlights_used = 0;
   int highlights_missing = 0;
   std::vector<std::string> notes;

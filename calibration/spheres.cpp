@@ -203,6 +203,131 @@ Eigen::Vector3d SphereCentreFromCircle(const core::CameraIntrinsics& in, const S
   return w.normalized() * (radius_mm / sin_t);
 }
 
+bool SphereOutlineOptions::IsValid(std::string* why) const {
+  if (!(search_fraction > 0 && search_fraction <= 0.5)) return Fail(why, "search_fraction: must be in (0, 0.5]");
+  if (rays < 16 || rays > 4096) return Fail(why, "rays: must be in [16, 4096]");
+  if (!(blur_sigma_px >= 0 && blur_sigma_px <= 5)) return Fail(why, "blur_sigma_px: must be in [0, 5]");
+  if (!(min_kept_fraction > 0 && min_kept_fraction <= 1)) return Fail(why, "min_kept_fraction: must be in (0, 1]");
+  if (!(max_rms_px > 0)) return Fail(why, "max_rms_px: must be > 0");
+  return true;
+}
+
+SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraIntrinsics& in,
+                                   const SphereCircle& predicted, const SphereOutlineOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "sphere outline options"}, why);
+  SphereOutline out;
+  const double r0 = predicted.radius_px;
+  const double reach = r0 * (1 + o.search_fraction) + 4;
+  const int x0 = std::max(0, static_cast<int>(std::floor(predicted.centre_px.x() - reach)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(predicted.centre_px.y() - reach)));
+  const int x1 = std::min(image.width() - 1, static_cast<int>(std::ceil(predicted.centre_px.x() + reach)));
+  const int y1 = std::min(image.height() - 1, static_cast<int>(std::ceil(predicted.centre_px.y() + reach)));
+  if (r0 < 4 || x1 - x0 < 8 || y1 - y0 < 8) {
+    out.note = "sphere too small or outside the image";
+    return out;
+  }
+  cv::Mat lum = Luminance(image, x0, y0, x1 - x0 + 1, y1 - y0 + 1);
+  if (o.blur_sigma_px > 0) cv::GaussianBlur(lum, lum, cv::Size(0, 0), o.blur_sigma_px);
+  auto sample = [&](double x, double y, double* v) {
+    x -= x0, y -= y0;
+    const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
+    if (ix < 0 || iy < 0 || ix + 1 >= lum.cols || iy + 1 >= lum.rows) return false;
+    const double fx = x - ix, fy = y - iy;
+    *v = (1 - fy) * ((1 - fx) * lum.at<float>(iy, ix) + fx * lum.at<float>(iy, ix + 1)) +
+         fy * ((1 - fx) * lum.at<float>(iy + 1, ix) + fx * lum.at<float>(iy + 1, ix + 1));
+    return true;
+  };
+  // Along each ray: the strongest step (central difference over ±0.5 px), sub-pixel by a parabola.
+  const double step = 0.1;
+  std::vector<Eigen::Vector2d> edge;
+  for (int k = 0; k < o.rays; ++k) {
+    const double a = 2 * M_PI * k / o.rays;
+    const Eigen::Vector2d dir(std::cos(a), std::sin(a));
+    std::vector<double> g;
+    bool inside = true;
+    for (double r = r0 * (1 - o.search_fraction); r <= r0 * (1 + o.search_fraction) && inside; r += step) {
+      double va, vb;
+      const Eigen::Vector2d pa = predicted.centre_px + (r - 0.5) * dir, pb = predicted.centre_px + (r + 0.5) * dir;
+      inside = sample(pa.x(), pa.y(), &va) && sample(pb.x(), pb.y(), &vb);
+      if (inside) g.push_back(std::abs(vb - va));
+    }
+    if (!inside || g.size() < 5) continue;
+    const std::size_t i = std::max_element(g.begin(), g.end()) - g.begin();
+    if (i == 0 || i + 1 >= g.size()) continue;
+    const double den = g[i - 1] - 2 * g[i] + g[i + 1];
+    const double off = den < 0 ? std::clamp(0.5 * (g[i - 1] - g[i + 1]) / den, -0.5, 0.5) : 0.0;
+    edge.push_back(predicted.centre_px + (r0 * (1 - o.search_fraction) + (i + off) * step) * dir);
+  }
+  // The cone of outline rays: r·axis = cos θ for unit rays r — solve r·w = 1 (w = axis / cos θ),
+  // dropping points far from it (a highlight or a shadow on the rim) a few times.
+  std::vector<Eigen::Vector3d> rays;
+  for (const auto& p : edge) rays.push_back(in.Unproject(p.x(), p.y()).normalized());
+  std::vector<bool> keep(rays.size(), true);
+  Eigen::Vector3d w = Eigen::Vector3d::Zero();
+  const double px_per_rad = in.fx;
+  for (int pass = 0; pass < 6; ++pass) {
+    Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+    int n = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      if (!keep[i]) continue;
+      ata += rays[i] * rays[i].transpose();
+      atb += rays[i];
+      ++n;
+    }
+    if (n < 20) {
+      out.note = "too few outline points (" + std::to_string(n) + ")";
+      return out;
+    }
+    w = ata.ldlt().solve(atb);
+    if (!w.allFinite() || w.norm() <= 1) {
+      out.note = "no cone fits the outline";
+      return out;
+    }
+    const Eigen::Vector3d axis = w.normalized();
+    const double cos_t = 1 / w.norm();
+    std::vector<double> res(rays.size()), kept_res;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      // Angular distance from the cone, in pixels (≈ fx · radians).
+      res[i] = std::abs(std::acos(std::clamp(rays[i].dot(axis), -1.0, 1.0)) - std::acos(cos_t)) * px_per_rad;
+      if (keep[i]) kept_res.push_back(res[i]);
+    }
+    std::nth_element(kept_res.begin(), kept_res.begin() + kept_res.size() / 2, kept_res.end());
+    const double limit = std::max(0.1, 3.0 * 1.4826 * kept_res[kept_res.size() / 2]);
+    bool changed = false;
+    double se = 0;
+    int kept = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      const bool k = res[i] <= limit;
+      changed = changed || (k != keep[i]);
+      keep[i] = k;
+      if (k) se += res[i] * res[i], ++kept;
+    }
+    out.rms_px = std::sqrt(se / std::max(1, kept));
+    if (!changed) break;
+  }
+  out.edge_px.clear();
+  out.rejected = 0;
+  for (std::size_t i = 0; i < edge.size(); ++i) {
+    if (keep[i]) out.edge_px.push_back(edge[i]);
+    else ++out.rejected;
+  }
+  if (out.edge_px.size() < std::max<std::size_t>(20, static_cast<std::size_t>(o.min_kept_fraction * o.rays))) {
+    out.note = "too few outline points (" + std::to_string(out.edge_px.size()) + " of " + std::to_string(o.rays) + " rays)";
+    return out;
+  }
+  if (out.rms_px > o.max_rms_px) {
+    out.note = "outline not clean (rms " + std::to_string(out.rms_px) + " px)";
+    return out;
+  }
+  out.axis_in_cam = w.normalized();
+  const double cos_t = 1 / w.norm();
+  out.sin_half_angle = std::sqrt(std::max(0.0, 1 - cos_t * cos_t));
+  out.ok = true;
+  return out;
+}
+
 bool HighlightOptions::IsValid(std::string* why) const {
   if (!(inner_fraction > 0 && inner_fraction <= 1)) return Fail(why, "inner_fraction: must be in (0, 1]");
   if (!(threshold_fraction > 0 && threshold_fraction < 1)) return Fail(why, "threshold_fraction: must be in (0, 1)");
@@ -210,6 +335,8 @@ bool HighlightOptions::IsValid(std::string* why) const {
   if (!(noise_sigmas >= 0)) return Fail(why, "noise_sigmas: must be >= 0");
   if (!(saturation > 0)) return Fail(why, "saturation: must be > 0");
   if (!(smooth_sigma_px >= 0 && smooth_sigma_px <= 10)) return Fail(why, "smooth_sigma_px: must be in [0, 10]");
+  if (centroid_grow_px < 0 || centroid_grow_px > 10) return Fail(why, "centroid_grow_px: must be in [0, 10]");
+  if (outline_min_saturated_px < 0) return Fail(why, "outline_min_saturated_px: must be >= 0");
   return true;
 }
 
@@ -292,6 +419,55 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
   }
   h.found = true;
   h.pixel = {x0 + sx / sw, y0 + sy / sw};
+  if (o.centroid_grow_px > 0) {
+    // The whole spot: (value − background) over the blob and a ring around it.
+    cv::Mat spot;
+    const int k = 2 * o.centroid_grow_px + 1;
+    cv::dilate(blob, spot, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+    double tw = 0, tx = 0, ty = 0;
+    for (int y = 0; y < hh; ++y) {
+      for (int x = 0; x < w; ++x) {
+        if (!spot.at<uint8_t>(y, x) || !in_mask.at<uint8_t>(y, x)) continue;
+        const double v = std::max(0.0, std::min<double>(lum.at<float>(y, x), o.saturation) - bg);
+        tw += v, tx += v * x, ty += v * y;
+      }
+    }
+    if (tw > 0) h.pixel = {x0 + tx / tw, y0 + ty / tw};
+    // A clipped spot (saturated, or flattened by the camera's encoding): its top pixels lie
+    // within 10% of its maximum.
+    double vmax = bg;
+    for (int y = 0; y < hh; ++y)
+      for (int x = 0; x < w; ++x)
+        if (spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x)) vmax = std::max<double>(vmax, lum.at<float>(y, x));
+    vmax = std::min(vmax, o.saturation);
+    int top = 0;
+    for (int y = 0; y < hh; ++y)
+      for (int x = 0; x < w; ++x)
+        top += spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x) && lum.at<float>(y, x) >= bg + 0.9 * (vmax - bg);
+    if (o.outline_min_saturated_px > 0 && top >= o.outline_min_saturated_px) {
+      // Sub-pixel crossings of the half-maximum level between 4-neighbours of the spot.
+      const double level = 0.5 * (vmax + bg);
+      std::vector<Eigen::Vector2d> outline;
+      auto cross = [&](int xa, int ya, int xb, int yb) {
+        if (xb >= w || yb >= hh || !spot.at<uint8_t>(ya, xa) || !spot.at<uint8_t>(yb, xb)) return;
+        if (!in_mask.at<uint8_t>(ya, xa) || !in_mask.at<uint8_t>(yb, xb)) return;
+        const double va = std::min<double>(lum.at<float>(ya, xa), o.saturation);
+        const double vb = std::min<double>(lum.at<float>(yb, xb), o.saturation);
+        if ((va >= level) == (vb >= level)) return;
+        const double f = (level - va) / (vb - va);
+        outline.emplace_back(xa + f * (xb - xa), ya + f * (yb - ya));
+      };
+      for (int y = 0; y < hh; ++y) {
+        for (int x = 0; x < w; ++x) {
+          cross(x, y, x + 1, y);
+          cross(x, y, x, y + 1);
+        }
+      }
+      const auto fit = outline.size() >= 8 ? FitCircle(outline) : std::nullopt;
+      if (fit && (fit->centre_px - (h.pixel - Eigen::Vector2d(x0, y0))).norm() < 1.0 + 0.5 * fit->radius_px)
+        h.pixel = {x0 + fit->centre_px.x(), y0 + fit->centre_px.y()};
+    }
+  }
   h.area_px = area;
   h.saturated_px = sat;
   h.rim_fraction = (h.pixel - circle.centre_px).norm() / r;

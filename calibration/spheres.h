@@ -48,6 +48,39 @@ SphereCircle ProjectSphere(const core::CameraIntrinsics& intrinsics, const Eigen
 Eigen::Vector3d SphereCentreFromCircle(const core::CameraIntrinsics& intrinsics, const SphereCircle& circle,
                                        double radius_mm);
 
+struct SphereOutlineOptions {
+  // Edges are searched along rays from the predicted centre, within ± this fraction of the
+  // predicted radius, (0, 0.5].
+  double search_fraction = 0.15;
+  int rays = 360;                // [16, 4096]
+  double blur_sigma_px = 1.0;    // pre-smoothing of the luminance, [0, 5]
+  // Accepted only when at least this fraction of the rays gave a kept edge point, (0, 1],
+  // and the kept points lie within this RMS of the fitted cone, pixels, > 0 (no sphere in
+  // view, or a cluttered surround, fails these).
+  double min_kept_fraction = 0.6;
+  double max_rms_px = 0.3;
+  bool IsValid(std::string* why) const;
+};
+
+struct SphereOutline {
+  bool ok = false;
+  std::string note;                           // why not ok
+  std::vector<Eigen::Vector2d> edge_px;       // sub-pixel outline points kept
+  int rejected = 0;                           // edge points dropped as outliers
+  Eigen::Vector3d axis_in_cam = Eigen::Vector3d::UnitZ();  // unit: toward the sphere's centre
+  double sin_half_angle = 0;                  // radius / distance of the centre
+  double rms_px = 0;                          // outline points about the fitted cone, ≈ pixels
+};
+
+// The sphere's outline measured near a predicted circle (strongest radial luminance step
+// along each ray, sub-pixel; outliers — a highlight or a shadow at the rim — dropped by a
+// median-absolute-deviation rule) and the cone of the outline rays fitted to it: exact for
+// a perspective camera with distortion, so axis_in_cam is the direction of the sphere's
+// centre (its depth is radius / sin_half_angle). ok = false (with a note) when the outline is
+// not clean: see min_kept_fraction and max_rms_px.
+SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraIntrinsics& intrinsics,
+                                   const SphereCircle& predicted, const SphereOutlineOptions& options = {});
+
 struct HighlightOptions {
   // Search inside radius × inner_fraction (the rim reflects grazing light badly), (0, 1].
   double inner_fraction = 0.97;
@@ -61,6 +94,17 @@ struct HighlightOptions {
   double saturation = 0.98;
   // Gaussian pre-smoothing for peak finding, σ in pixels, [0, 10].
   double smooth_sigma_px = 1.0;
+  // The sub-pixel position: 0 = the thresholded blob's centroid weighted by (value −
+  // threshold) (the default: on the simulated rig as good as the variants below, and closest
+  // to ReLight on simplertidome_marble_sphere, 0.30 px against 0.44 / 0.60 px); > 0 = the
+  // centroid of (value − background) over the blob grown by this many pixels, [0, 10].
+  int centroid_grow_px = 0;
+  // A clipped spot's centre is the centre of the circle fitted to its outline at half its
+  // maximum (sub-pixel crossings between neighbours): its flat top carries no position, its
+  // edge does. Used when at least this many pixels lie within 10% of the spot's maximum
+  // (saturated, or flattened by the camera's encoding); 0 = never (the default). Only with
+  // centroid_grow_px > 0.
+  int outline_min_saturated_px = 0;
   bool IsValid(std::string* why) const;
 };
 

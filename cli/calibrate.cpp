@@ -243,7 +243,7 @@ void RegisterLights(CLI::App* parent) {
 void RegisterCalibrate(CLI::App& app) {
   struct O {
     std::string capture, output, board, intrinsics, lp, report, light_model;
-    std::vector<std::string> intrinsics_images;
+    std::vector<std::string> intrinsics_images, intrinsics_from;
     bool no_report = false;
     cal::CalibrateCaptureOptions options;
   };
@@ -257,6 +257,9 @@ void RegisterCalibrate(CLI::App& app) {
   sub->add_option("--intrinsics", o->intrinsics, "use the camera intrinsics of this calibration.json");
   sub->add_option("--intrinsics-images", o->intrinsics_images, "extra board views for the intrinsics")
       ->check(CLI::ExistingFile);
+  sub->add_option("--intrinsics-from", o->intrinsics_from,
+                  "capture sets whose hand-held board views (state kind board_view) join the intrinsics views")
+      ->check(CLI::ExistingPath);
   sub->add_option("--lp", o->lp, "also write the lights as an .lp file");
   sub->add_option("--report", o->report, "report folder (default: calibration-report beside the output)");
   sub->add_flag("--no-report", o->no_report, "do not write the report");
@@ -274,6 +277,7 @@ void RegisterCalibrate(CLI::App& app) {
     opt.output = o->output;
     opt.board_file = o->board;
     for (const auto& p : o->intrinsics_images) opt.intrinsics_images.push_back(p);
+    for (const auto& p : o->intrinsics_from) opt.intrinsics_captures.push_back(p);
     if (!o->intrinsics.empty()) opt.intrinsics = IntrinsicsFrom(o->intrinsics);
     opt.lp_output = o->lp;
     opt.report_dir = o->report;

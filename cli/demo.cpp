@@ -283,8 +283,10 @@ void RunDemo(const DemoOptions& o) {
     steps.Note("start photorigd", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     steps.Run("capture through the daemon's socket", {photorig, "capture", "--socket", socket.string(), "start", "demo"});
   }
-  steps.Run("calibrate camera and lights from the captured board and sphere frames",
-            {photorig, "calibrate", capture.string()});
+  // The intrinsics from the simulated user's hand-held board views (a calibration capture of
+  // their own, taken once per lens); pose and lights from the daemon's board and sphere frames.
+  steps.Run("calibrate camera and lights from the captured board and sphere frames (intrinsics from the hand-held board views)",
+            {photorig, "calibrate", capture.string(), "--intrinsics-from", (sim / "capture").string()});
   std::vector<std::string> fit = {photorig, "fit", capture.string(), "-o", material.string(), "--report", report.string(),
                                   "--holdout", std::to_string(o.holdout)};
   if (o.model != "auto") fit.insert(fit.end(), {"--model", o.model});

@@ -22,6 +22,7 @@ struct SimulateArgs {
   bool no_noise = false;
   bool no_recording = false;
   int supersampling = 4;
+  int board_views = sim::SimulateOptions().board_views;
 };
 
 void Run(const SimulateArgs& a) {
@@ -40,6 +41,7 @@ void Run(const SimulateArgs& a) {
   }
   o.noise = !a.no_noise;
   o.write_recording = !a.no_recording;
+  o.board_views = a.board_views;
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "options"}, why);
   const sim::SimulateSummary s = sim::Simulate(rig, o, a.out);
@@ -67,6 +69,10 @@ void RegisterSimulate(CLI::App& app) {
   sub->add_flag("--exact", args->exact, "the truth equals the rig description (no pose/LED/intrinsics errors)");
   sub->add_flag("--no-noise", args->no_noise, "no shot or read noise (quantisation and black level stay)");
   sub->add_flag("--no-recording", args->no_recording, "skip OUT/recording (capture set and truth only)");
+  sub->add_option("--board-views", args->board_views,
+                  "hand-held board views for the intrinsics (capture-set states board_view00..; 0 = none)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100));
   sub->callback([args] { Run(*args); });
 }
 

@@ -145,8 +145,8 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
     state.name = s.At("name").String();
     if (!names.insert(state.name).second) s.At("name").Fail("a unique state name");
     state.kind = s.String("kind", "light");
-    static const std::set<std::string> kKinds = {"light", "dark", "board", "sphere", "white", "ambient"};
-    if (!kKinds.count(state.kind)) s.At("kind").Fail("one of light, dark, board, sphere, white, ambient");
+    static const std::set<std::string> kKinds = {"light", "dark", "board", "board_view", "sphere", "white", "ambient"};
+    if (!kKinds.count(state.kind)) s.At("kind").Fail("one of light, dark, board, board_view, sphere, white, ambient");
     if (s.Has("leds")) {
       const JsonReader lr = s.At("leds");
       for (std::size_t k = 0; k < lr.ArraySize(); ++k) {

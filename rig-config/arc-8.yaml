@@ -49,9 +49,9 @@ targets:
     first_id: 0
     centre_mm: [0, 0]
     skip_under_sample: true   # the cells under the sample stay empty: a ring of tags
-  mirror_spheres:
-    - {radius_mm: 8, centre_mm: [-60, 0, 8]}
-    - {radius_mm: 8, centre_mm: [60, 0, 8]}
+  mirror_spheres:           # 25 mm chrome balls on the plane, either side of the board
+    - {radius_mm: 12.5, centre_mm: [-58, 0, 12.5]}
+    - {radius_mm: 12.5, centre_mm: [58, 0, 12.5]}
 
 sample:
   centre_mm: [0, 0]

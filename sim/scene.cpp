@@ -29,6 +29,7 @@ bool SceneOptions::IsValid(std::string* why) const {
   if (!nonneg(ambient)) return fail("ambient must be >= 0");
   if (!(led_radius_mm > 0)) return fail("led_radius_mm must be > 0");
   if (!(sphere_reflectance >= 0 && sphere_reflectance <= 1)) return fail("sphere_reflectance must be in [0, 1]");
+  if (!(highlight_psf_sigma_px >= 0 && highlight_psf_sigma_px <= 5)) return fail("highlight_psf_sigma_px must be in [0, 5]");
   if (!(board_white >= 0 && board_white <= 1 && board_black >= 0 && board_black <= 1 && background_albedo >= 0 &&
         background_albedo <= 1))
     return fail("board_white, board_black and background_albedo must be in [0, 1]");
@@ -372,10 +373,12 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
     }
   });
   // Mirror spheres: each sub-sample's reflected ray either meets an LED's glow or the dark room.
-  if (!sphere_samples_.empty()) {
+  if (!sphere_samples_.empty() && !lit.empty()) {
     const float weight = 1.0f / float(options_.supersampling * options_.supersampling);
     const double r = options_.led_radius_mm;
     const float refl = static_cast<float>(options_.sphere_reflectance);
+    // The reflections on their own layer, blurred by the PSF, then added.
+    std::vector<std::pair<std::size_t, Eigen::Vector3f>> hits;
     for (const SphereSample& ss : sphere_samples_) {
       Eigen::Vector3f add = Eigen::Vector3f::Zero();
       for (const LitLed& led : lit) {
@@ -384,10 +387,29 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
           add += refl * led.intensity / float(r * r);
         }
       }
-      if (add.isZero()) continue;
-      const int i = int(ss.pixel % w), j = int(ss.pixel / w);
-      float* out = &image.at(i, j, 0);
-      for (int c = 0; c < 3; ++c) out[c] += weight * add[c] * scale * vignetting_[ss.pixel];
+      if (!add.isZero()) hits.push_back({ss.pixel, weight * add * scale * vignetting_[ss.pixel]});
+    }
+    const double sigma = options_.highlight_psf_sigma_px;
+    const int radius = sigma > 0 ? static_cast<int>(std::ceil(4 * sigma)) : 0;
+    std::vector<float> kernel(2 * radius + 1, 1.0f);
+    if (radius > 0) {
+      double sum = 0;
+      for (int t = -radius; t <= radius; ++t) sum += kernel[t + radius] = static_cast<float>(std::exp(-0.5 * t * t / (sigma * sigma)));
+      for (float& k : kernel) k = static_cast<float>(k / sum);
+    }
+    for (const auto& [pixel, value] : hits) {
+      const int i = int(pixel % w), j = int(pixel / w);
+      for (int dy = -radius; dy <= radius; ++dy) {
+        const int y = j + dy;
+        if (y < 0 || y >= h) continue;
+        for (int dx = -radius; dx <= radius; ++dx) {
+          const int x = i + dx;
+          if (x < 0 || x >= w) continue;
+          const float k = kernel[dx + radius] * kernel[dy + radius];
+          float* out = &image.at(x, y, 0);
+          for (int c = 0; c < 3; ++c) out[c] += k * value[c];
+        }
+      }
     }
   }
   return image;
@@ -451,6 +473,125 @@ std::optional<Eigen::Vector2d> Scene::SphereHighlightPixel(int sphere, int led) 
   const Eigen::Vector2d px = camera_.intrinsics.Project(in_cam);
   if (px.x() < -0.5 || px.y() < -0.5 || px.x() > width() - 0.5 || px.y() > height() - 0.5) return std::nullopt;
   return px;
+}
+
+namespace {
+
+// Half extents of the printed board (white margin included), mm, as PlaneAlbedo draws it.
+Eigen::Vector2d BoardHalfExtent(const rigconfig::AprilTagBoard& b) {
+  const double pitch = b.tag_size_mm + b.spacing_mm;
+  return {b.cols * pitch / 2 + b.spacing_mm, b.rows * pitch / 2 + b.spacing_mm};
+}
+
+}  // namespace
+
+core::Image Scene::RenderBoardView(const Eigen::Isometry3d& cam_from_board, double white_level) const {
+  PHOTORIG_CHECK(rig_.targets.board.has_value());
+  const rigconfig::AprilTagBoard& b = *rig_.targets.board;
+  const int w = width(), h = height();
+  const Eigen::Isometry3d board_from_cam = cam_from_board.inverse();
+  const Eigen::Matrix3d r = board_from_cam.linear();
+  const Eigen::Vector3d o = board_from_cam.translation();  // the camera centre, board frame
+  const Eigen::Vector2d half = BoardHalfExtent(b);
+  const float level = static_cast<float>(white_level / std::max(1e-6, options_.board_white));
+  const float background = static_cast<float>(options_.background_albedo) * level;
+  // Rays (board frame, not normalised) through the pixel corners (u - 0.5, v - 0.5).
+  std::vector<Eigen::Vector3d> corner((w + 1) * std::size_t(h + 1));
+  ParallelFor(h + 1, options_.threads, [&](int j0, int j1) {
+    for (int j = j0; j < j1; ++j) {
+      for (int i = 0; i <= w; ++i) corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
+    }
+  });
+  // Albedo where a ray meets the board's plane: the print inside its extent, else the room.
+  auto albedo = [&](const Eigen::Vector3d& d, bool* on_print) -> float {
+    *on_print = false;
+    if (d.z() * o.z() >= 0) return background;  // parallel, or the print faces away
+    const Eigen::Vector3d q = o + (-o.z() / d.z()) * d;
+    if (std::abs(q.x() - b.centre_mm.x()) > half.x() || std::abs(q.y() - b.centre_mm.y()) > half.y()) return background;
+    *on_print = true;
+    return level * BoardAlbedo(q.x(), q.y())[0];
+  };
+  core::Image image(w, h, 3, 0.0f);
+  const int ss = options_.supersampling;
+  ParallelFor(h, options_.threads, [&](int j0, int j1) {
+    for (int j = j0; j < j1; ++j) {
+      for (int i = 0; i < w; ++i) {
+        const Eigen::Vector3d& c00 = corner[std::size_t(j) * (w + 1) + i];
+        const Eigen::Vector3d& c10 = corner[std::size_t(j) * (w + 1) + i + 1];
+        const Eigen::Vector3d& c01 = corner[std::size_t(j + 1) * (w + 1) + i];
+        const Eigen::Vector3d& c11 = corner[std::size_t(j + 1) * (w + 1) + i + 1];
+        bool any = false, hit;
+        for (const Eigen::Vector3d* c : {&c00, &c10, &c01, &c11}) {
+          albedo(*c, &hit);
+          any = any || hit;
+        }
+        float value = background;
+        if (any) {
+          double sum = 0;
+          for (int bb = 0; bb < ss; ++bb) {
+            for (int a = 0; a < ss; ++a) {
+              const double fa = (a + 0.5) / ss, fb = (bb + 0.5) / ss;
+              sum += albedo((c00 * (1 - fa) + c10 * fa) * (1 - fb) + (c01 * (1 - fa) + c11 * fa) * fb, &hit);
+            }
+          }
+          value = static_cast<float>(sum / (ss * ss));
+        }
+        value *= vignetting_[std::size_t(j) * w + i];
+        float* out = &image.at(i, j, 0);
+        out[0] = out[1] = out[2] = value;
+      }
+    }
+  });
+  return image;
+}
+
+std::vector<Eigen::Isometry3d> Scene::HandHeldBoardPoses(int count, double min_tilt_deg, double max_tilt_deg,
+                                                        uint64_t seed) const {
+  PHOTORIG_CHECK(rig_.targets.board.has_value());
+  PHOTORIG_CHECK(count >= 0 && min_tilt_deg <= max_tilt_deg);
+  const rigconfig::AprilTagBoard& b = *rig_.targets.board;
+  const Eigen::Vector2d half = BoardHalfExtent(b);
+  const Eigen::Vector3d centre(b.centre_mm.x(), b.centre_mm.y(), 0);
+  std::mt19937_64 rng(seed ^ 0x626f61726476ULL);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  const int w = width(), h = height();
+  const double margin = 0.03 * w;
+  // Facing the camera: board +x → image right, board +y → image up, board +z → the camera.
+  const Eigen::Matrix3d facing = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  std::vector<Eigen::Isometry3d> poses;
+  for (int v = 0; v < count; ++v) {
+    // Tilts by a golden-ratio sequence (every range of tilts for every axis), axes evenly round.
+    const double frac = std::fmod(0.5 + v * 0.6180339887498949, 1.0);
+    const double tilt = (min_tilt_deg + (max_tilt_deg - min_tilt_deg) * frac) * M_PI / 180;
+    const double phi = 2 * M_PI * (v + 0.3 * u01(rng)) / std::max(1, count);
+    const double roll = (2 * u01(rng) - 1) * 15 * M_PI / 180;
+    const Eigen::Matrix3d rot = facing * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+                                Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(phi), std::sin(phi), 0)).toRotationMatrix();
+    const int g = v % 9;
+    const double tu = w * (0.5 + 0.2 * (g % 3 - 1) + 0.04 * (u01(rng) - 0.5));
+    const double tv = h * (0.5 + 0.2 * (g / 3 - 1) + 0.04 * (u01(rng) - 0.5));
+    const Eigen::Vector3d ray = camera_.intrinsics.Unproject(tu, tv);
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+    pose.linear() = rot;
+    // From where the print would just fill the frame, outward until it fits.
+    const double z0 = 0.9 * camera_.intrinsics.fx * std::max(2 * half.x() / w, 2 * half.y() / h);
+    for (double z = z0; z < 100 * z0; z *= 1.02) {
+      pose.translation() = ray * z - rot * centre;
+      bool inside = true;
+      for (int k = 0; k < 4 && inside; ++k) {
+        const Eigen::Vector3d p = pose * (centre + Eigen::Vector3d((k & 1 ? 1 : -1) * half.x(), (k & 2 ? 1 : -1) * half.y(), 0));
+        if (p.z() <= 1) {
+          inside = false;
+          break;
+        }
+        const Eigen::Vector2d px = camera_.intrinsics.Project(p);
+        inside = px.x() >= margin && px.y() >= margin && px.x() <= w - 1 - margin && px.y() <= h - 1 - margin;
+      }
+      if (inside) break;
+    }
+    poses.push_back(pose);
+  }
+  return poses;
 }
 
 }  // namespace photorig::sim

@@ -40,6 +40,11 @@ struct SceneOptions {
   // Targets and sample.
   double led_radius_mm = 4.0;         // LEDs as glowing spheres (what the mirror spheres reflect)
   double sphere_reflectance = 0.8;    // chrome
+  // The lens's point-spread function on the mirror spheres' reflections (Gaussian, 1σ, px;
+  // 0 = none): an LED's reflection is hundreds of times over full scale, so the PSF's tail
+  // spreads it over a few pixels, as a real lens does. The diffuse surfaces, whose blur is
+  // below a pixel, are left sharp. [0, 5].
+  double highlight_psf_sigma_px = 0.7;
   double board_white = 0.85;          // albedo of the board's paper
   double board_black = 0.04;          // albedo of the printed ink
   double background_albedo = 0.25;    // everything else on the plane
@@ -105,6 +110,19 @@ class Scene {
   // in the sample frame and in pixels. nullopt when the point is hidden.
   Eigen::Vector3d SphereHighlightPoint(int sphere, int led) const;
   std::optional<Eigen::Vector2d> SphereHighlightPixel(int sphere, int led) const;
+
+  // A hand-held view of the rig's printed board (as a user holds a print of it in front of
+  // the camera to calibrate the intrinsics): the board frame is the rig frame's board
+  // coordinates (the print at z = 0, +z its front), placed at `cam_from_board`. Evenly lit:
+  // the print's white reads `white_level` (sensor units) before vignetting; pixels off the
+  // print see a dim background. Supersampled; without noise. Needs a board (CHECK).
+  core::Image RenderBoardView(const Eigen::Isometry3d& cam_from_board, double white_level) const;
+  // `count` poses of the hand-held board, deterministic from `seed`: tilts uniformly spread
+  // over [min_tilt_deg, max_tilt_deg] about axes all round the board, in-plane rolls up to
+  // ±15°, centres spread over a 3 × 3 grid of the frame, each as near the camera as keeps
+  // the whole print inside the image (with a margin of 3% of the width).
+  std::vector<Eigen::Isometry3d> HandHeldBoardPoses(int count, double min_tilt_deg, double max_tilt_deg,
+                                                    uint64_t seed) const;
 
  private:
   struct Pixel;

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <future>
 #include <memory>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -36,6 +37,11 @@ bool SimulateOptions::IsValid(std::string* why) const {
   if (!(black_level >= 0 && black_level < 0.5)) return fail("black_level must be in [0, 0.5)");
   if (!(frame_jitter_us >= 0) || !(delivery_delay_frames >= 0) || !(switch_delay_us >= 0) || !(led_latency_us >= 0))
     return fail("timing options must be >= 0");
+  if (board_views < 0 || board_views > 100) return fail("board_views must be in [0, 100]");
+  if (!(board_view_min_tilt_deg >= 0 && board_view_min_tilt_deg <= board_view_max_tilt_deg &&
+        board_view_max_tilt_deg <= 80))
+    return fail("board view tilts must satisfy 0 <= min <= max <= 80 degrees");
+  if (!(board_view_white > 0 && board_view_white <= 1)) return fail("board_view_white must be in (0, 1]");
   return scene.IsValid(why);
 }
 
@@ -44,7 +50,8 @@ std::string SimulateSummary::BriefReport() const {
   std::ostringstream s;
   s.precision(3);
   s << "simulated " << leds << " LEDs at " << width << "x" << height << ": " << states << " states, "
-    << recorded_frames << " recorded frames, " << capture_frames << " capture frames in " << total_seconds
+    << recorded_frames << " recorded frames, " << capture_frames << " capture frames (" << board_views
+    << " hand-held board views) in " << total_seconds
     << " s (scene " << scene_seconds << " s, render " << render_seconds << " s, frames " << frame_seconds
     << " s, files " << write_seconds << " s) -> " << out.string();
   return s.str();
@@ -117,6 +124,8 @@ struct PlannedState {
   std::vector<int> led_indices;  // into rig.leds
   int kept_frames = 1;           // frames averaged per exposure
   bool in_capture = true;        // the all-off state is recorded even with dark_frames = 0
+  bool in_recording = true;      // hand-held board views are not lighting states: capture set only
+  std::optional<Eigen::Isometry3d> cam_from_board;  // hand-held board views
 };
 
 std::string LedStateName(int id) {
@@ -191,6 +200,23 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     board.capture.exposures_us = {std::max(1.0, exposures.front() / double(rig.leds.size()))};
     board.kept_frames = seq.frames_per_state;
     states.push_back(board);
+    // The user's hand-held views of a print of the board (last: the recording stays a
+    // prefix of the frame sequence), lit as the board state.
+    if (rig.targets.board && options.board_views > 0) {
+      const auto poses = scene.HandHeldBoardPoses(options.board_views, options.board_view_min_tilt_deg,
+                                                  options.board_view_max_tilt_deg, options.scene.seed);
+      for (std::size_t v = 0; v < poses.size(); ++v) {
+        PlannedState view = board;
+        char name[32];
+        std::snprintf(name, sizeof name, "board_view%02d", static_cast<int>(v));
+        view.capture.name = name;
+        view.capture.kind = "board_view";
+        view.in_recording = false;
+        view.cam_from_board = poses[v];
+        states.push_back(view);
+        ++summary.board_views;
+      }
+    }
   }
   summary.states = static_cast<int>(states.size());
 
@@ -224,6 +250,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
   core::Image board_sum(w, h, 3, 0.0f);
   int64_t light_change_ns = std::numeric_limits<int64_t>::min();
   int64_t last_arrival_ns = options.start_time_ns - static_cast<int64_t>(frame_interval_ns);
+  int64_t last_recorded_arrival_ns = last_arrival_ns;  // the recording ends with the daemon's states
   std::vector<bool> lit(rig.leds.size(), false);
   int64_t sequence_number = 0;
   std::vector<std::future<void>> pending_writes;
@@ -235,6 +262,10 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     prev_image = std::move(cur_image);
     if (state.capture.kind == "board") {
       cur_image = board_sum.Clone();
+    } else if (state.cam_from_board) {
+      // Rendered at the reference exposure: scaled so that the frame's exposure gives the level.
+      cur_image = scene.RenderBoardView(*state.cam_from_board,
+                                        options.board_view_white * kReferenceExposureUs / state.capture.exposures_us.front());
     } else {
       cur_image = scene.Render(state.led_indices, kReferenceExposureUs);
       if (state.capture.kind == "light") {
@@ -334,7 +365,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
         }
         summary.frame_seconds += Seconds(t_frame);
         const std::string file = "frames/" + FrameFileName(sequence_number);
-        if (options.write_recording) {
+        if (options.write_recording && state.in_recording) {
           // Written in the background (fsync is slow); at most a few files in flight.
           const auto t_write = Clock::now();
           pending_writes.push_back(std::async(std::launch::async, [path = recording_dir / file, bytes] {
@@ -349,7 +380,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
         json blend = json::array();
         if (weight > 0) blend.push_back({{"state", state.capture.name}, {"weight", weight}});
         if (weight < 1) blend.push_back({{"state", states[si > 0 ? si - 1 : 0].capture.name}, {"weight", 1 - weight}});
-        rec_frames.push_back({{"sequence", sequence_number},
+        if (state.in_recording) rec_frames.push_back({{"sequence", sequence_number},
                               {"timestamp_ns", t0},
                               {"file", file},
                               {"state", state.capture.name},
@@ -357,14 +388,15 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
                               {"blend", blend},
                               {"exposure_us", exposure},
                               {"bytes", bytes->size()}});
-        state_frames.push_back(sequence_number);
+        if (state.in_recording) state_frames.push_back(sequence_number);
         last_arrival_ns = t0 + static_cast<int64_t>(options.delivery_delay_frames * frame_interval_ns);
+        if (state.in_recording) last_recorded_arrival_ns = last_arrival_ns;
         ++sequence_number;
-        ++summary.recorded_frames;
+        if (state.in_recording) ++summary.recorded_frames;
       }
       bracket_sums.push_back(std::move(acc));
     }
-    rec_states.push_back({{"name", state.capture.name},
+    if (state.in_recording) rec_states.push_back({{"name", state.capture.name},
                           {"kind", state.capture.kind},
                           {"leds", state.capture.leds},
                           {"frames", state_frames}});
@@ -423,7 +455,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
   }
   // Everything off at the end.
   {
-    int64_t t_event = last_arrival_ns + static_cast<int64_t>(options.switch_delay_us * 1000);
+    int64_t t_event = last_recorded_arrival_ns + static_cast<int64_t>(options.switch_delay_us * 1000);
     for (std::size_t i = 0; i < rig.leds.size(); ++i) {
       if (!lit[i]) continue;
       const rigconfig::Led& led = rig.leds[i];
@@ -538,6 +570,11 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
       const Eigen::Vector2d px = geo.intrinsics.Project(geo.cam_from_sample * s.centre_mm);
       spheres.push_back({{"centre_mm", core::Vec3Json(s.centre_mm)}, {"radius_mm", s.radius_mm}, {"centre_px", {px.x(), px.y()}}});
     }
+    json board_views = json::array();
+    for (const PlannedState& st : states) {
+      if (st.cam_from_board)
+        board_views.push_back({{"state", st.capture.name}, {"cam_from_board", Matrix4Json(*st.cam_from_board)}});
+    }
     const MaterialSpec& m = options.scene.material;
     const auto& k = geo.intrinsics;
     json truth = {
@@ -578,6 +615,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
           {"channels", Scene::TruthChannelNames()}}},
         {"leds", leds},
         {"board", {{"family", "tag36h11"}, {"tags", tags}}},
+        {"board_views", board_views},
         {"spheres", spheres},
         {"sample_pixels", std::count(scene.surfaces().begin(), scene.surfaces().end(), Surface::kSample)},
     };

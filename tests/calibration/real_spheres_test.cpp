@@ -92,6 +92,21 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
               "with ReLight's circle %.3f°\n",
               found_count, frames.size(), Median(px_err), *std::max_element(px_err.begin(), px_err.end()),
               Median(deg_err), *std::max_element(deg_err.begin(), deg_err.end()), Median(deg_err_ref_circle));
+  // The sub-pixel position's variants (centroid over the grown spot; outline circle of a
+  // clipped spot), for the record.
+  for (const auto& [grow, outline] : std::vector<std::pair<int, int>>{{0, 0}, {2, 0}, {0, 4}, {2, 4}}) {
+    HighlightOptions ho;
+    ho.centroid_grow_px = grow;
+    ho.outline_min_saturated_px = outline;
+    std::vector<double> e;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      const Highlight h = FindHighlight(frames[k], *found, ho);
+      if (h.found) e.push_back((h.pixel - Eigen::Vector2d(sphere["lights"][k][0].get<double>(),
+                                                          sphere["lights"][k][1].get<double>())).norm());
+    }
+    std::printf("marble: centroid_grow_px %d, outline_min_saturated_px %d: median %.3f px from ReLight\n", grow, outline,
+                Median(e));
+  }
   EXPECT_GE(found_count, 38);
   EXPECT_LT(Median(px_err), 1.0);
   // Directions on ReLight's own circle compare our highlight → reflection with theirs; on our

@@ -21,8 +21,10 @@ namespace fs = std::filesystem;
 
 // Named tolerances of the end-to-end check (the calibration and fit tests hold the tighter,
 // per-module figures; these catch a pipeline whose pieces no longer fit together).
-constexpr double kFocalRelTolerance = 0.01;        // 1% of fx
-constexpr double kPrincipalPointTolerancePx = 5;   // cx, cy
+// Intrinsics from the simulator's 10 hand-held board views (`--intrinsics-from`): the
+// calibration test measures fx within 0.03 % and cx, cy within 0.8 px on the same rig.
+constexpr double kFocalRelTolerance = 0.002;       // 0.2% of fx (the figure)
+constexpr double kPrincipalPointTolerancePx = 1.5; // cx, cy
 constexpr double kMedianLightAngleToleranceDeg = 1.0;
 constexpr double kHeldOutRelMseTolerance = 0.10;   // held-out relative MSE of the chosen model
 constexpr double kMaxSeconds = 120;                // the demo's budget on the 2-core machine

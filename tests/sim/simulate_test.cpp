@@ -47,6 +47,7 @@ SimulateOptions Options(uint64_t seed) {
   o.scene.seed = seed;
   o.scene.threads = 2;
   o.scene.supersampling = 2;
+  o.board_views = 0;  // the hand-held board views have their own test
   return o;
 }
 
@@ -187,6 +188,44 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
   EXPECT_EQ(truth["board"]["tags"].size(), 6u);
   EXPECT_EQ(truth["leds"].size(), 3u);
   EXPECT_EQ(truth["leds"][0]["sphere_highlights"].size(), 1u);
+}
+
+TEST(SimSimulate, HandHeldBoardViewsAreInTheCaptureSetOnly) {
+  const rigconfig::Rig rig = rigconfig::ParseRig(TinyRig("YUYV"), "tiny.yaml");
+  testing::TempDir plain, views;
+  Simulate(rig, Options(1), plain.path());
+  SimulateOptions o = Options(1);
+  o.board_views = 3;
+  const SimulateSummary s = Simulate(rig, o, views.path());
+  EXPECT_EQ(s.board_views, 3);
+  EXPECT_EQ(s.states, 5 + 3);
+  const core::CaptureSet set = core::ReadCaptureSet(views.path() / "capture");
+  ASSERT_EQ(set.states.size(), 8u);
+  EXPECT_TRUE(set.MissingStates().empty());
+  const core::Image board = core::ReadImage(views.path() / "capture/frames/board.png");
+  int64_t last_sequence = 0;
+  for (int v = 0; v < 3; ++v) {
+    const core::CaptureState& st = set.states[5 + v];
+    EXPECT_EQ(st.kind, "board_view");
+    EXPECT_EQ(st.name, "board_view0" + std::to_string(v));
+    // A different picture from the board on the plane, with the print's contrast in it.
+    const core::Image im = core::ReadImage(views.path() / "capture" / set.frames[set.FrameOfState(5 + v)].file);
+    double diff = 0, lo = 1, hi = 0;
+    for (std::size_t i = 0; i < im.size(); ++i) {
+      diff += std::abs(im.data()[i] - board.data()[i]);
+      lo = std::min<double>(lo, im.data()[i]);
+      hi = std::max<double>(hi, im.data()[i]);
+    }
+    EXPECT_GT(diff / im.size(), 0.02);
+    EXPECT_GT(hi - lo, 0.3);
+    EXPECT_GT(set.frames[set.FrameOfState(5 + v)].sequence.front(), last_sequence);
+    last_sequence = set.frames[set.FrameOfState(5 + v)].sequence.back();
+  }
+  // The recording is the same as without the views; the truth has their poses.
+  EXPECT_EQ(Slurp(plain.path() / "recording/recording.json"), Slurp(views.path() / "recording/recording.json"));
+  const nlohmann::json truth = nlohmann::json::parse(core::ReadFile(views.path() / "truth/truth.json"));
+  ASSERT_EQ(truth["board_views"].size(), 3u);
+  EXPECT_EQ(truth["board_views"][0]["state"], "board_view00");
 }
 
 TEST(SimSimulate, ExposureBracketsMergeToTheShortest) {
