@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include "core/blinn_phong.h"
@@ -23,6 +24,9 @@ using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 constexpr double kPi = 3.14159265358979323846;
+// Largest specular peak ks of a cluster's own lobe (normalised radiance: 1 = a white diffuser
+// under a unit light seen head-on).
+constexpr double kMaxClusterPeak = 2.0;
 
 // Masked pixel indices, `wanted` of them spread evenly (all when wanted >= mask size).
 std::vector<int64_t> EvenPixels(const FitInputs& in, int64_t wanted) {
@@ -124,11 +128,19 @@ double SolveWard(const WardObservations& o, const WardFitOptions& options, bool 
 std::vector<BlinnPhongParams> FitClusterLobes(const FitInputs& in, const std::vector<int>& lights,
                                               const std::vector<uint8_t>& labels, int k, const LobeFitOptions& lobe) {
   std::vector<BlinnPhongParams> out;
+  std::optional<BlinnPhongParams> global;
   for (int c = 0; c < k; ++c) {
     std::vector<uint8_t> keep(labels.size());
     for (std::size_t p = 0; p < labels.size(); ++p) keep[p] = labels[p] == c;
     const FitInputs sub = WithMask(in, keep);
-    out.push_back(sub.mask_pixels > 0 ? FitLobe(sub, lights, lobe).params : BlinnPhongParams{});
+    BlinnPhongParams params = sub.mask_pixels > 0 ? FitLobe(sub, lights, lobe).params : BlinnPhongParams{};
+    // A peak the cluster's lights never saw can come out unbounded (ks >> 1 behind a sharp n:
+    // measured on uw_psm gray, leave-one-out); such a lobe falls back to the lobe of all pixels.
+    if (k > 1 && *std::max_element(params.ks.begin(), params.ks.end()) > kMaxClusterPeak) {
+      if (!global) global = FitLobe(in, lights, lobe).params;
+      params = *global;
+    }
+    out.push_back(params);
   }
   return out;
 }
