@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "core/dataset.h"
+#include "core/fs.h"
 #include "core/image_io.h"
 #include "core/image_stream.h"
 #include "core/material_writer.h"
@@ -353,6 +354,41 @@ TEST(StreamFitTest, DecisionFollowsTheBudget) {
   std::string why;
   EXPECT_FALSE(s.IsValid(&why));
   EXPECT_NE(why.find("band_rows"), std::string::npos);
+}
+
+TEST(StreamFitTest, CliChoosesThePathAndSaysWhy) {
+  const auto bin = photorig::testing::BinDir() / "photorig";
+  if (!fs::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  photorig::testing::TempDir tmp;
+  const auto syn = MakeSynthetic(FlatTextured());
+  const fs::path dir = WriteSet(syn, tmp / "set", ".jpg", 8);
+  std::string out;
+  // A small set stays in memory under --stream auto; --stream always forces the streaming
+  // path, --stream never the in-memory one, and both say which ran and why.
+  ASSERT_EQ(photorig::testing::RunCommand(bin.string() + " fit " + dir.string() + " -o " + (tmp / "s.exr").string() +
+                                              " --model phong+srf --holdout 5 --stream always --band-rows 8",
+                                          &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("memory: "), std::string::npos) << out;
+  EXPECT_NE(out.find("streaming (forced)"), std::string::npos) << out;
+  const auto report = nlohmann::json::parse(core::ReadFile(tmp / "s.report.json"));
+  EXPECT_TRUE(report.contains("streaming")) << report.dump(1);
+  EXPECT_GT(report["metrics"]["held_out"]["samples"].get<int64_t>(), 0);
+  EXPECT_TRUE(fs::exists(tmp / "s.report.html"));
+  ASSERT_EQ(photorig::testing::RunCommand(bin.string() + " fit " + dir.string() + " -o " + (tmp / "m.exr").string() +
+                                              " --model phong+srf --holdout 5 --stream never --no-html",
+                                          &out),
+            0)
+      << out;
+  const auto mem = nlohmann::json::parse(core::ReadFile(tmp / "m.report.json"));
+  EXPECT_FALSE(mem.contains("streaming"));
+  EXPECT_NE(mem.value("memory_plan", std::string()).find("in memory"), std::string::npos);
+  EXPECT_NE(photorig::testing::RunCommand(bin.string() + " fit " + dir.string() + " -o " + (tmp / "x.exr").string() +
+                                              " --stream sometimes",
+                                          &out),
+            0);
+  EXPECT_NE(out.find("--stream"), std::string::npos) << out;
 }
 
 TEST(StreamFitTest, LooIsRefusedWithAReason) {
