@@ -82,12 +82,13 @@ TEST(Capture, CalibratesASyntheticCaptureSet) {
     if (d.lights.lights[k].position_in_sample_mm)
       worst_pos = std::max(worst_pos, (*d.lights.lights[k].position_in_sample_mm - truth).norm());
   }
-  std::printf("capture: worst LED direction %.3f°, worst position %.2f mm (LEDs at ~150 mm, spheres r 8 mm = %d px)\n",
-              worst_dir, worst_pos, static_cast<int>(cam.intrinsics.fx * 8 / 250));
-  // dome-24's two 8 mm spheres are 32 px in the image and 120 mm apart: depth along the rays
-  // is the weak axis (the 2 mm figure is met in synthetic_test with larger spheres).
+  const double radius_mm = rig.targets.spheres.at(0).radius_mm;
+  std::printf("capture: worst LED direction %.3f°, worst position %.2f mm (LEDs at ~150 mm, spheres r %.1f mm = %d px)\n",
+              worst_dir, worst_pos, radius_mm, static_cast<int>(cam.intrinsics.fx * radius_mm / 250));
+  // dome-24's two 25 mm spheres are ~51 px in radius and 116 mm apart: depth along the rays is
+  // the weak axis (measured: worst 0.24°, 2.2 mm).
   EXPECT_LT(worst_dir, 1.0);
-  EXPECT_LT(worst_pos, 10.0);
+  EXPECT_LT(worst_pos, 5.0);
 }
 
 }  // namespace
