@@ -2,6 +2,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/decode_option.h"
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/fit.h"
@@ -14,6 +15,7 @@ struct EvalCliOptions {
   std::string dataset;
   std::string report;
   int threads = 0;
+  std::string decode = "auto";
   bool json = false;
 };
 
@@ -21,6 +23,7 @@ void RunEval(const EvalCliOptions& o) {
   const core::Material material = core::ReadMaterial(o.material);
   fit::EvalOptions options;
   options.threads = o.threads;
+  options.decode = ParseDecode(o.decode);
   const nlohmann::json j = fit::EvaluateMaterial(material, o.dataset, options);
   if (!o.report.empty()) core::WriteFileAtomic(o.report, j.dump(2) + "\n");
   if (o.json) {
@@ -43,6 +46,7 @@ void RegisterEval(CLI::App& app) {
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("--report", o->report, "write the metrics as JSON here");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  AddDecodeOption(sub, &o->decode);
   sub->add_flag("--json", o->json, "print the metrics as JSON");
   sub->callback([o] { RunEval(*o); });
 }

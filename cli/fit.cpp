@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/decode_option.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -28,6 +29,7 @@ struct FitCliOptions {
   std::string select_metric = "rmse8";
   std::string cv_split = "direction";
   std::string normals = "auto";
+  std::string decode = "auto";
   std::string quality = "balanced";
   std::string report;
   std::string html;
@@ -166,7 +168,9 @@ void RunFit(const FitCliOptions& o) {
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
 
   auto t = Clock::now();
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  const core::Dataset dataset = core::OpenDataset(o.dataset, open);
   const double t_open = Since(t);
   const fit::StreamFitOptions stream = StreamOptions(o);
   const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
@@ -239,6 +243,7 @@ void RegisterFit(CLI::App& app) {
   sub->add_flag("--no-noise-floor", o->no_noise_floor, "--model auto: ignore the noise floor");
   sub->add_option("--select-metric", o->select_metric, "--model auto: error compared, rmse8 (sRGB 8-bit RMSE) or rel-mse")->capture_default_str();
   sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")->capture_default_str();
+  AddDecodeOption(sub, &o->decode);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)");
   sub->add_flag("--loo", o->loo, "predict each held-out light from a fit on all other lights");

@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "cli/commands.h"
+#include "cli/decode_option.h"
 #include "core/dataset.h"
 
 namespace photorig::cli {
@@ -27,8 +28,7 @@ constexpr float kBlack = 0.001f;
 
 nlohmann::json Describe(const InfoOptions& o) {
   core::OpenDatasetOptions open;
-  if (o.decode == "linear") open.decode = core::ReadOptions::Decode::kLinear;
-  if (o.decode == "srgb") open.decode = core::ReadOptions::Decode::kSrgb;
+  open.decode = ParseDecode(o.decode);
   const core::Dataset d = core::OpenDataset(o.dataset, open);
   nlohmann::json j;
   j["dataset"] = o.dataset;
@@ -116,8 +116,7 @@ void RegisterInfo(CLI::App& app) {
   sub->add_flag("--json", opts->json, "print JSON instead of text");
   sub->add_flag("!--no-pixels", opts->pixels, "skip decoding the images (no saturated/black fractions)");
   sub->add_option("--threads", opts->threads, "decoding threads (0 = all cores)")->check(CLI::NonNegativeNumber);
-  sub->add_option("--decode", opts->decode, "8-bit transfer: auto (sRGB), srgb or linear")
-      ->check(CLI::IsMember({"auto", "srgb", "linear"}));
+  AddDecodeOption(sub, &opts->decode);
   sub->callback([opts] {
     const nlohmann::json j = Describe(*opts);
     if (opts->json) {

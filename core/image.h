@@ -12,6 +12,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <cstdlib>
+#include <memory>
 #include <vector>
 
 #include "core/error.h"
@@ -106,7 +108,7 @@ class ImageStack {
   int channels() const { return channels_; }
   StackStorage storage() const { return storage_; }
   std::size_t pixels_per_image() const { return std::size_t(width_) * height_; }
-  std::size_t bytes() const { return u16_.size() * 2 + f32_.size() * 4; }
+  std::size_t bytes() const { return size_ * (storage_ == StackStorage::kUInt16 ? 2 : 4); }
 
   // Image k as a view; only the accessor matching storage() may be called.
   ImageView<uint16_t> U16(int k);
@@ -118,7 +120,8 @@ class ImageStack {
   // and metrics, not inner loops).
   float Value(int k, int x, int y, int c) const {
     const std::size_t i = ((std::size_t(k) * height_ + y) * width_ + x) * channels_ + c;
-    return storage_ == StackStorage::kUInt16 ? u16_[i] * (1.0f / 65535.0f) : f32_[i];
+    return storage_ == StackStorage::kUInt16 ? static_cast<const uint16_t*>(data_.get())[i] * (1.0f / 65535.0f)
+                                             : static_cast<const float*>(data_.get())[i];
   }
 
  private:
@@ -127,8 +130,13 @@ class ImageStack {
   int height_ = 0;
   int channels_ = 0;
   StackStorage storage_ = StackStorage::kFloat;
-  std::vector<uint16_t> u16_;
-  std::vector<float> f32_;
+  // Zeroed by calloc: large stacks come from fresh pages, so rows a load never writes (outside
+  // a mask's bounding rows) cost neither a memset nor a page fault.
+  struct FreeDeleter {
+    void operator()(void* p) const { std::free(p); }
+  };
+  std::size_t size_ = 0;  // samples
+  std::unique_ptr<void, FreeDeleter> data_;
 };
 
 }  // namespace photorig::core

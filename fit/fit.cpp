@@ -154,7 +154,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
                        {"format", core::ToString(dataset.format)},
                        {"lights", dataset.size()},
                        {"width", stack.width()},
-                       {"height", stack.height()}};
+                       {"height", stack.height()},
+                       {"transfer", core::ToString(dataset.info.transfer)}};
   report["model"] = ModelName(options.model);
   report["quality"] = options.quality;
 
@@ -282,7 +283,9 @@ nlohmann::json EvaluateMaterial(const core::Material& material, const std::files
                                 const EvalOptions& options) {
   const auto start = Clock::now();
   const Reconstructor recon(material);
-  const core::Dataset dataset = core::OpenDataset(dataset_path);
+  core::OpenDatasetOptions open;
+  open.decode = options.decode;
+  const core::Dataset dataset = core::OpenDataset(dataset_path, open);
   if (dataset.info.width != material.width() || dataset.info.height != material.height())
     core::ThrowInput(dataset_path, 0,
                      "images are " + std::to_string(dataset.info.width) + "x" + std::to_string(dataset.info.height) +

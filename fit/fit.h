@@ -99,6 +99,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
 
 struct EvalOptions {
   int threads = 0;
+  // How 8-bit images are decoded (auto: sRGB; see core::ReadOptions). Use what the fit used.
+  core::ReadOptions::Decode decode = core::ReadOptions::Decode::kAuto;
   SampleValidity validity;
   bool progress = false;
 };

@@ -271,7 +271,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
                        {"format", core::ToString(dataset.format)},
                        {"lights", k_count},
                        {"width", width},
-                       {"height", height}};
+                       {"height", height},
+                       {"transfer", core::ToString(dataset.info.transfer)}};
   report["model"] = ModelName(options.model);
   report["quality"] = options.quality;
 

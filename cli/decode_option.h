@@ -1,0 +1,27 @@
+#pragma once
+// The --decode option shared by the subcommands that read images: how 8-bit files are decoded.
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "core/image_io.h"
+
+namespace photorig::cli {
+
+// Adds "--decode auto|srgb|linear" (auto: 8-bit files are sRGB, deeper ones linear).
+inline void AddDecodeOption(CLI::App* sub, std::string* value) {
+  sub->add_option("--decode", *value,
+                  "8-bit transfer: auto (sRGB), srgb or linear (for 8-bit sets stored linear, e.g. "
+                  "many photometric-stereo sets)")
+      ->check(CLI::IsMember({"auto", "srgb", "linear"}))
+      ->capture_default_str();
+}
+
+inline core::ReadOptions::Decode ParseDecode(const std::string& value) {
+  if (value == "linear") return core::ReadOptions::Decode::kLinear;
+  if (value == "srgb") return core::ReadOptions::Decode::kSrgb;
+  return core::ReadOptions::Decode::kAuto;
+}
+
+}  // namespace photorig::cli
