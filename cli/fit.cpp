@@ -74,6 +74,27 @@ fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
   return s;
 }
 
+// Writes the report JSON (default: beside the material) and, unless --no-html, the HTML page
+// beside it; returns the report's path.
+std::filesystem::path WriteReports(const FitCliOptions& o, const nlohmann::json& report, const core::Material& preview,
+                                   const fit::FitInputs& preview_inputs, const std::vector<int>& shown_lights) {
+  std::filesystem::path report_path = o.report;
+  if (report_path.empty()) {
+    report_path = o.output;
+    report_path.replace_extension(".report.json");
+  }
+  core::WriteFileAtomic(report_path, report.dump(2) + "\n");
+  if (!o.no_html) {
+    std::filesystem::path html = o.html;
+    if (html.empty()) {
+      html = report_path;
+      html.replace_extension(".html");
+    }
+    fit::WriteHtmlReport(html, report, preview, preview_inputs, shown_lights);
+  }
+  return report_path;
+}
+
 // The two-pass streaming fit: it writes the material itself, band by band.
 void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, const fit::StreamFitOptions& stream,
                      const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
@@ -89,20 +110,7 @@ void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, con
   report["streaming"]["reason"] = decision.reason;
   report["material"] = std::filesystem::path(o.output).filename().string();
   report["timings_s"]["total"] = Since(start);
-  std::filesystem::path report_path = o.report;
-  if (report_path.empty()) {
-    report_path = o.output;
-    report_path.replace_extension(".report.json");
-  }
-  core::WriteFileAtomic(report_path, report.dump(2) + "\n");
-  if (!o.no_html) {
-    std::filesystem::path html = o.html;
-    if (html.empty()) {
-      html = report_path;
-      html.replace_extension(".html");
-    }
-    fit::WriteHtmlReport(html, report, r.preview, r.preview_inputs, r.shown_lights);
-  }
+  const std::filesystem::path report_path = WriteReports(o, report, r.preview, r.preview_inputs, r.shown_lights);
   if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
   std::cout << r.summary.BriefReport() << "\n";
   std::cout << "memory: " << decision.reason << "\n";
@@ -199,23 +207,10 @@ void RunFit(const FitCliOptions& o) {
   report["material"] = std::filesystem::path(o.output).filename().string();
   report["timings_s"]["total"] = Since(start);
 
-  std::filesystem::path report_path = o.report;
-  if (report_path.empty()) {
-    report_path = o.output;
-    report_path.replace_extension(".report.json");
-  }
-  core::WriteFileAtomic(report_path, report.dump(2) + "\n");
-  if (!o.no_html) {
-    std::filesystem::path html = o.html;
-    if (html.empty()) {
-      html = report_path;
-      html.replace_extension(".html");
-    }
-    std::vector<int> shown = result.held_out_lights;
-    if (shown.empty() && !result.fit_lights.empty()) shown = {result.fit_lights.front()};
-    if (shown.size() > 12) shown.resize(12);
-    fit::WriteHtmlReport(html, report, result.material, result.inputs, shown);
-  }
+  std::vector<int> shown = result.held_out_lights;
+  if (shown.empty() && !result.fit_lights.empty()) shown = {result.fit_lights.front()};
+  if (shown.size() > 12) shown.resize(12);
+  const std::filesystem::path report_path = WriteReports(o, report, result.material, result.inputs, shown);
   if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
   std::cout << result.summary.BriefReport() << "\n";
   std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("

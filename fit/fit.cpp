@@ -17,35 +17,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-nlohmann::json MetricsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held) {
-  nlohmann::json j;
-  j["fit"] = Combine(fit).ToJson();
-  j["held_out"] = Combine(held).ToJson();
-  nlohmann::json per = nlohmann::json::array();
-  for (const auto& s : fit) {
-    auto e = s.ToJson();
-    e["set"] = "fit";
-    per.push_back(e);
-  }
-  for (const auto& s : held) {
-    auto e = s.ToJson();
-    e["set"] = "held_out";
-    per.push_back(e);
-  }
-  j["per_light"] = per;
-  return j;
-}
-
-const char* ModeName(NormalsOptions::Mode m) {
-  switch (m) {
-    case NormalsOptions::Mode::kFlat: return "flat";
-    case NormalsOptions::Mode::kPs: return "ps";
-    case NormalsOptions::Mode::kAuto: return "auto";
-    case NormalsOptions::Mode::kFile: return "file";
-  }
-  return "?";
-}
-
 }  // namespace
 
 bool FitOptions::IsValid(std::string* why) const {
@@ -195,7 +166,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
   }
   report["timings_s"]["normals"] = Since(t);
-  report["normals"] = {{"requested", ModeName(options.normals.mode)}, {"used", ns.mode}, {"reason", ns.reason},
+  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)}, {"used", ns.mode}, {"reason", ns.reason},
                        {"ps_mean_spread_deg", ns.mean_spread_deg}, {"flat_residual", ns.flat_residual},
                        {"ps_residual", ns.ps_residual}, {"failed_pixels", ns.failed_pixels}};
 

@@ -108,4 +108,23 @@ core::Image MeasuredLight(const FitInputs& in, int k) {
   return out;
 }
 
+nlohmann::json MetricsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held) {
+  nlohmann::json j;
+  j["fit"] = Combine(fit).ToJson();
+  j["held_out"] = Combine(held).ToJson();
+  nlohmann::json per = nlohmann::json::array();
+  for (const auto& s : fit) {
+    auto e = s.ToJson();
+    e["set"] = "fit";
+    per.push_back(e);
+  }
+  for (const auto& s : held) {
+    auto e = s.ToJson();
+    e["set"] = "held_out";
+    per.push_back(e);
+  }
+  j["per_light"] = per;
+  return j;
+}
+
 }  // namespace photorig::fit

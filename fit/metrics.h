@@ -34,6 +34,9 @@ struct ErrorStats {
 std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs,
                                     const std::vector<int>& lights, int threads, int pixel_stride = 1);
 ErrorStats Combine(const std::vector<ErrorStats>& per_light);
+// The report's "metrics" object: overall "fit" and "held_out" statistics and "per_light"
+// entries tagged with their set (docs/formats.md, "Fit report").
+nlohmann::json MetricsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held);
 
 // Model prediction and measurement of light k as images (0 off the mask), for reports.
 core::Image PredictLight(const Reconstructor& model, const FitInputs& inputs, int k);

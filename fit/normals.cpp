@@ -207,4 +207,14 @@ NormalsSummary EstimateNormals(const NormalsOptions& options, const std::vector<
   return done();
 }
 
+const char* NormalsModeName(NormalsOptions::Mode mode) {
+  switch (mode) {
+    case NormalsOptions::Mode::kFlat: return "flat";
+    case NormalsOptions::Mode::kPs: return "ps";
+    case NormalsOptions::Mode::kAuto: return "auto";
+    case NormalsOptions::Mode::kFile: return "file";
+  }
+  return "?";
+}
+
 }  // namespace photorig::fit

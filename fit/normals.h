@@ -12,7 +12,7 @@
 namespace photorig::fit {
 
 struct NormalsOptions {
-  enum class Mode { kFlat, kPs, kAuto, kFile };
+  enum class Mode { kFlat, kPs, kAuto, kFile };  // NormalsModeName() gives the report's names
   Mode mode = Mode::kAuto;
   std::filesystem::path file;  // kFile: a normal map (8/16-bit: n = 2·rgb − 1; float: as stored)
   // Photometric stereo trims, per pixel, this fraction of its valid samples from the dark end
@@ -28,6 +28,9 @@ struct NormalsOptions {
 
   bool IsValid(std::string* why) const;
 };
+
+// "flat", "ps", "auto" or "file", as --normals and the report spell them.
+const char* NormalsModeName(NormalsOptions::Mode mode);
 
 struct NormalsSummary {
   bool run = false;

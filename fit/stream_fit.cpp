@@ -90,35 +90,6 @@ int ModelChannels(const FitOptions& o) {
   return static_cast<int>(n);
 }
 
-const char* NormalsModeName(NormalsOptions::Mode m) {
-  switch (m) {
-    case NormalsOptions::Mode::kFlat: return "flat";
-    case NormalsOptions::Mode::kPs: return "ps";
-    case NormalsOptions::Mode::kAuto: return "auto";
-    case NormalsOptions::Mode::kFile: return "file";
-  }
-  return "?";
-}
-
-nlohmann::json StatsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held) {
-  nlohmann::json j;
-  j["fit"] = Combine(fit).ToJson();
-  j["held_out"] = Combine(held).ToJson();
-  nlohmann::json per = nlohmann::json::array();
-  for (const auto& s : fit) {
-    auto e = s.ToJson();
-    e["set"] = "fit";
-    per.push_back(e);
-  }
-  for (const auto& s : held) {
-    auto e = s.ToJson();
-    e["set"] = "held_out";
-    per.push_back(e);
-  }
-  j["per_light"] = per;
-  return j;
-}
-
 std::string Mib(int64_t bytes) {
   std::ostringstream s;
   s.precision(bytes >= 100 * kMiB ? 0 : 1);
@@ -616,7 +587,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
                         {"lambda", options.linear.lambda}};
   }
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
-  report["metrics"] = StatsJson(fit_stats, held_stats);
+  report["metrics"] = MetricsJson(fit_stats, held_stats);
   report["metrics"]["fit_pixel_stride"] = fit_stride;
   report["metrics"]["held_out_pixel_stride"] = held_stride;
   if (uniform_paper) {
