@@ -291,6 +291,18 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
     const float hh[6] = {h[0] * h[0], h[0] * h[1], h[0] * h[2], h[1] * h[1], h[1] * h[2], h[2] * h[2]};
     const float h0 = h[0], h1 = h[1], h2 = h[2];
     const float l0 = l[0], l1 = l[1], l2 = l[2];
+    // A flat sample (N = (0,0,1) everywhere): N·L, N·H and so the specular terms are constants
+    // of the light — the same values the per-pixel branch below computes, once instead of per pixel.
+    const bool flat = in.flat_normals;
+    float flat_spec[3] = {0.0f, 0.0f, 0.0f};
+    bool flat_any_spec = false;
+    if (flat && h2 > cut_min && l2 > 0.0f) {
+      for (int c = 0; c < 3; ++c) {
+        const int e = shared_n ? 0 : c;
+        flat_spec[c] = h2 > cut[e] ? ks[c] * core::ClampedPow(h2, ne[e]) : 0.0f;
+      }
+      flat_any_spec = true;
+    }
     std::size_t i0 = 0;
     for (auto run_it = tile_begin; run_it != tile_end; ++run_it) {
       const auto& run = *run_it;
@@ -305,24 +317,30 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
       const float* rz = nz + i0;
       // Cosines; the (rare) specular terms above the cut-off.
       bool any_spec = false;
-      for (int x = 0; x < len; ++x) {
-        s_nl[x] = rx[x] * l0 + ry[x] * l1 + rz[x] * l2;
-        const float nh = rx[x] * h0 + ry[x] * h1 + rz[x] * h2;
-        s_nh[x] = nh;
-        any_spec |= nh > cut_min;
-      }
-      // Without a specular sample in the run, the terms are read from a zero buffer.
       const float* spec[3] = {zeros.data(), zeros.data(), zeros.data()};
-      if (any_spec) {
-        for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f), spec[c] = s_spec[c];
+      if (flat) {
+        std::fill_n(s_nl, len, l2);
+        if (flat_any_spec)
+          for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, flat_spec[c]), spec[c] = s_spec[c];
+      } else {
         for (int x = 0; x < len; ++x) {
-          const float nh = s_nh[x];
-          if (!(nh > cut_min) || !(s_nl[x] > 0.0f)) continue;
-          if (shared_n) {
-            const float sp = nh > cut[0] ? core::ClampedPow(nh, ne[0]) : 0.0f;
-            for (int c = 0; c < 3; ++c) s_spec[c][x] = ks[c] * sp;
-          } else {
-            for (int c = 0; c < 3; ++c) s_spec[c][x] = nh > cut[c] ? ks[c] * core::ClampedPow(nh, ne[c]) : 0.0f;
+          s_nl[x] = rx[x] * l0 + ry[x] * l1 + rz[x] * l2;
+          const float nh = rx[x] * h0 + ry[x] * h1 + rz[x] * h2;
+          s_nh[x] = nh;
+          any_spec |= nh > cut_min;
+        }
+        // Without a specular sample in the run, the terms are read from a zero buffer.
+        if (any_spec) {
+          for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f), spec[c] = s_spec[c];
+          for (int x = 0; x < len; ++x) {
+            const float nh = s_nh[x];
+            if (!(nh > cut_min) || !(s_nl[x] > 0.0f)) continue;
+            if (shared_n) {
+              const float sp = nh > cut[0] ? core::ClampedPow(nh, ne[0]) : 0.0f;
+              for (int c = 0; c < 3; ++c) s_spec[c][x] = ks[c] * sp;
+            } else {
+              for (int c = 0; c < 3; ++c) s_spec[c][x] = nh > cut[c] ? ks[c] * core::ClampedPow(nh, ne[c]) : 0.0f;
+            }
           }
         }
       }

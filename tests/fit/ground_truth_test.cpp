@@ -186,17 +186,19 @@ TEST(GroundTruthTest, SixteenBitAndFloatStacksAgree) {
 // The paper's residual stage has a vectorised kernel for directional lights and an
 // orthographic view; a per-pixel view of (0,0,1) everywhere takes the general kernel on the
 // same numbers. Both must give the same s maps and conditioning (same sums, same order).
+// A flat sample takes the kernel's per-light shortcut (N·L, N·H and the lobe once per light).
 TEST(GroundTruthTest, ResidualFastKernelMatchesTheGeneralOne) {
+  for (const bool sphere : {true, false})
   for (const bool u16 : {true, false}) {
     SyntheticOptions so;
-    so.sphere = true;  // varied normals, attached shadows, a disc mask (runs of every length)
-    so.width = 301;    // a run longer than the kernel's 256-pixel tile
+    so.sphere = sphere;  // sphere: varied normals, attached shadows, a disc mask (runs of every length)
+    so.width = 301;      // a run longer than the kernel's 256-pixel tile
     so.height = 37;
     so.s_amplitude = 0.03;
     so.noise = 0.002;
     so.u16 = u16;
     const auto syn = MakeSynthetic(so);
-    FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kPs);
+    FitOptions o = Options(ModelKind::kPhongSrf, sphere ? NormalsOptions::Mode::kPs : NormalsOptions::Mode::kFlat);
     const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
     ASSERT_TRUE(r.summary.report.contains("lobe"));
     const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
@@ -218,7 +220,7 @@ TEST(GroundTruthTest, ResidualFastKernelMatchesTheGeneralOne) {
       double worst = 0;
       for (int y = 0; y < fast.height(); ++y)
         for (int x = 0; x < fast.width(); ++x) worst = std::max(worst, double(std::fabs(fast.at(x, y, c) - slow.at(x, y, c))));
-      EXPECT_LT(worst, 1e-5) << name << (u16 ? " (16-bit)" : " (float)");
+      EXPECT_LT(worst, 1e-5) << name << (u16 ? " (16-bit)" : " (float)") << (sphere ? " sphere" : " flat");
     }
   }
 }
