@@ -28,20 +28,6 @@ constexpr double kPi = 3.14159265358979323846;
 // under a unit light seen head-on).
 constexpr double kMaxClusterPeak = 2.0;
 
-// Masked pixel indices, `wanted` of them spread evenly (all when wanted >= mask size).
-std::vector<int64_t> EvenPixels(const FitInputs& in, int64_t wanted) {
-  std::vector<int64_t> all;
-  all.reserve(in.mask_pixels);
-  for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
-    if (in.mask[p]) all.push_back(p);
-  if (int64_t(all.size()) <= wanted) return all;
-  std::vector<int64_t> out;
-  out.reserve(wanted);
-  const double step = double(all.size()) / wanted;
-  for (int64_t i = 0; i < wanted; ++i) out.push_back(all[std::size_t(i * step + step / 2)]);
-  return out;
-}
-
 // The inputs restricted to a subset of their masked pixels (mask replaced).
 FitInputs WithMask(const FitInputs& in, const std::vector<uint8_t>& keep) {
   FitInputs out = in;
@@ -62,10 +48,10 @@ struct WardObservations {
 WardObservations BuildWardObservations(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
   WardObservations o;
   const bool uniform = in.flat_normals && in.light_model == core::LightModel::kDirectional && !in.per_pixel_view;
-  const std::vector<int64_t> model_px = EvenPixels(in, uniform ? 1 : sample_pixels);
+  const std::vector<int64_t> model_px = EvenMaskedPixels(in, uniform ? 1 : sample_pixels);
   if (model_px.empty()) return o;
   o.per = int(model_px.size());
-  const std::vector<int64_t> data_px = uniform ? EvenPixels(in, in.mask_pixels) : model_px;
+  const std::vector<int64_t> data_px = uniform ? EvenMaskedPixels(in, in.mask_pixels) : model_px;
   for (int k : lights) {
     std::array<double, 3> sum = {0, 0, 0};
     for (int64_t p : data_px)
@@ -316,7 +302,7 @@ std::vector<uint8_t> ClusterPixels(const FitInputs& in, const std::vector<float>
   PHOTORIG_CHECK(k >= 1 && k <= kMaxLobes);
   std::vector<uint8_t> labels(std::size_t(in.pixels()), 0);
   if (k == 1 || in.mask_pixels == 0) return labels;
-  const std::vector<int64_t> sample = EvenPixels(in, options.max_pixels);
+  const std::vector<int64_t> sample = EvenMaskedPixels(in, options.max_pixels);
   // Standardise each feature over the sample.
   double mean[4] = {0, 0, 0, 0}, sd[4] = {0, 0, 0, 0};
   for (int64_t p : sample)
@@ -508,7 +494,7 @@ ExtendedFitSummary FitExtendedModel(const FitInputs& in, const std::vector<int>&
     out.cv_rmse8.assign(mo.max_lobes, 0.0);
     if (chosen == 0) {
       // Choose k on a pixel subsample by interleaved folds over the lights.
-      const std::vector<int64_t> px = EvenPixels(in, mo.max_pixels);
+      const std::vector<int64_t> px = EvenMaskedPixels(in, mo.max_pixels);
       std::vector<uint8_t> keep(std::size_t(in.pixels()), 0);
       for (int64_t p : px) keep[p] = 1;
       const FitInputs sub = WithMask(in, keep);

@@ -105,4 +105,25 @@ void SplitHoldout(int count, int holdout, std::vector<int>* fit, std::vector<int
   }
 }
 
+std::vector<int64_t> EvenMaskedPixels(const FitInputs& in, int64_t wanted) {
+  std::vector<int64_t> all;
+  all.reserve(in.mask_pixels);
+  for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
+    if (in.mask[p]) all.push_back(p);
+  if (int64_t(all.size()) <= wanted) return all;
+  std::vector<int64_t> out;
+  out.reserve(wanted);
+  const double step = double(all.size()) / wanted;
+  for (int64_t i = 0; i < wanted; ++i) out.push_back(all[std::size_t(i * step + step / 2)]);
+  return out;
+}
+
+void ChooseLights(int count, int holdout, int light_stride, std::vector<int>* fit, std::vector<int>* held_out) {
+  std::vector<int> all_fit;
+  SplitHoldout(count, holdout, &all_fit, held_out);
+  fit->clear();
+  for (std::size_t i = 0; i < all_fit.size(); ++i)
+    if (int(i) % light_stride == 0) fit->push_back(all_fit[i]);
+}
+
 }  // namespace photorig::fit

@@ -113,4 +113,11 @@ FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& st
 // holdout 0 (or 1) = no held-out lights.
 void SplitHoldout(int count, int holdout, std::vector<int>* fit, std::vector<int>* held_out);
 
+// Masked pixel indices within [row_begin, row_end), `wanted` of them spread evenly (all when
+// wanted >= the mask's size): the pixel samples of the lobe fits and the cross-validation.
+std::vector<int64_t> EvenMaskedPixels(const FitInputs& in, int64_t wanted);
+
+// SplitHoldout, then every `light_stride`-th of the remaining lights is fitted (--light-stride).
+void ChooseLights(int count, int holdout, int light_stride, std::vector<int>* fit, std::vector<int>* held_out);
+
 }  // namespace photorig::fit

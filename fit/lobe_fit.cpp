@@ -26,20 +26,6 @@ struct Observations {
   std::vector<float> nl, nh;
 };
 
-// Masked pixel indices, `wanted` of them spread evenly (all when wanted >= mask size).
-std::vector<int64_t> SamplePixels(const FitInputs& in, int wanted) {
-  std::vector<int64_t> all;
-  all.reserve(in.mask_pixels);
-  for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
-    if (in.mask[p]) all.push_back(p);
-  if (int64_t(all.size()) <= wanted) return all;
-  std::vector<int64_t> out;
-  out.reserve(wanted);
-  const double step = double(all.size()) / wanted;
-  for (int i = 0; i < wanted; ++i) out.push_back(all[std::size_t(i * step + step / 2)]);
-  return out;
-}
-
 void Cosines(const FitInputs& in, int k, int64_t p, float* nl, float* nh) {
   float l[3], v[3], h[3];
   in.LightAt(k, p, l);
@@ -55,9 +41,9 @@ Observations BuildPaper(const FitInputs& in, const std::vector<int>& lights, int
   const bool uniform = in.flat_normals && in.light_model == core::LightModel::kDirectional && !in.per_pixel_view;
   std::vector<int64_t> pixels;
   if (uniform) {
-    pixels = SamplePixels(in, 1);
+    pixels = EvenMaskedPixels(in, 1);
   } else {
-    pixels = SamplePixels(in, sample_pixels);
+    pixels = EvenMaskedPixels(in, sample_pixels);
   }
   if (pixels.empty()) return o;
   const int per = static_cast<int>(pixels.size());
@@ -90,7 +76,7 @@ Observations BuildPaper(const FitInputs& in, const std::vector<int>& lights, int
 
 Observations BuildPooled(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
   Observations o;
-  const auto pixels = SamplePixels(in, sample_pixels);
+  const auto pixels = EvenMaskedPixels(in, sample_pixels);
   for (int k : lights)
     for (int64_t p : pixels) {
       float mx = 0;

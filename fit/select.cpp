@@ -31,29 +31,6 @@ double SrgbEncode(double v) {
   return v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
 }
 
-// Relative MSE of quantisation noise over the unsaturated samples of `lights`.
-double QuantisationFloor(const FitInputs& in, const std::vector<int>& lights, const SelectOptions& o) {
-  if (o.bits_per_sample >= 32) return 0.0;
-  const double step = o.bits_per_sample <= 8 ? 1.0 / 255.0 : 1.0 / 65535.0;
-  const bool srgb = o.bits_per_sample <= 8 && o.srgb;
-  double noise = 0, signal = 0;
-  for (int k : lights)
-    for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p) {
-      if (!in.mask[p]) continue;
-      float s[3];
-      for (int c = 0; c < 3; ++c) s[c] = in.Stored(k, p, c);
-      if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
-      for (int c = 0; c < 3; ++c) {
-        const double slope = srgb ? SrgbDecodeSlope(SrgbEncode(s[c])) : 1.0;
-        const double sigma = in.gain[k][c] * slope * step;
-        const double value = in.gain[k][c] * s[c];
-        noise += sigma * sigma / 12.0;
-        signal += value * value;
-      }
-    }
-  return signal > 0 ? noise / signal : 0.0;
-}
-
 // Noise floor from the dark-frame variance (stored units) plus quantisation, over the unsaturated
 // samples of `lights`: relative MSE Σσ²/ΣI² and the RMSE in 8-bit sRGB codes it causes (σ mapped
 // through the slope of the sRGB encode at each sample's value).
@@ -83,6 +60,16 @@ void DarkFloor(const FitInputs& in, const std::vector<int>& lights, const Select
     }
   *rel_mse = signal > 0 ? noise / signal : 0.0;
   *rmse8 = count > 0 ? std::sqrt(noise8 / double(count)) : 0.0;
+}
+
+// Relative MSE of quantisation noise alone over the unsaturated samples of `lights` (DarkFloor
+// without dark frames).
+double QuantisationFloor(const FitInputs& in, const std::vector<int>& lights, const SelectOptions& o) {
+  SelectOptions quant = o;
+  quant.dark_variance = {0, 0, 0};
+  double rel = 0, rmse8 = 0;
+  DarkFloor(in, lights, quant, &rel, &rmse8);
+  return rel;
 }
 
 // Fold of each fitted light: k-means (deterministic farthest-point start, 20 rounds) on the

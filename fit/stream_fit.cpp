@@ -248,11 +248,9 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   report["quality"] = options.quality;
 
   // Lights, as FitLoaded chooses them.
-  std::vector<int> all_fit, held;
-  SplitHoldout(k_count, options.holdout, &all_fit, &held);
+  std::vector<int> held;
   std::vector<int>& fit = result.fit_lights;
-  for (std::size_t i = 0; i < all_fit.size(); ++i)
-    if (int(i) % options.light_stride == 0) fit.push_back(all_fit[i]);
+  ChooseLights(k_count, options.holdout, options.light_stride, &fit, &held);
   result.held_out_lights = held;
   report["lights"] = {{"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
   if (fit.size() < 3) {
