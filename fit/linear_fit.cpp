@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <mutex>
 #include <sstream>
@@ -154,50 +155,65 @@ void MaskRuns(const FitInputs& in, int y0, int y1, std::vector<std::pair<int64_t
   }
 }
 
-// 4-lane float vectors (GCC/Clang vector extensions: SSE2 on x86-64, NEON on ARM).
+// Float vectors of 4 and 8 lanes (GCC/Clang vector extensions). The 4-lane kernel is plain
+// SSE2 on x86-64 (NEON on ARM); the 8-lane one is compiled for AVX2 only (without FMA, so
+// every product and sum is rounded exactly as in the 4-lane kernel and the scalar tail: the
+// results are bit-identical whichever runs) and chosen at run time when the CPU has it.
 typedef float V4 __attribute__((vector_size(16)));
 typedef int32_t V4i __attribute__((vector_size(16)));
-inline V4 Load4(const float* p) {
-  V4 v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
-inline void Store4(float* p, V4 v) { std::memcpy(p, &v, sizeof v); }
-inline void Add4(float* p, V4 v) { Store4(p, Load4(p) + v); }
+typedef float V8 __attribute__((vector_size(32)));
+typedef int32_t V8i __attribute__((vector_size(32)));
 
 // The inner loop of SolveSrfBandConst over one run of `len` pixels: weights (0 or 1, as a
 // multiplier: no branch), δ and the normal-equation sums into acc[j] + i0 (6 of AᵀWA, 9
-// right-hand sides, count). Four pixels a step, then a scalar tail doing the same sums.
-template <typename Sample>
-void Accumulate(const Sample* s, int len, const float* nl_in, const float* const* spec, const float* g,
-                const float* kd, const float* hh, const float* h, float sat_f, float black_f, float* const* acc,
-                std::size_t i0) {
+// right-hand sides, count). sizeof(V) / 4 pixels a step, then a scalar tail doing the same sums.
+template <typename V, typename Vi, typename Sample>
+__attribute__((always_inline)) inline void AccumulateImpl(const Sample* s, int len, const float* nl_in,
+                                                          const float* const* spec, const float* g, const float* kd,
+                                                          const float* hh, const float* h, float sat_f,
+                                                          float black_f, float* const* acc, std::size_t i0) {
+  constexpr int kLanes = int(sizeof(V) / sizeof(float));
+  // Unaligned loads and accumulating stores (macros: a helper taking or returning an 8-lane
+  // vector would be compiled for the default target and change the ABI).
+#define PHOTORIG_LOADV(dst, src) \
+  V dst;                          \
+  std::memcpy(&dst, (src), sizeof dst)
+#define PHOTORIG_ADDV(dst, v)                      \
+  do {                                              \
+    PHOTORIG_LOADV(sum_, (dst));                    \
+    sum_ += (v);                                    \
+    std::memcpy((dst), &sum_, sizeof sum_);         \
+  } while (0)
   float* a[16];
   for (int j = 0; j < 16; ++j) a[j] = acc[j] + i0;
   int x = 0;
-  const V4 zero = {0, 0, 0, 0}, one = {1, 1, 1, 1};
-  const V4 vsat = zero + sat_f, vblack = zero + black_f;
-  for (; x + 4 <= len; x += 4) {
+  const V zero = V{} + 0.0f, one = zero + 1.0f;
+  const V vsat = zero + sat_f, vblack = zero + black_f;
+  for (; x + kLanes <= len; x += kLanes) {
     const Sample* p = s + 3 * x;
-    const V4 c0 = {float(p[0]), float(p[3]), float(p[6]), float(p[9])};
-    const V4 c1 = {float(p[1]), float(p[4]), float(p[7]), float(p[10])};
-    const V4 c2 = {float(p[2]), float(p[5]), float(p[8]), float(p[11])};
-    const V4 m01 = c0 > c1 ? c0 : c1;
-    const V4 mx = m01 > c2 ? m01 : c2;
-    const V4 nl = Load4(nl_in + x);
-    const V4i valid = (mx < vsat) & (mx > vblack) & (nl > zero);
-    const V4 w = valid ? one : zero;
-    const V4 t0 = w * (c0 * g[0] - (kd[0] * nl + Load4(spec[0] + x)));
-    const V4 t1 = w * (c1 * g[1] - (kd[1] * nl + Load4(spec[1] + x)));
-    const V4 t2 = w * (c2 * g[2] - (kd[2] * nl + Load4(spec[2] + x)));
-    for (int j = 0; j < 6; ++j) Add4(a[j] + x, w * hh[j]);
+    V c0, c1, c2;
+    for (int j = 0; j < kLanes; ++j) c0[j] = float(p[3 * j]), c1[j] = float(p[3 * j + 1]), c2[j] = float(p[3 * j + 2]);
+    const V m01 = c0 > c1 ? c0 : c1;
+    const V mx = m01 > c2 ? m01 : c2;
+    PHOTORIG_LOADV(nl, nl_in + x);
+    PHOTORIG_LOADV(sp0, spec[0] + x);
+    PHOTORIG_LOADV(sp1, spec[1] + x);
+    PHOTORIG_LOADV(sp2, spec[2] + x);
+    const Vi valid = (mx < vsat) & (mx > vblack) & (nl > zero);
+    const V w = valid ? one : zero;
+    const V t0 = w * (c0 * g[0] - (kd[0] * nl + sp0));
+    const V t1 = w * (c1 * g[1] - (kd[1] * nl + sp1));
+    const V t2 = w * (c2 * g[2] - (kd[2] * nl + sp2));
+    for (int j = 0; j < 6; ++j) PHOTORIG_ADDV(a[j] + x, w * hh[j]);
     for (int r = 0; r < 3; ++r) {
-      Add4(a[6 + r] + x, h[r] * t0);
-      Add4(a[9 + r] + x, h[r] * t1);
-      Add4(a[12 + r] + x, h[r] * t2);
+      PHOTORIG_ADDV(a[6 + r] + x, h[r] * t0);
+      PHOTORIG_ADDV(a[9 + r] + x, h[r] * t1);
+      PHOTORIG_ADDV(a[12 + r] + x, h[r] * t2);
     }
-    Add4(a[15] + x, w);
+    PHOTORIG_ADDV(a[15] + x, w);
   }
+#undef PHOTORIG_LOADV
+#undef PHOTORIG_ADDV
   for (; x < len; ++x) {
     const float c[3] = {float(s[3 * x]), float(s[3 * x + 1]), float(s[3 * x + 2])};
     const float mx = std::max(c[0], std::max(c[1], c[2]));
@@ -211,6 +227,41 @@ void Accumulate(const Sample* s, int len, const float* nl_in, const float* const
     a[15][x] += w;
   }
 }
+
+#define PHOTORIG_ACCUMULATE_ARGS                                                                              \
+  const Sample *s, int len, const float *nl_in, const float *const *spec, const float *g, const float *kd,  \
+      const float *hh, const float *h, float sat_f, float black_f, float *const *acc, std::size_t i0
+#define PHOTORIG_ACCUMULATE_PASS s, len, nl_in, spec, g, kd, hh, h, sat_f, black_f, acc, i0
+
+template <typename Sample>
+void Accumulate4(PHOTORIG_ACCUMULATE_ARGS) {
+  AccumulateImpl<V4, V4i>(PHOTORIG_ACCUMULATE_PASS);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+template <typename Sample>
+__attribute__((target("avx2"))) void Accumulate8(PHOTORIG_ACCUMULATE_ARGS) {
+  AccumulateImpl<V8, V8i>(PHOTORIG_ACCUMULATE_PASS);
+}
+bool UseAvx2() {
+  static const bool avx2 = [] {
+    if (const char* env = std::getenv("PHOTORIG_NO_AVX2"); env && *env && *env != '0') return false;
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") != 0;
+  }();
+  return avx2;
+}
+#endif
+
+template <typename Sample>
+void Accumulate(PHOTORIG_ACCUMULATE_ARGS) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  if (UseAvx2()) return Accumulate8<Sample>(PHOTORIG_ACCUMULATE_PASS);
+#endif
+  Accumulate4<Sample>(PHOTORIG_ACCUMULATE_PASS);
+}
+#undef PHOTORIG_ACCUMULATE_ARGS
+#undef PHOTORIG_ACCUMULATE_PASS
 
 // The paper's residual stage for directional lights and an orthographic view (H and the 6
 // products H·Hᵀ are constants of each light): the same sums as SolveBand<3, true, ...> in
@@ -549,12 +600,36 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
   if (*kind == ModelKind::kPhongSrf) ctx.cond = material->RequireChannel("cond");
   if (*kind == ModelKind::kPtmLrgb) ctx.rgb = material->RequireChannel("rgb.R");
 
-  const int rows = inputs.row_end - inputs.row_begin;
-  const int bands = rows <= 0 ? 0 : (rows + options.band_rows - 1) / options.band_rows;
-  std::vector<BandStats> per_worker(ResolveThreads(options.threads));
-  ParallelFor(bands, options.threads, [&](int band, int worker) {
-    const int y0 = inputs.row_begin + band * options.band_rows;
-    const int y1 = std::min(inputs.row_end, y0 + options.band_rows);
+  // Bands of at most band_rows rows, cut shorter so that each holds about 1/16 of a worker's
+  // share of the masked pixels: the work units are then even enough for the dynamic hand-out
+  // to balance the workers (fixed 16-row bands over a disc mask gave 9 units of very uneven
+  // size, and two threads only 1.6x one). Each pixel's sums do not depend on its band.
+  const int workers = ResolveThreads(options.threads);
+  std::vector<std::pair<int, int>> bands;
+  {
+    int64_t masked = 0;
+    std::vector<int64_t> row_pixels(std::max(0, inputs.row_end - inputs.row_begin), 0);
+    for (int y = inputs.row_begin; y < inputs.row_end; ++y) {
+      const uint8_t* m = &inputs.mask[std::size_t(y) * inputs.width];
+      int64_t n = 0;
+      for (int x = 0; x < inputs.width; ++x) n += m[x] != 0;
+      row_pixels[y - inputs.row_begin] = n;
+      masked += n;
+    }
+    const int64_t share = workers > 1 ? std::max<int64_t>(1024, masked / (16 * workers)) : masked + 1;
+    for (int y0 = inputs.row_begin; y0 < inputs.row_end;) {
+      int y1 = y0;
+      int64_t n = 0;
+      while (y1 < inputs.row_end && y1 - y0 < options.band_rows && (n == 0 || n < share))
+        n += row_pixels[y1++ - inputs.row_begin];
+      bands.emplace_back(y0, y1);
+      y0 = y1;
+    }
+  }
+  std::vector<BandStats> per_worker(workers);
+  ParallelFor(static_cast<int>(bands.size()), options.threads, [&](int band, int worker) {
+    const int y0 = bands[band].first;
+    const int y1 = bands[band].second;
     BandStats* st = &per_worker[worker];
     switch (*kind) {
       case ModelKind::kPhongSrf: SolveBandAny<3, true, false>(ctx, y0, y1, st); break;

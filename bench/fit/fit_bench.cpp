@@ -1,9 +1,13 @@
 // Fit benchmarks (docs/benchmarks.md, "Fit"). Uses diligent_ball from $PHOTORIG_DATA (or the
 // configured data folder) when present, else a synthetic stack of the same shape.
 //
-//  BM_StreamingRead/threads   a plain read of the same samples the residual stage visits
+//  BM_StreamingRead/threads/cold   a plain read of the same samples the residual stage visits
 //                             (masked rows, fit lights, 3 channels, same band order)
-//  BM_ResidualStage/threads   the paper's residual stage (fit::FitLinear, phong+srf)
+//  BM_ResidualStage/threads/cold   the paper's residual stage (fit::FitLinear, phong+srf)
+//                             cold = 1: the caches are flushed (a 256 MiB buffer is written,
+//                             outside the timed region) before every iteration, so the
+//                             samples come from memory as after a decode; cold = 0: the
+//                             stack's 8 MB of samples stay in the last-level cache.
 //  BM_Decode/threads          core::LoadStack of the whole set
 //  BM_DecodeMaskRows/threads  the same, only the mask's bounding rows (what `photorig fit` decodes)
 //  BM_LobeFit                 the Ceres paper-mode lobe fit
@@ -14,6 +18,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <memory>
+#include <vector>
 
 #include "core/dataset.h"
 #include "fit/fit.h"
@@ -81,6 +86,15 @@ Fixture& Get() {
   return *f;
 }
 
+// Writes and reads a buffer much larger than the last-level cache, so that no sample of the
+// stack stays cached (untimed: called between PauseTiming and ResumeTiming).
+void EvictCaches() {
+  static std::vector<uint64_t> junk(std::size_t(256) << 17);  // 256 MiB
+  uint64_t sum = 0;
+  for (std::size_t i = 0; i < junk.size(); i += 8) sum += (junk[i] += i);
+  benchmark::DoNotOptimize(sum);
+}
+
 int64_t PixelSamples(const Fixture& f) { return f.inputs.mask_pixels * int64_t(f.lights.size()); }
 
 void BM_StreamingRead(benchmark::State& state) {
@@ -91,7 +105,13 @@ void BM_StreamingRead(benchmark::State& state) {
   const int bands = (in.row_end - in.row_begin + band_rows - 1) / band_rows;
   const uint16_t* base = in.stack->U16(0).data();
   const std::size_t ppi = in.stack->pixels_per_image();
+  const bool cold = state.range(1) != 0;
   for (auto _ : state) {
+    if (cold) {
+      state.PauseTiming();
+      EvictCaches();
+      state.ResumeTiming();
+    }
     std::atomic<uint64_t> total{0};
     ParallelFor(bands, threads, [&](int band, int) {
       const int y0 = in.row_begin + band * band_rows, y1 = std::min(in.row_end, y0 + band_rows);
@@ -115,21 +135,27 @@ void BM_StreamingRead(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * PixelSamples(f));
   state.SetLabel(f.real ? "diligent_ball" : "synthetic");
 }
-BENCHMARK(BM_StreamingRead)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_StreamingRead)->ArgsProduct({{1, 2}, {0, 1}})->ArgNames({"threads", "cold"})->UseRealTime()->Unit(benchmark::kMillisecond);
 
 void BM_ResidualStage(benchmark::State& state) {
   Fixture& f = Get();
   LinearFitOptions o;
   o.threads = static_cast<int>(state.range(0));
   core::Material m = NewMaterial(ModelKind::kPhongSrf, f.inputs);
+  const bool cold = state.range(1) != 0;
   for (auto _ : state) {
+    if (cold) {
+      state.PauseTiming();
+      EvictCaches();
+      state.ResumeTiming();
+    }
     const LinearFitSummary s = FitLinear(f.inputs, f.lights, &f.lobe, o, &m);
     benchmark::DoNotOptimize(s.pixels);
   }
   state.SetItemsProcessed(state.iterations() * PixelSamples(f));
   state.SetLabel(f.real ? "diligent_ball" : "synthetic");
 }
-BENCHMARK(BM_ResidualStage)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ResidualStage)->ArgsProduct({{1, 2}, {0, 1}})->ArgNames({"threads", "cold"})->UseRealTime()->Unit(benchmark::kMillisecond);
 
 void BM_Decode(benchmark::State& state) {
   Fixture& f = Get();
