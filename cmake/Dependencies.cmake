@@ -36,6 +36,11 @@ photorig_require(Ceres_FOUND "Ceres Solver" "libceres-dev")
 find_package(OpenImageIO QUIET CONFIG)
 photorig_require(OpenImageIO_FOUND "OpenImageIO" "libopenimageio-dev")
 
+# OpenEXR, directly: core/material_writer.cpp writes material EXRs without OpenImageIO (which
+# core loads lazily, core/oiio_module.h).
+find_package(OpenEXR QUIET CONFIG)
+photorig_require(OpenEXR_FOUND "OpenEXR" "libopenexr-dev")
+
 # libjpeg(-turbo), directly: core/image_stream.cpp streams and DCT-scales large JPEGs.
 find_package(JPEG QUIET)
 photorig_require(JPEG_FOUND "libjpeg" "libjpeg-dev")

@@ -1,7 +1,5 @@
 #include "core/image_io.h"
 
-#include <OpenImageIO/imagebuf.h>
-#include <OpenImageIO/imageio.h>
 #include <png.h>
 
 #include <algorithm>
@@ -13,45 +11,42 @@
 #include <vector>
 
 #include "core/fs.h"
+#include "core/oiio_module.h"
 
 namespace photorig::core {
-namespace OIIO = OIIO_NAMESPACE;
 
 namespace {
 
-std::unique_ptr<OIIO::ImageInput> Open(const std::filesystem::path& path) {
+// OpenImageIO, for everything the direct paths below do not take (core/oiio_module.h).
+std::unique_ptr<oiio::Input> Open(const std::filesystem::path& path) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) ThrowInput(path, 0, "image file not found");
-  auto in = OIIO::ImageInput::open(path.string());
-  if (!in) {
-    std::string err = OIIO::geterror();
-    ThrowInput(path, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + err);
-  }
+  std::string err;
+  auto in = oiio::Get().Open(path.string(), &err);
+  if (!in) ThrowInput(path, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + err);
   return in;
 }
 
-Transfer DecideTransfer(const OIIO::ImageSpec& spec, ReadOptions::Decode decode) {
+// kAuto decodes 8-bit files as sRGB, deeper ones as linear.
+Transfer DecideTransfer(bool eight_bit, ReadOptions::Decode decode) {
   switch (decode) {
     case ReadOptions::Decode::kLinear: return Transfer::kLinear;
     case ReadOptions::Decode::kSrgb: return Transfer::kSrgb;
     case ReadOptions::Decode::kAuto: break;
   }
-  return spec.format.size() == 1 ? Transfer::kSrgb : Transfer::kLinear;
+  return eight_bit ? Transfer::kSrgb : Transfer::kLinear;
 }
 
-ImageInfo MakeInfo(const OIIO::ImageInput& in, const OIIO::ImageSpec& spec, const ReadOptions& options) {
+ImageInfo MakeInfo(const oiio::Spec& spec, const ReadOptions& options) {
   ImageInfo info;
   info.width = spec.width;
   info.height = spec.height;
-  info.channels = spec.nchannels;
-  const int bits = spec.get_int_attribute("oiio:BitsPerSample", int(spec.format.size() * 8));
-  info.bits_per_sample = bits;
-  info.is_float = spec.format.is_floating_point();
-  info.format = in.format_name();
-  info.transfer = DecideTransfer(spec, options.decode);
-  for (const auto& p : spec.extra_attribs) {
-    if (p.type() == OIIO::TypeString) info.metadata[p.name().string()] = p.get_string();
-  }
+  info.channels = spec.channels;
+  info.bits_per_sample = spec.bits_per_sample;
+  info.is_float = spec.is_float;
+  info.format = spec.format;
+  info.transfer = DecideTransfer(spec.storage_bytes == 1, options.decode);
+  info.metadata = spec.attributes;
   return info;
 }
 
@@ -120,6 +115,11 @@ class PngRows {
     if (type != PNG_COLOR_TYPE_GRAY && type != PNG_COLOR_TYPE_RGB) return false;
     if (png_get_valid(png_, info_, PNG_INFO_tRNS)) return false;  // alpha: OIIO associates it
     channels_ = type == PNG_COLOR_TYPE_RGB ? 3 : 1;
+    png_textp text = nullptr;
+    int texts = 0;
+    if (png_get_text(png_, info_, &text, &texts) > 0)
+      for (int i = 0; i < texts; ++i)
+        if (text[i].key && text[i].text) text_.emplace_back(text[i].key, text[i].text);
     if (bits_ == 16) png_set_swap(png_);  // PNG is big-endian
     png_read_update_info(png_, info_);
     return png_get_rowbytes(png_, info_) == std::size_t(width_) * channels_ * (bits_ / 8);
@@ -130,6 +130,8 @@ class PngRows {
   int bits() const { return bits_; }
   int channels() const { return channels_; }
   const char* error() const { return error_; }
+  // The text chunks before the image data (key, text), as OIIO reports them as metadata.
+  const std::vector<std::pair<std::string, std::string>>& text() const { return text_; }
 
   // Decodes the next row into `row` (rowbytes); false on a corrupt or truncated file.
   bool ReadRow(unsigned char* row) {
@@ -150,7 +152,91 @@ class PngRows {
   png_structp png_ = nullptr;
   png_infop info_ = nullptr;
   int width_ = 0, height_ = 0, bits_ = 0, channels_ = 0;
+  std::vector<std::pair<std::string, std::string>> text_;
   char error_[256] = "unknown libpng error";
+};
+
+Transfer PngTransfer(const PngRows& png, ReadOptions::Decode decode) { return DecideTransfer(png.bits() == 8, decode); }
+
+ImageInfo PngInfo(const PngRows& png, const ReadOptions& options) {
+  ImageInfo info;
+  info.width = png.width();
+  info.height = png.height();
+  info.channels = png.channels();
+  info.bits_per_sample = png.bits();
+  info.format = "png";
+  info.transfer = PngTransfer(png, options.decode);
+  for (const auto& [k, v] : png.text()) info.metadata[k] = v;
+  // OIIO names the PNG colour space (from the gAMA/sRGB chunks; we do not decode by them).
+  if (!info.metadata.count("oiio:ColorSpace")) info.metadata["oiio:ColorSpace"] = png.bits() == 8 ? "sRGB" : "linear";
+  return info;
+}
+
+// libpng writer for 8/16-bit grey or RGB PNGs (WriteImage), with the chunks OIIO writes:
+// gAMA + sRGB + cHRM for sRGB-encoded data, gAMA 1.0 for linear, the metadata as tEXt.
+// Errors by longjmp, as in PngRows: libpng calls sit in methods with trivial locals only.
+class PngWriter {
+ public:
+  PngWriter() = default;
+  PngWriter(const PngWriter&) = delete;
+  PngWriter& operator=(const PngWriter&) = delete;
+  ~PngWriter() {
+    if (png_) png_destroy_write_struct(&png_, info_ ? &info_ : nullptr);
+    if (file_) std::fclose(file_);
+  }
+
+  // `texts`: key/value pairs (kept alive by the caller until Finish).
+  bool Begin(const char* path, int width, int height, int channels, int bits, bool srgb, int level, int filter,
+             png_text* texts, int text_count) {
+    file_ = std::fopen(path, "wb");
+    if (!file_) return false;
+    png_ = png_create_write_struct(PNG_LIBPNG_VER_STRING, this, &PngWriter::OnError, &PngWriter::OnWarning);
+    if (!png_) return false;
+    info_ = png_create_info_struct(png_);
+    if (!info_) return false;
+    if (setjmp(png_jmpbuf(png_))) return false;
+    png_init_io(png_, file_);
+    png_set_compression_level(png_, level);
+    if (filter >= 0) png_set_filter(png_, 0, filter);
+    png_set_IHDR(png_, info_, png_uint_32(width), png_uint_32(height), bits,
+                 channels == 3 ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_GRAY, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    if (srgb)
+      png_set_sRGB_gAMA_and_cHRM(png_, info_, PNG_sRGB_INTENT_ABSOLUTE);
+    else
+      png_set_gAMA_fixed(png_, info_, PNG_FP_1);
+    if (text_count > 0) png_set_text(png_, info_, texts, text_count);
+    png_write_info(png_, info_);
+    if (bits == 16) png_set_swap(png_);
+    return true;
+  }
+  bool WriteRow(const unsigned char* row) {
+    if (setjmp(png_jmpbuf(png_))) return false;
+    png_write_row(png_, row);
+    return true;
+  }
+  bool Finish() {
+    if (setjmp(png_jmpbuf(png_))) return false;
+    png_write_end(png_, info_);
+    const bool ok = std::fflush(file_) == 0 && !std::ferror(file_);
+    const bool closed = std::fclose(file_) == 0;
+    file_ = nullptr;
+    return ok && closed;
+  }
+  const char* error() const { return error_; }
+
+ private:
+  static void OnError(png_structp png, png_const_charp message) {
+    auto* self = static_cast<PngWriter*>(png_get_error_ptr(png));
+    std::snprintf(self->error_, sizeof(self->error_), "%s", message);
+    longjmp(png_jmpbuf(png), 1);
+  }
+  static void OnWarning(png_structp, png_const_charp) {}
+
+  std::FILE* file_ = nullptr;
+  png_structp png_ = nullptr;
+  png_infop info_ = nullptr;
+  char error_[256] = "write error";
 };
 
 }  // namespace
@@ -176,21 +262,53 @@ const uint16_t* SrgbToLinearU16Table() {
 }
 
 ImageInfo ReadImageInfo(const std::filesystem::path& path, const ReadOptions& options) {
+  {
+    PngRows png;
+    if (png.Open(path.string().c_str())) return PngInfo(png, options);
+  }
   auto in = Open(path);
-  return MakeInfo(*in, in->spec(), options);
+  return MakeInfo(in->spec(), options);
 }
 
 Image ReadImage(const std::filesystem::path& path, const ReadOptions& options, ImageInfo* info_out) {
-  auto in = Open(path);
-  const OIIO::ImageSpec spec = in->spec();
-  ImageInfo info = MakeInfo(*in, spec, options);
-  const int out_channels = OutputChannels(path, spec.nchannels, options.channels);
-  std::vector<float> raw(std::size_t(spec.width) * spec.height * spec.nchannels);
-  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, raw.data())) {
-    ThrowInput(path, 0, "truncated or corrupt image: " + in->geterror());
+  ImageInfo info;
+  int file_channels = 0;
+  std::vector<float> raw;
+  {
+    PngRows png;
+    if (png.Open(path.string().c_str())) {
+      // libpng directly; samples become floats as OIIO converts them (v · (1 / max)), so both
+      // paths give the same floats (tests/core/image_io_test.cpp checks every code).
+      info = PngInfo(png, options);
+      file_channels = png.channels();
+      const std::size_t n = std::size_t(png.width()) * file_channels;
+      raw.resize(n * png.height());
+      std::vector<unsigned char> row(n * (png.bits() / 8));
+      const float scale = png.bits() == 8 ? 1.0f / 255.0f : 1.0f / 65535.0f;
+      for (int y = 0; y < png.height(); ++y) {
+        if (!png.ReadRow(row.data())) ThrowInput(path, 0, std::string("truncated or corrupt image: ") + png.error());
+        float* out = raw.data() + std::size_t(y) * n;
+        if (png.bits() == 8) {
+          for (std::size_t i = 0; i < n; ++i) out[i] = float(row[i]) * scale;
+        } else {
+          const uint16_t* r16 = reinterpret_cast<const uint16_t*>(row.data());
+          for (std::size_t i = 0; i < n; ++i) out[i] = float(r16[i]) * scale;
+        }
+      }
+    }
   }
-  Image image(spec.width, spec.height, out_channels);
-  Remap<float, float>(raw.data(), spec.nchannels, image.data(), out_channels, std::size_t(spec.width) * spec.height);
+  if (file_channels == 0) {
+    auto in = Open(path);
+    const oiio::Spec& spec = in->spec();
+    info = MakeInfo(spec, options);
+    file_channels = spec.channels;
+    raw.resize(std::size_t(spec.width) * spec.height * spec.channels);
+    if (!in->ReadImage(oiio::PixelType::kFloat, raw.data()))
+      ThrowInput(path, 0, "truncated or corrupt image: " + in->error());
+  }
+  const int out_channels = OutputChannels(path, file_channels, options.channels);
+  Image image(info.width, info.height, out_channels);
+  Remap<float, float>(raw.data(), file_channels, image.data(), out_channels, std::size_t(info.width) * info.height);
   if (info.transfer == Transfer::kSrgb) {
     for (std::size_t i = 0; i < image.size(); ++i) image.data()[i] = SrgbToLinear(image.data()[i]);
   }
@@ -263,11 +381,7 @@ void ReadImageRowsInto(const std::filesystem::path& path, const ReadOptions& opt
       const int out_channels = OutputChannels(path, png.channels(), options.channels);
       if (png.width() != out.width() || png.height() != out.height() || out_channels != out.channels())
         size_error(png.width(), png.height(), out_channels);
-      // Same rule as DecideTransfer: kAuto decodes 8-bit as sRGB, 16-bit as linear.
-      const Transfer transfer = options.decode == ReadOptions::Decode::kLinear ? Transfer::kLinear
-                                : options.decode == ReadOptions::Decode::kSrgb ? Transfer::kSrgb
-                                : png.bits() == 8                               ? Transfer::kSrgb
-                                                                                : Transfer::kLinear;
+      const Transfer transfer = PngTransfer(png, options.decode);
       const std::size_t row_bytes = std::size_t(png.width()) * png.channels() * (png.bits() / 8);
       // 16-bit rows with the output's layout go straight into the output.
       const bool direct = png.bits() == 16 && png.channels() == out.channels();
@@ -282,22 +396,21 @@ void ReadImageRowsInto(const std::filesystem::path& path, const ReadOptions& opt
   }
 
   auto in = Open(path);
-  const OIIO::ImageSpec spec = in->spec();
-  ImageInfo info = MakeInfo(*in, spec, options);
-  const int out_channels = OutputChannels(path, spec.nchannels, options.channels);
+  const oiio::Spec& spec = in->spec();
+  ImageInfo info = MakeInfo(spec, options);
+  const int out_channels = OutputChannels(path, spec.channels, options.channels);
   if (spec.width != out.width() || spec.height != out.height() || out_channels != out.channels())
     size_error(spec.width, spec.height, out_channels);
   if (rows > 0) {
     const std::size_t pixels = std::size_t(spec.width) * rows;
-    const bool eight = spec.format.size() == 1;
+    const bool eight = spec.storage_bytes == 1;
     // OIIO converts float → uint16 with clamping to [0,1].
-    std::vector<uint16_t> raw16(eight ? 0 : pixels * spec.nchannels);
-    std::vector<uint8_t> raw8(eight ? pixels * spec.nchannels : 0);
+    std::vector<uint16_t> raw16(eight ? 0 : pixels * spec.channels);
+    std::vector<uint8_t> raw8(eight ? pixels * spec.channels : 0);
     void* target = eight ? static_cast<void*>(raw8.data()) : static_cast<void*>(raw16.data());
-    if (!in->read_scanlines(0, 0, row_begin, row_end, 0, 0, spec.nchannels,
-                            eight ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::UINT16, target))
-      ThrowInput(path, 0, "truncated or corrupt image: " + in->geterror());
-    store(target, eight ? 8 : 16, spec.nchannels, row_begin, rows, info.transfer);
+    if (!in->ReadRows(row_begin, row_end, eight ? oiio::PixelType::kUInt8 : oiio::PixelType::kUInt16, target))
+      ThrowInput(path, 0, "truncated or corrupt image: " + in->error());
+    store(target, eight ? 8 : 16, spec.channels, row_begin, rows, info.transfer);
   }
   if (info_out) *info_out = std::move(info);
 }
@@ -306,41 +419,95 @@ void WriteImage(const std::filesystem::path& path, const ImageView<const float>&
   std::string ext = path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   const bool exr = ext == ".exr";
-  OIIO::TypeDesc type;
+  oiio::PixelType type;
   if (exr) {
-    type = options.bits == 16 ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT;
+    type = options.bits == 16 ? oiio::PixelType::kHalf : oiio::PixelType::kFloat;
   } else if (options.bits == 8) {
-    type = OIIO::TypeDesc::UINT8;
+    type = oiio::PixelType::kUInt8;
   } else if (options.bits == 16) {
-    type = OIIO::TypeDesc::UINT16;
+    type = oiio::PixelType::kUInt16;
   } else {
-    type = OIIO::TypeDesc::FLOAT;  // TIFF float
+    type = oiio::PixelType::kFloat;  // TIFF float
   }
   const bool srgb = !exr && (options.encode == WriteOptions::Encode::kSrgb ||
                              (options.encode == WriteOptions::Encode::kAuto && options.bits == 8));
-  const std::size_t n = std::size_t(image.width()) * image.height() * image.channels();
-  std::vector<float> pixels(n);
-  for (int y = 0; y < image.height(); ++y) {
+  const int row_floats = image.width() * image.channels();
+  // The samples as written (clamped and encoded), row by row.
+  const auto encode_row = [&](int y, float* dst) {
     const float* row = image.row(y);
-    for (int i = 0; i < image.width() * image.channels(); ++i) {
+    for (int i = 0; i < row_floats; ++i) {
       float v = row[i];
       PHOTORIG_CHECK(std::isfinite(v));
-      if (!exr && type != OIIO::TypeDesc::FLOAT) v = std::clamp(v, 0.0f, 1.0f);
+      if (!exr && type != oiio::PixelType::kFloat) v = std::clamp(v, 0.0f, 1.0f);
       if (srgb) v = LinearToSrgb(v);
-      pixels[std::size_t(y) * image.width() * image.channels() + i] = v;
+      dst[i] = v;
     }
+  };
+
+  // 8/16-bit grey or RGB PNGs: libpng directly (no OpenImageIO), with OIIO's rounding of
+  // floats to integers (round half up of v · max) and the chunks it writes.
+  if (ext == ".png" && (options.bits == 8 || options.bits == 16) && (image.channels() == 1 || image.channels() == 3)) {
+    int level = 6, filter = -1;
+    std::vector<std::pair<std::string, std::string>> kv;
+    for (const auto& [k, v] : options.metadata) {
+      if (k == "png:compressionLevel") level = std::clamp(std::atoi(v.c_str()), 0, 9);
+      else if (k == "png:filter") filter = std::atoi(v.c_str());
+      else if (k != "oiio:ColorSpace") kv.emplace_back(k, v);
+    }
+    kv.emplace_back("oiio:ColorSpace", srgb ? "sRGB" : "linear");
+    std::vector<png_text> texts(kv.size());
+    for (std::size_t i = 0; i < kv.size(); ++i) {
+      texts[i] = png_text{};
+      texts[i].compression = PNG_TEXT_COMPRESSION_NONE;
+      texts[i].key = kv[i].first.data();
+      texts[i].text = kv[i].second.data();
+      texts[i].text_length = kv[i].second.size();
+    }
+    AtomicFile file(path);
+    PngWriter png;
+    const auto fail = [&] { ThrowErrno("write " + path.string() + ": " + png.error(), EIO); };
+    if (!png.Begin(file.temp_path().string().c_str(), image.width(), image.height(), image.channels(), options.bits,
+                   srgb, level, filter, texts.data(), static_cast<int>(texts.size())))
+      fail();
+    std::vector<float> f(row_floats);
+    std::vector<uint8_t> r8(options.bits == 8 ? row_floats : 0);
+    std::vector<uint16_t> r16(options.bits == 16 ? row_floats : 0);
+    for (int y = 0; y < image.height(); ++y) {
+      encode_row(y, f.data());
+      const unsigned char* bytes;
+      if (options.bits == 8) {
+        for (int i = 0; i < row_floats; ++i) r8[i] = static_cast<uint8_t>(f[i] * 255.0f + 0.5f);
+        bytes = r8.data();
+      } else {
+        for (int i = 0; i < row_floats; ++i) r16[i] = static_cast<uint16_t>(f[i] * 65535.0f + 0.5f);
+        bytes = reinterpret_cast<const unsigned char*>(r16.data());
+      }
+      if (!png.WriteRow(bytes)) fail();
+    }
+    if (!png.Finish()) fail();
+    file.Commit();
+    return;
   }
-  OIIO::ImageSpec spec(image.width(), image.height(), image.channels(), type);
-  if (exr) spec.attribute("compression", "zip");
-  spec.attribute("oiio:ColorSpace", srgb ? "sRGB" : "linear");
-  for (const auto& [k, v] : options.metadata) spec.attribute(k, v);
+
+  const std::size_t n = std::size_t(image.width()) * image.height() * image.channels();
+  std::vector<float> pixels(n);
+  for (int y = 0; y < image.height(); ++y) encode_row(y, pixels.data() + std::size_t(y) * row_floats);
+  oiio::Spec spec;
+  spec.width = image.width();
+  spec.height = image.height();
+  spec.channels = image.channels();
+  if (exr) spec.attributes["compression"] = "zip";
+  spec.attributes["oiio:ColorSpace"] = srgb ? "sRGB" : "linear";
+  for (const auto& [k, v] : options.metadata) spec.attributes[k] = v;
 
   AtomicFile file(path);
-  auto out = OIIO::ImageOutput::create(path.string());
-  if (!out) ThrowInput(path, 0, "no image writer for extension '" + ext + "' (use .png, .tif, .jpg or .exr)");
-  if (!out->open(file.temp_path().string(), spec)) ThrowErrno("write " + path.string() + ": " + out->geterror(), EIO);
-  if (!out->write_image(OIIO::TypeDesc::FLOAT, pixels.data()) || !out->close())
-    ThrowErrno("write " + path.string() + ": " + out->geterror(), EIO);
+  std::string err;
+  bool no_writer = false;
+  auto out = oiio::Get().Create(path.string(), file.temp_path().string(), spec, type, &err, &no_writer);
+  if (!out && no_writer) ThrowInput(path, 0, "no image writer for extension '" + ext + "' (use .png, .tif, .jpg or .exr)");
+  if (!out) ThrowErrno("write " + path.string() + ": " + err, EIO);
+  if (!out->WriteRows(0, image.height(), pixels.data()) || !out->Close())
+    ThrowErrno("write " + path.string() + ": " + out->error(), EIO);
   file.Commit();
 }
 

@@ -1,6 +1,5 @@
 #include "core/image_stream.h"
 
-#include <OpenImageIO/imageio.h>
 
 #include <cstdio>
 // jpeglib.h needs FILE and size_t declared before it.
@@ -18,9 +17,9 @@
 
 #include "core/error.h"
 #include "core/log.h"
+#include "core/oiio_module.h"
 
 namespace photorig::core {
-namespace OIIO = OIIO_NAMESPACE;
 
 namespace {
 
@@ -212,13 +211,14 @@ void ToRgb(const T* in, int in_channels, T* out, std::size_t pixels) {
 class OiioRowReader final : public ImageRowReader {
  public:
   OiioRowReader(std::filesystem::path path, const ReadOptions& read, float scale) : path_(std::move(path)), scale_(scale) {
-    in_ = OIIO::ImageInput::open(path_.string());
-    if (!in_) ThrowInput(path_, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + OIIO::geterror());
-    const OIIO::ImageSpec& spec = in_->spec();
+    std::string err;
+    in_ = oiio::Get().Open(path_.string(), &err);
+    if (!in_) ThrowInput(path_, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + err);
+    const oiio::Spec& spec = in_->spec();
     width_ = spec.width;
     height_ = spec.height;
-    channels_ = spec.nchannels;
-    bytes_ = spec.format.size() == 1;
+    channels_ = spec.channels;
+    bytes_ = spec.storage_bytes == 1;
     srgb_ = read.decode == ReadOptions::Decode::kSrgb || (read.decode == ReadOptions::Decode::kAuto && bytes_);
     tables_ = MakeTables(srgb_, scale_);
   }
@@ -227,14 +227,14 @@ class OiioRowReader final : public ImageRowReader {
     const std::size_t pixels = std::size_t(width_) * rows;
     if (bytes_) {
       raw8_.resize(pixels * channels_);
-      ReadRaw(rows, OIIO::TypeDesc::UINT8, raw8_.data());
+      ReadRaw(rows, oiio::PixelType::kUInt8, raw8_.data());
       rgb8_.resize(pixels * 3);
       ToRgb(raw8_.data(), channels_, rgb8_.data(), pixels);
       for (std::size_t i = 0; i < pixels * 3; ++i) out[i] = tables_.u16[rgb8_[i]];
     } else {
       raw16_.resize(pixels * channels_);
       // OIIO converts float → uint16 with clamping to [0,1], as ReadImageInto relies on.
-      ReadRaw(rows, OIIO::TypeDesc::UINT16, raw16_.data());
+      ReadRaw(rows, oiio::PixelType::kUInt16, raw16_.data());
       ToRgb(raw16_.data(), channels_, out, pixels);
       if (srgb_)
         for (std::size_t i = 0; i < pixels * 3; ++i)
@@ -246,7 +246,7 @@ class OiioRowReader final : public ImageRowReader {
   void Read(int rows, float* out) override {
     const std::size_t pixels = std::size_t(width_) * rows;
     raw32_.resize(pixels * channels_);
-    ReadRaw(rows, OIIO::TypeDesc::FLOAT, raw32_.data());
+    ReadRaw(rows, oiio::PixelType::kFloat, raw32_.data());
     ToRgb(raw32_.data(), channels_, out, pixels);
     for (std::size_t i = 0; i < pixels * 3; ++i) {
       float v = srgb_ ? SrgbToLinear(out[i]) : out[i];
@@ -261,21 +261,21 @@ class OiioRowReader final : public ImageRowReader {
     PHOTORIG_CHECK_LE(next_row_ + rows, height_);
     raw32_.resize(std::size_t(width_) * channels_);
     for (int r = 0; r < rows; ++r) {
-      if (!in_->read_scanlines(0, 0, next_row_, next_row_ + 1, 0, 0, channels_, OIIO::TypeDesc::FLOAT, raw32_.data()))
-        ThrowInput(path_, 0, "truncated or corrupt image: " + in_->geterror());
+      if (!in_->ReadRows(next_row_, next_row_ + 1, oiio::PixelType::kFloat, raw32_.data()))
+        ThrowInput(path_, 0, "truncated or corrupt image: " + in_->error());
       ++next_row_;
     }
   }
 
  private:
-  void ReadRaw(int rows, OIIO::TypeDesc type, void* data) {
+  void ReadRaw(int rows, oiio::PixelType type, void* data) {
     PHOTORIG_CHECK_LE(next_row_ + rows, height_);
-    if (!in_->read_scanlines(0, 0, next_row_, next_row_ + rows, 0, 0, channels_, type, data))
-      ThrowInput(path_, 0, "truncated or corrupt image: " + in_->geterror());
+    if (!in_->ReadRows(next_row_, next_row_ + rows, type, data))
+      ThrowInput(path_, 0, "truncated or corrupt image: " + in_->error());
   }
 
   std::filesystem::path path_;
-  std::unique_ptr<OIIO::ImageInput> in_;
+  std::unique_ptr<oiio::Input> in_;
   float scale_ = 1.0f;
   int channels_ = 0;
   bool bytes_ = false;

@@ -1,15 +1,21 @@
 #include "core/material_writer.h"
 
-#include <OpenImageIO/imageio.h>
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfOutputFile.h>
+#include <ImfStringAttribute.h>
 
+#include <algorithm>
 #include <cmath>
+#include <exception>
+#include <thread>
 
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/material.h"
 
 namespace photorig::core {
-namespace OIIO = OIIO_NAMESPACE;
 
 bool MaterialWriterOptions::IsValid(std::string* why) const {
   if (compression == "zip" || compression == "zips" || compression == "rle" || compression == "piz" ||
@@ -19,11 +25,26 @@ bool MaterialWriterOptions::IsValid(std::string* why) const {
   return false;
 }
 
-// Member order matters: the OIIO writer closes before the temporary file is removed.
+namespace {
+
+Imf::Compression ToCompression(const std::string& name) {
+  if (name == "zip") return Imf::ZIP_COMPRESSION;
+  if (name == "zips") return Imf::ZIPS_COMPRESSION;
+  if (name == "rle") return Imf::RLE_COMPRESSION;
+  if (name == "piz") return Imf::PIZ_COMPRESSION;
+  return Imf::NO_COMPRESSION;
+}
+
+}  // namespace
+
+// OpenEXR directly (not through OpenImageIO, which costs ~0.2 s of library loading at process
+// start-up; core/oiio_module.h): a scanline file of FLOAT channels, the header attributes
+// OIIO wrote before (photorig:* strings), chunks compressed on the machine's cores.
+// Member order matters: the OpenEXR writer closes before the temporary file is removed.
 struct MaterialWriter::Impl {
   explicit Impl(const std::filesystem::path& path) : file(path) {}
   AtomicFile file;
-  std::unique_ptr<OIIO::ImageOutput> out;
+  std::unique_ptr<Imf::OutputFile> out;
 };
 
 MaterialWriter::MaterialWriter(const std::filesystem::path& path, int width, int height,
@@ -36,19 +57,23 @@ MaterialWriter::MaterialWriter(const std::filesystem::path& path, int width, int
   PHOTORIG_CHECK_GT(width, 0);
   PHOTORIG_CHECK_GT(height, 0);
   PHOTORIG_CHECK(!names_.empty());
-  OIIO::ImageSpec spec(width, height, static_cast<int>(names_.size()), OIIO::TypeDesc::FLOAT);
-  spec.channelnames = names_;
-  spec.alpha_channel = -1;
-  spec.attribute("compression", options.compression);
-  spec.attribute("photorig:format", kMaterialFormat);
-  spec.attribute("photorig:model", model);
-  spec.attribute("photorig:params", params.dump());
-  spec.attribute("photorig:provenance", provenance.dump());
+  Imf::Header header(width, height);
+  header.compression() = ToCompression(options.compression);
+  for (const std::string& name : names_) header.channels().insert(name, Imf::Channel(Imf::FLOAT));
+  std::size_t distinct = 0;
+  for (auto it = header.channels().begin(); it != header.channels().end(); ++it) ++distinct;
+  PHOTORIG_CHECK_EQ(distinct, names_.size());  // channel names are unique
+  header.insert("photorig:format", Imf::StringAttribute(kMaterialFormat));
+  header.insert("photorig:model", Imf::StringAttribute(model));
+  header.insert("photorig:params", Imf::StringAttribute(params.dump()));
+  header.insert("photorig:provenance", Imf::StringAttribute(provenance.dump()));
   impl_ = std::make_unique<Impl>(path);
-  impl_->out = OIIO::ImageOutput::create("openexr");
-  if (!impl_->out) ThrowErrno("no OpenEXR writer in OpenImageIO", ENOSYS);
-  if (!impl_->out->open(impl_->file.temp_path().string(), spec))
-    ThrowErrno("write " + path.string() + ": " + impl_->out->geterror(), EIO);
+  try {
+    const int threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    impl_->out = std::make_unique<Imf::OutputFile>(impl_->file.temp_path().c_str(), header, threads);
+  } catch (const std::exception& e) {
+    ThrowErrno("write " + path.string() + ": " + e.what(), EIO);
+  }
 }
 
 MaterialWriter::~MaterialWriter() = default;
@@ -60,16 +85,31 @@ void MaterialWriter::WriteRows(int rows, const float* data) {
   if (rows == 0) return;
   const std::size_t n = std::size_t(rows) * width_ * names_.size();
   for (std::size_t i = 0; i < n; ++i) PHOTORIG_CHECK(std::isfinite(data[i]));
-  if (!impl_->out->write_scanlines(next_row_, next_row_ + rows, 0, OIIO::TypeDesc::FLOAT, data))
-    ThrowErrno("write " + path_.string() + ": " + impl_->out->geterror(), EIO);
+  // Slices addressed so that row y of the file is at base + y · row_bytes (OpenEXR's
+  // convention), base being `data` moved back by next_row_ rows.
+  const std::size_t pixel_bytes = sizeof(float) * names_.size();
+  const std::size_t row_bytes = pixel_bytes * std::size_t(width_);
+  const uintptr_t base = reinterpret_cast<uintptr_t>(data) - uintptr_t(next_row_) * row_bytes;
+  Imf::FrameBuffer fb;
+  for (std::size_t c = 0; c < names_.size(); ++c)
+    fb.insert(names_[c], Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(base + c * sizeof(float)), pixel_bytes, row_bytes));
+  try {
+    impl_->out->setFrameBuffer(fb);
+    impl_->out->writePixels(rows);
+  } catch (const std::exception& e) {
+    ThrowErrno("write " + path_.string() + ": " + e.what(), EIO);
+  }
   next_row_ += rows;
 }
 
 void MaterialWriter::Commit() {
   PHOTORIG_CHECK(impl_ && impl_->out);
   PHOTORIG_CHECK_EQ(next_row_, height_);
-  if (!impl_->out->close()) ThrowErrno("write " + path_.string() + ": " + impl_->out->geterror(), EIO);
-  impl_->out.reset();
+  try {
+    impl_->out.reset();  // the destructor writes the line offsets and closes the file
+  } catch (const std::exception& e) {
+    ThrowErrno("write " + path_.string() + ": " + e.what(), EIO);
+  }
   impl_->file.Commit();
 }
 

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <sstream>
 
 #include "core/error.h"
@@ -457,6 +458,28 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   popts.quiet = !options.progress;
   core::Progress progress("pass 2 (bands)", n_bands, popts);
 
+  // Each band's rows are written by a background thread while the next band is decoded and
+  // fitted (the uncompressed write of a 12-MP material was ~10 % of the wall time, serial).
+  // One write in flight at a time, so the rows still reach the writer in order; the future
+  // is declared after the writer, so it is waited for before the writer is destroyed.
+  core::Material pending_material;
+  std::vector<float> pending_rows;
+  double t_write_wait = 0;
+  std::future<void> pending_write;
+  const auto wait_write = [&] {
+    if (!pending_write.valid()) return;
+    const auto tw = Clock::now();
+    pending_write.get();  // rethrows the writer's error
+    t_write_wait += Since(tw);
+  };
+  const auto write_async = [&](int h, const float* rows) {
+    pending_write = std::async(std::launch::async, [&writer, &t_write, h, rows] {
+      const auto tw = Clock::now();
+      writer.WriteRows(h, rows);
+      t_write += Since(tw);
+    });
+  };
+
   auto keep_preview = [&](int y0, int h, const float* rows, const core::ImageStack* stack) {
     for (int y = y0; y < y0 + h; ++y) {
       if (y < off_y || (y - off_y) % step != 0) continue;
@@ -482,7 +505,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     const int y0 = band * stream.band_rows, y1 = std::min(height, y0 + stream.band_rows), h = y1 - y0;
     if (y1 <= row_begin || y0 >= row_end) {
       // No masked pixel: the stand-in's row, repeated (normals from the file when given).
-      auto tw = Clock::now();
+      wait_write();
       empty_rows.resize(std::size_t(h) * width * nch);
       for (int y = 0; y < h; ++y) {
         std::copy_n(header.material.data(), std::size_t(width) * nch, empty_rows.data() + std::size_t(y) * width * nch);
@@ -492,8 +515,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
                         &empty_rows[(std::size_t(y) * width + x) * nch + 1]);
       }
       keep_preview(y0, h, empty_rows.data(), nullptr);
-      writer.WriteRows(h, empty_rows.data());
-      t_write += Since(tw);
+      pending_rows.swap(empty_rows);
+      write_async(h, pending_rows.data());
       progress.Advance();
       continue;
     }
@@ -553,16 +576,18 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     }
     keep_preview(y0, h, mf.material.data(), band_stack.get());
     t_metrics += Since(tb);
-    tb = Clock::now();
-    writer.WriteRows(h, mf.material.data());
-    t_write += Since(tb);
+    wait_write();
+    pending_material = std::move(mf.material);
+    write_async(h, pending_material.data());
     progress.Advance();
   }
   readers.clear();
   band_stack.reset();
+  wait_write();
   t = Clock::now();
   writer.Commit();
   t_write += Since(t);
+  t_write_wait += Since(t);
   progress.Finish();
 
   report["timings_s"]["decode"] = t_decode;
@@ -571,7 +596,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   report["timings_s"]["linear"] = linear.seconds;
   report["timings_s"]["model"] = t_model;
   report["timings_s"]["metrics"] = t_metrics;
-  report["timings_s"]["write"] = t_write;
+  report["timings_s"]["write"] = t_write;  // in the writer thread, overlapped with the next band
+  report["timings_s"]["write_wait"] = t_write_wait;  // of which the bands waited for
   report["normals"] = {{"requested", NormalsModeName(options.normals.mode)}, {"used", ns.mode}, {"reason", ns.reason},
                        {"ps_mean_spread_deg", ns.mean_spread_deg}, {"flat_residual", ns.flat_residual},
                        {"ps_residual", ns.ps_residual}, {"failed_pixels", band_ps ? ps_failed : ns.failed_pixels}};

@@ -176,5 +176,60 @@ TEST(ImageIo, RowRangeReadsOnlyThoseRowsWithTheFullReadsValues) {
   }
 }
 
+
+// 8/16-bit grey and RGB PNGs are written and read by libpng directly, everything else by
+// OpenImageIO (loaded on first use): both must give the same numbers. A TIFF (OIIO both
+// ways) of the same image is the reference: the integer codes written (rounding of every
+// float, including random ones), the floats ReadImage gives for every code, the info.
+TEST(ImageIo, DirectPngPathsMatchOpenImageIO) {
+  testing::TempDir dir;
+  uint32_t state = 12345;
+  for (const int bits : {8, 16}) {
+    for (const int channels : {1, 3}) {
+      Image im(256, 64, channels);
+      for (std::size_t i = 0; i < im.size(); ++i) {
+        state = state * 1664525u + 1013904223u;
+        // Every code of the depth, then random floats in [-0.1, 1.1] (clamped when written).
+        im.data()[i] = i < (bits == 8 ? 256u : 16384u) ? float(i) / (bits == 8 ? 255.0f : 65535.0f)
+                                                       : float(state >> 8) / float(1 << 24) * 1.2f - 0.1f;
+      }
+      for (const auto encode : {WriteOptions::Encode::kLinear, WriteOptions::Encode::kSrgb}) {
+        const std::string stem = std::to_string(bits) + "_" + std::to_string(channels) +
+                                 (encode == WriteOptions::Encode::kSrgb ? "_srgb" : "_lin");
+        const WriteOptions wo{.bits = bits, .encode = encode, .metadata = {{"photorig:note", stem}}};
+        WriteImage(dir / (stem + ".png"), im.view(), wo);
+        WriteImage(dir / (stem + ".tif"), im.view(), wo);
+        for (const auto decode : {ReadOptions::Decode::kAuto, ReadOptions::Decode::kLinear, ReadOptions::Decode::kSrgb}) {
+          ReadOptions ro;
+          ro.decode = decode;
+          const ImageInfo png_info = ReadImageInfo(dir / (stem + ".png"), ro);
+          const ImageInfo tif_info = ReadImageInfo(dir / (stem + ".tif"), ro);
+          EXPECT_EQ(png_info.format, "png");
+          EXPECT_EQ(png_info.width, tif_info.width);
+          EXPECT_EQ(png_info.height, tif_info.height);
+          EXPECT_EQ(png_info.channels, tif_info.channels);
+          EXPECT_EQ(png_info.bits_per_sample, tif_info.bits_per_sample);
+          EXPECT_EQ(png_info.is_float, tif_info.is_float);
+          EXPECT_EQ(png_info.transfer, tif_info.transfer) << stem;
+          EXPECT_EQ(png_info.metadata.at("photorig:note"), stem);
+          for (const int out_channels : {0, 1, 3}) {
+            ro.channels = out_channels;
+            const Image a = ReadImage(dir / (stem + ".png"), ro);
+            const Image b = ReadImage(dir / (stem + ".tif"), ro);
+            ASSERT_EQ(a.channels(), b.channels());
+            for (std::size_t i = 0; i < a.size(); ++i)
+              ASSERT_EQ(a.data()[i], b.data()[i]) << stem << " decode " << int(decode) << " sample " << i;
+            const int c = a.channels();
+            std::vector<uint16_t> ua(std::size_t(256) * 64 * c), ub(ua.size());
+            ReadImageInto(dir / (stem + ".png"), ro, ImageView<uint16_t>(ua.data(), 256, 64, c));
+            ReadImageInto(dir / (stem + ".tif"), ro, ImageView<uint16_t>(ub.data(), 256, 64, c));
+            ASSERT_EQ(ua, ub) << stem;
+          }
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace photorig::core
