@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <sstream>
 
 #include "calibration/radiometry.h"
@@ -293,18 +294,16 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     cal.leds.push_back(lc);
   }
 
-  // --- intensities: the sample's robust median ----------------------------------------------
+  // --- the sample region in the image, and the intensities: the sample's robust median -----
+  const core::Image sample_mask = SampleMask(camera, sample_centre, sample_size);
   {
     IntensityInput in;
     const int step = std::max(1, static_cast<int>(std::sqrt(double(width) * height / 20000.0)));
     for (int y = 0; y < height; y += step) {
       for (int x = 0; x < width; x += step) {
-        const auto p = camera.PointOnSample(x, y);
-        if (!p || std::abs(p->x() - sample_centre.x()) > sample_size.x() / 2 ||
-            std::abs(p->y() - sample_centre.y()) > sample_size.y() / 2)
-          continue;
+        if (sample_mask.at(x, y) == 0.0f) continue;
         in.pixels.push_back(y * width + x);
-        in.points_mm.push_back(*p);
+        in.points_mm.push_back(*camera.PointOnSample(x, y));
       }
     }
     core::LightSet lights = cal.Lights([&] {
@@ -337,6 +336,26 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
       cal.flat_field = flat.filename().string();
     }
     break;
+  }
+  // The sample mask: the default mask of every fit of this capture set. Written only when the
+  // rig says where the sample is (without it the region above is a guess).
+  if (rig) {
+    std::size_t on = 0;
+    for (std::size_t i = 0; i < sample_mask.size(); ++i) on += sample_mask.data()[i] != 0.0f;
+    if (on > 0) {
+      const fs::path mask = out.parent_path() / "sample_mask.png";
+      core::WriteOptions wo;
+      wo.bits = 8;
+      wo.encode = core::WriteOptions::Encode::kLinear;
+      core::WriteImage(mask, sample_mask.view(), wo);
+      cal.sample_mask = mask.filename().string();
+      std::ostringstream note;
+      note << "sample mask: " << on << " pixels (" << std::setprecision(3) << 100.0 * on / sample_mask.size()
+           << "% of the frame) -> " << mask.filename().string();
+      s.notes.push_back(note.str());
+    } else {
+      s.notes.push_back("the sample is not in view: no sample mask written");
+    }
   }
   nlohmann::json views = nlohmann::json::array();
   for (std::size_t i = 0; i < s.intrinsics.view_names.size(); ++i)

@@ -1,6 +1,8 @@
 #include "calibration/pose.h"
 
 #include <cmath>
+#include <cstdint>
+#include <vector>
 #include <opencv2/calib3d.hpp>
 #include <sstream>
 
@@ -122,6 +124,29 @@ core::Image ViewDirectionMap(const core::CameraGeometry& camera) {
       const Eigen::Vector3d v = camera.ViewDirInSample(x, y);
       for (int c = 0; c < 3; ++c) out.at(x, y, c) = static_cast<float>(v[c]);
     }
+  }
+  return out;
+}
+
+core::Image SampleMask(const core::CameraGeometry& camera, const Eigen::Vector2d& centre_mm,
+                       const Eigen::Vector2d& size_mm) {
+  const int w = camera.intrinsics.width, h = camera.intrinsics.height;
+  PHOTORIG_CHECK(w > 0 && h > 0);
+  PHOTORIG_CHECK(size_mm.x() > 0 && size_mm.y() > 0);
+  // Inside flags at the (w + 1) × (h + 1) pixel corners, then a pixel is in when all four are.
+  std::vector<uint8_t> corner(std::size_t(w + 1) * (h + 1));
+  for (int y = 0; y <= h; ++y) {
+    for (int x = 0; x <= w; ++x) {
+      const auto p = camera.PointOnSample(x - 0.5, y - 0.5);
+      corner[std::size_t(y) * (w + 1) + x] = p && std::abs(p->x() - centre_mm.x()) <= size_mm.x() / 2 &&
+                                             std::abs(p->y() - centre_mm.y()) <= size_mm.y() / 2;
+    }
+  }
+  core::Image out(w, h, 1);
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* c0 = &corner[std::size_t(y) * (w + 1)];
+    const uint8_t* c1 = c0 + (w + 1);
+    for (int x = 0; x < w; ++x) out.at(x, y) = (c0[x] & c0[x + 1] & c1[x] & c1[x + 1]) ? 1.0f : 0.0f;
   }
   return out;
 }

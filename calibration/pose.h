@@ -46,6 +46,13 @@ PoseSummary EstimatePose(const ViewObservations& view, const core::CameraIntrins
 // intrinsics.width × intrinsics.height.
 core::Image ViewDirectionMap(const core::CameraGeometry& camera);
 
+// The sample rectangle (centre and size in mm on the plane z = 0 of the sample frame) as the
+// camera sees it: a 1-channel image of intrinsics.width × intrinsics.height, 1 where the
+// pixel's whole footprint (its four corners, pixel centres at integers) lies inside the
+// rectangle, 0 elsewhere — so no pixel mixes the sample with the board around it.
+core::Image SampleMask(const core::CameraGeometry& camera, const Eigen::Vector2d& centre_mm,
+                       const Eigen::Vector2d& size_mm);
+
 // Angle between two rotations, degrees.
 double RotationAngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b);
 

@@ -104,6 +104,7 @@ nlohmann::json ToJson(const Calibration& c) {
     leds.push_back(l);
   }
   if (!c.flat_field.empty()) j["flat_field"] = c.flat_field;
+  if (!c.sample_mask.empty()) j["sample_mask"] = c.sample_mask;
   j["errors"] = c.errors;
   return j;
 }
@@ -171,6 +172,7 @@ Calibration CalibrationFromJson(const nlohmann::json& doc, const std::filesystem
     c.leds.push_back(led);
   }
   c.flat_field = r.String("flat_field", "");
+  c.sample_mask = r.String("sample_mask", "");
   if (r.Has("errors")) c.errors = doc["errors"];
   return c;
 }

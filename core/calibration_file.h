@@ -61,6 +61,9 @@ struct Calibration {
   std::string light_model_reason;  // why directional or near (see calibration/)
   std::vector<LedCalibration> leds;
   std::string flat_field;          // optional image path, relative to the json file
+  // Optional image path, relative to the json file: the sample region as the camera sees it
+  // (non-zero = a pixel whose whole footprint lies on the sample), the default mask of a fit.
+  std::string sample_mask;
   nlohmann::json errors = nlohmann::json::object();  // residuals, per view/LED
 
   // The lights, in LED order of `ids` (InputError naming the id when one is missing).

@@ -192,7 +192,9 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   std::sort(sorted.begin(), sorted.end());
   const double ref = sorted[sorted.size() / 2];
   for (double e : exposures) d.exposure_scale.push_back(ref / e);
+  // The capture set's own mask wins; otherwise the sample region the calibration saw.
   if (!set.mask.empty()) d.mask = d.root / set.mask;
+  else if (calibration && !calibration->sample_mask.empty()) d.mask = cal_path.parent_path() / calibration->sample_mask;
   CheckImages(&d, options);
   return d;
 }

@@ -290,15 +290,30 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   double energy = 0;  // 0.5 Σ target², the scale the lobe's contribution is judged on
   for (const auto& ob : o.obs)
     for (int c = 0; c < 3; ++c) energy += 0.5 * ob.target[c] * ob.target[c];
+  const double m = 3.0 * double(o.obs.size());
+  const double k = 3.0 + np;
+  // m ln(C0 / C1) against k ln m; a lobe that leaves no error at all always pays.
+  const bool bic_fails = options.information_criterion && options.mode == LobeFitOptions::Mode::kPooled &&
+                         full_cost > 0 && cost0 > 0 &&
+                         m * std::log(cost0 / full_cost) <= k * std::log(m);
   const bool drop = !finite || cost0 - full_cost <= options.drop_cost_fraction * energy ||
-                    std::max({ks[0], ks[1], ks[2]}) <= 1e-9;
+                    std::max({ks[0], ks[1], ks[2]}) <= 1e-9 || bic_fails;
   if (drop) {
     for (int c = 0; c < 3; ++c) p.kd[c] = kd0[c], p.ks[c] = 0.0, p.n[c] = 1.0;
     p.lobe = false;
     std::ostringstream note;
-    note << "lobe dropped: ks -> 0 (the lobe explains " << (energy > 0 ? 100.0 * (cost0 - full_cost) / energy : 0.0)
-         << "% of the data energy < " << 100.0 * options.drop_cost_fraction << "%); n unidentified, fixed at 1";
-    if (!finite) note << "; LM returned non-finite parameters";
+    const double gain = cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0;
+    if (!finite) {
+      note << "lobe dropped: LM returned non-finite parameters";
+    } else if (cost0 - full_cost <= options.drop_cost_fraction * energy || std::max({ks[0], ks[1], ks[2]}) <= 1e-9) {
+      note << "lobe dropped: ks -> 0 (the lobe explains " << (energy > 0 ? 100.0 * (cost0 - full_cost) / energy : 0.0)
+           << "% of the data energy < " << 100.0 * options.drop_cost_fraction << "%)";
+    } else {
+      note << "lobe dropped: it lowers the diffuse-only cost by only " << gain << "%, less than its " << k
+           << " parameters are worth over " << m << " residuals (BIC needs "
+           << 100.0 * (1.0 - std::exp(-k * std::log(m) / m)) << "%)";
+    }
+    note << "; ks = 0, n unidentified, fixed at 1";
     summary.lobe_note = note.str();
     summary.final_cost = cost0;
   } else {

@@ -41,6 +41,16 @@ struct LobeFitOptions {
   // The lobe is dropped when it lowers the cost of the diffuse-only fit by less than this
   // fraction of the data energy (0.5 Σ target²). [0, 1).
   double drop_cost_fraction = 1e-7;
+  // Pooled mode: also drop the lobe when it does not pay for its parameters by the Bayesian
+  // information criterion: with m = 3 × observations residuals and k = 3 (ks) + 1 or 3 (n)
+  // extra parameters, it is kept only when m · ln(C_diffuse / C_lobe) > k · ln m. A narrow
+  // lobe fitted to a handful of pixels at N·H ≈ 1 (n → 10⁴, ks ≫ 1) lowers the cost by a few
+  // parts in 10⁵ and would light unseen directions with a spike (uw gray, sRGB-decoded:
+  // held-out rel MSE 43.7 % with it, 1.20 % without). Paper mode is exempt: its K image
+  // means leave model misfit, not noise, and the per-pixel residual takes up what the lobe
+  // leaves (diligent_ball: the lobe lowers the means' cost by only 2.6 %, yet held-out
+  // rel MSE is 1.38 % with it and 2.36 % without).
+  bool information_criterion = true;
   int threads = 1;  // Ceres threads
 
   bool IsValid(std::string* why) const;

@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/material.h"
 #include "fit/parallel.h"
 
 namespace photorig::fit {
@@ -45,6 +46,28 @@ std::string NormalsSummary::BriefReport() const {
 }
 
 std::vector<float> ReadNormalMap(const std::filesystem::path& file, int width, int height) {
+  // A photorig material (a fit's output, or the simulator's truth) holds its normals as the
+  // named channels normal.x/y/z among many others: take those, not the first three.
+  const core::ImageInfo head = core::ReadImageInfo(file);
+  const auto format = head.metadata.find("photorig:format");
+  if (format != head.metadata.end() && format->second == core::kMaterialFormat) {
+    const core::Material m = core::ReadMaterial(file);
+    if (m.width() != width || m.height() != height)
+      core::ThrowInput(file, 0, "material is " + std::to_string(m.width()) + "x" + std::to_string(m.height()) +
+                                    ", the images are " + std::to_string(width) + "x" + std::to_string(height));
+    const int cx = m.RequireChannel("normal.x"), cy = m.RequireChannel("normal.y"), cz = m.RequireChannel("normal.z");
+    std::vector<float> out(3 * std::size_t(width) * height);
+    for (int y = 0; y < height; ++y) {
+      for (int x = 0; x < width; ++x) {
+        Eigen::Vector3f n(m.at(x, y, cx), m.at(x, y, cy), m.at(x, y, cz));
+        const float len = n.norm();
+        n = (len > 1e-3f && std::isfinite(len)) ? Eigen::Vector3f(n / len) : Eigen::Vector3f::UnitZ();
+        float* o = &out[3 * (std::size_t(y) * width + x)];
+        o[0] = n.x(), o[1] = n.y(), o[2] = n.z();
+      }
+    }
+    return out;
+  }
   core::ReadOptions read;
   read.decode = core::ReadOptions::Decode::kLinear;
   read.channels = 3;

@@ -9,3 +9,4 @@ photorig_add_test(MODULE calibration NAME real_spheres SRCS real_spheres_test.cp
 if(TARGET photorig_sim)
   photorig_add_test(MODULE calibration NAME simulated_rig SRCS sim_test.cpp LINK photorig_calibration photorig_sim)
 endif()
+photorig_add_test(MODULE calibration NAME sample_mask SRCS sample_mask_test.cpp LINK photorig_calibration)

@@ -98,6 +98,24 @@ TEST(EndToEnd, DemoRecoversTheSimulatedTruth) {
   const core::Material material = core::ReadMaterial(out / "material.exr");
   EXPECT_EQ(material.width(), set.camera.width);
 
+  // The fit covers the sample only: calibration's sample mask (the rig's rectangle through the
+  // calibrated camera) against the simulator's own sample pixels, and the fit used it.
+  ASSERT_FALSE(cal.sample_mask.empty());
+  const core::Image mask = core::ReadImage(out / "captures/demo" / cal.sample_mask);
+  const core::Material truth_maps = core::ReadMaterial(out / "sim/truth/material.exr");
+  const int truth_mask = truth_maps.RequireChannel("mask");
+  ASSERT_EQ(mask.width(), truth_maps.width());
+  int64_t ours = 0, theirs = 0, both = 0;
+  for (int y = 0; y < mask.height(); ++y)
+    for (int x = 0; x < mask.width(); ++x) {
+      const bool a = mask.at(x, y) > 0.5f, b = truth_maps.at(x, y, truth_mask) > 0.5f;
+      ours += a, theirs += b, both += a && b;
+    }
+  std::printf("sample mask: %lld pixels, truth %lld, both %lld\n", (long long)ours, (long long)theirs, (long long)both);
+  EXPECT_GT(both, 0.99 * ours);    // footprints inside the sample: (almost) all true sample pixels
+  EXPECT_GT(ours, 0.90 * theirs);  // losing only the boundary ring
+  EXPECT_EQ(report["geometry"]["mask_pixels"].get<int64_t>(), ours);
+
   // Previews are real images of the material's size.
   const core::ImageInfo info = core::ReadImageInfo(out / "relit_0.png");
   EXPECT_EQ(info.width, material.width());

@@ -7,7 +7,9 @@
 #include <cmath>
 #include <string>
 
+#include "core/image_io.h"
 #include "fit/fit.h"
+#include "tests/testing/testing.h"
 #include "tests/fit/synthetic.h"
 
 namespace photorig::fit {
@@ -174,6 +176,43 @@ TEST(ExtremesReportTest, KsZeroDropsTheLobeAndSaysSo) {
   EXPECT_FALSE(r.material.params["lobe"].get<bool>());
   EXPECT_NE(r.summary.report["lobe"]["note"].get<std::string>().find("dropped"), std::string::npos);
   for (int c = 0; c < 3; ++c) EXPECT_EQ(r.material.params["ks"][c].get<double>(), 0.0);
+}
+
+// The pooled lobe fit's information criterion (a lobe must pay for its parameters) must not
+// drop a real lobe in noise: a shiny sphere's lobe is kept and recovered, a matte one's is
+// dropped. (The needle lobe it exists for is in real_data_test: uw gray, sRGB, pooled.)
+TEST(ExtremesReportTest, PooledLobeMustPayForItsParameters) {
+  auto fit = [](double ks, double noise) {
+    SyntheticOptions o;
+    o.width = 40;
+    o.height = 40;
+    o.sphere = true;
+    o.ks[0] = o.ks[1] = o.ks[2] = ks;
+    o.noise = noise;
+    o.u16 = false;  // no clipping at 0: zero-mean noise
+    const auto syn = MakeSynthetic(o);
+    // The true normals, so that only noise and the glints are left for a lobe to explain.
+    core::Image normals(o.width, o.height, 3);
+    for (int y = 0; y < o.height; ++y)
+      for (int x = 0; x < o.width; ++x)
+        for (int c = 0; c < 3; ++c) normals.at(x, y, c) = static_cast<float>(syn.normals[std::size_t(y) * o.width + x][c]);
+    const photorig::testing::TempDir dir;
+    const auto file = dir.path() / "normals.exr";
+    core::WriteOptions wo;
+    wo.bits = 32;
+    core::WriteImage(file, normals.view(), wo);
+    FitOptions fo;
+    fo.normals.mode = NormalsOptions::Mode::kFile;
+    fo.normals.file = file;
+    fo.lobe.mode = LobeFitOptions::Mode::kPooled;
+    return FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
+  };
+  const FitResult matte = fit(0.0, 0.004);
+  EXPECT_FALSE(matte.material.params["lobe"].get<bool>()) << matte.summary.report["lobe"]["note"];
+  EXPECT_NE(matte.summary.report["lobe"]["note"].get<std::string>().find("dropped"), std::string::npos);
+  const FitResult shiny = fit(0.3, 0.02);
+  EXPECT_TRUE(shiny.material.params["lobe"].get<bool>()) << shiny.summary.report["lobe"]["note"];
+  EXPECT_NEAR(shiny.material.params["n"][0].get<double>(), 40.0, 8.0);
 }
 
 TEST(ExtremesReportTest, RankDeficientLightsAreReportedIllConditioned) {

@@ -87,6 +87,21 @@ TEST(RealDataTest, UwGrayHeldOutErrorsBeatTheReference) {
   EXPECT_LT(ptm.summary.held_out.RelMse(), kGrayPtmTol);
 }
 
+// Pooled lobe on the sRGB-decoded gray sphere: the grid's best start is a needle lobe
+// (n = 1e4, ks ≈ 20) that lowers the fitted cost by 0.008 % and spikes every unseen light
+// whose highlight lands on a pixel (held-out rel MSE 44 %); the information criterion drops it.
+TEST(RealDataTest, UwGrayPooledLobeHasNoNeedle) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const Loaded l = Load(uw / "gray" / "derived_lights_xiumingzhang.lp");
+  FitOptions o = Options(ModelKind::kPhongSrf, 4);
+  o.lobe.mode = LobeFitOptions::Mode::kPooled;
+  const FitResult r = FitLoaded(l.dataset, l.stack, l.mask, o);
+  std::cout << "uw gray pooled holdout 4: " << r.summary.BriefReport() << "\n";
+  EXPECT_LT(r.summary.held_out.RelMse(), kGrayPaperTol);
+  const auto& params = r.material.params;
+  for (int c = 0; c < 3; ++c) EXPECT_LT(params["ks"][c].get<double>(), 2.0) << r.summary.report["lobe"].dump();
+}
+
 TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
   PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
   const auto bin = ::photorig::testing::BinDir() / "photorig";
