@@ -40,9 +40,11 @@ FitInputs WithMask(const FitInputs& in, const std::vector<uint8_t>& keep) {
 }
 
 struct WardObservations {
-  std::vector<float> n, l, v;  // 3 floats per (light, pixel)
+  std::vector<WardSample> samples;       // the specular samples of every light, light by light
+  std::vector<std::size_t> begin, size;  // per light: its samples
+  std::vector<double> mean_n_dot_l;      // per light
   std::vector<std::array<double, 3>> target;
-  int per = 0;
+  int per = 0;                           // pixels in each light's mean
 };
 
 WardObservations BuildWardObservations(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
@@ -58,31 +60,58 @@ WardObservations BuildWardObservations(const FitInputs& in, const std::vector<in
       for (int c = 0; c < 3; ++c) sum[c] += in.Stored(k, p, c) * in.gain[k][c];
     for (int c = 0; c < 3; ++c) sum[c] /= double(data_px.size());
     o.target.push_back(sum);
+    o.begin.push_back(o.samples.size());
+    double nl_sum = 0;
     for (int64_t p : model_px) {
       float l[3], v[3];
       in.LightAt(k, p, l);
       in.ViewAt(p, v);
-      const float* n = in.NormalAt(p);
-      for (int a = 0; a < 3; ++a) o.n.push_back(n[a]), o.l.push_back(l[a]), o.v.push_back(v[a]);
+      WardSample w;
+      double nl = 0;
+      if (MakeWardSample(in.NormalAt(p), l, v, &w, &nl)) o.samples.push_back(w);
+      nl_sum += nl;
     }
+    o.size.push_back(o.samples.size() - o.begin.back());
+    o.mean_n_dot_l.push_back(nl_sum / double(model_px.size()));
   }
   return o;
+}
+
+WardCost MakeWardCost(const WardObservations& o, std::size_t i, bool anisotropic) {
+  WardCost f;
+  f.samples = o.samples.data() + o.begin[i];
+  f.samples_count = int(o.size[i]);
+  f.count = o.per;
+  f.mean_n_dot_l = o.mean_n_dot_l[i];
+  f.anisotropic = anisotropic;
+  for (int c = 0; c < 3; ++c) f.target[c] = o.target[i][c];
+  return f;
 }
 
 struct WardStart {
   double kd[3], ks[3], shape[3];
 };
 
+// The solver's parameters as WardParams in canonical form: αx >= αy (the highlight's long axis
+// is φ), φ in [0, π).
+WardParams ToWardParams(const WardStart& x) {
+  WardParams w;
+  for (int c = 0; c < 3; ++c) w.kd[c] = x.kd[c], w.ks[c] = x.ks[c];
+  w.alpha_x = core::ClampWardAlpha(core::WardAlphaFromParameter(x.shape[0]));
+  w.alpha_y = core::ClampWardAlpha(core::WardAlphaFromParameter(x.shape[1]));
+  double phi = x.shape[2];
+  if (w.alpha_x < w.alpha_y) std::swap(w.alpha_x, w.alpha_y), phi += kPi / 2;
+  phi = std::fmod(phi, kPi);
+  if (phi < 0) phi += kPi;
+  w.phi = std::isfinite(phi) ? phi : 0.0;
+  return w;
+}
+
 double SolveWard(const WardObservations& o, const WardFitOptions& options, bool anisotropic, int threads,
                  WardStart* x, int* iterations, std::string* termination) {
   ceres::Problem problem;
   for (std::size_t i = 0; i < o.target.size(); ++i) {
-    auto* f = new WardCost;
-    const std::size_t at = i * std::size_t(o.per) * 3;
-    f->n = &o.n[at], f->l = &o.l[at], f->v = &o.v[at];
-    f->count = o.per;
-    f->anisotropic = anisotropic;
-    for (int c = 0; c < 3; ++c) f->target[c] = o.target[i][c];
+    auto* f = new WardCost(MakeWardCost(o, i, anisotropic));
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3>(f), nullptr, x->kd, x->ks,
                              x->shape);
   }
@@ -148,6 +177,53 @@ LinearFitSummary FillMulti(const FitInputs& in, const std::vector<int>& lights, 
 }
 
 }  // namespace
+
+bool MakeWardSample(const float* n, const float* l, const float* v, WardSample* w, double* n_dot_l) {
+  const double nn[3] = {n[0], n[1], n[2]}, ll[3] = {l[0], l[1], l[2]}, vv[3] = {v[0], v[1], v[2]};
+  const double nl = core::Dot3(nn, ll);
+  *n_dot_l = nl > 0 ? nl : 0.0;
+  if (!(nl > 0)) return false;
+  double h[3];
+  core::HalfVector(ll, vv, h);
+  const double hn = core::Dot3(h, nn);
+  if (!(hn > 0)) return false;
+  const double nv = std::max(core::Dot3(nn, vv), core::kMinCosView);
+  w->spec_scale = std::sqrt(nl / nv);
+  w->inv_hn2 = 1.0 / (hn * hn);
+  w->h_dot_n = hn;
+  w->h_x = h[0], w->h_y = h[1];
+  w->c_x = h[1] * nn[2] - h[2] * nn[1];  // (H × N)·e_x
+  w->c_y = h[2] * nn[0] - h[0] * nn[2];  // (H × N)·e_y
+  w->n_x = nn[0], w->n_y = nn[1];
+  w->n2 = core::Dot3(nn, nn);
+  return true;
+}
+
+WardFitSummary RefineWard(const FitInputs& in, const std::vector<int>& lights, const WardFitOptions& options,
+                          const WardParams& from) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  const auto start = Clock::now();
+  WardFitSummary out;
+  const WardObservations obs = BuildWardObservations(in, lights, options.sample_pixels);
+  out.observations = int64_t(obs.target.size());
+  out.params = from;
+  out.run = true;
+  if (obs.target.empty()) {
+    out.termination = "no observations";
+    return out;
+  }
+  WardStart x;
+  for (int c = 0; c < 3; ++c) x.kd[c] = std::max(0.0, from.kd[c]), x.ks[c] = std::max(0.0, from.ks[c]);
+  x.shape[0] = core::WardParameterFromAlpha(from.alpha_x);
+  x.shape[1] = core::WardParameterFromAlpha(options.anisotropic ? from.alpha_y : from.alpha_x);
+  x.shape[2] = from.phi;
+  out.final_cost = SolveWard(obs, options, options.anisotropic, 1, &x, &out.iterations, &out.termination);
+  if (!options.anisotropic) x.shape[1] = x.shape[0];
+  out.params = ToWardParams(x);
+  out.seconds = Since(start);
+  return out;
+}
 
 bool WardFitOptions::IsValid(std::string* why) const {
   auto fail = [&](const std::string& m) {
@@ -222,10 +298,7 @@ WardFitSummary FitWard(const FitInputs& in, const std::vector<int>& lights, cons
     const WardObservations& o = obs;
     double cost = 0;
     for (std::size_t i = 0; i < o.target.size(); ++i) {
-      WardCost f;
-      const std::size_t at = i * std::size_t(o.per) * 3;
-      f.n = &o.n[at], f.l = &o.l[at], f.v = &o.v[at], f.count = o.per, f.anisotropic = false;
-      for (int c = 0; c < 3; ++c) f.target[c] = o.target[i][c];
+      const WardCost f = MakeWardCost(o, i, false);
       double r[3];
       f(probe.kd, probe.ks, probe.shape, r);
       cost += 0.5 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
@@ -247,16 +320,7 @@ WardFitSummary FitWard(const FitInputs& in, const std::vector<int>& lights, cons
       if (cost < best_cost) best_cost = cost, best = x, out.termination = term;
     }
   }
-  WardParams& w = out.params;
-  for (int c = 0; c < 3; ++c) w.kd[c] = best.kd[c], w.ks[c] = best.ks[c];
-  w.alpha_x = core::ClampWardAlpha(core::WardAlphaFromParameter(best.shape[0]));
-  w.alpha_y = core::ClampWardAlpha(core::WardAlphaFromParameter(best.shape[1]));
-  // Canonical form: αx >= αy (the highlight's long axis is φ), φ in [0, π).
-  double phi = best.shape[2];
-  if (w.alpha_x < w.alpha_y) std::swap(w.alpha_x, w.alpha_y), phi += kPi / 2;
-  phi = std::fmod(phi, kPi);
-  if (phi < 0) phi += kPi;
-  w.phi = std::isfinite(phi) ? phi : 0.0;
+  out.params = ToWardParams(best);
   out.final_cost = best_cost;
   out.run = true;
   out.seconds = Since(start);
@@ -479,8 +543,12 @@ ExtendedFitSummary FitExtendedModel(const FitInputs& in, const std::vector<int>&
   if (linear.threads == 0) linear.threads = options.threads;
 
   if (*kind == ModelKind::kWardSrf) {
-    const BlinnPhongParams init = options.phong_start ? *options.phong_start : FitLobe(in, lights, lobe).params;
-    out.ward = FitWard(in, lights, options.ward, init);
+    if (options.ward_start) {
+      out.ward = RefineWard(in, lights, options.ward, *options.ward_start);
+    } else {
+      const BlinnPhongParams init = options.phong_start ? *options.phong_start : FitLobe(in, lights, lobe).params;
+      out.ward = FitWard(in, lights, options.ward, init);
+    }
     const WardParams w = out.ward.params;
     material->params.update(w.ToJson());
     const PixelLobe fn = [w](int64_t, const float* n, const float* l, const float* v, float* rgb) {

@@ -65,39 +65,73 @@ struct WardFitSummary {
 // Fits the Ward lobe on `lights`; `init` is the Blinn-Phong lobe on the same lights (start).
 WardFitSummary FitWard(const FitInputs& inputs, const std::vector<int>& lights, const WardFitOptions& options,
                        const BlinnPhongParams& init);
+// Refines `start` on `lights` by one anisotropic LM solve (options.max_iterations at most): the
+// warm start of the cross-validation folds (fit/select.h).
+WardFitSummary RefineWard(const FitInputs& inputs, const std::vector<int>& lights, const WardFitOptions& options,
+                          const WardParams& start);
+
+// One (light, pixel) sample of the Ward fit with everything in f_w (core/ward.h) that does not
+// depend on the lobe's parameters computed once: the fit evaluates only the tangent frame's
+// dependence on φ and the exponential per sample and LM iteration. With t = (cos φ, sin φ, 0),
+// d = t·N: X = (t − dN)/|t − dN|, |t − dN|² = 1 − 2d² + d²|N|², H·X = (t·H − d·H·N)/|t − dN|,
+// H·Y = H·(N × X) = t·(H × N)/|t − dN| (the same frame as core::WardTangentFrame, including its
+// fall-back axis φ + 90°). WardTest.PrecomputedCostMatchesTheFormula holds it to core::Ward.
+struct WardSample {
+  double spec_scale = 0;    // sqrt(N·L / max(N·V, kMinCosView))
+  double inv_hn2 = 0;       // 1 / (H·N)²
+  double h_dot_n = 0;       // H·N
+  double h_x = 0, h_y = 0;  // H·e_x, H·e_y
+  double c_x = 0, c_y = 0;  // (H × N)·e_x, (H × N)·e_y
+  double n_x = 0, n_y = 0;  // N·e_x, N·e_y
+  double n2 = 1;            // |N|²
+};
+// The sample of normal n, light l, view v (unit, 3 floats each); false where the specular term
+// is 0 whatever the parameters (N·L <= 0 or N·H <= 0). *n_dot_l gets max(N·L, 0).
+bool MakeWardSample(const float* n, const float* l, const float* v, WardSample* sample, double* n_dot_l);
 
 // Ceres cost of one observation (exposed for the GradientChecker test): target (3 channels)
-// against the mean of the Ward radiance over `count` pixels (normal n[3i..], light l[3i..],
-// view v[3i..]). Parameters: kd[3], ks[3], shape[3] = (u_x, u_y, φ) with
-// α = WardAlphaFromParameter(u). Isotropic: u_y is ignored (α_y = α_x).
+// against the mean of the Ward radiance over `count` pixels, of which the `samples_count`
+// samples are those with a specular term (MakeWardSample) and mean_n_dot_l = Σ max(N·L, 0) / count.
+// Parameters: kd[3], ks[3], shape[3] = (u_x, u_y, φ) with α = WardAlphaFromParameter(u).
+// Isotropic: u_y is ignored (α_y = α_x).
 struct WardCost {
-  const float* n = nullptr;
-  const float* l = nullptr;
-  const float* v = nullptr;
+  const WardSample* samples = nullptr;
+  int samples_count = 0;
   int count = 1;
+  double mean_n_dot_l = 0;
   bool anisotropic = true;
   double target[3] = {0, 0, 0};
 
   template <typename T>
   bool operator()(const T* kd, const T* ks, const T* shape, T* residual) const {
+    using std::cos;
+    using std::exp;
+    using std::sin;
+    using std::sqrt;
     const T ax = core::WardAlphaFromParameter(shape[0]);
     const T ay = anisotropic ? core::WardAlphaFromParameter(shape[1]) : ax;
-    T sum[3] = {T(0), T(0), T(0)};
-    for (int i = 0; i < count; ++i) {
-      const T nn[3] = {T(double(n[3 * i])), T(double(n[3 * i + 1])), T(double(n[3 * i + 2]))};
-      const T ll[3] = {T(double(l[3 * i])), T(double(l[3 * i + 1])), T(double(l[3 * i + 2]))};
-      const T vv[3] = {T(double(v[3 * i])), T(double(v[3 * i + 1])), T(double(v[3 * i + 2]))};
-      const T nl = core::Dot3(nn, ll);
-      if (!(nl > T(0))) continue;
-      T half[3], x[3], y[3];
-      core::HalfVector(ll, vv, half);
-      core::WardTangentFrame(nn, shape[2], x, y);
-      const T shape_value = core::WardSpecularShape(core::Dot3(half, x), core::Dot3(half, y), core::Dot3(half, nn),
-                                                    nl, core::Dot3(nn, vv), ax, ay);
-      for (int c = 0; c < 3; ++c) sum[c] += kd[c] * nl + ks[c] * shape_value;
+    const T inv_ax2 = T(1) / (ax * ax), inv_ay2 = T(1) / (ay * ay);
+    const T c = cos(shape[2]), s = sin(shape[2]);
+    T spec(0);
+    for (int i = 0; i < samples_count; ++i) {
+      const WardSample& w = samples[i];
+      T tx = c, ty = s;
+      T d = tx * w.n_x + ty * w.n_y;
+      T norm2 = T(1) - T(2) * d * d + d * d * w.n2;
+      if (!(norm2 > T(1e-8))) {  // N along t: the perpendicular axis (as core::WardTangentFrame)
+        tx = -s, ty = c;
+        d = tx * w.n_x + ty * w.n_y;
+        norm2 = T(1) - T(2) * d * d + d * d * w.n2;
+      }
+      const T inv_norm2 = T(1) / norm2;
+      const T hx = tx * w.h_x + ty * w.h_y - d * w.h_dot_n;
+      const T hy = tx * w.c_x + ty * w.c_y;
+      const T e = (hx * hx * inv_ax2 + hy * hy * inv_ay2) * inv_norm2 * w.inv_hn2;
+      if (e > T(core::kMaxWardExponent)) continue;
+      spec += w.spec_scale * exp(-e);
     }
     const T inv(1.0 / count);
-    for (int c = 0; c < 3; ++c) residual[c] = sum[c] * inv - T(target[c]);
+    for (int ch = 0; ch < 3; ++ch) residual[ch] = kd[ch] * mean_n_dot_l + ks[ch] * spec * inv - T(target[ch]);
     return true;
   }
 };
@@ -139,6 +173,10 @@ struct ExtendedFitOptions {
   // ward+srf: the Blinn-Phong lobe already fitted on the same lights (the Ward start), not
   // owned; nullptr = fit it here.
   const BlinnPhongParams* phong_start = nullptr;
+  // ward+srf: start LM from this Ward lobe (e.g. fitted on a superset of the lights) with one
+  // anisotropic solve, skipping the isotropic stage and the φ starts; not owned; nullptr = the
+  // full procedure (FitWard).
+  const WardParams* ward_start = nullptr;
 };
 
 struct ExtendedFitSummary {

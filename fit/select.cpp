@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iomanip>
+#include <limits>
 #include <sstream>
 
 #include <Eigen/Core>
@@ -187,6 +188,10 @@ bool SelectOptions::IsValid(std::string* why) const {
   if (!(tolerance >= 0 && tolerance <= 1)) return fail("tolerance must be in [0, 1]");
   if (threads < 0) return fail("threads must be >= 0");
   if (min_extra_lights < 0) return fail("min_extra_lights must be >= 0");
+  if (!(reject_factor == 0 || reject_factor >= 1))
+    return fail("reject_factor = " + std::to_string(reject_factor) + ": expected 0 (never) or >= 1");
+  if (reject_after_folds < 0) return fail("reject_after_folds must be >= 0");
+  if (fold_ward_iterations < 1) return fail("fold_ward_iterations must be >= 1");
   return true;
 }
 
@@ -206,7 +211,9 @@ std::string SelectSummary::BriefReport() const {
     }
     s << (c.kind == chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(18) << ModelName(c.kind)
       << std::right << std::setw(10) << std::setprecision(4) << 100.0 * c.cv.RelMse() << "%" << std::setw(11)
-      << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel << "\n";
+      << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel;
+    if (c.rejected) s << "  (dropped after " << c.folds_scored << " of " << folds << " folds)";
+    s << "\n";
   }
   s << "chosen: " << ModelName(chosen) << " — " << why;
   return s.str();
@@ -225,11 +232,13 @@ nlohmann::json SelectSummary::ToJson() const {
   j["noise_floor"] = noise_floor;
   j["noise_floor_source"] = noise_floor_source;
   j["seconds"] = seconds;
+  j["rejected"] = rejected;
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores)
     c.push_back({{"model", ModelName(e.kind)}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
-                 {"acceptable", e.acceptable}, {"eligible", e.eligible}, {"seconds", e.seconds}});
+                 {"acceptable", e.acceptable}, {"eligible", e.eligible}, {"seconds", e.seconds},
+                 {"folds_scored", e.folds_scored}, {"rejected", e.rejected}});
   j["candidates"] = c;
   return j;
 }
@@ -296,41 +305,81 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     out.multi_why = es.why;
   }
 
-  for (int f = 0; f < folds; ++f) {
-    std::vector<int> train, val;
-    for (int i = 0; i < n; ++i) (fold_of[i] == f ? val : train).push_back(fit_lights[i]);
-    if (train.empty() || val.empty()) continue;
-    BlinnPhongParams lobe_params;
-    double lobe_seconds = 0;
-    if (any_lobe) {
+  // The folds' lights and the global lobe of each fold (shared by the lobe models).
+  std::vector<std::vector<int>> train(folds), val(folds);
+  for (int f = 0; f < folds; ++f)
+    for (int i = 0; i < n; ++i) (fold_of[i] == f ? val[f] : train[f]).push_back(fit_lights[i]);
+  std::vector<BlinnPhongParams> fold_lobe(folds);
+  std::vector<double> fold_lobe_seconds(folds, 0.0);
+  if (any_lobe)
+    for (int f = 0; f < folds; ++f) {
+      if (train[f].empty() || val[f].empty()) continue;
       const auto t = Clock::now();
-      lobe_params = FitLobe(sub, train, lobe).params;
-      lobe_seconds = Since(t);
+      fold_lobe[f] = FitLobe(sub, train[f], lobe).params;
+      fold_lobe_seconds[f] = Since(t);
     }
-    for (auto& sc : scores) {
-      if (!sc.eligible) continue;
+
+  // Candidates one after another (those with a Ceres lobe per fold last, so that early rejection
+  // compares them with complete candidates), fold by fold.
+  std::stable_partition(scores.begin(), scores.end(), [](const CandidateScore& c) { return !IsExtendedModel(c.kind); });
+  const int reject_after = options.reject_after_folds > 0 ? options.reject_after_folds : std::max(2, (folds + 2) / 3);
+  const SelectOptions::Metric metric = options.metric;
+  std::vector<std::vector<ErrorStats>> per_fold(scores.size(), std::vector<ErrorStats>(folds));
+  auto partial = [&](std::size_t c, int upto) {
+    ErrorStats e;
+    for (int f = 0; f <= upto; ++f) e.Add(per_fold[c][f]);
+    return Error(e, metric);
+  };
+  for (std::size_t ci = 0; ci < scores.size(); ++ci) {
+    CandidateScore& sc = scores[ci];
+    if (!sc.eligible) continue;
+    ExtendedFitOptions eo;
+    eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = multi;
+    eo.threads = options.threads;
+    WardParams ward_start;
+    if (sc.kind == ModelKind::kWardSrf && options.warm_start) {
+      // One full Ward fit on all the fitted lights; each fold refines it (fewer, shorter solves).
+      const auto t = Clock::now();
+      const BlinnPhongParams all = FitLobe(sub, fit_lights, lobe).params;
+      ward_start = FitWard(sub, fit_lights, options.ward, all).params;
+      eo.ward_start = &ward_start;
+      eo.ward.max_iterations = std::min(options.ward.max_iterations, options.fold_ward_iterations);
+      sc.seconds += Since(t);
+    }
+    for (int f = 0; f < folds; ++f) {
+      if (train[f].empty() || val[f].empty()) continue;
       const auto t = Clock::now();
       core::Material mat = NewMaterial(sc.kind, sub);
-      if (UsesLobe(sc.kind)) mat.params.update(lobe_params.ToJson());
+      if (UsesLobe(sc.kind)) mat.params.update(fold_lobe[f].ToJson());
       if (IsExtendedModel(sc.kind)) {
-        ExtendedFitOptions eo;
-        eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = multi;
-        eo.threads = options.threads;
-        eo.phong_start = &lobe_params;
-        FitExtendedModel(sub, train, eo, &mat);
+        eo.phong_start = &fold_lobe[f];
+        FitExtendedModel(sub, train[f], eo, &mat);
       } else if (IsResidualModel(sc.kind)) {
-        FitResidual(sub, train, &lobe_params, linear, &mat);
+        FitResidual(sub, train[f], &fold_lobe[f], linear, &mat);
       } else if (LinearTerms(sc.kind) > 0) {
-        FitLinear(sub, train, &lobe_params, linear, &mat);
+        FitLinear(sub, train[f], &fold_lobe[f], linear, &mat);
       }
       const Reconstructor recon(mat);
-      sc.cv.Add(Combine(ScoreLights(recon, sub, val, options.threads, 1)));
-      sc.seconds += Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobe_seconds : 0.0);
+      per_fold[ci][f] = Combine(ScoreLights(recon, sub, val[f], options.threads, 1));
+      sc.cv.Add(per_fold[ci][f]);
+      ++sc.folds_scored;
+      sc.seconds += Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[f] : 0.0);
+      // Early rejection of the costly candidates (a Ceres lobe per fold) against the best candidate
+      // scored on every fold, over the same folds.
+      if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after && f + 1 < folds) {
+        double best_partial = std::numeric_limits<double>::infinity();
+        for (std::size_t cj = 0; cj < ci; ++cj)
+          if (scores[cj].eligible && !scores[cj].rejected) best_partial = std::min(best_partial, partial(cj, f));
+        if (std::isfinite(best_partial) && partial(ci, f) > options.reject_factor * best_partial) {
+          sc.rejected = true;
+          ++out.rejected;
+          break;
+        }
+      }
     }
   }
 
   // Noise floor.
-  const SelectOptions::Metric metric = options.metric;
   const bool dark = options.dark_variance[0] >= 0;
   if (dark) {
     double rel = 0, rmse8 = 0;
@@ -349,8 +398,10 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       out.noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
   }
   out.metric = metric == SelectOptions::Metric::kRmse8 ? "rmse_srgb8" : "rel_mse";
+  // Scored on every fold first (by error), then the dropped ones, then those not scored.
   std::stable_sort(scores.begin(), scores.end(), [metric](const CandidateScore& a, const CandidateScore& b) {
     if (a.eligible != b.eligible) return a.eligible;
+    if (a.rejected != b.rejected) return !a.rejected;
     return Error(a.cv, metric) < Error(b.cv, metric);
   });
   auto err = [metric](const CandidateScore& c) { return Error(c.cv, metric); };
@@ -360,7 +411,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   if (floor_decides) out.threshold = out.noise_floor;
   const CandidateScore* pick = nullptr;
   for (auto& sc : scores) {
-    sc.acceptable = sc.eligible && err(sc) <= out.threshold;
+    sc.acceptable = sc.eligible && !sc.rejected && err(sc) <= out.threshold;
     if (sc.acceptable && (!pick || sc.bytes_per_pixel < pick->bytes_per_pixel)) pick = &sc;
   }
   PHOTORIG_CHECK(pick != nullptr);
@@ -377,7 +428,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   if (pick == &best) {
     w << "lowest cross-validated error (" << Pct(err(best)) << ") and no cheaper model within "
       << 100.0 * options.tolerance << "%";
-    if (scores.size() > 1 && scores[1].eligible)
+    if (scores.size() > 1 && scores[1].eligible && !scores[1].rejected)
       w << " (next: " << ModelName(scores[1].kind) << " " << Pct(err(scores[1])) << " at "
         << scores[1].bytes_per_pixel << " B/px)";
   } else if (floor_decides) {

@@ -71,6 +71,20 @@ struct SelectOptions {
   // dark frames (EstimateDarkNoise); negative = unknown (quantisation floor only).
   std::array<double, 3> dark_variance = {-1, -1, -1};
   std::string dark_source;  // where dark_variance came from (for the report)
+  // Early rejection of the candidates with a Ceres lobe per fold (ward+srf, multi-phong+srf; the
+  // others cost little and are always scored on every fold): once such a candidate has been scored
+  // on `reject_after_folds` folds (0 = automatic: max(2, ceil(folds / 3))), it is dropped when its error pooled over the folds done exceeds
+  // reject_factor × that of the best candidate already scored on every fold, over the same folds
+  // (candidates are scored one after another, the ones with a Ceres lobe per fold last). A dropped
+  // candidate cannot be chosen: unless its remaining folds reversed the ranking by more than the
+  // factor it would have been far outside the tolerance. 0 = never reject. 0 or >= 1.
+  double reject_factor = 1.25;
+  int reject_after_folds = 0;
+  // ward+srf in the folds: start each fold's LM from the Ward lobe fitted once (the full multi-start
+  // procedure, FitWard) on all the fitted lights and run one anisotropic solve of at most
+  // `fold_ward_iterations` iterations (false: the full procedure in every fold). >= 1.
+  bool warm_start = true;
+  int fold_ward_iterations = 25;
   // Options of the extended candidates (ward+srf, multi-phong+srf) inside each fold.
   WardFitOptions ward;
   MultiLobeOptions multi;
@@ -87,6 +101,8 @@ struct CandidateScore {
   bool acceptable = false; // E_m <= T
   bool eligible = true;    // enough lights for its terms (min_extra_lights); else not scored
   double seconds = 0;      // fitting + scoring, all folds
+  int folds_scored = 0;    // folds its error `cv` covers
+  bool rejected = false;   // dropped early (SelectOptions::reject_factor): cv covers folds_scored folds only
 };
 
 struct SelectSummary {
@@ -102,6 +118,7 @@ struct SelectSummary {
   double noise_floor = 0;              // relative MSE
   std::string noise_floor_source;
   std::string why;                     // one sentence: why the chosen model
+  int rejected = 0;                    // candidates dropped early
   int multi_lobes = 0;                 // multi-phong+srf: lobes used in the folds (0 = not a candidate)
   std::string multi_why;
   double seconds = 0;

@@ -108,14 +108,42 @@ TEST(WardTest, AxisAngleStretchesTheHighlight) {
               core::Ward<double>(nrm, across, v, 0.0, 1.0, 0.3, 0.05, 0.0), 1e-9);
 }
 
+// The precomputed samples of three pixels of a curved patch under one light (the cost's mean).
+struct WardPatch {
+  std::vector<WardSample> samples;
+  double nl_sum = 0;
+  int count = 0;
+};
+WardPatch MakePatch(const float* n, const float* l, const float* v, int pixels) {
+  WardPatch p;
+  p.count = pixels;
+  for (int i = 0; i < pixels; ++i) {
+    WardSample w;
+    double nl = 0;
+    if (MakeWardSample(n + 3 * i, l + 3 * i, v + 3 * i, &w, &nl)) p.samples.push_back(w);
+    p.nl_sum += nl;
+  }
+  return p;
+}
+WardCost CostOf(const WardPatch& p, bool aniso) {
+  WardCost f;
+  f.samples = p.samples.data();
+  f.samples_count = int(p.samples.size());
+  f.count = p.count;
+  f.mean_n_dot_l = p.nl_sum / p.count;
+  f.anisotropic = aniso;
+  return f;
+}
+
 TEST(WardTest, CostDerivativesMatchNumericOnes) {
-  // Three pixels of a curved patch, two lights.
+  // Three pixels of a curved patch, one light.
   const float n[9] = {0, 0, 1, 0.2f, 0, 0.9797959f, 0, -0.3f, 0.9539392f};
   const float l[9] = {0.3f, 0.2f, 0.9327379f, 0.3f, 0.2f, 0.9327379f, 0.3f, 0.2f, 0.9327379f};
   const float v[9] = {0, 0, 1, 0, 0, 1, 0, 0, 1};
+  const WardPatch patch = MakePatch(n, l, v, 3);
+  ASSERT_EQ(patch.samples.size(), 3u);
   for (bool aniso : {true, false}) {
-    auto* f = new WardCost;
-    f->n = n, f->l = l, f->v = v, f->count = 3, f->anisotropic = aniso;
+    auto* f = new WardCost(CostOf(patch, aniso));
     f->target[0] = 0.2, f->target[1] = 0.3, f->target[2] = 0.1;
     ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3> cost(f);
     ceres::NumericDiffOptions nd;
@@ -125,6 +153,45 @@ TEST(WardTest, CostDerivativesMatchNumericOnes) {
     const double* params[3] = {kd, ks, shape};
     ceres::GradientChecker::ProbeResults results;
     EXPECT_TRUE(checker.Probe(params, 1e-6, &results)) << results.error_log;
+  }
+}
+
+TEST(WardTest, PrecomputedCostMatchesTheFormula) {
+  // The fit's rearranged cost (WardSample) against core::Ward, the one formula, on random
+  // normals, lights and views, including lights below the horizon and a normal along the axis.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1, 1);
+  const int pixels = 64;
+  std::vector<float> n(3 * pixels), l(3 * pixels), v(3 * pixels);
+  auto unit = [&](float* p, float min_z) {
+    do {
+      p[0] = u(rng), p[1] = u(rng), p[2] = u(rng);
+    } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
+    const float r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+    for (int a = 0; a < 3; ++a) p[a] /= r;
+  };
+  for (int i = 0; i < pixels; ++i) unit(&n[3 * i], 0.3f), unit(&l[3 * i], -0.5f), unit(&v[3 * i], 0.2f);
+  // Pixel 0: normal exactly along the tangent axis of φ = 0 (the frame's fall-back axis).
+  n[0] = 1, n[1] = 0, n[2] = 0;
+  l[0] = 0.8f, l[1] = 0, l[2] = 0.6f;
+  const WardPatch patch = MakePatch(n.data(), l.data(), v.data(), pixels);
+  for (const double phi : {0.0, 0.4, 2.0}) {
+    for (const bool aniso : {true, false}) {
+      const double kd[3] = {0.2, 0.3, 0.1}, ks[3] = {0.5, 0.4, 0.3};
+      const double shape[3] = {core::WardParameterFromAlpha(0.12), core::WardParameterFromAlpha(0.4), phi};
+      const double ax = core::WardAlphaFromParameter(shape[0]);
+      const double ay = aniso ? core::WardAlphaFromParameter(shape[1]) : ax;
+      double expected[3] = {0, 0, 0};
+      for (int i = 0; i < pixels; ++i) {
+        const double nn[3] = {n[3 * i], n[3 * i + 1], n[3 * i + 2]}, ll[3] = {l[3 * i], l[3 * i + 1], l[3 * i + 2]},
+                     vv[3] = {v[3 * i], v[3 * i + 1], v[3 * i + 2]};
+        for (int c = 0; c < 3; ++c) expected[c] += core::Ward<double>(nn, ll, vv, kd[c], ks[c], ax, ay, phi) / pixels;
+      }
+      WardCost f = CostOf(patch, aniso);
+      double r[3];
+      ASSERT_TRUE(f(kd, ks, shape, r));
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(r[c], expected[c], 1e-12 + 1e-9 * expected[c]) << phi << " " << aniso;
+    }
   }
 }
 
