@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "core/fs.h"
+#include "core/image_stream.h"
 #include "core/oiio_module.h"
 
 namespace photorig::core {
@@ -265,6 +266,15 @@ ImageInfo ReadImageInfo(const std::filesystem::path& path, const ReadOptions& op
   {
     PngRows png;
     if (png.Open(path.string().c_str())) return PngInfo(png, options);
+  }
+  // JPEGs by their header (the streaming fit reads their rows by libjpeg too); no metadata
+  // but the colour space, where OIIO would also list EXIF strings.
+  if (ImageInfo info; IsJpegFile(path) && ReadJpegHeader(path, &info.width, &info.height, &info.channels)) {
+    info.bits_per_sample = 8;
+    info.format = "jpeg";
+    info.transfer = DecideTransfer(true, options.decode);
+    info.metadata["oiio:ColorSpace"] = "sRGB";
+    return info;
   }
   auto in = Open(path);
   return MakeInfo(in->spec(), options);

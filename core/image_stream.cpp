@@ -295,6 +295,23 @@ bool IsJpegFile(const std::filesystem::path& path) {
   return f.gcount() == 3 && magic[0] == 0xFF && magic[1] == 0xD8 && magic[2] == 0xFF;
 }
 
+bool ReadJpegHeader(const std::filesystem::path& path, int* width, int* height, int* channels) {
+  JpegState state;
+  state.file = std::fopen(path.c_str(), "rb");
+  if (!state.file) return false;
+  const bool ok = JpegOpenHeader(&state);
+  const J_COLOR_SPACE cs = state.cinfo.jpeg_color_space;
+  const bool usable = ok && cs != JCS_CMYK && cs != JCS_YCCK && cs != JCS_UNKNOWN &&
+                      (state.cinfo.num_components == 1 || state.cinfo.num_components == 3);
+  if (usable) {
+    *width = static_cast<int>(state.cinfo.image_width);
+    *height = static_cast<int>(state.cinfo.image_height);
+    *channels = state.cinfo.num_components;
+  }
+  JpegClose(&state);
+  return usable;
+}
+
 std::unique_ptr<ImageRowReader> ImageRowReader::Open(const std::filesystem::path& path, const ReadOptions& read,
                                                      int width, int height, StackStorage storage,
                                                      float exposure_scale) {

@@ -64,4 +64,9 @@ bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read
 // Whether the file is a JPEG (by its first bytes).
 bool IsJpegFile(const std::filesystem::path& path);
 
+// A JPEG's size and component count (1 grey, 3 colour) from its header, by libjpeg; false
+// when the file is not a JPEG libjpeg turns into grey or RGB (CMYK/YCCK, corrupt header).
+// ReadImageInfo's direct path for JPEGs (without loading OpenImageIO).
+bool ReadJpegHeader(const std::filesystem::path& path, int* width, int* height, int* channels);
+
 }  // namespace photorig::core

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <mutex>
 #include <sstream>
+#include <type_traits>
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
@@ -192,7 +193,26 @@ __attribute__((always_inline)) inline void AccumulateImpl(const Sample* s, int l
   for (; x + kLanes <= len; x += kLanes) {
     const Sample* p = s + 3 * x;
     V c0, c1, c2;
-    for (int j = 0; j < kLanes; ++j) c0[j] = float(p[3 * j]), c1[j] = float(p[3 * j + 1]), c2[j] = float(p[3 * j + 2]);
+    if constexpr (kLanes == 8 && std::is_same_v<Sample, uint16_t>) {
+      // De-interleave 8 RGB pixels (24 u16) by widening to 32 bits and two-source shuffles
+      // (vpermd/vpblendd under AVX2) instead of 24 scalar loads and inserts; the values are
+      // the same (u16 → int → float is exact).
+      typedef uint16_t U16x8 __attribute__((vector_size(16)));
+      U16x8 w0, w1, w2;
+      std::memcpy(&w0, p, sizeof w0);
+      std::memcpy(&w1, p + 8, sizeof w1);
+      std::memcpy(&w2, p + 16, sizeof w2);
+      const Vi va = __builtin_convertvector(w0, Vi), vb = __builtin_convertvector(w1, Vi),
+               vc = __builtin_convertvector(w2, Vi);
+      const Vi r = __builtin_shuffle(__builtin_shuffle(va, vb, Vi{0, 3, 6, 9, 12, 15, 0, 0}), vc, Vi{0, 1, 2, 3, 4, 5, 10, 13});
+      const Vi gr = __builtin_shuffle(__builtin_shuffle(va, vb, Vi{1, 4, 7, 10, 13, 0, 0, 0}), vc, Vi{0, 1, 2, 3, 4, 8, 11, 14});
+      const Vi bl = __builtin_shuffle(__builtin_shuffle(va, vb, Vi{2, 5, 8, 11, 14, 0, 0, 0}), vc, Vi{0, 1, 2, 3, 4, 9, 12, 15});
+      c0 = __builtin_convertvector(r, V);
+      c1 = __builtin_convertvector(gr, V);
+      c2 = __builtin_convertvector(bl, V);
+    } else {
+      for (int j = 0; j < kLanes; ++j) c0[j] = float(p[3 * j]), c1[j] = float(p[3 * j + 1]), c2[j] = float(p[3 * j + 2]);
+    }
     const V m01 = c0 > c1 ? c0 : c1;
     const V mx = m01 > c2 ? m01 : c2;
     PHOTORIG_LOADV(nl, nl_in + x);
@@ -262,6 +282,44 @@ void Accumulate(PHOTORIG_ACCUMULATE_ARGS) {
 }
 #undef PHOTORIG_ACCUMULATE_ARGS
 #undef PHOTORIG_ACCUMULATE_PASS
+
+// N·L and N·H of a run of pixels (normals as three arrays) for one light; whether any N·H
+// exceeds `cut` (a specular term to evaluate). An int reduction, so that the loop vectorises;
+// 8 lanes under AVX2 (no FMA: the same rounding as the default build).
+__attribute__((always_inline)) inline bool CosinesImpl(const float* rx, const float* ry, const float* rz, int len,
+                                                       const float* l, const float* h, float cut, float* nl_out,
+                                                       float* nh_out) {
+  const float l0 = l[0], l1 = l[1], l2 = l[2], h0 = h[0], h1 = h[1], h2 = h[2];
+  int any = 0;
+  for (int x = 0; x < len; ++x) {
+    nl_out[x] = rx[x] * l0 + ry[x] * l1 + rz[x] * l2;
+    const float nh = rx[x] * h0 + ry[x] * h1 + rz[x] * h2;
+    nh_out[x] = nh;
+    any |= nh > cut;
+  }
+  return any != 0;
+}
+
+bool Cosines4(const float* rx, const float* ry, const float* rz, int len, const float* l, const float* h, float cut,
+              float* nl_out, float* nh_out) {
+  return CosinesImpl(rx, ry, rz, len, l, h, cut, nl_out, nh_out);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+__attribute__((target("avx2"))) bool Cosines8(const float* rx, const float* ry, const float* rz, int len,
+                                              const float* l, const float* h, float cut, float* nl_out,
+                                              float* nh_out) {
+  return CosinesImpl(rx, ry, rz, len, l, h, cut, nl_out, nh_out);
+}
+#endif
+
+bool Cosines(const float* rx, const float* ry, const float* rz, int len, const float* l, const float* h, float cut,
+             float* nl_out, float* nh_out) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  if (UseAvx2()) return Cosines8(rx, ry, rz, len, l, h, cut, nl_out, nh_out);
+#endif
+  return Cosines4(rx, ry, rz, len, l, h, cut, nl_out, nh_out);
+}
 
 // The paper's residual stage for directional lights and an orthographic view (H and the 6
 // products H·Hᵀ are constants of each light): the same sums as SolveBand<3, true, ...> in
@@ -340,8 +398,7 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
     in.ViewAt(0, v);
     core::HalfVector(l, v, h);
     const float hh[6] = {h[0] * h[0], h[0] * h[1], h[0] * h[2], h[1] * h[1], h[1] * h[2], h[2] * h[2]};
-    const float h0 = h[0], h1 = h[1], h2 = h[2];
-    const float l0 = l[0], l1 = l[1], l2 = l[2];
+    const float h2 = h[2], l2 = l[2];
     // A flat sample (N = (0,0,1) everywhere): N·L, N·H and so the specular terms are constants
     // of the light — the same values the per-pixel branch below computes, once instead of per pixel.
     const bool flat = in.flat_normals;
@@ -374,12 +431,7 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
         if (flat_any_spec)
           for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, flat_spec[c]), spec[c] = s_spec[c];
       } else {
-        for (int x = 0; x < len; ++x) {
-          s_nl[x] = rx[x] * l0 + ry[x] * l1 + rz[x] * l2;
-          const float nh = rx[x] * h0 + ry[x] * h1 + rz[x] * h2;
-          s_nh[x] = nh;
-          any_spec |= nh > cut_min;
-        }
+        any_spec = Cosines(rx, ry, rz, len, l, h, cut_min, s_nl, s_nh);
         // Without a specular sample in the run, the terms are read from a zero buffer.
         if (any_spec) {
           for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f), spec[c] = s_spec[c];

@@ -4,6 +4,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/oiio_module.h"
 #include "tests/testing/testing.h"
 
 namespace photorig::core {
@@ -228,6 +229,28 @@ TEST(ImageIo, DirectPngPathsMatchOpenImageIO) {
         }
       }
     }
+  }
+}
+
+
+// JPEG info comes from libjpeg's header read (without loading OpenImageIO): it must say what
+// OIIO says of the same file.
+TEST(ImageIo, DirectJpegInfoMatchesOpenImageIO) {
+  testing::TempDir dir;
+  for (const int channels : {1, 3}) {
+    const std::string name = "j" + std::to_string(channels) + ".jpg";
+    WriteImage(dir / name, Ramp(37, 21, channels).view(), {.bits = 8});
+    const ImageInfo info = ReadImageInfo(dir / name);
+    std::string err;
+    const auto in = oiio::Get().Open((dir / name).string(), &err);
+    ASSERT_TRUE(in) << err;
+    EXPECT_EQ(info.format, in->spec().format);
+    EXPECT_EQ(info.width, in->spec().width);
+    EXPECT_EQ(info.height, in->spec().height);
+    EXPECT_EQ(info.channels, in->spec().channels);
+    EXPECT_EQ(info.bits_per_sample, in->spec().bits_per_sample);
+    EXPECT_FALSE(info.is_float);
+    EXPECT_EQ(info.transfer, Transfer::kSrgb);
   }
 }
 
