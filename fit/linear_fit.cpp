@@ -116,6 +116,46 @@ void SolvePixel(const Context& ctx, const Acc* a, int64_t pixel, BandStats* stat
     if (cond > ctx.options->ill_conditioned_log10) ++stats->ill;
   }
   const double lam = ctx.options->lambda * trace / M + 1e-12 * std::max(trace, 1.0);
+  if constexpr (M == 3 && !kLrgb) {
+    // The residual stage's 3×3 systems: Cholesky written out (Eigen's LLT steps in Eigen's
+    // order, the same pivot test, without its set-up and L1 norm), one factorisation for the
+    // three right-hand sides.
+    const double l00s = A(0, 0) + lam;
+    if (l00s <= 0) {
+      ++stats->no_data;
+      if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
+      return;
+    }
+    const double l00 = std::sqrt(l00s);
+    const double l10 = A(1, 0) / l00, l20 = A(2, 0) / l00;
+    const double l11s = (A(1, 1) + lam) - l10 * l10;
+    if (l11s <= 0) {
+      ++stats->no_data;
+      if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
+      return;
+    }
+    const double l11 = std::sqrt(l11s);
+    const double l21 = (A(2, 1) - l20 * l10) / l11;
+    const double l22s = (A(2, 2) + lam) - (l20 * l20 + l21 * l21);
+    if (l22s <= 0) {
+      ++stats->no_data;
+      if (ctx.cond >= 0) out[ctx.cond] = kCondNoData;
+      return;
+    }
+    const double l22 = std::sqrt(l22s);
+    for (int c = 0; c < kC; ++c) {
+      const double b0 = double(a[kA + c * M]), b1 = double(a[kA + c * M + 1]), b2 = double(a[kA + c * M + 2]);
+      const double y0 = b0 / l00;
+      const double y1 = (b1 - l10 * y0) / l11;
+      const double y2 = (b2 - l20 * y0 - l21 * y1) / l22;
+      const double x2 = y2 / l22;
+      const double x1 = (y1 - l21 * x2) / l11;
+      const double x0 = (y0 - l20 * x2 - l10 * x1) / l00;
+      const double x[3] = {x0, x1, x2};
+      for (int r = 0; r < 3; ++r) out[ctx.first + c * M + r] = std::isfinite(x[r]) ? float(x[r]) : 0.0f;
+    }
+    return;
+  }
   A.diagonal().array() += lam;
   Eigen::LLT<Eigen::Matrix<double, M, M>> llt(A);
   if (llt.info() != Eigen::Success) {
