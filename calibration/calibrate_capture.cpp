@@ -45,7 +45,7 @@ bool CalibrateCaptureOptions::IsValid(std::string* why) const {
   if (!force_light_model.empty() && force_light_model != "directional" && force_light_model != "point")
     return fail("force_light_model: '" + force_light_model + "' is not directional or point");
   return tags.IsValid(why) && intrinsics_options.IsValid(why) && pose.IsValid(why) && highlight.IsValid(why) &&
-         outline.IsValid(why) && light_model.IsValid(why);
+         outline.IsValid(why) && sphere_refine.IsValid(why) && light_model.IsValid(why);
 }
 
 std::string CalibrateCaptureSummary::BriefReport() const {
@@ -217,6 +217,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   std::vector<std::vector<LightRay>> rays(light_frames.size());
   std::vector<double> mean_conf(light_frames.size(), 0.0);
   std::vector<core::Image> images;
+  std::vector<SphereHighlightObservation> highlights;
   for (std::size_t k = 0; k < light_frames.size(); ++k) {
     images.push_back(core::ReadImage(light_frames[k].file));
     for (std::size_t si = 0; si < spheres.size(); ++si) {
@@ -229,18 +230,30 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
         ++s.highlights_missing;
         continue;
       }
-      const auto refl = ReflectPerspective(intrinsics, c, sp.radius_mm, h.pixel);
-      if (!refl) {
-        ++s.highlights_missing;
-        continue;
-      }
-      rays[k].push_back({sample_from_cam * refl->point_in_cam, sample_from_cam.linear() * refl->light_dir_in_cam,
-                         ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px), h.confidence});
-      mean_conf[k] += h.confidence;
-      ++s.highlights_used;
+      highlights.push_back({static_cast<int>(k), static_cast<int>(si), h.pixel,
+                            ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px), h.confidence});
     }
-    if (!rays[k].empty()) mean_conf[k] /= rays[k].size();
   }
+  // The spheres' centres refined jointly from all their reflections (calibration/sphere_refine.h).
+  if (o.refine_spheres && spheres.size() >= 2) {
+    std::vector<double> radii;
+    for (const auto& sp : spheres) radii.push_back(sp.radius_mm);
+    s.sphere_refine = RefineSphereCentres(camera, radii, highlights, &sphere_in_cam, o.sphere_refine);
+    s.notes.push_back(s.sphere_refine.BriefReport());
+  }
+  for (const auto& hl : highlights) {
+    const auto refl = ReflectPerspective(intrinsics, sphere_in_cam[hl.sphere], spheres[hl.sphere].radius_mm, hl.pixel);
+    if (!refl) {
+      ++s.highlights_missing;
+      continue;
+    }
+    rays[hl.led].push_back({sample_from_cam * refl->point_in_cam, sample_from_cam.linear() * refl->light_dir_in_cam,
+                            hl.sigma_rad, hl.weight});
+    mean_conf[hl.led] += hl.weight;
+    ++s.highlights_used;
+  }
+  for (std::size_t k = 0; k < light_frames.size(); ++k)
+    if (!rays[k].empty()) mean_conf[k] /= rays[k].size();
   core::Calibration cal;
   cal.camera = camera;
   const bool measured = s.highlights_used > 0;

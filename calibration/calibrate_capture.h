@@ -15,6 +15,7 @@
 #include "calibration/intrinsics.h"
 #include "calibration/lights.h"
 #include "calibration/pose.h"
+#include "calibration/sphere_refine.h"
 #include "calibration/spheres.h"
 #include "calibration/tags.h"
 #include "core/calibration_file.h"
@@ -45,6 +46,12 @@ struct CalibrateCaptureOptions {
   // the reflected rays, by far more than the highlight's own error. false = the pose only.
   bool sphere_outline = true;
   SphereOutlineOptions outline;
+  // The spheres' centres refined jointly with the LED positions from all reflections, when
+  // two or more spheres see enough LEDs (calibration/sphere_refine.h): on the simulated rig
+  // with LEDs at 300 mm the positions' median error falls from 0.6–2.2 mm to 0.6–0.9 mm
+  // (four seeds). false = the outline's (or the pose's) centres as they are.
+  bool refine_spheres = true;
+  SphereRefineOptions sphere_refine;
   LightModelOptions light_model;
 
   bool IsValid(std::string* why) const;
@@ -58,6 +65,7 @@ struct CalibrateCaptureSummary {
   IntrinsicsSummary intrinsics;
   PoseSummary pose;
   LightModelChoice light_model;
+  SphereRefineSummary sphere_refine;  // not run unless refine_spheres and two or more spheres
   int tags_found = 0;                // on the board frame (the sample plane)
   int board_views = 0;               // intrinsics views given (board_view frames, images, the board frame)
   int highlights_used = 0;

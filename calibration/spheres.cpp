@@ -76,6 +76,82 @@ cv::Mat Luminance(const core::Image& image, int x0, int y0, int w, int h) {
   return m;
 }
 
+// The spot model of HighlightOptions::spot_fit_min_clipped_px fitted to the pixels of
+// `lum` where `use` is set: bg + A·Px(x)·Py(y), P the unit Gaussian of σ centred at (x0, y0)
+// integrated over the pixel. Pixels with `clipped` set contribute min(0, model − value).
+// Levenberg–Marquardt on (x0, y0, log A, log σ, bg) from `start`; nullopt when it does not
+// converge to a finite σ in [0.15, 8] px. Returns (x0, y0, σ).
+std::optional<Eigen::Vector3d> FitClippedSpot(const cv::Mat& lum, const cv::Mat& use, const cv::Mat& clipped,
+                                              const Eigen::Vector2d& start, double background, double amplitude) {
+  struct Px {
+    int x, y;
+    double v;
+    bool clip;
+  };
+  std::vector<Px> px;
+  for (int y = 0; y < lum.rows; ++y)
+    for (int x = 0; x < lum.cols; ++x)
+      if (use.at<uint8_t>(y, x)) px.push_back({x, y, lum.at<float>(y, x), clipped.at<uint8_t>(y, x) != 0});
+  if (px.size() < 12) return std::nullopt;
+  using Vec5 = Eigen::Matrix<double, 5, 1>;
+  Vec5 p;
+  p << start.x(), start.y(), std::log(std::max(1e-6, amplitude)), std::log(1.0), background;
+  const auto residuals = [&](const Vec5& q, Eigen::VectorXd* r) {
+    const double sigma = std::exp(q(3)), a = std::exp(q(2));
+    const double inv = 1.0 / (std::sqrt(2.0) * sigma);
+    r->resize(static_cast<Eigen::Index>(px.size()));
+    double cost = 0;
+    for (std::size_t i = 0; i < px.size(); ++i) {
+      const double gx = 0.5 * (std::erf((px[i].x + 0.5 - q(0)) * inv) - std::erf((px[i].x - 0.5 - q(0)) * inv));
+      const double gy = 0.5 * (std::erf((px[i].y + 0.5 - q(1)) * inv) - std::erf((px[i].y - 0.5 - q(1)) * inv));
+      double e = q(4) + a * gx * gy - px[i].v;
+      if (px[i].clip) e = std::min(0.0, e);
+      (*r)(static_cast<Eigen::Index>(i)) = e;
+      cost += e * e;
+    }
+    return cost;
+  };
+  Eigen::VectorXd r, rp, rm;
+  double cost = residuals(p, &r);
+  double lambda = 1e-3;
+  bool converged = false;
+  for (int it = 0; it < 60 && !converged; ++it) {
+    Eigen::MatrixXd j(static_cast<Eigen::Index>(px.size()), 5);
+    for (int k = 0; k < 5; ++k) {
+      const double h = k < 2 ? 1e-4 : 1e-5 * std::max(1.0, std::abs(p(k)));
+      Vec5 qp = p, qm = p;
+      qp(k) += h, qm(k) -= h;
+      residuals(qp, &rp);
+      residuals(qm, &rm);
+      j.col(k) = (rp - rm) / (2 * h);
+    }
+    const Eigen::Matrix<double, 5, 5> jtj = j.transpose() * j;
+    const Vec5 jtr = j.transpose() * r;
+    bool stepped = false;
+    for (int tries = 0; tries < 10 && !stepped; ++tries) {
+      Eigen::Matrix<double, 5, 5> a = jtj;
+      a.diagonal() += lambda * jtj.diagonal().cwiseMax(1e-12);
+      const Vec5 step = a.ldlt().solve(-jtr);
+      if (!step.allFinite()) break;
+      Vec5 q = p + step;
+      q(3) = std::clamp(q(3), std::log(0.1), std::log(10.0));
+      const double c = residuals(q, &rp);
+      if (c < cost) {
+        converged = (cost - c) < 1e-12 * std::max(1.0, cost) || step.head<2>().norm() < 1e-6;
+        p = q, cost = c, r = rp;
+        lambda = std::max(1e-9, lambda / 3);
+        stepped = true;
+      } else {
+        lambda *= 4;
+      }
+    }
+    if (!stepped) converged = true;  // no step lowers the cost: at the minimum (or stuck)
+  }
+  const double sigma = std::exp(p(3));
+  if (!p.allFinite() || sigma < 0.15 || sigma > 8) return std::nullopt;
+  return Eigen::Vector3d(p(0), p(1), sigma);
+}
+
 }  // namespace
 
 std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& mask) {
@@ -337,6 +413,7 @@ bool HighlightOptions::IsValid(std::string* why) const {
   if (!(smooth_sigma_px >= 0 && smooth_sigma_px <= 10)) return Fail(why, "smooth_sigma_px: must be in [0, 10]");
   if (centroid_grow_px < 0 || centroid_grow_px > 10) return Fail(why, "centroid_grow_px: must be in [0, 10]");
   if (outline_min_saturated_px < 0) return Fail(why, "outline_min_saturated_px: must be >= 0");
+  if (spot_fit_min_clipped_px < 0) return Fail(why, "spot_fit_min_clipped_px: must be >= 0");
   return true;
 }
 
@@ -355,8 +432,14 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
   }
   const int w = x1 - x0 + 1, hh = y1 - y0 + 1;
   const cv::Mat lum = Luminance(image, x0, y0, w, hh);
-  cv::Mat smooth = lum;
-  if (o.smooth_sigma_px > 0) cv::GaussianBlur(lum, smooth, cv::Size(0, 0), o.smooth_sigma_px);
+  // (A separate buffer: `cv::Mat smooth = lum` would share lum's pixels, and the blur would
+  // then smooth lum itself — the centroid, the saturation count and the spot's edge.)
+  cv::Mat smooth;
+  if (o.smooth_sigma_px > 0) {
+    cv::GaussianBlur(lum, smooth, cv::Size(0, 0), o.smooth_sigma_px);
+  } else {
+    smooth = lum;
+  }
   const double cx = circle.centre_px.x() - x0, cy = circle.centre_px.y() - y0;
   const double r_in2 = std::pow(r * o.inner_fraction, 2);
   std::vector<float> inside;
@@ -368,7 +451,7 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
     for (int x = 0; x < w; ++x) {
       if ((x - cx) * (x - cx) + (y - cy) * (y - cy) > r_in2) continue;
       in_mask.at<uint8_t>(y, x) = 1;
-      inside.push_back(lum.at<float>(y, x));
+      inside.push_back(smooth.at<float>(y, x));
       const float s = smooth.at<float>(y, x);
       if (s > peak) peak = s, px = x, py = y;
     }
@@ -401,7 +484,7 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
   while (!queue.empty()) {
     const auto [x, y] = queue.front();
     queue.pop_front();
-    const double v = std::min<double>(lum.at<float>(y, x), o.saturation);
+    const double v = std::min<double>(smooth.at<float>(y, x), o.saturation);
     if (lum.at<float>(y, x) >= o.saturation) ++sat;
     const double wgt = std::max(0.0, v - t) + 1e-9;
     sw += wgt, sx += wgt * x, sy += wgt * y;
@@ -428,7 +511,7 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
     for (int y = 0; y < hh; ++y) {
       for (int x = 0; x < w; ++x) {
         if (!spot.at<uint8_t>(y, x) || !in_mask.at<uint8_t>(y, x)) continue;
-        const double v = std::max(0.0, std::min<double>(lum.at<float>(y, x), o.saturation) - bg);
+        const double v = std::max(0.0, std::min<double>(smooth.at<float>(y, x), o.saturation) - bg);
         tw += v, tx += v * x, ty += v * y;
       }
     }
@@ -438,12 +521,12 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
     double vmax = bg;
     for (int y = 0; y < hh; ++y)
       for (int x = 0; x < w; ++x)
-        if (spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x)) vmax = std::max<double>(vmax, lum.at<float>(y, x));
+        if (spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x)) vmax = std::max<double>(vmax, smooth.at<float>(y, x));
     vmax = std::min(vmax, o.saturation);
     int top = 0;
     for (int y = 0; y < hh; ++y)
       for (int x = 0; x < w; ++x)
-        top += spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x) && lum.at<float>(y, x) >= bg + 0.9 * (vmax - bg);
+        top += spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x) && smooth.at<float>(y, x) >= bg + 0.9 * (vmax - bg);
     if (o.outline_min_saturated_px > 0 && top >= o.outline_min_saturated_px) {
       // Sub-pixel crossings of the half-maximum level between 4-neighbours of the spot.
       const double level = 0.5 * (vmax + bg);
@@ -451,8 +534,8 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
       auto cross = [&](int xa, int ya, int xb, int yb) {
         if (xb >= w || yb >= hh || !spot.at<uint8_t>(ya, xa) || !spot.at<uint8_t>(yb, xb)) return;
         if (!in_mask.at<uint8_t>(ya, xa) || !in_mask.at<uint8_t>(yb, xb)) return;
-        const double va = std::min<double>(lum.at<float>(ya, xa), o.saturation);
-        const double vb = std::min<double>(lum.at<float>(yb, xb), o.saturation);
+        const double va = std::min<double>(smooth.at<float>(ya, xa), o.saturation);
+        const double vb = std::min<double>(smooth.at<float>(yb, xb), o.saturation);
         if ((va >= level) == (vb >= level)) return;
         const double f = (level - va) / (vb - va);
         outline.emplace_back(xa + f * (xb - xa), ya + f * (yb - ya));
@@ -466,6 +549,34 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
       const auto fit = outline.size() >= 8 ? FitCircle(outline) : std::nullopt;
       if (fit && (fit->centre_px - (h.pixel - Eigen::Vector2d(x0, y0))).norm() < 1.0 + 0.5 * fit->radius_px)
         h.pixel = {x0 + fit->centre_px.x(), y0 + fit->centre_px.y()};
+    }
+  }
+  if (o.spot_fit_min_clipped_px > 0) {
+    // The clipped top: pixels of the blob at or above `saturation`.
+    const double top_level = o.saturation;
+    int top = 0;
+    for (const auto& p : blob_px) top += lum.at<float>(int(p.y()), int(p.x())) >= top_level;
+    if (top >= o.spot_fit_min_clipped_px) {
+      // The blob and a ring of 3 px around it, inside the sphere.
+      cv::Mat use, clipped(hh, w, CV_8U, cv::Scalar(0));
+      cv::dilate(blob, use, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(7, 7)));
+      use &= in_mask;
+      double energy = 0;
+      for (int y = 0; y < hh; ++y) {
+        for (int x = 0; x < w; ++x) {
+          if (!use.at<uint8_t>(y, x)) continue;
+          const double v = lum.at<float>(y, x);
+          clipped.at<uint8_t>(y, x) = v >= top_level;
+          energy += std::max(0.0, v - bg);
+        }
+      }
+      const Eigen::Vector2d start = h.pixel - Eigen::Vector2d(x0, y0);
+      const auto fit = FitClippedSpot(lum, use, clipped, start, bg, std::max(energy, 2 * M_PI * (top_level - bg)));
+      if (fit && (fit->head<2>() - start).norm() < 1.5) {
+        h.pixel = {x0 + fit->x(), y0 + fit->y()};
+        h.spot_fitted = true;
+        h.spot_sigma_px = fit->z();
+      }
     }
   }
   h.area_px = area;

@@ -105,6 +105,15 @@ struct HighlightOptions {
   // (saturated, or flattened by the camera's encoding); 0 = never (the default). Only with
   // centroid_grow_px > 0.
   int outline_min_saturated_px = 0;
+  // A saturated spot's centre by a least-squares fit of its image model: background + A × a
+  // Gaussian PSF (centre, A, σ free) integrated over each pixel, the saturated pixels (at or
+  // above `saturation`) counted only where the model falls below them (the sensor clipped
+  // them: their true value is at least what is seen). The spot's edge pixels then place it to
+  // a few hundredths of a pixel, where a centroid of clipped values moves in steps as pixels
+  // cross the threshold (simulated rig, LEDs at 300 mm: 0.015 px median against 0.12 px for
+  // the centroid, 0.04 px with centroid_grow_px 2). Used when at least this many pixels of the
+  // spot are saturated; 0 = never. Overrides the outline circle.
+  int spot_fit_min_clipped_px = 3;
   bool IsValid(std::string* why) const;
 };
 
@@ -118,6 +127,8 @@ struct Highlight {
   int saturated_px = 0;
   double rim_fraction = 0;    // distance from the centre / radius
   std::string note;           // why not found, or what lowered the confidence
+  bool spot_fitted = false;   // the centre is the clipped-spot model fit's (spot_fit_min_clipped_px)
+  double spot_sigma_px = 0;   // the fitted PSF σ, pixels (when spot_fitted)
 };
 
 Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, const HighlightOptions& options = {});

@@ -35,6 +35,7 @@ bool SceneOptions::IsValid(std::string* why) const {
     return fail("board_white, board_black and background_albedo must be in [0, 1]");
   if (!(texel_mm > 0.001 && texel_mm <= 10)) return fail("texel_mm must be in (0.001, 10]");
   if (supersampling < 1 || supersampling > 16) return fail("supersampling must be in [1, 16]");
+  if (sphere_supersampling < 1 || sphere_supersampling > 16) return fail("sphere_supersampling must be in [1, 16]");
   if (threads < 0) return fail("threads must be >= 0");
   return material.IsValid(why);
 }
@@ -236,7 +237,7 @@ void Scene::BuildGBuffer() {
   point_.assign(n, Eigen::Vector3f::Zero());
   albedo_.assign(n, Eigen::Vector3f::Zero());
   vignetting_.assign(n, 1.0f);
-  const int ss = options_.supersampling;
+  const int board_ss = options_.supersampling, sphere_ss = options_.sphere_supersampling;
   const Eigen::Vector3d o = camera_centre_;
   std::vector<std::vector<SphereSample>> per_row(h);
   const double corner_r2 = 0.25 * (double(w) * w + double(h) * h);
@@ -268,7 +269,8 @@ void Scene::BuildGBuffer() {
         if (centre_surface == Surface::kSample) pc.z() = material_->Height(pc.x(), pc.y());
         point_[p] = pc.cast<float>();
 
-        const bool supersample = ss > 1 && (near_sphere || centre_surface == Surface::kBoard);
+        const int ss = near_sphere ? sphere_ss : board_ss;
+        const bool supersample = near_sphere || (ss > 1 && centre_surface == Surface::kBoard);
         if (!supersample) {
           surface_[p] = centre_surface;
           albedo_[p] = centre_albedo;
@@ -294,7 +296,8 @@ void Scene::BuildGBuffer() {
               const Eigen::Vector3d nrm = (hit - rig_.targets.spheres[best_s].centre_mm).normalized();
               const Eigen::Vector3d dn = d.normalized();
               const Eigen::Vector3d refl = dn - 2 * dn.dot(nrm) * nrm;
-              per_row[j].push_back({p, hit.cast<float>(), refl.cast<float>()});
+              per_row[j].push_back({p, hit.cast<float>(), refl.cast<float>(),
+                                    Eigen::Vector2f(float((a + 0.5) / ss - 0.5), float((b + 0.5) / ss - 0.5))});
               sphere_hits_centre = best_s;
               continue;
             }
@@ -374,11 +377,20 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
   });
   // Mirror spheres: each sub-sample's reflected ray either meets an LED's glow or the dark room.
   if (!sphere_samples_.empty() && !lit.empty()) {
-    const float weight = 1.0f / float(options_.supersampling * options_.supersampling);
+    const float weight = 1.0f / float(options_.sphere_supersampling * options_.sphere_supersampling);
     const double r = options_.led_radius_mm;
     const float refl = static_cast<float>(options_.sphere_reflectance);
-    // The reflections on their own layer, blurred by the PSF, then added.
-    std::vector<std::pair<std::size_t, Eigen::Vector3f>> hits;
+    // The reflections on their own layer, blurred by the PSF, then added. Each sub-sample's
+    // light is spread by the Gaussian PSF centred where the sub-sample lies in its pixel and
+    // integrated over the receiving pixels (optics, then the pixel's area): a glint smaller
+    // than a pixel keeps its sub-pixel position, as on a real sensor. (Binning the sub-samples
+    // into their pixel first moved glints of far LEDs by up to 0.4 px.)
+    struct Hit {
+      std::size_t pixel;
+      Eigen::Vector2f offset;
+      Eigen::Vector3f value;
+    };
+    std::vector<Hit> hits;
     for (const SphereSample& ss : sphere_samples_) {
       Eigen::Vector3f add = Eigen::Vector3f::Zero();
       for (const LitLed& led : lit) {
@@ -387,27 +399,40 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
           add += refl * led.intensity / float(r * r);
         }
       }
-      if (!add.isZero()) hits.push_back({ss.pixel, weight * add * scale * vignetting_[ss.pixel]});
+      if (!add.isZero()) hits.push_back({ss.pixel, ss.offset, weight * add * scale * vignetting_[ss.pixel]});
     }
     const double sigma = options_.highlight_psf_sigma_px;
-    const int radius = sigma > 0 ? static_cast<int>(std::ceil(4 * sigma)) : 0;
-    std::vector<float> kernel(2 * radius + 1, 1.0f);
-    if (radius > 0) {
+    const int radius = sigma > 0 ? static_cast<int>(std::ceil(4 * sigma)) + 1 : 0;
+    // The fraction of a unit Gaussian centred at `o` (pixels from the pixel centre) that falls
+    // on each pixel of [−radius, radius], normalised over the window.
+    auto kernel = [&](double o, float* k) {
+      if (radius == 0) {
+        k[0] = 1.0f;
+        return;
+      }
       double sum = 0;
-      for (int t = -radius; t <= radius; ++t) sum += kernel[t + radius] = static_cast<float>(std::exp(-0.5 * t * t / (sigma * sigma)));
-      for (float& k : kernel) k = static_cast<float>(k / sum);
-    }
-    for (const auto& [pixel, value] : hits) {
-      const int i = int(pixel % w), j = int(pixel / w);
+      const double inv = 1.0 / (std::sqrt(2.0) * sigma);
+      for (int t = -radius; t <= radius; ++t) {
+        const double v = 0.5 * (std::erf((t - o + 0.5) * inv) - std::erf((t - o - 0.5) * inv));
+        k[t + radius] = static_cast<float>(v);
+        sum += v;
+      }
+      for (int t = 0; t <= 2 * radius; ++t) k[t] = static_cast<float>(k[t] / sum);
+    };
+    std::vector<float> kx(2 * radius + 1), ky(2 * radius + 1);
+    for (const Hit& hit : hits) {
+      const int i = int(hit.pixel % w), j = int(hit.pixel / w);
+      kernel(hit.offset.x(), kx.data());
+      kernel(hit.offset.y(), ky.data());
       for (int dy = -radius; dy <= radius; ++dy) {
         const int y = j + dy;
         if (y < 0 || y >= h) continue;
         for (int dx = -radius; dx <= radius; ++dx) {
           const int x = i + dx;
           if (x < 0 || x >= w) continue;
-          const float k = kernel[dx + radius] * kernel[dy + radius];
+          const float k = kx[dx + radius] * ky[dy + radius];
           float* out = &image.at(x, y, 0);
-          for (int c = 0; c < 3; ++c) out[c] += k * value[c];
+          for (int c = 0; c < 3; ++c) out[c] += k * hit.value[c];
         }
       }
     }

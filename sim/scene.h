@@ -49,7 +49,11 @@ struct SceneOptions {
   double board_black = 0.04;          // albedo of the printed ink
   double background_albedo = 0.25;    // everything else on the plane
   double texel_mm = 0.1;              // material texel
-  int supersampling = 4;              // n × n samples per pixel on board and sphere pixels, [1, 16]
+  int supersampling = 4;              // n × n samples per pixel on board pixels, [1, 16]
+  // n × n samples per pixel on the pixels that see a mirror sphere, [1, 16]: an LED 300 mm
+  // away reflects as a spot of ~0.35 px radius, which 4 × 4 point samples place only to
+  // ~0.04 px (8 × 8: ~0.012 px) — and a tenth of a pixel there is 0.2° in its ray.
+  int sphere_supersampling = 8;
   int threads = 0;                    // 0 = hardware concurrency
   MaterialSpec material;
 
@@ -145,10 +149,13 @@ class Scene {
   std::vector<Eigen::Vector3f> point_;   // sample-frame point at the pixel centre
   std::vector<Eigen::Vector3f> albedo_;  // supersampled albedo (board, background, sample)
   std::vector<float> vignetting_;
-  // Sphere pixels: sub-sample reflected rays (origin, direction) per sphere pixel.
+  // Sphere pixels: sub-sample reflected rays (origin, direction) per sphere pixel, and where
+  // in the pixel the sub-sample lies (offset from the pixel centre, pixels, in (−0.5, 0.5)):
+  // the PSF is centred there, so a glint smaller than a pixel keeps its sub-pixel position.
   struct SphereSample {
     std::size_t pixel;
     Eigen::Vector3f origin, direction;
+    Eigen::Vector2f offset;
   };
   std::vector<SphereSample> sphere_samples_;
 };

@@ -31,11 +31,14 @@ constexpr double kPositionToleranceMm = 2.0;       // median over LEDs
 // Every LED (not just the median) within these.
 constexpr double kWorstDirectionToleranceDeg = 1.0;
 constexpr double kWorstPositionToleranceMm = 5.0;
-// LEDs at 300 mm: the 2 mm is NOT reached with two 25 mm spheres 116 mm apart (the
-// depth of a triangulated point grows as distance² / baseline; measured 4.7 mm median).
-// What is held: directions as at 150 mm, positions within these.
-constexpr double kPositionAt300ToleranceMm = 6.0;
-constexpr double kWorstPositionAt300ToleranceMm = 20.0;
+// LEDs at 300 mm: the same 2 mm median (measured 0.73 mm). Every LED within 5 mm there
+// (measured 2.0 mm): with the spheres 116 mm apart a triangulated depth moves by distance² /
+// baseline × the rays' angular error, four times as much as at 150 mm. What it took: glints
+// rendered at their sub-pixel place (sim/scene.cpp), the saturated-spot fit for highlights
+// (HighlightOptions::spot_fit_min_clipped_px) and the spheres' centres refined jointly from
+// all reflections (calibration/sphere_refine.h); before, 5.2 mm median and 17.7 mm worst.
+constexpr double kPositionAt300ToleranceMm = kPositionToleranceMm;
+constexpr double kWorstPositionAt300ToleranceMm = 5.0;
 
 struct Figures {
   double focal_rel = 0, principal_px = 0, rotation_deg = 0;
@@ -118,8 +121,7 @@ TEST(SimulatedRig, Dome24AgainstTruth) {
   ExpectFigures(CalibrateAgainstTruth(rigconfig::LoadRigOrBundled("dome-24"), dir.path()));
 }
 
-// The same dome with every LED twice as far (300 mm): the "2 mm at 300 mm" (not met:
-// see kPositionAt300ToleranceMm).
+// The same dome with every LED twice as far (300 mm): the "2 mm at 300 mm".
 TEST(SimulatedRig, Dome24At300mmAgainstTruth) {
   photorig::testing::TempDir dir;
   rigconfig::Rig rig = rigconfig::LoadRigOrBundled("dome-24");
