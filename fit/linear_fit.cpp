@@ -693,9 +693,8 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
   if (*kind == ModelKind::kPtmLrgb) ctx.rgb = material->RequireChannel("rgb.R");
 
   // Bands of at most band_rows rows, cut shorter so that each holds about 1/16 of a worker's
-  // share of the masked pixels: the work units are then even enough for the dynamic hand-out
-  // to balance the workers (fixed 16-row bands over a disc mask gave 9 units of very uneven
-  // size, and two threads only 1.6x one). Each pixel's sums do not depend on its band.
+  // share of the masked pixels, so that the dynamic hand-out balances the workers whatever
+  // the mask's shape. Each pixel's sums do not depend on its band.
   const int workers = ResolveThreads(options.threads);
   std::vector<std::pair<int, int>> bands;
   {
@@ -722,7 +721,11 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
   ParallelFor(static_cast<int>(bands.size()), options.threads, [&](int band, int worker) {
     const int y0 = bands[band].first;
     const int y1 = bands[band].second;
-    BandStats* st = &per_worker[worker];
+    // Statistics in a local, added to the worker's once per band: SolvePixel updates them for
+    // every pixel, and the workers' entries share a cache line (written by both cores per
+    // pixel, that line was what kept two threads at ~1.6x one).
+    BandStats local;
+    BandStats* st = &local;
     switch (*kind) {
       case ModelKind::kPhongSrf: SolveBandAny<3, true, false>(ctx, y0, y1, st); break;
       case ModelKind::kPtm: SolveBandAny<6, false, false>(ctx, y0, y1, st); break;
@@ -731,6 +734,7 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
       case ModelKind::kHsh3: SolveBandAny<9, false, false>(ctx, y0, y1, st); break;
       default: break;  // no per-pixel linear terms (phong) or fitted by FitResidual
     }
+    per_worker[worker].Add(local);
   });
   BandStats total;
   for (const auto& s : per_worker) total.Add(s);
