@@ -68,6 +68,8 @@ Figures CalibrateAgainstTruth(const rigconfig::Rig& rig, const std::filesystem::
   EXPECT_TRUE(s.usable) << s.message;
   if (!s.usable) return f;
   std::printf("%s\n", s.BriefReport().c_str());
+  std::printf("%s\n", s.sphere_refine.BriefReport().c_str());
+  EXPECT_TRUE(s.sphere_refine.applied) << s.sphere_refine.message;  // two spheres, 24 LEDs
   EXPECT_TRUE(std::filesystem::exists(dir / "capture" / "calibration.json"));
   EXPECT_EQ(s.board_views, so.board_views + 1);  // the hand-held views and the sample-plane board
   for (bool k : s.intrinsics.view_kept) f.views_kept += k;
