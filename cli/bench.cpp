@@ -214,7 +214,9 @@ void RunLoo(const LooOptions& o) {
         sel.max_pixels = o.cv_pixels;
         sel.bits_per_sample = dataset.info.bits_per_sample;
         sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
-        options.model = fit::SelectModel(in, others, sel, base.lobe, base.linear).chosen;
+        const fit::SelectSummary ss = fit::SelectModel(in, others, sel, base.lobe, base.linear);
+        options.model = ss.chosen;
+        if (ss.chosen_pooled_lobe) options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
       } else {
         const auto kind = fit::ParseModelName(m);
         if (!kind) throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");

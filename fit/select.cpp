@@ -195,6 +195,10 @@ bool SelectOptions::IsValid(std::string* why) const {
   return true;
 }
 
+std::string CandidateName(const CandidateScore& c) {
+  return ModelName(c.kind) + std::string(c.pooled_lobe ? " (pooled lobe)" : "");
+}
+
 std::string SelectSummary::BriefReport() const {
   if (!run) return "model selection: not run";
   std::ostringstream s;
@@ -202,26 +206,28 @@ std::string SelectSummary::BriefReport() const {
   s << "model selection: " << folds << "-fold cross-validation over " << fit_lights << " fitted lights, " << pixels
     << " pixels, " << std::setprecision(3) << seconds << " s; criterion " << metric << "; noise floor "
     << (rmse ? noise_floor : 100.0 * noise_floor) << (rmse ? " sRGB8" : "%") << " (" << noise_floor_source << ")\n";
-  s << "  model               CV rel MSE   CV RMSE8  B/px\n";
+  s << "  model                             CV rel MSE   CV RMSE8  B/px\n";
   for (const auto& c : scores) {
     if (!c.eligible) {
-      s << "  " << std::left << std::setw(18) << ModelName(c.kind) << std::right
+      s << "  " << std::left << std::setw(32) << CandidateName(c) << std::right
         << " (not scored: too many terms for the lights)\n";
       continue;
     }
-    s << (c.kind == chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(18) << ModelName(c.kind)
+    const bool is_chosen = c.kind == chosen && c.pooled_lobe == chosen_pooled_lobe;
+    s << (is_chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(32) << CandidateName(c)
       << std::right << std::setw(10) << std::setprecision(4) << 100.0 * c.cv.RelMse() << "%" << std::setw(11)
       << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel;
     if (c.rejected) s << "  (dropped after " << c.folds_scored << " of " << folds << " folds)";
     s << "\n";
   }
-  s << "chosen: " << ModelName(chosen) << " — " << why;
+  s << "chosen: " << ModelName(chosen) << (chosen_pooled_lobe ? " with the pooled lobe fit" : "") << " — " << why;
   return s.str();
 }
 
 nlohmann::json SelectSummary::ToJson() const {
   nlohmann::json j;
   j["chosen"] = ModelName(chosen);
+  j["chosen_lobe_fit"] = chosen_pooled_lobe ? "pooled" : "given";
   j["why"] = why;
   j["folds"] = folds;
   j["pixels"] = pixels;
@@ -236,7 +242,7 @@ nlohmann::json SelectSummary::ToJson() const {
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores)
-    c.push_back({{"model", ModelName(e.kind)}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
+    c.push_back({{"model", ModelName(e.kind)}, {"lobe_fit", e.pooled_lobe ? "pooled" : "given"}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
                  {"acceptable", e.acceptable}, {"eligible", e.eligible}, {"seconds", e.seconds},
                  {"folds_scored", e.folds_scored}, {"rejected", e.rejected}});
   j["candidates"] = c;
@@ -269,17 +275,27 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   out.pixels = kept;
 
   std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
-  std::vector<CandidateScore> scores(candidates.size());
+  const bool pooled_variants = options.try_pooled_lobe && lobe_options.mode != LobeFitOptions::Mode::kPooled;
+  std::vector<CandidateScore> scores;
+  for (ModelKind k : candidates) {
+    scores.push_back({});
+    scores.back().kind = k;
+    if (pooled_variants && UsesLobe(k) && !IsExtendedModel(k)) {
+      scores.push_back({});
+      scores.back().kind = k;
+      scores.back().pooled_lobe = true;
+    }
+  }
   const std::vector<int> fold_of = AssignFolds(inputs, fit_lights, folds, options.fold_mode);
   int largest_fold = 0;
   for (int f = 0; f < folds; ++f)
     largest_fold = std::max<int>(largest_fold, int(std::count(fold_of.begin(), fold_of.end(), f)));
   const int min_train = n - largest_fold;  // lights in the smallest training set
-  for (std::size_t i = 0; i < candidates.size(); ++i) {
-    scores[i].kind = candidates[i];
-    scores[i].bytes_per_pixel = BytesPerPixel(candidates[i]);
-    scores[i].eligible = LinearTerms(candidates[i]) + options.min_extra_lights <= min_train;
+  for (CandidateScore& sc : scores) {
+    sc.bytes_per_pixel = BytesPerPixel(sc.kind);
+    sc.eligible = LinearTerms(sc.kind) + options.min_extra_lights <= min_train;
   }
+  const bool any_pooled = std::any_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.pooled_lobe; });
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
     throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
                                                           ") for any candidate model; fit a model by name");
@@ -309,14 +325,20 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   std::vector<std::vector<int>> train(folds), val(folds);
   for (int f = 0; f < folds; ++f)
     for (int i = 0; i < n; ++i) (fold_of[i] == f ? val[f] : train[f]).push_back(fit_lights[i]);
-  std::vector<BlinnPhongParams> fold_lobe(folds);
-  std::vector<double> fold_lobe_seconds(folds, 0.0);
+  std::vector<BlinnPhongParams> fold_lobe(folds), fold_pooled(folds);
+  std::vector<double> fold_lobe_seconds(folds, 0.0), fold_pooled_seconds(folds, 0.0);
+  LobeFitOptions pooled = lobe;
+  pooled.mode = LobeFitOptions::Mode::kPooled;
   if (any_lobe)
     for (int f = 0; f < folds; ++f) {
       if (train[f].empty() || val[f].empty()) continue;
-      const auto t = Clock::now();
+      auto t = Clock::now();
       fold_lobe[f] = FitLobe(sub, train[f], lobe).params;
       fold_lobe_seconds[f] = Since(t);
+      if (!any_pooled) continue;
+      t = Clock::now();
+      fold_pooled[f] = FitLobe(sub, train[f], pooled).params;
+      fold_pooled_seconds[f] = Since(t);
     }
 
   // Candidates one after another (those with a Ceres lobe per fold last, so that early rejection
@@ -349,21 +371,24 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     for (int f = 0; f < folds; ++f) {
       if (train[f].empty() || val[f].empty()) continue;
       const auto t = Clock::now();
+      const BlinnPhongParams& fl = sc.pooled_lobe ? fold_pooled[f] : fold_lobe[f];
       core::Material mat = NewMaterial(sc.kind, sub);
-      if (UsesLobe(sc.kind)) mat.params.update(fold_lobe[f].ToJson());
+      if (UsesLobe(sc.kind)) mat.params.update(fl.ToJson());
       if (IsExtendedModel(sc.kind)) {
         eo.phong_start = &fold_lobe[f];
         FitExtendedModel(sub, train[f], eo, &mat);
       } else if (IsResidualModel(sc.kind)) {
-        FitResidual(sub, train[f], &fold_lobe[f], linear, &mat);
+        FitResidual(sub, train[f], &fl, linear, &mat);
       } else if (LinearTerms(sc.kind) > 0) {
-        FitLinear(sub, train[f], &fold_lobe[f], linear, &mat);
+        FitLinear(sub, train[f], &fl, linear, &mat);
       }
       const Reconstructor recon(mat);
       per_fold[ci][f] = Combine(ScoreLights(recon, sub, val[f], options.threads, 1));
       sc.cv.Add(per_fold[ci][f]);
       ++sc.folds_scored;
-      sc.seconds += Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[f] : 0.0);
+      sc.seconds += Since(t) + (sc.pooled_lobe                                         ? fold_pooled_seconds[f]
+                                : UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[f]
+                                                                                       : 0.0);
       // Early rejection of the costly candidates (a Ceres lobe per fold) against the best candidate
       // scored on every fold, over the same folds.
       if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after && f + 1 < folds) {
@@ -416,6 +441,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   }
   PHOTORIG_CHECK(pick != nullptr);
   out.chosen = pick->kind;
+  out.chosen_pooled_lobe = pick->pooled_lobe;
   const CandidateScore& best = scores.front();
   std::ostringstream w;
   w << std::setprecision(4);
@@ -429,15 +455,15 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     w << "lowest cross-validated error (" << Pct(err(best)) << ") and no cheaper model within "
       << 100.0 * options.tolerance << "%";
     if (scores.size() > 1 && scores[1].eligible && !scores[1].rejected)
-      w << " (next: " << ModelName(scores[1].kind) << " " << Pct(err(scores[1])) << " at "
+      w << " (next: " << CandidateName(scores[1]) << " " << Pct(err(scores[1])) << " at "
         << scores[1].bytes_per_pixel << " B/px)";
   } else if (floor_decides) {
     w << "at the noise floor (" << Pct(err(*pick)) << " <= " << Pct(out.noise_floor)
       << ") and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
-      << ModelName(best.kind);
+      << CandidateName(best);
   } else {
     w << "the cheapest model within " << 100.0 * options.tolerance << "% of the best cross-validated error: "
-      << Pct(err(*pick)) << " at " << pick->bytes_per_pixel << " B/px vs " << ModelName(best.kind) << " "
+      << Pct(err(*pick)) << " at " << pick->bytes_per_pixel << " B/px vs " << CandidateName(best) << " "
       << Pct(err(best)) << " at " << best.bytes_per_pixel << " B/px";
   }
   out.why = w.str();

@@ -85,6 +85,13 @@ struct SelectOptions {
   // `fold_ward_iterations` iterations (false: the full procedure in every fold). >= 1.
   bool warm_start = true;
   int fold_ward_iterations = 25;
+  // The lobe models fitted with one global lobe per fold (phong, phong+srf, phong+srf+albedo,
+  // phong+srf2) are scored twice when the given lobe fit is the paper's (image means): with it and
+  // with the pooled lobe fit (LobeFitOptions::Mode::kPooled: sampled pixels with their own N, L, V),
+  // as two candidates. The image means confuse self-shadowing or a falling light with a broad lobe
+  // where the highlight is a small part of each image (docs/model-selection.md); the chosen
+  // candidate's lobe fit is the final fit's (SelectSummary::chosen_pooled_lobe).
+  bool try_pooled_lobe = true;
   // Options of the extended candidates (ward+srf, multi-phong+srf) inside each fold.
   WardFitOptions ward;
   MultiLobeOptions multi;
@@ -96,6 +103,7 @@ struct SelectOptions {
 
 struct CandidateScore {
   ModelKind kind = ModelKind::kPhongSrf;
+  bool pooled_lobe = false;  // scored with the pooled lobe fit (SelectOptions::try_pooled_lobe)
   ErrorStats cv;           // summed over the validation lights of all folds
   int bytes_per_pixel = 0;
   bool acceptable = false; // E_m <= T
@@ -108,6 +116,7 @@ struct CandidateScore {
 struct SelectSummary {
   bool run = false;
   ModelKind chosen = ModelKind::kPhongSrf;
+  bool chosen_pooled_lobe = false;     // the chosen model is to be fitted with the pooled lobe fit
   std::vector<CandidateScore> scores;  // sorted by cross-validated error, best first
   int folds = 0;
   int64_t pixels = 0;                  // masked pixels used
@@ -141,6 +150,9 @@ DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint
 
 // Scores the candidates on `inputs` (normals already estimated) over `fit_lights`.
 // `lobe` and `linear` are the fit options used for every candidate.
+// The candidate's name in reports: the model name, " (pooled lobe)" for a pooled-lobe variant.
+std::string CandidateName(const CandidateScore& c);
+
 SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
                           const LobeFitOptions& lobe, const LinearFitOptions& linear);
 

@@ -76,9 +76,11 @@ FitOptions AutoOptions() {
   return o;
 }
 
-const nlohmann::json& Candidate(const nlohmann::json& selection, const std::string& model) {
+// The candidate `model` fitted with lobe fit `lobe_fit` ("given" or "pooled").
+const nlohmann::json& Candidate(const nlohmann::json& selection, const std::string& model,
+                                const std::string& lobe_fit = "given") {
   for (const auto& c : selection["candidates"])
-    if (c["model"] == model) return c;
+    if (c["model"] == model && c["lobe_fit"] == lobe_fit) return c;
   static const nlohmann::json none;
   ADD_FAILURE() << "no candidate " << model;
   return none;
@@ -147,7 +149,7 @@ TEST(SelectTest, AutoChoosesTheCheapestModelWithinToleranceOfTheBest) {
   EXPECT_EQ(r.summary.model, chosen);
   const double best = sel["best_cv"];
   const std::string metric = sel["metric"];
-  const double chosen_cv = Candidate(sel, chosen)["cv"][metric];
+  const double chosen_cv = Candidate(sel, chosen, sel["chosen_lobe_fit"])["cv"][metric];
   EXPECT_LE(chosen_cv, std::max(best * 1.01, sel["noise_floor"].get<double>()) + 1e-15);
   for (const auto& c : sel["candidates"])
     if (c["acceptable"].get<bool>()) {
@@ -174,7 +176,36 @@ TEST(SelectTest, AutoPrefersTheAlbedoTermOnATexturedGlossySphere) {
   EXPECT_NE(chosen, "lambert");
   EXPECT_NE(chosen, "phong+srf") << sel["brief"].get<std::string>();
   const std::string metric = sel["metric"];
-  EXPECT_LT(Candidate(sel, chosen)["cv"][metric].get<double>(), Candidate(sel, "phong+srf")["cv"][metric].get<double>());
+  EXPECT_LT(Candidate(sel, chosen, sel["chosen_lobe_fit"])["cv"][metric].get<double>(),
+            Candidate(sel, "phong+srf")["cv"][metric].get<double>());
+}
+
+TEST(SelectTest, EarlyRejectionAndWarmStartKeepTheExhaustiveChoice) {
+  const testing::Synthetic syn = MakeTexturedGlossy(TexturedGlossySphere());
+  FitOptions fast = AutoOptions();
+  fast.select.reject_factor = 1.05;  // stricter than the default 1.25: rejects more
+  FitOptions full = AutoOptions();
+  full.select.reject_factor = 0;     // every candidate on every fold
+  full.select.warm_start = false;    // the full Ward procedure in every fold
+  const FitResult rf = FitLoaded(syn.dataset, syn.stack, syn.mask, fast);
+  const FitResult rx = FitLoaded(syn.dataset, syn.stack, syn.mask, full);
+  const auto& sf = rf.summary.report["selection"];
+  const auto& sx = rx.summary.report["selection"];
+  EXPECT_EQ(sf["chosen"], sx["chosen"]) << sf["brief"].get<std::string>() << "\n" << sx["brief"].get<std::string>();
+  EXPECT_EQ(sf["chosen_lobe_fit"], sx["chosen_lobe_fit"]);
+  EXPECT_EQ(sx["rejected"].get<int>(), 0);
+  EXPECT_GT(sf["rejected"].get<int>(), 0) << sf["brief"].get<std::string>();  // the test exercises it
+  for (const auto& c : sf["candidates"]) {
+    const auto& x = Candidate(sx, c["model"], c["lobe_fit"]);
+    if (c["rejected"].get<bool>()) {
+      EXPECT_FALSE(c["acceptable"].get<bool>());
+      EXPECT_LT(c["folds_scored"].get<int>(), sx["folds"].get<int>());
+      // A dropped candidate was not within the tolerance of the exhaustive run either.
+      EXPECT_FALSE(x["acceptable"].get<bool>()) << c["model"];
+    } else if (c["model"] != "ward+srf") {
+      EXPECT_EQ(c["cv"].dump(), x["cv"].dump()) << c["model"];  // the same fits, fold by fold
+    }
+  }
 }
 
 TEST(SelectTest, HeldOutLightsNeverInfluenceTheSelection) {
