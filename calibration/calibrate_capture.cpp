@@ -40,6 +40,8 @@ bool CalibrateCaptureOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
+  if (intensity_reference != "auto" && intensity_reference != "board" && intensity_reference != "sample")
+    return fail("intensity_reference: '" + intensity_reference + "' is not auto, board or sample");
   if (!(highlight_sigma_px > 0)) return fail("highlight_sigma_px: must be > 0");
   if (!(min_confidence >= 0 && min_confidence <= 1)) return fail("min_confidence: must be in [0, 1]");
   if (!force_light_model.empty() && force_light_model != "directional" && force_light_model != "point")
@@ -307,18 +309,30 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     cal.leds.push_back(lc);
   }
 
-  // --- the sample region in the image, and the intensities: the sample's robust median -----
+  // --- the sample region in the image, and the intensities ---------------------------------
   const core::Image sample_mask = SampleMask(camera, sample_centre, sample_size);
   {
+    // The board's white paper when enough of it is in view (a diffuse, flat reference under
+    // every LED), else the sample's robust median.
     IntensityInput in;
-    const int step = std::max(1, static_cast<int>(std::sqrt(double(width) * height / 20000.0)));
-    for (int y = 0; y < height; y += step) {
-      for (int x = 0; x < width; x += step) {
-        if (sample_mask.at(x, y) == 0.0f) continue;
-        in.pixels.push_back(y * width + x);
-        in.points_mm.push_back(*camera.PointOnSample(x, y));
+    std::string reference = "board paper";
+    if (o.intensity_reference != "sample") in = BoardPaperPixels(camera, board, sample_centre, sample_size);
+    if (o.intensity_reference == "sample" || (o.intensity_reference == "auto" && in.pixels.size() < 500)) {
+      if (o.intensity_reference == "auto")
+        s.notes.push_back("intensities: only " + std::to_string(in.pixels.size()) +
+                          " board paper pixels in view (< 500): the sample's robust median instead");
+      in = IntensityInput{};
+      reference = "the sample's robust median";
+      const int step = std::max(1, static_cast<int>(std::sqrt(double(width) * height / 20000.0)));
+      for (int y = 0; y < height; y += step) {
+        for (int x = 0; x < width; x += step) {
+          if (sample_mask.at(x, y) == 0.0f) continue;
+          in.pixels.push_back(y * width + x);
+          in.points_mm.push_back(*camera.PointOnSample(x, y));
+        }
       }
     }
+    s.notes.push_back("intensities from " + reference + " (" + std::to_string(in.pixels.size()) + " pixels)");
     core::LightSet lights = cal.Lights([&] {
       std::vector<int> ids;
       for (const auto& lf : light_frames) ids.push_back(lf.led);
@@ -330,7 +344,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
       const auto intens = EstimateIntensities(ptrs, lights, in);
       for (std::size_t k = 0; k < cal.leds.size(); ++k) cal.leds[k].intensity = intens[k];
     } else {
-      s.notes.push_back("the sample is not in view: intensities left at 1");
+      s.notes.push_back("no " + reference + " in view: intensities left at 1");
     }
   }
 

@@ -35,6 +35,11 @@ struct CalibrateCaptureOptions {
   std::filesystem::path report_dir;        // empty = <output dir>/calibration-report
   bool write_report = true;
   std::string force_light_model;           // "", "directional" or "point"
+  // Diffuse reference for the per-LED intensities: "board" (the board's white paper around
+  // the sample), "sample" (the sample's robust median, which lends part of a glossy sample's
+  // lobe to the LEDs whose mirror direction falls on it) or "auto" (the board when at least
+  // 500 paper pixels are in view, else the sample).
+  std::string intensity_reference = "auto";
   double highlight_sigma_px = 0.1;         // assumed 1σ of a highlight position, pixels, > 0
   double min_confidence = 0.2;             // highlights below this are not used, [0, 1]
   TagDetectorOptions tags;

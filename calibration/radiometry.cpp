@@ -142,4 +142,42 @@ FlatFieldSummary FitFlatField(const core::Image& white, const FlatFieldOptions& 
   return s;
 }
 
+IntensityInput BoardPaperPixels(const core::CameraGeometry& camera, const TagBoard& board,
+                                const Eigen::Vector2d& hole_centre_mm, const Eigen::Vector2d& hole_size_mm,
+                                int max_pixels, double margin_mm) {
+  PHOTORIG_CHECK(max_pixels > 0 && margin_mm >= 0);
+  const int width = camera.intrinsics.width, height = camera.intrinsics.height;
+  const BoardTexture texture(board);
+  const Eigen::Vector4d e = board.Extent();
+  auto paper = [&](const Eigen::Vector3d& p) {
+    if (p.x() < e[0] + margin_mm || p.x() > e[2] - margin_mm || p.y() < e[1] + margin_mm || p.y() > e[3] - margin_mm)
+      return false;
+    if (std::abs(p.x() - hole_centre_mm.x()) < hole_size_mm.x() / 2 + margin_mm &&
+        std::abs(p.y() - hole_centre_mm.y()) < hole_size_mm.y() / 2 + margin_mm)
+      return false;
+    for (const Eigen::Vector2d& d : {Eigen::Vector2d(0, 0), Eigen::Vector2d(margin_mm, 0), Eigen::Vector2d(-margin_mm, 0),
+                                    Eigen::Vector2d(0, margin_mm), Eigen::Vector2d(0, -margin_mm)})
+      if (texture.At(p.head<2>() + d) < 0.5) return false;
+    return true;
+  };
+  IntensityInput in;
+  const int step = std::max(1, static_cast<int>(std::sqrt(double(width) * height / max_pixels)));
+  for (int y = 0; y < height; y += step) {
+    for (int x = 0; x < width; x += step) {
+      const auto centre = camera.PointOnSample(x, y);
+      if (!centre || !paper(*centre)) continue;
+      bool all = true;
+      for (double dx : {-0.5, 0.5})
+        for (double dy : {-0.5, 0.5}) {
+          const auto c = camera.PointOnSample(x + dx, y + dy);
+          all = all && c && paper(*c);
+        }
+      if (!all) continue;
+      in.pixels.push_back(y * width + x);
+      in.points_mm.push_back(*centre);
+    }
+  }
+  return in;
+}
+
 }  // namespace photorig::calibration

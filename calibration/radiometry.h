@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "calibration/board.h"
+#include "core/calibration_file.h"
 #include "core/image.h"
 #include "core/lights.h"
 
@@ -29,6 +31,16 @@ struct IntensityInput {
 std::vector<Eigen::Vector3f> EstimateIntensities(const std::vector<const core::Image*>& images,
                                                  const core::LightSet& lights, const IntensityInput& input,
                                                  const IntensityOptions& options = {});
+
+// The white paper of a board lying on the sample plane, as a diffuse reference for
+// EstimateIntensities: pixels (on a grid of about `max_pixels` over the frame) whose centre and
+// four footprint corners land on white paper inside the board's printed extent, at least
+// `margin_mm` from the tags' black cells, from its edge and from the rectangle `hole_centre_mm`
+// ± `hole_size_mm`/2 (the sample). Unlike the sample, paper has no specular lobe to lend
+// to the intensities of the LEDs whose mirror direction falls on it.
+IntensityInput BoardPaperPixels(const core::CameraGeometry& camera, const TagBoard& board,
+                                const Eigen::Vector2d& hole_centre_mm, const Eigen::Vector2d& hole_size_mm,
+                                int max_pixels = 20000, double margin_mm = 0.5);
 
 struct FlatFieldOptions {
   // Even polynomial in the distance from the centre: 1 + a1 r² + a2 r⁴ + a3 r⁶ (r normalised

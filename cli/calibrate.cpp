@@ -265,6 +265,10 @@ void RegisterCalibrate(CLI::App& app) {
   sub->add_flag("--no-report", o->no_report, "do not write the report");
   sub->add_option("--light-model", o->light_model, "force the light model instead of choosing it")
       ->check(CLI::IsMember({"directional", "point"}));
+  sub->add_option("--intensity-reference", o->options.intensity_reference,
+                  "diffuse reference for per-LED intensities: board (its white paper), sample (its robust median) or auto")
+      ->check(CLI::IsMember({"auto", "board", "sample"}))
+      ->capture_default_str();
   AddTagOptions(sub, &o->options.tags);
   RegisterBoard(sub);
   RegisterIntrinsics(sub);

@@ -37,7 +37,7 @@ struct FitCliOptions {
   int holdout = 0;
   bool loo = false;
   int threads = 0;
-  std::string lobe = "paper";
+  std::string lobe = "auto";
   std::string loss = "none";
   bool per_channel_n = false;
   double lambda = -1;
@@ -164,7 +164,8 @@ void RunFit(const FitCliOptions& o) {
   }
   if (o.lobe == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
   else if (o.lobe == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
-  else throw core::InputError({"", 0, 0, "--lobe"}, "'" + o.lobe + "': expected paper or pooled");
+  else if (o.lobe == "auto") options.lobe.mode = fit::LobeFitOptions::Mode::kAuto;
+  else throw core::InputError({"", 0, 0, "--lobe"}, "'" + o.lobe + "': expected auto, paper or pooled");
   options.lobe.loss = o.loss;
   options.lobe.shared_exponent = !o.per_channel_n;
   if (o.sample_pixels > 0) options.lobe.sample_pixels = o.sample_pixels;
@@ -247,7 +248,9 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--html", o->html, "HTML report (default: beside the report, .html)");
   sub->add_flag("--no-html", o->no_html, "do not write the HTML report");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
-  sub->add_option("--lobe", o->lobe, "lobe fit: paper (image means) or pooled (sampled pixels)")->capture_default_str();
+  sub->add_option("--lobe", o->lobe,
+                  "lobe fit: paper (image means), pooled (sampled pixels) or auto (paper on flat normals, pooled on curved)")
+      ->capture_default_str();
   sub->add_option("--loss", o->loss, "robust loss of the lobe fit: none, huber, cauchy")->capture_default_str();
   sub->add_flag("--per-channel-n", o->per_channel_n, "one Phong exponent per colour channel");
   sub->add_option("--lambda", o->lambda, "Tikhonov weight of the per-pixel systems (relative, default 1e-3)");

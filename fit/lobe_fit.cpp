@@ -95,6 +95,23 @@ Observations BuildPooled(const FitInputs& in, const std::vector<int>& lights, in
   return o;
 }
 
+template <int kNParams>
+class PooledLobeCostFunction final : public ceres::CostFunction {
+ public:
+  explicit PooledLobeCostFunction(PooledLobeBatch<kNParams> batch) : batch_(batch) {
+    set_num_residuals(3 * batch.count);
+    mutable_parameter_block_sizes()->assign({3, 3, kNParams});
+  }
+  bool Evaluate(double const* const* params, double* residuals, double** jacobians) const override {
+    batch_.Evaluate(params[0], params[1], params[2], residuals, jacobians ? jacobians[0] : nullptr,
+                    jacobians ? jacobians[1] : nullptr, jacobians ? jacobians[2] : nullptr);
+    return true;
+  }
+
+ private:
+  PooledLobeBatch<kNParams> batch_;
+};
+
 // Means of the diffuse and specular shapes of one observation for exponent n.
 void Shapes(const Observations& o, const Observation& ob, double n, double* d, double* s) {
   double sd = 0, ss = 0;
@@ -165,14 +182,20 @@ std::string LobeFitSummary::BriefReport() const {
   return s.str();
 }
 
+LobeFitOptions::Mode ResolveLobeMode(LobeFitOptions::Mode mode, bool flat_normals) {
+  if (mode != LobeFitOptions::Mode::kAuto) return mode;
+  return flat_normals ? LobeFitOptions::Mode::kPaper : LobeFitOptions::Mode::kPooled;
+}
+
 LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, const LobeFitOptions& options) {
   std::string why;
   PHOTORIG_CHECK(options.IsValid(&why));
   const auto start = std::chrono::steady_clock::now();
   LobeFitSummary summary;
   summary.run = true;
-  summary.mode = options.mode == LobeFitOptions::Mode::kPaper ? "paper" : "pooled";
-  const Observations o = options.mode == LobeFitOptions::Mode::kPaper
+  const LobeFitOptions::Mode mode = ResolveLobeMode(options.mode, in.flat_normals);
+  summary.mode = mode == LobeFitOptions::Mode::kPaper ? "paper" : "pooled";
+  const Observations o = mode == LobeFitOptions::Mode::kPaper
                              ? BuildPaper(in, lights, options.sample_pixels, options.threads)
                              : BuildPooled(in, lights, options.sample_pixels);
   summary.observations = static_cast<int64_t>(o.obs.size());
@@ -236,7 +259,29 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
 
   ceres::Problem::Options problem_options;
   ceres::Problem problem(problem_options);
-  for (const auto& ob : o.obs) {
+  // Pooled samples without a robust loss go in batches with an analytic Jacobian (a robust
+  // loss acts per sample, so those keep one autodiff block each).
+  std::vector<double> batch_targets;
+  const bool batched = mode == LobeFitOptions::Mode::kPooled && options.loss == "none";
+  if (batched) {
+    batch_targets.reserve(3 * o.obs.size());
+    for (const auto& ob : o.obs)
+      for (int c = 0; c < 3; ++c) batch_targets.push_back(ob.target[c]);
+    constexpr int kBatch = 256;
+    for (std::size_t b = 0; b < o.obs.size(); b += kBatch) {
+      const int count = static_cast<int>(std::min<std::size_t>(kBatch, o.obs.size() - b));
+      const int offset = o.obs[b].offset;  // pooled samples are stored in order, one each
+      if (np == 1) {
+        problem.AddResidualBlock(new PooledLobeCostFunction<1>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}),
+                                 nullptr, kd, ks, u);
+      } else {
+        problem.AddResidualBlock(new PooledLobeCostFunction<3>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}),
+                                 nullptr, kd, ks, u);
+      }
+    }
+  }
+  for (std::size_t i = 0; i < (batched ? 0 : o.obs.size()); ++i) {
+    const Observation& ob = o.obs[i];
     ceres::LossFunction* loss = nullptr;
     if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
     if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
@@ -255,7 +300,9 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;
   so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  so.linear_solver_type = ceres::DENSE_QR;
+  // Seven parameters over up to ~10⁵ residuals: the 7×7 normal equations, not a QR of the
+  // tall Jacobian (which copied and factored 14 MB per iteration for 1024 pooled pixels).
+  so.linear_solver_type = batched ? ceres::DENSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
   so.max_num_iterations = options.max_iterations;
   so.function_tolerance = options.function_tolerance;
   so.parameter_tolerance = options.parameter_tolerance;
@@ -293,7 +340,7 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   const double m = 3.0 * double(o.obs.size());
   const double k = 3.0 + np;
   // m ln(C0 / C1) against k ln m; a lobe that leaves no error at all always pays.
-  const bool bic_fails = options.information_criterion && options.mode == LobeFitOptions::Mode::kPooled &&
+  const bool bic_fails = options.information_criterion && mode == LobeFitOptions::Mode::kPooled &&
                          full_cost > 0 && cost0 > 0 &&
                          m * std::log(cost0 / full_cost) <= k * std::log(m);
   const bool drop = !finite || cost0 - full_cost <= options.drop_cost_fraction * energy ||

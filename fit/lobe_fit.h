@@ -23,8 +23,12 @@
 namespace photorig::fit {
 
 struct LobeFitOptions {
-  enum class Mode { kPaper, kPooled };
-  Mode mode = Mode::kPaper;
+  // kAuto: paper mode on flat normals (the paper's BTF procedure), pooled where the normals
+  // vary per pixel — there the image means of a curved or bumpy sample leave the lobe
+  // unidentified (held-out rel MSE, paper -> pooled: diligent_ball 1.38 -> 1.35 %, uw gray
+  // 1.31 -> 1.20 %, the simulated bumpy sample 18.5 -> 1.8 %).
+  enum class Mode { kPaper, kPooled, kAuto };
+  Mode mode = Mode::kAuto;
   // One n for R, G, B (true) or one per channel.
   bool shared_exponent = true;
   // Robust loss on each observation: "none", "huber" or "cauchy", with scale loss_scale
@@ -59,7 +63,7 @@ struct LobeFitOptions {
 struct LobeFitSummary {
   bool run = false;
   BlinnPhongParams params;
-  std::string mode;            // "paper" or "pooled"
+  std::string mode;            // "paper" or "pooled" (what ran; "auto" resolved)
   int64_t observations = 0;    // residual blocks
   int iterations = 0;
   double initial_cost = 0;     // after the grid initialisation
@@ -74,6 +78,9 @@ struct LobeFitSummary {
 
 LobeFitSummary FitLobe(const FitInputs& inputs, const std::vector<int>& lights, const LobeFitOptions& options);
 
+// The mode FitLobe runs for these normals (kAuto resolved; kPaper and kPooled as given).
+LobeFitOptions::Mode ResolveLobeMode(LobeFitOptions::Mode mode, bool flat_normals);
+
 // The Ceres cost of one observation: target (3 channels) against the mean of f_r over
 // `count` (N·L, N·H) pairs. Exposed for the GradientChecker test. kNParams = 1 (shared n)
 // or 3 (per channel). Parameters: kd[3], ks[3], u[kNParams] with n = ExponentFromParameter(u).
@@ -86,6 +93,23 @@ struct LobeCost {
 
   template <typename T>
   bool operator()(const T* kd, const T* ks, const T* u, T* residual) const;
+};
+
+// Pooled mode's batched cost without a robust loss: `count` samples, each its own 3
+// residuals (not averaged), with an analytic Jacobian of the same f_r as LobeCost<kNParams>
+// with count = 1 (the cut below which the lobe is 0 included). One Ceres block per batch
+// instead of one autodiff block per sample: ~20x less work per LM iteration. `targets`
+// holds 3 values per sample. Jacobians are row-major (3·count rows × 3, 3, kNParams
+// columns); any may be null. Checked against LobeCost in tests/fit/blinn_phong_test.cpp.
+template <int kNParams>
+struct PooledLobeBatch {
+  const float* nl = nullptr;
+  const float* nh = nullptr;
+  const double* targets = nullptr;
+  int count = 0;
+
+  void Evaluate(const double* kd, const double* ks, const double* u, double* residuals, double* jacobian_kd,
+                double* jacobian_ks, double* jacobian_u) const;
 };
 
 }  // namespace photorig::fit

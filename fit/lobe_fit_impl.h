@@ -1,6 +1,8 @@
 #pragma once
 // Template definition of LobeCost (included by lobe_fit.h).
 
+#include <cmath>
+
 #include "core/blinn_phong.h"
 
 namespace photorig::fit {
@@ -35,6 +37,45 @@ bool LobeCost<kNParams>::operator()(const T* kd, const T* ks, const T* u, T* res
   const T inv(1.0 / count);
   for (int c = 0; c < 3; ++c) residual[c] = sum[c] * inv - T(target[c]);
   return true;
+}
+
+template <int kNParams>
+void PooledLobeBatch<kNParams>::Evaluate(const double* kd, const double* ks, const double* u, double* residuals,
+                                         double* jacobian_kd, double* jacobian_ks, double* jacobian_u) const {
+  double n[3], cut[3], dn_du[3];
+  for (int c = 0; c < 3; ++c) {
+    const double uc = u[kNParams == 1 ? 0 : c];
+    const double sigmoid = 1.0 / (1.0 + std::exp(-uc));
+    n[c] = core::ExponentFromParameter(uc);
+    dn_du[c] = n[c] * std::log(core::kMaxExponent) * sigmoid * (1.0 - sigmoid);
+    cut[c] = std::exp(-20.0 / n[c]);
+  }
+  for (int i = 0; i < count; ++i) {
+    const double cl = nl[i], ch = nh[i];
+    const bool lit = cl > 0.0;  // below the horizon f_r = 0
+    for (int c = 0; c < 3; ++c) {
+      const int row = 3 * i + c;
+      double spec = 0.0, dspec_dn = 0.0;
+      if (lit && ch > cut[c]) {
+        const double log_h = std::log(ch);
+        spec = std::exp(n[c] * log_h);
+        dspec_dn = spec * log_h;
+      }
+      residuals[row] = (lit ? kd[c] * cl + ks[c] * spec : 0.0) - targets[row];
+      if (jacobian_kd) {
+        for (int j = 0; j < 3; ++j) jacobian_kd[row * 3 + j] = 0.0;
+        jacobian_kd[row * 3 + c] = lit ? cl : 0.0;
+      }
+      if (jacobian_ks) {
+        for (int j = 0; j < 3; ++j) jacobian_ks[row * 3 + j] = 0.0;
+        jacobian_ks[row * 3 + c] = spec;
+      }
+      if (jacobian_u) {
+        for (int j = 0; j < kNParams; ++j) jacobian_u[row * kNParams + j] = 0.0;
+        jacobian_u[row * kNParams + (kNParams == 1 ? 0 : c)] = ks[c] * dspec_dn * dn_du[c];
+      }
+    }
+  }
 }
 
 }  // namespace photorig::fit

@@ -379,7 +379,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   chosen.given_lobe = &lobe;
   // Residual tiles small enough for the cache at this width.
   chosen.linear.band_rows = std::max(1, std::min(chosen.linear.band_rows, stream.tile_pixels / width));
-  const bool uniform_paper = UsesLobe(chosen.model) && chosen.lobe.mode == LobeFitOptions::Mode::kPaper &&
+  const bool uniform_paper = UsesLobe(chosen.model) && ResolveLobeMode(chosen.lobe.mode, reduced_in.flat_normals) == LobeFitOptions::Mode::kPaper &&
                              reduced_in.flat_normals && !band_ps && reduced_in.light_model == core::LightModel::kDirectional &&
                              !reduced_in.per_pixel_view;
   std::vector<std::array<double, 4>> reduced_sums, exact_sums;

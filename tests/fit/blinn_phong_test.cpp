@@ -119,5 +119,43 @@ TEST(LobeCostTest, GradientCheckerAgreesWithNumericDerivatives) {
   }
 }
 
+// The pooled mode's batched analytic cost is the per-sample autodiff LobeCost, values and
+// Jacobians, over lit, unlit, below-the-cut and near-mirror samples, shared and per-channel n.
+template <int kN>
+void ExpectBatchMatchesLobeCost(const double* u) {
+  const float nl[6] = {0.9f, 0.5f, 0.2f, -0.1f, 0.7f, 0.3f};
+  const float nh[6] = {0.999f, 0.95f, 0.7f, 0.4f, 0.05f, 0.99999f};
+  const double targets[18] = {0.3, 0.2, 0.1, 0.5, 0.4, 0.3, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.2, 0.3, 0.4, 0.9, 0.8, 0.7};
+  double kd[3] = {0.4, 0.3, 0.2}, ks[3] = {0.2, 0.25, 0.3}, uu[3] = {u[0], u[1], u[2]};
+  const fit::PooledLobeBatch<kN> batch{nl, nh, targets, 6};
+  double r[18], jkd[18 * 3], jks[18 * 3], ju[18 * kN];
+  batch.Evaluate(kd, ks, uu, r, jkd, jks, ju);
+  for (int i = 0; i < 6; ++i) {
+    auto* f = new fit::LobeCost<kN>{&nl[i], &nh[i], 1, {targets[3 * i], targets[3 * i + 1], targets[3 * i + 2]}};
+    ceres::AutoDiffCostFunction<fit::LobeCost<kN>, 3, 3, 3, kN> cost(f);
+    const double* params[3] = {kd, ks, uu};
+    double r1[3], a[9], b[9], c[3 * kN];
+    double* jac[3] = {a, b, c};
+    ASSERT_TRUE(cost.Evaluate(params, r1, jac));
+    for (int row = 0; row < 3; ++row) {
+      EXPECT_NEAR(r[3 * i + row], r1[row], kTight) << "sample " << i;
+      for (int j = 0; j < 3; ++j) {
+        EXPECT_NEAR(jkd[(3 * i + row) * 3 + j], a[row * 3 + j], kTight) << "sample " << i;
+        EXPECT_NEAR(jks[(3 * i + row) * 3 + j], b[row * 3 + j], kTight) << "sample " << i;
+      }
+      for (int j = 0; j < kN; ++j)
+        EXPECT_NEAR(ju[(3 * i + row) * kN + j], c[row * kN + j], 1e-9 * (1 + std::abs(c[row * kN + j]))) << "sample " << i;
+    }
+  }
+}
+
+TEST(LobeCostTest, PooledBatchMatchesTheAutodiffCost) {
+  for (double u0 : {-3.0, 0.3, 2.5}) {  // n ≈ 1.6, 170, 5900
+    const double u[3] = {u0, u0 - 0.5, u0 + 0.4};
+    ExpectBatchMatchesLobeCost<1>(u);
+    ExpectBatchMatchesLobeCost<3>(u);
+  }
+}
+
 }  // namespace
 }  // namespace photorig::core
