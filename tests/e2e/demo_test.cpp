@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 
 #include "core/calibration_file.h"
 #include "core/capture_set.h"
@@ -86,6 +87,29 @@ TEST(EndToEnd, DemoRecoversTheSimulatedTruth) {
   const double median = angles[angles.size() / 2];
   std::printf("light directions: median error %.3f deg, max %.3f deg\n", median, angles.back());
   EXPECT_LT(median, kMedianLightAngleToleranceDeg);
+
+  // Per-LED intensities (relative: each set normalised to mean 1) from the board's paper
+  // match the simulated LEDs'; the sample's own median lent its lobe to the high LEDs (+17 %).
+  {
+    double cal_sum = 0, truth_sum = 0;
+    std::map<int, Eigen::Vector3d> truth_intensity;
+    for (const auto& t : truth["leds"]) {
+      const Eigen::Vector3d v(t["intensity"][0].get<double>(), t["intensity"][1].get<double>(), t["intensity"][2].get<double>());
+      truth_intensity[t["id"].get<int>()] = v;
+      truth_sum += v.sum();
+    }
+    for (const auto& led : cal.leds) cal_sum += led.intensity.cast<double>().sum();
+    double worst = 0;
+    for (const auto& led : cal.leds) {
+      ASSERT_TRUE(truth_intensity.count(led.id));
+      for (int c = 0; c < 3; ++c) {
+        const double ratio = (led.intensity[c] / cal_sum) / (truth_intensity[led.id][c] / truth_sum);
+        worst = std::max(worst, std::abs(ratio - 1));
+      }
+    }
+    std::printf("LED intensities: worst relative error %.4f\n", worst);
+    EXPECT_LT(worst, 0.03);
+  }
 
   // Material: the chosen model predicts the held-out lights.
   const nlohmann::json report = ReadJson(out / "material.report.json");
