@@ -64,7 +64,7 @@ void RegisterSimulate(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--seed", args->seed, "random seed: the same seed gives the same bytes")->capture_default_str();
   sub->add_option("--threads", args->threads, "render threads (0 = all cores)")->capture_default_str();
-  sub->add_option("--supersampling", args->supersampling, "n x n samples per board/sphere pixel, 1..16")
+  sub->add_option("--supersampling", args->supersampling, "n x n samples per board pixel, 1..16 (sphere pixels always get 8 x 8)")
       ->capture_default_str();
   sub->add_flag("--exact", args->exact, "the truth equals the rig description (no pose/LED/intrinsics errors)");
   sub->add_flag("--no-noise", args->no_noise, "no shot or read noise (quantisation and black level stay)");
