@@ -48,6 +48,9 @@ photorig_require(JPEG_FOUND "libjpeg" "libjpeg-dev")
 # libpng, directly: core/image_io.cpp decodes 8/16-bit PNGs row by row (LoadStack's hot path).
 find_package(PNG QUIET)
 photorig_require(PNG_FOUND "libpng" "libpng-dev")
+# libdeflate, directly: core/image_io.cpp inflates a stack's PNGs in one call (~2.5x zlib).
+pkg_check_modules(LIBDEFLATE QUIET IMPORTED_TARGET libdeflate)
+photorig_require(LIBDEFLATE_FOUND "libdeflate" "libdeflate-dev")
 
 find_package(glfw3 3.3 QUIET)
 photorig_require(glfw3_FOUND "GLFW 3.3" "libglfw3-dev")

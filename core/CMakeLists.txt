@@ -4,7 +4,7 @@ photorig_add_library(NAME photorig_core
     json_util.cpp lights.cpp log.cpp material.cpp progress.cpp text_reader.cpp
     image_stream.cpp material_writer.cpp oiio_loader.cpp
   PUBLIC_LINK Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE_LINK JPEG::JPEG PNG::PNG OpenEXR::OpenEXR ${CMAKE_DL_LIBS})
+  PRIVATE_LINK JPEG::JPEG PNG::PNG PkgConfig::LIBDEFLATE OpenEXR::OpenEXR ${CMAKE_DL_LIBS})
 
 # OpenImageIO lives in a module that core loads on first use (core/oiio_module.h): linking it
 # into every program cost ~0.2-0.3 s of start-up (its ~260 shared libraries).
