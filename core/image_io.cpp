@@ -235,32 +235,33 @@ class PngInflate {
       return false;
     const std::size_t n = row_bytes();
     const int bpp = channels_ * (bits_ / 8);
+    b.zeros.assign(n, 0);  // the row "above" the first
+    const std::size_t k = std::size_t(bpp);
     for (int y = 0; y < row_end; ++y) {
       unsigned char* line = b.raw.data() + std::size_t(y) * stride;
       const unsigned char filter = line[0];
       unsigned char* cur = line + 1;
-      const unsigned char* prev = y > 0 ? cur - stride : nullptr;
+      const unsigned char* up = y > 0 ? cur - stride : b.zeros.data();
+      // The first bpp bytes have no left neighbour (0); the loops after them have no branch.
       switch (filter) {
         case 0: break;
         case 1:
-          for (std::size_t i = bpp; i < n; ++i) cur[i] = static_cast<unsigned char>(cur[i] + cur[i - bpp]);
+          for (std::size_t i = k; i < n; ++i) cur[i] = static_cast<unsigned char>(cur[i] + cur[i - k]);
           break;
         case 2:
-          if (prev)
-            for (std::size_t i = 0; i < n; ++i) cur[i] = static_cast<unsigned char>(cur[i] + prev[i]);
+          for (std::size_t i = 0; i < n; ++i) cur[i] = static_cast<unsigned char>(cur[i] + up[i]);
           break;
         case 3:
-          for (std::size_t i = 0; i < n; ++i) {
-            const int left = i >= std::size_t(bpp) ? cur[i - bpp] : 0, up = prev ? prev[i] : 0;
-            cur[i] = static_cast<unsigned char>(cur[i] + ((left + up) >> 1));
-          }
+          for (std::size_t i = 0; i < k; ++i) cur[i] = static_cast<unsigned char>(cur[i] + (up[i] >> 1));
+          for (std::size_t i = k; i < n; ++i)
+            cur[i] = static_cast<unsigned char>(cur[i] + ((unsigned(cur[i - k]) + up[i]) >> 1));
           break;
         case 4:
-          for (std::size_t i = 0; i < n; ++i) {
-            const int a = i >= std::size_t(bpp) ? cur[i - bpp] : 0, up = prev ? prev[i] : 0;
-            const int c = prev && i >= std::size_t(bpp) ? prev[i - bpp] : 0;
-            const int p = a + up - c, pa = std::abs(p - a), pb = std::abs(p - up), pc = std::abs(p - c);
-            const int pred = pa <= pb && pa <= pc ? a : (pb <= pc ? up : c);
+          for (std::size_t i = 0; i < k; ++i) cur[i] = static_cast<unsigned char>(cur[i] + up[i]);  // Paeth(0, b, 0) = b
+          for (std::size_t i = k; i < n; ++i) {
+            const int a = cur[i - k], bb = up[i], c = up[i - k];
+            const int pa = std::abs(bb - c), pb = std::abs(a - c), pc = std::abs(a + bb - 2 * c);
+            const int pred = pa <= pb && pa <= pc ? a : (pb <= pc ? bb : c);
             cur[i] = static_cast<unsigned char>(cur[i] + pred);
           }
           break;
@@ -276,7 +277,7 @@ class PngInflate {
     void operator()(libdeflate_decompressor* d) const { libdeflate_free_decompressor(d); }
   };
   struct Buffers {
-    std::vector<unsigned char> file, idat, raw;
+    std::vector<unsigned char> file, idat, raw, zeros;
     std::unique_ptr<libdeflate_decompressor, FreeDecompressor> decompressor;
   };
   static Buffers& buffers() {

@@ -226,6 +226,19 @@ TEST(ImageIo, DirectPngPathsMatchOpenImageIO) {
             ReadImageInto(dir / (stem + ".tif"), ro, ImageView<uint16_t>(ub.data(), 256, 64, c));
             ASSERT_EQ(ua, ub) << stem;
           }
+          // Each PNG row filter alone (none, sub, up, average, Paeth): the unfiltering of the
+          // one-call inflate path against OIIO's TIFF.
+          ro.channels = 0;
+          std::vector<uint16_t> ref(std::size_t(256) * 64 * channels), got(ref.size());
+          ReadImageInto(dir / (stem + ".tif"), ro, ImageView<uint16_t>(ref.data(), 256, 64, channels));
+          for (const int filter : {8, 16, 32, 64, 128}) {
+            WriteOptions fo = wo;
+            fo.metadata["png:filter"] = std::to_string(filter);
+            const auto file = dir / (stem + "_f" + std::to_string(filter) + ".png");
+            WriteImage(file, im.view(), fo);
+            ReadImageInto(file, ro, ImageView<uint16_t>(got.data(), 256, 64, channels));
+            ASSERT_EQ(got, ref) << stem << " filter " << filter;
+          }
         }
       }
     }
