@@ -207,15 +207,11 @@ std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig) {
   std::vector<core::CaptureState> states;
   const std::vector<double> exposures = rig.Exposures();
   if (rig.sequence.dark_frames > 0) states.push_back({"dark-start", "dark", {}, exposures});
-  for (int index : rig.CaptureOrder()) {
-    char name[32];
-    std::snprintf(name, sizeof(name), "led%02d", rig.leds[index].id);
-    states.push_back({name, "light", {rig.leds[index].id}, exposures});
-  }
+  for (int index : rig.CaptureOrder())
+    states.push_back({rigconfig::LedStateName(rig.leds[index].id), "light", {rig.leds[index].id}, exposures});
   if (rig.targets.board) {
-    // Every LED at once at 1/N of the exposure: the board evenly lit for AprilTag detection
-    // (the simulator records the same state, so replays serve it).
-    core::CaptureState board{"board", "board", {}, {std::max(1.0, exposures.front() / double(rig.leds.size()))}};
+    // Every LED at once: the board evenly lit for AprilTag detection.
+    core::CaptureState board{"board", "board", {}, {rig.BoardExposureUs()}};
     for (const auto& led : rig.leds) board.leds.push_back(led.id);
     states.push_back(board);
   }

@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <set>
 #include <sstream>
@@ -72,6 +73,16 @@ std::vector<int> Rig::CaptureOrder() const {
 std::vector<double> Rig::Exposures() const {
   if (!sequence.exposure_brackets_us.empty()) return sequence.exposure_brackets_us;
   return {camera.exposure_us};
+}
+
+double Rig::BoardExposureUs() const {
+  return std::max(1.0, Exposures().front() / double(std::max<std::size_t>(1, leds.size())));
+}
+
+std::string LedStateName(int id) {
+  char name[32];
+  std::snprintf(name, sizeof name, "led%02d", id);
+  return name;
 }
 
 namespace {

@@ -144,7 +144,15 @@ struct Rig {
   std::vector<int> CaptureOrder() const;
   // Exposures of each state, µs (the brackets, or the camera exposure).
   std::vector<double> Exposures() const;
+  // The "board" state's one exposure, µs: every LED at once at 1/N of the first exposure
+  // (at least 1 µs), so that the board is evenly lit, not clipped, for AprilTag detection.
+  // The daemon's plan and the simulator's recording both use it, so replays serve the state.
+  double BoardExposureUs() const;
 };
+
+// Name of the capture state of LED `id` alone ("led07"): the daemon, the simulator and the
+// replay recordings agree on it.
+std::string LedStateName(int id);
 
 // Parses YAML text; `name` is used as the file name in error messages.
 Rig ParseRig(const std::string& text, const std::string& name);

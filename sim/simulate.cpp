@@ -128,12 +128,6 @@ struct PlannedState {
   std::optional<Eigen::Isometry3d> cam_from_board;  // hand-held board views
 };
 
-std::string LedStateName(int id) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "led%02d", id);
-  return buf;
-}
-
 std::string FrameFileName(int64_t seq) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%06lld.raw", static_cast<long long>(seq));
@@ -185,7 +179,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     states.push_back(dark);
     for (int i : rig.CaptureOrder()) {
       PlannedState s;
-      s.capture = {LedStateName(rig.leds[i].id), "light", {rig.leds[i].id}, exposures};
+      s.capture = {rigconfig::LedStateName(rig.leds[i].id), "light", {rig.leds[i].id}, exposures};
       s.led_indices = {i};
       s.kept_frames = seq.frames_per_state;
       states.push_back(s);
@@ -197,7 +191,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
       board.capture.leds.push_back(rig.leds[i].id);
       board.led_indices.push_back(static_cast<int>(i));
     }
-    board.capture.exposures_us = {std::max(1.0, exposures.front() / double(rig.leds.size()))};
+    board.capture.exposures_us = {rig.BoardExposureUs()};
     board.kept_frames = seq.frames_per_state;
     states.push_back(board);
     // The user's hand-held views of a print of the board (last: the recording stays a

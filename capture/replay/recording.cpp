@@ -235,9 +235,7 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
       RecordedState st;
       st.leds = sets[si];
       st.exposure_us = e;
-      char name[32];
-      std::snprintf(name, sizeof(name), "led%02d", sets[si].empty() ? 0 : sets[si][0]);
-      st.name = sets[si].empty() ? std::string("dark") : std::string(name);
+      st.name = sets[si].empty() ? std::string("dark") : rigconfig::LedStateName(sets[si][0]);
       st.kind = sets[si].empty() ? "dark" : "light";
       // A level unique to the state (dark is near black), scaled by exposure; a pattern
       // unique to the state in x so that no two states share an image.
