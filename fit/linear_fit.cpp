@@ -244,9 +244,15 @@ __attribute__((always_inline)) inline void AccumulateImpl(const Sample* s, int l
       std::memcpy(&w2, p + 16, sizeof w2);
       const Vi va = __builtin_convertvector(w0, Vi), vb = __builtin_convertvector(w1, Vi),
                vc = __builtin_convertvector(w2, Vi);
-      const Vi r = __builtin_shuffle(__builtin_shuffle(va, vb, Vi{0, 3, 6, 9, 12, 15, 0, 0}), vc, Vi{0, 1, 2, 3, 4, 5, 10, 13});
-      const Vi gr = __builtin_shuffle(__builtin_shuffle(va, vb, Vi{1, 4, 7, 10, 13, 0, 0, 0}), vc, Vi{0, 1, 2, 3, 4, 8, 11, 14});
-      const Vi bl = __builtin_shuffle(__builtin_shuffle(va, vb, Vi{2, 5, 8, 11, 14, 0, 0, 0}), vc, Vi{0, 1, 2, 3, 4, 9, 12, 15});
+#if defined(__clang__)
+#define PHOTORIG_SHUFFLE2(x, y, ...) __builtin_shufflevector(x, y, __VA_ARGS__)
+#else
+#define PHOTORIG_SHUFFLE2(x, y, ...) __builtin_shuffle(x, y, Vi{__VA_ARGS__})
+#endif
+      const Vi r = PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 0, 3, 6, 9, 12, 15, 0, 0), vc, 0, 1, 2, 3, 4, 5, 10, 13);
+      const Vi gr = PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 1, 4, 7, 10, 13, 0, 0, 0), vc, 0, 1, 2, 3, 4, 8, 11, 14);
+      const Vi bl = PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 2, 5, 8, 11, 14, 0, 0, 0), vc, 0, 1, 2, 3, 4, 9, 12, 15);
+#undef PHOTORIG_SHUFFLE2
       c0 = __builtin_convertvector(r, V);
       c1 = __builtin_convertvector(gr, V);
       c2 = __builtin_convertvector(bl, V);
