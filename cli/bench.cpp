@@ -26,6 +26,10 @@ struct TradeOptions {
   std::vector<std::string> models = {"auto", "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3", "lambert",
                                      "phong+srf+albedo", "phong+srf2", "ward+srf", "multi-phong+srf"};
   std::vector<std::string> qualities = {"fast", "balanced", "best"};
+  // Lobe fits swept for the models with one Blinn-Phong lobe: auto (the default: paper on flat
+  // normals, pooled on curved), paper (image means), pooled (sampled pixels). The other models and
+  // auto run once, with the default.
+  std::vector<std::string> lobe_fits = {"auto"};
   std::string normals = "auto";
   int holdout = 8;
   int threads = 0;
@@ -42,15 +46,18 @@ struct Row {
 
 double CpuSeconds() { return double(std::clock()) / CLOCKS_PER_SEC; }
 
-// Pareto front over (fit time, bytes per pixel, held-out RMSE8): a row is on it when no other
+// Pareto front over (fit CPU time, bytes per pixel, held-out RMSE8; CPU time, not wall: the
+// figures are taken on shared machines): a row is on it when no other
 // row is at least as good in all three and better in one.
 void MarkPareto(std::vector<Row>* rows) {
   for (auto& a : *rows) {
     a.pareto = true;
     for (const auto& b : *rows) {
       if (&a == &b) continue;
-      const bool no_worse = b.seconds <= a.seconds && b.bytes_per_pixel <= a.bytes_per_pixel && b.held_rmse8 <= a.held_rmse8;
-      const bool better = b.seconds < a.seconds || b.bytes_per_pixel < a.bytes_per_pixel || b.held_rmse8 < a.held_rmse8;
+      const bool no_worse =
+          b.cpu_seconds <= a.cpu_seconds && b.bytes_per_pixel <= a.bytes_per_pixel && b.held_rmse8 <= a.held_rmse8;
+      const bool better =
+          b.cpu_seconds < a.cpu_seconds || b.bytes_per_pixel < a.bytes_per_pixel || b.held_rmse8 < a.held_rmse8;
       if (no_worse && better) {
         a.pareto = false;
         break;
@@ -63,10 +70,10 @@ std::string Svg(const std::vector<Row>& rows, const std::string& title) {
   const double w = 720, h = 480, ml = 70, mr = 160, mt = 40, mb = 60;
   double tmin = 1e300, tmax = 0, emin = 1e300, emax = 0;
   for (const auto& r : rows) {
-    tmin = std::min(tmin, r.seconds), tmax = std::max(tmax, r.seconds);
-    emin = std::min(emin, r.held_rel_mse), emax = std::max(emax, r.held_rel_mse);
+    tmin = std::min(tmin, r.cpu_seconds), tmax = std::max(tmax, r.cpu_seconds);
+    emin = std::min(emin, r.held_rmse8), emax = std::max(emax, r.held_rmse8);
   }
-  tmin = std::max(tmin, 1e-4), emin = std::max(emin, 1e-6);
+  tmin = std::max(tmin, 1e-4), emin = std::max(emin, 1e-3);
   const double lt0 = std::floor(std::log10(tmin)), lt1 = std::max(lt0 + 1, std::ceil(std::log10(tmax)));
   const double le0 = std::floor(std::log10(emin)), le1 = std::max(le0 + 1, std::ceil(std::log10(emax)));
   auto px = [&](double t) { return ml + (std::log10(std::max(t, 1e-4)) - lt0) / (lt1 - lt0) * (w - ml - mr); };
@@ -83,18 +90,20 @@ std::string Svg(const std::vector<Row>& rows, const std::string& title) {
   for (double d = lt0; d <= lt1; d += 1)
     s << "<text x=\"" << px(std::pow(10, d)) << "\" y=\"" << (h - mb + 16) << "\" text-anchor=\"middle\">" << std::pow(10, d) << " s</text>\n";
   for (double d = le0; d <= le1; d += 1)
-    s << "<text x=\"" << (ml - 6) << "\" y=\"" << py(std::pow(10, d)) + 4 << "\" text-anchor=\"end\">" << 100 * std::pow(10, d) << "%</text>\n";
-  s << "<text x=\"" << (ml + (w - ml - mr) / 2) << "\" y=\"" << (h - 16) << "\" text-anchor=\"middle\">fit time (s, log)</text>\n"
+    s << "<text x=\"" << (ml - 6) << "\" y=\"" << py(std::pow(10, d)) + 4 << "\" text-anchor=\"end\">" << std::pow(10, d) << "</text>\n";
+  s << "<text x=\"" << (ml + (w - ml - mr) / 2) << "\" y=\"" << (h - 16) << "\" text-anchor=\"middle\">fit CPU time (s, log)</text>\n"
     << "<text x=\"16\" y=\"" << (mt + (h - mt - mb) / 2) << "\" transform=\"rotate(-90 16 " << (mt + (h - mt - mb) / 2)
-    << ")\" text-anchor=\"middle\">held-out relative MSE (log)</text>\n";
+    << ")\" text-anchor=\"middle\">held-out RMSE, 8-bit sRGB codes (log)</text>\n";
   for (std::size_t m = 0; m < models.size(); ++m) {
     const char* c = colors[m % 7];
     s << "<text x=\"" << (w - mr + 14) << "\" y=\"" << (mt + 16 + 18 * m) << "\" fill=\"" << c << "\">● " << models[m] << "</text>\n";
     for (const auto& r : rows) {
       if (r.model != models[m]) continue;
-      s << "<circle cx=\"" << px(r.seconds) << "\" cy=\"" << py(r.held_rel_mse) << "\" r=\"5\" fill=\"" << c << "\"><title>"
-        << r.model << " " << r.quality << ": " << r.seconds << " s, " << 100 * r.held_rel_mse << "%</title></circle>\n"
-        << "<text x=\"" << px(r.seconds) + 7 << "\" y=\"" << py(r.held_rel_mse) - 5 << "\" font-size=\"9\" fill=\"" << c << "\">"
+      s << "<circle cx=\"" << px(r.cpu_seconds) << "\" cy=\"" << py(r.held_rmse8) << "\" r=\"" << (r.pareto ? 6 : 4)
+        << "\" fill=\"" << c << "\"" << (r.pareto ? " stroke=\"black\"" : "") << "><title>" << r.model << " " << r.quality
+        << ": " << r.cpu_seconds << " CPU-s, " << r.bytes_per_pixel << " B/px, RMSE8 " << r.held_rmse8 << ", rel MSE "
+        << 100 * r.held_rel_mse << "%</title></circle>\n"
+        << "<text x=\"" << px(r.cpu_seconds) + 7 << "\" y=\"" << py(r.held_rmse8) - 5 << "\" font-size=\"9\" fill=\"" << c << "\">"
         << r.quality << "</text>\n";
     }
   }
@@ -115,13 +124,23 @@ void RunTrade(const TradeOptions& o) {
   std::ostringstream csv;
   csv << "model,quality,fit_seconds,decode_seconds,fit_rel_mse,held_out_rel_mse,held_out_psnr_db,held_out_rmse8,"
          "cpu_seconds,bytes_per_pixel,chosen,pareto\n";
+  for (const auto& lf : o.lobe_fits)
+    if (lf != "auto" && lf != "paper" && lf != "pooled")
+      throw core::InputError({"", 0, 0, "--lobe-fits"}, "'" + lf + "': expected auto, paper or pooled");
   for (const auto& m : o.models) {
-    for (const auto& q : o.qualities) {
+    const auto kind = fit::ParseModelName(m);
+    if (!kind && m != "auto") throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
+    for (const auto& lf : o.lobe_fits)
+    for (const auto& q0 : o.qualities) {
+      // Explicit lobe fits only for the models fitted with one global Blinn-Phong lobe.
+      const bool one_lobe = kind && fit::UsesLobe(*kind) && !fit::IsExtendedModel(*kind);
+      if (lf != o.lobe_fits.front() && !one_lobe) continue;
       fit::FitOptions options;
       std::string why;
-      if (!fit::ApplyQuality(q, &options, &why)) throw core::InputError({"", 0, 0, "--qualities"}, why);
-      const auto kind = fit::ParseModelName(m);
-      if (!kind && m != "auto") throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
+      if (!fit::ApplyQuality(q0, &options, &why)) throw core::InputError({"", 0, 0, "--qualities"}, why);
+      if (one_lobe && lf == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
+      if (one_lobe && lf == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
+      const std::string q = q0 + (one_lobe && lf != "auto" ? " " + lf : "");
       if (kind) options.model = *kind;
       options.auto_model = m == "auto";  // model selection (docs/model-selection.md)
       options.holdout = o.holdout;
@@ -216,7 +235,8 @@ void RunLoo(const LooOptions& o) {
         sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
         const fit::SelectSummary ss = fit::SelectModel(in, others, sel, base.lobe, base.linear);
         options.model = ss.chosen;
-        if (ss.chosen_pooled_lobe) options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
+        if (ss.chosen_lobe_fit == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
+        if (ss.chosen_lobe_fit == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
       } else {
         const auto kind = fit::ParseModelName(m);
         if (!kind) throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
@@ -263,6 +283,7 @@ void RegisterBench(CLI::App& app) {
   trade->add_option("-o,--output", o->output, "output prefix (writes PREFIX.csv and PREFIX.svg)")->capture_default_str();
   trade->add_option("--models", o->models, "models to run")->delimiter(',');
   trade->add_option("--qualities", o->qualities, "quality presets to run")->delimiter(',');
+  trade->add_option("--lobe-fits", o->lobe_fits, "lobe fits swept for the one-lobe models: auto, paper, pooled")->delimiter(',');
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
   trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
   trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");

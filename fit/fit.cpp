@@ -180,7 +180,9 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
       sel.dark_variance = dn.variance, sel.dark_source = dn.source;
     const SelectSummary ss = SelectModel(in, fit, sel, options.lobe, options.linear);
     chosen.model = ss.chosen;
-    if (ss.chosen_pooled_lobe) chosen.lobe.mode = LobeFitOptions::Mode::kPooled;  // chosen with its lobe fit
+    // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
+    if (ss.chosen_lobe_fit == "paper") chosen.lobe.mode = LobeFitOptions::Mode::kPaper;
+    if (ss.chosen_lobe_fit == "pooled") chosen.lobe.mode = LobeFitOptions::Mode::kPooled;
     report["selection"] = ss.ToJson();
     report["selection"]["brief"] = ss.BriefReport();
     report["model"] = ModelName(ss.chosen);

@@ -196,7 +196,7 @@ bool SelectOptions::IsValid(std::string* why) const {
 }
 
 std::string CandidateName(const CandidateScore& c) {
-  return ModelName(c.kind) + std::string(c.pooled_lobe ? " (pooled lobe)" : "");
+  return ModelName(c.kind) + (c.lobe_fit.empty() ? std::string() : " (" + c.lobe_fit + " lobe)");
 }
 
 std::string SelectSummary::BriefReport() const {
@@ -213,21 +213,21 @@ std::string SelectSummary::BriefReport() const {
         << " (not scored: too many terms for the lights)\n";
       continue;
     }
-    const bool is_chosen = c.kind == chosen && c.pooled_lobe == chosen_pooled_lobe;
+    const bool is_chosen = c.kind == chosen && c.lobe_fit == chosen_lobe_fit;
     s << (is_chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(32) << CandidateName(c)
       << std::right << std::setw(10) << std::setprecision(4) << 100.0 * c.cv.RelMse() << "%" << std::setw(11)
       << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel;
     if (c.rejected) s << "  (dropped after " << c.folds_scored << " of " << folds << " folds)";
     s << "\n";
   }
-  s << "chosen: " << ModelName(chosen) << (chosen_pooled_lobe ? " with the pooled lobe fit" : "") << " — " << why;
+  s << "chosen: " << ModelName(chosen) << (chosen_lobe_fit.empty() ? std::string() : " with the " + chosen_lobe_fit + " lobe fit") << " — " << why;
   return s.str();
 }
 
 nlohmann::json SelectSummary::ToJson() const {
   nlohmann::json j;
   j["chosen"] = ModelName(chosen);
-  j["chosen_lobe_fit"] = chosen_pooled_lobe ? "pooled" : "given";
+  j["chosen_lobe_fit"] = chosen_lobe_fit.empty() ? "given" : chosen_lobe_fit;
   j["why"] = why;
   j["folds"] = folds;
   j["pixels"] = pixels;
@@ -242,7 +242,7 @@ nlohmann::json SelectSummary::ToJson() const {
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores)
-    c.push_back({{"model", ModelName(e.kind)}, {"lobe_fit", e.pooled_lobe ? "pooled" : "given"}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
+    c.push_back({{"model", ModelName(e.kind)}, {"lobe_fit", e.lobe_fit.empty() ? "given" : e.lobe_fit}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
                  {"acceptable", e.acceptable}, {"eligible", e.eligible}, {"seconds", e.seconds},
                  {"folds_scored", e.folds_scored}, {"rejected", e.rejected}});
   j["candidates"] = c;
@@ -275,15 +275,18 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   out.pixels = kept;
 
   std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
-  const bool pooled_variants = options.try_pooled_lobe && lobe_options.mode != LobeFitOptions::Mode::kPooled;
+  const bool both_lobe_fits = options.try_both_lobe_fits && lobe_options.mode == LobeFitOptions::Mode::kAuto;
   std::vector<CandidateScore> scores;
   for (ModelKind k : candidates) {
-    scores.push_back({});
-    scores.back().kind = k;
-    if (pooled_variants && UsesLobe(k) && !IsExtendedModel(k)) {
+    if (both_lobe_fits && UsesLobe(k) && !IsExtendedModel(k)) {
+      for (const char* fit : {"paper", "pooled"}) {
+        scores.push_back({});
+        scores.back().kind = k;
+        scores.back().lobe_fit = fit;
+      }
+    } else {
       scores.push_back({});
       scores.back().kind = k;
-      scores.back().pooled_lobe = true;
     }
   }
   const std::vector<int> fold_of = AssignFolds(inputs, fit_lights, folds, options.fold_mode);
@@ -295,7 +298,6 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     sc.bytes_per_pixel = BytesPerPixel(sc.kind);
     sc.eligible = LinearTerms(sc.kind) + options.min_extra_lights <= min_train;
   }
-  const bool any_pooled = std::any_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.pooled_lobe; });
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
     throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
                                                           ") for any candidate model; fit a model by name");
@@ -325,21 +327,28 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   std::vector<std::vector<int>> train(folds), val(folds);
   for (int f = 0; f < folds; ++f)
     for (int i = 0; i < n; ++i) (fold_of[i] == f ? val[f] : train[f]).push_back(fit_lights[i]);
-  std::vector<BlinnPhongParams> fold_lobe(folds), fold_pooled(folds);
-  std::vector<double> fold_lobe_seconds(folds, 0.0), fold_pooled_seconds(folds, 0.0);
-  LobeFitOptions pooled = lobe;
-  pooled.mode = LobeFitOptions::Mode::kPooled;
+  // Lobe fits per fold: the given one (resolved for these normals) and, with both_lobe_fits, the
+  // other explicit one; fold_lobe[m][f] for m = paper, pooled.
+  const LobeFitOptions::Mode given = ResolveLobeMode(lobe.mode, sub.flat_normals);
+  const LobeFitOptions::Mode modes[2] = {LobeFitOptions::Mode::kPaper, LobeFitOptions::Mode::kPooled};
+  std::vector<BlinnPhongParams> fold_lobe[2] = {std::vector<BlinnPhongParams>(folds), std::vector<BlinnPhongParams>(folds)};
+  std::vector<double> fold_lobe_seconds[2] = {std::vector<double>(folds, 0.0), std::vector<double>(folds, 0.0)};
+  const int given_index = given == LobeFitOptions::Mode::kPooled ? 1 : 0;
   if (any_lobe)
-    for (int f = 0; f < folds; ++f) {
-      if (train[f].empty() || val[f].empty()) continue;
-      auto t = Clock::now();
-      fold_lobe[f] = FitLobe(sub, train[f], lobe).params;
-      fold_lobe_seconds[f] = Since(t);
-      if (!any_pooled) continue;
-      t = Clock::now();
-      fold_pooled[f] = FitLobe(sub, train[f], pooled).params;
-      fold_pooled_seconds[f] = Since(t);
+    for (int m = 0; m < 2; ++m) {
+      if (!both_lobe_fits && m != given_index) continue;
+      LobeFitOptions lo = lobe;
+      lo.mode = modes[m];
+      for (int f = 0; f < folds; ++f) {
+        if (train[f].empty() || val[f].empty()) continue;
+        const auto t = Clock::now();
+        fold_lobe[m][f] = FitLobe(sub, train[f], lo).params;
+        fold_lobe_seconds[m][f] = Since(t);
+      }
     }
+  auto lobe_index = [&](const CandidateScore& c) {
+    return c.lobe_fit == "paper" ? 0 : (c.lobe_fit == "pooled" ? 1 : given_index);
+  };
 
   // Candidates one after another (those with a Ceres lobe per fold last, so that early rejection
   // compares them with complete candidates), fold by fold.
@@ -371,11 +380,11 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     for (int f = 0; f < folds; ++f) {
       if (train[f].empty() || val[f].empty()) continue;
       const auto t = Clock::now();
-      const BlinnPhongParams& fl = sc.pooled_lobe ? fold_pooled[f] : fold_lobe[f];
+      const BlinnPhongParams& fl = fold_lobe[lobe_index(sc)][f];
       core::Material mat = NewMaterial(sc.kind, sub);
       if (UsesLobe(sc.kind)) mat.params.update(fl.ToJson());
       if (IsExtendedModel(sc.kind)) {
-        eo.phong_start = &fold_lobe[f];
+        eo.phong_start = &fold_lobe[given_index][f];
         FitExtendedModel(sub, train[f], eo, &mat);
       } else if (IsResidualModel(sc.kind)) {
         FitResidual(sub, train[f], &fl, linear, &mat);
@@ -386,9 +395,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       per_fold[ci][f] = Combine(ScoreLights(recon, sub, val[f], options.threads, 1));
       sc.cv.Add(per_fold[ci][f]);
       ++sc.folds_scored;
-      sc.seconds += Since(t) + (sc.pooled_lobe                                         ? fold_pooled_seconds[f]
-                                : UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[f]
-                                                                                       : 0.0);
+      sc.seconds += Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[lobe_index(sc)][f] : 0.0);
       // Early rejection of the costly candidates (a Ceres lobe per fold) against the best candidate
       // scored on every fold, over the same folds.
       if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after && f + 1 < folds) {
@@ -441,7 +448,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   }
   PHOTORIG_CHECK(pick != nullptr);
   out.chosen = pick->kind;
-  out.chosen_pooled_lobe = pick->pooled_lobe;
+  out.chosen_lobe_fit = pick->lobe_fit;
   const CandidateScore& best = scores.front();
   std::ostringstream w;
   w << std::setprecision(4);

@@ -11,8 +11,12 @@
 //   T     = max(E* · (1 + tolerance), noise floor)          (floor only when use_noise_floor)
 //   chosen = argmin_{m : E_m <= T} bytes_per_pixel(m), ties to the lower E_m.
 //
-// Noise floor: from repeated or dark frames when the dataset has them (none of the supported
-// layouts does yet), else the quantisation floor of the stored samples: step Δ of the file
+// A candidate is a model and, for the one-lobe models under the automatic lobe fit, its lobe fit
+// (paper or pooled). The Ceres-lobe candidates (ward+srf, multi-phong+srf) are scored last and
+// dropped early when far behind (reject_factor); ward+srf's folds are warm-started (warm_start).
+//
+// Noise floor: from the dark frames of a capture set when it has them (EstimateDarkNoise), else
+// the quantisation floor of the stored samples: step Δ of the file
 // (1/255 in sRGB code values for 8-bit, 1/65535 for 16-bit, 0 for float), σ² = (gain·dI/dv·Δ)²/12
 // per sample, as a relative MSE Σσ²/ΣI² over the same samples. It is a LOWER bound on the
 // noise (shot and read noise come on top), so it only decides when the models already fit
@@ -85,13 +89,13 @@ struct SelectOptions {
   // `fold_ward_iterations` iterations (false: the full procedure in every fold). >= 1.
   bool warm_start = true;
   int fold_ward_iterations = 25;
-  // The lobe models fitted with one global lobe per fold (phong, phong+srf, phong+srf+albedo,
-  // phong+srf2) are scored twice when the given lobe fit is the paper's (image means): with it and
-  // with the pooled lobe fit (LobeFitOptions::Mode::kPooled: sampled pixels with their own N, L, V),
-  // as two candidates. The image means confuse self-shadowing or a falling light with a broad lobe
-  // where the highlight is a small part of each image (docs/model-selection.md); the chosen
-  // candidate's lobe fit is the final fit's (SelectSummary::chosen_pooled_lobe).
-  bool try_pooled_lobe = true;
+  // The lobe fit is chosen too: when the given lobe fit is automatic (LobeFitOptions::Mode::kAuto,
+  // the default: paper on flat normals, pooled on curved ones), the models fitted with one global
+  // Blinn-Phong lobe per fold (phong, phong+srf, phong+srf+albedo, phong+srf2) are scored twice, with
+  // the paper's lobe fit (image means) and with the pooled one (sampled pixels with their own N, L,
+  // V), as two candidates; the chosen candidate's lobe fit is the final fit's
+  // (SelectSummary::chosen_lobe_fit). A lobe fit named by the caller (kPaper, kPooled) is kept.
+  bool try_both_lobe_fits = true;
   // Options of the extended candidates (ward+srf, multi-phong+srf) inside each fold.
   WardFitOptions ward;
   MultiLobeOptions multi;
@@ -103,7 +107,8 @@ struct SelectOptions {
 
 struct CandidateScore {
   ModelKind kind = ModelKind::kPhongSrf;
-  bool pooled_lobe = false;  // scored with the pooled lobe fit (SelectOptions::try_pooled_lobe)
+  // Its lobe fit: "paper" or "pooled" (SelectOptions::try_both_lobe_fits), "" = the given one.
+  std::string lobe_fit;
   ErrorStats cv;           // summed over the validation lights of all folds
   int bytes_per_pixel = 0;
   bool acceptable = false; // E_m <= T
@@ -116,7 +121,7 @@ struct CandidateScore {
 struct SelectSummary {
   bool run = false;
   ModelKind chosen = ModelKind::kPhongSrf;
-  bool chosen_pooled_lobe = false;     // the chosen model is to be fitted with the pooled lobe fit
+  std::string chosen_lobe_fit;         // "paper" / "pooled": fit the chosen model with it; "" = as given
   std::vector<CandidateScore> scores;  // sorted by cross-validated error, best first
   int folds = 0;
   int64_t pixels = 0;                  // masked pixels used
@@ -150,7 +155,8 @@ DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint
 
 // Scores the candidates on `inputs` (normals already estimated) over `fit_lights`.
 // `lobe` and `linear` are the fit options used for every candidate.
-// The candidate's name in reports: the model name, " (pooled lobe)" for a pooled-lobe variant.
+// The candidate's name in reports: the model name, then " (paper lobe)" / " (pooled lobe)" where
+// the selection chose the lobe fit too.
 std::string CandidateName(const CandidateScore& c);
 
 SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,

@@ -76,7 +76,7 @@ FitOptions AutoOptions() {
   return o;
 }
 
-// The candidate `model` fitted with lobe fit `lobe_fit` ("given" or "pooled").
+// The candidate `model` fitted with lobe fit `lobe_fit` ("given", "paper" or "pooled").
 const nlohmann::json& Candidate(const nlohmann::json& selection, const std::string& model,
                                 const std::string& lobe_fit = "given") {
   for (const auto& c : selection["candidates"])
@@ -177,7 +177,7 @@ TEST(SelectTest, AutoPrefersTheAlbedoTermOnATexturedGlossySphere) {
   EXPECT_NE(chosen, "phong+srf") << sel["brief"].get<std::string>();
   const std::string metric = sel["metric"];
   EXPECT_LT(Candidate(sel, chosen, sel["chosen_lobe_fit"])["cv"][metric].get<double>(),
-            Candidate(sel, "phong+srf")["cv"][metric].get<double>());
+            Candidate(sel, "phong+srf", "paper")["cv"][metric].get<double>());
 }
 
 TEST(SelectTest, EarlyRejectionAndWarmStartKeepTheExhaustiveChoice) {
