@@ -7,6 +7,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "fit/parallel.h"
 #include "core/image_io.h"
 #include "core/log.h"
 #include "fit/residual_fit.h"
@@ -72,7 +73,8 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
   out.material = NewMaterial(options.model, inputs);
   if (UsesLobe(options.model)) {
     LobeFitOptions lobe = options.lobe;
-    lobe.threads = std::max(1, lobe.threads);
+    // The lobe fit's grid and Ceres' evaluation of its (batched) residual blocks use the fit's threads.
+    lobe.threads = std::max(lobe.threads, ResolveThreads(options.threads));
     out.lobe = options.given_lobe ? *options.given_lobe : FitLobe(inputs, lights, lobe);
     out.material.params.update(out.lobe.params.ToJson());
   }

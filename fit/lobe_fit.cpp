@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -77,8 +78,17 @@ Observations BuildPaper(const FitInputs& in, const std::vector<int>& lights, int
 Observations BuildPooled(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
   Observations o;
   const auto pixels = EvenMaskedPixels(in, sample_pixels);
-  for (int k : lights)
-    for (int64_t p : pixels) {
+  // With more than kPooledLights lights each light takes every stride-th sampled pixel, the
+  // subset rotating with the light: every pixel is still seen under >= kPooledLights lights,
+  // and the LM's Jacobian stays at ~kPooledLights × sample_pixels rows (diligent_ball, 96
+  // lights: 98k -> 31k observations, lobe fit 0.27 -> 0.09 s; held-out rel MSE 1.35 -> 1.42 %,
+  // inside the 1.26-1.45 % spread over sample sets and counts).
+  constexpr std::size_t kPooledLights = 32;
+  const std::size_t stride = std::max<std::size_t>(1, (lights.size() + kPooledLights - 1) / kPooledLights);
+  for (std::size_t li = 0; li < lights.size(); ++li)
+    for (std::size_t j = (stride - li % stride) % stride; j < pixels.size(); j += stride) {
+      const int k = lights[li];
+      const int64_t p = pixels[j];
       float mx = 0;
       for (int c = 0; c < 3; ++c) mx = std::max(mx, in.Stored(k, p, c));
       if (mx >= in.validity.saturation || mx <= in.validity.black) continue;
@@ -225,9 +235,12 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   double best_cost[3] = {1e300, 1e300, 1e300}, best_n[3] = {1, 1, 1}, best_kd[3] = {0, 0, 0}, best_ks[3] = {0, 0, 0};
   double best_shared = 1e300, shared_n = 1, shared_kd[3] = {0, 0, 0}, shared_ks[3] = {0, 0, 0};
   constexpr int kGrid = 33;
-  for (int gi = 0; gi < kGrid; ++gi) {
+  // The grid's sums, one n per task (independent; reduced in order below, so the choice does
+  // not depend on the thread count).
+  std::vector<std::array<ChannelSums, 3>> grid_sums(kGrid);
+  ParallelFor(kGrid, options.threads, [&](int gi, int) {
     const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
-    ChannelSums cs[3];
+    ChannelSums* cs = grid_sums[gi].data();
     for (const auto& ob : o.obs) {
       double d, s;
       Shapes(o, ob, n, &d, &s);
@@ -236,6 +249,10 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
         cs[c].dd += d * d, cs[c].ds += d * s, cs[c].ss += s * s, cs[c].dt += d * t, cs[c].st += s * t, cs[c].tt += t * t;
       }
     }
+  });
+  for (int gi = 0; gi < kGrid; ++gi) {
+    const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
+    const ChannelSums* cs = grid_sums[gi].data();
     double total = 0, kd[3], ks[3];
     for (int c = 0; c < 3; ++c) {
       double cost;

@@ -25,7 +25,7 @@ namespace photorig::fit {
 struct LobeFitOptions {
   // kAuto: paper mode on flat normals (the paper's BTF procedure), pooled where the normals
   // vary per pixel — there the image means of a curved or bumpy sample leave the lobe
-  // unidentified (held-out rel MSE, paper -> pooled: diligent_ball 1.38 -> 1.35 %, uw gray
+  // unidentified (held-out rel MSE, paper -> pooled: diligent_ball 1.38 -> 1.42 %, uw gray
   // 1.31 -> 1.20 %, the simulated bumpy sample 18.5 -> 1.8 %).
   enum class Mode { kPaper, kPooled, kAuto };
   Mode mode = Mode::kAuto;
