@@ -84,6 +84,19 @@ void Remap(const T* in, int in_channels, T* out, int out_channels, std::size_t p
 // again (about twice libpng's own time, measured on diligent_ball), and cannot stop after the
 // last row wanted. libpng reports errors by longjmp: every libpng call sits in a method whose
 // only locals are trivial, and C++ objects live outside them.
+// libpng's error and warning callbacks, shared by the reader and the writer: the message is
+// kept for the caller (libpng's error pointer is the sink), then longjmp back to the setjmp.
+struct PngErrorSink {
+  explicit PngErrorSink(const char* initial) { std::snprintf(message, sizeof(message), "%s", initial); }
+  static void OnError(png_structp png, png_const_charp text) {
+    auto* self = static_cast<PngErrorSink*>(png_get_error_ptr(png));
+    std::snprintf(self->message, sizeof(self->message), "%s", text);
+    longjmp(png_jmpbuf(png), 1);
+  }
+  static void OnWarning(png_structp, png_const_charp) {}
+  char message[256];
+};
+
 class PngRows {
  public:
   PngRows() = default;
@@ -102,7 +115,8 @@ class PngRows {
     std::setvbuf(file_, nullptr, _IOFBF, 1 << 16);
     unsigned char sig[8];
     if (std::fread(sig, 1, 8, file_) != 8 || png_sig_cmp(sig, 0, 8) != 0) return false;
-    png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, this, &PngRows::OnError, &PngRows::OnWarning);
+    png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, &error_, &PngErrorSink::OnError,
+                                  &PngErrorSink::OnWarning);
     if (!png_) return false;
     info_ = png_create_info_struct(png_);
     if (!info_) return false;
@@ -133,7 +147,7 @@ class PngRows {
   int height() const { return height_; }
   int bits() const { return bits_; }
   int channels() const { return channels_; }
-  const char* error() const { return error_; }
+  const char* error() const { return error_.message; }
   // The text chunks before the image data (key, text), as OIIO reports them as metadata.
   const std::vector<std::pair<std::string, std::string>>& text() const { return text_; }
 
@@ -145,19 +159,12 @@ class PngRows {
   }
 
  private:
-  static void OnError(png_structp png, png_const_charp message) {
-    auto* self = static_cast<PngRows*>(png_get_error_ptr(png));
-    std::snprintf(self->error_, sizeof(self->error_), "%s", message);
-    longjmp(png_jmpbuf(png), 1);
-  }
-  static void OnWarning(png_structp, png_const_charp) {}
-
   std::FILE* file_ = nullptr;
   png_structp png_ = nullptr;
   png_infop info_ = nullptr;
   int width_ = 0, height_ = 0, bits_ = 0, channels_ = 0;
   std::vector<std::pair<std::string, std::string>> text_;
-  char error_[256] = "unknown libpng error";
+  PngErrorSink error_{"unknown libpng error"};
 };
 
 // A whole-file PNG decoder for the stack's hot path (ReadImageRowsInto): the file read at
@@ -324,7 +331,8 @@ class PngWriter {
              png_text* texts, int text_count) {
     file_ = std::fopen(path, "wb");
     if (!file_) return false;
-    png_ = png_create_write_struct(PNG_LIBPNG_VER_STRING, this, &PngWriter::OnError, &PngWriter::OnWarning);
+    png_ = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error_, &PngErrorSink::OnError,
+                                   &PngErrorSink::OnWarning);
     if (!png_) return false;
     info_ = png_create_info_struct(png_);
     if (!info_) return false;
@@ -357,20 +365,13 @@ class PngWriter {
     file_ = nullptr;
     return ok && closed;
   }
-  const char* error() const { return error_; }
+  const char* error() const { return error_.message; }
 
  private:
-  static void OnError(png_structp png, png_const_charp message) {
-    auto* self = static_cast<PngWriter*>(png_get_error_ptr(png));
-    std::snprintf(self->error_, sizeof(self->error_), "%s", message);
-    longjmp(png_jmpbuf(png), 1);
-  }
-  static void OnWarning(png_structp, png_const_charp) {}
-
   std::FILE* file_ = nullptr;
   png_structp png_ = nullptr;
   png_infop info_ = nullptr;
-  char error_[256] = "write error";
+  PngErrorSink error_{"write error"};
 };
 
 }  // namespace
