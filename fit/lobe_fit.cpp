@@ -297,19 +297,21 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
       }
     }
   }
-  for (std::size_t i = 0; i < (batched ? 0 : o.obs.size()); ++i) {
-    const Observation& ob = o.obs[i];
-    ceres::LossFunction* loss = nullptr;
-    if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
-    if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
-    if (np == 1) {
-      auto* f = new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<1>, 3, 3, 3, 1>(f), loss, kd, ks, u);
-    } else {
-      auto* f = new LobeCost<3>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<3>, 3, 3, 3, 3>(f), loss, kd, ks, u);
+  if (!batched) {
+    for (const Observation& ob : o.obs) {
+      ceres::LossFunction* loss = nullptr;
+      if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
+      if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
+      if (np == 1) {
+        auto* f = new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<1>, 3, 3, 3, 1>(f), loss, kd, ks, u);
+      } else {
+        auto* f = new LobeCost<3>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<3>, 3, 3, 3, 3>(f), loss, kd, ks, u);
+      }
     }
   }
+
   for (int c = 0; c < 3; ++c) {
     problem.SetParameterLowerBound(kd, c, 0.0);
     problem.SetParameterLowerBound(ks, c, 0.0);
@@ -360,8 +362,9 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   const bool bic_fails = options.information_criterion && mode == LobeFitOptions::Mode::kPooled &&
                          full_cost > 0 && cost0 > 0 &&
                          m * std::log(cost0 / full_cost) <= k * std::log(m);
-  const bool drop = !finite || cost0 - full_cost <= options.drop_cost_fraction * energy ||
-                    std::max({ks[0], ks[1], ks[2]}) <= 1e-9 || bic_fails;
+  const bool ks_zero =
+      cost0 - full_cost <= options.drop_cost_fraction * energy || std::max({ks[0], ks[1], ks[2]}) <= 1e-9;
+  const bool drop = !finite || ks_zero || bic_fails;
   if (drop) {
     for (int c = 0; c < 3; ++c) p.kd[c] = kd0[c], p.ks[c] = 0.0, p.n[c] = 1.0;
     p.lobe = false;
@@ -369,7 +372,7 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
     const double gain = cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0;
     if (!finite) {
       note << "lobe dropped: LM returned non-finite parameters";
-    } else if (cost0 - full_cost <= options.drop_cost_fraction * energy || std::max({ks[0], ks[1], ks[2]}) <= 1e-9) {
+    } else if (ks_zero) {
       note << "lobe dropped: ks -> 0 (the lobe explains " << (energy > 0 ? 100.0 * (cost0 - full_cost) / energy : 0.0)
            << "% of the data energy < " << 100.0 * options.drop_cost_fraction << "%)";
     } else {
