@@ -8,6 +8,13 @@ set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# ccache, where installed, makes rebuilds and extra build trees cheap (PHOTORIG_CCACHE=OFF to skip).
+option(PHOTORIG_CCACHE "Compile through ccache when it is installed" ON)
+find_program(PHOTORIG_CCACHE_PROGRAM ccache)
+if(PHOTORIG_CCACHE AND PHOTORIG_CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_C_COMPILER_LAUNCHER ${PHOTORIG_CCACHE_PROGRAM})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${PHOTORIG_CCACHE_PROGRAM})
+endif()
 
 option(PHOTORIG_WERROR "Treat warnings as errors (CI turns this on)" OFF)
 option(PHOTORIG_BUILD_TESTS "Build the test suite" ON)

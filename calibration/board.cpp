@@ -38,10 +38,14 @@ struct FamilyCodes {
 FamilyCodes LoadFamily(const std::string& name) {
   apriltag_family_t* (*create)() = nullptr;
   void (*destroy)(apriltag_family_t*) = nullptr;
-  if (name == "tag36h11") create = tag36h11_create, destroy = tag36h11_destroy;
-  else if (name == "tag25h9") create = tag25h9_create, destroy = tag25h9_destroy;
-  else if (name == "tag16h5") create = tag16h5_create, destroy = tag16h5_destroy;
-  else if (name == "tagStandard41h12") create = tagStandard41h12_create, destroy = tagStandard41h12_destroy;
+  if (name == "tag36h11")
+    create = tag36h11_create, destroy = tag36h11_destroy;
+  else if (name == "tag25h9")
+    create = tag25h9_create, destroy = tag25h9_destroy;
+  else if (name == "tag16h5")
+    create = tag16h5_create, destroy = tag16h5_destroy;
+  else if (name == "tagStandard41h12")
+    create = tagStandard41h12_create, destroy = tagStandard41h12_destroy;
   PHOTORIG_CHECK(create != nullptr);
   apriltag_family_t* fam = create();
   FamilyCodes codes;
@@ -90,7 +94,8 @@ bool TagBoard::IsValid(std::string* why) const {
       return Fail(why, "tags[" + std::to_string(i) + "].id: " + std::to_string(tags[i].id) + " is not in [0, " +
                            std::to_string(ncodes - 1) + "]");
     for (std::size_t j = 0; j < i; ++j)
-      if (tags[j].id == tags[i].id) return Fail(why, "tags[" + std::to_string(i) + "].id: duplicate id " + std::to_string(tags[i].id));
+      if (tags[j].id == tags[i].id)
+        return Fail(why, "tags[" + std::to_string(i) + "].id: duplicate id " + std::to_string(tags[i].id));
   }
   return true;
 }
@@ -131,7 +136,8 @@ bool GridBoardOptions::IsValid(std::string* why) const {
   if (cols < 1 || cols > 100) return Fail(why, "cols: " + std::to_string(cols) + " is not in [1, 100]");
   if (!(tag_size_mm > 0 && tag_size_mm <= 1000)) return Fail(why, "tag_size_mm: must be in (0, 1000]");
   if (!(spacing_mm >= tag_size_mm / 4 && spacing_mm <= 1000))
-    return Fail(why, "spacing_mm: " + std::to_string(spacing_mm) + " must be in [tag_size/4, 1000] (room for the white border)");
+    return Fail(why, "spacing_mm: " + std::to_string(spacing_mm) +
+                         " must be in [tag_size/4, 1000] (room for the white border)");
   if (first_id < 0 || first_id + rows * cols > Codes(family).ncodes)
     return Fail(why, "first_id: ids " + std::to_string(first_id) + ".." + std::to_string(first_id + rows * cols - 1) +
                          " exceed the family's " + std::to_string(Codes(family).ncodes) + " codes");
@@ -185,7 +191,8 @@ std::optional<TagBoard> BoardFromRig(const rigconfig::Rig& rig, bool apply_hole)
     std::vector<BoardTag> kept;
     for (const BoardTag& t : b.tags) {
       const Eigen::Vector2d d = (t.centre_mm - rig.sample.centre_mm).cwiseAbs();
-      if (d.x() < rig.sample.size_mm.x() / 2 + half_printed && d.y() < rig.sample.size_mm.y() / 2 + half_printed) continue;
+      if (d.x() < rig.sample.size_mm.x() / 2 + half_printed && d.y() < rig.sample.size_mm.y() / 2 + half_printed)
+        continue;
       kept.push_back(t);
     }
     b.tags = kept;
@@ -199,7 +206,8 @@ void WriteBoard(const std::filesystem::path& path, const TagBoard& board) {
   j["family"] = board.family;
   j["tag_size_mm"] = board.tag_size_mm;
   auto& tags = j["tags"] = nlohmann::json::array();
-  for (const BoardTag& t : board.tags) tags.push_back({{"id", t.id}, {"centre_mm", {t.centre_mm.x(), t.centre_mm.y()}}});
+  for (const BoardTag& t : board.tags)
+    tags.push_back({{"id", t.id}, {"centre_mm", {t.centre_mm.x(), t.centre_mm.y()}}});
   core::WriteFileAtomic(path, j.dump(2) + "\n");
 }
 
@@ -305,8 +313,8 @@ BoardFiles WritePrintableBoard(const std::filesystem::path& stem, const TagBoard
   std::ostringstream s;
   s.precision(6);
   s << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-    << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "mm\" height=\"" << height << "mm\" viewBox=\"0 0 "
-    << width << " " << height << "\">\n"
+    << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "mm\" height=\"" << height
+    << "mm\" viewBox=\"0 0 " << width << " " << height << "\">\n"
     << "<!-- photorig " << board.family << " board, tag size " << board.tag_size_mm
     << " mm (black square). Print at 100% scale. Definition: " << files.json.filename().string() << " -->\n"
     << "<rect x=\"0\" y=\"0\" width=\"" << width << "\" height=\"" << height << "\" fill=\"white\"/>\n";

@@ -46,11 +46,11 @@ struct TagBoard {
 // of that size, e.g. the sample) are left out.
 struct GridBoardOptions {
   std::string family = "tag36h11";
-  int rows = 6;                 // [1, 100]
-  int cols = 8;                 // [1, 100]
-  double tag_size_mm = 20;      // (0, 1000]
-  double spacing_mm = 5;        // gap between black squares, ≥ tag_size / 4 (room for the white border)
-  int first_id = 0;             // ≥ 0
+  int rows = 6;             // [1, 100]
+  int cols = 8;             // [1, 100]
+  double tag_size_mm = 20;  // (0, 1000]
+  double spacing_mm = 5;    // gap between black squares, ≥ tag_size / 4 (room for the white border)
+  int first_id = 0;         // ≥ 0
   Eigen::Vector2d centre_mm = Eigen::Vector2d::Zero();
   Eigen::Vector2d hole_mm = Eigen::Vector2d::Zero();  // (0, 0) = no hole
 
@@ -78,8 +78,8 @@ struct Chessboard {
 
 // A printable rendering: white paper, black tags, `margin_mm` around the tags.
 struct BoardRenderOptions {
-  double dpi = 300;         // dots per inch, [30, 2400]
-  double margin_mm = 10;    // ≥ 0
+  double dpi = 300;       // dots per inch, [30, 2400]
+  double margin_mm = 10;  // ≥ 0
   bool IsValid(std::string* why) const;
 };
 struct BoardRendering {

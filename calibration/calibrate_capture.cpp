@@ -63,8 +63,8 @@ std::vector<std::pair<std::string, Eigen::Vector3d>> LpDirections(const core::Ca
                                                                   const std::vector<std::string>& files,
                                                                   const std::vector<int>& ids) {
   std::vector<std::pair<std::string, Eigen::Vector3d>> out;
-  const Eigen::Matrix3d cam_from_sample =
-      c.camera ? Eigen::Matrix3d(c.camera->cam_from_sample.linear()) : Eigen::Matrix3d(Eigen::Vector3d(1, -1, -1).asDiagonal());
+  const Eigen::Matrix3d cam_from_sample = c.camera ? Eigen::Matrix3d(c.camera->cam_from_sample.linear())
+                                                   : Eigen::Matrix3d(Eigen::Vector3d(1, -1, -1).asDiagonal());
   for (std::size_t i = 0; i < files.size(); ++i) {
     for (const auto& led : c.leds) {
       if (led.id != ids[i]) continue;
@@ -154,9 +154,10 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
       s.intrinsics.intrinsics = guess;
       s.intrinsics.message = "the rig's intrinsics_guess";
       s.intrinsics.model_reason = "fewer than 3 board views: intrinsics not estimated";
-      s.notes.push_back("intrinsics: the rig's intrinsics_guess (" + std::to_string(views.size()) +
-                        " board view(s); at least 3 at different tilts are needed to estimate them: "
-                        "board_view frames, --intrinsics-from, --intrinsics-images or `photorig calibrate intrinsics`)");
+      s.notes.push_back(
+          "intrinsics: the rig's intrinsics_guess (" + std::to_string(views.size()) +
+          " board view(s); at least 3 at different tilts are needed to estimate them: "
+          "board_view frames, --intrinsics-from, --intrinsics-images or `photorig calibrate intrinsics`)");
     } else {
       IntrinsicsOptions io = o.intrinsics_options;
       io.guess = guess;
@@ -172,7 +173,8 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   // --- pose -------------------------------------------------------------------------------
   s.pose = EstimatePose(board_view, intrinsics, o.pose);
   if (!s.pose.usable) {
-    s.message = "no pose from the board frame: " + s.pose.message + " (" + std::to_string(s.tags_found) + " tags found)";
+    s.message =
+        "no pose from the board frame: " + s.pose.message + " (" + std::to_string(s.tags_found) + " tags found)";
     return s;
   }
   core::CameraGeometry camera{intrinsics, s.pose.cam_from_sample};
@@ -209,8 +211,9 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
           << outline.rejected << " dropped, rms " << outline.rms_px << " px), " << shift_rad * intrinsics.fx
           << " px from the pose's prediction";
       } else {
-        n << "sphere " << si << ": placed by the pose only (outline: "
-          << (outline.ok ? "too far from the prediction" : outline.note) << ")";
+        n << "sphere " << si
+          << ": placed by the pose only (outline: " << (outline.ok ? "too far from the prediction" : outline.note)
+          << ")";
       }
       s.notes.push_back(n.str());
     }
@@ -233,7 +236,8 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
         continue;
       }
       highlights.push_back({static_cast<int>(k), static_cast<int>(si), h.pixel,
-                            ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px), h.confidence});
+                            ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px),
+                            h.confidence});
     }
   }
   // The spheres' centres refined jointly from all their reflections (calibration/sphere_refine.h).
@@ -333,11 +337,13 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
       }
     }
     s.notes.push_back("intensities from " + reference + " (" + std::to_string(in.pixels.size()) + " pixels)");
-    core::LightSet lights = cal.Lights([&] {
-      std::vector<int> ids;
-      for (const auto& lf : light_frames) ids.push_back(lf.led);
-      return ids;
-    }(), capture_json);
+    core::LightSet lights = cal.Lights(
+        [&] {
+          std::vector<int> ids;
+          for (const auto& lf : light_frames) ids.push_back(lf.led);
+          return ids;
+        }(),
+        capture_json);
     std::vector<const core::Image*> ptrs;
     for (const auto& im : images) ptrs.push_back(&im);
     if (!in.pixels.empty()) {
@@ -386,29 +392,31 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   }
   nlohmann::json views = nlohmann::json::array();
   for (std::size_t i = 0; i < s.intrinsics.view_names.size(); ++i)
-    views.push_back({{"name", s.intrinsics.view_names[i]}, {"rms_px", s.intrinsics.view_rms_px[i]},
+    views.push_back({{"name", s.intrinsics.view_names[i]},
+                     {"rms_px", s.intrinsics.view_rms_px[i]},
                      {"kept", static_cast<bool>(s.intrinsics.view_kept[i])}});
-  cal.errors = {{"intrinsics", {{"rms_px", s.intrinsics.rms_px},
-                                {"model_reason", s.intrinsics.model_reason},
-                                {"views", views}}},
-                {"pose", {{"rms_px", s.pose.rms_px},
-                          {"points", s.pose.points_used},
-                          {"rotation_sigma_deg", s.pose.rotation_sigma_deg},
-                          {"translation_sigma_mm", s.pose.translation_sigma_mm}}},
-                {"light_model", {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
-                                 {"near_reduced_chi2", s.light_model.near_reduced_chi2},
-                                 {"directional_rms_deg", s.light_model.directional_rms_deg},
-                                 {"near_rms_deg", s.light_model.near_rms_deg}}},
-                {"leds", led_errors},
-                {"notes", s.notes}};
+  cal.errors = {
+      {"intrinsics", {{"rms_px", s.intrinsics.rms_px}, {"model_reason", s.intrinsics.model_reason}, {"views", views}}},
+      {"pose",
+       {{"rms_px", s.pose.rms_px},
+        {"points", s.pose.points_used},
+        {"rotation_sigma_deg", s.pose.rotation_sigma_deg},
+        {"translation_sigma_mm", s.pose.translation_sigma_mm}}},
+      {"light_model",
+       {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
+        {"near_reduced_chi2", s.light_model.near_reduced_chi2},
+        {"directional_rms_deg", s.light_model.directional_rms_deg},
+        {"near_rms_deg", s.light_model.near_rms_deg}}},
+      {"leds", led_errors},
+      {"notes", s.notes}};
   fs::create_directories(out.parent_path().empty() ? fs::path(".") : out.parent_path());
   core::WriteCalibration(out, cal);
   s.calibration_file = out;
   if (!o.lp_output.empty()) {
     std::vector<core::LpEntry> entries;
     for (std::size_t k = 0; k < light_frames.size(); ++k) {
-      const fs::path rel = fs::relative(light_frames[k].file, o.lp_output.parent_path().empty() ? fs::path(".")
-                                                                                                 : o.lp_output.parent_path());
+      const fs::path rel = fs::relative(light_frames[k].file,
+                                        o.lp_output.parent_path().empty() ? fs::path(".") : o.lp_output.parent_path());
       const Eigen::Vector3d d = ImageAlignedFromCam(camera.cam_from_sample.linear() * cal.leds[k].direction_in_sample);
       entries.push_back({rel.string(), d.normalized(), 0});
     }

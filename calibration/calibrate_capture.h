@@ -23,25 +23,25 @@
 namespace photorig::calibration {
 
 struct CalibrateCaptureOptions {
-  std::filesystem::path output;            // calibration.json path; empty = beside capture.json
-  std::filesystem::path board_file;        // board definition; empty = the rig's board
+  std::filesystem::path output;                          // calibration.json path; empty = beside capture.json
+  std::filesystem::path board_file;                      // board definition; empty = the rig's board
   std::vector<std::filesystem::path> intrinsics_images;  // extra board views for the intrinsics
   // Other capture sets whose "board_view" frames (hand-held board views) join the
   // intrinsics views — e.g. an intrinsics session captured once per lens. The capture set's
   // own "board_view" frames are always used.
   std::vector<std::filesystem::path> intrinsics_captures;
-  std::optional<core::CameraIntrinsics> intrinsics;       // given intrinsics (skips estimation)
-  std::filesystem::path lp_output;         // also write an .lp (image-aligned frame); empty = no
-  std::filesystem::path report_dir;        // empty = <output dir>/calibration-report
+  std::optional<core::CameraIntrinsics> intrinsics;  // given intrinsics (skips estimation)
+  std::filesystem::path lp_output;                   // also write an .lp (image-aligned frame); empty = no
+  std::filesystem::path report_dir;                  // empty = <output dir>/calibration-report
   bool write_report = true;
-  std::string force_light_model;           // "", "directional" or "point"
+  std::string force_light_model;  // "", "directional" or "point"
   // Diffuse reference for the per-LED intensities: "board" (the board's white paper around
   // the sample), "sample" (the sample's robust median, which lends part of a glossy sample's
   // lobe to the LEDs whose mirror direction falls on it) or "auto" (the board when at least
   // 500 paper pixels are in view, else the sample).
   std::string intensity_reference = "auto";
-  double highlight_sigma_px = 0.1;         // assumed 1σ of a highlight position, pixels, > 0
-  double min_confidence = 0.2;             // highlights below this are not used, [0, 1]
+  double highlight_sigma_px = 0.1;  // assumed 1σ of a highlight position, pixels, > 0
+  double min_confidence = 0.2;      // highlights below this are not used, [0, 1]
   TagDetectorOptions tags;
   IntrinsicsOptions intrinsics_options;
   PoseOptions pose;
@@ -71,8 +71,8 @@ struct CalibrateCaptureSummary {
   PoseSummary pose;
   LightModelChoice light_model;
   SphereRefineSummary sphere_refine;  // not run unless refine_spheres and two or more spheres
-  int tags_found = 0;                // on the board frame (the sample plane)
-  int board_views = 0;               // intrinsics views given (board_view frames, images, the board frame)
+  int tags_found = 0;                 // on the board frame (the sample plane)
+  int board_views = 0;                // intrinsics views given (board_view frames, images, the board frame)
   int highlights_used = 0;
   int highlights_missing = 0;
   std::vector<std::string> notes;

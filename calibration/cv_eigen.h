@@ -21,7 +21,8 @@ inline std::vector<cv::Point2f> ToCv2f(const std::vector<Eigen::Vector2d>& v) {
 inline std::vector<cv::Point3f> ToCv3f(const std::vector<Eigen::Vector3d>& v) {
   std::vector<cv::Point3f> o;
   o.reserve(v.size());
-  for (const auto& p : v) o.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
+  for (const auto& p : v)
+    o.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
   return o;
 }
 inline std::vector<cv::Point2d> ToCv2d(const std::vector<Eigen::Vector2d>& v) {

@@ -1,5 +1,4 @@
 #include "calibration/intrinsics.h"
-#include "calibration/format.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,6 +8,7 @@
 #include <sstream>
 
 #include "calibration/cv_eigen.h"
+#include "calibration/format.h"
 #include "core/error.h"
 #include "core/log.h"
 
@@ -164,7 +164,8 @@ std::optional<ViewObservations> DetectChessboard(const GreyImage& grey, const Ch
 bool IntrinsicsOptions::IsValid(std::string* why) const {
   if (models.empty() && force_model.empty()) return Fail(why, "models: list at least one distortion model");
   for (const auto& m : models)
-    if (DistortionCoefficientCount(m) < 0) return Fail(why, "models: unknown model '" + m + "' (none, radial2, radial3, brown5, rational8)");
+    if (DistortionCoefficientCount(m) < 0)
+      return Fail(why, "models: unknown model '" + m + "' (none, radial2, radial3, brown5, rational8)");
   if (!force_model.empty() && DistortionCoefficientCount(force_model) < 0)
     return Fail(why, "force_model: unknown model '" + force_model + "'");
   if (!(reject_factor > 1)) return Fail(why, "reject_factor: must be > 1");
@@ -248,7 +249,8 @@ IntrinsicsSummary CalibrateIntrinsics(const std::vector<ViewObservations>& views
       int count = 0;
       for (int f = 0; f < folds; ++f) {
         std::vector<int> train, test;
-        for (std::size_t j = 0; j < kept.size(); ++j) (static_cast<int>(j) % folds == f ? test : train).push_back(kept[j]);
+        for (std::size_t j = 0; j < kept.size(); ++j)
+          (static_cast<int>(j) % folds == f ? test : train).push_back(kept[j]);
         const CalibResult fr = RunCalibration(views, train, width, height, m, o);
         for (int t : test) {
           cv::Mat rvec, tvec;
@@ -297,7 +299,8 @@ IntrinsicsSummary CalibrateIntrinsics(const std::vector<ViewObservations>& views
     s.model_reason = "Distortion model '" + chosen + "' " +
                      (o.force_model.empty() ? (few ? "(fewer than 3 views: distortion is not identifiable)"
                                                    : "(too few views to compare models on held-out views)")
-                                            : "(forced)") + ".";
+                                            : "(forced)") +
+                     ".";
   }
   r = RunCalibration(views, kept, width, height, chosen, o);
   s.intrinsics = r.intr;

@@ -17,9 +17,9 @@ namespace photorig::calibration {
 
 // 2D–3D correspondences of one view of a planar target (object z = 0, mm).
 struct ViewObservations {
-  std::string name;                       // image file or label, for reports
-  std::vector<Eigen::Vector2d> image_px;  // pixels
-  std::vector<Eigen::Vector3d> object_mm; // board frame
+  std::string name;                        // image file or label, for reports
+  std::vector<Eigen::Vector2d> image_px;   // pixels
+  std::vector<Eigen::Vector3d> object_mm;  // board frame
   int size() const { return static_cast<int>(image_px.size()); }
 };
 
@@ -49,8 +49,8 @@ struct IntrinsicsOptions {
   bool fix_aspect_ratio = false;
   // Views whose RMS reprojection error exceeds max(reject_factor × median, reject_min_px)
   // are dropped (one at a time, worst first, recalibrating each time).
-  double reject_factor = 3.0;     // > 1
-  double reject_min_px = 2.0;     // > 0 (a view must be clearly broken, not merely noisier)
+  double reject_factor = 3.0;  // > 1
+  double reject_min_px = 2.0;  // > 0 (a view must be clearly broken, not merely noisier)
   // Views needed after rejection, ≥ 1 (one view works only with an initial guess).
   int min_views = 3;
   // Points per view, ≥ 4.
@@ -78,13 +78,13 @@ struct IntrinsicsSummary {
   bool usable = false;
   std::string message = "not run";
   core::CameraIntrinsics intrinsics;
-  double rms_px = 0;                       // overall RMS reprojection error, kept views
-  std::vector<std::string> view_names;     // all views given
-  std::vector<double> view_rms_px;         // per view (rejected views: against the final model)
+  double rms_px = 0;                    // overall RMS reprojection error, kept views
+  std::vector<std::string> view_names;  // all views given
+  std::vector<double> view_rms_px;      // per view (rejected views: against the final model)
   std::vector<bool> view_kept;
   std::vector<Eigen::Isometry3d> cam_from_board;  // per view (identity when rejected)
   std::vector<ModelScore> scores;
-  std::string model_reason;                // why this distortion model
+  std::string model_reason;  // why this distortion model
 
   std::string BriefReport() const;
 };

@@ -1,10 +1,10 @@
 #include "calibration/lights.h"
-#include "calibration/format.h"
 
 #include <Eigen/Dense>
 #include <cmath>
 #include <sstream>
 
+#include "calibration/format.h"
 #include "core/error.h"
 
 namespace photorig::calibration {
@@ -114,8 +114,9 @@ LightModelChoice ChooseLightModel(const std::vector<std::vector<LightRay>>& rays
   }
   if (c.leds_compared == 0) {
     c.model = core::LightModel::kDirectional;
-    c.reason = "directional: no LED was seen from two or more distinct points (one sphere), so near-light "
-               "positions are not observable";
+    c.reason =
+        "directional: no LED was seen from two or more distinct points (one sphere), so near-light "
+        "positions are not observable";
     return c;
   }
   c.directional_reduced_chi2 = chi_dir / std::max(1, dof_dir);
@@ -126,11 +127,13 @@ LightModelChoice ChooseLightModel(const std::vector<std::vector<LightRay>>& rays
   const bool near_better = c.near_reduced_chi2 * o.min_chi2_ratio <= c.directional_reduced_chi2;
   std::ostringstream s;
   s << "over " << c.leds_compared << " LEDs seen from several points: one direction per LED leaves "
-    << Fmt(c.directional_rms_deg, 3) << "° rms (reduced χ² " << Fmt(c.directional_reduced_chi2) << "), one position per LED "
-    << Fmt(c.near_rms_deg, 3) << "° rms (reduced χ² " << Fmt(c.near_reduced_chi2) << ") against the highlights' noise";
+    << Fmt(c.directional_rms_deg, 3) << "° rms (reduced χ² " << Fmt(c.directional_reduced_chi2)
+    << "), one position per LED " << Fmt(c.near_rms_deg, 3) << "° rms (reduced χ² " << Fmt(c.near_reduced_chi2)
+    << ") against the highlights' noise";
   if (!dir_ok && near_better) {
     c.model = core::LightModel::kPoint;
-    c.reason = "near (point) lights: " + s.str() + "; the directional model does not explain the measurements within their noise";
+    c.reason = "near (point) lights: " + s.str() +
+               "; the directional model does not explain the measurements within their noise";
   } else {
     c.model = core::LightModel::kDirectional;
     c.reason = "directional: " + s.str() +

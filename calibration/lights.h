@@ -16,18 +16,18 @@ namespace photorig::calibration {
 
 // One reflected ray toward an LED, sample frame: from the highlight's surface point.
 struct LightRay {
-  Eigen::Vector3d origin_mm = Eigen::Vector3d::Zero();  // where the ray leaves (the sphere surface)
-  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ(); // unit, toward the LED
-  double sigma_rad = 1e-3;                              // angular 1σ of the direction, > 0
-  double weight = 1.0;                                  // e.g. the highlight's confidence, (0, 1]
+  Eigen::Vector3d origin_mm = Eigen::Vector3d::Zero();   // where the ray leaves (the sphere surface)
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  // unit, toward the LED
+  double sigma_rad = 1e-3;                               // angular 1σ of the direction, > 0
+  double weight = 1.0;                                   // e.g. the highlight's confidence, (0, 1]
 };
 
 struct NearLightEstimate {
   bool ok = false;
   Eigen::Vector3d position_mm = Eigen::Vector3d::Zero();
-  double sigma_mm = 0;        // 1σ along the worst-determined axis (usually the depth)
-  double rms_angle_deg = 0;   // angles between the rays and the directions to the estimate
-  double chi2 = 0;            // Σ (angle / σ)² over rays (2 per ray, minus 3)
+  double sigma_mm = 0;       // 1σ along the worst-determined axis (usually the depth)
+  double rms_angle_deg = 0;  // angles between the rays and the directions to the estimate
+  double chi2 = 0;           // Σ (angle / σ)² over rays (2 per ray, minus 3)
   int rays = 0;
 };
 
@@ -44,7 +44,7 @@ struct LightModelOptions {
   // A model "explains the measurements" when its reduced χ² (with the rays' σ) is below this.
   double max_reduced_chi2 = 2.0;  // > 0
   // The near model must lower χ² by at least this factor to be chosen over directional.
-  double min_chi2_ratio = 2.0;    // ≥ 1
+  double min_chi2_ratio = 2.0;  // ≥ 1
   // For lights from positions only (the rig, no measurements): near is chosen when the
   // direction to an LED varies over the sample by more than this, degrees.
   double max_direction_spread_deg = 0.5;  // > 0

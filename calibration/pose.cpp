@@ -2,9 +2,9 @@
 
 #include <cmath>
 #include <cstdint>
-#include <vector>
 #include <opencv2/calib3d.hpp>
 #include <sstream>
+#include <vector>
 
 #include "calibration/cv_eigen.h"
 #include "core/error.h"
@@ -75,7 +75,8 @@ PoseSummary EstimatePose(const ViewObservations& view, const core::CameraIntrins
       cv::projectPoints(internal::ToCv3d(view.object_mm), rvec, tvec, k, d, proj);
       std::vector<int> inliers;
       for (int i = 0; i < view.size(); ++i)
-        if (std::hypot(proj[i].x - view.image_px[i].x(), proj[i].y - view.image_px[i].y()) <= o.outlier_px) inliers.push_back(i);
+        if (std::hypot(proj[i].x - view.image_px[i].x(), proj[i].y - view.image_px[i].y()) <= o.outlier_px)
+          inliers.push_back(i);
       if (inliers.size() == use.size()) break;
       use = inliers;
     }
@@ -96,7 +97,8 @@ PoseSummary EstimatePose(const ViewObservations& view, const core::CameraIntrins
   cv::Mat jac;
   cv::projectPoints(obj, rvec, tvec, k, d, proj, jac);
   double se = 0;
-  for (std::size_t i = 0; i < obj.size(); ++i) se += std::pow(proj[i].x - img[i].x, 2) + std::pow(proj[i].y - img[i].y, 2);
+  for (std::size_t i = 0; i < obj.size(); ++i)
+    se += std::pow(proj[i].x - img[i].x, 2) + std::pow(proj[i].y - img[i].y, 2);
   s.points_used = static_cast<int>(obj.size());
   s.points_rejected = view.size() - s.points_used;
   s.rms_px = std::sqrt(se / obj.size());

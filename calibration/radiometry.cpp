@@ -155,8 +155,9 @@ IntensityInput BoardPaperPixels(const core::CameraGeometry& camera, const TagBoa
     if (std::abs(p.x() - hole_centre_mm.x()) < hole_size_mm.x() / 2 + margin_mm &&
         std::abs(p.y() - hole_centre_mm.y()) < hole_size_mm.y() / 2 + margin_mm)
       return false;
-    for (const Eigen::Vector2d& d : {Eigen::Vector2d(0, 0), Eigen::Vector2d(margin_mm, 0), Eigen::Vector2d(-margin_mm, 0),
-                                    Eigen::Vector2d(0, margin_mm), Eigen::Vector2d(0, -margin_mm)})
+    for (const Eigen::Vector2d& d :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(margin_mm, 0), Eigen::Vector2d(-margin_mm, 0),
+          Eigen::Vector2d(0, margin_mm), Eigen::Vector2d(0, -margin_mm)})
       if (texture.At(p.head<2>() + d) < 0.5) return false;
     return true;
   };

@@ -25,8 +25,8 @@ struct IntensityOptions {
 // the sample plane, mm). `points_mm` gives the sample-plane point of each masked pixel
 // (same order as `pixels`); for directional lights it may be empty.
 struct IntensityInput {
-  std::vector<int> pixels;                   // indices y·width + x of the pixels used
-  std::vector<Eigen::Vector3d> points_mm;    // per pixel, sample frame (near lights)
+  std::vector<int> pixels;                 // indices y·width + x of the pixels used
+  std::vector<Eigen::Vector3d> points_mm;  // per pixel, sample frame (near lights)
 };
 std::vector<Eigen::Vector3f> EstimateIntensities(const std::vector<const core::Image*>& images,
                                                  const core::LightSet& lights, const IntensityInput& input,
@@ -51,9 +51,9 @@ struct FlatFieldOptions {
 struct FlatFieldSummary {
   bool usable = false;
   std::string message = "not run";
-  core::Image flat;                   // 1 channel, max 1
-  std::vector<double> coefficients;   // a1..a_terms
-  double rms_residual = 0;            // relative to the fitted model
+  core::Image flat;                  // 1 channel, max 1
+  std::vector<double> coefficients;  // a1..a_terms
+  double rms_residual = 0;           // relative to the fitted model
   std::string BriefReport() const;
 };
 // A smooth vignetting model fitted to a white-target capture (any channel count).

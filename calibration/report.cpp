@@ -1,5 +1,4 @@
 #include "calibration/report.h"
-#include "calibration/format.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "calibration/format.h"
 #include "core/error.h"
 #include "core/fs.h"
 
@@ -47,8 +47,8 @@ cv::Mat BarChart(const std::string& title, const std::string& unit, const std::v
   for (int i = 0; i < n; ++i) {
     const int x = left + i * bar_w;
     const int bh = static_cast<int>(plot_h * values[i] / vmax);
-    cv::rectangle(m, {x + 2, top + plot_h - bh}, {x + bar_w - 2, top + plot_h}, bad.size() > std::size_t(i) && bad[i] ? kBad : kBar,
-                  cv::FILLED);
+    cv::rectangle(m, {x + 2, top + plot_h - bh}, {x + bar_w - 2, top + plot_h},
+                  bad.size() > std::size_t(i) && bad[i] ? kBad : kBar, cv::FILLED);
     if (n <= 40 || i % 2 == 0) {
       cv::Mat label(14, 70, CV_8UC3, cv::Scalar(255, 255, 255));
       Text(label, labels[i].substr(0, 10), {0, 11}, 0.35);
@@ -98,7 +98,8 @@ ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
   f.html = dir / "report.html";
   std::ostringstream html;
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>" << d.title
-       << "</title><style>body{font-family:sans-serif;max-width:1000px;margin:2em auto}td,th{padding:2px 8px;text-align:right}"
+       << "</title><style>body{font-family:sans-serif;max-width:1000px;margin:2em auto}td,th{padding:2px "
+          "8px;text-align:right}"
           "</style></head><body>\n<h1>"
        << d.title << "</h1>\n<ul>\n";
   for (const auto& line : d.summary_lines) html << "<li>" << line << "</li>\n";
@@ -107,7 +108,8 @@ ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
     std::vector<bool> bad;
     for (std::size_t i = 0; i < d.view_rms_px.size(); ++i) bad.push_back(i < d.view_kept.size() && !d.view_kept[i]);
     f.reprojection_png = dir / "reprojection.png";
-    WritePng(f.reprojection_png, BarChart("RMS reprojection error per view (red = rejected)", "px", d.view_names, d.view_rms_px, bad));
+    WritePng(f.reprojection_png,
+             BarChart("RMS reprojection error per view (red = rejected)", "px", d.view_names, d.view_rms_px, bad));
     html << "<h2>Reprojection error per view</h2><img src=\"reprojection.png\">\n";
   }
   if (!d.leds.empty()) {
@@ -124,13 +126,15 @@ ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
     f.residuals_png = dir / "residuals.png";
     WritePng(f.residuals_png, BarChart("Residual per light", "deg", labels, res, bad));
     html << "<h2>LEDs</h2><img src=\"dome.png\">\n<h2>Residual per light</h2><img src=\"residuals.png\">\n"
-         << "<table><tr><th>LED</th><th>x</th><th>y</th><th>z</th><th>elevation °</th><th>residual °</th><th>confidence</th>"
+         << "<table><tr><th>LED</th><th>x</th><th>y</th><th>z</th><th>elevation °</th><th>residual "
+            "°</th><th>confidence</th>"
             "<th>source</th></tr>\n";
     for (const auto& l : d.leds) {
       html << "<tr><td>" << l.id << "</td><td>" << Fmt(l.direction.x(), 4) << "</td><td>" << Fmt(l.direction.y(), 4)
            << "</td><td>" << Fmt(l.direction.z(), 4) << "</td><td>"
            << Fmt(std::asin(std::clamp(l.direction.z(), -1.0, 1.0)) * 180 / M_PI, 1) << "</td><td>"
-           << Fmt(l.residual_deg, 3) << "</td><td>" << Fmt(l.confidence, 2) << "</td><td>" << l.source << "</td></tr>\n";
+           << Fmt(l.residual_deg, 3) << "</td><td>" << Fmt(l.confidence, 2) << "</td><td>" << l.source
+           << "</td></tr>\n";
     }
     html << "</table>\n";
   }

@@ -13,14 +13,14 @@ namespace photorig::calibration {
 struct ReportLed {
   int id = 0;
   Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  // sample frame, unit
-  double residual_deg = 0;   // rms angle of its measurements around the model
+  double residual_deg = 0;                               // rms angle of its measurements around the model
   double confidence = 1;
   std::string source;
 };
 
 struct ReportData {
   std::string title = "photorig calibration";
-  std::vector<std::string> summary_lines;   // BriefReports, the model choice and its reason
+  std::vector<std::string> summary_lines;  // BriefReports, the model choice and its reason
   std::vector<std::string> view_names;
   std::vector<double> view_rms_px;
   std::vector<bool> view_kept;

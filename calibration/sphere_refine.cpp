@@ -24,9 +24,9 @@ bool SphereRefineOptions::IsValid(std::string* why) const {
 }
 
 std::string SphereRefineSummary::BriefReport() const {
-  std::string s = applied ? "sphere centres refined jointly over " + std::to_string(leds) + " LEDs: rays miss their LEDs by " +
-                                FormatFixed(rms_before_deg, 3) + "° rms before, " + FormatFixed(rms_after_deg, 3) +
-                                "° after; offsets"
+  std::string s = applied ? "sphere centres refined jointly over " + std::to_string(leds) +
+                                " LEDs: rays miss their LEDs by " + FormatFixed(rms_before_deg, 3) + "° rms before, " +
+                                FormatFixed(rms_after_deg, 3) + "° after; offsets"
                           : "sphere centres not refined: " + message;
   if (applied)
     for (const auto& d : offsets_in_cam_mm) s += " " + FormatFixed(1000 * d.norm(), 1) + " µm";
@@ -59,7 +59,8 @@ SphereRefineSummary RefineSphereCentres(const core::CameraGeometry& camera, cons
   }
   for (int k = 0; k < nl; ++k) s.leds += spheres_seen[k] >= 2;
   if (ns < 2 || s.leds < o.min_leds) {
-    s.message = std::to_string(s.leds) + " LEDs seen on two or more spheres (" + std::to_string(o.min_leds) + " needed)";
+    s.message =
+        std::to_string(s.leds) + " LEDs seen on two or more spheres (" + std::to_string(o.min_leds) + " needed)";
     return s;
   }
   const Eigen::Isometry3d sample_from_cam = camera.cam_from_sample.inverse();

@@ -31,7 +31,7 @@ struct SphereRefineOptions {
   // outline and pose may be off): the common part of the offsets, which turns all rays alike
   // and so is not seen by the triangulation, stays near 0.
   double offset_prior_mm = 0.05;
-  int iterations = 10;           // Gauss–Newton iterations, [1, 100]
+  int iterations = 10;  // Gauss–Newton iterations, [1, 100]
   // Only LEDs with rays from at least two spheres count; refine only with at least this many
   // such LEDs (each gives one equation more than it takes unknowns), >= 3.
   int min_leds = 6;
@@ -44,8 +44,8 @@ struct SphereRefineSummary {
   bool applied = false;
   std::string message = "not run";
   std::vector<Eigen::Vector3d> offsets_in_cam_mm;  // per sphere, added to the centres
-  int leds = 0;                                     // LEDs used
-  double rms_before_deg = 0;                        // rays against their LEDs' triangulations
+  int leds = 0;                                    // LEDs used
+  double rms_before_deg = 0;                       // rays against their LEDs' triangulations
   double rms_after_deg = 0;
   std::string BriefReport() const;
 };

@@ -173,7 +173,8 @@ std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& m
 
 bool FindSphereOptions::IsValid(std::string* why) const {
   if (min_radius_px < 0 || max_radius_px < 0) return Fail(why, "min_radius_px, max_radius_px: must be >= 0");
-  if (max_radius_px > 0 && min_radius_px > max_radius_px) return Fail(why, "min_radius_px: must not exceed max_radius_px");
+  if (max_radius_px > 0 && min_radius_px > max_radius_px)
+    return Fail(why, "min_radius_px: must not exceed max_radius_px");
   if (polarity < -1 || polarity > 1) return Fail(why, "polarity: must be -1, 0 or +1");
   return true;
 }
@@ -213,7 +214,8 @@ std::optional<SphereCircle> FindSphere(const core::Image& image, const FindSpher
       const Eigen::Vector2d p = guess.centre_px + r * dir;
       if (p.x() < 1 || p.y() < 1 || p.x() >= lum.cols - 2 || p.y() >= lum.rows - 2) break;
       cv::Mat patch;
-      cv::getRectSubPix(blurred, cv::Size(1, 1), cv::Point2f(static_cast<float>(p.x()), static_cast<float>(p.y())), patch);
+      cv::getRectSubPix(blurred, cv::Size(1, 1), cv::Point2f(static_cast<float>(p.x()), static_cast<float>(p.y())),
+                        patch);
       const float val = patch.at<float>(0, 0);
       if (prev >= 0) {
         const double g = options.polarity == 0 ? std::abs(val - prev) : options.polarity * (val - prev);
@@ -386,11 +388,14 @@ SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraI
   out.edge_px.clear();
   out.rejected = 0;
   for (std::size_t i = 0; i < edge.size(); ++i) {
-    if (keep[i]) out.edge_px.push_back(edge[i]);
-    else ++out.rejected;
+    if (keep[i])
+      out.edge_px.push_back(edge[i]);
+    else
+      ++out.rejected;
   }
   if (out.edge_px.size() < std::max<std::size_t>(20, static_cast<std::size_t>(o.min_kept_fraction * o.rays))) {
-    out.note = "too few outline points (" + std::to_string(out.edge_px.size()) + " of " + std::to_string(o.rays) + " rays)";
+    out.note =
+        "too few outline points (" + std::to_string(out.edge_px.size()) + " of " + std::to_string(o.rays) + " rays)";
     return out;
   }
   if (out.rms_px > o.max_rms_px) {
@@ -493,7 +498,8 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         const int nx = x + dx, ny = y + dy;
-        if (nx < 0 || ny < 0 || nx >= w || ny >= hh || blob.at<uint8_t>(ny, nx) || !in_mask.at<uint8_t>(ny, nx)) continue;
+        if (nx < 0 || ny < 0 || nx >= w || ny >= hh || blob.at<uint8_t>(ny, nx) || !in_mask.at<uint8_t>(ny, nx))
+          continue;
         if (smooth.at<float>(ny, nx) < t) continue;
         blob.at<uint8_t>(ny, nx) = 1;
         queue.emplace_back(nx, ny);

@@ -52,8 +52,8 @@ struct SphereOutlineOptions {
   // Edges are searched along rays from the predicted centre, within ± this fraction of the
   // predicted radius, (0, 0.5].
   double search_fraction = 0.15;
-  int rays = 360;                // [16, 4096]
-  double blur_sigma_px = 1.0;    // pre-smoothing of the luminance, [0, 5]
+  int rays = 360;              // [16, 4096]
+  double blur_sigma_px = 1.0;  // pre-smoothing of the luminance, [0, 5]
   // Accepted only when at least this fraction of the rays gave a kept edge point, (0, 1],
   // and the kept points lie within this RMS of the fitted cone, pixels, > 0 (no sphere in
   // view, or a cluttered surround, fails these).
@@ -64,12 +64,12 @@ struct SphereOutlineOptions {
 
 struct SphereOutline {
   bool ok = false;
-  std::string note;                           // why not ok
-  std::vector<Eigen::Vector2d> edge_px;       // sub-pixel outline points kept
-  int rejected = 0;                           // edge points dropped as outliers
+  std::string note;                                        // why not ok
+  std::vector<Eigen::Vector2d> edge_px;                    // sub-pixel outline points kept
+  int rejected = 0;                                        // edge points dropped as outliers
   Eigen::Vector3d axis_in_cam = Eigen::Vector3d::UnitZ();  // unit: toward the sphere's centre
-  double sin_half_angle = 0;                  // radius / distance of the centre
-  double rms_px = 0;                          // outline points about the fitted cone, ≈ pixels
+  double sin_half_angle = 0;                               // radius / distance of the centre
+  double rms_px = 0;                                       // outline points about the fitted cone, ≈ pixels
 };
 
 // The sphere's outline measured near a predicted circle (strongest radial luminance step
@@ -120,15 +120,15 @@ struct HighlightOptions {
 struct Highlight {
   bool found = false;
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  // sub-pixel centroid
-  double confidence = 0;      // 0..1: contrast, compactness, distance from the rim, uniqueness
-  double peak = 0;            // brightest (smoothed) value
-  double background = 0;      // median inside the sphere
-  int area_px = 0;            // blob pixels
+  double confidence = 0;                            // 0..1: contrast, compactness, distance from the rim, uniqueness
+  double peak = 0;                                  // brightest (smoothed) value
+  double background = 0;                            // median inside the sphere
+  int area_px = 0;                                  // blob pixels
   int saturated_px = 0;
-  double rim_fraction = 0;    // distance from the centre / radius
-  std::string note;           // why not found, or what lowered the confidence
-  bool spot_fitted = false;   // the centre is the clipped-spot model fit's (spot_fit_min_clipped_px)
-  double spot_sigma_px = 0;   // the fitted PSF σ, pixels (when spot_fitted)
+  double rim_fraction = 0;   // distance from the centre / radius
+  std::string note;          // why not found, or what lowered the confidence
+  bool spot_fitted = false;  // the centre is the clipped-spot model fit's (spot_fit_min_clipped_px)
+  double spot_sigma_px = 0;  // the fitted PSF σ, pixels (when spot_fitted)
 };
 
 Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, const HighlightOptions& options = {});
@@ -138,7 +138,7 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
 std::optional<Eigen::Vector3d> ReflectOrthographic(const SphereCircle& circle, const Eigen::Vector2d& pixel);
 
 struct SphereReflection {
-  Eigen::Vector3d point_in_cam = Eigen::Vector3d::Zero();      // surface point of the highlight, mm
+  Eigen::Vector3d point_in_cam = Eigen::Vector3d::Zero();  // surface point of the highlight, mm
   Eigen::Vector3d normal_in_cam = Eigen::Vector3d::UnitZ();
   Eigen::Vector3d light_dir_in_cam = Eigen::Vector3d::UnitZ();  // unit, from the point toward the LED
 };

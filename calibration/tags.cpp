@@ -43,12 +43,16 @@ bool TagDetectorOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (!FindFamily(family)) return fail("family: '" + family + "' is not one of tag36h11, tag25h9, tag16h5, tagStandard41h12");
-  if (!(quad_decimate >= 1.0 && quad_decimate <= 16.0)) return fail("quad_decimate: " + std::to_string(quad_decimate) + " is not in [1, 16]");
-  if (!(quad_sigma >= -5.0 && quad_sigma <= 5.0)) return fail("quad_sigma: " + std::to_string(quad_sigma) + " is not in [-5, 5]");
+  if (!FindFamily(family))
+    return fail("family: '" + family + "' is not one of tag36h11, tag25h9, tag16h5, tagStandard41h12");
+  if (!(quad_decimate >= 1.0 && quad_decimate <= 16.0))
+    return fail("quad_decimate: " + std::to_string(quad_decimate) + " is not in [1, 16]");
+  if (!(quad_sigma >= -5.0 && quad_sigma <= 5.0))
+    return fail("quad_sigma: " + std::to_string(quad_sigma) + " is not in [-5, 5]");
   if (!(decode_sharpening >= 0.0 && decode_sharpening <= 10.0)) return fail("decode_sharpening: must be in [0, 10]");
   if (threads < 1 || threads > 64) return fail("threads: " + std::to_string(threads) + " is not in [1, 64]");
-  if (max_hamming < 0 || max_hamming > 3) return fail("max_hamming: " + std::to_string(max_hamming) + " is not in [0, 3]");
+  if (max_hamming < 0 || max_hamming > 3)
+    return fail("max_hamming: " + std::to_string(max_hamming) + " is not in [0, 3]");
   if (!(min_decision_margin >= 0)) return fail("min_decision_margin: must be >= 0");
   return true;
 }
@@ -108,7 +112,8 @@ std::vector<TagDetection> TagDetector::Detect(const core::ImageView<const uint8_
     t.decision_margin = det->decision_margin;
     // AprilTag puts pixel (0, 0)'s centre at (0.5, 0.5); photorig (like OpenCV) at (0, 0).
     t.centre = {det->c[0] - kAprilTagPixelOffset, det->c[1] - kAprilTagPixelOffset};
-    for (int k = 0; k < 4; ++k) t.corners[k] = {det->p[k][0] - kAprilTagPixelOffset, det->p[k][1] - kAprilTagPixelOffset};
+    for (int k = 0; k < 4; ++k)
+      t.corners[k] = {det->p[k][0] - kAprilTagPixelOffset, det->p[k][1] - kAprilTagPixelOffset};
     out.push_back(t);
   }
   apriltag_detections_destroy(detections);

@@ -46,8 +46,8 @@ inline constexpr double kAprilTagPixelOffset = 0.5;
 // bottom-left (tag frame: (-1,-1), (1,-1), (1,1), (-1,1) with tag y pointing up on print).
 struct TagDetection {
   int id = -1;
-  int hamming = 0;               // bit errors corrected
-  double decision_margin = 0;    // decode quality (higher is better)
+  int hamming = 0;             // bit errors corrected
+  double decision_margin = 0;  // decode quality (higher is better)
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
   std::array<Eigen::Vector2d, 4> corners{};
 };

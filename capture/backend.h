@@ -36,9 +36,9 @@ struct ReplayOptions {
 };
 
 struct BackendOptions {
-  std::string kind = "replay";      // "hw" | "replay"
+  std::string kind = "replay";  // "hw" | "replay"
   ReplayOptions replay;
-  int buffer_count = 4;             // V4L2 mmap buffers
+  int buffer_count = 4;  // V4L2 mmap buffers
 };
 
 class Backend {

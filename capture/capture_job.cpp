@@ -79,8 +79,8 @@ CaptureJobSummary RunCaptureJob(const rigconfig::Rig& rig, LedDriver* leds, Fram
 
   CaptureWriter writer(options.dir, std::move(set), options.writer);
   summary.sequence = RunSequence(
-      writer.set().states, todo, options.sequencer, leds, camera,
-      [&](StateResult&& r) { writer.Push(std::move(r)); }, progress, abort);
+      writer.set().states, todo, options.sequencer, leds, camera, [&](StateResult&& r) { writer.Push(std::move(r)); },
+      progress, abort);
   summary.error = summary.sequence.error;
   summary.error_code = summary.sequence.error_code;
   std::string status = summary.sequence.aborted ? "aborted" : (summary.error.empty() ? "complete" : "failed");

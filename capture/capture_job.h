@@ -16,7 +16,7 @@
 namespace photorig::capture {
 
 struct CaptureJobOptions {
-  std::filesystem::path dir;      // the capture set folder
+  std::filesystem::path dir;  // the capture set folder
   // false: DIR must not exist (or be empty); the full plan is captured.
   // true: DIR/capture.json is read; frames whose file is missing or unreadable are dropped
   //       from it; only the states without a frame are captured (an absent capture.json
@@ -32,10 +32,10 @@ struct CaptureJobSummary {
   std::string result = "not run";  // "complete", "incomplete" (aborted), "failed"
   std::string error;
   int error_code = 0;
-  int states_total = 0;            // states of the plan
-  int states_before = 0;           // frames already on disk when the run began
-  int frames_on_disk = 0;          // frames listed in capture.json at the end
-  int frames_repaired = 0;         // unreadable frames dropped by a resume
+  int states_total = 0;     // states of the plan
+  int states_before = 0;    // frames already on disk when the run began
+  int frames_on_disk = 0;   // frames listed in capture.json at the end
+  int frames_repaired = 0;  // unreadable frames dropped by a resume
   SequenceSummary sequence;
 
   std::string BriefReport() const;

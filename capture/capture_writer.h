@@ -78,11 +78,11 @@ class CaptureWriter {
   std::condition_variable cv_;
   core::CaptureSet set_;
   std::deque<StateResult> queue_;
-  int busy_ = 0;           // threads encoding a frame
+  int busy_ = 0;  // threads encoding a frame
   bool stop_ = false;
   std::exception_ptr error_;
   int written_ = 0;
-  int attempts_ = 0;       // frame writes begun (fault injection counts these)
+  int attempts_ = 0;  // frame writes begun (fault injection counts these)
   std::vector<std::thread> threads_;
 };
 

@@ -1,14 +1,13 @@
 #include "capture/convert.h"
 
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-
 #include <algorithm>
 #include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <vector>
 
 #include "core/error.h"
@@ -55,9 +54,13 @@ void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* 
 // arithmetic the simulator encodes with, so replayed frames decode to the simulated values.
 void YuyvFullRange(const uint8_t* data, int stride, int w, int h, cv::Mat* rgb) {
   rgb->create(h, w, CV_8UC3);
-  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
-    for (int y = rows.start; y < rows.end; ++y) core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb->ptr<uint8_t>(y));
-  }, 2);
+  cv::parallel_for_(
+      cv::Range(0, h),
+      [&](const cv::Range& rows) {
+        for (int y = rows.start; y < rows.end; ++y)
+          core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb->ptr<uint8_t>(y));
+      },
+      2);
 }
 
 void YuyvToRgb8(const RawFrame& frame, int stride, const ConvertOptions& options, cv::Mat* rgb) {
@@ -72,13 +75,16 @@ void YuyvToRgb8(const RawFrame& frame, int stride, const ConvertOptions& options
 // sum[i] += table[src[i]] over a contiguous 8-bit Mat, rows split across threads.
 void AddU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* sum) {
   const int row_elems = m.cols * m.channels();
-  cv::parallel_for_(cv::Range(0, m.rows), [&](const cv::Range& r) {
-    for (int y = r.start; y < r.end; ++y) {
-      const uint8_t* src = m.ptr<uint8_t>(y);
-      float* dst = sum->data() + std::size_t(y) * row_elems;
-      for (int i = 0; i < row_elems; ++i) dst[i] += table[src[i]];
-    }
-  }, 2);
+  cv::parallel_for_(
+      cv::Range(0, m.rows),
+      [&](const cv::Range& r) {
+        for (int y = r.start; y < r.end; ++y) {
+          const uint8_t* src = m.ptr<uint8_t>(y);
+          float* dst = sum->data() + std::size_t(y) * row_elems;
+          for (int i = 0; i < row_elems; ++i) dst[i] += table[src[i]];
+        }
+      },
+      2);
 }
 
 }  // namespace
@@ -89,23 +95,28 @@ void AccumulateLinear(const RawFrame& frame, const ConvertOptions& options, core
   if (sum->empty()) *sum = core::Image(w, h, channels);
   PHOTORIG_CHECK(sum->width() == w && sum->height() == h && sum->channels() == channels);
   const auto& table8 = options.srgb_8bit ? SrgbTable() : LinearTable();
-  const int stride = frame.format.bytes_per_line > 0 ? frame.format.bytes_per_line : w * FourccBytesPerPixel(frame.format.fourcc);
+  const int stride =
+      frame.format.bytes_per_line > 0 ? frame.format.bytes_per_line : w * FourccBytesPerPixel(frame.format.fourcc);
   uint8_t* data = const_cast<uint8_t*>(frame.bytes.data());  // cv::Mat wants non-const; never written
-  const bool fast = frame.format.fourcc == kFourccYuyv || frame.format.fourcc == kFourccRgb24 ||
-                    frame.format.fourcc == kFourccGrey;
+  const bool fast =
+      frame.format.fourcc == kFourccYuyv || frame.format.fourcc == kFourccRgb24 || frame.format.fourcc == kFourccGrey;
   if (fast) {
     const int bpp = FourccBytesPerPixel(frame.format.fourcc);
-    if (frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) Short(frame, std::size_t(stride) * h);
+    if (frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp)
+      Short(frame, std::size_t(stride) * h);
     if (frame.format.fourcc == kFourccYuyv && options.yuv_full_range) {
       // Row by row through a small buffer: the 8-bit RGB never makes a round trip to memory.
-      cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
-        std::vector<uint8_t> rgb(3 * std::size_t(w));
-        for (int y = rows.start; y < rows.end; ++y) {
-          core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb.data());
-          float* dst = sum->data() + std::size_t(y) * w * 3;
-          for (std::size_t i = 0; i < rgb.size(); ++i) dst[i] += table8[rgb[i]];
-        }
-      }, 2);
+      cv::parallel_for_(
+          cv::Range(0, h),
+          [&](const cv::Range& rows) {
+            std::vector<uint8_t> rgb(3 * std::size_t(w));
+            for (int y = rows.start; y < rows.end; ++y) {
+              core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb.data());
+              float* dst = sum->data() + std::size_t(y) * w * 3;
+              for (std::size_t i = 0; i < rgb.size(); ++i) dst[i] += table8[rgb[i]];
+            }
+          },
+          2);
     } else if (frame.format.fourcc == kFourccYuyv) {
       thread_local cv::Mat rgb;
       YuyvToRgb8(frame, stride, options, &rgb);
@@ -142,14 +153,18 @@ std::optional<uint32_t> ParseFourcc(const std::string& text) {
 int FourccBytesPerPixel(uint32_t fourcc) {
   switch (fourcc) {
     case kFourccYuyv:
-    case kFourccY16: return 2;
-    case kFourccRgb24: return 3;
+    case kFourccY16:
+      return 2;
+    case kFourccRgb24:
+      return 3;
     case kFourccGrey:
     case kFourccBayerRggb8:
     case kFourccBayerGrbg8:
     case kFourccBayerGbrg8:
-    case kFourccBayerBggr8: return 1;
-    default: return 0;
+    case kFourccBayerBggr8:
+      return 1;
+    default:
+      return 0;
   }
 }
 
@@ -162,7 +177,8 @@ void ConvertToLinear(const RawFrame& frame, const ConvertOptions& options, core:
   const auto& table8 = options.srgb_8bit ? SrgbTable() : LinearTable();
   const int bpp = FourccBytesPerPixel(frame.format.fourcc);
   const int stride = frame.format.bytes_per_line > 0 ? frame.format.bytes_per_line : w * bpp;
-  if (frame.format.fourcc != kFourccMjpeg && frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) {
+  if (frame.format.fourcc != kFourccMjpeg &&
+      frame.bytes.size() < std::size_t(stride) * (h - 1) + std::size_t(w) * bpp) {
     Short(frame, std::size_t(stride) * h);
   }
   uint8_t* data = const_cast<uint8_t*>(frame.bytes.data());  // cv::Mat wants non-const; never written

@@ -38,8 +38,8 @@ struct FrameFormat {
   uint32_t fourcc = kFourccYuyv;
   int width = 0;
   int height = 0;
-  int bytes_per_line = 0;   // as the driver set it
-  int image_size = 0;       // bytes of one full frame (upper bound for MJPEG)
+  int bytes_per_line = 0;  // as the driver set it
+  int image_size = 0;      // bytes of one full frame (upper bound for MJPEG)
 };
 
 struct RawFrame {

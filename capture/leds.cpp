@@ -79,7 +79,7 @@ void FakeLedDriver::Set(const std::vector<int>& lit) {
       if (history_.size() >= 100000) history_.erase(history_.begin(), history_.begin() + 50000);
       history_.push_back(e);
       if (log_fd_ >= 0) {
-        const nlohmann::json j = {{"t_ns", e.t_ns}, {"led", e.id},   {"chip", e.chip},
+        const nlohmann::json j = {{"t_ns", e.t_ns}, {"led", e.id},  {"chip", e.chip},
                                   {"line", e.line}, {"lit", e.lit}, {"level", e.level}};
         const std::string text = j.dump() + "\n";
         if (::write(log_fd_, text.data(), text.size()) != static_cast<ssize_t>(text.size())) {
@@ -142,12 +142,8 @@ std::vector<LedEvent> ReadLedLog(const std::filesystem::path& log_file) {
 }
 
 // ---------------------------------------------------------------------------------------
-SafeLedDriver::SafeLedDriver(std::unique_ptr<LedDriver> backend, std::vector<LedLine> lines,
-                             SafeLedOptions options)
-    : backend_(std::move(backend)),
-      lines_(std::move(lines)),
-      options_(options),
-      on_since_(lines_.size()) {
+SafeLedDriver::SafeLedDriver(std::unique_ptr<LedDriver> backend, std::vector<LedLine> lines, SafeLedOptions options)
+    : backend_(std::move(backend)), lines_(std::move(lines)), options_(options), on_since_(lines_.size()) {
   PHOTORIG_CHECK(backend_ != nullptr);
   backend_->AllOff();
   watchdog_ = std::thread([this] { Watchdog(); });
@@ -201,8 +197,8 @@ void SafeLedDriver::Watchdog() {
       const double on_ms =
           i < lines_.size() ? std::chrono::duration<double, std::milli>(now - on_since_[i]).count() : 0.0;
       if (i < lines_.size() && on_ms > lines_[i].max_on_ms) {
-        PHOTORIG_LOG(kWarning) << "watchdog: LED " << id << " lit for " << on_ms
-                               << " ms, past its max_on_ms " << lines_[i].max_on_ms << "; switching it off";
+        PHOTORIG_LOG(kWarning) << "watchdog: LED " << id << " lit for " << on_ms << " ms, past its max_on_ms "
+                               << lines_[i].max_on_ms << "; switching it off";
         tripped = true;
       } else {
         keep.push_back(id);

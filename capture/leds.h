@@ -27,11 +27,11 @@ int64_t MonotonicNs();
 
 // One GPIO line driving one LED.
 struct LedLine {
-  int id = 0;                  // rig LED id
-  std::string chip;            // chip name ("gpiochip0") or path ("/dev/gpiochip0")
-  int line = 0;                // offset on the chip
-  bool active_high = true;     // false: the LED lights when the line is driven low
-  double max_on_ms = 2000;     // the watchdog switches the LED off after this long lit
+  int id = 0;               // rig LED id
+  std::string chip;         // chip name ("gpiochip0") or path ("/dev/gpiochip0")
+  int line = 0;             // offset on the chip
+  bool active_high = true;  // false: the LED lights when the line is driven low
+  double max_on_ms = 2000;  // the watchdog switches the LED off after this long lit
 };
 std::vector<LedLine> LedLinesFromRig(const rigconfig::Rig& rig);
 
@@ -61,12 +61,12 @@ class LedOffGuard {
 
 // One line change, as the fake recorded it.
 struct LedEvent {
-  int64_t t_ns = 0;      // MonotonicNs() when the line changed
-  int id = 0;            // LED id
+  int64_t t_ns = 0;  // MonotonicNs() when the line changed
+  int id = 0;        // LED id
   std::string chip;
   int line = 0;
-  bool lit = false;      // LED state after the change
-  int level = 0;         // physical line level after the change (0/1, active_low applied)
+  bool lit = false;  // LED state after the change
+  int level = 0;     // physical line level after the change (0/1, active_low applied)
 };
 
 // A fake GPIO backend: keeps the line levels in memory, records every change with its
@@ -110,8 +110,7 @@ struct SafeLedOptions {
 // off in its destructor.
 class SafeLedDriver : public LedDriver {
  public:
-  SafeLedDriver(std::unique_ptr<LedDriver> backend, std::vector<LedLine> lines,
-                SafeLedOptions options = {});
+  SafeLedDriver(std::unique_ptr<LedDriver> backend, std::vector<LedLine> lines, SafeLedOptions options = {});
   ~SafeLedDriver() override;
 
   void Set(const std::vector<int>& lit) override;

@@ -33,10 +33,10 @@ struct Aborted {};
 // A kept raw frame (or a reset) on its way from the capture thread to the conversion stage.
 struct StageItem {
   int shot = 0;
-  bool reset = false;          // the stream restarted: drop what was accumulated for `shot`
+  bool reset = false;  // the stream restarted: drop what was accumulated for `shot`
   bool last_of_shot = false;
   RawFrame frame;
-  core::CaptureFrame meta;     // with the last frame of a state's last bracket
+  core::CaptureFrame meta;  // with the last frame of a state's last bracket
 };
 
 // The conversion stage: one thread that converts and averages the kept frames, merges the
@@ -134,7 +134,8 @@ class ConvertStage {
     brackets_.push_back(std::move(sum_));
     sum_ = core::Image();
     bracket_exposures_.push_back(shot.exposure_us);
-    const bool last_bracket = item->shot + 1 == static_cast<int>(shots_.size()) || shots_[item->shot + 1].state != shot.state;
+    const bool last_bracket =
+        item->shot + 1 == static_cast<int>(shots_.size()) || shots_[item->shot + 1].state != shot.state;
     if (!last_bracket) return;
     StateResult result;
     result.state = shot.state;
@@ -145,8 +146,8 @@ class ConvertStage {
       meta.exposure_us = bracket_exposures_[0];
       meta.hdr = false;
     } else {
-      const int reference = static_cast<int>(
-          std::min_element(bracket_exposures_.begin(), bracket_exposures_.end()) - bracket_exposures_.begin());
+      const int reference = static_cast<int>(std::min_element(bracket_exposures_.begin(), bracket_exposures_.end()) -
+                                             bracket_exposures_.begin());
       result.image = MergeHdr(brackets_, bracket_exposures_, reference, options_.hdr_saturation);
       meta.exposure_us = bracket_exposures_[reference];
       meta.hdr = true;
@@ -181,9 +182,11 @@ bool SequencerOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (settle_frames < 0 || settle_frames > 100) return fail("settle_frames: " + std::to_string(settle_frames) + " not in [0, 100]");
+  if (settle_frames < 0 || settle_frames > 100)
+    return fail("settle_frames: " + std::to_string(settle_frames) + " not in [0, 100]");
   if (!(settle_ms >= 0 && settle_ms <= 10000)) return fail("settle_ms: not in [0, 10000]");
-  if (frames_per_state < 1 || frames_per_state > 256) return fail("frames_per_state: " + std::to_string(frames_per_state) + " not in [1, 256]");
+  if (frames_per_state < 1 || frames_per_state > 256)
+    return fail("frames_per_state: " + std::to_string(frames_per_state) + " not in [1, 256]");
   if (dark_frames < 0 || dark_frames > 256) return fail("dark_frames: not in [0, 256]");
   if (frame_timeout.count() < 0) return fail("frame_timeout: negative");
   if (max_timeouts < 0 || max_timeouts > 100) return fail("max_timeouts: not in [0, 100]");
@@ -235,7 +238,8 @@ core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector
   PHOTORIG_CHECK_EQ(brackets.size(), exposures_us.size());
   const std::size_t n = brackets[0].size();
   for (const auto& b : brackets) PHOTORIG_CHECK_EQ(b.size(), n);
-  const int shortest = static_cast<int>(std::min_element(exposures_us.begin(), exposures_us.end()) - exposures_us.begin());
+  const int shortest =
+      static_cast<int>(std::min_element(exposures_us.begin(), exposures_us.end()) - exposures_us.begin());
   const double ref = exposures_us[reference];
   core::Image out(brackets[0].width(), brackets[0].height(), brackets[0].channels());
   for (std::size_t i = 0; i < n; ++i) {
@@ -257,8 +261,7 @@ core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector
 SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
                             const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
                             const std::function<void(StateResult&&)>& sink,
-                            const std::function<void(const CaptureEvent&)>& progress,
-                            const std::atomic<bool>* abort) {
+                            const std::function<void(const CaptureEvent&)>& progress, const std::atomic<bool>* abort) {
   std::string why;
   PHOTORIG_CHECK(options.IsValid(&why));
   SequenceSummary summary;

@@ -34,16 +34,16 @@
 namespace photorig::capture {
 
 struct SequencerOptions {
-  int settle_frames = 2;          // frames dropped after each switch (the partial one included), [0, 100]
-  double settle_ms = 0;           // frames exposed earlier than this after a switch are dropped too, [0, 10000]
-  int frames_per_state = 1;       // frames averaged per state and bracket, [1, 256]
-  int dark_frames = 1;            // frames averaged for a "dark" state (0 = frames_per_state), [0, 256]
+  int settle_frames = 2;     // frames dropped after each switch (the partial one included), [0, 100]
+  double settle_ms = 0;      // frames exposed earlier than this after a switch are dropped too, [0, 10000]
+  int frames_per_state = 1;  // frames averaged per state and bracket, [1, 256]
+  int dark_frames = 1;       // frames averaged for a "dark" state (0 = frames_per_state), [0, 256]
   // Longest wait for one frame; 0 = max(1 s, 5 frame periods + 2 exposures).
   std::chrono::milliseconds frame_timeout{0};
-  int max_timeouts = 3;           // per shot, before the stream is restarted, [0, 100]
-  int max_restarts = 1;           // stream restarts per shot before the state fails, [0, 10]
-  int max_corrupt = 10;           // corrupt buffers replaced per shot before the state fails
-  double hdr_saturation = 0.98;   // samples at or above this are not used in an HDR merge, (0, 1]
+  int max_timeouts = 3;          // per shot, before the stream is restarted, [0, 100]
+  int max_restarts = 1;          // stream restarts per shot before the state fails, [0, 10]
+  int max_corrupt = 10;          // corrupt buffers replaced per shot before the state fails
+  double hdr_saturation = 0.98;  // samples at or above this are not used in an HDR merge, (0, 1]
   // Kept raw frames waiting for conversion before the capture thread blocks, [1, 1024]. The
   // capture thread only dequeues, sorts frames and switches LEDs; a second thread converts,
   // averages, merges and hands states to the sink. 32 × a 1280×960 YUYV frame ≈ 79 MB.
@@ -70,16 +70,16 @@ std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig);
 // What the sequencer hands over for one state.
 struct StateResult {
   int state = 0;
-  core::Image image;              // linear; HDR-merged values scaled to frame.exposure_us
-  core::CaptureFrame frame;       // metadata (file left empty: the writer names it)
+  core::Image image;         // linear; HDR-merged values scaled to frame.exposure_us
+  core::CaptureFrame frame;  // metadata (file left empty: the writer names it)
 };
 
 struct CaptureEvent {
-  std::string phase;              // "switch", "state_done", "warning"
+  std::string phase;  // "switch", "state_done", "warning"
   int state = -1;
   std::string state_name;
-  int done = 0;                   // states finished in this run
-  int total = 0;                  // states to do in this run
+  int done = 0;   // states finished in this run
+  int total = 0;  // states to do in this run
   std::string message;
 };
 
@@ -87,14 +87,14 @@ struct SequenceSummary {
   int states_total = 0;
   int states_done = 0;
   int64_t frames_kept = 0;
-  int64_t frames_discarded = 0;   // pre-switch and settle frames
-  int64_t frames_dropped = 0;     // sequence gaps seen (lost by the driver)
+  int64_t frames_discarded = 0;  // pre-switch and settle frames
+  int64_t frames_dropped = 0;    // sequence gaps seen (lost by the driver)
   int64_t corrupt = 0;
   int timeouts = 0;
   int restarts = 0;
   bool aborted = false;
-  std::string error;              // empty on success
-  int error_code = 0;             // errno of a device failure (ENODEV: unplugged)
+  std::string error;   // empty on success
+  int error_code = 0;  // errno of a device failure (ENODEV: unplugged)
   // Wall time from the start until the last frame was dequeued and the LEDs switched off:
   // what the camera bounds (states × (settle + kept frames) periods at best).
   double capture_seconds = 0;
@@ -103,7 +103,7 @@ struct SequenceSummary {
   // periods means drops), and the time the capture thread waited on a full conversion queue.
   double max_dequeue_lag_ms = 0;
   double queue_wait_seconds = 0;
-  bool realtime = false;          // the capture thread ran SCHED_FIFO (realtime_priority took effect)
+  bool realtime = false;  // the capture thread ran SCHED_FIFO (realtime_priority took effect)
   // Wall time until every finished state was handed to the sink (conversion drained).
   double seconds = 0;
 
@@ -120,13 +120,12 @@ struct SequenceSummary {
 SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
                             const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
                             const std::function<void(StateResult&&)>& sink,
-                            const std::function<void(const CaptureEvent&)>& progress,
-                            const std::atomic<bool>* abort);
+                            const std::function<void(const CaptureEvent&)>& progress, const std::atomic<bool>* abort);
 
 // Merges bracketed images (same size) of exposures exposures_us into one image scaled to
 // exposures_us[reference]: per sample, a hat-weighted mean of value / exposure over the
 // unsaturated brackets; where every bracket is saturated, the shortest one's value.
-core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector<double>& exposures_us,
-                     int reference, double saturation);
+core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector<double>& exposures_us, int reference,
+                     double saturation);
 
 }  // namespace photorig::capture

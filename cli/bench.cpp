@@ -3,9 +3,9 @@
 // against held-out relative MSE.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <iomanip>
-#include <cmath>
 #include <iostream>
 #include <map>
 #include <numeric>
@@ -23,8 +23,9 @@ namespace {
 struct TradeOptions {
   std::string dataset;
   std::string output = "trade";
-  std::vector<std::string> models = {"auto", "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3", "lambert",
-                                     "phong+srf+albedo", "phong+srf2", "ward+srf", "multi-phong+srf"};
+  std::vector<std::string> models = {
+      "auto",    "phong+srf",        "phong",      "ptm",      "ptm-lrgb",       "hsh2", "hsh3",
+      "lambert", "phong+srf+albedo", "phong+srf2", "ward+srf", "multi-phong+srf"};
   std::vector<std::string> qualities = {"fast", "balanced", "best"};
   // Lobe fits swept for the models with one Blinn-Phong lobe: auto (the default: paper on flat
   // normals, pooled on curved), paper (image means), pooled (sampled pixels). The other models and
@@ -83,28 +84,34 @@ std::string Svg(const std::vector<Row>& rows, const std::string& title) {
   for (const auto& r : rows)
     if (std::find(models.begin(), models.end(), r.model) == models.end()) models.push_back(r.model);
   std::ostringstream s;
-  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << w << "\" height=\"" << h << "\" font-family=\"sans-serif\" font-size=\"12\">\n"
-    << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"" << ml << "\" y=\"24\" font-size=\"15\">" << title << "</text>\n"
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << w << "\" height=\"" << h
+    << "\" font-family=\"sans-serif\" font-size=\"12\">\n"
+    << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"" << ml << "\" y=\"24\" font-size=\"15\">"
+    << title << "</text>\n"
     << "<rect x=\"" << ml << "\" y=\"" << mt << "\" width=\"" << (w - ml - mr) << "\" height=\"" << (h - mt - mb)
     << "\" fill=\"none\" stroke=\"black\"/>\n";
   for (double d = lt0; d <= lt1; d += 1)
-    s << "<text x=\"" << px(std::pow(10, d)) << "\" y=\"" << (h - mb + 16) << "\" text-anchor=\"middle\">" << std::pow(10, d) << " s</text>\n";
+    s << "<text x=\"" << px(std::pow(10, d)) << "\" y=\"" << (h - mb + 16) << "\" text-anchor=\"middle\">"
+      << std::pow(10, d) << " s</text>\n";
   for (double d = le0; d <= le1; d += 1)
-    s << "<text x=\"" << (ml - 6) << "\" y=\"" << py(std::pow(10, d)) + 4 << "\" text-anchor=\"end\">" << std::pow(10, d) << "</text>\n";
-  s << "<text x=\"" << (ml + (w - ml - mr) / 2) << "\" y=\"" << (h - 16) << "\" text-anchor=\"middle\">fit CPU time (s, log)</text>\n"
+    s << "<text x=\"" << (ml - 6) << "\" y=\"" << py(std::pow(10, d)) + 4 << "\" text-anchor=\"end\">"
+      << std::pow(10, d) << "</text>\n";
+  s << "<text x=\"" << (ml + (w - ml - mr) / 2) << "\" y=\"" << (h - 16)
+    << "\" text-anchor=\"middle\">fit CPU time (s, log)</text>\n"
     << "<text x=\"16\" y=\"" << (mt + (h - mt - mb) / 2) << "\" transform=\"rotate(-90 16 " << (mt + (h - mt - mb) / 2)
     << ")\" text-anchor=\"middle\">held-out RMSE, 8-bit sRGB codes (log)</text>\n";
   for (std::size_t m = 0; m < models.size(); ++m) {
     const char* c = colors[m % 7];
-    s << "<text x=\"" << (w - mr + 14) << "\" y=\"" << (mt + 16 + 18 * m) << "\" fill=\"" << c << "\">● " << models[m] << "</text>\n";
+    s << "<text x=\"" << (w - mr + 14) << "\" y=\"" << (mt + 16 + 18 * m) << "\" fill=\"" << c << "\">● " << models[m]
+      << "</text>\n";
     for (const auto& r : rows) {
       if (r.model != models[m]) continue;
       s << "<circle cx=\"" << px(r.cpu_seconds) << "\" cy=\"" << py(r.held_rmse8) << "\" r=\"" << (r.pareto ? 6 : 4)
-        << "\" fill=\"" << c << "\"" << (r.pareto ? " stroke=\"black\"" : "") << "><title>" << r.model << " " << r.quality
-        << ": " << r.cpu_seconds << " CPU-s, " << r.bytes_per_pixel << " B/px, RMSE8 " << r.held_rmse8 << ", rel MSE "
-        << 100 * r.held_rel_mse << "%</title></circle>\n"
-        << "<text x=\"" << px(r.cpu_seconds) + 7 << "\" y=\"" << py(r.held_rmse8) - 5 << "\" font-size=\"9\" fill=\"" << c << "\">"
-        << r.quality << "</text>\n";
+        << "\" fill=\"" << c << "\"" << (r.pareto ? " stroke=\"black\"" : "") << "><title>" << r.model << " "
+        << r.quality << ": " << r.cpu_seconds << " CPU-s, " << r.bytes_per_pixel << " B/px, RMSE8 " << r.held_rmse8
+        << ", rel MSE " << 100 * r.held_rel_mse << "%</title></circle>\n"
+        << "<text x=\"" << px(r.cpu_seconds) + 7 << "\" y=\"" << py(r.held_rmse8) - 5 << "\" font-size=\"9\" fill=\""
+        << c << "\">" << r.quality << "</text>\n";
     }
   }
   s << "</svg>\n";
@@ -131,33 +138,34 @@ void RunTrade(const TradeOptions& o) {
     const auto kind = fit::ParseModelName(m);
     if (!kind && m != "auto") throw core::InputError({"", 0, 0, "--models"}, "unknown model '" + m + "'");
     for (const auto& lf : o.lobe_fits)
-    for (const auto& q0 : o.qualities) {
-      // Explicit lobe fits only for the models fitted with one global Blinn-Phong lobe.
-      const bool one_lobe = kind && fit::UsesLobe(*kind) && !fit::IsExtendedModel(*kind);
-      if (lf != o.lobe_fits.front() && !one_lobe) continue;
-      fit::FitOptions options;
-      std::string why;
-      if (!fit::ApplyQuality(q0, &options, &why)) throw core::InputError({"", 0, 0, "--qualities"}, why);
-      if (one_lobe && lf == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
-      if (one_lobe && lf == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
-      const std::string q = q0 + (one_lobe && lf != "auto" ? " " + lf : "");
-      if (kind) options.model = *kind;
-      options.auto_model = m == "auto";  // model selection (docs/model-selection.md)
-      options.holdout = o.holdout;
-      options.threads = o.threads;
-      if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
-      if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
-      const double cpu0 = CpuSeconds();
-      const fit::FitResult r = fit::FitLoaded(dataset, stack, mask, options);
-      Row row{m, q, r.summary.seconds, r.summary.fit.RelMse(), r.summary.held_out.RelMse(), r.summary.held_out.Psnr()};
-      row.held_rmse8 = r.summary.held_out.Rmse8();
-      row.cpu_seconds = CpuSeconds() - cpu0;
-      row.bytes_per_pixel = r.summary.report.value("bytes_per_pixel", 0);
-      row.chosen = r.summary.model;
-      rows.push_back(row);
-      std::cout << m << " " << q << ": " << row.seconds << " s, held-out rel MSE " << 100 * row.held_rel_mse << "%"
-                << (options.auto_model ? " (chose " + r.summary.model + ")" : std::string()) << "\n";
-    }
+      for (const auto& q0 : o.qualities) {
+        // Explicit lobe fits only for the models fitted with one global Blinn-Phong lobe.
+        const bool one_lobe = kind && fit::UsesLobe(*kind) && !fit::IsExtendedModel(*kind);
+        if (lf != o.lobe_fits.front() && !one_lobe) continue;
+        fit::FitOptions options;
+        std::string why;
+        if (!fit::ApplyQuality(q0, &options, &why)) throw core::InputError({"", 0, 0, "--qualities"}, why);
+        if (one_lobe && lf == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
+        if (one_lobe && lf == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
+        const std::string q = q0 + (one_lobe && lf != "auto" ? " " + lf : "");
+        if (kind) options.model = *kind;
+        options.auto_model = m == "auto";  // model selection (docs/model-selection.md)
+        options.holdout = o.holdout;
+        options.threads = o.threads;
+        if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
+        if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
+        const double cpu0 = CpuSeconds();
+        const fit::FitResult r = fit::FitLoaded(dataset, stack, mask, options);
+        Row row{
+            m, q, r.summary.seconds, r.summary.fit.RelMse(), r.summary.held_out.RelMse(), r.summary.held_out.Psnr()};
+        row.held_rmse8 = r.summary.held_out.Rmse8();
+        row.cpu_seconds = CpuSeconds() - cpu0;
+        row.bytes_per_pixel = r.summary.report.value("bytes_per_pixel", 0);
+        row.chosen = r.summary.model;
+        rows.push_back(row);
+        std::cout << m << " " << q << ": " << row.seconds << " s, held-out rel MSE " << 100 * row.held_rel_mse << "%"
+                  << (options.auto_model ? " (chose " + r.summary.model + ")" : std::string()) << "\n";
+      }
   }
   MarkPareto(&rows);
   std::ostringstream md;
@@ -165,7 +173,8 @@ void RunTrade(const TradeOptions& o) {
      << "|---|---|---|---|---|---|---|---|\n";
   std::vector<const Row*> sorted;
   for (const auto& r : rows) sorted.push_back(&r);
-  std::stable_sort(sorted.begin(), sorted.end(), [](const Row* a, const Row* b) { return a->held_rmse8 < b->held_rmse8; });
+  std::stable_sort(sorted.begin(), sorted.end(),
+                   [](const Row* a, const Row* b) { return a->held_rmse8 < b->held_rmse8; });
   md.setf(std::ios::fixed);
   for (const Row* r : sorted)
     md << "| " << r->model << (r->model == "auto" ? " (" + r->chosen + ")" : std::string()) << " | " << r->quality
@@ -189,8 +198,8 @@ void RunTrade(const TradeOptions& o) {
 struct LooOptions {
   std::string dataset;
   std::string output = "loo";
-  std::vector<std::string> models = {"auto",  "lambert", "phong", "phong+srf", "phong+srf+albedo", "phong+srf2",
-                                     "ptm",   "ptm-lrgb", "hsh2", "hsh3"};
+  std::vector<std::string> models = {"auto",       "lambert", "phong",    "phong+srf", "phong+srf+albedo",
+                                     "phong+srf2", "ptm",     "ptm-lrgb", "hsh2",      "hsh3"};
   std::string quality = "balanced";
   int every = 1;
   int cv_pixels = 20000;
@@ -250,8 +259,8 @@ void RunLoo(const LooOptions& o) {
       a.stats.Add(e);
       a.seconds += sec;
       ++a.chosen[fit::ModelName(options.model)];
-      csv << k << "," << m << "," << fit::ModelName(options.model) << "," << e.RelMse() << "," << e.Rmse8() << "," << sec
-          << "\n";
+      csv << k << "," << m << "," << fit::ModelName(options.model) << "," << e.RelMse() << "," << e.Rmse8() << ","
+          << sec << "\n";
     }
     std::cout << "light " << k << " done\n" << std::flush;
   }
@@ -262,10 +271,11 @@ void RunLoo(const LooOptions& o) {
     std::string chosen;
     for (const auto& [name, n] : a.chosen) chosen += (chosen.empty() ? "" : ", ") + name + " ×" + std::to_string(n);
     const auto kind = fit::ParseModelName(m);
-    const int lights = std::accumulate(a.chosen.begin(), a.chosen.end(), 0, [](int s, const auto& e) { return s + e.second; });
+    const int lights =
+        std::accumulate(a.chosen.begin(), a.chosen.end(), 0, [](int s, const auto& e) { return s + e.second; });
     md << "| " << m << " | " << 100 * a.stats.RelMse() << "% | " << a.stats.Rmse8() << " | "
-       << (kind ? std::to_string(fit::BytesPerPixel(*kind)) : std::string("-")) << " | " << a.seconds / std::max(1, lights)
-       << " | " << (m == "auto" ? chosen : std::string()) << " |\n";
+       << (kind ? std::to_string(fit::BytesPerPixel(*kind)) : std::string("-")) << " | "
+       << a.seconds / std::max(1, lights) << " | " << (m == "auto" ? chosen : std::string()) << " |\n";
   }
   core::WriteFileAtomic(o.output + ".csv", csv.str());
   core::WriteFileAtomic(o.output + ".md", md.str());
@@ -278,19 +288,23 @@ void RegisterBench(CLI::App& app) {
   CLI::App* bench = app.add_subcommand("bench", "benchmarks of the fit");
   bench->require_subcommand(1);
   auto o = std::make_shared<TradeOptions>();
-  CLI::App* trade = bench->add_subcommand("trade", "grid of models x quality presets: CSV + SVG plot of time vs held-out error");
+  CLI::App* trade =
+      bench->add_subcommand("trade", "grid of models x quality presets: CSV + SVG plot of time vs held-out error");
   trade->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
-  trade->add_option("-o,--output", o->output, "output prefix (writes PREFIX.csv and PREFIX.svg)")->capture_default_str();
+  trade->add_option("-o,--output", o->output, "output prefix (writes PREFIX.csv and PREFIX.svg)")
+      ->capture_default_str();
   trade->add_option("--models", o->models, "models to run")->delimiter(',');
   trade->add_option("--qualities", o->qualities, "quality presets to run")->delimiter(',');
-  trade->add_option("--lobe-fits", o->lobe_fits, "lobe fits swept for the one-lobe models: auto, paper, pooled")->delimiter(',');
+  trade->add_option("--lobe-fits", o->lobe_fits, "lobe fits swept for the one-lobe models: auto, paper, pooled")
+      ->delimiter(',');
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
   trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
   trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");
   trade->callback([o] { RunTrade(*o); });
 
   auto l = std::make_shared<LooOptions>();
-  CLI::App* loo = bench->add_subcommand("loo", "leave-one-light-out error of every model and of --model auto (docs/model-selection.md)");
+  CLI::App* loo = bench->add_subcommand(
+      "loo", "leave-one-light-out error of every model and of --model auto (docs/model-selection.md)");
   loo->add_option("dataset", l->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   loo->add_option("-o,--output", l->output, "output prefix (writes PREFIX.csv and PREFIX.md)")->capture_default_str();
   loo->add_option("--models", l->models, "models to run (auto = model selection on the other lights)")->delimiter(',');

@@ -132,7 +132,8 @@ void RegisterIntrinsics(CLI::App* parent) {
     const cal::IntrinsicsSummary s = cal::CalibrateIntrinsics(views, width, height, io);
     std::printf("%s\n", s.BriefReport().c_str());
     for (std::size_t i = 0; i < s.view_names.size(); ++i)
-      std::printf("  %-24s %s rms %.3f px\n", s.view_names[i].c_str(), s.view_kept[i] ? "kept    " : "rejected", s.view_rms_px[i]);
+      std::printf("  %-24s %s rms %.3f px\n", s.view_names[i].c_str(), s.view_kept[i] ? "kept    " : "rejected",
+                  s.view_rms_px[i]);
     if (!s.usable) throw std::runtime_error("intrinsics: " + s.message);
     if (!o->out.empty()) {
       core::Calibration c;
@@ -265,8 +266,9 @@ void RegisterCalibrate(CLI::App& app) {
   sub->add_flag("--no-report", o->no_report, "do not write the report");
   sub->add_option("--light-model", o->light_model, "force the light model instead of choosing it")
       ->check(CLI::IsMember({"directional", "point"}));
-  sub->add_option("--intensity-reference", o->options.intensity_reference,
-                  "diffuse reference for per-LED intensities: board (its white paper), sample (its robust median) or auto")
+  sub->add_option(
+         "--intensity-reference", o->options.intensity_reference,
+         "diffuse reference for per-LED intensities: board (its white paper), sample (its robust median) or auto")
       ->check(CLI::IsMember({"auto", "board", "sample"}))
       ->capture_default_str();
   AddTagOptions(sub, &o->options.tags);

@@ -1,8 +1,7 @@
 // photorig capture start|resume|status|watch|abort|list: the client of photorigd.
-#include <nlohmann/json.hpp>
-
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "capture/daemon/client.h"
 #include "capture/daemon/protocol.h"
@@ -38,7 +37,8 @@ void Check(const nlohmann::json& reply) {
 // Follows progress events until "finished"; a progress bar on a terminal, lines otherwise.
 void Follow(capture::DaemonClient& client, const CaptureCliOptions& o) {
   std::unique_ptr<core::Progress> bar;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(o.timeout_s > 0 ? o.timeout_s : 1 << 28);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::seconds(o.timeout_s > 0 ? o.timeout_s : 1 << 28);
   for (;;) {
     nlohmann::json m;
     if (std::chrono::steady_clock::now() > deadline) core::ThrowErrno("capture did not finish in time", ETIMEDOUT);
@@ -55,7 +55,8 @@ void Follow(capture::DaemonClient& client, const CaptureCliOptions& o) {
       if (bar) bar->Finish();
       const std::string result = m.value("result", "");
       if (!o.json) std::cout << m.value("report", "capture " + result) << std::endl;
-      if (result != "complete") core::ThrowErrno("capture " + result + (m.contains("error") ? ": " + m.value("error", "") : ""), EIO);
+      if (result != "complete")
+        core::ThrowErrno("capture " + result + (m.contains("error") ? ": " + m.value("error", "") : ""), EIO);
       return;
     }
   }
@@ -96,7 +97,9 @@ void RegisterCapture(CLI::App& app) {
   cap->require_subcommand(1);
   cap->add_option("--socket", opts->socket, "photorigd socket (default " + capture::DefaultSocketPath().string() + ")");
   cap->add_flag("--json", opts->json, "print the daemon's JSON lines");
-  auto add_name = [&](CLI::App* s) { s->add_option("name", opts->name, "capture name ([A-Za-z0-9._-], under the daemon's data root)")->required(); };
+  auto add_name = [&](CLI::App* s) {
+    s->add_option("name", opts->name, "capture name ([A-Za-z0-9._-], under the daemon's data root)")->required();
+  };
   CLI::App* start = cap->add_subcommand("start", "start a capture and follow its progress");
   add_name(start);
   start->add_flag("!--no-wait", opts->wait, "return once the capture has started");
@@ -108,7 +111,9 @@ void RegisterCapture(CLI::App& app) {
   resume->add_option("--timeout", opts->timeout_s, "give up following after this many seconds");
   resume->callback([opts] { StartOrResume(*opts, "resume"); });
   cap->add_subcommand("status", "what the daemon is doing")->callback([opts] { Simple(*opts, "status"); });
-  cap->add_subcommand("abort", "abort the running capture (what was captured is kept)")->callback([opts] { Simple(*opts, "abort"); });
+  cap->add_subcommand("abort", "abort the running capture (what was captured is kept)")->callback([opts] {
+    Simple(*opts, "abort");
+  });
   cap->add_subcommand("list", "capture sets under the daemon's data root")->callback([opts] { Simple(*opts, "list"); });
   CLI::App* watch = cap->add_subcommand("watch", "follow the running capture");
   watch->callback([opts] {

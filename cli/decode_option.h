@@ -1,9 +1,8 @@
 #pragma once
 // The --decode option shared by the subcommands that read images: how 8-bit files are decoded.
 
-#include <string>
-
 #include <CLI/CLI.hpp>
+#include <string>
 
 #include "core/image_io.h"
 

@@ -13,14 +13,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <nlohmann/json.hpp>
-
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -43,8 +42,8 @@ struct DemoOptions {
   int seed = 1;
   int holdout = 4;
   std::string model = "auto";
-  bool view = true;       // open the viewer when a display exists
-  bool keep = false;      // keep an existing output folder's contents
+  bool view = true;   // open the viewer when a display exists
+  bool keep = false;  // keep an existing output folder's contents
 };
 
 fs::path SelfDir() {
@@ -111,9 +110,7 @@ class Steps {
     std::printf("  (%.1f s)\n", s);
   }
   void Note(const std::string& title, double seconds) { timings_.push_back({title, seconds}); }
-  double Elapsed() const {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  }
+  double Elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
   const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }
   int next() { return ++index_; }
   int total() const { return total_; }
@@ -176,10 +173,14 @@ nlohmann::json ReadJsonOr(const fs::path& p) {
 std::string Html(const std::string& s) {
   std::string o;
   for (char c : s) {
-    if (c == '<') o += "&lt;";
-    else if (c == '>') o += "&gt;";
-    else if (c == '&') o += "&amp;";
-    else o += c;
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else
+      o += c;
   }
   return o;
 }
@@ -208,24 +209,28 @@ void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, c
       h << " — " << Html(report["selection"]["why"].get<std::string>());
     h << "</p>";
     if (report.contains("selection") && report["selection"].contains("candidates")) {
-      h << "<table><tr><th>candidate</th><th>cross-validated rel. MSE</th><th>RMSE (8-bit sRGB)</th><th>bytes/pixel</th></tr>";
+      h << "<table><tr><th>candidate</th><th>cross-validated rel. MSE</th><th>RMSE (8-bit "
+           "sRGB)</th><th>bytes/pixel</th></tr>";
       for (const auto& c : report["selection"]["candidates"]) {
         if (!c.contains("cv")) continue;
         h << "<tr><td>" << Html(c.value("model", "?")) << "</td><td>" << 100.0 * c["cv"].value("rel_mse", 0.0)
-          << " %</td><td>" << c["cv"].value("rmse_srgb8", 0.0) << "</td><td>" << c.value("bytes_per_pixel", 0) << "</td></tr>";
+          << " %</td><td>" << c["cv"].value("rmse_srgb8", 0.0) << "</td><td>" << c.value("bytes_per_pixel", 0)
+          << "</td></tr>";
       }
       h << "</table>";
     }
     if (report.contains("metrics")) {
       const auto& m = report["metrics"];
       h << "<p>Fitted lights: rel. MSE " << 100.0 * m["fit"].value("rel_mse", 0.0) << " %; held-out lights: rel. MSE "
-        << 100.0 * m["held_out"].value("rel_mse", 0.0) << " %, PSNR " << m["held_out"].value("psnr_db", 0.0) << " dB.</p>";
+        << 100.0 * m["held_out"].value("rel_mse", 0.0) << " %, PSNR " << m["held_out"].value("psnr_db", 0.0)
+        << " dB.</p>";
     }
   } else {
     h << "<p>(no fit report)</p>";
   }
   h << "<p>Fit report: <a href='" << Rel(fs::path(material_report).replace_extension(".html"), out)
-    << "'>captured vs relit images and error maps</a>; <a href='" << Rel(material_report, out) << "'>report.json</a></p>";
+    << "'>captured vs relit images and error maps</a>; <a href='" << Rel(material_report, out)
+    << "'>report.json</a></p>";
   h << "<h2>Calibration</h2>";
   if (calibration.is_object() && !calibration.empty()) {
     h << "<p>Light model: <b>" << Html(calibration.value("light_model", "?")) << "</b> — "
@@ -255,7 +260,8 @@ void RunDemo(const DemoOptions& o) {
   if (!o.keep && fs::exists(out)) {
     // Only a previous demo's folder is replaced: refuse anything else.
     if (!fs::exists(out / "index.html") && !fs::is_empty(out))
-      throw core::InputError({out.string(), 0, 0, "-o"}, "folder exists and is not a photorig demo output; choose another -o");
+      throw core::InputError({out.string(), 0, 0, "-o"},
+                             "folder exists and is not a photorig demo output; choose another -o");
     fs::remove_all(out);
   }
   fs::create_directories(out);
@@ -267,34 +273,51 @@ void RunDemo(const DemoOptions& o) {
   const fs::path report = out / "material.report.json";
   fs::create_directories(captures);
 
-  std::printf("photorig demo: the whole pipeline on the bundled rig '%s', no hardware.\n"
-              "Output: %s\n", o.rig.c_str(), out.c_str());
+  std::printf(
+      "photorig demo: the whole pipeline on the bundled rig '%s', no hardware.\n"
+      "Output: %s\n",
+      o.rig.c_str(), out.c_str());
   Steps steps(7);
   steps.Run("simulate the rig: recorded device sequence + ground truth",
             {photorig, "simulate", o.rig, "-o", sim.string(), "--seed", std::to_string(o.seed)});
   {
-    const std::vector<std::string> daemon_argv = {photorigd, "--rig", o.rig, "--backend", "replay", "--recording",
-                                                  (sim / "recording").string(), "--socket", socket.string(),
-                                                  "--data-root", captures.string()};
-    std::printf("\n[%d/%d] start the capture daemon (replaying the recording through the fake GPIO and V4L2 devices)\n"
-                "  $ %s &\n", steps.next(), steps.total(), Join(daemon_argv).c_str());
+    const std::vector<std::string> daemon_argv = {photorigd,
+                                                  "--rig",
+                                                  o.rig,
+                                                  "--backend",
+                                                  "replay",
+                                                  "--recording",
+                                                  (sim / "recording").string(),
+                                                  "--socket",
+                                                  socket.string(),
+                                                  "--data-root",
+                                                  captures.string()};
+    std::printf(
+        "\n[%d/%d] start the capture daemon (replaying the recording through the fake GPIO and V4L2 devices)\n"
+        "  $ %s &\n",
+        steps.next(), steps.total(), Join(daemon_argv).c_str());
     const auto t0 = std::chrono::steady_clock::now();
     Daemon daemon(daemon_argv, socket, out / "photorigd.log");
     steps.Note("start photorigd", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-    steps.Run("capture through the daemon's socket", {photorig, "capture", "--socket", socket.string(), "start", "demo"});
+    steps.Run("capture through the daemon's socket",
+              {photorig, "capture", "--socket", socket.string(), "start", "demo"});
   }
   // The intrinsics from the simulated user's hand-held board views (a calibration capture of
   // their own, taken once per lens); pose and lights from the daemon's board and sphere frames.
-  steps.Run("calibrate camera and lights from the captured board and sphere frames (intrinsics from the hand-held board views)",
-            {photorig, "calibrate", capture.string(), "--intrinsics-from", (sim / "capture").string()});
-  std::vector<std::string> fit = {photorig, "fit", capture.string(), "-o", material.string(), "--report", report.string(),
-                                  "--holdout", std::to_string(o.holdout)};
+  steps.Run(
+      "calibrate camera and lights from the captured board and sphere frames (intrinsics from the hand-held board "
+      "views)",
+      {photorig, "calibrate", capture.string(), "--intrinsics-from", (sim / "capture").string()});
+  std::vector<std::string> fit = {
+      photorig,        "fit",       capture.string(),         "-o", material.string(), "--report",
+      report.string(), "--holdout", std::to_string(o.holdout)};
   if (o.model != "auto") fit.insert(fit.end(), {"--model", o.model});
   steps.Run("fit the material (lights 0, " + std::to_string(o.holdout) + ", ... held out and scored apart)", fit);
 
   std::vector<std::pair<std::string, fs::path>> previews;
   const std::vector<std::pair<std::string, std::string>> lights = {
-      {"light from the right, 30 deg", "0.866,0,0.5"}, {"light from the top, 60 deg", "0,0.5,0.866"},
+      {"light from the right, 30 deg", "0.866,0,0.5"},
+      {"light from the top, 60 deg", "0,0.5,0.866"},
       {"grazing light from the left, 10 deg", "-0.985,0,0.174"}};
   {
     const int step = steps.next();
@@ -332,10 +355,13 @@ void RunDemo(const DemoOptions& o) {
 void RegisterDemo(CLI::App& app) {
   auto o = std::make_shared<DemoOptions>();
   CLI::App* sub = app.add_subcommand("demo", "run the whole pipeline on the bundled default rig (no hardware)");
-  sub->add_option("-o,--out", o->out, "output folder (a previous demo's output there is replaced)")->capture_default_str();
+  sub->add_option("-o,--out", o->out, "output folder (a previous demo's output there is replaced)")
+      ->capture_default_str();
   sub->add_option("--rig", o->rig, "rig description: a bundled name or a YAML file")->capture_default_str();
   sub->add_option("--seed", o->seed, "simulator seed")->capture_default_str();
-  sub->add_option("--holdout", o->holdout, "hold out every K-th light from the fit")->capture_default_str()->check(CLI::Range(2, 1000));
+  sub->add_option("--holdout", o->holdout, "hold out every K-th light from the fit")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 1000));
   sub->add_option("--model", o->model, "model to fit (auto chooses)")->capture_default_str();
   sub->add_flag("!--no-view", o->view, "do not open the viewer at the end");
   sub->callback([o] { RunDemo(*o); });

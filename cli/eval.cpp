@@ -31,10 +31,9 @@ void RunEval(const EvalCliOptions& o) {
     return;
   }
   const auto& all = j["overall"];
-  std::cout << "eval " << material.model << " on " << o.dataset << ": rel MSE "
-            << 100.0 * all["rel_mse"].get<double>() << "%, PSNR " << all["psnr_db"].get<double>()
-            << " dB, RMSE " << all["rmse_srgb8"].get<double>() << " sRGB8 over " << j["per_light"].size()
-            << " lights\n";
+  std::cout << "eval " << material.model << " on " << o.dataset << ": rel MSE " << 100.0 * all["rel_mse"].get<double>()
+            << "%, PSNR " << all["psnr_db"].get<double>() << " dB, RMSE " << all["rmse_srgb8"].get<double>()
+            << " sRGB8 over " << j["per_light"].size() << " lights\n";
 }
 
 }  // namespace

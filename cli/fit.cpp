@@ -1,5 +1,7 @@
 // photorig fit DATASET -o MATERIAL.exr: the paper's pipeline and its baselines (docs/fit.md);
 // --model auto (the default) chooses among them (docs/model-selection.md).
+#include "fit/fit.h"
+
 #include <malloc.h>
 
 #include <chrono>
@@ -11,7 +13,6 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/material.h"
-#include "fit/fit.h"
 #include "fit/stream_fit.h"
 
 namespace photorig::cli {
@@ -59,10 +60,14 @@ double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 
 fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
   fit::StreamFitOptions s;
-  if (o.stream == "auto") s.mode = fit::StreamFitOptions::Mode::kAuto;
-  else if (o.stream == "always") s.mode = fit::StreamFitOptions::Mode::kAlways;
-  else if (o.stream == "never") s.mode = fit::StreamFitOptions::Mode::kNever;
-  else throw core::InputError({"", 0, 0, "--stream"}, "'" + o.stream + "': expected auto, always or never");
+  if (o.stream == "auto")
+    s.mode = fit::StreamFitOptions::Mode::kAuto;
+  else if (o.stream == "always")
+    s.mode = fit::StreamFitOptions::Mode::kAlways;
+  else if (o.stream == "never")
+    s.mode = fit::StreamFitOptions::Mode::kNever;
+  else
+    throw core::InputError({"", 0, 0, "--stream"}, "'" + o.stream + "': expected auto, always or never");
   s.max_memory_mib = o.max_memory_mib;
   s.band_rows = o.band_rows;
   s.reduce = o.reduce;
@@ -138,12 +143,18 @@ void RunFit(const FitCliOptions& o) {
   options.select.max_pixels = o.cv_pixels;
   options.select.tolerance = o.select_tolerance;
   options.select.use_noise_floor = !o.no_noise_floor;
-  if (o.select_metric == "rmse8") options.select.metric = fit::SelectOptions::Metric::kRmse8;
-  else if (o.select_metric == "rel-mse") options.select.metric = fit::SelectOptions::Metric::kRelMse;
-  else throw core::InputError({"", 0, 0, "--select-metric"}, "'" + o.select_metric + "': expected rmse8 or rel-mse");
-  if (o.cv_split == "direction") options.select.fold_mode = fit::SelectOptions::FoldMode::kDirection;
-  else if (o.cv_split == "interleaved") options.select.fold_mode = fit::SelectOptions::FoldMode::kInterleaved;
-  else throw core::InputError({"", 0, 0, "--cv-split"}, "'" + o.cv_split + "': expected direction or interleaved");
+  if (o.select_metric == "rmse8")
+    options.select.metric = fit::SelectOptions::Metric::kRmse8;
+  else if (o.select_metric == "rel-mse")
+    options.select.metric = fit::SelectOptions::Metric::kRelMse;
+  else
+    throw core::InputError({"", 0, 0, "--select-metric"}, "'" + o.select_metric + "': expected rmse8 or rel-mse");
+  if (o.cv_split == "direction")
+    options.select.fold_mode = fit::SelectOptions::FoldMode::kDirection;
+  else if (o.cv_split == "interleaved")
+    options.select.fold_mode = fit::SelectOptions::FoldMode::kInterleaved;
+  else
+    throw core::InputError({"", 0, 0, "--cv-split"}, "'" + o.cv_split + "': expected direction or interleaved");
   for (std::size_t at = 0; !o.candidates.empty() && at <= o.candidates.size();) {
     const std::size_t comma = std::min(o.candidates.find(',', at), o.candidates.size());
     const std::string name = o.candidates.substr(at, comma - at);
@@ -153,19 +164,26 @@ void RunFit(const FitCliOptions& o) {
     at = comma + 1;
   }
   if (!options.select.IsValid(&why)) throw core::InputError({"", 0, 0, "model selection"}, why);
-  if (o.normals == "auto") options.normals.mode = fit::NormalsOptions::Mode::kAuto;
-  else if (o.normals == "flat") options.normals.mode = fit::NormalsOptions::Mode::kFlat;
-  else if (o.normals == "ps") options.normals.mode = fit::NormalsOptions::Mode::kPs;
+  if (o.normals == "auto")
+    options.normals.mode = fit::NormalsOptions::Mode::kAuto;
+  else if (o.normals == "flat")
+    options.normals.mode = fit::NormalsOptions::Mode::kFlat;
+  else if (o.normals == "ps")
+    options.normals.mode = fit::NormalsOptions::Mode::kPs;
   else {
     options.normals.mode = fit::NormalsOptions::Mode::kFile;
     options.normals.file = o.normals;
     if (!std::filesystem::exists(options.normals.file))
       throw core::InputError({o.normals, 0, 0, "--normals"}, "expected auto, flat, ps or an existing normal-map file");
   }
-  if (o.lobe == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
-  else if (o.lobe == "pooled") options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
-  else if (o.lobe == "auto") options.lobe.mode = fit::LobeFitOptions::Mode::kAuto;
-  else throw core::InputError({"", 0, 0, "--lobe"}, "'" + o.lobe + "': expected auto, paper or pooled");
+  if (o.lobe == "paper")
+    options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
+  else if (o.lobe == "pooled")
+    options.lobe.mode = fit::LobeFitOptions::Mode::kPooled;
+  else if (o.lobe == "auto")
+    options.lobe.mode = fit::LobeFitOptions::Mode::kAuto;
+  else
+    throw core::InputError({"", 0, 0, "--lobe"}, "'" + o.lobe + "': expected auto, paper or pooled");
   options.lobe.loss = o.loss;
   options.lobe.shared_exponent = !o.per_channel_n;
   if (o.sample_pixels > 0) options.lobe.sample_pixels = o.sample_pixels;
@@ -232,13 +250,21 @@ void RegisterFit(CLI::App& app) {
                   "auto (chosen by cross-validation, docs/model-selection.md), phong+srf (the paper), phong, ptm, "
                   "ptm-lrgb, hsh2, hsh3, lambert, phong+srf+albedo, phong+srf2")
       ->capture_default_str();
-  sub->add_option("--cv-folds", o->cv_folds, "--model auto: folds over the fitted lights (0 = leave-one-light-out up to 16 lights, else 6)")->capture_default_str();
-  sub->add_option("--cv-pixels", o->cv_pixels, "--model auto: masked pixels used by the cross-validation (at most)")->capture_default_str();
-  sub->add_option("--select-tolerance", o->select_tolerance, "--model auto: relative tolerance on the CV error (0.01 = 1%)")->capture_default_str();
+  sub->add_option("--cv-folds", o->cv_folds,
+                  "--model auto: folds over the fitted lights (0 = leave-one-light-out up to 16 lights, else 6)")
+      ->capture_default_str();
+  sub->add_option("--cv-pixels", o->cv_pixels, "--model auto: masked pixels used by the cross-validation (at most)")
+      ->capture_default_str();
+  sub->add_option("--select-tolerance", o->select_tolerance,
+                  "--model auto: relative tolerance on the CV error (0.01 = 1%)")
+      ->capture_default_str();
   sub->add_option("--candidates", o->candidates, "--model auto: comma-separated models to compare (default: all)");
   sub->add_flag("--no-noise-floor", o->no_noise_floor, "--model auto: ignore the noise floor");
-  sub->add_option("--select-metric", o->select_metric, "--model auto: error compared, rmse8 (sRGB 8-bit RMSE) or rel-mse")->capture_default_str();
-  sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")->capture_default_str();
+  sub->add_option("--select-metric", o->select_metric,
+                  "--model auto: error compared, rmse8 (sRGB 8-bit RMSE) or rel-mse")
+      ->capture_default_str();
+  sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")
+      ->capture_default_str();
   AddDecodeOption(sub, &o->decode);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)");
@@ -248,8 +274,9 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--html", o->html, "HTML report (default: beside the report, .html)");
   sub->add_flag("--no-html", o->no_html, "do not write the HTML report");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
-  sub->add_option("--lobe", o->lobe,
-                  "lobe fit: paper (image means), pooled (sampled pixels) or auto (paper on flat normals, pooled on curved)")
+  sub->add_option(
+         "--lobe", o->lobe,
+         "lobe fit: paper (image means), pooled (sampled pixels) or auto (paper on flat normals, pooled on curved)")
       ->capture_default_str();
   sub->add_option("--loss", o->loss, "robust loss of the lobe fit: none, huber, cauchy")->capture_default_str();
   sub->add_flag("--per-channel-n", o->per_channel_n, "one Phong exponent per colour channel");
@@ -267,7 +294,8 @@ void RegisterFit(CLI::App& app) {
                 "streaming: decode JPEGs fully in pass 1 (exact linear image means; default: DCT scaling)");
   sub->add_option("--metric-pixels", o->metric_pixels,
                   "streaming: score each held-out light on at most N masked pixels (default 1048576; 0 = all)");
-  sub->add_option("--band-rows", o->band_rows, "streaming: image rows decoded and fitted together")->capture_default_str();
+  sub->add_option("--band-rows", o->band_rows, "streaming: image rows decoded and fitted together")
+      ->capture_default_str();
   sub->add_option("--reduce", o->reduce, "streaming: pass-1 reduction 1, 2, 4, 8 (0 = auto)")->capture_default_str();
   sub->add_option("--exr-compression", o->exr_compression,
                   "streaming: material compression auto (zip up to 256 MiB, else none), zip, zips, rle, piz, none")

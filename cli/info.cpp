@@ -1,10 +1,9 @@
 // photorig info DATASET [--json]: what a multi-light set holds, and how usable its pixels are.
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <limits>
+#include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
@@ -88,7 +87,8 @@ nlohmann::json Describe(const InfoOptions& o) {
 
 void PrintText(const nlohmann::json& j) {
   std::printf("data set      %s\n", j["dataset"].get<std::string>().c_str());
-  std::printf("format        %s (%s)\n", j["format"].get<std::string>().c_str(), j["descriptor"].get<std::string>().c_str());
+  std::printf("format        %s (%s)\n", j["format"].get<std::string>().c_str(),
+              j["descriptor"].get<std::string>().c_str());
   std::printf("images        %d of %dx%d, %d channel(s), %d-bit %s %s\n", j["images"].get<int>(), j["width"].get<int>(),
               j["height"].get<int>(), j["channels"].get<int>(), j["bit_depth"].get<int>(),
               j["sample_type"].get<std::string>().c_str(), j["file_format"].get<std::string>().c_str());

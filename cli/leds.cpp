@@ -1,16 +1,16 @@
 // photorig leds off|set|test: LED switching for operators — through photorigd when it runs,
 // or straight on the GPIO lines (--direct; what the systemd unit's ExecStopPost uses).
-#include <nlohmann/json.hpp>
+#include "capture/leds.h"
 
 #include <chrono>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "capture/daemon/client.h"
 #include "capture/daemon/protocol.h"
 #include "capture/gpio/gpiod_leds.h"
-#include "capture/leds.h"
 #include "cli/commands.h"
 #include "core/error.h"
 #include "rig-config/rig.h"
@@ -35,11 +35,13 @@ void Run(const LedsCliOptions& o, const std::string& action) {
     const nlohmann::json reply = client.Call(req);
     if (!reply.value("ok", false)) {
       const std::string code = reply.value("error", "");
-      if (code == "bad_led" || code == "bad_request") throw core::InputError({"", 0, 0, "leds"}, reply.value("message", ""));
+      if (code == "bad_led" || code == "bad_request")
+        throw core::InputError({"", 0, 0, "leds"}, reply.value("message", ""));
       core::ThrowErrno("photorigd: " + reply.value("message", "") + " [" + code + "]", EIO);
     }
     if (action == "test") {  // follow until the test ends
-      const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<int64_t>(o.ms * 300 + 10000));
+      const auto deadline =
+          std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<int64_t>(o.ms * 300 + 10000));
       nlohmann::json m;
       while (std::chrono::steady_clock::now() < deadline) {
         if (!client.Receive(&m, std::chrono::milliseconds(500))) continue;
@@ -53,7 +55,8 @@ void Run(const LedsCliOptions& o, const std::string& action) {
   const rigconfig::Rig rig = rigconfig::LoadRigOrBundled(o.rig);
   const auto lines = capture::LedLinesFromRig(rig);
   for (int id : o.leds) {
-    if (rig.FindLed(id) < 0) throw core::InputError({rig.source, 0, 0, "leds"}, "the rig has no LED " + std::to_string(id));
+    if (rig.FindLed(id) < 0)
+      throw core::InputError({rig.source, 0, 0, "leds"}, "the rig has no LED " + std::to_string(id));
   }
   // SafeLedDriver: the watchdog bounds on-times and every LED goes off when this returns.
   capture::SafeLedDriver leds(capture::OpenGpiodLeds(lines, "photorig-leds"), lines);
@@ -87,9 +90,11 @@ void RegisterLeds(CLI::App& app) {
   auto opts = std::make_shared<LedsCliOptions>();
   CLI::App* leds = app.add_subcommand("leds", "switch LEDs for operators (through photorigd, or --direct on GPIO)");
   leds->require_subcommand(1);
-  leds->add_option("--socket", opts->socket, "photorigd socket (default " + capture::DefaultSocketPath().string() + ")");
+  leds->add_option("--socket", opts->socket,
+                   "photorigd socket (default " + capture::DefaultSocketPath().string() + ")");
   leds->add_flag("--direct", opts->direct, "drive the GPIO lines directly (photorigd must not be running)");
-  leds->add_option("--rig", opts->rig, "rig description for --direct (YAML file or bundled name)")->capture_default_str();
+  leds->add_option("--rig", opts->rig, "rig description for --direct (YAML file or bundled name)")
+      ->capture_default_str();
   leds->add_subcommand("off", "switch every LED off")->callback([opts] { Run(*opts, "off"); });
   CLI::App* set = leds->add_subcommand("set", "light exactly these LEDs (ids), the others off");
   set->add_option("ids", opts->leds, "LED ids")->required();

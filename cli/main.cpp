@@ -1,6 +1,5 @@
 // photorig: one command for the whole suite. Each subcommand lives in cli/<name>.cpp.
 #include <CLI/CLI.hpp>
-
 #include <cstdio>
 #include <iostream>
 

@@ -22,7 +22,8 @@ struct RenderCliOptions {
 Eigen::Vector3f ToVector(const std::vector<double>& v, const char* option) {
   if (v.size() != 3) throw core::InputError({"", 0, 0, option}, "expected three numbers x,y,z");
   Eigen::Vector3f out{static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2])};
-  if (!out.allFinite() || !(out.norm() > 1e-9f)) throw core::InputError({"", 0, 0, option}, "expected a finite non-zero vector");
+  if (!out.allFinite() || !(out.norm() > 1e-9f))
+    throw core::InputError({"", 0, 0, option}, "expected a finite non-zero vector");
   return out.normalized();
 }
 
@@ -55,9 +56,12 @@ void RegisterRender(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("render", "render a material for any light on the CPU (equation 5)");
   sub->add_option("material", o->material, "material file (.exr)")->required();
   sub->add_option("--light", o->light, "light direction x,y,z (sample frame, toward the light)")
-      ->required()->delimiter(',')->expected(3);
+      ->required()
+      ->delimiter(',')
+      ->expected(3);
   sub->add_option("--view", o->view, "view direction x,y,z (default: the material's)")->delimiter(',')->expected(3);
-  sub->add_option("-o,--output", o->output, "output image: .png (8-bit sRGB, clamped) or .exr (float, linear)")->required();
+  sub->add_option("-o,--output", o->output, "output image: .png (8-bit sRGB, clamped) or .exr (float, linear)")
+      ->required();
   sub->add_option("--exposure", o->exposure, "multiply the radiance by this before writing");
   sub->callback([o] { RunRender(*o); });
 }

@@ -1,13 +1,14 @@
 // photorig simulate RIG.yaml -o OUT [--material NAME|FILE] [--seed N]: renders a capture of a
 // rig with a known answer — a capture set, the recorded device sequence and the ground truth
 // (docs/simulator.md).
+#include "sim/simulate.h"
+
 #include <iostream>
 #include <memory>
 
 #include "cli/commands.h"
 #include "core/error.h"
 #include "rig-config/rig.h"
-#include "sim/simulate.h"
 
 namespace photorig::cli {
 namespace {
@@ -56,15 +57,15 @@ void RegisterSimulate(CLI::App& app) {
       "simulate",
       "simulate a capture of a rig with known ground truth: OUT/capture (a capture set), OUT/recording (the "
       "frames and GPIO events the devices would deliver) and OUT/truth");
-  sub->add_option("rig", args->rig,
-                  "rig description (YAML) or a bundled rig: arc-8, dome-24 (default), dome-40");
+  sub->add_option("rig", args->rig, "rig description (YAML) or a bundled rig: arc-8, dome-24 (default), dome-40");
   sub->add_option("-o,--out", args->out, "output folder (created)")->required();
   sub->add_option("--material", args->material,
                   "material preset (textured, matte, glossy, flat) or a JSON file with its fields")
       ->capture_default_str();
   sub->add_option("--seed", args->seed, "random seed: the same seed gives the same bytes")->capture_default_str();
   sub->add_option("--threads", args->threads, "render threads (0 = all cores)")->capture_default_str();
-  sub->add_option("--supersampling", args->supersampling, "n x n samples per board pixel, 1..16 (sphere pixels always get 8 x 8)")
+  sub->add_option("--supersampling", args->supersampling,
+                  "n x n samples per board pixel, 1..16 (sphere pixels always get 8 x 8)")
       ->capture_default_str();
   sub->add_flag("--exact", args->exact, "the truth equals the rig description (no pose/LED/intrinsics errors)");
   sub->add_flag("--no-noise", args->no_noise, "no shot or read noise (quantisation and black level stay)");

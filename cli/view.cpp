@@ -45,14 +45,17 @@ std::array<float, 3> ParseVector(const std::string& text, const std::string& opt
       v[i] = std::stof(part, &used);
       if (used != part.size()) throw std::invalid_argument(part);
     } catch (const std::exception&) {
-      throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected x,y,z (three numbers), got '" + text + "'");
+      throw core::InputError(core::InputLocation{"", 0, 0, option},
+                             "expected x,y,z (three numbers), got '" + text + "'");
     }
     ++i;
   }
   if (i != 3 || std::getline(s, part, ','))
     throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected x,y,z (three numbers), got '" + text + "'");
-  if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) || v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
-    throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected a finite non-zero vector, got '" + text + "'");
+  if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) ||
+      v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
+    throw core::InputError(core::InputLocation{"", 0, 0, option},
+                           "expected a finite non-zero vector, got '" + text + "'");
   return v;
 }
 
@@ -65,7 +68,8 @@ void ParseSize(const std::string& text, const std::string& option, int* w, int* 
     *h = std::stoi(text.substr(x + 1), &b);
     if (a != x || b != text.size() - x - 1 || *w < 1 || *h < 1) throw std::invalid_argument(text);
   } catch (const std::exception&) {
-    throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected WxH with positive integers, got '" + text + "'");
+    throw core::InputError(core::InputLocation{"", 0, 0, option},
+                           "expected WxH with positive integers, got '" + text + "'");
   }
 }
 
@@ -85,17 +89,22 @@ void Run(const ViewArgs& a) {
   settings.light = ParseVector(a.light, "--light");
   if (!a.view.empty()) settings.view = ParseVector(a.view, "--view");
   settings.mode = ParseEnum<DisplayMode>(a.mode, "--mode",
-                                         {{"full", DisplayMode::kFull}, {"phong", DisplayMode::kPhong},
-                                          {"residual", DisplayMode::kResidual}, {"normals", DisplayMode::kNormals},
-                                          {"photo", DisplayMode::kPhoto}, {"error", DisplayMode::kError}});
-  settings.geometry = ParseEnum<Geometry>(a.geometry, "--geometry", {{"plane", Geometry::kPlane}, {"sphere", Geometry::kSphere}});
-  settings.tone = ParseEnum<ToneMap>(a.tone, "--tone",
-                                     {{"clamp", ToneMap::kClamp}, {"reinhard", ToneMap::kReinhard}, {"aces", ToneMap::kAces}});
+                                         {{"full", DisplayMode::kFull},
+                                          {"phong", DisplayMode::kPhong},
+                                          {"residual", DisplayMode::kResidual},
+                                          {"normals", DisplayMode::kNormals},
+                                          {"photo", DisplayMode::kPhoto},
+                                          {"error", DisplayMode::kError}});
+  settings.geometry =
+      ParseEnum<Geometry>(a.geometry, "--geometry", {{"plane", Geometry::kPlane}, {"sphere", Geometry::kSphere}});
+  settings.tone = ParseEnum<ToneMap>(
+      a.tone, "--tone", {{"clamp", ToneMap::kClamp}, {"reinhard", ToneMap::kReinhard}, {"aces", ToneMap::kAces}});
   settings.exposure_ev = a.exposure;
   settings.residual_gain = a.residual_gain;
   settings.error_gain = a.error_gain;
-  const std::map<std::string, TexturePrecision> precisions = {
-      {"half", TexturePrecision::kHalf}, {"float", TexturePrecision::kFloat}, {"quantised", TexturePrecision::kQuantised}};
+  const std::map<std::string, TexturePrecision> precisions = {{"half", TexturePrecision::kHalf},
+                                                              {"float", TexturePrecision::kFloat},
+                                                              {"quantised", TexturePrecision::kQuantised}};
   std::optional<std::filesystem::path> dataset;
   if (!a.dataset.empty()) dataset = a.dataset;
 
@@ -132,7 +141,8 @@ void Run(const ViewArgs& a) {
 
 void RegisterView(CLI::App& app) {
   auto args = std::make_shared<ViewArgs>();
-  CLI::App* sub = app.add_subcommand("view", "relight a material in real time (GLFW + OpenGL 3.3), or --snapshot to a PNG");
+  CLI::App* sub =
+      app.add_subcommand("view", "relight a material in real time (GLFW + OpenGL 3.3), or --snapshot to a PNG");
   sub->footer(
       "Controls: left drag = light, right drag = view, arrows = light (Ctrl: view; Shift: fine), 1-6 or M = mode,\n"
       "G = plane/sphere, A/D/W/S = spin the sphere, +/- = exposure, 0 = reset exposure, T = tone map,\n"
@@ -151,8 +161,11 @@ void RegisterView(CLI::App& app) {
   sub->add_option("--exposure", args->exposure, "exposure in stops (EV)")->capture_default_str();
   sub->add_option("--residual-gain", args->residual_gain, "residual mode: 0.5 + gain * s.H")->capture_default_str();
   sub->add_option("--error-gain", args->error_gain, "error mode: |render - photo| * gain")->capture_default_str();
-  sub->add_option("--precision", args->precision, "texture precision half | float | quantised (14-bit, one fetch per 9 coefficients; default: float for --snapshot, half interactive)");
-  sub->add_option("--max-texture-size", args->max_texture_size, "cap the texture size below GL_MAX_TEXTURE_SIZE (0 = GL's)");
+  sub->add_option("--precision", args->precision,
+                  "texture precision half | float | quantised (14-bit, one fetch per 9 coefficients; default: float "
+                  "for --snapshot, half interactive)");
+  sub->add_option("--max-texture-size", args->max_texture_size,
+                  "cap the texture size below GL_MAX_TEXTURE_SIZE (0 = GL's)");
   sub->add_option("--frames", args->frames, "interactive: close after this many frames (0 = run until closed)");
   sub->add_flag("--no-vsync", args->no_vsync, "interactive: do not wait for vertical sync");
   sub->add_flag("--no-overlay", args->no_overlay, "interactive: start with the overlay hidden");

@@ -26,8 +26,8 @@
 
 namespace photorig::core {
 
-inline constexpr double kMinExponent = 1.0;     // Blinn-Phong n, lower bound
-inline constexpr double kMaxExponent = 1.0e4;   // Blinn-Phong n, upper bound
+inline constexpr double kMinExponent = 1.0;    // Blinn-Phong n, lower bound
+inline constexpr double kMaxExponent = 1.0e4;  // Blinn-Phong n, upper bound
 
 template <typename T>
 inline T Dot3(const T* a, const T* b) {
@@ -65,16 +65,14 @@ inline T ClampedPow(const T& cosine, const T& exponent) {
 
 // f_r from the two cosines (the fast path when N.L and N.H are known).
 template <typename T>
-inline T BlinnPhongFromCosines(const T& n_dot_l, const T& n_dot_h, const T& kd, const T& ks,
-                               const T& exponent) {
+inline T BlinnPhongFromCosines(const T& n_dot_l, const T& n_dot_h, const T& kd, const T& ks, const T& exponent) {
   if (!(n_dot_l > T(0))) return T(0);
   return kd * n_dot_l + ks * ClampedPow(n_dot_h, exponent);
 }
 
 // f_r for unit normal, light and view vectors (3 elements each).
 template <typename T>
-inline T BlinnPhong(const T* normal, const T* light, const T* view, const T& kd, const T& ks,
-                    const T& exponent) {
+inline T BlinnPhong(const T* normal, const T* light, const T* view, const T& kd, const T& ks, const T& exponent) {
   T half[3];
   HalfVector(light, view, half);
   return BlinnPhongFromCosines(Dot3(normal, light), Dot3(normal, half), kd, ks, exponent);
@@ -82,8 +80,7 @@ inline T BlinnPhong(const T* normal, const T* light, const T* view, const T& kd,
 
 // Eigen overloads (any fixed 3-vector expression with scalar T).
 template <typename T>
-inline Eigen::Matrix<T, 3, 1> HalfVector(const Eigen::Matrix<T, 3, 1>& light,
-                                         const Eigen::Matrix<T, 3, 1>& view) {
+inline Eigen::Matrix<T, 3, 1> HalfVector(const Eigen::Matrix<T, 3, 1>& light, const Eigen::Matrix<T, 3, 1>& view) {
   Eigen::Matrix<T, 3, 1> half;
   HalfVector(light.data(), view.data(), half.data());
   return half;

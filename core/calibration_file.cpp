@@ -12,8 +12,8 @@ Eigen::Vector2d CameraIntrinsics::Project(const Eigen::Vector3d& p) const {
   const double x = p.x() / p.z(), y = p.y() / p.z();
   const auto d = [&](std::size_t i) { return i < distortion.size() ? distortion[i] : 0.0; };
   const double r2 = x * x + y * y;
-  const double radial = (1 + d(0) * r2 + d(1) * r2 * r2 + d(4) * r2 * r2 * r2) /
-                        (1 + d(5) * r2 + d(6) * r2 * r2 + d(7) * r2 * r2 * r2);
+  const double radial =
+      (1 + d(0) * r2 + d(1) * r2 * r2 + d(4) * r2 * r2 * r2) / (1 + d(5) * r2 + d(6) * r2 * r2 + d(7) * r2 * r2 * r2);
   const double xd = x * radial + 2 * d(2) * x * y + d(3) * (r2 + 2 * x * x);
   const double yd = y * radial + d(2) * (r2 + 2 * y * y) + 2 * d(3) * x * y;
   return {fx * xd + cx, fy * yd + cy};
@@ -28,8 +28,8 @@ Eigen::Vector3d CameraIntrinsics::Unproject(double u, double v) const {
   const auto d = [&](std::size_t i) { return i < distortion.size() ? distortion[i] : 0.0; };
   for (int it = 0; it < 20; ++it) {
     const double r2 = x * x + y * y;
-    const double icdist = (1 + d(5) * r2 + d(6) * r2 * r2 + d(7) * r2 * r2 * r2) /
-                          (1 + d(0) * r2 + d(1) * r2 * r2 + d(4) * r2 * r2 * r2);
+    const double icdist =
+        (1 + d(5) * r2 + d(6) * r2 * r2 + d(7) * r2 * r2 * r2) / (1 + d(0) * r2 + d(1) * r2 * r2 + d(4) * r2 * r2 * r2);
     const double dx = 2 * d(2) * x * y + d(3) * (r2 + 2 * x * x);
     const double dy = d(2) * (r2 + 2 * y * y) + 2 * d(3) * x * y;
     x = (xd - dx) * icdist;
@@ -81,14 +81,19 @@ nlohmann::json ToJson(const Calibration& c) {
   j["format"] = kCalibrationFormat;
   if (c.camera) {
     const auto& in = c.camera->intrinsics;
-    j["camera"]["intrinsics"] = {{"width", in.width}, {"height", in.height}, {"fx", in.fx}, {"fy", in.fy},
-                                 {"cx", in.cx}, {"cy", in.cy}, {"distortion", in.distortion},
+    j["camera"]["intrinsics"] = {{"width", in.width},
+                                 {"height", in.height},
+                                 {"fx", in.fx},
+                                 {"fy", in.fy},
+                                 {"cx", in.cx},
+                                 {"cy", in.cy},
+                                 {"distortion", in.distortion},
                                  {"distortion_model", in.distortion_model}};
     const Eigen::Matrix3d r = c.camera->cam_from_sample.linear();
     nlohmann::json rows = nlohmann::json::array();
     for (int i = 0; i < 3; ++i) rows.push_back({r(i, 0), r(i, 1), r(i, 2)});
-    j["camera"]["cam_from_sample"] = {{"rotation", rows},
-                                      {"translation_mm", Vec3Json(Eigen::Vector3d(c.camera->cam_from_sample.translation()))}};
+    j["camera"]["cam_from_sample"] = {
+        {"rotation", rows}, {"translation_mm", Vec3Json(Eigen::Vector3d(c.camera->cam_from_sample.translation()))}};
   }
   j["light_model"] = ToString(c.light_model);
   j["light_model_reason"] = c.light_model_reason;
@@ -116,8 +121,7 @@ Calibration ReadCalibration(const std::filesystem::path& path) {
 Calibration CalibrationFromJson(const nlohmann::json& doc, const std::filesystem::path& path) {
   const JsonReader r(doc, path);
   if (!doc.is_object()) r.Fail("a JSON object (a photorig calibration)");
-  if (r.At("format").String() != kCalibrationFormat)
-    r.At("format").Fail(std::string("\"") + kCalibrationFormat + "\"");
+  if (r.At("format").String() != kCalibrationFormat) r.At("format").Fail(std::string("\"") + kCalibrationFormat + "\"");
   Calibration c;
   if (r.Has("camera")) {
     const JsonReader cam = r.At("camera");

@@ -3,11 +3,10 @@
 // and fit/ consumes — intrinsics, the camera's pose over the sample, one light per LED,
 // per-LED RGB intensity, a flat-field image beside it, and the residual errors.
 
-#include <nlohmann/json.hpp>
-
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -23,7 +22,7 @@ struct CameraIntrinsics {
   int width = 0;
   int height = 0;
   double fx = 0, fy = 0, cx = 0, cy = 0;
-  std::vector<double> distortion;  // OpenCV order; empty = none
+  std::vector<double> distortion;         // OpenCV order; empty = none
   std::string distortion_model = "none";  // "none", "radial2", "radial3", "brown5", "rational8"
 
   // Pixel → normalised undistorted camera ray (x, y, 1), by fixed-point iteration.
@@ -49,10 +48,10 @@ struct LedCalibration {
   int id = 0;
   Eigen::Vector3d direction_in_sample = Eigen::Vector3d::UnitZ();  // unit
   std::optional<Eigen::Vector3d> position_in_sample_mm;
-  std::optional<double> position_sigma_mm;  // 1σ of the triangulated position
-  Eigen::Vector3f intensity = Eigen::Vector3f::Ones();              // RGB, relative (mean 1)
-  double confidence = 1.0;                                         // 0..1
-  std::string source;  // "rig", "sphere", "spheres", "given"
+  std::optional<double> position_sigma_mm;              // 1σ of the triangulated position
+  Eigen::Vector3f intensity = Eigen::Vector3f::Ones();  // RGB, relative (mean 1)
+  double confidence = 1.0;                              // 0..1
+  std::string source;                                   // "rig", "sphere", "spheres", "given"
 };
 
 struct Calibration {
@@ -60,7 +59,7 @@ struct Calibration {
   LightModel light_model = LightModel::kDirectional;
   std::string light_model_reason;  // why directional or near (see calibration/)
   std::vector<LedCalibration> leds;
-  std::string flat_field;          // optional image path, relative to the json file
+  std::string flat_field;  // optional image path, relative to the json file
   // Optional image path, relative to the json file: the sample region as the camera sees it
   // (non-zero = a pixel whose whole footprint lies on the sample), the default mask of a fit.
   std::string sample_mask;

@@ -3,11 +3,10 @@
 // documented in docs/formats.md). capture/ writes it — replacing capture.json atomically
 // after every frame — and fit/ and calibration/ read it.
 
-#include <nlohmann/json.hpp>
-
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -19,28 +18,28 @@ inline constexpr const char* kCaptureFormat = "photorig.capture/1";
 // One LED of the rig as the capture knew it.
 struct CaptureLed {
   int id = 0;
-  std::optional<Eigen::Vector3d> position_mm;  // rig (= sample) frame, from the rig description
-  std::optional<Eigen::Vector3d> direction;    // unit, sample frame, when known
+  std::optional<Eigen::Vector3d> position_mm;           // rig (= sample) frame, from the rig description
+  std::optional<Eigen::Vector3d> direction;             // unit, sample frame, when known
   Eigen::Vector3f intensity = Eigen::Vector3f::Ones();  // nominal RGB
 };
 
 // A planned lighting state of the sequence.
 struct CaptureState {
-  std::string name;          // unique, also the frame file stem: "led03", "dark-start", "board"
-  std::string kind = "light";  // "light" (one or more LEDs for the fit), "dark", "board", "sphere", "white"
-  std::vector<int> leds;     // LED ids lit in this state
+  std::string name;                  // unique, also the frame file stem: "led03", "dark-start", "board"
+  std::string kind = "light";        // "light" (one or more LEDs for the fit), "dark", "board", "sphere", "white"
+  std::vector<int> leds;             // LED ids lit in this state
   std::vector<double> exposures_us;  // one per bracket; one entry when not bracketing
 };
 
 // A frame on disk: the (averaged / HDR-merged) result for one state.
 struct CaptureFrame {
-  int state = 0;             // index into CaptureSet::states
-  std::string file;          // relative to the capture folder, e.g. "frames/led03.png"
-  double exposure_us = 0;    // effective exposure the pixel values correspond to
+  int state = 0;           // index into CaptureSet::states
+  std::string file;        // relative to the capture folder, e.g. "frames/led03.png"
+  double exposure_us = 0;  // effective exposure the pixel values correspond to
   int frames_averaged = 1;
-  int64_t timestamp_ns = 0;  // first kept frame's buffer timestamp (CLOCK_MONOTONIC)
+  int64_t timestamp_ns = 0;       // first kept frame's buffer timestamp (CLOCK_MONOTONIC)
   std::vector<int64_t> sequence;  // driver sequence numbers of the frames kept
-  bool hdr = false;          // merged from exposure brackets
+  bool hdr = false;               // merged from exposure brackets
 };
 
 struct CaptureCamera {
@@ -60,7 +59,7 @@ struct CaptureSet {
   std::string calibration;           // optional, relative path to calibration.json
   std::string mask;                  // optional, relative path to a mask image
   bool complete = false;
-  std::string created;               // ISO 8601 UTC
+  std::string created;                              // ISO 8601 UTC
   nlohmann::json extra = nlohmann::json::object();  // tool-specific, kept on round trips
 
   // Index of the frame for a state, or -1.

@@ -68,9 +68,10 @@ void CheckImages(Dataset* d, const OpenDatasetOptions& options) {
   if (d->mask) {
     const ImageInfo m = ReadImageInfo(*d->mask);
     if (m.width != d->info.width || m.height != d->info.height)
-      ThrowInput(*d->mask, 0, "mask is " + std::to_string(m.width) + "x" + std::to_string(m.height) +
-                                  ", expected the images' size " + std::to_string(d->info.width) + "x" +
-                                  std::to_string(d->info.height));
+      ThrowInput(*d->mask, 0,
+                 "mask is " + std::to_string(m.width) + "x" + std::to_string(m.height) +
+                     ", expected the images' size " + std::to_string(d->info.width) + "x" +
+                     std::to_string(d->info.height));
   }
 }
 
@@ -82,7 +83,8 @@ Dataset OpenLp(const fs::path& lp, const OpenDatasetOptions& options) {
   d.read.decode = options.decode;
   for (const LpEntry& e : ReadLp(lp)) {
     fs::path image = fs::path(e.file).is_absolute() ? fs::path(e.file) : d.root / e.file;
-    if (!IsFile(image)) ThrowInput(lp, e.line, "image '" + e.file + "' not found (paths are relative to the .lp's folder)");
+    if (!IsFile(image))
+      ThrowInput(lp, e.line, "image '" + e.file + "' not found (paths are relative to the .lp's folder)");
     d.images.push_back(image);
     Light light;
     light.direction_in_sample = e.direction;
@@ -108,16 +110,18 @@ Dataset OpenDiligent(const fs::path& dir, const OpenDatasetOptions& options) {
   std::vector<TextLine> names = ReadTextLines(names_file);
   const auto dirs = ReadTriples(d.descriptor, "light direction x y z", true);
   if (dirs.size() != names.size()) {
-    ThrowInput(d.descriptor, 0, std::to_string(dirs.size()) + " light directions but " + names_file.filename().string() +
-                                    " lists " + std::to_string(names.size()) + " images; expected one line per image");
+    ThrowInput(d.descriptor, 0,
+               std::to_string(dirs.size()) + " light directions but " + names_file.filename().string() + " lists " +
+                   std::to_string(names.size()) + " images; expected one line per image");
   }
   std::vector<Eigen::Vector3d> intensities;
   const fs::path intens_file = dir / "light_intensities.txt";
   if (IsFile(intens_file)) {
     intensities = ReadTriples(intens_file, "light intensity r g b", false);
     if (intensities.size() != names.size())
-      ThrowInput(intens_file, 0, std::to_string(intensities.size()) + " intensities for " + std::to_string(names.size()) +
-                                     " images; expected one 'r g b' line per image");
+      ThrowInput(intens_file, 0,
+                 std::to_string(intensities.size()) + " intensities for " + std::to_string(names.size()) +
+                     " images; expected one 'r g b' line per image");
     d.has_intensities = true;
   }
   for (std::size_t i = 0; i < names.size(); ++i) {
@@ -149,8 +153,10 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   // Calibration: the one the set names, else calibration.json beside it.
   std::optional<Calibration> calibration;
   fs::path cal_path = set.calibration.empty() ? d.root / "calibration.json" : d.root / set.calibration;
-  if (IsFile(cal_path)) calibration = ReadCalibration(cal_path);
-  else if (!set.calibration.empty()) ThrowInput(file, 0, "calibration '" + set.calibration + "' not found");
+  if (IsFile(cal_path))
+    calibration = ReadCalibration(cal_path);
+  else if (!set.calibration.empty())
+    ThrowInput(file, 0, "calibration '" + set.calibration + "' not found");
 
   std::vector<int> ids;
   std::vector<double> exposures;
@@ -161,7 +167,8 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
     if (!IsFile(image)) ThrowInput(file, 0, "frame '" + f.file + "' of state '" + s.name + "' is missing");
     d.images.push_back(image);
     ids.push_back(s.leds[0]);
-    exposures.push_back(f.exposure_us > 0 ? f.exposure_us : (set.camera.exposure_us > 0 ? set.camera.exposure_us : 1.0));
+    exposures.push_back(f.exposure_us > 0 ? f.exposure_us
+                                          : (set.camera.exposure_us > 0 ? set.camera.exposure_us : 1.0));
   }
   if (d.images.empty()) ThrowInput(file, 0, "no single-LED light frames captured yet");
   if (calibration) {
@@ -182,7 +189,8 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
         light.direction_in_sample = led->position_mm->normalized();
         d.lights.model = LightModel::kPoint;
       } else {
-        ThrowInput(file, 0, "LED " + std::to_string(id) + " has neither a direction nor a position; run `photorig calibrate`");
+        ThrowInput(file, 0,
+                   "LED " + std::to_string(id) + " has neither a direction nor a position; run `photorig calibrate`");
       }
       d.lights.lights.push_back(light);
     }
@@ -193,8 +201,10 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   const double ref = sorted[sorted.size() / 2];
   for (double e : exposures) d.exposure_scale.push_back(ref / e);
   // The capture set's own mask wins; otherwise the sample region the calibration saw.
-  if (!set.mask.empty()) d.mask = d.root / set.mask;
-  else if (calibration && !calibration->sample_mask.empty()) d.mask = cal_path.parent_path() / calibration->sample_mask;
+  if (!set.mask.empty())
+    d.mask = d.root / set.mask;
+  else if (calibration && !calibration->sample_mask.empty())
+    d.mask = cal_path.parent_path() / calibration->sample_mask;
   CheckImages(&d, options);
   return d;
 }
@@ -203,9 +213,12 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
 
 const char* ToString(DatasetFormat format) {
   switch (format) {
-    case DatasetFormat::kCaptureSet: return "photorig capture set";
-    case DatasetFormat::kLp: return "RTI .lp folder";
-    case DatasetFormat::kDiligent: return "DiLiGenT folder";
+    case DatasetFormat::kCaptureSet:
+      return "photorig capture set";
+    case DatasetFormat::kLp:
+      return "RTI .lp folder";
+    case DatasetFormat::kDiligent:
+      return "DiLiGenT folder";
   }
   return "?";
 }
@@ -222,8 +235,9 @@ std::vector<LpEntry> ParseLp(std::string_view text, const fs::path& path) {
     ThrowInput(path, lines[0].number, "expected a positive integer image count, found '" + std::string(head[0]) + "'");
   const std::size_t count = static_cast<std::size_t>(count_d);
   if (lines.size() - 1 != count) {
-    ThrowInput(path, lines[0].number, "count says " + std::to_string(count) + " images but " +
-                                          std::to_string(lines.size() - 1) + " light lines follow");
+    ThrowInput(path, lines[0].number,
+               "count says " + std::to_string(count) + " images but " + std::to_string(lines.size() - 1) +
+                   " light lines follow");
   }
   std::vector<LpEntry> entries;
   for (std::size_t i = 1; i < lines.size(); ++i) {
@@ -241,7 +255,8 @@ std::vector<LpEntry> ParseLp(std::string_view text, const fs::path& path) {
     // The file name is everything before the three numbers: it may contain spaces.
     const char* name_end = fields[fields.size() - 4].data() + fields[fields.size() - 4].size();
     e.file = std::string(line.text.data(), name_end);
-    if (e.file.size() >= 2 && e.file.front() == '"' && e.file.back() == '"') e.file = e.file.substr(1, e.file.size() - 2);
+    if (e.file.size() >= 2 && e.file.front() == '"' && e.file.back() == '"')
+      e.file = e.file.substr(1, e.file.size() - 2);
     entries.push_back(e);
   }
   return entries;
@@ -277,8 +292,9 @@ Dataset OpenDataset(const fs::path& path, const OpenDatasetOptions& options) {
   std::sort(lps.begin(), lps.end());
   if (lps.size() == 1) return OpenLp(lps[0], options);
   if (lps.size() > 1) {
-    ThrowInput(path, 0, "several .lp files here (" + lps[0].filename().string() + ", " + lps[1].filename().string() +
-                            ", ...); name the one to use");
+    ThrowInput(path, 0,
+               "several .lp files here (" + lps[0].filename().string() + ", " + lps[1].filename().string() +
+                   ", ...); name the one to use");
   }
   ThrowInput(path, 0,
              "not a data set: expected capture.json (photorig capture set), filenames.txt + light_directions.txt "
@@ -292,18 +308,20 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
     for (int i = 0; i < dataset.size(); ++i) indices.push_back(i);
   }
   // Exposure differences need float storage (scaled values may exceed 1).
-  const bool scaled = std::any_of(dataset.exposure_scale.begin(), dataset.exposure_scale.end(),
-                                  [](double s) { return s != 1.0; });
-  const StackStorage storage = options.storage.value_or(dataset.info.is_float || scaled ? StackStorage::kFloat
-                                                                                        : StackStorage::kUInt16);
-  ImageStack stack(static_cast<int>(indices.size()), dataset.info.width, dataset.info.height, options.channels, storage);
+  const bool scaled =
+      std::any_of(dataset.exposure_scale.begin(), dataset.exposure_scale.end(), [](double s) { return s != 1.0; });
+  const StackStorage storage =
+      options.storage.value_or(dataset.info.is_float || scaled ? StackStorage::kFloat : StackStorage::kUInt16);
+  ImageStack stack(static_cast<int>(indices.size()), dataset.info.width, dataset.info.height, options.channels,
+                   storage);
   ProgressOptions popts;
   popts.quiet = !options.progress;
   Progress progress("decode", static_cast<int64_t>(indices.size()), popts);
   ReadOptions read = dataset.read;
   read.channels = options.channels;
   const int row_begin = std::clamp(options.row_begin, 0, dataset.info.height);
-  const int row_end = options.row_end < 0 ? dataset.info.height : std::clamp(options.row_end, row_begin, dataset.info.height);
+  const int row_end =
+      options.row_end < 0 ? dataset.info.height : std::clamp(options.row_end, row_begin, dataset.info.height);
   ParallelFor(static_cast<int>(indices.size()), options.threads, [&](int i, int) {
     const int k = indices[i];
     PHOTORIG_CHECK_LT(k, dataset.size());
@@ -316,7 +334,8 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
         ThrowInput(dataset.images[k], 0, "image size differs from the set's");
       const float scale = static_cast<float>(dataset.exposure_scale.empty() ? 1.0 : dataset.exposure_scale[k]);
       const std::size_t row_values = std::size_t(image.width()) * image.channels();
-      for (std::size_t j = row_begin * row_values; j < row_end * row_values; ++j) out.data()[j] = image.data()[j] * scale;
+      for (std::size_t j = row_begin * row_values; j < row_end * row_values; ++j)
+        out.data()[j] = image.data()[j] * scale;
     }
     progress.Advance();
   });

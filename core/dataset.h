@@ -23,17 +23,17 @@ const char* ToString(DatasetFormat format);
 
 struct Dataset {
   DatasetFormat format = DatasetFormat::kLp;
-  std::filesystem::path root;        // the folder
-  std::filesystem::path descriptor;  // capture.json, the .lp file or light_directions.txt
+  std::filesystem::path root;                 // the folder
+  std::filesystem::path descriptor;           // capture.json, the .lp file or light_directions.txt
   std::vector<std::filesystem::path> images;  // one per light, resolved paths
-  LightSet lights;                   // same order as images
-  std::vector<double> exposure_scale;  // per image: multiply samples by this (1 unless exposures differ)
+  LightSet lights;                            // same order as images
+  std::vector<double> exposure_scale;         // per image: multiply samples by this (1 unless exposures differ)
   std::optional<std::filesystem::path> mask;
   std::optional<CameraGeometry> camera;  // from a capture set's calibration
   std::optional<std::filesystem::path> flat_field;
-  ReadOptions read;                  // how images are decoded
-  ImageInfo info;                    // of the first image (all share size and depth)
-  bool has_intensities = false;      // per-light RGB intensities came from the data
+  ReadOptions read;              // how images are decoded
+  ImageInfo info;                // of the first image (all share size and depth)
+  bool has_intensities = false;  // per-light RGB intensities came from the data
 
   int size() const { return static_cast<int>(images.size()); }
 };
@@ -53,8 +53,8 @@ Dataset OpenDataset(const std::filesystem::path& path, const OpenDatasetOptions&
 // --- .lp files -------------------------------------------------------------------------------
 
 struct LpEntry {
-  std::string file;             // as written (may contain spaces; relative to the .lp's folder)
-  Eigen::Vector3d direction;    // unit, x right, y up, z toward the camera
+  std::string file;           // as written (may contain spaces; relative to the .lp's folder)
+  Eigen::Vector3d direction;  // unit, x right, y up, z toward the camera
   int line = 0;
 };
 
@@ -70,10 +70,10 @@ void WriteLp(const std::filesystem::path& path, const std::vector<LpEntry>& entr
 // --- decoding --------------------------------------------------------------------------------
 
 struct LoadStackOptions {
-  int threads = 0;                 // 0 = all cores
-  std::vector<int> indices;        // images to load (dataset order); empty = all
-  int channels = 3;                // 1 or 3
-  bool progress = true;            // show a progress reporter on stderr
+  int threads = 0;           // 0 = all cores
+  std::vector<int> indices;  // images to load (dataset order); empty = all
+  int channels = 3;          // 1 or 3
+  bool progress = true;      // show a progress reporter on stderr
   // Storage: 16-bit for 8/16-bit files of one exposure, float for float files or when the
   // exposures differ (Dataset::exposure_scale is applied in float storage only), unless forced.
   std::optional<StackStorage> storage;

@@ -17,9 +17,7 @@ std::string InputLocation::ToString() const {
 }
 
 InputError::InputError(InputLocation location, const std::string& message)
-    : std::runtime_error(location.ToString() + ": " + message),
-      location_(std::move(location)),
-      message_(message) {}
+    : std::runtime_error(location.ToString() + ": " + message), location_(std::move(location)), message_(message) {}
 
 SystemError::SystemError(int code, const std::string& what) : std::runtime_error(what), code_(code) {}
 
@@ -33,8 +31,7 @@ void ThrowInput(const std::filesystem::path& file, int line, const std::string& 
 
 namespace internal {
 void CheckFailed(const char* file, int line, const char* expr, const std::string& values) {
-  std::fprintf(stderr, "photorig: internal check failed at %s:%d: %s %s\n", file, line, expr,
-               values.c_str());
+  std::fprintf(stderr, "photorig: internal check failed at %s:%d: %s %s\n", file, line, expr, values.c_str());
   std::fflush(stderr);
   std::abort();
 }

@@ -66,19 +66,18 @@ std::string FormatValues(const A& a, const B& b) {
 
 }  // namespace photorig::core
 
-#define PHOTORIG_CHECK(cond)                                                                 \
-  do {                                                                                       \
-    if (!(cond)) ::photorig::core::internal::CheckFailed(__FILE__, __LINE__, #cond, "");     \
+#define PHOTORIG_CHECK(cond)                                                             \
+  do {                                                                                   \
+    if (!(cond)) ::photorig::core::internal::CheckFailed(__FILE__, __LINE__, #cond, ""); \
   } while (0)
 
-#define PHOTORIG_CHECK_OP_(a, b, op)                                                         \
-  do {                                                                                       \
-    const auto& photorig_a_ = (a);                                                           \
-    const auto& photorig_b_ = (b);                                                           \
-    if (!(photorig_a_ op photorig_b_))                                                       \
-      ::photorig::core::internal::CheckFailed(                                               \
-          __FILE__, __LINE__, #a " " #op " " #b,                                             \
-          ::photorig::core::internal::FormatValues(photorig_a_, photorig_b_));               \
+#define PHOTORIG_CHECK_OP_(a, b, op)                                                                               \
+  do {                                                                                                             \
+    const auto& photorig_a_ = (a);                                                                                 \
+    const auto& photorig_b_ = (b);                                                                                 \
+    if (!(photorig_a_ op photorig_b_))                                                                             \
+      ::photorig::core::internal::CheckFailed(__FILE__, __LINE__, #a " " #op " " #b,                               \
+                                              ::photorig::core::internal::FormatValues(photorig_a_, photorig_b_)); \
   } while (0)
 
 #define PHOTORIG_CHECK_EQ(a, b) PHOTORIG_CHECK_OP_(a, b, ==)

@@ -23,14 +23,16 @@ ImageStack::ImageStack(int count, int width, int height, int channels, StackStor
 ImageView<uint16_t> ImageStack::U16(int k) {
   PHOTORIG_CHECK(storage_ == StackStorage::kUInt16);
   PHOTORIG_CHECK_LT(k, count_);
-  return {static_cast<uint16_t*>(data_.get()) + std::size_t(k) * pixels_per_image() * channels_, width_, height_, channels_};
+  return {static_cast<uint16_t*>(data_.get()) + std::size_t(k) * pixels_per_image() * channels_, width_, height_,
+          channels_};
 }
 ImageView<const uint16_t> ImageStack::U16(int k) const { return const_cast<ImageStack*>(this)->U16(k); }
 
 ImageView<float> ImageStack::F32(int k) {
   PHOTORIG_CHECK(storage_ == StackStorage::kFloat);
   PHOTORIG_CHECK_LT(k, count_);
-  return {static_cast<float*>(data_.get()) + std::size_t(k) * pixels_per_image() * channels_, width_, height_, channels_};
+  return {static_cast<float*>(data_.get()) + std::size_t(k) * pixels_per_image() * channels_, width_, height_,
+          channels_};
 }
 ImageView<const float> ImageStack::F32(int k) const { return const_cast<ImageStack*>(this)->F32(k); }
 

@@ -11,9 +11,9 @@
 
 #include <cstddef>
 #include <cstdint>
-#include <span>
 #include <cstdlib>
 #include <memory>
+#include <span>
 #include <vector>
 
 #include "core/error.h"

@@ -34,9 +34,12 @@ std::unique_ptr<oiio::Input> Open(const std::filesystem::path& path) {
 // kAuto decodes 8-bit files as sRGB, deeper ones as linear.
 Transfer DecideTransfer(bool eight_bit, ReadOptions::Decode decode) {
   switch (decode) {
-    case ReadOptions::Decode::kLinear: return Transfer::kLinear;
-    case ReadOptions::Decode::kSrgb: return Transfer::kSrgb;
-    case ReadOptions::Decode::kAuto: break;
+    case ReadOptions::Decode::kLinear:
+      return Transfer::kLinear;
+    case ReadOptions::Decode::kSrgb:
+      return Transfer::kSrgb;
+    case ReadOptions::Decode::kAuto:
+      break;
   }
   return eight_bit ? Transfer::kSrgb : Transfer::kLinear;
 }
@@ -115,8 +118,7 @@ class PngRows {
     std::setvbuf(file_, nullptr, _IOFBF, 1 << 16);
     unsigned char sig[8];
     if (std::fread(sig, 1, 8, file_) != 8 || png_sig_cmp(sig, 0, 8) != 0) return false;
-    png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, &error_, &PngErrorSink::OnError,
-                                  &PngErrorSink::OnWarning);
+    png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, &error_, &PngErrorSink::OnError, &PngErrorSink::OnWarning);
     if (!png_) return false;
     info_ = png_create_info_struct(png_);
     if (!info_) return false;
@@ -251,7 +253,8 @@ class PngInflate {
       const unsigned char* up = y > 0 ? cur - stride : b.zeros.data();
       // The first bpp bytes have no left neighbour (0); the loops after them have no branch.
       switch (filter) {
-        case 0: break;
+        case 0:
+          break;
         case 1:
           for (std::size_t i = k; i < n; ++i) cur[i] = static_cast<unsigned char>(cur[i] + cur[i - k]);
           break;
@@ -264,7 +267,8 @@ class PngInflate {
             cur[i] = static_cast<unsigned char>(cur[i] + ((unsigned(cur[i - k]) + up[i]) >> 1));
           break;
         case 4:
-          for (std::size_t i = 0; i < k; ++i) cur[i] = static_cast<unsigned char>(cur[i] + up[i]);  // Paeth(0, b, 0) = b
+          for (std::size_t i = 0; i < k; ++i)
+            cur[i] = static_cast<unsigned char>(cur[i] + up[i]);  // Paeth(0, b, 0) = b
           for (std::size_t i = k; i < n; ++i) {
             const int a = cur[i - k], bb = up[i], c = up[i - k];
             const int pa = std::abs(bb - c), pb = std::abs(a - c), pc = std::abs(a + bb - 2 * c);
@@ -272,7 +276,8 @@ class PngInflate {
             cur[i] = static_cast<unsigned char>(cur[i] + pred);
           }
           break;
-        default: return false;
+        default:
+          return false;
       }
     }
     return true;
@@ -331,8 +336,7 @@ class PngWriter {
              png_text* texts, int text_count) {
     file_ = std::fopen(path, "wb");
     if (!file_) return false;
-    png_ = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error_, &PngErrorSink::OnError,
-                                   &PngErrorSink::OnWarning);
+    png_ = png_create_write_struct(PNG_LIBPNG_VER_STRING, &error_, &PngErrorSink::OnError, &PngErrorSink::OnWarning);
     if (!png_) return false;
     info_ = png_create_info_struct(png_);
     if (!info_) return false;
@@ -378,9 +382,7 @@ class PngWriter {
 
 const char* ToString(Transfer transfer) { return transfer == Transfer::kSrgb ? "sRGB" : "linear"; }
 
-float SrgbToLinear(float v) {
-  return v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f);
-}
+float SrgbToLinear(float v) { return v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f); }
 
 float LinearToSrgb(float v) {
   if (v <= 0.0f) return 0.0f;
@@ -616,9 +618,12 @@ void WriteImage(const std::filesystem::path& path, const ImageView<const float>&
     int level = 6, filter = -1;
     std::vector<std::pair<std::string, std::string>> kv;
     for (const auto& [k, v] : options.metadata) {
-      if (k == "png:compressionLevel") level = std::clamp(std::atoi(v.c_str()), 0, 9);
-      else if (k == "png:filter") filter = std::atoi(v.c_str());
-      else if (k != "oiio:ColorSpace") kv.emplace_back(k, v);
+      if (k == "png:compressionLevel")
+        level = std::clamp(std::atoi(v.c_str()), 0, 9);
+      else if (k == "png:filter")
+        filter = std::atoi(v.c_str());
+      else if (k != "oiio:ColorSpace")
+        kv.emplace_back(k, v);
     }
     kv.emplace_back("oiio:ColorSpace", srgb ? "sRGB" : "linear");
     std::vector<png_text> texts(kv.size());
@@ -670,7 +675,8 @@ void WriteImage(const std::filesystem::path& path, const ImageView<const float>&
   std::string err;
   bool no_writer = false;
   auto out = oiio::Get().Create(path.string(), file.temp_path().string(), spec, type, &err, &no_writer);
-  if (!out && no_writer) ThrowInput(path, 0, "no image writer for extension '" + ext + "' (use .png, .tif, .jpg or .exr)");
+  if (!out && no_writer)
+    ThrowInput(path, 0, "no image writer for extension '" + ext + "' (use .png, .tif, .jpg or .exr)");
   if (!out) ThrowErrno("write " + path.string() + ": " + err, EIO);
   if (!out->WriteRows(0, image.height(), pixels.data()) || !out->Close())
     ThrowErrno("write " + path.string() + ": " + out->error(), EIO);

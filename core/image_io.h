@@ -23,8 +23,8 @@ struct ImageInfo {
   int channels = 0;
   int bits_per_sample = 0;  // 8, 16 or 32 (float)
   bool is_float = false;
-  std::string format;       // OIIO format name: "png", "jpeg", "tiff", "openexr", ...
-  Transfer transfer = Transfer::kLinear;  // how ReadImage will decode it (see ReadOptions)
+  std::string format;                           // OIIO format name: "png", "jpeg", "tiff", "openexr", ...
+  Transfer transfer = Transfer::kLinear;        // how ReadImage will decode it (see ReadOptions)
   std::map<std::string, std::string> metadata;  // string-valued header attributes
 };
 
@@ -41,21 +41,20 @@ struct ReadOptions {
 ImageInfo ReadImageInfo(const std::filesystem::path& path, const ReadOptions& options = {});
 
 // The whole image as linear float.
-Image ReadImage(const std::filesystem::path& path, const ReadOptions& options = {},
-                ImageInfo* info = nullptr);
+Image ReadImage(const std::filesystem::path& path, const ReadOptions& options = {}, ImageInfo* info = nullptr);
 
 // Reads into a caller-owned 16-bit view of exactly the image's size and the requested channel
 // count, as normalised linear values ×65535 (sRGB-decoded through a table for 8-bit files).
 // Float files are clamped to [0, 1]. Used to fill ImageStacks without a float copy.
-void ReadImageInto(const std::filesystem::path& path, const ReadOptions& options,
-                   const ImageView<uint16_t>& out, ImageInfo* info = nullptr);
+void ReadImageInto(const std::filesystem::path& path, const ReadOptions& options, const ImageView<uint16_t>& out,
+                   ImageInfo* info = nullptr);
 
 // As ReadImageInto, but only rows [row_begin, row_end) of the file are decoded into the same
 // rows of `out` (its other rows are not written; the range is clamped to the image). PNGs are
 // decoded sequentially and reading stops after row_end - 1, so a mask's bounding rows cost
 // only the rows up to its last one (8/16-bit grey or RGB PNGs go through libpng directly).
-void ReadImageRowsInto(const std::filesystem::path& path, const ReadOptions& options,
-                       const ImageView<uint16_t>& out, int row_begin, int row_end, ImageInfo* info = nullptr);
+void ReadImageRowsInto(const std::filesystem::path& path, const ReadOptions& options, const ImageView<uint16_t>& out,
+                       int row_begin, int row_end, ImageInfo* info = nullptr);
 
 struct WriteOptions {
   // 8 or 16 for integer formats (PNG, TIFF, JPEG), 16 (half) or 32 (float) for EXR.

@@ -1,10 +1,9 @@
 #include "core/image_stream.h"
 
-
 #include <cstdio>
 // jpeglib.h needs FILE and size_t declared before it.
-#include <jpeglib.h>
 #include <jerror.h>
+#include <jpeglib.h>
 
 #include <algorithm>
 #include <array>
@@ -123,8 +122,9 @@ struct Jpeg {
   }
   void Check(const std::filesystem::path& path, bool ok) const {
     if (!ok || state.err.truncated)
-      ThrowInput(path, 0, std::string("truncated or corrupt image: ") +
-                              (state.err.message[0] ? state.err.message : "premature end of JPEG data"));
+      ThrowInput(path, 0,
+                 std::string("truncated or corrupt image: ") +
+                     (state.err.message[0] ? state.err.message : "premature end of JPEG data"));
   }
 };
 
@@ -210,7 +210,8 @@ void ToRgb(const T* in, int in_channels, T* out, std::size_t pixels) {
 
 class OiioRowReader final : public ImageRowReader {
  public:
-  OiioRowReader(std::filesystem::path path, const ReadOptions& read, float scale) : path_(std::move(path)), scale_(scale) {
+  OiioRowReader(std::filesystem::path path, const ReadOptions& read, float scale)
+      : path_(std::move(path)), scale_(scale) {
     std::string err;
     in_ = oiio::Get().Open(path_.string(), &err);
     if (!in_) ThrowInput(path_, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + err);
@@ -329,8 +330,7 @@ std::unique_ptr<ImageRowReader> ImageRowReader::Open(const std::filesystem::path
 }
 
 bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read, int width, int height, int factor,
-                      StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32,
-                      bool jpeg_dct) {
+                      StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32, bool jpeg_dct) {
   PHOTORIG_CHECK(factor == 1 || factor == 2 || factor == 4 || factor == 8);
   PHOTORIG_CHECK((storage == StackStorage::kUInt16) == (out_u16 != nullptr));
   PHOTORIG_CHECK((storage == StackStorage::kFloat) == (out_f32 != nullptr));
@@ -369,8 +369,7 @@ bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read
         reader->Read(1, row32.data());
       for (int x = 0; x < width; ++x) {
         const int rx = x / factor;
-        for (int c = 0; c < 3; ++c)
-          sums[3 * rx + c] += out_u16 ? double(row16[3 * x + c]) : double(row32[3 * x + c]);
+        for (int c = 0; c < 3; ++c) sums[3 * rx + c] += out_u16 ? double(row16[3 * x + c]) : double(row32[3 * x + c]);
         ++counts[rx];
       }
     }

@@ -30,9 +30,8 @@ class ImageRowReader {
   // decoded as ReadImageInto does (8-bit: sRGB table unless read.decode says linear; grey →
   // RGB; alpha dropped) for kUInt16 storage, or as ReadImage does, times `exposure_scale`, for
   // kFloat storage.
-  static std::unique_ptr<ImageRowReader> Open(const std::filesystem::path& path, const ReadOptions& read,
-                                              int width, int height, StackStorage storage,
-                                              float exposure_scale = 1.0f);
+  static std::unique_ptr<ImageRowReader> Open(const std::filesystem::path& path, const ReadOptions& read, int width,
+                                              int height, StackStorage storage, float exposure_scale = 1.0f);
 
   int width() const { return width_; }
   int height() const { return height_; }
@@ -57,8 +56,8 @@ class ImageRowReader {
 // pixels that exist). Returns true when the JPEG DCT path was used.
 // `jpeg_dct` false: JPEGs too are decoded fully and box-averaged (exact linear means, about
 // twice the time of the DCT path).
-bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read, int width, int height,
-                      int factor, StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32,
+bool ReadImageReduced(const std::filesystem::path& path, const ReadOptions& read, int width, int height, int factor,
+                      StackStorage storage, float exposure_scale, uint16_t* out_u16, float* out_f32,
                       bool jpeg_dct = true);
 
 // Whether the file is a JPEG (by its first bytes).

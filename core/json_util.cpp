@@ -38,7 +38,8 @@ JsonReader JsonReader::At(const std::string& key) const {
   if (!j_.is_object()) Fail("an object with key '" + key + "'");
   const auto it = j_.find(key);
   if (it == j_.end()) {
-    throw InputError(InputLocation{file_.string(), 0, 0, pointer_ + "/" + key}, "required key '" + key + "' is missing");
+    throw InputError(InputLocation{file_.string(), 0, 0, pointer_ + "/" + key},
+                     "required key '" + key + "' is missing");
   }
   return JsonReader(*it, file_, pointer_ + "/" + key);
 }

@@ -2,10 +2,9 @@
 // Checked access to JSON documents that users or tools wrote: every failure is an
 // InputError naming the file and the JSON pointer of the key, and the expected form.
 
-#include <nlohmann/json.hpp>
-
 #include <Eigen/Core>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 
 namespace photorig::core {

@@ -24,7 +24,7 @@ bool NormalizeDirection(Eigen::Vector3d* v);
 
 struct Light {
   Eigen::Vector3d direction_in_sample = Eigen::Vector3d::UnitZ();  // unit; for kPoint: toward the
-                                                                    // light from the sample origin
+                                                                   // light from the sample origin
   std::optional<Eigen::Vector3d> position_in_sample_mm;            // set for kPoint
   Eigen::Vector3f intensity = Eigen::Vector3f::Ones();             // RGB radiant intensity (relative)
 };

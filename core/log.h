@@ -27,7 +27,7 @@ class LogMessage {
 
 }  // namespace photorig::core
 
-#define PHOTORIG_LOG(level)                                                                \
-  if (::photorig::core::LogLevel::level < ::photorig::core::GetLogLevel()) {               \
-  } else                                                                                   \
+#define PHOTORIG_LOG(level)                                                  \
+  if (::photorig::core::LogLevel::level < ::photorig::core::GetLogLevel()) { \
+  } else                                                                     \
     ::photorig::core::LogMessage(::photorig::core::LogLevel::level).stream()

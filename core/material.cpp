@@ -11,7 +11,9 @@
 namespace photorig::core {
 
 Material::Material(int width, int height, std::vector<std::string> channel_names)
-    : width_(width), height_(height), names_(std::move(channel_names)),
+    : width_(width),
+      height_(height),
+      names_(std::move(channel_names)),
       pixels_(std::size_t(width) * height * names_.size(), 0.0f) {
   PHOTORIG_CHECK_GT(width, 0);
   PHOTORIG_CHECK_GT(height, 0);
@@ -54,8 +56,9 @@ Material ReadMaterial(const std::filesystem::path& path) {
   };
   const std::string format = attribute("photorig:format", "");
   if (format != kMaterialFormat) {
-    ThrowInput(path, 0, "not a photorig material (header 'photorig:format' is '" + format + "', expected '" +
-                            kMaterialFormat + "'); fit one with `photorig fit`");
+    ThrowInput(path, 0,
+               "not a photorig material (header 'photorig:format' is '" + format + "', expected '" + kMaterialFormat +
+                   "'); fit one with `photorig fit`");
   }
   Material m(spec.width, spec.height, spec.channel_names);
   m.source = path;
@@ -64,7 +67,8 @@ Material ReadMaterial(const std::filesystem::path& path) {
     m.params = nlohmann::json::parse(attribute("photorig:params", "{}"));
     m.provenance = nlohmann::json::parse(attribute("photorig:provenance", "{}"));
   } catch (const nlohmann::json::exception& e) {
-    throw InputError(InputLocation{path.string(), 0, 0, "photorig:params"}, std::string("corrupt header JSON: ") + e.what());
+    throw InputError(InputLocation{path.string(), 0, 0, "photorig:params"},
+                     std::string("corrupt header JSON: ") + e.what());
   }
   if (!in->ReadImage(oiio::PixelType::kFloat, m.data()))
     ThrowInput(path, 0, "truncated or corrupt material: " + in->error());

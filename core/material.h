@@ -6,9 +6,8 @@
 // Channel names follow "<map>.<component>", e.g. "s.R.x", "normal.x", "mask", "cond".
 // The model decides which maps exist; fit/ documents each model's layout.
 
-#include <nlohmann/json.hpp>
-
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -39,10 +38,10 @@ class Material {
   float at(int x, int y, int c) const { return pixels_[(std::size_t(y) * width_ + x) * names_.size() + c]; }
   ImageView<const float> view() const { return {pixels_.data(), width_, height_, channels()}; }
 
-  std::string model;                                   // e.g. "phong+srf", "ptm", "hsh2"
-  nlohmann::json params = nlohmann::json::object();    // global parameters of the model
+  std::string model;                                     // e.g. "phong+srf", "ptm", "hsh2"
+  nlohmann::json params = nlohmann::json::object();      // global parameters of the model
   nlohmann::json provenance = nlohmann::json::object();  // dataset, options, version, time
-  std::filesystem::path source;                        // file it was read from (messages)
+  std::filesystem::path source;                          // file it was read from (messages)
 
  private:
   int width_ = 0;

@@ -92,7 +92,8 @@ void MaterialWriter::WriteRows(int rows, const float* data) {
   const uintptr_t base = reinterpret_cast<uintptr_t>(data) - uintptr_t(next_row_) * row_bytes;
   Imf::FrameBuffer fb;
   for (std::size_t c = 0; c < names_.size(); ++c)
-    fb.insert(names_[c], Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(base + c * sizeof(float)), pixel_bytes, row_bytes));
+    fb.insert(names_[c],
+              Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(base + c * sizeof(float)), pixel_bytes, row_bytes));
   try {
     impl_->out->setFrameBuffer(fb);
     impl_->out->writePixels(rows);

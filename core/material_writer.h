@@ -5,10 +5,9 @@
 // place. Until then the file exists only under a temporary name (removed if the writer is
 // destroyed uncommitted), so nothing half-written is ever left under the final name.
 
-#include <nlohmann/json.hpp>
-
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 

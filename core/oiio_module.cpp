@@ -12,10 +12,14 @@ namespace OIIO = OIIO_NAMESPACE;
 
 OIIO::TypeDesc ToTypeDesc(PixelType type) {
   switch (type) {
-    case PixelType::kUInt8: return OIIO::TypeDesc::UINT8;
-    case PixelType::kUInt16: return OIIO::TypeDesc::UINT16;
-    case PixelType::kHalf: return OIIO::TypeDesc::HALF;
-    case PixelType::kFloat: break;
+    case PixelType::kUInt8:
+      return OIIO::TypeDesc::UINT8;
+    case PixelType::kUInt16:
+      return OIIO::TypeDesc::UINT16;
+    case PixelType::kHalf:
+      return OIIO::TypeDesc::HALF;
+    case PixelType::kFloat:
+      break;
   }
   return OIIO::TypeDesc::FLOAT;
 }

@@ -30,12 +30,12 @@ struct Spec {
   int width = 0;
   int height = 0;
   int channels = 0;
-  int bits_per_sample = 0;    // as the file says (oiio:BitsPerSample), e.g. 8, 12, 16, 32
-  int storage_bytes = 0;      // bytes per sample of the format OIIO decodes natively (1 = 8-bit)
+  int bits_per_sample = 0;  // as the file says (oiio:BitsPerSample), e.g. 8, 12, 16, 32
+  int storage_bytes = 0;    // bytes per sample of the format OIIO decodes natively (1 = 8-bit)
   bool is_float = false;
-  std::string format;         // OIIO format name: "png", "jpeg", "tiff", "openexr", ...
+  std::string format;  // OIIO format name: "png", "jpeg", "tiff", "openexr", ...
   std::vector<std::string> channel_names;
-  int alpha_channel = -1;     // writers only: -1 = none
+  int alpha_channel = -1;                         // writers only: -1 = none
   std::map<std::string, std::string> attributes;  // string-valued header attributes
 };
 

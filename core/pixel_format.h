@@ -84,9 +84,7 @@ inline void DecodeYuyvRow(const uint8_t* yuyv, int width, uint8_t* rgb) {
 }
 
 // Y16 sample i of a row (little-endian, as V4L2 defines it).
-inline uint16_t ReadY16(const uint8_t* row, int i) {
-  return static_cast<uint16_t>(row[2 * i] | (row[2 * i + 1] << 8));
-}
+inline uint16_t ReadY16(const uint8_t* row, int i) { return static_cast<uint16_t>(row[2 * i] | (row[2 * i + 1] << 8)); }
 // Writes a Y16 sample.
 inline void WriteY16(uint16_t v, uint8_t* row, int i) {
   row[2 * i] = static_cast<uint8_t>(v & 0xff);

@@ -33,12 +33,10 @@ void Progress::Finish() {
   if (finished_) return;
   finished_ = true;
   if (options_.quiet) return;
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   char line[256];
-  std::snprintf(line, sizeof(line), "%s%s: done (%lld/%lld) in %.2f s\n", terminal_ ? "\r\033[K" : "",
-                label_.c_str(), static_cast<long long>(done_.load()), static_cast<long long>(total_),
-                seconds);
+  std::snprintf(line, sizeof(line), "%s%s: done (%lld/%lld) in %.2f s\n", terminal_ ? "\r\033[K" : "", label_.c_str(),
+                static_cast<long long>(done_.load()), static_cast<long long>(total_), seconds);
   options_.sink(line);
 }
 
@@ -55,15 +53,15 @@ void Progress::Report(int64_t done, bool final) {
     std::string bar(filled, '#');
     bar.resize(kWidth, '.');
     char line[256];
-    std::snprintf(line, sizeof(line), "\r\033[K%s [%s] %3d%% (%lld/%lld)", label_.c_str(), bar.c_str(),
-                  percent, static_cast<long long>(done), static_cast<long long>(total_));
+    std::snprintf(line, sizeof(line), "\r\033[K%s [%s] %3d%% (%lld/%lld)", label_.c_str(), bar.c_str(), percent,
+                  static_cast<long long>(done), static_cast<long long>(total_));
     options_.sink(line);
   } else {
     const int step = options_.plain_step_percent > 0 ? options_.plain_step_percent : 10;
     if (percent / step == last_percent_ / step && last_percent_ >= 0) return;
     char line[256];
-    std::snprintf(line, sizeof(line), "%s: %d%% (%lld/%lld)\n", label_.c_str(), percent,
-                  static_cast<long long>(done), static_cast<long long>(total_));
+    std::snprintf(line, sizeof(line), "%s: %d%% (%lld/%lld)\n", label_.c_str(), percent, static_cast<long long>(done),
+                  static_cast<long long>(total_));
     options_.sink(line);
   }
   last_percent_ = percent;

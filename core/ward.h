@@ -64,8 +64,8 @@ inline void WardTangentFrame(const T* n, const T& phi, T* x, T* y) {
 
 // The specular shape (without ks) from the frame components of H and the two cosines.
 template <typename T>
-inline T WardSpecularShape(const T& hx, const T& hy, const T& hn, const T& n_dot_l, const T& n_dot_v,
-                           const T& alpha_x, const T& alpha_y) {
+inline T WardSpecularShape(const T& hx, const T& hy, const T& hn, const T& n_dot_l, const T& n_dot_v, const T& alpha_x,
+                           const T& alpha_y) {
   using std::exp;
   using std::sqrt;
   if (!(n_dot_l > T(0)) || !(hn > T(0))) return T(0);
@@ -85,8 +85,8 @@ inline T Ward(const T* normal, const T* light, const T* view, const T& kd, const
   T half[3], x[3], y[3];
   HalfVector(light, view, half);
   WardTangentFrame(normal, phi, x, y);
-  return kd * nl + ks * WardSpecularShape(Dot3(half, x), Dot3(half, y), Dot3(half, normal), nl,
-                                          Dot3(normal, view), alpha_x, alpha_y);
+  return kd * nl + ks * WardSpecularShape(Dot3(half, x), Dot3(half, y), Dot3(half, normal), nl, Dot3(normal, view),
+                                          alpha_x, alpha_y);
 }
 
 // α clamped to [kMinWardAlpha, kMaxWardAlpha] (NaN becomes kMaxWardAlpha).

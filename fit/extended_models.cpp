@@ -4,7 +4,6 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -44,7 +43,7 @@ struct WardObservations {
   std::vector<std::size_t> begin, size;  // per light: its samples
   std::vector<double> mean_n_dot_l;      // per light
   std::vector<std::array<double, 3>> target;
-  int per = 0;                           // pixels in each light's mean
+  int per = 0;  // pixels in each light's mean
 };
 
 WardObservations BuildWardObservations(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
@@ -107,13 +106,12 @@ WardParams ToWardParams(const WardStart& x) {
   return w;
 }
 
-double SolveWard(const WardObservations& o, const WardFitOptions& options, bool anisotropic, int threads,
-                 WardStart* x, int* iterations, std::string* termination) {
+double SolveWard(const WardObservations& o, const WardFitOptions& options, bool anisotropic, int threads, WardStart* x,
+                 int* iterations, std::string* termination) {
   ceres::Problem problem;
   for (std::size_t i = 0; i < o.target.size(); ++i) {
     auto* f = new WardCost(MakeWardCost(o, i, anisotropic));
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3>(f), nullptr, x->kd, x->ks,
-                             x->shape);
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3>(f), nullptr, x->kd, x->ks, x->shape);
   }
   for (int c = 0; c < 3; ++c) {
     problem.SetParameterLowerBound(x->kd, c, 0.0);
@@ -165,8 +163,7 @@ LinearFitSummary FillMulti(const FitInputs& in, const std::vector<int>& lights, 
                            const std::vector<BlinnPhongParams>& lobes, const LinearFitOptions& linear,
                            core::Material* mat) {
   const int label = mat->RequireChannel("label");
-  for (int64_t p = 0; p < in.pixels(); ++p)
-    mat->data()[std::size_t(p) * mat->channels() + label] = float(labels[p]);
+  for (int64_t p = 0; p < in.pixels(); ++p) mat->data()[std::size_t(p) * mat->channels() + label] = float(labels[p]);
   mat->params.update(LobesToJson(lobes));
   const PixelLobe fn = [&](int64_t p, const float* n, const float* l, const float* v, float* rgb) {
     float half[3];
@@ -247,7 +244,8 @@ bool MultiLobeOptions::IsValid(std::string* why) const {
   if (folds < 2) return fail("multi-lobe folds must be >= 2");
   if (!(tolerance >= 0 && tolerance <= 1)) return fail("multi-lobe tolerance must be in [0, 1]");
   if (max_pixels < 100) return fail("multi-lobe max_pixels must be >= 100");
-  if (!(min_cluster_fraction >= 0 && min_cluster_fraction < 0.5)) return fail("min_cluster_fraction must be in [0, 0.5)");
+  if (!(min_cluster_fraction >= 0 && min_cluster_fraction < 0.5))
+    return fail("min_cluster_fraction must be in [0, 0.5)");
   if (lobes < 0 || lobes > kMaxLobes) return fail("lobes must be 0 (choose) or 1.." + std::to_string(kMaxLobes));
   return true;
 }
@@ -255,18 +253,22 @@ bool MultiLobeOptions::IsValid(std::string* why) const {
 std::string WardFitSummary::BriefReport() const {
   if (!run) return "ward lobe: not run";
   std::ostringstream s;
-  s << "ward lobe: alpha_x " << params.alpha_x << ", alpha_y " << params.alpha_y << ", phi "
-    << params.phi * 180.0 / kPi << " deg, ks " << params.ks[0] << "/" << params.ks[1] << "/" << params.ks[2]
-    << "; cost " << initial_cost << " -> " << final_cost << " in " << iterations << " iterations";
+  s << "ward lobe: alpha_x " << params.alpha_x << ", alpha_y " << params.alpha_y << ", phi " << params.phi * 180.0 / kPi
+    << " deg, ks " << params.ks[0] << "/" << params.ks[1] << "/" << params.ks[2] << "; cost " << initial_cost << " -> "
+    << final_cost << " in " << iterations << " iterations";
   return s.str();
 }
 
 nlohmann::json ExtendedFitSummary::ToJson() const {
   nlohmann::json j;
   if (ward.run)
-    j["ward"] = {{"params", ward.params.ToJson()["ward"]}, {"observations", ward.observations},
-                 {"iterations", ward.iterations}, {"initial_cost", ward.initial_cost},
-                 {"final_cost", ward.final_cost}, {"termination", ward.termination}, {"seconds", ward.seconds}};
+    j["ward"] = {{"params", ward.params.ToJson()["ward"]},
+                 {"observations", ward.observations},
+                 {"iterations", ward.iterations},
+                 {"initial_cost", ward.initial_cost},
+                 {"final_cost", ward.final_cost},
+                 {"termination", ward.termination},
+                 {"seconds", ward.seconds}};
   if (lobes > 0) j["multi"] = {{"lobes", lobes}, {"cv_rmse8", cv_rmse8}, {"why", why}};
   j["seconds"] = seconds;
   return j;
@@ -452,8 +454,7 @@ LinearFitSummary FitSrfOverLobe(const FitInputs& in, const std::vector<int>& lig
   const int first = material->RequireChannel("s.R.x");
   int ch[9];
   for (int c = 0; c < 3; ++c)
-    for (int a = 0; a < 3; ++a)
-      ch[3 * c + a] = material->RequireChannel(std::string("s.") + "RGB"[c] + "." + "xyz"[a]);
+    for (int a = 0; a < 3; ++a) ch[3 * c + a] = material->RequireChannel(std::string("s.") + "RGB"[c] + "." + "xyz"[a]);
   (void)first;
   const int nch = material->channels();
   constexpr int kStride = 6 + 9 + 1;
@@ -600,8 +601,8 @@ ExtendedFitSummary FitExtendedModel(const FitInputs& in, const std::vector<int>&
           break;
         }
       std::ostringstream w;
-      w << "k = " << chosen << ": the fewest lobes within " << 100 * mo.tolerance << "% of the best "
-        << folds << "-fold CV RMSE8 (" << best << ")";
+      w << "k = " << chosen << ": the fewest lobes within " << 100 * mo.tolerance << "% of the best " << folds
+        << "-fold CV RMSE8 (" << best << ")";
       out.why = w.str();
     } else {
       out.why = "k fixed by options";

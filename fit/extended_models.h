@@ -17,10 +17,9 @@
 // fit::Reconstructor; the residual s is fitted per pixel by FitSrfOverLobe (3×3 normal
 // equations with the same relative Tikhonov weight λ as the paper's stage).
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -53,8 +52,8 @@ struct WardFitSummary {
   bool run = false;
   WardParams params;
   int64_t observations = 0;
-  int iterations = 0;         // summed over the starts
-  double initial_cost = 0;    // of the isotropic start from the Blinn-Phong lobe
+  int iterations = 0;       // summed over the starts
+  double initial_cost = 0;  // of the isotropic start from the Blinn-Phong lobe
   double final_cost = 0;
   std::string termination;
   double seconds = 0;
@@ -181,10 +180,10 @@ struct ExtendedFitOptions {
 
 struct ExtendedFitSummary {
   bool run = false;
-  WardFitSummary ward;                // ward+srf
-  int lobes = 0;                      // multi-phong+srf: k chosen
-  std::vector<double> cv_rmse8;       // multi-phong+srf: CV error for k = 1..max_lobes (0 = not tried)
-  std::string why;                    // how k was chosen
+  WardFitSummary ward;           // ward+srf
+  int lobes = 0;                 // multi-phong+srf: k chosen
+  std::vector<double> cv_rmse8;  // multi-phong+srf: CV error for k = 1..max_lobes (0 = not tried)
+  std::string why;               // how k was chosen
   LinearFitSummary residual;
   double seconds = 0;
 

@@ -7,9 +7,9 @@
 
 #include "core/error.h"
 #include "core/fs.h"
-#include "fit/parallel.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "fit/parallel.h"
 #include "fit/residual_fit.h"
 
 namespace photorig::fit {
@@ -105,8 +105,8 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
 std::string FitSummary::BriefReport() const {
   if (!run) return "fit: not run";
   std::ostringstream s;
-  s << "fit " << model << ": fitted lights rel MSE " << 100.0 * fit.RelMse() << "% (PSNR " << fit.Psnr()
-    << " dB, RMSE " << fit.Rmse8() << " sRGB8)";
+  s << "fit " << model << ": fitted lights rel MSE " << 100.0 * fit.RelMse() << "% (PSNR " << fit.Psnr() << " dB, RMSE "
+    << fit.Rmse8() << " sRGB8)";
   if (held_out.samples > 0)
     s << "; held-out rel MSE " << 100.0 * held_out.RelMse() << "% (PSNR " << held_out.Psnr() << " dB, RMSE "
       << held_out.Rmse8() << ")";
@@ -147,7 +147,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   std::vector<int>& fit = result.fit_lights;
   ChooseLights(dataset.size(), options.holdout, options.light_stride, &fit, &held);
   result.held_out_lights = held;
-  report["lights"] = {{"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
+  report["lights"] = {
+      {"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
   if (fit.size() < 3) {
     PHOTORIG_LOG(kWarning) << "fit: only " << fit.size() << " lights to fit";
   }
@@ -166,9 +167,13 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
   }
   report["timings_s"]["normals"] = Since(t);
-  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)}, {"used", ns.mode}, {"reason", ns.reason},
-                       {"ps_mean_spread_deg", ns.mean_spread_deg}, {"flat_residual", ns.flat_residual},
-                       {"ps_residual", ns.ps_residual}, {"failed_pixels", ns.failed_pixels}};
+  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)},
+                       {"used", ns.mode},
+                       {"reason", ns.reason},
+                       {"ps_mean_spread_deg", ns.mean_spread_deg},
+                       {"flat_residual", ns.flat_residual},
+                       {"ps_residual", ns.ps_residual},
+                       {"failed_pixels", ns.failed_pixels}};
 
   // Model selection (--model auto): on the fitted lights only.
   FitOptions chosen = options;
@@ -198,24 +203,33 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   report["timings_s"]["linear"] = mf.linear.seconds;
   report["timings_s"]["model"] = Since(t);
   if (mf.lobe.run) {
-    report["lobe"] = {{"mode", mf.lobe.mode}, {"params", mf.lobe.params.ToJson()},
-                      {"observations", mf.lobe.observations}, {"iterations", mf.lobe.iterations},
-                      {"initial_cost", mf.lobe.initial_cost}, {"final_cost", mf.lobe.final_cost},
-                      {"termination", mf.lobe.termination}, {"converged", mf.lobe.converged},
+    report["lobe"] = {{"mode", mf.lobe.mode},
+                      {"params", mf.lobe.params.ToJson()},
+                      {"observations", mf.lobe.observations},
+                      {"iterations", mf.lobe.iterations},
+                      {"initial_cost", mf.lobe.initial_cost},
+                      {"final_cost", mf.lobe.final_cost},
+                      {"termination", mf.lobe.termination},
+                      {"converged", mf.lobe.converged},
                       {"note", mf.lobe.lobe_note}};
   }
   if (mf.linear.run) {
-    report["linear"] = {{"pixels", mf.linear.pixels}, {"samples", mf.linear.samples},
-                        {"weighted_samples", mf.linear.weighted_samples}, {"no_data_pixels", mf.linear.no_data_pixels},
+    report["linear"] = {{"pixels", mf.linear.pixels},
+                        {"samples", mf.linear.samples},
+                        {"weighted_samples", mf.linear.weighted_samples},
+                        {"no_data_pixels", mf.linear.no_data_pixels},
                         {"ill_conditioned_pixels", mf.linear.ill_conditioned_pixels},
-                        {"cond_log10_mean", mf.linear.cond_log10_mean}, {"cond_log10_max", mf.linear.cond_log10_max},
+                        {"cond_log10_mean", mf.linear.cond_log10_mean},
+                        {"cond_log10_max", mf.linear.cond_log10_max},
                         {"lambda", options.linear.lambda}};
   }
   if (mf.extended.run) report["extended"] = mf.extended.ToJson();
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
   result.material = std::move(mf.material);
-  result.material.provenance = {{"tool", "photorig fit"}, {"dataset", dataset.root.filename().string()},
-                                {"quality", options.quality}, {"normals", ns.mode},
+  result.material.provenance = {{"tool", "photorig fit"},
+                                {"dataset", dataset.root.filename().string()},
+                                {"quality", options.quality},
+                                {"normals", ns.mode},
                                 {"holdout", options.holdout}};
 
   // Metrics.
@@ -304,8 +318,8 @@ void WriteHtmlReport(const std::filesystem::path& html, const nlohmann::json& re
     << "<h1>photorig fit: " << report.value("model", std::string("?")) << "</h1>\n";
   const auto& m = report["metrics"];
   h << "<p>fitted lights: rel MSE " << 100.0 * m["fit"]["rel_mse"].get<double>() << "%, PSNR "
-    << m["fit"]["psnr_db"].get<double>() << " dB; held-out: rel MSE "
-    << 100.0 * m["held_out"]["rel_mse"].get<double>() << "%, PSNR " << m["held_out"]["psnr_db"].get<double>()
+    << m["fit"]["psnr_db"].get<double>() << " dB; held-out: rel MSE " << 100.0 * m["held_out"]["rel_mse"].get<double>()
+    << "%, PSNR " << m["held_out"]["psnr_db"].get<double>()
     << " dB</p>\n<p>Heat map: |measured − predicted| summed over RGB, black = 0, white ≥ 0.1 (linear).</p>\n"
     << "<table><tr><th>light</th><th>measured</th><th>reconstructed</th><th>error</th></tr>\n";
   // Images are cropped to the mask's bounding box (small files, fast to write).
@@ -336,7 +350,8 @@ void WriteHtmlReport(const std::filesystem::path& html, const nlohmann::json& re
           e += std::fabs(measured - q);
         }
         const float hv = std::min(1.0f, e / 0.1f);
-        heat.at(x - x0, y - y0, 0) = hv, heat.at(x - x0, y - y0, 1) = hv * hv, heat.at(x - x0, y - y0, 2) = hv * hv * hv;
+        heat.at(x - x0, y - y0, 0) = hv, heat.at(x - x0, y - y0, 1) = hv * hv,
+                                heat.at(x - x0, y - y0, 2) = hv * hv * hv;
       }
     core::WriteOptions wo;
     wo.bits = 8;

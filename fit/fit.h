@@ -6,9 +6,8 @@
 // Stages (timed in the report): open, decode (parallel, once), normals, lobe, linear
 // (residual / baseline coefficients), metrics, write.
 
-#include <nlohmann/json.hpp>
-
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -31,8 +30,8 @@ struct FitOptions {
   NormalsOptions normals;
   LobeFitOptions lobe;
   LinearFitOptions linear;
-  WardFitOptions ward;       // ward+srf
-  MultiLobeOptions multi;    // multi-phong+srf
+  WardFitOptions ward;     // ward+srf
+  MultiLobeOptions multi;  // multi-phong+srf
   SampleValidity validity;
   // Lights 0, K, 2K, ... are held out of the fit and scored apart (0 = none; K >= 2).
   int holdout = 0;
@@ -46,7 +45,7 @@ struct FitOptions {
   int light_stride = 1;
   // Worker threads for decoding and fitting; 0 = all cores.
   int threads = 0;
-  bool progress = false;     // progress bars on stderr while decoding
+  bool progress = false;             // progress bars on stderr while decoding
   std::string quality = "balanced";  // preset name, informational (see ApplyQuality)
   // --model auto: choose `model` by cross-validation over the fitted lights (fit/select.h);
   // the report gets a "selection" object.
@@ -76,11 +75,11 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
 struct FitSummary {
   bool run = false;
   std::string model;
-  ErrorStats fit;        // aggregate over fitted lights
-  ErrorStats held_out;   // aggregate over held-out lights (samples 0 when none)
-  ErrorStats loo;        // aggregate over held-out lights, leave-one-out (when requested)
-  double seconds = 0;    // wall, whole pipeline
-  nlohmann::json report; // everything (docs/formats.md "Fit report")
+  ErrorStats fit;         // aggregate over fitted lights
+  ErrorStats held_out;    // aggregate over held-out lights (samples 0 when none)
+  ErrorStats loo;         // aggregate over held-out lights, leave-one-out (when requested)
+  double seconds = 0;     // wall, whole pipeline
+  nlohmann::json report;  // everything (docs/formats.md "Fit report")
 
   std::string BriefReport() const;
 };

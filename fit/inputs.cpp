@@ -7,8 +7,8 @@
 
 namespace photorig::fit {
 
-FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& stack,
-                        std::vector<uint8_t> mask, const PrepareInputsOptions& options) {
+FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& stack, std::vector<uint8_t> mask,
+                        const PrepareInputsOptions& options) {
   PHOTORIG_CHECK_EQ(stack.count(), dataset.size());
   PHOTORIG_CHECK_EQ(stack.channels(), 3);
   FitInputs in;
@@ -37,10 +37,9 @@ FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& st
   for (int k = 0; k < k_count; ++k) {
     const core::Light& light = dataset.lights.lights[k];
     // 16-bit stacks carry no exposure scale (LoadStack applies it to float storage only).
-    const double exposure =
-        stack.storage() == core::StackStorage::kUInt16 && !dataset.exposure_scale.empty()
-            ? dataset.exposure_scale[k]
-            : 1.0;
+    const double exposure = stack.storage() == core::StackStorage::kUInt16 && !dataset.exposure_scale.empty()
+                                ? dataset.exposure_scale[k]
+                                : 1.0;
     for (int c = 0; c < 3; ++c) {
       const double intensity = std::max(1e-9, static_cast<double>(light.intensity[c]));
       in.gain[k][c] = static_cast<float>(exposure / intensity);
@@ -66,8 +65,7 @@ FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& st
     if (!all_positions) {
       in.light_model_note = "point lights without positions for every LED: directional used";
     } else if (!dataset.camera) {
-      in.light_model_note =
-          "point lights but no camera calibration (pixel to mm mapping unknown): directional used";
+      in.light_model_note = "point lights but no camera calibration (pixel to mm mapping unknown): directional used";
     } else {
       in.light_model = core::LightModel::kPoint;
       in.light_pos_mm.resize(k_count);

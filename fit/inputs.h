@@ -9,7 +9,6 @@
 // normalised linear radiance I = v * gain[k][c] that every model fits and every metric uses.
 
 #include <Eigen/Core>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -46,11 +45,11 @@ struct FitInputs {
   int64_t mask_pixels = 0;
 
   // Per light (dataset order, K entries).
-  std::vector<std::array<float, 3>> gain;      // stored sample × gain = radiance
-  std::vector<Eigen::Vector3f> light_dir;      // unit, sample frame (directional model)
-  std::vector<Eigen::Vector3f> light_pos_mm;   // LED positions (point model only)
+  std::vector<std::array<float, 3>> gain;     // stored sample × gain = radiance
+  std::vector<Eigen::Vector3f> light_dir;     // unit, sample frame (directional model)
+  std::vector<Eigen::Vector3f> light_pos_mm;  // LED positions (point model only)
   core::LightModel light_model = core::LightModel::kDirectional;
-  std::string light_model_note;                // e.g. why a point set fell back to directional
+  std::string light_model_note;  // e.g. why a point set fell back to directional
 
   // View: orthographic `view` unless per_pixel_view, then `views` (3 floats a pixel).
   Eigen::Vector3f view = Eigen::Vector3f::UnitZ();
@@ -106,8 +105,8 @@ struct PrepareInputsOptions {
 
 // Builds FitInputs around an already-loaded stack (all dataset lights, dataset order, 3
 // channels). Normals are set flat; see normals.h to replace them.
-FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& stack,
-                        std::vector<uint8_t> mask, const PrepareInputsOptions& options = {});
+FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& stack, std::vector<uint8_t> mask,
+                        const PrepareInputsOptions& options = {});
 
 // Lights 0, K, 2K, ... (holdout K >= 2) are held out; returns {fit, held_out} index lists.
 // holdout 0 (or 1) = no held-out lights.

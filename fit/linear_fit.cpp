@@ -2,7 +2,6 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -41,9 +40,13 @@ struct Context {
 template <typename Sample>
 const Sample* StackBase(const core::ImageStack& stack);
 template <>
-const uint16_t* StackBase<uint16_t>(const core::ImageStack& stack) { return stack.U16(0).data(); }
+const uint16_t* StackBase<uint16_t>(const core::ImageStack& stack) {
+  return stack.U16(0).data();
+}
 template <>
-const float* StackBase<float>(const core::ImageStack& stack) { return stack.F32(0).data(); }
+const float* StackBase<float>(const core::ImageStack& stack) {
+  return stack.F32(0).data();
+}
 
 // log10 of the condition number of a symmetric positive semi-definite 3×3 matrix, without
 // trigonometry (Eigen's computeDirect costs more than the rest of a pixel's solve): the
@@ -52,8 +55,8 @@ const float* StackBase<float>(const core::ImageStack& stack) { return stack.F32(
 // the deflated quadratic x² − (p − λmax)·x + det/λmax.
 double Log10Cond3(const Eigen::Matrix3d& a) {
   const double p = a.trace();
-  const double q = a(0, 0) * a(1, 1) - a(0, 1) * a(0, 1) + a(0, 0) * a(2, 2) - a(0, 2) * a(0, 2) +
-                   a(1, 1) * a(2, 2) - a(1, 2) * a(1, 2);
+  const double q = a(0, 0) * a(1, 1) - a(0, 1) * a(0, 1) + a(0, 0) * a(2, 2) - a(0, 2) * a(0, 2) + a(1, 1) * a(2, 2) -
+                   a(1, 2) * a(1, 2);
   const double r = a.determinant();
   if (!(p > 0)) return kCondNoData;
   double x = p;
@@ -211,19 +214,19 @@ typedef int32_t V8i __attribute__((vector_size(32)));
 template <typename V, typename Vi, typename Sample>
 __attribute__((always_inline)) inline void AccumulateImpl(const Sample* s, int len, const float* nl_in,
                                                           const float* const* spec, const float* g, const float* kd,
-                                                          const float* hh, const float* h, float sat_f,
-                                                          float black_f, float* const* acc, std::size_t i0) {
+                                                          const float* hh, const float* h, float sat_f, float black_f,
+                                                          float* const* acc, std::size_t i0) {
   constexpr int kLanes = int(sizeof(V) / sizeof(float));
   // Unaligned loads and accumulating stores (macros: a helper taking or returning an 8-lane
   // vector would be compiled for the default target and change the ABI).
 #define PHOTORIG_LOADV(dst, src) \
-  V dst;                          \
+  V dst;                         \
   std::memcpy(&dst, (src), sizeof dst)
-#define PHOTORIG_ADDV(dst, v)                      \
-  do {                                              \
-    PHOTORIG_LOADV(sum_, (dst));                    \
-    sum_ += (v);                                    \
-    std::memcpy((dst), &sum_, sizeof sum_);         \
+#define PHOTORIG_ADDV(dst, v)               \
+  do {                                      \
+    PHOTORIG_LOADV(sum_, (dst));            \
+    sum_ += (v);                            \
+    std::memcpy((dst), &sum_, sizeof sum_); \
   } while (0)
   float* a[16];
   for (int j = 0; j < 16; ++j) a[j] = acc[j] + i0;
@@ -250,14 +253,17 @@ __attribute__((always_inline)) inline void AccumulateImpl(const Sample* s, int l
 #define PHOTORIG_SHUFFLE2(x, y, ...) __builtin_shuffle(x, y, Vi{__VA_ARGS__})
 #endif
       const Vi r = PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 0, 3, 6, 9, 12, 15, 0, 0), vc, 0, 1, 2, 3, 4, 5, 10, 13);
-      const Vi gr = PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 1, 4, 7, 10, 13, 0, 0, 0), vc, 0, 1, 2, 3, 4, 8, 11, 14);
-      const Vi bl = PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 2, 5, 8, 11, 14, 0, 0, 0), vc, 0, 1, 2, 3, 4, 9, 12, 15);
+      const Vi gr =
+          PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 1, 4, 7, 10, 13, 0, 0, 0), vc, 0, 1, 2, 3, 4, 8, 11, 14);
+      const Vi bl =
+          PHOTORIG_SHUFFLE2(PHOTORIG_SHUFFLE2(va, vb, 2, 5, 8, 11, 14, 0, 0, 0), vc, 0, 1, 2, 3, 4, 9, 12, 15);
 #undef PHOTORIG_SHUFFLE2
       c0 = __builtin_convertvector(r, V);
       c1 = __builtin_convertvector(gr, V);
       c2 = __builtin_convertvector(bl, V);
     } else {
-      for (int j = 0; j < kLanes; ++j) c0[j] = float(p[3 * j]), c1[j] = float(p[3 * j + 1]), c2[j] = float(p[3 * j + 2]);
+      for (int j = 0; j < kLanes; ++j)
+        c0[j] = float(p[3 * j]), c1[j] = float(p[3 * j + 1]), c2[j] = float(p[3 * j + 2]);
     }
     const V m01 = c0 > c1 ? c0 : c1;
     const V mx = m01 > c2 ? m01 : c2;
@@ -294,8 +300,8 @@ __attribute__((always_inline)) inline void AccumulateImpl(const Sample* s, int l
   }
 }
 
-#define PHOTORIG_ACCUMULATE_ARGS                                                                              \
-  const Sample *s, int len, const float *nl_in, const float *const *spec, const float *g, const float *kd,  \
+#define PHOTORIG_ACCUMULATE_ARGS                                                                           \
+  const Sample *s, int len, const float *nl_in, const float *const *spec, const float *g, const float *kd, \
       const float *hh, const float *h, float sat_f, float black_f, float *const *acc, std::size_t i0
 #define PHOTORIG_ACCUMULATE_PASS s, len, nl_in, spec, g, kd, hh, h, sat_f, black_f, acc, i0
 
@@ -353,8 +359,7 @@ bool Cosines4(const float* rx, const float* ry, const float* rz, int len, const 
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 __attribute__((target("avx2"))) bool Cosines8(const float* rx, const float* ry, const float* rz, int len,
-                                              const float* l, const float* h, float cut, float* nl_out,
-                                              float* nh_out) {
+                                              const float* l, const float* h, float cut, float* nl_out, float* nh_out) {
   return CosinesImpl(rx, ry, rz, len, l, h, cut, nl_out, nh_out);
 }
 #endif
@@ -419,93 +424,93 @@ void SolveSrfBandConst(const Context& ctx, int y0, int y1, BandStats* stats) {
 
   const std::vector<int>& lights = *ctx.lights;
   for (std::size_t r0 = 0; r0 < runs.size();) {
-  std::size_t r1 = r0, n_pix = 0;
-  while (r1 < runs.size() && n_pix + std::size_t(runs[r1].second) <= std::size_t(kTile)) n_pix += runs[r1++].second;
-  const auto tile_begin = runs.begin() + r0, tile_end = runs.begin() + r1;
-  r0 = r1;
-  std::fill(store.begin(), store.begin() + std::size_t(kStride) * kTile, 0.0f);
-  {
-    std::size_t i = 0;
-    for (auto r = tile_begin; r != tile_end; ++r)
-      for (int x = 0; x < r->second; ++x, ++i) {
-        const float* n = in.NormalAt(r->first + x);
-        nx[i] = n[0], ny[i] = n[1], nz[i] = n[2];
-      }
-  }
-  for (std::size_t li = 0; li < lights.size(); ++li) {
-    const int k = lights[li];
-    const Sample* img = base + std::size_t(k) * ppi * 3;
-    // The next light's samples of this band, prefetched while this light is accumulated (the
-    // images are ~2 MB apart: each run is a fresh stream the hardware prefetcher has not seen).
-    const Sample* next_img = li + 1 < lights.size() ? base + std::size_t(lights[li + 1]) * ppi * 3 : nullptr;
-    const float g[3] = {in.gain[k][0] * scale, in.gain[k][1] * scale, in.gain[k][2] * scale};
-    float l[3], v[3], h[3];
-    in.LightAt(k, 0, l);
-    in.ViewAt(0, v);
-    core::HalfVector(l, v, h);
-    const float hh[6] = {h[0] * h[0], h[0] * h[1], h[0] * h[2], h[1] * h[1], h[1] * h[2], h[2] * h[2]};
-    const float h2 = h[2], l2 = l[2];
-    // A flat sample (N = (0,0,1) everywhere): N·L, N·H and so the specular terms are constants
-    // of the light — the same values the per-pixel branch below computes, once instead of per pixel.
-    const bool flat = in.flat_normals;
-    float flat_spec[3] = {0.0f, 0.0f, 0.0f};
-    bool flat_any_spec = false;
-    if (flat && h2 > cut_min && l2 > 0.0f) {
-      for (int c = 0; c < 3; ++c) {
-        const int e = shared_n ? 0 : c;
-        flat_spec[c] = h2 > cut[e] ? ks[c] * core::ClampedPow(h2, ne[e]) : 0.0f;
-      }
-      flat_any_spec = true;
+    std::size_t r1 = r0, n_pix = 0;
+    while (r1 < runs.size() && n_pix + std::size_t(runs[r1].second) <= std::size_t(kTile)) n_pix += runs[r1++].second;
+    const auto tile_begin = runs.begin() + r0, tile_end = runs.begin() + r1;
+    r0 = r1;
+    std::fill(store.begin(), store.begin() + std::size_t(kStride) * kTile, 0.0f);
+    {
+      std::size_t i = 0;
+      for (auto r = tile_begin; r != tile_end; ++r)
+        for (int x = 0; x < r->second; ++x, ++i) {
+          const float* n = in.NormalAt(r->first + x);
+          nx[i] = n[0], ny[i] = n[1], nz[i] = n[2];
+        }
     }
-    std::size_t i0 = 0;
-    for (auto run_it = tile_begin; run_it != tile_end; ++run_it) {
-      const auto& run = *run_it;
-      const int len = run.second;
-      const Sample* s = img + 3 * (run.first - row_off);
-      if (next_img) {
-        const char* p = reinterpret_cast<const char*>(next_img + 3 * (run.first - row_off));
-        for (std::size_t b = 0; b < 3 * sizeof(Sample) * std::size_t(len); b += 64) __builtin_prefetch(p + b, 0, 1);
+    for (std::size_t li = 0; li < lights.size(); ++li) {
+      const int k = lights[li];
+      const Sample* img = base + std::size_t(k) * ppi * 3;
+      // The next light's samples of this band, prefetched while this light is accumulated (the
+      // images are ~2 MB apart: each run is a fresh stream the hardware prefetcher has not seen).
+      const Sample* next_img = li + 1 < lights.size() ? base + std::size_t(lights[li + 1]) * ppi * 3 : nullptr;
+      const float g[3] = {in.gain[k][0] * scale, in.gain[k][1] * scale, in.gain[k][2] * scale};
+      float l[3], v[3], h[3];
+      in.LightAt(k, 0, l);
+      in.ViewAt(0, v);
+      core::HalfVector(l, v, h);
+      const float hh[6] = {h[0] * h[0], h[0] * h[1], h[0] * h[2], h[1] * h[1], h[1] * h[2], h[2] * h[2]};
+      const float h2 = h[2], l2 = l[2];
+      // A flat sample (N = (0,0,1) everywhere): N·L, N·H and so the specular terms are constants
+      // of the light — the same values the per-pixel branch below computes, once instead of per pixel.
+      const bool flat = in.flat_normals;
+      float flat_spec[3] = {0.0f, 0.0f, 0.0f};
+      bool flat_any_spec = false;
+      if (flat && h2 > cut_min && l2 > 0.0f) {
+        for (int c = 0; c < 3; ++c) {
+          const int e = shared_n ? 0 : c;
+          flat_spec[c] = h2 > cut[e] ? ks[c] * core::ClampedPow(h2, ne[e]) : 0.0f;
+        }
+        flat_any_spec = true;
       }
-      const float* rx = nx + i0;
-      const float* ry = ny + i0;
-      const float* rz = nz + i0;
-      // Cosines; the (rare) specular terms above the cut-off.
-      bool any_spec = false;
-      const float* spec[3] = {zeros.data(), zeros.data(), zeros.data()};
-      if (flat) {
-        std::fill_n(s_nl, len, l2);
-        if (flat_any_spec)
-          for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, flat_spec[c]), spec[c] = s_spec[c];
-      } else {
-        any_spec = Cosines(rx, ry, rz, len, l, h, cut_min, s_nl, s_nh);
-        // Without a specular sample in the run, the terms are read from a zero buffer.
-        if (any_spec) {
-          for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f), spec[c] = s_spec[c];
-          for (int x = 0; x < len; ++x) {
-            const float nh = s_nh[x];
-            if (!(nh > cut_min) || !(s_nl[x] > 0.0f)) continue;
-            if (shared_n) {
-              const float sp = nh > cut[0] ? core::ClampedPow(nh, ne[0]) : 0.0f;
-              for (int c = 0; c < 3; ++c) s_spec[c][x] = ks[c] * sp;
-            } else {
-              for (int c = 0; c < 3; ++c) s_spec[c][x] = nh > cut[c] ? ks[c] * core::ClampedPow(nh, ne[c]) : 0.0f;
+      std::size_t i0 = 0;
+      for (auto run_it = tile_begin; run_it != tile_end; ++run_it) {
+        const auto& run = *run_it;
+        const int len = run.second;
+        const Sample* s = img + 3 * (run.first - row_off);
+        if (next_img) {
+          const char* p = reinterpret_cast<const char*>(next_img + 3 * (run.first - row_off));
+          for (std::size_t b = 0; b < 3 * sizeof(Sample) * std::size_t(len); b += 64) __builtin_prefetch(p + b, 0, 1);
+        }
+        const float* rx = nx + i0;
+        const float* ry = ny + i0;
+        const float* rz = nz + i0;
+        // Cosines; the (rare) specular terms above the cut-off.
+        bool any_spec = false;
+        const float* spec[3] = {zeros.data(), zeros.data(), zeros.data()};
+        if (flat) {
+          std::fill_n(s_nl, len, l2);
+          if (flat_any_spec)
+            for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, flat_spec[c]), spec[c] = s_spec[c];
+        } else {
+          any_spec = Cosines(rx, ry, rz, len, l, h, cut_min, s_nl, s_nh);
+          // Without a specular sample in the run, the terms are read from a zero buffer.
+          if (any_spec) {
+            for (int c = 0; c < 3; ++c) std::fill_n(s_spec[c], len, 0.0f), spec[c] = s_spec[c];
+            for (int x = 0; x < len; ++x) {
+              const float nh = s_nh[x];
+              if (!(nh > cut_min) || !(s_nl[x] > 0.0f)) continue;
+              if (shared_n) {
+                const float sp = nh > cut[0] ? core::ClampedPow(nh, ne[0]) : 0.0f;
+                for (int c = 0; c < 3; ++c) s_spec[c][x] = ks[c] * sp;
+              } else {
+                for (int c = 0; c < 3; ++c) s_spec[c][x] = nh > cut[c] ? ks[c] * core::ClampedPow(nh, ne[c]) : 0.0f;
+              }
             }
           }
         }
+        Accumulate(s, len, s_nl, spec, g, kd, hh, h, sat_f, black_f, acc, i0);
+        i0 += std::size_t(len);
       }
-      Accumulate(s, len, s_nl, spec, g, kd, hh, h, sat_f, black_f, acc, i0);
-      i0 += std::size_t(len);
     }
-  }
 
-  stats->samples += int64_t(n_pix) * int64_t(lights.size());
-  std::size_t i = 0;
-  for (auto r = tile_begin; r != tile_end; ++r)
-    for (int x = 0; x < r->second; ++x, ++i) {
-      float a[kStride];
-      for (int j = 0; j < kStride; ++j) a[j] = acc[j][i];
-      SolvePixel<3, false>(ctx, a, r->first + x, stats);
-    }
+    stats->samples += int64_t(n_pix) * int64_t(lights.size());
+    std::size_t i = 0;
+    for (auto r = tile_begin; r != tile_end; ++r)
+      for (int x = 0; x < r->second; ++x, ++i) {
+        float a[kStride];
+        for (int j = 0; j < kStride; ++j) a[j] = acc[j][i];
+        SolvePixel<3, false>(ctx, a, r->first + x, stats);
+      }
   }
 }
 
@@ -513,7 +518,7 @@ template <int M, bool kSrf, bool kLrgb, typename Sample, typename Acc>
 void SolveBand(const Context& ctx, int y0, int y1, BandStats* stats) {
   constexpr int kA = M * (M + 1) / 2;
   constexpr int kC = kLrgb ? 1 : 3;
-  constexpr int kSums = kA + kC * M;               // LRGB: then ΣI_R, ΣI_G, ΣI_B, ΣY
+  constexpr int kSums = kA + kC * M;                    // LRGB: then ΣI_R, ΣI_G, ΣI_B, ΣY
   constexpr int kStride = kSums + (kLrgb ? 4 : 0) + 1;  // last: valid sample count
   const FitInputs& in = *ctx.in;
   const int width = in.width;
@@ -652,10 +657,9 @@ bool LinearFitOptions::IsValid(std::string* why) const {
 std::string LinearFitSummary::BriefReport() const {
   if (!run) return "linear fit: not run";
   std::ostringstream s;
-  s << "linear fit: " << pixels << " pixels, " << samples << " pixel-samples (" << weighted_samples
-    << " weighted), " << no_data_pixels << " without data, " << ill_conditioned_pixels
-    << " ill-conditioned, cond log10 mean " << cond_log10_mean << " max " << cond_log10_max << ", "
-    << seconds << " s";
+  s << "linear fit: " << pixels << " pixels, " << samples << " pixel-samples (" << weighted_samples << " weighted), "
+    << no_data_pixels << " without data, " << ill_conditioned_pixels << " ill-conditioned, cond log10 mean "
+    << cond_log10_mean << " max " << cond_log10_max << ", " << seconds << " s";
   return s.str();
 }
 
@@ -676,15 +680,17 @@ core::Material NewMaterial(ModelKind kind, const FitInputs& in) {
     const Eigen::Vector3d t = in.camera->cam_from_sample.translation();
     nlohmann::json rot = nlohmann::json::array();
     for (int i = 0; i < 3; ++i) rot.push_back({r(i, 0), r(i, 1), r(i, 2)});
-    mat.params["camera"] = {{"fx", intr.fx}, {"fy", intr.fy}, {"cx", intr.cx}, {"cy", intr.cy},
+    mat.params["camera"] = {{"fx", intr.fx},
+                            {"fy", intr.fy},
+                            {"cx", intr.cx},
+                            {"cy", intr.cy},
                             {"cam_from_sample", {{"rotation", rot}, {"translation_mm", {t.x(), t.y(), t.z()}}}}};
   }
   return mat;
 }
 
-LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& lights,
-                           const BlinnPhongParams* lobe, const LinearFitOptions& options,
-                           core::Material* material) {
+LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& lights, const BlinnPhongParams* lobe,
+                           const LinearFitOptions& options, core::Material* material) {
   std::string why;
   PHOTORIG_CHECK(options.IsValid(&why));
   const auto kind = ParseModelName(material->model);
@@ -733,12 +739,23 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
     BandStats local;
     BandStats* st = &local;
     switch (*kind) {
-      case ModelKind::kPhongSrf: SolveBandAny<3, true, false>(ctx, y0, y1, st); break;
-      case ModelKind::kPtm: SolveBandAny<6, false, false>(ctx, y0, y1, st); break;
-      case ModelKind::kPtmLrgb: SolveBandAny<6, false, true>(ctx, y0, y1, st); break;
-      case ModelKind::kHsh2: SolveBandAny<4, false, false>(ctx, y0, y1, st); break;
-      case ModelKind::kHsh3: SolveBandAny<9, false, false>(ctx, y0, y1, st); break;
-      default: break;  // no per-pixel linear terms (phong) or fitted by FitResidual
+      case ModelKind::kPhongSrf:
+        SolveBandAny<3, true, false>(ctx, y0, y1, st);
+        break;
+      case ModelKind::kPtm:
+        SolveBandAny<6, false, false>(ctx, y0, y1, st);
+        break;
+      case ModelKind::kPtmLrgb:
+        SolveBandAny<6, false, true>(ctx, y0, y1, st);
+        break;
+      case ModelKind::kHsh2:
+        SolveBandAny<4, false, false>(ctx, y0, y1, st);
+        break;
+      case ModelKind::kHsh3:
+        SolveBandAny<9, false, false>(ctx, y0, y1, st);
+        break;
+      default:
+        break;  // no per-pixel linear terms (phong) or fitted by FitResidual
     }
     per_worker[worker].Add(local);
   });

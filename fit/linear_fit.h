@@ -38,12 +38,12 @@ struct LinearFitOptions {
 
 struct LinearFitSummary {
   bool run = false;
-  int64_t pixels = 0;              // masked pixels solved
-  int64_t samples = 0;             // pixel-samples visited (pixels × lights)
-  int64_t weighted_samples = 0;    // of which had weight 1
-  int64_t no_data_pixels = 0;      // fewer valid samples than unknowns: coefficients 0
+  int64_t pixels = 0;            // masked pixels solved
+  int64_t samples = 0;           // pixel-samples visited (pixels × lights)
+  int64_t weighted_samples = 0;  // of which had weight 1
+  int64_t no_data_pixels = 0;    // fewer valid samples than unknowns: coefficients 0
   int64_t ill_conditioned_pixels = 0;
-  double cond_log10_mean = 0;      // phong+srf only
+  double cond_log10_mean = 0;  // phong+srf only
   double cond_log10_max = 0;
   double seconds = 0;
 
@@ -56,8 +56,7 @@ core::Material NewMaterial(ModelKind kind, const FitInputs& inputs);
 
 // Fills the linear channels of `material` (made by NewMaterial for a kind with LinearTerms>0)
 // from the samples of `lights`. `lobe` is required for phong+srf (δ = I − f_r).
-LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& lights,
-                           const BlinnPhongParams* lobe, const LinearFitOptions& options,
-                           core::Material* material);
+LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& lights, const BlinnPhongParams* lobe,
+                           const LinearFitOptions& options, core::Material* material);
 
 }  // namespace photorig::fit

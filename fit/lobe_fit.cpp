@@ -137,9 +137,10 @@ void Shapes(const Observations& o, const Observation& ob, double n, double* d, d
 }
 
 // min Σ (kd d + ks s − t)² with kd, ks >= 0, from the 2×2 normal equations.
-void Nnls2(double dd, double ds, double ss, double dt, double st, double tt, double* kd, double* ks,
-           double* cost) {
-  auto eval = [&](double a, double b) { return a * a * dd + 2 * a * b * ds + b * b * ss - 2 * a * dt - 2 * b * st + tt; };
+void Nnls2(double dd, double ds, double ss, double dt, double st, double tt, double* kd, double* ks, double* cost) {
+  auto eval = [&](double a, double b) {
+    return a * a * dd + 2 * a * b * ds + b * b * ss - 2 * a * dt - 2 * b * st + tt;
+  };
   double best = tt, ba = 0, bb = 0;  // both zero
   const double det = dd * ss - ds * ds;
   if (det > 1e-18 * std::max(1.0, dd * ss)) {
@@ -184,11 +185,10 @@ bool LobeFitOptions::IsValid(std::string* why) const {
 std::string LobeFitSummary::BriefReport() const {
   if (!run) return "lobe fit: not run";
   std::ostringstream s;
-  s << "lobe fit (" << mode << "): kd [" << params.kd[0] << " " << params.kd[1] << " " << params.kd[2]
-    << "] ks [" << params.ks[0] << " " << params.ks[1] << " " << params.ks[2] << "] n [" << params.n[0]
-    << " " << params.n[1] << " " << params.n[2] << "], " << observations << " observations, "
-    << iterations << " iterations, cost " << initial_cost << " -> " << final_cost << " (" << termination
-    << "); " << lobe_note << "; " << seconds << " s";
+  s << "lobe fit (" << mode << "): kd [" << params.kd[0] << " " << params.kd[1] << " " << params.kd[2] << "] ks ["
+    << params.ks[0] << " " << params.ks[1] << " " << params.ks[2] << "] n [" << params.n[0] << " " << params.n[1] << " "
+    << params.n[2] << "], " << observations << " observations, " << iterations << " iterations, cost " << initial_cost
+    << " -> " << final_cost << " (" << termination << "); " << lobe_note << "; " << seconds << " s";
   return s.str();
 }
 
@@ -246,7 +246,8 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
       Shapes(o, ob, n, &d, &s);
       for (int c = 0; c < 3; ++c) {
         const double t = ob.target[c];
-        cs[c].dd += d * d, cs[c].ds += d * s, cs[c].ss += s * s, cs[c].dt += d * t, cs[c].st += s * t, cs[c].tt += t * t;
+        cs[c].dd += d * d, cs[c].ds += d * s, cs[c].ss += s * s, cs[c].dt += d * t, cs[c].st += s * t,
+            cs[c].tt += t * t;
       }
     }
   });
@@ -289,11 +290,13 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
       const int count = static_cast<int>(std::min<std::size_t>(kBatch, o.obs.size() - b));
       const int offset = o.obs[b].offset;  // pooled samples are stored in order, one each
       if (np == 1) {
-        problem.AddResidualBlock(new PooledLobeCostFunction<1>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}),
-                                 nullptr, kd, ks, u);
+        problem.AddResidualBlock(
+            new PooledLobeCostFunction<1>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}), nullptr, kd,
+            ks, u);
       } else {
-        problem.AddResidualBlock(new PooledLobeCostFunction<3>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}),
-                                 nullptr, kd, ks, u);
+        problem.AddResidualBlock(
+            new PooledLobeCostFunction<3>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}), nullptr, kd,
+            ks, u);
       }
     }
   }
@@ -303,10 +306,12 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
       if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
       if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
       if (np == 1) {
-        auto* f = new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        auto* f =
+            new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
         problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<1>, 3, 3, 3, 1>(f), loss, kd, ks, u);
       } else {
-        auto* f = new LobeCost<3>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        auto* f =
+            new LobeCost<3>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
         problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<3>, 3, 3, 3, 3>(f), loss, kd, ks, u);
       }
     }
@@ -359,9 +364,8 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   const double m = 3.0 * double(o.obs.size());
   const double k = 3.0 + np;
   // m ln(C0 / C1) against k ln m; a lobe that leaves no error at all always pays.
-  const bool bic_fails = options.information_criterion && mode == LobeFitOptions::Mode::kPooled &&
-                         full_cost > 0 && cost0 > 0 &&
-                         m * std::log(cost0 / full_cost) <= k * std::log(m);
+  const bool bic_fails = options.information_criterion && mode == LobeFitOptions::Mode::kPooled && full_cost > 0 &&
+                         cost0 > 0 && m * std::log(cost0 / full_cost) <= k * std::log(m);
   const bool ks_zero =
       cost0 - full_cost <= options.drop_cost_fraction * energy || std::max({ks[0], ks[1], ks[2]}) <= 1e-9;
   const bool drop = !finite || ks_zero || bic_fails;

@@ -63,14 +63,14 @@ struct LobeFitOptions {
 struct LobeFitSummary {
   bool run = false;
   BlinnPhongParams params;
-  std::string mode;            // "paper" or "pooled" (what ran; "auto" resolved)
-  int64_t observations = 0;    // residual blocks
+  std::string mode;          // "paper" or "pooled" (what ran; "auto" resolved)
+  int64_t observations = 0;  // residual blocks
   int iterations = 0;
-  double initial_cost = 0;     // after the grid initialisation
+  double initial_cost = 0;  // after the grid initialisation
   double final_cost = 0;
-  std::string termination;     // Ceres' termination message
+  std::string termination;  // Ceres' termination message
   bool converged = false;
-  std::string lobe_note;       // why the lobe was kept or dropped
+  std::string lobe_note;  // why the lobe was kept or dropped
   double seconds = 0;
 
   std::string BriefReport() const;

@@ -31,7 +31,8 @@ bool LobeCost<kNParams>::operator()(const T* kd, const T* ks, const T* u, T* res
         for (int c = 0; c < 3; ++c) sum[c] += kd[c] * cl;
       }
     } else {
-      for (int c = 0; c < 3; ++c) sum[c] += ch > cut[c] ? core::BlinnPhongFromCosines(cl, ch, kd[c], ks[c], n[c]) : kd[c] * cl;
+      for (int c = 0; c < 3; ++c)
+        sum[c] += ch > cut[c] ? core::BlinnPhongFromCosines(cl, ch, kd[c], ks[c], n[c]) : kd[c] * cl;
     }
   }
   const T inv(1.0 / count);

@@ -13,8 +13,7 @@ namespace {
 const uint8_t* Srgb8Table() {
   static const std::vector<uint8_t> table = [] {
     std::vector<uint8_t> t(65536);
-    for (int i = 0; i < 65536; ++i)
-      t[i] = static_cast<uint8_t>(std::lround(255.0f * core::LinearToSrgb(i / 65535.0f)));
+    for (int i = 0; i < 65536; ++i) t[i] = static_cast<uint8_t>(std::lround(255.0f * core::LinearToSrgb(i / 65535.0f)));
     return t;
   }();
   return table.data();

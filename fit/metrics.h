@@ -5,9 +5,8 @@
 // (stored sample × gain), Î the model's Reconstructor::RenderPixel. Saturated samples are
 // not scored (their true value is unknown); black samples are.
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <vector>
 
 #include "core/image.h"
@@ -17,11 +16,11 @@
 namespace photorig::fit {
 
 struct ErrorStats {
-  int light = -1;        // dataset index, -1 for an aggregate
-  int64_t samples = 0;   // scored pixel-channel samples
-  double sse = 0;        // Σ (I − Î)²
-  double ssr = 0;        // Σ I²
-  double sse8 = 0;       // Σ (sRGB8(I) − sRGB8(Î))²
+  int light = -1;       // dataset index, -1 for an aggregate
+  int64_t samples = 0;  // scored pixel-channel samples
+  double sse = 0;       // Σ (I − Î)²
+  double ssr = 0;       // Σ I²
+  double sse8 = 0;      // Σ (sRGB8(I) − sRGB8(Î))²
 
   double RelMse() const { return ssr > 0 ? sse / ssr : 0.0; }
   double Psnr() const;   // 10 log10(1 / (sse / samples)); capped at 200 dB
@@ -31,8 +30,8 @@ struct ErrorStats {
 };
 
 // Per-light statistics for `lights`, every `pixel_stride`-th masked pixel (1 = all).
-std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs,
-                                    const std::vector<int>& lights, int threads, int pixel_stride = 1);
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs, const std::vector<int>& lights,
+                                    int threads, int pixel_stride = 1);
 ErrorStats Combine(const std::vector<ErrorStats>& per_light);
 // The report's "metrics" object: overall "fit" and "held_out" statistics and "per_light"
 // entries tagged with their set (docs/formats.md, "Fit report").

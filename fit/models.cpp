@@ -3,8 +3,8 @@
 #include <algorithm>
 
 #include "core/blinn_phong.h"
-#include "core/ward.h"
 #include "core/error.h"
+#include "core/ward.h"
 
 namespace photorig::fit {
 namespace {
@@ -15,17 +15,28 @@ const char* const kChannelLetters[3] = {"R", "G", "B"};
 
 const char* ModelName(ModelKind kind) {
   switch (kind) {
-    case ModelKind::kPhongSrf: return "phong+srf";
-    case ModelKind::kPhong: return "phong";
-    case ModelKind::kPtm: return "ptm";
-    case ModelKind::kPtmLrgb: return "ptm-lrgb";
-    case ModelKind::kHsh2: return "hsh2";
-    case ModelKind::kHsh3: return "hsh3";
-    case ModelKind::kLambert: return "lambert";
-    case ModelKind::kPhongSrfAlbedo: return "phong+srf+albedo";
-    case ModelKind::kPhongSrf2: return "phong+srf2";
-    case ModelKind::kWardSrf: return "ward+srf";
-    case ModelKind::kMultiPhongSrf: return "multi-phong+srf";
+    case ModelKind::kPhongSrf:
+      return "phong+srf";
+    case ModelKind::kPhong:
+      return "phong";
+    case ModelKind::kPtm:
+      return "ptm";
+    case ModelKind::kPtmLrgb:
+      return "ptm-lrgb";
+    case ModelKind::kHsh2:
+      return "hsh2";
+    case ModelKind::kHsh3:
+      return "hsh3";
+    case ModelKind::kLambert:
+      return "lambert";
+    case ModelKind::kPhongSrfAlbedo:
+      return "phong+srf+albedo";
+    case ModelKind::kPhongSrf2:
+      return "phong+srf2";
+    case ModelKind::kWardSrf:
+      return "ward+srf";
+    case ModelKind::kMultiPhongSrf:
+      return "multi-phong+srf";
   }
   return "?";
 }
@@ -38,8 +49,8 @@ std::optional<ModelKind> ParseModelName(const std::string& name) {
 }
 
 std::vector<ModelKind> AllModels() {
-  return {ModelKind::kPhongSrf, ModelKind::kPhong, ModelKind::kPtm, ModelKind::kPtmLrgb,
-          ModelKind::kHsh2, ModelKind::kHsh3, ModelKind::kLambert, ModelKind::kPhongSrfAlbedo,
+  return {ModelKind::kPhongSrf,  ModelKind::kPhong,   ModelKind::kPtm,          ModelKind::kPtmLrgb,
+          ModelKind::kHsh2,      ModelKind::kHsh3,    ModelKind::kLambert,      ModelKind::kPhongSrfAlbedo,
           ModelKind::kPhongSrf2, ModelKind::kWardSrf, ModelKind::kMultiPhongSrf};
 }
 
@@ -58,17 +69,28 @@ bool IsResidualModel(ModelKind kind) {
 
 int LinearTerms(ModelKind kind) {
   switch (kind) {
-    case ModelKind::kPhongSrf: return 3;
-    case ModelKind::kPhong: return 0;
-    case ModelKind::kPtm: return 6;
-    case ModelKind::kPtmLrgb: return 6;
-    case ModelKind::kHsh2: return 4;
-    case ModelKind::kHsh3: return 9;
-    case ModelKind::kLambert: return 1;
-    case ModelKind::kPhongSrfAlbedo: return 4;
-    case ModelKind::kPhongSrf2: return 6;
-    case ModelKind::kWardSrf: return 3;
-    case ModelKind::kMultiPhongSrf: return 3;
+    case ModelKind::kPhongSrf:
+      return 3;
+    case ModelKind::kPhong:
+      return 0;
+    case ModelKind::kPtm:
+      return 6;
+    case ModelKind::kPtmLrgb:
+      return 6;
+    case ModelKind::kHsh2:
+      return 4;
+    case ModelKind::kHsh3:
+      return 9;
+    case ModelKind::kLambert:
+      return 1;
+    case ModelKind::kPhongSrfAlbedo:
+      return 4;
+    case ModelKind::kPhongSrf2:
+      return 6;
+    case ModelKind::kWardSrf:
+      return 3;
+    case ModelKind::kMultiPhongSrf:
+      return 3;
   }
   return 0;
 }
@@ -126,17 +148,22 @@ int BytesPerPixel(ModelKind kind) {
 int LinearBasis(ModelKind kind, const float* l, float* out) {
   switch (kind) {
     case ModelKind::kPtm:
-    case ModelKind::kPtmLrgb: PtmBasis(l, out); return 6;
-    case ModelKind::kHsh2: HshBasis(2, l, out); return 4;
-    case ModelKind::kHsh3: HshBasis(3, l, out); return 9;
-    default: PHOTORIG_CHECK(false && "not a linear model");
+    case ModelKind::kPtmLrgb:
+      PtmBasis(l, out);
+      return 6;
+    case ModelKind::kHsh2:
+      HshBasis(2, l, out);
+      return 4;
+    case ModelKind::kHsh3:
+      HshBasis(3, l, out);
+      return 9;
+    default:
+      PHOTORIG_CHECK(false && "not a linear model");
   }
   return 0;
 }
 
-nlohmann::json BlinnPhongParams::ToJson() const {
-  return {{"kd", kd}, {"ks", ks}, {"n", n}, {"lobe", lobe}};
-}
+nlohmann::json BlinnPhongParams::ToJson() const { return {{"kd", kd}, {"ks", ks}, {"n", n}, {"lobe", lobe}}; }
 
 BlinnPhongParams BlinnPhongParams::FromJson(const nlohmann::json& params, const std::string& source) {
   BlinnPhongParams p;
@@ -192,8 +219,9 @@ WardParams WardParams::FromJson(const nlohmann::json& params, const std::string&
 std::vector<BlinnPhongParams> LobesFromJson(const nlohmann::json& params, const std::string& source) {
   if (!params.contains("lobes") || !params["lobes"].is_array() || params["lobes"].empty() ||
       params["lobes"].size() > std::size_t(kMaxLobes))
-    core::ThrowInput(source, 0, "material params: 'lobes' must be an array of 1.." + std::to_string(kMaxLobes) +
-                                    " objects {kd, ks, n, lobe}");
+    core::ThrowInput(
+        source, 0,
+        "material params: 'lobes' must be an array of 1.." + std::to_string(kMaxLobes) + " objects {kd, ks, n, lobe}");
   std::vector<BlinnPhongParams> out;
   for (const auto& l : params["lobes"]) {
     if (!l.is_object()) core::ThrowInput(source, 0, "material params: 'lobes' entries must be objects");
@@ -233,8 +261,8 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
   if (UsesLobe(kind_)) lobe_ = BlinnPhongParams::FromJson(material.params, source);
   const auto& params = material.params;
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
-    view_ = Eigen::Vector3f(params["view"][0].get<float>(), params["view"][1].get<float>(),
-                            params["view"][2].get<float>());
+    view_ =
+        Eigen::Vector3f(params["view"][0].get<float>(), params["view"][1].get<float>(), params["view"][2].get<float>());
     if (view_.norm() > 0) view_.normalize();
   }
   if (params.contains("camera") && params["camera"].is_object()) {
@@ -280,8 +308,7 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
       const float nl = core::Dot3(normal, l);
       const float nh = core::Dot3(normal, half);
       for (int c = 0; c < 3; ++c) {
-        float f = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]),
-                                              float(lobe_.n[c]));
+        float f = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]), float(lobe_.n[c]));
         if (kind_ == ModelKind::kPhongSrf) {
           const float sc[3] = {px[coef_[3 * c]], px[coef_[3 * c + 1]], px[coef_[3 * c + 2]]};
           f = core::SrfReconstruct(f, sc, half);
@@ -371,8 +398,7 @@ void PhongLobe(const BlinnPhongParams& p, const float* n, const float* l, const 
     rgb[c] = core::BlinnPhongFromCosines(nl, nh, float(p.kd[c]), p.lobe ? float(p.ks[c]) : 0.0f, float(p.n[c]));
 }
 
-core::Image Reconstructor::Render(const Eigen::Vector3f& light,
-                                  const std::optional<Eigen::Vector3f>& view) const {
+core::Image Reconstructor::Render(const Eigen::Vector3f& light, const std::optional<Eigen::Vector3f>& view) const {
   core::Image out(width(), height(), 3, 0.0f);
   const Eigen::Vector3f l = light.normalized();
   for (int y = 0; y < height(); ++y)

@@ -30,12 +30,10 @@
 // (the last five were added for model selection, docs/model-selection.md)
 // Floats, unclamped, linear RGB at unit light intensity.
 
-#include <nlohmann/json.hpp>
-
 #include <Eigen/Core>
-
 #include <array>
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -46,7 +44,15 @@
 namespace photorig::fit {
 
 enum class ModelKind {
-  kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2,
+  kPhongSrf,
+  kPhong,
+  kPtm,
+  kPtmLrgb,
+  kHsh2,
+  kHsh3,
+  kLambert,
+  kPhongSrfAlbedo,
+  kPhongSrf2,
   kWardSrf,        // anisotropic Ward lobe (one global tangent angle) + s·H (fit/extended_models.h)
   kMultiPhongSrf,  // 1..4 Blinn-Phong lobes, one per pixel cluster (label channel) + s·H
 };
@@ -116,13 +122,18 @@ int LinearBasis(ModelKind kind, const float* l, float* out);
 inline int ResidualBasis(ModelKind kind, const float* n, const float* l, const float* h, float* out) {
   const float nl = std::max(0.0f, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
   switch (kind) {
-    case ModelKind::kLambert: out[0] = nl; return 1;
-    case ModelKind::kPhongSrfAlbedo: out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl; return 4;
+    case ModelKind::kLambert:
+      out[0] = nl;
+      return 1;
+    case ModelKind::kPhongSrfAlbedo:
+      out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl;
+      return 4;
     case ModelKind::kPhongSrf2:
       out[0] = h[0], out[1] = h[1], out[2] = h[2];
       out[3] = h[0] * h[0], out[4] = h[1] * h[1], out[5] = h[0] * h[1];
       return 6;
-    default: return 0;
+    default:
+      return 0;
   }
 }
 

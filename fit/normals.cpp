@@ -1,7 +1,6 @@
 #include "fit/normals.h"
 
 #include <Eigen/Cholesky>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -28,8 +27,10 @@ bool NormalsOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (!(trim_dark >= 0 && trim_dark <= 0.45)) return fail("trim_dark = " + std::to_string(trim_dark) + ": expected in [0, 0.45]");
-  if (!(trim_bright >= 0 && trim_bright <= 0.45)) return fail("trim_bright = " + std::to_string(trim_bright) + ": expected in [0, 0.45]");
+  if (!(trim_dark >= 0 && trim_dark <= 0.45))
+    return fail("trim_dark = " + std::to_string(trim_dark) + ": expected in [0, 0.45]");
+  if (!(trim_bright >= 0 && trim_bright <= 0.45))
+    return fail("trim_bright = " + std::to_string(trim_bright) + ": expected in [0, 0.45]");
   if (mode == Mode::kFile && file.empty()) return fail("normals file: empty path");
   if (!(auto_min_spread_deg >= 0)) return fail("auto_min_spread_deg must be >= 0");
   if (!(auto_min_gain >= 0 && auto_min_gain <= 1)) return fail("auto_min_gain must be in [0, 1]");
@@ -53,8 +54,9 @@ std::vector<float> ReadNormalMap(const std::filesystem::path& file, int width, i
   if (format != head.metadata.end() && format->second == core::kMaterialFormat) {
     const core::Material m = core::ReadMaterial(file);
     if (m.width() != width || m.height() != height)
-      core::ThrowInput(file, 0, "material is " + std::to_string(m.width()) + "x" + std::to_string(m.height()) +
-                                    ", the images are " + std::to_string(width) + "x" + std::to_string(height));
+      core::ThrowInput(file, 0,
+                       "material is " + std::to_string(m.width()) + "x" + std::to_string(m.height()) +
+                           ", the images are " + std::to_string(width) + "x" + std::to_string(height));
     const int cx = m.RequireChannel("normal.x"), cy = m.RequireChannel("normal.y"), cz = m.RequireChannel("normal.z");
     std::vector<float> out(3 * std::size_t(width) * height);
     for (int y = 0; y < height; ++y) {
@@ -74,16 +76,19 @@ std::vector<float> ReadNormalMap(const std::filesystem::path& file, int width, i
   core::ImageInfo info;
   const core::Image img = core::ReadImage(file, read, &info);
   if (img.width() != width || img.height() != height)
-    core::ThrowInput(file, 0, "normal map is " + std::to_string(img.width()) + "x" + std::to_string(img.height()) +
-                                  ", the images are " + std::to_string(width) + "x" + std::to_string(height));
+    core::ThrowInput(file, 0,
+                     "normal map is " + std::to_string(img.width()) + "x" + std::to_string(img.height()) +
+                         ", the images are " + std::to_string(width) + "x" + std::to_string(height));
   std::vector<float> out(3 * std::size_t(width) * height);
   const bool encoded = !info.is_float;  // integer files store (n + 1) / 2
   for (std::size_t p = 0; p < std::size_t(width) * height; ++p) {
     Eigen::Vector3f n(img.data()[3 * p], img.data()[3 * p + 1], img.data()[3 * p + 2]);
     if (encoded) n = 2.0f * n - Eigen::Vector3f::Ones();
     const float len = n.norm();
-    if (!(len > 1e-3f) || !std::isfinite(len)) n = Eigen::Vector3f::UnitZ();
-    else n /= len;
+    if (!(len > 1e-3f) || !std::isfinite(len))
+      n = Eigen::Vector3f::UnitZ();
+    else
+      n /= len;
     out[3 * p] = n.x(), out[3 * p + 1] = n.y(), out[3 * p + 2] = n.z();
   }
   return out;
@@ -214,10 +219,10 @@ NormalsSummary EstimateNormals(const NormalsOptions& options, const std::vector<
   } else {
     const double gain = summary.flat_residual > 0 ? 1.0 - summary.ps_residual / summary.flat_residual : 0.0;
     use_ps = summary.mean_spread_deg >= options.auto_min_spread_deg && gain >= options.auto_min_gain;
-    reason << "auto: PS normals spread " << summary.mean_spread_deg << " deg (threshold "
-           << options.auto_min_spread_deg << "), trimmed Lambertian residual " << summary.ps_residual
-           << " vs flat " << summary.flat_residual << " (gain " << 100.0 * gain << "%, threshold "
-           << 100.0 * options.auto_min_gain << "%) -> " << (use_ps ? "curved: ps" : "flat");
+    reason << "auto: PS normals spread " << summary.mean_spread_deg << " deg (threshold " << options.auto_min_spread_deg
+           << "), trimmed Lambertian residual " << summary.ps_residual << " vs flat " << summary.flat_residual
+           << " (gain " << 100.0 * gain << "%, threshold " << 100.0 * options.auto_min_gain << "%) -> "
+           << (use_ps ? "curved: ps" : "flat");
   }
   summary.reason = reason.str();
   if (use_ps) {
@@ -232,10 +237,14 @@ NormalsSummary EstimateNormals(const NormalsOptions& options, const std::vector<
 
 const char* NormalsModeName(NormalsOptions::Mode mode) {
   switch (mode) {
-    case NormalsOptions::Mode::kFlat: return "flat";
-    case NormalsOptions::Mode::kPs: return "ps";
-    case NormalsOptions::Mode::kAuto: return "auto";
-    case NormalsOptions::Mode::kFile: return "file";
+    case NormalsOptions::Mode::kFlat:
+      return "flat";
+    case NormalsOptions::Mode::kPs:
+      return "ps";
+    case NormalsOptions::Mode::kAuto:
+      return "auto";
+    case NormalsOptions::Mode::kFile:
+      return "file";
   }
   return "?";
 }

@@ -34,12 +34,12 @@ const char* NormalsModeName(NormalsOptions::Mode mode);
 
 struct NormalsSummary {
   bool run = false;
-  std::string mode;     // what was used: "flat", "ps" or "file"
-  std::string reason;   // why (auto's evidence, or "requested")
-  double mean_spread_deg = 0;   // mean angle of the PS normals from (0,0,1), when computed
-  double flat_residual = 0;     // trimmed Lambertian relative residual, flat normals
-  double ps_residual = 0;       // same with the PS normals
-  int64_t failed_pixels = 0;    // PS could not solve (fewer than 3 samples): (0,0,1)
+  std::string mode;            // what was used: "flat", "ps" or "file"
+  std::string reason;          // why (auto's evidence, or "requested")
+  double mean_spread_deg = 0;  // mean angle of the PS normals from (0,0,1), when computed
+  double flat_residual = 0;    // trimmed Lambertian relative residual, flat normals
+  double ps_residual = 0;      // same with the PS normals
+  int64_t failed_pixels = 0;   // PS could not solve (fewer than 3 samples): (0,0,1)
   double seconds = 0;
 
   std::string BriefReport() const;

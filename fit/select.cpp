@@ -1,5 +1,6 @@
 #include "fit/select.h"
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -7,8 +8,6 @@
 #include <iomanip>
 #include <limits>
 #include <sstream>
-
-#include <Eigen/Core>
 
 #include "core/capture_set.h"
 #include "core/error.h"
@@ -75,7 +74,8 @@ double QuantisationFloor(const FitInputs& in, const std::vector<int>& lights, co
 
 // Fold of each fitted light: k-means (deterministic farthest-point start, 20 rounds) on the
 // lights' (x, y) direction at the mask's centre row, or interleaved.
-std::vector<int> AssignFolds(const FitInputs& in, const std::vector<int>& lights, int folds, SelectOptions::FoldMode mode) {
+std::vector<int> AssignFolds(const FitInputs& in, const std::vector<int>& lights, int folds,
+                             SelectOptions::FoldMode mode) {
   const int n = int(lights.size());
   std::vector<int> fold(n);
   if (mode == SelectOptions::FoldMode::kInterleaved || folds >= n) {
@@ -164,8 +164,8 @@ DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint
   if (n == 0) return out;
   const double pairs = frames.size() >= 2 ? double(frames.size() - 1) : 1.0;
   for (int c = 0; c < 3; ++c) {
-    out.variance[c] = frames.size() >= 2 ? sum2[c] / (double(n) * pairs)
-                                         : std::max(0.0, sum2[c] / n - (sum[c] / n) * (sum[c] / n));
+    out.variance[c] =
+        frames.size() >= 2 ? sum2[c] / (double(n) * pairs) : std::max(0.0, sum2[c] / n - (sum[c] / n) * (sum[c] / n));
   }
   out.found = true;
   out.frames = int(frames.size());
@@ -220,7 +220,8 @@ std::string SelectSummary::BriefReport() const {
     if (c.rejected) s << "  (dropped after " << c.folds_scored << " of " << folds << " folds)";
     s << "\n";
   }
-  s << "chosen: " << ModelName(chosen) << (chosen_lobe_fit.empty() ? std::string() : " with the " + chosen_lobe_fit + " lobe fit") << " — " << why;
+  s << "chosen: " << ModelName(chosen)
+    << (chosen_lobe_fit.empty() ? std::string() : " with the " + chosen_lobe_fit + " lobe fit") << " — " << why;
   return s.str();
 }
 
@@ -242,9 +243,15 @@ nlohmann::json SelectSummary::ToJson() const {
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores)
-    c.push_back({{"model", ModelName(e.kind)}, {"lobe_fit", e.lobe_fit.empty() ? "given" : e.lobe_fit}, {"cv", e.cv.ToJson()}, {"bytes_per_pixel", e.bytes_per_pixel},
-                 {"acceptable", e.acceptable}, {"eligible", e.eligible}, {"seconds", e.seconds},
-                 {"folds_scored", e.folds_scored}, {"rejected", e.rejected}});
+    c.push_back({{"model", ModelName(e.kind)},
+                 {"lobe_fit", e.lobe_fit.empty() ? "given" : e.lobe_fit},
+                 {"cv", e.cv.ToJson()},
+                 {"bytes_per_pixel", e.bytes_per_pixel},
+                 {"acceptable", e.acceptable},
+                 {"eligible", e.eligible},
+                 {"seconds", e.seconds},
+                 {"folds_scored", e.folds_scored},
+                 {"rejected", e.rejected}});
   j["candidates"] = c;
   return j;
 }
@@ -268,8 +275,10 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   int64_t seen = 0, kept = 0;
   for (int64_t p = 0; p < sub.pixels(); ++p) {
     if (!sub.mask[p]) continue;
-    if (seen++ % stride == 0) ++kept;
-    else sub.mask[p] = 0;
+    if (seen++ % stride == 0)
+      ++kept;
+    else
+      sub.mask[p] = 0;
   }
   sub.mask_pixels = kept;
   out.pixels = kept;
@@ -300,7 +309,7 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   }
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
     throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
-                                                          ") for any candidate model; fit a model by name");
+                                                           ") for any candidate model; fit a model by name");
   const bool any_lobe = std::any_of(candidates.begin(), candidates.end(),
                                     [](ModelKind k) { return UsesLobe(k) || k == ModelKind::kWardSrf; });
   LobeFitOptions lobe = lobe_options;
@@ -312,7 +321,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   // fitted lights (as the final fit will), and kept fixed in the folds below (cost: k lobe fits
   // per fold instead of the whole choice).
   MultiLobeOptions multi = options.multi;
-  if (multi.lobes == 0 && std::find(candidates.begin(), candidates.end(), ModelKind::kMultiPhongSrf) != candidates.end()) {
+  if (multi.lobes == 0 &&
+      std::find(candidates.begin(), candidates.end(), ModelKind::kMultiPhongSrf) != candidates.end()) {
     ExtendedFitOptions eo;
     eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
     eo.threads = options.threads;
@@ -331,7 +341,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   // other explicit one; fold_lobe[m][f] for m = paper, pooled.
   const LobeFitOptions::Mode given = ResolveLobeMode(lobe.mode, sub.flat_normals);
   const LobeFitOptions::Mode modes[2] = {LobeFitOptions::Mode::kPaper, LobeFitOptions::Mode::kPooled};
-  std::vector<BlinnPhongParams> fold_lobe[2] = {std::vector<BlinnPhongParams>(folds), std::vector<BlinnPhongParams>(folds)};
+  std::vector<BlinnPhongParams> fold_lobe[2] = {std::vector<BlinnPhongParams>(folds),
+                                                std::vector<BlinnPhongParams>(folds)};
   std::vector<double> fold_lobe_seconds[2] = {std::vector<double>(folds, 0.0), std::vector<double>(folds, 0.0)};
   const int given_index = given == LobeFitOptions::Mode::kPooled ? 1 : 0;
   if (any_lobe)
@@ -395,7 +406,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       per_fold[ci][f] = Combine(ScoreLights(recon, sub, val[f], options.threads, 1));
       sc.cv.Add(per_fold[ci][f]);
       ++sc.folds_scored;
-      sc.seconds += Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[lobe_index(sc)][f] : 0.0);
+      sc.seconds +=
+          Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[lobe_index(sc)][f] : 0.0);
       // Early rejection of the costly candidates (a Ceres lobe per fold) against the best candidate
       // scored on every fold, over the same folds.
       if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after && f + 1 < folds) {
@@ -417,8 +429,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     double rel = 0, rmse8 = 0;
     DarkFloor(sub, fit_lights, options, &rel, &rmse8);
     out.noise_floor = metric == SelectOptions::Metric::kRmse8 ? rmse8 : rel;
-    out.noise_floor_source = options.dark_source + " plus quantisation of " +
-                             std::to_string(options.bits_per_sample) + "-bit samples";
+    out.noise_floor_source =
+        options.dark_source + " plus quantisation of " + std::to_string(options.bits_per_sample) + "-bit samples";
   } else {
     out.noise_floor = QuantisationFloor(sub, fit_lights, options);
     std::ostringstream src;
@@ -462,16 +474,16 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     w << "lowest cross-validated error (" << Pct(err(best)) << ") and no cheaper model within "
       << 100.0 * options.tolerance << "%";
     if (scores.size() > 1 && scores[1].eligible && !scores[1].rejected)
-      w << " (next: " << CandidateName(scores[1]) << " " << Pct(err(scores[1])) << " at "
-        << scores[1].bytes_per_pixel << " B/px)";
+      w << " (next: " << CandidateName(scores[1]) << " " << Pct(err(scores[1])) << " at " << scores[1].bytes_per_pixel
+        << " B/px)";
   } else if (floor_decides) {
     w << "at the noise floor (" << Pct(err(*pick)) << " <= " << Pct(out.noise_floor)
       << ") and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
       << CandidateName(best);
   } else {
-    w << "the cheapest model within " << 100.0 * options.tolerance << "% of the best cross-validated error: "
-      << Pct(err(*pick)) << " at " << pick->bytes_per_pixel << " B/px vs " << CandidateName(best) << " "
-      << Pct(err(best)) << " at " << best.bytes_per_pixel << " B/px";
+    w << "the cheapest model within " << 100.0 * options.tolerance
+      << "% of the best cross-validated error: " << Pct(err(*pick)) << " at " << pick->bytes_per_pixel << " B/px vs "
+      << CandidateName(best) << " " << Pct(err(best)) << " at " << best.bytes_per_pixel << " B/px";
   }
   out.why = w.str();
   out.scores = std::move(scores);

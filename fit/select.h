@@ -22,10 +22,9 @@
 // noise (shot and read noise come on top), so it only decides when the models already fit
 // to the quantisation level.
 
-#include <nlohmann/json.hpp>
-
 #include <array>
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -77,8 +76,8 @@ struct SelectOptions {
   std::string dark_source;  // where dark_variance came from (for the report)
   // Early rejection of the candidates with a Ceres lobe per fold (ward+srf, multi-phong+srf; the
   // others cost little and are always scored on every fold): once such a candidate has been scored
-  // on `reject_after_folds` folds (0 = automatic: max(2, ceil(folds / 3))), it is dropped when its error pooled over the folds done exceeds
-  // reject_factor × that of the best candidate already scored on every fold, over the same folds
+  // on `reject_after_folds` folds (0 = automatic: max(2, ceil(folds / 3))), it is dropped when its error pooled over
+  // the folds done exceeds reject_factor × that of the best candidate already scored on every fold, over the same folds
   // (candidates are scored one after another, the ones with a Ceres lobe per fold last). A dropped
   // candidate cannot be chosen: unless its remaining folds reversed the ranking by more than the
   // factor it would have been far outside the tolerance. 0 = never reject. 0 or >= 1.
@@ -109,13 +108,13 @@ struct CandidateScore {
   ModelKind kind = ModelKind::kPhongSrf;
   // Its lobe fit: "paper" or "pooled" (SelectOptions::try_both_lobe_fits), "" = the given one.
   std::string lobe_fit;
-  ErrorStats cv;           // summed over the validation lights of all folds
+  ErrorStats cv;  // summed over the validation lights of all folds
   int bytes_per_pixel = 0;
-  bool acceptable = false; // E_m <= T
-  bool eligible = true;    // enough lights for its terms (min_extra_lights); else not scored
-  double seconds = 0;      // fitting + scoring, all folds
-  int folds_scored = 0;    // folds its error `cv` covers
-  bool rejected = false;   // dropped early (SelectOptions::reject_factor): cv covers folds_scored folds only
+  bool acceptable = false;  // E_m <= T
+  bool eligible = true;     // enough lights for its terms (min_extra_lights); else not scored
+  double seconds = 0;       // fitting + scoring, all folds
+  int folds_scored = 0;     // folds its error `cv` covers
+  bool rejected = false;    // dropped early (SelectOptions::reject_factor): cv covers folds_scored folds only
 };
 
 struct SelectSummary {
@@ -124,20 +123,20 @@ struct SelectSummary {
   std::string chosen_lobe_fit;         // "paper" / "pooled": fit the chosen model with it; "" = as given
   std::vector<CandidateScore> scores;  // sorted by cross-validated error, best first
   int folds = 0;
-  int64_t pixels = 0;                  // masked pixels used
+  int64_t pixels = 0;  // masked pixels used
   int fit_lights = 0;
-  std::string metric;                  // "rel_mse" or "rmse_srgb8"
-  double best_cv = 0;                  // E*
-  double threshold = 0;                // T
-  double noise_floor = 0;              // relative MSE
+  std::string metric;      // "rel_mse" or "rmse_srgb8"
+  double best_cv = 0;      // E*
+  double threshold = 0;    // T
+  double noise_floor = 0;  // relative MSE
   std::string noise_floor_source;
-  std::string why;                     // one sentence: why the chosen model
-  int rejected = 0;                    // candidates dropped early
-  int multi_lobes = 0;                 // multi-phong+srf: lobes used in the folds (0 = not a candidate)
+  std::string why;      // one sentence: why the chosen model
+  int rejected = 0;     // candidates dropped early
+  int multi_lobes = 0;  // multi-phong+srf: lobes used in the folds (0 = not a candidate)
   std::string multi_why;
   double seconds = 0;
 
-  std::string BriefReport() const;     // several lines: the table and the reason
+  std::string BriefReport() const;  // several lines: the table and the reason
   nlohmann::json ToJson() const;
 };
 

@@ -37,8 +37,10 @@ bool Streamable(ModelKind kind) {
     case ModelKind::kHsh3:
     case ModelKind::kLambert:
     case ModelKind::kPhongSrfAlbedo:
-    case ModelKind::kPhongSrf2: return true;
-    default: return false;
+    case ModelKind::kPhongSrf2:
+      return true;
+    default:
+      return false;
   }
 }
 std::vector<ModelKind> StreamableModels() {
@@ -50,8 +52,7 @@ std::vector<ModelKind> StreamableModels() {
 
 // The storage LoadStack would choose (16-bit unless float files or differing exposures).
 core::StackStorage StorageOf(const core::Dataset& d) {
-  const bool scaled =
-      std::any_of(d.exposure_scale.begin(), d.exposure_scale.end(), [](double s) { return s != 1.0; });
+  const bool scaled = std::any_of(d.exposure_scale.begin(), d.exposure_scale.end(), [](double s) { return s != 1.0; });
   return d.info.is_float || scaled ? core::StackStorage::kFloat : core::StackStorage::kUInt16;
 }
 int64_t SampleBytes(core::StackStorage s) { return s == core::StackStorage::kUInt16 ? 2 : 4; }
@@ -143,7 +144,8 @@ bool StreamFitOptions::IsValid(std::string* why) const {
     return false;
   };
   if (max_memory_mib < 16) return fail("max_memory_mib = " + std::to_string(max_memory_mib) + ": expected >= 16");
-  if (band_rows < 1 || band_rows > 4096) return fail("band_rows = " + std::to_string(band_rows) + ": expected in [1, 4096]");
+  if (band_rows < 1 || band_rows > 4096)
+    return fail("band_rows = " + std::to_string(band_rows) + ": expected in [1, 4096]");
   if (reduce != 0 && reduce != 1 && reduce != 2 && reduce != 4 && reduce != 8)
     return fail("reduce = " + std::to_string(reduce) + ": expected 0 (auto), 1, 2, 4 or 8");
   if (compression != "auto") {
@@ -197,8 +199,8 @@ StreamDecision DecideStreaming(const core::Dataset& d, const FitOptions& o, cons
       break;
     case StreamFitOptions::Mode::kAuto:
       out.stream = out.in_memory_bytes > s.max_memory_mib * kMiB;
-      why << (out.stream ? " > " : " <= ") << "budget " << s.max_memory_mib << " MiB: "
-          << (out.stream ? "streaming" : "in memory");
+      why << (out.stream ? " > " : " <= ") << "budget " << s.max_memory_mib
+          << " MiB: " << (out.stream ? "streaming" : "in memory");
       break;
   }
   out.reason = why.str();
@@ -253,7 +255,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   std::vector<int>& fit = result.fit_lights;
   ChooseLights(k_count, options.holdout, options.light_stride, &fit, &held);
   result.held_out_lights = held;
-  report["lights"] = {{"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
+  report["lights"] = {
+      {"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
   if (fit.size() < 3) {
     PHOTORIG_LOG(kWarning) << "fit: only " << fit.size() << " lights to fit";
   }
@@ -297,7 +300,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
       for (int rx = 0; rx < rw; ++rx) {
         int in = 0, all = 0;
         for (int y = ry * reduce; y < std::min(height, (ry + 1) * reduce); ++y)
-          for (int x = rx * reduce; x < std::min(width, (rx + 1) * reduce); ++x, ++all) in += mask[std::size_t(y) * width + x];
+          for (int x = rx * reduce; x < std::min(width, (rx + 1) * reduce); ++x, ++all)
+            in += mask[std::size_t(y) * width + x];
         const bool m = pass == 0 ? in == all : in > 0;
         reduced_mask[std::size_t(ry) * rw + rx] = m;
         any |= m;
@@ -325,7 +329,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     for (int ry = 0; ry < rh; ++ry)
       for (int rx = 0; rx < rw; ++rx) {
         const int x = std::min(width - 1, rx * reduce + reduce / 2), y = std::min(height - 1, ry * reduce + reduce / 2);
-        std::copy_n(&file_normals[3 * (std::size_t(y) * width + x)], 3, &reduced_in.normals[3 * (std::size_t(ry) * rw + rx)]);
+        std::copy_n(&file_normals[3 * (std::size_t(y) * width + x)], 3,
+                    &reduced_in.normals[3 * (std::size_t(ry) * rw + rx)]);
       }
     reduced_in.flat_normals = false;
     ns.run = true;
@@ -369,19 +374,26 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     LobeFitOptions lo = chosen.lobe;
     lo.threads = std::max(1, lo.threads);
     lobe = FitLobe(reduced_in, fit, lo);
-    report["lobe"] = {{"mode", lobe.mode}, {"params", lobe.params.ToJson()},
-                      {"observations", lobe.observations}, {"iterations", lobe.iterations},
-                      {"initial_cost", lobe.initial_cost}, {"final_cost", lobe.final_cost},
-                      {"termination", lobe.termination}, {"converged", lobe.converged},
-                      {"note", lobe.lobe_note}, {"reduce", reduce}};
+    report["lobe"] = {{"mode", lobe.mode},
+                      {"params", lobe.params.ToJson()},
+                      {"observations", lobe.observations},
+                      {"iterations", lobe.iterations},
+                      {"initial_cost", lobe.initial_cost},
+                      {"final_cost", lobe.final_cost},
+                      {"termination", lobe.termination},
+                      {"converged", lobe.converged},
+                      {"note", lobe.lobe_note},
+                      {"reduce", reduce}};
   }
   report["timings_s"]["lobe"] = Since(t);
   chosen.given_lobe = &lobe;
   // Residual tiles small enough for the cache at this width.
   chosen.linear.band_rows = std::max(1, std::min(chosen.linear.band_rows, stream.tile_pixels / width));
-  const bool uniform_paper = UsesLobe(chosen.model) && ResolveLobeMode(chosen.lobe.mode, reduced_in.flat_normals) == LobeFitOptions::Mode::kPaper &&
-                             reduced_in.flat_normals && !band_ps && reduced_in.light_model == core::LightModel::kDirectional &&
-                             !reduced_in.per_pixel_view;
+  const bool uniform_paper =
+      UsesLobe(chosen.model) &&
+      ResolveLobeMode(chosen.lobe.mode, reduced_in.flat_normals) == LobeFitOptions::Mode::kPaper &&
+      reduced_in.flat_normals && !band_ps && reduced_in.light_model == core::LightModel::kDirectional &&
+      !reduced_in.per_pixel_view;
   std::vector<std::array<double, 4>> reduced_sums, exact_sums;
   if (uniform_paper) {
     reduced_sums = MaskSums(reduced_in, fit, threads);
@@ -400,7 +412,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   ModelFit header = FitModel(proto_in, fit, chosen);
   const std::vector<std::string> names = header.material.channel_names();
   const int nch = static_cast<int>(names.size());
-  nlohmann::json provenance = {{"tool", "photorig fit"}, {"dataset", dataset.root.filename().string()},
+  nlohmann::json provenance = {{"tool", "photorig fit"},     {"dataset", dataset.root.filename().string()},
                                {"quality", options.quality}, {"normals", ns.mode},
                                {"holdout", options.holdout}, {"streamed", true}};
   const int64_t material_bytes = int64_t(width) * height * nch * 4;
@@ -536,7 +548,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     });
     t_decode += Since(tb);
     tb = Clock::now();
-    std::vector<uint8_t> band_mask(mask.begin() + std::ptrdiff_t(y0) * width, mask.begin() + std::ptrdiff_t(y1) * width);
+    std::vector<uint8_t> band_mask(mask.begin() + std::ptrdiff_t(y0) * width,
+                                   mask.begin() + std::ptrdiff_t(y1) * width);
     FitInputs band_in = PrepareInputs(Resampled(dataset, 1, 0, y0, width, h), *band_stack, std::move(band_mask), prep);
     t_prepare += Since(tb);
     tb = Clock::now();
@@ -596,18 +609,25 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   report["timings_s"]["linear"] = linear.seconds;
   report["timings_s"]["model"] = t_model;
   report["timings_s"]["metrics"] = t_metrics;
-  report["timings_s"]["write"] = t_write;  // in the writer thread, overlapped with the next band
+  report["timings_s"]["write"] = t_write;            // in the writer thread, overlapped with the next band
   report["timings_s"]["write_wait"] = t_write_wait;  // of which the bands waited for
-  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)}, {"used", ns.mode}, {"reason", ns.reason},
-                       {"ps_mean_spread_deg", ns.mean_spread_deg}, {"flat_residual", ns.flat_residual},
-                       {"ps_residual", ns.ps_residual}, {"failed_pixels", band_ps ? ps_failed : ns.failed_pixels}};
+  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)},
+                       {"used", ns.mode},
+                       {"reason", ns.reason},
+                       {"ps_mean_spread_deg", ns.mean_spread_deg},
+                       {"flat_residual", ns.flat_residual},
+                       {"ps_residual", ns.ps_residual},
+                       {"failed_pixels", band_ps ? ps_failed : ns.failed_pixels}};
   if (linear.run) {
     const int64_t solved = linear.pixels - linear.no_data_pixels;
     linear.cond_log10_mean = solved > 0 ? cond_sum / double(solved) : 0.0;
-    report["linear"] = {{"pixels", linear.pixels}, {"samples", linear.samples},
-                        {"weighted_samples", linear.weighted_samples}, {"no_data_pixels", linear.no_data_pixels},
+    report["linear"] = {{"pixels", linear.pixels},
+                        {"samples", linear.samples},
+                        {"weighted_samples", linear.weighted_samples},
+                        {"no_data_pixels", linear.no_data_pixels},
                         {"ill_conditioned_pixels", linear.ill_conditioned_pixels},
-                        {"cond_log10_mean", linear.cond_log10_mean}, {"cond_log10_max", linear.cond_log10_max},
+                        {"cond_log10_mean", linear.cond_log10_mean},
+                        {"cond_log10_max", linear.cond_log10_max},
                         {"lambda", options.linear.lambda}};
   }
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
@@ -637,8 +657,8 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
                          {"lobe_means_max_rel_diff", summary.lobe_mean_max_rel_diff}};
 
   // Preview inputs for the HTML report (point samples of the material and the shown lights).
-  result.preview_inputs = PrepareInputs(Resampled(dataset, step, off_x, off_y, pw, ph), *result.preview_stack,
-                                        preview_mask, prep);
+  result.preview_inputs =
+      PrepareInputs(Resampled(dataset, step, off_x, off_y, pw, ph), *result.preview_stack, preview_mask, prep);
   FitInputs& pin = result.preview_inputs;
   for (std::size_t p = 0; p < std::size_t(pw) * ph; ++p)
     for (int a = 0; a < 3; ++a) pin.normals[3 * p + a] = result.preview.data()[p * nch + 1 + a];

@@ -22,11 +22,10 @@
 // uniform set, the largest difference between the reduced and the exact full-resolution
 // image means, measured in pass 2); --loo is not supported.
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -85,16 +84,15 @@ struct StreamDecision {
   int64_t streaming_bytes = 0;  // reduced stack + band buffers + mask + preview
   std::string reason;           // for the report and the console
 };
-StreamDecision DecideStreaming(const core::Dataset& dataset, const FitOptions& options,
-                               const StreamFitOptions& stream);
+StreamDecision DecideStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream);
 
 struct StreamFitSummary {
   bool run = false;
-  FitSummary fit;            // same fields and report layout as FitLoaded's ("streaming" added)
-  int reduce = 0;            // pass-1 factor used
-  int bands = 0;             // bands of rows fitted (with masked pixels)
+  FitSummary fit;                      // same fields and report layout as FitLoaded's ("streaming" added)
+  int reduce = 0;                      // pass-1 factor used
+  int bands = 0;                       // bands of rows fitted (with masked pixels)
   double lobe_mean_max_rel_diff = -1;  // reduced vs exact image means (paper lobe, uniform); -1 = n/a
-  std::string compression;   // of the material written
+  std::string compression;             // of the material written
 
   std::string BriefReport() const;
 };

@@ -18,29 +18,35 @@ namespace photorig::rigconfig {
 
 const char* ToString(PixelFormat format) {
   switch (format) {
-    case PixelFormat::kYuyv: return "YUYV";
-    case PixelFormat::kGrey: return "GREY";
-    case PixelFormat::kY16: return "Y16";
-    case PixelFormat::kRgb24: return "RGB24";
+    case PixelFormat::kYuyv:
+      return "YUYV";
+    case PixelFormat::kGrey:
+      return "GREY";
+    case PixelFormat::kY16:
+      return "Y16";
+    case PixelFormat::kRgb24:
+      return "RGB24";
   }
   return "?";
 }
 
 int BytesPerPixel(PixelFormat format) {
   switch (format) {
-    case PixelFormat::kYuyv: return 2;
-    case PixelFormat::kGrey: return 1;
-    case PixelFormat::kY16: return 2;
-    case PixelFormat::kRgb24: return 3;
+    case PixelFormat::kYuyv:
+      return 2;
+    case PixelFormat::kGrey:
+      return 1;
+    case PixelFormat::kY16:
+      return 2;
+    case PixelFormat::kRgb24:
+      return 3;
   }
   return 0;
 }
 
 int BitsPerSample(PixelFormat format) { return format == PixelFormat::kY16 ? 16 : 8; }
 
-bool IsColour(PixelFormat format) {
-  return format == PixelFormat::kYuyv || format == PixelFormat::kRgb24;
-}
+bool IsColour(PixelFormat format) { return format == PixelFormat::kYuyv || format == PixelFormat::kRgb24; }
 
 const char* ToString(Transfer transfer) { return transfer == Transfer::kSrgb ? "srgb" : "linear"; }
 
@@ -89,12 +95,16 @@ namespace {
 
 std::string Describe(const YAML::Node& n) {
   switch (n.Type()) {
-    case YAML::NodeType::Null: return "nothing";
-    case YAML::NodeType::Sequence: return "a list";
-    case YAML::NodeType::Map: return "a mapping";
+    case YAML::NodeType::Null:
+      return "nothing";
+    case YAML::NodeType::Sequence:
+      return "a list";
+    case YAML::NodeType::Map:
+      return "a mapping";
     case YAML::NodeType::Scalar:
       return (n.Tag() == "!" ? "the quoted string \"" : "'") + n.Scalar() + (n.Tag() == "!" ? "\"" : "'");
-    default: return "an undefined value";
+    default:
+      return "an undefined value";
   }
 }
 
@@ -119,17 +129,17 @@ class Value {
 
   [[noreturn]] void Fail(const std::string& message) const {
     const YAML::Mark mark = at_.Mark();
-    throw core::InputError(core::InputLocation{*file_, mark.is_null() ? 0 : mark.line + 1,
-                                               mark.is_null() ? 0 : mark.column + 1, path_},
-                           message);
+    throw core::InputError(
+        core::InputLocation{*file_, mark.is_null() ? 0 : mark.line + 1, mark.is_null() ? 0 : mark.column + 1, path_},
+        message);
   }
   [[noreturn]] void Expected(const std::string& expected) const {
     Fail("expected " + expected + ", got " + Describe(node_));
   }
 
   double Number(double lo, double hi, const std::string& unit = "", bool open_lo = false) const {
-    const std::string range = (open_lo ? "(" : "[") + FormatNumber(lo) + ", " + FormatNumber(hi) + "]" +
-                              (unit.empty() ? "" : " " + unit);
+    const std::string range =
+        (open_lo ? "(" : "[") + FormatNumber(lo) + ", " + FormatNumber(hi) + "]" + (unit.empty() ? "" : " " + unit);
     double v = 0;
     if (!node_.IsScalar() || node_.Tag() == "!" || !YAML::convert<double>::decode(node_, v)) {
       Expected("a number in " + range);
@@ -187,8 +197,8 @@ class Value {
 
   template <int N>
   Eigen::Matrix<double, N, 1> Vector(double lo, double hi, const std::string& unit) const {
-    const std::string form = "[" + std::string(N == 2 ? "x, y" : "x, y, z") + "] (" + std::to_string(N) +
-                             " numbers" + (unit.empty() ? "" : ", " + unit) + ")";
+    const std::string form = "[" + std::string(N == 2 ? "x, y" : "x, y, z") + "] (" + std::to_string(N) + " numbers" +
+                             (unit.empty() ? "" : ", " + unit) + ")";
     if (!node_.IsSequence() || node_.size() != N) Expected(form);
     Eigen::Matrix<double, N, 1> v;
     for (int i = 0; i < N; ++i) {
@@ -236,9 +246,8 @@ class Map {
   Value Required(const std::string& key, const std::string& expected) {
     auto v = Optional(key);
     if (!v) {
-      throw core::InputError(
-          core::InputLocation{*v_file(), value_.line(), value_.column(), Child(key)},
-          "missing required key '" + key + "'; expected " + expected);
+      throw core::InputError(core::InputLocation{*v_file(), value_.line(), value_.column(), Child(key)},
+                             "missing required key '" + key + "'; expected " + expected);
     }
     return *v;
   }
@@ -260,9 +269,7 @@ class Map {
     YAML::Node key_node;
     YAML::Node value;
   };
-  std::string Child(const std::string& key) const {
-    return value_.path().empty() ? key : value_.path() + "." + key;
-  }
+  std::string Child(const std::string& key) const { return value_.path().empty() ? key : value_.path() + "." + key; }
   const std::string* v_file() const { return value_.file(); }
 
   Value value_;
@@ -318,7 +325,7 @@ class Parser {
     cam->height = m.Required("height", "an integer in [16, 16384] (pixels)").Int(16, 16384);
     if (auto v = m.Optional("pixel_format")) {
       const std::string s = v->Choice({"YUYV", "GREY", "Y16", "RGB24"});
-      cam->pixel_format = s == "YUYV" ? PixelFormat::kYuyv
+      cam->pixel_format = s == "YUYV"   ? PixelFormat::kYuyv
                           : s == "GREY" ? PixelFormat::kGrey
                           : s == "Y16"  ? PixelFormat::kY16
                                         : PixelFormat::kRgb24;
@@ -369,8 +376,7 @@ class Parser {
       if (auto a = mm.Optional("up")) {
         cam->mount.up_in_sample = a->Vector<3>(-1e3, 1e3, "");
         const Eigen::Vector3d view = (cam->mount.look_at_mm - cam->mount.position_mm).normalized();
-        if (cam->mount.up_in_sample.norm() < 1e-9 ||
-            view.cross(cam->mount.up_in_sample.normalized()).norm() < 1e-3) {
+        if (cam->mount.up_in_sample.norm() < 1e-9 || view.cross(cam->mount.up_in_sample.normalized()).norm() < 1e-3) {
           a->Fail("'up' is zero or parallel to the viewing direction; expected a direction across the view");
         }
       }
@@ -419,8 +425,9 @@ class Parser {
   }
 
   void ParseSequence(const Value& value, const Rig& rig, Sequence* seq) {
-    Map m = MakeMap(value, "sequence: order, settle_frames, settle_ms, frames_per_state, dark_frames, "
-                           "exposure_brackets_us");
+    Map m = MakeMap(value,
+                    "sequence: order, settle_frames, settle_ms, frames_per_state, dark_frames, "
+                    "exposure_brackets_us");
     if (auto v = m.Optional("order")) {
       std::set<int> seen;
       for (const Value& item : v->List(1, "LED ids")) {
@@ -435,7 +442,8 @@ class Parser {
     if (auto v = m.Optional("frames_per_state")) seq->frames_per_state = v->Int(1, 256);
     if (auto v = m.Optional("dark_frames")) seq->dark_frames = v->Int(0, 256);
     if (auto v = m.Optional("exposure_brackets_us")) {
-      for (const Value& item : v->List(1, "exposures in µs")) seq->exposure_brackets_us.push_back(item.Number(1, 1e7, "µs"));
+      for (const Value& item : v->List(1, "exposures in µs"))
+        seq->exposure_brackets_us.push_back(item.Number(1, 1e7, "µs"));
     }
     m.Finish();
   }

@@ -55,20 +55,20 @@ struct CameraMount {
 };
 
 struct WhiteBalance {
-  bool automatic = false;   // false: the camera's gains are fixed at red/blue below
-  double red_gain = 1.0;    // (0, 8]
-  double blue_gain = 1.0;   // (0, 8]
+  bool automatic = false;  // false: the camera's gains are fixed at red/blue below
+  double red_gain = 1.0;   // (0, 8]
+  double blue_gain = 1.0;  // (0, 8]
 };
 
 struct Camera {
   std::string device = "/dev/video0";
-  int width = 640;                 // pixels, [16, 16384]
-  int height = 480;                // pixels, [16, 16384]
+  int width = 640;   // pixels, [16, 16384]
+  int height = 480;  // pixels, [16, 16384]
   PixelFormat pixel_format = PixelFormat::kYuyv;
   Transfer transfer = Transfer::kSrgb;  // default: sRGB for 8-bit formats, linear for Y16
-  double fps = 30;                 // frames per second, (0, 1000]
-  double exposure_us = 10000;      // µs, [1, 10^7]
-  double gain = 1.0;               // analogue gain, [0, 1000]
+  double fps = 30;                      // frames per second, (0, 1000]
+  double exposure_us = 10000;           // µs, [1, 10^7]
+  double gain = 1.0;                    // analogue gain, [0, 1000]
   WhiteBalance white_balance;
   // The intrinsics guess. When absent from the file: fx = fy = width, cx = width / 2,
   // cy = height / 2, no distortion.
@@ -77,21 +77,21 @@ struct Camera {
 };
 
 struct Led {
-  int id = 0;                      // unique, [0, 9999]
-  std::string chip = "gpiochip0";  // GPIO chip name or path
-  int line = 0;                    // line offset on the chip, [0, 4095]; (chip, line) unique
-  bool active_high = true;         // "active: high|low"
+  int id = 0;                              // unique, [0, 9999]
+  std::string chip = "gpiochip0";          // GPIO chip name or path
+  int line = 0;                            // line offset on the chip, [0, 4095]; (chip, line) unique
+  bool active_high = true;                 // "active: high|low"
   Eigen::Vector3d position_mm{0, 0, 100};  // rig frame
   Eigen::Vector3d intensity{1, 1, 1};      // nominal RGB radiant intensity (relative), [0, 100]
-  double max_on_ms = 2000;         // the driver never keeps it lit longer, (0, 600000]
+  double max_on_ms = 2000;                 // the driver never keeps it lit longer, (0, 600000]
 };
 
 struct Sequence {
-  std::vector<int> order;          // LED ids in capture order; empty = file order
-  int settle_frames = 2;           // frames dropped after each switch, [0, 100]
-  double settle_ms = 0;            // extra wait after each switch, ms, [0, 10000]
-  int frames_per_state = 1;        // frames averaged per state, [1, 256]
-  int dark_frames = 1;             // frames of the all-off (dark) state, [0, 256]
+  std::vector<int> order;                    // LED ids in capture order; empty = file order
+  int settle_frames = 2;                     // frames dropped after each switch, [0, 100]
+  double settle_ms = 0;                      // extra wait after each switch, ms, [0, 10000]
+  int frames_per_state = 1;                  // frames averaged per state, [1, 256]
+  int dark_frames = 1;                       // frames of the all-off (dark) state, [0, 256]
   std::vector<double> exposure_brackets_us;  // µs each in [1, 10^7]; empty = camera.exposure_us
 };
 
@@ -101,11 +101,11 @@ struct Sequence {
 // skip_under_sample is set (their ids are not printed), so the board surrounds the sample.
 struct AprilTagBoard {
   std::string family = "tag36h11";
-  double tag_size_mm = 10;   // edge of the black square (the corners AprilTag reports), (0, 1000]
-  int rows = 6;              // [1, 100]
-  int cols = 6;              // [1, 100]
-  double spacing_mm = 3;     // gap between neighbouring black squares, [tag_size/4, 1000]
-  int first_id = 0;          // [0, 586], and first_id + rows·cols ≤ 587
+  double tag_size_mm = 10;  // edge of the black square (the corners AprilTag reports), (0, 1000]
+  int rows = 6;             // [1, 100]
+  int cols = 6;             // [1, 100]
+  double spacing_mm = 3;    // gap between neighbouring black squares, [tag_size/4, 1000]
+  int first_id = 0;         // [0, 586], and first_id + rows·cols ≤ 587
   Eigen::Vector2d centre_mm{0, 0};
   bool skip_under_sample = true;
 
@@ -114,7 +114,7 @@ struct AprilTagBoard {
 };
 
 struct MirrorSphere {
-  double radius_mm = 12.7;     // (0, 1000]
+  double radius_mm = 12.7;  // (0, 1000]
   Eigen::Vector3d centre_mm{0, 0, 12.7};
 };
 
@@ -130,10 +130,10 @@ struct Sample {
 };
 
 struct Rig {
-  std::string name;        // free text; defaults to the file stem
-  std::string source;      // file the rig was read from (for messages), "" when built in code
+  std::string name;    // free text; defaults to the file stem
+  std::string source;  // file the rig was read from (for messages), "" when built in code
   Camera camera;
-  std::vector<Led> leds;   // at least one
+  std::vector<Led> leds;  // at least one
   Sequence sequence;
   Targets targets;
   Sample sample;

@@ -61,9 +61,12 @@ nlohmann::json ToJson(const Rig& rig) {
   json targets = json::object();
   if (rig.targets.board) {
     const AprilTagBoard& b = *rig.targets.board;
-    targets["apriltag_board"] = {{"family", b.family},         {"tag_size_mm", b.tag_size_mm},
-                                 {"rows", b.rows},             {"cols", b.cols},
-                                 {"spacing_mm", b.spacing_mm}, {"first_id", b.first_id},
+    targets["apriltag_board"] = {{"family", b.family},
+                                 {"tag_size_mm", b.tag_size_mm},
+                                 {"rows", b.rows},
+                                 {"cols", b.cols},
+                                 {"spacing_mm", b.spacing_mm},
+                                 {"first_id", b.first_id},
                                  {"centre_mm", Vec2Json(b.centre_mm)},
                                  {"skip_under_sample", b.skip_under_sample}};
   }

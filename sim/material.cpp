@@ -15,15 +15,19 @@ bool MaterialSpec::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  auto in01 = [](const Eigen::Vector3d& v, double hi) { return v.allFinite() && v.minCoeff() >= 0 && v.maxCoeff() <= hi; };
+  auto in01 = [](const Eigen::Vector3d& v, double hi) {
+    return v.allFinite() && v.minCoeff() >= 0 && v.maxCoeff() <= hi;
+  };
   if (!in01(albedo_a, 1) || !in01(albedo_b, 1)) return fail("albedo_a/albedo_b must be in [0, 1]");
   if (!(texture_scale_mm > 0)) return fail("texture_scale_mm must be > 0");
   if (!in01(ks, 10)) return fail("ks must be in [0, 10]");
-  if (!(exponent >= 1 && exponent <= 1e4)) return fail("exponent must be in [1, 10000], got " + std::to_string(exponent));
+  if (!(exponent >= 1 && exponent <= 1e4))
+    return fail("exponent must be in [1, 10000], got " + std::to_string(exponent));
   if (!(s_amplitude >= 0 && s_amplitude <= 1)) return fail("s_amplitude must be in [0, 1]");
   if (!(height_amplitude_mm >= 0 && height_amplitude_mm <= 10)) return fail("height_amplitude_mm must be in [0, 10]");
   if (!(bump_radius_mm > 0)) return fail("bump_radius_mm must be > 0");
-  if (!(bump_density_per_mm2 >= 0 && bump_density_per_mm2 <= 10)) return fail("bump_density_per_mm2 must be in [0, 10]");
+  if (!(bump_density_per_mm2 >= 0 && bump_density_per_mm2 <= 10))
+    return fail("bump_density_per_mm2 must be in [0, 10]");
   return true;
 }
 
@@ -97,14 +101,22 @@ MaterialSpec LoadMaterialSpec(const std::string& name_or_file) {
   const nlohmann::json j = core::JsonReader::Parse(core::ReadFile(path), path);
   core::JsonReader r(j, path);
   if (!j.is_object()) r.Fail("an object with material fields");
-  static const std::vector<std::string> kKeys = {
-      "name", "albedo_a", "albedo_b", "texture_scale_mm", "ks", "exponent", "s_amplitude",
-      "height_amplitude_mm", "bump_radius_mm", "bump_density_per_mm2"};
+  static const std::vector<std::string> kKeys = {"name",
+                                                 "albedo_a",
+                                                 "albedo_b",
+                                                 "texture_scale_mm",
+                                                 "ks",
+                                                 "exponent",
+                                                 "s_amplitude",
+                                                 "height_amplitude_mm",
+                                                 "bump_radius_mm",
+                                                 "bump_density_per_mm2"};
   for (const auto& item : j.items()) {
     if (std::find(kKeys.begin(), kKeys.end(), item.key()) == kKeys.end()) {
       std::string list;
       for (const auto& k : kKeys) list += (list.empty() ? "" : ", ") + k;
-      core::JsonReader(item.value(), path, "/" + item.key()).Fail("a known key (" + list + "), not '" + item.key() + "'");
+      core::JsonReader(item.value(), path, "/" + item.key())
+          .Fail("a known key (" + list + "), not '" + item.key() + "'");
     }
   }
   spec.name = r.String("name", path.stem().string());
@@ -122,8 +134,8 @@ MaterialSpec LoadMaterialSpec(const std::string& name_or_file) {
   return spec;
 }
 
-MaterialField::MaterialField(const MaterialSpec& spec, const Eigen::Vector2d& centre_mm,
-                             const Eigen::Vector2d& size_mm, double texel_mm, uint64_t seed)
+MaterialField::MaterialField(const MaterialSpec& spec, const Eigen::Vector2d& centre_mm, const Eigen::Vector2d& size_mm,
+                             double texel_mm, uint64_t seed)
     : spec_(spec), texel_(texel_mm) {
   std::string why;
   PHOTORIG_CHECK(spec.IsValid(&why));
@@ -169,19 +181,23 @@ MaterialField::MaterialField(const MaterialSpec& spec, const Eigen::Vector2d& ce
       t = t * t * (3 - 2 * t);
       const double g = 1.0 + 0.08 * grain(x, y);
       for (int c = 0; c < 3; ++c) {
-        albedo_[k * 3 + c] = static_cast<float>(std::clamp(((1 - t) * spec.albedo_a[c] + t * spec.albedo_b[c]) * g, 0.0, 1.0));
+        albedo_[k * 3 + c] =
+            static_cast<float>(std::clamp(((1 - t) * spec.albedo_a[c] + t * spec.albedo_b[c]) * g, 0.0, 1.0));
       }
       for (int c = 0; c < 9; ++c) s_[k * 9 + c] = static_cast<float>(spec.s_amplitude * s_noise[c](x, y));
     }
   }
   for (const Bump& b : bumps) {
     const double reach = 3.5 * b.sigma;
-    const int i0 = std::max(0, int((b.x - reach - x0_) / texel_)), i1 = std::min(nx_ - 1, int((b.x + reach - x0_) / texel_) + 1);
-    const int j0 = std::max(0, int((b.y - reach - y0_) / texel_)), j1 = std::min(ny_ - 1, int((b.y + reach - y0_) / texel_) + 1);
+    const int i0 = std::max(0, int((b.x - reach - x0_) / texel_)),
+              i1 = std::min(nx_ - 1, int((b.x + reach - x0_) / texel_) + 1);
+    const int j0 = std::max(0, int((b.y - reach - y0_) / texel_)),
+              j1 = std::min(ny_ - 1, int((b.y + reach - y0_) / texel_) + 1);
     for (int j = j0; j <= j1; ++j) {
       for (int i = i0; i <= i1; ++i) {
         const double dx = x0_ + i * texel_ - b.x, dy = y0_ + j * texel_ - b.y;
-        height_[std::size_t(j) * nx_ + i] += static_cast<float>(b.a * std::exp(-(dx * dx + dy * dy) / (2 * b.sigma * b.sigma)));
+        height_[std::size_t(j) * nx_ + i] +=
+            static_cast<float>(b.a * std::exp(-(dx * dx + dy * dy) / (2 * b.sigma * b.sigma)));
       }
     }
   }
@@ -196,7 +212,8 @@ float MaterialField::Lookup(const std::vector<float>& grid, int channels, int c,
   const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
   const float tx = static_cast<float>(fx - ix), ty = static_cast<float>(fy - iy);
   auto at = [&](int i, int j) { return grid[(std::size_t(j) * nx_ + i) * channels + c]; };
-  return (at(ix, iy) * (1 - tx) + at(ix + 1, iy) * tx) * (1 - ty) + (at(ix, iy + 1) * (1 - tx) + at(ix + 1, iy + 1) * tx) * ty;
+  return (at(ix, iy) * (1 - tx) + at(ix + 1, iy) * tx) * (1 - ty) +
+         (at(ix, iy + 1) * (1 - tx) + at(ix + 1, iy + 1) * tx) * ty;
 }
 
 Eigen::Vector3f MaterialField::Albedo(double x, double y) const {

@@ -22,13 +22,13 @@ struct MaterialSpec {
   std::string name = "textured";
   Eigen::Vector3d albedo_a{0.62, 0.42, 0.25};  // kd of the first colour, linear RGB, [0, 1]
   Eigen::Vector3d albedo_b{0.20, 0.32, 0.52};  // kd of the second colour
-  double texture_scale_mm = 5.0;      // feature size of the colour pattern, > 0
-  Eigen::Vector3d ks{0.30, 0.30, 0.30};  // specular albedo, [0, 10]
-  double exponent = 60;               // Blinn-Phong n, [1, 10^4]
-  double s_amplitude = 0.04;          // max |s| component, [0, 1]
-  double height_amplitude_mm = 0.5;   // bump height, [0, 10]
-  double bump_radius_mm = 0.6;        // bump size (Gaussian sigma), > 0
-  double bump_density_per_mm2 = 0.3;  // bumps per mm², [0, 10]
+  double texture_scale_mm = 5.0;               // feature size of the colour pattern, > 0
+  Eigen::Vector3d ks{0.30, 0.30, 0.30};        // specular albedo, [0, 10]
+  double exponent = 60;                        // Blinn-Phong n, [1, 10^4]
+  double s_amplitude = 0.04;                   // max |s| component, [0, 1]
+  double height_amplitude_mm = 0.5;            // bump height, [0, 10]
+  double bump_radius_mm = 0.6;                 // bump size (Gaussian sigma), > 0
+  double bump_density_per_mm2 = 0.3;           // bumps per mm², [0, 10]
 
   bool IsValid(std::string* why) const;
 };

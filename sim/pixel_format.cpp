@@ -22,7 +22,8 @@ const uint8_t* EncodeTable(Transfer transfer) {
   static const std::vector<uint8_t> tables[2] = {
       [] {
         std::vector<uint8_t> t(65536);
-        for (int i = 0; i < 65536; ++i) t[i] = static_cast<uint8_t>(std::lround(core::LinearToSrgb(i / 65535.0f) * 255.0f));
+        for (int i = 0; i < 65536; ++i)
+          t[i] = static_cast<uint8_t>(std::lround(core::LinearToSrgb(i / 65535.0f) * 255.0f));
         return t;
       }(),
       [] {
@@ -45,7 +46,8 @@ std::vector<uint8_t> EncodeFrame(const core::ImageView<const float>& linear, Pix
   return out;
 }
 
-void EncodeFrameInto(const core::ImageView<const float>& linear, PixelFormat format, Transfer transfer, uint8_t* bytes) {
+void EncodeFrameInto(const core::ImageView<const float>& linear, PixelFormat format, Transfer transfer,
+                     uint8_t* bytes) {
   const int w = linear.width(), h = linear.height();
   PHOTORIG_CHECK_EQ(linear.channels(), FormatChannels(format));
   const uint8_t* table = EncodeTable(transfer);

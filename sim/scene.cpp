@@ -29,7 +29,8 @@ bool SceneOptions::IsValid(std::string* why) const {
   if (!nonneg(ambient)) return fail("ambient must be >= 0");
   if (!(led_radius_mm > 0)) return fail("led_radius_mm must be > 0");
   if (!(sphere_reflectance >= 0 && sphere_reflectance <= 1)) return fail("sphere_reflectance must be in [0, 1]");
-  if (!(highlight_psf_sigma_px >= 0 && highlight_psf_sigma_px <= 5)) return fail("highlight_psf_sigma_px must be in [0, 5]");
+  if (!(highlight_psf_sigma_px >= 0 && highlight_psf_sigma_px <= 5))
+    return fail("highlight_psf_sigma_px must be in [0, 5]");
   if (!(board_white >= 0 && board_white <= 1 && board_black >= 0 && board_black <= 1 && background_albedo >= 0 &&
         background_albedo <= 1))
     return fail("board_white, board_black and background_albedo must be in [0, 1]");
@@ -110,7 +111,8 @@ Scene::Scene(const rigconfig::Rig& rig, const SceneOptions& options) : rig_(rig)
     TrueLed t;
     t.id = led.id;
     t.nominal_position_mm = led.position_mm;
-    t.position_mm = led.position_mm + options.led_position_sigma_mm * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
+    t.position_mm =
+        led.position_mm + options.led_position_sigma_mm * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
     t.position_mm.z() = std::max(t.position_mm.z(), 1.0);
     t.nominal_intensity = led.intensity;
     const double common = 1 + options.led_intensity_sigma * gauss(rng);
@@ -229,7 +231,8 @@ void Scene::BuildGBuffer() {
   std::vector<Eigen::Vector3d> corner((w + 1) * std::size_t(h + 1));
   ParallelFor(h + 1, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
-      for (int i = 0; i <= w; ++i) corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
+      for (int i = 0; i <= w; ++i)
+        corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
     }
   });
   const std::size_t n = std::size_t(w) * h;
@@ -249,7 +252,9 @@ void Scene::BuildGBuffer() {
         const Eigen::Vector3d& c10 = corner[std::size_t(j) * (w + 1) + i + 1];
         const Eigen::Vector3d& c01 = corner[std::size_t(j + 1) * (w + 1) + i];
         const Eigen::Vector3d& c11 = corner[std::size_t(j + 1) * (w + 1) + i + 1];
-        auto ray = [&](double a, double b) -> Eigen::Vector3d { return (c00 * (1 - a) + c10 * a) * (1 - b) + (c01 * (1 - a) + c11 * a) * b; };
+        auto ray = [&](double a, double b) -> Eigen::Vector3d {
+          return (c00 * (1 - a) + c10 * a) * (1 - b) + (c01 * (1 - a) + c11 * a) * b;
+        };
         const double du = i - (w - 1) * 0.5, dv = j - (h - 1) * 0.5;
         vignetting_[p] = static_cast<float>(1 - options_.vignetting * (du * du + dv * dv) / corner_r2);
 
@@ -285,7 +290,8 @@ void Scene::BuildGBuffer() {
             double best = -1;
             int best_s = -1;
             for (std::size_t s = 0; s < rig_.targets.spheres.size(); ++s) {
-              const double t = IntersectSphere(o, d, rig_.targets.spheres[s].centre_mm, rig_.targets.spheres[s].radius_mm);
+              const double t =
+                  IntersectSphere(o, d, rig_.targets.spheres[s].centre_mm, rig_.targets.spheres[s].radius_mm);
               if (t > 0 && (best < 0 || t < best)) {
                 best = t;
                 best_s = static_cast<int>(s);
@@ -441,8 +447,8 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
 }
 
 std::vector<std::string> Scene::TruthChannelNames() {
-  return {"albedo.R", "albedo.G", "albedo.B", "s.R.x", "s.R.y", "s.R.z", "s.G.x", "s.G.y", "s.G.z",
-          "s.B.x", "s.B.y", "s.B.z", "normal.x", "normal.y", "normal.z", "height", "mask"};
+  return {"albedo.R", "albedo.G", "albedo.B", "s.R.x",    "s.R.y",    "s.R.z",    "s.G.x",  "s.G.y", "s.G.z",
+          "s.B.x",    "s.B.y",    "s.B.z",    "normal.x", "normal.y", "normal.z", "height", "mask"};
 }
 
 core::Image Scene::TruthMaps() const {
@@ -524,7 +530,8 @@ core::Image Scene::RenderBoardView(const Eigen::Isometry3d& cam_from_board, doub
   std::vector<Eigen::Vector3d> corner((w + 1) * std::size_t(h + 1));
   ParallelFor(h + 1, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
-      for (int i = 0; i <= w; ++i) corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
+      for (int i = 0; i <= w; ++i)
+        corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
     }
   });
   // Albedo where a ray meets the board's plane: the print inside its extent, else the room.
@@ -571,7 +578,7 @@ core::Image Scene::RenderBoardView(const Eigen::Isometry3d& cam_from_board, doub
 }
 
 std::vector<Eigen::Isometry3d> Scene::HandHeldBoardPoses(int count, double min_tilt_deg, double max_tilt_deg,
-                                                        uint64_t seed) const {
+                                                         uint64_t seed) const {
   PHOTORIG_CHECK(rig_.targets.board.has_value());
   PHOTORIG_CHECK(count >= 0 && min_tilt_deg <= max_tilt_deg);
   const rigconfig::AprilTagBoard& b = *rig_.targets.board;
@@ -590,8 +597,9 @@ std::vector<Eigen::Isometry3d> Scene::HandHeldBoardPoses(int count, double min_t
     const double tilt = (min_tilt_deg + (max_tilt_deg - min_tilt_deg) * frac) * M_PI / 180;
     const double phi = 2 * M_PI * (v + 0.3 * u01(rng)) / std::max(1, count);
     const double roll = (2 * u01(rng) - 1) * 15 * M_PI / 180;
-    const Eigen::Matrix3d rot = facing * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
-                                Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(phi), std::sin(phi), 0)).toRotationMatrix();
+    const Eigen::Matrix3d rot =
+        facing * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+        Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(phi), std::sin(phi), 0)).toRotationMatrix();
     const int g = v % 9;
     const double tu = w * (0.5 + 0.2 * (g % 3 - 1) + 0.04 * (u01(rng) - 0.5));
     const double tv = h * (0.5 + 0.2 * (g / 3 - 1) + 0.04 * (u01(rng) - 0.5));
@@ -604,7 +612,8 @@ std::vector<Eigen::Isometry3d> Scene::HandHeldBoardPoses(int count, double min_t
       pose.translation() = ray * z - rot * centre;
       bool inside = true;
       for (int k = 0; k < 4 && inside; ++k) {
-        const Eigen::Vector3d p = pose * (centre + Eigen::Vector3d((k & 1 ? 1 : -1) * half.x(), (k & 2 ? 1 : -1) * half.y(), 0));
+        const Eigen::Vector3d p =
+            pose * (centre + Eigen::Vector3d((k & 1 ? 1 : -1) * half.x(), (k & 2 ? 1 : -1) * half.y(), 0));
         if (p.z() <= 1) {
           inside = false;
           break;

@@ -28,33 +28,33 @@ namespace photorig::sim {
 struct SceneOptions {
   uint64_t seed = 1;
   // Differences between the rig description (nominal) and the truth, 1σ; 0 = exact.
-  double intrinsics_sigma = 0.01;     // relative error of fx, fy; cx, cy get 100× this in px
-  double pose_sigma_mm = 1.0;         // camera position error, mm
-  double pose_sigma_deg = 0.3;        // camera rotation error, degrees
-  double led_position_sigma_mm = 1.0; // LED position error, mm
-  double led_intensity_sigma = 0.05;  // relative per-LED (and per-channel, /3) intensity error
+  double intrinsics_sigma = 0.01;      // relative error of fx, fy; cx, cy get 100× this in px
+  double pose_sigma_mm = 1.0;          // camera position error, mm
+  double pose_sigma_deg = 0.3;         // camera rotation error, degrees
+  double led_position_sigma_mm = 1.0;  // LED position error, mm
+  double led_intensity_sigma = 0.05;   // relative per-LED (and per-channel, /3) intensity error
   // Radiometry.
-  double radiometric_scale = 0.55;    // sensor value of f = 1 at the centre, exposure_us = 8000 µs, gain 1
-  double vignetting = 0.25;           // value falls by this fraction at the image corners, [0, 0.9]
-  double ambient = 0.0;               // uniform ambient light (adds ambient·kd), sensor units
+  double radiometric_scale = 0.55;  // sensor value of f = 1 at the centre, exposure_us = 8000 µs, gain 1
+  double vignetting = 0.25;         // value falls by this fraction at the image corners, [0, 0.9]
+  double ambient = 0.0;             // uniform ambient light (adds ambient·kd), sensor units
   // Targets and sample.
-  double led_radius_mm = 4.0;         // LEDs as glowing spheres (what the mirror spheres reflect)
-  double sphere_reflectance = 0.8;    // chrome
+  double led_radius_mm = 4.0;       // LEDs as glowing spheres (what the mirror spheres reflect)
+  double sphere_reflectance = 0.8;  // chrome
   // The lens's point-spread function on the mirror spheres' reflections (Gaussian, 1σ, px;
   // 0 = none): an LED's reflection is hundreds of times over full scale, so the PSF's tail
   // spreads it over a few pixels, as a real lens does. The diffuse surfaces, whose blur is
   // below a pixel, are left sharp. [0, 5].
   double highlight_psf_sigma_px = 0.7;
-  double board_white = 0.85;          // albedo of the board's paper
-  double board_black = 0.04;          // albedo of the printed ink
-  double background_albedo = 0.25;    // everything else on the plane
-  double texel_mm = 0.1;              // material texel
-  int supersampling = 4;              // n × n samples per pixel on board pixels, [1, 16]
+  double board_white = 0.85;        // albedo of the board's paper
+  double board_black = 0.04;        // albedo of the printed ink
+  double background_albedo = 0.25;  // everything else on the plane
+  double texel_mm = 0.1;            // material texel
+  int supersampling = 4;            // n × n samples per pixel on board pixels, [1, 16]
   // n × n samples per pixel on the pixels that see a mirror sphere, [1, 16]: an LED 300 mm
   // away reflects as a spot of ~0.35 px radius, which 4 × 4 point samples place only to
   // ~0.04 px (8 × 8: ~0.012 px) — and a tenth of a pixel there is 0.2° in its ray.
   int sphere_supersampling = 8;
-  int threads = 0;                    // 0 = hardware concurrency
+  int threads = 0;  // 0 = hardware concurrency
   MaterialSpec material;
 
   bool IsValid(std::string* why) const;
@@ -65,7 +65,7 @@ struct TrueLed {
   int id = 0;
   Eigen::Vector3d position_mm = Eigen::Vector3d::Zero();  // sample frame
   Eigen::Vector3d nominal_position_mm = Eigen::Vector3d::Zero();
-  Eigen::Vector3d intensity = Eigen::Vector3d::Ones();    // RGB at the sample centre (relative)
+  Eigen::Vector3d intensity = Eigen::Vector3d::Ones();  // RGB at the sample centre (relative)
   Eigen::Vector3d nominal_intensity = Eigen::Vector3d::Ones();
 };
 

@@ -49,11 +49,10 @@ std::string SimulateSummary::BriefReport() const {
   if (!ok) return "simulate: not run";
   std::ostringstream s;
   s.precision(3);
-  s << "simulated " << leds << " LEDs at " << width << "x" << height << ": " << states << " states, "
-    << recorded_frames << " recorded frames, " << capture_frames << " capture frames (" << board_views
-    << " hand-held board views) in " << total_seconds
-    << " s (scene " << scene_seconds << " s, render " << render_seconds << " s, frames " << frame_seconds
-    << " s, files " << write_seconds << " s) -> " << out.string();
+  s << "simulated " << leds << " LEDs at " << width << "x" << height << ": " << states << " states, " << recorded_frames
+    << " recorded frames, " << capture_frames << " capture frames (" << board_views << " hand-held board views) in "
+    << total_seconds << " s (scene " << scene_seconds << " s, render " << render_seconds << " s, frames "
+    << frame_seconds << " s, files " << write_seconds << " s) -> " << out.string();
   return s.str();
 }
 
@@ -93,10 +92,10 @@ class NormalTable {
  private:
   static constexpr int kSize = 65536;
   static double InverseCdf(double p) {
-    static const double a[] = {-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
+    static const double a[] = {-3.969683028665376e+01, 2.209460984245205e+02,  -2.759285104469687e+02,
                                1.383577518672690e+02,  -3.066479806614716e+01, 2.506628277459239e+00};
     static const double b[] = {-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
-                               6.680131188771972e+01,  -1.328068155288572e+01};
+                               6.680131188771972e+01, -1.328068155288572e+01};
     static const double c[] = {-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00,
                                -2.549732539343734e+00, 4.374664141464968e+00,  2.938163982698783e+00};
     static const double d[] = {7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00,
@@ -120,11 +119,11 @@ class NormalTable {
 };
 
 struct PlannedState {
-  core::CaptureState capture;    // name, kind, LED ids, exposures
-  std::vector<int> led_indices;  // into rig.leds
-  int kept_frames = 1;           // frames averaged per exposure
-  bool in_capture = true;        // the all-off state is recorded even with dark_frames = 0
-  bool in_recording = true;      // hand-held board views are not lighting states: capture set only
+  core::CaptureState capture;                       // name, kind, LED ids, exposures
+  std::vector<int> led_indices;                     // into rig.leds
+  int kept_frames = 1;                              // frames averaged per exposure
+  bool in_capture = true;                           // the all-off state is recorded even with dark_frames = 0
+  bool in_recording = true;                         // hand-held board views are not lighting states: capture set only
   std::optional<Eigen::Isometry3d> cam_from_board;  // hand-held board views
 };
 
@@ -140,7 +139,8 @@ json Matrix4Json(const Eigen::Isometry3d& t) {
   return rows;
 }
 
-void WriteFloatImage(const fs::path& path, const core::Image& image, const std::map<std::string, std::string>& meta = {}) {
+void WriteFloatImage(const fs::path& path, const core::Image& image,
+                     const std::map<std::string, std::string>& meta = {}) {
   core::WriteOptions o;
   o.bits = 32;
   o.metadata = meta;
@@ -214,7 +214,8 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
   }
   summary.states = static_cast<int>(states.size());
 
-  const fs::path capture_dir = out_dir / "capture", recording_dir = out_dir / "recording", truth_dir = out_dir / "truth";
+  const fs::path capture_dir = out_dir / "capture", recording_dir = out_dir / "recording",
+                 truth_dir = out_dir / "truth";
   if (options.write_capture) fs::create_directories(capture_dir / "frames");
   if (options.write_recording) fs::create_directories(recording_dir / "frames");
   if (options.write_truth) fs::create_directories(truth_dir);
@@ -258,8 +259,8 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
       cur_image = board_sum.Clone();
     } else if (state.cam_from_board) {
       // Rendered at the reference exposure: scaled so that the frame's exposure gives the level.
-      cur_image = scene.RenderBoardView(*state.cam_from_board,
-                                        options.board_view_white * kReferenceExposureUs / state.capture.exposures_us.front());
+      cur_image = scene.RenderBoardView(
+          *state.cam_from_board, options.board_view_white * kReferenceExposureUs / state.capture.exposures_us.front());
     } else {
       cur_image = scene.Render(state.led_indices, kReferenceExposureUs);
       if (state.capture.kind == "light") {
@@ -341,19 +342,25 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
           }
         });
         auto bytes = std::make_shared<std::vector<uint8_t>>(std::size_t(w) * h * rigconfig::BytesPerPixel(format));
-        ParallelFor(h, options.scene.threads, [&](int j0, int j1) {
-          EncodeFrameInto(frame.view().Rows(j0, j1 - j0), format, cam.transfer,
-                          bytes->data() + std::size_t(j0) * w * rigconfig::BytesPerPixel(format));
-        }, 32);
+        ParallelFor(
+            h, options.scene.threads,
+            [&](int j0, int j1) {
+              EncodeFrameInto(frame.view().Rows(j0, j1 - j0), format, cam.transfer,
+                              bytes->data() + std::size_t(j0) * w * rigconfig::BytesPerPixel(format));
+            },
+            32);
         const bool kept = f >= seq.settle_frames;
         if (kept && state.in_capture && options.write_capture) {
           const int bpl = w * rigconfig::BytesPerPixel(format);
-          ParallelFor(h, options.scene.threads, [&](int j0, int j1) {
-            std::vector<uint16_t> decoded(std::size_t(w) * channels * (j1 - j0));
-            DecodeRowsInto(bytes->data() + std::size_t(j0) * bpl, w, j1 - j0, format, cam.transfer, decoded.data());
-            uint32_t* a = acc.data() + std::size_t(j0) * w * channels;
-            for (std::size_t i = 0; i < decoded.size(); ++i) a[i] += decoded[i];
-          }, 32);
+          ParallelFor(
+              h, options.scene.threads,
+              [&](int j0, int j1) {
+                std::vector<uint16_t> decoded(std::size_t(w) * channels * (j1 - j0));
+                DecodeRowsInto(bytes->data() + std::size_t(j0) * bpl, w, j1 - j0, format, cam.transfer, decoded.data());
+                uint32_t* a = acc.data() + std::size_t(j0) * w * channels;
+                for (std::size_t i = 0; i < decoded.size(); ++i) a[i] += decoded[i];
+              },
+              32);
           if (cframe.sequence.empty()) cframe.timestamp_ns = t0;
           cframe.sequence.push_back(sequence_number);
         }
@@ -374,14 +381,15 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
         json blend = json::array();
         if (weight > 0) blend.push_back({{"state", state.capture.name}, {"weight", weight}});
         if (weight < 1) blend.push_back({{"state", states[si > 0 ? si - 1 : 0].capture.name}, {"weight", 1 - weight}});
-        if (state.in_recording) rec_frames.push_back({{"sequence", sequence_number},
-                              {"timestamp_ns", t0},
-                              {"file", file},
-                              {"state", state.capture.name},
-                              {"settled", weight >= 1},
-                              {"blend", blend},
-                              {"exposure_us", exposure},
-                              {"bytes", bytes->size()}});
+        if (state.in_recording)
+          rec_frames.push_back({{"sequence", sequence_number},
+                                {"timestamp_ns", t0},
+                                {"file", file},
+                                {"state", state.capture.name},
+                                {"settled", weight >= 1},
+                                {"blend", blend},
+                                {"exposure_us", exposure},
+                                {"bytes", bytes->size()}});
         if (state.in_recording) state_frames.push_back(sequence_number);
         last_arrival_ns = t0 + static_cast<int64_t>(options.delivery_delay_frames * frame_interval_ns);
         if (state.in_recording) last_recorded_arrival_ns = last_arrival_ns;
@@ -390,10 +398,11 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
       }
       bracket_sums.push_back(std::move(acc));
     }
-    if (state.in_recording) rec_states.push_back({{"name", state.capture.name},
-                          {"kind", state.capture.kind},
-                          {"leds", state.capture.leds},
-                          {"frames", state_frames}});
+    if (state.in_recording)
+      rec_states.push_back({{"name", state.capture.name},
+                            {"kind", state.capture.kind},
+                            {"leds", state.capture.leds},
+                            {"frames", state_frames}});
 
     if (!state.in_capture || !options.write_capture) continue;
     // The capture set's frame: the mean of the kept frames; with brackets, an HDR merge
@@ -469,7 +478,8 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
   if (options.write_capture) {
     // The sample mask: pixels that see the sample (the fit's region).
     core::Image mask(w, h, 1, 0.0f);
-    for (std::size_t p = 0; p < mask.size(); ++p) mask.data()[p] = scene.surfaces()[p] == Surface::kSample ? 1.0f : 0.0f;
+    for (std::size_t p = 0; p < mask.size(); ++p)
+      mask.data()[p] = scene.surfaces()[p] == Surface::kSample ? 1.0f : 0.0f;
     core::WriteOptions mo;
     mo.bits = 8;
     mo.encode = core::WriteOptions::Encode::kLinear;
@@ -477,15 +487,19 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     capture.mask = "mask.png";
     capture.complete = true;
     capture.created = created;
-    capture.extra = {{"simulated", {{"seed", options.scene.seed}, {"material", options.scene.material.name},
-                                    {"truth", "../truth/truth.json"}, {"recording", "../recording/recording.json"}}}};
+    capture.extra = {{"simulated",
+                      {{"seed", options.scene.seed},
+                       {"material", options.scene.material.name},
+                       {"truth", "../truth/truth.json"},
+                       {"recording", "../recording/recording.json"}}}};
     core::WriteCaptureSet(capture_dir, capture);
   }
 
   if (options.write_recording) {
     json leds = json::array();
     for (const rigconfig::Led& led : rig.leds) {
-      leds.push_back({{"id", led.id}, {"chip", led.chip}, {"line", led.line}, {"active", led.active_high ? "high" : "low"}});
+      leds.push_back(
+          {{"id", led.id}, {"chip", led.chip}, {"line", led.line}, {"active", led.active_high ? "high" : "low"}});
     }
     json recording = {
         {"format", kRecordingFormat},
@@ -562,7 +576,8 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     json spheres = json::array();
     for (const auto& s : rig.targets.spheres) {
       const Eigen::Vector2d px = geo.intrinsics.Project(geo.cam_from_sample * s.centre_mm);
-      spheres.push_back({{"centre_mm", core::Vec3Json(s.centre_mm)}, {"radius_mm", s.radius_mm}, {"centre_px", {px.x(), px.y()}}});
+      spheres.push_back(
+          {{"centre_mm", core::Vec3Json(s.centre_mm)}, {"radius_mm", s.radius_mm}, {"centre_px", {px.x(), px.y()}}});
     }
     json board_views = json::array();
     for (const PlannedState& st : states) {

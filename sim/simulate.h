@@ -31,18 +31,18 @@ struct SimulateOptions {
   double black_level = 0.004;  // offset added to every value, [0, 0.5)
   // Timing (the simulated CLOCK_MONOTONIC).
   int64_t start_time_ns = 1000000000;
-  double frame_jitter_us = 50;        // timestamp jitter, 1σ, µs
-  double delivery_delay_frames = 1.0; // a frame reaches the daemon this many intervals after
-                                      // its exposure starts (readout + driver queue), >= 0
-  double switch_delay_us = 300;       // daemon: frame received → GPIO lines written, µs
-  double led_latency_us = 800;        // GPIO written → LED light changes, µs
+  double frame_jitter_us = 50;         // timestamp jitter, 1σ, µs
+  double delivery_delay_frames = 1.0;  // a frame reaches the daemon this many intervals after
+                                       // its exposure starts (readout + driver queue), >= 0
+  double switch_delay_us = 300;        // daemon: frame received → GPIO lines written, µs
+  double led_latency_us = 800;         // GPIO written → LED light changes, µs
   // Hand-held views of the printed board for the intrinsics (capture-set states of kind
   // "board_view", after the sequence; not in the recording: they are not lighting states the
   // daemon sequences). Only when the rig has a board.
-  int board_views = 10;                  // [0, 100]; 0 = none
-  double board_view_min_tilt_deg = 20;   // [0, 80]
-  double board_view_max_tilt_deg = 45;   // [min, 80]
-  double board_view_white = 0.6;         // sensor value of the print's white, (0, 1]
+  int board_views = 10;                 // [0, 100]; 0 = none
+  double board_view_min_tilt_deg = 20;  // [0, 80]
+  double board_view_max_tilt_deg = 45;  // [min, 80]
+  double board_view_white = 0.6;        // sensor value of the print's white, (0, 1]
   // What to write.
   bool write_capture = true;
   bool write_recording = true;
@@ -52,17 +52,17 @@ struct SimulateOptions {
 };
 
 struct SimulateSummary {
-  bool ok = false;              // false = not run
+  bool ok = false;  // false = not run
   int leds = 0;
-  int states = 0;               // lighting states of the sequence
-  int recorded_frames = 0;      // frames in the recording
-  int capture_frames = 0;       // frames in the capture set
-  int board_views = 0;          // of which hand-held board views
+  int states = 0;           // lighting states of the sequence
+  int recorded_frames = 0;  // frames in the recording
+  int capture_frames = 0;   // frames in the capture set
+  int board_views = 0;      // of which hand-held board views
   int width = 0, height = 0;
-  double scene_seconds = 0;     // building the scene (G-buffer, material)
-  double render_seconds = 0;    // rendering the state images
-  double frame_seconds = 0;     // noise, encoding, decoding, averaging
-  double write_seconds = 0;     // files
+  double scene_seconds = 0;   // building the scene (G-buffer, material)
+  double render_seconds = 0;  // rendering the state images
+  double frame_seconds = 0;   // noise, encoding, decoding, averaging
+  double write_seconds = 0;   // files
   double total_seconds = 0;
   std::filesystem::path out;
 

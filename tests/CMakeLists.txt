@@ -6,3 +6,7 @@ foreach(module core rig-config sim capture calibration fit viewer cli e2e fuzz)
     add_subdirectory(${module})
   endif()
 endforeach()
+
+# Style: every tracked C++ file as .clang-format makes it (skips with 77 without clang-format).
+add_test(NAME style/clang-format COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-format.sh)
+set_tests_properties(style/clang-format PROPERTIES SKIP_RETURN_CODE 77 LABELS style)

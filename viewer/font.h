@@ -11,10 +11,10 @@ namespace photorig::viewer {
 
 inline constexpr int kGlyphWidth = 5;
 inline constexpr int kGlyphHeight = 7;
-inline constexpr int kCellWidth = 6;    // glyph + 1 column of spacing
-inline constexpr int kCellHeight = 9;   // glyph + 2 rows of spacing
+inline constexpr int kCellWidth = 6;   // glyph + 1 column of spacing
+inline constexpr int kCellHeight = 9;  // glyph + 2 rows of spacing
 inline constexpr int kAtlasColumns = 16;
-inline constexpr int kAtlasRows = 6;    // characters 32..127
+inline constexpr int kAtlasRows = 6;  // characters 32..127
 
 struct FontAtlas {
   int width = kAtlasColumns * kCellWidth;

@@ -33,12 +33,18 @@ void GLAPIENTRY DebugCallback(GLenum source, GLenum type, GLuint id, GLenum seve
 
 const char* ErrorName(GLenum e) {
   switch (e) {
-    case GL_INVALID_ENUM: return "GL_INVALID_ENUM";
-    case GL_INVALID_VALUE: return "GL_INVALID_VALUE";
-    case GL_INVALID_OPERATION: return "GL_INVALID_OPERATION";
-    case GL_INVALID_FRAMEBUFFER_OPERATION: return "GL_INVALID_FRAMEBUFFER_OPERATION";
-    case GL_OUT_OF_MEMORY: return "GL_OUT_OF_MEMORY";
-    default: return "GL error";
+    case GL_INVALID_ENUM:
+      return "GL_INVALID_ENUM";
+    case GL_INVALID_VALUE:
+      return "GL_INVALID_VALUE";
+    case GL_INVALID_OPERATION:
+      return "GL_INVALID_OPERATION";
+    case GL_INVALID_FRAMEBUFFER_OPERATION:
+      return "GL_INVALID_FRAMEBUFFER_OPERATION";
+    case GL_OUT_OF_MEMORY:
+      return "GL_OUT_OF_MEMORY";
+    default:
+      return "GL error";
   }
 }
 
@@ -46,8 +52,9 @@ const char* ErrorName(GLenum e) {
 
 bool GlContextOptions::IsValid(std::string* why) const {
   if (width < 1 || height < 1) {
-    if (why) *why = "GlContextOptions: width and height must be >= 1 (got " + std::to_string(width) + "x" +
-                    std::to_string(height) + ")";
+    if (why)
+      *why = "GlContextOptions: width and height must be >= 1 (got " + std::to_string(width) + "x" +
+             std::to_string(height) + ")";
     return false;
   }
   return true;

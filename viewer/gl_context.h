@@ -12,11 +12,11 @@ struct GLFWwindow;
 namespace photorig::viewer {
 
 struct GlContextOptions {
-  int width = 640;        // window size in screen pixels, >= 1
+  int width = 640;  // window size in screen pixels, >= 1
   int height = 480;
-  bool visible = false;   // false: a hidden window, for snapshots and benchmarks
-  bool debug = true;      // request a debug context and install the KHR_debug callback
-  bool vsync = false;     // swap interval 1 (interactive use)
+  bool visible = false;  // false: a hidden window, for snapshots and benchmarks
+  bool debug = true;     // request a debug context and install the KHR_debug callback
+  bool vsync = false;    // swap interval 1 (interactive use)
   std::string title = "photorig view";
   bool IsValid(std::string* why) const;
 };

@@ -8,12 +8,12 @@
 namespace photorig::viewer {
 
 struct TextureSpec {
-  int width = 0, height = 0;            // >= 1
-  GLint internal_format = GL_RGBA8;     // e.g. GL_RGBA16F, GL_RGBA32UI, GL_SRGB8_ALPHA8
-  GLenum format = GL_RGBA;              // of `data`: GL_RGBA, GL_RGBA_INTEGER, GL_RED, ...
-  GLenum type = GL_UNSIGNED_BYTE;       // of `data`
-  const void* data = nullptr;           // rows bottom-up as GL reads them, tightly packed; may be null
-  GLint filter = GL_NEAREST;            // min and mag (no mipmaps: GL_TEXTURE_MAX_LEVEL 0)
+  int width = 0, height = 0;         // >= 1
+  GLint internal_format = GL_RGBA8;  // e.g. GL_RGBA16F, GL_RGBA32UI, GL_SRGB8_ALPHA8
+  GLenum format = GL_RGBA;           // of `data`: GL_RGBA, GL_RGBA_INTEGER, GL_RED, ...
+  GLenum type = GL_UNSIGNED_BYTE;    // of `data`
+  const void* data = nullptr;        // rows bottom-up as GL reads them, tightly packed; may be null
+  GLint filter = GL_NEAREST;         // min and mag (no mipmaps: GL_TEXTURE_MAX_LEVEL 0)
   GLint wrap_s = GL_CLAMP_TO_EDGE;
   GLint wrap_t = GL_CLAMP_TO_EDGE;
 };

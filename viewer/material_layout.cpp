@@ -5,9 +5,9 @@
 #include <sstream>
 
 #include "core/blinn_phong.h"
+#include "core/error.h"
 #include "core/rti_basis.h"
 #include "core/ward.h"
-#include "core/error.h"
 
 namespace photorig::viewer {
 namespace {
@@ -32,17 +32,28 @@ std::array<float, 3> ReadTriple(const nlohmann::json& params, const char* key, c
 
 const char* ModelName(Model model) {
   switch (model) {
-    case Model::kPhongSrf: return "phong+srf";
-    case Model::kPhong: return "phong";
-    case Model::kPtm: return "ptm";
-    case Model::kPtmLrgb: return "ptm-lrgb";
-    case Model::kHsh2: return "hsh2";
-    case Model::kHsh3: return "hsh3";
-    case Model::kLambert: return "lambert";
-    case Model::kPhongSrfAlbedo: return "phong+srf+albedo";
-    case Model::kPhongSrf2: return "phong+srf2";
-    case Model::kWardSrf: return "ward+srf";
-    case Model::kMultiPhongSrf: return "multi-phong+srf";
+    case Model::kPhongSrf:
+      return "phong+srf";
+    case Model::kPhong:
+      return "phong";
+    case Model::kPtm:
+      return "ptm";
+    case Model::kPtmLrgb:
+      return "ptm-lrgb";
+    case Model::kHsh2:
+      return "hsh2";
+    case Model::kHsh3:
+      return "hsh3";
+    case Model::kLambert:
+      return "lambert";
+    case Model::kPhongSrfAlbedo:
+      return "phong+srf+albedo";
+    case Model::kPhongSrf2:
+      return "phong+srf2";
+    case Model::kWardSrf:
+      return "ward+srf";
+    case Model::kMultiPhongSrf:
+      return "multi-phong+srf";
   }
   return "?";
 }
@@ -55,9 +66,9 @@ std::optional<Model> ParseModel(const std::string& name) {
 }
 
 std::vector<Model> AllModels() {
-  return {Model::kPhongSrf, Model::kPhong,   Model::kPtm,           Model::kPtmLrgb, Model::kHsh2,
-          Model::kHsh3,     Model::kLambert, Model::kPhongSrfAlbedo, Model::kPhongSrf2,
-          Model::kWardSrf,  Model::kMultiPhongSrf};
+  return {Model::kPhongSrf,  Model::kPhong,   Model::kPtm,          Model::kPtmLrgb,
+          Model::kHsh2,      Model::kHsh3,    Model::kLambert,      Model::kPhongSrfAlbedo,
+          Model::kPhongSrf2, Model::kWardSrf, Model::kMultiPhongSrf};
 }
 
 bool IsPhong(Model model) {
@@ -76,13 +87,20 @@ bool IsResidualModel(Model model) {
 int BasisTerms(Model model) {
   switch (model) {
     case Model::kPtm:
-    case Model::kPtmLrgb: return 6;
-    case Model::kHsh2: return 4;
-    case Model::kHsh3: return 9;
-    case Model::kLambert: return 1;
-    case Model::kPhongSrfAlbedo: return 4;
-    case Model::kPhongSrf2: return 6;
-    default: return 0;
+    case Model::kPtmLrgb:
+      return 6;
+    case Model::kHsh2:
+      return 4;
+    case Model::kHsh3:
+      return 9;
+    case Model::kLambert:
+      return 1;
+    case Model::kPhongSrfAlbedo:
+      return 4;
+    case Model::kPhongSrf2:
+      return 6;
+    default:
+      return 0;
   }
 }
 
@@ -93,7 +111,8 @@ std::vector<std::string> CoefficientChannels(Model model) {
       for (const char* c : kColour)
         for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
       break;
-    case Model::kPhong: break;
+    case Model::kPhong:
+      break;
     case Model::kPtm:
     case Model::kHsh2:
     case Model::kHsh3: {
@@ -137,23 +156,35 @@ void HshBasis(int order, const float* l, float* h) { core::HshBasis(order, l, h)
 void LightBasis(Model model, const float* l, float* out) {
   switch (model) {
     case Model::kPtm:
-    case Model::kPtmLrgb: PtmBasis(l, out); return;
-    case Model::kHsh2: HshBasis(2, l, out); return;
-    case Model::kHsh3: HshBasis(3, l, out); return;
-    default: return;
+    case Model::kPtmLrgb:
+      PtmBasis(l, out);
+      return;
+    case Model::kHsh2:
+      HshBasis(2, l, out);
+      return;
+    case Model::kHsh3:
+      HshBasis(3, l, out);
+      return;
+    default:
+      return;
   }
 }
 
 void ResidualBasis(Model model, const float* n, const float* l, const float* h, float* out) {
   const float nl = std::max(0.0f, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
   switch (model) {
-    case Model::kLambert: out[0] = nl; return;
-    case Model::kPhongSrfAlbedo: out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl; return;
+    case Model::kLambert:
+      out[0] = nl;
+      return;
+    case Model::kPhongSrfAlbedo:
+      out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl;
+      return;
     case Model::kPhongSrf2:
       out[0] = h[0], out[1] = h[1], out[2] = h[2];
       out[3] = h[0] * h[0], out[4] = h[1] * h[1], out[5] = h[0] * h[1];
       return;
-    default: return;
+    default:
+      return;
   }
 }
 
@@ -179,8 +210,9 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
   const std::string source = material.source.string();
   const auto model = ParseModel(material.model);
   if (!model) {
-    core::ThrowInput(source, 0, "unknown material model '" + material.model +
-                                    "' (the viewer knows phong+srf, phong, ptm, ptm-lrgb, hsh2, hsh3)");
+    core::ThrowInput(source, 0,
+                     "unknown material model '" + material.model +
+                         "' (the viewer knows phong+srf, phong, ptm, ptm-lrgb, hsh2, hsh3)");
   }
   if (material.width() < 1 || material.height() < 1) core::ThrowInput(source, 0, "material has no pixels");
   PackedMaterial out;

@@ -16,7 +16,15 @@
 namespace photorig::viewer {
 
 enum class Model {
-  kPhongSrf, kPhong, kPtm, kPtmLrgb, kHsh2, kHsh3, kLambert, kPhongSrfAlbedo, kPhongSrf2,
+  kPhongSrf,
+  kPhong,
+  kPtm,
+  kPtmLrgb,
+  kHsh2,
+  kHsh3,
+  kLambert,
+  kPhongSrfAlbedo,
+  kPhongSrf2,
   kWardSrf,        // Ward lobe (core/ward.h) + s·H; params "ward"
   kMultiPhongSrf,  // one Blinn-Phong lobe per "label" + s·H; params "lobes"
 };
@@ -26,7 +34,7 @@ enum class Model {
 const char* ModelName(Model model);
 std::optional<Model> ParseModel(const std::string& name);
 std::vector<Model> AllModels();
-bool IsPhong(Model model);          // uses the global Blinn-Phong lobe (kd, ks, n in params)
+bool IsPhong(Model model);            // uses the global Blinn-Phong lobe (kd, ks, n in params)
 bool IsLightBasisModel(Model model);  // ptm, ptm-lrgb, hsh2, hsh3: f = coefficients · basis(L)
 bool IsResidualModel(Model model);    // lambert, phong+srf+albedo, phong+srf2: basis(N, L, H)
 
@@ -55,7 +63,7 @@ struct Lobe {
 
 // A perspective camera over the sample (params "camera"): the view direction differs per pixel.
 struct PixelCamera {
-  float fx = 1, fy = 1, cx = 0, cy = 0;                    // pixels, of the material's full size
+  float fx = 1, fy = 1, cx = 0, cy = 0;                                // pixels, of the material's full size
   std::array<float, 9> sample_from_cam = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // row-major rotation
 };
 
@@ -65,15 +73,15 @@ struct PixelCamera {
 //    (slot i of the coefficients is plane 1 + i / 4, component i % 4).
 struct PackedMaterial {
   Model model = Model::kPhongSrf;
-  int width = 0, height = 0;              // of the textures (after downsampling)
-  int source_width = 0, source_height = 0;  // of the file
-  int downsample = 1;                     // factor applied (1, 2, 4, ...)
-  int coefficients = 0;                   // number of coefficient slots (without the mask)
-  std::vector<std::vector<float>> planes; // RGBA, row 0 = the material's row 0 (top)
-  Lobe lobe;                              // Phong models only (ward+srf: kd, ks)
+  int width = 0, height = 0;                       // of the textures (after downsampling)
+  int source_width = 0, source_height = 0;         // of the file
+  int downsample = 1;                              // factor applied (1, 2, 4, ...)
+  int coefficients = 0;                            // number of coefficient slots (without the mask)
+  std::vector<std::vector<float>> planes;          // RGBA, row 0 = the material's row 0 (top)
+  Lobe lobe;                                       // Phong models only (ward+srf: kd, ks)
   std::array<float, 3> ward = {0.2f, 0.2f, 0.0f};  // ward+srf: alpha_x, alpha_y, phi (rad)
-  std::vector<Lobe> lobes;                // multi-phong+srf: 4, the last repeated past the file's count
-  std::array<float, 3> view = {0, 0, 1};  // params "view" (unit)
+  std::vector<Lobe> lobes;                         // multi-phong+srf: 4, the last repeated past the file's count
+  std::array<float, 3> view = {0, 0, 1};           // params "view" (unit)
   std::optional<PixelCamera> camera;
   // Set when every masked pixel has the same normal (a flat sample, the paper's setting):
   // then f_r is one value per frame and the shader needs no normal fetch.
@@ -97,16 +105,15 @@ struct PackSummary {
 };
 
 // Validates the model name, channels and params (InputError naming material.source) and packs.
-PackedMaterial PackMaterial(const core::Material& material, const PackOptions& options,
-                            PackSummary* summary = nullptr);
+PackedMaterial PackMaterial(const core::Material& material, const PackOptions& options, PackSummary* summary = nullptr);
 
 // What is the same for every pixel of a frame with a directional light and one view vector,
 // computed on the CPU with core/blinn_phong.h exactly as the CPU renderer does.
 struct FrameConstants {
-  std::array<float, 3> half = {0, 0, 1};  // normalize(L + V), 0 when L = -V
+  std::array<float, 3> half = {0, 0, 1};     // normalize(L + V), 0 when L = -V
   std::array<float, 3> flat_fr = {0, 0, 0};  // f_r per channel for the flat normal (if any)
-  std::array<float, 9> basis = {};        // the light basis (ptm, hsh) or, for a flat sample,
-                                          // the residual models' basis
+  std::array<float, 9> basis = {};           // the light basis (ptm, hsh) or, for a flat sample,
+                                             // the residual models' basis
 };
 FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::array<float, 3>& light,
                                      const std::array<float, 3>& view);
@@ -121,10 +128,10 @@ FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::
 struct QuantisedCoefficients {
   static constexpr int kBits = 14;
   static constexpr int kSlotsPerWord = 9;
-  int words = 0;                         // 128-bit texels per pixel: ceil(coefficients / 9), >= 1
+  int words = 0;                                   // 128-bit texels per pixel: ceil(coefficients / 9), >= 1
   std::vector<std::vector<std::uint32_t>> texels;  // per word: width × height × 4 uints
-  std::vector<float> offset, scale;      // per coefficient slot
-  float max_error = 0;                   // largest |decoded − packed value| over all slots
+  std::vector<float> offset, scale;                // per coefficient slot
+  float max_error = 0;                             // largest |decoded − packed value| over all slots
 };
 QuantisedCoefficients QuantiseCoefficients(const PackedMaterial& material);
 // Whether the viewer uses QuantiseCoefficients for this material: it has at least 4

@@ -40,8 +40,8 @@ GLuint Compile(GLenum type, const std::string& source, const std::string& name) 
   if (ok != GL_TRUE) {
     const std::string log = ShaderLog(shader);
     glDeleteShader(shader);
-    throw ShaderError("GLSL compile failed (" + name + (type == GL_VERTEX_SHADER ? ", vertex" : ", fragment") +
-                      "):\n" + log);
+    throw ShaderError("GLSL compile failed (" + name + (type == GL_VERTEX_SHADER ? ", vertex" : ", fragment") + "):\n" +
+                      log);
   }
   return shader;
 }
@@ -50,9 +50,12 @@ GLuint Compile(GLenum type, const std::string& source, const std::string& name) 
 
 const char* ToString(TexturePrecision precision) {
   switch (precision) {
-    case TexturePrecision::kHalf: return "half";
-    case TexturePrecision::kFloat: return "float";
-    case TexturePrecision::kQuantised: return "quantised";
+    case TexturePrecision::kHalf:
+      return "half";
+    case TexturePrecision::kFloat:
+      return "float";
+    case TexturePrecision::kQuantised:
+      return "quantised";
   }
   return "?";
 }
@@ -228,8 +231,8 @@ int Renderer::CompileAll() {
           ++count;
         }
   // The other display modes (the photo ones with a photo).
-  for (DisplayMode mode : {DisplayMode::kPhong, DisplayMode::kResidual, DisplayMode::kNormals, DisplayMode::kPhoto,
-                           DisplayMode::kError}) {
+  for (DisplayMode mode :
+       {DisplayMode::kPhong, DisplayMode::kResidual, DisplayMode::kNormals, DisplayMode::kPhoto, DisplayMode::kError}) {
     ShaderKey key = base();
     key.mode = mode;
     key.photo = mode == DisplayMode::kPhoto || mode == DisplayMode::kError;
@@ -266,8 +269,8 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   if (wants_photo && !key.photo) key.mode = DisplayMode::kFull;
   key.tone = settings.tone;
   // Encode on store where the target can (the naive baseline always encodes in the shader).
-  const bool store_encodes = settings.srgb && settings.framebuffer_srgb && target_srgb && settings.hoist &&
-                             ShowsDisplayValues(key.mode);
+  const bool store_encodes =
+      settings.srgb && settings.framebuffer_srgb && target_srgb && settings.hoist && ShowsDisplayValues(key.mode);
   key.encode = settings.srgb && !store_encodes;
   key.quantised_words = one_to_one && !words_.empty() && settings.hoist ? int(words_.size()) : 0;
   const Program& program = GetProgram(key);
@@ -298,8 +301,7 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glUniform3fv(u.kd, 1, material_.lobe.kd.data());
   glUniform3fv(u.ks, 1, material_.lobe.ks.data());
   glUniform3fv(u.n, 1, material_.lobe.n.data());
-  if (material_.model == Model::kWardSrf)
-    glUniform3fv(u.ward, 1, material_.ward.data());
+  if (material_.model == Model::kWardSrf) glUniform3fv(u.ward, 1, material_.ward.data());
   if (!material_.lobes.empty()) {  // multi-phong+srf: one lobe per label (4, padded)
     float lkd[12], lks[12], ln[12];
     for (int i = 0; i < 4; ++i)
@@ -336,7 +338,8 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   const float rx[9] = {1, 0, 0, 0, cp, sp, 0, -sp, cp};  // Rx(pitch)^T, row-major
   float m[9];
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) m[i * 3 + j] = ry[i * 3 + 0] * rx[0 * 3 + j] + ry[i * 3 + 1] * rx[1 * 3 + j] + ry[i * 3 + 2] * rx[2 * 3 + j];
+    for (int j = 0; j < 3; ++j)
+      m[i * 3 + j] = ry[i * 3 + 0] * rx[0 * 3 + j] + ry[i * 3 + 1] * rx[1 * 3 + j] + ry[i * 3 + 2] * rx[2 * 3 + j];
   glUniformMatrix3fv(u.object_from_world, 1, GL_TRUE, m);
 
   for (std::size_t i = 0; i < textures_.size(); ++i) {
@@ -355,7 +358,10 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glViewport(x, y, width, height);
   glDisable(GL_BLEND);
   glDisable(GL_DEPTH_TEST);
-  if (store_encodes) glEnable(GL_FRAMEBUFFER_SRGB); else glDisable(GL_FRAMEBUFFER_SRGB);
+  if (store_encodes)
+    glEnable(GL_FRAMEBUFFER_SRGB);
+  else
+    glDisable(GL_FRAMEBUFFER_SRGB);
   glBindVertexArray(vao_);
   glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
   glBindVertexArray(0);
@@ -378,7 +384,10 @@ void Renderer::Present(bool srgb_texture, bool target_srgb, bool encode, int x, 
   glBindTexture(GL_TEXTURE_2D, inter_tex_[srgb_texture ? 1 : 0]);
   glViewport(x, y, width, height);
   glDisable(GL_BLEND);
-  if (store_encodes) glEnable(GL_FRAMEBUFFER_SRGB); else glDisable(GL_FRAMEBUFFER_SRGB);
+  if (store_encodes)
+    glEnable(GL_FRAMEBUFFER_SRGB);
+  else
+    glDisable(GL_FRAMEBUFFER_SRGB);
   glBindVertexArray(vao_);
   glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
   glBindVertexArray(0);
@@ -398,7 +407,8 @@ void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int
   // Shade once per material texel into the intermediate, then one bilinear draw to the viewport.
   GLint target = 0;
   glGetIntegerv(GL_DRAW_FRAMEBUFFER_BINDING, &target);
-  const bool srgb_inter = settings.srgb && settings.framebuffer_srgb && settings.hoist && ShowsDisplayValues(settings.mode);
+  const bool srgb_inter =
+      settings.srgb && settings.framebuffer_srgb && settings.hoist && ShowsDisplayValues(settings.mode);
   const int i = srgb_inter ? 1 : 0;
   if (!inter_fbo_[i]) {
     TextureSpec spec;
@@ -422,7 +432,9 @@ OffscreenTarget::OffscreenTarget(int width, int height, TargetFormat format)
     : width_(width), height_(height), format_(format) {
   TextureSpec spec;
   spec.width = width, spec.height = height;
-  spec.internal_format = format == TargetFormat::kFloat ? GL_RGBA32F : format == TargetFormat::kSrgb8 ? GL_SRGB8_ALPHA8 : GL_RGBA8;
+  spec.internal_format = format == TargetFormat::kFloat   ? GL_RGBA32F
+                         : format == TargetFormat::kSrgb8 ? GL_SRGB8_ALPHA8
+                                                          : GL_RGBA8;
   spec.type = format == TargetFormat::kFloat ? GL_FLOAT : GL_UNSIGNED_BYTE;
   color_ = UploadTexture(spec);
   glGenFramebuffers(1, &fbo_);

@@ -32,15 +32,15 @@ struct RenderSettings {
   std::optional<std::array<float, 3>> view;
   DisplayMode mode = DisplayMode::kFull;
   Geometry geometry = Geometry::kPlane;
-  float exposure_ev = 0.0f;        // output × 2^EV before tone mapping
+  float exposure_ev = 0.0f;  // output × 2^EV before tone mapping
   ToneMap tone = ToneMap::kClamp;
-  bool srgb = true;                // sRGB-encode the output (display values)
-  float residual_gain = 1.0f;      // kResidual: 0.5 + gain · s·H
-  float error_gain = 4.0f;         // kError: |f − photo| × gain
+  bool srgb = true;                             // sRGB-encode the output (display values)
+  float residual_gain = 1.0f;                   // kResidual: 0.5 + gain · s·H
+  float error_gain = 4.0f;                      // kError: |f − photo| × gain
   std::array<float, 3> background = {0, 0, 0};  // off the mask and off the geometry
-  float sphere_yaw = 0.0f;         // radians, spins the sphere about its vertical axis
-  float sphere_pitch = 0.0f;       // radians, tilts it
-  bool hoist = true;               // false: H, f_r and bases per pixel (benchmark baseline)
+  float sphere_yaw = 0.0f;                      // radians, spins the sphere about its vertical axis
+  float sphere_pitch = 0.0f;                    // radians, tilts it
+  bool hoist = true;                            // false: H, f_r and bases per pixel (benchmark baseline)
   // Plane, viewport larger than the material: shade at the material's own size into a texture
   // and draw that scaled (bilinear) to the viewport, instead of shading every viewport pixel
   // from bilinearly sampled maps. Interactive viewer and benchmark; snapshots shade per pixel.

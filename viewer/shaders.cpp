@@ -263,17 +263,28 @@ void main() {
 
 const char* ModelDefine(Model model) {
   switch (model) {
-    case Model::kPhongSrf: return "MODEL_PHONG_SRF";
-    case Model::kPhong: return "MODEL_PHONG";
-    case Model::kPtm: return "MODEL_PTM";
-    case Model::kPtmLrgb: return "MODEL_PTM_LRGB";
-    case Model::kHsh2: return "MODEL_HSH2";
-    case Model::kHsh3: return "MODEL_HSH3";
-    case Model::kLambert: return "MODEL_LAMBERT";
-    case Model::kPhongSrfAlbedo: return "MODEL_PHONG_SRF_ALBEDO";
-    case Model::kPhongSrf2: return "MODEL_PHONG_SRF2";
-    case Model::kWardSrf: return "MODEL_WARD_SRF";
-    case Model::kMultiPhongSrf: return "MODEL_MULTI_PHONG_SRF";
+    case Model::kPhongSrf:
+      return "MODEL_PHONG_SRF";
+    case Model::kPhong:
+      return "MODEL_PHONG";
+    case Model::kPtm:
+      return "MODEL_PTM";
+    case Model::kPtmLrgb:
+      return "MODEL_PTM_LRGB";
+    case Model::kHsh2:
+      return "MODEL_HSH2";
+    case Model::kHsh3:
+      return "MODEL_HSH3";
+    case Model::kLambert:
+      return "MODEL_LAMBERT";
+    case Model::kPhongSrfAlbedo:
+      return "MODEL_PHONG_SRF_ALBEDO";
+    case Model::kPhongSrf2:
+      return "MODEL_PHONG_SRF2";
+    case Model::kWardSrf:
+      return "MODEL_WARD_SRF";
+    case Model::kMultiPhongSrf:
+      return "MODEL_MULTI_PHONG_SRF";
   }
   return "MODEL_UNKNOWN";
 }
@@ -306,21 +317,30 @@ const char* ToString(Geometry geometry) { return geometry == Geometry::kPlane ? 
 
 const char* ToString(DisplayMode mode) {
   switch (mode) {
-    case DisplayMode::kFull: return "full";
-    case DisplayMode::kPhong: return "phong";
-    case DisplayMode::kResidual: return "residual";
-    case DisplayMode::kNormals: return "normals";
-    case DisplayMode::kPhoto: return "photo";
-    case DisplayMode::kError: return "error";
+    case DisplayMode::kFull:
+      return "full";
+    case DisplayMode::kPhong:
+      return "phong";
+    case DisplayMode::kResidual:
+      return "residual";
+    case DisplayMode::kNormals:
+      return "normals";
+    case DisplayMode::kPhoto:
+      return "photo";
+    case DisplayMode::kError:
+      return "error";
   }
   return "?";
 }
 
 const char* ToString(ToneMap tone) {
   switch (tone) {
-    case ToneMap::kClamp: return "clamp";
-    case ToneMap::kReinhard: return "reinhard";
-    case ToneMap::kAces: return "aces";
+    case ToneMap::kClamp:
+      return "clamp";
+    case ToneMap::kReinhard:
+      return "reinhard";
+    case ToneMap::kAces:
+      return "aces";
   }
   return "?";
 }
@@ -374,9 +394,11 @@ std::string RelightFragmentShader(const ShaderKey& key) {
       const char comp = "xyzw"[bit / 32];
       std::ostringstream field;
       field << "(W" << w << "." << comp << " >> " << lo << "u)";
-      if (lo + Q::kBits > 32) field << " | (W" << w << "." << "xyzw"[bit / 32 + 1] << " << " << 32 - lo << "u)";
-      s << " C[" << i / 4 << "][" << i % 4 << "] = u_qoffset[" << i << "] + u_qscale[" << i << "] * float((" << field.str()
-        << ") & " << ((1u << Q::kBits) - 1) << "u);";
+      if (lo + Q::kBits > 32)
+        field << " | (W" << w << "."
+              << "xyzw"[bit / 32 + 1] << " << " << 32 - lo << "u)";
+      s << " C[" << i / 4 << "][" << i % 4 << "] = u_qoffset[" << i << "] + u_qscale[" << i << "] * float(("
+        << field.str() << ") & " << ((1u << Q::kBits) - 1) << "u);";
     }
     s << " C[" << key.coefficients / 4 << "][" << key.coefficients % 4 << "] = float((W0.w >> 30u) & 1u);";
   } else {

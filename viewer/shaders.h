@@ -30,20 +30,20 @@ const char* ToString(ToneMap tone);
 // Selects one specialisation of the relighting fragment shader.
 struct ShaderKey {
   Model model = Model::kPhongSrf;
-  int coefficient_planes = 1;  // PackedMaterial::coefficient_planes()
-  int coefficients = 0;        // PackedMaterial::coefficients
-  bool flat = false;           // one normal for the whole sample: f_r and H come as uniforms
-  bool per_pixel_view = false; // perspective camera: V from the pixel's ray
+  int coefficient_planes = 1;   // PackedMaterial::coefficient_planes()
+  int coefficients = 0;         // PackedMaterial::coefficients
+  bool flat = false;            // one normal for the whole sample: f_r and H come as uniforms
+  bool per_pixel_view = false;  // perspective camera: V from the pixel's ray
   Geometry geometry = Geometry::kPlane;
-  bool photo = false;          // a photo texture is bound (modes kPhoto, kError)
-  bool naive = false;          // no per-frame hoisting: H, f_r and the light basis per pixel
+  bool photo = false;  // a photo texture is bound (modes kPhoto, kError)
+  bool naive = false;  // no per-frame hoisting: H, f_r and the light basis per pixel
   // Compile-time output path (uniform branches cost every pixel on a software rasteriser,
   // which runs both sides of an `if` under a mask):
   DisplayMode mode = DisplayMode::kFull;
   ToneMap tone = ToneMap::kClamp;
-  bool encode = true;          // sRGB-encode in the shader (false: linear out, for an sRGB
-                               // framebuffer that encodes on store, or for raw output)
-  int quantised_words = 0;     // > 0: coefficients from QuantisedCoefficients (RGBA32UI texels)
+  bool encode = true;       // sRGB-encode in the shader (false: linear out, for an sRGB
+                            // framebuffer that encodes on store, or for raw output)
+  int quantised_words = 0;  // > 0: coefficients from QuantisedCoefficients (RGBA32UI texels)
 
   bool operator==(const ShaderKey&) const = default;
   std::string ToString() const;

@@ -3,6 +3,7 @@
 #define GLFW_INCLUDE_NONE
 #include <GLFW/glfw3.h>
 #include <epoxy/gl.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -13,8 +14,6 @@
 #include <map>
 #include <sstream>
 #include <thread>
-
-#include <sys/resource.h>
 
 #include "core/dataset.h"
 #include "core/error.h"
@@ -129,7 +128,8 @@ class Overlay {
     std::size_t longest = 0;
     for (const auto& l : lines) longest = std::max(longest, l.size());
     const float pad = 4.0f * scale;
-    quad(0, 0, longest * kCellWidth * scale + 2 * pad, lines.size() * kCellHeight * scale + 2 * pad, -1, -1, -1, -1, 0.6f);
+    quad(0, 0, longest * kCellWidth * scale + 2 * pad, lines.size() * kCellHeight * scale + 2 * pad, -1, -1, -1, -1,
+         0.6f);
     for (std::size_t row = 0; row < lines.size(); ++row) {
       for (std::size_t i = 0; i < lines[row].size(); ++i) {
         int cc = 0, cr = 0;
@@ -206,17 +206,21 @@ bool SnapshotOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (width < 0 || height < 0) return fail("snapshot size must be positive (got " + std::to_string(width) + "x" + std::to_string(height) + ")");
+  if (width < 0 || height < 0)
+    return fail("snapshot size must be positive (got " + std::to_string(width) + "x" + std::to_string(height) + ")");
   if (width > 16384 || height > 16384) return fail("snapshot size must be at most 16384x16384");
   const auto& l = render.light;
-  if (!(std::isfinite(l[0]) && std::isfinite(l[1]) && std::isfinite(l[2])) || l[0] * l[0] + l[1] * l[1] + l[2] * l[2] < 1e-12f)
+  if (!(std::isfinite(l[0]) && std::isfinite(l[1]) && std::isfinite(l[2])) ||
+      l[0] * l[0] + l[1] * l[1] + l[2] * l[2] < 1e-12f)
     return fail("light must be a finite non-zero vector");
   if (render.view) {
     const auto& v = *render.view;
-    if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) || v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
+    if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) ||
+        v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
       return fail("view must be a finite non-zero vector");
   }
-  if (!std::isfinite(render.exposure_ev) || std::abs(render.exposure_ev) > 30) return fail("exposure must be within ±30 EV");
+  if (!std::isfinite(render.exposure_ev) || std::abs(render.exposure_ev) > 30)
+    return fail("exposure must be within ±30 EV");
   if ((render.mode == DisplayMode::kPhoto || render.mode == DisplayMode::kError) && !dataset)
     return fail(std::string("mode '") + ToString(render.mode) + "' needs a dataset");
   if (max_texture_size < 0) return fail("max_texture_size must be >= 0");
@@ -226,8 +230,8 @@ bool SnapshotOptions::IsValid(std::string* why) const {
 std::string SnapshotSummary::BriefReport() const {
   if (!ok) return "snapshot not run";
   std::ostringstream s;
-  s << width << "x" << height << " on " << gl_renderer << " [" << shader << "] in " << std::fixed << std::setprecision(1)
-    << milliseconds << " ms";
+  s << width << "x" << height << " on " << gl_renderer << " [" << shader << "] in " << std::fixed
+    << std::setprecision(1) << milliseconds << " ms";
   if (downsample > 1) s << ", material downsampled by " << downsample;
   if (photo_index >= 0) s << ", photo #" << photo_index;
   return s.str();
@@ -333,7 +337,8 @@ SnapshotSummary Snapshot(const core::Material& material, const SnapshotOptions& 
 
 bool ViewerOptions::IsValid(std::string* why) const {
   if (width < 64 || height < 64 || width > 16384 || height > 16384) {
-    if (why) *why = "window size must be within 64..16384 (got " + std::to_string(width) + "x" + std::to_string(height) + ")";
+    if (why)
+      *why = "window size must be within 64..16384 (got " + std::to_string(width) + "x" + std::to_string(height) + ")";
     return false;
   }
   if (max_frames < 0) {
@@ -366,43 +371,96 @@ void OnKey(GLFWwindow* window, int key, int /*scancode*/, int action, int mods) 
   RenderSettings& s = st->settings;
   const bool shift = (mods & GLFW_MOD_SHIFT) != 0;
   const double step = shift ? 1.0 : 5.0;
-  auto& target = (mods & GLFW_MOD_CONTROL) ? *(s.view ? &*s.view : (s.view = std::array<float, 3>{0, 0, 1}, &*s.view))
-                                           : s.light;
+  auto& target =
+      (mods & GLFW_MOD_CONTROL) ? *(s.view ? &*s.view : (s.view = std::array<float, 3>{0, 0, 1}, &*s.view)) : s.light;
   switch (key) {
     case GLFW_KEY_ESCAPE:
-    case GLFW_KEY_Q: st->quit = true; break;
-    case GLFW_KEY_LEFT: target = Nudge(target, step, 0); break;
-    case GLFW_KEY_RIGHT: target = Nudge(target, -step, 0); break;
-    case GLFW_KEY_UP: target = Nudge(target, 0, step); break;
-    case GLFW_KEY_DOWN: target = Nudge(target, 0, -step); break;
-    case GLFW_KEY_1: s.mode = DisplayMode::kFull; break;
-    case GLFW_KEY_2: s.mode = DisplayMode::kPhong; break;
-    case GLFW_KEY_3: s.mode = DisplayMode::kResidual; break;
-    case GLFW_KEY_4: s.mode = DisplayMode::kNormals; break;
-    case GLFW_KEY_5: if (st->has_dataset) s.mode = DisplayMode::kPhoto; break;
-    case GLFW_KEY_6: if (st->has_dataset) s.mode = DisplayMode::kError; break;
+    case GLFW_KEY_Q:
+      st->quit = true;
+      break;
+    case GLFW_KEY_LEFT:
+      target = Nudge(target, step, 0);
+      break;
+    case GLFW_KEY_RIGHT:
+      target = Nudge(target, -step, 0);
+      break;
+    case GLFW_KEY_UP:
+      target = Nudge(target, 0, step);
+      break;
+    case GLFW_KEY_DOWN:
+      target = Nudge(target, 0, -step);
+      break;
+    case GLFW_KEY_1:
+      s.mode = DisplayMode::kFull;
+      break;
+    case GLFW_KEY_2:
+      s.mode = DisplayMode::kPhong;
+      break;
+    case GLFW_KEY_3:
+      s.mode = DisplayMode::kResidual;
+      break;
+    case GLFW_KEY_4:
+      s.mode = DisplayMode::kNormals;
+      break;
+    case GLFW_KEY_5:
+      if (st->has_dataset) s.mode = DisplayMode::kPhoto;
+      break;
+    case GLFW_KEY_6:
+      if (st->has_dataset) s.mode = DisplayMode::kError;
+      break;
     case GLFW_KEY_M: {
       const int count = st->has_dataset ? 6 : 4;
       s.mode = static_cast<DisplayMode>((static_cast<int>(s.mode) + 1) % count);
       break;
     }
-    case GLFW_KEY_G: s.geometry = s.geometry == Geometry::kPlane ? Geometry::kSphere : Geometry::kPlane; break;
+    case GLFW_KEY_G:
+      s.geometry = s.geometry == Geometry::kPlane ? Geometry::kSphere : Geometry::kPlane;
+      break;
     case GLFW_KEY_EQUAL:
-    case GLFW_KEY_KP_ADD: s.exposure_ev += 0.25f; break;
+    case GLFW_KEY_KP_ADD:
+      s.exposure_ev += 0.25f;
+      break;
     case GLFW_KEY_MINUS:
-    case GLFW_KEY_KP_SUBTRACT: s.exposure_ev -= 0.25f; break;
-    case GLFW_KEY_0: s.exposure_ev = 0; break;
-    case GLFW_KEY_T: s.tone = static_cast<ToneMap>((static_cast<int>(s.tone) + 1) % 3); break;
-    case GLFW_KEY_RIGHT_BRACKET: s.residual_gain *= 2; s.error_gain *= 2; break;
-    case GLFW_KEY_LEFT_BRACKET: s.residual_gain /= 2; s.error_gain /= 2; break;
-    case GLFW_KEY_A: s.sphere_yaw -= 0.1f; break;
-    case GLFW_KEY_D: s.sphere_yaw += 0.1f; break;
-    case GLFW_KEY_W: s.sphere_pitch -= 0.1f; break;
-    case GLFW_KEY_S: s.sphere_pitch += 0.1f; break;
-    case GLFW_KEY_C: st->compare = !st->compare; break;
-    case GLFW_KEY_H: st->overlay = !st->overlay; break;
-    case GLFW_KEY_R: s.light = {0, 0, 1}, s.view.reset(), s.exposure_ev = 0, s.sphere_yaw = s.sphere_pitch = 0; break;
-    default: break;
+    case GLFW_KEY_KP_SUBTRACT:
+      s.exposure_ev -= 0.25f;
+      break;
+    case GLFW_KEY_0:
+      s.exposure_ev = 0;
+      break;
+    case GLFW_KEY_T:
+      s.tone = static_cast<ToneMap>((static_cast<int>(s.tone) + 1) % 3);
+      break;
+    case GLFW_KEY_RIGHT_BRACKET:
+      s.residual_gain *= 2;
+      s.error_gain *= 2;
+      break;
+    case GLFW_KEY_LEFT_BRACKET:
+      s.residual_gain /= 2;
+      s.error_gain /= 2;
+      break;
+    case GLFW_KEY_A:
+      s.sphere_yaw -= 0.1f;
+      break;
+    case GLFW_KEY_D:
+      s.sphere_yaw += 0.1f;
+      break;
+    case GLFW_KEY_W:
+      s.sphere_pitch -= 0.1f;
+      break;
+    case GLFW_KEY_S:
+      s.sphere_pitch += 0.1f;
+      break;
+    case GLFW_KEY_C:
+      st->compare = !st->compare;
+      break;
+    case GLFW_KEY_H:
+      st->overlay = !st->overlay;
+      break;
+    case GLFW_KEY_R:
+      s.light = {0, 0, 1}, s.view.reset(), s.exposure_ev = 0, s.sphere_yaw = s.sphere_pitch = 0;
+      break;
+    default:
+      break;
   }
 }
 
@@ -492,7 +550,8 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
       renderer.Draw(right, b.x, b.y, b.width, b.height);
     } else {
       RenderSettings s = state.settings;
-      if (!renderer.has_photo() && (s.mode == DisplayMode::kPhoto || s.mode == DisplayMode::kError)) s.mode = DisplayMode::kFull;
+      if (!renderer.has_photo() && (s.mode == DisplayMode::kPhoto || s.mode == DisplayMode::kError))
+        s.mode = DisplayMode::kFull;
       const Rect r = FitRect(cw, ch, Rect{0, 0, fb_w, fb_h});
       renderer.Draw(s, r.x, r.y, r.width, r.height);
     }
@@ -545,8 +604,8 @@ std::string FrameBenchSummary::BriefReport() const {
   if (!ok) return "benchmark not run";
   std::ostringstream s;
   s << std::fixed << std::setprecision(1) << fps << " fps (" << std::setprecision(2) << mean_ms << " ms/frame; "
-    << cpu_ms << " CPU ms/frame, ~" << std::setprecision(1) << fps_idle_estimate << " fps on " << cores << " idle cores) on "
-    << gl_renderer << " [" << shader << "]";
+    << cpu_ms << " CPU ms/frame, ~" << std::setprecision(1) << fps_idle_estimate << " fps on " << cores
+    << " idle cores) on " << gl_renderer << " [" << shader << "]";
   return s.str();
 }
 
@@ -575,13 +634,15 @@ FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBen
   settings.framebuffer_srgb = options.framebuffer_srgb && !options.naive;
   settings.shade_at_material_size = options.shade_at_material_size && !options.naive;
   // The sphere fits the frame's height; the plane fills the frame (stretched if need be).
-  const Rect rect = options.geometry == Geometry::kSphere
-                        ? FitRect(1, 1, Rect{0, 0, options.width, options.height})
-                        : Rect{0, 0, options.width, options.height};
+  const Rect rect = options.geometry == Geometry::kSphere ? FitRect(1, 1, Rect{0, 0, options.width, options.height})
+                                                          : Rect{0, 0, options.width, options.height};
   auto frame = [&](int i) {
     const double a = 0.05 * i;
     settings.light = Normalized({float(0.6 * std::cos(a)), float(0.6 * std::sin(a)), 0.8f});
-    if (target) target->Bind(); else glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    if (target)
+      target->Bind();
+    else
+      glBindFramebuffer(GL_FRAMEBUFFER, 0);
     renderer.Draw(settings, rect.x, rect.y, rect.width, rect.height);
     if (options.swap) glfwSwapBuffers(context->window());
   };

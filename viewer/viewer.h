@@ -31,20 +31,20 @@ struct SnapshotOptions {
   // kFloat: display values as floats. kSrgb8: the 8-bit sRGB target the interactive viewer
   // draws to (encoded on store, see RenderSettings::framebuffer_srgb), read back as codes / 255.
   TargetFormat target = TargetFormat::kFloat;
-  int max_texture_size = 0;      // 0: GL_MAX_TEXTURE_SIZE; a smaller value forces downsampling
+  int max_texture_size = 0;  // 0: GL_MAX_TEXTURE_SIZE; a smaller value forces downsampling
   // A dataset for DisplayMode::kPhoto / kError (the nearest captured photo is used).
   std::optional<std::filesystem::path> dataset;
   bool IsValid(std::string* why) const;
 };
 
 struct SnapshotSummary {
-  bool ok = false;               // false: not run
-  std::string gl_renderer;       // GL_RENDERER of the context used
-  std::string shader;            // the shader specialisation (ShaderKey::ToString)
+  bool ok = false;          // false: not run
+  std::string gl_renderer;  // GL_RENDERER of the context used
+  std::string shader;       // the shader specialisation (ShaderKey::ToString)
   int width = 0, height = 0;
-  int downsample = 1;            // > 1 when the material exceeded the texture limit
-  int photo_index = -1;          // nearest photo used (kPhoto / kError)
-  double milliseconds = 0;       // draw + read back
+  int downsample = 1;                 // > 1 when the material exceeded the texture limit
+  int photo_index = -1;               // nearest photo used (kPhoto / kError)
+  double milliseconds = 0;            // draw + read back
   std::vector<std::string> messages;  // warnings (downsampling, ...)
   std::string BriefReport() const;
 };
@@ -61,9 +61,9 @@ core::Image RenderOffscreen(const core::Material& material, const SnapshotOption
 // --- nearest captured photo --------------------------------------------------------------------
 
 struct NearestPhoto {
-  int index = -1;           // in dataset order
-  double angle_degrees = 0; // between the requested light and the photo's
-  core::Image image;        // linear RGB, × exposure scale, ÷ the light's RGB intensity
+  int index = -1;            // in dataset order
+  double angle_degrees = 0;  // between the requested light and the photo's
+  core::Image image;         // linear RGB, × exposure scale, ÷ the light's RGB intensity
 };
 // The photo whose light is closest in angle to `light` (dataset sample frame).
 NearestPhoto LoadNearestPhoto(const core::Dataset& dataset, const std::array<float, 3>& light);
@@ -72,14 +72,14 @@ int NearestLight(const core::Dataset& dataset, const std::array<float, 3>& light
 // --- interactive -------------------------------------------------------------------------------
 
 struct ViewerOptions {
-  int width = 1280;                   // window size, screen pixels
+  int width = 1280;  // window size, screen pixels
   int height = 800;
-  RenderSettings initial;             // starting light, view, mode, ...
+  RenderSettings initial;  // starting light, view, mode, ...
   TexturePrecision precision = TexturePrecision::kHalf;
   std::optional<std::filesystem::path> dataset;  // enables side-by-side photo and error modes
   bool vsync = true;
   bool overlay = true;
-  int max_frames = 0;                 // > 0: close after that many frames (scripts, tests)
+  int max_frames = 0;  // > 0: close after that many frames (scripts, tests)
   bool IsValid(std::string* why) const;
 };
 
@@ -99,15 +99,15 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
 struct FrameBenchOptions {
   int width = 1920;
   int height = 1080;
-  int frames = 120;           // timed frames (the light moves every frame)
+  int frames = 120;  // timed frames (the light moves every frame)
   int warmup = 10;
   Geometry geometry = Geometry::kPlane;
   TexturePrecision precision = TexturePrecision::kHalf;
-  bool swap = false;          // draw to the window and swap buffers (else an offscreen target + glFinish)
+  bool swap = false;  // draw to the window and swap buffers (else an offscreen target + glFinish)
   // The straightforward shader, for comparison: everything per pixel (H, f_r, bases), RGBA16F
   // maps (precision is ignored), sRGB pow in the shader, every viewport pixel shaded.
   bool naive = false;
-  bool srgb = true;           // false: skip the sRGB encoding (to measure its share)
+  bool srgb = true;                    // false: skip the sRGB encoding (to measure its share)
   bool framebuffer_srgb = true;        // RenderSettings::framebuffer_srgb (sRGB target)
   bool shade_at_material_size = true;  // RenderSettings::shade_at_material_size
   bool IsValid(std::string* why) const;
@@ -115,8 +115,8 @@ struct FrameBenchOptions {
 
 struct FrameBenchSummary {
   bool ok = false;
-  double fps = 0;            // wall clock: frames / elapsed seconds
-  double mean_ms = 0;        // wall-clock milliseconds per frame
+  double fps = 0;      // wall clock: frames / elapsed seconds
+  double mean_ms = 0;  // wall-clock milliseconds per frame
   // CPU time of the whole process (every llvmpipe thread) per frame, and the frame rate that
   // would give on `cores` otherwise idle cores (a load-independent figure on a shared machine).
   double cpu_ms = 0;

@@ -49,8 +49,10 @@ rigconfig::Rig BenchRig(int leds, int width, int height, double fps, int settle,
   std::ostringstream y;
   y << "format: photorig.rig/1\nname: bench\ncamera:\n  width: " << width << "\n  height: " << height
     << "\n  pixel_format: YUYV\n  fps: " << fps << "\n  exposure_us: 4000\nleds:\n";
-  for (int i = 0; i < leds; ++i) y << "  - {id: " << i << ", line: " << i << ", position_mm: [" << 10 * i << ", 0, 100]}\n";
-  y << "sequence:\n  settle_frames: " << settle << "\n  frames_per_state: " << kept << "\n  dark_frames: " << kept << "\n";
+  for (int i = 0; i < leds; ++i)
+    y << "  - {id: " << i << ", line: " << i << ", position_mm: [" << 10 * i << ", 0, 100]}\n";
+  y << "sequence:\n  settle_frames: " << settle << "\n  frames_per_state: " << kept << "\n  dark_frames: " << kept
+    << "\n";
   return rigconfig::ParseRig(y.str(), "bench.yaml");
 }
 
@@ -106,8 +108,9 @@ void BM_Sequence(benchmark::State& state) {
       std::vector<int> todo(plan.size());
       for (int i = 0; i < states; ++i) todo[i] = i;
       int64_t kept_states = 0;
-      s = RunSequence(plan, todo, so, backend.leds(), camera.get(),
-                      [&](StateResult&& r) { kept_states += r.image.empty() ? 0 : 1; }, {}, nullptr);
+      s = RunSequence(
+          plan, todo, so, backend.leds(), camera.get(),
+          [&](StateResult&& r) { kept_states += r.image.empty() ? 0 : 1; }, {}, nullptr);
       if (!s.ok() || kept_states != states) state.SkipWithError(s.BriefReport().c_str());
     } else {
       CaptureJobOptions o;

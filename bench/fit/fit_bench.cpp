@@ -135,7 +135,11 @@ void BM_StreamingRead(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * PixelSamples(f));
   state.SetLabel(f.real ? "diligent_ball" : "synthetic");
 }
-BENCHMARK(BM_StreamingRead)->ArgsProduct({{1, 2}, {0, 1}})->ArgNames({"threads", "cold"})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_StreamingRead)
+    ->ArgsProduct({{1, 2}, {0, 1}})
+    ->ArgNames({"threads", "cold"})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 void BM_ResidualStage(benchmark::State& state) {
   Fixture& f = Get();
@@ -155,7 +159,11 @@ void BM_ResidualStage(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * PixelSamples(f));
   state.SetLabel(f.real ? "diligent_ball" : "synthetic");
 }
-BENCHMARK(BM_ResidualStage)->ArgsProduct({{1, 2}, {0, 1}})->ArgNames({"threads", "cold"})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ResidualStage)
+    ->ArgsProduct({{1, 2}, {0, 1}})
+    ->ArgNames({"threads", "cold"})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 void BM_Decode(benchmark::State& state) {
   Fixture& f = Get();

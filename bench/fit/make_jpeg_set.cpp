@@ -88,14 +88,21 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string s = argv[i];
     auto next = [&]() { return i + 1 < argc ? std::atoi(argv[++i]) : 0; };
-    if (s == "--width") a.width = next();
-    else if (s == "--height") a.height = next();
-    else if (s == "--lights") a.lights = next();
-    else if (s == "--quality") a.quality = next();
-    else if (s == "--threads") a.threads = next();
-    else if (a.out.empty() && s[0] != '-') a.out = s;
+    if (s == "--width")
+      a.width = next();
+    else if (s == "--height")
+      a.height = next();
+    else if (s == "--lights")
+      a.lights = next();
+    else if (s == "--quality")
+      a.quality = next();
+    else if (s == "--threads")
+      a.threads = next();
+    else if (a.out.empty() && s[0] != '-')
+      a.out = s;
     else {
-      std::fprintf(stderr, "usage: make_jpeg_set OUT_DIR [--width W] [--height H] [--lights K] [--quality Q] [--threads T]\n");
+      std::fprintf(stderr,
+                   "usage: make_jpeg_set OUT_DIR [--width W] [--height H] [--lights K] [--quality Q] [--threads T]\n");
       return 2;
     }
   }

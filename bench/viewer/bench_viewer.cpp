@@ -79,8 +79,8 @@ void Run(benchmark::State& state, const Case& c) {
   state.SetLabel(best.shader);
 }
 
-#define VIEWER_BENCH(name, ...)                                                                 \
-  void name(benchmark::State& state) { Run(state, Case __VA_ARGS__); }                          \
+#define VIEWER_BENCH(name, ...)                                        \
+  void name(benchmark::State& state) { Run(state, Case __VA_ARGS__); } \
   BENCHMARK(name)->Iterations(1)->Unit(benchmark::kMillisecond)
 
 // Every model on a flat sample, one texel per pixel at 1080p (the figure).

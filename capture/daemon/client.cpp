@@ -56,7 +56,8 @@ bool DaemonClient::Receive(nlohmann::json* message, std::chrono::milliseconds ti
       if (message->is_discarded()) core::ThrowErrno("photorigd sent a malformed line", EPROTO);
       return true;
     }
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) return false;
     pollfd p{fd_, POLLIN, 0};
     const int r = ::poll(&p, 1, static_cast<int>(left.count()));
@@ -80,7 +81,8 @@ nlohmann::json DaemonClient::Call(const nlohmann::json& request, std::chrono::mi
   Send(request);
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     nlohmann::json m;
     if (left.count() <= 0 || !Receive(&m, left)) core::ThrowErrno("no reply from photorigd", ETIMEDOUT);
     if (m.contains("reply")) return m;

@@ -2,7 +2,6 @@
 // `photorigd --help` lists them. docs/capture.md is the operator's guide.
 
 #include <CLI/CLI.hpp>
-
 #include <iostream>
 
 #include "capture/backend.h"
@@ -27,8 +26,10 @@ int main(int argc, char** argv) {
   app.add_option("--backend", backend.kind, "hw (libgpiod + V4L2) or replay (fakes replaying a recording)")
       ->check(CLI::IsMember({"hw", "replay"}))
       ->capture_default_str();
-  app.add_option("--socket", socket, "Unix socket path (default $XDG_RUNTIME_DIR/photorig/photorigd.sock or /run/photorig/photorigd.sock)");
-  app.add_option("--data-root", data_root, "folder holding the capture sets (default $XDG_DATA_HOME/photorig/captures)");
+  app.add_option("--socket", socket,
+                 "Unix socket path (default $XDG_RUNTIME_DIR/photorig/photorigd.sock or /run/photorig/photorigd.sock)");
+  app.add_option("--data-root", data_root,
+                 "folder holding the capture sets (default $XDG_DATA_HOME/photorig/captures)");
   app.add_option("--image-format", image_format, "frame files: png, tiff (16-bit) or exr")
       ->check(CLI::IsMember({"png", "tiff", "exr"}))
       ->capture_default_str();
@@ -36,24 +37,30 @@ int main(int argc, char** argv) {
   app.add_option("--png-compression", png_compression, "zlib level of PNG frames, 0 (fastest) to 9")
       ->check(CLI::Range(0, 9))
       ->capture_default_str();
-  app.add_option("--realtime-priority", realtime_priority,
-                 "SCHED_FIFO priority of the capture thread during a capture (0: normal; needs CAP_SYS_NICE or LimitRTPRIO)")
+  app.add_option(
+         "--realtime-priority", realtime_priority,
+         "SCHED_FIFO priority of the capture thread during a capture (0: normal; needs CAP_SYS_NICE or LimitRTPRIO)")
       ->check(CLI::Range(0, 99))
       ->capture_default_str();
   app.add_option("--buffers", backend.buffer_count, "V4L2 mmap buffers")->capture_default_str();
   auto* replay = app.add_option_group("replay", "--backend replay: the recording and injected faults");
-  replay->add_option("--recording", recording, "recording folder (the simulator's OUT/recording); default: synthesised from the rig");
+  replay->add_option("--recording", recording,
+                     "recording folder (the simulator's OUT/recording); default: synthesised from the rig");
   replay->add_option("--replay-fps", backend.replay.fps, "replay frame rate (default: the recording's)");
-  replay->add_option("--latency-frames", backend.replay.latency_frames, "frames after a switch that still show the old state");
+  replay->add_option("--latency-frames", backend.replay.latency_frames,
+                     "frames after a switch that still show the old state");
   replay->add_option("--led-log", led_log, "append every fake GPIO line change to this JSON-lines file");
   replay->add_option("--drop-every", backend.replay.drop_every, "drop every Nth frame");
   replay->add_option("--drop-seq", drop_seq, "drop these sequence numbers");
   replay->add_option("--corrupt-seq", corrupt_seq, "deliver these sequence numbers flagged as corrupt");
-  replay->add_option("--stall-at", backend.replay.stall_at_sequence, "no frame for --stall-ms before this sequence number");
+  replay->add_option("--stall-at", backend.replay.stall_at_sequence,
+                     "no frame for --stall-ms before this sequence number");
   replay->add_option("--stall-ms", backend.replay.stall_ms, "length of the stall, ms");
-  replay->add_option("--unplug-at", backend.replay.unplug_at_sequence, "the camera vanishes (ENODEV) at this sequence number");
+  replay->add_option("--unplug-at", backend.replay.unplug_at_sequence,
+                     "the camera vanishes (ENODEV) at this sequence number");
   replay->add_option("--synth-width", backend.replay.synth.width, "synthesised recording width (default: the rig's)");
-  replay->add_option("--synth-height", backend.replay.synth.height, "synthesised recording height (default: the rig's)");
+  replay->add_option("--synth-height", backend.replay.synth.height,
+                     "synthesised recording height (default: the rig's)");
   replay->add_option("--inject-disk-full-after", daemon.writer.fail_after_frames,
                      "frame writes from the Nth on fail with ENOSPC (fault injection)");
   app.add_option("--log-level", log_level, "debug, info, warning or error");

@@ -27,8 +27,8 @@ bool IsValidCaptureName(const std::string& name, std::string* why) {
   if (name.empty() || name.size() > 64) return fail("a capture name has 1 to 64 characters");
   if (name[0] == '.' || name[0] == '-') return fail("a capture name may not start with '.' or '-'");
   for (unsigned char c : name) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
-                    c == '_' || c == '-';
+    const bool ok =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' || c == '_' || c == '-';
     if (!ok) return fail("a capture name uses only letters, digits, '.', '_' and '-'");
   }
   return true;

@@ -35,7 +35,6 @@ void OnSignal(int) {
   }
 }
 
-
 }  // namespace
 
 struct Daemon::Client {
@@ -192,7 +191,8 @@ int Daemon::Run() {
   DrainEvents();
   backend_->leds()->AllOff();
   for (auto& c : clients_) {
-    if (!c->out.empty()) [[maybe_unused]] auto n = ::send(c->fd, c->out.data(), c->out.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (!c->out.empty()) [[maybe_unused]]
+      auto n = ::send(c->fd, c->out.data(), c->out.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
   }
   g_stop_fd.store(-1);
   ::close(stop_pipe[0]);
@@ -207,7 +207,8 @@ void Daemon::Accept() {
     auto c = std::make_unique<Client>();
     c->fd = fd;
     if (static_cast<int>(clients_.size()) >= options_.max_clients) {
-      Reply(*c, ErrorReply("", "too_many_clients", "photorigd serves at most " + std::to_string(options_.max_clients) + " clients"));
+      Reply(*c, ErrorReply("", "too_many_clients",
+                           "photorigd serves at most " + std::to_string(options_.max_clients) + " clients"));
       c->closing = true;
     }
     clients_.push_back(std::move(c));
@@ -245,7 +246,8 @@ void Daemon::ReadClient(Client& c) {
     }
     if (!c.discarding) c.in.append(buf + start, static_cast<std::size_t>(n) - start);
     if (c.in.size() > options_.max_request_bytes) {
-      Reply(c, ErrorReply("", "too_large", "request longer than " + std::to_string(options_.max_request_bytes) + " bytes"));
+      Reply(c, ErrorReply("", "too_large",
+                          "request longer than " + std::to_string(options_.max_request_bytes) + " bytes"));
       c.in.clear();
       c.discarding = true;
     }
@@ -287,8 +289,12 @@ void Daemon::DrainEvents() {
 
 json Daemon::Status() const {
   std::lock_guard lock(mutex_);
-  json s = {{"reply", "status"}, {"ok", true}, {"version", kProtocolVersion}, {"state", job_kind_.empty() ? "idle" : job_kind_},
-            {"rig", rig_.name}, {"data_root", options_.data_root.string()}};
+  json s = {{"reply", "status"},
+            {"ok", true},
+            {"version", kProtocolVersion},
+            {"state", job_kind_.empty() ? "idle" : job_kind_},
+            {"rig", rig_.name},
+            {"data_root", options_.data_root.string()}};
   if (!job_name_.empty()) s["name"] = job_name_;
   if (!last_progress_.empty()) s["progress"] = last_progress_;
   if (!last_result_.empty()) s["last_result"] = last_result_;
@@ -336,7 +342,8 @@ void Daemon::Handle(Client& c, const std::string& line) {
   auto busy = [&]() -> bool {
     std::lock_guard lock(mutex_);
     if (job_kind_.empty()) return false;
-    reply(ErrorReply(cmd, "busy", "photorigd is running " + job_kind_ + (job_name_.empty() ? "" : " '" + job_name_ + "'")));
+    reply(ErrorReply(cmd, "busy",
+                     "photorigd is running " + job_kind_ + (job_name_.empty() ? "" : " '" + job_name_ + "'")));
     return true;
   };
   try {
@@ -356,15 +363,20 @@ void Daemon::Handle(Client& c, const std::string& line) {
       return reply({{"reply", cmd}, {"ok", true}, {"name", job_name_}});
     }
     if (cmd == "start" || cmd == "resume") {
-      if (!req.contains("name") || !req["name"].is_string()) return reply(ErrorReply(cmd, "bad_request", "\"name\" (a string) is required"));
+      if (!req.contains("name") || !req["name"].is_string())
+        return reply(ErrorReply(cmd, "bad_request", "\"name\" (a string) is required"));
       const std::string name = req["name"].get<std::string>();
       std::string why;
       if (!IsValidCaptureName(name, &why)) return reply(ErrorReply(cmd, "bad_name", why));
       const fs::path dir = options_.data_root / name;
       std::error_code ec;
-      if (fs::is_symlink(fs::symlink_status(dir, ec))) return reply(ErrorReply(cmd, "bad_name", "'" + name + "' is a symbolic link"));
-      if (cmd == "start" && fs::exists(dir)) return reply(ErrorReply(cmd, "exists", "a capture named '" + name + "' exists (resume it, or choose another name)"));
-      if (cmd == "resume" && !fs::is_directory(dir)) return reply(ErrorReply(cmd, "not_found", "no capture named '" + name + "'"));
+      if (fs::is_symlink(fs::symlink_status(dir, ec)))
+        return reply(ErrorReply(cmd, "bad_name", "'" + name + "' is a symbolic link"));
+      if (cmd == "start" && fs::exists(dir))
+        return reply(
+            ErrorReply(cmd, "exists", "a capture named '" + name + "' exists (resume it, or choose another name)"));
+      if (cmd == "resume" && !fs::is_directory(dir))
+        return reply(ErrorReply(cmd, "not_found", "no capture named '" + name + "'"));
       if (busy()) return;
       c.watching = c.watching || req.value("watch", true);
       StartJob(cmd == "start" ? "capture" : "resume", name, json::object());
@@ -388,7 +400,8 @@ void Daemon::Handle(Client& c, const std::string& line) {
           for (const auto& v : req["leds"]) {
             if (!v.is_number_integer()) return reply(ErrorReply(cmd, "bad_request", "\"leds\" is an array of LED ids"));
             const int id = v.get<int>();
-            if (rig_.FindLed(id) < 0) return reply(ErrorReply(cmd, "bad_led", "the rig has no LED " + std::to_string(id)));
+            if (rig_.FindLed(id) < 0)
+              return reply(ErrorReply(cmd, "bad_led", "the rig has no LED " + std::to_string(id)));
             ids.push_back(id);
           }
         }
@@ -410,7 +423,8 @@ void Daemon::Handle(Client& c, const std::string& line) {
       }
       return reply(ErrorReply(cmd, "bad_request", "\"action\" is one of off, set, test"));
     }
-    return reply(ErrorReply(cmd, "unknown_command", "unknown cmd \"" + cmd + "\" (ping, status, watch, start, resume, abort, list, leds)"));
+    return reply(ErrorReply(cmd, "unknown_command",
+                            "unknown cmd \"" + cmd + "\" (ping, status, watch, start, resume, abort, list, leds)"));
   } catch (const std::exception& e) {
     return reply(ErrorReply(cmd, "failed", e.what()));
   }
@@ -440,8 +454,10 @@ void Daemon::StartJob(const std::string& kind, const std::string& name, json arg
           if (abort_) break;
           backend_->leds()->Set({id});
           PostEvent({{"event", "progress"}, {"kind", kind}, {"led", id}, {"done", done}, {"total", ids.size()}});
-          const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(ms * 1000));
-          while (!abort_ && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+          const auto until =
+              std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(ms * 1000));
+          while (!abort_ && std::chrono::steady_clock::now() < until)
+            std::this_thread::sleep_for(std::chrono::milliseconds(2));
           ++done;
         }
         backend_->leds()->AllOff();
@@ -456,8 +472,9 @@ void Daemon::StartJob(const std::string& kind, const std::string& name, json arg
         std::unique_ptr<FrameSource> camera = backend_->OpenCamera();
         auto progress = [&](const CaptureEvent& e) {
           if (e.phase == "switch") return;  // too chatty for clients
-          json p = {{"event", "progress"}, {"kind", kind}, {"name", name}, {"phase", e.phase}, {"state", e.state},
-                    {"state_name", e.state_name}, {"done", e.done}, {"total", e.total}};
+          json p = {{"event", "progress"}, {"kind", kind},     {"name", name},
+                    {"phase", e.phase},    {"state", e.state}, {"state_name", e.state_name},
+                    {"done", e.done},      {"total", e.total}};
           if (!e.message.empty()) p["message"] = e.message;
           {
             std::lock_guard lock(mutex_);

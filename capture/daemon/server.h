@@ -10,11 +10,10 @@
 #include <filesystem>
 #include <memory>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "capture/backend.h"
 #include "capture/capture_job.h"
@@ -23,13 +22,13 @@
 namespace photorig::capture {
 
 struct DaemonOptions {
-  std::filesystem::path socket_path;   // empty = DefaultSocketPath()
-  std::filesystem::path data_root;     // empty = DefaultDataRoot(); created when absent
-  SequencerOptions sequencer;          // usually SequencerOptionsFromRig()
+  std::filesystem::path socket_path;  // empty = DefaultSocketPath()
+  std::filesystem::path data_root;    // empty = DefaultDataRoot(); created when absent
+  SequencerOptions sequencer;         // usually SequencerOptionsFromRig()
   CaptureWriterOptions writer;
-  int max_clients = 32;                // further connections are refused with an error line
+  int max_clients = 32;  // further connections are refused with an error line
   std::size_t max_request_bytes = 64 * 1024;
-  double led_test_ms = 300;            // default on-time per LED of "leds test"
+  double led_test_ms = 300;  // default on-time per LED of "leds test"
 
   bool IsValid(std::string* why) const;
 };

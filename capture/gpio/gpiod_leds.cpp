@@ -1,9 +1,8 @@
 #include "capture/gpio/gpiod_leds.h"
 
-#include <gpiod.hpp>
-
 #include <algorithm>
 #include <cerrno>
+#include <gpiod.hpp>
 #include <map>
 #include <system_error>
 
@@ -45,8 +44,8 @@ class GpiodLedDriver : public LedDriver {
         line.request(request, 0);
         handles_.push_back(line);
       } catch (...) {
-        Rethrow("cannot request GPIO " + l.chip + " line " + std::to_string(l.line) + " (LED " +
-                std::to_string(l.id) + ")");
+        Rethrow("cannot request GPIO " + l.chip + " line " + std::to_string(l.line) + " (LED " + std::to_string(l.id) +
+                ")");
       }
     }
     lit_.assign(lines_.size(), false);

@@ -13,7 +13,6 @@ namespace photorig::capture {
 // Requests every line as an output, initially off (active_low honoured through the line
 // request flag), on as many chips as the lines name. Throws core::SystemError naming the
 // chip and line when a chip is absent or a line is busy.
-std::unique_ptr<LedDriver> OpenGpiodLeds(const std::vector<LedLine>& lines,
-                                         const std::string& consumer = "photorigd");
+std::unique_ptr<LedDriver> OpenGpiodLeds(const std::vector<LedLine>& lines, const std::string& consumer = "photorigd");
 
 }  // namespace photorig::capture

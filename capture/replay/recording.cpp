@@ -49,7 +49,8 @@ const RecordedState* Recording::Find(const std::vector<int>& leds, double exposu
   for (int pass = 0; pass < 2 && best == nullptr; ++pass) {
     for (const auto& s : states) {
       if (s.leds != want || (pass == 0) == (s.kind == "board")) continue;
-      if (best == nullptr || std::abs(s.exposure_us - exposure_us) < std::abs(best->exposure_us - exposure_us)) best = &s;
+      if (best == nullptr || std::abs(s.exposure_us - exposure_us) < std::abs(best->exposure_us - exposure_us))
+        best = &s;
     }
   }
   return best;
@@ -67,7 +68,8 @@ Recording ReadRecording(const fs::path& dir_in) {
   }
   const auto format = Get<std::string>(j, "format", file, "");
   if (format != kRecordingFormat) {
-    throw core::InputError({file.string(), 0, 0, "format"}, "expected \"" + std::string(kRecordingFormat) + "\", got \"" + format + "\"");
+    throw core::InputError({file.string(), 0, 0, "format"},
+                           "expected \"" + std::string(kRecordingFormat) + "\", got \"" + format + "\"");
   }
   Recording r;
   const json& cam = j.contains("camera") ? j["camera"] : json();
@@ -76,11 +78,13 @@ Recording ReadRecording(const fs::path& dir_in) {
   const auto pf = Get<std::string>(cam, "pixel_format", file, "camera.");
   const auto fourcc = ParseFourcc(pf);
   if (!fourcc || FourccBytesPerPixel(*fourcc) == 0) {
-    throw core::InputError({file.string(), 0, 0, "camera.pixel_format"}, "expected YUYV, GREY, Y16 or RGB24, got \"" + pf + "\"");
+    throw core::InputError({file.string(), 0, 0, "camera.pixel_format"},
+                           "expected YUYV, GREY, Y16 or RGB24, got \"" + pf + "\"");
   }
   r.format.fourcc = *fourcc;
   r.fps = Get<double>(cam, "fps", file, "camera.");
-  if (!(r.fps > 0 && r.fps <= 10000)) throw core::InputError({file.string(), 0, 0, "camera.fps"}, "expected (0, 10000]");
+  if (!(r.fps > 0 && r.fps <= 10000))
+    throw core::InputError({file.string(), 0, 0, "camera.fps"}, "expected (0, 10000]");
   if (r.format.width < 1 || r.format.height < 1 || r.format.width > 16384 || r.format.height > 16384) {
     throw core::InputError({file.string(), 0, 0, "camera.width"}, "expected a size in [1, 16384]");
   }
@@ -98,14 +102,16 @@ Recording ReadRecording(const fs::path& dir_in) {
     double exposure_us = 0;
   };
   std::map<int64_t, FrameInfo> frames;
-  if (!j.contains("frames") || !j["frames"].is_array()) throw core::InputError({file.string(), 0, 0, "frames"}, "expected an array");
+  if (!j.contains("frames") || !j["frames"].is_array())
+    throw core::InputError({file.string(), 0, 0, "frames"}, "expected an array");
   for (std::size_t k = 0; k < j["frames"].size(); ++k) {
     const json& f = j["frames"][k];
     const std::string where = "frames[" + std::to_string(k) + "].";
     FrameInfo info;
     info.frame.sequence = Get<int64_t>(f, "sequence", file, where);
     info.frame.file = Get<std::string>(f, "file", file, where);
-    if (!SafeRelative(info.frame.file)) throw core::InputError({file.string(), 0, 0, where + "file"}, "expected a relative path inside the recording");
+    if (!SafeRelative(info.frame.file))
+      throw core::InputError({file.string(), 0, 0, where + "file"}, "expected a relative path inside the recording");
     info.frame.timestamp_ns = f.value("timestamp_ns", int64_t{0});
     info.frame.settled = f.value("settled", true);
     info.exposure_us = Get<double>(f, "exposure_us", file, where);
@@ -127,7 +133,9 @@ Recording ReadRecording(const fs::path& dir_in) {
     std::vector<RecordedState> by_exposure;
     for (int64_t q : seqs) {
       const auto it = frames.find(q);
-      if (it == frames.end()) throw core::InputError({file.string(), 0, 0, where + "frames"}, "sequence " + std::to_string(q) + " is not in frames[]");
+      if (it == frames.end())
+        throw core::InputError({file.string(), 0, 0, where + "frames"},
+                               "sequence " + std::to_string(q) + " is not in frames[]");
       RecordedState* st = nullptr;
       for (auto& e : by_exposure) {
         if (e.exposure_us == it->second.exposure_us) st = &e;
@@ -139,16 +147,19 @@ Recording ReadRecording(const fs::path& dir_in) {
       st->frames.push_back(it->second.frame);
     }
     for (auto& st : by_exposure) {
-      const bool any_settled = std::any_of(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return f.settled; });
+      const bool any_settled =
+          std::any_of(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return f.settled; });
       if (any_settled) {
-        st.frames.erase(std::remove_if(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return !f.settled; }),
-                        st.frames.end());
+        st.frames.erase(
+            std::remove_if(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return !f.settled; }),
+            st.frames.end());
       }
       for (auto& f : st.frames) {
         const std::string data = core::ReadFile(dir / f.file);
         if (data.size() != frame_bytes) {
-          throw core::InputError({(dir / f.file).string(), 0, 0, where + "frames"},
-                                 "has " + std::to_string(data.size()) + " bytes, expected " + std::to_string(frame_bytes));
+          throw core::InputError(
+              {(dir / f.file).string(), 0, 0, where + "frames"},
+              "has " + std::to_string(data.size()) + " bytes, expected " + std::to_string(frame_bytes));
         }
         f.bytes.assign(data.begin(), data.end());
       }
@@ -184,15 +195,26 @@ void WriteRecording(const fs::path& dir, const Recording& rec) {
     for (const auto& f : s.frames) {
       PHOTORIG_CHECK(SafeRelative(f.file));
       fs::create_directories((dir / f.file).parent_path());
-      core::WriteFileAtomic(dir / f.file, std::string_view(reinterpret_cast<const char*>(f.bytes.data()), f.bytes.size()));
-      frames.push_back({{"sequence", f.sequence}, {"timestamp_ns", f.timestamp_ns}, {"file", f.file}, {"state", s.name},
-                        {"settled", f.settled}, {"exposure_us", s.exposure_us}, {"bytes", f.bytes.size()}});
+      core::WriteFileAtomic(dir / f.file,
+                            std::string_view(reinterpret_cast<const char*>(f.bytes.data()), f.bytes.size()));
+      frames.push_back({{"sequence", f.sequence},
+                        {"timestamp_ns", f.timestamp_ns},
+                        {"file", f.file},
+                        {"state", s.name},
+                        {"settled", f.settled},
+                        {"exposure_us", s.exposure_us},
+                        {"bytes", f.bytes.size()}});
       states[it->second]["frames"].push_back(f.sequence);
     }
   }
   json events = json::array();
   for (const auto& e : rec.gpio_events) {
-    events.push_back({{"timestamp_ns", e.t_ns}, {"led", e.id}, {"chip", e.chip}, {"line", e.line}, {"value", e.level}, {"on", e.lit}});
+    events.push_back({{"timestamp_ns", e.t_ns},
+                      {"led", e.id},
+                      {"chip", e.chip},
+                      {"line", e.line},
+                      {"value", e.level},
+                      {"on", e.lit}});
   }
   std::string pf = FourccText(rec.format.fourcc);
   if (rec.format.fourcc == kFourccY16) pf = "Y16";
@@ -253,8 +275,9 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
         for (int y = 0; y < o.height; ++y) {
           for (int x = 0; x < o.width; ++x) {
             const double pattern = 12.0 * std::sin(0.3 * x * (1 + si % 5) + 0.2 * y + si);
-            const int v = std::clamp(static_cast<int>(std::lround((level + pattern) * scale)) +
-                                         (o.frames_per_state > 1 ? noise(rng) : 0), 0, 255);
+            const int v = std::clamp(
+                static_cast<int>(std::lround((level + pattern) * scale)) + (o.frames_per_state > 1 ? noise(rng) : 0), 0,
+                255);
             uint8_t* p = f.bytes.data() + std::size_t(y) * rec.format.bytes_per_line + std::size_t(x) * bpp;
             switch (o.fourcc) {
               case kFourccYuyv:
@@ -262,7 +285,9 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
                 // Chroma per state: U on even pixels, V on odd ones.
                 p[1] = static_cast<uint8_t>(128 + ((x % 2 == 0) ? int(si * 7 % 40) - 20 : 20 - int(si * 11 % 40)));
                 break;
-              case kFourccGrey: p[0] = static_cast<uint8_t>(v); break;
+              case kFourccGrey:
+                p[0] = static_cast<uint8_t>(v);
+                break;
               case kFourccY16: {
                 const uint16_t w = static_cast<uint16_t>(v * 257);
                 p[0] = static_cast<uint8_t>(w & 0xff);
@@ -274,7 +299,9 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
                 p[1] = static_cast<uint8_t>(std::clamp(v + int(si % 7) * 3 - 9, 0, 255));
                 p[2] = static_cast<uint8_t>(std::clamp(v - int(si % 5) * 4 + 8, 0, 255));
                 break;
-              default: p[0] = static_cast<uint8_t>(v); break;
+              default:
+                p[0] = static_cast<uint8_t>(v);
+                break;
             }
           }
         }

@@ -29,18 +29,18 @@ namespace photorig::capture {
 inline constexpr const char* kRecordingFormat = "photorig.recording/1";
 
 struct RecordedFrame {
-  std::string file;               // relative to the recording folder
-  int64_t timestamp_ns = 0;       // start of exposure
+  std::string file;          // relative to the recording folder
+  int64_t timestamp_ns = 0;  // start of exposure
   int64_t sequence = 0;
-  bool settled = true;            // the state's light was on for the whole exposure
-  std::vector<uint8_t> bytes;     // loaded by ReadRecording
+  bool settled = true;         // the state's light was on for the whole exposure
+  std::vector<uint8_t> bytes;  // loaded by ReadRecording
 };
 
 // One state at one exposure (a bracketed state gives one per bracket, same name).
 struct RecordedState {
   std::string name;
-  std::string kind = "light";     // "dark", "light", "board", ...
-  std::vector<int> leds;          // ids lit, ascending; empty = dark
+  std::string kind = "light";  // "dark", "light", "board", ...
+  std::vector<int> leds;       // ids lit, ascending; empty = dark
   double exposure_us = 0;
   std::vector<RecordedFrame> frames;  // the frames served: settled ones (all when none is)
 };
@@ -65,12 +65,12 @@ Recording ReadRecording(const std::filesystem::path& dir);
 void WriteRecording(const std::filesystem::path& dir, const Recording& recording);
 
 struct SynthRecordingOptions {
-  int width = 64;                 // pixels, even for YUYV
+  int width = 64;  // pixels, even for YUYV
   int height = 48;
   uint32_t fourcc = kFourccYuyv;
   double fps = 30;
-  int frames_per_state = 1;       // distinct recorded frames per state (noise differs)
-  bool include_dark = true;       // a recorded all-off state
+  int frames_per_state = 1;  // distinct recorded frames per state (noise differs)
+  bool include_dark = true;  // a recorded all-off state
   uint32_t seed = 1;
 };
 

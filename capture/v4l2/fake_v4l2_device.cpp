@@ -134,7 +134,8 @@ void FakeV4l2Device::Advance(int64_t now_ns) {
 }
 
 int FakeV4l2Device::Poll(pollfd* fds, nfds_t count, int timeout_ms) {
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms < 0 ? 1 << 30 : timeout_ms);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms < 0 ? 1 << 30 : timeout_ms);
   for (;;) {
     int64_t wait_ns = 0;
     {
@@ -283,13 +284,32 @@ int FakeV4l2Device::DoIoctl(unsigned long request, void* arg) {
       q->type = V4L2_CTRL_TYPE_INTEGER;
       q->step = 1;
       switch (id) {
-        case V4L2_CID_EXPOSURE_AUTO: q->type = V4L2_CTRL_TYPE_MENU; q->maximum = 3; q->default_value = 3; return 0;
-        case V4L2_CID_EXPOSURE_ABSOLUTE: q->minimum = 1; q->maximum = 100000; q->default_value = 100; return 0;
-        case V4L2_CID_GAIN: q->maximum = 1000; q->default_value = 1; return 0;
-        case V4L2_CID_AUTO_WHITE_BALANCE: q->type = V4L2_CTRL_TYPE_BOOLEAN; q->maximum = 1; q->default_value = 1; return 0;
+        case V4L2_CID_EXPOSURE_AUTO:
+          q->type = V4L2_CTRL_TYPE_MENU;
+          q->maximum = 3;
+          q->default_value = 3;
+          return 0;
+        case V4L2_CID_EXPOSURE_ABSOLUTE:
+          q->minimum = 1;
+          q->maximum = 100000;
+          q->default_value = 100;
+          return 0;
+        case V4L2_CID_GAIN:
+          q->maximum = 1000;
+          q->default_value = 1;
+          return 0;
+        case V4L2_CID_AUTO_WHITE_BALANCE:
+          q->type = V4L2_CTRL_TYPE_BOOLEAN;
+          q->maximum = 1;
+          q->default_value = 1;
+          return 0;
         case V4L2_CID_RED_BALANCE:
-        case V4L2_CID_BLUE_BALANCE: q->maximum = 4095; q->default_value = 1024; return 0;
-        default: return Fail(EINVAL);
+        case V4L2_CID_BLUE_BALANCE:
+          q->maximum = 4095;
+          q->default_value = 1024;
+          return 0;
+        default:
+          return Fail(EINVAL);
       }
     }
     case VIDIOC_G_CTRL:
@@ -298,13 +318,38 @@ int FakeV4l2Device::DoIoctl(unsigned long request, void* arg) {
       int32_t* slot = nullptr;
       int32_t lo = 0, hi = 0;
       switch (c->id) {
-        case V4L2_CID_EXPOSURE_AUTO: slot = &exposure_auto_; lo = 0; hi = 3; break;
-        case V4L2_CID_EXPOSURE_ABSOLUTE: slot = &exposure_100us_; lo = 1; hi = 100000; break;
-        case V4L2_CID_GAIN: slot = &gain_; lo = 0; hi = 1000; break;
-        case V4L2_CID_AUTO_WHITE_BALANCE: slot = &awb_; lo = 0; hi = 1; break;
-        case V4L2_CID_RED_BALANCE: slot = &red_balance_; lo = 0; hi = 4095; break;
-        case V4L2_CID_BLUE_BALANCE: slot = &blue_balance_; lo = 0; hi = 4095; break;
-        default: return Fail(EINVAL);
+        case V4L2_CID_EXPOSURE_AUTO:
+          slot = &exposure_auto_;
+          lo = 0;
+          hi = 3;
+          break;
+        case V4L2_CID_EXPOSURE_ABSOLUTE:
+          slot = &exposure_100us_;
+          lo = 1;
+          hi = 100000;
+          break;
+        case V4L2_CID_GAIN:
+          slot = &gain_;
+          lo = 0;
+          hi = 1000;
+          break;
+        case V4L2_CID_AUTO_WHITE_BALANCE:
+          slot = &awb_;
+          lo = 0;
+          hi = 1;
+          break;
+        case V4L2_CID_RED_BALANCE:
+          slot = &red_balance_;
+          lo = 0;
+          hi = 4095;
+          break;
+        case V4L2_CID_BLUE_BALANCE:
+          slot = &blue_balance_;
+          lo = 0;
+          hi = 4095;
+          break;
+        default:
+          return Fail(EINVAL);
       }
       if (request == VIDIOC_G_CTRL) {
         c->value = *slot;

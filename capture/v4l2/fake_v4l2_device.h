@@ -35,9 +35,9 @@ namespace photorig::capture {
 
 struct FakeFrameRequest {
   int64_t sequence = 0;
-  int64_t start_ns = 0;      // exposure start, CLOCK_MONOTONIC
-  int64_t content_ns = 0;    // the instant whose lighting the frame shows (start − latency)
-  double exposure_us = 0;    // exposure in effect at content_ns
+  int64_t start_ns = 0;    // exposure start, CLOCK_MONOTONIC
+  int64_t content_ns = 0;  // the instant whose lighting the frame shows (start − latency)
+  double exposure_us = 0;  // exposure in effect at content_ns
   FrameFormat format;
 };
 // Writes one frame into dst (capacity bytes) and returns the bytes used.
@@ -59,14 +59,14 @@ struct FakeV4l2Options {
   int64_t stall_at_sequence = -1;       // ≥ 0: no frame for stall_ms before this one (once: a
                                         // STREAMOFF after it was reached ends it)
   double stall_ms = 0;
-  int64_t unplug_at_sequence = -1;      // ≥ 0: the device vanishes when this frame is due
-  bool timestamps_at_start = true;      // SOE timestamps (false: end of frame)
+  int64_t unplug_at_sequence = -1;  // ≥ 0: the device vanishes when this frame is due
+  bool timestamps_at_start = true;  // SOE timestamps (false: end of frame)
 };
 
 struct FakeV4l2Stats {
-  int64_t delivered = 0;            // frames that reached a buffer
-  int64_t dropped_no_buffer = 0;    // frames lost because the application had no buffer queued
-  int64_t dropped_injected = 0;     // drop_sequences / drop_every
+  int64_t delivered = 0;                                     // frames that reached a buffer
+  int64_t dropped_no_buffer = 0;                             // frames lost because the application had no buffer queued
+  int64_t dropped_injected = 0;                              // drop_sequences / drop_every
   std::vector<std::pair<int64_t, double>> exposure_changes;  // (t_ns, µs)
 };
 

@@ -31,7 +31,8 @@ bool V4l2CameraOptions::IsValid(std::string* why) const {
   if (!(fps > 0 && fps <= 1000)) return fail("fps: " + std::to_string(fps) + " not in (0, 1000]");
   if (!(exposure_us >= 1 && exposure_us <= 1e7)) return fail("exposure_us: not in [1, 1e7]");
   if (buffer_count < 2 || buffer_count > 32) return fail("buffer_count: not in [2, 32]");
-  if (FourccBytesPerPixel(fourcc) == 0 && fourcc != kFourccMjpeg) return fail("fourcc: unsupported " + FourccText(fourcc));
+  if (FourccBytesPerPixel(fourcc) == 0 && fourcc != kFourccMjpeg)
+    return fail("fourcc: unsupported " + FourccText(fourcc));
   return true;
 }
 
@@ -110,7 +111,8 @@ V4l2Camera::V4l2Camera(V4l2CameraOptions options, std::shared_ptr<V4l2Io> io)
         v4l2_queryctrl q{};
         q.id = id;
         if (Xioctl(VIDIOC_QUERYCTRL, &q) < 0) continue;
-        const int32_t v = std::clamp<int32_t>(static_cast<int32_t>(std::lround(q.default_value * g)), q.minimum, q.maximum);
+        const int32_t v =
+            std::clamp<int32_t>(static_cast<int32_t>(std::lround(q.default_value * g)), q.minimum, q.maximum);
         SetControl(id, v, id == V4L2_CID_RED_BALANCE ? "red_balance" : "blue_balance");
       }
     }
@@ -235,7 +237,8 @@ bool V4l2Camera::Next(std::chrono::milliseconds timeout, RawFrame* frame) {
       return true;
     }
     if (errno != EAGAIN) Fail("VIDIOC_DQBUF", errno);
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) return false;
     pollfd p{fd_, POLLIN, 0};
     const int r = io_->Poll(&p, 1, static_cast<int>(left.count()) + 1);

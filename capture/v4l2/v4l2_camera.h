@@ -21,16 +21,16 @@ namespace photorig::capture {
 struct V4l2CameraOptions {
   std::string device = "/dev/video0";
   uint32_t fourcc = kFourccYuyv;
-  int width = 640;               // pixels
-  int height = 480;              // pixels
-  double fps = 30;               // requested through S_PARM, (0, 1000]
-  double exposure_us = 10000;    // manual exposure, µs (V4L2 units are 100 µs)
-  double gain = 1.0;             // V4L2_CID_GAIN value, driver units; < 0 leaves it alone
+  int width = 640;             // pixels
+  int height = 480;            // pixels
+  double fps = 30;             // requested through S_PARM, (0, 1000]
+  double exposure_us = 10000;  // manual exposure, µs (V4L2 units are 100 µs)
+  double gain = 1.0;           // V4L2_CID_GAIN value, driver units; < 0 leaves it alone
   bool auto_white_balance = false;
   // Relative to the driver's default red/blue balance control value; ≤ 0 leaves it alone.
   double red_gain = 1.0;
   double blue_gain = 1.0;
-  int buffer_count = 4;          // mmap buffers requested, [2, 32]
+  int buffer_count = 4;  // mmap buffers requested, [2, 32]
 
   bool IsValid(std::string* why) const;
 };

@@ -30,7 +30,8 @@ TEST(Capture, CalibratesASyntheticCaptureSet) {
   cam.intrinsics.cx = rig.camera.intrinsics.cx;
   cam.intrinsics.cy = rig.camera.intrinsics.cy;
   cam.intrinsics.distortion.assign(rig.camera.intrinsics.distortion.begin(), rig.camera.intrinsics.distortion.end());
-  cam.cam_from_sample = testing::LookAt(rig.camera.mount.position_mm, rig.camera.mount.look_at_mm, rig.camera.mount.up_in_sample);
+  cam.cam_from_sample =
+      testing::LookAt(rig.camera.mount.position_mm, rig.camera.mount.look_at_mm, rig.camera.mount.up_in_sample);
 
   core::CaptureSet set;
   set.rig = rigconfig::ToJson(rig);
@@ -54,9 +55,9 @@ TEST(Capture, CalibratesASyntheticCaptureSet) {
     cl.position_mm = led.position_mm;
     set.leds.push_back(cl);
     set.states.push_back({"led" + std::to_string(led.id), "light", {led.id}, {8000}});
-    set.frames.push_back({static_cast<int>(set.states.size()) - 1,
-                          write("led" + std::to_string(led.id), testing::RenderSpheres(cam, spheres, led.position_mm, 1.0, 3)),
-                          8000});
+    set.frames.push_back(
+        {static_cast<int>(set.states.size()) - 1,
+         write("led" + std::to_string(led.id), testing::RenderSpheres(cam, spheres, led.position_mm, 1.0, 3)), 8000});
   }
   set.complete = true;
   core::WriteCaptureSet(dir.path(), set);
@@ -83,8 +84,9 @@ TEST(Capture, CalibratesASyntheticCaptureSet) {
       worst_pos = std::max(worst_pos, (*d.lights.lights[k].position_in_sample_mm - truth).norm());
   }
   const double radius_mm = rig.targets.spheres.at(0).radius_mm;
-  std::printf("capture: worst LED direction %.3f°, worst position %.2f mm (LEDs at ~150 mm, spheres r %.1f mm = %d px)\n",
-              worst_dir, worst_pos, radius_mm, static_cast<int>(cam.intrinsics.fx * radius_mm / 250));
+  std::printf(
+      "capture: worst LED direction %.3f°, worst position %.2f mm (LEDs at ~150 mm, spheres r %.1f mm = %d px)\n",
+      worst_dir, worst_pos, radius_mm, static_cast<int>(cam.intrinsics.fx * radius_mm / 250));
   // dome-24's two 25 mm spheres are ~51 px in radius and 116 mm apart: depth along the rays is
   // the weak axis (measured: worst 0.24°, 2.2 mm).
   EXPECT_LT(worst_dir, 1.0);

@@ -41,7 +41,8 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
     // Two decoders at once (JPEG decoding dominates this test).
     auto load = [&](std::size_t first) {
       for (std::size_t k = first; k < images.size(); k += 2)
-        frames[k] = core::ReadImage(dir / images[k]["filename"].get<std::string>(), {core::ReadOptions::Decode::kAuto, 1});
+        frames[k] =
+            core::ReadImage(dir / images[k]["filename"].get<std::string>(), {core::ReadOptions::Decode::kAuto, 1});
     };
     auto other = std::async(std::launch::async, load, 1);
     load(0);
@@ -59,9 +60,10 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
   ASSERT_TRUE(found.has_value());
   const double centre_err = (found->centre_px - reference.centre_px).norm();
   const double radius_err = found->radius_px - reference.radius_px;
-  std::printf("sphere: found centre (%.2f, %.2f) r %.2f; ReLight (%.2f, %.2f) r %.2f: centre %.2f px, radius %+.2f px\n",
-              found->centre_px.x(), found->centre_px.y(), found->radius_px, reference.centre_px.x(),
-              reference.centre_px.y(), reference.radius_px, centre_err, radius_err);
+  std::printf(
+      "sphere: found centre (%.2f, %.2f) r %.2f; ReLight (%.2f, %.2f) r %.2f: centre %.2f px, radius %+.2f px\n",
+      found->centre_px.x(), found->centre_px.y(), found->radius_px, reference.centre_px.x(), reference.centre_px.y(),
+      reference.radius_px, centre_err, radius_err);
   // ReLight's circle passes through three points a user clicked; ours is fitted to the whole
   // outline (steepest edge of the mean image). They differ by a few pixels.
   EXPECT_LT(centre_err, 10.0);
@@ -88,10 +90,11 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
       std::printf("  image %2zu: highlight (%.1f, %.1f) vs (%.1f, %.1f): %.2f px, confidence %.2f %s\n", k, h.pixel.x(),
                   h.pixel.y(), ref_px.x(), ref_px.y(), px_err.back(), h.confidence, h.note.c_str());
   }
-  std::printf("marble: %d/%zu highlights; median %.3f px (max %.2f) from ReLight; directions median %.3f° (max %.2f°), "
-              "with ReLight's circle %.3f°\n",
-              found_count, frames.size(), Median(px_err), *std::max_element(px_err.begin(), px_err.end()),
-              Median(deg_err), *std::max_element(deg_err.begin(), deg_err.end()), Median(deg_err_ref_circle));
+  std::printf(
+      "marble: %d/%zu highlights; median %.3f px (max %.2f) from ReLight; directions median %.3f° (max %.2f°), "
+      "with ReLight's circle %.3f°\n",
+      found_count, frames.size(), Median(px_err), *std::max_element(px_err.begin(), px_err.end()), Median(deg_err),
+      *std::max_element(deg_err.begin(), deg_err.end()), Median(deg_err_ref_circle));
   // The sub-pixel position's variants (centroid over the grown spot; outline circle of a
   // clipped spot), for the record.
   for (const auto& [grow, outline] : std::vector<std::pair<int, int>>{{0, 0}, {2, 0}, {0, 4}, {2, 4}}) {
@@ -101,11 +104,13 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
     std::vector<double> e;
     for (std::size_t k = 0; k < frames.size(); ++k) {
       const Highlight h = FindHighlight(frames[k], *found, ho);
-      if (h.found) e.push_back((h.pixel - Eigen::Vector2d(sphere["lights"][k][0].get<double>(),
-                                                          sphere["lights"][k][1].get<double>())).norm());
+      if (h.found)
+        e.push_back(
+            (h.pixel - Eigen::Vector2d(sphere["lights"][k][0].get<double>(), sphere["lights"][k][1].get<double>()))
+                .norm());
     }
-    std::printf("marble: centroid_grow_px %d, outline_min_saturated_px %d: median %.3f px from ReLight\n", grow, outline,
-                Median(e));
+    std::printf("marble: centroid_grow_px %d, outline_min_saturated_px %d: median %.3f px from ReLight\n", grow,
+                outline, Median(e));
   }
   EXPECT_GE(found_count, 38);
   EXPECT_LT(Median(px_err), 1.0);
@@ -132,15 +137,16 @@ TEST(RealSpheres, ChromeDirectionsAgainstAnotherImplementation) {
   for (int k = 0; k < n; ++k) {
     Eigen::Vector3d ref;
     in >> ref.x() >> ref.y() >> ref.z();
-    const core::Image img =
-        core::ReadImage(dir / "chrome" / ("chrome." + std::to_string(k) + ".png"), {core::ReadOptions::Decode::kAuto, 1});
+    const core::Image img = core::ReadImage(dir / "chrome" / ("chrome." + std::to_string(k) + ".png"),
+                                            {core::ReadOptions::Decode::kAuto, 1});
     const Highlight h = FindHighlight(img, *circle);
     ASSERT_TRUE(h.found) << "image " << k << ": " << h.note;
     const auto d = ReflectOrthographic(*circle, h.pixel);
     ASSERT_TRUE(d.has_value());
     diffs.push_back(AngleDeg(*d, ref.normalized()));
     std::printf("  chrome.%d: highlight (%.2f, %.2f) conf %.2f -> (%.3f, %.3f, %.3f) vs (%.3f, %.3f, %.3f): %.2f°\n", k,
-                h.pixel.x(), h.pixel.y(), h.confidence, d->x(), d->y(), d->z(), ref.x(), ref.y(), ref.z(), diffs.back());
+                h.pixel.x(), h.pixel.y(), h.confidence, d->x(), d->y(), d->z(), ref.x(), ref.y(), ref.z(),
+                diffs.back());
   }
   std::printf("uw_psm_chrome: median %.2f°, max %.2f° from reference_lights_xiumingzhang.txt\n", Median(diffs),
               *std::max_element(diffs.begin(), diffs.end()));

@@ -45,7 +45,8 @@ TEST(SampleMask, EveryMaskedFootprintLiesOnTheSample) {
   for (int y = 0; y < m.height(); ++y)
     for (int x = 0; x < m.width(); ++x) {
       const auto p = g.PointOnSample(x, y);
-      const bool centre_in = p && std::abs(p->x() - centre.x()) <= size.x() / 2 && std::abs(p->y() - centre.y()) <= size.y() / 2;
+      const bool centre_in =
+          p && std::abs(p->x() - centre.x()) <= size.x() / 2 && std::abs(p->y() - centre.y()) <= size.y() / 2;
       inside += centre_in;
       if (m.at(x, y) == 0) continue;
       ++on;

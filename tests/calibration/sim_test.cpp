@@ -13,8 +13,8 @@
 #include "calibration/pose.h"
 #include "core/capture_set.h"
 #include "core/dataset.h"
-#include "core/image_io.h"
 #include "core/fs.h"
+#include "core/image_io.h"
 #include "rig-config/rig.h"
 #include "sim/simulate.h"
 #include "tests/testing/testing.h"
@@ -23,11 +23,11 @@ namespace photorig::calibration {
 namespace {
 
 // The figures (medians over the LEDs for the lights).
-constexpr double kFocalRelTolerance = 0.002;       // fx, fy
-constexpr double kPrincipalPointTolerancePx = 1.0; // cx, cy
-constexpr double kRotationToleranceDeg = 0.1;      // cam_from_sample
-constexpr double kDirectionToleranceDeg = 0.5;     // median over LEDs
-constexpr double kPositionToleranceMm = 2.0;       // median over LEDs
+constexpr double kFocalRelTolerance = 0.002;        // fx, fy
+constexpr double kPrincipalPointTolerancePx = 1.0;  // cx, cy
+constexpr double kRotationToleranceDeg = 0.1;       // cam_from_sample
+constexpr double kDirectionToleranceDeg = 0.5;      // median over LEDs
+constexpr double kPositionToleranceMm = 2.0;        // median over LEDs
 // Every LED (not just the median) within these.
 constexpr double kWorstDirectionToleranceDeg = 1.0;
 constexpr double kWorstPositionToleranceMm = 5.0;
@@ -91,7 +91,8 @@ Figures CalibrateAgainstTruth(const rigconfig::Rig& rig, const std::filesystem::
     const Eigen::Vector3d p(tl["position_mm"][0].get<double>(), tl["position_mm"][1].get<double>(),
                             tl["position_mm"][2].get<double>());
     dir_err.push_back(AngleDeg(d.lights.lights[i].direction_in_sample, p));
-    if (d.lights.lights[i].position_in_sample_mm) pos_err.push_back((*d.lights.lights[i].position_in_sample_mm - p).norm());
+    if (d.lights.lights[i].position_in_sample_mm)
+      pos_err.push_back((*d.lights.lights[i].position_in_sample_mm - p).norm());
   }
   f.model = d.lights.model;
   f.dir_median = Median(dir_err);
@@ -99,10 +100,11 @@ Figures CalibrateAgainstTruth(const rigconfig::Rig& rig, const std::filesystem::
   f.pos_median = Median(pos_err);
   f.pos_worst = pos_err.empty() ? 1e9 : *std::max_element(pos_err.begin(), pos_err.end());
   EXPECT_EQ(pos_err.size(), dir_err.size());
-  std::printf("sim %s: %d/%d views kept; focal %.3f%%, principal point %.2f px, pose rotation %.4f deg; "
-              "light model %s; directions median %.3f deg worst %.3f deg; positions median %.2f mm worst %.2f mm\n",
-              rig.name.c_str(), f.views_kept, s.board_views, 100 * f.focal_rel, f.principal_px, f.rotation_deg,
-              core::ToString(f.model), f.dir_median, f.dir_worst, f.pos_median, f.pos_worst);
+  std::printf(
+      "sim %s: %d/%d views kept; focal %.3f%%, principal point %.2f px, pose rotation %.4f deg; "
+      "light model %s; directions median %.3f deg worst %.3f deg; positions median %.2f mm worst %.2f mm\n",
+      rig.name.c_str(), f.views_kept, s.board_views, 100 * f.focal_rel, f.principal_px, f.rotation_deg,
+      core::ToString(f.model), f.dir_median, f.dir_worst, f.pos_median, f.pos_worst);
   return f;
 }
 
@@ -134,4 +136,3 @@ TEST(SimulatedRig, Dome24At300mmAgainstTruth) {
 
 }  // namespace
 }  // namespace photorig::calibration
-

@@ -1,6 +1,8 @@
 // Near-light accuracy pieces with exact ground truth (always runs): the saturated-spot fit of a
 // highlight (HighlightOptions::spot_fit_min_clipped_px) and the joint refinement of the spheres'
 // centres from all their reflections (RefineSphereCentres).
+#include "calibration/sphere_refine.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -9,7 +11,6 @@
 #include <random>
 
 #include "calibration/lights.h"
-#include "calibration/sphere_refine.h"
 #include "calibration/spheres.h"
 #include "tests/calibration/synthetic.h"
 
@@ -119,7 +120,9 @@ TEST(SphereRefine, RecoversTheSpheresRelativeOffset) {
     for (const auto& o : obs) {
       const auto r = ReflectPerspective(cam.intrinsics, c[o.sphere], radii[o.sphere], o.pixel);
       EXPECT_TRUE(r.has_value());
-      if (r) rays[o.led].push_back({sample_from_cam * r->point_in_cam, sample_from_cam.linear() * r->light_dir_in_cam, o.sigma_rad, 1.0});
+      if (r)
+        rays[o.led].push_back(
+            {sample_from_cam * r->point_in_cam, sample_from_cam.linear() * r->light_dir_in_cam, o.sigma_rad, 1.0});
     }
     std::vector<double> e;
     for (std::size_t k = 0; k < leds.size(); ++k) e.push_back((TriangulateRays(rays[k]).position_mm - leds[k]).norm());

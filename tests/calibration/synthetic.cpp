@@ -6,9 +6,9 @@
 namespace photorig::calibration::testing {
 
 Eigen::Isometry3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, const Eigen::Vector3d& up) {
-  const Eigen::Vector3d z = (target - eye).normalized();          // forward
-  const Eigen::Vector3d x = z.cross(up).normalized();             // right = forward × up
-  const Eigen::Vector3d y = z.cross(x);                           // down
+  const Eigen::Vector3d z = (target - eye).normalized();  // forward
+  const Eigen::Vector3d x = z.cross(up).normalized();     // right = forward × up
+  const Eigen::Vector3d y = z.cross(x);                   // down
   Eigen::Matrix3d sample_from_cam_r;
   sample_from_cam_r.col(0) = x;
   sample_from_cam_r.col(1) = y;
@@ -38,7 +38,8 @@ GreyImage RenderBoardView(const TagBoard& board, const core::CameraGeometry& cam
           const double u = x - 0.5 + (sx + 0.5) / ss, v = y - 0.5 + (sy + 0.5) / ss;
           const auto p = camera.PointOnSample(u, v);
           double value = 0.3;  // the table beyond the board
-          if (p && p->x() > extent[0] - 15 && p->x() < extent[2] + 15 && p->y() > extent[1] - 15 && p->y() < extent[3] + 15)
+          if (p && p->x() > extent[0] - 15 && p->x() < extent[2] + 15 && p->y() > extent[1] - 15 &&
+              p->y() < extent[3] + 15)
             value = tex.At(p->head<2>()) > 0.5 ? 0.85 : 0.05;
           sum += value;
         }

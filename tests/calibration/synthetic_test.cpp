@@ -2,6 +2,8 @@
 // camera, mirror spheres reflecting known LEDs. Figures: focal length within 0.2%, pose
 // rotation within 0.1°, light directions within 0.5°, near-light positions within 2 mm at
 // 300 mm.
+#include "tests/calibration/synthetic.h"
+
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -10,7 +12,6 @@
 #include "calibration/lights.h"
 #include "calibration/pose.h"
 #include "calibration/spheres.h"
-#include "tests/calibration/synthetic.h"
 #include "tests/testing/testing.h"
 
 namespace photorig::calibration {
@@ -18,7 +19,7 @@ namespace {
 
 using testing::LookAt;
 
-constexpr double kFocalTolerance = 0.002;    // relative
+constexpr double kFocalTolerance = 0.002;  // relative
 constexpr double kRotationToleranceDeg = 0.1;
 constexpr double kDirectionToleranceDeg = 0.5;
 constexpr double kPositionToleranceMm = 2.0;
@@ -63,8 +64,8 @@ TEST(Synthetic, TagCornersFollowTheBoardFrame) {
       mean += e / (4.0 * dets.size());
     }
   }
-  std::printf("synthetic board: %zu tags, worst corner %.3f px from truth, mean offset (%.3f, %.3f)\n", dets.size(), worst,
-              mean.x(), mean.y());
+  std::printf("synthetic board: %zu tags, worst corner %.3f px from truth, mean offset (%.3f, %.3f)\n", dets.size(),
+              worst, mean.x(), mean.y());
   EXPECT_LT(worst, 0.5);
 }
 
@@ -73,10 +74,11 @@ TEST(Synthetic, IntrinsicsAndPoseFromBoardViews) {
   const core::CameraIntrinsics truth = TrueIntrinsics();
   const TagDetector detector;
   std::vector<ViewObservations> views;
-  const Eigen::Vector3d eyes[] = {{0, 0, 320},    {150, 0, 300},   {-150, 40, 290}, {0, 160, 290},
+  const Eigen::Vector3d eyes[] = {{0, 0, 320},     {150, 0, 300},   {-150, 40, 290},   {0, 160, 290},
                                   {20, -160, 300}, {120, 120, 280}, {-120, -110, 300}, {60, -40, 250}};
   for (int i = 0; i < 8; ++i) {
-    core::CameraGeometry cam{truth, LookAt(eyes[i], {i * 3.0 - 10, 5.0 - i, 0}, {std::sin(i * 0.7), std::cos(i * 0.7), 0})};
+    core::CameraGeometry cam{truth,
+                             LookAt(eyes[i], {i * 3.0 - 10, 5.0 - i, 0}, {std::sin(i * 0.7), std::cos(i * 0.7), 0})};
     const GreyImage img = testing::RenderBoardView(board, cam, 3, 0.01, 10 + i);
     views.push_back(BoardObservations(detector.Detect(img.view()), board, "view" + std::to_string(i)));
     ASSERT_GE(views.back().size(), 40) << i;
@@ -101,7 +103,8 @@ TEST(Synthetic, IntrinsicsAndPoseFromBoardViews) {
   ASSERT_TRUE(pose.usable) << pose.message;
   const double rot = RotationAngleDeg(pose.cam_from_sample.linear(), cam_from_sample.linear());
   const double trans = (pose.cam_from_sample.translation() - cam_from_sample.translation()).norm();
-  std::printf("%s\nsynthetic pose: rotation %.4f° translation %.3f mm from truth\n", pose.BriefReport().c_str(), rot, trans);
+  std::printf("%s\nsynthetic pose: rotation %.4f° translation %.3f mm from truth\n", pose.BriefReport().c_str(), rot,
+              trans);
   EXPECT_LT(rot, kRotationToleranceDeg);
   EXPECT_LT(trans, 1.0);
   // View direction per pixel: at the principal point it points back at the camera.
@@ -170,8 +173,8 @@ TEST(Synthetic, DirectionsAndNearLightsFromSpheres) {
     const NearLightEstimate e = TriangulateRays(rays[k]);
     ASSERT_TRUE(e.ok);
     worst_pos = std::max(worst_pos, (e.position_mm - leds[k]).norm());
-    std::printf("LED %zu: triangulated %.2f mm from truth (σ %.2f mm, rms %.3f°)\n", k, (e.position_mm - leds[k]).norm(),
-                e.sigma_mm, e.rms_angle_deg);
+    std::printf("LED %zu: triangulated %.2f mm from truth (σ %.2f mm, rms %.3f°)\n", k,
+                (e.position_mm - leds[k]).norm(), e.sigma_mm, e.rms_angle_deg);
   }
   std::printf("synthetic spheres: worst direction %.3f°, worst position %.3f mm at 300 mm\n", worst_dir, worst_pos);
   EXPECT_LT(worst_dir, kDirectionToleranceDeg);
@@ -204,7 +207,8 @@ TEST(Synthetic, MissingHighlightIsReported) {
   // LED below the horizon: no highlight is visible from above.
   const core::Image img = testing::RenderSpheres(rig.camera, rig.spheres, {0, 0, -300});
   const auto& s = rig.spheres[0];
-  const SphereCircle circle = ProjectSphere(rig.camera.intrinsics, rig.camera.cam_from_sample * s.centre_in_sample, s.radius_mm);
+  const SphereCircle circle =
+      ProjectSphere(rig.camera.intrinsics, rig.camera.cam_from_sample * s.centre_in_sample, s.radius_mm);
   const Highlight h = FindHighlight(img, circle);
   EXPECT_FALSE(h.found);
   EXPECT_FALSE(h.note.empty());

@@ -3,24 +3,23 @@
 // history checks, and a photorigd process runner.
 
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <signal.h>
+#include <spawn.h>
 #include <sys/socket.h>
 #include <sys/un.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "capture/convert.h"
 #include "capture/leds.h"
@@ -54,9 +53,9 @@ inline std::string TestRigYaml(const TestRigOptions& o) {
     << "  width: " << o.width << "\n  height: " << o.height << "\n  pixel_format: " << o.pixel_format << "\n"
     << "  fps: " << o.fps << "\n  exposure_us: 4000\n  gain: 1.0\nleds:\n";
   for (int i = 0; i < o.leds; ++i) {
-    y << "  - {id: " << i << ", chip: gpiochip" << (i % 2) << ", line: " << (4 + i) << ", active: "
-      << (i % 3 == 2 ? "low" : "high") << ", max_on_ms: " << o.max_on_ms << ", position_mm: [" << 100 * std::cos(i)
-      << ", " << 100 * std::sin(i) << ", 80]}\n";
+    y << "  - {id: " << i << ", chip: gpiochip" << (i % 2) << ", line: " << (4 + i)
+      << ", active: " << (i % 3 == 2 ? "low" : "high") << ", max_on_ms: " << o.max_on_ms << ", position_mm: ["
+      << 100 * std::cos(i) << ", " << 100 * std::sin(i) << ", 80]}\n";
   }
   y << "sequence:\n  settle_frames: " << o.settle_frames << "\n  frames_per_state: " << o.frames_per_state
     << "\n  dark_frames: " << o.dark_frames << "\n";
@@ -68,7 +67,9 @@ inline std::string TestRigYaml(const TestRigOptions& o) {
   return y.str();
 }
 
-inline rigconfig::Rig TestRig(const TestRigOptions& o = {}) { return rigconfig::ParseRig(TestRigYaml(o), "test-rig.yaml"); }
+inline rigconfig::Rig TestRig(const TestRigOptions& o = {}) {
+  return rigconfig::ParseRig(TestRigYaml(o), "test-rig.yaml");
+}
 
 // The linear image the capture of `leds` at `exposure_us` must produce from `rec`
 // (one recorded frame per state: the average of N copies is the frame itself).
@@ -102,7 +103,8 @@ inline void ExpectFramesMatchRecording(const std::filesystem::path& dir, const R
     const auto& st = set.states[f.state];
     const core::Image got = core::ReadImage(dir / f.file);
     const core::Image want = ExpectedImage(rec, st.leds, f.exposure_us);
-    EXPECT_LT(MaxDiff(got, want), 2e-5) << "frame " << f.file << " of state " << st.name << " is not the recorded frame";
+    EXPECT_LT(MaxDiff(got, want), 2e-5) << "frame " << f.file << " of state " << st.name
+                                        << " is not the recorded frame";
   }
 }
 
@@ -142,7 +144,8 @@ bool WaitFor(Pred pred, std::chrono::milliseconds timeout) {
 // A photorigd child process.
 class DaemonProcess {
  public:
-  DaemonProcess(const std::vector<std::string>& args, const std::filesystem::path& socket, const std::filesystem::path& log)
+  DaemonProcess(const std::vector<std::string>& args, const std::filesystem::path& socket,
+                const std::filesystem::path& log)
       : socket_(socket) {
     std::vector<std::string> argv = {(testing::BinDir() / "photorigd").string()};
     argv.insert(argv.end(), args.begin(), args.end());
@@ -170,17 +173,18 @@ class DaemonProcess {
   // Waits until the socket accepts connections (or the process died).
   bool WaitReady(std::chrono::milliseconds timeout = std::chrono::milliseconds(10000)) {
     return WaitFor(
-        [&] {
-          if (pid_ <= 0 || Exited()) return true;
-          const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
-          sockaddr_un a{};
-          a.sun_family = AF_UNIX;
-          std::snprintf(a.sun_path, sizeof(a.sun_path), "%s", socket_.c_str());
-          const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
-          ::close(fd);
-          return ok;
-        },
-        timeout) && !Exited();
+               [&] {
+                 if (pid_ <= 0 || Exited()) return true;
+                 const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+                 sockaddr_un a{};
+                 a.sun_family = AF_UNIX;
+                 std::snprintf(a.sun_path, sizeof(a.sun_path), "%s", socket_.c_str());
+                 const bool ok = ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+                 ::close(fd);
+                 return ok;
+               },
+               timeout) &&
+           !Exited();
   }
   bool Exited() {
     if (pid_ <= 0) return true;

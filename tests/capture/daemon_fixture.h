@@ -30,9 +30,12 @@ class DaemonTest : public ::testing::Test {
   }
 
   std::unique_ptr<test::DaemonProcess> Start(std::vector<std::string> extra = {}) {
-    std::vector<std::string> args = {"--rig", (tmp_ / "rig.yaml").string(), "--backend", "replay",
-                                     "--socket", socket().string(), "--data-root", (tmp_ / "data").string(),
-                                     "--recording", (tmp_ / "rec").string(), "--led-log", (tmp_ / "leds.log").string()};
+    std::vector<std::string> args = {"--rig",       (tmp_ / "rig.yaml").string(),
+                                     "--backend",   "replay",
+                                     "--socket",    socket().string(),
+                                     "--data-root", (tmp_ / "data").string(),
+                                     "--recording", (tmp_ / "rec").string(),
+                                     "--led-log",   (tmp_ / "leds.log").string()};
     args.insert(args.end(), extra.begin(), extra.end());
     auto d = std::make_unique<test::DaemonProcess>(args, socket(), tmp_ / "daemon.log");
     EXPECT_TRUE(d->WaitReady()) << DaemonLog();

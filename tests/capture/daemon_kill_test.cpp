@@ -1,9 +1,8 @@
 // SIGKILL at random moments (20 times) during a capture and its resumes: every frame that
 // capture.json lists stays intact and is the recorded frame of its state, none is lost, and a
 // final resume completes the set. Real photorigd processes, replay backend.
-#include <signal.h>
-
 #include <gtest/gtest.h>
+#include <signal.h>
 
 #include <random>
 

@@ -2,9 +2,8 @@
 // serving a recording written to disk): protocol robustness, captures whose every frame is
 // the recorded frame of its state, faults, signals, and SIGKILL at random moments followed
 // by resume. Sockets are Unix sockets under a temp dir; every wait is bounded.
-#include <sys/stat.h>
-
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <cerrno>
 #include <random>
@@ -18,7 +17,6 @@
 
 namespace photorig::capture {
 namespace {
-
 
 TEST_F(DaemonTest, BadRequestsGetErrorsAndTheDaemonKeepsRunning) {
   auto d = Start();
@@ -58,7 +56,10 @@ TEST_F(DaemonTest, BadRequestsGetErrorsAndTheDaemonKeepsRunning) {
   EXPECT_TRUE(m.value("ok", false));
   EXPECT_EQ(m.value("id", 0), 7);
   // A client that vanishes mid-line does not hurt.
-  { DaemonClient rude(socket()); rude.SendRaw("{\"cmd\":"); }
+  {
+    DaemonClient rude(socket());
+    rude.SendRaw("{\"cmd\":");
+  }
   DaemonClient c2(socket());
   EXPECT_TRUE(c2.Call({{"cmd", "ping"}}).value("ok", false));
   EXPECT_EQ(c2.Call({{"cmd", "status"}}).value("state", ""), "idle");
@@ -88,8 +89,10 @@ TEST_F(DaemonTest, CaptureKeepsOnlyRecordedFramesOfTheLitStateAndEndsAllOff) {
     std::vector<int> lit;
     for (const auto& e : events) {
       if (e.t_ns > t) break;
-      if (e.lit) lit.push_back(e.id);
-      else lit.erase(std::remove(lit.begin(), lit.end(), e.id), lit.end());
+      if (e.lit)
+        lit.push_back(e.id);
+      else
+        lit.erase(std::remove(lit.begin(), lit.end(), e.id), lit.end());
     }
     std::sort(lit.begin(), lit.end());
     EXPECT_EQ(lit, set.states[f.state].leds) << set.states[f.state].name;
@@ -157,8 +160,8 @@ TEST_F(DaemonTest, UnplugMidRunFailsAsDocumentedAndResumeCompletes) {
 }
 
 TEST_F(DaemonTest, DropsStallsAndCorruptFramesStillComplete) {
-  auto d = Start({"--drop-every", "3", "--corrupt-seq", "5", "--corrupt-seq", "11", "--stall-at", "9", "--stall-ms", "5000",
-                  "--frame-timeout-ms", "40"});
+  auto d = Start({"--drop-every", "3", "--corrupt-seq", "5", "--corrupt-seq", "11", "--stall-at", "9", "--stall-ms",
+                  "5000", "--frame-timeout-ms", "40"});
   DaemonClient c(socket());
   ASSERT_TRUE(c.Call({{"cmd", "start"}, {"name", "f"}}).value("ok", false));
   const json fin = WaitFinished(c);
@@ -228,7 +231,8 @@ TEST_F(DaemonTest, CliClientStartsListsAndSwitches) {
   EXPECT_EQ(testing::RunCommand(base + "leds" + sock + " off", &out), 0) << out;
   EXPECT_EQ(c.Call({{"cmd", "status"}})["leds_lit"], json::array());
   EXPECT_EQ(testing::RunCommand(base + "leds" + sock + " set 42", &out), 2) << out;
-  EXPECT_EQ(testing::RunCommand(base + "capture --socket " + (tmp_ / "none.sock").string() + " status", &out), 1) << out;
+  EXPECT_EQ(testing::RunCommand(base + "capture --socket " + (tmp_ / "none.sock").string() + " status", &out), 1)
+      << out;
   EXPECT_EQ(testing::RunCommand(base + "capture --help", &out), 0) << out;
 }
 

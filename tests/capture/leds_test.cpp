@@ -1,11 +1,12 @@
 // The LED seam: the fake records every change, off goes before on, the watchdog bounds
 // on-times, the guard and the SafeLedDriver switch everything off.
+#include "capture/leds.h"
+
 #include <gtest/gtest.h>
 
 #include <thread>
 
 #include "capture/gpio/gpiod_leds.h"
-#include "capture/leds.h"
 #include "core/error.h"
 #include "tests/capture/capture_test_util.h"
 

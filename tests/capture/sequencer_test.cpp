@@ -1,22 +1,21 @@
 // The sequencer and the capture-set writer, in process, against the replay backend (fake
 // LEDs + fake V4L2 device serving a synthesised recording) — the real V4L2 backend code.
-#include <gtest/gtest.h>
-
-#include <cerrno>
-
-#include "capture/backend.h"
-#include "capture/capture_job.h"
 #include "capture/sequencer.h"
-#include "core/capture_set.h"
-#include "core/image_io.h"
-#include "capture/thread_priority.h"
-#include "tests/capture/capture_test_util.h"
 
+#include <gtest/gtest.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <thread>
+
+#include "capture/backend.h"
+#include "capture/capture_job.h"
+#include "capture/thread_priority.h"
+#include "core/capture_set.h"
+#include "core/image_io.h"
+#include "tests/capture/capture_test_util.h"
 
 namespace photorig::capture {
 namespace {
@@ -36,8 +35,8 @@ std::vector<std::vector<int>> LightStates(const rigconfig::Rig& rig) {
 }
 
 JobRun Capture(const rigconfig::Rig& rig, Backend* backend, const std::filesystem::path& dir, bool resume = false,
-            const std::function<void(CaptureJobOptions*)>& tweak = {}, const std::atomic<bool>* abort = nullptr,
-            const std::function<void(const CaptureEvent&)>& progress = {}) {
+               const std::function<void(CaptureJobOptions*)>& tweak = {}, const std::atomic<bool>* abort = nullptr,
+               const std::function<void(const CaptureEvent&)>& progress = {}) {
   CaptureJobOptions o;
   o.dir = dir;
   o.resume = resume;
@@ -104,7 +103,8 @@ TEST(Sequencer, TooFewSettleFramesForTheLatencyShowsTheOldState) {
   int wrong = 0;
   for (const auto& f : set.frames) {
     const core::Image got = core::ReadImage(tmp / "set" / f.file);
-    if (test::MaxDiff(got, test::ExpectedImage(*backend.recording(), set.states[f.state].leds, f.exposure_us)) > 1e-3) ++wrong;
+    if (test::MaxDiff(got, test::ExpectedImage(*backend.recording(), set.states[f.state].leds, f.exposure_us)) > 1e-3)
+      ++wrong;
   }
   EXPECT_GE(wrong, 4);
 }
@@ -157,7 +157,7 @@ TEST(Sequencer, AveragesFramesAndMergesBracketsToHdr) {
 
 TEST(Sequencer, MergeHdrUsesUnsaturatedBrackets) {
   core::Image short_e(1, 2, 1), long_e(1, 2, 1);
-  short_e.at(0, 0) = 0.1f;   // long one saturates here
+  short_e.at(0, 0) = 0.1f;  // long one saturates here
   long_e.at(0, 0) = 1.0f;
   short_e.at(0, 1) = 0.02f;  // both valid: 0.02 @1 and 0.08 @4 agree
   long_e.at(0, 1) = 0.08f;
@@ -236,7 +236,8 @@ TEST(Sequencer, FullDiskFailsKeepsFramesAndResumeCompletes) {
   testing::TempDir tmp;
   const auto rig = TestRig();
   Backend backend(rig, {});
-  const JobRun r = Capture(rig, &backend, tmp / "set", false, [](CaptureJobOptions* o) { o->writer.fail_after_frames = 2; });
+  const JobRun r =
+      Capture(rig, &backend, tmp / "set", false, [](CaptureJobOptions* o) { o->writer.fail_after_frames = 2; });
   EXPECT_EQ(r.summary.result, "failed");
   EXPECT_NE(r.summary.error.find("No space"), std::string::npos) << r.summary.error;
   EXPECT_TRUE(backend.fake_leds()->Lit().empty());
@@ -297,7 +298,8 @@ TEST(Sequencer, GreyAndY16AndTiff) {
     BackendOptions bo;
     bo.replay.synth.fourcc = *ParseFourcc(pf);
     Backend backend(rig, bo);
-    const JobRun r = Capture(rig, &backend, tmp / "set", false, [](CaptureJobOptions* o) { o->writer.image_format = "tiff"; });
+    const JobRun r =
+        Capture(rig, &backend, tmp / "set", false, [](CaptureJobOptions* o) { o->writer.image_format = "tiff"; });
     ASSERT_EQ(r.summary.result, "complete") << pf << ": " << r.summary.BriefReport();
     const core::CaptureSet set = core::ReadCaptureSet(tmp / "set");
     EXPECT_EQ(set.frames[1].file, "frames/led00.tif");
@@ -305,12 +307,13 @@ TEST(Sequencer, GreyAndY16AndTiff) {
       const core::Image got = core::ReadImage(tmp / "set" / f.file);
       EXPECT_EQ(got.channels(), 1);
       const bool srgb = std::string(pf) == "GREY";
-      EXPECT_LT(test::MaxDiff(got, test::ExpectedImage(*backend.recording(), set.states[f.state].leds, f.exposure_us, srgb)), 2e-5)
+      EXPECT_LT(
+          test::MaxDiff(got, test::ExpectedImage(*backend.recording(), set.states[f.state].leds, f.exposure_us, srgb)),
+          2e-5)
           << pf << " " << f.file;
     }
   }
 }
-
 
 // The sink runs on the conversion stage, not on the capture thread: a slow sink (a busy
 // disk) delays nothing the camera does, every state still arrives, in plan order, with the
@@ -330,11 +333,14 @@ TEST(Sequencer, SlowSinkGetsEveryStateInOrderOffTheCaptureThread) {
   bool on_caller_thread = false;
   SequencerOptions o = SequencerOptionsFromRig(rig);
   o.queue_frames = 2;  // the capture thread blocks on the stage now and then: still correct
-  const SequenceSummary s = RunSequence(states, todo, o, backend.leds(), camera.get(), [&](StateResult&& r) {
-    on_caller_thread |= std::this_thread::get_id() == caller;
-    std::this_thread::sleep_for(std::chrono::milliseconds(30));
-    got.push_back(std::move(r));
-  }, {}, nullptr);
+  const SequenceSummary s = RunSequence(
+      states, todo, o, backend.leds(), camera.get(),
+      [&](StateResult&& r) {
+        on_caller_thread |= std::this_thread::get_id() == caller;
+        std::this_thread::sleep_for(std::chrono::milliseconds(30));
+        got.push_back(std::move(r));
+      },
+      {}, nullptr);
   ASSERT_TRUE(s.ok()) << s.BriefReport();
   EXPECT_FALSE(on_caller_thread);
   EXPECT_EQ(s.states_done, static_cast<int>(states.size()));
@@ -344,7 +350,8 @@ TEST(Sequencer, SlowSinkGetsEveryStateInOrderOffTheCaptureThread) {
     EXPECT_EQ(got[i].state, static_cast<int>(i));
     EXPECT_EQ(got[i].frame.frames_averaged, 2);
     EXPECT_EQ(got[i].frame.sequence.size(), 2u);
-    EXPECT_LT(test::MaxDiff(got[i].image, test::ExpectedImage(*backend.recording(), states[i].leds, got[i].frame.exposure_us)),
+    EXPECT_LT(test::MaxDiff(got[i].image,
+                            test::ExpectedImage(*backend.recording(), states[i].leds, got[i].frame.exposure_us)),
               1e-5)
         << states[i].name;
   }
@@ -359,11 +366,12 @@ TEST(Sequencer, SinkErrorEndsTheRunWithTheLedsOff) {
   std::vector<int> todo;
   for (int i = 0; i < static_cast<int>(states.size()); ++i) todo.push_back(i);
   int delivered = 0;
-  const SequenceSummary s = RunSequence(states, todo, SequencerOptionsFromRig(rig), backend.leds(), camera.get(),
-                                        [&](StateResult&&) {
-                                          if (++delivered == 2) throw std::runtime_error("sink refused state 2");
-                                        },
-                                        {}, nullptr);
+  const SequenceSummary s = RunSequence(
+      states, todo, SequencerOptionsFromRig(rig), backend.leds(), camera.get(),
+      [&](StateResult&&) {
+        if (++delivered == 2) throw std::runtime_error("sink refused state 2");
+      },
+      {}, nullptr);
   EXPECT_FALSE(s.ok());
   EXPECT_NE(s.error.find("sink refused"), std::string::npos) << s.error;
   EXPECT_EQ(s.states_done, 1);

@@ -36,10 +36,11 @@ TEST(SimReplay, DaemonCapturesTheRecordedFramesOfEachState) {
   EXPECT_EQ(rec.format.width, 64);
   EXPECT_FALSE(rec.gpio_events.empty());
 
-  test::DaemonProcess d({"--rig", (tmp / "rig.yaml").string(), "--backend", "replay", "--socket", (tmp / "d.sock").string(),
-                         "--data-root", (tmp / "data").string(), "--recording", (tmp / "sim" / "recording").string(),
-                         "--led-log", (tmp / "leds.log").string(), "--latency-frames", "1"},
-                        tmp / "d.sock", tmp / "daemon.log");
+  test::DaemonProcess d(
+      {"--rig", (tmp / "rig.yaml").string(), "--backend", "replay", "--socket", (tmp / "d.sock").string(),
+       "--data-root", (tmp / "data").string(), "--recording", (tmp / "sim" / "recording").string(), "--led-log",
+       (tmp / "leds.log").string(), "--latency-frames", "1"},
+      tmp / "d.sock", tmp / "daemon.log");
   ASSERT_TRUE(d.WaitReady());
   {
     DaemonClient c(tmp / "d.sock");
@@ -73,7 +74,8 @@ TEST(SimReplay, DaemonCapturesTheRecordedFramesOfEachState) {
     // The simulator's own capture of the same LEDs (same noise model, another frame).
     for (std::size_t k = 0; k < sim_set.states.size(); ++k) {
       if (sim_set.states[k].leds != st.leds || sim_set.FrameOfState(static_cast<int>(k)) < 0) continue;
-      const core::Image theirs = core::ReadImage(tmp / "sim" / "capture" / sim_set.frames[sim_set.FrameOfState(static_cast<int>(k))].file);
+      const core::Image theirs =
+          core::ReadImage(tmp / "sim" / "capture" / sim_set.frames[sim_set.FrameOfState(static_cast<int>(k))].file);
       ASSERT_EQ(theirs.size(), got.size());
       double mean_abs = 0;
       for (std::size_t i = 0; i < got.size(); ++i) mean_abs += std::abs(got.data()[i] - theirs.data()[i]);

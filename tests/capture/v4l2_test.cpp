@@ -1,13 +1,12 @@
 // The fake V4L2 device follows the kernel's rules, and the real V4L2 backend runs on it:
 // formats, controls, buffers, streaming, EINTR/EAGAIN/ENODEV, drops, stalls, conversions.
+#include <gtest/gtest.h>
 #include <linux/videodev2.h>
 #include <sys/mman.h>
 
-#include <gtest/gtest.h>
+#include <cerrno>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
-
-#include <cerrno>
 #include <random>
 
 #include "capture/convert.h"
@@ -318,7 +317,8 @@ TEST(Convert, AccumulateMatchesConvert) {
     AccumulateLinear(f, {}, &sum, &scratch);
     AccumulateLinear(f, {}, &sum, &scratch);
     ASSERT_EQ(sum.size(), one.size()) << FourccText(fourcc);
-    for (std::size_t i = 0; i < one.size(); ++i) ASSERT_NEAR(sum.data()[i], 2 * one.data()[i], 1e-6) << FourccText(fourcc);
+    for (std::size_t i = 0; i < one.size(); ++i)
+      ASSERT_NEAR(sum.data()[i], 2 * one.data()[i], 1e-6) << FourccText(fourcc);
   }
 }
 

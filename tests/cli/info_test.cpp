@@ -1,5 +1,6 @@
 // `photorig info` as a user runs it: the binary, its exit codes and its JSON.
 #include <gtest/gtest.h>
+
 #include <nlohmann/json.hpp>
 
 #include "core/image_io.h"

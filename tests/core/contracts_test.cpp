@@ -129,7 +129,8 @@ TEST(Calibration, RoundTripAndGeometry) {
   g.cam_from_sample.translation() = Eigen::Vector3d(0, 0, 300);
   c.camera = g;
   c.light_model = LightModel::kPoint;
-  c.leds.push_back({5, Eigen::Vector3d(0, 0.6, 0.8), Eigen::Vector3d(0, 150, 200), 0.5, Eigen::Vector3f(1, 1, 1), 0.9, "spheres"});
+  c.leds.push_back(
+      {5, Eigen::Vector3d(0, 0.6, 0.8), Eigen::Vector3d(0, 150, 200), 0.5, Eigen::Vector3f(1, 1, 1), 0.9, "spheres"});
   WriteCalibration(dir / "calibration.json", c);
   const Calibration back = ReadCalibration(dir / "calibration.json");
   ASSERT_TRUE(back.camera.has_value());

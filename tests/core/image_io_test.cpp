@@ -1,9 +1,10 @@
+#include "core/image_io.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "core/error.h"
-#include "core/image_io.h"
 #include "core/oiio_module.h"
 #include "tests/testing/testing.h"
 
@@ -21,9 +22,9 @@ Image Ramp(int w, int h, int c) {
 TEST(Srgb, KnownPoints) {
   EXPECT_FLOAT_EQ(SrgbToLinear(0.0f), 0.0f);
   EXPECT_NEAR(SrgbToLinear(1.0f), 1.0f, 1e-6);
-  EXPECT_NEAR(SrgbToLinear(0.5f), 0.21404f, 1e-4);   // IEC 61966-2-1
+  EXPECT_NEAR(SrgbToLinear(0.5f), 0.21404f, 1e-4);        // IEC 61966-2-1
   EXPECT_NEAR(SrgbToLinear(0.04045f), 0.0031308f, 1e-6);  // the segment break
-  EXPECT_NEAR(LinearToSrgb(0.18f), 0.46135f, 1e-4);  // middle grey
+  EXPECT_NEAR(LinearToSrgb(0.18f), 0.46135f, 1e-4);       // middle grey
   for (float v = 0; v <= 1.0f; v += 0.01f) EXPECT_NEAR(LinearToSrgb(SrgbToLinear(v)), v, 1e-5) << v;
   const uint16_t* table = SrgbToLinearU16Table();
   EXPECT_EQ(table[0], 0);
@@ -46,7 +47,7 @@ TEST(ImageIo, Png16RoundTripIsExact) {
 
 TEST(ImageIo, Png8RoundTripDecodesSrgb) {
   testing::TempDir dir;
-  const Image im = Ramp(32, 8, 3);  // linear values
+  const Image im = Ramp(32, 8, 3);                    // linear values
   WriteImage(dir / "a.png", im.view(), {.bits = 8});  // encoded sRGB
   ImageInfo info;
   const Image back = ReadImage(dir / "a.png", {}, &info);
@@ -146,7 +147,6 @@ TEST(ImageIo, WriteIsAtomicAndLeavesNoTemporaries) {
   EXPECT_EQ(files, 1);
 }
 
-
 // ReadImageRowsInto decodes only the rows asked for (the others are not written), with the
 // values ReadImageInto gives; the libpng path (8-bit sRGB, 16-bit linear, grey → RGB) agrees
 // with OIIO's float decode.
@@ -177,7 +177,6 @@ TEST(ImageIo, RowRangeReadsOnlyThoseRowsWithTheFullReadsValues) {
   }
 }
 
-
 // 8/16-bit grey and RGB PNGs are written and read by libpng directly, everything else by
 // OpenImageIO (loaded on first use): both must give the same numbers. A TIFF (OIIO both
 // ways) of the same image is the reference: the integer codes written (rounding of every
@@ -200,7 +199,8 @@ TEST(ImageIo, DirectPngPathsMatchOpenImageIO) {
         const WriteOptions wo{.bits = bits, .encode = encode, .metadata = {{"photorig:note", stem}}};
         WriteImage(dir / (stem + ".png"), im.view(), wo);
         WriteImage(dir / (stem + ".tif"), im.view(), wo);
-        for (const auto decode : {ReadOptions::Decode::kAuto, ReadOptions::Decode::kLinear, ReadOptions::Decode::kSrgb}) {
+        for (const auto decode :
+             {ReadOptions::Decode::kAuto, ReadOptions::Decode::kLinear, ReadOptions::Decode::kSrgb}) {
           ReadOptions ro;
           ro.decode = decode;
           const ImageInfo png_info = ReadImageInfo(dir / (stem + ".png"), ro);
@@ -244,7 +244,6 @@ TEST(ImageIo, DirectPngPathsMatchOpenImageIO) {
     }
   }
 }
-
 
 // JPEG info comes from libjpeg's header read (without loading OpenImageIO): it must say what
 // OIIO says of the same file.

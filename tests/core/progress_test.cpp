@@ -1,8 +1,8 @@
+#include "core/progress.h"
+
 #include <gtest/gtest.h>
 
 #include <thread>
-
-#include "core/progress.h"
 
 namespace photorig::core {
 namespace {
@@ -28,7 +28,10 @@ TEST(Progress, ThreadSafeCount) {
   o.quiet = true;
   Progress p("x", 4000, o);
   std::vector<std::thread> t;
-  for (int i = 0; i < 4; ++i) t.emplace_back([&] { for (int k = 0; k < 1000; ++k) p.Advance(); });
+  for (int i = 0; i < 4; ++i)
+    t.emplace_back([&] {
+      for (int k = 0; k < 1000; ++k) p.Advance();
+    });
   for (auto& th : t) th.join();
   EXPECT_EQ(p.done(), 4000);
 }

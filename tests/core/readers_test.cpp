@@ -31,8 +31,9 @@ class LpTest : public ::testing::Test {
 };
 
 TEST_F(LpTest, ReadsCrlfCommentsBlanksSpacesAndRelativePaths) {
-  testing::WriteText(dir_ / "set.lp",
-                     "# a comment\r\n3\r\n\r\nimg a.png 0 0 2\r\n  sub/b.png\t0.5 0.5 0.7071 \r\n# x\r\nc.png -1 0 1e-0\r\n");
+  testing::WriteText(
+      dir_ / "set.lp",
+      "# a comment\r\n3\r\n\r\nimg a.png 0 0 2\r\n  sub/b.png\t0.5 0.5 0.7071 \r\n# x\r\nc.png -1 0 1e-0\r\n");
   const Dataset d = OpenDataset(dir_.path());
   EXPECT_EQ(d.format, DatasetFormat::kLp);
   ASSERT_EQ(d.size(), 3);

@@ -1,13 +1,13 @@
 // End to end: `photorig demo` (simulate → photorigd replay → capture over the socket →
 // calibrate → fit → render) and a check of what it recovered against the simulator's truth.
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 
 #include "core/calibration_file.h"
 #include "core/capture_set.h"
@@ -24,11 +24,11 @@ namespace fs = std::filesystem;
 // per-module figures; these catch a pipeline whose pieces no longer fit together).
 // Intrinsics from the simulator's 10 hand-held board views (`--intrinsics-from`): the
 // calibration test measures fx within 0.03 % and cx, cy within 0.8 px on the same rig.
-constexpr double kFocalRelTolerance = 0.002;       // 0.2% of fx (the figure)
-constexpr double kPrincipalPointTolerancePx = 1.5; // cx, cy
+constexpr double kFocalRelTolerance = 0.002;        // 0.2% of fx (the figure)
+constexpr double kPrincipalPointTolerancePx = 1.5;  // cx, cy
 constexpr double kMedianLightAngleToleranceDeg = 1.0;
-constexpr double kHeldOutRelMseTolerance = 0.10;   // held-out relative MSE of the chosen model
-constexpr double kMaxSeconds = 120;                // the demo's budget on the 2-core machine
+constexpr double kHeldOutRelMseTolerance = 0.10;  // held-out relative MSE of the chosen model
+constexpr double kMaxSeconds = 120;               // the demo's budget on the 2-core machine
 
 nlohmann::json ReadJson(const fs::path& p) {
   std::ifstream in(p);
@@ -45,7 +45,8 @@ TEST(EndToEnd, DemoRecoversTheSimulatedTruth) {
   const fs::path out = dir / "demo";
   std::string log;
   const auto t0 = std::chrono::steady_clock::now();
-  const int rc = testing::RunCommand((testing::BinDir() / "photorig").string() + " demo --no-view -o " + out.string(), &log);
+  const int rc =
+      testing::RunCommand((testing::BinDir() / "photorig").string() + " demo --no-view -o " + out.string(), &log);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(rc, 0) << log;
   std::printf("demo took %.1f s\n", seconds);
@@ -94,7 +95,8 @@ TEST(EndToEnd, DemoRecoversTheSimulatedTruth) {
     double cal_sum = 0, truth_sum = 0;
     std::map<int, Eigen::Vector3d> truth_intensity;
     for (const auto& t : truth["leds"]) {
-      const Eigen::Vector3d v(t["intensity"][0].get<double>(), t["intensity"][1].get<double>(), t["intensity"][2].get<double>());
+      const Eigen::Vector3d v(t["intensity"][0].get<double>(), t["intensity"][1].get<double>(),
+                              t["intensity"][2].get<double>());
       truth_intensity[t["id"].get<int>()] = v;
       truth_sum += v.sum();
     }

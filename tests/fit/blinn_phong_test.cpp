@@ -1,12 +1,13 @@
 // The Blinn-Phong header (core/blinn_phong.h): physics, guards and derivatives; the Ceres
 // lobe functor against numeric differentiation (GradientChecker).
+#include "core/blinn_phong.h"
+
 #include <ceres/ceres.h>
 #include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "core/blinn_phong.h"
 #include "fit/lobe_fit.h"
 
 namespace photorig::core {
@@ -50,8 +51,8 @@ TEST(BlinnPhongTest, ClampedPowHasNoZeroTimesLogZero) {
   const Jet c2(0.5, 0), e2(3.0, 1);
   const Jet r2 = ClampedPow(c2, e2);
   EXPECT_NEAR(r2.a, 0.125, kTight);
-  EXPECT_NEAR(r2.v[0], 3.0 * 0.25, kTight);               // d/dc c^n = n c^(n-1)
-  EXPECT_NEAR(r2.v[1], 0.125 * std::log(0.5), kTight);     // d/dn c^n = c^n log c
+  EXPECT_NEAR(r2.v[0], 3.0 * 0.25, kTight);             // d/dc c^n = n c^(n-1)
+  EXPECT_NEAR(r2.v[1], 0.125 * std::log(0.5), kTight);  // d/dn c^n = c^n log c
 }
 
 TEST(BlinnPhongTest, DegenerateHalfVectorIsZero) {
@@ -79,8 +80,7 @@ TEST(BlinnPhongTest, ExponentReparametrisationStaysInRangeAndInverts) {
     EXPECT_GE(n, kMinExponent) << "u = " << u;
     EXPECT_LE(n, kMaxExponent * (1 + 1e-12)) << "u = " << u;
   }
-  for (double n : {1.5, 10.0, 100.0, 5000.0})
-    EXPECT_NEAR(ExponentFromParameter(ParameterFromExponent(n)), n, 1e-6 * n);
+  for (double n : {1.5, 10.0, 100.0, 5000.0}) EXPECT_NEAR(ExponentFromParameter(ParameterFromExponent(n)), n, 1e-6 * n);
   EXPECT_EQ(ClampExponent(0.1), kMinExponent);
   EXPECT_EQ(ClampExponent(1e9), kMaxExponent);
   EXPECT_EQ(ClampExponent(std::nan("")), kMinExponent);
@@ -112,7 +112,8 @@ TEST(LobeCostTest, GradientCheckerAgreesWithNumericDerivatives) {
       cost.reset(new ceres::AutoDiffCostFunction<fit::LobeCost<3>, 3, 3, 3, 3>(f));
     }
     ceres::NumericDiffOptions numeric;
-    ceres::GradientChecker checker(cost.get(), static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
+    ceres::GradientChecker checker(cost.get(), static_cast<const std::vector<const ceres::Manifold*>*>(nullptr),
+                                   numeric);
     ceres::GradientChecker::ProbeResults results;
     EXPECT_TRUE(checker.Probe(params.data(), 1e-7, &results)) << results.error_log;
     EXPECT_LT(results.maximum_relative_error, 1e-7);
@@ -144,7 +145,8 @@ void ExpectBatchMatchesLobeCost(const double* u) {
         EXPECT_NEAR(jks[(3 * i + row) * 3 + j], b[row * 3 + j], kTight) << "sample " << i;
       }
       for (int j = 0; j < kN; ++j)
-        EXPECT_NEAR(ju[(3 * i + row) * kN + j], c[row * kN + j], 1e-9 * (1 + std::abs(c[row * kN + j]))) << "sample " << i;
+        EXPECT_NEAR(ju[(3 * i + row) * kN + j], c[row * kN + j], 1e-9 * (1 + std::abs(c[row * kN + j])))
+            << "sample " << i;
     }
   }
 }

@@ -2,10 +2,11 @@
 // several Blinn-Phong lobes with a per-pixel label. Physics of the Ward formula, derivatives of
 // its Ceres functor against numeric ones (GradientChecker), recovery of a known lobe, of a known
 // number of materials, and the save → load → render round trip.
-#include <gtest/gtest.h>
+#include "fit/extended_models.h"
 
 #include <ceres/ceres.h>
 #include <ceres/gradient_checker.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
@@ -13,7 +14,6 @@
 #include "core/capture_set.h"
 #include "core/image_io.h"
 #include "core/ward.h"
-#include "fit/extended_models.h"
 #include "fit/fit.h"
 #include "tests/fit/synthetic.h"
 #include "tests/testing/testing.h"
@@ -56,7 +56,8 @@ testing::Synthetic MakeTwoMaterials() {
     const bool left = x < w / 2;
     const double kd[3] = {left ? 0.45 : 0.10, left ? 0.15 : 0.20, left ? 0.10 : 0.40};
     Eigen::Vector3d rgb;
-    for (int c = 0; c < 3; ++c) rgb[c] = core::BlinnPhong<double>(n, l, v, kd[c], left ? 0.6 : 0.15, left ? 120.0 : 6.0);
+    for (int c = 0; c < 3; ++c)
+      rgb[c] = core::BlinnPhong<double>(n, l, v, kd[c], left ? 0.6 : 0.15, left ? 120.0 : 6.0);
     return rgb;
   };
   return MakeSynthetic(so);
@@ -91,7 +92,7 @@ TEST(WardTest, IsotropicLimitIsCloseToBlinnPhong) {
     const double t = 2 * deg * kPi / 180;  // light angle for a half-vector angle `deg`
     const double l[3] = {std::sin(t), 0, std::cos(t)};
     const double ward = core::Ward<double>(nrm, l, v, 0.0, 1.0, alpha, alpha, 0.3);
-    const double phong = core::BlinnPhong<double>(nrm, l, v, 0.0, 1.0, n) ;
+    const double phong = core::BlinnPhong<double>(nrm, l, v, 0.0, 1.0, n);
     EXPECT_NEAR(ward / std::sqrt(l[2]), phong, 0.05) << deg;
   }
 }
@@ -166,7 +167,8 @@ TEST(WardTest, PrecomputedCostMatchesTheFormula) {
   auto unit = [&](float* p, float min_z) {
     do {
       p[0] = u(rng), p[1] = u(rng), p[2] = u(rng);
-    } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
+    } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 ||
+             p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
     const float r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
     for (int a = 0; a < 3; ++a) p[a] /= r;
   };

@@ -9,8 +9,8 @@
 
 #include "core/image_io.h"
 #include "fit/fit.h"
-#include "tests/testing/testing.h"
 #include "tests/fit/synthetic.h"
+#include "tests/testing/testing.h"
 
 namespace photorig::fit {
 namespace {
@@ -67,7 +67,7 @@ std::vector<Case> Cases() {
     c.options.kd[0] = c.options.kd[1] = c.options.kd[2] = 1.4;  // clips to 1 under high lights
     c.options.directions = SpiralLights(16, 2, 85);
     c.options.shade = [](int x, int, int k, const Eigen::Vector3d& l) {
-      if (x < 4) return Eigen::Vector3d(0, 0, 0);                  // black columns
+      if (x < 4) return Eigen::Vector3d(0, 0, 0);                              // black columns
       const double f = 1.4 * std::max(0.0, l.z()) + (k % 5 == 0 ? 2.0 : 0.0);  // some saturate
       return Eigen::Vector3d(f, f * 0.9, f * 0.8);
     };
@@ -195,7 +195,8 @@ TEST(ExtremesReportTest, PooledLobeMustPayForItsParameters) {
     core::Image normals(o.width, o.height, 3);
     for (int y = 0; y < o.height; ++y)
       for (int x = 0; x < o.width; ++x)
-        for (int c = 0; c < 3; ++c) normals.at(x, y, c) = static_cast<float>(syn.normals[std::size_t(y) * o.width + x][c]);
+        for (int c = 0; c < 3; ++c)
+          normals.at(x, y, c) = static_cast<float>(syn.normals[std::size_t(y) * o.width + x][c]);
     const photorig::testing::TempDir dir;
     const auto file = dir.path() / "normals.exr";
     core::WriteOptions wo;

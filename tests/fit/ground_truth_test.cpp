@@ -14,11 +14,11 @@ namespace {
 using testing::MakeSynthetic;
 using testing::SyntheticOptions;
 
-constexpr double kLobeRelTol = 0.05;        // kd, ks within 5 % (noise 0.002)
-constexpr double kExponentRelTol = 0.10;    // n within 10 %
-constexpr double kSRmsTol = 0.01;           // s maps: RMS error (radiance units)
-constexpr double kNormalMeanDegTol = 2.0;   // PS normals, mean angular error
-constexpr double kHeldOutRelMseTol = 0.002; // exact-model data: held-out rel MSE < 0.2 %
+constexpr double kLobeRelTol = 0.05;         // kd, ks within 5 % (noise 0.002)
+constexpr double kExponentRelTol = 0.10;     // n within 10 %
+constexpr double kSRmsTol = 0.01;            // s maps: RMS error (radiance units)
+constexpr double kNormalMeanDegTol = 2.0;    // PS normals, mean angular error
+constexpr double kHeldOutRelMseTol = 0.002;  // exact-model data: held-out rel MSE < 0.2 %
 
 FitOptions Options(ModelKind model, NormalsOptions::Mode normals) {
   FitOptions o;
@@ -35,7 +35,8 @@ TEST(GroundTruthTest, PaperModelRecoversLobeAndResidualOnAFlatSample) {
   so.s_amplitude = 0.04;
   so.noise = 0.002;
   const auto syn = MakeSynthetic(so);
-  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat));
+  const FitResult r =
+      FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat));
   const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
   ASSERT_TRUE(lobe.lobe) << r.summary.report["lobe"].dump();
   for (int c = 0; c < 3; ++c) {
@@ -57,7 +58,8 @@ TEST(GroundTruthTest, PaperModelRecoversLobeAndResidualOnAFlatSample) {
   EXPECT_LT(std::sqrt(se / count), kSRmsTol);
   EXPECT_LT(r.summary.held_out.RelMse(), kHeldOutRelMseTol);
   // The paper model beats the lobe alone on data with a residual.
-  const FitResult phong = FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhong, NormalsOptions::Mode::kFlat));
+  const FitResult phong =
+      FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhong, NormalsOptions::Mode::kFlat));
   EXPECT_LT(r.summary.held_out.RelMse(), phong.summary.held_out.RelMse());
 }
 
@@ -69,14 +71,16 @@ TEST(GroundTruthTest, PhotometricStereoRecoversSphereNormalsAndAutoPicksThem) {
   so.n = 60;
   so.noise = 0.002;
   const auto syn = MakeSynthetic(so);
-  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto));
+  const FitResult r =
+      FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto));
   EXPECT_EQ(r.summary.report["normals"]["used"], "ps") << r.summary.report["normals"].dump();
   double sum = 0;
   int64_t count = 0;
   for (int64_t p = 0; p < r.inputs.pixels(); ++p) {
     if (!syn.mask[p]) continue;
     const float* n = r.inputs.NormalAt(p);
-    const double dot = std::clamp(n[0] * syn.normals[p].x() + n[1] * syn.normals[p].y() + n[2] * syn.normals[p].z(), -1.0, 1.0);
+    const double dot =
+        std::clamp(n[0] * syn.normals[p].x() + n[1] * syn.normals[p].y() + n[2] * syn.normals[p].z(), -1.0, 1.0);
     sum += std::acos(dot) * 180 / M_PI;
     ++count;
   }
@@ -88,7 +92,8 @@ TEST(GroundTruthTest, AutoKeepsFlatNormalsOnAFlatSample) {
   SyntheticOptions so;
   so.noise = 0.004;
   const auto syn = MakeSynthetic(so);
-  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto));
+  const FitResult r =
+      FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto));
   EXPECT_EQ(r.summary.report["normals"]["used"], "flat") << r.summary.report["normals"].dump();
   EXPECT_FALSE(r.summary.report["normals"]["reason"].get<std::string>().empty());
 }
@@ -155,8 +160,9 @@ TEST(GroundTruthTest, LinearBaselinesRecoverTheirOwnModels) {
           // The constant term (PTM: last, HSH: first) keeps the data positive (no clipping).
           const int constant = (kind == ModelKind::kPtm || kind == ModelKind::kPtmLrgb) ? m - 1 : 0;
           const double scale = kind == ModelKind::kPtm || kind == ModelKind::kPtmLrgb ? 1.0 : 0.4;
-          const double a = kind == ModelKind::kPtmLrgb ? (j == constant ? 0.3 : 0.05 * std::sin(j + 1.0))
-                                                       : 0.04 * std::sin(j + 3 * c + 0.1 * x + 0.07 * y) + (j == constant ? 0.3 / scale : 0.0);
+          const double a = kind == ModelKind::kPtmLrgb
+                               ? (j == constant ? 0.3 : 0.05 * std::sin(j + 1.0))
+                               : 0.04 * std::sin(j + 3 * c + 0.1 * x + 0.07 * y) + (j == constant ? 0.3 / scale : 0.0);
           rgb[c] += tint * a * b[j];
         }
       }
@@ -182,47 +188,47 @@ TEST(GroundTruthTest, SixteenBitAndFloatStacksAgree) {
   EXPECT_NEAR(ra.summary.held_out.RelMse(), rb.summary.held_out.RelMse(), 1e-4);
 }
 
-
 // The paper's residual stage has a vectorised kernel for directional lights and an
 // orthographic view; a per-pixel view of (0,0,1) everywhere takes the general kernel on the
 // same numbers. Both must give the same s maps and conditioning (same sums, same order).
 // A flat sample takes the kernel's per-light shortcut (N·L, N·H and the lobe once per light).
 TEST(GroundTruthTest, ResidualFastKernelMatchesTheGeneralOne) {
   for (const bool sphere : {true, false})
-  for (const bool u16 : {true, false}) {
-    SyntheticOptions so;
-    so.sphere = sphere;  // sphere: varied normals, attached shadows, a disc mask (runs of every length)
-    so.width = 301;      // a run longer than the kernel's 256-pixel tile
-    so.height = 37;
-    so.s_amplitude = 0.03;
-    so.noise = 0.002;
-    so.u16 = u16;
-    const auto syn = MakeSynthetic(so);
-    FitOptions o = Options(ModelKind::kPhongSrf, sphere ? NormalsOptions::Mode::kPs : NormalsOptions::Mode::kFlat);
-    const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
-    ASSERT_TRUE(r.summary.report.contains("lobe"));
-    const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
-    FitInputs general = r.inputs;
-    general.per_pixel_view = true;
-    general.views.assign(3 * general.pixels(), 0.0f);
-    for (int64_t p = 0; p < general.pixels(); ++p) general.views[3 * p + 2] = 1.0f;
-    LinearFitOptions lo;
-    lo.threads = 2;
-    core::Material fast = NewMaterial(ModelKind::kPhongSrf, r.inputs);
-    core::Material slow = NewMaterial(ModelKind::kPhongSrf, general);
-    const LinearFitSummary sf = FitLinear(r.inputs, r.fit_lights, &lobe, lo, &fast);
-    const LinearFitSummary ss = FitLinear(general, r.fit_lights, &lobe, lo, &slow);
-    EXPECT_EQ(sf.weighted_samples, ss.weighted_samples);
-    EXPECT_EQ(sf.no_data_pixels, ss.no_data_pixels);
-    EXPECT_GT(sf.weighted_samples, 0);
-    for (const char* name : {"s.R.x", "s.G.y", "s.B.z", "cond"}) {
-      const int c = fast.RequireChannel(name);
-      double worst = 0;
-      for (int y = 0; y < fast.height(); ++y)
-        for (int x = 0; x < fast.width(); ++x) worst = std::max(worst, double(std::fabs(fast.at(x, y, c) - slow.at(x, y, c))));
-      EXPECT_LT(worst, 1e-5) << name << (u16 ? " (16-bit)" : " (float)") << (sphere ? " sphere" : " flat");
+    for (const bool u16 : {true, false}) {
+      SyntheticOptions so;
+      so.sphere = sphere;  // sphere: varied normals, attached shadows, a disc mask (runs of every length)
+      so.width = 301;      // a run longer than the kernel's 256-pixel tile
+      so.height = 37;
+      so.s_amplitude = 0.03;
+      so.noise = 0.002;
+      so.u16 = u16;
+      const auto syn = MakeSynthetic(so);
+      FitOptions o = Options(ModelKind::kPhongSrf, sphere ? NormalsOptions::Mode::kPs : NormalsOptions::Mode::kFlat);
+      const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+      ASSERT_TRUE(r.summary.report.contains("lobe"));
+      const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
+      FitInputs general = r.inputs;
+      general.per_pixel_view = true;
+      general.views.assign(3 * general.pixels(), 0.0f);
+      for (int64_t p = 0; p < general.pixels(); ++p) general.views[3 * p + 2] = 1.0f;
+      LinearFitOptions lo;
+      lo.threads = 2;
+      core::Material fast = NewMaterial(ModelKind::kPhongSrf, r.inputs);
+      core::Material slow = NewMaterial(ModelKind::kPhongSrf, general);
+      const LinearFitSummary sf = FitLinear(r.inputs, r.fit_lights, &lobe, lo, &fast);
+      const LinearFitSummary ss = FitLinear(general, r.fit_lights, &lobe, lo, &slow);
+      EXPECT_EQ(sf.weighted_samples, ss.weighted_samples);
+      EXPECT_EQ(sf.no_data_pixels, ss.no_data_pixels);
+      EXPECT_GT(sf.weighted_samples, 0);
+      for (const char* name : {"s.R.x", "s.G.y", "s.B.z", "cond"}) {
+        const int c = fast.RequireChannel(name);
+        double worst = 0;
+        for (int y = 0; y < fast.height(); ++y)
+          for (int x = 0; x < fast.width(); ++x)
+            worst = std::max(worst, double(std::fabs(fast.at(x, y, c) - slow.at(x, y, c))));
+        EXPECT_LT(worst, 1e-5) << name << (u16 ? " (16-bit)" : " (float)") << (sphere ? " sphere" : " flat");
+      }
     }
-  }
 }
 
 }  // namespace

@@ -71,7 +71,8 @@ TEST(RealDataTest, DiligentBallHeldOutErrorsBeatTheReference) {
   const Loaded l = Load(ball);
   const FitResult paper = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPhongSrf, 8));
   const FitResult ptm = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPtm, 8));
-  std::cout << "diligent_ball holdout 8: " << paper.summary.BriefReport() << "\n  " << ptm.summary.BriefReport() << "\n";
+  std::cout << "diligent_ball holdout 8: " << paper.summary.BriefReport() << "\n  " << ptm.summary.BriefReport()
+            << "\n";
   EXPECT_LT(paper.summary.held_out.RelMse(), kBallPaperTol);
   EXPECT_LT(ptm.summary.held_out.RelMse(), kBallPtmTol);
   EXPECT_LT(paper.summary.held_out.RelMse(), ptm.summary.held_out.RelMse());
@@ -119,9 +120,8 @@ TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
   const core::Material m = core::ReadMaterial(mat);
   EXPECT_EQ(m.model, "phong+srf");
   EXPECT_GE(m.FindChannel("s.G.y"), 0);
-  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " render " + mat.string() + " --light 0.3,0.2,0.9 -o " +
-                                                (tmp / "r.png").string(),
-                                            &out),
+  ASSERT_EQ(::photorig::testing::RunCommand(
+                bin.string() + " render " + mat.string() + " --light 0.3,0.2,0.9 -o " + (tmp / "r.png").string(), &out),
             0)
       << out;
   EXPECT_TRUE(std::filesystem::exists(tmp / "r.png"));
@@ -132,9 +132,8 @@ TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
       << out;
   EXPECT_NE(out.find("rel MSE"), std::string::npos) << out;
   // Bad input exits 2 with a message naming the option.
-  EXPECT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
-                                                " --quality ultra",
-                                            &out),
+  EXPECT_EQ(::photorig::testing::RunCommand(
+                bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() + " --quality ultra", &out),
             2)
       << out;
   EXPECT_NE(out.find("--quality"), std::string::npos) << out;

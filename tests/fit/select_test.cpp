@@ -185,8 +185,8 @@ TEST(SelectTest, EarlyRejectionAndWarmStartKeepTheExhaustiveChoice) {
   FitOptions fast = AutoOptions();
   fast.select.reject_factor = 1.05;  // stricter than the default 1.25: rejects more
   FitOptions full = AutoOptions();
-  full.select.reject_factor = 0;     // every candidate on every fold
-  full.select.warm_start = false;    // the full Ward procedure in every fold
+  full.select.reject_factor = 0;   // every candidate on every fold
+  full.select.warm_start = false;  // the full Ward procedure in every fold
   const FitResult rf = FitLoaded(syn.dataset, syn.stack, syn.mask, fast);
   const FitResult rx = FitLoaded(syn.dataset, syn.stack, syn.mask, full);
   const auto& sf = rf.summary.report["selection"];

@@ -1,5 +1,7 @@
 // The streaming fit (fit/stream_fit.h) against the in-memory fit on the same files, and the
 // streaming readers and writer it is built on (core/image_stream.h, core/material_writer.h).
+#include "fit/stream_fit.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -11,7 +13,6 @@
 #include "core/image_stream.h"
 #include "core/material_writer.h"
 #include "fit/fit.h"
-#include "fit/stream_fit.h"
 #include "tests/fit/synthetic.h"
 #include "tests/testing/testing.h"
 
@@ -26,9 +27,9 @@ using testing::SyntheticOptions;
 // solves see identical samples; only float rounding of the per-band geometry differs.
 constexpr double kExactTol = 1e-5;
 // reduce = 4 (box means): the lobe sees block means over the mask's interior blocks.
-constexpr double kReducedLobeRelTol = 0.02;   // kd, ks within 2 %
+constexpr double kReducedLobeRelTol = 0.02;  // kd, ks within 2 %
 constexpr double kReducedExponentRelTol = 0.05;
-constexpr double kReducedSAbsTol = 0.01;      // s within 0.01 (s amplitude 0.04)
+constexpr double kReducedSAbsTol = 0.01;  // s within 0.01 (s amplitude 0.04)
 // JPEG DCT scaling against box means of the full decode, in 16-bit linear units.
 constexpr double kDctMeanTol = 0.01 * 65535;
 
@@ -251,7 +252,8 @@ TEST(StreamFitTest, RowReaderGivesLoadStackSamples) {
     const core::Dataset d = core::OpenDataset(WriteSet(syn, dir, ext, bits));
     const core::ImageStack stack = Load(d);
     for (int k = 0; k < d.size(); ++k) {
-      auto r = core::ImageRowReader::Open(d.images[k], d.read, d.info.width, d.info.height, core::StackStorage::kUInt16);
+      auto r =
+          core::ImageRowReader::Open(d.images[k], d.read, d.info.width, d.info.height, core::StackStorage::kUInt16);
       std::vector<uint16_t> rows(std::size_t(d.info.width) * 3 * 10);
       r->Skip(3);
       r->Read(10, rows.data());
@@ -384,10 +386,10 @@ TEST(StreamFitTest, CliChoosesThePathAndSaysWhy) {
   const auto mem = nlohmann::json::parse(core::ReadFile(tmp / "m.report.json"));
   EXPECT_FALSE(mem.contains("streaming"));
   EXPECT_NE(mem.value("memory_plan", std::string()).find("in memory"), std::string::npos);
-  EXPECT_NE(photorig::testing::RunCommand(bin.string() + " fit " + dir.string() + " -o " + (tmp / "x.exr").string() +
-                                              " --stream sometimes",
-                                          &out),
-            0);
+  EXPECT_NE(
+      photorig::testing::RunCommand(
+          bin.string() + " fit " + dir.string() + " -o " + (tmp / "x.exr").string() + " --stream sometimes", &out),
+      0);
   EXPECT_NE(out.find("--stream"), std::string::npos) << out;
 }
 

@@ -4,7 +4,6 @@
 // elsewhere), optional per-pixel s maps (eq. 5), noise, clipping.
 
 #include <Eigen/Core>
-
 #include <cmath>
 #include <functional>
 #include <random>
@@ -22,13 +21,13 @@ struct SyntheticOptions {
   int lights = 40;
   double min_elevation_deg = 15;  // lights on a spiral between this and 85°
   double max_elevation_deg = 85;
-  bool sphere = false;            // a sphere filling the frame (mask = disc) instead of flat
+  bool sphere = false;  // a sphere filling the frame (mask = disc) instead of flat
   double kd[3] = {0.45, 0.35, 0.25};
   double ks[3] = {0.30, 0.30, 0.30};
   double n = 40;
-  double s_amplitude = 0.0;       // s maps: zero-mean per-pixel pattern of this amplitude
-  double noise = 0.0;             // Gaussian σ on the normalised radiance
-  bool u16 = true;                // 16-bit storage (else float)
+  double s_amplitude = 0.0;  // s maps: zero-mean per-pixel pattern of this amplitude
+  double noise = 0.0;        // Gaussian σ on the normalised radiance
+  bool u16 = true;           // 16-bit storage (else float)
   unsigned seed = 7;
   // Replaces the lights (unit directions) when non-empty.
   std::vector<Eigen::Vector3d> directions;
@@ -74,7 +73,8 @@ inline Synthetic MakeSynthetic(const SyntheticOptions& o) {
     d.lights.lights.push_back(l);
     d.images.push_back("synthetic_" + std::to_string(k) + ".png");
   }
-  syn.stack = core::ImageStack(k_count, o.width, o.height, 3, o.u16 ? core::StackStorage::kUInt16 : core::StackStorage::kFloat);
+  syn.stack =
+      core::ImageStack(k_count, o.width, o.height, 3, o.u16 ? core::StackStorage::kUInt16 : core::StackStorage::kFloat);
   const std::size_t npix = std::size_t(o.width) * o.height;
   syn.mask.assign(npix, 1);
   syn.normals.assign(npix, Eigen::Vector3d::UnitZ());

@@ -3,6 +3,8 @@
 //  - with corpus_replay.cpp as main, in the default test suite, replaying tests/fuzz/corpus/.
 // The contract under test: any input either parses or raises core::InputError — never a
 // crash, a CHECK, another exception type, or a NaN that slips through.
+#include "tests/fuzz/fuzz_targets.h"
+
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -17,7 +19,6 @@
 #include "core/json_util.h"
 #include "core/text_reader.h"
 #include "rig-config/rig.h"
-#include "tests/fuzz/fuzz_targets.h"
 
 namespace photorig::fuzz {
 namespace {

@@ -1,6 +1,7 @@
 #pragma once
-#include <string_view>
 #include <unistd.h>
+
+#include <string_view>
 
 namespace photorig::fuzz {
 int FuzzLp(std::string_view text);

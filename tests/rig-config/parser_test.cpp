@@ -16,11 +16,11 @@ namespace {
 
 // A minimal valid rig; line numbers below refer to this layout.
 constexpr const char* kMinimal =
-    "camera:\n"                                   // 1
-    "  width: 64\n"                               // 2
-    "  height: 48\n"                              // 3
-    "leds:\n"                                     // 4
-    "  - {id: 0, line: 4, position_mm: [100, 0, 50]}\n"   // 5
+    "camera:\n"                                            // 1
+    "  width: 64\n"                                        // 2
+    "  height: 48\n"                                       // 3
+    "leds:\n"                                              // 4
+    "  - {id: 0, line: 4, position_mm: [100, 0, 50]}\n"    // 5
     "  - {id: 1, line: 5, position_mm: [-100, 0, 50]}\n";  // 6
 
 struct Expect {
@@ -148,7 +148,8 @@ TEST(RigParserErrors, MissingRequiredKeys) {
   ExpectError("camera:\n  width: 64\n  height: 48\n", {1, 1, "leds", "missing required key 'leds'"});
   ExpectError("leds: []\n", {1, 1, "camera", "missing required key 'camera'"});
   ExpectError("camera:\n  width: 64\n" + kLeds, {2, 3, "camera.height", "missing required key 'height'"});
-  ExpectError(Camera("") + "leds:\n  - {line: 4, position_mm: [1, 0, 5]}\n", {5, 5, "leds[0].id", "missing required key 'id'"});
+  ExpectError(Camera("") + "leds:\n  - {line: 4, position_mm: [1, 0, 5]}\n",
+              {5, 5, "leds[0].id", "missing required key 'id'"});
   ExpectError(Camera("") + "leds:\n  - {id: 0, position_mm: [1, 0, 5]}\n", {5, 5, "leds[0].line", "GPIO line offset"});
   ExpectError(Camera("") + "leds:\n  - {id: 0, line: 1}\n", {5, 5, "leds[0].position_mm", "[x, y, z]"});
   ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 1}\n") + kLeds,
@@ -160,14 +161,18 @@ TEST(RigParserErrors, MissingRequiredKeys) {
 }
 
 TEST(RigParserErrors, UnknownKeys) {
-  ExpectError(Camera("") + kLeds + "lights: 3\n", {6, 1, "lights", "unknown key 'lights'; expected one of: format, name, camera"});
+  ExpectError(Camera("") + kLeds + "lights: 3\n",
+              {6, 1, "lights", "unknown key 'lights'; expected one of: format, name, camera"});
   ExpectError(Camera("  widht: 3\n") + kLeds, {4, 3, "camera.widht", "unknown key 'widht'"});
   ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, pos: [1, 2, 3], position_mm: [1, 0, 5]}\n",
               {5, 22, "leds[0].pos", "expected one of: id, chip, line, active, position_mm"});
-  ExpectError(Camera("  white_balance: {automatic: true}\n") + kLeds, {4, 19, "camera.white_balance.automatic", "unknown key"});
-  ExpectError(Camera("  mount: {position_mm: [0, 0, 9], at: [0, 0, 0]}\n") + kLeds, {4, 35, "camera.mount.at", "unknown key"});
+  ExpectError(Camera("  white_balance: {automatic: true}\n") + kLeds,
+              {4, 19, "camera.white_balance.automatic", "unknown key"});
+  ExpectError(Camera("  mount: {position_mm: [0, 0, 9], at: [0, 0, 0]}\n") + kLeds,
+              {4, 35, "camera.mount.at", "unknown key"});
   ExpectError(Camera("") + kLeds + "sequence: {frames: 2}\n", {6, 12, "sequence.frames", "unknown key"});
-  ExpectError(Camera("") + kLeds + "sample: {center_mm: [0, 0]}\n", {6, 10, "sample.center_mm", "expected one of: centre_mm, size_mm"});
+  ExpectError(Camera("") + kLeds + "sample: {center_mm: [0, 0]}\n",
+              {6, 10, "sample.center_mm", "expected one of: centre_mm, size_mm"});
   ExpectError(Camera("") + kLeds + "targets: {board: 1}\n", {6, 11, "targets.board", "unknown key"});
   ExpectError(Camera("") + kLeds + "targets:\n  apriltag_board: {tag_size_mm: 5, rows: 1, cols: 1, size: 3}\n",
               {7, 54, "targets.apriltag_board.size", "unknown key"});
@@ -182,68 +187,98 @@ TEST(RigParserErrors, DuplicateKeys) {
 }
 
 TEST(RigParserErrors, WrongTypes) {
-  ExpectError("camera:\n  width: wide\n  height: 48\n" + kLeds, {2, 10, "camera.width", "expected an integer in [16, 16384], got 'wide'"});
+  ExpectError("camera:\n  width: wide\n  height: 48\n" + kLeds,
+              {2, 10, "camera.width", "expected an integer in [16, 16384], got 'wide'"});
   ExpectError("camera:\n  width: 64.5\n  height: 48\n" + kLeds, {2, 10, "camera.width", "expected an integer"});
-  ExpectError("camera:\n  width: \"64\"\n  height: 48\n" + kLeds, {2, 10, "camera.width", "got the quoted string \"64\""});
+  ExpectError("camera:\n  width: \"64\"\n  height: 48\n" + kLeds,
+              {2, 10, "camera.width", "got the quoted string \"64\""});
   ExpectError("camera: 5\n" + kLeds, {1, 9, "camera", "expected a mapping (camera settings)"});
-  ExpectError(Camera("  exposure_us: [1]\n") + kLeds, {4, 16, "camera.exposure_us", "expected a number in [1, 1e+07] µs, got a list"});
+  ExpectError(Camera("  exposure_us: [1]\n") + kLeds,
+              {4, 16, "camera.exposure_us", "expected a number in [1, 1e+07] µs, got a list"});
   ExpectError(Camera("  exposure_us: .nan\n") + kLeds, {4, 16, "camera.exposure_us", "finite"});
   ExpectError(Camera("  device:\n") + kLeds, {4, 3, "camera.device", "expected a non-empty string, got nothing"});
-  ExpectError(Camera("  pixel_format: MJPG\n") + kLeds, {4, 17, "camera.pixel_format", "unknown value 'MJPG'; expected one of YUYV | GREY | Y16 | RGB24"});
+  ExpectError(Camera("  pixel_format: MJPG\n") + kLeds,
+              {4, 17, "camera.pixel_format", "unknown value 'MJPG'; expected one of YUYV | GREY | Y16 | RGB24"});
   ExpectError(Camera("  pixel_format: [YUYV]\n") + kLeds, {4, 17, "camera.pixel_format", "expected one of"});
   ExpectError(Camera("  transfer: gamma\n") + kLeds, {4, 13, "camera.transfer", "expected one of srgb | linear"});
-  ExpectError(Camera("  white_balance: {auto: maybe}\n") + kLeds, {4, 25, "camera.white_balance.auto", "expected true or false"});
+  ExpectError(Camera("  white_balance: {auto: maybe}\n") + kLeds,
+              {4, 25, "camera.white_balance.auto", "expected true or false"});
   ExpectError(Camera("  white_balance: on\n") + kLeds, {4, 18, "camera.white_balance", "expected a mapping"});
   ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 1, cy: 1, distortion: [1, 2]}\n") + kLeds,
               {4, 62, "camera.intrinsics_guess.distortion", "[k1, k2, p1, p2, k3]"});
   ExpectError(Camera("") + "leds: {id: 0}\n", {4, 7, "leds", "expected a list of LEDs"});
   ExpectError(Camera("") + "leds: []\n", {4, 7, "leds", "expected at least 1 LEDs"});
   ExpectError(Camera("") + "leds:\n  - 5\n", {5, 5, "leds[0]", "expected a mapping (an LED"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1, 0]}\n", {5, 35, "leds[0].position_mm", "expected [x, y, z] (3 numbers, mm), got a list"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1, a, 5]}\n", {5, 39, "leds[0].position_mm[1]", "expected a number"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, active: up, position_mm: [1, 0, 5]}\n", {5, 30, "leds[0].active", "expected one of high | low"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, intensity: [1, 1], position_mm: [1, 0, 5]}\n", {5, 33, "leds[0].intensity", "[x, y, z]"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1, 0]}\n",
+              {5, 35, "leds[0].position_mm", "expected [x, y, z] (3 numbers, mm), got a list"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1, a, 5]}\n",
+              {5, 39, "leds[0].position_mm[1]", "expected a number"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, active: up, position_mm: [1, 0, 5]}\n",
+              {5, 30, "leds[0].active", "expected one of high | low"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, intensity: [1, 1], position_mm: [1, 0, 5]}\n",
+              {5, 33, "leds[0].intensity", "[x, y, z]"});
   ExpectError(Camera("") + kLeds + "sequence: {order: 3}\n", {6, 19, "sequence.order", "expected a list of LED ids"});
   ExpectError(Camera("") + kLeds + "targets:\n  apriltag_board: {family: tag25h9, tag_size_mm: 5, rows: 1, cols: 1}\n",
               {7, 28, "targets.apriltag_board.family", "expected one of tag36h11"});
-  ExpectError(Camera("") + kLeds + "targets:\n  apriltag_board: {tag_size_mm: 5, rows: 1, cols: 1, skip_under_sample: 2}\n",
-              {7, 73, "targets.apriltag_board.skip_under_sample", "true or false"});
-  ExpectError(Camera("") + kLeds + "targets:\n  mirror_spheres: {radius_mm: 3}\n", {7, 19, "targets.mirror_spheres", "a list of mirror spheres"});
+  ExpectError(
+      Camera("") + kLeds + "targets:\n  apriltag_board: {tag_size_mm: 5, rows: 1, cols: 1, skip_under_sample: 2}\n",
+      {7, 73, "targets.apriltag_board.skip_under_sample", "true or false"});
+  ExpectError(Camera("") + kLeds + "targets:\n  mirror_spheres: {radius_mm: 3}\n",
+              {7, 19, "targets.mirror_spheres", "a list of mirror spheres"});
   ExpectError("format: photorig.rig/2\n" + Camera("") + kLeds, {1, 9, "format", "expected photorig.rig/1"});
   ExpectError("name: [a]\n" + Camera("") + kLeds, {1, 7, "name", "expected a non-empty string"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, chip: , position_mm: [1, 0, 5]}\n", {5, 22, "leds[0].chip", "non-empty string"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, chip: , position_mm: [1, 0, 5]}\n",
+              {5, 22, "leds[0].chip", "non-empty string"});
 }
 
 TEST(RigParserErrors, OutOfRange) {
-  ExpectError("camera:\n  width: 65\n  height: 48\n" + kLeds, {2, 10, "camera.width", "expected an even width, got 65"});
+  ExpectError("camera:\n  width: 65\n  height: 48\n" + kLeds,
+              {2, 10, "camera.width", "expected an even width, got 65"});
   EXPECT_NO_THROW(ParseRig("camera:\n  width: 65\n  height: 48\n  pixel_format: GREY\n" + kLeds, "grey.yaml"));
-  ExpectError("camera:\n  width: 8\n  height: 48\n" + kLeds, {2, 10, "camera.width", "value 8 out of range; expected an integer in [16, 16384]"});
+  ExpectError("camera:\n  width: 8\n  height: 48\n" + kLeds,
+              {2, 10, "camera.width", "value 8 out of range; expected an integer in [16, 16384]"});
   ExpectError(Camera("  fps: 0\n") + kLeds, {4, 8, "camera.fps", "expected (0, 1000] frames per second"});
   ExpectError(Camera("  exposure_us: 0.5\n") + kLeds, {4, 16, "camera.exposure_us", "value 0.5 out of range"});
   ExpectError(Camera("  gain: -1\n") + kLeds, {4, 9, "camera.gain", "out of range"});
   ExpectError(Camera("  white_balance: {red_gain: 0}\n") + kLeds, {4, 29, "camera.white_balance.red_gain", "(0, 8]"});
   ExpectError(Camera("  white_balance: {blue_gain: 9}\n") + kLeds, {4, 30, "camera.white_balance.blue_gain", "(0, 8]"});
-  ExpectError(Camera("  intrinsics_guess: {fx: 0, fy: 1, cx: 1, cy: 1}\n") + kLeds, {4, 26, "camera.intrinsics_guess.fx", "out of range"});
-  ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1e7, cx: 1, cy: 1}\n") + kLeds, {4, 33, "camera.intrinsics_guess.fy", "out of range"});
-  ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 65, cy: 1}\n") + kLeds, {4, 40, "camera.intrinsics_guess.cx", "[0, 64] pixels"});
-  ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 6, cy: 49}\n") + kLeds, {4, 47, "camera.intrinsics_guess.cy", "[0, 48] pixels"});
+  ExpectError(Camera("  intrinsics_guess: {fx: 0, fy: 1, cx: 1, cy: 1}\n") + kLeds,
+              {4, 26, "camera.intrinsics_guess.fx", "out of range"});
+  ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1e7, cx: 1, cy: 1}\n") + kLeds,
+              {4, 33, "camera.intrinsics_guess.fy", "out of range"});
+  ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 65, cy: 1}\n") + kLeds,
+              {4, 40, "camera.intrinsics_guess.cx", "[0, 64] pixels"});
+  ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 6, cy: 49}\n") + kLeds,
+              {4, 47, "camera.intrinsics_guess.cy", "[0, 48] pixels"});
   ExpectError(Camera("  intrinsics_guess: {fx: 1, fy: 1, cx: 6, cy: 4, distortion: [0, 0, 0, 0, 11]}\n") + kLeds,
               {4, 75, "camera.intrinsics_guess.distortion[4]", "[-10, 10]"});
-  ExpectError(Camera("  mount: {position_mm: [0, 0, -1]}\n") + kLeds, {4, 24, "camera.mount.position_mm", "above the sample plane"});
-  ExpectError(Camera("  mount: {position_mm: [0, 0, 5], look_at_mm: [0, 0, 5]}\n") + kLeds, {4, 47, "camera.mount.look_at_mm", "equals position_mm"});
-  ExpectError(Camera("  mount: {position_mm: [0, 0, 5], up: [0, 0, 1]}\n") + kLeds, {4, 39, "camera.mount.up", "parallel to the viewing direction"});
-  ExpectError(Camera("") + "leds:\n  - {id: -1, line: 4, position_mm: [1, 0, 5]}\n", {5, 10, "leds[0].id", "[0, 9999]"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 5000, position_mm: [1, 0, 5]}\n", {5, 19, "leds[0].line", "[0, 4095]"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1, 0, 0]}\n", {5, 35, "leds[0].position_mm", "above the sample plane"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1e9, 0, 1]}\n", {5, 36, "leds[0].position_mm[0]", "out of range"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, intensity: -1, position_mm: [1, 0, 5]}\n", {5, 33, "leds[0].intensity", "[0, 100]"});
-  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, max_on_ms: 0, position_mm: [1, 0, 5]}\n", {5, 33, "leds[0].max_on_ms", "(0, 600000] ms"});
+  ExpectError(Camera("  mount: {position_mm: [0, 0, -1]}\n") + kLeds,
+              {4, 24, "camera.mount.position_mm", "above the sample plane"});
+  ExpectError(Camera("  mount: {position_mm: [0, 0, 5], look_at_mm: [0, 0, 5]}\n") + kLeds,
+              {4, 47, "camera.mount.look_at_mm", "equals position_mm"});
+  ExpectError(Camera("  mount: {position_mm: [0, 0, 5], up: [0, 0, 1]}\n") + kLeds,
+              {4, 39, "camera.mount.up", "parallel to the viewing direction"});
+  ExpectError(Camera("") + "leds:\n  - {id: -1, line: 4, position_mm: [1, 0, 5]}\n",
+              {5, 10, "leds[0].id", "[0, 9999]"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 5000, position_mm: [1, 0, 5]}\n",
+              {5, 19, "leds[0].line", "[0, 4095]"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1, 0, 0]}\n",
+              {5, 35, "leds[0].position_mm", "above the sample plane"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, position_mm: [1e9, 0, 1]}\n",
+              {5, 36, "leds[0].position_mm[0]", "out of range"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, intensity: -1, position_mm: [1, 0, 5]}\n",
+              {5, 33, "leds[0].intensity", "[0, 100]"});
+  ExpectError(Camera("") + "leds:\n  - {id: 0, line: 4, max_on_ms: 0, position_mm: [1, 0, 5]}\n",
+              {5, 33, "leds[0].max_on_ms", "(0, 600000] ms"});
   ExpectError(Camera("") + kLeds + "sequence: {settle_frames: 101}\n", {6, 27, "sequence.settle_frames", "[0, 100]"});
   ExpectError(Camera("") + kLeds + "sequence: {settle_ms: -1}\n", {6, 23, "sequence.settle_ms", "[0, 10000] ms"});
-  ExpectError(Camera("") + kLeds + "sequence: {frames_per_state: 0}\n", {6, 30, "sequence.frames_per_state", "[1, 256]"});
+  ExpectError(Camera("") + kLeds + "sequence: {frames_per_state: 0}\n",
+              {6, 30, "sequence.frames_per_state", "[1, 256]"});
   ExpectError(Camera("") + kLeds + "sequence: {dark_frames: 300}\n", {6, 25, "sequence.dark_frames", "[0, 256]"});
-  ExpectError(Camera("") + kLeds + "sequence: {exposure_brackets_us: []}\n", {6, 34, "sequence.exposure_brackets_us", "at least 1"});
-  ExpectError(Camera("") + kLeds + "sequence: {exposure_brackets_us: [100, 0]}\n", {6, 40, "sequence.exposure_brackets_us[1]", "[1, 1e+07] µs"});
+  ExpectError(Camera("") + kLeds + "sequence: {exposure_brackets_us: []}\n",
+              {6, 34, "sequence.exposure_brackets_us", "at least 1"});
+  ExpectError(Camera("") + kLeds + "sequence: {exposure_brackets_us: [100, 0]}\n",
+              {6, 40, "sequence.exposure_brackets_us[1]", "[1, 1e+07] µs"});
   ExpectError(Camera("") + kLeds + "sequence: {order: [0, 9]}\n", {6, 23, "sequence.order[1]", "no LED has id 9"});
   ExpectError(Camera("") + kLeds + "sequence: {order: [0, 0]}\n", {6, 23, "sequence.order[1]", "listed twice"});
   ExpectError(Camera("") + kLeds + "targets:\n  apriltag_board: {tag_size_mm: 0, rows: 1, cols: 1}\n",
@@ -262,7 +297,8 @@ TEST(RigParserErrors, OutOfRange) {
               {7, 32, "targets.mirror_spheres[0].radius_mm", "(0, 1000] mm"});
   ExpectError(Camera("") + kLeds + "targets:\n  mirror_spheres: [{radius_mm: 2, centre_mm: [0, 0, -3]}]\n",
               {7, 46, "targets.mirror_spheres[0].centre_mm", "below the sample plane"});
-  ExpectError(Camera("") + kLeds + "sample: {size_mm: [0, 3]}\n", {6, 19, "sample.size_mm", "positive width and height"});
+  ExpectError(Camera("") + kLeds + "sample: {size_mm: [0, 3]}\n",
+              {6, 19, "sample.size_mm", "positive width and height"});
   ExpectError(Camera("") + kLeds + "sample: {centre_mm: [0]}\n", {6, 21, "sample.centre_mm", "[x, y] (2 numbers, mm)"});
 }
 
@@ -278,10 +314,9 @@ TEST(RigParserErrors, DuplicateLedsAndLines) {
                   "  - {id: 4, chip: gpiochip1, line: 4, position_mm: [1, 0, 5]}\n",
               {6, 36, "leds[1].line", "GPIO line gpiochip1:4 already used by the LED at line 5"});
   // Same line on another chip is fine.
-  EXPECT_NO_THROW(ParseRig(Camera("") +
-                               "leds:\n"
-                               "  - {id: 3, chip: gpiochip0, line: 4, position_mm: [1, 0, 5]}\n"
-                               "  - {id: 4, chip: gpiochip1, line: 4, position_mm: [1, 0, 5]}\n",
+  EXPECT_NO_THROW(ParseRig(Camera("") + "leds:\n"
+                                        "  - {id: 3, chip: gpiochip0, line: 4, position_mm: [1, 0, 5]}\n"
+                                        "  - {id: 4, chip: gpiochip1, line: 4, position_mm: [1, 0, 5]}\n",
                            "ok.yaml"));
 }
 

@@ -5,9 +5,9 @@
 #include <apriltag/tag36h11.h>
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <Eigen/Eigenvalues>
 #include <array>
+#include <cmath>
 #include <map>
 #include <memory>
 
@@ -30,7 +30,9 @@ constexpr double kCornerTolerancePx = 0.1;
 // corners where neighbouring lines meet.
 std::array<Eigen::Vector2d, 4> RefineCorners(const std::vector<float>& img, int w, int h,
                                              const std::array<Eigen::Vector2d, 4>& c) {
-  auto at = [&](int x, int y) { return double(img[std::size_t(std::clamp(y, 0, h - 1)) * w + std::clamp(x, 0, w - 1)]); };
+  auto at = [&](int x, int y) {
+    return double(img[std::size_t(std::clamp(y, 0, h - 1)) * w + std::clamp(x, 0, w - 1)]);
+  };
   Eigen::Vector3d lines[4];
   const Eigen::Vector2d centre = (c[0] + c[1] + c[2] + c[3]) / 4;
   for (int e = 0; e < 4; ++e) {
@@ -138,8 +140,8 @@ void CheckBoard(const rigconfig::Rig& rig, int supersampling) {
       const double raw = (detected[c] - truth).norm(), err = (refined[c] - truth).norm();
       worst_raw = std::max(worst_raw, raw);
       worst = std::max(worst, err);
-      EXPECT_LT(raw, kAprilTagTolerancePx) << "corner " << c << ": AprilTag (" << detected[c].transpose() << ") truth ("
-                                           << truth.transpose() << ")";
+      EXPECT_LT(raw, kAprilTagTolerancePx)
+          << "corner " << c << ": AprilTag (" << detected[c].transpose() << ") truth (" << truth.transpose() << ")";
       EXPECT_LT(err, kCornerTolerancePx) << "corner " << c << ": refined (" << refined[c].transpose() << ") truth ("
                                          << truth.transpose() << ")";
     }

@@ -145,7 +145,8 @@ TEST(SimRender, FollowsTheRadiometricFormula) {
       const Eigen::Vector3d lv = l.position_mm - *p;
       const Eigen::Vector3d L = lv.normalized(), V = (cam - *p).normalized(), N(0, 0, 1);
       for (int c = 0; c < 3; ++c) {
-        const double f = SampleResponse(N, L, V, maps.at(x, y, c), o.material.ks[c], o.material.exponent, Eigen::Vector3d::Zero());
+        const double f =
+            SampleResponse(N, L, V, maps.at(x, y, c), o.material.ks[c], o.material.exponent, Eigen::Vector3d::Zero());
         const double expected = scene.ExposureScale(4000) * vig.at(x, y) * l.intensity[c] *
                                 l.position_mm.squaredNorm() / lv.squaredNorm() * f;
         ASSERT_NEAR(img.at(x, y, c), expected, 2e-4 * expected + 1e-6) << x << "," << y << " c" << c;

@@ -2,6 +2,8 @@
 // truth are complete and consistent with each other and with the rig; the pixel formats
 // round-trip; material files are checked like every other input.
 
+#include "sim/simulate.h"
+
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -16,7 +18,6 @@
 #include "core/material.h"
 #include "rig-config/rig.h"
 #include "sim/pixel_format.h"
-#include "sim/simulate.h"
 #include "tests/testing/testing.h"
 
 namespace photorig::sim {
@@ -28,14 +29,18 @@ namespace fs = std::filesystem;
 std::string TinyRig(const std::string& pixel_format, const std::string& sequence_extra = "") {
   return "name: tiny\n"
          "camera:\n"
-         "  width: 96\n  height: 64\n  pixel_format: " + pixel_format + "\n  fps: 30\n  exposure_us: 8000\n"
+         "  width: 96\n  height: 64\n  pixel_format: " +
+         pixel_format +
+         "\n  fps: 30\n  exposure_us: 8000\n"
          "  intrinsics_guess: {fx: 150, fy: 150, cx: 47.5, cy: 31.5, distortion: [-0.02, 0, 0, 0, 0]}\n"
          "  mount: {position_mm: [2, -3, 200], look_at_mm: [0, 0, 0], up: [0, 1, 0]}\n"
          "leds:\n"
          "  - {id: 0, line: 4, position_mm: [100, 0, 60]}\n"
          "  - {id: 1, line: 5, position_mm: [-50, 86, 60], intensity: [1, 0.9, 0.8]}\n"
          "  - {id: 7, chip: gpiochip1, line: 0, active: low, position_mm: [0, -40, 140]}\n"
-         "sequence: {settle_frames: 2, frames_per_state: 2, dark_frames: 1" + sequence_extra + "}\n"
+         "sequence: {settle_frames: 2, frames_per_state: 2, dark_frames: 1" +
+         sequence_extra +
+         "}\n"
          "targets:\n"
          "  apriltag_board: {tag_size_mm: 16, rows: 3, cols: 4, spacing_mm: 4}\n"
          "  mirror_spheres: [{radius_mm: 8, centre_mm: [-52, 0, 8]}]\n"
@@ -246,7 +251,7 @@ TEST(SimPixelFormat, RoundTrips) {
   core::Image img(8, 2, 3);
   for (int i = 0; i < 8; ++i) {
     for (int c = 0; c < 3; ++c) {
-      img.at(i, 0, c) = i / 7.0f;           // greys
+      img.at(i, 0, c) = i / 7.0f;            // greys
       img.at(i, 1, c) = (i + c) % 3 / 2.0f;  // colours
     }
   }

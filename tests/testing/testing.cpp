@@ -13,7 +13,8 @@ namespace photorig::testing {
 
 std::filesystem::path DataRoot() {
   if (const char* env = std::getenv("PHOTORIG_DATA")) return env;
-  if (const char* src = std::getenv("PHOTORIG_SOURCE_DIR")) return std::filesystem::path(src) / ".." / "shared" / "data";
+  if (const char* src = std::getenv("PHOTORIG_SOURCE_DIR"))
+    return std::filesystem::path(src) / ".." / "shared" / "data";
   return "../shared/data";
 }
 

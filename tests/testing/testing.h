@@ -3,12 +3,12 @@
 
 #include <gtest/gtest.h>
 
-#include "core/error.h"
-
 #include <filesystem>
 #include <initializer_list>
 #include <optional>
 #include <string>
+
+#include "core/error.h"
 
 namespace photorig::testing {
 
@@ -57,8 +57,8 @@ void ExpectInputError(F&& f, std::initializer_list<std::string> fragments) {
 
 }  // namespace photorig::testing
 
-#define PHOTORIG_REQUIRE_DATA(var, name)                                              \
-  const auto var##_opt = ::photorig::testing::FindData(name);                         \
-  if (!var##_opt) GTEST_SKIP() << "data folder '" << name << "' absent under "        \
-                               << ::photorig::testing::DataRoot() << "; skipping";    \
+#define PHOTORIG_REQUIRE_DATA(var, name)                                                                             \
+  const auto var##_opt = ::photorig::testing::FindData(name);                                                        \
+  if (!var##_opt)                                                                                                    \
+    GTEST_SKIP() << "data folder '" << name << "' absent under " << ::photorig::testing::DataRoot() << "; skipping"; \
   const std::filesystem::path var = *var##_opt

@@ -1,9 +1,8 @@
 // GL tests of the viewer: run under `xvfb-run -a` (tests/viewer/CMakeLists.txt) on Mesa's
 // llvmpipe. Every test skips (the binary then exits 77) only where no OpenGL 3.3 context can be
 // created at all.
-#include <gtest/gtest.h>
-
 #include <epoxy/gl.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <fstream>
@@ -35,10 +34,10 @@ bool HaveGl(std::string* why) {
   return ok;
 }
 
-#define REQUIRE_GL()                                                                      \
-  do {                                                                                    \
-    std::string why_;                                                                     \
-    if (!HaveGl(&why_)) GTEST_SKIP() << "no OpenGL 3.3 context: " << why_;                \
+#define REQUIRE_GL()                                                       \
+  do {                                                                     \
+    std::string why_;                                                      \
+    if (!HaveGl(&why_)) GTEST_SKIP() << "no OpenGL 3.3 context: " << why_; \
   } while (0)
 
 // 8-bit code of a linear value as core::WriteImage writes it (clamp, sRGB, round).
@@ -82,8 +81,10 @@ TEST_P(Parity, GlEqualsCpuWithinOneCode) {
   o.flat = pc.flat;
   o.camera = pc.camera;
   const core::Material m = MakeMaterial(o);
-  const std::vector<std::array<float, 3>> lights = {{0, 0, 1}, {0.5f, 0.3f, 0.8f}, {-0.7f, 0.1f, 0.3f}, {0.2f, -0.9f, 0.1f}, {0.3f, 0.2f, -0.5f}};
-  const std::vector<std::optional<std::array<float, 3>>> views = {std::nullopt, std::array<float, 3>{0.3f, -0.2f, 0.9f}};
+  const std::vector<std::array<float, 3>> lights = {
+      {0, 0, 1}, {0.5f, 0.3f, 0.8f}, {-0.7f, 0.1f, 0.3f}, {0.2f, -0.9f, 0.1f}, {0.3f, 0.2f, -0.5f}};
+  const std::vector<std::optional<std::array<float, 3>>> views = {std::nullopt,
+                                                                  std::array<float, 3>{0.3f, -0.2f, 0.9f}};
   for (const auto& l : lights)
     for (const auto& v : views) {
       SnapshotOptions so;
@@ -124,7 +125,8 @@ std::vector<ParityCase> AllCases() {
     for (bool flat : {true, false}) cases.push_back({m, flat, false, TexturePrecision::kHalf, TargetFormat::kSrgb8});
   cases.push_back({Model::kPhongSrf, true, true, TexturePrecision::kHalf, TargetFormat::kSrgb8});
   for (Model m : {Model::kPhongSrf, Model::kPtm, Model::kHsh3, Model::kPhongSrf2})
-    for (bool flat : {true, false}) cases.push_back({m, flat, false, TexturePrecision::kQuantised, TargetFormat::kSrgb8});
+    for (bool flat : {true, false})
+      cases.push_back({m, flat, false, TexturePrecision::kQuantised, TargetFormat::kSrgb8});
   cases.push_back({Model::kPhongSrf, true, false, TexturePrecision::kQuantised, TargetFormat::kFloat});
   return cases;
 }
@@ -159,7 +161,8 @@ TEST(Gl, ContextIsCoreProfileWithErrorReporting) {
         context->ThrowOnErrors("test");
       },
       std::runtime_error);
-  std::cout << "renderer: " << context->renderer() << ", KHR_debug " << (context->has_debug_output() ? "on" : "absent") << "\n";
+  std::cout << "renderer: " << context->renderer() << ", KHR_debug " << (context->has_debug_output() ? "on" : "absent")
+            << "\n";
 }
 
 TEST(Gl, ShaderCompileAndLinkLogsAreReported) {
@@ -168,14 +171,16 @@ TEST(Gl, ShaderCompileAndLinkLogsAreReported) {
   auto context = GlContext::Create(GlContextOptions{}, &why);
   ASSERT_TRUE(context) << why;
   try {
-    BuildProgram(RelightVertexShader(), "#version 330 core\nout vec4 o; void main() { o = vec4(undefined_name); }\n", "broken");
+    BuildProgram(RelightVertexShader(), "#version 330 core\nout vec4 o; void main() { o = vec4(undefined_name); }\n",
+                 "broken");
     FAIL() << "expected ShaderError";
   } catch (const ShaderError& e) {
     EXPECT_NE(std::string(e.what()).find("compile failed (broken, fragment)"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("undefined_name"), std::string::npos) << e.what();
   }
   try {  // compiles, but a stage without main() cannot link
-    BuildProgram(RelightVertexShader(), "#version 330 core\nout vec4 o; void Shade() { o = vec4(1.0); }\n", "mislinked");
+    BuildProgram(RelightVertexShader(), "#version 330 core\nout vec4 o; void Shade() { o = vec4(1.0); }\n",
+                 "mislinked");
     FAIL() << "expected ShaderError";
   } catch (const ShaderError& e) {
     EXPECT_NE(std::string(e.what()).find("link failed (mislinked)"), std::string::npos) << e.what();
@@ -213,8 +218,8 @@ TEST(Gl, DisplayModesShowWhatTheyPromise) {
   so.render.light = {0, 0, 1};
   so.render.mode = DisplayMode::kResidual;
   const core::Image res = RenderOffscreen(m, so);
-  EXPECT_EQ(GlCode(res.at(1, 1, 0)), 128);                                  // s = 0: mid grey
-  EXPECT_EQ(GlCode(res.at(m.width() - 1, 1, 0)), GlCode(0.5f + 0.2f));      // H = (0,0,1): s·H = s.z
+  EXPECT_EQ(GlCode(res.at(1, 1, 0)), 128);                              // s = 0: mid grey
+  EXPECT_EQ(GlCode(res.at(m.width() - 1, 1, 0)), GlCode(0.5f + 0.2f));  // H = (0,0,1): s·H = s.z
   so.render.mode = DisplayMode::kNormals;
   const core::Image nrm = RenderOffscreen(m, so);
   EXPECT_EQ(GlCode(nrm.at(3, 3, 0)), 128);
@@ -289,8 +294,9 @@ TEST(Cli, SnapshotEqualsRenderWithinOneCode) {
   core::WriteMaterial(dir / "m.exr", m);
   const std::string light = "0.4,-0.3,0.85";
   std::string out;
-  const int rc = photorig::testing::RunCommand(
-      Photorig() + " view " + (dir / "m.exr").string() + " --snapshot " + (dir / "gl.png").string() + " --light=" + light, &out);
+  const int rc = photorig::testing::RunCommand(Photorig() + " view " + (dir / "m.exr").string() + " --snapshot " +
+                                                   (dir / "gl.png").string() + " --light=" + light,
+                                               &out);
   ASSERT_EQ(rc, 0) << out;
   const core::Image gl = core::ReadImage(dir / "gl.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
   // The core-based reference, written the way `photorig render` writes (8-bit, sRGB).
@@ -303,18 +309,21 @@ TEST(Cli, SnapshotEqualsRenderWithinOneCode) {
     EXPECT_EQ(a.width(), b.width());
     EXPECT_EQ(a.height(), b.height());
     float worst = 0;
-    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i) worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
+      worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
     return worst;
   };
   EXPECT_LE(max_diff(gl, cpu_png), 1.0f / 255 + 1e-6f);
   const int render_rc = photorig::testing::RunCommand(
-      Photorig() + " render " + (dir / "m.exr").string() + " --light=" + light + " -o " + (dir / "render.png").string(), &out);
+      Photorig() + " render " + (dir / "m.exr").string() + " --light=" + light + " -o " + (dir / "render.png").string(),
+      &out);
   if (render_rc == 3) {
     std::cout << "photorig render is not built yet; compared with the core-based reference only\n";
     return;
   }
   ASSERT_EQ(render_rc, 0) << out;
-  const core::Image rendered = core::ReadImage(dir / "render.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
+  const core::Image rendered =
+      core::ReadImage(dir / "render.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
   EXPECT_LE(max_diff(gl, rendered), 1.0f / 255 + 1e-6f) << "GL snapshot vs photorig render";
 }
 
@@ -323,7 +332,8 @@ TEST(Cli, BadFilesGetClearErrors) {
   photorig::testing::TempDir dir;
   std::string out;
   auto view = [&](const std::string& file) {
-    return photorig::testing::RunCommand(Photorig() + " view " + file + " --snapshot " + (dir / "x.png").string(), &out);
+    return photorig::testing::RunCommand(Photorig() + " view " + file + " --snapshot " + (dir / "x.png").string(),
+                                         &out);
   };
   EXPECT_EQ(view((dir / "missing.exr").string()), 2);
   EXPECT_NE(out.find("not found"), std::string::npos) << out;
@@ -368,8 +378,8 @@ TEST(Cli, OversizedMaterialsAreDownsampledWithAMessage) {
   o.height = 20;
   core::WriteMaterial(dir / "big.exr", MakeMaterial(o));
   std::string out;
-  ASSERT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "big.exr").string() + " --max-texture-size 16 --snapshot " +
-                                              (dir / "small.png").string(),
+  ASSERT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "big.exr").string() +
+                                              " --max-texture-size 16 --snapshot " + (dir / "small.png").string(),
                                           &out),
             0)
       << out;
@@ -408,7 +418,8 @@ TEST(Cli, NearestPhotoAndErrorModesWithADataset) {
     wo.bits = 16;
     const std::string name = "img" + std::to_string(k) + ".tif";
     core::WriteImage(dir / name, img.view(), wo);
-    lp += name + " " + std::to_string(lights[k][0]) + " " + std::to_string(lights[k][1]) + " " + std::to_string(lights[k][2]) + "\n";
+    lp += name + " " + std::to_string(lights[k][0]) + " " + std::to_string(lights[k][1]) + " " +
+          std::to_string(lights[k][2]) + "\n";
   }
   photorig::testing::WriteText(dir / "set.lp", lp);
   SnapshotOptions so;
@@ -430,8 +441,8 @@ TEST(Cli, NearestPhotoAndErrorModesWithADataset) {
   for (std::size_t i = 0; i < err.size(); ++i) worst = std::max(worst, GlCode(err.data()[i]));
   EXPECT_LE(worst, 8) << "error mode against the photo of the same light";  // sRGB of 16-bit + half-float noise
   std::string out;
-  EXPECT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "m.exr").string() + " --mode error --snapshot " +
-                                              (dir / "x.png").string(),
+  EXPECT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "m.exr").string() +
+                                              " --mode error --snapshot " + (dir / "x.png").string(),
                                           &out),
             2)
       << out;

@@ -98,7 +98,8 @@ TEST(Layout, DownsamplesToTheTextureLimitWithAMessage) {
 TEST(Layout, FrameConstantsAreTheCoreFormula) {
   SyntheticOptions o;
   const PackedMaterial p = PackMaterial(MakeMaterial(o), PackOptions{});
-  for (const std::array<float, 3>& l : {std::array<float, 3>{0, 0, 1}, {0.6f, 0, 0.8f}, {0, -0.28f, 0.96f}, {1, 0, 0}, {0, 0.6f, -0.8f}}) {
+  for (const std::array<float, 3>& l :
+       {std::array<float, 3>{0, 0, 1}, {0.6f, 0, 0.8f}, {0, -0.28f, 0.96f}, {1, 0, 0}, {0, 0.6f, -0.8f}}) {
     const std::array<float, 3> v = {0, 0, 1};
     const FrameConstants k = ComputeFrameConstants(p, l, v);
     float h[3];
@@ -121,7 +122,8 @@ TEST(Layout, HshBasisIsOrthonormalOnTheHemisphere) {
   for (int a = 0; a < steps; ++a)
     for (int b = 0; b < 2 * steps; ++b) {
       const double theta = (a + 0.5) / steps * M_PI / 2, phi = (b + 0.5) / (2 * steps) * 2 * M_PI;
-      const float l[3] = {float(std::sin(theta) * std::cos(phi)), float(std::sin(theta) * std::sin(phi)), float(std::cos(theta))};
+      const float l[3] = {float(std::sin(theta) * std::cos(phi)), float(std::sin(theta) * std::sin(phi)),
+                          float(std::cos(theta))};
       float h[9];
       HshBasis(3, l, h);
       const double dw = std::sin(theta) * (M_PI / 2 / steps) * (2 * M_PI / (2 * steps));
@@ -174,7 +176,8 @@ TEST(Shaders, EverySpecialisationNamesItsModelAndFetchesItsPlanes) {
     ShaderKey key{model, p.coefficient_planes(), p.coefficients};
     const std::string fs = RelightFragmentShader(key);
     EXPECT_EQ(fs.rfind("#version 330 core", 0), 0u);
-    EXPECT_NE(fs.find(std::string("#define MODEL_PHONG_SRF ") + (model == Model::kPhongSrf ? "1" : "0")), std::string::npos);
+    EXPECT_NE(fs.find(std::string("#define MODEL_PHONG_SRF ") + (model == Model::kPhongSrf ? "1" : "0")),
+              std::string::npos);
     EXPECT_NE(fs.find("C[" + std::to_string(p.coefficient_planes() - 1) + "] = texture"), std::string::npos);
     EXPECT_EQ(fs.find("C[" + std::to_string(p.coefficient_planes()) + "] = texture"), std::string::npos);
   }

@@ -8,9 +8,9 @@
 #include <string>
 
 #include "core/blinn_phong.h"
-#include "core/ward.h"
 #include "core/image.h"
 #include "core/material.h"
+#include "core/ward.h"
 #include "viewer/material_layout.h"
 
 namespace photorig::viewer::testing {
@@ -19,9 +19,9 @@ struct SyntheticOptions {
   Model model = Model::kPhongSrf;
   int width = 48;
   int height = 32;
-  bool flat = true;        // every normal (0,0,1); else a bumpy normal field
-  bool camera = false;     // add a perspective "camera" to the params
-  bool holes = true;       // a few unmasked pixels
+  bool flat = true;     // every normal (0,0,1); else a bumpy normal field
+  bool camera = false;  // add a perspective "camera" to the params
+  bool holes = true;    // a few unmasked pixels
   unsigned seed = 7;
 };
 
@@ -49,15 +49,33 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
       for (int i = 0; i < coefs; ++i) {
         float v = 0;
         switch (o.model) {
-          case Model::kPhongSrf: v = 0.15f * u(rng); break;
-          case Model::kPtm: v = (i % 6 == 5) ? 0.4f + 0.1f * u(rng) : 0.2f * u(rng); break;
-          case Model::kPtmLrgb: v = i < 6 ? ((i == 5) ? 0.6f : 0.2f * u(rng)) : 0.5f + 0.4f * u(rng); break;
-          case Model::kLambert: v = 0.6f + 0.3f * u(rng); break;
-          case Model::kPhongSrfAlbedo: v = (i % 4 == 3) ? 0.3f + 0.1f * u(rng) : 0.15f * u(rng); break;
-          case Model::kPhongSrf2: v = 0.15f * u(rng); break;
-          case Model::kWardSrf: v = 0.15f * u(rng); break;
-          case Model::kMultiPhongSrf: v = i < 9 ? 0.15f * u(rng) : float((x + 2 * y) % 3); break;
-          default: v = (i % BasisTerms(o.model) == 0) ? 1.0f + 0.2f * u(rng) : 0.3f * u(rng); break;
+          case Model::kPhongSrf:
+            v = 0.15f * u(rng);
+            break;
+          case Model::kPtm:
+            v = (i % 6 == 5) ? 0.4f + 0.1f * u(rng) : 0.2f * u(rng);
+            break;
+          case Model::kPtmLrgb:
+            v = i < 6 ? ((i == 5) ? 0.6f : 0.2f * u(rng)) : 0.5f + 0.4f * u(rng);
+            break;
+          case Model::kLambert:
+            v = 0.6f + 0.3f * u(rng);
+            break;
+          case Model::kPhongSrfAlbedo:
+            v = (i % 4 == 3) ? 0.3f + 0.1f * u(rng) : 0.15f * u(rng);
+            break;
+          case Model::kPhongSrf2:
+            v = 0.15f * u(rng);
+            break;
+          case Model::kWardSrf:
+            v = 0.15f * u(rng);
+            break;
+          case Model::kMultiPhongSrf:
+            v = i < 9 ? 0.15f * u(rng) : float((x + 2 * y) % 3);
+            break;
+          default:
+            v = (i % BasisTerms(o.model) == 0) ? 1.0f + 0.2f * u(rng) : 0.3f * u(rng);
+            break;
         }
         m.at(x, y, 4 + i) = v;
       }
@@ -72,17 +90,21 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
     m.params["lobe"] = true;
   }
   if (o.model == Model::kWardSrf)
-    m.params["ward"] = {{"kd", {0.45, 0.40, 0.30}}, {"ks", {0.5, 0.6, 0.7}}, {"alpha_x", 0.35}, {"alpha_y", 0.12},
-                        {"phi_rad", 0.6}};
+    m.params["ward"] = {
+        {"kd", {0.45, 0.40, 0.30}}, {"ks", {0.5, 0.6, 0.7}}, {"alpha_x", 0.35}, {"alpha_y", 0.12}, {"phi_rad", 0.6}};
   if (o.model == Model::kMultiPhongSrf)
-    m.params["lobes"] = {{{"kd", {0.55, 0.45, 0.35}}, {"ks", {0.3, 0.35, 0.4}}, {"n", {12.0, 25.0, 60.0}}, {"lobe", true}},
-                         {{"kd", {0.2, 0.5, 0.3}}, {"ks", {0.6, 0.5, 0.4}}, {"n", {80.0, 80.0, 80.0}}, {"lobe", true}},
-                         {{"kd", {0.7, 0.2, 0.1}}, {"ks", {0.1, 0.1, 0.1}}, {"n", {4.0, 4.0, 4.0}}, {"lobe", true}}};
+    m.params["lobes"] = {
+        {{"kd", {0.55, 0.45, 0.35}}, {"ks", {0.3, 0.35, 0.4}}, {"n", {12.0, 25.0, 60.0}}, {"lobe", true}},
+        {{"kd", {0.2, 0.5, 0.3}}, {"ks", {0.6, 0.5, 0.4}}, {"n", {80.0, 80.0, 80.0}}, {"lobe", true}},
+        {{"kd", {0.7, 0.2, 0.1}}, {"ks", {0.1, 0.1, 0.1}}, {"n", {4.0, 4.0, 4.0}}, {"lobe", true}}};
   if (o.camera) {
     // Looking straight down from 300 mm, slightly off-centre principal point.
-    m.params["camera"] = {{"fx", 60.0}, {"fy", 62.0}, {"cx", o.width * 0.45}, {"cy", o.height * 0.55},
-                          {"cam_from_sample", {{"rotation", {{1, 0, 0}, {0, -1, 0}, {0, 0, -1}}},
-                                               {"translation_mm", {0, 0, 300}}}}};
+    m.params["camera"] = {
+        {"fx", 60.0},
+        {"fy", 62.0},
+        {"cx", o.width * 0.45},
+        {"cy", o.height * 0.55},
+        {"cam_from_sample", {{"rotation", {{1, 0, 0}, {0, -1, 0}, {0, 0, -1}}}, {"translation_mm", {0, 0, 300}}}}};
   }
   m.provenance = {{"generator", "tests/viewer/synthetic.h"}};
   return m;
@@ -112,7 +134,9 @@ inline core::Image ReferenceRender(const core::Material& m, const std::array<flo
         const auto& c = *p.camera;
         const double r[3] = {(x + 0.5 - c.cx) / c.fx, (y + 0.5 - c.cy) / c.fy, 1.0};
         double s[3];
-        for (int i = 0; i < 3; ++i) s[i] = c.sample_from_cam[i * 3] * r[0] + c.sample_from_cam[i * 3 + 1] * r[1] + c.sample_from_cam[i * 3 + 2] * r[2];
+        for (int i = 0; i < 3; ++i)
+          s[i] = c.sample_from_cam[i * 3] * r[0] + c.sample_from_cam[i * 3 + 1] * r[1] +
+                 c.sample_from_cam[i * 3 + 2] * r[2];
         const double len = std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
         v = {float(-s[0] / len), float(-s[1] / len), float(-s[2] / len)};
       }
@@ -138,8 +162,9 @@ inline core::Image ReferenceRender(const core::Material& m, const std::array<flo
         const float nl = core::Dot3(n, l.data()), nh = core::Dot3(n, h);
         const int k = BasisTerms(model);
         for (int c = 0; c < 3; ++c) {
-          rgb[c] = model == Model::kLambert ? 0.0f
-                                            : core::BlinnPhongFromCosines(nl, nh, p.lobe.kd[c], p.lobe.ks[c], p.lobe.n[c]);
+          rgb[c] = model == Model::kLambert
+                       ? 0.0f
+                       : core::BlinnPhongFromCosines(nl, nh, p.lobe.kd[c], p.lobe.ks[c], p.lobe.n[c]);
           for (int j = 0; j < k; ++j) rgb[c] += a[c * k + j] * r[j];
         }
       } else if (IsPhong(model)) {
