@@ -4,6 +4,7 @@
 photorig_add_library(NAME photorig_capture
   SRCS
     leds.cpp convert.cpp sequencer.cpp capture_writer.cpp capture_job.cpp backend.cpp thread_priority.cpp
+    dir_fd.cpp
     gpio/gpiod_leds.cpp
     v4l2/v4l2_io.cpp v4l2/v4l2_camera.cpp v4l2/fake_v4l2_device.cpp
     replay/recording.cpp

@@ -5,6 +5,7 @@
 #include "capture/convert.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/json_util.h"
 #include "core/log.h"
 #include "rig-config/rig_json.h"
 
@@ -36,25 +37,55 @@ CaptureJobSummary RunCaptureJob(const rigconfig::Rig& rig, LedDriver* leds, Fram
   std::string why;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "capture"}, why);
   CaptureJobSummary summary;
+  const fs::path root = options.root.empty() ? options.dir.parent_path() : options.root;
+  const std::string name = options.dir.filename().string();
+  if (options.dir.lexically_normal() != (root / name).lexically_normal() || !IsSafeFileName(name)) {
+    throw core::InputError({options.dir.string(), 0, 0, "dir"},
+                           "a capture folder is ROOT/NAME, one plain name directly under " + root.string());
+  }
+  if (options.root.empty()) fs::create_directories(root);  // the caller's own folder
+  DirFd dir = DirFd::OpenRoot(root).OpenDir(name, true);
   core::CaptureSet set;
-  const bool have_json = fs::exists(options.dir / "capture.json");
-  if (options.resume && have_json) {
-    set = core::ReadCaptureSet(options.dir);
-    // Keep only frames that are intact on disk.
+  const DirFd::Kind json_kind = dir.KindOf("capture.json");
+  if (json_kind != DirFd::Kind::kMissing && json_kind != DirFd::Kind::kFile) {
+    throw core::InputError({(dir.path() / "capture.json").string(), 0, 0, ""},
+                           json_kind == DirFd::Kind::kSymlink
+                               ? "is a symbolic link; photorigd follows no link in a capture"
+                               : "is not a regular file");
+  }
+  if (options.resume && json_kind == DirFd::Kind::kFile) {
+    const fs::path shown = dir.path() / "capture.json";
+    set = core::CaptureSetFromJson(core::JsonReader::Parse(dir.ReadFile("capture.json"), shown), shown);
+    // Keep only frames that are intact on disk: regular files frames/<plain name>, readable.
+    const DirFd frames = dir.OpenDir("frames", true);
     std::vector<core::CaptureFrame> good;
     for (const auto& f : set.frames) {
-      try {
-        core::ReadImageInfo(options.dir / f.file);
+      const fs::path file(f.file);
+      const std::string leaf = file.filename().string();
+      std::string problem;
+      if (file.parent_path() != "frames" || !IsSafeFileName(leaf)) {
+        problem = "not a plain file in frames/";
+      } else if (const DirFd::Kind k = frames.KindOf(leaf); k != DirFd::Kind::kFile) {
+        problem = k == DirFd::Kind::kSymlink   ? "a symbolic link"
+                  : k == DirFd::Kind::kMissing ? "missing"
+                                               : "not a file";
+      } else {
+        try {
+          core::ReadImageInfo(frames.FdPath(leaf));
+        } catch (const std::exception& e) {
+          problem = std::string("unreadable: ") + frames.Readable(e.what());
+        }
+      }
+      if (problem.empty()) {
         good.push_back(f);
-      } catch (const std::exception& e) {
-        PHOTORIG_LOG(kWarning) << "resume: frame " << f.file << " unreadable (" << e.what() << "); re-capturing it";
+      } else {
+        PHOTORIG_LOG(kWarning) << "resume: frame " << f.file << " is " << problem << "; re-capturing it";
         ++summary.frames_repaired;
       }
     }
     set.frames = std::move(good);
   } else {
-    std::error_code ec;
-    if (!options.resume && fs::exists(options.dir) && !fs::is_empty(options.dir, ec)) {
+    if (!options.resume && !dir.IsEmpty()) {
       throw core::InputError({options.dir.string(), 0, 0, "name"}, "a capture with this name exists (use resume)");
     }
     const FrameFormat fmt = camera->format();
@@ -77,7 +108,7 @@ CaptureJobSummary RunCaptureJob(const rigconfig::Rig& rig, LedDriver* leds, Fram
   summary.states_before = static_cast<int>(set.frames.size());
   const std::vector<int> todo = set.MissingStates();
 
-  CaptureWriter writer(options.dir, std::move(set), options.writer);
+  CaptureWriter writer(std::move(dir), std::move(set), options.writer);
   summary.sequence = RunSequence(
       writer.set().states, todo, options.sequencer, leds, camera, [&](StateResult&& r) { writer.Push(std::move(r)); },
       progress, abort);

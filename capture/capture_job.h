@@ -16,7 +16,11 @@
 namespace photorig::capture {
 
 struct CaptureJobOptions {
-  std::filesystem::path dir;  // the capture set folder
+  std::filesystem::path dir;  // the capture set folder: ROOT/NAME
+  // Everything the job writes resolves under `root` (the daemon's data root): ROOT is opened
+  // once, NAME, NAME/frames and each file beneath them without following any symbolic link
+  // (capture/dir_fd.h); a link there is an InputError. Empty: dir's parent.
+  std::filesystem::path root;
   // false: DIR must not exist (or be empty); the full plan is captured.
   // true: DIR/capture.json is read; frames whose file is missing or unreadable are dropped
   //       from it; only the states without a frame are captured (an absent capture.json
@@ -42,7 +46,10 @@ struct CaptureJobSummary {
 };
 
 // Runs the job; never throws for device, disk or abort outcomes (they are in the summary),
-// throws core::InputError for a bad DIR (exists on a fresh start, not a capture set).
+// throws core::InputError for a bad DIR (exists on a fresh start, not a capture set, not
+// directly under root, a symbolic link, or capture.json / frames a symbolic link).
+// On resume a listed frame that is not a regular file frames/<plain name> (a link, say) is
+// dropped and captured again.
 CaptureJobSummary RunCaptureJob(const rigconfig::Rig& rig, LedDriver* leds, FrameSource* camera,
                                 const CaptureJobOptions& options,
                                 const std::function<void(const CaptureEvent&)>& progress,

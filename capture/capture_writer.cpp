@@ -28,11 +28,17 @@ bool CaptureWriterOptions::IsValid(std::string* why) const {
   return true;
 }
 
-CaptureWriter::CaptureWriter(std::filesystem::path dir, core::CaptureSet set, CaptureWriterOptions options)
+CaptureWriter::CaptureWriter(DirFd dir, core::CaptureSet set, CaptureWriterOptions options)
     : dir_(std::move(dir)), options_(std::move(options)), set_(std::move(set)) {
   std::string why;
   if (!options_.IsValid(&why)) throw core::InputError({"", 0, 0, "writer"}, why);
-  std::filesystem::create_directories(dir_ / "frames");
+  for (std::size_t i = 0; i < set_.states.size(); ++i) {
+    if (!IsSafeFileName(set_.states[i].name)) {
+      throw core::InputError({(dir_.path() / "capture.json").string(), 0, 0, "/states/" + std::to_string(i) + "/name"},
+                             "a state name is a plain file name ([A-Za-z0-9._-], not starting with '.')");
+    }
+  }
+  frames_ = dir_.OpenDir("frames", true);
   SaveJson("running", "", nlohmann::json::object());
   for (int i = 0; i < options_.encode_threads; ++i) threads_.emplace_back([this] { Loop(); });
 }
@@ -91,9 +97,14 @@ void CaptureWriter::WriteOne(StateResult& r) {
   }
   std::string ext = r.frame.hdr ? "exr" : options_.image_format;
   if (ext == "tiff") ext = "tif";
-  const std::string file = "frames/" + name + "." + ext;
+  const std::string leaf = name + "." + ext;
+  const std::string file = "frames/" + leaf;
   if (options_.fail_after_frames >= 0 && attempt >= options_.fail_after_frames) {
-    core::ThrowErrno("write " + (dir_ / file).string() + " (injected fault)", ENOSPC);
+    if (options_.fail_json_too) {
+      std::lock_guard lock(mutex_);
+      disk_full_ = true;
+    }
+    core::ThrowErrno("write " + (dir_.path() / file).string() + " (injected fault)", ENOSPC);
   }
   core::WriteOptions wo;
   wo.bits = ext == "exr" ? 32 : 16;
@@ -107,7 +118,11 @@ void CaptureWriter::WriteOne(StateResult& r) {
   if (ext == "tif") wo.metadata["compression"] = options_.tiff_compression;
   wo.metadata["photorig:state"] = name;
   wo.metadata["photorig:exposure_us"] = std::to_string(r.frame.exposure_us);
-  core::WriteImage(dir_ / file, r.image.view(), wo);
+  try {
+    core::WriteImage(frames_.FdPath(leaf), r.image.view(), wo);
+  } catch (const core::SystemError& e) {
+    throw core::SystemError(e.code(), frames_.Readable(e.what()));
+  }
   r.frame.file = file;
   {
     std::lock_guard lock(mutex_);
@@ -141,8 +156,15 @@ void CaptureWriter::SaveJson(const std::string& status, const std::string& error
     if (!stats.empty()) info["last_run"] = stats;
     set_.complete = set_.MissingStates().empty();
     snapshot = set_;
+    if (disk_full_) {
+      core::ThrowErrno("write " + (dir_.path() / "capture.json").string() + " (injected fault)", ENOSPC);
+    }
   }
-  core::WriteCaptureSet(dir_, snapshot);
+  try {
+    core::WriteCaptureSet(dir_.FdPath(), snapshot);
+  } catch (const core::SystemError& e) {
+    throw core::SystemError(e.code(), dir_.Readable(e.what()));
+  }
 }
 
 void CaptureWriter::Finish(const std::string& status, const std::string& error, const nlohmann::json& stats) {

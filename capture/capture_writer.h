@@ -20,6 +20,7 @@
 #include <thread>
 #include <vector>
 
+#include "capture/dir_fd.h"
 #include "capture/sequencer.h"
 #include "core/capture_set.h"
 
@@ -44,6 +45,9 @@ struct CaptureWriterOptions {
   // Fault injection (tests, `photorigd --inject-disk-full-after`): frame writes from the
   // Nth (0-based) on fail with ENOSPC, as on a full disk. -1: off.
   int fail_after_frames = -1;
+  // With fail_after_frames: capture.json replaces fail too from then on, as on a disk that is
+  // really full (the end of the run cannot be recorded; `photorigd --inject-disk-full-json`).
+  bool fail_json_too = false;
 
   bool IsValid(std::string* why) const;
 };
@@ -51,7 +55,10 @@ struct CaptureWriterOptions {
 class CaptureWriter {
  public:
   // Creates DIR/frames and writes capture.json for `set` at once (so a resume finds the plan).
-  CaptureWriter(std::filesystem::path dir, core::CaptureSet set, CaptureWriterOptions options = {});
+  // Everything is written through `dir` and the frames folder opened beneath it (no link
+  // followed: capture/dir_fd.h); frame files are frames/<state name>.<ext>, and a state name
+  // that is not a plain file name (IsSafeFileName) is an InputError.
+  CaptureWriter(DirFd dir, core::CaptureSet set, CaptureWriterOptions options = {});
   ~CaptureWriter();  // drains the queue
   CaptureWriter(const CaptureWriter&) = delete;
   CaptureWriter& operator=(const CaptureWriter&) = delete;
@@ -71,7 +78,8 @@ class CaptureWriter {
   // Records status in set_ and replaces capture.json with the newest set_.
   void SaveJson(const std::string& status, const std::string& error, const nlohmann::json& stats);
 
-  std::filesystem::path dir_;
+  DirFd dir_;
+  DirFd frames_;
   CaptureWriterOptions options_;
   mutable std::mutex mutex_;
   std::mutex json_mutex_;  // held over a capture.json replace: the last one written is the newest
@@ -82,7 +90,8 @@ class CaptureWriter {
   bool stop_ = false;
   std::exception_ptr error_;
   int written_ = 0;
-  int attempts_ = 0;  // frame writes begun (fault injection counts these)
+  int attempts_ = 0;        // frame writes begun (fault injection counts these)
+  bool disk_full_ = false;  // fail_json_too and the injected fault has struck
   std::vector<std::thread> threads_;
 };
 

@@ -78,7 +78,15 @@ bool DaemonClient::Receive(nlohmann::json* message, std::chrono::milliseconds ti
 }
 
 nlohmann::json DaemonClient::Call(const nlohmann::json& request, std::chrono::milliseconds timeout) {
-  Send(request);
+  try {
+    Send(request);
+  } catch (const core::SystemError& e) {
+    // A refused connection (too_many_clients) is closed unread: its one reply is still here.
+    if (e.code() != EPIPE && e.code() != ECONNRESET) throw;
+    nlohmann::json m;
+    if (Receive(&m, std::chrono::milliseconds(1000)) && m.contains("reply")) return m;
+    throw;
+  }
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
     const auto left =

@@ -63,6 +63,8 @@ int main(int argc, char** argv) {
                      "synthesised recording height (default: the rig's)");
   replay->add_option("--inject-disk-full-after", daemon.writer.fail_after_frames,
                      "frame writes from the Nth on fail with ENOSPC (fault injection)");
+  replay->add_flag("--inject-disk-full-json", daemon.writer.fail_json_too,
+                   "with --inject-disk-full-after: capture.json writes fail too (a disk really full)");
   app.add_option("--log-level", log_level, "debug, info, warning or error");
   try {
     app.parse(argc, argv);

@@ -10,11 +10,13 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 
 #include "capture/daemon/protocol.h"
 #include "core/capture_set.h"
 #include "core/error.h"
+#include "core/json_util.h"
 #include "core/log.h"
 
 namespace photorig::capture {
@@ -22,6 +24,11 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// One loop turn serves a client at most this many requests or this long (then the others).
+constexpr int kRequestsPerTurn = 64;
+constexpr auto kTurnBudget = std::chrono::milliseconds(2);
+constexpr std::size_t kReadChunk = 64 * 1024;  // bytes read from one client per turn, at most
 
 std::atomic<int> g_stop_fd{-1};
 std::atomic<bool> g_stop{false};
@@ -38,12 +45,16 @@ void OnSignal(int) {
 }  // namespace
 
 struct Daemon::Client {
-  int fd = -1;
-  std::string in;
-  std::string out;
+  int fd = -1;      // -1: ServeForTesting's client
+  std::string in;   // received, not yet handled; at most max_request_bytes + kReadChunk
+  std::string out;  // to send, from out_sent on
+  std::size_t out_sent = 0;
   bool watching = false;
   bool discarding = false;  // inside an oversized line: drop bytes up to the next newline
-  bool closing = false;     // close once `out` is flushed
+  bool closing = false;     // no more requests read; closed once `out` is flushed
+  bool peer_gone = false;   // hung up: what is left of its input is served, replies dropped
+  std::size_t Unsent() const { return out.size() - out_sent; }
+  bool HasRequest() const { return in.find('\n') != std::string::npos; }  // a complete line waits
 };
 
 bool DaemonOptions::IsValid(std::string* why) const {
@@ -53,6 +64,14 @@ bool DaemonOptions::IsValid(std::string* why) const {
   }
   if (max_request_bytes < 64) {
     if (why) *why = "max_request_bytes: must be ≥ 64";
+    return false;
+  }
+  if (max_reply_backlog < 4096) {
+    if (why) *why = "max_reply_backlog: must be ≥ 4096";
+    return false;
+  }
+  if (max_output_bytes < max_reply_backlog) {
+    if (why) *why = "max_output_bytes: must be ≥ max_reply_backlog";
     return false;
   }
   if (!(led_test_ms > 0)) {
@@ -81,6 +100,7 @@ Daemon::Daemon(const rigconfig::Rig& rig, Backend* backend, DaemonOptions option
   if (options_.data_root.empty()) options_.data_root = DefaultDataRoot();
   fs::create_directories(options_.data_root);
   options_.data_root = fs::canonical(options_.data_root);
+  root_ = DirFd::OpenRoot(options_.data_root);
   if (::pipe2(event_pipe_, O_CLOEXEC | O_NONBLOCK) != 0) core::ThrowErrno("pipe");
 }
 
@@ -92,7 +112,9 @@ Daemon::~Daemon() {
   } catch (const std::exception& e) {
     PHOTORIG_LOG(kError) << "could not switch the LEDs off: " << e.what();
   }
-  for (auto& c : clients_) ::close(c->fd);
+  for (auto& c : clients_) {
+    if (c->fd >= 0) ::close(c->fd);
+  }
   if (listen_fd_ >= 0) {
     ::close(listen_fd_);
     std::error_code ec;
@@ -140,15 +162,17 @@ int Daemon::Run() {
   PHOTORIG_LOG(kInfo) << "photorigd: listening on " << path << ", data root " << options_.data_root.string();
 
   bool stopping = false;
+  bool more = false;  // requests left over by a turn's budget: poll without waiting
   while (!stopping) {
     std::vector<pollfd> fds;
     fds.push_back({listen_fd_, POLLIN, 0});
     fds.push_back({stop_pipe[0], POLLIN, 0});
     fds.push_back({event_pipe_[0], POLLIN, 0});
     for (auto& c : clients_) {
-      fds.push_back({c->fd, static_cast<short>(POLLIN | (c->out.empty() ? 0 : POLLOUT)), 0});
+      const short events = static_cast<short>((WantsRead(*c) ? POLLIN : 0) | (c->Unsent() > 0 ? POLLOUT : 0));
+      fds.push_back({c->fd, events, 0});
     }
-    const int r = ::poll(fds.data(), fds.size(), 200);
+    const int r = ::poll(fds.data(), fds.size(), more ? 0 : 200);
     if (r < 0 && errno != EINTR) core::ThrowErrno("poll");
     if (fds[1].revents & POLLIN) stopping = true;
     if (fds[2].revents & POLLIN) {
@@ -158,26 +182,23 @@ int Daemon::Run() {
     }
     DrainEvents();
     if (fds[0].revents & POLLIN) Accept();
+    more = false;
     for (std::size_t i = 3; i < fds.size(); ++i) {
       Client& c = *clients_[i - 3];
-      if (fds[i].revents & (POLLIN | POLLHUP | POLLERR)) ReadClient(c);
-      if (!c.out.empty() && c.fd >= 0) {
-        const ssize_t n = ::send(c.fd, c.out.data(), c.out.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
-        if (n > 0) {
-          c.out.erase(0, static_cast<std::size_t>(n));
-        } else if (n < 0 && errno != EAGAIN && errno != EINTR) {
-          c.closing = true;
-          c.out.clear();
-        }
-      }
-      if (c.out.size() > (8u << 20)) {  // a client that never reads: drop it
-        c.closing = true;
+      if (fds[i].revents & (POLLHUP | POLLERR)) {
+        // Nobody reads what we would send; the requests it sent before hanging up still run.
+        c.peer_gone = true;
         c.out.clear();
+        c.out_sent = 0;
       }
+      if ((fds[i].revents & (POLLIN | POLLHUP | POLLERR)) && WantsRead(c)) ReadClient(c);
+      ServeRequests(c, false);
+      Flush(c);
+      if (c.HasRequest() && c.Unsent() < options_.max_reply_backlog) more = true;
     }
     clients_.erase(std::remove_if(clients_.begin(), clients_.end(),
                                   [](const std::unique_ptr<Client>& c) {
-                                    if (c->closing && c->out.empty()) {
+                                    if (c->closing && c->Unsent() == 0 && !c->HasRequest()) {
                                       ::close(c->fd);
                                       return true;
                                     }
@@ -190,10 +211,7 @@ int Daemon::Run() {
   if (job_.joinable()) job_.join();
   DrainEvents();
   backend_->leds()->AllOff();
-  for (auto& c : clients_) {
-    if (!c->out.empty()) [[maybe_unused]]
-      auto n = ::send(c->fd, c->out.data(), c->out.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
-  }
+  for (auto& c : clients_) Flush(*c);
   g_stop_fd.store(-1);
   ::close(stop_pipe[0]);
   ::close(stop_pipe[1]);
@@ -204,61 +222,117 @@ void Daemon::Accept() {
   for (;;) {
     const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
     if (fd < 0) return;
+    if (static_cast<int>(clients_.size()) >= options_.max_clients) {
+      // Refused: one reply (a fresh socket's buffer takes it whole), nothing read, closed.
+      const std::string line = ErrorReply("", "too_many_clients",
+                                          "photorigd serves at most " + std::to_string(options_.max_clients) +
+                                              " clients; this connection is closed unread")
+                                   .dump() +
+                               "\n";
+      [[maybe_unused]] const ssize_t n = ::send(fd, line.data(), line.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+      ::close(fd);
+      continue;
+    }
     auto c = std::make_unique<Client>();
     c->fd = fd;
-    if (static_cast<int>(clients_.size()) >= options_.max_clients) {
-      Reply(*c, ErrorReply("", "too_many_clients",
-                           "photorigd serves at most " + std::to_string(options_.max_clients) + " clients"));
-      c->closing = true;
-    }
     clients_.push_back(std::move(c));
   }
 }
 
+bool Daemon::WantsRead(const Client& c) const {
+  return !c.closing && c.Unsent() < options_.max_reply_backlog && c.in.size() <= options_.max_request_bytes;
+}
+
 void Daemon::ReadClient(Client& c) {
-  char buf[16384];
-  for (;;) {
-    const ssize_t n = ::recv(c.fd, buf, sizeof(buf), MSG_DONTWAIT);
-    if (n == 0) {
-      c.closing = true;
-      c.out.clear();
-      return;
-    }
-    if (n < 0) {
-      if (errno == EAGAIN || errno == EINTR) break;
-      c.closing = true;
-      c.out.clear();
-      return;
-    }
-    std::size_t start = 0;
-    for (ssize_t i = 0; i < n; ++i) {
-      if (buf[i] != '\n') continue;
-      if (c.discarding) {
-        c.discarding = false;
-      } else {
-        c.in.append(buf + start, static_cast<std::size_t>(i) - start);
-        std::string line;
-        line.swap(c.in);
-        if (!line.empty() && line.back() == '\r') line.pop_back();
-        if (!line.empty()) Handle(c, line);
-      }
-      start = static_cast<std::size_t>(i) + 1;
-    }
-    if (!c.discarding) c.in.append(buf + start, static_cast<std::size_t>(n) - start);
-    if (c.in.size() > options_.max_request_bytes) {
-      Reply(c, ErrorReply("", "too_large",
-                          "request longer than " + std::to_string(options_.max_request_bytes) + " bytes"));
-      c.in.clear();
-      c.discarding = true;
-    }
+  // One chunk per turn: the rest waits in the kernel (whose buffer, once full, blocks the
+  // sender) while the other clients are served.
+  const std::size_t had = c.in.size();
+  c.in.resize(had + kReadChunk);
+  const ssize_t n = ::recv(c.fd, c.in.data() + had, kReadChunk, MSG_DONTWAIT);
+  c.in.resize(had + static_cast<std::size_t>(std::max<ssize_t>(n, 0)));
+  if (n == 0 || (n < 0 && errno != EAGAIN && errno != EINTR)) {
+    // End of input: what it sent is served below, then the connection closes.
+    c.closing = true;
+    if (n < 0) c.peer_gone = true;
   }
 }
 
-void Daemon::Reply(Client& c, const json& j) { c.out += j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n"; }
+void Daemon::ServeRequests(Client& c, bool unbounded) {
+  const auto start = std::chrono::steady_clock::now();
+  int served = 0;
+  std::size_t pos = 0;
+  for (;;) {
+    const std::size_t nl = c.in.find('\n', pos);
+    if (nl == std::string::npos) {
+      if (c.in.size() - pos > options_.max_request_bytes) {
+        if (!c.discarding) {
+          Reply(c, ErrorReply("", "too_large",
+                              "request longer than " + std::to_string(options_.max_request_bytes) + " bytes"));
+        }
+        c.discarding = true;
+        pos = c.in.size();
+      }
+      break;
+    }
+    if (!unbounded && (c.Unsent() >= options_.max_reply_backlog || served >= kRequestsPerTurn ||
+                       std::chrono::steady_clock::now() - start > kTurnBudget)) {
+      break;  // the next turn goes on (at once, or when POLLOUT says the client read)
+    }
+    std::string line = c.in.substr(pos, nl - pos);
+    pos = nl + 1;
+    if (c.discarding) {
+      c.discarding = false;
+      continue;
+    }
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    ++served;
+    if (line.size() > options_.max_request_bytes) {
+      Reply(c, ErrorReply("", "too_large",
+                          "request longer than " + std::to_string(options_.max_request_bytes) + " bytes"));
+      continue;
+    }
+    Handle(c, line);
+  }
+  c.in.erase(0, pos);
+}
+
+void Daemon::Flush(Client& c) {
+  if (c.fd < 0 || c.Unsent() == 0) return;
+  const ssize_t n = ::send(c.fd, c.out.data() + c.out_sent, c.Unsent(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  if (n > 0) {
+    c.out_sent += static_cast<std::size_t>(n);
+  } else if (n < 0 && errno != EAGAIN && errno != EINTR) {
+    c.peer_gone = true;
+    c.closing = true;
+  }
+  if (c.peer_gone || c.out_sent == c.out.size()) {
+    c.out.clear();
+    c.out_sent = 0;
+  } else if (c.out_sent > kReadChunk) {
+    c.out.erase(0, c.out_sent);
+    c.out_sent = 0;
+  }
+}
+
+void Daemon::Reply(Client& c, const json& j) {
+  if (c.peer_gone) return;
+  c.out += j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
+}
 
 void Daemon::Broadcast(const json& j) {
   for (auto& c : clients_) {
-    if (c->watching && !c->closing) Reply(*c, j);
+    if (!c->watching || c->closing || c->peer_gone) continue;
+    Reply(*c, j);
+    if (c->Unsent() > options_.max_output_bytes) {
+      PHOTORIG_LOG(kWarning) << "photorigd: a watching client has not read " << c->Unsent()
+                             << " bytes of events; disconnecting it";
+      c->peer_gone = true;  // drop what it did not read and what it sent
+      c->closing = true;
+      c->in.clear();
+      c->out.clear();
+      c->out_sent = 0;
+    }
   }
 }
 
@@ -296,6 +370,7 @@ json Daemon::Status() const {
             {"rig", rig_.name},
             {"data_root", options_.data_root.string()}};
   if (!job_name_.empty()) s["name"] = job_name_;
+  if (!job_kind_.empty() && abort_) s["stopping"] = true;
   if (!last_progress_.empty()) s["progress"] = last_progress_;
   if (!last_result_.empty()) s["last_result"] = last_result_;
   s["leds_lit"] = backend_->leds()->Lit();
@@ -305,20 +380,49 @@ json Daemon::Status() const {
 json Daemon::List() const {
   json captures = json::array();
   std::error_code ec;
-  std::vector<fs::path> dirs;
+  std::vector<std::string> names;
   for (const auto& entry : fs::directory_iterator(options_.data_root, ec)) {
-    if (entry.is_directory(ec) && !entry.is_symlink(ec)) dirs.push_back(entry.path());
+    if (entry.is_directory(ec) && !entry.is_symlink(ec)) names.push_back(entry.path().filename().string());
   }
-  std::sort(dirs.begin(), dirs.end());
-  for (const auto& d : dirs) {
-    json item = {{"name", d.filename().string()}};
+  std::sort(names.begin(), names.end());
+  std::string running;
+  std::map<std::string, json> ended;
+  {
+    std::lock_guard lock(mutex_);
+    if (job_kind_ == "capture" || job_kind_ == "resume") running = job_name_;
+    ended = ended_;
+  }
+  for (const auto& name : names) {
+    json item = {{"name", name}};
     try {
-      const core::CaptureSet set = core::ReadCaptureSet(d);
+      const DirFd dir = root_.OpenDir(name, false);
+      const fs::path shown = dir.path() / "capture.json";
+      const core::CaptureSet set =
+          core::CaptureSetFromJson(core::JsonReader::Parse(dir.ReadFile("capture.json"), shown), shown);
       item["complete"] = set.complete;
       item["frames"] = set.frames.size();
       item["states"] = set.states.size();
       item["created"] = set.created;
-      if (set.extra.contains("photorig_capture")) item["status"] = set.extra["photorig_capture"].value("status", "");
+      if (set.extra.contains("photorig_capture") && set.extra["photorig_capture"].is_object()) {
+        const json& info = set.extra["photorig_capture"];
+        const json status = info.value("status", json(""));
+        item["status"] = status.is_string() ? status.get<std::string>() : "";
+        if (info.contains("error") && info["error"].is_string()) item["error"] = info["error"];
+      }
+      if (item.value("status", "") == "running" && name != running) {
+        // capture.json could not record how the run ended: a full disk (this daemon knows
+        // the outcome), or the daemon was killed (nobody does).
+        if (const auto e = ended.find(name); e != ended.end()) {
+          const std::string result = e->second.value("result", "failed");
+          item["status"] = result == "incomplete" ? "aborted" : result;
+          item["error"] = e->second.value("error", "");
+        } else {
+          item["status"] = "interrupted";
+          item["error"] =
+              "the run ended without recording its end in capture.json (photorigd stopped, or the disk was "
+              "full); resume it";
+        }
+      }
     } catch (const std::exception& e) {
       item["error"] = e.what();
     }
@@ -358,7 +462,13 @@ void Daemon::Handle(Client& c, const std::string& line) {
     }
     if (cmd == "abort") {
       std::lock_guard lock(mutex_);
-      if (job_kind_.empty()) return reply(ErrorReply(cmd, "not_running", "no capture is running"));
+      if (job_kind_.empty() || job_done_)
+        return reply(ErrorReply(cmd, "not_running", "nothing to abort: no job is running"));
+      if (abort_) {
+        return reply(ErrorReply(cmd, "not_running",
+                                "nothing to abort: " + job_kind_ + (job_name_.empty() ? "" : " '" + job_name_ + "'") +
+                                    " is already stopping"));
+      }
       abort_ = true;
       return reply({{"reply", cmd}, {"ok", true}, {"name", job_name_}});
     }
@@ -369,14 +479,28 @@ void Daemon::Handle(Client& c, const std::string& line) {
       std::string why;
       if (!IsValidCaptureName(name, &why)) return reply(ErrorReply(cmd, "bad_name", why));
       const fs::path dir = options_.data_root / name;
-      std::error_code ec;
-      if (fs::is_symlink(fs::symlink_status(dir, ec)))
-        return reply(ErrorReply(cmd, "bad_name", "'" + name + "' is a symbolic link"));
-      if (cmd == "start" && fs::exists(dir))
+      const DirFd::Kind kind = root_.KindOf(name);
+      if (kind == DirFd::Kind::kSymlink) return reply(ErrorReply(cmd, "bad_name", "'" + name + "' is a symbolic link"));
+      if (cmd == "start" && kind != DirFd::Kind::kMissing)
         return reply(
             ErrorReply(cmd, "exists", "a capture named '" + name + "' exists (resume it, or choose another name)"));
-      if (cmd == "resume" && !fs::is_directory(dir))
-        return reply(ErrorReply(cmd, "not_found", "no capture named '" + name + "'"));
+      if (cmd == "resume") {
+        if (kind != DirFd::Kind::kDirectory)
+          return reply(ErrorReply(cmd, "not_found", "no capture named '" + name + "'"));
+        // Nothing in it may lead out of the data root (the job checks again as it opens them).
+        const DirFd d = root_.OpenDir(name, false);
+        for (const char* entry : {"capture.json", "frames"}) {
+          const DirFd::Kind k = d.KindOf(entry);
+          const DirFd::Kind want = std::string(entry) == "frames" ? DirFd::Kind::kDirectory : DirFd::Kind::kFile;
+          if (k != DirFd::Kind::kMissing && k != want) {
+            return reply(
+                ErrorReply(cmd, "unsafe_path",
+                           "'" + name + "/" + entry + "' is " +
+                               (k == DirFd::Kind::kSymlink ? "a symbolic link" : "not a plain file or folder") +
+                               "; photorigd writes only under its data root and follows no link there"));
+          }
+        }
+      }
       if (busy()) return;
       c.watching = c.watching || req.value("watch", true);
       StartJob(cmd == "start" ? "capture" : "resume", name, json::object());
@@ -462,8 +586,11 @@ void Daemon::StartJob(const std::string& kind, const std::string& name, json arg
         }
         backend_->leds()->AllOff();
         finished["result"] = abort_ ? "aborted" : "complete";
+      } else if (!options_.run_captures) {
+        finished["result"] = "not run";
       } else {
         CaptureJobOptions jo;
+        jo.root = options_.data_root;
         jo.dir = options_.data_root / name;
         jo.resume = kind == "resume";
         jo.sequencer = options_.sequencer;
@@ -507,10 +634,34 @@ void Daemon::StartJob(const std::string& kind, const std::string& name, json arg
     {
       std::lock_guard lock(mutex_);
       last_result_ = finished;
+      if (kind != "leds-test") {
+        if (ended_.size() >= 1000) ended_.erase(ended_.begin());
+        ended_[name] = finished;
+      }
     }
     job_done_ = true;
     PostEvent(finished);
   });
+}
+
+std::string Daemon::ServeForTesting(std::string_view bytes) {
+  auto owned = std::make_unique<Client>();
+  Client* c = owned.get();
+  clients_.push_back(std::move(owned));  // so that events reach it when it watches
+  c->in.assign(bytes.data(), bytes.size());
+  c->closing = true;  // end of input after `bytes`
+  std::string sent;
+  for (;;) {
+    ServeRequests(*c, true);
+    DrainEvents();
+    if (!c->HasRequest()) break;
+  }
+  abort_ = true;
+  if (job_.joinable()) job_.join();
+  DrainEvents();
+  sent = c->out;
+  clients_.erase(std::find_if(clients_.begin(), clients_.end(), [&](const auto& p) { return p.get() == c; }));
+  return sent;
 }
 
 }  // namespace photorig::capture

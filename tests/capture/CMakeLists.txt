@@ -5,6 +5,8 @@ photorig_add_test(MODULE capture NAME daemon SRCS daemon_test.cpp LINK photorig_
 add_dependencies(test_capture_daemon photorigd)
 photorig_add_test(MODULE capture NAME daemon-kill SRCS daemon_kill_test.cpp LINK photorig_capture TIMEOUT 240)
 add_dependencies(test_capture_daemon_kill photorigd)
+photorig_add_test(MODULE capture NAME daemon-hardening SRCS daemon_hardening_test.cpp LINK photorig_capture TIMEOUT 240)
+add_dependencies(test_capture_daemon_hardening photorigd)
 if(TARGET photorig_sim)
   photorig_add_test(MODULE capture NAME sim-replay SRCS sim_replay_test.cpp LINK photorig_capture photorig_sim TIMEOUT 120)
   add_dependencies(test_capture_sim_replay photorigd)
