@@ -19,4 +19,13 @@ for pair in lp:fuzzlp capture_json:fuzzcapturejson calibration_json:fuzzcalibrat
   "$build/fuzz/$exe" -max_total_time="$seconds" -artifact_prefix="$build/crashes/$exe-" "$work" \
     || { echo "!! $exe found a crasher (see $build/crashes/)"; failed=1; }
 done
+# The photorigd protocol target (tests/fuzz/fuzz_daemon.cpp) needs the capture module: add it
+# to this build's modules, whatever they are, and fuzz it like the others.
+modules=$(sed -n 's/^PHOTORIG_MODULES:STRING=//p' "$build/CMakeCache.txt")
+case ";$modules;" in *";capture;"*) ;; *) cmake -B "$build" "-DPHOTORIG_MODULES=$modules;capture" >/dev/null ;; esac
+ninja -C "$build" fuzzdaemonprotocol
+work="$build/corpus-daemon_protocol"; mkdir -p "$work"; cp -n "$here/tests/fuzz/corpus/daemon_protocol/"* "$work/" || true
+echo "== fuzzdaemonprotocol ($seconds s)"
+"$build/fuzz/fuzzdaemonprotocol" -max_total_time="$seconds" -max_len=8192 -artifact_prefix="$build/crashes/fuzzdaemonprotocol-" "$work" \
+  || { echo "!! fuzzdaemonprotocol found a crasher (see $build/crashes/)"; failed=1; }
 exit ${failed:-0}
