@@ -82,7 +82,8 @@ void Simple(const CaptureCliOptions& o, const std::string& cmd) {
     for (const auto& c : reply["captures"]) {
       std::cout << c.value("name", "") << "  " << c.value("frames", 0) << "/" << c.value("states", 0) << " frames"
                 << (c.value("complete", false) ? "  complete" : "  incomplete")
-                << (c.contains("status") ? "  (" + c.value("status", "") + ")" : "") << "\n";
+                << (c.contains("status") ? "  (" + c.value("status", "") + ")" : "")
+                << (c.contains("error") ? "  " + c.value("error", "") : "") << "\n";
     }
   } else {
     std::cout << cmd << ": ok" << std::endl;

@@ -96,6 +96,7 @@ void Flood(test::DaemonProcess* d, const fs::path& socket, const std::string& un
   });
   DaemonClient other(socket);
   double worst_status_ms = 0, worst_off_ms = 0, peak_rss = 0;
+  std::vector<double> all_ms;
   int calls = 0;
   const auto end = Clock::now() + std::chrono::duration<double>(seconds);
   while (Clock::now() < end) {
@@ -116,6 +117,8 @@ void Flood(test::DaemonProcess* d, const fs::path& socket, const std::string& un
     }
     worst_status_ms = std::max(worst_status_ms, std::chrono::duration<double, std::milli>(t1 - t0).count());
     worst_off_ms = std::max(worst_off_ms, std::chrono::duration<double, std::milli>(t2 - t1).count());
+    all_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    all_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
     peak_rss = std::max(peak_rss, RssMb(d->pid()));
     ++calls;
     std::this_thread::sleep_for(milliseconds(20));
@@ -123,10 +126,12 @@ void Flood(test::DaemonProcess* d, const fs::path& socket, const std::string& un
   stop = true;
   flooder.join();
   const double flood_mb = static_cast<double>(flood_bytes.load()) / (1 << 20);
+  std::sort(all_ms.begin(), all_ms.end());
+  auto pct = [&](double q) { return all_ms.empty() ? 0.0 : all_ms[static_cast<std::size_t>(q * (all_ms.size() - 1))]; };
   std::printf(
       "flood of %s, %.0f s: flooder wrote %.1f MB; %d status + leds off pairs; worst status %.1f ms, "
-      "worst leds off %.1f ms; photorigd peak RSS %.1f MB\n",
-      what.c_str(), seconds, flood_mb, calls, worst_status_ms, worst_off_ms, peak_rss);
+      "worst leds off %.1f ms (all replies: median %.2f ms, p99 %.1f ms); photorigd peak RSS %.1f MB\n",
+      what.c_str(), seconds, flood_mb, calls, worst_status_ms, worst_off_ms, pct(0.5), pct(0.99), peak_rss);
   EXPECT_GE(calls, static_cast<int>(seconds * 5)) << "the second client was starved";
   EXPECT_GT(peak_rss, 0);
   EXPECT_LT(peak_rss, 64.0) << "photorigd grew under the flood";
