@@ -358,6 +358,25 @@ TEST_F(DaemonPathTest, ResumeReplacesFrameNamesThatAreLinksAndWritesNothingOutsi
   test::ExpectFramesMatchRecording(cap, recording_);
 }
 
+TEST_F(DaemonPathTest, ResumeRefusesAStateNameThatIsAPath) {
+  Partial("s");
+  const fs::path cap = tmp_ / "data" / "s";
+  core::CaptureSet set = core::ReadCaptureSet(cap);
+  // data/s/frames/../../../escaped.png is tmp/escaped.png, outside the data root.
+  set.states[set.MissingStates().front()].name = "../../../escaped";
+  core::WriteCaptureSet(cap, set);
+  auto d = Start();
+  DaemonClient c(socket());
+  const json r = c.Call({{"cmd", "resume"}, {"name", "s"}});
+  if (r.value("ok", false)) {
+    const json fin = WaitFinished(c);
+    EXPECT_EQ(fin.value("result", ""), "failed") << fin.dump();
+    EXPECT_NE(fin.value("error", "").find("plain file name"), std::string::npos) << fin.dump();
+  }
+  EXPECT_FALSE(fs::exists(tmp_ / "escaped.png")) << "a frame was written outside the data root";
+  EXPECT_FALSE(fs::exists(tmp_ / "data" / "escaped.png"));
+}
+
 TEST(CaptureJobPaths, StateNamesAndLinksCannotLeadOutOfTheRoot) {
   testing::TempDir tmp;
   const auto rig = test::TestRig({});
