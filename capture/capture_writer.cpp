@@ -1,5 +1,8 @@
 #include "capture/capture_writer.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cerrno>
 
@@ -118,6 +121,13 @@ void CaptureWriter::WriteOne(StateResult& r) {
   if (ext == "tif") wo.metadata["compression"] = options_.tiff_compression;
   wo.metadata["photorig:state"] = name;
   wo.metadata["photorig:exposure_us"] = std::to_string(r.frame.exposure_us);
+  if (frames_.KindOf(leaf) == DirFd::Kind::kSymlink) {
+    // Planted in our frames folder: remove the link itself (never its target), then write.
+    PHOTORIG_LOG(kWarning) << (dir_.path() / file).string() << " was a symbolic link; replacing it with the frame";
+    if (::unlinkat(frames_.fd(), leaf.c_str(), 0) != 0 && errno != ENOENT) {
+      core::ThrowErrno("remove the link " + (dir_.path() / file).string());
+    }
+  }
   try {
     core::WriteImage(frames_.FdPath(leaf), r.image.view(), wo);
   } catch (const core::SystemError& e) {

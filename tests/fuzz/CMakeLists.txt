@@ -20,21 +20,29 @@ if(PHOTORIG_BUILD_FUZZERS)
   endforeach()
 endif()
 
-# The photorigd protocol target (fuzz_daemon.cpp) needs photorig_capture: its own replay test
-# and fuzzer, built where the capture module is. Its fuzzer instruments photorig_capture too
+# The photorigd protocol target (fuzz_daemon.cpp, FuzzDaemonProtocol) needs photorig_capture:
+# its own library, replay test and fuzzer, where the capture module is built. The fuzzer is
+# registered with photorig_add_fuzz_target where that helper exists (then run-fuzzers.sh runs
+# it with the others); otherwise it is built here, with photorig_capture instrumented too
 # (the daemon's framing and dispatch are what it explores).
 if(TARGET photorig_capture)
-  photorig_add_test(MODULE fuzz NAME daemon-corpus-replay SRCS daemon_corpus_replay.cpp fuzz_daemon.cpp
-    LINK photorig_capture TIMEOUT 120)
-  if(PHOTORIG_BUILD_FUZZERS)
-    target_compile_options(photorig_capture PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
-    target_link_options(photorig_capture INTERFACE -fsanitize=address,undefined)
-    add_executable(fuzzdaemonprotocol fuzz_daemon.cpp)
-    target_include_directories(fuzzdaemonprotocol PRIVATE ${PROJECT_SOURCE_DIR})
-    target_compile_definitions(fuzzdaemonprotocol PRIVATE PHOTORIG_FUZZ_DAEMON_MAIN)
+  add_library(photorig_fuzz_daemon STATIC fuzz_daemon.cpp)
+  target_include_directories(photorig_fuzz_daemon PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(photorig_fuzz_daemon PUBLIC photorig_capture PRIVATE photorig_warnings)
+  photorig_add_test(MODULE fuzz NAME daemon-corpus-replay SRCS daemon_corpus_replay.cpp LINK photorig_fuzz_daemon
+    TIMEOUT 120)
+  if(COMMAND photorig_add_fuzz_target)
+    photorig_add_fuzz_target(FUNCTION FuzzDaemonProtocol CORPUS daemon_protocol LIB photorig_fuzz_daemon)
+  elseif(PHOTORIG_BUILD_FUZZERS)
+    foreach(lib photorig_capture photorig_fuzz_daemon)
+      target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+      target_link_options(${lib} INTERFACE -fsanitize=address,undefined)
+    endforeach()
+    add_executable(fuzzdaemonprotocol fuzz_main.cpp)
+    target_compile_definitions(fuzzdaemonprotocol PRIVATE PHOTORIG_FUZZ_TARGET=FuzzDaemonProtocol)
     target_compile_options(fuzzdaemonprotocol PRIVATE -fsanitize=fuzzer,address,undefined)
     target_link_options(fuzzdaemonprotocol PRIVATE -fsanitize=fuzzer,address,undefined)
-    target_link_libraries(fuzzdaemonprotocol PRIVATE photorig_capture photorig_warnings)
+    target_link_libraries(fuzzdaemonprotocol PRIVATE photorig_fuzz_daemon)
     set_target_properties(fuzzdaemonprotocol PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
   endif()
 endif()

@@ -9,9 +9,9 @@
 // object that is a reply ({"reply", "ok"}) or an event; at most one reply per request line,
 // plus one too_large for an unfinished oversized line; nothing appears outside the data root.
 //
-// Built two ways, like fuzz_targets.cpp: with PHOTORIG_FUZZ_DAEMON_MAIN as a libFuzzer binary
-// (tests/fuzz/run-fuzzers.sh), and into daemon_corpus_replay.cpp's test, replaying
-// tests/fuzz/corpus/daemon_protocol/.
+// Built two ways, like fuzz_targets.cpp: with fuzz_main.cpp as the libFuzzer binary
+// fuzzdaemonprotocol (tests/fuzz/run-fuzzers.sh), and into daemon_corpus_replay.cpp's test,
+// replaying tests/fuzz/corpus/daemon_protocol/.
 #include "tests/fuzz/fuzz_daemon.h"
 
 #include <stdlib.h>
@@ -139,9 +139,3 @@ int FuzzDaemonProtocol(std::string_view bytes) {
 }
 
 }  // namespace photorig::fuzz
-
-#ifdef PHOTORIG_FUZZ_DAEMON_MAIN
-extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  return photorig::fuzz::FuzzDaemonProtocol(std::string_view(reinterpret_cast<const char*>(data), size));
-}
-#endif

@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <string_view>
 
+#include "tests/fuzz/fuzz_daemon.h"  // FuzzDaemonProtocol (linked only into its own binary)
 #include "tests/fuzz/fuzz_targets.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
