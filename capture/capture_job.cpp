@@ -6,6 +6,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "rig-config/plan.h"
 #include "rig-config/rig_json.h"
 
 namespace photorig::capture {
@@ -71,7 +72,7 @@ CaptureJobSummary RunCaptureJob(const rigconfig::Rig& rig, LedDriver* leds, Fram
       l.intensity = led.intensity.cast<float>();
       set.leds.push_back(l);
     }
-    set.states = PlanStates(rig);
+    set.states = rigconfig::PlanStates(rig);
   }
   summary.states_total = static_cast<int>(set.states.size());
   summary.states_before = static_cast<int>(set.frames.size());

@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/parallel.h"
 #include "core/pixel_format.h"
 
 namespace photorig::capture {
@@ -40,6 +41,14 @@ void Short(const RawFrame& f, std::size_t need) {
                    EBADMSG);
 }
 
+// fn(y0, y1) over the two halves of `rows`, on two workers (core/parallel.h): a frame's
+// conversion uses at most two cores, beside the writer's encode threads, and its workers
+// inherit the conversion stage's nice value.
+template <typename Fn>
+void RowHalves(int rows, const Fn& fn) {
+  core::ParallelForRange(rows, 2, fn, (rows + 1) / 2);
+}
+
 // 8-bit interleaved Mat (rows contiguous) → float image through a table.
 void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* out) {
   const int c = m.channels();
@@ -54,13 +63,9 @@ void FromU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* 
 // arithmetic the simulator encodes with, so replayed frames decode to the simulated values.
 void YuyvFullRange(const uint8_t* data, int stride, int w, int h, cv::Mat* rgb) {
   rgb->create(h, w, CV_8UC3);
-  cv::parallel_for_(
-      cv::Range(0, h),
-      [&](const cv::Range& rows) {
-        for (int y = rows.start; y < rows.end; ++y)
-          core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb->ptr<uint8_t>(y));
-      },
-      2);
+  RowHalves(h, [&](int y0, int y1) {
+    for (int y = y0; y < y1; ++y) core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb->ptr<uint8_t>(y));
+  });
 }
 
 void YuyvToRgb8(const RawFrame& frame, int stride, const ConvertOptions& options, cv::Mat* rgb) {
@@ -75,16 +80,13 @@ void YuyvToRgb8(const RawFrame& frame, int stride, const ConvertOptions& options
 // sum[i] += table[src[i]] over a contiguous 8-bit Mat, rows split across threads.
 void AddU8(const cv::Mat& m, const std::array<float, 256>& table, core::Image* sum) {
   const int row_elems = m.cols * m.channels();
-  cv::parallel_for_(
-      cv::Range(0, m.rows),
-      [&](const cv::Range& r) {
-        for (int y = r.start; y < r.end; ++y) {
-          const uint8_t* src = m.ptr<uint8_t>(y);
-          float* dst = sum->data() + std::size_t(y) * row_elems;
-          for (int i = 0; i < row_elems; ++i) dst[i] += table[src[i]];
-        }
-      },
-      2);
+  RowHalves(m.rows, [&](int y0, int y1) {
+    for (int y = y0; y < y1; ++y) {
+      const uint8_t* src = m.ptr<uint8_t>(y);
+      float* dst = sum->data() + std::size_t(y) * row_elems;
+      for (int i = 0; i < row_elems; ++i) dst[i] += table[src[i]];
+    }
+  });
 }
 
 }  // namespace
@@ -106,17 +108,14 @@ void AccumulateLinear(const RawFrame& frame, const ConvertOptions& options, core
       Short(frame, std::size_t(stride) * h);
     if (frame.format.fourcc == kFourccYuyv && options.yuv_full_range) {
       // Row by row through a small buffer: the 8-bit RGB never makes a round trip to memory.
-      cv::parallel_for_(
-          cv::Range(0, h),
-          [&](const cv::Range& rows) {
-            std::vector<uint8_t> rgb(3 * std::size_t(w));
-            for (int y = rows.start; y < rows.end; ++y) {
-              core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb.data());
-              float* dst = sum->data() + std::size_t(y) * w * 3;
-              for (std::size_t i = 0; i < rgb.size(); ++i) dst[i] += table8[rgb[i]];
-            }
-          },
-          2);
+      RowHalves(h, [&](int y0, int y1) {
+        std::vector<uint8_t> rgb(3 * std::size_t(w));
+        for (int y = y0; y < y1; ++y) {
+          core::DecodeYuyvRow(data + std::size_t(y) * stride, w, rgb.data());
+          float* dst = sum->data() + std::size_t(y) * w * 3;
+          for (std::size_t i = 0; i < rgb.size(); ++i) dst[i] += table8[rgb[i]];
+        }
+      });
     } else if (frame.format.fourcc == kFourccYuyv) {
       thread_local cv::Mat rgb;
       YuyvToRgb8(frame, stride, options, &rgb);

@@ -14,7 +14,10 @@
 
 #include "capture/thread_priority.h"
 #include "core/error.h"
+#include "core/hdr.h"
 #include "core/log.h"
+#include "core/timer.h"
+#include "rig-config/plan.h"
 
 namespace photorig::capture {
 namespace {
@@ -59,9 +62,9 @@ class ConvertStage {
     std::unique_lock lock(mutex_);
     double waited = 0;
     if (!error_ && static_cast<int>(queue_.size()) >= options_.queue_frames) {
-      const auto t0 = std::chrono::steady_clock::now();
+      const auto t0 = core::SteadyClock::now();
       cv_.wait(lock, [&] { return error_ || static_cast<int>(queue_.size()) < options_.queue_frames; });
-      waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      waited = core::Since(t0);
     }
     if (error_) std::rethrow_exception(error_);
     queue_.push_back(std::move(item));
@@ -148,7 +151,7 @@ class ConvertStage {
     } else {
       const int reference = static_cast<int>(std::min_element(bracket_exposures_.begin(), bracket_exposures_.end()) -
                                              bracket_exposures_.begin());
-      result.image = MergeHdr(brackets_, bracket_exposures_, reference, options_.hdr_saturation);
+      result.image = core::MergeHdr(brackets_, bracket_exposures_, reference, options_.hdr_saturation);
       meta.exposure_us = bracket_exposures_[reference];
       meta.hdr = true;
     }
@@ -206,22 +209,6 @@ SequencerOptions SequencerOptionsFromRig(const rigconfig::Rig& rig) {
   return o;
 }
 
-std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig) {
-  std::vector<core::CaptureState> states;
-  const std::vector<double> exposures = rig.Exposures();
-  if (rig.sequence.dark_frames > 0) states.push_back({"dark-start", "dark", {}, exposures});
-  for (int index : rig.CaptureOrder())
-    states.push_back({rigconfig::LedStateName(rig.leds[index].id), "light", {rig.leds[index].id}, exposures});
-  if (rig.targets.board) {
-    // Every LED at once: the board evenly lit for AprilTag detection.
-    core::CaptureState board{"board", "board", {}, {rig.BoardExposureUs()}};
-    for (const auto& led : rig.leds) board.leds.push_back(led.id);
-    states.push_back(board);
-  }
-  if (rig.sequence.dark_frames > 0) states.push_back({"dark-end", "dark", {}, exposures});
-  return states;
-}
-
 std::string SequenceSummary::BriefReport() const {
   std::ostringstream s;
   s << "capture: " << states_done << "/" << states_total << " states, " << frames_kept << " frames kept, "
@@ -232,59 +219,11 @@ std::string SequenceSummary::BriefReport() const {
   return s.str();
 }
 
-core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector<double>& exposures_us, int reference,
-                     double saturation) {
-  PHOTORIG_CHECK(!brackets.empty());
-  PHOTORIG_CHECK_EQ(brackets.size(), exposures_us.size());
-  const std::size_t n = brackets[0].size();
-  for (const auto& b : brackets) PHOTORIG_CHECK_EQ(b.size(), n);
-  const int shortest =
-      static_cast<int>(std::min_element(exposures_us.begin(), exposures_us.end()) - exposures_us.begin());
-  const double ref = exposures_us[reference];
-  core::Image out(brackets[0].width(), brackets[0].height(), brackets[0].channels());
-  for (std::size_t i = 0; i < n; ++i) {
-    double sum = 0, wsum = 0;
-    for (std::size_t b = 0; b < brackets.size(); ++b) {
-      const double v = brackets[b].data()[i];
-      if (v >= saturation) continue;
-      // Hat weight, small but non-zero at black so that a dark pixel still gets a value.
-      const double w = std::max(1e-3, std::min(v, 1.0 - v));
-      sum += w * v / exposures_us[b];
-      wsum += w;
-    }
-    const double value = wsum > 0 ? sum / wsum * ref : brackets[shortest].data()[i] * ref / exposures_us[shortest];
-    out.data()[i] = static_cast<float>(value);
-  }
-  return out;
-}
+namespace {
 
-SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
-                            const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
-                            const std::function<void(StateResult&&)>& sink,
-                            const std::function<void(const CaptureEvent&)>& progress, const std::atomic<bool>* abort) {
-  std::string why;
-  PHOTORIG_CHECK(options.IsValid(&why));
-  SequenceSummary summary;
-  summary.states_total = static_cast<int>(todo.size());
-  const auto t_begin = std::chrono::steady_clock::now();
-  auto since_begin = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t_begin).count(); };
-  // Events come from the capture thread ("switch", "warning") and the conversion stage
-  // ("state_done"): one at a time.
-  std::mutex emit_mutex;
-  std::atomic<int> states_done{0};
-  auto emit = [&](const std::string& phase, int state, const std::string& message) {
-    if (!progress) return;
-    CaptureEvent e;
-    e.phase = phase;
-    e.state = state;
-    e.state_name = state >= 0 ? states[state].name : "";
-    e.total = summary.states_total;
-    e.message = message;
-    std::lock_guard lock(emit_mutex);
-    e.done = states_done.load();
-    progress(e);
-  };
-
+// The (state, bracket) shots of `todo`, in order, each with the frames it keeps.
+std::vector<Shot> PlanShots(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
+                            const SequencerOptions& options) {
   std::vector<Shot> shots;
   for (int s : todo) {
     PHOTORIG_CHECK(s >= 0 && s < static_cast<int>(states.size()));
@@ -296,10 +235,241 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
       shot.bracket = static_cast<int>(b);
       shot.leds = st.leds;
       shot.exposure_us = st.exposures_us[b];
-      shot.frames = (st.kind == "dark" && options.dark_frames > 0) ? options.dark_frames : options.frames_per_state;
+      shot.frames = rigconfig::KeptFrames(options.frames_per_state, options.dark_frames, st.kind);
       shots.push_back(shot);
     }
   }
+  return shots;
+}
+
+// What ended a run, into the summary.
+void RecordFailure(const std::exception_ptr& e, SequenceSummary* summary) {
+  try {
+    std::rethrow_exception(e);
+  } catch (const Aborted&) {
+    summary->aborted = true;
+  } catch (const core::SystemError& x) {
+    summary->error = x.what();
+    summary->error_code = x.code();
+  } catch (const std::exception& x) {
+    summary->error = x.what();
+    summary->error_code = EIO;
+  } catch (...) {
+    summary->error = "unknown error";
+    summary->error_code = EIO;
+  }
+}
+
+// Progress events come from the capture thread ("switch", "warning") and the conversion
+// stage ("state_done"): one at a time.
+class EventSink {
+ public:
+  EventSink(const std::vector<core::CaptureState>& states, int total,
+            const std::function<void(const CaptureEvent&)>& progress)
+      : states_(states), total_(total), progress_(progress) {}
+  void Emit(const std::string& phase, int state, const std::string& message) {
+    if (!progress_) return;
+    CaptureEvent e;
+    e.phase = phase;
+    e.state = state;
+    e.state_name = state >= 0 ? states_[state].name : "";
+    e.total = total_;
+    e.message = message;
+    std::lock_guard lock(mutex_);
+    e.done = done_.load();
+    progress_(e);
+  }
+  void StateDone(int state) {
+    ++done_;
+    Emit("state_done", state, "");
+  }
+  int done() const { return done_.load(); }
+
+ private:
+  const std::vector<core::CaptureState>& states_;
+  const int total_;
+  const std::function<void(const CaptureEvent&)>& progress_;
+  std::mutex mutex_;
+  std::atomic<int> done_{0};
+};
+
+// The capture thread's loop: for each shot, switch, then sort the frames that arrive by the
+// rules in sequencer.h until the shot has its kept frames, and queue them on the stage.
+class CaptureLoop {
+ public:
+  CaptureLoop(const std::vector<Shot>& shots, const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
+              ConvertStage* stage, EventSink* events, SequenceSummary* summary,
+              std::chrono::steady_clock::time_point t_begin)
+      : shots_(shots),
+        options_(options),
+        leds_(leds),
+        camera_(camera),
+        stage_(stage),
+        events_(events),
+        summary_(summary),
+        t_begin_(t_begin),
+        period_ms_(1000.0 / std::max(1e-3, camera->fps())),
+        period_ns_(std::max<int64_t>(1, static_cast<int64_t>(period_ms_ * 1e6))) {}
+
+  void Run(const std::atomic<bool>* abort) {
+    camera_->Start();
+    SwitchTo(shots_[0]);
+    for (std::size_t si = 0; si < shots_.size(); ++si) CaptureShot(si, abort);
+  }
+
+ private:
+  void SwitchTo(const Shot& shot) {
+    if (std::abs(camera_->exposure_us() - shot.exposure_us) > 0.5) camera_->SetExposure(shot.exposure_us);
+    leds_->Set(shot.leds);
+    t_switch_ = MonotonicNs();
+    events_->Emit("switch", shot.state, "");
+  }
+
+  std::chrono::milliseconds Timeout(const Shot& shot) const {
+    if (options_.frame_timeout.count() > 0) return options_.frame_timeout;
+    return std::chrono::milliseconds(
+        static_cast<int64_t>(std::max(1000.0, 5 * period_ms_ + 2 * shot.exposure_us / 1000.0)));
+  }
+
+  // A timeout: retried, then the stream restarted, then the run fails (ETIMEDOUT).
+  // Returns true when the stream was restarted (the shot starts over).
+  bool OnTimeout(const Shot& shot, std::chrono::milliseconds timeout, int* timeouts, int* restarts) {
+    ++summary_->timeouts;
+    events_->Emit("warning", shot.state, "no frame within " + std::to_string(timeout.count()) + " ms");
+    if (++*timeouts <= options_.max_timeouts) return false;
+    if (++*restarts > options_.max_restarts) {
+      core::ThrowErrno("camera: no frame after " + std::to_string(*timeouts) + " timeouts of " +
+                           std::to_string(timeout.count()) + " ms and " + std::to_string(*restarts - 1) +
+                           " stream restart(s)",
+                       ETIMEDOUT);
+    }
+    ++summary_->restarts;
+    camera_->Stop();
+    camera_->Start();
+    last_seq_ = -1;
+    *timeouts = 0;
+    return true;
+  }
+
+  // Whether frame_ is kept after the switch to the current shot (sequencer.h's rules);
+  // counts what it discards. *base_seq: sequence number of the frame before #1, once known.
+  bool Keep(int64_t* base_seq) {
+    summary_->max_dequeue_lag_ms =
+        std::max(summary_->max_dequeue_lag_ms, (MonotonicNs() - frame_.start_ns - period_ns_) / 1e6);
+    if (frame_.sequence <= last_seq_) {  // queued before the switch
+      ++summary_->frames_discarded;
+      return false;
+    }
+    if (last_seq_ >= 0 && frame_.sequence > last_seq_ + 1) summary_->frames_dropped += frame_.sequence - last_seq_ - 1;
+    last_seq_ = frame_.sequence;
+    // Exposed entirely before the switch (a backlog of a slow consumer): not counted.
+    if (frame_.start_ns + period_ns_ <= t_switch_) {
+      ++summary_->frames_discarded;
+      return false;
+    }
+    // Position after the switch, counted by sequence number from the first frame seen:
+    // the frame exposing during the switch is #1. Dropped frames still count — the
+    // camera's latency is in frames of time, not in frames delivered.
+    if (*base_seq == kUnset) {
+      const int64_t pos = frame_.start_ns < t_switch_ ? 1 : 2 + (frame_.start_ns - t_switch_) / period_ns_;
+      *base_seq = frame_.sequence - pos;
+    }
+    if (frame_.sequence - *base_seq <= options_.settle_frames || frame_.start_ns < t_switch_ ||
+        frame_.start_ns < t_switch_ + static_cast<int64_t>(options_.settle_ms * 1e6)) {
+      ++summary_->frames_discarded;
+      return false;
+    }
+    return true;
+  }
+
+  void CaptureShot(std::size_t si, const std::atomic<bool>* abort) {
+    const Shot& shot = shots_[si];
+    const auto timeout = Timeout(shot);
+    if (shot.bracket == 0) {
+      meta_ = core::CaptureFrame();
+      meta_.state = shot.state;
+    }
+    const bool last_bracket = si + 1 == shots_.size() || shots_[si + 1].state != shot.state;
+    int kept = 0, timeouts = 0, restarts = 0, corrupt = 0;
+    int64_t base_seq = kUnset;
+    const std::size_t seq_mark = meta_.sequence.size();
+    while (kept < shot.frames) {
+      if (abort != nullptr && abort->load()) throw Aborted{};
+      stage_->RethrowIfFailed();
+      if (!camera_->Next(timeout, &frame_)) {
+        if (!OnTimeout(shot, timeout, &timeouts, &restarts)) continue;
+        base_seq = kUnset;
+        if (kept > 0) {
+          StageItem reset;
+          reset.shot = static_cast<int>(si);
+          reset.reset = true;
+          stage_->Push(std::move(reset));
+        }
+        kept = 0;
+        meta_.sequence.resize(seq_mark);
+        SwitchTo(shot);
+        continue;
+      }
+      if (!Keep(&base_seq)) continue;
+      if (frame_.error) {
+        ++summary_->corrupt;
+        if (++corrupt > options_.max_corrupt) core::ThrowErrno("camera: too many corrupt buffers", EIO);
+        continue;
+      }
+      ++kept;
+      if (kept == 1 && shot.bracket == 0) meta_.timestamp_ns = frame_.timestamp_ns;
+      meta_.sequence.push_back(frame_.sequence);
+      ++summary_->frames_kept;
+      StageItem item;
+      item.shot = static_cast<int>(si);
+      item.last_of_shot = kept == shot.frames;
+      // Switch to the next shot at once, so that the next exposure starts lit; the
+      // conversion happens on the stage, while the next frames expose.
+      if (item.last_of_shot) {
+        if (si + 1 < shots_.size()) {
+          SwitchTo(shots_[si + 1]);
+        } else {
+          leds_->AllOff();
+          summary_->capture_seconds = core::Since(t_begin_);
+        }
+        if (last_bracket) item.meta = meta_;
+      }
+      item.frame = std::move(frame_);
+      frame_ = stage_->TakeBuffer();
+      summary_->queue_wait_seconds += stage_->Push(std::move(item));
+    }
+  }
+
+  static constexpr int64_t kUnset = std::numeric_limits<int64_t>::min();
+  const std::vector<Shot>& shots_;
+  const SequencerOptions& options_;
+  LedDriver* leds_;
+  FrameSource* camera_;
+  ConvertStage* stage_;
+  EventSink* events_;
+  SequenceSummary* summary_;
+  const std::chrono::steady_clock::time_point t_begin_;
+  const double period_ms_;
+  const int64_t period_ns_;
+  RawFrame frame_;
+  int64_t last_seq_ = -1;
+  int64_t t_switch_ = 0;
+  core::CaptureFrame meta_;  // of the state being captured
+};
+
+}  // namespace
+
+SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const std::vector<int>& todo,
+                            const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
+                            const std::function<void(StateResult&&)>& sink,
+                            const std::function<void(const CaptureEvent&)>& progress, const std::atomic<bool>* abort) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  SequenceSummary summary;
+  summary.states_total = static_cast<int>(todo.size());
+  const auto t_begin = core::SteadyClock::now();
+  EventSink events(states, summary.states_total, progress);
+  const std::vector<Shot> shots = PlanShots(states, todo, options);
 
   LedOffGuard guard(leds);
   if (shots.empty()) return summary;
@@ -313,148 +483,19 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
   ConvertStage stage(shots, options, [&](StateResult&& result) {
     const int state = result.state;
     sink(std::move(result));
-    ++states_done;
-    emit("state_done", state, "");
+    events.StateDone(state);
   });
-  auto fail = [&](const std::exception_ptr& e) {
-    try {
-      std::rethrow_exception(e);
-    } catch (const Aborted&) {
-      summary.aborted = true;
-    } catch (const core::SystemError& x) {
-      summary.error = x.what();
-      summary.error_code = x.code();
-    } catch (const std::exception& x) {
-      summary.error = x.what();
-      summary.error_code = EIO;
-    } catch (...) {
-      summary.error = "unknown error";
-      summary.error_code = EIO;
-    }
-  };
   try {
-    const double period_ms = 1000.0 / std::max(1e-3, camera->fps());
-    const int64_t period_ns = std::max<int64_t>(1, static_cast<int64_t>(period_ms * 1e6));
-    RawFrame frame;
-    int64_t last_seq = -1;
-    int64_t t_switch = 0;
-    auto switch_to = [&](const Shot& shot) {
-      if (std::abs(camera->exposure_us() - shot.exposure_us) > 0.5) camera->SetExposure(shot.exposure_us);
-      leds->Set(shot.leds);
-      t_switch = MonotonicNs();
-      emit("switch", shot.state, "");
-    };
-    camera->Start();
-    switch_to(shots[0]);
-
-    core::CaptureFrame meta;
-    for (std::size_t si = 0; si < shots.size(); ++si) {
-      const Shot& shot = shots[si];
-      const auto timeout = options.frame_timeout.count() > 0
-                               ? options.frame_timeout
-                               : std::chrono::milliseconds(static_cast<int64_t>(
-                                     std::max(1000.0, 5 * period_ms + 2 * shot.exposure_us / 1000.0)));
-      if (shot.bracket == 0) {
-        meta = core::CaptureFrame();
-        meta.state = shot.state;
-      }
-      const bool last_bracket = si + 1 == shots.size() || shots[si + 1].state != shot.state;
-      int kept = 0, timeouts = 0, restarts = 0, corrupt = 0;
-      constexpr int64_t kUnset = std::numeric_limits<int64_t>::min();
-      int64_t base_seq = kUnset;
-      const std::size_t seq_mark = meta.sequence.size();
-      while (kept < shot.frames) {
-        if (abort != nullptr && abort->load()) throw Aborted{};
-        stage.RethrowIfFailed();
-        if (!camera->Next(timeout, &frame)) {
-          ++summary.timeouts;
-          emit("warning", shot.state, "no frame within " + std::to_string(timeout.count()) + " ms");
-          if (++timeouts <= options.max_timeouts) continue;
-          if (++restarts > options.max_restarts) {
-            core::ThrowErrno("camera: no frame after " + std::to_string(timeouts) + " timeouts of " +
-                                 std::to_string(timeout.count()) + " ms and " + std::to_string(restarts - 1) +
-                                 " stream restart(s)",
-                             ETIMEDOUT);
-          }
-          ++summary.restarts;
-          camera->Stop();
-          camera->Start();
-          last_seq = -1;
-          timeouts = 0;
-          base_seq = kUnset;
-          if (kept > 0) {
-            StageItem reset;
-            reset.shot = static_cast<int>(si);
-            reset.reset = true;
-            stage.Push(std::move(reset));
-          }
-          kept = 0;
-          meta.sequence.resize(seq_mark);
-          switch_to(shot);
-          continue;
-        }
-        summary.max_dequeue_lag_ms =
-            std::max(summary.max_dequeue_lag_ms, (MonotonicNs() - frame.start_ns - period_ns) / 1e6);
-        if (frame.sequence <= last_seq) {  // queued before the switch
-          ++summary.frames_discarded;
-          continue;
-        }
-        if (last_seq >= 0 && frame.sequence > last_seq + 1) summary.frames_dropped += frame.sequence - last_seq - 1;
-        last_seq = frame.sequence;
-        // Exposed entirely before the switch (a backlog of a slow consumer): not counted.
-        if (frame.start_ns + period_ns <= t_switch) {
-          ++summary.frames_discarded;
-          continue;
-        }
-        // Position after the switch, counted by sequence number from the first frame seen:
-        // the frame exposing during the switch is #1. Dropped frames still count — the
-        // camera's latency is in frames of time, not in frames delivered.
-        if (base_seq == kUnset) {
-          const int64_t pos = frame.start_ns < t_switch ? 1 : 2 + (frame.start_ns - t_switch) / period_ns;
-          base_seq = frame.sequence - pos;
-        }
-        if (frame.sequence - base_seq <= options.settle_frames || frame.start_ns < t_switch ||
-            frame.start_ns < t_switch + static_cast<int64_t>(options.settle_ms * 1e6)) {
-          ++summary.frames_discarded;
-          continue;
-        }
-        if (frame.error) {
-          ++summary.corrupt;
-          if (++corrupt > options.max_corrupt) core::ThrowErrno("camera: too many corrupt buffers", EIO);
-          continue;
-        }
-        ++kept;
-        if (kept == 1 && shot.bracket == 0) meta.timestamp_ns = frame.timestamp_ns;
-        meta.sequence.push_back(frame.sequence);
-        ++summary.frames_kept;
-        StageItem item;
-        item.shot = static_cast<int>(si);
-        item.last_of_shot = kept == shot.frames;
-        // Switch to the next shot at once, so that the next exposure starts lit; the
-        // conversion happens on the stage, while the next frames expose.
-        if (item.last_of_shot) {
-          if (si + 1 < shots.size()) {
-            switch_to(shots[si + 1]);
-          } else {
-            leds->AllOff();
-            summary.capture_seconds = since_begin();
-          }
-          if (last_bracket) item.meta = meta;
-        }
-        item.frame = std::move(frame);
-        frame = stage.TakeBuffer();
-        summary.queue_wait_seconds += stage.Push(std::move(item));
-      }
-    }
+    CaptureLoop(shots, options, leds, camera, &stage, &events, &summary, t_begin).Run(abort);
   } catch (...) {
-    fail(std::current_exception());
+    RecordFailure(std::current_exception(), &summary);
   }
   try {
     leds->AllOff();
   } catch (const std::exception& e) {
     if (summary.error.empty()) summary.error = std::string("LEDs: ") + e.what();
   }
-  if (summary.capture_seconds == 0) summary.capture_seconds = since_begin();
+  if (summary.capture_seconds == 0) summary.capture_seconds = core::Since(t_begin);
   try {
     camera->Stop();
   } catch (const std::exception& e) {
@@ -462,9 +503,9 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
   }
   // What was captured is converted and handed over, whatever ended the run.
   stage.Finish();
-  if (const std::exception_ptr e = stage.error(); e && summary.error.empty()) fail(e);
-  summary.states_done = states_done.load();
-  summary.seconds = since_begin();
+  if (const std::exception_ptr e = stage.error(); e && summary.error.empty()) RecordFailure(e, &summary);
+  summary.states_done = events.done();
+  summary.seconds = core::Since(t_begin);
   return summary;
 }
 

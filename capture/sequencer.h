@@ -28,6 +28,7 @@
 #include "capture/frame.h"
 #include "capture/leds.h"
 #include "core/capture_set.h"
+#include "core/hdr.h"
 #include "core/image.h"
 #include "rig-config/rig.h"
 
@@ -40,10 +41,11 @@ struct SequencerOptions {
   int dark_frames = 1;       // frames averaged for a "dark" state (0 = frames_per_state), [0, 256]
   // Longest wait for one frame; 0 = max(1 s, 5 frame periods + 2 exposures).
   std::chrono::milliseconds frame_timeout{0};
-  int max_timeouts = 3;          // per shot, before the stream is restarted, [0, 100]
-  int max_restarts = 1;          // stream restarts per shot before the state fails, [0, 10]
-  int max_corrupt = 10;          // corrupt buffers replaced per shot before the state fails
-  double hdr_saturation = 0.98;  // samples at or above this are not used in an HDR merge, (0, 1]
+  int max_timeouts = 3;  // per shot, before the stream is restarted, [0, 100]
+  int max_restarts = 1;  // stream restarts per shot before the state fails, [0, 10]
+  int max_corrupt = 10;  // corrupt buffers replaced per shot before the state fails
+  // Samples at or above this are not used in an HDR merge (core/hdr.h), (0, 1].
+  double hdr_saturation = core::kDefaultHdrSaturation;
   // Kept raw frames waiting for conversion before the capture thread blocks, [1, 1024]. The
   // capture thread only dequeues, sorts frames and switches LEDs; a second thread converts,
   // averages, merges and hands states to the sink. 32 × a 1280×960 YUYV frame ≈ 79 MB.
@@ -63,9 +65,7 @@ struct SequencerOptions {
 // The sequencer options of a rig description.
 SequencerOptions SequencerOptionsFromRig(const rigconfig::Rig& rig);
 
-// The planned states of a capture of `rig`: "dark-start" (when dark_frames > 0), one
-// "ledNN" state per LED in capture order, "dark-end"; each with the rig's exposures.
-std::vector<core::CaptureState> PlanStates(const rigconfig::Rig& rig);
+// The states of a capture: rigconfig::PlanStates (rig-config/plan.h), shared with the simulator.
 
 // What the sequencer hands over for one state.
 struct StateResult {
@@ -121,11 +121,5 @@ SequenceSummary RunSequence(const std::vector<core::CaptureState>& states, const
                             const SequencerOptions& options, LedDriver* leds, FrameSource* camera,
                             const std::function<void(StateResult&&)>& sink,
                             const std::function<void(const CaptureEvent&)>& progress, const std::atomic<bool>* abort);
-
-// Merges bracketed images (same size) of exposures exposures_us into one image scaled to
-// exposures_us[reference]: per sample, a hat-weighted mean of value / exposure over the
-// unsaturated brackets; where every bracket is saturated, the shortest one's value.
-core::Image MergeHdr(const std::vector<core::Image>& brackets, const std::vector<double>& exposures_us, int reference,
-                     double saturation);
 
 }  // namespace photorig::capture

@@ -23,7 +23,7 @@ struct SimulateArgs {
   bool no_noise = false;
   bool no_recording = false;
   int supersampling = 4;
-  int board_views = sim::SimulateOptions().board_views;
+  int board_views = sim::SimulateOptions().board_views.count;
 };
 
 void Run(const SimulateArgs& a) {
@@ -40,9 +40,9 @@ void Run(const SimulateArgs& a) {
     o.scene.led_position_sigma_mm = 0;
     o.scene.led_intensity_sigma = 0;
   }
-  o.noise = !a.no_noise;
+  o.sensor.noise = !a.no_noise;
   o.write_recording = !a.no_recording;
-  o.board_views = a.board_views;
+  o.board_views.count = a.board_views;
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "options"}, why);
   const sim::SimulateSummary s = sim::Simulate(rig, o, a.out);

@@ -8,19 +8,10 @@
 #include "core/fs.h"
 #include "core/json_util.h"
 #include "core/lights.h"
+#include "core/safe_path.h"
 
 namespace photorig::core {
 namespace {
-
-bool SafeRelative(const std::string& p) {
-  if (p.empty()) return false;
-  const std::filesystem::path path(p);
-  if (path.is_absolute()) return false;
-  for (const auto& part : path) {
-    if (part == "..") return false;
-  }
-  return true;
-}
 
 std::string NowIso8601() {
   const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
@@ -176,7 +167,7 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
       f.At("state").Fail("an index into /states (0.." + std::to_string(int(set.states.size()) - 1) + ")");
     if (!framed.insert(frame.state).second) f.At("state").Fail("a state that has no other frame");
     frame.file = f.At("file").String();
-    if (!SafeRelative(frame.file)) f.At("file").Fail("a relative path inside the capture folder (no '..')");
+    if (!IsSafeRelativePath(frame.file)) f.At("file").Fail("a relative path inside the capture folder (no '..')");
     frame.exposure_us = f.Number("exposure_us", 0.0);
     frame.frames_averaged = f.Has("frames_averaged") ? static_cast<int>(f.At("frames_averaged").Int()) : 1;
     frame.timestamp_ns = f.Has("timestamp_ns") ? f.At("timestamp_ns").Int() : 0;
@@ -188,10 +179,11 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
     set.frames.push_back(frame);
   }
   set.calibration = r.String("calibration", "");
-  if (!set.calibration.empty() && !SafeRelative(set.calibration))
+  if (!set.calibration.empty() && !IsSafeRelativePath(set.calibration))
     r.At("calibration").Fail("a relative path inside the capture folder");
   set.mask = r.String("mask", "");
-  if (!set.mask.empty() && !SafeRelative(set.mask)) r.At("mask").Fail("a relative path inside the capture folder");
+  if (!set.mask.empty() && !IsSafeRelativePath(set.mask))
+    r.At("mask").Fail("a relative path inside the capture folder");
   if (r.Has("extra")) set.extra = doc["extra"];
   return set;
 }

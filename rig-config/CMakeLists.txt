@@ -11,6 +11,6 @@ endforeach()
 configure_file(bundled_rigs.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/bundled_rigs.cpp @ONLY)
 
 photorig_add_library(NAME photorig_rigconfig
-  SRCS rig.cpp rig_json.cpp ${CMAKE_CURRENT_BINARY_DIR}/bundled_rigs.cpp
+  SRCS rig.cpp rig_json.cpp plan.cpp recording.cpp ${CMAKE_CURRENT_BINARY_DIR}/bundled_rigs.cpp
   PUBLIC_LINK photorig_core Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_LINK yaml-cpp)

@@ -10,7 +10,7 @@
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
-#include "sim/parallel.h"
+#include "core/parallel.h"
 
 namespace photorig::sim {
 
@@ -229,7 +229,7 @@ void Scene::BuildGBuffer() {
   const Eigen::Matrix3d r = camera_.cam_from_sample.inverse().linear();
   // Rays (sample frame, not normalised) through the pixel corners (u - 0.5, v - 0.5).
   std::vector<Eigen::Vector3d> corner((w + 1) * std::size_t(h + 1));
-  ParallelFor(h + 1, options_.threads, [&](int j0, int j1) {
+  core::ParallelForRange(h + 1, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
       for (int i = 0; i <= w; ++i)
         corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
@@ -244,7 +244,7 @@ void Scene::BuildGBuffer() {
   const Eigen::Vector3d o = camera_centre_;
   std::vector<std::vector<SphereSample>> per_row(h);
   const double corner_r2 = 0.25 * (double(w) * w + double(h) * h);
-  ParallelFor(h, options_.threads, [&](int j0, int j1) {
+  core::ParallelForRange(h, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
       for (int i = 0; i < w; ++i) {
         const std::size_t p = std::size_t(j) * w + i;
@@ -344,7 +344,7 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
     lit.push_back({led.position_mm, (led.intensity * led.position_mm.squaredNorm()).cast<float>()});
   }
   const float ambient = static_cast<float>(options_.ambient);
-  ParallelFor(h, options_.threads, [&](int j0, int j1) {
+  core::ParallelForRange(h, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
       for (int i = 0; i < w; ++i) {
         const std::size_t p = std::size_t(j) * w + i;
@@ -528,7 +528,7 @@ core::Image Scene::RenderBoardView(const Eigen::Isometry3d& cam_from_board, doub
   const float background = static_cast<float>(options_.background_albedo) * level;
   // Rays (board frame, not normalised) through the pixel corners (u - 0.5, v - 0.5).
   std::vector<Eigen::Vector3d> corner((w + 1) * std::size_t(h + 1));
-  ParallelFor(h + 1, options_.threads, [&](int j0, int j1) {
+  core::ParallelForRange(h + 1, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
       for (int i = 0; i <= w; ++i)
         corner[std::size_t(j) * (w + 1) + i] = r * camera_.intrinsics.Unproject(i - 0.5, j - 0.5);
@@ -545,7 +545,7 @@ core::Image Scene::RenderBoardView(const Eigen::Isometry3d& cam_from_board, doub
   };
   core::Image image(w, h, 3, 0.0f);
   const int ss = options_.supersampling;
-  ParallelFor(h, options_.threads, [&](int j0, int j1) {
+  core::ParallelForRange(h, options_.threads, [&](int j0, int j1) {
     for (int j = j0; j < j1; ++j) {
       for (int i = 0; i < w; ++i) {
         const Eigen::Vector3d& c00 = corner[std::size_t(j) * (w + 1) + i];

@@ -4,7 +4,7 @@
 //
 //   OUT/capture/    a capture set (core/capture_set.h) as photorig's capture writes it:
 //                   capture.json, frames/<state>.png (16-bit linear), mask.png;
-//   OUT/recording/  the recorded device sequence (format "photorig.recording/1"):
+//   OUT/recording/  the recorded device sequence (rig-config/recording.h):
 //                   recording.json + frames/<seq>.raw in the camera's pixel format, and the
 //                   GPIO line events — what the replay devices of capture/ serve;
 //   OUT/truth/      truth.json, calibration.json (the true geometry as calibration/ would
@@ -19,31 +19,31 @@
 
 #include "rig-config/rig.h"
 #include "sim/scene.h"
+#include "sim/sensor.h"
+#include "sim/timeline.h"
+#include "sim/truth.h"
 
 namespace photorig::sim {
 
+// The user's hand-held views of the printed board, for the intrinsics: capture-set states of
+// kind "board_view" after the sequence, not in the recording (they are not lighting states the
+// daemon sequences). Only when the rig has a board.
+struct BoardViewOptions {
+  int count = 10;            // [0, 100]; 0 = none
+  double min_tilt_deg = 20;  // [0, 80]
+  double max_tilt_deg = 45;  // [min, 80]
+  double white = 0.6;        // sensor value of the print's white, (0, 1]
+
+  bool IsValid(std::string* why) const;
+};
+
+// Each stage's options: the scene (geometry and radiometry truth, material, seed, threads),
+// the sensor (noise), the daemon's timing, the board views; and what to write.
 struct SimulateOptions {
-  SceneOptions scene;  // geometry/radiometry truth, material, seed, threads
-  // Sensor noise (sensor units: 1.0 = saturation).
-  bool noise = true;
-  double full_well_e = 4000;   // electrons at saturation (shot noise), > 0
-  double read_noise_e = 3.0;   // read noise, electrons rms, >= 0
-  double black_level = 0.004;  // offset added to every value, [0, 0.5)
-  // Timing (the simulated CLOCK_MONOTONIC).
-  int64_t start_time_ns = 1000000000;
-  double frame_jitter_us = 50;         // timestamp jitter, 1σ, µs
-  double delivery_delay_frames = 1.0;  // a frame reaches the daemon this many intervals after
-                                       // its exposure starts (readout + driver queue), >= 0
-  double switch_delay_us = 300;        // daemon: frame received → GPIO lines written, µs
-  double led_latency_us = 800;         // GPIO written → LED light changes, µs
-  // Hand-held views of the printed board for the intrinsics (capture-set states of kind
-  // "board_view", after the sequence; not in the recording: they are not lighting states the
-  // daemon sequences). Only when the rig has a board.
-  int board_views = 10;                 // [0, 100]; 0 = none
-  double board_view_min_tilt_deg = 20;  // [0, 80]
-  double board_view_max_tilt_deg = 45;  // [min, 80]
-  double board_view_white = 0.6;        // sensor value of the print's white, (0, 1]
-  // What to write.
+  SceneOptions scene;
+  SensorOptions sensor;
+  TimingOptions timing;
+  BoardViewOptions board_views;
   bool write_capture = true;
   bool write_recording = true;
   bool write_truth = true;
@@ -73,8 +73,5 @@ struct SimulateSummary {
 // InputError for options that do not fit the rig; SystemError for file failures.
 SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& options,
                          const std::filesystem::path& out_dir);
-
-inline constexpr const char* kRecordingFormat = "photorig.recording/1";
-inline constexpr const char* kTruthFormat = "photorig.simtruth/1";
 
 }  // namespace photorig::sim

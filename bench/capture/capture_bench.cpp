@@ -38,6 +38,7 @@
 #include "capture/v4l2/v4l2_camera.h"
 #include "core/capture_set.h"
 #include "core/image_io.h"
+#include "rig-config/plan.h"
 #include "rig-config/rig.h"
 
 namespace photorig::capture {
@@ -92,7 +93,7 @@ void BM_Sequence(benchmark::State& state) {
   bo.replay.latency_frames = 1;
   Backend backend(rig, bo);
   const fs::path root = TempDir();
-  const std::vector<core::CaptureState> plan = PlanStates(rig);
+  const std::vector<core::CaptureState> plan = rigconfig::PlanStates(rig);
   const int states = static_cast<int>(plan.size());
   const double bound_s = states * (settle + kept) / fps;
   double capture_s = 0, seq_s = 0, job_s = 0, cpu_s = 0, load = 0, lag_ms = 0, wait_s = 0;
@@ -282,7 +283,7 @@ void BM_CaptureJsonRewrite(benchmark::State& state) {
   const rigconfig::Rig rig = BenchRig(40, 1280, 960, 60, 2, 4);
   const fs::path dir = TempDir();
   core::CaptureSet set;
-  set.states = PlanStates(rig);
+  set.states = rigconfig::PlanStates(rig);
   for (int i = 0; i < static_cast<int>(set.states.size()); ++i) {
     core::CaptureFrame f;
     f.state = i;

@@ -2,41 +2,26 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <fstream>
 #include <map>
-#include <nlohmann/json.hpp>
 #include <random>
 
 #include "core/error.h"
-#include "core/fs.h"
+#include "rig-config/recording.h"
 
 namespace photorig::capture {
 namespace {
 
 namespace fs = std::filesystem;
-using nlohmann::json;
 
-template <typename T>
-T Get(const json& j, const char* key, const fs::path& file, const std::string& where) {
-  if (!j.is_object() || !j.contains(key)) {
-    throw core::InputError({file.string(), 0, 0, where + key}, std::string("missing key '") + key + "'");
-  }
-  try {
-    return j.at(key).get<T>();
-  } catch (const json::exception&) {
-    throw core::InputError({file.string(), 0, 0, where + key}, std::string("wrong type for '") + key + "'");
-  }
-}
+uint32_t FourccOf(rigconfig::PixelFormat format) { return *ParseFourcc(rigconfig::ToString(format)); }
 
-bool SafeRelative(const std::string& p) {
-  if (p.empty()) return false;
-  const fs::path path(p);
-  if (path.is_absolute()) return false;
-  for (const auto& part : path) {
-    if (part == "..") return false;
+rigconfig::PixelFormat PixelFormatOf(uint32_t fourcc) {
+  for (auto f : {rigconfig::PixelFormat::kYuyv, rigconfig::PixelFormat::kGrey, rigconfig::PixelFormat::kY16,
+                 rigconfig::PixelFormat::kRgb24}) {
+    if (FourccOf(f) == fourcc) return f;
   }
-  return true;
+  PHOTORIG_CHECK(false && "a recording holds YUYV, GREY, Y16 or RGB24 frames");
+  return rigconfig::PixelFormat::kYuyv;
 }
 
 }  // namespace
@@ -56,95 +41,30 @@ const RecordedState* Recording::Find(const std::vector<int>& leds, double exposu
   return best;
 }
 
-Recording ReadRecording(const fs::path& dir_in) {
-  fs::path dir = dir_in;
-  if (!fs::exists(dir / "recording.json") && fs::exists(dir / "recording" / "recording.json")) dir = dir / "recording";
-  const fs::path file = dir / "recording.json";
-  json j;
-  try {
-    j = json::parse(core::ReadFile(file));
-  } catch (const json::parse_error& e) {
-    throw core::InputError({file.string(), 0, 0, ""}, std::string("not valid JSON: ") + e.what());
-  }
-  const auto format = Get<std::string>(j, "format", file, "");
-  if (format != kRecordingFormat) {
-    throw core::InputError({file.string(), 0, 0, "format"},
-                           "expected \"" + std::string(kRecordingFormat) + "\", got \"" + format + "\"");
-  }
+Recording ReadRecording(const fs::path& dir) {
+  const rigconfig::RecordingIndex index = rigconfig::ReadRecordingIndex(dir);
+  const fs::path folder = rigconfig::RecordingJsonPath(dir).parent_path();
   Recording r;
-  const json& cam = j.contains("camera") ? j["camera"] : json();
-  r.format.width = Get<int>(cam, "width", file, "camera.");
-  r.format.height = Get<int>(cam, "height", file, "camera.");
-  const auto pf = Get<std::string>(cam, "pixel_format", file, "camera.");
-  const auto fourcc = ParseFourcc(pf);
-  if (!fourcc || FourccBytesPerPixel(*fourcc) == 0) {
-    throw core::InputError({file.string(), 0, 0, "camera.pixel_format"},
-                           "expected YUYV, GREY, Y16 or RGB24, got \"" + pf + "\"");
-  }
-  r.format.fourcc = *fourcc;
-  r.fps = Get<double>(cam, "fps", file, "camera.");
-  if (!(r.fps > 0 && r.fps <= 10000))
-    throw core::InputError({file.string(), 0, 0, "camera.fps"}, "expected (0, 10000]");
-  if (r.format.width < 1 || r.format.height < 1 || r.format.width > 16384 || r.format.height > 16384) {
-    throw core::InputError({file.string(), 0, 0, "camera.width"}, "expected a size in [1, 16384]");
-  }
-  const int bpp = FourccBytesPerPixel(r.format.fourcc);
-  r.format.bytes_per_line = cam.value("bytes_per_line", r.format.width * bpp);
-  if (r.format.bytes_per_line < r.format.width * bpp) {
-    throw core::InputError({file.string(), 0, 0, "camera.bytes_per_line"}, "smaller than width × bytes per pixel");
-  }
-  r.format.image_size = r.format.bytes_per_line * r.format.height;
-  const std::size_t frame_bytes = std::size_t(r.format.bytes_per_line) * r.format.height;
-
-  // frames[]: by sequence number.
-  struct FrameInfo {
-    RecordedFrame frame;
-    double exposure_us = 0;
-  };
-  std::map<int64_t, FrameInfo> frames;
-  if (!j.contains("frames") || !j["frames"].is_array())
-    throw core::InputError({file.string(), 0, 0, "frames"}, "expected an array");
-  for (std::size_t k = 0; k < j["frames"].size(); ++k) {
-    const json& f = j["frames"][k];
-    const std::string where = "frames[" + std::to_string(k) + "].";
-    FrameInfo info;
-    info.frame.sequence = Get<int64_t>(f, "sequence", file, where);
-    info.frame.file = Get<std::string>(f, "file", file, where);
-    if (!SafeRelative(info.frame.file))
-      throw core::InputError({file.string(), 0, 0, where + "file"}, "expected a relative path inside the recording");
-    info.frame.timestamp_ns = f.value("timestamp_ns", int64_t{0});
-    info.frame.settled = f.value("settled", true);
-    info.exposure_us = Get<double>(f, "exposure_us", file, where);
-    if (!frames.emplace(info.frame.sequence, info).second) {
-      throw core::InputError({file.string(), 0, 0, where + "sequence"}, "duplicated sequence number");
-    }
-  }
-  if (!j.contains("states") || !j["states"].is_array() || j["states"].empty()) {
-    throw core::InputError({file.string(), 0, 0, "states"}, "expected a non-empty array");
-  }
-  for (std::size_t i = 0; i < j["states"].size(); ++i) {
-    const json& s = j["states"][i];
-    const std::string where = "states[" + std::to_string(i) + "].";
-    const auto name = Get<std::string>(s, "name", file, where);
-    auto leds = Get<std::vector<int>>(s, "leds", file, where);
+  r.format.fourcc = FourccOf(index.camera.pixel_format);
+  r.format.width = index.camera.width;
+  r.format.height = index.camera.height;
+  r.format.bytes_per_line = index.camera.BytesPerLine();
+  r.format.image_size = static_cast<int>(index.camera.FrameBytes());
+  r.fps = index.camera.fps;
+  std::map<int64_t, const rigconfig::RecordingFrame*> by_sequence;
+  for (const auto& f : index.frames) by_sequence[f.sequence] = &f;
+  for (const rigconfig::RecordingState& s : index.states) {
+    std::vector<int> leds = s.leds;
     std::sort(leds.begin(), leds.end());
-    const auto seqs = Get<std::vector<int64_t>>(s, "frames", file, where);
     // Group by exposure, keeping the settled frames (all of them when none is settled).
     std::vector<RecordedState> by_exposure;
-    for (int64_t q : seqs) {
-      const auto it = frames.find(q);
-      if (it == frames.end())
-        throw core::InputError({file.string(), 0, 0, where + "frames"},
-                               "sequence " + std::to_string(q) + " is not in frames[]");
-      RecordedState* st = nullptr;
-      for (auto& e : by_exposure) {
-        if (e.exposure_us == it->second.exposure_us) st = &e;
-      }
-      if (st == nullptr) {
-        by_exposure.push_back({name, s.value("kind", "light"), leds, it->second.exposure_us, {}});
-        st = &by_exposure.back();
-      }
-      st->frames.push_back(it->second.frame);
+    for (int64_t q : s.frames) {
+      const rigconfig::RecordingFrame& f = *by_sequence.at(q);
+      auto st = std::find_if(by_exposure.begin(), by_exposure.end(),
+                             [&](const RecordedState& e) { return e.exposure_us == f.exposure_us; });
+      if (st == by_exposure.end())
+        st = by_exposure.insert(by_exposure.end(), {s.name, s.kind, leds, f.exposure_us, {}});
+      st->frames.push_back({f.file, f.timestamp_ns, f.sequence, f.settled, {}});
     }
     for (auto& st : by_exposure) {
       const bool any_settled =
@@ -154,84 +74,47 @@ Recording ReadRecording(const fs::path& dir_in) {
             std::remove_if(st.frames.begin(), st.frames.end(), [](const RecordedFrame& f) { return !f.settled; }),
             st.frames.end());
       }
-      for (auto& f : st.frames) {
-        const std::string data = core::ReadFile(dir / f.file);
-        if (data.size() != frame_bytes) {
-          throw core::InputError(
-              {(dir / f.file).string(), 0, 0, where + "frames"},
-              "has " + std::to_string(data.size()) + " bytes, expected " + std::to_string(frame_bytes));
-        }
-        f.bytes.assign(data.begin(), data.end());
-      }
+      for (auto& f : st.frames)
+        f.bytes = rigconfig::ReadRecordingFrame(folder, index.camera, *by_sequence.at(f.sequence));
       r.states.push_back(std::move(st));
     }
   }
-  if (j.contains("gpio_events") && j["gpio_events"].is_array()) {
-    for (const auto& e : j["gpio_events"]) {
-      LedEvent ev;
-      ev.t_ns = e.value("timestamp_ns", int64_t{0});
-      ev.id = e.value("led", 0);
-      ev.chip = e.value("chip", "");
-      ev.line = e.value("line", 0);
-      ev.level = e.value("value", 0);
-      ev.lit = e.value("on", false);
-      r.gpio_events.push_back(ev);
-    }
-  }
+  for (const rigconfig::RecordingGpioEvent& e : index.gpio_events)
+    r.gpio_events.push_back({e.timestamp_ns, e.led, e.chip, e.line, e.on, e.value});
   return r;
 }
 
 void WriteRecording(const fs::path& dir, const Recording& rec) {
-  fs::create_directories(dir / "frames");
-  json frames = json::array();
-  json states = json::array();
-  std::map<std::string, std::size_t> state_index;
+  rigconfig::RecordingIndex index;
+  index.camera.width = rec.format.width;
+  index.camera.height = rec.format.height;
+  index.camera.pixel_format = PixelFormatOf(rec.format.fourcc);
+  index.camera.bytes_per_line = rec.format.bytes_per_line;
+  index.camera.fps = rec.fps;
+  std::map<std::string, std::size_t> state_index;  // a bracketed state is one entry
   for (const auto& s : rec.states) {
     auto it = state_index.find(s.name);
     if (it == state_index.end()) {
-      it = state_index.emplace(s.name, states.size()).first;
-      states.push_back({{"name", s.name}, {"kind", s.kind}, {"leds", s.leds}, {"frames", json::array()}});
+      it = state_index.emplace(s.name, index.states.size()).first;
+      index.states.push_back({s.name, s.kind, s.leds, {}});
     }
     for (const auto& f : s.frames) {
-      PHOTORIG_CHECK(SafeRelative(f.file));
-      fs::create_directories((dir / f.file).parent_path());
-      core::WriteFileAtomic(dir / f.file,
-                            std::string_view(reinterpret_cast<const char*>(f.bytes.data()), f.bytes.size()));
-      frames.push_back({{"sequence", f.sequence},
-                        {"timestamp_ns", f.timestamp_ns},
-                        {"file", f.file},
-                        {"state", s.name},
-                        {"settled", f.settled},
-                        {"exposure_us", s.exposure_us},
-                        {"bytes", f.bytes.size()}});
-      states[it->second]["frames"].push_back(f.sequence);
+      rigconfig::RecordingFrame frame;
+      frame.sequence = f.sequence;
+      frame.timestamp_ns = f.timestamp_ns;
+      frame.file = f.file;
+      frame.state = s.name;
+      frame.settled = f.settled;
+      frame.exposure_us = s.exposure_us;
+      frame.bytes = f.bytes.size();
+      rigconfig::WriteRecordingFrame(dir, frame,
+                                     std::string_view(reinterpret_cast<const char*>(f.bytes.data()), f.bytes.size()));
+      index.frames.push_back(std::move(frame));
+      index.states[it->second].frames.push_back(f.sequence);
     }
   }
-  json events = json::array();
-  for (const auto& e : rec.gpio_events) {
-    events.push_back({{"timestamp_ns", e.t_ns},
-                      {"led", e.id},
-                      {"chip", e.chip},
-                      {"line", e.line},
-                      {"value", e.level},
-                      {"on", e.lit}});
-  }
-  std::string pf = FourccText(rec.format.fourcc);
-  if (rec.format.fourcc == kFourccY16) pf = "Y16";
-  if (rec.format.fourcc == kFourccRgb24) pf = "RGB24";
-  const json j = {{"format", kRecordingFormat},
-                  {"camera",
-                   {{"width", rec.format.width},
-                    {"height", rec.format.height},
-                    {"pixel_format", pf},
-                    {"fps", rec.fps},
-                    {"bytes_per_line", rec.format.bytes_per_line},
-                    {"ycbcr", rec.format.fourcc == kFourccYuyv ? "bt601-full" : "none"},
-                    {"timestamp", "start of exposure"}}},
-                  {"states", states},
-                  {"frames", frames},
-                  {"gpio_events", events}};
-  core::WriteFileAtomic(dir / "recording.json", j.dump(1));
+  for (const LedEvent& e : rec.gpio_events) index.gpio_events.push_back({e.t_ns, e.chip, e.line, e.level, e.id, e.lit});
+  rigconfig::WriteRecordingIndex(dir, index);
 }
 
 Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOptions& o) {
@@ -266,9 +149,7 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
       for (int k = 0; k < o.frames_per_state; ++k) {
         RecordedFrame f;
         f.sequence = seq++;
-        char file[32];
-        std::snprintf(file, sizeof(file), "frames/%06lld.raw", static_cast<long long>(f.sequence));
-        f.file = file;
+        f.file = rigconfig::RecordingFrameFile(f.sequence);
         f.timestamp_ns = static_cast<int64_t>(f.sequence * 1e9 / o.fps);
         f.bytes.assign(std::size_t(rec.format.bytes_per_line) * o.height, 0);
         std::uniform_int_distribution<int> noise(-2, 2);

@@ -1,18 +1,10 @@
 #pragma once
-// A recorded device sequence (format "photorig.recording/1", written by the simulator and
-// documented in docs/simulator.md, "OUT/recording/"): the raw frames a camera delivered —
-// bytes in the camera's pixel format, with timestamps and sequence numbers — for each lighting
-// state, and the GPIO line events. The replay backend serves it back through the fake V4L2
-// device and the fake LEDs. What this reader uses of recording.json:
-//
-//   camera       width, height, pixel_format (YUYV, GREY, Y16, RGB24), bytes_per_line, fps
-//   states[]     name, kind, leds (ids lit), frames (the sequence numbers recorded in it)
-//   frames[]     sequence, timestamp_ns, file, state, settled, exposure_us
-//   gpio_events[] timestamp_ns, chip, line, value, led, on
-//   frames/NNNNNN.raw  bytes_per_line × height bytes, as V4L2 delivers them
-//
-// A state's frames are grouped by exposure; the replay serves the settled ones (light on
-// for the whole exposure) in turn, or all of them when none is settled.
+// A recorded device sequence as the replay devices serve it. The file format and its one
+// reader and writer are rig-config/recording.h ("photorig.recording/1", written by the
+// simulator, docs/simulator.md "OUT/recording/"); this is the view the fake V4L2 device and
+// the fake LEDs need: a state's frames grouped by exposure, with their bytes loaded. The
+// replay serves the settled ones (light on for the whole exposure) in turn, or all of them
+// when none is settled.
 
 #include <cstdint>
 #include <filesystem>
@@ -25,8 +17,6 @@
 #include "rig-config/rig.h"
 
 namespace photorig::capture {
-
-inline constexpr const char* kRecordingFormat = "photorig.recording/1";
 
 struct RecordedFrame {
   std::string file;          // relative to the recording folder
@@ -57,11 +47,13 @@ struct Recording {
 };
 
 // Reads DIR/recording.json (DIR may also be the simulator's OUT folder holding
-// recording/) and every frame. InputError naming file and key on anything malformed, a
-// frame file that is missing or whose size does not match the format.
+// recording/) through rigconfig::ReadRecordingIndex, and every frame served. InputError naming
+// file and key on anything malformed, a frame file that is missing or whose size does not
+// match the format.
 Recording ReadRecording(const std::filesystem::path& dir);
 
-// Writes a recording in the same format (frames first, recording.json last, atomically).
+// Writes it back through rigconfig::WriteRecordingIndex (frames first, recording.json last,
+// atomically). The frames written are the ones served (unsettled ones are not kept).
 void WriteRecording(const std::filesystem::path& dir, const Recording& recording);
 
 struct SynthRecordingOptions {

@@ -57,7 +57,7 @@ Figures CalibrateAgainstTruth(const rigconfig::Rig& rig, const std::filesystem::
   so.write_recording = false;
   const sim::SimulateSummary ss = sim::Simulate(rig, so, dir);
   EXPECT_TRUE(ss.ok);
-  EXPECT_EQ(ss.board_views, so.board_views);
+  EXPECT_EQ(ss.board_views, so.board_views.count);
   std::printf("%s\n", ss.BriefReport().c_str());
   const nlohmann::json truth = nlohmann::json::parse(core::ReadFile(dir / "truth" / "truth.json"));
 
@@ -71,7 +71,7 @@ Figures CalibrateAgainstTruth(const rigconfig::Rig& rig, const std::filesystem::
   std::printf("%s\n", s.sphere_refine.BriefReport().c_str());
   EXPECT_TRUE(s.sphere_refine.applied) << s.sphere_refine.message;  // two spheres, 24 LEDs
   EXPECT_TRUE(std::filesystem::exists(dir / "capture" / "calibration.json"));
-  EXPECT_EQ(s.board_views, so.board_views + 1);  // the hand-held views and the sample-plane board
+  EXPECT_EQ(s.board_views, so.board_views.count + 1);  // the hand-held views and the sample-plane board
   for (bool k : s.intrinsics.view_kept) f.views_kept += k;
 
   const auto& tc = truth["camera"];

@@ -14,7 +14,9 @@
 #include "capture/capture_job.h"
 #include "capture/thread_priority.h"
 #include "core/capture_set.h"
+#include "core/hdr.h"
 #include "core/image_io.h"
+#include "rig-config/plan.h"
 #include "tests/capture/capture_test_util.h"
 
 namespace photorig::capture {
@@ -50,7 +52,7 @@ JobRun Capture(const rigconfig::Rig& rig, Backend* backend, const std::filesyste
 }
 
 TEST(Sequencer, PlanHasDarkFramesAtBothEnds) {
-  const auto states = PlanStates(TestRig());
+  const auto states = rigconfig::PlanStates(TestRig());
   ASSERT_EQ(states.size(), 6u);
   EXPECT_EQ(states.front().name, "dark-start");
   EXPECT_EQ(states.back().name, "dark-end");
@@ -58,7 +60,7 @@ TEST(Sequencer, PlanHasDarkFramesAtBothEnds) {
   EXPECT_EQ(states[1].leds, std::vector<int>{0});
   TestRigOptions o;
   o.dark_frames = 0;
-  EXPECT_EQ(PlanStates(TestRig(o)).size(), 4u);
+  EXPECT_EQ(rigconfig::PlanStates(TestRig(o)).size(), 4u);
 }
 
 TEST(Sequencer, KeptFramesAreTheRecordedFramesOfTheLitState) {
@@ -149,7 +151,7 @@ TEST(Sequencer, AveragesFramesAndMergesBracketsToHdr) {
       brackets.push_back(std::move(mean));
     }
     if (f.frames_averaged == 1) continue;  // dark: 1 frame, which recorded one depends on the sequence
-    const core::Image want = MergeHdr(brackets, ro.brackets, 0, 0.98);
+    const core::Image want = core::MergeHdr(brackets, ro.brackets, 0, 0.98);
     const core::Image got = core::ReadImage(tmp / "set" / f.file);
     EXPECT_LT(test::MaxDiff(got, want), 1e-4) << st.name;
   }
@@ -164,10 +166,10 @@ TEST(Sequencer, MergeHdrUsesUnsaturatedBrackets) {
   std::vector<core::Image> brackets;
   brackets.push_back(short_e.Clone());
   brackets.push_back(long_e.Clone());
-  const core::Image m = MergeHdr(brackets, {1000, 4000}, 0, 0.98);
+  const core::Image m = core::MergeHdr(brackets, {1000, 4000}, 0, 0.98);
   EXPECT_NEAR(m.at(0, 0), 0.1, 1e-6);
   EXPECT_NEAR(m.at(0, 1), 0.02, 1e-6);
-  const core::Image m4 = MergeHdr(brackets, {1000, 4000}, 1, 0.98);
+  const core::Image m4 = core::MergeHdr(brackets, {1000, 4000}, 1, 0.98);
   EXPECT_NEAR(m4.at(0, 0), 0.4, 1e-6);
 }
 
@@ -325,7 +327,7 @@ TEST(Sequencer, SlowSinkGetsEveryStateInOrderOffTheCaptureThread) {
   const auto rig = TestRig(ro);
   Backend backend(rig, {});
   auto camera = backend.OpenCamera();
-  const auto states = PlanStates(rig);
+  const auto states = rigconfig::PlanStates(rig);
   std::vector<int> todo;
   for (int i = 0; i < static_cast<int>(states.size()); ++i) todo.push_back(i);
   const std::thread::id caller = std::this_thread::get_id();
@@ -362,7 +364,7 @@ TEST(Sequencer, SinkErrorEndsTheRunWithTheLedsOff) {
   const auto rig = TestRig();
   Backend backend(rig, {});
   auto camera = backend.OpenCamera();
-  const auto states = PlanStates(rig);
+  const auto states = rigconfig::PlanStates(rig);
   std::vector<int> todo;
   for (int i = 0; i < static_cast<int>(states.size()); ++i) todo.push_back(i);
   int delivered = 0;

@@ -16,6 +16,7 @@
 #include "core/fs.h"
 #include "core/image_io.h"
 #include "core/material.h"
+#include "rig-config/recording.h"
 #include "rig-config/rig.h"
 #include "sim/pixel_format.h"
 #include "tests/testing/testing.h"
@@ -52,7 +53,7 @@ SimulateOptions Options(uint64_t seed) {
   o.scene.seed = seed;
   o.scene.threads = 2;
   o.scene.supersampling = 2;
-  o.board_views = 0;  // the hand-held board views have their own test
+  o.board_views.count = 0;  // the hand-held board views have their own test
   return o;
 }
 
@@ -134,7 +135,7 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
   // The recording: frames in order, the settle frames after a switch marked unsettled, the
   // right number of bytes, GPIO events that light each LED once and leave all off.
   const nlohmann::json rec = nlohmann::json::parse(core::ReadFile(out.path() / "recording/recording.json"));
-  EXPECT_EQ(rec["format"], kRecordingFormat);
+  EXPECT_EQ(rec["format"], rigconfig::kRecordingFormat);
   const auto& frames = rec["frames"];
   ASSERT_EQ(frames.size(), std::size_t(s.recorded_frames));
   EXPECT_EQ(frames.size(), 5u * 4u - 1u);  // (2 settle + 2 kept) per state, dark keeps 1
@@ -200,7 +201,7 @@ TEST(SimSimulate, HandHeldBoardViewsAreInTheCaptureSetOnly) {
   testing::TempDir plain, views;
   Simulate(rig, Options(1), plain.path());
   SimulateOptions o = Options(1);
-  o.board_views = 3;
+  o.board_views.count = 3;
   const SimulateSummary s = Simulate(rig, o, views.path());
   EXPECT_EQ(s.board_views, 3);
   EXPECT_EQ(s.states, 5 + 3);
@@ -333,7 +334,7 @@ TEST(SimSimulate, RejectsBadOptions) {
   const rigconfig::Rig rig = rigconfig::ParseRig(TinyRig("GREY"), "tiny.yaml");
   testing::TempDir out;
   SimulateOptions o = Options(1);
-  o.full_well_e = 0;
+  o.sensor.full_well_e = 0;
   EXPECT_THROW(Simulate(rig, o, out.path()), core::InputError);
   o = Options(1);
   o.scene.supersampling = 0;
