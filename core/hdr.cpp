@@ -33,7 +33,8 @@ Image MergeHdr(const std::vector<Image>& brackets, const std::vector<double>& ex
       values += v;
       exposure += exposures_us[b];
     }
-    const double value = exposure > 0 ? values / exposure * ref : brackets[shortest].data()[i] * ref / exposures_us[shortest];
+    const double value =
+        exposure > 0 ? values / exposure * ref : brackets[shortest].data()[i] * ref / exposures_us[shortest];
     out.data()[i] = static_cast<float>(value);
   }
   return out;

@@ -181,9 +181,8 @@ void WriteRecordingIndex(const fs::path& dir, const RecordingIndex& index) {
     states.push_back({{"name", s.name}, {"kind", s.kind}, {"leds", s.leds}, {"frames", s.frames}});
   json frames = json::array();
   for (const RecordingFrame& f : index.frames) {
-    json frame = {{"sequence", f.sequence},   {"timestamp_ns", f.timestamp_ns}, {"file", f.file},
-                  {"state", f.state},         {"settled", f.settled},           {"exposure_us", f.exposure_us},
-                  {"bytes", f.bytes}};
+    json frame = {{"sequence", f.sequence}, {"timestamp_ns", f.timestamp_ns}, {"file", f.file},  {"state", f.state},
+                  {"settled", f.settled},   {"exposure_us", f.exposure_us},   {"bytes", f.bytes}};
     if (!f.blend.empty()) {
       json blend = json::array();
       for (const RecordingBlend& b : f.blend) blend.push_back({{"state", b.state}, {"weight", b.weight}});

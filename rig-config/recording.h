@@ -30,9 +30,9 @@ struct RecordingCamera {
   int width = 0;   // pixels, [1, 16384]
   int height = 0;  // pixels, [1, 16384]
   PixelFormat pixel_format = PixelFormat::kYuyv;
-  int bytes_per_line = 0;           // >= width × BytesPerPixel; 0 on writing = exactly that
-  std::optional<Transfer> transfer;  // how the codes relate to linear light, when known
-  double fps = 30;                   // (0, 10000]; the file also states frame_interval_ns = 1e9 / fps
+  int bytes_per_line = 0;                       // >= width × BytesPerPixel; 0 on writing = exactly that
+  std::optional<Transfer> transfer;             // how the codes relate to linear light, when known
+  double fps = 30;                              // (0, 10000]; the file also states frame_interval_ns = 1e9 / fps
   std::string timestamp = "start of exposure";  // what frames[].timestamp_ns means
 
   int BytesPerLine() const { return bytes_per_line > 0 ? bytes_per_line : width * BytesPerPixel(pixel_format); }
@@ -61,11 +61,11 @@ struct RecordingBlend {
 };
 
 struct RecordingFrame {
-  int64_t sequence = 0;      // unique
-  int64_t timestamp_ns = 0;  // camera.timestamp says what it is (default 0 when absent)
-  std::string file;          // relative to the recording folder, no ".."
-  std::string state;         // the state commanded
-  bool settled = true;       // its light was on for the whole exposure (default true)
+  int64_t sequence = 0;               // unique
+  int64_t timestamp_ns = 0;           // camera.timestamp says what it is (default 0 when absent)
+  std::string file;                   // relative to the recording folder, no ".."
+  std::string state;                  // the state commanded
+  bool settled = true;                // its light was on for the whole exposure (default true)
   std::vector<RecordingBlend> blend;  // empty = not recorded
   double exposure_us = 0;
   std::size_t bytes = 0;  // size of the file

@@ -60,8 +60,7 @@ uint64_t SplitMix(uint64_t x) {
 Sensor::NormalTable::NormalTable() {
   table_.resize(kNormalTableSize + 1);
   for (int i = 0; i <= kNormalTableSize; ++i) {
-    const double p =
-        std::clamp((i + 0.0) / kNormalTableSize, 0.5 / kNormalTableSize, 1 - 0.5 / kNormalTableSize);
+    const double p = std::clamp((i + 0.0) / kNormalTableSize, 0.5 / kNormalTableSize, 1 - 0.5 / kNormalTableSize);
     table_[i] = static_cast<float>(InverseNormalCdf(p));
   }
 }

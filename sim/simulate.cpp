@@ -181,12 +181,16 @@ class Simulation {
   }
 
   void Run(const std::vector<SimState>& states) {
+    bool recording_closed = false;
     for (std::size_t si = 0; si < states.size(); ++si) {
       const SimState& state = states[si];
       const auto t_render = core::SteadyClock::now();
       light_.Next(state);
       summary_->render_seconds += Since(t_render);
-      for (auto& e : timeline_.Switch(state.led_indices)) recording_.gpio_events.push_back(std::move(e));
+      // The recording ends with the daemon's states: every LED off after them.
+      if (!state.in_recording && !recording_closed) CloseRecording(&recording_closed);
+      std::vector<rigconfig::RecordingGpioEvent> events = timeline_.Switch(state.led_indices);
+      if (state.in_recording) recording_.gpio_events.insert(recording_.gpio_events.end(), events.begin(), events.end());
       const std::string& previous = states[si > 0 ? si - 1 : 0].capture.name;
       if (state.in_recording)
         recording_.states.push_back({state.capture.name, state.capture.kind, state.capture.leds, {}});
@@ -196,7 +200,12 @@ class Simulation {
         brackets.push_back(ExposeBracket(state, previous, exposure, &frame));
       if (options_.write_capture) AddCaptureFrame(state, std::move(brackets), std::move(frame));
     }
+    if (!recording_closed) CloseRecording(&recording_closed);
+  }
+
+  void CloseRecording(bool* closed) {
     for (auto& e : timeline_.AllOff()) recording_.gpio_events.push_back(std::move(e));
+    *closed = true;
   }
 
   // Waits for the frame files, then writes the capture set's and the recording's indexes.

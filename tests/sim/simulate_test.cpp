@@ -101,13 +101,15 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
   const SimulateSummary s = Simulate(rig, Options(1), out.path());
   EXPECT_TRUE(s.ok);
   EXPECT_NE(s.BriefReport().find("3 LEDs"), std::string::npos) << s.BriefReport();
-  EXPECT_EQ(s.states, 5);  // dark, 3 LEDs, board
+  EXPECT_EQ(s.states, 6);  // dark-start, 3 LEDs, board, dark-end (rig-config/plan.h)
 
   // The capture set reads back through core, with every frame on disk.
   const core::CaptureSet set = core::ReadCaptureSet(out.path() / "capture");
   EXPECT_TRUE(set.complete);
-  ASSERT_EQ(set.states.size(), 5u);
+  ASSERT_EQ(set.states.size(), 6u);
+  EXPECT_EQ(set.states[0].name, "dark-start");
   EXPECT_EQ(set.states[0].kind, "dark");
+  EXPECT_EQ(set.states[5].name, "dark-end");
   EXPECT_EQ(set.states[1].name, "led00");
   EXPECT_EQ(set.states[3].name, "led07");
   EXPECT_EQ(set.states[4].kind, "board");
@@ -123,7 +125,7 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
     EXPECT_EQ(f.sequence.size(), std::size_t(f.frames_averaged));
   }
   // A lit frame is brighter than the dark one.
-  const core::Image dark = core::ReadImage(out.path() / "capture/frames/dark.png");
+  const core::Image dark = core::ReadImage(out.path() / "capture/frames/dark-start.png");
   const core::Image lit = core::ReadImage(out.path() / "capture/frames/led07.png");
   double sd = 0, sl = 0;
   for (std::size_t i = 0; i < dark.size(); ++i) {
@@ -138,7 +140,7 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
   EXPECT_EQ(rec["format"], rigconfig::kRecordingFormat);
   const auto& frames = rec["frames"];
   ASSERT_EQ(frames.size(), std::size_t(s.recorded_frames));
-  EXPECT_EQ(frames.size(), 5u * 4u - 1u);  // (2 settle + 2 kept) per state, dark keeps 1
+  EXPECT_EQ(frames.size(), 6u * 4u - 2u);  // (2 settle + 2 kept) per state, the two dark ones keep 1
   int64_t last_t = 0;
   for (std::size_t i = 0; i < frames.size(); ++i) {
     EXPECT_EQ(frames[i]["sequence"], i);
@@ -147,14 +149,14 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
     EXPECT_EQ(fs::file_size(out.path() / "recording" / frames[i]["file"].get<std::string>()), 96u * 64u * 2u);
   }
   const auto& states = rec["states"];
-  ASSERT_EQ(states.size(), 5u);
+  ASSERT_EQ(states.size(), 6u);
   for (std::size_t si = 1; si < states.size(); ++si) {
     const auto& ids = states[si]["frames"];
-    ASSERT_EQ(ids.size(), 4u);
+    ASSERT_EQ(ids.size(), states[si]["kind"] == "dark" ? 3u : 4u);
     const auto& first = frames[ids[0].get<int>()];
     EXPECT_FALSE(first["settled"]) << "the first frame after a switch is exposed across it";
     EXPECT_EQ(first["blend"].size(), 2u);
-    EXPECT_TRUE(frames[ids[3].get<int>()]["settled"]);
+    EXPECT_TRUE(frames[ids.back().get<int>()]["settled"]);
   }
   std::map<int, int> on_events;
   std::map<int, bool> state;
@@ -204,18 +206,18 @@ TEST(SimSimulate, HandHeldBoardViewsAreInTheCaptureSetOnly) {
   o.board_views.count = 3;
   const SimulateSummary s = Simulate(rig, o, views.path());
   EXPECT_EQ(s.board_views, 3);
-  EXPECT_EQ(s.states, 5 + 3);
+  EXPECT_EQ(s.states, 6 + 3);
   const core::CaptureSet set = core::ReadCaptureSet(views.path() / "capture");
-  ASSERT_EQ(set.states.size(), 8u);
+  ASSERT_EQ(set.states.size(), 9u);
   EXPECT_TRUE(set.MissingStates().empty());
   const core::Image board = core::ReadImage(views.path() / "capture/frames/board.png");
   int64_t last_sequence = 0;
   for (int v = 0; v < 3; ++v) {
-    const core::CaptureState& st = set.states[5 + v];
+    const core::CaptureState& st = set.states[6 + v];
     EXPECT_EQ(st.kind, "board_view");
     EXPECT_EQ(st.name, "board_view0" + std::to_string(v));
     // A different picture from the board on the plane, with the print's contrast in it.
-    const core::Image im = core::ReadImage(views.path() / "capture" / set.frames[set.FrameOfState(5 + v)].file);
+    const core::Image im = core::ReadImage(views.path() / "capture" / set.frames[set.FrameOfState(6 + v)].file);
     double diff = 0, lo = 1, hi = 0;
     for (std::size_t i = 0; i < im.size(); ++i) {
       diff += std::abs(im.data()[i] - board.data()[i]);
@@ -224,8 +226,8 @@ TEST(SimSimulate, HandHeldBoardViewsAreInTheCaptureSetOnly) {
     }
     EXPECT_GT(diff / im.size(), 0.02);
     EXPECT_GT(hi - lo, 0.3);
-    EXPECT_GT(set.frames[set.FrameOfState(5 + v)].sequence.front(), last_sequence);
-    last_sequence = set.frames[set.FrameOfState(5 + v)].sequence.back();
+    EXPECT_GT(set.frames[set.FrameOfState(6 + v)].sequence.front(), last_sequence);
+    last_sequence = set.frames[set.FrameOfState(6 + v)].sequence.back();
   }
   // The recording is the same as without the views; the truth has their poses.
   EXPECT_EQ(Slurp(plain.path() / "recording/recording.json"), Slurp(views.path() / "recording/recording.json"));
@@ -242,7 +244,7 @@ TEST(SimSimulate, ExposureBracketsMergeToTheShortest) {
   o.write_recording = false;
   Simulate(rig, o, out.path());
   const core::CaptureSet set = core::ReadCaptureSet(out.path() / "capture");
-  ASSERT_EQ(set.frames.size(), 5u);
+  ASSERT_EQ(set.frames.size(), 6u);
   EXPECT_TRUE(set.frames[1].hdr);
   EXPECT_EQ(set.frames[1].exposure_us, 2000);
   EXPECT_FALSE(fs::exists(out.path() / "recording"));
