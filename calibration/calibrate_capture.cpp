@@ -74,213 +74,228 @@ std::vector<std::pair<std::string, Eigen::Vector3d>> LpDirections(const core::Ca
   return out;
 }
 
-CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const CalibrateCaptureOptions& o) {
-  std::string why;
-  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate options"}, why);
-  CalibrateCaptureSummary s;
-  const core::CaptureSet set = core::ReadCaptureSet(capture_dir);
-  const fs::path dir = fs::is_directory(capture_dir) ? capture_dir : capture_dir.parent_path();
-  const fs::path capture_json = dir / "capture.json";
-  // The rig snapshot is JSON, which is YAML: the strict rig parser reads it back.
-  std::optional<rigconfig::Rig> rig;
-  if (!set.rig.empty()) rig = rigconfig::ParseRig(PruneEmptyArrays(set.rig).dump(), capture_json.string() + " (rig)");
+namespace {
 
-  // --- the board frame -------------------------------------------------------------------
-  int board_frame = -1;
-  for (std::size_t i = 0; i < set.frames.size(); ++i)
-    if (set.states[set.frames[i].state].kind == "board") board_frame = static_cast<int>(i);
-  TagBoard board;
-  if (!o.board_file.empty()) {
-    board = ReadBoard(o.board_file);
-  } else if (rig && BoardFromRig(*rig)) {
-    board = *BoardFromRig(*rig);
-  } else {
-    core::ThrowInput(capture_json, 0, "the rig has no apriltag_board; give a board definition (--board)");
+// One calibration of a capture set, stage by stage (the sections of CalibrateCapture before
+// it was split); each stage reads what the ones before it left in the members.
+struct CaptureCalibration {
+  CaptureCalibration(const fs::path& capture_dir, const CalibrateCaptureOptions& options)
+      : o(options),
+        set(core::ReadCaptureSet(capture_dir)),
+        dir(fs::is_directory(capture_dir) ? capture_dir : capture_dir.parent_path()),
+        capture_json(dir / "capture.json"),
+        detector(o.tags) {
+    // The rig snapshot is JSON, which is YAML: the strict rig parser reads it back.
+    if (!set.rig.empty()) rig = rigconfig::ParseRig(PruneEmptyArrays(set.rig).dump(), capture_json.string() + " (rig)");
+    if (rig) spheres = rig->targets.spheres;
+    sample_centre = rig ? rig->sample.centre_mm : Eigen::Vector2d::Zero();
+    sample_size = rig ? rig->sample.size_mm : Eigen::Vector2d(40, 40);
+    out = o.output.empty() ? dir / "calibration.json" : o.output;
   }
-  if (board_frame < 0) core::ThrowInput(capture_json, 0, "no frame of kind \"board\" in the capture set");
-  const core::Image board_image = core::ReadImage(dir / set.frames[board_frame].file);
-  const int width = board_image.width(), height = board_image.height();
-  const TagDetector detector(o.tags);
-  // The frames are linear; AprilTag expects what a camera delivers: re-encode as sRGB.
-  const GreyImage board_grey = ToGrey(board_image, true);
-  const auto detections = detector.Detect(board_grey.view());
-  ViewObservations board_view = BoardObservations(detections, board, set.frames[board_frame].file);
-  s.tags_found = board_view.size() / 4;
 
-  // --- intrinsics ------------------------------------------------------------------------
-  core::CameraIntrinsics guess;
-  guess.width = width;
-  guess.height = height;
-  if (rig) {
-    const auto& gi = rig->camera.intrinsics;
-    guess.fx = gi.fx, guess.fy = gi.fy, guess.cx = gi.cx, guess.cy = gi.cy;
-    guess.distortion.assign(gi.distortion.begin(), gi.distortion.end());
-    guess.distortion_model = "brown5";
-  } else {
-    guess.fx = guess.fy = width, guess.cx = width / 2.0, guess.cy = height / 2.0;
-  }
-  core::CameraIntrinsics intrinsics = guess;
-  if (o.intrinsics) {
-    intrinsics = *o.intrinsics;
-    s.intrinsics.usable = true;
-    s.intrinsics.intrinsics = intrinsics;
-    s.intrinsics.message = "given";
-    s.notes.push_back("intrinsics given, not estimated");
-  } else {
-    std::vector<ViewObservations> views;
-    // Hand-held board views: this capture set's, then those of the other capture sets given.
-    auto add_board_views = [&](const core::CaptureSet& cs, const fs::path& cs_dir, const std::string& label) {
-      for (const auto& f : cs.frames) {
-        if (cs.states[f.state].kind != "board_view") continue;
-        const GreyImage g = ToGrey(core::ReadImage(cs_dir / f.file), true);
-        views.push_back(BoardObservations(detector.Detect(g.view()), board, label + f.file));
-      }
-    };
-    add_board_views(set, dir, "");
-    for (const auto& other : o.intrinsics_captures) {
-      const fs::path other_dir = fs::is_directory(other) ? other : other.parent_path();
-      add_board_views(core::ReadCaptureSet(other), other_dir, other_dir.filename().string() + "/");
-    }
-    for (const auto& p : o.intrinsics_images) {
-      const GreyImage g = ReadGrey(p.string());
-      views.push_back(BoardObservations(detector.Detect(g.view()), board, p.filename().string()));
-    }
-    views.push_back(board_view);
-    s.board_views = static_cast<int>(views.size());
-    if (views.size() < 3) {
-      // One or two views of a plane cannot separate the focal length from the distance (the
-      // board on the sample is nearly fronto-parallel): keep the rig's intrinsics.
-      s.intrinsics.usable = true;
-      s.intrinsics.intrinsics = guess;
-      s.intrinsics.message = "the rig's intrinsics_guess";
-      s.intrinsics.model_reason = "fewer than 3 board views: intrinsics not estimated";
-      s.notes.push_back(
-          "intrinsics: the rig's intrinsics_guess (" + std::to_string(views.size()) +
-          " board view(s); at least 3 at different tilts are needed to estimate them: "
-          "board_view frames, --intrinsics-from, --intrinsics-images or `photorig calibrate intrinsics`)");
+  // The board frame: its tags (options.tags), the board definition.
+  void DetectBoard() {
+    board_frame = -1;
+    for (std::size_t i = 0; i < set.frames.size(); ++i)
+      if (set.states[set.frames[i].state].kind == "board") board_frame = static_cast<int>(i);
+    if (!o.board_file.empty()) {
+      board = ReadBoard(o.board_file);
+    } else if (rig && BoardFromRig(*rig)) {
+      board = *BoardFromRig(*rig);
     } else {
-      IntrinsicsOptions io = o.intrinsics_options;
-      io.guess = guess;
-      s.intrinsics = CalibrateIntrinsics(views, width, height, io);
-      if (s.intrinsics.usable) {
-        intrinsics = s.intrinsics.intrinsics;
+      core::ThrowInput(capture_json, 0, "the rig has no apriltag_board; give a board definition (--board)");
+    }
+    if (board_frame < 0) core::ThrowInput(capture_json, 0, "no frame of kind \"board\" in the capture set");
+    board_image = core::ReadImage(dir / set.frames[board_frame].file);
+    width = board_image.width();
+    height = board_image.height();
+    // The frames are linear; AprilTag expects what a camera delivers: re-encode as sRGB.
+    const GreyImage board_grey = ToGrey(board_image, true);
+    const auto detections = detector.Detect(board_grey.view());
+    board_view = BoardObservations(detections, board, set.frames[board_frame].file);
+    s.tags_found = board_view.size() / 4;
+  }
+
+  // The intrinsics: given, the rig's guess, or estimated from the board views
+  // (options.intrinsics_options).
+  void EstimateIntrinsics() {
+    guess = core::CameraIntrinsics();
+    guess.width = width;
+    guess.height = height;
+    if (rig) {
+      const auto& gi = rig->camera.intrinsics;
+      guess.fx = gi.fx, guess.fy = gi.fy, guess.cx = gi.cx, guess.cy = gi.cy;
+      guess.distortion.assign(gi.distortion.begin(), gi.distortion.end());
+      guess.distortion_model = "brown5";
+    } else {
+      guess.fx = guess.fy = width, guess.cx = width / 2.0, guess.cy = height / 2.0;
+    }
+    intrinsics = guess;
+    if (o.intrinsics) {
+      intrinsics = *o.intrinsics;
+      s.intrinsics.usable = true;
+      s.intrinsics.intrinsics = intrinsics;
+      s.intrinsics.message = "given";
+      s.notes.push_back("intrinsics given, not estimated");
+    } else {
+      std::vector<ViewObservations> views;
+      // Hand-held board views: this capture set's, then those of the other capture sets given.
+      auto add_board_views = [&](const core::CaptureSet& cs, const fs::path& cs_dir, const std::string& label) {
+        for (const auto& f : cs.frames) {
+          if (cs.states[f.state].kind != "board_view") continue;
+          const GreyImage g = ToGrey(core::ReadImage(cs_dir / f.file), true);
+          views.push_back(BoardObservations(detector.Detect(g.view()), board, label + f.file));
+        }
+      };
+      add_board_views(set, dir, "");
+      for (const auto& other : o.intrinsics_captures) {
+        const fs::path other_dir = fs::is_directory(other) ? other : other.parent_path();
+        add_board_views(core::ReadCaptureSet(other), other_dir, other_dir.filename().string() + "/");
+      }
+      for (const auto& p : o.intrinsics_images) {
+        const GreyImage g = ReadGrey(p.string());
+        views.push_back(BoardObservations(detector.Detect(g.view()), board, p.filename().string()));
+      }
+      views.push_back(board_view);
+      s.board_views = static_cast<int>(views.size());
+      if (views.size() < 3) {
+        // One or two views of a plane cannot separate the focal length from the distance (the
+        // board on the sample is nearly fronto-parallel): keep the rig's intrinsics.
+        s.intrinsics.usable = true;
+        s.intrinsics.intrinsics = guess;
+        s.intrinsics.message = "the rig's intrinsics_guess";
+        s.intrinsics.model_reason = "fewer than 3 board views: intrinsics not estimated";
+        s.notes.push_back(
+            "intrinsics: the rig's intrinsics_guess (" + std::to_string(views.size()) +
+            " board view(s); at least 3 at different tilts are needed to estimate them: "
+            "board_view frames, --intrinsics-from, --intrinsics-images or `photorig calibrate intrinsics`)");
       } else {
-        s.notes.push_back("intrinsics not estimated (" + s.intrinsics.message + "); using the rig's guess");
+        IntrinsicsOptions io = o.intrinsics_options;
+        io.guess = guess;
+        s.intrinsics = CalibrateIntrinsics(views, width, height, io);
+        if (s.intrinsics.usable) {
+          intrinsics = s.intrinsics.intrinsics;
+        } else {
+          s.notes.push_back("intrinsics not estimated (" + s.intrinsics.message + "); using the rig's guess");
+        }
       }
     }
   }
 
-  // --- pose -------------------------------------------------------------------------------
-  s.pose = EstimatePose(board_view, intrinsics, o.pose);
-  if (!s.pose.usable) {
-    s.message =
-        "no pose from the board frame: " + s.pose.message + " (" + std::to_string(s.tags_found) + " tags found)";
-    return s;
-  }
-  core::CameraGeometry camera{intrinsics, s.pose.cam_from_sample};
-  const Eigen::Isometry3d sample_from_cam = camera.cam_from_sample.inverse();
-
-  // --- lights -----------------------------------------------------------------------------
-  struct LightFrame {
-    int led;
-    fs::path file;
-  };
-  std::vector<LightFrame> light_frames;
-  for (const auto& f : set.frames) {
-    const auto& st = set.states[f.state];
-    if (st.kind == "light" && st.leds.size() == 1) light_frames.push_back({st.leds[0], dir / f.file});
-  }
-  if (light_frames.empty()) core::ThrowInput(capture_json, 0, "no single-LED light frames");
-  std::vector<rigconfig::MirrorSphere> spheres;
-  if (rig) spheres = rig->targets.spheres;
-  // The spheres' centres (camera frame): placed by the pose, their directions refined by
-  // their outlines in the board frame.
-  std::vector<Eigen::Vector3d> sphere_in_cam;
-  for (std::size_t si = 0; si < spheres.size(); ++si) {
-    const auto& sp = spheres[si];
-    Eigen::Vector3d c = camera.cam_from_sample * sp.centre_mm;
-    if (o.sphere_outline && c.z() > sp.radius_mm) {
-      const SphereCircle predicted = ProjectSphere(intrinsics, c, sp.radius_mm);
-      const SphereOutline outline = MeasureSphereOutline(board_image, intrinsics, predicted, o.outline);
-      const double shift_rad = outline.ok ? AngleDeg(outline.axis_in_cam, c) * M_PI / 180 : 0;
-      std::ostringstream n;
-      n.precision(3);
-      if (outline.ok && shift_rad < 0.2 * sp.radius_mm / c.norm()) {
-        c = outline.axis_in_cam * c.norm();
-        n << "sphere " << si << ": centre direction from its outline (" << outline.edge_px.size() << " points, "
-          << outline.rejected << " dropped, rms " << outline.rms_px << " px), " << shift_rad * intrinsics.fx
-          << " px from the pose's prediction";
-      } else {
-        n << "sphere " << si
-          << ": placed by the pose only (outline: " << (outline.ok ? "too far from the prediction" : outline.note)
-          << ")";
-      }
-      s.notes.push_back(n.str());
+  // The board's pose (options.pose); false when there is none.
+  bool EstimateBoardPose() {
+    s.pose = EstimatePose(board_view, intrinsics, o.pose);
+    if (!s.pose.usable) {
+      s.message =
+          "no pose from the board frame: " + s.pose.message + " (" + std::to_string(s.tags_found) + " tags found)";
+      return false;
     }
-    sphere_in_cam.push_back(c);
+    camera = core::CameraGeometry{intrinsics, s.pose.cam_from_sample};
+    return true;
   }
-  std::vector<std::vector<LightRay>> rays(light_frames.size());
-  std::vector<double> mean_conf(light_frames.size(), 0.0);
-  std::vector<core::Image> images;
-  std::vector<SphereHighlightObservation> highlights;
-  for (std::size_t k = 0; k < light_frames.size(); ++k) {
-    images.push_back(core::ReadImage(light_frames[k].file));
+
+  // The light frames, and the spheres' centres in the camera frame (options.outline).
+  void LocateSpheres() {
+    for (const auto& f : set.frames) {
+      const auto& st = set.states[f.state];
+      if (st.kind == "light" && st.leds.size() == 1) light_frames.push_back({st.leds[0], dir / f.file});
+    }
+    if (light_frames.empty()) core::ThrowInput(capture_json, 0, "no single-LED light frames");
+    if (rig) spheres = rig->targets.spheres;
+    // The spheres' centres (camera frame): placed by the pose, their directions refined by
+    // their outlines in the board frame.
     for (std::size_t si = 0; si < spheres.size(); ++si) {
       const auto& sp = spheres[si];
-      const Eigen::Vector3d c = sphere_in_cam[si];
-      if (c.z() <= sp.radius_mm) continue;
-      const SphereCircle circle = ProjectSphere(intrinsics, c, sp.radius_mm);
-      const Highlight h = FindHighlight(images.back(), circle, o.highlight);
-      if (!h.found || h.confidence < o.min_confidence) {
+      Eigen::Vector3d c = camera.cam_from_sample * sp.centre_mm;
+      if (o.sphere_outline && c.z() > sp.radius_mm) {
+        const SphereCircle predicted = ProjectSphere(intrinsics, c, sp.radius_mm);
+        const SphereOutline outline = MeasureSphereOutline(board_image, intrinsics, predicted, o.outline);
+        const double shift_rad = outline.ok ? AngleDeg(outline.axis_in_cam, c) * M_PI / 180 : 0;
+        std::ostringstream n;
+        n.precision(3);
+        if (outline.ok && shift_rad < 0.2 * sp.radius_mm / c.norm()) {
+          c = outline.axis_in_cam * c.norm();
+          n << "sphere " << si << ": centre direction from its outline (" << outline.edge_px.size() << " points, "
+            << outline.rejected << " dropped, rms " << outline.rms_px << " px), " << shift_rad * intrinsics.fx
+            << " px from the pose's prediction";
+        } else {
+          n << "sphere " << si
+            << ": placed by the pose only (outline: " << (outline.ok ? "too far from the prediction" : outline.note)
+            << ")";
+        }
+        s.notes.push_back(n.str());
+      }
+      sphere_in_cam.push_back(c);
+    }
+  }
+
+  // Each light frame's highlight on each sphere (options.highlight), the sphere centres refined
+  // jointly (options.sphere_refine), the reflected rays toward each LED.
+  void MeasureHighlights() {
+    rays.assign(light_frames.size(), {});
+    mean_conf.assign(light_frames.size(), 0.0);
+    const Eigen::Isometry3d sample_from_cam = camera.cam_from_sample.inverse();
+    for (std::size_t k = 0; k < light_frames.size(); ++k) {
+      images.push_back(core::ReadImage(light_frames[k].file));
+      for (std::size_t si = 0; si < spheres.size(); ++si) {
+        const auto& sp = spheres[si];
+        const Eigen::Vector3d c = sphere_in_cam[si];
+        if (c.z() <= sp.radius_mm) continue;
+        const SphereCircle circle = ProjectSphere(intrinsics, c, sp.radius_mm);
+        const Highlight h = FindHighlight(images.back(), circle, o.highlight);
+        if (!h.found || h.confidence < o.min_confidence) {
+          ++s.highlights_missing;
+          continue;
+        }
+        highlights.push_back({static_cast<int>(k), static_cast<int>(si), h.pixel,
+                              ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px),
+                              h.confidence});
+      }
+    }
+    // The spheres' centres refined jointly from all their reflections (calibration/sphere_refine.h).
+    if (o.refine_spheres && spheres.size() >= 2) {
+      std::vector<double> radii;
+      for (const auto& sp : spheres) radii.push_back(sp.radius_mm);
+      s.sphere_refine = RefineSphereCentres(camera, radii, highlights, &sphere_in_cam, o.sphere_refine);
+      s.notes.push_back(s.sphere_refine.BriefReport());
+    }
+    for (const auto& hl : highlights) {
+      const auto refl =
+          ReflectPerspective(intrinsics, sphere_in_cam[hl.sphere], spheres[hl.sphere].radius_mm, hl.pixel);
+      if (!refl) {
         ++s.highlights_missing;
         continue;
       }
-      highlights.push_back({static_cast<int>(k), static_cast<int>(si), h.pixel,
-                            ReflectionAngleSigma(circle.radius_px, h.rim_fraction, o.highlight_sigma_px),
-                            h.confidence});
+      rays[hl.led].push_back({sample_from_cam * refl->point_in_cam, sample_from_cam.linear() * refl->light_dir_in_cam,
+                              hl.sigma_rad, hl.weight});
+      mean_conf[hl.led] += hl.weight;
+      ++s.highlights_used;
     }
+    for (std::size_t k = 0; k < light_frames.size(); ++k)
+      if (!rays[k].empty()) mean_conf[k] /= rays[k].size();
   }
-  // The spheres' centres refined jointly from all their reflections (calibration/sphere_refine.h).
-  if (o.refine_spheres && spheres.size() >= 2) {
-    std::vector<double> radii;
-    for (const auto& sp : spheres) radii.push_back(sp.radius_mm);
-    s.sphere_refine = RefineSphereCentres(camera, radii, highlights, &sphere_in_cam, o.sphere_refine);
-    s.notes.push_back(s.sphere_refine.BriefReport());
-  }
-  for (const auto& hl : highlights) {
-    const auto refl = ReflectPerspective(intrinsics, sphere_in_cam[hl.sphere], spheres[hl.sphere].radius_mm, hl.pixel);
-    if (!refl) {
-      ++s.highlights_missing;
-      continue;
+
+  // The light model (options.light_model, force_light_model), then each LED's direction or
+  // position and its errors.
+  void CalibrateLights() {
+    cal.camera = camera;
+    const bool measured = s.highlights_used > 0;
+    for (const auto& lf : light_frames) {
+      const core::CaptureLed* led = set.FindLed(lf.led);
+      rig_positions.push_back(led && led->position_mm ? *led->position_mm : Eigen::Vector3d(0, 0, 1000));
     }
-    rays[hl.led].push_back({sample_from_cam * refl->point_in_cam, sample_from_cam.linear() * refl->light_dir_in_cam,
-                            hl.sigma_rad, hl.weight});
-    mean_conf[hl.led] += hl.weight;
-    ++s.highlights_used;
+    s.light_model = measured ? ChooseLightModel(rays, o.light_model)
+                             : ChooseLightModelFromPositions(rig_positions, sample_centre, sample_size, o.light_model);
+    if (!o.force_light_model.empty()) {
+      s.light_model.model = o.force_light_model == "point" ? core::LightModel::kPoint : core::LightModel::kDirectional;
+      s.light_model.reason = "forced " + o.force_light_model + " (the data said: " + s.light_model.reason + ")";
+    }
+    cal.light_model = s.light_model.model;
+    cal.light_model_reason = s.light_model.reason;
+    for (std::size_t k = 0; k < light_frames.size(); ++k) CalibrateLed(k, measured);
   }
-  for (std::size_t k = 0; k < light_frames.size(); ++k)
-    if (!rays[k].empty()) mean_conf[k] /= rays[k].size();
-  core::Calibration cal;
-  cal.camera = camera;
-  const bool measured = s.highlights_used > 0;
-  std::vector<Eigen::Vector3d> rig_positions;
-  for (const auto& lf : light_frames) {
-    const core::CaptureLed* led = set.FindLed(lf.led);
-    rig_positions.push_back(led && led->position_mm ? *led->position_mm : Eigen::Vector3d(0, 0, 1000));
-  }
-  const Eigen::Vector2d sample_centre = rig ? rig->sample.centre_mm : Eigen::Vector2d::Zero();
-  const Eigen::Vector2d sample_size = rig ? rig->sample.size_mm : Eigen::Vector2d(40, 40);
-  s.light_model = measured ? ChooseLightModel(rays, o.light_model)
-                           : ChooseLightModelFromPositions(rig_positions, sample_centre, sample_size, o.light_model);
-  if (!o.force_light_model.empty()) {
-    s.light_model.model = o.force_light_model == "point" ? core::LightModel::kPoint : core::LightModel::kDirectional;
-    s.light_model.reason = "forced " + o.force_light_model + " (the data said: " + s.light_model.reason + ")";
-  }
-  cal.light_model = s.light_model.model;
-  cal.light_model_reason = s.light_model.reason;
-  nlohmann::json led_errors = nlohmann::json::array();
-  ReportData report;
-  for (std::size_t k = 0; k < light_frames.size(); ++k) {
+
+  void CalibrateLed(std::size_t k, bool measured) {
     core::LedCalibration lc;
     lc.id = light_frames[k].led;
     double residual = 0;
@@ -313,9 +328,9 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     cal.leds.push_back(lc);
   }
 
-  // --- the sample region in the image, and the intensities ---------------------------------
-  const core::Image sample_mask = SampleMask(camera, sample_centre, sample_size);
-  {
+  // The sample region in the image, and the intensities (options.intensity_reference).
+  void EstimateLedIntensities() {
+    sample_mask = SampleMask(camera, sample_centre, sample_size);
     // The board's white paper when enough of it is in view (a diffuse, flat reference under
     // every LED), else the sample's robust median.
     IntensityInput in;
@@ -354,91 +369,156 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     }
   }
 
-  // --- output --------------------------------------------------------------------------------
-  const fs::path out = o.output.empty() ? dir / "calibration.json" : o.output;
-  // Flat field from a "white" frame, when the capture has one.
-  for (const auto& f : set.frames) {
-    if (set.states[f.state].kind != "white") continue;
-    const FlatFieldSummary ff = FitFlatField(core::ReadImage(dir / f.file));
-    s.notes.push_back(ff.BriefReport());
-    if (ff.usable) {
-      const fs::path flat = out.parent_path() / "flat_field.exr";
-      core::WriteOptions wo;
-      wo.bits = 32;
-      core::WriteImage(flat, ff.flat.view(), wo);
-      cal.flat_field = flat.filename().string();
+  // Flat field and sample mask beside calibration.json.
+  void WriteImages() {
+    // Flat field from a "white" frame, when the capture has one.
+    for (const auto& f : set.frames) {
+      if (set.states[f.state].kind != "white") continue;
+      const FlatFieldSummary ff = FitFlatField(core::ReadImage(dir / f.file));
+      s.notes.push_back(ff.BriefReport());
+      if (ff.usable) {
+        const fs::path flat = out.parent_path() / "flat_field.exr";
+        core::WriteOptions wo;
+        wo.bits = 32;
+        core::WriteImage(flat, ff.flat.view(), wo);
+        cal.flat_field = flat.filename().string();
+      }
+      break;
     }
-    break;
-  }
-  // The sample mask: the default mask of every fit of this capture set. Written only when the
-  // rig says where the sample is (without it the region above is a guess).
-  if (rig) {
-    std::size_t on = 0;
-    for (std::size_t i = 0; i < sample_mask.size(); ++i) on += sample_mask.data()[i] != 0.0f;
-    if (on > 0) {
-      const fs::path mask = out.parent_path() / "sample_mask.png";
-      core::WriteOptions wo;
-      wo.bits = 8;
-      wo.encode = core::WriteOptions::Encode::kLinear;
-      core::WriteImage(mask, sample_mask.view(), wo);
-      cal.sample_mask = mask.filename().string();
-      std::ostringstream note;
-      note << "sample mask: " << on << " pixels (" << std::setprecision(3) << 100.0 * on / sample_mask.size()
-           << "% of the frame) -> " << mask.filename().string();
-      s.notes.push_back(note.str());
-    } else {
-      s.notes.push_back("the sample is not in view: no sample mask written");
+    // The sample mask: the default mask of every fit of this capture set. Written only when the
+    // rig says where the sample is (without it the region above is a guess).
+    if (rig) {
+      std::size_t on = 0;
+      for (std::size_t i = 0; i < sample_mask.size(); ++i) on += sample_mask.data()[i] != 0.0f;
+      if (on > 0) {
+        const fs::path mask = out.parent_path() / "sample_mask.png";
+        core::WriteOptions wo;
+        wo.bits = 8;
+        wo.encode = core::WriteOptions::Encode::kLinear;
+        core::WriteImage(mask, sample_mask.view(), wo);
+        cal.sample_mask = mask.filename().string();
+        std::ostringstream note;
+        note << "sample mask: " << on << " pixels (" << std::setprecision(3) << 100.0 * on / sample_mask.size()
+             << "% of the frame) -> " << mask.filename().string();
+        s.notes.push_back(note.str());
+      } else {
+        s.notes.push_back("the sample is not in view: no sample mask written");
+      }
     }
   }
-  nlohmann::json views = nlohmann::json::array();
-  for (std::size_t i = 0; i < s.intrinsics.view_names.size(); ++i)
-    views.push_back({{"name", s.intrinsics.view_names[i]},
-                     {"rms_px", s.intrinsics.view_rms_px[i]},
-                     {"kept", static_cast<bool>(s.intrinsics.view_kept[i])}});
-  cal.errors = {
-      {"intrinsics", {{"rms_px", s.intrinsics.rms_px}, {"model_reason", s.intrinsics.model_reason}, {"views", views}}},
-      {"pose",
-       {{"rms_px", s.pose.rms_px},
-        {"points", s.pose.points_used},
-        {"rotation_sigma_deg", s.pose.rotation_sigma_deg},
-        {"translation_sigma_mm", s.pose.translation_sigma_mm}}},
-      {"light_model",
-       {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
-        {"near_reduced_chi2", s.light_model.near_reduced_chi2},
-        {"directional_rms_deg", s.light_model.directional_rms_deg},
-        {"near_rms_deg", s.light_model.near_rms_deg}}},
-      {"leds", led_errors},
-      {"notes", s.notes}};
-  fs::create_directories(out.parent_path().empty() ? fs::path(".") : out.parent_path());
-  core::WriteCalibration(out, cal);
-  s.calibration_file = out;
-  if (!o.lp_output.empty()) {
-    std::vector<core::LpEntry> entries;
-    for (std::size_t k = 0; k < light_frames.size(); ++k) {
-      const fs::path rel = fs::relative(light_frames[k].file,
-                                        o.lp_output.parent_path().empty() ? fs::path(".") : o.lp_output.parent_path());
-      const Eigen::Vector3d d = ImageAlignedFromCam(camera.cam_from_sample.linear() * cal.leds[k].direction_in_sample);
-      entries.push_back({rel.string(), d.normalized(), 0});
-    }
-    core::WriteLp(o.lp_output, entries);
+
+  nlohmann::json Errors() const {
+    nlohmann::json views = nlohmann::json::array();
+    for (std::size_t i = 0; i < s.intrinsics.view_names.size(); ++i)
+      views.push_back({{"name", s.intrinsics.view_names[i]},
+                       {"rms_px", s.intrinsics.view_rms_px[i]},
+                       {"kept", static_cast<bool>(s.intrinsics.view_kept[i])}});
+    return {{"intrinsics",
+             {{"rms_px", s.intrinsics.rms_px}, {"model_reason", s.intrinsics.model_reason}, {"views", views}}},
+            {"pose",
+             {{"rms_px", s.pose.rms_px},
+              {"points", s.pose.points_used},
+              {"rotation_sigma_deg", s.pose.rotation_sigma_deg},
+              {"translation_sigma_mm", s.pose.translation_sigma_mm}}},
+            {"light_model",
+             {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
+              {"near_reduced_chi2", s.light_model.near_reduced_chi2},
+              {"directional_rms_deg", s.light_model.directional_rms_deg},
+              {"near_rms_deg", s.light_model.near_rms_deg}}},
+            {"leds", led_errors},
+            {"notes", s.notes}};
   }
-  if (o.write_report) {
-    report.summary_lines = {s.intrinsics.BriefReport(), s.pose.BriefReport(), "Lights: " + s.light_model.reason};
-    for (const auto& n : s.notes) report.summary_lines.push_back(n);
-    report.view_names = s.intrinsics.view_names;
-    report.view_rms_px = s.intrinsics.view_rms_px;
-    report.view_kept = s.intrinsics.view_kept;
-    if (report.view_names.empty()) {  // intrinsics not estimated: the board frame's pose fit
-      report.view_names = {set.frames[board_frame].file};
-      report.view_rms_px = {s.pose.rms_px};
-      report.view_kept = {true};
+
+  void WriteFiles() {
+    fs::create_directories(out.parent_path().empty() ? fs::path(".") : out.parent_path());
+    core::WriteCalibration(out, cal);
+    s.calibration_file = out;
+    if (!o.lp_output.empty()) {
+      std::vector<core::LpEntry> entries;
+      for (std::size_t k = 0; k < light_frames.size(); ++k) {
+        const fs::path rel = fs::relative(
+            light_frames[k].file, o.lp_output.parent_path().empty() ? fs::path(".") : o.lp_output.parent_path());
+        const Eigen::Vector3d d =
+            ImageAlignedFromCam(camera.cam_from_sample.linear() * cal.leds[k].direction_in_sample);
+        entries.push_back({rel.string(), d.normalized(), 0});
+      }
+      core::WriteLp(o.lp_output, entries);
     }
-    WriteReport(o.report_dir.empty() ? out.parent_path() / "calibration-report" : o.report_dir, report);
   }
-  s.calibration = cal;
-  s.usable = true;
-  s.message = "ok";
-  return s;
+
+  void WriteCalibrationReport() {
+    if (o.write_report) {
+      report.summary_lines = {s.intrinsics.BriefReport(), s.pose.BriefReport(), "Lights: " + s.light_model.reason};
+      for (const auto& n : s.notes) report.summary_lines.push_back(n);
+      report.view_names = s.intrinsics.view_names;
+      report.view_rms_px = s.intrinsics.view_rms_px;
+      report.view_kept = s.intrinsics.view_kept;
+      if (report.view_names.empty()) {  // intrinsics not estimated: the board frame's pose fit
+        report.view_names = {set.frames[board_frame].file};
+        report.view_rms_px = {s.pose.rms_px};
+        report.view_kept = {true};
+      }
+      WriteReport(o.report_dir.empty() ? out.parent_path() / "calibration-report" : o.report_dir, report);
+    }
+  }
+
+  const CalibrateCaptureOptions& o;
+  CalibrateCaptureSummary s;
+  const core::CaptureSet set;
+  const fs::path dir, capture_json;
+  const TagDetector detector;
+  std::optional<rigconfig::Rig> rig;
+  std::vector<rigconfig::MirrorSphere> spheres;
+  Eigen::Vector2d sample_centre, sample_size;
+  fs::path out;
+  // The board frame.
+  int board_frame = -1;
+  TagBoard board;
+  core::Image board_image;
+  int width = 0, height = 0;
+  ViewObservations board_view;
+  // The camera.
+  core::CameraIntrinsics guess, intrinsics;
+  core::CameraGeometry camera;
+  // The lights.
+  struct LightFrame {
+    int led;
+    fs::path file;
+  };
+  std::vector<LightFrame> light_frames;
+  std::vector<Eigen::Vector3d> sphere_in_cam;
+  std::vector<core::Image> images;
+  std::vector<SphereHighlightObservation> highlights;
+  std::vector<std::vector<LightRay>> rays;
+  std::vector<double> mean_conf;
+  std::vector<Eigen::Vector3d> rig_positions;
+  core::Calibration cal;
+  nlohmann::json led_errors = nlohmann::json::array();
+  ReportData report;
+  core::Image sample_mask;
+};
+
+}  // namespace
+
+CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const CalibrateCaptureOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate options"}, why);
+  CaptureCalibration c(capture_dir, o);
+  c.DetectBoard();
+  c.EstimateIntrinsics();
+  if (!c.EstimateBoardPose()) return c.s;
+  c.LocateSpheres();
+  c.MeasureHighlights();
+  c.CalibrateLights();
+  c.EstimateLedIntensities();
+  c.WriteImages();
+  c.cal.errors = c.Errors();
+  c.WriteFiles();
+  c.WriteCalibrationReport();
+  c.s.calibration = c.cal;
+  c.s.usable = true;
+  c.s.message = "ok";
+  return c.s;
 }
 
 }  // namespace photorig::calibration

@@ -49,19 +49,24 @@ FakeLedDriver::~FakeLedDriver() {
   if (log_fd_ >= 0) ::close(log_fd_);
 }
 
+std::vector<bool> WantedLines(const std::vector<LedLine>& lines, const std::vector<int>& lit) {
+  std::vector<bool> want(lines.size(), false);
+  for (int id : lit) {
+    bool found = false;
+    for (std::size_t i = 0; i < lines.size(); ++i) {
+      if (lines[i].id == id) want[i] = found = true;
+    }
+    PHOTORIG_CHECK(found);
+  }
+  return want;
+}
+
 void FakeLedDriver::Set(const std::vector<int>& lit) {
   if (fail_sets_.load() > 0) {
     --fail_sets_;
     core::ThrowErrno("fake GPIO: set lines", EIO);
   }
-  std::vector<bool> want(lines_.size(), false);
-  for (int id : lit) {
-    bool found = false;
-    for (std::size_t i = 0; i < lines_.size(); ++i) {
-      if (lines_[i].id == id) want[i] = found = true;
-    }
-    PHOTORIG_CHECK(found);
-  }
+  const std::vector<bool> want = WantedLines(lines_, lit);
   std::lock_guard lock(mutex_);
   // Off before on: two states never overlap.
   for (int pass = 0; pass < 2; ++pass) {

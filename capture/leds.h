@@ -34,6 +34,9 @@ struct LedLine {
   double max_on_ms = 2000;  // the watchdog switches the LED off after this long lit
 };
 std::vector<LedLine> LedLinesFromRig(const rigconfig::Rig& rig);
+// Which of `lines` a Set(lit) lights: want[i] for lines[i]. Every id in `lit` must be one of
+// the lines' (CHECK: the callers pass the rig's ids).
+std::vector<bool> WantedLines(const std::vector<LedLine>& lines, const std::vector<int>& lit);
 
 class LedDriver {
  public:

@@ -62,14 +62,7 @@ class GpiodLedDriver : public LedDriver {
   }
 
   void Set(const std::vector<int>& lit) override {
-    std::vector<bool> want(lines_.size(), false);
-    for (int id : lit) {
-      bool found = false;
-      for (std::size_t i = 0; i < lines_.size(); ++i) {
-        if (lines_[i].id == id) want[i] = found = true;
-      }
-      PHOTORIG_CHECK(found);
-    }
+    const std::vector<bool> want = WantedLines(lines_, lit);
     for (int pass = 0; pass < 2; ++pass) {  // off before on
       const bool target = pass == 1;
       for (std::size_t i = 0; i < lines_.size(); ++i) {

@@ -167,8 +167,7 @@ TEST(Recording, ErrorsNameTheFileAndTheKey) {
   ExpectError([](nlohmann::json* j) { (*j)["camera"]["fps"] = 0; }, "/camera/fps", "(0, 10000]");
   ExpectError([](nlohmann::json* j) { (*j)["frames"][1]["file"] = "../x.raw"; }, "/frames/1/file", "inside");
   ExpectError([](nlohmann::json* j) { (*j)["frames"][2]["sequence"] = 0; }, "/frames/2/sequence", "not used");
-  ExpectError([](nlohmann::json* j) { (*j)["frames"][0].erase("exposure_us"); }, "/frames/0/exposure_us",
-              "missing");
+  ExpectError([](nlohmann::json* j) { (*j)["frames"][0].erase("exposure_us"); }, "/frames/0/exposure_us", "missing");
   ExpectError([](nlohmann::json* j) { (*j)["states"][1]["frames"].push_back(9); }, "/states/1/frames/2",
               "listed in frames[]");
   ExpectError([](nlohmann::json* j) { (*j)["states"] = nlohmann::json::array(); }, "/states", "non-empty");
