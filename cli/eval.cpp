@@ -5,6 +5,8 @@
 #include "cli/decode_option.h"
 #include "core/fs.h"
 #include "core/material.h"
+#include "fit/export/export.h"
+#include "fit/export/frame.h"
 #include "fit/fit.h"
 
 namespace photorig::cli {
@@ -17,10 +19,16 @@ struct EvalCliOptions {
   int threads = 0;
   std::string decode = "auto";
   bool json = false;
+  std::vector<int> offset;  // the material covers a crop of the images at (x, y)
 };
 
 void RunEval(const EvalCliOptions& o) {
-  const core::Material material = core::ReadMaterial(o.material);
+  core::Material material = fit::exporter::OpenAnyMaterial(o.material);
+  if (!o.offset.empty()) {
+    if (o.offset.size() != 2) throw core::InputError({"", 0, 0, "--offset"}, "expected two integers X,Y");
+    const core::ImageInfo info = core::OpenDataset(o.dataset).info;
+    material = fit::exporter::PlaceInFrame(material, info.width, info.height, o.offset[0], o.offset[1]);
+  }
   fit::EvalOptions options;
   options.threads = o.threads;
   options.decode = ParseDecode(o.decode);
@@ -41,12 +49,15 @@ void RunEval(const EvalCliOptions& o) {
 void RegisterEval(CLI::App& app) {
   auto o = std::make_shared<EvalCliOptions>();
   CLI::App* sub = app.add_subcommand("eval", "score a saved material on a multi-light set with the same geometry");
-  sub->add_option("material", o->material, "material file (.exr)")->required();
+  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")->required();
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("--report", o->report, "write the metrics as JSON here");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
   AddDecodeOption(sub, &o->decode);
   sub->add_flag("--json", o->json, "print the metrics as JSON");
+  sub->add_option("--offset", o->offset, "the material covers a crop of the images at X,Y (e.g. a relight output)")
+      ->delimiter(',')
+      ->expected(2);
   sub->callback([o] { RunEval(*o); });
 }
 

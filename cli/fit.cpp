@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/material.h"
+#include "fit/export/export.h"
 #include "fit/stream_fit.h"
 
 namespace photorig::cli {
@@ -221,7 +222,7 @@ void RunFit(const FitCliOptions& o) {
   report["memory_plan"] = decision.reason;
 
   t = Clock::now();
-  core::WriteMaterial(o.output, result.material);
+  fit::exporter::WriteMaterialWithPreview(o.output, result.material);  // + R,G,B preview
   report["timings_s"]["write"] = Since(t);
   report["material"] = std::filesystem::path(o.output).filename().string();
   report["timings_s"]["total"] = Since(start);

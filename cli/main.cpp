@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   RegisterFit(app);
   RegisterEval(app);
   RegisterRender(app);
+  RegisterExport(app);
   RegisterBench(app);
   RegisterView(app);
   RegisterDemo(app);

@@ -6,6 +6,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/material.h"
+#include "fit/export/export.h"
 #include "fit/models.h"
 
 namespace photorig::cli {
@@ -28,7 +29,7 @@ Eigen::Vector3f ToVector(const std::vector<double>& v, const char* option) {
 }
 
 void RunRender(const RenderCliOptions& o) {
-  const core::Material material = core::ReadMaterial(o.material);
+  const core::Material material = fit::exporter::OpenAnyMaterial(o.material);
   const fit::Reconstructor recon(material);
   const Eigen::Vector3f light = ToVector(o.light, "--light");
   std::optional<Eigen::Vector3f> view;
@@ -54,7 +55,7 @@ void RunRender(const RenderCliOptions& o) {
 void RegisterRender(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
   CLI::App* sub = app.add_subcommand("render", "render a material for any light on the CPU (equation 5)");
-  sub->add_option("material", o->material, "material file (.exr)")->required();
+  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")->required();
   sub->add_option("--light", o->light, "light direction x,y,z (sample frame, toward the light)")
       ->required()
       ->delimiter(',')

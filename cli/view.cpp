@@ -7,6 +7,8 @@
 #include "cli/commands.h"
 #include "core/error.h"
 #include "core/material.h"
+#include "fit/export/display.h"
+#include "fit/export/export.h"
 #include "viewer/viewer.h"
 
 namespace photorig::cli {
@@ -84,7 +86,15 @@ E ParseEnum(const std::string& text, const std::string& option, const std::map<s
 
 void Run(const ViewArgs& a) {
   using namespace photorig::viewer;
-  const core::Material material = core::ReadMaterial(a.material);
+  core::Material material = fit::exporter::OpenAnyMaterial(a.material);
+  if (fit::exporter::IsDisplayMaterial(material)) {
+    // The GL shaders know linear bases only: a web/.ptm/.rti material (sRGB display values) is
+    // re-projected onto its own basis in linear values over a dome of lights (approximate).
+    const auto kind = *fit::ParseModelName(material.model);
+    material = fit::exporter::ProjectToDisplay(material, kind, fit::exporter::DefaultLights(), 0, nullptr, false);
+    std::cerr << "photorig view: " << a.material << " holds sRGB display coefficients; shown re-projected to "
+              << "linear " << material.model << " (approximate)\n";
+  }
   RenderSettings settings;
   settings.light = ParseVector(a.light, "--light");
   if (!a.view.empty()) settings.view = ParseVector(a.view, "--view");

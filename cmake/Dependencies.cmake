@@ -52,6 +52,10 @@ photorig_require(PNG_FOUND "libpng" "libpng-dev")
 pkg_check_modules(LIBDEFLATE QUIET IMPORTED_TARGET libdeflate)
 photorig_require(LIBDEFLATE_FOUND "libdeflate" "libdeflate-dev")
 
+# libvips, directly: fit/export/deepzoom.cpp writes deepzoom pyramids (dzsave).
+pkg_check_modules(VIPS QUIET IMPORTED_TARGET vips)
+photorig_require(VIPS_FOUND "libvips" "libvips-dev")
+
 find_package(glfw3 3.3 QUIET)
 photorig_require(glfw3_FOUND "GLFW 3.3" "libglfw3-dev")
 pkg_check_modules(EPOXY QUIET IMPORTED_TARGET epoxy)

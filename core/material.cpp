@@ -60,7 +60,17 @@ Material ReadMaterial(const std::filesystem::path& path) {
                "not a photorig material (header 'photorig:format' is '" + format + "', expected '" + kMaterialFormat +
                    "'); fit one with `photorig fit`");
   }
-  Material m(spec.width, spec.height, spec.channel_names);
+  // R, G, B are the preview a writer may add (MaterialWriterOptions::preview): not maps.
+  std::vector<std::string> names;
+  std::vector<int> keep;
+  for (std::size_t c = 0; c < spec.channel_names.size(); ++c) {
+    const std::string& n = spec.channel_names[c];
+    if (n == "R" || n == "G" || n == "B") continue;
+    names.push_back(n);
+    keep.push_back(static_cast<int>(c));
+  }
+  if (names.empty()) ThrowInput(path, 0, "material holds no maps (only R, G, B)");
+  Material m(spec.width, spec.height, names);
   m.source = path;
   m.model = attribute("photorig:model", "");
   try {
@@ -70,8 +80,17 @@ Material ReadMaterial(const std::filesystem::path& path) {
     throw InputError(InputLocation{path.string(), 0, 0, "photorig:params"},
                      std::string("corrupt header JSON: ") + e.what());
   }
-  if (!in->ReadImage(oiio::PixelType::kFloat, m.data()))
-    ThrowInput(path, 0, "truncated or corrupt material: " + in->error());
+  if (keep.size() == spec.channel_names.size()) {
+    if (!in->ReadImage(oiio::PixelType::kFloat, m.data()))
+      ThrowInput(path, 0, "truncated or corrupt material: " + in->error());
+  } else {
+    const std::size_t all = spec.channel_names.size(), pixels = std::size_t(m.width()) * m.height();
+    std::vector<float> buffer(pixels * all);
+    if (!in->ReadImage(oiio::PixelType::kFloat, buffer.data()))
+      ThrowInput(path, 0, "truncated or corrupt material: " + in->error());
+    for (std::size_t i = 0; i < pixels; ++i)
+      for (std::size_t k = 0; k < keep.size(); ++k) m.data()[i * keep.size() + k] = buffer[i * all + keep[k]];
+  }
   for (std::size_t i = 0; i < std::size_t(m.width()) * m.height() * m.channels(); ++i) {
     if (!std::isfinite(m.data()[i])) ThrowInput(path, 0, "material holds non-finite values");
   }

@@ -44,6 +44,8 @@ Imf::Compression ToCompression(const std::string& name) {
 struct MaterialWriter::Impl {
   explicit Impl(const std::filesystem::path& path) : file(path) {}
   AtomicFile file;
+  std::function<void(int, int, const float*, float*)> preview;
+  std::vector<float> rgb;
   std::unique_ptr<Imf::OutputFile> out;
 };
 
@@ -63,11 +65,18 @@ MaterialWriter::MaterialWriter(const std::filesystem::path& path, int width, int
   std::size_t distinct = 0;
   for (auto it = header.channels().begin(); it != header.channels().end(); ++it) ++distinct;
   PHOTORIG_CHECK_EQ(distinct, names_.size());  // channel names are unique
+  if (options.preview) {
+    for (const char* c : {"R", "G", "B"}) {
+      PHOTORIG_CHECK(header.channels().findChannel(c) == nullptr);
+      header.channels().insert(c, Imf::Channel(Imf::FLOAT));
+    }
+  }
   header.insert("photorig:format", Imf::StringAttribute(kMaterialFormat));
   header.insert("photorig:model", Imf::StringAttribute(model));
   header.insert("photorig:params", Imf::StringAttribute(params.dump()));
   header.insert("photorig:provenance", Imf::StringAttribute(provenance.dump()));
   impl_ = std::make_unique<Impl>(path);
+  impl_->preview = options.preview;
   try {
     const int threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
     impl_->out = std::make_unique<Imf::OutputFile>(impl_->file.temp_path().c_str(), header, threads);
@@ -94,6 +103,17 @@ void MaterialWriter::WriteRows(int rows, const float* data) {
   for (std::size_t c = 0; c < names_.size(); ++c)
     fb.insert(names_[c],
               Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(base + c * sizeof(float)), pixel_bytes, row_bytes));
+  if (impl_->preview) {
+    impl_->rgb.assign(std::size_t(rows) * width_ * 3, 0.0f);
+    impl_->preview(next_row_, rows, data, impl_->rgb.data());
+    for (float& v : impl_->rgb)
+      if (!std::isfinite(v)) v = 0.0f;
+    const uintptr_t rgb_base =
+        reinterpret_cast<uintptr_t>(impl_->rgb.data()) - uintptr_t(next_row_) * sizeof(float) * 3 * width_;
+    for (int c = 0; c < 3; ++c)
+      fb.insert(std::string(1, "RGB"[c]), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(rgb_base + c * sizeof(float)),
+                                                     sizeof(float) * 3, sizeof(float) * 3 * width_));
+  }
   try {
     impl_->out->setFrameBuffer(fb);
     impl_->out->writePixels(rows);

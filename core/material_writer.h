@@ -6,6 +6,7 @@
 // destroyed uncommitted), so nothing half-written is ever left under the final name.
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -17,6 +18,10 @@ struct MaterialWriterOptions {
   // OpenEXR compression: "zip" (as WriteMaterial; ~40 MB/s of input on this machine's cores),
   // "zips", "rle", "piz" or "none" (fastest, largest).
   std::string compression = "zip";
+  // Optional preview: when set, the file also holds channels R, G, B (the material under a
+  // default light, so that any EXR viewer shows something); preview(y0, rows, data, rgb) fills
+  // rows × width × 3 floats from the band's rows × width × channels. ReadMaterial drops them.
+  std::function<void(int y0, int rows, const float* data, float* rgb)> preview;
 
   bool IsValid(std::string* why) const;
 };

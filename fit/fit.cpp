@@ -231,6 +231,14 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
                                 {"quality", options.quality},
                                 {"normals", ns.mode},
                                 {"holdout", options.holdout}};
+  {  // The data set's lights (fit/export/ judges an export over them).
+    nlohmann::json lights = nlohmann::json::array();
+    for (int k = 0; k < dataset.size(); ++k) {
+      const Eigen::Vector3d d = dataset.lights.lights[k].direction_in_sample;
+      lights.push_back({std::round(d.x() * 1e4) / 1e4, std::round(d.y() * 1e4) / 1e4, std::round(d.z() * 1e4) / 1e4});
+    }
+    result.material.provenance["lights"] = lights;
+  }
 
   // Metrics.
   t = Clock::now();

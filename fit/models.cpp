@@ -4,6 +4,7 @@
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/ward.h"
 
 namespace photorig::fit {
@@ -260,6 +261,8 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
     for (int c = 0; c < 3; ++c) rgb_[c] = material.RequireChannel(std::string("rgb.") + kChannelLetters[c]);
   if (UsesLobe(kind_)) lobe_ = BlinnPhongParams::FromJson(material.params, source);
   const auto& params = material.params;
+  if (kind_ == ModelKind::kPtm || kind_ == ModelKind::kPtmLrgb || kind_ == ModelKind::kHsh2 || kind_ == ModelKind::kHsh3)
+    srgb_ = params.is_object() && params.value("encoding", std::string("linear")) == "srgb";
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     view_ =
         Eigen::Vector3f(params["view"][0].get<float>(), params["view"][1].get<float>(), params["view"][2].get<float>());
@@ -326,7 +329,7 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
         const int* a = &coef_[std::size_t(m) * c];
         float f = 0;
         for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
-        rgb[c] = f;
+        rgb[c] = srgb_ ? core::SrgbToLinear(std::clamp(f, 0.0f, 1.0f)) : f;
       }
       return;
     }
@@ -335,7 +338,10 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
       PtmBasis(l, b);
       float lum = 0;
       for (int j = 0; j < 6; ++j) lum += px[coef_[j]] * b[j];
-      for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_[c]] * lum;
+      for (int c = 0; c < 3; ++c) {
+        const float f = px[rgb_[c]] * lum;
+        rgb[c] = srgb_ ? core::SrgbToLinear(std::clamp(f, 0.0f, 1.0f)) : f;
+      }
       return;
     }
     case ModelKind::kLambert:

@@ -22,6 +22,8 @@
 //  ptm-lrgb:    f_c = rgb_c · sum_j a_Yj b_j(L)
 //  hsh:         f_c = sum_j a_cj h_j(θ, φ) of L (hemispherical harmonics; 0 below the horizon
 //               is NOT imposed: the basis is evaluated at θ clamped to 90°)
+//  (ptm, ptm-lrgb, hsh with params "encoding": "srgb" — exported or relight web/.ptm/.rti read
+//   back, fit/export/ — the sum s is an sRGB display value: f_c = SrgbToLinear(clamp(s, 0, 1)))
 //  lambert:     f_c = albedo_c · max(N·L, 0)
 //  phong+srf+albedo: f_c = BlinnPhong(...) + s_c · H + a_c · max(N·L, 0)
 //  phong+srf2:  f_c = BlinnPhong(...) + Σ_j q_cj r_j(H),  r = (Hx, Hy, Hz, Hx², Hy², Hx·Hy)
@@ -177,6 +179,7 @@ class Reconstructor {
   int terms_ = 0;
   std::vector<int> coef_;  // channel index of coefficient j of colour c at [c * terms_ + j] (LRGB: j only)
   Eigen::Vector3f view_ = Eigen::Vector3f::UnitZ();
+  bool srgb_ = false;  // params "encoding": "srgb" (ptm*, hsh*): the sum is a display value (fit/export/)
   bool camera_ = false;
   Eigen::Matrix3d cam_from_sample_r_ = Eigen::Matrix3d::Identity();
   Eigen::Vector3d cam_from_sample_t_ = Eigen::Vector3d::Zero();

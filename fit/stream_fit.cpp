@@ -14,6 +14,7 @@
 #include "core/log.h"
 #include "core/material_writer.h"
 #include "core/progress.h"
+#include "fit/export/export.h"
 #include "fit/parallel.h"
 
 namespace photorig::fit {
@@ -415,11 +416,20 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   nlohmann::json provenance = {{"tool", "photorig fit"},     {"dataset", dataset.root.filename().string()},
                                {"quality", options.quality}, {"normals", ns.mode},
                                {"holdout", options.holdout}, {"streamed", true}};
+  {  // The data set's lights (fit/export/ judges an export over them).
+    nlohmann::json lights = nlohmann::json::array();
+    for (int k = 0; k < dataset.size(); ++k) {
+      const Eigen::Vector3d d = dataset.lights.lights[k].direction_in_sample;
+      lights.push_back({std::round(d.x() * 1e4) / 1e4, std::round(d.y() * 1e4) / 1e4, std::round(d.z() * 1e4) / 1e4});
+    }
+    provenance["lights"] = lights;
+  }
   const int64_t material_bytes = int64_t(width) * height * nch * 4;
   summary.compression = stream.compression != "auto" ? stream.compression
                                                      : (material_bytes <= stream.zip_max_mib * kMiB ? "zip" : "none");
   core::MaterialWriterOptions wopt;
   wopt.compression = summary.compression;
+  wopt.preview = exporter::PreviewFunction(header.material.model, header.material.params, names, width, height);
   core::MaterialWriter writer(material_path, width, height, names, header.material.model, header.material.params,
                               provenance, wopt);
 

@@ -11,6 +11,7 @@ PACKAGES=(
   libeigen3-dev libopencv-dev libapriltag-dev libgpiod-dev libv4l-dev
   libceres-dev libopenimageio-dev openimageio-tools libglfw3-dev libepoxy-dev
   libyaml-cpp-dev nlohmann-json3-dev libcli11-dev libjpeg-dev libpng-dev libopenexr-dev libdeflate-dev
+  libvips-dev chromium
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libfuzzer-14-dev clang-format-14 ccache
   xvfb xauth libgl1-mesa-dri

@@ -1,0 +1,313 @@
+#include "fit/export/display.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/image_io.h"
+#include "core/parallel.h"
+
+namespace photorig::fit::exporter {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+int Terms(ModelKind kind) { return kind == ModelKind::kPtmLrgb ? 6 : LinearTerms(kind); }
+
+// Gauss-Newton steps of the display projection on the linear error (0 = sRGB least squares).
+constexpr int kRefineIterations = 3;
+
+}  // namespace
+
+std::vector<Eigen::Vector3f> DefaultLights() {
+  std::vector<Eigen::Vector3f> out;
+  constexpr float kPi = 3.14159265358979f;
+  for (int e = 0; e < 6; ++e) {
+    const float elev = (15.0f + 14.0f * e) * kPi / 180.0f;  // 15° … 85°
+    for (int a = 0; a < 8; ++a) {
+      const float az = (a + 0.5f * (e % 2)) * kPi / 4.0f;
+      out.emplace_back(std::cos(elev) * std::cos(az), std::cos(elev) * std::sin(az), std::sin(elev));
+    }
+  }
+  out.emplace_back(0.0f, 0.0f, 1.0f);
+  return out;
+}
+
+std::vector<Eigen::Vector3f> ExportLights(const core::Material& material, std::string* source) {
+  const auto& p = material.provenance;
+  if (p.is_object() && p.contains("lights") && p["lights"].is_array() && !p["lights"].empty()) {
+    std::vector<Eigen::Vector3f> out;
+    for (const auto& l : p["lights"]) {
+      if (!l.is_array() || l.size() != 3 || !l[0].is_number() || !l[1].is_number() || !l[2].is_number()) {
+        out.clear();
+        break;
+      }
+      Eigen::Vector3f v(l[0].get<float>(), l[1].get<float>(), l[2].get<float>());
+      if (!v.allFinite() || v.norm() < 1e-6f) continue;
+      out.push_back(v.normalized());
+    }
+    if (!out.empty()) {
+      if (source) *source = "material";
+      return out;
+    }
+  }
+  if (source) *source = "default";
+  return DefaultLights();
+}
+
+bool IsDisplayMaterial(const core::Material& material) {
+  const auto kind = ParseModelName(material.model);
+  if (!kind) return false;
+  if (*kind != ModelKind::kPtm && *kind != ModelKind::kPtmLrgb && *kind != ModelKind::kHsh2 &&
+      *kind != ModelKind::kHsh3)
+    return false;
+  return material.params.is_object() && material.params.value("encoding", std::string()) == "srgb";
+}
+
+core::Material ProjectToDisplay(const core::Material& material, ModelKind target,
+                                const std::vector<Eigen::Vector3f>& all_lights, int threads, ProjectionStats* stats,
+                                bool srgb) {
+  PHOTORIG_CHECK(target == ModelKind::kPtm || target == ModelKind::kPtmLrgb || target == ModelKind::kHsh2 ||
+                 target == ModelKind::kHsh3);
+  const auto t0 = std::chrono::steady_clock::now();
+  const Reconstructor recon(material);
+  std::vector<Eigen::Vector3f> lights;
+  for (const auto& l : all_lights)
+    if (l.z() > 1e-3f) lights.push_back(l.normalized());
+  if (lights.size() < 9) lights = DefaultLights();
+  const int m = Terms(target);
+  const int n = static_cast<int>(lights.size());
+  Eigen::MatrixXd basis(n, m);
+  for (int k = 0; k < n; ++k) {
+    float b[9];
+    LinearBasis(target == ModelKind::kPtmLrgb ? ModelKind::kPtm : target, lights[k].data(), b);
+    for (int j = 0; j < m; ++j) basis(k, j) = b[j];
+  }
+  // Pseudo-inverse, lightly regularised (a light set that leaves a term unconstrained).
+  Eigen::MatrixXd gram = basis.transpose() * basis;
+  gram.diagonal().array() += 1e-6 * std::max(1.0, gram.diagonal().maxCoeff());
+  const Eigen::MatrixXf pinv = gram.ldlt().solve(basis.transpose()).cast<float>();  // m × n
+  const Eigen::MatrixXf basis_f = basis.cast<float>();
+
+  core::Material out(material.width(), material.height(), MaterialChannels(target));
+  out.model = ModelName(target);
+  out.params = {{"basis", target == ModelKind::kHsh2 || target == ModelKind::kHsh3 ? "hsh" : "ptm6"},
+                {"encoding", srgb ? "srgb" : "linear"},
+                {"view", {0, 0, 1}},
+                {"light_model", "directional"}};
+  if (target == ModelKind::kHsh2 || target == ModelKind::kHsh3)
+    out.params["order"] = target == ModelKind::kHsh2 ? 2 : 3;
+  out.provenance = material.provenance;
+  out.provenance["projected_from"] = material.model;
+  out.source = material.source;
+  const int mask_in = material.FindChannel("mask");
+  const int n_in[3] = {material.FindChannel("normal.x"), material.FindChannel("normal.y"),
+                       material.FindChannel("normal.z")};
+  const auto names = out.channel_names();
+  std::vector<int> coef(3 * m, -1), rgb(3, -1);
+  const char* letters[3] = {"R", "G", "B"};
+  for (int c = 0; c < 3; ++c) {
+    for (int j = 0; j < m; ++j) {
+      const std::string name = target == ModelKind::kPtmLrgb ? "ptm.Y." + std::to_string(j)
+                                                             : (target == ModelKind::kPtm ? "ptm." : "hsh.") +
+                                                                   std::string(letters[c]) + "." + std::to_string(j);
+      coef[c * m + j] = out.FindChannel(name);
+    }
+    if (target == ModelKind::kPtmLrgb) rgb[c] = out.FindChannel(std::string("rgb.") + letters[c]);
+  }
+  const int mask_out = out.FindChannel("mask");
+  const int n_out[3] = {out.FindChannel("normal.x"), out.FindChannel("normal.y"), out.FindChannel("normal.z")};
+  std::atomic<int64_t> pixels{0};
+  const int w = material.width();
+  core::ParallelForRange(material.height(), threads, [&](int y0, int y1) {
+    Eigen::MatrixXf y(n, 3);
+    Eigen::VectorXf lum(n), yl(n);
+    int64_t local = 0;
+    for (int yy = y0; yy < y1; ++yy)
+      for (int x = 0; x < w; ++x) {
+        for (int a = 0; a < 3; ++a)
+          out.at(x, yy, n_out[a]) = n_in[a] >= 0 ? material.at(x, yy, n_in[a]) : (a == 2 ? 1.0f : 0.0f);
+        if (!recon.Masked(x, yy)) continue;
+        ++local;
+        out.at(x, yy, mask_out) = mask_in >= 0 ? material.at(x, yy, mask_in) : 1.0f;
+        float v[3];
+        recon.ViewAt(x, yy, v);
+        for (int k = 0; k < n; ++k) {
+          float f[3];
+          recon.RenderPixel(x, yy, lights[k].data(), v, f);
+          for (int c = 0; c < 3; ++c) {
+            const float v01 = std::clamp(std::isfinite(f[c]) ? f[c] : 0.0f, 0.0f, 1.0f);
+            y(k, c) = srgb ? core::LinearToSrgb(v01) : v01;
+          }
+        }
+        if (target != ModelKind::kPtmLrgb) {
+          Eigen::MatrixXf a = pinv * y;  // m × 3
+          // Gauss-Newton on the error that is reported (linear, after decoding): the
+          // least-squares fit in sRGB values weights dark samples ~10x more than linear error.
+          if (srgb && kRefineIterations > 0) {
+            for (int c = 0; c < 3; ++c) {
+              Eigen::VectorXf ac = a.col(c);
+              for (int it = 0; it < kRefineIterations; ++it) {
+                const Eigen::VectorXf s = basis_f * ac;
+                Eigen::MatrixXf jt(m, n);
+                Eigen::VectorXf r(n);
+                for (int k = 0; k < n; ++k) {
+                  const float sk = s(k);
+                  const float target_lin = core::SrgbToLinear(y(k, c));
+                  r(k) = core::SrgbToLinear(std::clamp(sk, 0.0f, 1.0f)) - target_lin;
+                  // Slope of the sRGB decode, extended past [0, 1] so that a clamped sample
+                  // still pulls its coefficients back.
+                  const float slope =
+                      sk <= 0.04045f ? 1.0f / 12.92f : 2.4f / 1.055f * std::pow((sk + 0.055f) / 1.055f, 1.4f);
+                  jt.col(k) = basis_f.row(k).transpose() * slope;
+                }
+                Eigen::MatrixXf jtj = jt * jt.transpose();
+                jtj.diagonal().array() += 1e-6f * std::max(1e-6f, jtj.diagonal().maxCoeff());
+                const Eigen::VectorXf step = jtj.ldlt().solve(jt * r);
+                if (!step.allFinite()) break;
+                // Keep the step only when it lowers the linear error (halved once otherwise).
+                const auto cost = [&](const Eigen::VectorXf& coef) {
+                  const Eigen::VectorXf sv = basis_f * coef;
+                  float e = 0;
+                  for (int k = 0; k < n; ++k) {
+                    const float d = core::SrgbToLinear(std::clamp(sv(k), 0.0f, 1.0f)) - core::SrgbToLinear(y(k, c));
+                    e += d * d;
+                  }
+                  return e;
+                };
+                const float before = r.squaredNorm();
+                Eigen::VectorXf next = ac - step;
+                if (cost(next) > before) {
+                  next = ac - 0.5f * step;
+                  if (cost(next) > before) break;
+                }
+                ac = next;
+              }
+              a.col(c) = ac;
+            }
+          }
+          for (int c = 0; c < 3; ++c)
+            for (int j = 0; j < m; ++j) out.at(x, yy, coef[c * m + j]) = a(j, c);
+          continue;
+        }
+        // LRGB: luminance polynomial on the mean of the channels, then the chromaticity that
+        // best scales it per channel; the base colour's largest channel is set to 1.
+        yl = y.rowwise().mean();
+        Eigen::VectorXf al = pinv * yl;
+        lum = basis_f * al;
+        const float ll = lum.squaredNorm();
+        float col[3] = {0, 0, 0};
+        for (int c = 0; c < 3; ++c) col[c] = ll > 1e-12f ? std::max(0.0f, y.col(c).dot(lum) / ll) : 0.0f;
+        const float top = std::max({col[0], col[1], col[2]});
+        if (top > 1e-9f) {
+          for (float& cc : col) cc /= top;
+          al *= top;
+        }
+        for (int j = 0; j < m; ++j) out.at(x, yy, coef[j]) = al(j);
+        for (int c = 0; c < 3; ++c) out.at(x, yy, rgb[c]) = col[c];
+      }
+    pixels += local;
+  });
+  if (stats) {
+    stats->target = ModelName(target);
+    stats->lights = n;
+    stats->pixels = pixels.load();
+    stats->seconds = Seconds(t0);
+  }
+  return out;
+}
+
+nlohmann::json Fidelity::ToJson() const {
+  return {{"mse", mse},
+          {"psnr_db", psnr_db},
+          {"rmse_srgb8", rmse_srgb8},
+          {"max_abs_srgb8", max_abs_srgb8},
+          {"samples", samples}};
+}
+
+Fidelity CompareRenderings(const core::Material& reference, const core::Material& test,
+                           const std::vector<Eigen::Vector3f>& lights, int64_t max_pixels, int threads) {
+  PHOTORIG_CHECK_EQ(reference.width(), test.width());
+  PHOTORIG_CHECK_EQ(reference.height(), test.height());
+  const Reconstructor a(reference), b(test);
+  const int w = reference.width(), h = reference.height();
+  int64_t masked = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) masked += a.Masked(x, y);
+  const int64_t stride = max_pixels > 0 && masked > max_pixels ? (masked + max_pixels - 1) / max_pixels : 1;
+  // Pixel list (every stride-th masked pixel), scored in parallel chunks.
+  std::vector<std::pair<int, int>> px;
+  int64_t i = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (a.Masked(x, y) && (i++ % stride) == 0) px.emplace_back(x, y);
+  const int workers = core::ResolveThreads(threads);
+  std::vector<double> se(workers, 0.0), se8(workers, 0.0), mx(workers, 0.0);
+  std::vector<Eigen::Vector3f> ls;
+  for (const auto& l : lights) ls.push_back(l.normalized());
+  core::ParallelFor(workers, workers, [&](int task, int) {
+    for (std::size_t k = task; k < px.size(); k += workers) {
+      const auto [x, y] = px[k];
+      float v[3];
+      a.ViewAt(x, y, v);
+      for (const auto& l : ls) {
+        float fa[3], fb[3];
+        a.RenderPixel(x, y, l.data(), v, fa);
+        b.RenderPixel(x, y, l.data(), v, fb);
+        for (int c = 0; c < 3; ++c) {
+          const float ca = std::clamp(std::isfinite(fa[c]) ? fa[c] : 0.0f, 0.0f, 1.0f);
+          const float cb = std::clamp(std::isfinite(fb[c]) ? fb[c] : 0.0f, 0.0f, 1.0f);
+          se[task] += double(ca - cb) * (ca - cb);
+          const double d8 = 255.0 * (core::LinearToSrgb(ca) - core::LinearToSrgb(cb));
+          se8[task] += d8 * d8;
+          mx[task] = std::max(mx[task], std::abs(d8));
+        }
+      }
+    }
+  });
+  Fidelity f;
+  f.samples = int64_t(px.size()) * int64_t(ls.size());
+  double s = 0, s8 = 0;
+  for (int t = 0; t < workers; ++t) s += se[t], s8 += se8[t], f.max_abs_srgb8 = std::max(f.max_abs_srgb8, mx[t]);
+  const double count = std::max<double>(1.0, 3.0 * double(f.samples));
+  f.mse = s / count;
+  f.rmse_srgb8 = std::sqrt(s8 / count);
+  f.psnr_db = f.mse > 1e-10 ? std::min(99.0, -10.0 * std::log10(f.mse)) : 99.0;
+  return f;
+}
+
+double LossDb(double mse_export_vs_float, double mse_float_vs_data) {
+  if (!(mse_float_vs_data > 0) || !(mse_export_vs_float > 0)) return 0.0;
+  return 10.0 * std::log10(1.0 + mse_export_vs_float / mse_float_vs_data);
+}
+
+double FitMseFromReport(const core::Material& material) {
+  if (material.source.empty()) return -1;
+  std::filesystem::path report = material.source;
+  report.replace_extension(".report.json");
+  std::error_code ec;
+  if (!std::filesystem::exists(report, ec)) return -1;
+  try {
+    const auto j = nlohmann::json::parse(core::ReadFile(report));
+    const double psnr = j.at("metrics").at("fit").at("psnr_db").get<double>();
+    if (!std::isfinite(psnr)) return -1;
+    return std::pow(10.0, -psnr / 10.0);
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+
+nlohmann::json LightsToJson(const std::vector<Eigen::Vector3f>& lights) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& l : lights)
+    a.push_back({std::round(l.x() * 1e4) / 1e4, std::round(l.y() * 1e4) / 1e4, std::round(l.z() * 1e4) / 1e4});
+  return a;
+}
+
+}  // namespace photorig::fit::exporter

@@ -1,0 +1,302 @@
+// photorig export (fit/export/): web, .ptm, .rti and maps writers, their readers, the loss
+// figures, bad input, the material EXR's preview channels.
+#include "fit/export/export.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "core/dataset.h"
+#include "core/fs.h"
+#include "core/image_io.h"
+#include "core/material.h"
+#include "fit/export/display.h"
+#include "fit/export/legacy.h"
+#include "fit/export/web.h"
+#include "fit/fit.h"
+#include "synthetic.h"
+#include "testing/testing.h"
+
+namespace photorig::fit::exporter {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Thresholds, each with its reason.
+// 8-bit planes over a coefficient range r quantise each term to r/255; JPEG at quality 100
+// adds ~1 code. Renderings of a smooth synthetic sphere then agree within ~2 sRGB8 RMSE.
+constexpr double kWebRoundTripRmse8 = 2.0;
+// A .ptm/.rti read back equals the writer's own dequantised material (same formula, float32).
+constexpr double kLegacyExactTol = 1e-5;
+// Renderings of a file vs the display material it quantises: 8-bit terms, ~1 sRGB8 RMSE.
+constexpr double kLegacyRmse8 = 1.5;
+
+fs::path WriteSet(const testing::Synthetic& syn, const fs::path& dir) {
+  fs::create_directories(dir);
+  std::vector<core::LpEntry> entries;
+  const auto& st = syn.stack;
+  for (int k = 0; k < st.count(); ++k) {
+    core::Image img(st.width(), st.height(), 3);
+    for (int y = 0; y < st.height(); ++y)
+      for (int x = 0; x < st.width(); ++x)
+        for (int c = 0; c < 3; ++c) img.at(x, y, c) = st.Value(k, x, y, c);
+    const std::string name = "img" + std::to_string(k) + ".png";
+    core::WriteOptions wo;
+    wo.bits = 16;
+    core::WriteImage(dir / name, img.view(), wo);
+    core::LpEntry e;
+    e.file = name;
+    e.direction = syn.dataset.lights.lights[k].direction_in_sample;
+    entries.push_back(e);
+  }
+  core::WriteLp(dir / "set.lp", entries);
+  core::Image m(st.width(), st.height(), 1);
+  for (std::size_t p = 0; p < syn.mask.size(); ++p) m.data()[p] = syn.mask[p];
+  core::WriteOptions wo;
+  wo.bits = 8;
+  wo.encode = core::WriteOptions::Encode::kLinear;
+  core::WriteImage(dir / "mask.png", m.view(), wo);
+  return dir;
+}
+
+testing::SyntheticOptions Sphere() {
+  testing::SyntheticOptions o;
+  o.sphere = true;
+  o.width = 40;
+  o.height = 36;
+  o.lights = 24;
+  o.n = 12;
+  return o;
+}
+
+// A fitted material of `model` on a synthetic sphere (its dataset written to `dir`).
+core::Material Fitted(ModelKind model, const fs::path& dir) {
+  const auto syn = testing::MakeSynthetic(Sphere());
+  WriteSet(syn, dir);
+  const core::Dataset ds = core::OpenDataset(dir);
+  core::LoadStackOptions lso;
+  lso.progress = false;
+  const core::ImageStack stack = core::LoadStack(ds, lso);
+  FitOptions fo;
+  fo.model = model;
+  fo.normals.mode = NormalsOptions::Mode::kPs;
+  FitResult r = FitLoaded(ds, stack, core::LoadMask(ds), fo);
+  return std::move(r.material);
+}
+
+TEST(ExportTest, WebRoundTripOfPtmAndHshMatchesWithinQuantisation) {
+  testing::TempDir tmp;
+  for (ModelKind model : {ModelKind::kPtm, ModelKind::kPtmLrgb, ModelKind::kHsh3, ModelKind::kHsh2}) {
+    SCOPED_TRACE(ModelName(model));
+    const core::Material m = Fitted(model, tmp / (std::string("set_") + ModelName(model)));
+    ASSERT_TRUE(m.provenance.contains("lights"));
+    ExportOptions o;
+    o.format = ExportFormat::kWeb;
+    o.output = tmp / (std::string("web_") + ModelName(model));
+    o.quality = 100;
+    const nlohmann::json r = Export(m, o);
+    ASSERT_TRUE(fs::exists(o.output / "info.json"));
+    EXPECT_EQ(r["lights"]["source"], "material");
+    EXPECT_GT(r["fidelity"]["vs_float"]["psnr_db"].get<double>(), 30.0);
+    const core::Material back = ReadWeb(o.output);
+    EXPECT_EQ(back.model, model == ModelKind::kPtmLrgb ? "ptm-lrgb" : ModelName(model));
+    // The read-back renders as the export's own quantised material: compare with the float
+    // material's display projection, the part that is quantisation alone.
+    std::string src;
+    const auto lights = ExportLights(m, &src);
+    const core::Material display = ProjectToDisplay(m, model, lights, 0, nullptr);
+    const Fidelity f = CompareRenderings(display, back, lights, 0, 0);
+    EXPECT_LT(f.rmse_srgb8, kWebRoundTripRmse8);
+    const nlohmann::json info = nlohmann::json::parse(core::ReadFile(o.output / "info.json"));
+    EXPECT_EQ(info["nplanes"].get<int>(), int(info["materials"][0]["scale"].size()));
+    EXPECT_EQ(info["lights"].size(), 3 * lights.size());
+  }
+}
+
+TEST(ExportTest, DefaultQualityKeepsTheLossWithinHalfADecibel) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kHsh3, tmp / "set");
+  ExportOptions o;
+  o.format = ExportFormat::kWeb;
+  o.output = tmp / "web";
+  const nlohmann::json r = Export(m, o);
+  const auto& f = r["fidelity"];
+  EXPECT_TRUE(f["within_target"].get<bool>()) << f.dump(1);
+  EXPECT_LE(f["loss_db"].get<double>(), 0.5);
+  EXPECT_GE(f["jpeg_quality"].get<int>(), 70);
+}
+
+TEST(ExportTest, EvalScoresAWebExportOnTheDatasetLikeTheFloatMaterial) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kPtm, tmp / "set");
+  ExportOptions o;
+  o.format = ExportFormat::kWeb;
+  o.output = tmp / "web";
+  o.quality = 95;
+  Export(m, o);
+  const core::Material back = OpenAnyMaterial(o.output);
+  EvalOptions eo;
+  const auto ef = EvaluateMaterial(m, tmp / "set", eo);
+  const auto ex = EvaluateMaterial(back, tmp / "set", eo);
+  const double pf = ef["overall"]["psnr_db"].get<double>(), px = ex["overall"]["psnr_db"].get<double>();
+  EXPECT_GT(px, 25.0);
+  // The export can only lose against the data, and not much (sRGB re-projection + 8 bits).
+  EXPECT_LT(pf - px, 3.0) << "float " << pf << " dB, export " << px << " dB";
+}
+
+TEST(ExportTest, PtmAndRtiFilesReadBackWithinQuantisation) {
+  testing::TempDir tmp;
+  for (ModelKind model : {ModelKind::kPtm, ModelKind::kPtmLrgb, ModelKind::kHsh3, ModelKind::kHsh2}) {
+    SCOPED_TRACE(ModelName(model));
+    const core::Material m = Fitted(model, tmp / (std::string("set_") + ModelName(model)));
+    std::string src;
+    const auto lights = ExportLights(m, &src);
+    const core::Material display = ProjectToDisplay(m, model, lights, 0, nullptr);
+    const bool ptm = model == ModelKind::kPtm || model == ModelKind::kPtmLrgb;
+    const fs::path file = tmp / (std::string("out_") + ModelName(model) + (ptm ? ".ptm" : ".rti"));
+    const core::Material q = ptm ? WritePtm(file, display, 0.0) : WriteRti(file, display, 0.0);
+    const core::Material back = ReadLegacyRti(file);
+    ASSERT_EQ(back.model, display.model);
+    ASSERT_EQ(back.width(), display.width());
+    double worst_exact = 0;
+    for (const std::string& name : display.channel_names()) {
+      if (name == "mask" || name.rfind("normal.", 0) == 0) continue;
+      const int b = back.RequireChannel(name), c = q.RequireChannel(name);
+      for (int y = 0; y < display.height(); ++y)
+        for (int x = 0; x < display.width(); ++x)
+          worst_exact = std::max(worst_exact, double(std::abs(back.at(x, y, b) - q.at(x, y, c))));
+    }
+    EXPECT_LT(worst_exact, kLegacyExactTol);
+    // Renderings of the file match the display material within the 8-bit step.
+    const Fidelity f = CompareRenderings(display, back, lights, 0, 0);
+    EXPECT_LT(f.rmse_srgb8, kLegacyRmse8) << f.ToJson().dump();
+    // Byte layout: the header names the published format.
+    const std::string bytes = core::ReadFile(file);
+    if (ptm) {
+      EXPECT_EQ(bytes.rfind(model == ModelKind::kPtm ? "PTM_1.2\nPTM_FORMAT_RGB\n" : "PTM_1.2\nPTM_FORMAT_LRGB\n", 0),
+                0u);
+    } else {
+      EXPECT_EQ(bytes.rfind("#HSH1.2\n3\n", 0), 0u);
+    }
+  }
+}
+
+TEST(ExportTest, ALobeModelNeedsReprojectAndThenReportsTheProjection) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");
+  ExportOptions o;
+  o.format = ExportFormat::kWeb;
+  o.output = tmp / "web";
+  EXPECT_THROW(Export(m, o), core::InputError);
+  EXPECT_FALSE(fs::exists(o.output));
+  o.reproject = true;
+  const nlohmann::json r = Export(m, o);
+  EXPECT_TRUE(r["projection"].contains("candidates"));
+  EXPECT_GT(r["projection"]["fidelity"]["psnr_db"].get<double>(), 20.0);
+  const core::Material back = ReadWeb(o.output);
+  EXPECT_TRUE(back.model == "ptm" || back.model == "hsh3");
+  o.format = ExportFormat::kRti;
+  o.output = tmp / "x.rti";
+  o.reproject = false;
+  EXPECT_THROW(Export(m, o), core::InputError);
+}
+
+TEST(ExportTest, RefusesAnExistingOutputUnlessForcedAndLeavesNoTemporary) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kPtm, tmp / "set");
+  ExportOptions o;
+  o.format = ExportFormat::kWeb;
+  o.output = tmp / "web";
+  o.quality = 90;
+  fs::create_directories(o.output);
+  core::WriteFileAtomic(o.output / "keep.txt", "x");
+  EXPECT_THROW(Export(m, o), core::InputError);
+  EXPECT_TRUE(fs::exists(o.output / "keep.txt"));
+  o.force = true;
+  Export(m, o);
+  EXPECT_FALSE(fs::exists(o.output / "keep.txt"));
+  EXPECT_TRUE(fs::exists(o.output / "plane_0.jpg"));
+  for (const auto& e : fs::directory_iterator(tmp.path()))
+    EXPECT_EQ(e.path().filename().string().find(".tmp-"), std::string::npos) << e.path();
+  std::string why;
+  ExportOptions bad = o;
+  bad.type = "sh";
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("--type"), std::string::npos);
+  EXPECT_FALSE(ParseExportFormat("gltf").has_value());
+}
+
+TEST(ExportTest, TruncatedInfoJsonOrPlaneIsAClearError) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kHsh2, tmp / "set");
+  ExportOptions o;
+  o.format = ExportFormat::kWeb;
+  o.output = tmp / "web";
+  o.quality = 90;
+  Export(m, o);
+  const fs::path bad = tmp / "bad";
+  fs::copy(o.output, bad);
+  const std::string info = core::ReadFile(bad / "info.json");
+  core::WriteFileAtomic(bad / "info.json", info.substr(0, info.size() / 2));
+  try {
+    ReadWeb(bad);
+    ADD_FAILURE() << "truncated info.json read";
+  } catch (const core::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("info.json"), std::string::npos) << e.what();
+  }
+  core::WriteFileAtomic(bad / "info.json", info);
+  const std::string plane = core::ReadFile(bad / "plane_1.jpg");
+  core::WriteFileAtomic(bad / "plane_1.jpg", plane.substr(0, plane.size() / 3));
+  try {
+    ReadWeb(bad);
+    ADD_FAILURE() << "truncated plane read";
+  } catch (const core::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("plane_1.jpg"), std::string::npos) << e.what();
+  }
+  // A truncated .rti too.
+  const fs::path rti = tmp / "m.rti";
+  o.format = ExportFormat::kRti;
+  o.output = rti;
+  Export(m, o);
+  const std::string bytes = core::ReadFile(rti);
+  core::WriteFileAtomic(rti, bytes.substr(0, bytes.size() - 10));
+  EXPECT_THROW(ReadLegacyRti(rti), core::InputError);
+}
+
+TEST(ExportTest, MapsAreWrittenWithTheNormalConvention) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");
+  ExportOptions o;
+  o.format = ExportFormat::kMaps;
+  o.output = tmp / "maps";
+  Export(m, o);
+  for (const char* f : {"normal.png", "normal.exr", "albedo.png", "albedo.exr", "specular.png", "gloss.png"})
+    EXPECT_TRUE(fs::exists(o.output / f)) << f;
+  const core::ImageInfo info = core::ReadImageInfo(o.output / "normal.png");
+  EXPECT_EQ(info.bits_per_sample, 16);
+  bool stated = false;
+  for (const auto& [k, v] : info.metadata) stated |= v.find("+Y up") != std::string::npos;
+  EXPECT_TRUE(stated);
+  // A pixel in the upper part of the sphere has a normal pointing up (+Y), encoded > 0.5.
+  const core::Image n = core::ReadImage(o.output / "normal.exr");
+  EXPECT_GT(n.at(n.width() / 2, n.height() / 5, 1), 0.3f);
+  EXPECT_LT(n.at(n.width() / 2, 4 * n.height() / 5, 1), -0.3f);
+}
+
+TEST(ExportTest, MaterialPreviewChannelsAreWrittenAndIgnoredByTheReader) {
+  testing::TempDir tmp;
+  const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");
+  WriteMaterialWithPreview(tmp / "m.exr", m);
+  const core::ImageInfo info = core::ReadImageInfo(tmp / "m.exr");
+  EXPECT_EQ(info.channels, m.channels() + 3);
+  const core::Material back = core::ReadMaterial(tmp / "m.exr");
+  EXPECT_EQ(back.channel_names(), m.channel_names());
+  for (std::size_t i = 0; i < std::size_t(m.width()) * m.height() * m.channels(); ++i)
+    ASSERT_EQ(back.data()[i], m.data()[i]);
+}
+
+}  // namespace
+}  // namespace photorig::fit::exporter

@@ -1,0 +1,117 @@
+#!/usr/bin/env bash
+# A real client for photorig's web export: OpenLIME (../shared/tools/openlime, GPL-3.0, served
+# from its pinned copy, never copied into the project) in headless Chromium, over a local HTTP
+# server on 127.0.0.1. For diligent_ball and uw gray, a PTM, an HSH and a re-projected
+# phong+srf material are fitted, exported (--format web), loaded with LayerRTI, lit from three
+# directions, read back from the canvas and compared with `photorig render` of the same
+# material and light (mask pixels, 8-bit sRGB codes): mean ≤ 3, 99th percentile ≤ 12.
+# Skips (77) when chromium, python3, OpenLIME or the data are absent.
+set -euo pipefail
+
+here=$(cd "$(dirname "$0")" && pwd)
+src=$(cd "$here/../.." && pwd)
+bin=${PHOTORIG_BIN:-$src/build/bin}
+data=${PHOTORIG_DATA:-$src/../shared/data}
+openlime=${PHOTORIG_OPENLIME:-$src/../shared/tools/openlime/src}
+chromium=$(command -v chromium || command -v chromium-browser || true)
+
+skip() { echo "SKIP: $*"; exit 77; }
+[ -n "$chromium" ] || skip "chromium not installed (scripts/setup.sh installs it)"
+command -v python3 >/dev/null || skip "python3 not installed"
+[ -f "$openlime/LayerRTI.js" ] || skip "OpenLIME not found at $openlime"
+[ -x "$bin/photorig" ] || { echo "FAIL: $bin/photorig not built"; exit 1; }
+
+work=$(mktemp -d)
+server_pid=""
+cleanup() {
+  [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null || true
+  rm -rf "$work"
+}
+trap cleanup EXIT
+
+# Three lights (x, y; z = sqrt(1 − x² − y²)), above 8.6° of elevation, where OpenLIME's HSH
+# and photorig's agree (docs/formats.md "Web export").
+lights='[[0.35,0.25],[-0.4,0.3],[0.1,-0.5]]'
+mean_max=3
+p99_max=12
+failures=0
+ran=0
+
+run_case() {  # NAME DATASET MODEL [--reproject]
+  local name=$1 set=$2 model=$3 extra=${4:-}
+  local dir=$work/$name
+  mkdir -p "$dir"
+  "$bin/photorig" fit "$set" --model "$model" --quality fast --no-html -o "$dir/m.exr" >/dev/null
+  "$bin/photorig" export "$dir/m.exr" --format web $extra -o "$dir/site/export" --json >"$dir/export.json"
+  ln -s "$openlime" "$dir/site/openlime"
+  cp "$here/openlime/page.html" "$dir/site/index.html"
+  local w h refs="["
+  w=$(python3 -c "import json;print(json.load(open('$dir/site/export/info.json'))['width'])")
+  h=$(python3 -c "import json;print(json.load(open('$dir/site/export/info.json'))['height'])")
+  local k=0
+  for l in $(python3 -c "import json,math
+for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*y)))"); do
+    "$bin/photorig" render "$dir/m.exr" --light "$l" -o "$dir/site/float_$k.png" >/dev/null
+    "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null
+    refs+="$([ $k -gt 0 ] && echo ,)[\"float_$k.png\",\"export_$k.png\"]"
+    k=$((k + 1))
+  done
+  refs+="]"
+  python3 "$here/openlime/server.py" "$dir/site" "$dir/port" "$dir/result.json" &
+  server_pid=$!
+  for _ in $(seq 100); do [ -f "$dir/port" ] && break; sleep 0.1; done
+  local port
+  port=$(cat "$dir/port")
+  local url
+  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
+  timeout 120 "$chromium" --headless --no-sandbox --disable-gpu --use-gl=angle --use-angle=swiftshader \
+    --enable-unsafe-swiftshader --disable-background-networking --disable-component-update --disable-sync \
+    --no-first-run --user-data-dir="$dir/profile" --force-device-scale-factor=1 --window-size="$w,$h" \
+    --remote-debugging-port=0 "$url" >"$dir/chromium.log" 2>&1 &
+  local chrome_pid=$!
+  for _ in $(seq 1200); do [ -f "$dir/result.json" ] && break; sleep 0.1; done
+  kill "$chrome_pid" 2>/dev/null || true
+  wait "$chrome_pid" 2>/dev/null || true
+  kill "$server_pid" 2>/dev/null || true
+  wait "$server_pid" 2>/dev/null || true
+  server_pid=""
+  if [ ! -f "$dir/result.json" ]; then
+    echo "FAIL $name: no result from the page (chromium log tail below)"
+    tail -5 "$dir/chromium.log"
+    failures=$((failures + 1))
+    return
+  fi
+  ran=$((ran + 1))
+  python3 - "$name" "$dir/result.json" "$dir/export.json" "$mean_max" "$p99_max" <<'PY' || failures=$((failures + 1))
+import json, sys
+name, result, export, mean_max, p99_max = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
+r = json.load(open(result))
+if "error" in r:
+    print("FAIL %s: page error: %s" % (name, r["error"])); sys.exit(1)
+e = json.load(open(export))
+ok = True
+for entry in r["results"]:
+    for ref, s in entry["refs"].items():
+        kind = "float" if ref.startswith("float") else "export"
+        verdict = "ok" if (s["mean"] <= mean_max and s["p99"] <= p99_max) else "FAIL"
+        if kind == "float" and verdict == "FAIL":
+            ok = False
+        print("%s %s light %s vs photorig render of the %s material: mean %.2f p99 %d max %d /255 over %d (%s)" % (
+            verdict, name, entry["light"], kind, s["mean"], s["p99"], s["max"], s["n"], kind))
+print("   %s export: loss %.3f dB, PSNR %.2f dB vs float, projection PSNR %.2f dB, quality %d" % (
+    name, e["fidelity"]["loss_db"], e["fidelity"]["vs_float"]["psnr_db"], e["projection"]["fidelity"]["psnr_db"],
+    e["fidelity"]["jpeg_quality"]))
+sys.exit(0 if ok else 1)
+PY
+}
+
+for set in diligent_ball uw_psm_chrome/gray; do
+  [ -d "$data/$set" ] || { echo "no data set $data/$set"; continue; }
+  tag=$(basename "$set")
+  run_case "${tag}_ptm" "$data/$set" ptm
+  run_case "${tag}_hsh3" "$data/$set" hsh3
+  run_case "${tag}_phongsrf" "$data/$set" phong+srf --reproject
+done
+[ "$ran" -gt 0 ] || [ "$failures" -gt 0 ] || skip "no data set found under $data"
+echo "openlime client test: $ran cases, $failures failed"
+[ "$failures" -eq 0 ]
