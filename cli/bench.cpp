@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -120,6 +121,8 @@ std::string Svg(const std::vector<Row>& rows, const std::string& title) {
 
 void RunTrade(const TradeOptions& o) {
   const core::Dataset dataset = core::OpenDataset(o.dataset);
+  CheckOutputs({{"-o (.md)", o.output + ".md"}, {"-o (.csv)", o.output + ".csv"}, {"-o (.svg)", o.output + ".svg"}},
+               core::DatasetFiles(dataset));
   core::LoadStackOptions load;
   load.threads = o.threads;
   load.progress = false;
@@ -208,6 +211,7 @@ struct LooOptions {
 
 void RunLoo(const LooOptions& o) {
   const core::Dataset dataset = core::OpenDataset(o.dataset);
+  CheckOutputs({{"-o (.csv)", o.output + ".csv"}, {"-o (.md)", o.output + ".md"}}, core::DatasetFiles(dataset));
   core::LoadStackOptions load;
   load.threads = o.threads;
   const core::ImageStack stack = core::LoadStack(dataset, load);
@@ -298,8 +302,10 @@ void RegisterBench(CLI::App& app) {
   trade->add_option("--lobe-fits", o->lobe_fits, "lobe fits swept for the one-lobe models: auto, paper, pooled")
       ->delimiter(',');
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
-  trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
-  trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")
+      ->capture_default_str()
+      ->check(InRange(2, 1e6));
+  trade->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(Threads());
   trade->callback([o] { RunTrade(*o); });
 
   auto l = std::make_shared<LooOptions>();
@@ -309,9 +315,11 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("-o,--output", l->output, "output prefix (writes PREFIX.csv and PREFIX.md)")->capture_default_str();
   loo->add_option("--models", l->models, "models to run (auto = model selection on the other lights)")->delimiter(',');
   loo->add_option("--quality", l->quality, "quality preset")->capture_default_str();
-  loo->add_option("--every", l->every, "predict every N-th light only")->capture_default_str();
-  loo->add_option("--cv-pixels", l->cv_pixels, "auto: pixels used by the cross-validation")->capture_default_str();
-  loo->add_option("--threads", l->threads, "worker threads (0 = all cores)");
+  loo->add_option("--every", l->every, "predict every N-th light only")->capture_default_str()->check(InRange(1, 1e6));
+  loo->add_option("--cv-pixels", l->cv_pixels, "auto: pixels used by the cross-validation")
+      ->capture_default_str()
+      ->check(InRange(100, 1e9));
+  loo->add_option("--threads", l->threads, "worker threads (0 = all cores)")->check(Threads());
   loo->callback([l] { RunLoo(*l); });
 }
 

@@ -17,6 +17,7 @@
 #include "calibration/pose.h"
 #include "calibration/spheres.h"
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/calibration_file.h"
 #include "core/dataset.h"
 #include "core/image_io.h"
@@ -30,10 +31,15 @@ namespace fs = std::filesystem;
 
 void AddTagOptions(CLI::App* sub, cal::TagDetectorOptions* t) {
   sub->add_option("--quad-decimate", t->quad_decimate, "AprilTag quad_decimate (>= 1; 1 = full resolution)")
-      ->capture_default_str();
-  sub->add_option("--quad-sigma", t->quad_sigma, "AprilTag quad_sigma (blur, pixels)")->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(1, 64));
+  sub->add_option("--quad-sigma", t->quad_sigma, "AprilTag quad_sigma (blur, pixels)")
+      ->capture_default_str()
+      ->check(NonNegative(100));
   sub->add_flag("--refine-edges,!--no-refine-edges", t->refine_edges, "AprilTag refine_edges")->capture_default_str();
-  sub->add_option("--tag-threads", t->threads, "AprilTag detector threads")->capture_default_str();
+  sub->add_option("--tag-threads", t->threads, "AprilTag detector threads")
+      ->capture_default_str()
+      ->check(InRange(1, 1024));
 }
 
 cal::TagBoard BoardFrom(const std::string& board_file, const std::string& rig) {
@@ -60,14 +66,20 @@ void RegisterBoard(CLI::App* parent) {
   CLI::App* sub = parent->add_subcommand("board", "write a printable AprilTag board: STEM.png, STEM.svg, STEM.json");
   sub->add_option("-o,--output", o->out, "output stem (STEM.png, STEM.svg, STEM.json)")->required();
   sub->add_option("--rig", o->rig, "take the board from this rig description (file or bundled name)");
-  sub->add_option("--rows", o->grid.rows, "tag rows")->capture_default_str();
-  sub->add_option("--cols", o->grid.cols, "tag columns")->capture_default_str();
-  sub->add_option("--tag-size", o->grid.tag_size_mm, "black square edge, mm")->capture_default_str();
-  sub->add_option("--spacing", o->grid.spacing_mm, "gap between black squares, mm")->capture_default_str();
-  sub->add_option("--first-id", o->grid.first_id, "id of the first tag")->capture_default_str();
+  sub->add_option("--rows", o->grid.rows, "tag rows")->capture_default_str()->check(InRange(1, 1000));
+  sub->add_option("--cols", o->grid.cols, "tag columns")->capture_default_str()->check(InRange(1, 1000));
+  sub->add_option("--tag-size", o->grid.tag_size_mm, "black square edge, mm")
+      ->capture_default_str()
+      ->check(Positive(1e4));
+  sub->add_option("--spacing", o->grid.spacing_mm, "gap between black squares, mm")
+      ->capture_default_str()
+      ->check(NonNegative(1e4));
+  sub->add_option("--first-id", o->grid.first_id, "id of the first tag")->capture_default_str()->check(InRange(0, 1e6));
   sub->add_option("--family", o->grid.family, "tag family")->capture_default_str();
-  sub->add_option("--dpi", o->render.dpi, "PNG resolution, dots per inch")->capture_default_str();
-  sub->add_option("--margin", o->render.margin_mm, "white margin, mm")->capture_default_str();
+  sub->add_option("--dpi", o->render.dpi, "PNG resolution, dots per inch")
+      ->capture_default_str()
+      ->check(InRange(10, 2400));
+  sub->add_option("--margin", o->render.margin_mm, "white margin, mm")->capture_default_str()->check(NonNegative(1e3));
   sub->callback([o] {
     cal::TagBoard board;
     if (!o->rig.empty()) {
@@ -77,6 +89,7 @@ void RegisterBoard(CLI::App* parent) {
     } else {
       board = cal::MakeGridBoard(o->grid);
     }
+    CheckOutputs({{"-o (.png)", o->out + ".png"}, {"-o (.svg)", o->out + ".svg"}, {"-o (.json)", o->out + ".json"}});
     const cal::BoardFiles f = cal::WritePrintableBoard(o->out, board, o->render);
     std::printf("board: %zu %s tags of %.3g mm; wrote %s, %s, %s (print at %.0f dpi / 100%%)\n", board.tags.size(),
                 board.family.c_str(), board.tag_size_mm, f.png.c_str(), f.svg.c_str(), f.json.c_str(), o->render.dpi);
@@ -97,12 +110,13 @@ void RegisterIntrinsics(CLI::App* parent) {
   sub->add_option("--board", o->board, "AprilTag board definition (JSON from `calibrate board`)");
   sub->add_option("--rig", o->rig, "use this rig's AprilTag board");
   sub->add_option("--chessboard", o->chessboard, "chessboard inner corners COLSxROWS, e.g. 9x6");
-  sub->add_option("--square", o->square_mm, "chessboard square, mm")->capture_default_str();
+  sub->add_option("--square", o->square_mm, "chessboard square, mm")->capture_default_str()->check(Positive(1e4));
   sub->add_option("--model", o->model, "force a distortion model (none, radial2, radial3, brown5, rational8)");
   sub->add_flag("--fix-aspect", o->fix_aspect, "fx = fy");
   sub->add_option("-o,--output", o->out, "write a calibration.json holding the camera");
   AddTagOptions(sub, &o->tags);
   sub->callback([o] {
+    CheckOutputs({{"-o", o->out}}, std::vector<fs::path>(o->images.begin(), o->images.end()));
     std::vector<cal::ViewObservations> views;
     int width = 0, height = 0;
     std::optional<cal::TagBoard> board;
@@ -159,6 +173,7 @@ void RegisterPose(CLI::App* parent) {
   sub->add_option("-o,--output", o->out, "write a calibration.json with intrinsics and pose");
   AddTagOptions(sub, &o->tags);
   sub->callback([o] {
+    CheckOutputs({{"-o", o->out}}, {o->image, o->board});  // -o may update --intrinsics in place
     const cal::TagBoard board = BoardFrom(o->board, o->rig);
     const cal::TagDetector detector(o->tags);
     const core::CameraIntrinsics in = IntrinsicsFrom(o->intrinsics);
@@ -188,10 +203,13 @@ void RegisterLights(CLI::App* parent) {
   sub->add_option("images", o->images, "one image per light")->required()->check(CLI::ExistingFile);
   sub->add_option("--mask", o->mask, "the sphere's mask image (white = sphere)")->check(CLI::ExistingFile);
   sub->add_option("--circle", o->circle, "the sphere's outline CX,CY,R in pixels");
-  sub->add_option("--min-radius", o->min_radius, "search: smallest sphere radius, pixels");
-  sub->add_option("--max-radius", o->max_radius, "search: largest sphere radius, pixels");
+  sub->add_option("--min-radius", o->min_radius, "search: smallest sphere radius, pixels")->check(NonNegative(1e6));
+  sub->add_option("--max-radius", o->max_radius, "search: largest sphere radius, pixels")->check(NonNegative(1e6));
   sub->add_option("--lp", o->lp, "write the directions as an .lp file");
   sub->callback([o] {
+    std::vector<std::filesystem::path> inputs(o->images.begin(), o->images.end());
+    inputs.push_back(o->mask);
+    CheckOutputs({{"--lp", o->lp}}, inputs);
     std::vector<core::Image> images;
     for (const auto& p : o->images) images.push_back(core::ReadImage(p, {core::ReadOptions::Decode::kAuto, 1}));
     std::optional<cal::SphereCircle> circle;
@@ -279,6 +297,20 @@ void RegisterCalibrate(CLI::App& app) {
   sub->callback([o, sub] {
     if (!sub->get_subcommands().empty()) return;
     if (o->capture.empty()) throw CLI::CallForHelp();
+    {
+      // Outputs checked before any work; the capture set's own files are never replaced.
+      const fs::path dir = fs::is_directory(o->capture) ? fs::path(o->capture) : fs::path(o->capture).parent_path();
+      const fs::path out = o->output.empty() ? dir / "calibration.json" : fs::path(o->output);
+      std::vector<fs::path> inputs = {dir / "capture.json", o->board};
+      inputs.insert(inputs.end(), o->intrinsics_images.begin(), o->intrinsics_images.end());
+      std::error_code ec;
+      for (const auto& e : fs::recursive_directory_iterator(dir / "frames", ec))
+        if (e.is_regular_file(ec)) inputs.push_back(e.path());
+      CheckOutputs({{"-o", out}, {"--lp", o->lp}}, inputs);
+      if (!o->no_report)
+        CheckOutputFolder(o->report.empty() ? out.parent_path() / "calibration-report" : fs::path(o->report),
+                          "--report");
+    }
     cal::CalibrateCaptureOptions opt = o->options;
     opt.output = o->output;
     opt.board_file = o->board;

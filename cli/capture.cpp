@@ -6,6 +6,7 @@
 #include "capture/daemon/client.h"
 #include "capture/daemon/protocol.h"
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/error.h"
 #include "core/progress.h"
 
@@ -103,12 +104,12 @@ void RegisterCapture(CLI::App& app) {
   CLI::App* start = cap->add_subcommand("start", "start a capture and follow its progress");
   add_name(start);
   start->add_flag("!--no-wait", opts->wait, "return once the capture has started");
-  start->add_option("--timeout", opts->timeout_s, "give up following after this many seconds");
+  start->add_option("--timeout", opts->timeout_s, "give up following after this many seconds")->check(InRange(0, 1e7));
   start->callback([opts] { StartOrResume(*opts, "start"); });
   CLI::App* resume = cap->add_subcommand("resume", "capture only the frames a capture set is missing");
   add_name(resume);
   resume->add_flag("!--no-wait", opts->wait, "return once the capture has started");
-  resume->add_option("--timeout", opts->timeout_s, "give up following after this many seconds");
+  resume->add_option("--timeout", opts->timeout_s, "give up following after this many seconds")->check(InRange(0, 1e7));
   resume->callback([opts] { StartOrResume(*opts, "resume"); });
   cap->add_subcommand("status", "what the daemon is doing")->callback([opts] { Simple(*opts, "status"); });
   cap->add_subcommand("abort", "abort the running capture (what was captured is kept)")->callback([opts] {

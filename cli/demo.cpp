@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/error.h"
 #include "core/fs.h"
 
@@ -361,7 +362,7 @@ void RegisterDemo(CLI::App& app) {
   sub->add_option("--seed", o->seed, "simulator seed")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "hold out every K-th light from the fit")
       ->capture_default_str()
-      ->check(CLI::Range(2, 1000));
+      ->check(InRange(2, 1000));
   sub->add_option("--model", o->model, "model to fit (auto chooses)")->capture_default_str();
   sub->add_flag("!--no-view", o->view, "do not open the viewer at the end");
   sub->callback([o] { RunDemo(*o); });

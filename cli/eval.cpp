@@ -3,6 +3,8 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/validators.h"
+#include "core/dataset.h"
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/fit.h"
@@ -20,6 +22,13 @@ struct EvalCliOptions {
 };
 
 void RunEval(const EvalCliOptions& o) {
+  if (!o.report.empty()) {
+    core::OpenDatasetOptions open;
+    open.check_images = false;
+    std::vector<std::filesystem::path> inputs = core::DatasetFiles(core::OpenDataset(o.dataset, open));
+    inputs.push_back(o.material);
+    CheckOutputs({{"--report", o.report}}, inputs);
+  }
   const core::Material material = core::ReadMaterial(o.material);
   fit::EvalOptions options;
   options.threads = o.threads;
@@ -44,7 +53,7 @@ void RegisterEval(CLI::App& app) {
   sub->add_option("material", o->material, "material file (.exr)")->required();
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("--report", o->report, "write the metrics as JSON here");
-  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(Threads());
   AddDecodeOption(sub, &o->decode);
   sub->add_flag("--json", o->json, "print the metrics as JSON");
   sub->callback([o] { RunEval(*o); });

@@ -9,6 +9,7 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/validators.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -198,6 +199,16 @@ void RunFit(const FitCliOptions& o) {
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
   const core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  // Every output is checked before any work: nothing is written unless all can be.
+  {
+    std::vector<std::filesystem::path> inputs = core::DatasetFiles(dataset);
+    if (options.normals.mode == fit::NormalsOptions::Mode::kFile) inputs.push_back(options.normals.file);
+    std::filesystem::path report_path = o.report, html = o.html;
+    if (report_path.empty()) report_path = std::filesystem::path(o.output).replace_extension(".report.json");
+    if (html.empty()) html = std::filesystem::path(report_path).replace_extension(".html");
+    if (o.no_html) html.clear();
+    CheckOutputs({{"-o", o.output}, {"--report", report_path}, {"--html", html}}, inputs);
+  }
   const double t_open = Since(t);
   const fit::StreamFitOptions stream = StreamOptions(o);
   const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
@@ -208,6 +219,7 @@ void RunFit(const FitCliOptions& o) {
   load.threads = o.threads;
   load.progress = o.progress;
   load.channels = 3;
+  load.flat_saturation = options.validity.saturation;
   // The fit reads only masked pixels: decode the mask's bounding rows (PNG stops after them).
   core::MaskRows(mask, dataset.info.width, &load.row_begin, &load.row_end);
   const core::ImageStack stack = core::LoadStack(dataset, load);
@@ -252,12 +264,15 @@ void RegisterFit(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--cv-folds", o->cv_folds,
                   "--model auto: folds over the fitted lights (0 = leave-one-light-out up to 16 lights, else 6)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(0, 1000));
   sub->add_option("--cv-pixels", o->cv_pixels, "--model auto: masked pixels used by the cross-validation (at most)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(100, 1e9));
   sub->add_option("--select-tolerance", o->select_tolerance,
                   "--model auto: relative tolerance on the CV error (0.01 = 1%)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(0, 1));
   sub->add_option("--candidates", o->candidates, "--model auto: comma-separated models to compare (default: all)");
   sub->add_flag("--no-noise-floor", o->no_noise_floor, "--model auto: ignore the noise floor");
   sub->add_option("--select-metric", o->select_metric,
@@ -267,36 +282,45 @@ void RegisterFit(CLI::App& app) {
       ->capture_default_str();
   AddDecodeOption(sub, &o->decode);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
-  sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)");
+  sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)")
+      ->check(InRange(0, 1e6));
   sub->add_flag("--loo", o->loo, "predict each held-out light from a fit on all other lights");
   sub->add_option("--quality", o->quality, "fast, balanced or best (docs/fit.md)")->capture_default_str();
   sub->add_option("--report", o->report, "report JSON (default: beside the material, .report.json)");
   sub->add_option("--html", o->html, "HTML report (default: beside the report, .html)");
   sub->add_flag("--no-html", o->no_html, "do not write the HTML report");
-  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(Threads());
   sub->add_option(
          "--lobe", o->lobe,
          "lobe fit: paper (image means), pooled (sampled pixels) or auto (paper on flat normals, pooled on curved)")
       ->capture_default_str();
   sub->add_option("--loss", o->loss, "robust loss of the lobe fit: none, huber, cauchy")->capture_default_str();
   sub->add_flag("--per-channel-n", o->per_channel_n, "one Phong exponent per colour channel");
-  sub->add_option("--lambda", o->lambda, "Tikhonov weight of the per-pixel systems (relative, default 1e-3)");
-  sub->add_option("--light-stride", o->light_stride, "fit every N-th of the non-held-out lights");
-  sub->add_option("--sample-pixels", o->sample_pixels, "pixels sampled for the lobe fit (overrides --quality)");
+  sub->add_option("--lambda", o->lambda, "Tikhonov weight of the per-pixel systems (relative, default 1e-3)")
+      ->check(InRange(0, 1));
+  sub->add_option("--light-stride", o->light_stride, "fit every N-th of the non-held-out lights")
+      ->check(InRange(1, 1e6));
+  sub->add_option("--sample-pixels", o->sample_pixels, "pixels sampled for the lobe fit (overrides --quality)")
+      ->check(InRange(1, 1e8));
   sub->add_flag("--progress", o->progress, "progress bar while decoding");
   sub->add_option("--stream", o->stream,
                   "streaming fit (two passes over the files, bounded memory): auto (when the in-memory fit would "
                   "exceed --max-memory), always, never")
       ->capture_default_str();
   sub->add_option("--max-memory", o->max_memory_mib, "memory budget of the in-memory fit, MiB (--stream auto)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(16, 1e9));
   sub->add_flag("--exact-pass1", o->exact_pass1,
                 "streaming: decode JPEGs fully in pass 1 (exact linear image means; default: DCT scaling)");
   sub->add_option("--metric-pixels", o->metric_pixels,
-                  "streaming: score each held-out light on at most N masked pixels (default 1048576; 0 = all)");
+                  "streaming: score each held-out light on at most N masked pixels (default 1048576; 0 = all)")
+      ->check(InRange(0, 1e15));
   sub->add_option("--band-rows", o->band_rows, "streaming: image rows decoded and fitted together")
-      ->capture_default_str();
-  sub->add_option("--reduce", o->reduce, "streaming: pass-1 reduction 1, 2, 4, 8 (0 = auto)")->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(1, 4096));
+  sub->add_option("--reduce", o->reduce, "streaming: pass-1 reduction 1, 2, 4, 8 (0 = auto)")
+      ->capture_default_str()
+      ->check(InRange(0, 8));
   sub->add_option("--exr-compression", o->exr_compression,
                   "streaming: material compression auto (zip up to 256 MiB, else none), zip, zips, rle, piz, none")
       ->capture_default_str();

@@ -7,6 +7,7 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/validators.h"
 #include "core/dataset.h"
 
 namespace photorig::cli {
@@ -64,6 +65,7 @@ nlohmann::json Describe(const InfoOptions& o) {
     load.threads = o.threads;
     load.progress = !o.json;
     load.channels = 3;
+    load.apply_flat_field = false;  // the files' own saturated and black samples
     const core::ImageStack stack = core::LoadStack(d, load);
     std::size_t saturated = 0, black = 0, total = 0;
     for (int k = 0; k < stack.count(); ++k) {
@@ -115,7 +117,7 @@ void RegisterInfo(CLI::App& app) {
   sub->add_option("dataset", opts->dataset, "data set folder, capture.json or .lp file")->required();
   sub->add_flag("--json", opts->json, "print JSON instead of text");
   sub->add_flag("!--no-pixels", opts->pixels, "skip decoding the images (no saturated/black fractions)");
-  sub->add_option("--threads", opts->threads, "decoding threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  sub->add_option("--threads", opts->threads, "decoding threads (0 = all cores)")->check(Threads());
   AddDecodeOption(sub, &opts->decode);
   sub->callback([opts] {
     const nlohmann::json j = Describe(*opts);

@@ -12,6 +12,7 @@
 #include "capture/daemon/protocol.h"
 #include "capture/gpio/gpiod_leds.h"
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/error.h"
 #include "rig-config/rig.h"
 
@@ -101,7 +102,7 @@ void RegisterLeds(CLI::App& app) {
   set->callback([opts] { Run(*opts, "set"); });
   CLI::App* test = leds->add_subcommand("test", "light each LED in turn (all when no ids are given)");
   test->add_option("ids", opts->leds, "LED ids");
-  test->add_option("--ms", opts->ms, "on-time per LED, ms")->capture_default_str();
+  test->add_option("--ms", opts->ms, "on-time per LED, ms")->capture_default_str()->check(Positive(60000));
   test->callback([opts] { Run(*opts, "test"); });
 }
 

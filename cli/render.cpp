@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/material.h"
@@ -28,6 +29,7 @@ Eigen::Vector3f ToVector(const std::vector<double>& v, const char* option) {
 }
 
 void RunRender(const RenderCliOptions& o) {
+  CheckOutputs({{"-o", o.output}}, {o.material});
   const core::Material material = core::ReadMaterial(o.material);
   const fit::Reconstructor recon(material);
   const Eigen::Vector3f light = ToVector(o.light, "--light");
@@ -62,7 +64,7 @@ void RegisterRender(CLI::App& app) {
   sub->add_option("--view", o->view, "view direction x,y,z (default: the material's)")->delimiter(',')->expected(3);
   sub->add_option("-o,--output", o->output, "output image: .png (8-bit sRGB, clamped) or .exr (float, linear)")
       ->required();
-  sub->add_option("--exposure", o->exposure, "multiply the radiance by this before writing");
+  sub->add_option("--exposure", o->exposure, "multiply the radiance by this before writing")->check(Positive(1e6));
   sub->callback([o] { RunRender(*o); });
 }
 

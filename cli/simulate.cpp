@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/error.h"
 #include "rig-config/rig.h"
 
@@ -27,6 +28,7 @@ struct SimulateArgs {
 };
 
 void Run(const SimulateArgs& a) {
+  CheckOutputFolder(a.out, "-o");
   const rigconfig::Rig rig = rigconfig::LoadRigOrBundled(a.rig);
   sim::SimulateOptions o;
   o.scene.seed = a.seed;
@@ -63,17 +65,20 @@ void RegisterSimulate(CLI::App& app) {
                   "material preset (textured, matte, glossy, flat) or a JSON file with its fields")
       ->capture_default_str();
   sub->add_option("--seed", args->seed, "random seed: the same seed gives the same bytes")->capture_default_str();
-  sub->add_option("--threads", args->threads, "render threads (0 = all cores)")->capture_default_str();
+  sub->add_option("--threads", args->threads, "render threads (0 = all cores)")
+      ->capture_default_str()
+      ->check(Threads());
   sub->add_option("--supersampling", args->supersampling,
                   "n x n samples per board pixel, 1..16 (sphere pixels always get 8 x 8)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(InRange(1, 16));
   sub->add_flag("--exact", args->exact, "the truth equals the rig description (no pose/LED/intrinsics errors)");
   sub->add_flag("--no-noise", args->no_noise, "no shot or read noise (quantisation and black level stay)");
   sub->add_flag("--no-recording", args->no_recording, "skip OUT/recording (capture set and truth only)");
   sub->add_option("--board-views", args->board_views,
                   "hand-held board views for the intrinsics (capture-set states board_view00..; 0 = none)")
       ->capture_default_str()
-      ->check(CLI::Range(0, 100));
+      ->check(InRange(0, 100));
   sub->callback([args] { Run(*args); });
 }
 

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/validators.h"
 #include "core/error.h"
 #include "core/material.h"
 #include "viewer/viewer.h"
@@ -109,6 +110,7 @@ void Run(const ViewArgs& a) {
   if (!a.dataset.empty()) dataset = a.dataset;
 
   if (!a.snapshot.empty()) {
+    CheckOutputs({{"--snapshot", a.snapshot}}, {a.material});
     SnapshotOptions options;
     options.output = a.snapshot;
     options.render = settings;
@@ -158,15 +160,21 @@ void RegisterView(CLI::App& app) {
   sub->add_option("--mode", args->mode, "full | phong | residual | normals | photo | error")->capture_default_str();
   sub->add_option("--geometry", args->geometry, "plane | sphere")->capture_default_str();
   sub->add_option("--tone", args->tone, "tone map: clamp | reinhard | aces")->capture_default_str();
-  sub->add_option("--exposure", args->exposure, "exposure in stops (EV)")->capture_default_str();
-  sub->add_option("--residual-gain", args->residual_gain, "residual mode: 0.5 + gain * s.H")->capture_default_str();
-  sub->add_option("--error-gain", args->error_gain, "error mode: |render - photo| * gain")->capture_default_str();
+  sub->add_option("--exposure", args->exposure, "exposure in stops (EV)")->capture_default_str()->check(Finite(64));
+  sub->add_option("--residual-gain", args->residual_gain, "residual mode: 0.5 + gain * s.H")
+      ->capture_default_str()
+      ->check(Finite(1e6));
+  sub->add_option("--error-gain", args->error_gain, "error mode: |render - photo| * gain")
+      ->capture_default_str()
+      ->check(NonNegative(1e6));
   sub->add_option("--precision", args->precision,
                   "texture precision half | float | quantised (14-bit, one fetch per 9 coefficients; default: float "
                   "for --snapshot, half interactive)");
   sub->add_option("--max-texture-size", args->max_texture_size,
-                  "cap the texture size below GL_MAX_TEXTURE_SIZE (0 = GL's)");
-  sub->add_option("--frames", args->frames, "interactive: close after this many frames (0 = run until closed)");
+                  "cap the texture size below GL_MAX_TEXTURE_SIZE (0 = GL's)")
+      ->check(InRange(0, 65536));
+  sub->add_option("--frames", args->frames, "interactive: close after this many frames (0 = run until closed)")
+      ->check(InRange(0, 1e9));
   sub->add_flag("--no-vsync", args->no_vsync, "interactive: do not wait for vertical sync");
   sub->add_flag("--no-overlay", args->no_overlay, "interactive: start with the overlay hidden");
   sub->callback([args] { Run(*args); });

@@ -1,6 +1,7 @@
 #include "core/calibration_file.h"
 
 #include <cmath>
+#include <set>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -157,10 +158,13 @@ Calibration CalibrationFromJson(const nlohmann::json& doc, const std::filesystem
   }
   c.light_model_reason = r.String("light_model_reason", "");
   const JsonReader leds = r.At("leds");
+  std::set<int> led_ids;
   for (std::size_t i = 0; i < leds.ArraySize(); ++i) {
     const JsonReader l = leds.At(i);
     LedCalibration led;
     led.id = static_cast<int>(l.At("id").Int());
+    if (!led_ids.insert(led.id).second)
+      l.At("id").Fail("a unique LED id (duplicate id " + std::to_string(led.id) + ")");
     Eigen::Vector3d d = l.At("direction").Vec3();
     if (!NormalizeDirection(&d)) l.At("direction").Fail("a non-zero direction");
     led.direction_in_sample = d;

@@ -114,6 +114,7 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
   if (set.camera.width <= 0 || set.camera.height <= 0) cam.At("width").Fail("a positive image size");
   set.camera.pixel_format = cam.String("pixel_format", "");
   set.camera.exposure_us = cam.Number("exposure_us", 0.0);
+  if (!(set.camera.exposure_us >= 0)) cam.At("exposure_us").Fail("an exposure in µs > 0 (or 0 / absent: unknown)");
   set.camera.gain = cam.Number("gain", 0.0);
 
   std::set<int> led_ids;
@@ -178,6 +179,7 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
     frame.file = f.At("file").String();
     if (!SafeRelative(frame.file)) f.At("file").Fail("a relative path inside the capture folder (no '..')");
     frame.exposure_us = f.Number("exposure_us", 0.0);
+    if (!(frame.exposure_us >= 0)) f.At("exposure_us").Fail("an exposure in µs > 0 (or 0 / absent: the camera's)");
     frame.frames_averaged = f.Has("frames_averaged") ? static_cast<int>(f.At("frames_averaged").Int()) : 1;
     frame.timestamp_ns = f.Has("timestamp_ns") ? f.At("timestamp_ns").Int() : 0;
     if (f.Has("sequence")) {

@@ -23,6 +23,27 @@ bool IsFile(const fs::path& p) {
   return fs::is_regular_file(p, ec);
 }
 
+// Why `p` is not an image file to read: "not found", "is a folder", "is a FIFO", ...
+std::string NotAFile(const fs::path& p) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(p, ec);
+  switch (st.type()) {
+    case fs::file_type::not_found:
+      return "not found";
+    case fs::file_type::directory:
+      return "is a folder, not an image file";
+    case fs::file_type::fifo:
+      return "is a FIFO, not an image file";
+    case fs::file_type::character:
+    case fs::file_type::block:
+      return "is a device, not an image file";
+    case fs::file_type::socket:
+      return "is a socket, not an image file";
+    default:
+      return ec ? "cannot be read (" + ec.message() + ")" : "is not a regular file";
+  }
+}
+
 std::string Lower(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
   return s;
@@ -47,6 +68,31 @@ std::optional<fs::path> FindMaskBeside(const fs::path& dir, const std::vector<fs
   std::sort(candidates.begin(), candidates.end());
   if (candidates.empty()) return std::nullopt;
   return candidates.front();
+}
+
+// Per-light RGB intensities divide the samples: each must be a normal positive float within
+// a factor 1e6 of the set's median (a 0 or a 1e-300 would turn noise into a huge albedo).
+// `where(k)` names the light's file/line/key in the error.
+template <typename Where>
+void CheckIntensities(const LightSet& lights, Where&& where) {
+  std::vector<float> all;
+  for (const Light& l : lights.lights)
+    for (int c = 0; c < 3; ++c) all.push_back(l.intensity[c]);
+  if (all.empty()) return;
+  std::vector<float> sorted = all;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  for (std::size_t k = 0; k < lights.lights.size(); ++k)
+    for (int c = 0; c < 3; ++c) {
+      const double v = lights.lights[k].intensity[c];
+      if (!(v >= 1e-30) || !std::isfinite(v) || !(median > 0) || v < median * 1e-6 || v > median * 1e6) {
+        std::ostringstream m;
+        m << "light intensity " << v << " (channel "
+          << "RGB"[c] << ") is unusable: expected a positive value within "
+          << "a factor 1e6 of the set's median (" << median << ")";
+        where(static_cast<int>(k), m.str());
+      }
+    }
 }
 
 void CheckImages(Dataset* d, const OpenDatasetOptions& options) {
@@ -84,7 +130,7 @@ Dataset OpenLp(const fs::path& lp, const OpenDatasetOptions& options) {
   for (const LpEntry& e : ReadLp(lp)) {
     fs::path image = fs::path(e.file).is_absolute() ? fs::path(e.file) : d.root / e.file;
     if (!IsFile(image))
-      ThrowInput(lp, e.line, "image '" + e.file + "' not found (paths are relative to the .lp's folder)");
+      ThrowInput(lp, e.line, "image '" + e.file + "' " + NotAFile(image) + " (paths are relative to the .lp's folder)");
     d.images.push_back(image);
     Light light;
     light.direction_in_sample = e.direction;
@@ -126,7 +172,7 @@ Dataset OpenDiligent(const fs::path& dir, const OpenDatasetOptions& options) {
   }
   for (std::size_t i = 0; i < names.size(); ++i) {
     const fs::path image = dir / names[i].text;
-    if (!IsFile(image)) ThrowInput(names_file, names[i].number, "image '" + names[i].text + "' not found");
+    if (!IsFile(image)) ThrowInput(names_file, names[i].number, "image '" + names[i].text + "' " + NotAFile(image));
     d.images.push_back(image);
     Light light;
     light.direction_in_sample = dirs[i];
@@ -137,6 +183,8 @@ Dataset OpenDiligent(const fs::path& dir, const OpenDatasetOptions& options) {
     }
     d.lights.lights.push_back(light);
   }
+  if (d.has_intensities)
+    CheckIntensities(d.lights, [&](int k, const std::string& m) { ThrowInput(intens_file, k + 1, m); });
   d.exposure_scale.assign(d.images.size(), 1.0);
   if (IsFile(dir / "mask.png")) d.mask = dir / "mask.png";
   CheckImages(&d, options);
@@ -164,14 +212,17 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
     const CaptureState& s = set.states[f.state];
     if (s.kind != "light" || s.leds.size() != 1) continue;
     const fs::path image = d.root / f.file;
-    if (!IsFile(image)) ThrowInput(file, 0, "frame '" + f.file + "' of state '" + s.name + "' is missing");
+    if (!IsFile(image))
+      ThrowInput(file, 0,
+                 "frame '" + f.file + "' of state '" + s.name + "' " +
+                     (NotAFile(image) == "not found" ? "is missing" : NotAFile(image)));
     d.images.push_back(image);
     ids.push_back(s.leds[0]);
-    exposures.push_back(f.exposure_us > 0 ? f.exposure_us
-                                          : (set.camera.exposure_us > 0 ? set.camera.exposure_us : 1.0));
+    exposures.push_back(f.exposure_us > 0 ? f.exposure_us : set.camera.exposure_us);
   }
   if (d.images.empty()) ThrowInput(file, 0, "no single-LED light frames captured yet");
   if (calibration) {
+    d.calibration_file = cal_path;
     d.lights = calibration->Lights(ids, cal_path);
     d.camera = calibration->camera;
     if (!calibration->flat_field.empty()) d.flat_field = cal_path.parent_path() / calibration->flat_field;
@@ -195,6 +246,21 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
       d.lights.lights.push_back(light);
     }
   }
+  CheckIntensities(d.lights, [&](int k, const std::string& m) {
+    if (d.calibration_file)
+      throw InputError({d.calibration_file->string(), 0, 0, "leds (id " + std::to_string(ids[k]) + ")/intensity"}, m);
+    throw InputError({file.string(), 0, 0, "leds (id " + std::to_string(ids[k]) + ")/intensity"}, m);
+  });
+  // Exposures: all known (> 0) or all unknown (0: taken as equal); never a mix.
+  const auto known = std::count_if(exposures.begin(), exposures.end(), [](double e) { return e > 0; });
+  if (known != 0 && known != static_cast<std::ptrdiff_t>(exposures.size()))
+    ThrowInput(file, 0,
+               "frames/exposure_us: " + std::to_string(exposures.size() - known) + " of " +
+                   std::to_string(exposures.size()) +
+                   " light frames have no exposure (0) and neither has camera/exposure_us; expected every "
+                   "exposure > 0, or none given");
+  for (double& e : exposures)
+    if (!(e > 0)) e = 1.0;
   // Normalise exposures to the median so values keep their usual range.
   std::vector<double> sorted = exposures;
   std::sort(sorted.begin(), sorted.end());
@@ -206,6 +272,17 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   else if (calibration && !calibration->sample_mask.empty())
     d.mask = cal_path.parent_path() / calibration->sample_mask;
   CheckImages(&d, options);
+  if (d.info.width != set.camera.width || d.info.height != set.camera.height)
+    throw InputError({file.string(), 0, 0, "/camera/width"},
+                     "camera is " + std::to_string(set.camera.width) + "x" + std::to_string(set.camera.height) +
+                         " but the frames are " + std::to_string(d.info.width) + "x" + std::to_string(d.info.height) +
+                         "; expected the frames' size");
+  if (d.camera && (d.camera->intrinsics.width != d.info.width || d.camera->intrinsics.height != d.info.height))
+    throw InputError({cal_path.string(), 0, 0, "/camera/intrinsics/width"},
+                     "intrinsics are for " + std::to_string(d.camera->intrinsics.width) + "x" +
+                         std::to_string(d.camera->intrinsics.height) + " images but the frames are " +
+                         std::to_string(d.info.width) + "x" + std::to_string(d.info.height) +
+                         "; calibrate this camera mode");
   return d;
 }
 
@@ -310,8 +387,10 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
   // Exposure differences need float storage (scaled values may exceed 1).
   const bool scaled =
       std::any_of(dataset.exposure_scale.begin(), dataset.exposure_scale.end(), [](double s) { return s != 1.0; });
+  // So does a flat field (corrected values exceed 1 where the lens vignettes).
+  const bool flat = dataset.flat_field && options.apply_flat_field;
   const StackStorage storage =
-      options.storage.value_or(dataset.info.is_float || scaled ? StackStorage::kFloat : StackStorage::kUInt16);
+      options.storage.value_or(dataset.info.is_float || scaled || flat ? StackStorage::kFloat : StackStorage::kUInt16);
   ImageStack stack(static_cast<int>(indices.size()), dataset.info.width, dataset.info.height, options.channels,
                    storage);
   ProgressOptions popts;
@@ -339,7 +418,81 @@ ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
     }
     progress.Advance();
   });
+  if (flat) {
+    const std::optional<Image> field = LoadFlatField(dataset, {});
+    PHOTORIG_CHECK(storage == StackStorage::kFloat);  // a forced 16-bit storage cannot hold corrected values
+    ApplyFlatField(*field, 0, 1, options.flat_saturation, &stack);  // rows not decoded stay 0
+  }
   return stack;
+}
+
+std::optional<Image> LoadFlatField(const Dataset& dataset, const std::vector<uint8_t>& mask) {
+  if (!dataset.flat_field) return std::nullopt;
+  const fs::path& path = *dataset.flat_field;
+  if (!IsFile(path)) ThrowInput(path, 0, "flat field named by the calibration " + NotAFile(path));
+  ReadOptions read;
+  read.decode = ReadOptions::Decode::kLinear;
+  read.channels = 1;
+  Image flat = ReadImage(path, read);
+  if (flat.width() != dataset.info.width || flat.height() != dataset.info.height)
+    ThrowInput(path, 0,
+               "flat field is " + std::to_string(flat.width()) + "x" + std::to_string(flat.height()) +
+                   ", expected the images' size " + std::to_string(dataset.info.width) + "x" +
+                   std::to_string(dataset.info.height));
+  float max = 0;
+  for (std::size_t i = 0; i < flat.size(); ++i) max = std::max(max, flat.data()[i]);
+  if (!(max > 0)) ThrowInput(path, 0, "flat field holds no positive value; expected the relative response (max 1)");
+  for (std::size_t i = 0; i < flat.size(); ++i) {
+    flat.data()[i] /= max;
+    if ((mask.empty() || mask[i]) && !(flat.data()[i] > 1e-3f))
+      ThrowInput(path, 0,
+                 "flat field is " + std::to_string(flat.data()[i]) + " of its max at pixel (" +
+                     std::to_string(i % flat.width()) + ", " + std::to_string(i / flat.width()) +
+                     "); expected > 0.001 on the sample");
+  }
+  return flat;
+}
+
+void ApplyFlatField(const Image& flat, int row0, int reduce, float saturation, ImageStack* stack) {
+  PHOTORIG_CHECK(stack->storage() == StackStorage::kFloat);
+  PHOTORIG_CHECK_GE(reduce, 1);
+  PHOTORIG_CHECK_EQ(flat.channels(), 1);
+  const int w = stack->width(), h = stack->height(), ch = stack->channels();
+  // Per stack pixel: 1 / (mean flat over its block), 1 where the flat field is ~0 (off the sample).
+  std::vector<float> inv(std::size_t(w) * h, 1.0f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      double sum = 0;
+      int n = 0;
+      for (int fy = row0 + y * reduce; fy < std::min(flat.height(), row0 + (y + 1) * reduce); ++fy)
+        for (int fx = x * reduce; fx < std::min(flat.width(), (x + 1) * reduce); ++fx, ++n) sum += flat.at(fx, fy);
+      if (n > 0 && sum / n > 1e-3) inv[std::size_t(y) * w + x] = static_cast<float>(n / sum);
+    }
+  for (int k = 0; k < stack->count(); ++k) {
+    float* d = stack->F32(k).data();
+    for (std::size_t p = 0; p < inv.size(); ++p) {
+      float* s = d + p * ch;
+      float mx = 0;
+      for (int c = 0; c < ch; ++c) mx = std::max(mx, s[c]);
+      const bool saturated = mx >= saturation;
+      for (int c = 0; c < ch; ++c) s[c] *= inv[p];
+      if (saturated && inv[p] < 1.0f)
+        for (int c = 0; c < ch; ++c) s[c] = std::max(s[c], saturation);
+    }
+  }
+}
+
+std::vector<fs::path> DatasetFiles(const Dataset& dataset) {
+  std::vector<fs::path> files = dataset.images;
+  files.push_back(dataset.descriptor);
+  if (dataset.mask) files.push_back(*dataset.mask);
+  if (dataset.flat_field) files.push_back(*dataset.flat_field);
+  if (dataset.calibration_file) files.push_back(*dataset.calibration_file);
+  if (dataset.format == DatasetFormat::kDiligent) {
+    files.push_back(dataset.root / "filenames.txt");
+    files.push_back(dataset.root / "light_intensities.txt");
+  }
+  return files;
 }
 
 void MaskRows(const std::vector<uint8_t>& mask, int width, int* row_begin, int* row_end) {

@@ -29,11 +29,12 @@ struct Dataset {
   LightSet lights;                            // same order as images
   std::vector<double> exposure_scale;         // per image: multiply samples by this (1 unless exposures differ)
   std::optional<std::filesystem::path> mask;
-  std::optional<CameraGeometry> camera;  // from a capture set's calibration
-  std::optional<std::filesystem::path> flat_field;
-  ReadOptions read;              // how images are decoded
-  ImageInfo info;                // of the first image (all share size and depth)
-  bool has_intensities = false;  // per-light RGB intensities came from the data
+  std::optional<CameraGeometry> camera;                   // from a capture set's calibration
+  std::optional<std::filesystem::path> flat_field;        // from the calibration; LoadStack applies it
+  std::optional<std::filesystem::path> calibration_file;  // the calibration.json read, if any
+  ReadOptions read;                                       // how images are decoded
+  ImageInfo info;                                         // of the first image (all share size and depth)
+  bool has_intensities = false;                           // per-light RGB intensities came from the data
 
   int size() const { return static_cast<int>(images.size()); }
 };
@@ -49,6 +50,10 @@ struct OpenDatasetOptions {
 // filenames.txt, else a single *.lp) or a file (capture.json or an .lp). InputError naming
 // the file and line on anything malformed.
 Dataset OpenDataset(const std::filesystem::path& path, const OpenDatasetOptions& options = {});
+
+// Every file the data set is read from (images, descriptor, mask, calibration, flat field,
+// DiLiGenT's side files): what no output may replace (core::CheckOutputPath).
+std::vector<std::filesystem::path> DatasetFiles(const Dataset& dataset);
 
 // --- .lp files -------------------------------------------------------------------------------
 
@@ -82,11 +87,30 @@ struct LoadStackOptions {
   // only its mask's bounding rows (MaskRows) passes them here and decodes less.
   int row_begin = 0;
   int row_end = -1;
+  // With a flat field: a sample saturated before the correction stays >= this after it (as
+  // fit::SampleValidity::saturation, so the fit still leaves it out).
+  float flat_saturation = 0.995f;
+  // Divide by the set's flat field when it has one (off for raw statistics: `photorig info`).
+  bool apply_flat_field = true;
 };
 
 // Decodes the selected images in parallel into one stack (normalised linear values, exposure
-// scale applied for float storage only — see Dataset::exposure_scale).
+// scale applied for float storage only — see Dataset::exposure_scale). With a flat field the
+// storage is float and every sample is divided by it (ApplyFlatField).
 ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options = {});
+
+// --- flat field (vignetting) -----------------------------------------------------------------
+
+// The calibration's flat field as one float channel normalised to max 1, or nullopt when the
+// set has none. InputError naming the file when its size differs from the images', or when
+// a value is not finite, or not positive (> 1e-3 of the max) inside the mask.
+std::optional<Image> LoadFlatField(const Dataset& dataset, const std::vector<uint8_t>& mask);
+
+// Divides rows [0, stack->height()) of every image of a float stack by the flat field's rows
+// [row0, row0 + height), averaged over `reduce` x `reduce` blocks for a reduced stack (its
+// pixel (x, y) covers flat pixels [x·reduce, (x+1)·reduce) and rows row0 + the same in y). A
+// sample whose largest channel is >= `saturation` before is kept >= it (still saturated).
+void ApplyFlatField(const Image& flat, int row0, int reduce, float saturation, ImageStack* stack);
 
 // The mask as one byte per pixel (1 = sample), all ones when the dataset has none.
 // InputError when the mask's size differs from the images'.

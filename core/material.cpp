@@ -43,16 +43,11 @@ void WriteMaterial(const std::filesystem::path& path, const Material& m) {
   writer.Commit();
 }
 
-Material ReadMaterial(const std::filesystem::path& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) ThrowInput(path, 0, "material file not found");
-  std::string err;
-  auto in = oiio::Get().Open(path.string(), &err);
-  if (!in) ThrowInput(path, 0, "not a readable image (expected a photorig material .exr): " + err);
-  const oiio::Spec& spec = in->spec();
+MaterialHeader ParseMaterialHeader(const std::map<std::string, std::string>& attributes,
+                                   const std::filesystem::path& path) {
   const auto attribute = [&](const std::string& name, const std::string& fallback) {
-    const auto it = spec.attributes.find(name);
-    return it == spec.attributes.end() ? fallback : it->second;
+    const auto it = attributes.find(name);
+    return it == attributes.end() ? fallback : it->second;
   };
   const std::string format = attribute("photorig:format", "");
   if (format != kMaterialFormat) {
@@ -60,16 +55,38 @@ Material ReadMaterial(const std::filesystem::path& path) {
                "not a photorig material (header 'photorig:format' is '" + format + "', expected '" + kMaterialFormat +
                    "'); fit one with `photorig fit`");
   }
+  MaterialHeader h;
+  h.model = attribute("photorig:model", "");
+  // Each attribute is parsed on its own, so that an error names the one that is corrupt.
+  for (const auto& [key, target] : {std::pair<const char*, nlohmann::json*>{"photorig:params", &h.params},
+                                    std::pair<const char*, nlohmann::json*>{"photorig:provenance", &h.provenance}}) {
+    try {
+      *target = nlohmann::json::parse(attribute(key, "{}"));
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(InputLocation{path.string(), 0, 0, key},
+                       std::string("corrupt header JSON (expected a JSON object): ") + e.what());
+    }
+    if (target->is_null()) *target = nlohmann::json::object();  // what a default Material writes
+    if (!target->is_object())
+      throw InputError(InputLocation{path.string(), 0, 0, key},
+                       std::string("header JSON is a ") + target->type_name() + "; expected a JSON object");
+  }
+  return h;
+}
+
+Material ReadMaterial(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) ThrowInput(path, 0, "material file not found");
+  std::string err;
+  auto in = oiio::Get().Open(path.string(), &err);
+  if (!in) ThrowInput(path, 0, "not a readable image (expected a photorig material .exr): " + err);
+  const oiio::Spec& spec = in->spec();
+  const MaterialHeader header = ParseMaterialHeader(spec.attributes, path);
   Material m(spec.width, spec.height, spec.channel_names);
   m.source = path;
-  m.model = attribute("photorig:model", "");
-  try {
-    m.params = nlohmann::json::parse(attribute("photorig:params", "{}"));
-    m.provenance = nlohmann::json::parse(attribute("photorig:provenance", "{}"));
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(InputLocation{path.string(), 0, 0, "photorig:params"},
-                     std::string("corrupt header JSON: ") + e.what());
-  }
+  m.model = header.model;
+  m.params = header.params;
+  m.provenance = header.provenance;
   if (!in->ReadImage(oiio::PixelType::kFloat, m.data()))
     ThrowInput(path, 0, "truncated or corrupt material: " + in->error());
   for (std::size_t i = 0; i < std::size_t(m.width()) * m.height() * m.channels(); ++i) {

@@ -7,6 +7,7 @@
 // The model decides which maps exist; fit/ documents each model's layout.
 
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -55,5 +56,16 @@ void WriteMaterial(const std::filesystem::path& path, const Material& material);
 
 // InputError naming the file for a missing, truncated or foreign (non-photorig) EXR.
 Material ReadMaterial(const std::filesystem::path& path);
+
+// The photorig:* header attributes of a material EXR: photorig:format must be
+// kMaterialFormat; photorig:params and photorig:provenance JSON objects (absent = {}). An
+// InputError names `path` and the attribute at fault. ReadMaterial's header step (fuzzed).
+struct MaterialHeader {
+  std::string model;
+  nlohmann::json params;
+  nlohmann::json provenance;
+};
+MaterialHeader ParseMaterialHeader(const std::map<std::string, std::string>& attributes,
+                                   const std::filesystem::path& path);
 
 }  // namespace photorig::core

@@ -149,9 +149,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   result.held_out_lights = held;
   report["lights"] = {
       {"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
-  if (fit.size() < 3) {
-    PHOTORIG_LOG(kWarning) << "fit: only " << fit.size() << " lights to fit";
-  }
+  report["warnings"] = CheckFittable(in, fit);
 
   // Normals.
   t = Clock::now();

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 
 #include "core/error.h"
+#include "core/log.h"
 
 namespace photorig::fit {
 
@@ -90,6 +92,56 @@ FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& st
   for (int64_t p = 0; p < in.pixels(); ++p) in.normals[3 * p + 2] = 1.0f;
   in.flat_normals = true;
   return in;
+}
+
+std::vector<std::string> CheckFittable(const FitInputs& in, const std::vector<int>& fit) {
+  const auto refuse = [](const char* key, const std::string& message) {
+    throw core::InputError({"", 0, 0, key}, message);
+  };
+  if (fit.size() < 3)
+    refuse("lights", std::to_string(fit.size()) +
+                         " light(s) to fit; a fit needs at least 3 (fewer --holdout/--light-stride, or more lights)");
+  if (in.mask_pixels == 0) refuse("mask", "the mask selects no pixel; expected a mask with white sample pixels");
+  int above = 0;
+  for (int k : fit)
+    above += in.light_model == core::LightModel::kPoint ? in.light_pos_mm[k].z() > 0 : in.light_dir[k].z() > 0;
+  if (above < 3)
+    refuse("lights", "only " + std::to_string(above) + " of the " + std::to_string(fit.size()) +
+                         " fitted lights are above the sample's horizon (z > 0); a fit needs at least 3");
+  const std::vector<int64_t> pixels = EvenMaskedPixels(in, 65536);
+  int64_t usable_samples = 0, few_lights = 0;
+  for (int64_t p : pixels) {
+    int usable = 0;
+    for (int k : fit) {
+      const float mx = std::max({in.Stored(k, p, 0), in.Stored(k, p, 1), in.Stored(k, p, 2)});
+      float l[3];
+      in.LightAt(k, p, l);
+      if (mx > in.validity.black && mx < in.validity.saturation && l[2] > 0) ++usable;
+    }
+    usable_samples += usable;
+    few_lights += usable < 3;
+  }
+  const double samples = double(pixels.size()) * double(fit.size());
+  if (usable_samples == 0)
+    refuse("images", "no masked sample of the " + std::to_string(fit.size()) +
+                         " fitted lights carries signal (every one is black, saturated or lit from below the "
+                         "horizon): nothing to fit");
+  std::vector<std::string> warnings;
+  const double few = double(few_lights) / double(pixels.size());
+  if (few > 0.05) {
+    std::ostringstream m;
+    m << 100.0 * few << "% of the masked pixels have fewer than 3 usable lights (not black, not saturated, above "
+      << "the horizon): their material is a guess";
+    warnings.push_back(m.str());
+  }
+  if (usable_samples / samples < 0.05) {
+    std::ostringstream m;
+    m << "only " << 100.0 * usable_samples / samples << "% of the masked samples carry signal (the others are black "
+      << "or saturated)";
+    warnings.push_back(m.str());
+  }
+  for (const auto& w : warnings) PHOTORIG_LOG(kWarning) << "fit: " << w;
+  return warnings;
 }
 
 void SplitHoldout(int count, int holdout, std::vector<int>* fit, std::vector<int>* held_out) {

@@ -108,6 +108,15 @@ struct PrepareInputsOptions {
 FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& stack, std::vector<uint8_t> mask,
                         const PrepareInputsOptions& options = {});
 
+// Refuses what cannot be fitted and says what would make the result degenerate, over the
+// fitted lights `fit` (docs/fit.md, "What is refused"). InputError (key "lights", "mask" or
+// "images") when: fewer than 3 lights are fitted; fewer than 3 of them are above the sample's
+// horizon (z > 0); the mask selects no pixel; no masked sample of a fitted light carries
+// signal (all black or saturated). Returns warnings (also logged) when over 5% of the masked
+// pixels (sampled, at most 65536) have fewer than 3 usable lights, or under 5% of their
+// samples carry signal.
+std::vector<std::string> CheckFittable(const FitInputs& in, const std::vector<int>& fit);
+
 // Lights 0, K, 2K, ... (holdout K >= 2) are held out; returns {fit, held_out} index lists.
 // holdout 0 (or 1) = no held-out lights.
 void SplitHoldout(int count, int holdout, std::vector<int>* fit, std::vector<int>* held_out);

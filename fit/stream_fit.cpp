@@ -50,10 +50,11 @@ std::vector<ModelKind> StreamableModels() {
   return out;
 }
 
-// The storage LoadStack would choose (16-bit unless float files or differing exposures).
+// The storage LoadStack would choose (16-bit unless float files, differing exposures or a
+// flat field).
 core::StackStorage StorageOf(const core::Dataset& d) {
   const bool scaled = std::any_of(d.exposure_scale.begin(), d.exposure_scale.end(), [](double s) { return s != 1.0; });
-  return d.info.is_float || scaled ? core::StackStorage::kFloat : core::StackStorage::kUInt16;
+  return d.info.is_float || scaled || d.flat_field ? core::StackStorage::kFloat : core::StackStorage::kUInt16;
 }
 int64_t SampleBytes(core::StackStorage s) { return s == core::StackStorage::kUInt16 ? 2 : 4; }
 
@@ -291,6 +292,9 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
       progress.Advance();
     });
   }
+  // The flat field (vignetting), as LoadStack applies it: block means for the reduced images.
+  const std::optional<core::Image> flat = core::LoadFlatField(dataset, {});
+  if (flat) core::ApplyFlatField(*flat, 0, reduce, options.validity.saturation, &reduced_stack);
   // A reduced pixel is in the mask when its whole block is (block means mix nothing from
   // outside), or, if no block is whole, when any of it is.
   std::vector<uint8_t> reduced_mask(std::size_t(rw) * rh, 0);
@@ -311,6 +315,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   const double b0 = 0.5 * reduce - 0.5;
   const core::Dataset reduced_dataset = Resampled(dataset, reduce, b0, b0, rw, rh);
   FitInputs reduced_in = PrepareInputs(reduced_dataset, reduced_stack, reduced_mask, prep);
+  report["warnings"] = CheckFittable(reduced_in, fit);
   report["timings_s"]["pass1_decode"] = Since(t);
   report["geometry"] = {{"light_model", core::ToString(reduced_in.light_model)},
                         {"light_model_note", reduced_in.light_model_note},
@@ -546,6 +551,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
       else
         r.Read(h, band_stack->F32(k).data());
     });
+    if (flat) core::ApplyFlatField(*flat, y0, 1, options.validity.saturation, band_stack.get());
     t_decode += Since(tb);
     tb = Clock::now();
     std::vector<uint8_t> band_mask(mask.begin() + std::ptrdiff_t(y0) * width,

@@ -99,11 +99,6 @@ std::vector<Case> Cases() {
     c.options.shade = [](int, int, int, const Eigen::Vector3d&) { return Eigen::Vector3d(0.5, 0.5, 0.5); };
     cases.push_back(c);
   }
-  {
-    Case c{"all_black", base(), NormalsOptions::Mode::kAuto};
-    c.options.shade = [](int, int, int, const Eigen::Vector3d&) { return Eigen::Vector3d(0, 0, 0); };
-    cases.push_back(c);
-  }
   return cases;
 }
 
@@ -229,15 +224,19 @@ TEST(ExtremesReportTest, RankDeficientLightsAreReportedIllConditioned) {
   EXPECT_GT(r.summary.report["linear"]["cond_log10_max"].get<double>(), 2.0);
 }
 
-TEST(ExtremesReportTest, EmptyMaskFitsNothingAndStaysFinite) {
+// What cannot be fitted is refused (issue 15 item 8): an empty mask, all-black images.
+TEST(ExtremesReportTest, EmptyMaskAndAllBlackImagesAreRefused) {
   SyntheticOptions o;
   o.width = 16;
   o.height = 12;
   auto syn = MakeSynthetic(o);
   std::fill(syn.mask.begin(), syn.mask.end(), 0);
-  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, FitOptions{});
-  EXPECT_EQ(r.summary.fit.samples, 0);
-  EXPECT_FALSE(r.material.params["lobe"].get<bool>());
+  testing::ExpectInputError([&] { FitLoaded(syn.dataset, syn.stack, syn.mask, FitOptions{}); },
+                            {"mask", "selects no pixel"});
+  o.shade = [](int, int, int, const Eigen::Vector3d&) { return Eigen::Vector3d(0, 0, 0); };
+  const auto black = MakeSynthetic(o);
+  testing::ExpectInputError([&] { FitLoaded(black.dataset, black.stack, black.mask, FitOptions{}); },
+                            {"images", "carries signal"});
 }
 
 }  // namespace

@@ -41,6 +41,15 @@ TEST(CorpusReplay, CaptureJson) { Replay("capture_json", FuzzCaptureJson); }
 TEST(CorpusReplay, CalibrationJson) { Replay("calibration_json", FuzzCalibrationJson); }
 TEST(CorpusReplay, VectorLines) { Replay("vector_lines", FuzzVectorLines); }
 TEST(CorpusReplay, RigYaml) { Replay("rig_yaml", FuzzRigYaml); }
+TEST(CorpusReplay, MaterialHeader) { Replay("material_header", FuzzMaterialHeader); }
+TEST(CorpusReplay, MaterialExr) { Replay("material_exr", FuzzMaterialExr); }
+TEST(CorpusReplay, PngInflate) { Replay("png_inflate", FuzzPngInflate); }
+TEST(CorpusReplay, ImageFile) { Replay("image_file", FuzzImageFile); }
+#ifdef PHOTORIG_FUZZ_MODULE_TARGETS
+TEST(CorpusReplay, SimMaterial) { Replay("sim_material", FuzzSimMaterial); }
+TEST(CorpusReplay, BoardJson) { Replay("board_json", FuzzBoardJson); }
+TEST(CorpusReplay, Recording) { Replay("recording", FuzzRecording); }
+#endif
 
 }  // namespace
 }  // namespace photorig::fuzz

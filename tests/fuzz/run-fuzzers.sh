@@ -1,22 +1,39 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets with clang-14 (ASan + UBSan) and fuzzes each parser for
-# SECONDS seconds (default 60), starting from tests/fuzz/corpus/<target>/. New crashers are
-# written to build-fuzz/crashes/; copy the interesting ones into the corpus as regressions.
+# Builds every libFuzzer target with clang-14 (ASan + UBSan, coverage on all the code they
+# call) and fuzzes each for SECONDS seconds (default 60), starting from
+# tests/fuzz/corpus/<dir>/. The targets are those build-fuzz/fuzz/targets.txt lists ("dir exe" a
+# line, written by photorig_add_fuzz_target in tests/fuzz/CMakeLists.txt, wherever it is
+# called). New crashers go to build-fuzz/crashes/; copy the interesting ones into the corpus
+# as regressions. Prints "runs" per target (libFuzzer's stat::number_of_executed_units) and a
+# summary table at the end; exit 1 when any target crashed.
 set -euo pipefail
 seconds=${1:-60}
 here=$(cd "$(dirname "$0")/../.." && pwd)
 build="$here/build-fuzz"
+flags="-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -g"
 CC=clang-14 CXX=clang++-14 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DPHOTORIG_BUILD_FUZZERS=ON -DPHOTORIG_BUILD_BENCH=OFF \
-  "-DPHOTORIG_MODULES=core;rig-config"
-ninja -C "$build" fuzzlp fuzzcapturejson fuzzcalibrationjson fuzzvectorlines fuzzrigyaml
+  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -g" \
+  -DPHOTORIG_BUILD_FUZZERS=ON -DPHOTORIG_BUILD_BENCH=OFF -DPHOTORIG_WERROR=OFF \
+  "-DCMAKE_CXX_FLAGS=$flags" "-DCMAKE_C_FLAGS=$flags" \
+  "-DPHOTORIG_MODULES=${PHOTORIG_FUZZ_MODULES:-core;rig-config;sim;capture;calibration}" >/dev/null
+nice ninja -C "$build" ${PHOTORIG_FUZZ_JOBS:+-j "$PHOTORIG_FUZZ_JOBS"} fuzzers
 mkdir -p "$build/crashes"
-for pair in lp:fuzzlp capture_json:fuzzcapturejson calibration_json:fuzzcalibrationjson \
-            vector_lines:fuzzvectorlines rig_yaml:fuzzrigyaml; do
-  corpus=${pair%%:*}; exe=${pair##*:}
-  work="$build/corpus-$corpus"; mkdir -p "$work"; cp -n "$here/tests/fuzz/corpus/$corpus/"* "$work/" || true
-  echo "== $exe ($seconds s)"
-  "$build/fuzz/$exe" -max_total_time="$seconds" -artifact_prefix="$build/crashes/$exe-" "$work" \
-    || { echo "!! $exe found a crasher (see $build/crashes/)"; failed=1; }
-done
-exit ${failed:-0}
+summary=""
+failed=0
+while read -r corpus exe; do
+  [ -n "$exe" ] || continue
+  work="$build/corpus-$corpus"; mkdir -p "$work"; cp -n "$here/tests/fuzz/corpus/$corpus/"* "$work/" 2>/dev/null || true
+  echo "== $exe ($seconds s, corpus $corpus)"
+  log="$build/$exe.log"
+  if "$build/fuzz/$exe" -max_total_time="$seconds" -print_final_stats=1 -rss_limit_mb=2048 -timeout=10 \
+      -artifact_prefix="$build/crashes/$exe-" "$work" >"$log" 2>&1; then status=ok; else status=CRASH; failed=1; fi
+  runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
+  cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | grep -o '[0-9]*' || echo "?")
+  echo "   $status: $runs runs, coverage $cov edges (log: $log)"
+  summary+="| $exe | $corpus | $runs | $cov | $status |"$'\n'
+done < "$build/fuzz/targets.txt"
+echo
+echo "| target | corpus | runs in ${seconds} s | edges | result |"
+echo "|---|---|---|---|---|"
+printf "%s" "$summary"
+exit $failed
