@@ -3,6 +3,8 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/validators.h"
+#include "core/dataset.h"
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/export/export.h"
@@ -23,6 +25,13 @@ struct EvalCliOptions {
 };
 
 void RunEval(const EvalCliOptions& o) {
+  if (!o.report.empty()) {
+    core::OpenDatasetOptions open;
+    open.check_images = false;
+    std::vector<std::filesystem::path> inputs = core::DatasetFiles(core::OpenDataset(o.dataset, open));
+    inputs.push_back(o.material);
+    CheckOutputs({{"--report", o.report}}, inputs);
+  }
   core::Material material = fit::exporter::OpenAnyMaterial(o.material);
   if (!o.offset.empty()) {
     if (o.offset.size() != 2) throw core::InputError({"", 0, 0, "--offset"}, "expected two integers X,Y");
@@ -52,7 +61,7 @@ void RegisterEval(CLI::App& app) {
   sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")->required();
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("--report", o->report, "write the metrics as JSON here");
-  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  sub->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(Threads());
   AddDecodeOption(sub, &o->decode);
   sub->add_flag("--json", o->json, "print the metrics as JSON");
   sub->add_option("--offset", o->offset, "the material covers a crop of the images at X,Y (e.g. a relight output)")
