@@ -1,7 +1,8 @@
 #pragma once
-// The calibration report: an HTML page with PNG plots drawn here (OpenCV drawing, no
-// plotting library): reprojection error per view, the LEDs on a dome diagram (azimuth
-// around, elevation inward), and the residual per light.
+// The calibration report: an HTML page on the shared report writer (core/html_report.h) with
+// vector plots (core/svg_plot.h): reprojection error per view, the LEDs on a dome diagram
+// (azimuth around, elevation inward), and the residual per light. Each plot is inline in the
+// page and also written as an .svg file beside it (the demo's index shows them).
 
 #include <Eigen/Core>
 #include <filesystem>
@@ -28,10 +29,10 @@ struct ReportData {
 };
 
 struct ReportFiles {
-  std::filesystem::path html, reprojection_png, dome_png, residuals_png;
+  std::filesystem::path html, reprojection_svg, dome_svg, residuals_svg;  // empty: not written
 };
 
-// Writes report.html and the PNGs into `dir` (created). Plots with no data are left out.
+// Writes report.html and the SVGs into `dir` (created). Plots with no data are left out.
 ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& data);
 
 }  // namespace photorig::calibration

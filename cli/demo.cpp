@@ -28,6 +28,7 @@
 #include "cli/commands.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/report_pages.h"
 
 extern char** environ;
 
@@ -98,6 +99,7 @@ class Steps {
   // Runs one command of the pipeline; a failure stops the demo with the command named.
   void Run(const std::string& title, const std::vector<std::string>& argv) {
     ++index_;
+    commands_.push_back(Join(argv));
     std::printf("\n[%d/%d] %s\n  $ %s\n", index_, total_, title.c_str(), Join(argv).c_str());
     std::fflush(stdout);
     const auto t0 = std::chrono::steady_clock::now();
@@ -110,6 +112,9 @@ class Steps {
     std::printf("  (%.1f s)\n", s);
   }
   void Note(const std::string& title, double seconds) { timings_.push_back({title, seconds}); }
+  // A command run outside Run() (the daemon, the renders), for the index page.
+  void Record(const std::vector<std::string>& argv) { commands_.push_back(Join(argv)); }
+  const std::vector<std::string>& commands() const { return commands_; }
   double Elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
   const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }
   int next() { return ++index_; }
@@ -120,6 +125,7 @@ class Steps {
   int index_ = 0;
   std::chrono::steady_clock::time_point start_;
   std::vector<std::pair<std::string, double>> timings_;
+  std::vector<std::string> commands_;
 };
 
 // The daemon, stopped (SIGTERM, then SIGKILL) when this goes out of scope.
@@ -170,85 +176,31 @@ nlohmann::json ReadJsonOr(const fs::path& p) {
   }
 }
 
-std::string Html(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '<')
-      o += "&lt;";
-    else if (c == '>')
-      o += "&gt;";
-    else if (c == '&')
-      o += "&amp;";
-    else
-      o += c;
-  }
-  return o;
-}
-
-std::string Rel(const fs::path& p, const fs::path& base) { return fs::relative(p, base).generic_string(); }
-
-// The demo's index page: what ran, how long, what was found, and links to each report.
+// The demo's index page (core/report_pages.h): what ran, how long, what was found, and links
+// to each report.
 void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, const fs::path& capture,
-                const fs::path& material_report, const std::vector<std::pair<std::string, fs::path>>& previews) {
-  const nlohmann::json report = ReadJsonOr(material_report);
-  const nlohmann::json calibration = ReadJsonOr(capture / "calibration.json");
-  std::ostringstream h;
-  h << "<!doctype html><html><head><meta charset=utf-8><title>photorig demo</title><style>"
-       "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
-       "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}"
-       "img{image-rendering:pixelated;border:1px solid #ccc;margin:2px}</style></head><body>";
-  h << "<h1>photorig demo</h1><p>Rig <code>" << Html(o.rig) << "</code>, seed " << o.seed << ", total "
-    << static_cast<int>(steps.Elapsed()) << " s. Ground truth: <code>sim/truth/</code>.</p>";
-  h << "<h2>Steps</h2><table><tr><th>step</th><th>seconds</th></tr>";
-  for (const auto& [title, s] : steps.timings()) h << "<tr><td>" << Html(title) << "</td><td>" << s << "</td></tr>";
-  h << "</table>";
-  h << "<h2>Model</h2>";
-  if (report.is_object() && !report.empty()) {
-    h << "<p>Chosen model: <b>" << Html(report.value("model", "?")) << "</b>";
-    if (report.contains("selection") && report["selection"].contains("why"))
-      h << " — " << Html(report["selection"]["why"].get<std::string>());
-    h << "</p>";
-    if (report.contains("selection") && report["selection"].contains("candidates")) {
-      h << "<table><tr><th>candidate</th><th>cross-validated rel. MSE</th><th>RMSE (8-bit "
-           "sRGB)</th><th>bytes/pixel</th></tr>";
-      for (const auto& c : report["selection"]["candidates"]) {
-        if (!c.contains("cv")) continue;
-        h << "<tr><td>" << Html(c.value("model", "?")) << "</td><td>" << 100.0 * c["cv"].value("rel_mse", 0.0)
-          << " %</td><td>" << c["cv"].value("rmse_srgb8", 0.0) << "</td><td>" << c.value("bytes_per_pixel", 0)
-          << "</td></tr>";
-      }
-      h << "</table>";
-    }
-    if (report.contains("metrics")) {
-      const auto& m = report["metrics"];
-      h << "<p>Fitted lights: rel. MSE " << 100.0 * m["fit"].value("rel_mse", 0.0) << " %; held-out lights: rel. MSE "
-        << 100.0 * m["held_out"].value("rel_mse", 0.0) << " %, PSNR " << m["held_out"].value("psnr_db", 0.0)
-        << " dB.</p>";
-    }
-  } else {
-    h << "<p>(no fit report)</p>";
+                const fs::path& material_report, const fs::path& truth,
+                const std::vector<std::pair<std::string, fs::path>>& previews) {
+  core::DemoPageData d;
+  d.rig = o.rig;
+  d.seed = o.seed;
+  d.seconds = steps.Elapsed();
+  d.steps = steps.timings();
+  d.commands = steps.commands();
+  d.fit_report = ReadJsonOr(material_report);
+  d.calibration = ReadJsonOr(capture / "calibration.json");
+  d.fit_report_json = material_report;
+  d.fit_report_html = fs::path(material_report).replace_extension(".html");
+  d.calibration_report_dir = capture / "calibration-report";
+  d.truth_dir = truth;
+  // The fit page's relit views (the same three lights, cropped to the sample) where it wrote
+  // them; else the full frames `photorig render` wrote.
+  const fs::path files = fs::path(material_report).replace_extension("").string() + "_files";
+  for (std::size_t i = 0; i < previews.size(); ++i) {
+    const fs::path cropped = files / ("relit_" + std::to_string(i) + ".png");
+    d.previews.push_back({previews[i].first, fs::exists(cropped) ? cropped : previews[i].second});
   }
-  h << "<p>Fit report: <a href='" << Rel(fs::path(material_report).replace_extension(".html"), out)
-    << "'>captured vs relit images and error maps</a>; <a href='" << Rel(material_report, out)
-    << "'>report.json</a></p>";
-  h << "<h2>Calibration</h2>";
-  if (calibration.is_object() && !calibration.empty()) {
-    h << "<p>Light model: <b>" << Html(calibration.value("light_model", "?")) << "</b> — "
-      << Html(calibration.value("light_model_reason", "")) << "</p>";
-  }
-  const fs::path cal_report = capture / "calibration-report";
-  if (fs::exists(cal_report / "report.html"))
-    h << "<p><a href='" << Rel(cal_report / "report.html", out) << "'>calibration report</a></p>";
-  for (const char* plot : {"reprojection.png", "dome.png", "residuals.png"}) {
-    if (fs::exists(cal_report / plot)) h << "<img src='" << Rel(cal_report / plot, out) << "' width=340>";
-  }
-  h << "<h2>Relit previews</h2>";
-  for (const auto& [label, p] : previews) {
-    h << "<figure style='display:inline-block'><img src='" << Rel(p, out) << "' width=320><figcaption>" << Html(label)
-      << "</figcaption></figure>";
-  }
-  h << "</body></html>\n";
-  core::WriteFileAtomic(out / "index.html", h.str());
+  core::WriteDemoPage(out / "index.html", d);
 }
 
 void RunDemo(const DemoOptions& o) {
@@ -297,6 +249,7 @@ void RunDemo(const DemoOptions& o) {
         "  $ %s &\n",
         steps.next(), steps.total(), Join(daemon_argv).c_str());
     const auto t0 = std::chrono::steady_clock::now();
+    steps.Record(daemon_argv);
     Daemon daemon(daemon_argv, socket, out / "photorigd.log");
     steps.Note("start photorigd", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     steps.Run("capture through the daemon's socket",
@@ -328,12 +281,13 @@ void RunDemo(const DemoOptions& o) {
       const fs::path png = out / ("relit_" + std::to_string(i++) + ".png");
       const std::vector<std::string> argv = {photorig, "render", material.string(), "--light", l, "-o", png.string()};
       std::printf("  $ %s\n", Join(argv).c_str());
+      steps.Record(argv);
       if (Wait(Spawn(argv)) != 0) core::ThrowErrno("render failed: " + Join(argv), EIO);
       previews.push_back({label, png});
     }
     steps.Note("render previews", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
-  WriteIndex(o, out, steps, capture, report, previews);
+  WriteIndex(o, out, steps, capture, report, sim / "truth", previews);
 
   std::printf("\nphotorig demo: done in %.1f s.\n", steps.Elapsed());
   std::printf("  report        %s\n", (out / "index.html").c_str());

@@ -438,7 +438,8 @@ SvgDocument RenderPlot(const Plot& p) {
     std::string yl = p.y.label;
     // A y label longer than the plot is wrapped into the title's space rather than cut.
     if (TextWidth(yl, kFont) > plot_bottom - plot_top) yl = Shorten(yl);
-    c.Text(12 + kFont, cy, yl, kFont, Canvas::Anchor::kMiddle, -90);
+    // Beside the tick labels, however far the margin grew for rotated category labels.
+    c.Text(left - 6 - tick_w - 10, cy, yl, kFont, Canvas::Anchor::kMiddle, -90);
   }
   return c.Finish(width, height);
 }
@@ -450,7 +451,11 @@ SvgDocument RenderDome(const DomePlot& d) {
   const double width = 2 * (r + margin);
   double top = TitleBlock(c, d.title, 12, width - 24);
   std::vector<LegendEntry> legend;
-  for (std::size_t g = 0; g < d.groups.size(); ++g) legend.push_back({d.groups[g], kPalette[g % 8], false});
+  for (std::size_t g = 0; g < d.groups.size(); ++g) {
+    const bool used = std::any_of(d.points.begin(), d.points.end(),
+                                  [&](const DomePoint& pt) { return pt.group == static_cast<int>(g); });
+    if (used) legend.push_back({d.groups[g], kPalette[g % 8], false});
+  }
   bool below = false;
   for (const auto& pt : d.points) below = below || pt.direction[2] < 0;
   if (below) legend.push_back({"hollow: below the horizon", "#bbb", false});

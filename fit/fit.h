@@ -109,8 +109,11 @@ struct EvalOptions {
 nlohmann::json EvaluateMaterial(const core::Material& material, const std::filesystem::path& dataset,
                                 const EvalOptions& options);
 
-// A small HTML report beside `html`: measured vs predicted images and an error heat map for
-// each light in `lights` (PNG files in "<html stem>_files/").
+// The fit's HTML page (fit/html_report.cpp, on core/html_report.h): the errors (or "no held-out
+// lights"), the model-selection table, the lights on the dome and their error against
+// elevation, the normal map, relit views under new lights, and for each light in `lights` the
+// captured and relit images with an error map on a data-chosen scale (PNG files in
+// "<html stem>_files/", cropped to the sample mask).
 void WriteHtmlReport(const std::filesystem::path& html, const nlohmann::json& report, const core::Material& material,
                      const FitInputs& inputs, const std::vector<int>& lights);
 

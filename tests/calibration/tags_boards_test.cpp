@@ -186,16 +186,20 @@ TEST(Report, WritesPageAndPlots) {
   photorig::testing::TempDir dir;
   ReportData d;
   d.summary_lines = {"a line"};
-  d.view_names = {"v1", "v2"};
+  d.view_names = {"frames/v1.png", "frames/<img src=x onerror=alert(1)>v2.png"};
   d.view_rms_px = {0.2, 1.5};
   d.view_kept = {true, false};
   d.leds = {{0, Eigen::Vector3d(1, 0, 1).normalized(), 0.1, 0.9, "spheres"},
             {1, Eigen::Vector3d(0, 1, 1).normalized(), 0.3, 0.2, "sphere"}};
   const ReportFiles f = WriteReport(dir.path(), d);
-  EXPECT_NE(core::ReadFile(f.html).find("reprojection.png"), std::string::npos);
-  for (const auto& p : {f.reprojection_png, f.dome_png, f.residuals_png}) {
-    const core::ImageInfo info = core::ReadImageInfo(p);
-    EXPECT_GT(info.width, 100) << p;
+  const std::string html = core::ReadFile(f.html);
+  EXPECT_NE(html.find("<svg"), std::string::npos);
+  EXPECT_NE(html.find("&lt;img src=x onerror=alert(1)&gt;v2.png"), std::string::npos);
+  EXPECT_EQ(html.find("<img src=x"), std::string::npos);
+  for (const auto& p : {f.reprojection_svg, f.dome_svg, f.residuals_svg}) {
+    const std::string svg = core::ReadFile(p);
+    EXPECT_NE(svg.find("<svg"), std::string::npos) << p;
+    EXPECT_NE(svg.find("</svg>"), std::string::npos) << p;
   }
 }
 

@@ -1,0 +1,171 @@
+#include "core/report_pages.h"
+
+#include <cmath>
+
+namespace photorig::core {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+std::string Str(const json& j, const char* key, const std::string& fallback = "") {
+  if (!j.is_object() || !j.contains(key)) return fallback;
+  const json& v = j[key];
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_number()) return FormatNumber(v.get<double>(), 4);
+  return fallback;
+}
+
+double Num(const json& j, const char* key) {
+  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : std::nan("");
+}
+
+// The standard error over folds of a candidate's CV error, under the names a report may use.
+double Spread(const json& c) {
+  for (const json* o : {&c, c.contains("cv") ? &c["cv"] : nullptr}) {
+    if (o == nullptr || !o->is_object()) continue;
+    for (const char* key : {"se", "std_error", "standard_error", "stderr", "cv_se", "spread"})
+      if (o->contains(key) && (*o)[key].is_number()) return (*o)[key].get<double>();
+  }
+  return std::nan("");
+}
+
+fs::path RelativeTo(const fs::path& p, const fs::path& base) {
+  std::error_code ec;
+  const fs::path r = fs::relative(p, base, ec);
+  return ec || r.empty() ? p : r;
+}
+
+}  // namespace
+
+HtmlTable FitSelectionTable(const json& s) {
+  const std::string chosen = Str(s, "chosen"), chosen_lobe = Str(s, "chosen_lobe_fit");
+  const bool rmse = Str(s, "metric", "rmse_srgb8") != "rel_mse";
+  const json candidates = s.value("candidates", json::array());
+  bool any_spread = false;
+  for (const auto& c : candidates) any_spread = any_spread || std::isfinite(Spread(c));
+  HtmlTable t;
+  t.header = {"model", "lobe fit", rmse ? "CV RMSE (8-bit sRGB)" : "CV relative MSE"};
+  if (any_spread) t.header.push_back("± standard error over folds");
+  t.header.push_back(rmse ? "CV relative MSE" : "CV RMSE (8-bit sRGB)");
+  for (const char* h : {"bytes / pixel", "folds scored", "seconds", "status"}) t.header.push_back(h);
+  for (int c = 2; c + 1 < static_cast<int>(t.header.size()); ++c) t.numeric_columns.push_back(c);
+  const int folds = s.value("folds", 0);
+  for (const auto& c : candidates) {
+    const json cv = c.value("cv", json::object());
+    const std::string model = Str(c, "model", "?"), lobe = Str(c, "lobe_fit", "given");
+    const bool is_chosen = model == chosen && (chosen_lobe.empty() || lobe == chosen_lobe);
+    HtmlTable::RowKind kind = is_chosen ? HtmlTable::RowKind::kChosen : HtmlTable::RowKind::kNormal;
+    std::string status = is_chosen ? "chosen" : "";
+    if (!c.value("eligible", true)) {
+      status = "not scored: too few lights for its terms";
+      kind = HtmlTable::RowKind::kDropped;
+    } else if (c.value("rejected", false)) {
+      status = "dropped after " + std::to_string(c.value("folds_scored", 0)) + " of " + std::to_string(folds) +
+               " folds: far behind the best";
+      kind = HtmlTable::RowKind::kDropped;
+    } else if (!is_chosen) {
+      status = c.value("acceptable", false) ? "within the tolerance; a simpler or smaller one was chosen"
+                                            : "above the threshold";
+    }
+    std::vector<Html> cells = {Html(model), Html(lobe == "given" ? "—" : lobe)};
+    cells.push_back(rmse ? FormatNumber(Num(cv, "rmse_srgb8"), 4) : FormatPercent(Num(cv, "rel_mse"), 3));
+    if (any_spread) {
+      const double se = Spread(c);
+      cells.push_back(!std::isfinite(se) ? std::string("—")
+                                         : "± " + (rmse ? FormatNumber(se, 2) : FormatPercent(se, 3)));
+    }
+    cells.push_back(rmse ? FormatPercent(Num(cv, "rel_mse"), 3) : FormatNumber(Num(cv, "rmse_srgb8"), 4));
+    cells.push_back(Str(c, "bytes_per_pixel", "—"));
+    cells.push_back(Str(c, "folds_scored", "—"));
+    cells.push_back(FormatNumber(Num(c, "seconds"), 3));
+    cells.push_back(Html(status));
+    t.AddRow(std::move(cells), kind);
+  }
+  t.caption =
+      Html("Cross-validated over " + std::to_string(folds) + " folds of the fitted lights on " + Str(s, "pixels", "?") +
+           " pixels; acceptance threshold " + FormatNumber(Num(s, "threshold"), 4) + " (best " +
+           FormatNumber(Num(s, "best_cv"), 4) + ", noise floor " + FormatNumber(Num(s, "noise_floor"), 3) +
+           "). The chosen row is green, dropped rows grey. Lobe fit: paper (image means) or pooled (sampled "
+           "pixels); — for models without one global Blinn-Phong lobe.");
+  return t;
+}
+
+void WriteDemoPage(const fs::path& path, const DemoPageData& d) {
+  const fs::path base = fs::absolute(path).parent_path();
+  auto rel = [&](const fs::path& p) { return RelativeTo(fs::absolute(p), base); };
+  HtmlPage page("photorig demo");
+  page.Paragraph(
+      Html("The whole pipeline on the simulated rig ") + Html::Code(d.rig) +
+      Html(" (seed " + std::to_string(d.seed) + "), in " + FormatNumber(d.seconds, 3) + " s. Ground truth: ") +
+      Html::Link(rel(d.truth_dir), rel(d.truth_dir).generic_string()) + Html("."));
+
+  page.Heading("Model");
+  const json& r = d.fit_report;
+  if (r.is_object() && !r.empty()) {
+    Html line = Html("Chosen model: ") + Html::Bold(Str(r, "model", "?"));
+    if (r.contains("selection")) {
+      const std::string lobe = Str(r["selection"], "chosen_lobe_fit");
+      if (!lobe.empty() && lobe != "given") line += Html(" with the " + lobe + " lobe fit");
+      if (r["selection"].contains("why")) line += Html(" — " + Str(r["selection"], "why"));
+    }
+    page.Paragraph(line);
+    if (r.contains("selection") && r["selection"].contains("candidates")) page.Table(FitSelectionTable(r["selection"]));
+    if (r.contains("metrics")) {
+      const json& m = r["metrics"];
+      const bool held = r.contains("lights") && r["lights"].contains("held_out") && !r["lights"]["held_out"].empty();
+      Html metrics = Html("Fitted lights: RMSE " + FormatNumber(Num(m.value("fit", json::object()), "rmse_srgb8"), 3) +
+                          " (8-bit sRGB), relative MSE " +
+                          FormatPercent(Num(m.value("fit", json::object()), "rel_mse"), 3) + ". ");
+      if (held)
+        metrics +=
+            Html("Held-out lights: RMSE " + FormatNumber(Num(m.value("held_out", json::object()), "rmse_srgb8"), 3) +
+                 ", relative MSE " + FormatPercent(Num(m.value("held_out", json::object()), "rel_mse"), 3) + ", PSNR " +
+                 FormatNumber(Num(m.value("held_out", json::object()), "psnr_db"), 3) + " dB.");
+      else
+        metrics += Html("No held-out lights.");
+      page.Paragraph(metrics);
+    }
+  } else {
+    page.Note("No fit report was written.", HtmlPage::NoteKind::kWarning);
+  }
+  page.Paragraph(Html("The fit's page: ") +
+                 Html::Link(rel(d.fit_report_html), "captured and relit images, error maps, lights and normals") +
+                 Html("; its data: ") + Html::Link(rel(d.fit_report_json), rel(d.fit_report_json).filename().string()) +
+                 Html("."));
+
+  page.Heading("Calibration");
+  if (d.calibration.is_object() && !d.calibration.empty())
+    page.Paragraph(Html("Light model: ") + Html::Bold(Str(d.calibration, "light_model", "?")) +
+                   Html(" — " + Str(d.calibration, "light_model_reason")));
+  std::vector<HtmlFigure> plots;
+  for (const char* plot : {"dome.svg", "reprojection.svg", "residuals.svg"})
+    if (fs::exists(d.calibration_report_dir / plot))
+      plots.push_back({Html::Image(rel(d.calibration_report_dir / plot), plot, 360), Html()});
+  if (!plots.empty()) page.Figures(plots);
+  if (fs::exists(d.calibration_report_dir / "report.html"))
+    page.Paragraph(Html::Link(rel(d.calibration_report_dir / "report.html"), "The calibration report"));
+
+  if (!d.previews.empty()) {
+    page.Heading("Relit previews");
+    std::vector<HtmlFigure> figs;
+    for (const auto& [caption, p] : d.previews) figs.push_back({Html::Image(rel(p), caption, 320), Html(caption)});
+    page.Figures(figs);
+  }
+
+  page.Heading("Steps");
+  HtmlTable t;
+  t.header = {"step", "seconds"};
+  t.numeric_columns = {1};
+  for (const auto& [title, s] : d.steps) t.AddRow({Html(title), FormatNumber(s, 3)});
+  page.Table(t);
+  if (!d.commands.empty()) {
+    std::vector<Html> cmds;
+    for (const auto& c : d.commands) cmds.push_back(Html::Code(c));
+    page.Subheading("Commands run (each can be repeated by hand)");
+    page.List(cmds);
+  }
+  page.Write(path);
+}
+
+}  // namespace photorig::core
