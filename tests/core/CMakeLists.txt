@@ -5,3 +5,4 @@ photorig_add_test(MODULE core NAME progress SRCS progress_test.cpp LINK photorig
 photorig_add_test(MODULE core NAME real_data SRCS real_data_test.cpp LINK photorig_core LABELS real-data)
 photorig_add_test(MODULE core NAME hdr SRCS hdr_test.cpp LINK photorig_core)
 photorig_add_test(MODULE core NAME outputs SRCS outputs_test.cpp LINK photorig_core)
+photorig_add_test(MODULE core NAME report SRCS report_test.cpp LINK photorig_core)
