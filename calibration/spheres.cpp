@@ -154,6 +154,8 @@ std::optional<Eigen::Vector3d> FitClippedSpot(const cv::Mat& lum, const cv::Mat&
 
 }  // namespace
 
+std::optional<SphereCircle> FitCircleToPoints(const std::vector<Eigen::Vector2d>& points) { return FitCircle(points); }
+
 std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& mask) {
   std::vector<Eigen::Vector2d> pts;
   const auto v = [&](int x, int y) { return mask.at(x, y, 0) > 0.5f ? 1.0 : 0.0; };

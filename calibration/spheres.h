@@ -25,6 +25,10 @@ struct SphereCircle {
 // mask has fewer than 10 boundary points.
 std::optional<SphereCircle> CircleFromMask(const core::ImageView<const float>& mask);
 
+// Least-squares circle through points (algebraic fit, then Gauss–Newton on the geometric
+// distance); nullopt for fewer than 5 points or a degenerate set.
+std::optional<SphereCircle> FitCircleToPoints(const std::vector<Eigen::Vector2d>& points);
+
 struct FindSphereOptions {
   // Radius range searched, pixels; 0 = from the image size (1/20 to 1/2 of the short side).
   double min_radius_px = 0;

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/mask_option.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -34,6 +35,7 @@ struct TradeOptions {
   std::string normals = "auto";
   int holdout = 8;
   int threads = 0;
+  MaskOverride mask_override;
 };
 
 struct Row {
@@ -119,7 +121,8 @@ std::string Svg(const std::vector<Row>& rows, const std::string& title) {
 }
 
 void RunTrade(const TradeOptions& o) {
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::Dataset dataset = core::OpenDataset(o.dataset);
+  ApplyMaskOverride(o.mask_override, &dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
   load.progress = false;
@@ -204,10 +207,12 @@ struct LooOptions {
   int every = 1;
   int cv_pixels = 20000;
   int threads = 0;
+  MaskOverride mask_override;
 };
 
 void RunLoo(const LooOptions& o) {
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::Dataset dataset = core::OpenDataset(o.dataset);
+  ApplyMaskOverride(o.mask_override, &dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
   const core::ImageStack stack = core::LoadStack(dataset, load);
@@ -300,6 +305,7 @@ void RegisterBench(CLI::App& app) {
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
   trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
   trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");
+  AddMaskOptions(trade, &o->mask_override);
   trade->callback([o] { RunTrade(*o); });
 
   auto l = std::make_shared<LooOptions>();
@@ -312,6 +318,7 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--every", l->every, "predict every N-th light only")->capture_default_str();
   loo->add_option("--cv-pixels", l->cv_pixels, "auto: pixels used by the cross-validation")->capture_default_str();
   loo->add_option("--threads", l->threads, "worker threads (0 = all cores)");
+  AddMaskOptions(loo, &l->mask_override);
   loo->callback([l] { RunLoo(*l); });
 }
 

@@ -12,6 +12,7 @@
 
 #include "calibration/board.h"
 #include "calibration/calibrate_capture.h"
+#include "calibration/calibrate_spheres.h"
 #include "calibration/intrinsics.h"
 #include "calibration/lights.h"
 #include "calibration/pose.h"
@@ -239,6 +240,59 @@ void RegisterLights(CLI::App* parent) {
   });
 }
 
+void RegisterSpheres(CLI::App* parent) {
+  struct O {
+    std::string folder, output, report;
+    std::vector<std::string> spheres;
+    bool no_report = false;
+    cal::CalibrateSpheresOptions options;
+  };
+  auto o = std::make_shared<O>();
+  CLI::App* sub = parent->add_subcommand(
+      "spheres",
+      "lights of a folder of photographs (one LED each) from the mirror spheres in view; writes calibration.json, "
+      "sample_mask.png, calibration.lp and calibration.dome beside the images");
+  sub->add_option("folder", o->folder, "folder of photographs, one per light")->required()->check(CLI::ExistingDirectory);
+  sub->add_option("-o,--output", o->output, "calibration.json to write (default: in the folder)");
+  sub->add_option("--sphere", o->spheres, "a sphere's circle CX,CY,R in pixels (repeat for each; default: searched)");
+  sub->add_option("--sphere-diameter-mm", o->options.sphere_diameter_mm,
+                  "the spheres' diameter, mm (with a focal length: near-light positions from two or more spheres)");
+  sub->add_option("--focal-mm", o->options.focal_mm, "lens focal length, mm (default: EXIF)");
+  sub->add_option("--sensor-width-mm", o->options.sensor_width_mm, "sensor width, mm (default: EXIF)");
+  sub->add_option("--max-spheres", o->options.max_spheres, "search: at most this many spheres")->capture_default_str();
+  sub->add_flag("--fill-missing", o->options.fill_missing,
+                "interpolate a light with no usable highlight from its neighbours (else it is left out)");
+  sub->add_option("--min-confidence", o->options.min_confidence, "highlights below this count as missing")
+      ->capture_default_str();
+  sub->add_option("--threads", o->options.threads, "worker threads (0 = all cores)");
+  sub->add_option("--report", o->report, "report folder (default: calibration-report beside the output)");
+  sub->add_flag("--no-report", o->no_report, "do not write the report");
+  sub->callback([o] {
+    cal::CalibrateSpheresOptions opt = o->options;
+    for (const auto& text : o->spheres) {
+      cal::SphereCircle c;
+      char tail = 0;
+      if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &c.centre_px.x(), &c.centre_px.y(), &c.radius_px, &tail) != 3 ||
+          !(c.radius_px > 0))
+        throw core::InputError({"", 0, 0, "--sphere"}, "'" + text + "': expected CX,CY,R in pixels with R > 0");
+      opt.spheres.push_back(c);
+    }
+    opt.output = o->output;
+    opt.report_dir = o->report;
+    opt.write_report = !o->no_report;
+    const cal::CalibrateSpheresSummary s = cal::CalibrateSpheres(o->folder, opt);
+    std::printf("%s\n", s.BriefReport().c_str());
+    for (const auto& n : s.notes) std::printf("note: %s\n", n.c_str());
+    for (const auto& f : s.flags)
+      std::printf("flag: %s: %s%s: %s\n", f.file.c_str(), f.kind.c_str(),
+                  f.sphere >= 0 ? (" (sphere " + std::to_string(f.sphere) + ")").c_str() : "", f.detail.c_str());
+    if (!s.usable) throw std::runtime_error(s.message);
+    std::printf("wrote %s, %s, %s%s%s\n", s.calibration_file.string().c_str(), s.lp_file.string().c_str(),
+                s.dome_file.string().c_str(), s.mask_file.empty() ? "" : (", " + s.mask_file.string()).c_str(),
+                s.report_html.empty() ? "" : (", " + s.report_html.string()).c_str());
+  });
+}
+
 }  // namespace
 
 void RegisterCalibrate(CLI::App& app) {
@@ -276,6 +330,7 @@ void RegisterCalibrate(CLI::App& app) {
   RegisterIntrinsics(sub);
   RegisterPose(sub);
   RegisterLights(sub);
+  RegisterSpheres(sub);
   sub->callback([o, sub] {
     if (!sub->get_subcommands().empty()) return;
     if (o->capture.empty()) throw CLI::CallForHelp();

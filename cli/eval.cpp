@@ -3,6 +3,7 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/mask_option.h"
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/fit.h"
@@ -17,6 +18,7 @@ struct EvalCliOptions {
   int threads = 0;
   std::string decode = "auto";
   bool json = false;
+  MaskOverride mask_override;
 };
 
 void RunEval(const EvalCliOptions& o) {
@@ -24,6 +26,8 @@ void RunEval(const EvalCliOptions& o) {
   fit::EvalOptions options;
   options.threads = o.threads;
   options.decode = ParseDecode(o.decode);
+  if (!o.mask_override.mask.empty()) options.mask = o.mask_override.mask;
+  options.roi = ParseRoi(o.mask_override.roi);
   const nlohmann::json j = fit::EvaluateMaterial(material, o.dataset, options);
   if (!o.report.empty()) core::WriteFileAtomic(o.report, j.dump(2) + "\n");
   if (o.json) {
@@ -46,6 +50,7 @@ void RegisterEval(CLI::App& app) {
   sub->add_option("--report", o->report, "write the metrics as JSON here");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
   AddDecodeOption(sub, &o->decode);
+  AddMaskOptions(sub, &o->mask_override);
   sub->add_flag("--json", o->json, "print the metrics as JSON");
   sub->callback([o] { RunEval(*o); });
 }

@@ -9,6 +9,7 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/mask_option.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -20,6 +21,7 @@ namespace {
 
 struct FitCliOptions {
   std::string dataset;
+  MaskOverride mask_override;
   std::string output;
   std::string model = "auto";
   int cv_folds = 0;
@@ -197,7 +199,8 @@ void RunFit(const FitCliOptions& o) {
   auto t = Clock::now();
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
-  const core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  ApplyMaskOverride(o.mask_override, &dataset);
   const double t_open = Since(t);
   const fit::StreamFitOptions stream = StreamOptions(o);
   const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
@@ -266,6 +269,7 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")
       ->capture_default_str();
   AddDecodeOption(sub, &o->decode);
+  AddMaskOptions(sub, &o->mask_override);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)");
   sub->add_flag("--loo", o->loo, "predict each held-out light from a fit on all other lights");

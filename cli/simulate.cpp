@@ -3,6 +3,8 @@
 // (docs/simulator.md).
 #include "sim/simulate.h"
 
+#include "sim/diy.h"
+
 #include <iostream>
 #include <memory>
 
@@ -24,6 +26,9 @@ struct SimulateArgs {
   bool no_recording = false;
   int supersampling = 4;
   int board_views = sim::SimulateOptions().board_views;
+  bool diy = false;
+  double diy_scale = 1.0;
+  std::vector<int> diy_hide;
 };
 
 void Run(const SimulateArgs& a) {
@@ -39,6 +44,15 @@ void Run(const SimulateArgs& a) {
     o.scene.pose_sigma_deg = 0;
     o.scene.led_position_sigma_mm = 0;
     o.scene.led_intensity_sigma = 0;
+  }
+  if (a.diy) {
+    sim::DiyOptions d;
+    d.scene = o.scene;
+    d.noise = !a.no_noise;
+    d.scale = a.diy_scale;
+    d.hide_frames = a.diy_hide;
+    std::cout << sim::SimulateDiy(rig, d, a.out).BriefReport() << "\n";
+    return;
   }
   o.noise = !a.no_noise;
   o.write_recording = !a.no_recording;
@@ -74,6 +88,12 @@ void RegisterSimulate(CLI::App& app) {
                   "hand-held board views for the intrinsics (capture-set states board_view00..; 0 = none)")
       ->capture_default_str()
       ->check(CLI::Range(0, 100));
+  sub->add_flag("--diy", args->diy,
+                "a DIY dome's folder instead: OUT/images/*.jpg (EXIF focal length, spheres in view, no board) + "
+                "OUT/truth");
+  sub->add_option("--diy-scale", args->diy_scale, "--diy: frame size and focal length x this")->capture_default_str();
+  sub->add_option("--diy-hide", args->diy_hide, "--diy: frames whose highlight on sphere 0 is hidden (LED indices)")
+      ->delimiter(',');
   sub->callback([args] { Run(*args); });
 }
 

@@ -9,8 +9,10 @@
 #include "core/capture_set.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/json_util.h"
 #include "core/parallel.h"
 #include "core/progress.h"
+#include "core/relight_files.h"
 #include "core/text_reader.h"
 
 namespace photorig::core {
@@ -209,6 +211,92 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   return d;
 }
 
+// A folder calibrated by `photorig calibrate spheres`: calibration.json lists the frames
+// ("images", one per LED, relative to the json) beside its lights, camera and sample mask.
+Dataset OpenImageFolder(const fs::path& json_path, const OpenDatasetOptions& options) {
+  const nlohmann::json doc = JsonReader::Parse(ReadFile(json_path), json_path);
+  const Calibration cal = CalibrationFromJson(doc, json_path);
+  const JsonReader images = JsonReader(doc, json_path).At("images");
+  if (images.ArraySize() != cal.leds.size())
+    images.Fail(std::to_string(cal.leds.size()) + " image names (one per LED of \"leds\"), found " +
+                std::to_string(images.ArraySize()));
+  Dataset d;
+  d.format = DatasetFormat::kImageFolder;
+  d.descriptor = json_path;
+  d.root = json_path.has_parent_path() ? json_path.parent_path() : fs::path(".");
+  d.read.decode = options.decode;
+  std::vector<int> ids;
+  for (std::size_t i = 0; i < images.ArraySize(); ++i) {
+    const std::string name = images.At(i).String();
+    const fs::path image = fs::path(name).is_absolute() ? fs::path(name) : d.root / name;
+    if (!IsFile(image)) ThrowInput(json_path, 0, "images[" + std::to_string(i) + "]: '" + name + "' not found");
+    d.images.push_back(image);
+    ids.push_back(cal.leds[i].id);
+  }
+  d.lights = cal.Lights(ids, json_path);
+  d.camera = cal.camera;
+  d.has_intensities = true;
+  if (!cal.flat_field.empty()) d.flat_field = d.root / cal.flat_field;
+  if (!cal.sample_mask.empty()) d.mask = d.root / cal.sample_mask;
+  d.exposure_scale.assign(d.images.size(), 1.0);
+  CheckImages(&d, options);
+  return d;
+}
+
+// A ReLight project: "*.relight", or the hidden ".relight" ReLight writes into an image folder.
+bool IsRelightProject(const fs::path& p) {
+  return Lower(p.extension().string()) == ".relight" || Lower(p.filename().string()) == ".relight";
+}
+
+bool IsImageFolderCalibration(const fs::path& json_path) {
+  if (!IsFile(json_path)) return false;
+  const nlohmann::json doc = JsonReader::Parse(ReadFile(json_path), json_path);
+  return doc.is_object() && doc.contains("images") && doc.contains("leds");
+}
+
+// ReLight's light files: a .relight project names its images; a .dome holds only directions,
+// one per image of its folder in name order.
+Dataset OpenRelight(const fs::path& file, const OpenDatasetOptions& options) {
+  Dataset d;
+  d.format = DatasetFormat::kRelight;
+  d.descriptor = file;
+  d.root = file.has_parent_path() ? file.parent_path() : fs::path(".");
+  d.read.decode = options.decode;
+  auto add = [&](const fs::path& image, const Eigen::Vector3d& direction) {
+    d.images.push_back(image);
+    Light light;
+    light.direction_in_sample = direction.normalized();
+    d.lights.lights.push_back(light);
+  };
+  if (IsRelightProject(file)) {
+    for (const RelightImage& e : ReadRelightProject(file)) {
+      const fs::path image = d.root / e.file;
+      if (!IsFile(image)) ThrowInput(file, 0, "image '" + e.file + "' not found (relative to the project's folder)");
+      add(image, e.direction);
+    }
+  } else {
+    const RelightDome dome = ReadRelightDome(file);
+    std::vector<fs::path> frames;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(d.root, ec)) {
+      const std::string stem = Lower(e.path().stem().string());
+      if (e.is_regular_file() && IsImageName(e.path()) && Lower(e.path().extension().string()) != ".exr" &&
+          stem.rfind("sphere_", 0) != 0 && stem.find("mask") == std::string::npos)
+        frames.push_back(e.path());
+    }
+    std::sort(frames.begin(), frames.end());
+    if (frames.size() != dome.directions.size())
+      ThrowInput(file, 0,
+                 std::to_string(dome.directions.size()) + " light directions but the folder holds " +
+                     std::to_string(frames.size()) + " images; expected one direction per image (in name order)");
+    for (std::size_t i = 0; i < frames.size(); ++i) add(frames[i], dome.directions[i]);
+  }
+  d.exposure_scale.assign(d.images.size(), 1.0);
+  d.mask = FindMaskBeside(d.root, d.images);
+  CheckImages(&d, options);
+  return d;
+}
+
 }  // namespace
 
 const char* ToString(DatasetFormat format) {
@@ -219,6 +307,10 @@ const char* ToString(DatasetFormat format) {
       return "RTI .lp folder";
     case DatasetFormat::kDiligent:
       return "DiLiGenT folder";
+    case DatasetFormat::kImageFolder:
+      return "image folder calibrated by `photorig calibrate spheres`";
+    case DatasetFormat::kRelight:
+      return "ReLight project / dome folder";
   }
   return "?";
 }
@@ -279,15 +371,22 @@ Dataset OpenDataset(const fs::path& path, const OpenDatasetOptions& options) {
   if (IsFile(path)) {
     const std::string ext = Lower(path.extension().string());
     if (ext == ".lp") return OpenLp(path, options);
+    if (ext == ".json" && IsImageFolderCalibration(path)) return OpenImageFolder(path, options);
     if (ext == ".json") return OpenCapture(path, options);
-    ThrowInput(path, 0, "unknown data set file; expected a folder, a capture.json or an .lp file");
+    if (IsRelightProject(path) || ext == ".dome") return OpenRelight(path, options);
+    ThrowInput(path, 0,
+               "unknown data set file; expected a folder, a capture.json, a calibration.json, an .lp, a .relight or a "
+               ".dome file");
   }
   if (IsFile(path / "capture.json")) return OpenCapture(path / "capture.json", options);
   // DiLiGenT files carry intensities and a mask, so they win over an .lp in the same folder.
   if (IsFile(path / "light_directions.txt") && IsFile(path / "filenames.txt")) return OpenDiligent(path, options);
-  std::vector<fs::path> lps;
+  if (IsImageFolderCalibration(path / "calibration.json")) return OpenImageFolder(path / "calibration.json", options);
+  std::vector<fs::path> lps, relights;
   for (const auto& e : fs::directory_iterator(path, ec)) {
-    if (e.is_regular_file() && Lower(e.path().extension().string()) == ".lp") lps.push_back(e.path());
+    const std::string ext = Lower(e.path().extension().string());
+    if (e.is_regular_file() && ext == ".lp") lps.push_back(e.path());
+    if (e.is_regular_file() && (IsRelightProject(e.path()) || ext == ".dome")) relights.push_back(e.path());
   }
   std::sort(lps.begin(), lps.end());
   if (lps.size() == 1) return OpenLp(lps[0], options);
@@ -296,9 +395,15 @@ Dataset OpenDataset(const fs::path& path, const OpenDatasetOptions& options) {
                "several .lp files here (" + lps[0].filename().string() + ", " + lps[1].filename().string() +
                    ", ...); name the one to use");
   }
+  // A .relight project names its images: it wins over a .dome beside it.
+  std::sort(relights.begin(), relights.end(), [](const fs::path& a, const fs::path& b) {
+    return std::make_pair(!IsRelightProject(a), a) < std::make_pair(!IsRelightProject(b), b);
+  });
+  if (!relights.empty()) return OpenRelight(relights[0], options);
   ThrowInput(path, 0,
              "not a data set: expected capture.json (photorig capture set), filenames.txt + light_directions.txt "
-             "(DiLiGenT) or one .lp file (RTI)");
+             "(DiLiGenT), calibration.json (`photorig calibrate spheres FOLDER`), one .lp file (RTI) or a ReLight "
+             ".relight/.dome");
 }
 
 ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options) {
@@ -357,9 +462,28 @@ void MaskRows(const std::vector<uint8_t>& mask, int width, int* row_begin, int* 
   }
 }
 
+namespace {
+void ApplyRoi(const Dataset& d, std::vector<uint8_t>* mask) {
+  if (!d.roi) return;
+  const auto [x0, y0, w, h] = *d.roi;
+  if (x0 < 0 || y0 < 0 || w <= 0 || h <= 0 || x0 + w > d.info.width || y0 + h > d.info.height)
+    throw InputError({"", 0, 0, "--roi"}, "X,Y,W,H = " + std::to_string(x0) + "," + std::to_string(y0) + "," +
+                                              std::to_string(w) + "," + std::to_string(h) +
+                                              ": expected a rectangle inside the " + std::to_string(d.info.width) +
+                                              "x" + std::to_string(d.info.height) + " images");
+  for (int y = 0; y < d.info.height; ++y)
+    for (int x = 0; x < d.info.width; ++x)
+      if (x < x0 || y < y0 || x >= x0 + w || y >= y0 + h) (*mask)[std::size_t(y) * d.info.width + x] = 0;
+}
+}  // namespace
+
 std::vector<uint8_t> LoadMask(const Dataset& dataset) {
   const std::size_t n = std::size_t(dataset.info.width) * dataset.info.height;
-  if (!dataset.mask) return std::vector<uint8_t>(n, 1);
+  if (!dataset.mask) {
+    std::vector<uint8_t> all(n, 1);
+    ApplyRoi(dataset, &all);
+    return all;
+  }
   ReadOptions read;
   read.decode = ReadOptions::Decode::kLinear;
   read.channels = 1;
@@ -368,6 +492,7 @@ std::vector<uint8_t> LoadMask(const Dataset& dataset) {
     ThrowInput(*dataset.mask, 0, "mask size differs from the images'");
   std::vector<uint8_t> mask(n);
   for (std::size_t i = 0; i < n; ++i) mask[i] = m.data()[i] > 0.5f ? 1 : 0;
+  ApplyRoi(dataset, &mask);
   return mask;
 }
 

@@ -4,6 +4,7 @@
 // every image header (present, readable, one size) and returns images + lights + mask;
 // LoadStack() decodes the images in parallel, once.
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -18,7 +19,9 @@
 
 namespace photorig::core {
 
-enum class DatasetFormat { kCaptureSet, kLp, kDiligent };
+// kImageFolder: a folder of frames with the calibration.json `photorig calibrate spheres` wrote
+// (its "images" list); kRelight: a folder with a ReLight .relight project or .dome file.
+enum class DatasetFormat { kCaptureSet, kLp, kDiligent, kImageFolder, kRelight };
 const char* ToString(DatasetFormat format);
 
 struct Dataset {
@@ -34,6 +37,8 @@ struct Dataset {
   ReadOptions read;              // how images are decoded
   ImageInfo info;                // of the first image (all share size and depth)
   bool has_intensities = false;  // per-light RGB intensities came from the data
+  // x, y, width, height (pixels): LoadMask keeps only this rectangle of the mask (--roi).
+  std::optional<std::array<int, 4>> roi;
 
   int size() const { return static_cast<int>(images.size()); }
 };
@@ -46,8 +51,10 @@ struct OpenDatasetOptions {
 };
 
 // `path` may be a folder (detected: capture.json, else DiLiGenT's light_directions.txt +
-// filenames.txt, else a single *.lp) or a file (capture.json or an .lp). InputError naming
-// the file and line on anything malformed.
+// filenames.txt, else a calibration.json listing its images (`photorig calibrate spheres`),
+// else a single *.lp, else a single ReLight .relight or .dome) or a file (capture.json,
+// calibration.json, an .lp, a .relight or a .dome). InputError naming the file and line on
+// anything malformed.
 Dataset OpenDataset(const std::filesystem::path& path, const OpenDatasetOptions& options = {});
 
 // --- .lp files -------------------------------------------------------------------------------
@@ -88,8 +95,9 @@ struct LoadStackOptions {
 // scale applied for float storage only — see Dataset::exposure_scale).
 ImageStack LoadStack(const Dataset& dataset, const LoadStackOptions& options = {});
 
-// The mask as one byte per pixel (1 = sample), all ones when the dataset has none.
-// InputError when the mask's size differs from the images'.
+// The mask as one byte per pixel (1 = sample), all ones when the dataset has none, limited to
+// Dataset::roi when set. InputError when the mask's size differs from the images' or the roi
+// lies outside them.
 std::vector<uint8_t> LoadMask(const Dataset& dataset);
 
 // The bounding rows [*row_begin, *row_end) of the set pixels of a width-wide mask

@@ -287,6 +287,13 @@ nlohmann::json EvaluateMaterial(const core::Material& material, const std::files
   std::vector<uint8_t> mask(std::size_t(material.width()) * material.height());
   for (int y = 0; y < material.height(); ++y)
     for (int x = 0; x < material.width(); ++x) mask[std::size_t(y) * material.width() + x] = recon.Masked(x, y);
+  if (options.mask || options.roi) {
+    core::Dataset limited = dataset;
+    limited.mask = options.mask;
+    limited.roi = options.roi;
+    const std::vector<uint8_t> extra = core::LoadMask(limited);
+    for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = mask[i] && extra[i];
+  }
   PrepareInputsOptions prep;
   prep.validity = options.validity;
   FitInputs in = PrepareInputs(dataset, stack, mask, prep);

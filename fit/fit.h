@@ -6,8 +6,10 @@
 // Stages (timed in the report): open, decode (parallel, once), normals, lobe, linear
 // (residual / baseline coefficients), metrics, write.
 
+#include <array>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -102,6 +104,10 @@ struct EvalOptions {
   core::ReadOptions::Decode decode = core::ReadOptions::Decode::kAuto;
   SampleValidity validity;
   bool progress = false;
+  // Score only where this mask image is set and inside this rectangle (x, y, w, h), as well
+  // as on the material's own mask (--mask, --roi); unset = the material's mask alone.
+  std::optional<std::filesystem::path> mask;
+  std::optional<std::array<int, 4>> roi;
 };
 
 // Scores a saved material on every light of a dataset with the same image size; the report

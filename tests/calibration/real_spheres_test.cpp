@@ -11,6 +11,7 @@
 #include <future>
 #include <nlohmann/json.hpp>
 
+#include "calibration/calibrate_spheres.h"
 #include "calibration/lights.h"
 #include "calibration/spheres.h"
 #include "core/fs.h"
@@ -118,6 +119,44 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
   // circle they also carry the circle difference above.
   EXPECT_LT(Median(deg_err_ref_circle), 1.0);
   EXPECT_LT(Median(deg_err), 4.0);
+}
+
+// `calibrate spheres` on the marble folder with no circle given: the search and the full-size
+// outline, the highlights and directions against ReLight's; every light found or flagged.
+TEST(RealSpheres, MarbleFolderCalibratedWithoutAGivenCircle) {
+  PHOTORIG_REQUIRE_DATA(dir, "simplertidome_marble_sphere");
+  const nlohmann::json relight = nlohmann::json::parse(core::ReadFile(dir / ".relight"));
+  const auto& sphere = relight["spheres"][0];
+  testing::TempDir out;
+  CalibrateSpheresOptions o;
+  o.output = out / "calibration.json";
+  o.threads = 2;
+  const CalibrateSpheresSummary r = CalibrateSpheres(dir, o);
+  ASSERT_TRUE(r.usable) << r.message;
+  ASSERT_EQ(r.spheres.size(), 1u) << r.BriefReport();
+  ASSERT_EQ(r.images.size(), relight["images"].size());
+  const FoundSphere& sp = r.spheres[0];
+  std::printf("marble folder: circle (%.2f, %.2f) r %.2f; ReLight (%.2f, %.2f) r %.2f\n", sp.circle.centre_px.x(),
+              sp.circle.centre_px.y(), sp.circle.radius_px, sphere["center"][0].get<double>(),
+              sphere["center"][1].get<double>(), sphere["radius"].get<double>());
+  std::vector<double> px_err, deg_err;
+  for (std::size_t k = 0; k < r.images.size(); ++k) {
+    ASSERT_EQ(r.images[k], relight["images"][k]["filename"].get<std::string>());
+    const bool flagged = std::any_of(r.flags.begin(), r.flags.end(), [&](const HighlightFlag& f) { return f.image == int(k); });
+    const auto& d = relight["images"][k]["direction"];
+    const Eigen::Vector3d ref_dir(d["x"].get<double>(), d["y"].get<double>(), d["z"].get<double>());
+    const Eigen::Vector2d ref_px(sphere["lights"][k][0].get<double>(), sphere["lights"][k][1].get<double>());
+    EXPECT_TRUE(sp.used[k] || flagged) << r.images[k] << ": neither used nor flagged";
+    if (!sp.used[k]) continue;
+    px_err.push_back((sp.highlights[k].pixel - ref_px).norm());
+    deg_err.push_back(AngleDeg(sp.directions[k], ref_dir));
+  }
+  std::printf("marble folder: %zu/%zu used, %zu flags; highlights median %.3f px, directions median %.3f deg\n",
+              px_err.size(), r.images.size(), r.flags.size(), Median(px_err), Median(deg_err));
+  for (const auto& f : r.flags) std::printf("  flag %s: %s: %s\n", f.file.c_str(), f.kind.c_str(), f.detail.c_str());
+  EXPECT_GE(px_err.size(), 38u);
+  EXPECT_LT(Median(px_err), 0.5);
+  EXPECT_LT(Median(deg_err), 0.35);
 }
 
 TEST(RealSpheres, ChromeDirectionsAgainstAnotherImplementation) {

@@ -3,3 +3,4 @@ photorig_add_test(MODULE core NAME readers SRCS readers_test.cpp LINK photorig_c
 photorig_add_test(MODULE core NAME contracts SRCS contracts_test.cpp LINK photorig_core)
 photorig_add_test(MODULE core NAME progress SRCS progress_test.cpp LINK photorig_core)
 photorig_add_test(MODULE core NAME real_data SRCS real_data_test.cpp LINK photorig_core LABELS real-data)
+photorig_add_test(MODULE core NAME relight_files SRCS relight_files_test.cpp LINK photorig_core)

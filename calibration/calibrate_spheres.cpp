@@ -1,0 +1,923 @@
+#include "calibration/calibrate_spheres.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "calibration/report.h"
+#include "core/dataset.h"
+#include "core/error.h"
+#include "core/exif.h"
+#include "core/fs.h"
+#include "core/image_io.h"
+#include "core/image_stream.h"
+#include "core/json_util.h"
+#include "core/parallel.h"
+#include "core/relight_files.h"
+
+namespace photorig::calibration {
+namespace fs = std::filesystem;
+namespace {
+
+std::string Lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string Fmt(double v, int precision = 3) {
+  std::ostringstream s;
+  s << std::setprecision(precision) << v;
+  return s.str();
+}
+
+std::string CircleText(const SphereCircle& c) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << "(" << c.centre_px.x() << ", " << c.centre_px.y() << ") r "
+    << c.radius_px << " px";
+  return s.str();
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+float Lum(const float* rgb) { return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2]; }
+
+std::string HtmlEscape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    switch (c) {
+      case '&':
+        o += "&amp;";
+        break;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      default:
+        o += c;
+    }
+  }
+  return o;
+}
+
+// The box of a sphere's crop: its circle and a ring of 25% of the radius (the outline search
+// reaches 15% out), clamped to the frame.
+struct Box {
+  int x0 = 0, y0 = 0, w = 0, h = 0;
+};
+Box CropBox(const SphereCircle& c, int width, int height) {
+  const double reach = c.radius_px * 1.25 + 4;
+  Box b;
+  b.x0 = std::max(0, static_cast<int>(std::floor(c.centre_px.x() - reach)));
+  b.y0 = std::max(0, static_cast<int>(std::floor(c.centre_px.y() - reach)));
+  const int x1 = std::min(width - 1, static_cast<int>(std::ceil(c.centre_px.x() + reach)));
+  const int y1 = std::min(height - 1, static_cast<int>(std::ceil(c.centre_px.y() + reach)));
+  b.w = x1 - b.x0 + 1;
+  b.h = y1 - b.y0 + 1;
+  return b;
+}
+
+double Bilinear(const cv::Mat& m, double x, double y, bool* ok) {
+  const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
+  if (ix < 0 || iy < 0 || ix + 1 >= m.cols || iy + 1 >= m.rows) {
+    *ok = false;
+    return 0;
+  }
+  const double fx = x - ix, fy = y - iy;
+  return (1 - fy) * ((1 - fx) * m.at<float>(iy, ix) + fx * m.at<float>(iy, ix + 1)) +
+         fy * ((1 - fx) * m.at<float>(iy + 1, ix) + fx * m.at<float>(iy + 1, ix + 1));
+}
+
+struct OutlineFit {
+  std::optional<SphereCircle> circle;
+  double rms_px = 0;
+  int points = 0;
+};
+
+// The sphere's outline near `guess` in `lum` (crop coordinates): along 360 rays the strongest
+// radial step of the dominant polarity within ±`search` of the radius, sub-pixel by a parabola,
+// then a circle fitted with outliers (a highlight or shadow at the rim) dropped by a MAD rule.
+OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double search) {
+  cv::Mat blurred;
+  cv::GaussianBlur(lum, blurred, cv::Size(0, 0), 1.0);
+  const int rays = 360;
+  const double step = 0.25;
+  struct RayEdge {
+    double pos_r = -1, pos_g = 0, neg_r = -1, neg_g = 0;
+  };
+  std::vector<RayEdge> edges(rays);
+  for (int k = 0; k < rays; ++k) {
+    const double a = 2 * M_PI * k / rays;
+    const Eigen::Vector2d dir(std::cos(a), std::sin(a));
+    std::vector<double> g;
+    const double r_begin = guess.radius_px * (1 - search);
+    bool ok = true;
+    for (double r = r_begin; r <= guess.radius_px * (1 + search) && ok; r += step) {
+      const Eigen::Vector2d pa = guess.centre_px + (r - 0.5) * dir, pb = guess.centre_px + (r + 0.5) * dir;
+      const double va = Bilinear(blurred, pa.x(), pa.y(), &ok);
+      const double vb = Bilinear(blurred, pb.x(), pb.y(), &ok);
+      if (ok) g.push_back(vb - va);
+    }
+    if (g.size() < 5) continue;
+    auto peak = [&](int sign, double* r_out, double* g_out) {
+      std::size_t best = 0;
+      for (std::size_t i = 1; i < g.size(); ++i)
+        if (sign * g[i] > sign * g[best]) best = i;
+      if (best == 0 || best + 1 >= g.size() || !(sign * g[best] > 0)) return;
+      const double y0 = sign * g[best - 1], y1 = sign * g[best], y2 = sign * g[best + 1];
+      const double den = y0 - 2 * y1 + y2;
+      const double off = den < 0 ? std::clamp(0.5 * (y0 - y2) / den, -0.5, 0.5) : 0.0;
+      *r_out = r_begin + (best + off) * step;
+      *g_out = y1;
+    };
+    peak(+1, &edges[k].pos_r, &edges[k].pos_g);
+    peak(-1, &edges[k].neg_r, &edges[k].neg_g);
+  }
+  // The polarity: the sphere darker than its surround (a step up outward) or brighter.
+  std::vector<double> pos_g, neg_g;
+  for (const auto& e : edges) pos_g.push_back(e.pos_g), neg_g.push_back(e.neg_g);
+  const bool up = Median(pos_g) >= Median(neg_g);
+  std::vector<Eigen::Vector2d> pts;
+  for (int k = 0; k < rays; ++k) {
+    const double r = up ? edges[k].pos_r : edges[k].neg_r;
+    if (r <= 0) continue;
+    const double a = 2 * M_PI * k / rays;
+    pts.push_back(guess.centre_px + r * Eigen::Vector2d(std::cos(a), std::sin(a)));
+  }
+  OutlineFit out;
+  auto fit = FitCircleToPoints(pts);
+  for (int pass = 0; fit && pass < 6; ++pass) {
+    std::vector<double> res;
+    for (const auto& p : pts) res.push_back(std::abs((p - fit->centre_px).norm() - fit->radius_px));
+    const double limit = std::max(0.3, 3.0 * 1.4826 * Median(res));
+    std::vector<Eigen::Vector2d> kept;
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      if (res[i] <= limit) kept.push_back(pts[i]);
+    if (kept.size() < 20) return out;
+    const bool changed = kept.size() != pts.size();
+    pts = kept;
+    fit = FitCircleToPoints(pts);
+    if (!changed) break;
+  }
+  if (!fit) return out;
+  double se = 0;
+  for (const auto& p : pts) se += std::pow((p - fit->centre_px).norm() - fit->radius_px, 2);
+  out.circle = fit;
+  out.points = static_cast<int>(pts.size());
+  out.rms_px = std::sqrt(se / std::max<std::size_t>(1, pts.size()));
+  return out;
+}
+
+// How much a candidate circle behaves like a mirror sphere over the reduced frames: the
+// fraction of frames whose brightest spot inside it is compact (a glint, not shading), times
+// (0.5 + the glints' mean distance from the centre / radius): a dome's glints spread over the
+// whole sphere, out to its rim for low LEDs, where a larger circle around the sphere (the
+// platform it sits on) holds them in its middle only.
+double MirrorScore(const std::vector<std::vector<float>>& small, int w, int h, const SphereCircle& c) {
+  const double r = c.radius_px * 0.92;
+  std::vector<int> idx;
+  for (int y = std::max(0, int(c.centre_px.y() - r)); y <= std::min(h - 1, int(c.centre_px.y() + r)); ++y)
+    for (int x = std::max(0, int(c.centre_px.x() - r)); x <= std::min(w - 1, int(c.centre_px.x() + r)); ++x)
+      if (std::pow(x - c.centre_px.x(), 2) + std::pow(y - c.centre_px.y(), 2) <= r * r) idx.push_back(y * w + x);
+  if (idx.size() < 20) return 0;
+  int glints = 0;
+  double rim = 0;
+  std::vector<float> v(idx.size());
+  for (const auto& im : small) {
+    float peak = 0;
+    std::size_t at = 0;
+    for (std::size_t i = 0; i < idx.size(); ++i) {
+      v[i] = im[idx[i]];
+      if (v[i] > peak) peak = v[i], at = i;
+    }
+    std::vector<float> s = v;
+    std::nth_element(s.begin(), s.begin() + s.size() / 2, s.end());
+    const float med = s[s.size() / 2];
+    if (peak - med < 0.08f) continue;
+    const float t = med + 0.5f * (peak - med);
+    std::size_t above = 0;
+    for (float x : v) above += x > t;
+    if (above <= std::max<std::size_t>(6, idx.size() / 50)) {
+      ++glints;
+      const int px = idx[at] % w, py = idx[at] / w;
+      rim += std::hypot(px - c.centre_px.x(), py - c.centre_px.y()) / c.radius_px;
+    }
+  }
+  if (glints == 0) return 0;
+  return double(glints) / small.size() * (0.5 + rim / glints);
+}
+
+// Elevation of an image-aligned direction, degrees.
+double ElevationDeg(const Eigen::Vector3d& d) { return std::asin(std::clamp(d.normalized().z(), -1.0, 1.0)) * 180 / M_PI; }
+
+}  // namespace
+
+bool CalibrateSpheresOptions::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (max_spheres < 1 || max_spheres > 16) return fail("max_spheres: must be in [1, 16]");
+  for (const auto& c : spheres)
+    if (!(c.radius_px > 0) || !c.centre_px.allFinite()) return fail("spheres: each circle needs a radius > 0");
+  if (!(sphere_diameter_mm >= 0)) return fail("sphere_diameter_mm: must be >= 0");
+  if (!(focal_mm >= 0) || !(sensor_width_mm >= 0)) return fail("focal_mm, sensor_width_mm: must be >= 0");
+  if (search_max_side_px < 64 || search_max_side_px > 8192) return fail("search_max_side_px: must be in [64, 8192]");
+  if (!(min_confidence >= 0 && min_confidence <= 1)) return fail("min_confidence: must be in [0, 1]");
+  if (!(clipped_rim_fraction > 0 && clipped_rim_fraction <= 1)) return fail("clipped_rim_fraction: must be in (0, 1]");
+  if (!(ring_tolerance_deg > 0)) return fail("ring_tolerance_deg: must be > 0");
+  if (!(highlight_sigma_px > 0)) return fail("highlight_sigma_px: must be > 0");
+  if (!(mask_sphere_margin >= 0 && mask_sphere_margin <= 1)) return fail("mask_sphere_margin: must be in [0, 1]");
+  if (!(mask_dark_fraction >= 0 && mask_dark_fraction < 1)) return fail("mask_dark_fraction: must be in [0, 1)");
+  if (!(mask_min_variation >= 0 && mask_min_variation < 1)) return fail("mask_min_variation: must be in [0, 1)");
+  return highlight.IsValid(why) && sphere_refine.IsValid(why) && light_model.IsValid(why);
+}
+
+std::string CalibrateSpheresSummary::BriefReport() const {
+  std::ostringstream s;
+  s << (usable ? "calibrated" : "calibration failed: " + message) << "; " << images.size() << " frames " << width
+    << "x" << height << "; " << spheres.size() << " sphere(s)";
+  for (std::size_t i = 0; i < spheres.size(); ++i)
+    s << "; sphere " << i << " " << CircleText(spheres[i].circle) << (spheres[i].given ? " (given)" : "");
+  s << "; " << calibration.leds.size() << " lights calibrated, " << flags.size() << " flag(s); lights: "
+    << light_model.reason;
+  if (!calibration_file.empty()) s << "; wrote " << calibration_file.string();
+  return s.str();
+}
+
+std::vector<fs::path> ListFolderFrames(const fs::path& folder, int* width, int* height) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) core::ThrowInput(folder, 0, "not a folder; expected a folder of photographs");
+  std::vector<fs::path> frames;
+  for (const auto& e : fs::directory_iterator(folder, ec)) {
+    if (!e.is_regular_file()) continue;
+    const std::string ext = Lower(e.path().extension().string());
+    if (ext != ".jpg" && ext != ".jpeg" && ext != ".png" && ext != ".tif" && ext != ".tiff") continue;
+    const std::string stem = Lower(e.path().stem().string());
+    if (stem.rfind("sphere_", 0) == 0 || stem.find("mask") != std::string::npos) continue;  // ReLight's crops, masks
+    frames.push_back(e.path());
+  }
+  std::sort(frames.begin(), frames.end());
+  if (frames.size() < 2)
+    core::ThrowInput(folder, 0,
+                     "found " + std::to_string(frames.size()) +
+                         " image(s); expected a folder of at least two photographs (.jpg, .png, .tif), one per light");
+  const core::ImageInfo first = core::ReadImageInfo(frames[0]);
+  for (std::size_t i = 1; i < frames.size(); ++i) {
+    const core::ImageInfo info = core::ReadImageInfo(frames[i]);
+    if (info.width != first.width || info.height != first.height)
+      core::ThrowInput(frames[i], 0,
+                       "frame is " + std::to_string(info.width) + "x" + std::to_string(info.height) + " but " +
+                           frames[0].filename().string() + " is " + std::to_string(first.width) + "x" +
+                           std::to_string(first.height) + "; every frame of the folder must have one size");
+  }
+  if (width) *width = first.width;
+  if (height) *height = first.height;
+  return frames;
+}
+
+CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const CalibrateSpheresOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate spheres options"}, why);
+  CalibrateSpheresSummary s;
+  int width = 0, height = 0;
+  const std::vector<fs::path> frames = ListFolderFrames(folder, &width, &height);
+  const int n = static_cast<int>(frames.size());
+  s.width = width, s.height = height;
+  for (const auto& f : frames) s.images.push_back(f.filename().string());
+  const int threads = core::ResolveThreads(o.threads);
+  core::ReadOptions read;
+
+  // --- reduced decode of every frame: the search, the mask ----------------------------------
+  int factor = 1;
+  while (factor < 8 && std::max(width, height) / factor > o.search_max_side_px) factor *= 2;
+  s.search_factor = factor;
+  const int rw = (width + factor - 1) / factor, rh = (height + factor - 1) / factor;
+  std::vector<std::vector<float>> small(n);
+  core::ParallelFor(n, threads, [&](int k, int) {
+    std::vector<float> rgb(std::size_t(rw) * rh * 3);
+    core::ReadImageReduced(frames[k], read, width, height, factor, core::StackStorage::kFloat, 1.0f, nullptr,
+                           rgb.data());
+    small[k].resize(std::size_t(rw) * rh);
+    for (std::size_t i = 0; i < small[k].size(); ++i) small[k][i] = Lum(&rgb[3 * i]);
+  });
+  cv::Mat mean_small(rh, rw, CV_32F, cv::Scalar(0)), max_small(rh, rw, CV_32F, cv::Scalar(0)),
+      min_small(rh, rw, CV_32F, cv::Scalar(1e9));
+  for (const auto& im : small) {
+    for (int i = 0; i < rw * rh; ++i) {
+      mean_small.ptr<float>()[i] += im[i] / n;
+      max_small.ptr<float>()[i] = std::max(max_small.ptr<float>()[i], im[i]);
+      min_small.ptr<float>()[i] = std::min(min_small.ptr<float>()[i], im[i]);
+    }
+  }
+
+  // --- the spheres: given, or searched on the reduced mean --------------------------------------
+  std::vector<SphereCircle> guesses;
+  if (!o.spheres.empty()) {
+    guesses = o.spheres;
+  } else {
+    cv::Mat u8;
+    double lo, hi;
+    cv::minMaxLoc(mean_small, &lo, &hi);
+    cv::Mat enc;
+    // sRGB-like encoding so the dark sphere against a dark surround keeps its contrast.
+    cv::pow(mean_small * (1.0 / std::max(1e-6, hi)), 1 / 2.2, enc);
+    enc.convertTo(u8, CV_8U, 255.0);
+    cv::GaussianBlur(u8, u8, cv::Size(0, 0), 1.5);
+    const double short_side = std::min(rw, rh);
+    const int rmin = std::max(6, static_cast<int>(short_side / 40));
+    const int rmax = static_cast<int>(short_side / 2);
+    std::vector<cv::Vec3f> circles;
+    cv::HoughCircles(u8, circles, cv::HOUGH_GRADIENT, 1.0, 2.0 * rmin, 60, 18, rmin, rmax);
+    if (circles.size() > 40) circles.resize(40);
+    std::vector<std::pair<double, SphereCircle>> scored;
+    for (const auto& c : circles) {
+      const SphereCircle sc{{c[0], c[1]}, c[2]};
+      const double score = MirrorScore(small, rw, rh, sc);
+      if (score >= 0.3) scored.push_back({score, sc});
+    }
+    // Strongest first, no two overlapping.
+    std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    for (const auto& [score, c] : scored) {
+      bool overlaps = false;
+      for (const auto& g : guesses)
+        overlaps = overlaps || (g.centre_px / factor - c.centre_px).norm() < g.radius_px / factor + c.radius_px;
+      if (overlaps) continue;
+      // Back to full-resolution pixels: a reduced pixel j covers [j·f, (j+1)·f).
+      guesses.push_back({(c.centre_px + Eigen::Vector2d::Constant(0.5)) * factor - Eigen::Vector2d::Constant(0.5),
+                         c.radius_px * factor});
+      s.notes.push_back("sphere candidate " + CircleText(guesses.back()) + ": mirror score " + Fmt(score, 3));
+      if (static_cast<int>(guesses.size()) >= o.max_spheres) break;
+    }
+    if (guesses.empty())
+      core::ThrowInput(folder, 0,
+                       "no mirror sphere found (" + std::to_string(circles.size()) +
+                           " circles tried on the frames' mean, none with a compact glint in most of the frames); "
+                           "expected a chrome or black glass sphere in view, or give its circle with "
+                           "--sphere CX,CY,R (pixels)");
+    // Left to right, so that sphere indices are stable.
+    std::sort(guesses.begin(), guesses.end(),
+              [](const SphereCircle& a, const SphereCircle& b) { return a.centre_px.x() < b.centre_px.x(); });
+  }
+  for (const auto& g : guesses) {
+    const double m = g.radius_px * 1.02 + 2;
+    if (g.centre_px.x() - m < 0 || g.centre_px.y() - m < 0 || g.centre_px.x() + m > width - 1 ||
+        g.centre_px.y() + m > height - 1)
+      core::ThrowInput(frames[0], 0,
+                       "the sphere at " + CircleText(g) + " reaches past the frame's edge (" + std::to_string(width) +
+                           "x" + std::to_string(height) +
+                           "); expected every sphere wholly in view, with a margin: move it inward and capture again");
+  }
+
+  // --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------
+  const int ns = static_cast<int>(guesses.size());
+  std::vector<Box> boxes;
+  int row_min = height, row_max = 0;
+  for (const auto& g : guesses) {
+    boxes.push_back(CropBox(g, width, height));
+    row_min = std::min(row_min, boxes.back().y0);
+    row_max = std::max(row_max, boxes.back().y0 + boxes.back().h);
+  }
+  std::vector<std::vector<core::Image>> crops(n);
+  for (auto& c : crops) c.resize(ns);
+  core::ParallelFor(n, threads, [&](int k, int) {
+    auto reader = core::ImageRowReader::Open(frames[k], read, width, height, core::StackStorage::kFloat);
+    for (int si = 0; si < ns; ++si) crops[k][si] = core::Image(boxes[si].w, boxes[si].h, 1);
+    reader->Skip(row_min);
+    const int band = 32;
+    std::vector<float> rows(std::size_t(band) * width * 3);
+    for (int y = row_min; y < row_max; y += band) {
+      const int count = std::min(band, row_max - y);
+      reader->Read(count, rows.data());
+      for (int si = 0; si < ns; ++si) {
+        const Box& b = boxes[si];
+        for (int yy = std::max(y, b.y0); yy < std::min(y + count, b.y0 + b.h); ++yy) {
+          const float* src = &rows[(std::size_t(yy - y) * width + b.x0) * 3];
+          for (int x = 0; x < b.w; ++x) crops[k][si].at(x, yy - b.y0) = Lum(src + 3 * x);
+        }
+      }
+    }
+  });
+
+  // --- outlines (refined on the crops' mean) and highlights ---------------------------------------
+  s.spheres.resize(ns);
+  for (int si = 0; si < ns; ++si) {
+    FoundSphere& fsph = s.spheres[si];
+    const Box& b = boxes[si];
+    fsph.given = !o.spheres.empty();
+    SphereCircle circle = guesses[si];
+    if (!fsph.given) {
+      cv::Mat mean(b.h, b.w, CV_32F, cv::Scalar(0));
+      for (int k = 0; k < n; ++k)
+        for (int i = 0; i < b.w * b.h; ++i) mean.ptr<float>()[i] += crops[k][si].data()[i] / n;
+      SphereCircle local{circle.centre_px - Eigen::Vector2d(b.x0, b.y0), circle.radius_px};
+      // Coarse (the reduced search is a few pixels off), then fine around the refined circle.
+      OutlineFit fit = RefineOutline(mean, local, 0.12);
+      if (fit.circle) fit = RefineOutline(mean, *fit.circle, 0.04);
+      if (fit.circle && std::abs(fit.circle->radius_px - local.radius_px) < 0.15 * local.radius_px) {
+        circle = {fit.circle->centre_px + Eigen::Vector2d(b.x0, b.y0), fit.circle->radius_px};
+        fsph.outline_rms_px = fit.rms_px;
+        fsph.outline_points = fit.points;
+        s.notes.push_back("sphere " + std::to_string(si) + ": outline refined at full resolution to " +
+                          CircleText(circle) + " (" + std::to_string(fit.points) + " of 360 rays, rms " +
+                          Fmt(fit.rms_px) + " px)");
+      } else {
+        s.notes.push_back("sphere " + std::to_string(si) + ": outline not refined (no clean edge): the search's " +
+                          CircleText(circle));
+      }
+    }
+    fsph.circle = circle;
+    fsph.highlights.resize(n);
+    fsph.used.assign(n, false);
+    fsph.directions.assign(n, Eigen::Vector3d::Zero());
+    const SphereCircle local{circle.centre_px - Eigen::Vector2d(b.x0, b.y0), circle.radius_px};
+    core::ParallelFor(n, threads, [&](int k, int) {
+      Highlight h = FindHighlight(crops[k][si], local, o.highlight);
+      h.pixel += Eigen::Vector2d(b.x0, b.y0);
+      fsph.highlights[k] = h;
+    });
+  }
+
+  // --- the camera, when the geometry allows ---------------------------------------------------------
+  const std::optional<core::ExifFocal> exif = core::ReadExifFocal(frames[0]);
+  if (o.focal_mm > 0 && o.sensor_width_mm > 0) {
+    s.focal_px = o.focal_mm / o.sensor_width_mm * width;
+    s.focal_source = "--focal-mm / --sensor-width-mm";
+  } else if (exif) {
+    core::ExifFocal e = *exif;
+    if (o.focal_mm > 0) e.focal_mm = o.focal_mm;
+    if (o.sensor_width_mm > 0 && e.focal_mm > 0) {
+      s.focal_px = e.focal_mm / o.sensor_width_mm * width;
+      s.focal_source = "EXIF focal length and --sensor-width-mm";
+    } else {
+      s.focal_px = e.FocalPixels(width);
+      s.focal_source = "EXIF";
+    }
+  }
+  if (s.focal_px > 0)
+    s.notes.push_back("focal length " + Fmt(s.focal_px, 6) + " px (" + s.focal_source + ")");
+  else
+    s.notes.push_back("focal length unknown (no EXIF focal-plane resolution; give --focal-mm and --sensor-width-mm)");
+  const bool geometry = ns >= 2 && s.focal_px > 0 && o.sphere_diameter_mm > 0;
+  core::CameraIntrinsics intr;
+  intr.width = width, intr.height = height;
+  intr.fx = intr.fy = s.focal_px > 0 ? s.focal_px : 1;
+  intr.cx = (width - 1) / 2.0, intr.cy = (height - 1) / 2.0;
+  core::CameraGeometry camera{intr, Eigen::Isometry3d::Identity()};
+  const double radius_mm = o.sphere_diameter_mm / 2;
+  std::vector<Eigen::Vector3d> centres;
+  if (geometry) {
+    double depth = 0;
+    for (const auto& sp : s.spheres) {
+      centres.push_back(SphereCentreFromCircle(intr, sp.circle, radius_mm));
+      depth += centres.back().z() / ns;
+    }
+    // The sample frame: image-aligned (x right, y up, z toward the camera), its origin where the
+    // optical axis meets the plane the spheres rest on (their centres' mean depth + a radius).
+    Eigen::Matrix3d r = Eigen::Vector3d(1, -1, -1).asDiagonal();
+    camera.cam_from_sample.linear() = r;
+    camera.cam_from_sample.translation() = Eigen::Vector3d(0, 0, depth + radius_mm);
+  } else if (ns >= 2) {
+    s.notes.push_back(
+        "two or more spheres but no geometry (needs --sphere-diameter-mm and a focal length): directions per sphere, "
+        "the calibration holds their mean (per-pixel interpolation between the spheres is not implemented)");
+  }
+
+  // --- flags and directions per sphere --------------------------------------------------------------
+  auto flag = [&](int k, int si, const std::string& kind, const std::string& detail) {
+    s.flags.push_back({k, s.images[k], si, kind, detail});
+  };
+  for (int si = 0; si < ns; ++si) {
+    FoundSphere& sp = s.spheres[si];
+    for (int k = 0; k < n; ++k) {
+      const Highlight& h = sp.highlights[k];
+      if (!h.found) {
+        flag(k, si, "missing", "no highlight: " + h.note);
+        continue;
+      }
+      if (h.confidence < o.min_confidence) {
+        flag(k, si, "missing", "highlight at (" + Fmt(h.pixel.x(), 6) + ", " + Fmt(h.pixel.y(), 6) +
+                                   ") too weak or ambiguous (confidence " + Fmt(h.confidence, 2) + " < " +
+                                   Fmt(o.min_confidence, 2) + "): " + h.note);
+        continue;
+      }
+      if (h.note.find("second bright blob") != std::string::npos) {
+        flag(k, si, "doubled", "two bright spots on the sphere; " + h.note);
+        continue;
+      }
+      if (h.rim_fraction > o.clipped_rim_fraction)
+        flag(k, si, "clipped",
+             "at " + Fmt(h.rim_fraction, 3) + " of the radius: the rim cuts the glint (its centre is biased inward)");
+      std::optional<Eigen::Vector3d> d;
+      if (geometry) {
+        const auto refl = ReflectPerspective(intr, centres[si], radius_mm, h.pixel);
+        if (refl) d = camera.cam_from_sample.linear().transpose() * refl->light_dir_in_cam;
+      } else {
+        d = ReflectOrthographic(sp.circle, h.pixel);
+      }
+      if (!d) {
+        flag(k, si, "missing", "highlight outside the sphere's circle");
+        continue;
+      }
+      sp.directions[k] = d->normalized();
+      sp.used[k] = true;
+    }
+    // Off the expected ring: a DIY dome's LEDs lie on rings of equal elevation; a direction
+    // whose elevation no other light shares is likely a wrong highlight.
+    std::vector<double> elev(n, 0);
+    for (int k = 0; k < n; ++k)
+      if (sp.used[k]) elev[k] = ElevationDeg(sp.directions[k]);
+    int used = 0;
+    for (int k = 0; k < n; ++k) used += sp.used[k];
+    if (used >= 6) {
+      for (int k = 0; k < n; ++k) {
+        if (!sp.used[k]) continue;
+        double nearest = 1e9;
+        for (int j = 0; j < n; ++j)
+          if (j != k && sp.used[j]) nearest = std::min(nearest, std::abs(elev[j] - elev[k]));
+        if (nearest > o.ring_tolerance_deg) {
+          flag(k, si, "off-ring",
+               "elevation " + Fmt(elev[k], 3) + "° is " + Fmt(nearest, 2) + "° from every other light's (tolerance " +
+                   Fmt(o.ring_tolerance_deg, 2) + "°)");
+          sp.used[k] = false;
+        }
+      }
+    }
+  }
+
+  // --- lights ----------------------------------------------------------------------------------
+  std::vector<std::vector<LightRay>> rays(n);
+  if (geometry) {
+    std::vector<SphereHighlightObservation> obs;
+    for (int si = 0; si < ns; ++si)
+      for (int k = 0; k < n; ++k)
+        if (s.spheres[si].used[k]) {
+          const Highlight& h = s.spheres[si].highlights[k];
+          obs.push_back({k, si, h.pixel,
+                         ReflectionAngleSigma(s.spheres[si].circle.radius_px, h.rim_fraction, o.highlight_sigma_px),
+                         std::max(1e-3, h.confidence)});
+        }
+    if (o.refine_spheres) {
+      s.sphere_refine = RefineSphereCentres(camera, std::vector<double>(ns, radius_mm), obs, &centres, o.sphere_refine);
+      s.notes.push_back(s.sphere_refine.BriefReport());
+    }
+    const Eigen::Isometry3d sample_from_cam = camera.cam_from_sample.inverse();
+    for (const auto& ob : obs) {
+      const auto refl = ReflectPerspective(intr, centres[ob.sphere], radius_mm, ob.pixel);
+      if (!refl) continue;
+      rays[ob.led].push_back({sample_from_cam * refl->point_in_cam, sample_from_cam.linear() * refl->light_dir_in_cam,
+                              ob.sigma_rad, ob.weight});
+      s.spheres[ob.sphere].directions[ob.led] = rays[ob.led].back().direction;
+    }
+    for (int si = 0; si < ns; ++si) s.spheres[si].centre_in_cam_mm = centres[si];
+    s.light_model = ChooseLightModel(rays, o.light_model);
+  } else {
+    for (int si = 0; si < ns; ++si)
+      for (int k = 0; k < n; ++k)
+        if (s.spheres[si].used[k]) rays[k].push_back({Eigen::Vector3d::Zero(), s.spheres[si].directions[k], 1e-3, 1});
+    s.light_model.model = core::LightModel::kDirectional;
+    s.light_model.reason = ns == 1 ? "directional: one sphere (orthographic reflection, as ReLight)"
+                                   : "directional: the spheres' mean direction (no geometry for near lights)";
+  }
+  const bool near = s.light_model.model == core::LightModel::kPoint;
+  struct Resolved {
+    bool ok = false;
+    Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
+    std::optional<Eigen::Vector3d> position;
+    std::optional<double> sigma;
+    double confidence = 0, residual_deg = 0;
+    std::string source;
+  };
+  std::vector<Resolved> res(n);
+  std::vector<double> distances;
+  for (int k = 0; k < n; ++k) {
+    if (rays[k].empty()) continue;
+    Resolved& r = res[k];
+    r.ok = true;
+    for (const auto& ray : rays[k]) r.confidence += ray.weight / rays[k].size();
+    if (near && rays[k].size() >= 2) {
+      const NearLightEstimate e = TriangulateRays(rays[k]);
+      if (e.ok) {
+        r.position = e.position_mm;
+        r.sigma = e.sigma_mm;
+        r.direction = e.position_mm.normalized();
+        r.residual_deg = e.rms_angle_deg;
+        r.source = "spheres";
+        distances.push_back(e.position_mm.norm());
+        continue;
+      }
+    }
+    r.direction = MeanDirection(rays[k], &r.residual_deg);
+    r.source = rays[k].size() > 1 ? "spheres" : "sphere";
+  }
+  if (near) {
+    // An LED seen on one sphere only: along its ray, at the median distance of the others.
+    const double dist = Median(distances);
+    for (int k = 0; k < n; ++k) {
+      if (!res[k].ok || res[k].position) continue;
+      const LightRay& ray = rays[k][0];
+      Eigen::Vector3d p = ray.origin_mm + ray.direction * dist;
+      for (int it = 0; it < 5; ++it) p = ray.origin_mm + ray.direction * (dist - (p.norm() - dist));
+      res[k].position = p;
+      res[k].direction = p.normalized();
+      res[k].source = "sphere";
+      flag(k, -1, "one-sphere", "seen on one sphere only: placed along its ray at the other LEDs' median distance (" +
+                                    Fmt(dist, 4) + " mm)");
+    }
+  }
+  // Unresolved lights: interpolated from their neighbours in capture order, or left out.
+  for (int k = 0; k < n; ++k) {
+    if (res[k].ok) continue;
+    if (!o.fill_missing) {
+      flag(k, -1, "dropped", "no usable highlight on any sphere: left out of the calibration (give --fill-missing to "
+                             "interpolate it from its neighbours)");
+      continue;
+    }
+    int prev = -1, next = -1;
+    for (int d = 1; d < n && (prev < 0 || next < 0); ++d) {
+      if (prev < 0 && res[(k - d + n) % n].ok && res[(k - d + n) % n].source != "interpolated") prev = (k - d + n) % n;
+      if (next < 0 && res[(k + d) % n].ok && res[(k + d) % n].source != "interpolated") next = (k + d) % n;
+    }
+    if (prev < 0 || next < 0) {
+      flag(k, -1, "dropped", "no usable highlight and no neighbours to interpolate from");
+      continue;
+    }
+    Resolved& r = res[k];
+    r.ok = true;
+    r.source = "interpolated";
+    r.confidence = 0;
+    if (res[prev].position && res[next].position) {
+      r.position = 0.5 * (*res[prev].position + *res[next].position);
+      r.direction = r.position->normalized();
+    } else {
+      r.direction = (res[prev].direction + res[next].direction).normalized();
+    }
+    flag(k, -1, "filled",
+         "interpolated from its neighbours " + s.images[prev] + " and " + s.images[next] + " (--fill-missing)");
+  }
+
+  core::Calibration& cal = s.calibration;
+  if (geometry) cal.camera = camera;
+  cal.light_model = s.light_model.model;
+  cal.light_model_reason = s.light_model.reason;
+  nlohmann::json led_errors = nlohmann::json::array();
+  ReportData report;
+  report.title = "photorig calibrate spheres";
+  for (int k = 0; k < n; ++k) {
+    if (!res[k].ok) continue;
+    core::LedCalibration lc;
+    lc.id = k;
+    lc.direction_in_sample = res[k].direction;
+    lc.position_in_sample_mm = res[k].position;
+    lc.position_sigma_mm = res[k].sigma;
+    lc.confidence = res[k].confidence;
+    lc.source = res[k].source;
+    cal.leds.push_back(lc);
+    s.lights.push_back(k);
+    led_errors.push_back({{"id", k}, {"image", s.images[k]}, {"rays", rays[k].size()}, {"residual_deg", res[k].residual_deg}});
+    report.leds.push_back({k, lc.direction_in_sample, res[k].residual_deg, lc.confidence, lc.source});
+  }
+  if (cal.leds.empty()) {
+    s.message = "no light found on any sphere";
+    return s;
+  }
+
+  // --- the sample mask ----------------------------------------------------------------------------
+  core::Image mask(width, height, 1);
+  {
+    std::vector<float> maxima;
+    std::vector<uint8_t> in_sphere_small(std::size_t(rw) * rh, 0);
+    for (int y = 0; y < rh; ++y)
+      for (int x = 0; x < rw; ++x) {
+        const Eigen::Vector2d p((x + 0.5) * factor - 0.5, (y + 0.5) * factor - 0.5);
+        bool in = false;
+        for (const auto& sp : s.spheres) in = in || (p - sp.circle.centre_px).norm() < sp.circle.radius_px * 1.3;
+        in_sphere_small[y * rw + x] = in;
+        if (!in) maxima.push_back(max_small.at<float>(y, x));
+      }
+    std::sort(maxima.begin(), maxima.end());
+    const float p99 = maxima.empty() ? 1.0f : maxima[std::min(maxima.size() - 1, std::size_t(0.99 * maxima.size()))];
+    cv::Mat fg(rh, rw, CV_8U, cv::Scalar(0));
+    for (int i = 0; i < rw * rh; ++i) {
+      const float mx = max_small.ptr<float>()[i], mn = min_small.ptr<float>()[i];
+      const bool dark = mx < o.mask_dark_fraction * p99;
+      const bool flat = mx <= 0 || (mx - mn) / mx < o.mask_min_variation;
+      fg.ptr<uint8_t>()[i] = (!dark && !flat) ? 255 : 0;
+    }
+    // Speckle out, holes closed.
+    const cv::Mat k3 = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(3, 3));
+    cv::morphologyEx(fg, fg, cv::MORPH_OPEN, k3);
+    cv::morphologyEx(fg, fg, cv::MORPH_CLOSE, k3);
+    // Full resolution: bilinear on the reduced mask, then the spheres' discs exactly.
+    cv::Mat fgf, up;
+    fg.convertTo(fgf, CV_32F, 1 / 255.0);
+    cv::resize(fgf, up, cv::Size(width, height), 0, 0, cv::INTER_LINEAR);
+    std::size_t on = 0;
+    for (int y = 0; y < height; ++y) {
+      const float* row = up.ptr<float>(y);
+      for (int x = 0; x < width; ++x) {
+        bool keep = row[x] >= 0.5f;
+        for (const auto& sp : s.spheres)
+          keep = keep && (Eigen::Vector2d(x, y) - sp.circle.centre_px).norm() >
+                             sp.circle.radius_px * (1 + o.mask_sphere_margin) + 1;
+        mask.at(x, y) = keep ? 1.0f : 0.0f;
+        on += keep;
+      }
+    }
+    s.mask_fraction = double(on) / (double(width) * height);
+  }
+
+  // --- output -----------------------------------------------------------------------------------
+  const fs::path out = o.output.empty() ? folder / "calibration.json" : o.output;
+  const fs::path out_dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
+  fs::create_directories(out_dir);
+  if (o.write_mask && s.mask_fraction > 0) {
+    s.mask_file = out_dir / "sample_mask.png";
+    core::WriteOptions wo;
+    wo.bits = 8;
+    wo.encode = core::WriteOptions::Encode::kLinear;
+    core::WriteImage(s.mask_file, mask.view(), wo);
+    cal.sample_mask = s.mask_file.filename().string();
+    s.notes.push_back("sample mask: " + Fmt(100 * s.mask_fraction, 3) + "% of the frame -> " +
+                      s.mask_file.filename().string());
+  }
+  nlohmann::json spheres_json = nlohmann::json::array();
+  for (int si = 0; si < ns; ++si) {
+    const auto& sp = s.spheres[si];
+    nlohmann::json j = {{"centre_px", {sp.circle.centre_px.x(), sp.circle.centre_px.y()}},
+                        {"radius_px", sp.circle.radius_px},
+                        {"given", sp.given},
+                        {"outline_rms_px", sp.outline_rms_px},
+                        {"outline_points", sp.outline_points}};
+    if (sp.centre_in_cam_mm) j["centre_in_cam_mm"] = core::Vec3Json(*sp.centre_in_cam_mm);
+    nlohmann::json hl = nlohmann::json::array();
+    for (int k = 0; k < n; ++k) {
+      const Highlight& h = sp.highlights[k];
+      nlohmann::json e = {{"image", s.images[k]}, {"found", h.found}, {"used", static_cast<bool>(sp.used[k])}};
+      if (h.found) {
+        e["pixel"] = {h.pixel.x(), h.pixel.y()};
+        e["confidence"] = h.confidence;
+        if (sp.used[k]) e["direction"] = core::Vec3Json(sp.directions[k]);
+      }
+      hl.push_back(e);
+    }
+    j["highlights"] = hl;
+    spheres_json.push_back(j);
+  }
+  nlohmann::json flags_json = nlohmann::json::array();
+  for (const auto& f : s.flags)
+    flags_json.push_back({{"image", f.file}, {"sphere", f.sphere}, {"kind", f.kind}, {"detail", f.detail}});
+  cal.errors = {{"spheres", spheres_json},
+                {"flags", flags_json},
+                {"light_model",
+                 {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
+                  {"near_reduced_chi2", s.light_model.near_reduced_chi2},
+                  {"directional_rms_deg", s.light_model.directional_rms_deg},
+                  {"near_rms_deg", s.light_model.near_rms_deg}}},
+                {"leds", led_errors},
+                {"notes", s.notes}};
+  // The frames, in LED order: what makes the folder a data set (core::OpenDataset).
+  nlohmann::json doc = core::ToJson(cal);
+  nlohmann::json images = nlohmann::json::array();
+  for (int k : s.lights) {
+    std::error_code ec;
+    const fs::path rel = fs::relative(fs::absolute(frames[k]), fs::absolute(out_dir), ec);
+    images.push_back(ec || rel.empty() ? frames[k].string() : rel.generic_string());
+  }
+  doc["images"] = images;
+  core::WriteFileAtomic(out, doc.dump(2) + "\n");
+  s.calibration_file = out;
+  // .lp and ReLight's .dome: the directions in the image-aligned frame (= this sample frame).
+  {
+    std::vector<core::LpEntry> lp;
+    core::RelightDome dome;
+    dome.label = folder.filename().string();
+    dome.configuration = near ? "lights3d" : "directional";
+    for (std::size_t i = 0; i < cal.leds.size(); ++i) {
+      lp.push_back({images[i].get<std::string>(), cal.leds[i].direction_in_sample, 0});
+      dome.directions.push_back(cal.leds[i].direction_in_sample);
+      if (near && cal.leds[i].position_in_sample_mm) dome.positions_mm.push_back(*cal.leds[i].position_in_sample_mm);
+    }
+    if (near && dome.positions_mm.size() == dome.directions.size()) {
+      std::vector<double> d;
+      for (const auto& p : dome.positions_mm) d.push_back(p.norm());
+      dome.dome_diameter_mm = 2 * Median(d);
+      dome.image_width_mm = width * camera.cam_from_sample.translation().z() / intr.fx;
+    } else {
+      dome.configuration = "directional";
+      dome.positions_mm.clear();
+    }
+    s.lp_file = out_dir / "calibration.lp";
+    core::WriteLp(s.lp_file, lp);
+    s.dome_file = out_dir / "calibration.dome";
+    core::WriteRelightDome(s.dome_file, dome);
+  }
+
+  // --- report ------------------------------------------------------------------------------------
+  if (o.write_report) {
+    const fs::path dir = o.report_dir.empty() ? out_dir / "calibration-report" : o.report_dir;
+    report.summary_lines = {s.BriefReport()};
+    const ReportFiles rf = WriteReport(dir, report);
+    std::vector<std::string> sphere_pngs;
+    for (int si = 0; si < ns; ++si) {
+      const Box& b = boxes[si];
+      cv::Mat mx(b.h, b.w, CV_32F, cv::Scalar(0));
+      for (int k = 0; k < n; ++k)
+        for (int i = 0; i < b.w * b.h; ++i) mx.ptr<float>()[i] = std::max(mx.ptr<float>()[i], crops[k][si].data()[i]);
+      cv::Mat enc, u8, bgr;
+      cv::pow(cv::min(mx, 1.0), 1 / 2.2, enc);
+      enc.convertTo(u8, CV_8U, 255.0);
+      cv::cvtColor(u8, bgr, cv::COLOR_GRAY2BGR);
+      const double scale = std::min(1.0, 700.0 / std::max(b.w, b.h));
+      if (scale < 1) cv::resize(bgr, bgr, cv::Size(), scale, scale, cv::INTER_AREA);
+      const auto& sp = s.spheres[si];
+      auto pt = [&](const Eigen::Vector2d& p) {
+        return cv::Point(static_cast<int>((p.x() - b.x0) * scale + 0.5), static_cast<int>((p.y() - b.y0) * scale + 0.5));
+      };
+      cv::circle(bgr, pt(sp.circle.centre_px), static_cast<int>(sp.circle.radius_px * scale), cv::Scalar(255, 200, 0),
+                 1, cv::LINE_AA);
+      for (int k = 0; k < n; ++k) {
+        const Highlight& h = sp.highlights[k];
+        if (!h.found) continue;
+        const cv::Scalar colour = sp.used[k] ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 0, 255);
+        cv::circle(bgr, pt(h.pixel), 6, colour, 1, cv::LINE_AA);
+        cv::putText(bgr, std::to_string(k), pt(h.pixel) + cv::Point(7, -7), cv::FONT_HERSHEY_PLAIN, 0.8, colour, 1,
+                    cv::LINE_AA);
+      }
+      const std::string name = "sphere_" + std::to_string(si) + ".png";
+      core::Image im(bgr.cols, bgr.rows, 3);
+      for (int y = 0; y < bgr.rows; ++y)
+        for (int x = 0; x < bgr.cols; ++x)
+          for (int c = 0; c < 3; ++c)
+            im.at(x, y, c) = core::SrgbToLinear(bgr.at<cv::Vec3b>(y, x)[2 - c] / 255.0f);
+      core::WriteOptions wo;
+      wo.bits = 8;
+      core::WriteImage(dir / name, im.view(), wo);
+      sphere_pngs.push_back(name);
+    }
+    // The mask over the frames' mean, reduced.
+    {
+      double lo, hi;
+      cv::minMaxLoc(mean_small, &lo, &hi);
+      core::Image im(rw, rh, 3);
+      for (int y = 0; y < rh; ++y)
+        for (int x = 0; x < rw; ++x) {
+          const float v = std::min(1.0f, mean_small.at<float>(y, x) / static_cast<float>(std::max(1e-6, hi)));
+          const int fx = std::min(width - 1, x * factor + factor / 2), fy = std::min(height - 1, y * factor + factor / 2);
+          const bool on = mask.at(fx, fy) > 0.5f;
+          im.at(x, y, 0) = on ? v : 0.3f * v + 0.4f;
+          im.at(x, y, 1) = on ? v : 0.3f * v;
+          im.at(x, y, 2) = on ? v : 0.3f * v;
+        }
+      core::WriteOptions wo;
+      wo.bits = 8;
+      core::WriteImage(dir / "mask.png", im.view(), wo);
+    }
+    std::ostringstream h;
+    h << "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>photorig calibrate spheres</title>"
+      << "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}td,th{padding:2px 8px;text-align:left}"
+      << "img{max-width:100%}</style></head><body>\n<h1>photorig calibrate spheres: "
+      << HtmlEscape(folder.filename().string()) << "</h1>\n<p>" << HtmlEscape(s.BriefReport()) << "</p>\n<ul>";
+    for (const auto& note : s.notes) h << "<li>" << HtmlEscape(note) << "</li>";
+    h << "</ul>\n<h2>Flags (" << s.flags.size() << ")</h2>\n";
+    if (s.flags.empty()) {
+      h << "<p>Every light found on every sphere.</p>\n";
+    } else {
+      h << "<table><tr><th>frame</th><th>sphere</th><th>flag</th><th>detail</th></tr>\n";
+      for (const auto& f : s.flags)
+        h << "<tr><td>" << HtmlEscape(f.file) << "</td><td>" << (f.sphere < 0 ? std::string("all") : std::to_string(f.sphere))
+          << "</td><td>" << HtmlEscape(f.kind) << "</td><td>" << HtmlEscape(f.detail) << "</td></tr>\n";
+      h << "</table>\n";
+    }
+    h << "<h2>Spheres</h2>\n<p>Brightest value over all frames; every highlight marked with its frame's index "
+         "(green: used, red: flagged).</p>\n";
+    for (int si = 0; si < ns; ++si)
+      h << "<h3>Sphere " << si << ": " << HtmlEscape(CircleText(s.spheres[si].circle)) << "</h3><img src=\""
+        << sphere_pngs[si] << "\">\n";
+    h << "<h2>Lights</h2>\n<img src=\"" << rf.dome_png.filename().string() << "\">\n";
+    if (fs::exists(rf.residuals_png)) h << "<img src=\"" << rf.residuals_png.filename().string() << "\">\n";
+    h << "<h2>Sample mask</h2>\n<p>" << Fmt(100 * s.mask_fraction, 3)
+      << "% of the frame; left out (red): the spheres' discs and the background.</p><img src=\"mask.png\">\n";
+    h << "</body></html>\n";
+    s.report_html = dir / "report.html";
+    core::WriteFileAtomic(s.report_html, h.str());
+  }
+  s.usable = true;
+  s.message = "ok";
+  return s;
+}
+
+}  // namespace photorig::calibration
