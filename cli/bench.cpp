@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/mask_option.h"
 #include "cli/validators.h"
 #include "core/dataset.h"
 #include "core/error.h"
@@ -18,6 +19,7 @@ struct TradeCliOptions {
   std::string output = "trade";
   std::string normals = "auto";
   fit::TradeOptions trade;
+  MaskOverride mask_override;
 };
 
 fit::NormalsOptions::Mode ParseNormals(const std::string& s) {
@@ -29,7 +31,8 @@ fit::NormalsOptions::Mode ParseNormals(const std::string& s) {
 
 void RunTrade(TradeCliOptions o) {
   o.trade.normals = ParseNormals(o.normals);
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::Dataset dataset = core::OpenDataset(o.dataset);
+  ApplyMaskOverride(o.mask_override, &dataset);
   CheckOutputs({{"-o (.md)", o.output + ".md"}, {"-o (.csv)", o.output + ".csv"}, {"-o (.svg)", o.output + ".svg"}},
                core::DatasetFiles(dataset));
   const fit::TradeSummary s = fit::RunTrade(dataset, o.trade, [](const fit::TradeRow& r) {
@@ -48,10 +51,12 @@ struct LooCliOptions {
   std::string dataset;
   std::string output = "loo";
   fit::LooOptions loo;
+  MaskOverride mask_override;
 };
 
 void RunLoo(const LooCliOptions& o) {
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::Dataset dataset = core::OpenDataset(o.dataset);
+  ApplyMaskOverride(o.mask_override, &dataset);
   CheckOutputs({{"-o (.csv)", o.output + ".csv"}, {"-o (.md)", o.output + ".md"}}, core::DatasetFiles(dataset));
   const fit::LooSummary s =
       fit::RunLoo(dataset, o.loo, [](int k) { std::cout << "light " << k << " done\n"
@@ -77,6 +82,7 @@ void RegisterBench(CLI::App& app) {
   trade->add_option("--lobe-fits", o->trade.lobe_fits, "lobe fits swept for the one-lobe models: auto, paper, pooled")
       ->delimiter(',');
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
+  AddMaskOptions(trade, &o->mask_override);
   trade->add_option("--holdout", o->trade.holdout, "held-out light spacing (>= 2)")
       ->capture_default_str()
       ->check(InRange(2, 1e6));
@@ -91,6 +97,7 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--models", l->loo.models, "models to run (auto = model selection on the other lights)")
       ->delimiter(',');
   loo->add_option("--quality", l->loo.quality, "quality preset")->capture_default_str();
+  AddMaskOptions(loo, &l->mask_override);
   loo->add_option("--every", l->loo.every, "predict every N-th light only")->capture_default_str()->check(InRange(1, 1e6));
   loo->add_option("--cv-pixels", l->loo.cv_pixels, "auto: pixels used by the cross-validation")
       ->capture_default_str()

@@ -5,6 +5,7 @@
 #include "cli/decode_option.h"
 #include "cli/validators.h"
 #include "core/dataset.h"
+#include "cli/mask_option.h"
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/export/export.h"
@@ -22,6 +23,7 @@ struct EvalCliOptions {
   std::string decode = "auto";
   bool json = false;
   std::vector<int> offset;  // the material covers a crop of the images at (x, y)
+  MaskOverride mask_override;
 };
 
 void RunEval(const EvalCliOptions& o) {
@@ -41,6 +43,8 @@ void RunEval(const EvalCliOptions& o) {
   fit::EvalOptions options;
   options.threads = o.threads;
   options.decode = ParseDecode(o.decode);
+  if (!o.mask_override.mask.empty()) options.mask = o.mask_override.mask;
+  options.roi = ParseRoi(o.mask_override.roi);
   const nlohmann::json j = fit::EvaluateMaterial(material, o.dataset, options);
   if (!o.report.empty()) core::WriteFileAtomic(o.report, j.dump(2) + "\n");
   if (o.json) {
@@ -63,6 +67,7 @@ void RegisterEval(CLI::App& app) {
   sub->add_option("--report", o->report, "write the metrics as JSON here");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(Threads());
   AddDecodeOption(sub, &o->decode);
+  AddMaskOptions(sub, &o->mask_override);
   sub->add_flag("--json", o->json, "print the metrics as JSON");
   sub->add_option("--offset", o->offset, "the material covers a crop of the images at X,Y (e.g. a relight output)")
       ->delimiter(',')

@@ -10,6 +10,7 @@
 #include "cli/commands.h"
 #include "cli/decode_option.h"
 #include "cli/validators.h"
+#include "cli/mask_option.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -22,6 +23,7 @@ namespace {
 
 struct FitCliOptions {
   std::string dataset;
+  MaskOverride mask_override;
   std::string output;
   std::string model = "auto";
   int cv_folds = 0;
@@ -199,7 +201,8 @@ void RunFit(const FitCliOptions& o) {
   auto t = Clock::now();
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
-  const core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  ApplyMaskOverride(o.mask_override, &dataset);
   // Every output is checked before any work: nothing is written unless all can be.
   {
     std::vector<std::filesystem::path> inputs = core::DatasetFiles(dataset);
@@ -282,6 +285,7 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")
       ->capture_default_str();
   AddDecodeOption(sub, &o->decode);
+  AddMaskOptions(sub, &o->mask_override);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)")
       ->check(InRange(0, 1e6));

@@ -6,3 +6,4 @@ photorig_add_test(MODULE core NAME real_data SRCS real_data_test.cpp LINK photor
 photorig_add_test(MODULE core NAME hdr SRCS hdr_test.cpp LINK photorig_core)
 photorig_add_test(MODULE core NAME outputs SRCS outputs_test.cpp LINK photorig_core)
 photorig_add_test(MODULE core NAME report SRCS report_test.cpp LINK photorig_core)
+photorig_add_test(MODULE core NAME relight_files SRCS relight_files_test.cpp LINK photorig_core)
