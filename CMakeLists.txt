@@ -35,9 +35,9 @@ if(PHOTORIG_BUILD_TESTS)
 endif()
 
 # Dependency layers: each folder only uses folders listed above it.
-set(PHOTORIG_MODULES "core;rig-config;sim;capture;calibration;fit;viewer;cli" CACHE STRING
+set(PHOTORIG_MODULES "core;rig-config;sim;capture;calibration;fit;viewer;batch;cli" CACHE STRING
     "Modules to build (a subset for partial builds, e.g. \"core;rig-config\")")
-foreach(module core rig-config sim capture calibration fit viewer cli)
+foreach(module core rig-config sim capture calibration fit viewer batch cli)
   if(module IN_LIST PHOTORIG_MODULES AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

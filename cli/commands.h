@@ -17,6 +17,7 @@ void RegisterCapture(CLI::App& app);
 void RegisterLeds(CLI::App& app);
 void RegisterView(CLI::App& app);
 void RegisterDemo(CLI::App& app);
+void RegisterBatch(CLI::App& app);
 
 // Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;

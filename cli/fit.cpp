@@ -20,6 +20,7 @@ namespace {
 
 struct FitCliOptions {
   std::string dataset;
+  std::string calibration;
   std::string output;
   std::string model = "auto";
   int cv_folds = 0;
@@ -197,6 +198,7 @@ void RunFit(const FitCliOptions& o) {
   auto t = Clock::now();
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
+  open.calibration = o.calibration;
   const core::Dataset dataset = core::OpenDataset(o.dataset, open);
   const double t_open = Since(t);
   const fit::StreamFitOptions stream = StreamOptions(o);
@@ -245,6 +247,8 @@ void RegisterFit(CLI::App& app) {
   auto o = std::make_shared<FitCliOptions>();
   CLI::App* sub = app.add_subcommand("fit", "fit a relightable material to a multi-light image set");
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
+  sub->add_option("--calibration", o->calibration,
+                  "capture sets: use this calibration.json (default: the one the set names, else the one beside it)");
   sub->add_option("-o,--output", o->output, "material file (.exr)")->required();
   sub->add_option("--model", o->model,
                   "auto (chosen by cross-validation, docs/model-selection.md), phong+srf (the paper), phong, ptm, "

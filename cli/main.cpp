@@ -36,8 +36,11 @@ int main(int argc, char** argv) {
   RegisterBench(app);
   RegisterView(app);
   RegisterDemo(app);
+  RegisterBatch(app);
   try {
     app.parse(argc, argv);
+  } catch (const CLI::RuntimeError& e) {
+    return e.get_exit_code();  // a subcommand's own exit code (kExitFailure, kExitNotBuilt)
   } catch (const CLI::ParseError& e) {
     const int rc = app.exit(e);
     return rc == 0 ? 0 : (e.get_exit_code() == kExitNotBuilt ? kExitNotBuilt : (rc == 0 ? 0 : kExitBadInput));

@@ -153,6 +153,10 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   // Calibration: the one the set names, else calibration.json beside it.
   std::optional<Calibration> calibration;
   fs::path cal_path = set.calibration.empty() ? d.root / "calibration.json" : d.root / set.calibration;
+  if (!options.calibration.empty()) {
+    cal_path = options.calibration;
+    if (!IsFile(cal_path)) ThrowInput(cal_path, 0, "calibration not found (expected a calibration.json)");
+  }
   if (IsFile(cal_path))
     calibration = ReadCalibration(cal_path);
   else if (!set.calibration.empty())

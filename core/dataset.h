@@ -43,6 +43,8 @@ struct OpenDatasetOptions {
   ReadOptions::Decode decode = ReadOptions::Decode::kAuto;
   // Read every image's header to check presence, readability and size (cheap; on by default).
   bool check_images = true;
+  // Capture sets: this calibration.json instead of the one the set names (or the one beside it).
+  std::filesystem::path calibration;
 };
 
 // `path` may be a folder (detected: capture.json, else DiLiGenT's light_directions.txt +
