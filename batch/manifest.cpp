@@ -60,19 +60,22 @@ class Reader {
       if (!known.count(key)) {
         std::string list;
         for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
-        Fail(kv.first, where.empty() ? key : where + "." + key, "unknown key '" + key + "' (expected one of: " + list + ")");
+        Fail(kv.first, where.empty() ? key : where + "." + key,
+             "unknown key '" + key + "' (expected one of: " + list + ")");
       }
     }
   }
 
   std::vector<Step> Steps(const YAML::Node& node, const std::string& where) const {
-    if (!node.IsSequence() || node.size() == 0) Fail(node, where, "expected a non-empty list of steps (calibrate, fit, export)");
+    if (!node.IsSequence() || node.size() == 0)
+      Fail(node, where, "expected a non-empty list of steps (calibrate, fit, export)");
     std::vector<Step> steps;
     for (std::size_t i = 0; i < node.size(); ++i) {
       const std::string name = Scalar(node[i], where);
       const auto step = ParseStep(name);
       if (!step) Fail(node[i], where, "unknown step '" + name + "' (expected calibrate, fit or export)");
-      if (std::find(steps.begin(), steps.end(), *step) != steps.end()) Fail(node[i], where, "step '" + name + "' twice");
+      if (std::find(steps.begin(), steps.end(), *step) != steps.end())
+        Fail(node[i], where, "step '" + name + "' twice");
       steps.push_back(*step);
     }
     std::sort(steps.begin(), steps.end());
@@ -184,12 +187,14 @@ Manifest ParseManifest(const std::string& text, const fs::path& path, const Opti
     entry.input = (base / r.Scalar(input_node, where + ".input")).lexically_normal();
     std::error_code ec;
     if (!fs::is_directory(entry.input, ec))
-      r.Fail(input_node, where + ".input", "'" + entry.input.string() + "' is not a folder (expected a capture set or image folder)");
+      r.Fail(input_node, where + ".input",
+             "'" + entry.input.string() + "' is not a folder (expected a capture set or image folder)");
     const std::string default_name = entry.input.filename().string();
     entry.name = (!e.IsScalar() && e["name"]) ? r.Scalar(e["name"], where + ".name") : default_name;
     if (!ValidName(entry.name))
-      r.Fail(e.IsScalar() ? e : (e["name"] ? e["name"] : e), where + ".name",
-             "'" + entry.name + "' is not a folder name (letters, digits, - _ . +; not starting with '.', not 'slurm')");
+      r.Fail(
+          e.IsScalar() ? e : (e["name"] ? e["name"] : e), where + ".name",
+          "'" + entry.name + "' is not a folder name (letters, digits, - _ . +; not starting with '.', not 'slurm')");
     if (const auto it = names.find(entry.name); it != names.end())
       r.Fail(e, where + ".name",
              "output folder '" + entry.name + "' is also that of entries[" + std::to_string(it->second) +

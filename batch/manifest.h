@@ -25,10 +25,10 @@ std::string_view StepName(Step step);  // "calibrate", "fit", "export"
 std::optional<Step> ParseStep(std::string_view name);
 
 struct Entry {
-  int index = 0;                    // position in the manifest: the Slurm array task index
-  std::string name;                 // its folder under the batch output; unique
-  std::filesystem::path input;      // capture set or image folder (absolute)
-  std::vector<Step> steps;          // in pipeline order, no repeats
+  int index = 0;                                  // position in the manifest: the Slurm array task index
+  std::string name;                               // its folder under the batch output; unique
+  std::filesystem::path input;                    // capture set or image folder (absolute)
+  std::vector<Step> steps;                        // in pipeline order, no repeats
   std::map<Step, std::vector<std::string>> args;  // per step: the command's extra options
   // Digest of what the entry runs (input, steps, options): a done record counts only for the
   // same key, so an edited entry runs again.

@@ -135,7 +135,8 @@ std::string BatchSummary::BriefReport() const {
     << Count(EntryResult::Status::kSkipped) << " skipped (done before), " << Count(EntryResult::Status::kFailed)
     << " failed, in " << seconds << " s (" << jobs << " jobs, memory budget " << memory_budget_mib << " MiB)";
   for (const auto& e : entries)
-    if (e.status == EntryResult::Status::kFailed) s << "\n  " << e.name << ": " << e.error.substr(0, e.error.find('\n'));
+    if (e.status == EntryResult::Status::kFailed)
+      s << "\n  " << e.name << ": " << e.error.substr(0, e.error.find('\n'));
   return s.str();
 }
 
@@ -208,16 +209,20 @@ EntryResult RunEntry(const Manifest& manifest, const Entry& entry, const RunOpti
   for (std::size_t i = 0; i < commands.size(); ++i) {
     const auto ts = std::chrono::steady_clock::now();
     AppendLine(log, "$ " + core::ShellJoin(commands[i]));
+    core::ChildUsage usage;
     try {
-      exit_code = core::Run(commands[i], {.log = log, .cwd = work, .env = {}});
+      usage = core::WaitWithUsage(core::Spawn(commands[i], {.log = log, .cwd = work, .env = {}}));
     } catch (const core::SystemError& e) {
       AppendLine(log, std::string("cannot start: ") + e.what());
-      exit_code = 127;
+      usage.exit_code = 127;
     }
+    exit_code = usage.exit_code;
     steps.push_back({{"step", StepName(entry.steps[i])},
                      {"command", core::ShellJoin(commands[i])},
                      {"exit_code", exit_code},
-                     {"seconds", Seconds(ts)}});
+                     {"seconds", Seconds(ts)},
+                     {"cpu_s", usage.cpu_s},
+                     {"max_rss_mib", usage.max_rss_mib}});
     if (exit_code != 0) {
       failed_step = int(i);
       break;
@@ -225,7 +230,20 @@ EntryResult RunEntry(const Manifest& manifest, const Entry& entry, const RunOpti
   }
   result.seconds = Seconds(t0);
   result.figures = Figures(work);
-  json record = {{"name", entry.name}, {"key", entry.key},           {"input", entry.input.string()},
+  // What the entry cost, for sizing a cluster: CPU, peak memory, bytes written.
+  double cpu_s = 0;
+  int64_t rss = 0;
+  for (const auto& s : steps) {
+    cpu_s += s["cpu_s"].get<double>();
+    rss = std::max(rss, s["max_rss_mib"].get<int64_t>());
+  }
+  int64_t bytes = 0;
+  for (const auto& f : fs::recursive_directory_iterator(work, ec))
+    if (f.is_regular_file(ec)) bytes += int64_t(f.file_size(ec));
+  result.figures["cpu_s"] = cpu_s;
+  result.figures["max_rss_mib"] = rss;
+  result.figures["output_bytes"] = bytes;
+  json record = {{"name", entry.name}, {"key", entry.key},          {"input", entry.input.string()},
                  {"steps", steps},     {"figures", result.figures}, {"seconds", result.seconds},
                  {"host", HostName()}, {"finished", UtcNow()}};
   if (failed_step < 0) {
@@ -306,7 +324,8 @@ BatchSummary RunLocal(const Manifest& manifest, const std::vector<int64_t>& memo
       summary.entries[i].status = EntryResult::Status::kSkipped;
       std::lock_guard lock(mutex);
       ++finished;
-      log("batch: [" + std::to_string(finished) + "/" + std::to_string(n) + "] " + entry.name + ": done before, skipped");
+      log("batch: [" + std::to_string(finished) + "/" + std::to_string(n) + "] " + entry.name +
+          ": done before, skipped");
       continue;
     }
     const int64_t need = std::max<int64_t>(0, memory_mib[i]);

@@ -40,9 +40,9 @@ struct EntryResult {
   int index = 0;
   std::string name;
   enum class Status { kDone, kSkipped, kFailed } status = Status::kFailed;
-  std::string error;          // kFailed: the step, its exit code and the last lines of its log
-  double seconds = 0;         // wall time of this run (0 when skipped)
-  nlohmann::json figures;     // from the entry's reports: model, metrics, per-step seconds
+  std::string error;       // kFailed: the step, its exit code and the last lines of its log
+  double seconds = 0;      // wall time of this run (0 when skipped)
+  nlohmann::json figures;  // from the entry's reports: model, metrics, per-step seconds
   std::filesystem::path folder;
 };
 std::string_view StatusName(EntryResult::Status status);  // "done", "skipped", "failed"

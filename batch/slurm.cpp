@@ -46,7 +46,8 @@ json ReadJobs(const fs::path& path) {
   }
 }
 
-// JOBID_INDEX → state, from sacct (accounting) and then squeue (pending and running tasks).
+// JOBID_INDEX → state, from sacct (where accounting runs) and then squeue (every state the
+// controller still remembers, MinJobAge).
 std::map<std::string, std::string> SlurmStates(const std::vector<std::string>& job_ids, const SlurmOptions& o) {
   std::map<std::string, std::string> states;
   if (job_ids.empty()) return states;
@@ -55,7 +56,7 @@ std::map<std::string, std::string> SlurmStates(const std::vector<std::string>& j
   int rc = 0;
   std::string out;
   try {
-    out = core::RunCapture({o.sacct, "-n", "-P", "-X", "-j", jobs, "--format=JobID,State"}, &rc);
+    out = core::RunCapture({o.sacct, "-n", "-P", "-X", "-j", jobs, "--format=JobID,State"}, &rc, true);
   } catch (const core::SystemError&) {
     rc = 127;
   }
@@ -66,7 +67,7 @@ std::map<std::string, std::string> SlurmStates(const std::vector<std::string>& j
     }
   }
   try {
-    out = core::RunCapture({o.squeue, "-h", "-r", "-j", jobs, "-o", "%i|%T"}, &rc);
+    out = core::RunCapture({o.squeue, "-h", "-r", "-t", "all", "-j", jobs, "-o", "%i|%T"}, &rc, true);
   } catch (const core::SystemError&) {
     rc = 127;
   }

@@ -16,13 +16,13 @@
 namespace photorig::batch {
 
 struct SlurmOptions {
-  std::filesystem::path photorig;  // the executable the tasks run (on a shared filesystem)
-  std::string partition;           // --partition; empty = the cluster's default
-  std::string time;                // --time (Slurm's forms: MM, HH:MM:SS, D-HH); empty = default
+  std::filesystem::path photorig;        // the executable the tasks run (on a shared filesystem)
+  std::string partition;                 // --partition; empty = the cluster's default
+  std::string time;                      // --time (Slurm's forms: MM, HH:MM:SS, D-HH); empty = default
   std::vector<std::string> sbatch_args;  // passed to sbatch as they are, after ours
   int cpus_per_task = 2;
-  int64_t memory_mib = 0;  // --mem per task: the largest entry estimate with a margin; >= 64
-  int max_parallel = 0;    // the array's %N throttle; 0 = none
+  int64_t memory_mib = 0;         // --mem per task: the largest entry estimate with a margin; >= 64
+  int max_parallel = 0;           // the array's %N throttle; 0 = none
   std::string sbatch = "sbatch";  // client programs (names in PATH or paths)
   std::string squeue = "squeue";
   std::string sacct = "sacct";

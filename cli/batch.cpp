@@ -154,9 +154,9 @@ int RunStatus(CLI::App* root, const BatchArgs& a) {
 int RunOneEntry(CLI::App* root, const BatchArgs& a) {
   const batch::Manifest m = batch::ReadManifest(a.manifest, CheckerFor(root));
   if (a.index < 0 || a.index >= int(m.entries.size()))
-    throw core::InputError({"", 0, 0, "--index"}, "expected an entry index in [0, " +
-                                                      std::to_string(m.entries.size() - 1) + "], got " +
-                                                      std::to_string(a.index));
+    throw core::InputError(
+        {"", 0, 0, "--index"},
+        "expected an entry index in [0, " + std::to_string(m.entries.size() - 1) + "], got " + std::to_string(a.index));
   const batch::Entry& e = m.entries[a.index];
   if (!a.force && batch::IsDone(m, e)) {
     std::printf("batch: %s is done; skipped\n", e.name.c_str());
@@ -177,7 +177,8 @@ void RegisterBatch(CLI::App& app) {
       "batch", "run the steps (calibrate, fit, export) of a manifest's entries, here (-j N) or on Slurm (--slurm)");
   sub->add_option("manifest", a->manifest, "batch manifest (YAML or JSON; docs/formats.md)");
   sub->add_option("-j,--jobs", a->jobs, "entries run at once (local runs)")->check(CLI::Range(1, 1024));
-  sub->add_option("--memory", a->memory_mib, "memory budget of the entries running at once, MiB (0 = 80 % of available)")
+  sub->add_option("--memory", a->memory_mib,
+                  "memory budget of the entries running at once, MiB (0 = 80 % of available)")
       ->check(CLI::Range(int64_t(0), int64_t(1) << 40));
   sub->add_option("--threads", a->threads, "threads per fit (0 = cores / jobs)")->check(CLI::Range(0, 4096));
   sub->add_flag("--force", a->force, "run entries that are done again");

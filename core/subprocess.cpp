@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <spawn.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -38,7 +39,8 @@ std::vector<char*> CStrings(const std::vector<std::string>& strings) {
   return out;
 }
 
-pid_t SpawnWithActions(const std::vector<std::string>& argv, const SpawnOptions& options, int stdout_fd) {
+pid_t SpawnWithActions(const std::vector<std::string>& argv, const SpawnOptions& options, int stdout_fd,
+                       bool discard_stderr = false) {
   PHOTORIG_CHECK(!argv.empty());
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
@@ -49,6 +51,7 @@ pid_t SpawnWithActions(const std::vector<std::string>& argv, const SpawnOptions&
   } else if (stdout_fd >= 0) {
     posix_spawn_file_actions_adddup2(&actions, stdout_fd, STDOUT_FILENO);
   }
+  if (discard_stderr) posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
   if (!options.cwd.empty()) posix_spawn_file_actions_addchdir_np(&actions, options.cwd.c_str());
   const std::vector<std::string> env = MergedEnvironment(options.env);
   std::vector<char*> args = CStrings(argv);
@@ -74,14 +77,28 @@ int Wait(pid_t pid) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
+ChildUsage WaitWithUsage(pid_t pid) {
+  int status = 0;
+  struct rusage usage {};
+  while (wait4(pid, &status, 0, &usage) < 0) {
+    if (errno != EINTR) ThrowErrno("wait4");
+  }
+  ChildUsage u;
+  u.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  u.cpu_s = double(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+            1e-6 * double(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec);
+  u.max_rss_mib = usage.ru_maxrss / 1024;  // KiB on Linux
+  return u;
+}
+
 int Run(const std::vector<std::string>& argv, const SpawnOptions& options) { return Wait(Spawn(argv, options)); }
 
-std::string RunCapture(const std::vector<std::string>& argv, int* exit_code) {
+std::string RunCapture(const std::vector<std::string>& argv, int* exit_code, bool discard_stderr) {
   int fds[2];
   if (pipe2(fds, O_CLOEXEC) != 0) ThrowErrno("pipe");
   pid_t pid = 0;
   try {
-    pid = SpawnWithActions(argv, {}, fds[1]);
+    pid = SpawnWithActions(argv, {}, fds[1], discard_stderr);
   } catch (...) {
     close(fds[0]);
     close(fds[1]);
@@ -116,8 +133,9 @@ std::filesystem::path SelfExecutable() {
 }
 
 std::string ShellQuote(const std::string& arg) {
-  if (!arg.empty() && arg.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-+=/.,:%@") ==
-                          std::string::npos)
+  if (!arg.empty() &&
+      arg.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-+=/.,:%@") ==
+          std::string::npos)
     return arg;
   std::string out = "'";
   for (char c : arg) out += c == '\'' ? std::string("'\\''") : std::string(1, c);

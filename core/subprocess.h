@@ -4,6 +4,7 @@
 
 #include <sys/types.h>
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -26,12 +27,20 @@ pid_t Spawn(const std::vector<std::string>& argv, const SpawnOptions& options = 
 // Waits for `pid`; its exit code, or 128 + the signal that ended it.
 int Wait(pid_t pid);
 
+// What a finished child used (with its own waited-for children), from wait4().
+struct ChildUsage {
+  int exit_code = 0;        // as Wait()
+  double cpu_s = 0;         // user + system
+  int64_t max_rss_mib = 0;  // the largest resident set of the child or one of its children
+};
+ChildUsage WaitWithUsage(pid_t pid);
+
 // Runs argv to completion; exit code as Wait(). SystemError when it cannot be started.
 int Run(const std::vector<std::string>& argv, const SpawnOptions& options = {});
 
-// Runs argv and returns its standard output (stderr inherited); `exit_code` receives the exit
-// code. SystemError when it cannot be started.
-std::string RunCapture(const std::vector<std::string>& argv, int* exit_code);
+// Runs argv and returns its standard output (stderr inherited, or discarded); `exit_code`
+// receives the exit code. SystemError when it cannot be started.
+std::string RunCapture(const std::vector<std::string>& argv, int* exit_code, bool discard_stderr = false);
 
 // The running program's own path (/proc/self/exe).
 std::filesystem::path SelfExecutable();

@@ -14,6 +14,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libfuzzer-14-dev clang-format-14 ccache
   xvfb xauth libgl1-mesa-dri
+  slurm-wlm munge python3
 )
 
 missing=()

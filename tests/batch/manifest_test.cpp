@@ -67,7 +67,8 @@ entries:
   EXPECT_EQ(b.name, "bee");
   EXPECT_EQ(b.index, 1);
   // The entry's value follows the default's, so the command's last value wins.
-  EXPECT_EQ(b.args.at(Step::kFit), (std::vector<std::string>{"--holdout", "4", "--model", "auto", "--model", "phong+srf"}));
+  EXPECT_EQ(b.args.at(Step::kFit),
+            (std::vector<std::string>{"--holdout", "4", "--model", "auto", "--model", "phong+srf"}));
   EXPECT_NE(a.key, b.key);
 }
 
@@ -88,7 +89,8 @@ TEST_F(ManifestTest, JsonIsAccepted) {
 
 TEST_F(ManifestTest, BooleansAndListsBecomeFlags) {
   const Manifest m = ParseManifest(
-      "format: photorig.batch/1\nentries:\n  - input: sets/b\n    fit: {model: [a, b], holdout: false, threads: true}\n",
+      "format: photorig.batch/1\nentries:\n  - input: sets/b\n    fit: {model: [a, b], holdout: false, threads: "
+      "true}\n",
       dir_ / "m.yaml", Check);
   EXPECT_EQ(m.entries[0].args.at(Step::kFit), (std::vector<std::string>{"--model", "a", "--model", "b", "--threads"}));
 }

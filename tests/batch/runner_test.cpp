@@ -47,8 +47,9 @@ class RunnerTest : public ::testing::Test {
     options_.log = [](const std::string&) {};
   }
   Manifest Make(const std::vector<std::string>& inputs, const std::string& fit_options = "{}") {
-    std::string text = "format: photorig.batch/1\noutput: out\ndefaults:\n  steps: [fit, export]\n  fit: " +
-                       fit_options + "\nentries:\n";
+    std::string text =
+        "format: photorig.batch/1\noutput: out\ndefaults:\n  steps: [fit, export]\n  fit: " + fit_options +
+        "\nentries:\n";
     for (const auto& in : inputs) {
       fs::create_directories(dir_ / in);
       text += "  - " + in + "\n";
