@@ -24,6 +24,7 @@ namespace {
 struct FitCliOptions {
   std::string dataset;
   MaskOverride mask_override;
+  std::string calibration;
   std::string output;
   std::string model = "auto";
   int cv_folds = 0;
@@ -201,6 +202,7 @@ void RunFit(const FitCliOptions& o) {
   auto t = Clock::now();
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
+  open.calibration = o.calibration;
   core::Dataset dataset = core::OpenDataset(o.dataset, open);
   ApplyMaskOverride(o.mask_override, &dataset);
   // Every output is checked before any work: nothing is written unless all can be.
@@ -261,6 +263,8 @@ void RegisterFit(CLI::App& app) {
   auto o = std::make_shared<FitCliOptions>();
   CLI::App* sub = app.add_subcommand("fit", "fit a relightable material to a multi-light image set");
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
+  sub->add_option("--calibration", o->calibration,
+                  "capture sets: use this calibration.json (default: the one the set names, else the one beside it)");
   sub->add_option("-o,--output", o->output, "material file (.exr)")->required();
   sub->add_option("--model", o->model,
                   "auto (chosen by cross-validation, docs/model-selection.md), phong+srf (the paper), phong, ptm, "
