@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/decode_option.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
@@ -32,6 +33,7 @@ struct TradeOptions {
   // auto run once, with the default.
   std::vector<std::string> lobe_fits = {"auto"};
   std::string normals = "auto";
+  std::string decode = "auto";
   int holdout = 8;
   int threads = 0;
 };
@@ -39,7 +41,7 @@ struct TradeOptions {
 struct Row {
   std::string model, quality;
   double seconds, fit_rel_mse, held_rel_mse, held_psnr;
-  double held_rmse8 = 0, cpu_seconds = 0;
+  double held_rmse8 = 0, cpu_seconds = 0, held_rmse_code = 0;
   int bytes_per_pixel = 0;
   std::string chosen;  // auto: the model it chose
   bool pareto = false;
@@ -119,7 +121,9 @@ std::string Svg(const std::vector<Row>& rows, const std::string& title) {
 }
 
 void RunTrade(const TradeOptions& o) {
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  const core::Dataset dataset = core::OpenDataset(o.dataset, open);
   core::LoadStackOptions load;
   load.threads = o.threads;
   load.progress = false;
@@ -130,7 +134,7 @@ void RunTrade(const TradeOptions& o) {
   std::vector<Row> rows;
   std::ostringstream csv;
   csv << "model,quality,fit_seconds,decode_seconds,fit_rel_mse,held_out_rel_mse,held_out_psnr_db,held_out_rmse8,"
-         "cpu_seconds,bytes_per_pixel,chosen,pareto\n";
+         "cpu_seconds,bytes_per_pixel,chosen,pareto,held_out_rmse_code8\n";
   for (const auto& lf : o.lobe_fits)
     if (lf != "auto" && lf != "paper" && lf != "pooled")
       throw core::InputError({"", 0, 0, "--lobe-fits"}, "'" + lf + "': expected auto, paper or pooled");
@@ -159,6 +163,7 @@ void RunTrade(const TradeOptions& o) {
         Row row{
             m, q, r.summary.seconds, r.summary.fit.RelMse(), r.summary.held_out.RelMse(), r.summary.held_out.Psnr()};
         row.held_rmse8 = r.summary.held_out.Rmse8();
+        row.held_rmse_code = r.summary.held_out.RmseCode();
         row.cpu_seconds = CpuSeconds() - cpu0;
         row.bytes_per_pixel = r.summary.report.value("bytes_per_pixel", 0);
         row.chosen = r.summary.model;
@@ -184,7 +189,7 @@ void RunTrade(const TradeOptions& o) {
   for (const auto& row : rows)
     csv << row.model << "," << row.quality << "," << row.seconds << "," << decode << "," << row.fit_rel_mse << ","
         << row.held_rel_mse << "," << row.held_psnr << "," << row.held_rmse8 << "," << row.cpu_seconds << ","
-        << row.bytes_per_pixel << "," << row.chosen << "," << (row.pareto ? 1 : 0) << "\n";
+        << row.bytes_per_pixel << "," << row.chosen << "," << (row.pareto ? 1 : 0) << "," << row.held_rmse_code << "\n";
   core::WriteFileAtomic(o.output + ".md", md.str());
   core::WriteFileAtomic(o.output + ".csv", csv.str());
   core::WriteFileAtomic(o.output + ".svg", Svg(rows, "photorig bench trade: " + dataset.root.filename().string() +
@@ -203,11 +208,14 @@ struct LooOptions {
   std::string quality = "balanced";
   int every = 1;
   int cv_pixels = 20000;
+  std::string decode = "auto";
   int threads = 0;
 };
 
 void RunLoo(const LooOptions& o) {
-  const core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  const core::Dataset dataset = core::OpenDataset(o.dataset, open);
   core::LoadStackOptions load;
   load.threads = o.threads;
   const core::ImageStack stack = core::LoadStack(dataset, load);
@@ -224,7 +232,7 @@ void RunLoo(const LooOptions& o) {
   };
   std::map<std::string, Acc> acc;
   std::ostringstream csv;
-  csv << "light,model,chosen,rel_mse,rmse_srgb8,seconds\n";
+  csv << "light,model,chosen,rel_mse,rmse_srgb8,seconds,rmse_code8\n";
   for (int k = 0; k < dataset.size(); k += std::max(1, o.every)) {
     std::vector<int> others;
     for (int j = 0; j < dataset.size(); ++j)
@@ -242,6 +250,7 @@ void RunLoo(const LooOptions& o) {
         sel.max_pixels = o.cv_pixels;
         sel.bits_per_sample = dataset.info.bits_per_sample;
         sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+        if (!in.stored_srgb && dataset.info.bits_per_sample <= 8) sel.metric = fit::SelectOptions::Metric::kRmseCode;
         const fit::SelectSummary ss = fit::SelectModel(in, others, sel, base.lobe, base.linear);
         options.model = ss.chosen;
         if (ss.chosen_lobe_fit == "paper") options.lobe.mode = fit::LobeFitOptions::Mode::kPaper;
@@ -260,12 +269,13 @@ void RunLoo(const LooOptions& o) {
       a.seconds += sec;
       ++a.chosen[fit::ModelName(options.model)];
       csv << k << "," << m << "," << fit::ModelName(options.model) << "," << e.RelMse() << "," << e.Rmse8() << ","
-          << sec << "\n";
+          << sec << "," << e.RmseCode() << "\n";
     }
     std::cout << "light " << k << " done\n" << std::flush;
   }
   std::ostringstream md;
-  md << "| model | LOO rel MSE | LOO RMSE (sRGB8) | bytes/px | s per light | chosen |\n|---|---|---|---|---|---|\n";
+  md << "| model | LOO rel MSE | LOO RMSE (sRGB8) | LOO RMSE (file codes) | bytes/px | s per light | chosen |\n"
+     << "|---|---|---|---|---|---|---|\n";
   for (const auto& m : o.models) {
     const Acc& a = acc[m];
     std::string chosen;
@@ -273,8 +283,8 @@ void RunLoo(const LooOptions& o) {
     const auto kind = fit::ParseModelName(m);
     const int lights =
         std::accumulate(a.chosen.begin(), a.chosen.end(), 0, [](int s, const auto& e) { return s + e.second; });
-    md << "| " << m << " | " << 100 * a.stats.RelMse() << "% | " << a.stats.Rmse8() << " | "
-       << (kind ? std::to_string(fit::BytesPerPixel(*kind)) : std::string("-")) << " | "
+    md << "| " << m << " | " << 100 * a.stats.RelMse() << "% | " << a.stats.Rmse8() << " | " << a.stats.RmseCode()
+       << " | " << (kind ? std::to_string(fit::BytesPerPixel(*kind)) : std::string("-")) << " | "
        << a.seconds / std::max(1, lights) << " | " << (m == "auto" ? chosen : std::string()) << " |\n";
   }
   core::WriteFileAtomic(o.output + ".csv", csv.str());
@@ -298,6 +308,7 @@ void RegisterBench(CLI::App& app) {
   trade->add_option("--lobe-fits", o->lobe_fits, "lobe fits swept for the one-lobe models: auto, paper, pooled")
       ->delimiter(',');
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
+  AddDecodeOption(trade, &o->decode);
   trade->add_option("--holdout", o->holdout, "held-out light spacing (>= 2)")->capture_default_str();
   trade->add_option("--threads", o->threads, "worker threads (0 = all cores)");
   trade->callback([o] { RunTrade(*o); });
@@ -311,6 +322,7 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--quality", l->quality, "quality preset")->capture_default_str();
   loo->add_option("--every", l->every, "predict every N-th light only")->capture_default_str();
   loo->add_option("--cv-pixels", l->cv_pixels, "auto: pixels used by the cross-validation")->capture_default_str();
+  AddDecodeOption(loo, &l->decode);
   loo->add_option("--threads", l->threads, "worker threads (0 = all cores)");
   loo->callback([l] { RunLoo(*l); });
 }

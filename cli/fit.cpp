@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <iostream>
+#include <optional>
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
@@ -29,6 +30,8 @@ struct FitCliOptions {
   bool no_noise_floor = false;
   std::string select_metric = "rmse8";
   std::string cv_split = "direction";
+  std::string select_rule = "tolerance";
+  double cv_reject = 1.25;
   std::string normals = "auto";
   std::string decode = "auto";
   std::string quality = "balanced";
@@ -149,6 +152,13 @@ void RunFit(const FitCliOptions& o) {
     options.select.metric = fit::SelectOptions::Metric::kRelMse;
   else
     throw core::InputError({"", 0, 0, "--select-metric"}, "'" + o.select_metric + "': expected rmse8 or rel-mse");
+  if (o.select_rule == "tolerance")
+    options.select.rule = fit::SelectOptions::Rule::kTolerance;
+  else if (o.select_rule == "one-se")
+    options.select.rule = fit::SelectOptions::Rule::kOneSe;
+  else
+    throw core::InputError({"", 0, 0, "--select-rule"}, "'" + o.select_rule + "': expected tolerance or one-se");
+  options.select.reject_factor = o.cv_reject;
   if (o.cv_split == "direction")
     options.select.fold_mode = fit::SelectOptions::FoldMode::kDirection;
   else if (o.cv_split == "interleaved")
@@ -214,6 +224,22 @@ void RunFit(const FitCliOptions& o) {
   const double t_decode = Since(t);
 
   fit::FitResult result = fit::FitLoaded(dataset, stack, mask, options);
+  // The working space as a choice: an untagged 8-bit set is also fitted on its linear codes, and
+  // the decoding with the lower cross-validated error in file codes is kept (fit::CompareDecodes).
+  std::optional<core::Dataset> linear_dataset;
+  std::optional<core::ImageStack> linear_stack;
+  if (fit::DecodeIsAChoice(dataset, options)) {
+    core::OpenDatasetOptions lin = open;
+    lin.decode = core::ReadOptions::Decode::kLinear;
+    linear_dataset = core::OpenDataset(o.dataset, lin);
+    linear_stack = core::LoadStack(*linear_dataset, load);
+    fit::FitResult linear = fit::FitLoaded(*linear_dataset, *linear_stack, mask, options);
+    bool linear_wins = false;
+    nlohmann::json choice = fit::CompareDecodes(result, linear, options.select.tolerance, &linear_wins);
+    if (linear_wins) result = std::move(linear);
+    result.summary.report["decode_choice"] = std::move(choice);
+    std::cout << result.summary.report["decode_choice"]["why"].get<std::string>() << "\n";
+  }
   nlohmann::json& report = result.summary.report;
   report["timings_s"]["open"] = t_open;
   report["timings_s"]["decode"] = t_decode;
@@ -264,6 +290,13 @@ void RegisterFit(CLI::App& app) {
                   "--model auto: error compared, rmse8 (sRGB 8-bit RMSE) or rel-mse")
       ->capture_default_str();
   sub->add_option("--cv-split", o->cv_split, "--model auto: folds as dome regions (direction) or interleaved")
+      ->capture_default_str();
+  sub->add_option("--select-rule", o->select_rule,
+                  "--model auto: tolerance (cheapest within --select-tolerance of the best CV error) or one-se "
+                  "(cheapest within one fold-by-fold standard error of the best, at least the tolerance)")
+      ->capture_default_str();
+  sub->add_option("--cv-reject", o->cv_reject,
+                  "--model auto: drop a costly candidate early when this many times the best (0 = never)")
       ->capture_default_str();
   AddDecodeOption(sub, &o->decode);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iomanip>
+#include <limits>
 #include <sstream>
 
 #include "core/error.h"
@@ -183,6 +185,9 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     if (sel.threads == 0) sel.threads = options.threads;
     sel.bits_per_sample = dataset.info.bits_per_sample;
     sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+    // An 8-bit set read as linear codes: its codes are the display values; score in them.
+    if (sel.metric == SelectOptions::Metric::kRmse8 && !in.stored_srgb && dataset.info.bits_per_sample <= 8)
+      sel.metric = SelectOptions::Metric::kRmseCode;
     if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found)
       sel.dark_variance = dn.variance, sel.dark_source = dn.source;
     const SelectSummary ss = SelectModel(in, fit, sel, options.lobe, options.linear);
@@ -265,6 +270,55 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   result.summary.seconds = Since(start);
   report["timings_s"]["fit_total"] = result.summary.seconds;
   return result;
+}
+
+bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options) {
+  const std::string& f = dataset.info.format;
+  return options.auto_model && dataset.info.bits_per_sample == 8 && !dataset.info.is_float && f != "jpeg" &&
+         f != "jpg" && dataset.read.decode == core::ReadOptions::Decode::kAuto;
+}
+
+nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance, bool* linear_wins) {
+  auto chosen_cv = [](const FitResult& r, double* se) {
+    const nlohmann::json& sel = r.summary.report.at("selection");
+    // The chosen candidate's pooled CV error in file codes and the SE over folds of its
+    // selection-metric error, rescaled to file codes.
+    for (const auto& c : sel.at("candidates"))
+      if (c.value("chosen", false)) {
+        const double code = c.at("cv").at("rmse_code8").get<double>();
+        const double err = c.at("cv_error").get<double>();
+        *se = err > 0 ? c.at("cv_se").get<double>() * code / err : 0.0;
+        return code;
+      }
+    *se = 0;
+    return std::numeric_limits<double>::infinity();
+  };
+  double se_s = 0, se_l = 0;
+  const double cv_s = chosen_cv(srgb, &se_s), cv_l = chosen_cv(linear, &se_l);
+  *linear_wins = cv_l < cv_s * (1.0 - tolerance);
+  std::ostringstream why;
+  why << std::setprecision(4) << "--decode auto on an 8-bit set without a colour profile: both decodings were "
+      << "cross-validated; " << (*linear_wins ? "linear" : "sRGB") << " codes won (CV RMSE in file codes: sRGB "
+      << srgb.summary.report["selection"]["chosen"].get<std::string>() << " " << cv_s << " ± " << se_s << ", linear "
+      << linear.summary.report["selection"]["chosen"].get<std::string>() << " " << cv_l << " ± " << se_l << "; linear "
+      << "must be lower by more than " << 100.0 * tolerance << "%)";
+  nlohmann::json j;
+  j["chosen"] = *linear_wins ? "linear" : "srgb";
+  j["why"] = why.str();
+  j["metric"] = "rmse_code8";
+  // The losing decoding's whole selection, so that a reader sees both tables.
+  j["other_selection"] = (*linear_wins ? srgb : linear).summary.report.at("selection");
+  j["candidates"] = nlohmann::json::array({{{"decode", "srgb"},
+                                            {"model", srgb.summary.report["selection"]["chosen"]},
+                                            {"cv_error", cv_s},
+                                            {"cv_se", se_s},
+                                            {"held_out_rmse_code8", srgb.summary.held_out.RmseCode()}},
+                                           {{"decode", "linear"},
+                                            {"model", linear.summary.report["selection"]["chosen"]},
+                                            {"cv_error", cv_l},
+                                            {"cv_se", se_l},
+                                            {"held_out_rmse_code8", linear.summary.held_out.RmseCode()}}});
+  return j;
 }
 
 nlohmann::json EvaluateMaterial(const core::Material& material, const std::filesystem::path& dataset_path,

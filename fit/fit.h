@@ -96,6 +96,18 @@ struct FitResult {
 FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack, const std::vector<uint8_t>& mask,
                     const FitOptions& options);
 
+// The working space as a choice (docs/model-selection.md, "Working space"): an 8-bit set
+// without a colour profile may hold sRGB codes or linear ones. Given the same --model auto fit
+// run on both decodings (the fitted and held-out lights are the same), the decoding whose chosen
+// candidate has the lower cross-validated RMSE in the file's own codes (ErrorStats::sse_code,
+// the one error both decodings measure alike) wins; sRGB (the convention for untagged 8-bit
+// files) is kept unless linear is lower by more than `tolerance` (relative). Both selections
+// must have run. Returns the report's "decode_choice" object; *linear_wins says which.
+nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance, bool* linear_wins);
+// Whether the decode is chosen that way for `dataset` opened with --decode auto: 8-bit samples
+// that are not JPEG (JPEG files are sRGB by convention), with --model auto.
+bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options);
+
 struct EvalOptions {
   int threads = 0;
   // How 8-bit images are decoded (auto: sRGB; see core::ReadOptions). Use what the fit used.

@@ -16,6 +16,7 @@ FitInputs PrepareInputs(const core::Dataset& dataset, const core::ImageStack& st
   in.width = stack.width();
   in.height = stack.height();
   in.validity = options.validity;
+  in.stored_srgb = dataset.info.transfer == core::Transfer::kSrgb;
   PHOTORIG_CHECK_EQ(static_cast<int64_t>(mask.size()), in.pixels());
   in.mask = std::move(mask);
   in.row_begin = in.height;

@@ -64,6 +64,9 @@ struct FitInputs {
   bool flat_normals = true;
 
   SampleValidity validity;
+  // The stored samples were decoded from sRGB codes (an 8-bit set read with the sRGB transfer):
+  // the file's codes are sRGB8(stored); else they are the stored values (ErrorStats::sse_code).
+  bool stored_srgb = false;
 
   int count() const { return stack ? stack->count() : 0; }
   int64_t pixels() const { return int64_t(width) * height; }

@@ -24,6 +24,8 @@ inline int Srgb8(const uint8_t* table, float v) {
   return table[static_cast<int>(c * 65535.0f + 0.5f)];
 }
 
+inline int Code8(float v) { return static_cast<int>(std::lround(255.0f * std::min(1.0f, std::max(0.0f, v)))); }
+
 }  // namespace
 
 double ErrorStats::Psnr() const {
@@ -36,7 +38,11 @@ double ErrorStats::Psnr() const {
 double ErrorStats::Rmse8() const { return samples > 0 ? std::sqrt(sse8 / double(samples)) : 0.0; }
 
 nlohmann::json ErrorStats::ToJson() const {
-  nlohmann::json j = {{"rel_mse", RelMse()}, {"psnr_db", Psnr()}, {"rmse_srgb8", Rmse8()}, {"samples", samples}};
+  nlohmann::json j = {{"rel_mse", RelMse()},
+                      {"psnr_db", Psnr()},
+                      {"rmse_srgb8", Rmse8()},
+                      {"rmse_code8", RmseCode()},
+                      {"samples", samples}};
   if (light >= 0) j["light"] = light;
   return j;
 }
@@ -69,6 +75,10 @@ std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs&
         st.ssr += meas * meas;
         const double d8 = Srgb8(table, float(meas)) - Srgb8(table, float(pred));
         st.sse8 += d8 * d8;
+        const float g = in.gain[k][c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
+        const double dc =
+            in.stored_srgb ? Srgb8(table, s[c]) - Srgb8(table, pred_stored) : Code8(s[c]) - Code8(pred_stored);
+        st.sse_code += dc * dc;
       }
       st.samples += 3;
     }

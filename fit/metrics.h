@@ -5,6 +5,7 @@
 // (stored sample × gain), Î the model's Reconstructor::RenderPixel. Saturated samples are
 // not scored (their true value is unknown); black samples are.
 
+#include <cmath>
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <vector>
@@ -21,11 +22,19 @@ struct ErrorStats {
   double sse = 0;       // Σ (I − Î)²
   double ssr = 0;       // Σ I²
   double sse8 = 0;      // Σ (sRGB8(I) − sRGB8(Î))²
+  // Σ (code(I) − code(Î))² in the stored file's own codes on an 8-bit scale: code(I) =
+  // round(255·E(I / gain)), E = the sRGB encode where the samples were decoded from sRGB, else
+  // the identity; code(I) is the stored sample itself. Equal to sse8 for sRGB-decoded sets with
+  // unit gains; comparable across --decode choices (what relight-cli reports: it fits codes).
+  double sse_code = 0;
 
   double RelMse() const { return ssr > 0 ? sse / ssr : 0.0; }
   double Psnr() const;   // 10 log10(1 / (sse / samples)); capped at 200 dB
   double Rmse8() const;  // sqrt(sse8 / samples)
-  void Add(const ErrorStats& o) { samples += o.samples, sse += o.sse, ssr += o.ssr, sse8 += o.sse8; }
+  double RmseCode() const { return samples > 0 ? std::sqrt(sse_code / double(samples)) : 0.0; }
+  void Add(const ErrorStats& o) {
+    samples += o.samples, sse += o.sse, ssr += o.ssr, sse8 += o.sse8, sse_code += o.sse_code;
+  }
   nlohmann::json ToJson() const;
 };
 

@@ -14,6 +14,7 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "fit/extended_models.h"
+#include "fit/parallel.h"
 #include "fit/residual_fit.h"
 
 namespace photorig::fit {
@@ -117,11 +118,33 @@ std::vector<int> AssignFolds(const FitInputs& in, const std::vector<int>& lights
   return fold;
 }
 
-double Error(const ErrorStats& e, SelectOptions::Metric m) {
-  return m == SelectOptions::Metric::kRmse8 ? e.Rmse8() : e.RelMse();
-}
+double Error(const ErrorStats& e, SelectOptions::Metric m) { return MetricOf(e, m); }
 
 }  // namespace
+
+const char* MetricName(SelectOptions::Metric metric) {
+  switch (metric) {
+    case SelectOptions::Metric::kRelMse:
+      return "rel_mse";
+    case SelectOptions::Metric::kRmse8:
+      return "rmse_srgb8";
+    case SelectOptions::Metric::kRmseCode:
+      return "rmse_code8";
+  }
+  return "?";
+}
+
+double MetricOf(const ErrorStats& e, SelectOptions::Metric metric) {
+  switch (metric) {
+    case SelectOptions::Metric::kRelMse:
+      return e.RelMse();
+    case SelectOptions::Metric::kRmse8:
+      return e.Rmse8();
+    case SelectOptions::Metric::kRmseCode:
+      return e.RmseCode();
+  }
+  return e.RelMse();
+}
 
 DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint8_t>& mask) {
   DarkNoise out;
@@ -192,6 +215,8 @@ bool SelectOptions::IsValid(std::string* why) const {
     return fail("reject_factor = " + std::to_string(reject_factor) + ": expected 0 (never) or >= 1");
   if (reject_after_folds < 0) return fail("reject_after_folds must be >= 0");
   if (fold_ward_iterations < 1) return fail("fold_ward_iterations must be >= 1");
+  if (fold_lobe_sample_pixels < 0) return fail("fold_lobe_sample_pixels must be >= 0 (0 = as given)");
+  if (fold_lobe_iterations < 0) return fail("fold_lobe_iterations must be >= 0 (0 = as given)");
   return true;
 }
 
@@ -202,24 +227,30 @@ std::string CandidateName(const CandidateScore& c) {
 std::string SelectSummary::BriefReport() const {
   if (!run) return "model selection: not run";
   std::ostringstream s;
-  const bool rmse = metric == "rmse_srgb8";
+  const bool rmse = metric != "rel_mse";
   s << "model selection: " << folds << "-fold cross-validation over " << fit_lights << " fitted lights, " << pixels
-    << " pixels, " << std::setprecision(3) << seconds << " s; criterion " << metric << "; noise floor "
-    << (rmse ? noise_floor : 100.0 * noise_floor) << (rmse ? " sRGB8" : "%") << " (" << noise_floor_source << ")\n";
-  s << "  model                             CV rel MSE   CV RMSE8  B/px\n";
+    << " pixels, " << std::setprecision(3) << seconds << " s; criterion " << metric << ", rule " << rule
+    << "; noise floor " << (rmse ? noise_floor : 100.0 * noise_floor) << (rmse ? " codes" : "%") << " ("
+    << noise_floor_source << ")\n";
+  s << "  model                             CV rel MSE    CV RMSE  ±SE   ±SE(diff)  B/px   (RMSE: " << metric << ")\n";
+  const double scale = rmse ? 1.0 : 100.0;
   for (const auto& c : scores) {
     if (!c.eligible) {
-      s << "  " << std::left << std::setw(32) << CandidateName(c) << std::right
-        << " (not scored: too many terms for the lights)\n";
+      s << "  " << std::left << std::setw(32) << CandidateName(c) << std::right << " (not scored: " << c.dropped_reason
+        << ")\n";
       continue;
     }
     const bool is_chosen = c.kind == chosen && c.lobe_fit == chosen_lobe_fit;
     s << (is_chosen ? "* " : (c.acceptable ? "~ " : "  ")) << std::left << std::setw(32) << CandidateName(c)
       << std::right << std::setw(10) << std::setprecision(4) << 100.0 * c.cv.RelMse() << "%" << std::setw(11)
-      << std::setprecision(4) << c.cv.Rmse8() << std::setw(6) << c.bytes_per_pixel;
-    if (c.rejected) s << "  (dropped after " << c.folds_scored << " of " << folds << " folds)";
+      << std::setprecision(4) << (rmse ? c.cv_error : c.cv.Rmse8()) << std::setw(7) << std::setprecision(2)
+      << scale * c.cv_se << std::setw(10) << std::setprecision(2) << scale * c.diff_se << std::setw(7)
+      << c.bytes_per_pixel;
+    if (c.rejected) s << "  (" << c.dropped_reason << ")";
     s << "\n";
   }
+  s << "  (±SE: standard error over folds of the " << (rmse ? metric : std::string("rel MSE, in %"))
+    << "; ±SE(diff): of the fold-by-fold difference to the best)\n";
   s << "chosen: " << ModelName(chosen)
     << (chosen_lobe_fit.empty() ? std::string() : " with the " + chosen_lobe_fit + " lobe fit") << " — " << why;
   return s.str();
@@ -234,7 +265,9 @@ nlohmann::json SelectSummary::ToJson() const {
   j["pixels"] = pixels;
   j["fit_lights"] = fit_lights;
   j["metric"] = metric;
+  j["rule"] = rule;
   j["best_cv"] = best_cv;
+  j["best_se"] = best_se;
   j["threshold"] = threshold;
   j["noise_floor"] = noise_floor;
   j["noise_floor_source"] = noise_floor_source;
@@ -242,9 +275,19 @@ nlohmann::json SelectSummary::ToJson() const {
   j["rejected"] = rejected;
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
   nlohmann::json c = nlohmann::json::array();
-  for (const auto& e : scores)
+  for (const auto& e : scores) {
+    nlohmann::json fold_errors = nlohmann::json::array();
+    for (double f : e.fold_errors)
+      fold_errors.push_back(std::isfinite(f) ? nlohmann::json(f) : nlohmann::json(nullptr));
     c.push_back({{"model", ModelName(e.kind)},
                  {"lobe_fit", e.lobe_fit.empty() ? "given" : e.lobe_fit},
+                 {"name", CandidateName(e)},
+                 {"chosen", e.kind == chosen && e.lobe_fit == chosen_lobe_fit},
+                 {"cv_error", e.cv_error},
+                 {"cv_se", e.cv_se},
+                 {"diff_se", e.diff_se},
+                 {"fold_errors", fold_errors},
+                 {"dropped_reason", e.dropped_reason},
                  {"cv", e.cv.ToJson()},
                  {"bytes_per_pixel", e.bytes_per_pixel},
                  {"acceptable", e.acceptable},
@@ -252,26 +295,19 @@ nlohmann::json SelectSummary::ToJson() const {
                  {"seconds", e.seconds},
                  {"folds_scored", e.folds_scored},
                  {"rejected", e.rejected}});
+  }
   j["candidates"] = c;
   return j;
 }
 
-SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
-                          const LobeFitOptions& lobe_options, const LinearFitOptions& linear_options) {
-  std::string why;
-  if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "model selection options"}, why);
-  const auto start = Clock::now();
-  SelectSummary out;
-  const int n = int(fit_lights.size());
-  if (n < 2) throw core::InputError({"", 0, 0, "--model auto"}, "model selection needs at least 2 fitted lights");
-  int folds = options.folds == 0 ? (n <= 16 ? n : 6) : options.folds;
-  folds = std::clamp(folds, 2, n);
-  out.folds = folds;
-  out.fit_lights = n;
+namespace {
 
-  // Pixel subsample: every stride-th masked pixel.
+// --- the stages of SelectModel -----------------------------------------------------------------
+
+// Every stride-th masked pixel of `inputs`, at most max_pixels of them.
+FitInputs SubsamplePixels(const FitInputs& inputs, int max_pixels) {
   FitInputs sub = inputs;
-  const int64_t stride = std::max<int64_t>(1, (inputs.mask_pixels + options.max_pixels - 1) / options.max_pixels);
+  const int64_t stride = std::max<int64_t>(1, (inputs.mask_pixels + max_pixels - 1) / max_pixels);
   int64_t seen = 0, kept = 0;
   for (int64_t p = 0; p < sub.pixels(); ++p) {
     if (!sub.mask[p]) continue;
@@ -281,211 +317,317 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       sub.mask[p] = 0;
   }
   sub.mask_pixels = kept;
-  out.pixels = kept;
+  return sub;
+}
 
-  std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
-  const bool both_lobe_fits = options.try_both_lobe_fits && lobe_options.mode == LobeFitOptions::Mode::kAuto;
+// The candidates: a model, and for the one-lobe models under the automatic lobe fit, one per lobe
+// fit. Eligible when every training fold holds M + min_extra_lights lights.
+std::vector<CandidateScore> MakeCandidates(const std::vector<ModelKind>& models, bool both_lobe_fits, int min_train,
+                                           int folds, const SelectOptions& options) {
   std::vector<CandidateScore> scores;
-  for (ModelKind k : candidates) {
-    if (both_lobe_fits && UsesLobe(k) && !IsExtendedModel(k)) {
-      for (const char* fit : {"paper", "pooled"}) {
-        scores.push_back({});
-        scores.back().kind = k;
-        scores.back().lobe_fit = fit;
-      }
-    } else {
+  for (ModelKind k : models) {
+    const bool two = both_lobe_fits && UsesLobe(k) && !IsExtendedModel(k);
+    for (const char* fit : {"paper", "pooled"}) {
       scores.push_back({});
-      scores.back().kind = k;
+      CandidateScore& sc = scores.back();
+      sc.kind = k;
+      sc.lobe_fit = two ? fit : "";
+      sc.bytes_per_pixel = BytesPerPixel(k);
+      sc.per_fold.assign(folds, ErrorStats());
+      sc.eligible = LinearTerms(k) + options.min_extra_lights <= min_train;
+      if (!sc.eligible)
+        sc.dropped_reason = std::to_string(LinearTerms(k)) + " terms per pixel need " +
+                            std::to_string(LinearTerms(k) + options.min_extra_lights) +
+                            " lights in every training fold, the smallest has " + std::to_string(min_train);
+      if (!two) break;
     }
   }
-  const std::vector<int> fold_of = AssignFolds(inputs, fit_lights, folds, options.fold_mode);
-  int largest_fold = 0;
-  for (int f = 0; f < folds; ++f)
-    largest_fold = std::max<int>(largest_fold, int(std::count(fold_of.begin(), fold_of.end(), f)));
-  const int min_train = n - largest_fold;  // lights in the smallest training set
-  for (CandidateScore& sc : scores) {
-    sc.bytes_per_pixel = BytesPerPixel(sc.kind);
-    sc.eligible = LinearTerms(sc.kind) + options.min_extra_lights <= min_train;
+  return scores;
+}
+
+// Training and validation lights of each fold.
+struct Folds {
+  int count = 0;
+  std::vector<std::vector<int>> train, val;
+  int min_train = 0;  // lights in the smallest training set
+};
+Folds MakeFolds(const FitInputs& in, const std::vector<int>& lights, int count, SelectOptions::FoldMode mode) {
+  Folds out;
+  out.count = count;
+  const std::vector<int> fold_of = AssignFolds(in, lights, count, mode);
+  out.train.resize(count), out.val.resize(count);
+  for (int f = 0; f < count; ++f)
+    for (std::size_t i = 0; i < lights.size(); ++i) (fold_of[i] == f ? out.val[f] : out.train[f]).push_back(lights[i]);
+  out.min_train = int(lights.size());
+  for (int f = 0; f < count; ++f) out.min_train = std::min<int>(out.min_train, int(out.train[f].size()));
+  return out;
+}
+
+// The global lobe of each fold for each lobe fit (m = 0 paper, 1 pooled), shared by the lobe models.
+struct FoldLobes {
+  std::vector<BlinnPhongParams> params[2];
+  std::vector<double> seconds[2];
+  int given = 0;  // the index of the given (resolved) lobe fit
+  int Index(const CandidateScore& c) const { return c.lobe_fit == "paper" ? 0 : (c.lobe_fit == "pooled" ? 1 : given); }
+};
+// The folds' lobe fits are independent: they run in parallel, one fit per thread.
+FoldLobes FitFoldLobes(const FitInputs& sub, const Folds& folds, const LobeFitOptions& lobe, bool both, bool any_lobe,
+                       int threads) {
+  FoldLobes out;
+  out.given = ResolveLobeMode(lobe.mode, sub.flat_normals) == LobeFitOptions::Mode::kPooled ? 1 : 0;
+  const LobeFitOptions::Mode modes[2] = {LobeFitOptions::Mode::kPaper, LobeFitOptions::Mode::kPooled};
+  std::vector<std::pair<int, int>> jobs;  // (lobe fit, fold)
+  for (int m = 0; m < 2; ++m) {
+    out.params[m].assign(folds.count, BlinnPhongParams());
+    out.seconds[m].assign(folds.count, 0.0);
+    if (!any_lobe || (!both && m != out.given)) continue;
+    for (int f = 0; f < folds.count; ++f)
+      if (!folds.train[f].empty() && !folds.val[f].empty()) jobs.emplace_back(m, f);
   }
+  const int workers = std::min<int>(ResolveThreads(threads), std::max<int>(1, int(jobs.size())));
+  ParallelFor(int(jobs.size()), workers, [&](int j, int) {
+    const auto [m, f] = jobs[j];
+    LobeFitOptions lo = lobe;
+    lo.mode = modes[m];
+    lo.threads = std::max(1, lobe.threads / workers);
+    const auto t = Clock::now();
+    out.params[m][f] = FitLobe(sub, folds.train[f], lo).params;
+    out.seconds[m][f] = Since(t);
+  });
+  return out;
+}
+
+// Fits candidate `sc` on fold f's training lights and scores it on its validation lights.
+ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const FoldLobes& lobes, const CandidateScore& sc,
+                     ExtendedFitOptions eo, const LinearFitOptions& linear, int threads) {
+  const BlinnPhongParams& fl = lobes.params[lobes.Index(sc)][f];
+  core::Material mat = NewMaterial(sc.kind, sub);
+  if (UsesLobe(sc.kind)) mat.params.update(fl.ToJson());
+  if (IsExtendedModel(sc.kind)) {
+    eo.phong_start = &lobes.params[lobes.given][f];
+    FitExtendedModel(sub, folds.train[f], eo, &mat);
+  } else if (IsResidualModel(sc.kind)) {
+    FitResidual(sub, folds.train[f], &fl, linear, &mat);
+  } else if (LinearTerms(sc.kind) > 0) {
+    FitLinear(sub, folds.train[f], &fl, linear, &mat);
+  }
+  const Reconstructor recon(mat);
+  return Combine(ScoreLights(recon, sub, folds.val[f], threads, 1));
+}
+
+// Standard error over folds of the per-fold errors (and, with `ref`, of the fold-by-fold
+// difference to ref's), over the folds both have scored.
+double FoldSe(const CandidateScore& c, const CandidateScore* ref, SelectOptions::Metric metric) {
+  std::vector<double> d;
+  for (std::size_t f = 0; f < c.per_fold.size(); ++f) {
+    if (c.per_fold[f].samples == 0 || (ref && ref->per_fold[f].samples == 0)) continue;
+    d.push_back(Error(c.per_fold[f], metric) - (ref ? Error(ref->per_fold[f], metric) : 0.0));
+  }
+  if (d.size() < 2) return 0.0;
+  double mean = 0, var = 0;
+  for (double x : d) mean += x / double(d.size());
+  for (double x : d) var += (x - mean) * (x - mean) / double(d.size() - 1);
+  return std::sqrt(var / double(d.size()));
+}
+
+// Noise floor in the selection's metric and where it came from.
+void NoiseFloor(const FitInputs& sub, const std::vector<int>& fit_lights, const SelectOptions& options,
+                SelectSummary* out) {
+  const bool rmse8 = options.metric != SelectOptions::Metric::kRelMse;
+  if (options.dark_variance[0] >= 0) {
+    double rel = 0, r8 = 0;
+    DarkFloor(sub, fit_lights, options, &rel, &r8);
+    out->noise_floor = rmse8 ? r8 : rel;
+    out->noise_floor_source =
+        options.dark_source + " plus quantisation of " + std::to_string(options.bits_per_sample) + "-bit samples";
+    return;
+  }
+  out->noise_floor = QuantisationFloor(sub, fit_lights, options);
+  std::ostringstream src;
+  src << "no repeated or dark frames in this dataset: quantisation of " << options.bits_per_sample << "-bit"
+      << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
+  out->noise_floor_source = src.str();
+  // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones).
+  if (rmse8) out->noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
+}
+
+// The rule: sorts `scores` (scored on every fold by error, then the dropped, then the not scored),
+// sets every candidate's cv_error, cv_se, diff_se and `acceptable`, the threshold and the choice.
+void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io, SelectSummary* out) {
+  std::vector<CandidateScore>& scores = *scores_io;
+  const SelectOptions::Metric metric = options.metric;
+  for (auto& sc : scores) {
+    sc.cv_error = Error(sc.cv, metric);
+    sc.cv_se = FoldSe(sc, nullptr, metric);
+    sc.fold_errors.clear();
+    for (const ErrorStats& f : sc.per_fold)
+      sc.fold_errors.push_back(f.samples > 0 ? Error(f, metric) : std::numeric_limits<double>::quiet_NaN());
+  }
+  std::stable_sort(scores.begin(), scores.end(), [](const CandidateScore& a, const CandidateScore& b) {
+    if (a.eligible != b.eligible) return a.eligible;
+    if (a.rejected != b.rejected) return !a.rejected;
+    return a.cv_error < b.cv_error;
+  });
+  const CandidateScore& best = scores.front();
+  for (auto& sc : scores) sc.diff_se = &sc == &best ? 0.0 : FoldSe(sc, &best, metric);
+  out->best_cv = best.cv_error;
+  out->best_se = best.cv_se;
+  out->rule = options.rule == SelectOptions::Rule::kOneSe ? "one_se" : "tolerance";
+  out->threshold = out->best_cv * (1.0 + options.tolerance);
+  const bool floor_decides = options.use_noise_floor && out->noise_floor > out->threshold;
+  if (floor_decides) out->threshold = out->noise_floor;
+  const CandidateScore* pick = nullptr;
+  for (auto& sc : scores) {
+    double t = out->threshold;
+    if (options.rule == SelectOptions::Rule::kOneSe) t = std::max(t, out->best_cv + sc.diff_se);
+    sc.acceptable = sc.eligible && !sc.rejected && sc.cv_error <= t;
+    if (sc.eligible && !sc.rejected && !sc.acceptable) sc.dropped_reason = "cross-validated error above the threshold";
+    if (sc.acceptable && (!pick || sc.bytes_per_pixel < pick->bytes_per_pixel)) pick = &sc;
+  }
+  PHOTORIG_CHECK(pick != nullptr);
+  for (auto& sc : scores)
+    if (sc.acceptable && &sc != pick) sc.dropped_reason = "acceptable, but not the cheapest acceptable";
+  out->chosen = pick->kind;
+  out->chosen_lobe_fit = pick->lobe_fit;
+  std::ostringstream w;
+  w << std::setprecision(4);
+  const bool rmse = metric != SelectOptions::Metric::kRelMse;
+  const std::string unit = metric == SelectOptions::Metric::kRmse8 ? " sRGB8" : " codes";
+  auto Pct = [rmse, unit](double e) {
+    std::ostringstream q;
+    q << std::setprecision(4) << (rmse ? e : 100.0 * e) << (rmse ? unit : "%");
+    return q.str();
+  };
+  const std::string within = options.rule == SelectOptions::Rule::kOneSe
+                                 ? "within one standard error (fold by fold) or " +
+                                       std::to_string(int(std::lround(100.0 * options.tolerance))) + "%"
+                                 : "within " + std::to_string(int(std::lround(100.0 * options.tolerance))) + "%";
+  if (pick == &best) {
+    w << "lowest cross-validated error (" << Pct(best.cv_error) << " ± " << Pct(best.cv_se) << ") and no cheaper model "
+      << within << " of it";
+    if (scores.size() > 1 && scores[1].eligible && !scores[1].rejected)
+      w << " (next: " << CandidateName(scores[1]) << " " << Pct(scores[1].cv_error) << ", difference ± "
+        << Pct(scores[1].diff_se) << ", at " << scores[1].bytes_per_pixel << " B/px)";
+  } else if (floor_decides && pick->cv_error <= out->noise_floor) {
+    w << "at the noise floor (" << Pct(pick->cv_error) << " <= " << Pct(out->noise_floor)
+      << ") and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
+      << CandidateName(best);
+  } else {
+    w << "the cheapest model " << within << " of the best cross-validated error: " << Pct(pick->cv_error) << " at "
+      << pick->bytes_per_pixel << " B/px vs " << CandidateName(best) << " " << Pct(best.cv_error) << " at "
+      << best.bytes_per_pixel << " B/px (difference ± " << Pct(pick->diff_se) << ")";
+  }
+  out->why = w.str();
+  for (auto& sc : scores)
+    if (&sc == pick) sc.dropped_reason.clear();
+}
+
+}  // namespace
+
+SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
+                          const LobeFitOptions& lobe_options, const LinearFitOptions& linear_options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "model selection options"}, why);
+  const auto start = Clock::now();
+  SelectSummary out;
+  const int n = int(fit_lights.size());
+  if (n < 2) throw core::InputError({"", 0, 0, "--model auto"}, "model selection needs at least 2 fitted lights");
+  const int fold_count = std::clamp(options.folds == 0 ? (n <= 16 ? n : 6) : options.folds, 2, n);
+  out.folds = fold_count;
+  out.fit_lights = n;
+
+  const FitInputs sub = SubsamplePixels(inputs, options.max_pixels);
+  out.pixels = sub.mask_pixels;
+  const Folds folds = MakeFolds(inputs, fit_lights, fold_count, options.fold_mode);
+  const std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
+  const bool both_lobe_fits = options.try_both_lobe_fits && lobe_options.mode == LobeFitOptions::Mode::kAuto;
+  std::vector<CandidateScore> scores = MakeCandidates(candidates, both_lobe_fits, folds.min_train, fold_count, options);
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
     throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
                                                            ") for any candidate model; fit a model by name");
-  const bool any_lobe = std::any_of(candidates.begin(), candidates.end(),
-                                    [](ModelKind k) { return UsesLobe(k) || k == ModelKind::kWardSrf; });
   LobeFitOptions lobe = lobe_options;
   lobe.threads = std::max(1, lobe.threads);
+  if (options.fold_lobe_sample_pixels > 0)
+    lobe.sample_pixels = std::min(lobe.sample_pixels, options.fold_lobe_sample_pixels);
+  if (options.fold_lobe_iterations > 0)
+    lobe.max_iterations = std::min(lobe.max_iterations, options.fold_lobe_iterations);
   LinearFitOptions linear = linear_options;
   if (linear.threads == 0) linear.threads = options.threads;
+  ExtendedFitOptions eo;
+  eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
+  eo.threads = options.threads;
 
   // multi-phong+srf: its number of lobes is chosen once, by its own cross-validation over the
-  // fitted lights (as the final fit will), and kept fixed in the folds below (cost: k lobe fits
-  // per fold instead of the whole choice).
-  MultiLobeOptions multi = options.multi;
-  if (multi.lobes == 0 &&
+  // fitted lights (as the final fit will), and kept fixed in the folds (k lobe fits per fold
+  // instead of the whole choice).
+  if (options.multi.lobes == 0 &&
       std::find(candidates.begin(), candidates.end(), ModelKind::kMultiPhongSrf) != candidates.end()) {
-    ExtendedFitOptions eo;
-    eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
-    eo.threads = options.threads;
     core::Material mat = NewMaterial(ModelKind::kMultiPhongSrf, sub);
     const ExtendedFitSummary es = FitExtendedModel(sub, fit_lights, eo, &mat);
-    multi.lobes = std::max(1, es.lobes);
-    out.multi_lobes = multi.lobes;
+    eo.multi.lobes = std::max(1, es.lobes);
+    out.multi_lobes = eo.multi.lobes;
     out.multi_why = es.why;
   }
-
-  // The folds' lights and the global lobe of each fold (shared by the lobe models).
-  std::vector<std::vector<int>> train(folds), val(folds);
-  for (int f = 0; f < folds; ++f)
-    for (int i = 0; i < n; ++i) (fold_of[i] == f ? val[f] : train[f]).push_back(fit_lights[i]);
-  // Lobe fits per fold: the given one (resolved for these normals) and, with both_lobe_fits, the
-  // other explicit one; fold_lobe[m][f] for m = paper, pooled.
-  const LobeFitOptions::Mode given = ResolveLobeMode(lobe.mode, sub.flat_normals);
-  const LobeFitOptions::Mode modes[2] = {LobeFitOptions::Mode::kPaper, LobeFitOptions::Mode::kPooled};
-  std::vector<BlinnPhongParams> fold_lobe[2] = {std::vector<BlinnPhongParams>(folds),
-                                                std::vector<BlinnPhongParams>(folds)};
-  std::vector<double> fold_lobe_seconds[2] = {std::vector<double>(folds, 0.0), std::vector<double>(folds, 0.0)};
-  const int given_index = given == LobeFitOptions::Mode::kPooled ? 1 : 0;
-  if (any_lobe)
-    for (int m = 0; m < 2; ++m) {
-      if (!both_lobe_fits && m != given_index) continue;
-      LobeFitOptions lo = lobe;
-      lo.mode = modes[m];
-      for (int f = 0; f < folds; ++f) {
-        if (train[f].empty() || val[f].empty()) continue;
-        const auto t = Clock::now();
-        fold_lobe[m][f] = FitLobe(sub, train[f], lo).params;
-        fold_lobe_seconds[m][f] = Since(t);
-      }
-    }
-  auto lobe_index = [&](const CandidateScore& c) {
-    return c.lobe_fit == "paper" ? 0 : (c.lobe_fit == "pooled" ? 1 : given_index);
-  };
+  const bool any_lobe = std::any_of(candidates.begin(), candidates.end(),
+                                    [](ModelKind k) { return UsesLobe(k) || k == ModelKind::kWardSrf; });
+  const FoldLobes lobes = FitFoldLobes(sub, folds, lobe, both_lobe_fits, any_lobe, options.threads);
 
   // Candidates one after another (those with a Ceres lobe per fold last, so that early rejection
   // compares them with complete candidates), fold by fold.
   std::stable_partition(scores.begin(), scores.end(), [](const CandidateScore& c) { return !IsExtendedModel(c.kind); });
-  const int reject_after = options.reject_after_folds > 0 ? options.reject_after_folds : std::max(2, (folds + 2) / 3);
-  const SelectOptions::Metric metric = options.metric;
-  std::vector<std::vector<ErrorStats>> per_fold(scores.size(), std::vector<ErrorStats>(folds));
-  auto partial = [&](std::size_t c, int upto) {
+  const int reject_after =
+      options.reject_after_folds > 0 ? options.reject_after_folds : std::max(2, (fold_count + 2) / 3);
+  auto partial = [&](const CandidateScore& c, int upto) {
     ErrorStats e;
-    for (int f = 0; f <= upto; ++f) e.Add(per_fold[c][f]);
-    return Error(e, metric);
+    for (int f = 0; f <= upto; ++f) e.Add(c.per_fold[f]);
+    return Error(e, options.metric);
   };
   for (std::size_t ci = 0; ci < scores.size(); ++ci) {
     CandidateScore& sc = scores[ci];
     if (!sc.eligible) continue;
-    ExtendedFitOptions eo;
-    eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = multi;
-    eo.threads = options.threads;
+    ExtendedFitOptions ceo = eo;
     WardParams ward_start;
     if (sc.kind == ModelKind::kWardSrf && options.warm_start) {
       // One full Ward fit on all the fitted lights; each fold refines it (fewer, shorter solves).
       const auto t = Clock::now();
       const BlinnPhongParams all = FitLobe(sub, fit_lights, lobe).params;
       ward_start = FitWard(sub, fit_lights, options.ward, all).params;
-      eo.ward_start = &ward_start;
-      eo.ward.max_iterations = std::min(options.ward.max_iterations, options.fold_ward_iterations);
+      ceo.ward_start = &ward_start;
+      ceo.ward.max_iterations = std::min(options.ward.max_iterations, options.fold_ward_iterations);
       sc.seconds += Since(t);
     }
-    for (int f = 0; f < folds; ++f) {
-      if (train[f].empty() || val[f].empty()) continue;
+    for (int f = 0; f < fold_count; ++f) {
+      if (folds.train[f].empty() || folds.val[f].empty()) continue;
       const auto t = Clock::now();
-      const BlinnPhongParams& fl = fold_lobe[lobe_index(sc)][f];
-      core::Material mat = NewMaterial(sc.kind, sub);
-      if (UsesLobe(sc.kind)) mat.params.update(fl.ToJson());
-      if (IsExtendedModel(sc.kind)) {
-        eo.phong_start = &fold_lobe[given_index][f];
-        FitExtendedModel(sub, train[f], eo, &mat);
-      } else if (IsResidualModel(sc.kind)) {
-        FitResidual(sub, train[f], &fl, linear, &mat);
-      } else if (LinearTerms(sc.kind) > 0) {
-        FitLinear(sub, train[f], &fl, linear, &mat);
-      }
-      const Reconstructor recon(mat);
-      per_fold[ci][f] = Combine(ScoreLights(recon, sub, val[f], options.threads, 1));
-      sc.cv.Add(per_fold[ci][f]);
+      sc.per_fold[f] = ScoreFold(sub, folds, f, lobes, sc, ceo, linear, options.threads);
+      sc.cv.Add(sc.per_fold[f]);
       ++sc.folds_scored;
       sc.seconds +=
-          Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? fold_lobe_seconds[lobe_index(sc)][f] : 0.0);
+          Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobes.seconds[lobes.Index(sc)][f] : 0.0);
       // Early rejection of the costly candidates (a Ceres lobe per fold) against the best candidate
       // scored on every fold, over the same folds.
-      if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after && f + 1 < folds) {
+      if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after &&
+          f + 1 < fold_count) {
         double best_partial = std::numeric_limits<double>::infinity();
         for (std::size_t cj = 0; cj < ci; ++cj)
-          if (scores[cj].eligible && !scores[cj].rejected) best_partial = std::min(best_partial, partial(cj, f));
-        if (std::isfinite(best_partial) && partial(ci, f) > options.reject_factor * best_partial) {
+          if (scores[cj].eligible && !scores[cj].rejected)
+            best_partial = std::min(best_partial, partial(scores[cj], f));
+        if (std::isfinite(best_partial) && partial(sc, f) > options.reject_factor * best_partial) {
           sc.rejected = true;
+          std::ostringstream r;
+          r << "dropped after " << sc.folds_scored << " of " << fold_count << " folds: " << std::setprecision(4)
+            << partial(sc, f) << " > " << options.reject_factor << " x the best complete candidate's " << best_partial
+            << " on them";
+          sc.dropped_reason = r.str();
           ++out.rejected;
           break;
         }
       }
     }
   }
-
-  // Noise floor.
-  const bool dark = options.dark_variance[0] >= 0;
-  if (dark) {
-    double rel = 0, rmse8 = 0;
-    DarkFloor(sub, fit_lights, options, &rel, &rmse8);
-    out.noise_floor = metric == SelectOptions::Metric::kRmse8 ? rmse8 : rel;
-    out.noise_floor_source =
-        options.dark_source + " plus quantisation of " + std::to_string(options.bits_per_sample) + "-bit samples";
-  } else {
-    out.noise_floor = QuantisationFloor(sub, fit_lights, options);
-    std::ostringstream src;
-    src << "no repeated or dark frames in this dataset: quantisation of " << options.bits_per_sample << "-bit"
-        << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
-    out.noise_floor_source = src.str();
-    // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones).
-    if (metric == SelectOptions::Metric::kRmse8)
-      out.noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
-  }
-  out.metric = metric == SelectOptions::Metric::kRmse8 ? "rmse_srgb8" : "rel_mse";
-  // Scored on every fold first (by error), then the dropped ones, then those not scored.
-  std::stable_sort(scores.begin(), scores.end(), [metric](const CandidateScore& a, const CandidateScore& b) {
-    if (a.eligible != b.eligible) return a.eligible;
-    if (a.rejected != b.rejected) return !a.rejected;
-    return Error(a.cv, metric) < Error(b.cv, metric);
-  });
-  auto err = [metric](const CandidateScore& c) { return Error(c.cv, metric); };
-  out.best_cv = err(scores.front());
-  out.threshold = out.best_cv * (1.0 + options.tolerance);
-  const bool floor_decides = options.use_noise_floor && out.noise_floor > out.threshold;
-  if (floor_decides) out.threshold = out.noise_floor;
-  const CandidateScore* pick = nullptr;
-  for (auto& sc : scores) {
-    sc.acceptable = sc.eligible && !sc.rejected && err(sc) <= out.threshold;
-    if (sc.acceptable && (!pick || sc.bytes_per_pixel < pick->bytes_per_pixel)) pick = &sc;
-  }
-  PHOTORIG_CHECK(pick != nullptr);
-  out.chosen = pick->kind;
-  out.chosen_lobe_fit = pick->lobe_fit;
-  const CandidateScore& best = scores.front();
-  std::ostringstream w;
-  w << std::setprecision(4);
-  const bool rmse = metric == SelectOptions::Metric::kRmse8;
-  auto Pct = [rmse](double e) {
-    std::ostringstream q;
-    q << std::setprecision(4) << (rmse ? e : 100.0 * e) << (rmse ? " sRGB8" : "%");
-    return q.str();
-  };
-  if (pick == &best) {
-    w << "lowest cross-validated error (" << Pct(err(best)) << ") and no cheaper model within "
-      << 100.0 * options.tolerance << "%";
-    if (scores.size() > 1 && scores[1].eligible && !scores[1].rejected)
-      w << " (next: " << CandidateName(scores[1]) << " " << Pct(err(scores[1])) << " at " << scores[1].bytes_per_pixel
-        << " B/px)";
-  } else if (floor_decides) {
-    w << "at the noise floor (" << Pct(err(*pick)) << " <= " << Pct(out.noise_floor)
-      << ") and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
-      << CandidateName(best);
-  } else {
-    w << "the cheapest model within " << 100.0 * options.tolerance
-      << "% of the best cross-validated error: " << Pct(err(*pick)) << " at " << pick->bytes_per_pixel << " B/px vs "
-      << CandidateName(best) << " " << Pct(err(best)) << " at " << best.bytes_per_pixel << " B/px";
-  }
-  out.why = w.str();
+  NoiseFloor(sub, fit_lights, options, &out);
+  out.metric = MetricName(options.metric);
+  Decide(options, &scores, &out);
   out.scores = std::move(scores);
   out.run = true;
   out.seconds = Since(start);

@@ -56,10 +56,17 @@ struct SelectOptions {
   int max_pixels = 20000;
   // Relative tolerance on the cross-validated error (0.01 = 1%). Range [0, 1].
   double tolerance = 0.01;
+  // How the threshold T is set from the scores (docs/model-selection.md, "The criterion"):
+  // kTolerance: T = E*·(1 + tolerance); kOneSe: T = E* + the standard error over folds of the
+  // difference between a candidate and the best (paired, fold by fold), at least E*·(1 + tolerance).
+  enum class Rule { kTolerance, kOneSe } rule = Rule::kTolerance;
   // The error compared: relative MSE in linear radiance (kRelMse, dominated by the brightest
   // samples, i.e. highlights) or RMSE in 8-bit sRGB codes (kRmse8, closer to what a viewer
   // shows and to what RTI tools report).
-  enum class Metric { kRelMse, kRmse8 } metric = Metric::kRmse8;
+  // kRmseCode: RMSE in the file's own codes on an 8-bit scale (ErrorStats::sse_code); the same
+  // as kRmse8 on sRGB-decoded sets with unit gains. FitLoaded uses it in place of kRmse8 for an
+  // 8-bit set decoded as linear codes (where the sRGB8 of the decoded codes is no display value).
+  enum class Metric { kRelMse, kRmse8, kRmseCode } metric = Metric::kRmse8;
   // A model with M per-pixel terms per channel is a candidate only when every training fold
   // holds at least M + min_extra_lights lights: near M = lights least squares interpolates the
   // noise, and cross-validation, which fits on fewer lights than the final fit, cannot see it.
@@ -95,6 +102,14 @@ struct SelectOptions {
   // V), as two candidates; the chosen candidate's lobe fit is the final fit's
   // (SelectSummary::chosen_lobe_fit). A lobe fit named by the caller (kPaper, kPooled) is kept.
   bool try_both_lobe_fits = true;
+  // The global lobe fits inside the selection (every fold, and the extended candidates' starts)
+  // use at most this many sampled pixels and LM iterations (0 = as given; the final fit keeps
+  // the given lobe options). Off by default: with the `fast` preset's 256 and 20 on diligent_ball
+  // the selection's CPU fell 26 -> 21 s, but at 4000 CV pixels the pooled lobe's CV error rose
+  // 3.02 -> 4.04 sRGB8 and the choice moved to the paper lobe, 13% worse on held-out lights
+  // (docs/model-selection.md, "Cost").
+  int fold_lobe_sample_pixels = 0;
+  int fold_lobe_iterations = 0;
   // Options of the extended candidates (ward+srf, multi-phong+srf) inside each fold.
   WardFitOptions ward;
   MultiLobeOptions multi;
@@ -108,7 +123,13 @@ struct CandidateScore {
   ModelKind kind = ModelKind::kPhongSrf;
   // Its lobe fit: "paper" or "pooled" (SelectOptions::try_both_lobe_fits), "" = the given one.
   std::string lobe_fit;
-  ErrorStats cv;  // summed over the validation lights of all folds
+  ErrorStats cv;                     // summed over the validation lights of all folds
+  std::vector<ErrorStats> per_fold;  // one per fold (samples == 0: not scored)
+  std::vector<double> fold_errors;   // the metric of each scored fold (NaN: not scored)
+  double cv_error = 0;               // the metric of `cv` (pooled over the folds scored)
+  double cv_se = 0;                  // standard error over folds: sd(fold errors) / sqrt(folds)
+  double diff_se = 0;                // SE over folds of (this − best), fold by fold (0 for the best)
+  std::string dropped_reason;        // why it cannot be chosen ("" = it could)
   int bytes_per_pixel = 0;
   bool acceptable = false;  // E_m <= T
   bool eligible = true;     // enough lights for its terms (min_extra_lights); else not scored
@@ -125,8 +146,10 @@ struct SelectSummary {
   int folds = 0;
   int64_t pixels = 0;  // masked pixels used
   int fit_lights = 0;
-  std::string metric;      // "rel_mse" or "rmse_srgb8"
+  std::string metric;      // "rel_mse", "rmse_srgb8" or "rmse_code8"
+  std::string rule;        // "tolerance" or "one_se"
   double best_cv = 0;      // E*
+  double best_se = 0;      // the best candidate's cv_se
   double threshold = 0;    // T
   double noise_floor = 0;  // relative MSE
   std::string noise_floor_source;
@@ -139,6 +162,10 @@ struct SelectSummary {
   std::string BriefReport() const;  // several lines: the table and the reason
   nlohmann::json ToJson() const;
 };
+
+// "rel_mse", "rmse_srgb8" or "rmse_code8"; the ErrorStats field of that name.
+const char* MetricName(SelectOptions::Metric metric);
+double MetricOf(const ErrorStats& e, SelectOptions::Metric metric);
 
 // Noise of a capture set's dark frames (states of kind "dark" with a frame; docs/formats.md):
 // with two or more, the temporal variance σ² = mean((d_i − d_j)²)/2 over the masked pixels of

@@ -360,6 +360,9 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     const SelectSummary ss = SelectModel(reduced_in, fit, sel, options.lobe, options.linear);
     chosen.model = ss.chosen;
     chosen.auto_model = false;
+    // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
+    if (ss.chosen_lobe_fit == "paper") chosen.lobe.mode = LobeFitOptions::Mode::kPaper;
+    if (ss.chosen_lobe_fit == "pooled") chosen.lobe.mode = LobeFitOptions::Mode::kPooled;
     report["selection"] = ss.ToJson();
     report["selection"]["brief"] = ss.BriefReport();
     report["selection"]["note"] = "cross-validated on the pass-1 images reduced " + std::to_string(reduce) + "x";

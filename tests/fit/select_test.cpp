@@ -233,5 +233,96 @@ TEST(SelectTest, HeldOutLightsNeverInfluenceTheSelection) {
   EXPECT_NE(ra.summary.held_out.sse, rb.summary.held_out.sse);  // the corruption was real
 }
 
+TEST(SelectTest, EveryCandidateReportsItsFoldErrorsAndTheirSpread) {
+  const testing::Synthetic syn = MakeLambert(LambertSphere());
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
+  const auto& sel = r.summary.report["selection"];
+  const int folds = sel["folds"];
+  int chosen = 0;
+  for (const auto& c : sel["candidates"]) {
+    chosen += c["chosen"].get<bool>();
+    if (!c["eligible"].get<bool>()) {
+      EXPECT_FALSE(c["dropped_reason"].get<std::string>().empty());
+      continue;
+    }
+    ASSERT_EQ(int(c["fold_errors"].size()), folds) << c["name"];
+    // cv_se is the SE over folds of these errors.
+    double mean = 0, var = 0;
+    for (const auto& e : c["fold_errors"]) mean += e.get<double>() / folds;
+    for (const auto& e : c["fold_errors"]) var += (e.get<double>() - mean) * (e.get<double>() - mean) / (folds - 1);
+    EXPECT_NEAR(c["cv_se"].get<double>(), std::sqrt(var / folds), 1e-9 + 1e-6 * std::sqrt(var)) << c["name"];
+    EXPECT_GE(c["diff_se"].get<double>(), 0.0);
+    EXPECT_EQ(c["cv_error"].get<double>(), c["cv"][sel["metric"].get<std::string>()].get<double>());
+    if (c["chosen"].get<bool>()) {
+      EXPECT_TRUE(c["dropped_reason"].get<std::string>().empty());
+    } else {
+      EXPECT_FALSE(c["dropped_reason"].get<std::string>().empty()) << c["name"];
+    }
+  }
+  EXPECT_EQ(chosen, 1);
+  // The best candidate has no spread against itself.
+  EXPECT_EQ(sel["candidates"][0]["diff_se"].get<double>(), 0.0);
+  EXPECT_NE(sel["brief"].get<std::string>().find("±SE"), std::string::npos);
+}
+
+TEST(SelectTest, OneStandardErrorRuleChoosesNoLargerModel) {
+  const testing::Synthetic syn = MakeTexturedGlossy(TexturedGlossySphere());
+  FitOptions tol = AutoOptions();
+  FitOptions one_se = AutoOptions();
+  one_se.select.rule = SelectOptions::Rule::kOneSe;
+  const FitResult a = FitLoaded(syn.dataset, syn.stack, syn.mask, tol);
+  const FitResult b = FitLoaded(syn.dataset, syn.stack, syn.mask, one_se);
+  const auto& sa = a.summary.report["selection"];
+  const auto& sb = b.summary.report["selection"];
+  EXPECT_EQ(sb["rule"], "one_se");
+  EXPECT_LE(BytesPerPixel(*ParseModelName(sb["chosen"])), BytesPerPixel(*ParseModelName(sa["chosen"])));
+  // Its choice is within one paired SE (or the tolerance) of the best.
+  const auto& c = Candidate(sb, sb["chosen"], sb["chosen_lobe_fit"]);
+  EXPECT_LE(
+      c["cv_error"].get<double>(),
+      std::max(sb["best_cv"].get<double>() * 1.01, sb["best_cv"].get<double>() + c["diff_se"].get<double>()) + 1e-12);
+}
+
+TEST(SelectTest, AGlossySphereOfOneMaterialPicksALobeModel) {
+  // Uniform albedo under a Blinn-Phong lobe, the selection's defaults: a diffuse-only model
+  // (lambert, PTM, HSH) cannot carry the highlight.
+  SyntheticOptions so = TexturedGlossySphere();
+  const double cx = so.width / 2.0, cy = so.height / 2.0, rad = std::min(so.width, so.height) / 2.0 - 1;
+  so.shade = [=](int x, int y, int, const Eigen::Vector3d& l) {
+    const double u = (x + 0.5 - cx) / rad, v = -(y + 0.5 - cy) / rad;
+    const Eigen::Vector3d n(u, v, std::sqrt(std::max(0.0, 1 - u * u - v * v)));
+    Eigen::Vector3d rgb;
+    for (int c = 0; c < 3; ++c)
+      rgb[c] = core::BlinnPhong<double>(n, l, Eigen::Vector3d::UnitZ(), 0.3 + 0.05 * c, 0.4, 40.0);
+    return rgb;
+  };
+  const testing::Synthetic syn = MakeSynthetic(so);
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
+  const auto& sel = r.summary.report["selection"];
+  EXPECT_TRUE(UsesLobe(*ParseModelName(r.summary.model)) || r.summary.model == "ward+srf")
+      << sel["brief"].get<std::string>();
+}
+
+TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {
+  auto result = [](const std::string& model, double code, double se) {
+    FitResult r;
+    nlohmann::json c = {
+        {"chosen", true}, {"cv", {{"rmse_code8", code}}}, {"cv_error", code}, {"cv_se", se}, {"model", model}};
+    r.summary.report["selection"] = {{"chosen", model}, {"candidates", nlohmann::json::array({c})}};
+    return r;
+  };
+  bool linear = true;
+  // Linear lower by 5%: linear.
+  nlohmann::json j = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.5, 1.0), 0.01, &linear);
+  EXPECT_TRUE(linear);
+  EXPECT_EQ(j["chosen"], "linear");
+  EXPECT_EQ(j["candidates"].size(), 2u);
+  EXPECT_EQ(j["other_selection"]["chosen"], "ptm-lrgb");
+  // Within the tolerance: sRGB, the convention, stays.
+  j = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.95, 1.0), 0.01, &linear);
+  EXPECT_FALSE(linear);
+  EXPECT_EQ(j["chosen"], "srgb");
+}
+
 }  // namespace
 }  // namespace photorig::fit
