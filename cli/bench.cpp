@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/decode_option.h"
 #include "cli/mask_option.h"
 #include "cli/validators.h"
 #include "core/dataset.h"
@@ -20,6 +21,7 @@ struct TradeCliOptions {
   std::string normals = "auto";
   fit::TradeOptions trade;
   MaskOverride mask_override;
+  std::string decode = "auto";
 };
 
 fit::NormalsOptions::Mode ParseNormals(const std::string& s) {
@@ -31,7 +33,9 @@ fit::NormalsOptions::Mode ParseNormals(const std::string& s) {
 
 void RunTrade(TradeCliOptions o) {
   o.trade.normals = ParseNormals(o.normals);
-  core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  core::Dataset dataset = core::OpenDataset(o.dataset, open);
   ApplyMaskOverride(o.mask_override, &dataset);
   CheckOutputs({{"-o (.md)", o.output + ".md"}, {"-o (.csv)", o.output + ".csv"}, {"-o (.svg)", o.output + ".svg"}},
                core::DatasetFiles(dataset));
@@ -52,10 +56,13 @@ struct LooCliOptions {
   std::string output = "loo";
   fit::LooOptions loo;
   MaskOverride mask_override;
+  std::string decode = "auto";
 };
 
 void RunLoo(const LooCliOptions& o) {
-  core::Dataset dataset = core::OpenDataset(o.dataset);
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  core::Dataset dataset = core::OpenDataset(o.dataset, open);
   ApplyMaskOverride(o.mask_override, &dataset);
   CheckOutputs({{"-o (.csv)", o.output + ".csv"}, {"-o (.md)", o.output + ".md"}}, core::DatasetFiles(dataset));
   const fit::LooSummary s =
@@ -83,6 +90,7 @@ void RegisterBench(CLI::App& app) {
       ->delimiter(',');
   trade->add_option("--normals", o->normals, "auto, flat or ps")->capture_default_str();
   AddMaskOptions(trade, &o->mask_override);
+  AddDecodeOption(trade, &o->decode);
   trade->add_option("--holdout", o->trade.holdout, "held-out light spacing (>= 2)")
       ->capture_default_str()
       ->check(InRange(2, 1e6));
@@ -98,6 +106,7 @@ void RegisterBench(CLI::App& app) {
       ->delimiter(',');
   loo->add_option("--quality", l->loo.quality, "quality preset")->capture_default_str();
   AddMaskOptions(loo, &l->mask_override);
+  AddDecodeOption(loo, &l->decode);
   loo->add_option("--every", l->loo.every, "predict every N-th light only")->capture_default_str()->check(InRange(1, 1e6));
   loo->add_option("--cv-pixels", l->loo.cv_pixels, "auto: pixels used by the cross-validation")
       ->capture_default_str()

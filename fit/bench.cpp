@@ -90,6 +90,7 @@ TradeSummary RunTrade(const core::Dataset& dataset, const TradeOptions& o,
         row.held_rel_mse = r.summary.held_out.RelMse();
         row.held_psnr = r.summary.held_out.Psnr();
         row.held_rmse8 = r.summary.held_out.Rmse8();
+        row.held_rmse_code = r.summary.held_out.RmseCode();
         row.cpu_seconds = CpuSeconds() - cpu0;
         row.bytes_per_pixel = r.summary.report.value("bytes_per_pixel", 0);
         row.chosen = r.summary.model;
@@ -121,11 +122,11 @@ std::string TradeSummary::Markdown() const {
 std::string TradeSummary::Csv() const {
   std::ostringstream csv;
   csv << "model,quality,fit_seconds,decode_seconds,fit_rel_mse,held_out_rel_mse,held_out_psnr_db,held_out_rmse8,"
-         "cpu_seconds,bytes_per_pixel,chosen,pareto\n";
+         "cpu_seconds,bytes_per_pixel,chosen,pareto,held_out_rmse_code8\n";
   for (const auto& row : rows)
     csv << row.model << "," << row.quality << "," << row.seconds << "," << decode_seconds << "," << row.fit_rel_mse
         << "," << row.held_rel_mse << "," << row.held_psnr << "," << row.held_rmse8 << "," << row.cpu_seconds << ","
-        << row.bytes_per_pixel << "," << row.chosen << "," << (row.pareto ? 1 : 0) << "\n";
+        << row.bytes_per_pixel << "," << row.chosen << "," << (row.pareto ? 1 : 0) << "," << row.held_rmse_code << "\n";
   return csv.str();
 }
 
@@ -185,7 +186,7 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
   std::map<std::string, std::map<std::string, int>> chosen;
   for (const auto& m : o.models) out.models.push_back({m, {}, 0, 0, {}});
   std::ostringstream csv;
-  csv << "light,model,chosen,rel_mse,rmse_srgb8,seconds\n";
+  csv << "light,model,chosen,rel_mse,rmse_srgb8,seconds,rmse_code8\n";
   for (int k = 0; k < dataset.size(); k += o.every) {
     std::vector<int> others;
     for (int j = 0; j < dataset.size(); ++j)
@@ -203,6 +204,7 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
         sel.max_pixels = o.cv_pixels;
         sel.bits_per_sample = dataset.info.bits_per_sample;
         sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+        if (!in.stored_srgb && dataset.info.bits_per_sample <= 8) sel.metric = SelectOptions::Metric::kRmseCode;
         const SelectSummary ss = SelectModel(in, others, sel, base.lobe, base.linear);
         options.model = ss.chosen;
         if (ss.chosen_lobe_fit == "paper") options.lobe.mode = LobeFitOptions::Mode::kPaper;
@@ -219,7 +221,7 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
       ++res.lights;
       ++chosen[res.model][ModelName(options.model)];
       csv << k << "," << res.model << "," << ModelName(options.model) << "," << e.RelMse() << "," << e.Rmse8() << ","
-          << sec << "\n";
+          << sec << "," << e.RmseCode() << "\n";
     }
     if (on_light) on_light(k);
   }
@@ -231,13 +233,14 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
 
 std::string LooSummary::Markdown() const {
   std::ostringstream md;
-  md << "| model | LOO rel MSE | LOO RMSE (sRGB8) | bytes/px | s per light | chosen |\n|---|---|---|---|---|---|\n";
+  md << "| model | LOO rel MSE | LOO RMSE (sRGB8) | LOO RMSE (file codes) | bytes/px | s per light | chosen |\n"
+     << "|---|---|---|---|---|---|---|\n";
   for (const auto& r : models) {
     std::string ch;
     for (const auto& [name, n] : r.chosen) ch += (ch.empty() ? "" : ", ") + name + " ×" + std::to_string(n);
     const auto kind = ParseModelName(r.model);
-    md << "| " << r.model << " | " << 100 * r.stats.RelMse() << "% | " << r.stats.Rmse8() << " | "
-       << (kind ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | " << r.seconds / std::max(1, r.lights)
+    md << "| " << r.model << " | " << 100 * r.stats.RelMse() << "% | " << r.stats.Rmse8() << " | " << r.stats.RmseCode()
+       << " | " << (kind ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | " << r.seconds / std::max(1, r.lights)
        << " | " << (r.model == "auto" ? ch : std::string()) << " |\n";
   }
   return md.str();

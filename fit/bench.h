@@ -34,6 +34,7 @@ struct TradeRow {
   double seconds = 0;          // wall, the fit
   double cpu_seconds = 0;      // process CPU time of the fit
   double fit_rel_mse = 0, held_rel_mse = 0, held_psnr = 0, held_rmse8 = 0;
+  double held_rmse_code = 0;  // held-out RMSE in the files' own 8-bit codes
   int bytes_per_pixel = 0;
   std::string chosen;  // auto: the model it chose
   bool pareto = false;
@@ -79,7 +80,7 @@ struct LooModelResult {
 
 struct LooSummary {
   std::vector<LooModelResult> models;  // in LooOptions::models order
-  std::string csv;                     // light,model,chosen,rel_mse,rmse_srgb8,seconds
+  std::string csv;                     // light,model,chosen,rel_mse,rmse_srgb8,seconds,rmse_code8
 
   std::string Markdown() const;
 };
