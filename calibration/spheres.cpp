@@ -422,190 +422,246 @@ bool HighlightOptions::IsValid(std::string* why) const {
   return true;
 }
 
-Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, const HighlightOptions& o) {
-  std::string why;
-  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "highlight options"}, why);
-  Highlight h;
+namespace {
+
+// The square around a sphere's image: luminance, smoothed, and the disc searched.
+struct SpherePatch {
+  int x0 = 0, y0 = 0, w = 0, h = 0;
+  cv::Mat lum, smooth, in_mask;
+  float peak = -1e30f;
+  int px = -1, py = -1;  // the peak
+  double bg = 0, noise = 0;
+};
+
+// The patch of `circle` in `image`; nullopt (and h->note) when it is too small or outside.
+std::optional<SpherePatch> CropSphere(const core::Image& image, const SphereCircle& circle, const HighlightOptions& o,
+                                      Highlight* h) {
+  SpherePatch p;
   const double r = circle.radius_px;
-  const int x0 = std::max(0, static_cast<int>(std::floor(circle.centre_px.x() - r - 1)));
-  const int y0 = std::max(0, static_cast<int>(std::floor(circle.centre_px.y() - r - 1)));
+  p.x0 = std::max(0, static_cast<int>(std::floor(circle.centre_px.x() - r - 1)));
+  p.y0 = std::max(0, static_cast<int>(std::floor(circle.centre_px.y() - r - 1)));
   const int x1 = std::min(image.width() - 1, static_cast<int>(std::ceil(circle.centre_px.x() + r + 1)));
   const int y1 = std::min(image.height() - 1, static_cast<int>(std::ceil(circle.centre_px.y() + r + 1)));
-  if (r <= 1 || x1 <= x0 || y1 <= y0) {
-    h.note = "sphere outside the image";
-    return h;
+  if (r <= 1 || x1 <= p.x0 || y1 <= p.y0) {
+    h->note = "sphere outside the image";
+    return std::nullopt;
   }
-  const int w = x1 - x0 + 1, hh = y1 - y0 + 1;
-  const cv::Mat lum = Luminance(image, x0, y0, w, hh);
+  p.w = x1 - p.x0 + 1;
+  p.h = y1 - p.y0 + 1;
+  const int w = p.w, hh = p.h;
+  p.lum = Luminance(image, p.x0, p.y0, w, hh);
   // (A separate buffer: `cv::Mat smooth = lum` would share lum's pixels, and the blur would
   // then smooth lum itself — the centroid, the saturation count and the spot's edge.)
-  cv::Mat smooth;
   if (o.smooth_sigma_px > 0) {
-    cv::GaussianBlur(lum, smooth, cv::Size(0, 0), o.smooth_sigma_px);
+    cv::GaussianBlur(p.lum, p.smooth, cv::Size(0, 0), o.smooth_sigma_px);
   } else {
-    smooth = lum;
+    p.smooth = p.lum;
   }
-  const double cx = circle.centre_px.x() - x0, cy = circle.centre_px.y() - y0;
+  const double cx = circle.centre_px.x() - p.x0, cy = circle.centre_px.y() - p.y0;
   const double r_in2 = std::pow(r * o.inner_fraction, 2);
   std::vector<float> inside;
   inside.reserve(std::size_t(w) * hh);
-  cv::Mat in_mask(hh, w, CV_8U, cv::Scalar(0));
-  float peak = -1e30f;
-  int px = -1, py = -1;
+  p.in_mask = cv::Mat(hh, w, CV_8U, cv::Scalar(0));
   for (int y = 0; y < hh; ++y) {
     for (int x = 0; x < w; ++x) {
       if ((x - cx) * (x - cx) + (y - cy) * (y - cy) > r_in2) continue;
-      in_mask.at<uint8_t>(y, x) = 1;
-      inside.push_back(smooth.at<float>(y, x));
-      const float s = smooth.at<float>(y, x);
-      if (s > peak) peak = s, px = x, py = y;
+      p.in_mask.at<uint8_t>(y, x) = 1;
+      const float v = p.smooth.at<float>(y, x);
+      inside.push_back(v);
+      if (v > p.peak) p.peak = v, p.px = x, p.py = y;
     }
   }
-  if (inside.size() < 10 || px < 0) {
-    h.note = "sphere too small";
-    return h;
+  if (inside.size() < 10 || p.px < 0) {
+    h->note = "sphere too small";
+    return std::nullopt;
   }
   std::vector<float> sorted = inside;
   std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double bg = sorted[sorted.size() / 2];
-  for (float& v : sorted) v = static_cast<float>(std::abs(v - bg));
+  p.bg = sorted[sorted.size() / 2];
+  for (float& v : sorted) v = static_cast<float>(std::abs(v - p.bg));
   std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double noise = 1.4826 * sorted[sorted.size() / 2];
-  h.peak = peak;
-  h.background = bg;
-  const double needed = std::max(o.min_contrast, o.noise_sigmas * noise);
-  if (peak - bg < needed) {
-    h.note = "no highlight (contrast " + std::to_string(peak - bg) + " < " + std::to_string(needed) + ")";
-    return h;
-  }
-  const double t = bg + o.threshold_fraction * (peak - bg);
-  // The blob: 8-connected pixels above the threshold, grown from the peak.
-  cv::Mat blob(hh, w, CV_8U, cv::Scalar(0));
-  std::deque<std::pair<int, int>> queue{{px, py}};
-  blob.at<uint8_t>(py, px) = 1;
+  p.noise = 1.4826 * sorted[sorted.size() / 2];
+  return p;
+}
+
+// The blob: 8-connected pixels above the threshold t, grown from the peak, with its
+// thresholded centroid sums.
+struct Blob {
+  cv::Mat mask;
+  std::vector<Eigen::Vector2d> pixels;
   double sw = 0, sx = 0, sy = 0;
-  int sat = 0, area = 0;
-  std::vector<Eigen::Vector2d> blob_px;
+  int saturated = 0, area = 0;
+};
+
+Blob GrowBlob(const SpherePatch& p, double t, const HighlightOptions& o) {
+  const int w = p.w, hh = p.h;
+  Blob b;
+  b.mask = cv::Mat(hh, w, CV_8U, cv::Scalar(0));
+  std::deque<std::pair<int, int>> queue{{p.px, p.py}};
+  b.mask.at<uint8_t>(p.py, p.px) = 1;
   while (!queue.empty()) {
     const auto [x, y] = queue.front();
     queue.pop_front();
-    const double v = std::min<double>(smooth.at<float>(y, x), o.saturation);
-    if (lum.at<float>(y, x) >= o.saturation) ++sat;
+    const double v = std::min<double>(p.smooth.at<float>(y, x), o.saturation);
+    if (p.lum.at<float>(y, x) >= o.saturation) ++b.saturated;
     const double wgt = std::max(0.0, v - t) + 1e-9;
-    sw += wgt, sx += wgt * x, sy += wgt * y;
-    ++area;
-    blob_px.emplace_back(x, y);
+    b.sw += wgt, b.sx += wgt * x, b.sy += wgt * y;
+    ++b.area;
+    b.pixels.emplace_back(x, y);
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         const int nx = x + dx, ny = y + dy;
-        if (nx < 0 || ny < 0 || nx >= w || ny >= hh || blob.at<uint8_t>(ny, nx) || !in_mask.at<uint8_t>(ny, nx))
+        if (nx < 0 || ny < 0 || nx >= w || ny >= hh || b.mask.at<uint8_t>(ny, nx) || !p.in_mask.at<uint8_t>(ny, nx))
           continue;
-        if (smooth.at<float>(ny, nx) < t) continue;
-        blob.at<uint8_t>(ny, nx) = 1;
+        if (p.smooth.at<float>(ny, nx) < t) continue;
+        b.mask.at<uint8_t>(ny, nx) = 1;
         queue.emplace_back(nx, ny);
       }
     }
   }
-  h.found = true;
-  h.pixel = {x0 + sx / sw, y0 + sy / sw};
-  if (o.centroid_grow_px > 0) {
-    // The whole spot: (value − background) over the blob and a ring around it.
-    cv::Mat spot;
-    const int k = 2 * o.centroid_grow_px + 1;
-    cv::dilate(blob, spot, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
-    double tw = 0, tx = 0, ty = 0;
+  return b;
+}
+
+// The whole spot's centroid (the blob and a ring of centroid_grow_px), and for a clipped spot
+// the centre of its half-maximum outline.
+void RefineOnTheSpot(const SpherePatch& p, const Blob& blob, const HighlightOptions& o, Highlight* h) {
+  const int w = p.w, hh = p.h, x0 = p.x0, y0 = p.y0;
+  const double bg = p.bg;
+  const cv::Mat& smooth = p.smooth;
+  const cv::Mat& in_mask = p.in_mask;
+  // The whole spot: (value − background) over the blob and a ring around it.
+  cv::Mat spot;
+  const int k = 2 * o.centroid_grow_px + 1;
+  cv::dilate(blob.mask, spot, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+  double tw = 0, tx = 0, ty = 0;
+  for (int y = 0; y < hh; ++y) {
+    for (int x = 0; x < w; ++x) {
+      if (!spot.at<uint8_t>(y, x) || !in_mask.at<uint8_t>(y, x)) continue;
+      const double v = std::max(0.0, std::min<double>(smooth.at<float>(y, x), o.saturation) - bg);
+      tw += v, tx += v * x, ty += v * y;
+    }
+  }
+  if (tw > 0) h->pixel = {x0 + tx / tw, y0 + ty / tw};
+  // A clipped spot (saturated, or flattened by the camera's encoding): its top pixels lie
+  // within 10% of its maximum.
+  double vmax = bg;
+  for (int y = 0; y < hh; ++y)
+    for (int x = 0; x < w; ++x)
+      if (spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x)) vmax = std::max<double>(vmax, smooth.at<float>(y, x));
+  vmax = std::min(vmax, o.saturation);
+  int top = 0;
+  for (int y = 0; y < hh; ++y)
+    for (int x = 0; x < w; ++x)
+      top += spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x) && smooth.at<float>(y, x) >= bg + 0.9 * (vmax - bg);
+  if (o.outline_min_saturated_px > 0 && top >= o.outline_min_saturated_px) {
+    // Sub-pixel crossings of the half-maximum level between 4-neighbours of the spot.
+    const double level = 0.5 * (vmax + bg);
+    std::vector<Eigen::Vector2d> outline;
+    auto cross = [&](int xa, int ya, int xb, int yb) {
+      if (xb >= w || yb >= hh || !spot.at<uint8_t>(ya, xa) || !spot.at<uint8_t>(yb, xb)) return;
+      if (!in_mask.at<uint8_t>(ya, xa) || !in_mask.at<uint8_t>(yb, xb)) return;
+      const double va = std::min<double>(smooth.at<float>(ya, xa), o.saturation);
+      const double vb = std::min<double>(smooth.at<float>(yb, xb), o.saturation);
+      if ((va >= level) == (vb >= level)) return;
+      const double f = (level - va) / (vb - va);
+      outline.emplace_back(xa + f * (xb - xa), ya + f * (yb - ya));
+    };
     for (int y = 0; y < hh; ++y) {
       for (int x = 0; x < w; ++x) {
-        if (!spot.at<uint8_t>(y, x) || !in_mask.at<uint8_t>(y, x)) continue;
-        const double v = std::max(0.0, std::min<double>(smooth.at<float>(y, x), o.saturation) - bg);
-        tw += v, tx += v * x, ty += v * y;
+        cross(x, y, x + 1, y);
+        cross(x, y, x, y + 1);
       }
     }
-    if (tw > 0) h.pixel = {x0 + tx / tw, y0 + ty / tw};
-    // A clipped spot (saturated, or flattened by the camera's encoding): its top pixels lie
-    // within 10% of its maximum.
-    double vmax = bg;
-    for (int y = 0; y < hh; ++y)
-      for (int x = 0; x < w; ++x)
-        if (spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x)) vmax = std::max<double>(vmax, smooth.at<float>(y, x));
-    vmax = std::min(vmax, o.saturation);
-    int top = 0;
-    for (int y = 0; y < hh; ++y)
-      for (int x = 0; x < w; ++x)
-        top += spot.at<uint8_t>(y, x) && in_mask.at<uint8_t>(y, x) && smooth.at<float>(y, x) >= bg + 0.9 * (vmax - bg);
-    if (o.outline_min_saturated_px > 0 && top >= o.outline_min_saturated_px) {
-      // Sub-pixel crossings of the half-maximum level between 4-neighbours of the spot.
-      const double level = 0.5 * (vmax + bg);
-      std::vector<Eigen::Vector2d> outline;
-      auto cross = [&](int xa, int ya, int xb, int yb) {
-        if (xb >= w || yb >= hh || !spot.at<uint8_t>(ya, xa) || !spot.at<uint8_t>(yb, xb)) return;
-        if (!in_mask.at<uint8_t>(ya, xa) || !in_mask.at<uint8_t>(yb, xb)) return;
-        const double va = std::min<double>(smooth.at<float>(ya, xa), o.saturation);
-        const double vb = std::min<double>(smooth.at<float>(yb, xb), o.saturation);
-        if ((va >= level) == (vb >= level)) return;
-        const double f = (level - va) / (vb - va);
-        outline.emplace_back(xa + f * (xb - xa), ya + f * (yb - ya));
-      };
-      for (int y = 0; y < hh; ++y) {
-        for (int x = 0; x < w; ++x) {
-          cross(x, y, x + 1, y);
-          cross(x, y, x, y + 1);
-        }
+    const auto fit = outline.size() >= 8 ? FitCircle(outline) : std::nullopt;
+    if (fit && (fit->centre_px - (h->pixel - Eigen::Vector2d(x0, y0))).norm() < 1.0 + 0.5 * fit->radius_px)
+      h->pixel = {x0 + fit->centre_px.x(), y0 + fit->centre_px.y()};
+  }
+}
+
+// A spot clipped at `saturation`: the fitted centre of its clipped top (FitClippedSpot).
+void FitTheClippedTop(const SpherePatch& p, const Blob& blob, const HighlightOptions& o, Highlight* h) {
+  const int w = p.w, hh = p.h, x0 = p.x0, y0 = p.y0;
+  const double bg = p.bg;
+  const cv::Mat& lum = p.lum;
+  const cv::Mat& in_mask = p.in_mask;
+  // The clipped top: pixels of the blob at or above `saturation`.
+  const double top_level = o.saturation;
+  int top = 0;
+  for (const auto& q : blob.pixels) top += lum.at<float>(int(q.y()), int(q.x())) >= top_level;
+  if (top >= o.spot_fit_min_clipped_px) {
+    // The blob and a ring of 3 px around it, inside the sphere.
+    cv::Mat use, clipped(hh, w, CV_8U, cv::Scalar(0));
+    cv::dilate(blob.mask, use, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(7, 7)));
+    use &= in_mask;
+    double energy = 0;
+    for (int y = 0; y < hh; ++y) {
+      for (int x = 0; x < w; ++x) {
+        if (!use.at<uint8_t>(y, x)) continue;
+        const double v = lum.at<float>(y, x);
+        clipped.at<uint8_t>(y, x) = v >= top_level;
+        energy += std::max(0.0, v - bg);
       }
-      const auto fit = outline.size() >= 8 ? FitCircle(outline) : std::nullopt;
-      if (fit && (fit->centre_px - (h.pixel - Eigen::Vector2d(x0, y0))).norm() < 1.0 + 0.5 * fit->radius_px)
-        h.pixel = {x0 + fit->centre_px.x(), y0 + fit->centre_px.y()};
+    }
+    const Eigen::Vector2d start = h->pixel - Eigen::Vector2d(x0, y0);
+    const auto fit = FitClippedSpot(lum, use, clipped, start, bg, std::max(energy, 2 * M_PI * (top_level - bg)));
+    if (fit && (fit->head<2>() - start).norm() < 1.5) {
+      h->pixel = {x0 + fit->x(), y0 + fit->y()};
+      h->spot_fitted = true;
+      h->spot_sigma_px = fit->z();
     }
   }
-  if (o.spot_fit_min_clipped_px > 0) {
-    // The clipped top: pixels of the blob at or above `saturation`.
-    const double top_level = o.saturation;
-    int top = 0;
-    for (const auto& p : blob_px) top += lum.at<float>(int(p.y()), int(p.x())) >= top_level;
-    if (top >= o.spot_fit_min_clipped_px) {
-      // The blob and a ring of 3 px around it, inside the sphere.
-      cv::Mat use, clipped(hh, w, CV_8U, cv::Scalar(0));
-      cv::dilate(blob, use, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(7, 7)));
-      use &= in_mask;
-      double energy = 0;
-      for (int y = 0; y < hh; ++y) {
-        for (int x = 0; x < w; ++x) {
-          if (!use.at<uint8_t>(y, x)) continue;
-          const double v = lum.at<float>(y, x);
-          clipped.at<uint8_t>(y, x) = v >= top_level;
-          energy += std::max(0.0, v - bg);
-        }
-      }
-      const Eigen::Vector2d start = h.pixel - Eigen::Vector2d(x0, y0);
-      const auto fit = FitClippedSpot(lum, use, clipped, start, bg, std::max(energy, 2 * M_PI * (top_level - bg)));
-      if (fit && (fit->head<2>() - start).norm() < 1.5) {
-        h.pixel = {x0 + fit->x(), y0 + fit->y()};
-        h.spot_fitted = true;
-        h.spot_sigma_px = fit->z();
-      }
-    }
-  }
-  h.area_px = area;
-  h.saturated_px = sat;
-  h.rim_fraction = (h.pixel - circle.centre_px).norm() / r;
+}
+
+// How sure the highlight is: contrast, uniqueness (no second bright blob), compactness, and
+// not at the rim.
+void Confidence(const SpherePatch& p, const Blob& blob, double needed, Highlight* h) {
+  const int w = p.w, hh = p.h;
+  const double bg = p.bg, peak = p.peak;
   // Uniqueness: the brightest pixel outside the (dilated) blob.
   cv::Mat grown;
-  cv::dilate(blob, grown, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(7, 7)));
+  cv::dilate(blob.mask, grown, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(7, 7)));
   float second = static_cast<float>(bg);
   for (int y = 0; y < hh; ++y)
     for (int x = 0; x < w; ++x)
-      if (in_mask.at<uint8_t>(y, x) && !grown.at<uint8_t>(y, x)) second = std::max(second, smooth.at<float>(y, x));
+      if (p.in_mask.at<uint8_t>(y, x) && !grown.at<uint8_t>(y, x)) second = std::max(second, p.smooth.at<float>(y, x));
   const double uniqueness = std::clamp((peak - second) / (peak - bg), 0.0, 1.0);
   double rmax = 0.5;
-  const Eigen::Vector2d c_local(sx / sw, sy / sw);
-  for (const auto& p : blob_px) rmax = std::max(rmax, (p - c_local).norm() + 0.5);
-  const double compactness = std::clamp(area / (M_PI * rmax * rmax), 0.0, 1.0);
+  const Eigen::Vector2d c_local(blob.sx / blob.sw, blob.sy / blob.sw);
+  for (const auto& q : blob.pixels) rmax = std::max(rmax, (q - c_local).norm() + 0.5);
+  const double compactness = std::clamp(blob.area / (M_PI * rmax * rmax), 0.0, 1.0);
   const double contrast = 1.0 - std::exp(-(peak - bg) / (2.0 * needed));
-  const double rim = h.rim_fraction < 0.85 ? 1.0 : std::max(0.0, 1.0 - (h.rim_fraction - 0.85) / 0.15);
-  h.confidence = std::clamp(contrast * uniqueness * std::sqrt(compactness) * rim, 0.0, 1.0);
-  if (uniqueness < 0.5) h.note += "a second bright blob; ";
-  if (rim < 1) h.note += "grazing (near the rim); ";
-  if (sat > 0) h.note += std::to_string(sat) + " saturated pixels; ";
+  const double rim = h->rim_fraction < 0.85 ? 1.0 : std::max(0.0, 1.0 - (h->rim_fraction - 0.85) / 0.15);
+  h->confidence = std::clamp(contrast * uniqueness * std::sqrt(compactness) * rim, 0.0, 1.0);
+  if (uniqueness < 0.5) h->note += "a second bright blob; ";
+  if (rim < 1) h->note += "grazing (near the rim); ";
+  if (blob.saturated > 0) h->note += std::to_string(blob.saturated) + " saturated pixels; ";
+}
+
+}  // namespace
+
+Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, const HighlightOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "highlight options"}, why);
+  Highlight h;
+  const std::optional<SpherePatch> patch = CropSphere(image, circle, o, &h);
+  if (!patch) return h;
+  const SpherePatch& p = *patch;
+  h.peak = p.peak;
+  h.background = p.bg;
+  const double needed = std::max(o.min_contrast, o.noise_sigmas * p.noise);
+  if (p.peak - p.bg < needed) {
+    h.note = "no highlight (contrast " + std::to_string(p.peak - p.bg) + " < " + std::to_string(needed) + ")";
+    return h;
+  }
+  const Blob blob = GrowBlob(p, p.bg + o.threshold_fraction * (p.peak - p.bg), o);
+  h.found = true;
+  h.pixel = {p.x0 + blob.sx / blob.sw, p.y0 + blob.sy / blob.sw};
+  if (o.centroid_grow_px > 0) RefineOnTheSpot(p, blob, o, &h);
+  if (o.spot_fit_min_clipped_px > 0) FitTheClippedTop(p, blob, o, &h);
+  h.area_px = blob.area;
+  h.saturated_px = blob.saturated;
+  h.rim_fraction = (h.pixel - circle.centre_px).norm() / circle.radius_px;
+  Confidence(p, blob, needed, &h);
   return h;
 }
 

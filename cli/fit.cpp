@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/material.h"
+#include "core/timer.h"
 #include "fit/stream_fit.h"
 
 namespace photorig::cli {
@@ -56,7 +57,7 @@ struct FitCliOptions {
 };
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using core::Since;  // core/timer.h
 
 fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
   fit::StreamFitOptions s;

@@ -13,6 +13,7 @@
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
+#include "core/timer.h"
 #include "fit/metrics.h"
 #include "fit/parallel.h"
 
@@ -20,7 +21,7 @@ namespace photorig::fit {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using core::Since;  // core/timer.h
 
 constexpr double kPi = 3.14159265358979323846;
 // Largest specular peak ks of a cluster's own lobe (normalised radiance: 1 = a white diffuser

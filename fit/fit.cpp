@@ -9,6 +9,7 @@
 #include "core/fs.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/timer.h"
 #include "fit/parallel.h"
 #include "fit/residual_fit.h"
 
@@ -16,7 +17,7 @@ namespace photorig::fit {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using core::Since;  // core/timer.h
 
 }  // namespace
 

@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/timer.h"
 #include "fit/extended_models.h"
 #include "fit/residual_fit.h"
 
@@ -20,7 +21,7 @@ namespace photorig::fit {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using core::Since;  // core/timer.h
 
 // d(linear)/d(code) of the sRGB decode at code value e in [0, 1].
 double SrgbDecodeSlope(double e) {

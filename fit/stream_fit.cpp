@@ -14,13 +14,14 @@
 #include "core/log.h"
 #include "core/material_writer.h"
 #include "core/progress.h"
+#include "core/timer.h"
 #include "fit/parallel.h"
 
 namespace photorig::fit {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using core::Since;  // core/timer.h
 
 constexpr int64_t kMiB = int64_t(1) << 20;
 
