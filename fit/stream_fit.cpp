@@ -14,6 +14,7 @@
 #include "core/log.h"
 #include "core/material_writer.h"
 #include "core/progress.h"
+#include "core/timer.h"
 #include "fit/export/export.h"
 #include "fit/parallel.h"
 
@@ -21,7 +22,7 @@ namespace photorig::fit {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using core::Since;  // core/timer.h
 
 constexpr int64_t kMiB = int64_t(1) << 20;
 
