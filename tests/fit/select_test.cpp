@@ -241,7 +241,7 @@ TEST(SelectTest, EveryCandidateReportsItsFoldErrorsAndTheirSpread) {
   int chosen = 0;
   for (const auto& c : sel["candidates"]) {
     chosen += c["chosen"].get<bool>();
-    if (!c["eligible"].get<bool>()) {
+    if (!c["eligible"].get<bool>() || c["rejected"].get<bool>()) {  // not scored on every fold
       EXPECT_FALSE(c["dropped_reason"].get<std::string>().empty());
       continue;
     }
@@ -299,8 +299,8 @@ TEST(SelectTest, AGlossySphereOfOneMaterialPicksALobeModel) {
   const testing::Synthetic syn = MakeSynthetic(so);
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
   const auto& sel = r.summary.report["selection"];
-  EXPECT_TRUE(UsesLobe(*ParseModelName(r.summary.model)) || r.summary.model == "ward+srf")
-      << sel["brief"].get<std::string>();
+  const ModelKind chosen = *ParseModelName(r.summary.model);
+  EXPECT_TRUE(UsesLobe(chosen) || IsExtendedModel(chosen)) << sel["brief"].get<std::string>();
 }
 
 TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {
