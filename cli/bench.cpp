@@ -15,17 +15,25 @@
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/material_model.h"
 #include "fit/fit.h"
 
 namespace photorig::cli {
 namespace {
 
+// "auto" and the catalogue's models (core/material_model.h), in catalogue order; without the
+// extended models (ward+srf, multi-phong+srf: their joint fits are slow) unless `extended`.
+std::vector<std::string> AutoAndModels(bool extended) {
+  std::vector<std::string> out = {"auto"};
+  for (core::MaterialModel m : core::AllModels())
+    if (extended || !core::IsExtendedModel(m)) out.push_back(core::ModelName(m));
+  return out;
+}
+
 struct TradeOptions {
   std::string dataset;
   std::string output = "trade";
-  std::vector<std::string> models = {
-      "auto",    "phong+srf",        "phong",      "ptm",      "ptm-lrgb",       "hsh2", "hsh3",
-      "lambert", "phong+srf+albedo", "phong+srf2", "ward+srf", "multi-phong+srf"};
+  std::vector<std::string> models = AutoAndModels(/*extended=*/true);
   std::vector<std::string> qualities = {"fast", "balanced", "best"};
   // Lobe fits swept for the models with one Blinn-Phong lobe: auto (the default: paper on flat
   // normals, pooled on curved), paper (image means), pooled (sampled pixels). The other models and
@@ -198,8 +206,7 @@ void RunTrade(const TradeOptions& o) {
 struct LooOptions {
   std::string dataset;
   std::string output = "loo";
-  std::vector<std::string> models = {"auto",       "lambert", "phong",    "phong+srf", "phong+srf+albedo",
-                                     "phong+srf2", "ptm",     "ptm-lrgb", "hsh2",      "hsh3"};
+  std::vector<std::string> models = AutoAndModels(/*extended=*/false);
   std::string quality = "balanced";
   int every = 1;
   int cv_pixels = 20000;

@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/material.h"
+#include "core/material_model.h"
 #include "fit/stream_fit.h"
 
 namespace photorig::cli {
@@ -130,8 +131,7 @@ void RunFit(const FitCliOptions& o) {
   fit::FitOptions options;
   std::string why;
   if (!fit::ApplyQuality(o.quality, &options, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
-  std::string model_names = "auto";
-  for (fit::ModelKind k : fit::AllModels()) model_names += std::string(", ") + fit::ModelName(k);
+  const std::string model_names = "auto, " + core::ModelNameList();
   if (o.model == "auto") {
     options.auto_model = true;
   } else {
@@ -247,8 +247,8 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("-o,--output", o->output, "material file (.exr)")->required();
   sub->add_option("--model", o->model,
-                  "auto (chosen by cross-validation, docs/model-selection.md), phong+srf (the paper), phong, ptm, "
-                  "ptm-lrgb, hsh2, hsh3, lambert, phong+srf+albedo, phong+srf2")
+                  "auto (chosen by cross-validation, docs/model-selection.md) or one of " + core::ModelNameList() +
+                      " (phong+srf: the paper)")
       ->capture_default_str();
   sub->add_option("--cv-folds", o->cv_folds,
                   "--model auto: folds over the fitted lights (0 = leave-one-light-out up to 16 lights, else 6)")

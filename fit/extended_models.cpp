@@ -543,7 +543,7 @@ ExtendedFitSummary FitExtendedModel(const FitInputs& in, const std::vector<int>&
   LinearFitOptions linear = options.linear;
   if (linear.threads == 0) linear.threads = options.threads;
 
-  if (*kind == ModelKind::kWardSrf) {
+  if (core::ModelInfo(*kind).lobe == core::LobeKind::kWard) {
     if (options.ward_start) {
       out.ward = RefineWard(in, lights, options.ward, *options.ward_start);
     } else {

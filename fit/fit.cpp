@@ -93,10 +93,11 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
     if (lin.threads == 0) lin.threads = options.threads;
     out.linear = FitLinear(inputs, lights, &out.lobe.params, lin, &out.material);
   }
-  if (options.model == ModelKind::kPtm || options.model == ModelKind::kPtmLrgb) out.material.params["basis"] = "ptm6";
-  if (options.model == ModelKind::kHsh2 || options.model == ModelKind::kHsh3) {
+  const core::Basis basis = core::ModelInfo(options.model).basis;
+  if (basis == core::Basis::kPtm) out.material.params["basis"] = "ptm6";
+  if (basis == core::Basis::kHsh2 || basis == core::Basis::kHsh3) {
     out.material.params["basis"] = "hsh";
-    out.material.params["order"] = options.model == ModelKind::kHsh2 ? 2 : 3;
+    out.material.params["order"] = basis == core::Basis::kHsh2 ? 2 : 3;
   }
   out.seconds = Since(start);
   return out;

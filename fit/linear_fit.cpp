@@ -641,6 +641,16 @@ void SolveBandAny(const Context& ctx, int y0, int y1, BandStats* stats) {
     SolveBand<M, kSrf, kLrgb, float, std::conditional_t<kSrf, float, double>>(ctx, y0, y1, stats);
 }
 
+// A light basis of M terms (core::IsLightBasis): per colour, or (luminance models such as
+// ptm-lrgb) one luminance set times a per-pixel colour.
+template <int M>
+void SolveLightBasisBand(const Context& ctx, bool luminance, int y0, int y1, BandStats* stats) {
+  if (luminance)
+    SolveBandAny<M, false, true>(ctx, y0, y1, stats);
+  else
+    SolveBandAny<M, false, false>(ctx, y0, y1, stats);
+}
+
 }  // namespace
 
 bool LinearFitOptions::IsValid(std::string* why) const {
@@ -696,13 +706,17 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
   const auto kind = ParseModelName(material->model);
   PHOTORIG_CHECK(kind.has_value());
   PHOTORIG_CHECK(LinearTerms(*kind) > 0);
-  PHOTORIG_CHECK(*kind != ModelKind::kPhongSrf || lobe != nullptr);
+  const core::MaterialModelInfo& info = core::ModelInfo(*kind);
+  // s·H (the paper's eq. 4) is fitted on the Blinn-Phong lobe's residual; the extended models'
+  // s·H is FitExtendedModel's.
+  const bool srf = info.basis == core::Basis::kHalfVector;
+  PHOTORIG_CHECK(!srf || (info.lobe == core::LobeKind::kBlinnPhong && lobe != nullptr));
+  PHOTORIG_CHECK(srf || (core::IsLightBasis(info.basis) && info.lobe == core::LobeKind::kNone));
   const auto start = std::chrono::steady_clock::now();
   Context ctx{&inputs, &lights, lobe, &options, *kind, material};
-  const auto names = MaterialChannels(*kind);
-  ctx.first = material->RequireChannel(names[4]);
-  if (*kind == ModelKind::kPhongSrf) ctx.cond = material->RequireChannel("cond");
-  if (*kind == ModelKind::kPtmLrgb) ctx.rgb = material->RequireChannel("rgb.R");
+  ctx.first = material->RequireChannel(core::TermChannels(*kind)[0]);
+  if (srf) ctx.cond = material->RequireChannel("cond");
+  if (info.luminance) ctx.rgb = material->RequireChannel("rgb.R");
 
   // Bands of at most band_rows rows, cut shorter so that each holds about 1/16 of a worker's
   // share of the masked pixels, so that the dynamic hand-out balances the workers whatever
@@ -738,21 +752,18 @@ LinearFitSummary FitLinear(const FitInputs& inputs, const std::vector<int>& ligh
     // pixel, that line was what kept two threads at ~1.6x one).
     BandStats local;
     BandStats* st = &local;
-    switch (*kind) {
-      case ModelKind::kPhongSrf:
+    switch (info.basis) {
+      case core::Basis::kHalfVector:
         SolveBandAny<3, true, false>(ctx, y0, y1, st);
         break;
-      case ModelKind::kPtm:
-        SolveBandAny<6, false, false>(ctx, y0, y1, st);
+      case core::Basis::kPtm:
+        SolveLightBasisBand<6>(ctx, info.luminance, y0, y1, st);
         break;
-      case ModelKind::kPtmLrgb:
-        SolveBandAny<6, false, true>(ctx, y0, y1, st);
+      case core::Basis::kHsh2:
+        SolveLightBasisBand<4>(ctx, info.luminance, y0, y1, st);
         break;
-      case ModelKind::kHsh2:
-        SolveBandAny<4, false, false>(ctx, y0, y1, st);
-        break;
-      case ModelKind::kHsh3:
-        SolveBandAny<9, false, false>(ctx, y0, y1, st);
+      case core::Basis::kHsh3:
+        SolveLightBasisBand<9>(ctx, info.luminance, y0, y1, st);
         break;
       default:
         break;  // no per-pixel linear terms (phong) or fitted by FitResidual

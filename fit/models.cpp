@@ -13,156 +13,6 @@ const char* const kChannelLetters[3] = {"R", "G", "B"};
 
 }  // namespace
 
-const char* ModelName(ModelKind kind) {
-  switch (kind) {
-    case ModelKind::kPhongSrf:
-      return "phong+srf";
-    case ModelKind::kPhong:
-      return "phong";
-    case ModelKind::kPtm:
-      return "ptm";
-    case ModelKind::kPtmLrgb:
-      return "ptm-lrgb";
-    case ModelKind::kHsh2:
-      return "hsh2";
-    case ModelKind::kHsh3:
-      return "hsh3";
-    case ModelKind::kLambert:
-      return "lambert";
-    case ModelKind::kPhongSrfAlbedo:
-      return "phong+srf+albedo";
-    case ModelKind::kPhongSrf2:
-      return "phong+srf2";
-    case ModelKind::kWardSrf:
-      return "ward+srf";
-    case ModelKind::kMultiPhongSrf:
-      return "multi-phong+srf";
-  }
-  return "?";
-}
-
-std::optional<ModelKind> ParseModelName(const std::string& name) {
-  for (ModelKind k : AllModels())
-    if (name == ModelName(k)) return k;
-  if (name == "paper") return ModelKind::kPhongSrf;
-  return std::nullopt;
-}
-
-std::vector<ModelKind> AllModels() {
-  return {ModelKind::kPhongSrf,  ModelKind::kPhong,   ModelKind::kPtm,          ModelKind::kPtmLrgb,
-          ModelKind::kHsh2,      ModelKind::kHsh3,    ModelKind::kLambert,      ModelKind::kPhongSrfAlbedo,
-          ModelKind::kPhongSrf2, ModelKind::kWardSrf, ModelKind::kMultiPhongSrf};
-}
-
-bool IsExtendedModel(ModelKind kind) { return kind == ModelKind::kWardSrf || kind == ModelKind::kMultiPhongSrf; }
-
-bool UsesLobe(ModelKind kind) {
-  return kind == ModelKind::kPhongSrf || kind == ModelKind::kPhong || kind == ModelKind::kPhongSrfAlbedo ||
-         kind == ModelKind::kPhongSrf2;
-}
-
-bool UsesNormals(ModelKind kind) { return UsesLobe(kind) || kind == ModelKind::kLambert || IsExtendedModel(kind); }
-
-bool IsResidualModel(ModelKind kind) {
-  return kind == ModelKind::kLambert || kind == ModelKind::kPhongSrfAlbedo || kind == ModelKind::kPhongSrf2;
-}
-
-int LinearTerms(ModelKind kind) {
-  switch (kind) {
-    case ModelKind::kPhongSrf:
-      return 3;
-    case ModelKind::kPhong:
-      return 0;
-    case ModelKind::kPtm:
-      return 6;
-    case ModelKind::kPtmLrgb:
-      return 6;
-    case ModelKind::kHsh2:
-      return 4;
-    case ModelKind::kHsh3:
-      return 9;
-    case ModelKind::kLambert:
-      return 1;
-    case ModelKind::kPhongSrfAlbedo:
-      return 4;
-    case ModelKind::kPhongSrf2:
-      return 6;
-    case ModelKind::kWardSrf:
-      return 3;
-    case ModelKind::kMultiPhongSrf:
-      return 3;
-  }
-  return 0;
-}
-
-std::vector<std::string> MaterialChannels(ModelKind kind) {
-  std::vector<std::string> names = {"mask", "normal.x", "normal.y", "normal.z"};
-  switch (kind) {
-    case ModelKind::kPhongSrf:
-      for (const char* c : kChannelLetters)
-        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
-      names.push_back("cond");
-      break;
-    case ModelKind::kPhong:
-      break;
-    case ModelKind::kPtm:
-    case ModelKind::kHsh2:
-    case ModelKind::kHsh3: {
-      const std::string prefix = kind == ModelKind::kPtm ? "ptm." : "hsh.";
-      for (const char* c : kChannelLetters)
-        for (int j = 0; j < LinearTerms(kind); ++j) names.push_back(prefix + c + "." + std::to_string(j));
-      break;
-    }
-    case ModelKind::kPtmLrgb:
-      for (int j = 0; j < 6; ++j) names.push_back("ptm.Y." + std::to_string(j));
-      for (const char* c : kChannelLetters) names.push_back(std::string("rgb.") + c);
-      break;
-    case ModelKind::kLambert:
-      for (const char* c : kChannelLetters) names.push_back(std::string("albedo.") + c);
-      break;
-    case ModelKind::kPhongSrfAlbedo:
-      for (const char* c : kChannelLetters) {
-        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
-        names.push_back(std::string("a.") + c);
-      }
-      break;
-    case ModelKind::kPhongSrf2:
-      for (const char* c : kChannelLetters)
-        for (int j = 0; j < 6; ++j) names.push_back(std::string("q.") + c + "." + std::to_string(j));
-      break;
-    case ModelKind::kWardSrf:
-    case ModelKind::kMultiPhongSrf:
-      for (const char* c : kChannelLetters)
-        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
-      if (kind == ModelKind::kMultiPhongSrf) names.push_back("label");
-      break;
-  }
-  return names;
-}
-
-int BytesPerPixel(ModelKind kind) {
-  const int floats = static_cast<int>(MaterialChannels(kind).size());
-  return kind == ModelKind::kMultiPhongSrf ? 4 * (floats - 1) + 1 : 4 * floats;
-}
-
-int LinearBasis(ModelKind kind, const float* l, float* out) {
-  switch (kind) {
-    case ModelKind::kPtm:
-    case ModelKind::kPtmLrgb:
-      PtmBasis(l, out);
-      return 6;
-    case ModelKind::kHsh2:
-      HshBasis(2, l, out);
-      return 4;
-    case ModelKind::kHsh3:
-      HshBasis(3, l, out);
-      return 9;
-    default:
-      PHOTORIG_CHECK(false && "not a linear model");
-  }
-  return 0;
-}
-
 nlohmann::json BlinnPhongParams::ToJson() const { return {{"kd", kd}, {"ks", ks}, {"n", n}, {"lobe", lobe}}; }
 
 BlinnPhongParams BlinnPhongParams::FromJson(const nlohmann::json& params, const std::string& source) {
@@ -245,20 +95,26 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
   // EXR stores channels sorted by name: every channel is looked up, no order is assumed.
   mask_ = material.RequireChannel("mask");
   for (int a = 0; a < 3; ++a) normal_[a] = material.RequireChannel(std::string("normal.") + "xyz"[a]);
-  const auto names = MaterialChannels(kind_);
   terms_ = LinearTerms(kind_);
-  // Coefficients: every model channel after mask and normals except "cond" and "rgb.*".
-  for (std::size_t i = 4; i < names.size(); ++i)
-    if (names[i] != "cond" && names[i] != "label" && names[i].rfind("rgb.", 0) != 0)
-      coef_.push_back(material.RequireChannel(names[i]));
-  if (kind_ == ModelKind::kWardSrf) ward_ = WardParams::FromJson(material.params, source);
-  if (kind_ == ModelKind::kMultiPhongSrf) {
-    lobes_ = LobesFromJson(material.params, source);
-    label_ = material.RequireChannel("label");
+  // Coefficients: the channels the basis multiplies (not the extras "rgb.*", "label" nor "cond").
+  for (const std::string& name : core::TermChannels(kind_)) coef_.push_back(material.RequireChannel(name));
+  const core::MaterialModelInfo& info = core::ModelInfo(kind_);
+  switch (info.lobe) {
+    case core::LobeKind::kNone:
+      break;
+    case core::LobeKind::kBlinnPhong:
+      lobe_ = BlinnPhongParams::FromJson(material.params, source);
+      break;
+    case core::LobeKind::kWard:
+      ward_ = WardParams::FromJson(material.params, source);
+      break;
+    case core::LobeKind::kBlinnPhongPerLabel:
+      lobes_ = LobesFromJson(material.params, source);
+      label_ = material.RequireChannel("label");
+      break;
   }
-  if (kind_ == ModelKind::kPtmLrgb)
+  if (info.luminance)
     for (int c = 0; c < 3; ++c) rgb_[c] = material.RequireChannel(std::string("rgb.") + kChannelLetters[c]);
-  if (UsesLobe(kind_)) lobe_ = BlinnPhongParams::FromJson(material.params, source);
   const auto& params = material.params;
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     view_ =
@@ -299,82 +155,57 @@ void Reconstructor::ViewAt(int x, int y, float* v) const {
 
 void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, float* rgb) const {
   const float* px = &material_->data()[(std::size_t(y) * material_->width() + x) * material_->channels()];
-  switch (kind_) {
-    case ModelKind::kPhongSrf:
-    case ModelKind::kPhong: {
-      const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
-      float half[3];
-      core::HalfVector(l, v, half);
+  const core::MaterialModelInfo& info = core::ModelInfo(kind_);
+  const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
+  float half[3];
+  core::HalfVector(l, v, half);
+  // The lobe f_r per colour (core/blinn_phong.h, core/ward.h).
+  float lobe[3] = {0, 0, 0};
+  switch (info.lobe) {
+    case core::LobeKind::kNone:
+      break;
+    case core::LobeKind::kBlinnPhong: {
       const float nl = core::Dot3(normal, l);
       const float nh = core::Dot3(normal, half);
-      for (int c = 0; c < 3; ++c) {
-        float f = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]), float(lobe_.n[c]));
-        if (kind_ == ModelKind::kPhongSrf) {
-          const float sc[3] = {px[coef_[3 * c]], px[coef_[3 * c + 1]], px[coef_[3 * c + 2]]};
-          f = core::SrfReconstruct(f, sc, half);
-        }
-        rgb[c] = f;
-      }
-      return;
+      for (int c = 0; c < 3; ++c)
+        lobe[c] = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]), float(lobe_.n[c]));
+      break;
     }
-    case ModelKind::kPtm:
-    case ModelKind::kHsh2:
-    case ModelKind::kHsh3: {
-      float b[9];
-      const int m = LinearBasis(kind_, l, b);
-      for (int c = 0; c < 3; ++c) {
-        const int* a = &coef_[std::size_t(m) * c];
-        float f = 0;
-        for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
-        rgb[c] = f;
-      }
-      return;
+    case core::LobeKind::kWard:
+      WardLobe(ward_, normal, l, v, lobe);
+      break;
+    case core::LobeKind::kBlinnPhongPerLabel: {
+      const int label = std::clamp(int(std::lround(px[label_])), 0, int(lobes_.size()) - 1);
+      PhongLobe(lobes_[label], normal, l, half, lobe);
+      break;
     }
-    case ModelKind::kPtmLrgb: {
-      float b[6];
-      PtmBasis(l, b);
-      float lum = 0;
-      for (int j = 0; j < 6; ++j) lum += px[coef_[j]] * b[j];
-      for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_[c]] * lum;
-      return;
+  }
+  // The per-pixel terms: f_c = f_r,c + Σ_j a_cj b_j.
+  if (info.basis == core::Basis::kNone) {
+    for (int c = 0; c < 3; ++c) rgb[c] = lobe[c];
+    return;
+  }
+  if (info.basis == core::Basis::kHalfVector) {  // the paper's eq. 5, f* = f_r + s·H
+    for (int c = 0; c < 3; ++c) {
+      const float sc[3] = {px[coef_[3 * c]], px[coef_[3 * c + 1]], px[coef_[3 * c + 2]]};
+      rgb[c] = core::SrfReconstruct(lobe[c], sc, half);
     }
-    case ModelKind::kLambert:
-    case ModelKind::kPhongSrfAlbedo:
-    case ModelKind::kPhongSrf2: {
-      const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
-      float half[3], b[6];
-      core::HalfVector(l, v, half);
-      const int m = ResidualBasis(kind_, normal, l, half, b);
-      const float nl = core::Dot3(normal, l);
-      const float nh = core::Dot3(normal, half);
-      for (int c = 0; c < 3; ++c) {
-        float f = kind_ == ModelKind::kLambert
-                      ? 0.0f
-                      : core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]), float(lobe_.n[c]));
-        const int* a = &coef_[std::size_t(m) * c];
-        for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
-        rgb[c] = f;
-      }
-      return;
-    }
-    case ModelKind::kWardSrf:
-    case ModelKind::kMultiPhongSrf: {
-      const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
-      float half[3];
-      core::HalfVector(l, v, half);
-      float lobe[3];
-      if (kind_ == ModelKind::kWardSrf) {
-        WardLobe(ward_, normal, l, v, lobe);
-      } else {
-        const int label = std::clamp(int(std::lround(px[label_])), 0, int(lobes_.size()) - 1);
-        PhongLobe(lobes_[label], normal, l, half, lobe);
-      }
-      for (int c = 0; c < 3; ++c) {
-        const float sc[3] = {px[coef_[3 * c]], px[coef_[3 * c + 1]], px[coef_[3 * c + 2]]};
-        rgb[c] = core::SrfReconstruct(lobe[c], sc, half);
-      }
-      return;
-    }
+    return;
+  }
+  float b[core::kMaxBasisTerms];
+  const int m = core::IsLightBasis(info.basis) ? core::LightBasis(info.basis, l, b)
+                                               : core::PixelBasis(info.basis, normal, l, half, b);
+  if (info.luminance) {  // f_c = rgb_c · Σ_j a_Yj b_j
+    float lum = 0;
+    for (int j = 0; j < m; ++j) lum += px[coef_[j]] * b[j];
+    for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_[c]] * lum;
+    return;
+  }
+  for (int c = 0; c < 3; ++c) {
+    const int* a = &coef_[std::size_t(m) * c];
+    float f = lobe[c];
+    for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
+    rgb[c] = f;
   }
 }
 

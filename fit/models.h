@@ -1,20 +1,12 @@
 #pragma once
-// Material models: their names, their channel layouts in the material EXR, and the ONE CPU
-// reconstruction (Reconstructor::RenderPixel) that `photorig render`, `photorig eval` and the
-// fit's metrics all use. The layouts are documented in docs/formats.md ("Material models").
+// Material models: their CPU formulas and the ONE CPU reconstruction
+// (Reconstructor::RenderPixel) that `photorig render`, `photorig eval` and the fit's metrics all
+// use. The models themselves (names, channel layouts, term counts) are the catalogue's,
+// core/material_model.h; docs/formats.md ("Material models") documents the layouts.
 //
-//  model       channels (besides "mask", "normal.x|y|z")          params (JSON header)
-//  phong+srf   s.R.x s.R.y s.R.z s.G.* s.B.*, cond                 kd, ks, n, lobe, view, light_model
-//  phong       (none)                                             kd, ks, n, lobe, view, light_model
-//  ptm         ptm.R.0..5, ptm.G.0..5, ptm.B.0..5                 basis "ptm6"
-//  ptm-lrgb    ptm.Y.0..5, rgb.R, rgb.G, rgb.B                    basis "ptm6"
-//  hsh2        hsh.R.0..3, hsh.G.0..3, hsh.B.0..3                 basis "hsh", order 2
-//  hsh3        hsh.R.0..8, hsh.G.0..8, hsh.B.0..8                 basis "hsh", order 3
-//  lambert     albedo.R, albedo.G, albedo.B                       (none)
-//  phong+srf+albedo  s.R.x s.R.y s.R.z a.R, s.G.* a.G, s.B.* a.B  kd, ks, n, lobe, view, light_model
-//  phong+srf2  q.R.0..5, q.G.0..5, q.B.0..5                       kd, ks, n, lobe, view, light_model
-//  ward+srf    s.R.x s.R.y s.R.z s.G.* s.B.*                      ward {kd, ks, alpha_x, alpha_y, phi}, view
-//  multi-phong+srf  s.R.x .. s.B.z, label                         lobes [{kd, ks, n, lobe}, ...], view
+// Global params (JSON header) by lobe: Blinn-Phong kd, ks, n, lobe, view, light_model; Ward
+// "ward" {kd, ks, alpha_x, alpha_y, phi_rad}, view; per label "lobes" [{kd, ks, n, lobe}, ...];
+// ptm*: basis "ptm6"; hsh*: basis "hsh", order 2 or 3.
 //
 // Reconstruction for light L (unit, sample frame) and view V:
 //  phong(+srf): f_c = BlinnPhong(N, L, V; kd_c, ks_c, n_c) (+ s_c . H),  H = normalize(L + V)
@@ -39,44 +31,25 @@
 #include <vector>
 
 #include "core/material.h"
+#include "core/material_model.h"
 #include "core/rti_basis.h"
 
 namespace photorig::fit {
 
-enum class ModelKind {
-  kPhongSrf,
-  kPhong,
-  kPtm,
-  kPtmLrgb,
-  kHsh2,
-  kHsh3,
-  kLambert,
-  kPhongSrfAlbedo,
-  kPhongSrf2,
-  kWardSrf,        // anisotropic Ward lobe (one global tangent angle) + s·H (fit/extended_models.h)
-  kMultiPhongSrf,  // 1..4 Blinn-Phong lobes, one per pixel cluster (label channel) + s·H
-};
-
-const char* ModelName(ModelKind kind);  // "phong+srf", "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3"
-std::optional<ModelKind> ParseModelName(const std::string& name);
-std::vector<ModelKind> AllModels();
-// The global Blinn-Phong lobe is part of the model (phong, phong+srf, phong+srf+albedo, phong+srf2).
-bool UsesLobe(ModelKind kind);
-// The model reads per-pixel normals (the lobe models and lambert).
-bool UsesNormals(ModelKind kind);
-// Models fitted by FitExtendedModel (fit/extended_models.h): ward+srf, multi-phong+srf.
-bool IsExtendedModel(ModelKind kind);
-// Models whose per-pixel terms are fitted by FitResidual (fit/residual_fit.h), not FitLinear:
-// lambert, phong+srf+albedo, phong+srf2.
-bool IsResidualModel(ModelKind kind);
-
-// Number of per-pixel linear terms per colour channel (0 for phong).
-int LinearTerms(ModelKind kind);
-// Bytes per pixel of the stored maps (float32), the size a viewer uploads; the "label" channel
-// of multi-phong+srf counts as one byte (an integer 0..3; the EXR stores it as a float).
-int BytesPerPixel(ModelKind kind);
-// Every channel the model's material holds, in file order.
-std::vector<std::string> MaterialChannels(ModelKind kind);
+// The models are the catalogue's (core/material_model.h): fit code names them ModelKind.
+using ModelKind = core::MaterialModel;
+using core::AllModels;
+using core::BytesPerPixel;
+using core::IsExtendedModel;
+using core::IsResidualModel;
+using core::LinearTerms;
+using core::MaterialChannels;
+using core::ModelName;
+using core::ParseModelName;
+using core::ResidualBasis;
+using core::Streamable;
+using core::UsesLobe;
+using core::UsesNormals;
 
 // The global Blinn-Phong lobe (paper eq. 2): per channel kd, ks, n.
 struct BlinnPhongParams {
@@ -114,28 +87,9 @@ nlohmann::json LobesToJson(const std::vector<BlinnPhongParams>& lobes);
 using core::HshBasis;
 using core::PtmBasis;
 
-// Basis of a linear model (ptm*, hsh*) at light l; returns the term count.
-int LinearBasis(ModelKind kind, const float* l, float* out);
-
-// Per-pixel basis of a residual model (IsResidualModel) from normal n, light l and half vector
-// h; returns the term count (1, 4 or 6).
-inline int ResidualBasis(ModelKind kind, const float* n, const float* l, const float* h, float* out) {
-  const float nl = std::max(0.0f, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
-  switch (kind) {
-    case ModelKind::kLambert:
-      out[0] = nl;
-      return 1;
-    case ModelKind::kPhongSrfAlbedo:
-      out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl;
-      return 4;
-    case ModelKind::kPhongSrf2:
-      out[0] = h[0], out[1] = h[1], out[2] = h[2];
-      out[3] = h[0] * h[0], out[4] = h[1] * h[1], out[5] = h[0] * h[1];
-      return 6;
-    default:
-      return 0;
-  }
-}
+// Basis of a linear model (ptm*, hsh*) at light l; returns the term count (0 for others).
+using core::LightBasis;
+inline int LinearBasis(ModelKind kind, const float* l, float* out) { return core::LightBasis(kind, l, out); }
 
 // The lobes alone, per colour channel (no per-pixel terms): Ward at normal n, light l, view v;
 // Blinn-Phong at n, l and half vector `half` (ks taken as 0 when the lobe was dropped).

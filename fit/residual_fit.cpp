@@ -35,11 +35,13 @@ LinearFitSummary FitResidual(const FitInputs& in, const std::vector<int>& lights
   const auto start = std::chrono::steady_clock::now();
   const int m = LinearTerms(kind);
   PHOTORIG_CHECK(m >= 1 && m <= kMaxTerms);
-  const int first = material->RequireChannel(MaterialChannels(kind)[4]);
+  const int first = material->RequireChannel(core::TermChannels(kind)[0]);
+  const core::Basis basis = core::ModelInfo(kind).basis;
+  const bool uses_lobe = UsesLobe(kind);
   const int nch = material->channels();
 
   float kd[3] = {0, 0, 0}, ks[3] = {0, 0, 0}, ne[3] = {1, 1, 1};
-  if (UsesLobe(kind))
+  if (uses_lobe)
     for (int c = 0; c < 3; ++c) {
       kd[c] = float(lobe->kd[c]);
       ks[c] = lobe->lobe ? float(lobe->ks[c]) : 0.0f;
@@ -83,14 +85,14 @@ LinearFitSummary FitResidual(const FitInputs& in, const std::vector<int>& lights
         const float nl = core::Dot3(nrm, l);
         if (!(nl > 0.0f)) continue;
         const float nh = core::Dot3(nrm, h);
-        ResidualBasis(kind, nrm, l, h, b);
+        core::PixelBasis(basis, nrm, l, h, b);
         double* a = &acc[i * kStride];
         int q = 0;
         for (int r = 0; r < m; ++r)
           for (int c2 = r; c2 < m; ++c2) a[q++] += double(b[r]) * b[c2];
         for (int c = 0; c < 3; ++c) {
           float t = s[c] * g[c];
-          if (UsesLobe(kind)) t -= kd[c] * nl + ks[c] * core::ClampedPow(nh, ne[c]);
+          if (uses_lobe) t -= kd[c] * nl + ks[c] * core::ClampedPow(nh, ne[c]);
           for (int r = 0; r < m; ++r) a[kSym + c * kMaxTerms + r] += double(b[r]) * t;
         }
         a[kStride - 1] += 1.0;

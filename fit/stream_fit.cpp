@@ -25,24 +25,8 @@ double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 constexpr int64_t kMiB = int64_t(1) << 20;
 
 // Models whose global terms are the Blinn-Phong lobe (or none): the lobe comes from pass 1,
-// everything else is per pixel. ward+srf and multi-phong+srf fit their own global terms and
-// are not streamed.
-bool Streamable(ModelKind kind) {
-  switch (kind) {
-    case ModelKind::kPhongSrf:
-    case ModelKind::kPhong:
-    case ModelKind::kPtm:
-    case ModelKind::kPtmLrgb:
-    case ModelKind::kHsh2:
-    case ModelKind::kHsh3:
-    case ModelKind::kLambert:
-    case ModelKind::kPhongSrfAlbedo:
-    case ModelKind::kPhongSrf2:
-      return true;
-    default:
-      return false;
-  }
-}
+// everything else is per pixel (core::Streamable, the catalogue's `streamable`). ward+srf and
+// multi-phong+srf fit their own global terms and are not streamed.
 std::vector<ModelKind> StreamableModels() {
   std::vector<ModelKind> out;
   for (ModelKind k : AllModels())

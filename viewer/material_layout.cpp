@@ -6,13 +6,10 @@
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
-#include "core/rti_basis.h"
 #include "core/ward.h"
 
 namespace photorig::viewer {
 namespace {
-
-const char* const kColour[3] = {"R", "G", "B"};
 
 std::array<float, 3> ReadTriple(const nlohmann::json& params, const char* key, const std::string& source) {
   if (!params.contains(key) || !params[key].is_array() || params[key].size() != 3)
@@ -29,164 +26,6 @@ std::array<float, 3> ReadTriple(const nlohmann::json& params, const char* key, c
 }
 
 }  // namespace
-
-const char* ModelName(Model model) {
-  switch (model) {
-    case Model::kPhongSrf:
-      return "phong+srf";
-    case Model::kPhong:
-      return "phong";
-    case Model::kPtm:
-      return "ptm";
-    case Model::kPtmLrgb:
-      return "ptm-lrgb";
-    case Model::kHsh2:
-      return "hsh2";
-    case Model::kHsh3:
-      return "hsh3";
-    case Model::kLambert:
-      return "lambert";
-    case Model::kPhongSrfAlbedo:
-      return "phong+srf+albedo";
-    case Model::kPhongSrf2:
-      return "phong+srf2";
-    case Model::kWardSrf:
-      return "ward+srf";
-    case Model::kMultiPhongSrf:
-      return "multi-phong+srf";
-  }
-  return "?";
-}
-
-std::optional<Model> ParseModel(const std::string& name) {
-  for (Model m : AllModels())
-    if (name == ModelName(m)) return m;
-  if (name == "paper") return Model::kPhongSrf;
-  return std::nullopt;
-}
-
-std::vector<Model> AllModels() {
-  return {Model::kPhongSrf,  Model::kPhong,   Model::kPtm,          Model::kPtmLrgb,
-          Model::kHsh2,      Model::kHsh3,    Model::kLambert,      Model::kPhongSrfAlbedo,
-          Model::kPhongSrf2, Model::kWardSrf, Model::kMultiPhongSrf};
-}
-
-bool IsPhong(Model model) {
-  return model == Model::kPhongSrf || model == Model::kPhong || model == Model::kPhongSrfAlbedo ||
-         model == Model::kPhongSrf2;
-}
-
-bool IsLightBasisModel(Model model) {
-  return model == Model::kPtm || model == Model::kPtmLrgb || model == Model::kHsh2 || model == Model::kHsh3;
-}
-
-bool IsResidualModel(Model model) {
-  return model == Model::kLambert || model == Model::kPhongSrfAlbedo || model == Model::kPhongSrf2;
-}
-
-int BasisTerms(Model model) {
-  switch (model) {
-    case Model::kPtm:
-    case Model::kPtmLrgb:
-      return 6;
-    case Model::kHsh2:
-      return 4;
-    case Model::kHsh3:
-      return 9;
-    case Model::kLambert:
-      return 1;
-    case Model::kPhongSrfAlbedo:
-      return 4;
-    case Model::kPhongSrf2:
-      return 6;
-    default:
-      return 0;
-  }
-}
-
-std::vector<std::string> CoefficientChannels(Model model) {
-  std::vector<std::string> names;
-  switch (model) {
-    case Model::kPhongSrf:
-      for (const char* c : kColour)
-        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
-      break;
-    case Model::kPhong:
-      break;
-    case Model::kPtm:
-    case Model::kHsh2:
-    case Model::kHsh3: {
-      const std::string prefix = model == Model::kPtm ? "ptm." : "hsh.";
-      for (const char* c : kColour)
-        for (int j = 0; j < BasisTerms(model); ++j) names.push_back(prefix + c + "." + std::to_string(j));
-      break;
-    }
-    case Model::kPtmLrgb:
-      for (int j = 0; j < 6; ++j) names.push_back("ptm.Y." + std::to_string(j));
-      for (const char* c : kColour) names.push_back(std::string("rgb.") + c);
-      break;
-    case Model::kLambert:
-      for (const char* c : kColour) names.push_back(std::string("albedo.") + c);
-      break;
-    case Model::kPhongSrfAlbedo:
-      for (const char* c : kColour) {
-        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
-        names.push_back(std::string("a.") + c);
-      }
-      break;
-    case Model::kPhongSrf2:
-      for (const char* c : kColour)
-        for (int j = 0; j < 6; ++j) names.push_back(std::string("q.") + c + "." + std::to_string(j));
-      break;
-    case Model::kWardSrf:
-    case Model::kMultiPhongSrf:
-      for (const char* c : kColour)
-        for (const char* a : {"x", "y", "z"}) names.push_back(std::string("s.") + c + "." + a);
-      if (model == Model::kMultiPhongSrf) names.push_back("label");
-      break;
-  }
-  return names;
-}
-
-// One definition of the bases for fit/ and viewer/ (core/rti_basis.h).
-void PtmBasis(const float* l, float* b) { core::PtmBasis(l, b); }
-
-void HshBasis(int order, const float* l, float* h) { core::HshBasis(order, l, h); }
-
-void LightBasis(Model model, const float* l, float* out) {
-  switch (model) {
-    case Model::kPtm:
-    case Model::kPtmLrgb:
-      PtmBasis(l, out);
-      return;
-    case Model::kHsh2:
-      HshBasis(2, l, out);
-      return;
-    case Model::kHsh3:
-      HshBasis(3, l, out);
-      return;
-    default:
-      return;
-  }
-}
-
-void ResidualBasis(Model model, const float* n, const float* l, const float* h, float* out) {
-  const float nl = std::max(0.0f, n[0] * l[0] + n[1] * l[1] + n[2] * l[2]);
-  switch (model) {
-    case Model::kLambert:
-      out[0] = nl;
-      return;
-    case Model::kPhongSrfAlbedo:
-      out[0] = h[0], out[1] = h[1], out[2] = h[2], out[3] = nl;
-      return;
-    case Model::kPhongSrf2:
-      out[0] = h[0], out[1] = h[1], out[2] = h[2];
-      out[3] = h[0] * h[0], out[4] = h[1] * h[1], out[5] = h[0] * h[1];
-      return;
-    default:
-      return;
-  }
-}
 
 bool PackOptions::IsValid(std::string* why) const {
   if (max_texture_size < 1) {
@@ -208,11 +47,10 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
   std::string why;
   PHOTORIG_CHECK(options.IsValid(&why));
   const std::string source = material.source.string();
-  const auto model = ParseModel(material.model);
+  const auto model = core::ParseModelName(material.model);
   if (!model) {
-    core::ThrowInput(source, 0,
-                     "unknown material model '" + material.model +
-                         "' (the viewer knows phong+srf, phong, ptm, ptm-lrgb, hsh2, hsh3)");
+    core::ThrowInput(
+        source, 0, "unknown material model '" + material.model + "' (the viewer knows " + core::ModelNameList() + ")");
   }
   if (material.width() < 1 || material.height() < 1) core::ThrowInput(source, 0, "material has no pixels");
   PackedMaterial out;
@@ -226,13 +64,14 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
   out.coefficients = static_cast<int>(coef.size());
 
   const auto& params = material.params;
-  if (IsPhong(*model)) {
+  const core::LobeKind lobe_kind = core::ModelInfo(*model).lobe;
+  if (lobe_kind == core::LobeKind::kBlinnPhong) {
     out.lobe.kd = ReadTriple(params, "kd", source);
     out.lobe.ks = ReadTriple(params, "ks", source);
     out.lobe.n = ReadTriple(params, "n", source);
     for (float& n : out.lobe.n) n = static_cast<float>(core::ClampExponent(double(n)));
   }
-  if (*model == Model::kWardSrf) {  // fit/models.h WardParams
+  if (lobe_kind == core::LobeKind::kWard) {  // fit/models.h WardParams
     if (!params.contains("ward") || !params["ward"].is_object())
       core::ThrowInput(source, 0, "material params: 'ward' must be an object {kd, ks, alpha_x, alpha_y, phi_rad}");
     const auto& w = params["ward"];
@@ -246,7 +85,7 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
     }
     for (int i = 0; i < 2; ++i) out.ward[i] = float(core::ClampWardAlpha(double(out.ward[i])));
   }
-  if (*model == Model::kMultiPhongSrf) {  // fit/models.h LobesFromJson
+  if (lobe_kind == core::LobeKind::kBlinnPhongPerLabel) {  // fit/models.h LobesFromJson
     if (!params.contains("lobes") || !params["lobes"].is_array() || params["lobes"].empty() ||
         params["lobes"].size() > 4)
       core::ThrowInput(source, 0, "material params: 'lobes' must be an array of 1..4 objects {kd, ks, n}");
@@ -361,15 +200,16 @@ FrameConstants ComputeFrameConstants(const PackedMaterial& material, const std::
                                      const std::array<float, 3>& view) {
   FrameConstants k;
   core::HalfVector(light.data(), view.data(), k.half.data());
-  if (material.flat_normal && IsPhong(material.model)) {
+  if (material.flat_normal && core::UsesLobe(material.model)) {
     const float nl = core::Dot3(material.flat_normal->data(), light.data());
     const float nh = core::Dot3(material.flat_normal->data(), k.half.data());
     for (int c = 0; c < 3; ++c)
       k.flat_fr[c] = core::BlinnPhongFromCosines(nl, nh, material.lobe.kd[c], material.lobe.ks[c], material.lobe.n[c]);
   }
-  LightBasis(material.model, light.data(), k.basis.data());
-  if (material.flat_normal && IsResidualModel(material.model))
-    ResidualBasis(material.model, material.flat_normal->data(), light.data(), k.half.data(), k.basis.data());
+  const core::Basis basis = core::ModelInfo(material.model).basis;
+  core::LightBasis(basis, light.data(), k.basis.data());
+  if (material.flat_normal)
+    core::PixelBasis(basis, material.flat_normal->data(), light.data(), k.half.data(), k.basis.data());
   return k;
 }
 

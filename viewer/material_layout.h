@@ -1,6 +1,6 @@
 #pragma once
-// How a material file becomes GPU textures: the model's layout (mirrors fit/models.h, whose
-// CPU reconstruction the viewer's shaders are held to by tests/viewer/parity_test.cpp), the
+// How a material file becomes GPU textures: the model's layout (core/material_model.h; the
+// shaders are held to fit/models.h's CPU reconstruction by tests/viewer/gl_test.cpp), the
 // packing of its per-pixel terms into RGBA textures, downsampling to the GL size limit, and
 // the per-frame quantities that are the same for every pixel (half vector, flat-normal f_r,
 // the light basis of the linear models). No GL here: everything is testable on the CPU.
@@ -12,47 +12,20 @@
 #include <vector>
 
 #include "core/material.h"
+#include "core/material_model.h"
 
 namespace photorig::viewer {
 
-enum class Model {
-  kPhongSrf,
-  kPhong,
-  kPtm,
-  kPtmLrgb,
-  kHsh2,
-  kHsh3,
-  kLambert,
-  kPhongSrfAlbedo,
-  kPhongSrf2,
-  kWardSrf,        // Ward lobe (core/ward.h) + s·H; params "ward"
-  kMultiPhongSrf,  // one Blinn-Phong lobe per "label" + s·H; params "lobes"
-};
+// The models are the catalogue's (core/material_model.h): names, channel layouts, lobes, bases.
+using Model = core::MaterialModel;
+using core::AllModels;
+using core::CoefficientChannels;
+using core::ModelName;
+using core::ParseModelName;
 
-// "phong+srf" (also "paper"), "phong", "ptm", "ptm-lrgb", "hsh2", "hsh3", "lambert",
-// "phong+srf+albedo", "phong+srf2".
-const char* ModelName(Model model);
-std::optional<Model> ParseModel(const std::string& name);
-std::vector<Model> AllModels();
-bool IsPhong(Model model);            // uses the global Blinn-Phong lobe (kd, ks, n in params)
-bool IsLightBasisModel(Model model);  // ptm, ptm-lrgb, hsh2, hsh3: f = coefficients · basis(L)
-bool IsResidualModel(Model model);    // lambert, phong+srf+albedo, phong+srf2: basis(N, L, H)
-
-// Per-pixel coefficient channels of the model in file order (besides mask and normals), e.g.
-// s.R.x s.R.y s.R.z s.G.x ... for phong+srf (9), ptm.R.0..5 ptm.G.0..5 ptm.B.0..5 for ptm.
-std::vector<std::string> CoefficientChannels(Model model);
-// Terms per colour channel: 6 for ptm*, 4 / 9 for hsh2 / hsh3, 1 / 4 / 6 for lambert /
-// phong+srf+albedo / phong+srf2; 0 for phong and phong+srf (whose s·H is handled apart).
-int BasisTerms(Model model);
-
-// Light bases, the same formulas as fit/models.h (PtmBasis, HshBasis). `l` unit, sample frame.
-void PtmBasis(const float* l, float* b);
-void HshBasis(int order, const float* l, float* h);
-// The model's basis at light l into out[0..BasisTerms) (no-op for other models).
-void LightBasis(Model model, const float* l, float* out);
-// The residual models' basis (fit/models.h ResidualBasis) from normal n, light l, half h:
-// lambert (N·L⁺), phong+srf+albedo (Hx, Hy, Hz, N·L⁺), phong+srf2 (Hx, Hy, Hz, Hx², Hy², HxHy).
-void ResidualBasis(Model model, const float* n, const float* l, const float* h, float* out);
+// Per-pixel coefficient slots the viewer uploads are core::CoefficientChannels (terms, then
+// extras such as rgb.* and label; never "cond"). The light and pixel bases are core's
+// (LightBasis, PixelBasis), which the GLSL mirrors.
 
 // The global Blinn-Phong lobe (paper eq. 2) from the material's params JSON.
 struct Lobe {

@@ -301,7 +301,7 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glUniform3fv(u.kd, 1, material_.lobe.kd.data());
   glUniform3fv(u.ks, 1, material_.lobe.ks.data());
   glUniform3fv(u.n, 1, material_.lobe.n.data());
-  if (material_.model == Model::kWardSrf) glUniform3fv(u.ward, 1, material_.ward.data());
+  if (core::ModelInfo(material_.model).lobe == core::LobeKind::kWard) glUniform3fv(u.ward, 1, material_.ward.data());
   if (!material_.lobes.empty()) {  // multi-phong+srf: one lobe per label (4, padded)
     float lkd[12], lks[12], ln[12];
     for (int i = 0; i < 4; ++i)

@@ -1,12 +1,15 @@
 #include "viewer/shaders.h"
 
+#include <algorithm>
+#include <cctype>
 #include <sstream>
 
 namespace photorig::viewer {
 namespace {
 
 // Shared prelude: the Blinn-Phong lobe mirrors core/blinn_phong.h guard for guard, the bases
-// mirror fit/models.h (PtmBasis, HshBasis), sRGB mirrors core::LinearToSrgb.
+// mirror core/rti_basis.h (PtmBasis, HshBasis) and core/material_model.h (PixelBasis), sRGB
+// mirrors core::LinearToSrgb.
 const char* const kRelightBody = R"GLSL(
 in vec2 v_uv;
 out vec4 o_color;
@@ -172,75 +175,62 @@ void main() {
   vec3 fr = vec3(0.0);
   vec3 res = vec3(0.0);
   vec3 f;
-#if MODEL_PHONG_SRF || MODEL_PHONG
-#if FLAT && !SPHERE && !PER_PIXEL_VIEW
+  // The lobe f_r (core::LobeKind).
+#if LOBE_BLINN_PHONG
+#if FLAT && !SPHERE && !PER_PIXEL_VIEW && !NAIVE
   fr = u_flat_fr;
 #else
   fr = BlinnPhong(N, L, H);
 #endif
-#if MODEL_PHONG_SRF
-  res = vec3(dot(vec3(COEF(0), COEF(1), COEF(2)), H), dot(vec3(COEF(3), COEF(4), COEF(5)), H),
-             dot(vec3(COEF(6), COEF(7), COEF(8)), H));
-#endif
-  f = fr + res;
-#elif MODEL_WARD_SRF || MODEL_MULTI_PHONG_SRF
-#if MODEL_WARD_SRF
+#elif LOBE_WARD
   fr = WardLobe(N, L, V, H);
-#else
-  int lab = clamp(int(floor(COEF(9) + 0.5)), 0, 3);
+#elif LOBE_BLINN_PHONG_PER_LABEL
+  int lab = clamp(int(floor(COEF(LABEL_SLOT) + 0.5)), 0, 3);
   float nl = dot(N, L);
   float nh = dot(N, H);
   vec3 ln = u_lobe_n[lab];
   fr = nl > 0.0 ? u_lobe_kd[lab] * nl + u_lobe_ks[lab] * vec3(ClampedPow(nh, ln.r), ClampedPow(nh, ln.g), ClampedPow(nh, ln.b))
                 : vec3(0.0);
 #endif
+  // The per-pixel terms res_c = Σ_j a_cj b_j (core::Basis; core/material_model.h PixelBasis and
+  // LightBasis, core/rti_basis.h).
+#if BASIS_HALF_VECTOR
   res = vec3(dot(vec3(COEF(0), COEF(1), COEF(2)), H), dot(vec3(COEF(3), COEF(4), COEF(5)), H),
              dot(vec3(COEF(6), COEF(7), COEF(8)), H));
-  f = fr + res;
-#elif MODEL_LAMBERT || MODEL_PHONG_SRF_ALBEDO || MODEL_PHONG_SRF2
+#elif PIXEL_BASIS
   float bas[9];
 #if FLAT && !SPHERE && !PER_PIXEL_VIEW && !NAIVE
   for (int j = 0; j < 9; ++j) bas[j] = u_basis[j];   // N, L and H are the same for every pixel
 #else
   float nl = max(0.0, dot(N, L));
-#if MODEL_LAMBERT
+#if BASIS_NORMAL_DOT_LIGHT
   bas[0] = nl;
-#else
-  bas[0] = H.x; bas[1] = H.y; bas[2] = H.z;
-#if MODEL_PHONG_SRF_ALBEDO
-  bas[3] = nl;
-#else
-  bas[3] = H.x * H.x; bas[4] = H.y * H.y; bas[5] = H.x * H.y;
+#elif BASIS_HALF_VECTOR_AND_SHADING
+  bas[0] = H.x; bas[1] = H.y; bas[2] = H.z; bas[3] = nl;
+#elif BASIS_HALF_VECTOR_QUADRATIC
+  bas[0] = H.x; bas[1] = H.y; bas[2] = H.z; bas[3] = H.x * H.x; bas[4] = H.y * H.y; bas[5] = H.x * H.y;
 #endif
-#endif
-#endif
-#if MODEL_LAMBERT
-  LINEAR_MODEL
-  f = res;
-  fr = f;
-  res = vec3(0.0);
-#else
-#if FLAT && !SPHERE && !PER_PIXEL_VIEW && !NAIVE
-  fr = u_flat_fr;
-#else
-  fr = BlinnPhong(N, L, H);
 #endif
   LINEAR_MODEL
-  f = fr + res;
-#endif
-#else
+#elif LIGHT_BASIS
   float bas[9];
 #if SPHERE || NAIVE
-#if MODEL_PTM || MODEL_PTM_LRGB
+#if BASIS_PTM
   PtmBasis(L, bas);
-#else
-  HshBasis(BASIS_TERMS == 9 ? 3 : 2, L, bas);
+#elif BASIS_HSH2
+  HshBasis(2, L, bas);
+#elif BASIS_HSH3
+  HshBasis(3, L, bas);
 #endif
 #else
   for (int j = 0; j < 9; ++j) bas[j] = u_basis[j];
 #endif
   LINEAR_MODEL
+#endif
+  f = fr + res;
+#if LOBE_NONE  // the terms are the whole model: "f_r only" shows it, the residual view is 0
   fr = f;
+  res = vec3(0.0);
 #endif
   f = vec3(Finite(f.r), Finite(f.g), Finite(f.b));
   vec3 outc;
@@ -261,53 +251,58 @@ void main() {
 }
 )GLSL";
 
-const char* ModelDefine(Model model) {
-  switch (model) {
-    case Model::kPhongSrf:
-      return "MODEL_PHONG_SRF";
-    case Model::kPhong:
-      return "MODEL_PHONG";
-    case Model::kPtm:
-      return "MODEL_PTM";
-    case Model::kPtmLrgb:
-      return "MODEL_PTM_LRGB";
-    case Model::kHsh2:
-      return "MODEL_HSH2";
-    case Model::kHsh3:
-      return "MODEL_HSH3";
-    case Model::kLambert:
-      return "MODEL_LAMBERT";
-    case Model::kPhongSrfAlbedo:
-      return "MODEL_PHONG_SRF_ALBEDO";
-    case Model::kPhongSrf2:
-      return "MODEL_PHONG_SRF2";
-    case Model::kWardSrf:
-      return "MODEL_WARD_SRF";
-    case Model::kMultiPhongSrf:
-      return "MODEL_MULTI_PHONG_SRF";
-  }
-  return "MODEL_UNKNOWN";
+// The shader is specialised by the model's lobe and basis, not by the model: a new catalogue
+// entry that combines an existing lobe and basis needs no GLSL. "LOBE_BLINN_PHONG" for
+// ("LOBE_", "blinn-phong"): the name upper case, other characters as '_'.
+std::string DefineName(const std::string& prefix, const char* name) {
+  std::string out = prefix;
+  for (const char* c = name; *c; ++c)
+    out += std::isalnum(static_cast<unsigned char>(*c)) ? char(std::toupper(static_cast<unsigned char>(*c))) : '_';
+  return out;
+}
+
+struct LobeDefine {
+  core::LobeKind lobe;
+  const char* name;
+};
+constexpr LobeDefine kLobeDefines[] = {{core::LobeKind::kNone, "none"},
+                                       {core::LobeKind::kBlinnPhong, "blinn-phong"},
+                                       {core::LobeKind::kWard, "ward"},
+                                       {core::LobeKind::kBlinnPhongPerLabel, "blinn-phong-per-label"}};
+struct BasisDefine {
+  core::Basis basis;
+  const char* name;
+};
+constexpr BasisDefine kBasisDefines[] = {{core::Basis::kNone, "none"},
+                                         {core::Basis::kHalfVector, "half-vector"},
+                                         {core::Basis::kPtm, "ptm"},
+                                         {core::Basis::kHsh2, "hsh2"},
+                                         {core::Basis::kHsh3, "hsh3"},
+                                         {core::Basis::kNormalDotLight, "normal-dot-light"},
+                                         {core::Basis::kHalfVectorAndShading, "half-vector-and-shading"},
+                                         {core::Basis::kHalfVectorQuadratic, "half-vector-quadratic"}};
+
+// The index of a coefficient channel among the uploaded slots (CoefficientChannels), or -1.
+int SlotOf(Model model, const std::string& channel) {
+  const auto& names = CoefficientChannels(model);
+  const auto it = std::find(names.begin(), names.end(), channel);
+  return it == names.end() ? -1 : int(it - names.begin());
 }
 
 // The linear models' per-channel sums, unrolled in the CPU's order (j = 0, 1, ...).
 std::string LinearModelCode(Model model) {
   std::ostringstream s;
-  const int m = BasisTerms(model);
-  if (IsResidualModel(model)) {  // f_r (0 for lambert) + Σ_j q_cj r_j(N, L, H)
-    s << "res = vec3(0.0);";
-    for (int c = 0; c < 3; ++c)
-      for (int j = 0; j < m; ++j) s << " res[" << c << "] += COEF(" << c * m + j << ") * bas[" << j << "];";
-    return s.str();
-  }
-  if (model == Model::kPtmLrgb) {
+  const int m = core::LinearTerms(model);
+  if (core::ModelInfo(model).luminance) {  // res_c = rgb_c · Σ_j a_Yj b_j
+    const int rgb = SlotOf(model, "rgb.R");
     s << "float lum = 0.0;";
     for (int j = 0; j < m; ++j) s << " lum += COEF(" << j << ") * bas[" << j << "];";
-    s << " f = vec3(COEF(6), COEF(7), COEF(8)) * lum;";
+    s << " res = vec3(COEF(" << rgb << "), COEF(" << rgb + 1 << "), COEF(" << rgb + 2 << ")) * lum;";
     return s.str();
   }
-  s << "f = vec3(0.0);";
+  s << "res = vec3(0.0);";
   for (int c = 0; c < 3; ++c)
-    for (int j = 0; j < m; ++j) s << " f[" << c << "] += COEF(" << c * m + j << ") * bas[" << j << "];";
+    for (int j = 0; j < m; ++j) s << " res[" << c << "] += COEF(" << c * m + j << ") * bas[" << j << "];";
   return s.str();
 }
 
@@ -370,10 +365,19 @@ void main() {
 std::string RelightFragmentShader(const ShaderKey& key) {
   std::ostringstream s;
   s << "#version 330 core\n";
-  for (Model m : AllModels()) s << "#define " << ModelDefine(m) << " " << (m == key.model ? 1 : 0) << "\n";
+  // The catalogue entry (core/material_model.h) as defines: the model, its lobe, its basis.
+  const core::MaterialModelInfo& info = core::ModelInfo(key.model);
+  s << "// model " << ModelName(key.model) << "\n";
+  for (const auto& d : kLobeDefines)
+    s << "#define " << DefineName("LOBE_", d.name) << " " << (d.lobe == info.lobe) << "\n";
+  for (const auto& d : kBasisDefines)
+    s << "#define " << DefineName("BASIS_", d.name) << " " << (d.basis == info.basis) << "\n";
+  s << "#define LIGHT_BASIS " << core::IsLightBasis(info.basis) << "\n"
+    << "#define PIXEL_BASIS " << core::IsPixelBasis(info.basis) << "\n"
+    << "#define LABEL_SLOT " << SlotOf(key.model, "label") << "\n";
   s << "#define COEF_PLANES " << key.coefficient_planes << "\n"
     << "#define COEF_COUNT " << key.coefficients << "\n"
-    << "#define BASIS_TERMS " << BasisTerms(key.model) << "\n"
+    << "#define BASIS_TERMS " << core::LinearTerms(key.model) << "\n"
     << "#define FLAT " << (key.flat ? 1 : 0) << "\n"
     << "#define PER_PIXEL_VIEW " << (key.per_pixel_view ? 1 : 0) << "\n"
     << "#define SPHERE " << (key.geometry == Geometry::kSphere ? 1 : 0) << "\n"
@@ -404,7 +408,7 @@ std::string RelightFragmentShader(const ShaderKey& key) {
   } else {
     for (int i = 0; i < key.coefficient_planes; ++i) s << " C[" << i << "] = texture(u_coef[" << i << "], uv);";
   }
-  const bool linear = IsLightBasisModel(key.model) || IsResidualModel(key.model);
+  const bool linear = core::IsLightBasis(info.basis) || core::IsPixelBasis(info.basis);
   s << "\n#define LINEAR_MODEL " << (linear ? LinearModelCode(key.model) : std::string()) << "\n";
   s << kRelightBody;
   return s.str();

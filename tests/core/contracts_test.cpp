@@ -9,6 +9,7 @@
 #include "core/fs.h"
 #include "core/image_io.h"
 #include "core/material.h"
+#include "core/material_model.h"
 #include "tests/testing/testing.h"
 
 namespace photorig::core {
@@ -200,6 +201,100 @@ TEST(Fs, AtomicWriteReplacesWholeFiles) {
   for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir.path())) ++n;
   EXPECT_EQ(n, 1);
   EXPECT_THROW(WriteFileAtomic(dir / "no/such/dir/a.txt", "x"), SystemError);
+}
+
+// The material-model catalogue: the channel layout of every model is the on-disk contract of
+// docs/formats.md, written out here in full so that an edit to the catalogue that moves a
+// channel fails (a new model adds its line).
+TEST(MaterialCatalogue, ChannelLayoutsAreTheDocumentedOnes) {
+  auto join = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& n : v) s += (s.empty() ? "" : " ") + n;
+    return s;
+  };
+  const std::string base = "mask normal.x normal.y normal.z";
+  const std::vector<std::pair<MaterialModel, std::string>> expected = {
+      {MaterialModel::kPhongSrf, " s.R.x s.R.y s.R.z s.G.x s.G.y s.G.z s.B.x s.B.y s.B.z cond"},
+      {MaterialModel::kPhong, ""},
+      {MaterialModel::kPtm,
+       " ptm.R.0 ptm.R.1 ptm.R.2 ptm.R.3 ptm.R.4 ptm.R.5 ptm.G.0 ptm.G.1 ptm.G.2 ptm.G.3 ptm.G.4 ptm.G.5"
+       " ptm.B.0 ptm.B.1 ptm.B.2 ptm.B.3 ptm.B.4 ptm.B.5"},
+      {MaterialModel::kPtmLrgb, " ptm.Y.0 ptm.Y.1 ptm.Y.2 ptm.Y.3 ptm.Y.4 ptm.Y.5 rgb.R rgb.G rgb.B"},
+      {MaterialModel::kHsh2,
+       " hsh.R.0 hsh.R.1 hsh.R.2 hsh.R.3 hsh.G.0 hsh.G.1 hsh.G.2 hsh.G.3 hsh.B.0 hsh.B.1 hsh.B.2 hsh.B.3"},
+      {MaterialModel::kHsh3,
+       " hsh.R.0 hsh.R.1 hsh.R.2 hsh.R.3 hsh.R.4 hsh.R.5 hsh.R.6 hsh.R.7 hsh.R.8"
+       " hsh.G.0 hsh.G.1 hsh.G.2 hsh.G.3 hsh.G.4 hsh.G.5 hsh.G.6 hsh.G.7 hsh.G.8"
+       " hsh.B.0 hsh.B.1 hsh.B.2 hsh.B.3 hsh.B.4 hsh.B.5 hsh.B.6 hsh.B.7 hsh.B.8"},
+      {MaterialModel::kLambert, " albedo.R albedo.G albedo.B"},
+      {MaterialModel::kPhongSrfAlbedo, " s.R.x s.R.y s.R.z a.R s.G.x s.G.y s.G.z a.G s.B.x s.B.y s.B.z a.B"},
+      {MaterialModel::kPhongSrf2,
+       " q.R.0 q.R.1 q.R.2 q.R.3 q.R.4 q.R.5 q.G.0 q.G.1 q.G.2 q.G.3 q.G.4 q.G.5 q.B.0 q.B.1 q.B.2 q.B.3 q.B.4 q.B.5"},
+      {MaterialModel::kWardSrf, " s.R.x s.R.y s.R.z s.G.x s.G.y s.G.z s.B.x s.B.y s.B.z"},
+      {MaterialModel::kMultiPhongSrf, " s.R.x s.R.y s.R.z s.G.x s.G.y s.G.z s.B.x s.B.y s.B.z label"},
+  };
+  ASSERT_EQ(expected.size(), AllModels().size());
+  for (const auto& [model, channels] : expected) {
+    SCOPED_TRACE(ModelName(model));
+    EXPECT_EQ(join(MaterialChannels(model)), base + channels);
+    // Terms: colour c's term j at c * LinearTerms + j (one set for the luminance model).
+    const int terms = LinearTerms(model);
+    EXPECT_EQ(int(TermChannels(model).size()), (ModelInfo(model).luminance ? 1 : 3) * terms);
+    // What a renderer uploads: every channel but mask, normals and the diagnostics.
+    const auto& coefficients = CoefficientChannels(model);
+    EXPECT_EQ(std::find(coefficients.begin(), coefficients.end(), "cond"), coefficients.end());
+    EXPECT_EQ(coefficients.size() + 4 + (model == MaterialModel::kPhongSrf ? 1 : 0), MaterialChannels(model).size());
+  }
+  EXPECT_EQ(BytesPerPixel(MaterialModel::kPhongSrf), 4 * 14);
+  EXPECT_EQ(BytesPerPixel(MaterialModel::kWardSrf), 52);
+  EXPECT_EQ(BytesPerPixel(MaterialModel::kMultiPhongSrf), 53);  // "label" is one byte
+}
+
+TEST(MaterialCatalogue, NamesParseBackAndUnknownNamesDoNot) {
+  for (MaterialModel model : AllModels()) {
+    ASSERT_TRUE(ParseModelName(ModelName(model)).has_value()) << ModelName(model);
+    EXPECT_EQ(*ParseModelName(ModelName(model)), model);
+    EXPECT_EQ(&ModelInfo(model), &kMaterialModels[int(model)]);
+    EXPECT_NE(ModelNameList().find(ModelName(model)), std::string::npos);
+    EXPECT_NE(std::string(ModelInfo(model).summary), "");
+  }
+  EXPECT_EQ(ParseModelName("paper"), MaterialModel::kPhongSrf);
+  EXPECT_FALSE(ParseModelName("Phong").has_value());
+  EXPECT_FALSE(ParseModelName("").has_value());
+  EXPECT_EQ(ModelNameList().rfind("phong+srf, phong, ptm", 0), 0u);
+}
+
+TEST(MaterialCatalogue, ClassesFollowTheLobeAndTheBasis) {
+  for (MaterialModel model : AllModels()) {
+    SCOPED_TRACE(ModelName(model));
+    const MaterialModelInfo& info = ModelInfo(model);
+    // Light-basis models are the only ones that ignore the normal; the extended ones are the
+    // only ones the streaming fit cannot do.
+    EXPECT_EQ(UsesNormals(model), !IsLightBasis(info.basis));
+    EXPECT_EQ(Streamable(model), !IsExtendedModel(model));
+    EXPECT_FALSE(IsLightBasis(info.basis) && IsPixelBasis(info.basis));
+    EXPECT_LE(BasisTerms(info.basis), kMaxBasisTerms);
+    // A lobe and basis pair the fit knows (material_model.h, MaterialModelInfo).
+    const bool no_or_phong = info.lobe == LobeKind::kNone || info.lobe == LobeKind::kBlinnPhong;
+    const bool pair_known = (no_or_phong && (IsPixelBasis(info.basis) || info.basis == Basis::kNone)) ||
+                            (info.lobe == LobeKind::kNone && IsLightBasis(info.basis)) ||
+                            (info.lobe != LobeKind::kNone && info.basis == Basis::kHalfVector);
+    EXPECT_TRUE(pair_known);
+    EXPECT_TRUE(!info.luminance || IsLightBasis(info.basis));
+    // PixelBasis / LightBasis write exactly BasisTerms values for their own kind, none otherwise.
+    const float n[3] = {0, 0, 1}, l[3] = {0.6f, 0, 0.8f}, h[3] = {0.31622776f, 0, 0.9486833f};
+    float out[kMaxBasisTerms + 1];
+    std::fill(std::begin(out), std::end(out), -7.0f);
+    const int written =
+        IsLightBasis(info.basis) ? LightBasis(info.basis, l, out) : PixelBasis(info.basis, n, l, h, out);
+    const bool has_formula = IsLightBasis(info.basis) || IsPixelBasis(info.basis);
+    EXPECT_EQ(written, has_formula ? BasisTerms(info.basis) : 0);
+    for (int j = 0; j <= kMaxBasisTerms; ++j) EXPECT_EQ(out[j] == -7.0f, j >= written) << j;
+  }
+  EXPECT_TRUE(UsesLobe(MaterialModel::kPhongSrf2));
+  EXPECT_FALSE(UsesLobe(MaterialModel::kWardSrf));
+  EXPECT_TRUE(IsResidualModel(MaterialModel::kLambert));
+  EXPECT_TRUE(IsLightBasisModel(MaterialModel::kPtmLrgb));
 }
 
 }  // namespace

@@ -17,7 +17,10 @@
 #include "viewer/viewer.h"
 
 #ifdef PHOTORIG_HAVE_FIT
+#include "core/material_model.h"
+#include "fit/fit.h"
 #include "fit/models.h"
+#include "tests/fit/synthetic.h"
 #endif
 
 namespace photorig::viewer {
@@ -317,10 +320,6 @@ TEST(Cli, SnapshotEqualsRenderWithinOneCode) {
   const int render_rc = photorig::testing::RunCommand(
       Photorig() + " render " + (dir / "m.exr").string() + " --light=" + light + " -o " + (dir / "render.png").string(),
       &out);
-  if (render_rc == 3) {
-    std::cout << "photorig render is not built yet; compared with the core-based reference only\n";
-    return;
-  }
   ASSERT_EQ(render_rc, 0) << out;
   const core::Image rendered =
       core::ReadImage(dir / "render.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
@@ -448,6 +447,67 @@ TEST(Cli, NearestPhotoAndErrorModesWithADataset) {
       << out;
   EXPECT_NE(out.find("needs a dataset"), std::string::npos) << out;
 }
+
+#ifdef PHOTORIG_HAVE_FIT
+// Every model of the catalogue (core/material_model.h) round-trips through the whole chain:
+// fit -> material EXR -> CPU render (fit::Reconstructor, what `photorig render` runs) -> GL. A
+// new catalogue entry is held to all four by this test alone.
+TEST(Catalogue, EveryModelRoundTripsFitExrRenderGl) {
+  REQUIRE_GL();
+  fit::testing::SyntheticOptions so;
+  so.width = 24, so.height = 20, so.lights = 24;
+  so.s_amplitude = 0.05;
+  const fit::testing::Synthetic syn = fit::testing::MakeSynthetic(so);
+  photorig::testing::TempDir dir;
+  const std::vector<std::array<float, 3>> lights = {{0, 0, 1}, {0.5f, 0.3f, 0.8f}, {-0.6f, 0.2f, 0.5f}};
+  for (core::MaterialModel model : core::AllModels()) {
+    SCOPED_TRACE(core::ModelName(model));
+    fit::FitOptions fo;
+    fo.model = model;
+    fo.normals.mode = fit::NormalsOptions::Mode::kFlat;
+    fo.threads = 2;
+    const fit::FitResult fitted = fit::FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
+    ASSERT_EQ(fitted.material.model, core::ModelName(model));
+    EXPECT_EQ(fitted.material.channel_names(), core::MaterialChannels(model));
+    // A fit of its own model family reproduces the synthetic lobe + s·H data: every model
+    // explains most of it (relative MSE well under the data's own energy).
+    EXPECT_LT(fitted.summary.fit.RelMse(), 0.2) << fitted.summary.BriefReport();
+
+    // EXR: the same channels (the file sorts them), values and params.
+    const auto path = dir / (std::string(core::ModelName(model)) + ".exr");
+    core::WriteMaterial(path, fitted.material);
+    const core::Material back = core::ReadMaterial(path);
+    EXPECT_EQ(back.model, fitted.material.model);
+    EXPECT_EQ(back.params, fitted.material.params);
+    ASSERT_EQ(back.channels(), fitted.material.channels());
+    for (const std::string& name : core::MaterialChannels(model)) {
+      const int a = fitted.material.FindChannel(name), b = back.FindChannel(name);
+      ASSERT_GE(b, 0) << name;
+      for (int y = 0; y < back.height(); ++y)
+        for (int x = 0; x < back.width(); ++x) ASSERT_EQ(back.at(x, y, b), fitted.material.at(x, y, a)) << name;
+    }
+
+    // CPU render of the file = of the fit; GL render of the file within one 8-bit code of it.
+    const fit::Reconstructor from_fit(fitted.material), from_file(back);
+    EXPECT_EQ(from_file.kind(), model);
+    for (const auto& l : lights) {
+      const Eigen::Vector3f light = Eigen::Vector3f(l[0], l[1], l[2]).normalized();
+      const core::Image cpu = from_file.Render(light, std::nullopt);
+      const core::Image cpu_fit = from_fit.Render(light, std::nullopt);
+      ASSERT_EQ(cpu.size(), cpu_fit.size());
+      for (std::size_t i = 0; i < cpu.size(); ++i) ASSERT_EQ(cpu.data()[i], cpu_fit.data()[i]);
+      float peak = 0;
+      for (std::size_t i = 0; i < cpu.size(); ++i) peak = std::max(peak, cpu.data()[i]);
+      EXPECT_GT(peak, 0.05f) << "the render is dark: nothing was fitted";
+      SnapshotOptions snap;
+      snap.render.light = l;
+      const core::Image gl = RenderOffscreen(back, snap);
+      std::string where;
+      EXPECT_LE(MaxCodeDifference(gl, cpu, &where), 1) << "L=(" << l[0] << "," << l[1] << "," << l[2] << "): " << where;
+    }
+  }
+}
+#endif
 
 }  // namespace
 }  // namespace photorig::viewer

@@ -5,6 +5,7 @@
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
+#include "core/rti_basis.h"
 #include "tests/testing/testing.h"
 #include "tests/viewer/synthetic.h"
 #include "viewer/font.h"
@@ -125,7 +126,7 @@ TEST(Layout, HshBasisIsOrthonormalOnTheHemisphere) {
       const float l[3] = {float(std::sin(theta) * std::cos(phi)), float(std::sin(theta) * std::sin(phi)),
                           float(std::cos(theta))};
       float h[9];
-      HshBasis(3, l, h);
+      core::HshBasis(3, l, h);
       const double dw = std::sin(theta) * (M_PI / 2 / steps) * (2 * M_PI / (2 * steps));
       for (int i = 0; i < 9; ++i)
         for (int j = 0; j < 9; ++j) gram[i][j] += h[i] * h[j] * dw;
@@ -168,15 +169,22 @@ TEST(Layout, QuantisedCoefficientsDecodeWithinHalfAStep) {
   }
 }
 
-TEST(Shaders, EverySpecialisationNamesItsModelAndFetchesItsPlanes) {
+// The shader is specialised by the catalogue entry's lobe and basis (core/material_model.h).
+TEST(Shaders, EverySpecialisationNamesItsLobeAndBasisAndFetchesItsPlanes) {
   for (Model model : AllModels()) {
+    SCOPED_TRACE(ModelName(model));
     SyntheticOptions o;
     o.model = model;
     const PackedMaterial p = PackMaterial(MakeMaterial(o), PackOptions{});
     ShaderKey key{model, p.coefficient_planes(), p.coefficients};
     const std::string fs = RelightFragmentShader(key);
     EXPECT_EQ(fs.rfind("#version 330 core", 0), 0u);
-    EXPECT_NE(fs.find(std::string("#define MODEL_PHONG_SRF ") + (model == Model::kPhongSrf ? "1" : "0")),
+    EXPECT_NE(fs.find(std::string("// model ") + ModelName(model) + "\n"), std::string::npos);
+    const core::MaterialModelInfo& info = core::ModelInfo(model);
+    const bool phong = info.lobe == core::LobeKind::kBlinnPhong, srf = info.basis == core::Basis::kHalfVector;
+    EXPECT_NE(fs.find(std::string("#define LOBE_BLINN_PHONG ") + (phong ? "1" : "0")), std::string::npos);
+    EXPECT_NE(fs.find(std::string("#define BASIS_HALF_VECTOR ") + (srf ? "1" : "0")), std::string::npos);
+    EXPECT_NE(fs.find(std::string("#define LIGHT_BASIS ") + (core::IsLightBasis(info.basis) ? "1" : "0")),
               std::string::npos);
     EXPECT_NE(fs.find("C[" + std::to_string(p.coefficient_planes() - 1) + "] = texture"), std::string::npos);
     EXPECT_EQ(fs.find("C[" + std::to_string(p.coefficient_planes()) + "] = texture"), std::string::npos);

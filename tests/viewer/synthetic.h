@@ -10,6 +10,7 @@
 #include "core/blinn_phong.h"
 #include "core/image.h"
 #include "core/material.h"
+#include "core/material_model.h"
 #include "core/ward.h"
 #include "viewer/material_layout.h"
 
@@ -74,7 +75,7 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
             v = i < 9 ? 0.15f * u(rng) : float((x + 2 * y) % 3);
             break;
           default:
-            v = (i % BasisTerms(o.model) == 0) ? 1.0f + 0.2f * u(rng) : 0.3f * u(rng);
+            v = (i % core::LinearTerms(o.model) == 0) ? 1.0f + 0.2f * u(rng) : 0.3f * u(rng);
             break;
         }
         m.at(x, y, 4 + i) = v;
@@ -83,7 +84,7 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
     }
   }
   m.params = {{"view", {0, 0, 1}}, {"light_model", "directional"}};
-  if (IsPhong(o.model)) {
+  if (core::UsesLobe(o.model)) {
     m.params["kd"] = {0.55, 0.45, 0.35};
     m.params["ks"] = {0.30, 0.35, 0.40};
     m.params["n"] = {12.0, 25.0, 60.0};
@@ -111,10 +112,10 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
 }
 
 // The CPU reference for a directional light, written from core/blinn_phong.h and the bases of
-// viewer/material_layout.h (which mirror fit/models.h); 0 off the mask; linear RGB.
+// core/material_model.h; 0 off the mask; linear RGB.
 inline core::Image ReferenceRender(const core::Material& m, const std::array<float, 3>& light_in,
                                    const std::optional<std::array<float, 3>>& view_in) {
-  const Model model = *ParseModel(m.model);
+  const Model model = *ParseModelName(m.model);
   PackOptions po;
   const PackedMaterial p = PackMaterial(m, po);
   auto norm = [](std::array<float, 3> v) {
@@ -125,7 +126,7 @@ inline core::Image ReferenceRender(const core::Material& m, const std::array<flo
   core::Image out(m.width(), m.height(), 3, 0.0f);
   const int coefs = p.coefficients;
   float basis[9] = {};
-  LightBasis(model, l.data(), basis);
+  core::LightBasis(model, l.data(), basis);
   for (int y = 0; y < m.height(); ++y)
     for (int x = 0; x < m.width(); ++x) {
       if (!(m.at(x, y, 0) > 0.5f)) continue;
@@ -155,19 +156,19 @@ inline core::Image ReferenceRender(const core::Material& m, const std::array<flo
                        : core::BlinnPhongFromCosines(nl, nh, p.lobes[lab].kd[c], p.lobes[lab].ks[c], p.lobes[lab].n[c]);
           rgb[c] = core::SrfReconstruct(rgb[c], a + 3 * c, h);
         }
-      } else if (IsResidualModel(model)) {
+      } else if (core::IsResidualModel(model)) {
         float h[3], r[6];
         core::HalfVector(l.data(), v.data(), h);
-        ResidualBasis(model, n, l.data(), h, r);
+        core::ResidualBasis(model, n, l.data(), h, r);
         const float nl = core::Dot3(n, l.data()), nh = core::Dot3(n, h);
-        const int k = BasisTerms(model);
+        const int k = core::LinearTerms(model);
         for (int c = 0; c < 3; ++c) {
           rgb[c] = model == Model::kLambert
                        ? 0.0f
                        : core::BlinnPhongFromCosines(nl, nh, p.lobe.kd[c], p.lobe.ks[c], p.lobe.n[c]);
           for (int j = 0; j < k; ++j) rgb[c] += a[c * k + j] * r[j];
         }
-      } else if (IsPhong(model)) {
+      } else if (core::UsesLobe(model)) {
         float h[3];
         core::HalfVector(l.data(), v.data(), h);
         const float nl = core::Dot3(n, l.data()), nh = core::Dot3(n, h);
@@ -180,7 +181,7 @@ inline core::Image ReferenceRender(const core::Material& m, const std::array<flo
         for (int j = 0; j < 6; ++j) lum += a[j] * basis[j];
         for (int c = 0; c < 3; ++c) rgb[c] = a[6 + c] * lum;
       } else {
-        const int k = BasisTerms(model);
+        const int k = core::LinearTerms(model);
         for (int c = 0; c < 3; ++c)
           for (int j = 0; j < k; ++j) rgb[c] += a[c * k + j] * basis[j];
       }
