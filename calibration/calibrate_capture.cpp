@@ -59,21 +59,6 @@ std::string CalibrateCaptureSummary::BriefReport() const {
   return s.str();
 }
 
-std::vector<std::pair<std::string, Eigen::Vector3d>> LpDirections(const core::Calibration& c,
-                                                                  const std::vector<std::string>& files,
-                                                                  const std::vector<int>& ids) {
-  std::vector<std::pair<std::string, Eigen::Vector3d>> out;
-  const Eigen::Matrix3d cam_from_sample = c.camera ? Eigen::Matrix3d(c.camera->cam_from_sample.linear())
-                                                   : Eigen::Matrix3d(Eigen::Vector3d(1, -1, -1).asDiagonal());
-  for (std::size_t i = 0; i < files.size(); ++i) {
-    for (const auto& led : c.leds) {
-      if (led.id != ids[i]) continue;
-      out.push_back({files[i], ImageAlignedFromCam(cam_from_sample * led.direction_in_sample).normalized()});
-    }
-  }
-  return out;
-}
-
 CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const CalibrateCaptureOptions& o) {
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate options"}, why);

@@ -85,10 +85,4 @@ struct CalibrateCaptureSummary {
 CalibrateCaptureSummary CalibrateCapture(const std::filesystem::path& capture_dir,
                                          const CalibrateCaptureOptions& options = {});
 
-// The lights of a calibration as .lp entries (image-aligned frame: x right, y up, z toward
-// the camera, i.e. the camera's frame with y and z flipped), one per LED in `files` order.
-std::vector<std::pair<std::string, Eigen::Vector3d>> LpDirections(const core::Calibration& calibration,
-                                                                  const std::vector<std::string>& files,
-                                                                  const std::vector<int>& led_ids);
-
 }  // namespace photorig::calibration

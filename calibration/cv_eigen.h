@@ -62,14 +62,5 @@ inline Eigen::Isometry3d PoseFromRt(const cv::Mat& rvec, const cv::Mat& tvec) {
   }
   return t;
 }
-inline void RtFromPose(const Eigen::Isometry3d& pose, cv::Mat* rvec, cv::Mat* tvec) {
-  cv::Mat r(3, 3, CV_64F);
-  *tvec = cv::Mat(3, 1, CV_64F);
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) r.at<double>(i, j) = pose.linear()(i, j);
-    tvec->at<double>(i) = pose.translation()(i);
-  }
-  cv::Rodrigues(r, *rvec);
-}
 
 }  // namespace photorig::calibration::internal

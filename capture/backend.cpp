@@ -108,8 +108,7 @@ std::unique_ptr<FrameSource> Backend::OpenCamera() {
     std::memcpy(dst, f.bytes.data(), n);
     return n;
   };
-  fake_camera_ = std::make_shared<FakeV4l2Device>(fo, fill);
-  return std::make_unique<V4l2Camera>(co, fake_camera_);
+  return std::make_unique<V4l2Camera>(co, std::make_shared<FakeV4l2Device>(fo, fill));
 }
 
 }  // namespace photorig::capture

@@ -50,9 +50,8 @@ class Backend {
   SafeLedDriver* leds() { return leds_.get(); }
   // Opens the camera (a fresh V4l2Camera each time, so a replugged camera works again).
   std::unique_ptr<FrameSource> OpenCamera();
-  // Replay only: the fake LEDs (history) and the last fake camera; null for hw.
+  // Replay only: the fake LEDs (history); null for hw.
   FakeLedDriver* fake_leds() { return fake_leds_; }
-  std::shared_ptr<FakeV4l2Device> fake_camera() { return fake_camera_; }
   const Recording* recording() const { return recording_.get(); }
 
  private:
@@ -61,7 +60,6 @@ class Backend {
   std::shared_ptr<const Recording> recording_;
   FakeLedDriver* fake_leds_ = nullptr;  // owned by leds_
   std::unique_ptr<SafeLedDriver> leds_;
-  std::shared_ptr<FakeV4l2Device> fake_camera_;
   int cameras_opened_ = 0;
 };
 

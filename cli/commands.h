@@ -22,9 +22,5 @@ void RegisterDemo(CLI::App& app);
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailure = 1;   // the work failed (device, OS)
 inline constexpr int kExitBadInput = 2;  // bad input: file, option, config
-inline constexpr int kExitNotBuilt = 3;  // the subcommand exists in the plan but not in this build
-
-// Registers a subcommand that says it is not built yet and exits kExitNotBuilt.
-void RegisterNotBuilt(CLI::App& app, const std::string& name, const std::string& description, const std::string& issue);
 
 }  // namespace photorig::cli

@@ -1,24 +1,9 @@
 // photorig: one command for the whole suite. Each subcommand lives in cli/<name>.cpp.
 #include <CLI/CLI.hpp>
-#include <cstdio>
 #include <iostream>
 
 #include "cli/commands.h"
 #include "core/error.h"
-
-namespace photorig::cli {
-
-void RegisterNotBuilt(CLI::App& app, const std::string& name, const std::string& description,
-                      const std::string& issue) {
-  CLI::App* sub = app.add_subcommand(name, description + " [not built yet]");
-  sub->allow_extras();
-  sub->callback([name, issue] {
-    std::fprintf(stderr, "photorig %s: not built yet in this version (planned: %s)\n", name.c_str(), issue.c_str());
-    throw CLI::RuntimeError(kExitNotBuilt);
-  });
-}
-
-}  // namespace photorig::cli
 
 int main(int argc, char** argv) {
   using namespace photorig::cli;
@@ -39,8 +24,7 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : (e.get_exit_code() == kExitNotBuilt ? kExitNotBuilt : (rc == 0 ? 0 : kExitBadInput));
+    return app.exit(e) == 0 ? kExitOk : kExitBadInput;  // --help, --version: 0
   } catch (const photorig::core::InputError& e) {
     std::cerr << "photorig: error: " << e.what() << "\n";
     return kExitBadInput;

@@ -1,7 +1,8 @@
 # photorig_add_test(MODULE <module> NAME <name> SRCS ... [LINK ...] [LABELS ...] [TIMEOUT s])
 # Registers a GoogleTest binary as one CTest test named "<module>/<name>", so that
 # `ctest -R fit/` selects one module. Exit code 77 means "skipped" (absent data/hardware);
-# tests call photorig::testing::Skip() for that.
+# tests call GTEST_SKIP() for that, and tests/testing/test_main.cpp turns "every test skipped"
+# into 77.
 function(photorig_add_test)
   cmake_parse_arguments(ARG "" "MODULE;NAME;TIMEOUT" "SRCS;LINK;LABELS;ENVIRONMENT" ${ARGN})
   set(target test_${ARG_MODULE}_${ARG_NAME})

@@ -83,30 +83,6 @@ ErrorStats Combine(const std::vector<ErrorStats>& per_light) {
   return total;
 }
 
-core::Image PredictLight(const Reconstructor& model, const FitInputs& in, int k) {
-  core::Image out(in.width, in.height, 3, 0.0f);
-  for (int64_t p = 0; p < in.pixels(); ++p) {
-    if (!in.mask[p]) continue;
-    float l[3], v[3], rgb[3];
-    in.LightAt(k, p, l);
-    in.ViewAt(p, v);
-    const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
-    model.RenderPixel(x, y, l, v, rgb);
-    for (int c = 0; c < 3; ++c) out.at(x, y, c) = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
-  }
-  return out;
-}
-
-core::Image MeasuredLight(const FitInputs& in, int k) {
-  core::Image out(in.width, in.height, 3, 0.0f);
-  for (int64_t p = 0; p < in.pixels(); ++p) {
-    if (!in.mask[p]) continue;
-    const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
-    for (int c = 0; c < 3; ++c) out.at(x, y, c) = in.Stored(k, p, c) * in.gain[k][c];
-  }
-  return out;
-}
-
 nlohmann::json MetricsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held) {
   nlohmann::json j;
   j["fit"] = Combine(fit).ToJson();

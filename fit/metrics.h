@@ -37,8 +37,4 @@ ErrorStats Combine(const std::vector<ErrorStats>& per_light);
 // entries tagged with their set (docs/formats.md, "Fit report").
 nlohmann::json MetricsJson(const std::vector<ErrorStats>& fit, const std::vector<ErrorStats>& held);
 
-// Model prediction and measurement of light k as images (0 off the mask), for reports.
-core::Image PredictLight(const Reconstructor& model, const FitInputs& inputs, int k);
-core::Image MeasuredLight(const FitInputs& inputs, int k);
-
 }  // namespace photorig::fit

@@ -1,6 +1,6 @@
 #pragma once
 // What the camera delivers: a frame of linear sensor values encoded in the rig's pixel format,
-// and back. The recording (sim/recording.h) stores these bytes; the capture set stores the
+// and back. The recording (capture/replay/recording.h) stores these bytes; the capture set stores the
 // decoded, linear 16-bit values.
 //
 //  - YUYV: sRGB-encoded (or linear, per the rig's transfer) R'G'B' → Y'CbCr by BT.601 with full
