@@ -1,5 +1,7 @@
 #include "fit/bench.h"
 
+#include "core/material_model.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -11,6 +13,13 @@
 #include "core/error.h"
 
 namespace photorig::fit {
+
+std::vector<std::string> AutoAndModels(bool extended) {
+  std::vector<std::string> out = {"auto"};
+  for (core::MaterialModel m : core::AllModels())
+    if (extended || !core::IsExtendedModel(m)) out.push_back(core::ModelName(m));
+  return out;
+}
 namespace {
 
 using Clock = std::chrono::steady_clock;

@@ -13,11 +13,14 @@
 
 namespace photorig::fit {
 
+// "auto" and the catalogue's models (core/material_model.h), in catalogue order; without the
+// extended models unless `extended`.
+std::vector<std::string> AutoAndModels(bool extended);
+
 struct TradeOptions {
-  // Model names (fit/models.h) or "auto" (model selection).
-  std::vector<std::string> models = {
-      "auto",    "phong+srf",        "phong",      "ptm",      "ptm-lrgb",       "hsh2", "hsh3",
-      "lambert", "phong+srf+albedo", "phong+srf2", "ward+srf", "multi-phong+srf"};
+  // Model names (core/material_model.h) or "auto" (model selection): by default auto and every
+  // model of the catalogue.
+  std::vector<std::string> models = AutoAndModels(/*extended=*/true);
   std::vector<std::string> qualities = {"fast", "balanced", "best"};  // ApplyQuality presets
   // Lobe fits swept for the models with one Blinn-Phong lobe: auto (paper on flat normals,
   // pooled on curved), paper, pooled. The other models and auto run once, with the first.
@@ -60,8 +63,9 @@ TradeSummary RunTrade(const core::Dataset& dataset, const TradeOptions& options,
                       const std::function<void(const TradeRow&)>& on_row = {});
 
 struct LooOptions {
-  std::vector<std::string> models = {"auto",       "lambert", "phong",    "phong+srf", "phong+srf+albedo",
-                                     "phong+srf2", "ptm",     "ptm-lrgb", "hsh2",      "hsh3"};
+  // By default auto and the catalogue's models without the extended ones (ward+srf,
+  // multi-phong+srf: their joint fits per left-out light are slow).
+  std::vector<std::string> models = AutoAndModels(/*extended=*/false);
   std::string quality = "balanced";
   int every = 1;          // predict every N-th light only, >= 1
   int cv_pixels = 20000;  // auto: pixels of its cross-validation
