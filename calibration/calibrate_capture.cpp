@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/progress.h"
 #include "rig-config/rig.h"
 
 namespace photorig::calibration {
@@ -85,6 +86,9 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   std::optional<rigconfig::Rig> rig;
   if (!set.rig.empty()) rig = rigconfig::ParseRig(PruneEmptyArrays(set.rig).dump(), capture_json.string() + " (rig)");
 
+  core::ProgressOptions progress_options;
+  progress_options.quiet = !o.progress;
+  core::Progress progress("calibrate (board, intrinsics, pose, lights, intensities, output)", 6, progress_options);
   // --- the board frame -------------------------------------------------------------------
   int board_frame = -1;
   for (std::size_t i = 0; i < set.frames.size(); ++i)
@@ -107,6 +111,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   ViewObservations board_view = BoardObservations(detections, board, set.frames[board_frame].file);
   s.tags_found = board_view.size() / 4;
 
+  progress.Advance();
   // --- intrinsics ------------------------------------------------------------------------
   core::CameraIntrinsics guess;
   guess.width = width;
@@ -170,6 +175,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     }
   }
 
+  progress.Advance();
   // --- pose -------------------------------------------------------------------------------
   s.pose = EstimatePose(board_view, intrinsics, o.pose);
   if (!s.pose.usable) {
@@ -180,6 +186,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   core::CameraGeometry camera{intrinsics, s.pose.cam_from_sample};
   const Eigen::Isometry3d sample_from_cam = camera.cam_from_sample.inverse();
 
+  progress.Advance();
   // --- lights -----------------------------------------------------------------------------
   struct LightFrame {
     int led;
@@ -313,6 +320,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     cal.leds.push_back(lc);
   }
 
+  progress.Advance();
   // --- the sample region in the image, and the intensities ---------------------------------
   const core::Image sample_mask = SampleMask(camera, sample_centre, sample_size);
   {
@@ -354,6 +362,7 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
     }
   }
 
+  progress.Advance();
   // --- output --------------------------------------------------------------------------------
   const fs::path out = o.output.empty() ? dir / "calibration.json" : o.output;
   // Flat field from a "white" frame, when the capture has one.

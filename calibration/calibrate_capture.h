@@ -23,7 +23,9 @@
 namespace photorig::calibration {
 
 struct CalibrateCaptureOptions {
-  std::filesystem::path output;                          // calibration.json path; empty = beside capture.json
+  std::filesystem::path output;  // calibration.json path; empty = beside capture.json
+  // Progress over the stages on stderr (core/progress.h: a bar on a terminal, lines in a pipe).
+  bool progress = false;
   std::filesystem::path board_file;                      // board definition; empty = the rig's board
   std::vector<std::filesystem::path> intrinsics_images;  // extra board views for the intrinsics
   // Other capture sets whose "board_view" frames (hand-held board views) join the

@@ -32,7 +32,9 @@ void AddTagOptions(CLI::App* sub, cal::TagDetectorOptions* t) {
   sub->add_option("--quad-decimate", t->quad_decimate, "AprilTag quad_decimate (>= 1; 1 = full resolution)")
       ->capture_default_str();
   sub->add_option("--quad-sigma", t->quad_sigma, "AprilTag quad_sigma (blur, pixels)")->capture_default_str();
-  sub->add_flag("--refine-edges,!--no-refine-edges", t->refine_edges, "AprilTag refine_edges")->capture_default_str();
+  sub->add_flag("--refine-edges", t->refine_edges, "AprilTag refine_edges (the default)");
+  sub->add_flag_callback(
+      "--no-refine-edges", [t] { t->refine_edges = false; }, "AprilTag refine_edges off");
   sub->add_option("--tag-threads", t->threads, "AprilTag detector threads")->capture_default_str();
 }
 
@@ -246,6 +248,7 @@ void RegisterCalibrate(CLI::App& app) {
     std::string capture, output, board, intrinsics, lp, report, light_model;
     std::vector<std::string> intrinsics_images, intrinsics_from;
     bool no_report = false;
+    bool quiet = false;
     cal::CalibrateCaptureOptions options;
   };
   auto o = std::make_shared<O>();
@@ -264,6 +267,8 @@ void RegisterCalibrate(CLI::App& app) {
   sub->add_option("--lp", o->lp, "also write the lights as an .lp file");
   sub->add_option("--report", o->report, "report folder (default: calibration-report beside the output)");
   sub->add_flag("--no-report", o->no_report, "do not write the report");
+  sub->add_flag("-q,--quiet", o->quiet,
+                "no progress on stderr (shown by default: a bar on a terminal, lines in a pipe)");
   sub->add_option("--light-model", o->light_model, "force the light model instead of choosing it")
       ->check(CLI::IsMember({"directional", "point"}));
   sub->add_option(
@@ -289,6 +294,7 @@ void RegisterCalibrate(CLI::App& app) {
     opt.report_dir = o->report;
     opt.write_report = !o->no_report;
     opt.force_light_model = o->light_model;
+    opt.progress = !o->quiet;
     const cal::CalibrateCaptureSummary s = cal::CalibrateCapture(o->capture, opt);
     std::printf("%s\n", s.BriefReport().c_str());
     for (const auto& n : s.notes) std::printf("note: %s\n", n.c_str());

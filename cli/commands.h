@@ -17,6 +17,8 @@ void RegisterCapture(CLI::App& app);
 void RegisterLeds(CLI::App& app);
 void RegisterView(CLI::App& app);
 void RegisterDemo(CLI::App& app);
+// `photorig help [COMMAND...]` (cli/main.cpp); register last, after every command.
+void RegisterHelp(CLI::App& app);
 
 // Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;

@@ -309,7 +309,7 @@ void RunDemo(const DemoOptions& o) {
 void RegisterDemo(CLI::App& app) {
   auto o = std::make_shared<DemoOptions>();
   CLI::App* sub = app.add_subcommand("demo", "run the whole pipeline on the bundled default rig (no hardware)");
-  sub->add_option("-o,--out", o->out, "output folder (a previous demo's output there is replaced)")
+  sub->add_option("-o,--output,--out", o->out, "output folder (a previous demo's output there is replaced)")
       ->capture_default_str();
   sub->add_option("--rig", o->rig, "rig description: a bundled name or a YAML file")->capture_default_str();
   sub->add_option("--seed", o->seed, "simulator seed")->capture_default_str();
@@ -317,7 +317,8 @@ void RegisterDemo(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
   sub->add_option("--model", o->model, "model to fit (auto chooses)")->capture_default_str();
-  sub->add_flag("!--no-view", o->view, "do not open the viewer at the end");
+  sub->add_flag_callback(
+      "--no-view", [o] { o->view = false; }, "do not open the viewer at the end");
   sub->callback([o] { RunDemo(*o); });
 }
 

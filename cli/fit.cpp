@@ -44,7 +44,8 @@ struct FitCliOptions {
   double lambda = -1;
   int light_stride = 1;
   int sample_pixels = 0;
-  bool progress = false;
+  bool progress = false;  // --progress: accepted, progress is on unless -q
+  bool quiet = false;
   // Streaming fit (fit/stream_fit.h, docs/fit.md "Streaming fit").
   std::string stream = "auto";
   int64_t max_memory_mib = 768;
@@ -192,6 +193,10 @@ void RunFit(const FitCliOptions& o) {
   options.loo = o.loo;
   options.threads = o.threads;
   options.light_stride = o.light_stride;
+  // Progress on stderr for the long stages (decode, model selection, streaming passes): a bar on
+  // a terminal, lines in a pipe; -q silences it.
+  options.progress = !o.quiet;
+  options.select.progress = !o.quiet;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
 
   auto t = Clock::now();
@@ -206,7 +211,7 @@ void RunFit(const FitCliOptions& o) {
   const std::vector<uint8_t> mask = core::LoadMask(dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
-  load.progress = o.progress;
+  load.progress = !o.quiet;
   load.channels = 3;
   // The fit reads only masked pixels: decode the mask's bounding rows (PNG stops after them).
   core::MaskRows(mask, dataset.info.width, &load.row_begin, &load.row_end);
@@ -246,10 +251,9 @@ void RegisterFit(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("fit", "fit a relightable material to a multi-light image set");
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("-o,--output", o->output, "material file (.exr)")->required();
-  sub->add_option("--model", o->model,
-                  "auto (chosen by cross-validation, docs/model-selection.md), phong+srf (the paper), phong, ptm, "
-                  "ptm-lrgb, hsh2, hsh3, lambert, phong+srf+albedo, phong+srf2")
-      ->capture_default_str();
+  std::string model_help = "auto (chosen by cross-validation, docs/model-selection.md)";
+  for (fit::ModelKind k : fit::AllModels()) model_help += std::string(", ") + fit::ModelName(k);
+  sub->add_option("--model", o->model, model_help + " (docs/fit.md)")->capture_default_str();
   sub->add_option("--cv-folds", o->cv_folds,
                   "--model auto: folds over the fitted lights (0 = leave-one-light-out up to 16 lights, else 6)")
       ->capture_default_str();
@@ -283,7 +287,9 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--lambda", o->lambda, "Tikhonov weight of the per-pixel systems (relative, default 1e-3)");
   sub->add_option("--light-stride", o->light_stride, "fit every N-th of the non-held-out lights");
   sub->add_option("--sample-pixels", o->sample_pixels, "pixels sampled for the lobe fit (overrides --quality)");
-  sub->add_flag("--progress", o->progress, "progress bar while decoding");
+  sub->add_flag("-q,--quiet", o->quiet,
+                "no progress on stderr (shown by default: a bar on a terminal, lines in a pipe)");
+  sub->add_flag("--progress", o->progress, "progress on stderr (the default; kept for scripts)");
   sub->add_option("--stream", o->stream,
                   "streaming fit (two passes over the files, bounded memory): auto (when the in-memory fit would "
                   "exceed --max-memory), always, never")

@@ -114,7 +114,8 @@ void RegisterInfo(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("info", "describe a multi-light data set (capture set, .lp folder, DiLiGenT)");
   sub->add_option("dataset", opts->dataset, "data set folder, capture.json or .lp file")->required();
   sub->add_flag("--json", opts->json, "print JSON instead of text");
-  sub->add_flag("!--no-pixels", opts->pixels, "skip decoding the images (no saturated/black fractions)");
+  sub->add_flag_callback(
+      "--no-pixels", [opts] { opts->pixels = false; }, "skip decoding the images (no saturated/black fractions)");
   sub->add_option("--threads", opts->threads, "decoding threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   AddDecodeOption(sub, &opts->decode);
   sub->callback([opts] {

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/vector_option.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/material.h"
@@ -13,18 +14,15 @@ namespace {
 
 struct RenderCliOptions {
   std::string material;
-  std::vector<double> light;
-  std::vector<double> view;
+  std::string light;
+  std::string view;
   std::string output;
   double exposure = 1.0;
 };
 
-Eigen::Vector3f ToVector(const std::vector<double>& v, const char* option) {
-  if (v.size() != 3) throw core::InputError({"", 0, 0, option}, "expected three numbers x,y,z");
-  Eigen::Vector3f out{static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2])};
-  if (!out.allFinite() || !(out.norm() > 1e-9f))
-    throw core::InputError({"", 0, 0, option}, "expected a finite non-zero vector");
-  return out.normalized();
+Eigen::Vector3f ToVector(const std::string& text, const char* option) {
+  const std::array<float, 3> v = ParseDirection(text, option);
+  return Eigen::Vector3f(v[0], v[1], v[2]).normalized();
 }
 
 void RunRender(const RenderCliOptions& o) {
@@ -55,11 +53,8 @@ void RegisterRender(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
   CLI::App* sub = app.add_subcommand("render", "render a material for any light on the CPU (equation 5)");
   sub->add_option("material", o->material, "material file (.exr)")->required();
-  sub->add_option("--light", o->light, "light direction x,y,z (sample frame, toward the light)")
-      ->required()
-      ->delimiter(',')
-      ->expected(3);
-  sub->add_option("--view", o->view, "view direction x,y,z (default: the material's)")->delimiter(',')->expected(3);
+  AddDirectionOption(sub, "--light", &o->light, "light direction, toward the light")->required();
+  AddDirectionOption(sub, "--view", &o->view, "view direction (default: the material's)");
   sub->add_option("-o,--output", o->output, "output image: .png (8-bit sRGB, clamped) or .exr (float, linear)")
       ->required();
   sub->add_option("--exposure", o->exposure, "multiply the radiance by this before writing");

@@ -58,7 +58,7 @@ void RegisterSimulate(CLI::App& app) {
       "simulate a capture of a rig with known ground truth: OUT/capture (a capture set), OUT/recording (the "
       "frames and GPIO events the devices would deliver) and OUT/truth");
   sub->add_option("rig", args->rig, "rig description (YAML) or a bundled rig: arc-8, dome-24 (default), dome-40");
-  sub->add_option("-o,--out", args->out, "output folder (created)")->required();
+  sub->add_option("-o,--output,--out", args->out, "output folder (created)")->required();
   sub->add_option("--material", args->material,
                   "material preset (textured, matte, glossy, flat) or a JSON file with its fields")
       ->capture_default_str();

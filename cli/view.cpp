@@ -1,12 +1,16 @@
 // photorig view MATERIAL [DATASET]: real-time relighting, or --snapshot for an offscreen frame.
 #include <cmath>
+#include <cstdlib>
 #include <iostream>
 #include <map>
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/vector_option.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/material.h"
+#include "fit/models.h"
 #include "viewer/viewer.h"
 
 namespace photorig::cli {
@@ -32,32 +36,6 @@ struct ViewArgs {
   bool no_vsync = false;
   bool no_overlay = false;
 };
-
-std::array<float, 3> ParseVector(const std::string& text, const std::string& option) {
-  std::array<float, 3> v{};
-  std::stringstream s(text);
-  std::string part;
-  int i = 0;
-  while (std::getline(s, part, ',')) {
-    if (i >= 3) break;
-    try {
-      std::size_t used = 0;
-      v[i] = std::stof(part, &used);
-      if (used != part.size()) throw std::invalid_argument(part);
-    } catch (const std::exception&) {
-      throw core::InputError(core::InputLocation{"", 0, 0, option},
-                             "expected x,y,z (three numbers), got '" + text + "'");
-    }
-    ++i;
-  }
-  if (i != 3 || std::getline(s, part, ','))
-    throw core::InputError(core::InputLocation{"", 0, 0, option}, "expected x,y,z (three numbers), got '" + text + "'");
-  if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2])) ||
-      v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < 1e-12f)
-    throw core::InputError(core::InputLocation{"", 0, 0, option},
-                           "expected a finite non-zero vector, got '" + text + "'");
-  return v;
-}
 
 void ParseSize(const std::string& text, const std::string& option, int* w, int* h) {
   const auto x = text.find('x');
@@ -86,8 +64,8 @@ void Run(const ViewArgs& a) {
   using namespace photorig::viewer;
   const core::Material material = core::ReadMaterial(a.material);
   RenderSettings settings;
-  settings.light = ParseVector(a.light, "--light");
-  if (!a.view.empty()) settings.view = ParseVector(a.view, "--view");
+  settings.light = ParseDirection(a.light, "--light");
+  if (!a.view.empty()) settings.view = ParseDirection(a.view, "--view");
   settings.mode = ParseEnum<DisplayMode>(a.mode, "--mode",
                                          {{"full", DisplayMode::kFull},
                                           {"phong", DisplayMode::kPhong},
@@ -108,6 +86,34 @@ void Run(const ViewArgs& a) {
   std::optional<std::filesystem::path> dataset;
   if (!a.dataset.empty()) dataset = a.dataset;
 
+  const char* x11 = std::getenv("DISPLAY");
+  const char* wayland = std::getenv("WAYLAND_DISPLAY");
+  const bool display = (x11 != nullptr && *x11 != '\0') || (wayland != nullptr && *wayland != '\0');
+  if (!a.snapshot.empty() && !display) {
+    // GLFW needs a window system even offscreen. Without one, the snapshot of the full
+    // relighting on the plane is the CPU reconstruction `photorig render` writes (the same
+    // formula; the GL path is held to it by tests/viewer). Other modes need GL.
+    if (settings.mode != DisplayMode::kFull || settings.geometry != Geometry::kPlane || !a.size.empty())
+      throw core::InputError(core::InputLocation{"", 0, 0, "--snapshot"},
+                             "no display (DISPLAY and WAYLAND_DISPLAY unset): only --mode full on the plane at the "
+                             "material's size falls back to the CPU renderer; for the others run under `xvfb-run -a`");
+    std::cerr << "photorig view: no display (DISPLAY unset): rendering the snapshot on the CPU, as `photorig render` "
+                 "does (tone map clamp)\n";
+    const fit::Reconstructor recon(material);
+    std::optional<Eigen::Vector3f> view;
+    if (settings.view)
+      view = Eigen::Vector3f((*settings.view)[0], (*settings.view)[1], (*settings.view)[2]).normalized();
+    core::Image image =
+        recon.Render(Eigen::Vector3f(settings.light[0], settings.light[1], settings.light[2]).normalized(), view);
+    const float gain = std::exp2(a.exposure);
+    for (std::size_t i = 0; i < image.size(); ++i) image.data()[i] *= gain;
+    core::WriteOptions wo;
+    wo.bits = std::filesystem::path(a.snapshot).extension() == ".exr" ? 32 : 8;
+    if (wo.bits == 8) wo.encode = core::WriteOptions::Encode::kSrgb;
+    core::WriteImage(a.snapshot, image.view(), wo);
+    std::cout << "wrote " << a.snapshot << ": CPU rendering " << image.width() << "x" << image.height() << "\n";
+    return;
+  }
   if (!a.snapshot.empty()) {
     SnapshotOptions options;
     options.output = a.snapshot;
@@ -147,12 +153,13 @@ void RegisterView(CLI::App& app) {
       "Controls: left drag = light, right drag = view, arrows = light (Ctrl: view; Shift: fine), 1-6 or M = mode,\n"
       "G = plane/sphere, A/D/W/S = spin the sphere, +/- = exposure, 0 = reset exposure, T = tone map,\n"
       "[ ] = residual/error gain, C = side-by-side photo on/off, H = overlay, R = reset, Q/Esc = quit.\n"
-      "Needs a display; on a headless machine run under `xvfb-run -a`. See docs/viewer.md.");
+      "Needs a display; without one, --snapshot of --mode full falls back to the CPU renderer (as `photorig\n"
+      "render`), other modes need `xvfb-run -a`. See docs/viewer.md.");
   sub->add_option("material", args->material, "material .exr written by `photorig fit`")->required();
   sub->add_option("dataset", args->dataset, "the captured dataset (enables side-by-side photo and error modes)");
   sub->add_option("--snapshot", args->snapshot, "render one frame offscreen to this .png (or .exr) and exit");
-  sub->add_option("--light", args->light, "light direction x,y,z (sample frame; normalised)")->capture_default_str();
-  sub->add_option("--view", args->view, "view direction x,y,z (default: the material's)");
+  AddDirectionOption(sub, "--light", &args->light, "light direction, normalised")->capture_default_str();
+  AddDirectionOption(sub, "--view", &args->view, "view direction (default: the material's)");
   sub->add_option("--size", args->size, "snapshot size WxH (default: the material's size; 512x512 for a sphere)");
   sub->add_option("--window", args->window, "window size WxH")->capture_default_str();
   sub->add_option("--mode", args->mode, "full | phong | residual | normals | photo | error")->capture_default_str();

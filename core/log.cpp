@@ -1,9 +1,13 @@
 #include "core/log.h"
 
+#include <errno.h>  // program_invocation_short_name
+#include <sys/time.h>
+
 #include <atomic>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 
 namespace photorig::core {
 namespace {
@@ -39,13 +43,48 @@ const char* Prefix(LogLevel level) {
   return "";
 }
 
+// syslog priorities (sd-daemon(3) "<N>" prefixes, which journald turns into levels).
+int Priority(LogLevel level) {
+  switch (level) {
+    case LogLevel::kDebug:
+      return 7;
+    case LogLevel::kInfo:
+      return 6;
+    case LogLevel::kWarning:
+      return 4;
+    default:
+      return 3;
+  }
+}
+
+// Under systemd stderr is the journal (JOURNAL_STREAM is set): it stamps time and program
+// itself and reads the level from the prefix.
+bool ToJournal() {
+  static const bool journal = std::getenv("JOURNAL_STREAM") != nullptr;
+  return journal;
+}
+
 }  // namespace
 
 void SetLogLevel(LogLevel level) { Threshold().store(level); }
 LogLevel GetLogLevel() { return Threshold().load(); }
 
 LogMessage::~LogMessage() {
-  std::string line = std::string("photorig ") + Prefix(level_) + ": " + stream_.str() + "\n";
+  std::string line;
+  if (ToJournal()) {
+    line = "<" + std::to_string(Priority(level_)) + ">" + stream_.str() + "\n";
+  } else {
+    // "2026-12-17 09:15:10.123 photorigd warning: text": local time, program, level.
+    timeval tv{};
+    gettimeofday(&tv, nullptr);
+    tm t{};
+    localtime_r(&tv.tv_sec, &t);
+    char stamp[40];
+    const std::size_t n = std::strftime(stamp, sizeof stamp, "%Y-%m-%d %H:%M:%S", &t);
+    std::snprintf(stamp + n, sizeof stamp - n, ".%03d", static_cast<int>(tv.tv_usec / 1000));
+    line =
+        std::string(stamp) + " " + program_invocation_short_name + " " + Prefix(level_) + ": " + stream_.str() + "\n";
+  }
   std::fwrite(line.data(), 1, line.size(), stderr);
 }
 

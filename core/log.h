@@ -2,6 +2,9 @@
 // Minimal leveled logging to stderr: PHOTORIG_LOG(kInfo) << "text";
 // The threshold comes from SetLogLevel() or the PHOTORIG_LOG_LEVEL environment
 // variable (debug|info|warning|error). Lines are written whole, so threads do not interleave.
+// A line reads "2026-12-17 09:15:10.123 photorigd warning: text" (local time, the program's
+// name, the level); under systemd (JOURNAL_STREAM set) it is "<4>text", the journal's own
+// priority prefix, and the journal adds time and program (SyslogIdentifier in the unit).
 
 #include <sstream>
 

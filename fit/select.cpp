@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/progress.h"
 #include "fit/extended_models.h"
 #include "fit/residual_fit.h"
 
@@ -372,7 +373,12 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     for (int f = 0; f <= upto; ++f) e.Add(per_fold[c][f]);
     return Error(e, metric);
   };
+  core::ProgressOptions progress_options;
+  progress_options.quiet = !options.progress;
+  core::Progress progress("model selection (" + std::to_string(scores.size()) + " candidates)",
+                          static_cast<int64_t>(scores.size()), progress_options);
   for (std::size_t ci = 0; ci < scores.size(); ++ci) {
+    if (ci > 0) progress.Advance();
     CandidateScore& sc = scores[ci];
     if (!sc.eligible) continue;
     ExtendedFitOptions eo;
@@ -422,6 +428,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       }
     }
   }
+  progress.Advance();
+  progress.Finish();
 
   // Noise floor.
   const bool dark = options.dark_variance[0] >= 0;

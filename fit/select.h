@@ -100,6 +100,8 @@ struct SelectOptions {
   MultiLobeOptions multi;
   // Worker threads; 0 = all cores.
   int threads = 0;
+  // Progress over the candidates on stderr (core/progress.h: a bar on a terminal, lines in a pipe).
+  bool progress = false;
 
   bool IsValid(std::string* why) const;
 };

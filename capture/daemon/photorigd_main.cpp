@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   int realtime_priority = 10;
   int png_compression = 0;
   std::vector<int64_t> drop_seq, corrupt_seq;
+  app.set_version_flag("--version", "photorigd 0.1.0");
   app.add_option("--rig", rig_arg, "rig description (YAML file or bundled rig name)")->capture_default_str();
   app.add_option("--backend", backend.kind, "hw (libgpiod + V4L2) or replay (fakes replaying a recording)")
       ->check(CLI::IsMember({"hw", "replay"}))

@@ -11,3 +11,10 @@ if(TARGET photorig AND TARGET photorigd)
   set_tests_properties(e2e/reports_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 LABELS "e2e"
     ENVIRONMENT "PHOTORIG_BIN=${PROJECT_BINARY_DIR}/bin;PHOTORIG_SCREENSHOT_DIR=${PROJECT_BINARY_DIR}/screenshots")
 endif()
+
+# `cmake --install` into a temporary prefix, then the installed `photorig demo`.
+if(TARGET photorig AND TARGET photorigd)
+  add_test(NAME e2e/install COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh)
+  set_tests_properties(e2e/install PROPERTIES TIMEOUT 900 LABELS "e2e"
+    ENVIRONMENT "PHOTORIG_BUILD_DIR=${PROJECT_BINARY_DIR}")
+endif()
