@@ -97,7 +97,7 @@ void RegisterCompletion(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("completion", "print a shell completion script (bash)");
   sub->group("");  // hidden
   sub->add_option("shell", *shell, "bash")->check(CLI::IsMember({"bash"}));
-  sub->callback([&app] {
+  sub->callback([&app, shell] {  // `shell` must outlive the parse: the option writes into it
     std::string cases, paths = "|";
     CompletionCases(app, "", &cases, &paths);
     std::cout << "# bash completion for photorig, written by `photorig completion bash` from its command tree.\n"
@@ -144,6 +144,20 @@ int main(int argc, char** argv) {
   RegisterHelp(app);
   RegisterCompletion(app);
   FallThrough(&app);
+  // `photorig help fit`: walked here, before CLI11 would take "fit" for the fit command itself.
+  if (argc >= 2 && std::strcmp(argv[1], "help") == 0) {
+    CLI::App* target = &app;
+    for (int i = 2; i < argc; ++i) {
+      try {
+        target = target->get_subcommand(argv[i]);
+      } catch (const CLI::OptionNotFound&) {
+        std::cerr << "photorig help: unknown command '" << argv[i] << "'; the commands are:\n" << CommandList(*target);
+        return kExitBadInput;
+      }
+    }
+    std::cout << target->help();
+    return kExitOk;
+  }
   std::string word;
   if (UnknownCommand(app, argc, argv, &word)) {
     std::cerr << "photorig: unknown command '" << word << "'; the commands are:\n"
