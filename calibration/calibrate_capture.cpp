@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/progress.h"
 #include "rig-config/rig.h"
 
 namespace photorig::calibration {
@@ -489,17 +490,26 @@ CalibrateCaptureSummary CalibrateCapture(const fs::path& capture_dir, const Cali
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate options"}, why);
   CaptureCalibration c(capture_dir, o);
+  core::ProgressOptions progress_options;
+  progress_options.quiet = !o.progress;
+  core::Progress progress("calibrate (board, intrinsics, pose, lights, intensities, output)", 6, progress_options);
   c.DetectBoard();
+  progress.Advance();
   c.EstimateIntrinsics();
+  progress.Advance();
   if (!c.EstimateBoardPose()) return c.s;
+  progress.Advance();
   c.LocateSpheres();
   c.MeasureHighlights();
   c.CalibrateLights();
+  progress.Advance();
   c.EstimateLedIntensities();
+  progress.Advance();
   c.WriteImages();
   c.cal.errors = c.Errors();
   c.WriteFiles();
   c.WriteCalibrationReport();
+  progress.Advance();
   c.s.calibration = c.cal;
   c.s.usable = true;
   c.s.message = "ok";

@@ -19,6 +19,8 @@ void RegisterView(CLI::App& app);
 void RegisterDemo(CLI::App& app);
 void RegisterExport(CLI::App& app);
 void RegisterBatch(CLI::App& app);
+// `photorig help [COMMAND...]` (cli/main.cpp); register last, after every command.
+void RegisterHelp(CLI::App& app);
 
 // Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;

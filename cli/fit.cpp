@@ -54,7 +54,8 @@ struct FitCliOptions {
   double lambda = -1;
   int light_stride = 1;
   int sample_pixels = 0;
-  bool progress = false;
+  bool progress = false;  // --progress: accepted, progress is on unless -q
+  bool quiet = false;
   // Streaming fit (fit/stream_fit.h, docs/fit.md "Streaming fit").
   std::string stream = "auto";
   int64_t max_memory_mib = 768;
@@ -208,6 +209,10 @@ void RunFit(const FitCliOptions& o) {
   options.loo = o.loo;
   options.threads = o.threads;
   options.light_stride = o.light_stride;
+  // Progress on stderr for the long stages (decode, model selection, streaming passes): a bar on
+  // a terminal, lines in a pipe; -q silences it.
+  options.progress = !o.quiet;
+  options.select.progress = !o.quiet;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
 
   auto t = Clock::now();
@@ -234,7 +239,7 @@ void RunFit(const FitCliOptions& o) {
   const std::vector<uint8_t> mask = core::LoadMask(dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
-  load.progress = o.progress;
+  load.progress = !o.quiet;
   load.channels = 3;
   load.flat_saturation = options.validity.saturation;
   // The fit reads only masked pixels: decode the mask's bounding rows (PNG stops after them).
@@ -345,7 +350,9 @@ void RegisterFit(CLI::App& app) {
       ->check(InRange(1, 1e6));
   sub->add_option("--sample-pixels", o->sample_pixels, "pixels sampled for the lobe fit (overrides --quality)")
       ->check(InRange(1, 1e8));
-  sub->add_flag("--progress", o->progress, "progress bar while decoding");
+  sub->add_flag("-q,--quiet", o->quiet,
+                "no progress on stderr (shown by default: a bar on a terminal, lines in a pipe)");
+  sub->add_flag("--progress", o->progress, "progress on stderr (the default; kept for scripts)");
   sub->add_option("--stream", o->stream,
                   "streaming fit (two passes over the files, bounded memory): auto (when the in-memory fit would "
                   "exceed --max-memory), always, never")

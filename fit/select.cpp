@@ -14,6 +14,7 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/timer.h"
+#include "core/progress.h"
 #include "fit/extended_models.h"
 #include "fit/parallel.h"
 #include "fit/residual_fit.h"
@@ -583,7 +584,12 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     for (int f = 0; f <= upto; ++f) e.Add(c.per_fold[f]);
     return Error(e, options.metric);
   };
+  core::ProgressOptions progress_options;
+  progress_options.quiet = !options.progress;
+  core::Progress progress("model selection (" + std::to_string(scores.size()) + " candidates)",
+                          static_cast<int64_t>(scores.size()), progress_options);
   for (std::size_t ci = 0; ci < scores.size(); ++ci) {
+    if (ci > 0) progress.Advance();
     CandidateScore& sc = scores[ci];
     if (!sc.eligible) continue;
     ExtendedFitOptions ceo = eo;
@@ -626,6 +632,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
       }
     }
   }
+  progress.Advance();
+  progress.Finish();
   NoiseFloor(sub, fit_lights, options, &out);
   out.metric = MetricName(options.metric);
   Decide(options, &scores, &out);

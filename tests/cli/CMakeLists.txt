@@ -4,3 +4,5 @@ photorig_add_test(MODULE cli NAME hardening SRCS hardening_test.cpp LINK photori
 add_dependencies(test_cli_hardening photorig)
 photorig_add_test(MODULE cli NAME flat_field SRCS flat_field_test.cpp LINK photorig_core nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_flat_field photorig)
+photorig_add_test(MODULE cli NAME commands SRCS commands_test.cpp LINK photorig_core)
+add_dependencies(test_cli_commands photorig photorigd)
