@@ -78,7 +78,7 @@ void RegisterBoard(CLI::App* parent) {
   sub->add_option("--family", o->grid.family, "tag family")->capture_default_str();
   sub->add_option("--dpi", o->render.dpi, "PNG resolution, dots per inch")
       ->capture_default_str()
-      ->check(InRange(10, 2400));
+      ->check(InRange(30, 2400));
   sub->add_option("--margin", o->render.margin_mm, "white margin, mm")->capture_default_str()->check(NonNegative(1e3));
   sub->callback([o] {
     cal::TagBoard board;

@@ -4,8 +4,11 @@
 // work; what cannot be fitted is refused (exit 2) and what is degenerate is warned about.
 #include <sys/stat.h>
 
+#include <array>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -23,7 +26,7 @@ namespace fs = std::filesystem;
 
 std::string Photorig() { return (testing::BinDir() / "photorig").string(); }
 
-int Run(const std::string& args, std::string* out) { return testing::RunCommand(Photorig() + " " + args + " 2>&1", out); }
+int RunPhotorig(const std::string& args, std::string* out) { return testing::RunCommand(Photorig() + " " + args + " 2>&1", out); }
 
 // A flat Lambertian sample (albedo 0.5) under `dirs` (z toward the camera): image k is
 // 0.5 · max(0, l_k.z) everywhere, times `scale` (0 gives black images). Writes set.lp.
@@ -99,7 +102,7 @@ TEST(CliHardening, EveryNumericOptionRefusesNanInfAndOutOfRange) {
   };
   for (const Case& c : cases) {
     std::string out;
-    EXPECT_EQ(Run(c.args, &out), 2) << c.args << "\n" << out;
+    EXPECT_EQ(RunPhotorig(c.args, &out), 2) << c.args << "\n" << out;
     EXPECT_NE(out.find(c.option), std::string::npos) << c.args << "\n" << out;
     EXPECT_EQ(out.find("internal check failed"), std::string::npos) << c.args << "\n" << out;
   }
@@ -111,14 +114,14 @@ TEST(CliHardening, RenderExposureNanDoesNotAbortAndAValidOneWorks) {
   testing::TempDir dir;
   WriteLpSet(dir.path(), kDome);
   std::string out;
-  ASSERT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
             0)
       << out;
   const std::string render = "render " + (dir / "m.exr").string() + " --light 0,0,1 -o " + (dir / "r.exr").string();
-  EXPECT_EQ(Run(render + " --exposure nan", &out), 2) << out;
-  EXPECT_EQ(Run(render + " --exposure 1e39", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig(render + " --exposure nan", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig(render + " --exposure 1e39", &out), 2) << out;
   EXPECT_FALSE(fs::exists(dir / "r.exr"));
-  EXPECT_EQ(Run(render + " --exposure 2", &out), 0) << out;
+  EXPECT_EQ(RunPhotorig(render + " --exposure 2", &out), 0) << out;
   const core::Image r = core::ReadImage(dir / "r.exr");
   EXPECT_NEAR(r.at(5, 5, 0), 2 * 0.5, 0.02);  // exposure 2 × albedo 0.5 × cos 0
 }
@@ -135,6 +138,7 @@ TEST(CliHardening, OutputsNeverReplaceInputsDevicesFifosOrLinks) {
   testing::WriteText(dir / "victim.txt", "precious");
   fs::create_symlink(dir / "victim.txt", dir / "link.exr");
   fs::create_directory(dir / "folder");
+  fs::create_directory(dir / "bench.csv");
   struct Case {
     std::string args, fragment;
   };
@@ -151,13 +155,13 @@ TEST(CliHardening, OutputsNeverReplaceInputsDevicesFifosOrLinks) {
       {"fit " + set + " -o " + set + "/m.exr --report " + set + "/m.exr --no-html", "same file"},
       {"fit " + set + " -o " + set + "/no/such/m.exr --no-html", "does not exist"},
       {"eval m.exr " + set + " --report " + set + "/set.lp", "data set's own files"},
-      {"bench loo " + set + " -o " + set + "/folder", "folder"},
+      {"bench loo " + set + " -o " + set + "/bench", "a folder"},
       {"calibrate board -o " + set + "/link", "symbolic link"},  // link.exr is not it; make one
   };
   fs::create_symlink(dir / "victim.txt", dir / "link.png");
   for (const Case& c : cases) {
     std::string out;
-    EXPECT_EQ(Run(c.args, &out), 2) << c.args << "\n" << out;
+    EXPECT_EQ(RunPhotorig(c.args, &out), 2) << c.args << "\n" << out;
     EXPECT_NE(out.find(c.fragment), std::string::npos) << c.args << "\n" << out;
   }
   // Nothing was written or replaced, nothing half-written left behind (item 10: --report at a
@@ -172,9 +176,9 @@ TEST(CliHardening, OutputsNeverReplaceInputsDevicesFifosOrLinks) {
   EXPECT_TRUE(fs::is_character_file("/dev/null"));
   // The material itself as render's output.
   std::string out;
-  ASSERT_EQ(Run("fit " + set + " -o " + set + "/m.exr --model lambert --no-html", &out), 0) << out;
+  ASSERT_EQ(RunPhotorig("fit " + set + " -o " + set + "/m.exr --model lambert --no-html", &out), 0) << out;
   const std::string m_before = core::ReadFile(dir / "m.exr");
-  EXPECT_EQ(Run("render " + set + "/m.exr --light 0,0,1 -o " + set + "/m.exr", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig("render " + set + "/m.exr --light 0,0,1 -o " + set + "/m.exr", &out), 2) << out;
   EXPECT_EQ(core::ReadFile(dir / "m.exr"), m_before);
 }
 
@@ -193,7 +197,7 @@ TEST(CliHardening, ImageEntriesThatAreNotFilesSayWhatTheyAre) {
     lp += c.entry + " 0 0.5 0.8\n";
     testing::WriteText(dir / "set.lp", lp);
     std::string out;
-    EXPECT_EQ(Run("info " + (dir / "set.lp").string() + " --no-pixels", &out), 2) << out;
+    EXPECT_EQ(RunPhotorig("info " + (dir / "set.lp").string() + " --no-pixels", &out), 2) << out;
     EXPECT_NE(out.find(c.fragment), std::string::npos) << c.entry << ": " << out;
     EXPECT_NE(out.find("set.lp:9"), std::string::npos) << out;
   }
@@ -218,7 +222,7 @@ TEST(CliHardening, UnfittableSetsAreRefused) {
     testing::TempDir dir;
     WriteLpSet(dir.path(), c.dirs, c.scale);
     std::string out;
-    EXPECT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2)
+    EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2)
         << c.what << "\n"
         << out;
     EXPECT_NE(out.find(c.fragment), std::string::npos) << c.what << "\n" << out;
@@ -230,7 +234,7 @@ TEST(CliHardening, UnfittableSetsAreRefused) {
   core::Image mask(12, 10, 1, 0.0f);
   core::WriteImage(dir / "mask.png", mask.view(), {.bits = 8});
   std::string out;
-  EXPECT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2) << out;
   EXPECT_NE(out.find("mask selects no pixel"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(dir / "m.exr"));
 }
@@ -248,7 +252,7 @@ TEST(CliHardening, DegenerateFitsWarnInTheReport) {
     core::WriteImage(p, im.view(), {.bits = 16});
   }
   std::string out;
-  ASSERT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
             0)
       << out;
   EXPECT_NE(out.find("fewer than 3 usable lights"), std::string::npos) << out;  // the log
@@ -260,7 +264,7 @@ TEST(CliHardening, DegenerateFitsWarnInTheReport) {
   // A healthy set has none.
   testing::TempDir good;
   WriteLpSet(good.path(), kDome);
-  ASSERT_EQ(Run("fit " + good.path().string() + " -o " + (good / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + good.path().string() + " -o " + (good / "m.exr").string() + " --model lambert --no-html", &out),
             0)
       << out;
   EXPECT_TRUE(nlohmann::json::parse(core::ReadFile(good / "m.report.json"))["warnings"].empty());
@@ -281,7 +285,7 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
     testing::WriteText(dir / "light_directions.txt", dirs);
     testing::WriteText(dir / "light_intensities.txt", intens);
     std::string out;
-    EXPECT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2) << out;
+    EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2) << out;
     EXPECT_NE(out.find("light_intensities.txt:2"), std::string::npos) << out;
   }
   // capture.json: an LED intensity of 0; a camera size that is not the frames'; intrinsics
@@ -324,7 +328,7 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
     testing::TempDir dir;
     capture(dir.path(), c.edit);
     std::string out;
-    EXPECT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2)
+    EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2)
         << c.what << "\n"
         << out;
     EXPECT_NE(out.find(c.fragment), std::string::npos) << c.what << "\n" << out;
@@ -332,7 +336,7 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
   testing::TempDir dir;
   capture(dir.path(), [](core::CaptureSet*) {});
   std::string out;
-  ASSERT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
             0)
       << out;
   core::Calibration cal;
@@ -348,7 +352,7 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
     cal.leds.push_back(led);
   }
   core::WriteCalibration(dir / "calibration.json", cal);
-  EXPECT_EQ(Run("fit " + dir.path().string() + " -o " + (dir / "m2.exr").string() + " --no-html", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m2.exr").string() + " --no-html", &out), 2) << out;
   EXPECT_NE(out.find("intrinsics are for 640x480"), std::string::npos) << out;
 }
 

@@ -61,7 +61,11 @@ TEST(Outputs, TemporaryNamesAreUnpredictable) {
   ASSERT_EQ(::lstat(a.temp_path().parent_path().c_str(), &st), 0);
   EXPECT_TRUE(S_ISDIR(st.st_mode));
   EXPECT_EQ(st.st_mode & 0777, 0700u);  // a private folder: nobody else can plant in it
-  EXPECT_EQ(a.temp_path().parent_path().string().find(std::to_string(getpid())), std::string::npos);
+  // ".m.tmp" and 16 random hex digits (no process id, no counter).
+  const std::string name = a.temp_path().parent_path().filename().string();
+  ASSERT_EQ(name.size(), std::string(".m.tmp").size() + 16) << name;
+  EXPECT_EQ(name.rfind(".m.tmp", 0), 0u) << name;
+  EXPECT_EQ(name.find_first_not_of("0123456789abcdef", 6), std::string::npos) << name;
 }
 
 TEST(Outputs, WritersRefuseToReplaceLinksFifosAndFolders) {
