@@ -37,8 +37,7 @@ inline std::string CheckNumber(const std::string& text, double lo, double hi, bo
   errno = 0;
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || end != text.c_str() + text.size())
-    return "expected a number, got '" + text + "'";
+  if (text.empty() || end != text.c_str() + text.size()) return "expected a number, got '" + text + "'";
   if (!std::isfinite(v) || errno == ERANGE) return "expected a finite number, got '" + text + "'";
   const bool low = lo_open ? !(v > lo) : !(v >= lo);
   if (low || !(v <= hi)) {
@@ -62,17 +61,14 @@ inline CLI::Validator NumberValidator(double lo, double hi, bool lo_open, const 
 inline constexpr double kNoLimit = std::numeric_limits<double>::max();
 
 // Any finite number (|v| <= hi).
-inline CLI::Validator Finite(double hi = kNoLimit) {
-  return internal::NumberValidator(-hi, hi, false, "FINITE");
-}
+inline CLI::Validator Finite(double hi = kNoLimit) { return internal::NumberValidator(-hi, hi, false, "FINITE"); }
 // A finite number > 0 and <= hi.
 inline CLI::Validator Positive(double hi = kNoLimit) {
   return internal::NumberValidator(0, hi, true, hi == kNoLimit ? "> 0" : "in (0, " + internal::FormatBound(hi) + "]");
 }
 // A finite number >= 0 and <= hi.
 inline CLI::Validator NonNegative(double hi = kNoLimit) {
-  return internal::NumberValidator(0, hi, false,
-                                   hi == kNoLimit ? ">= 0" : "in [0, " + internal::FormatBound(hi) + "]");
+  return internal::NumberValidator(0, hi, false, hi == kNoLimit ? ">= 0" : "in [0, " + internal::FormatBound(hi) + "]");
 }
 // A finite number in [lo, hi].
 inline CLI::Validator InRange(double lo, double hi) {

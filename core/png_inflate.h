@@ -93,7 +93,6 @@ class PngInflate {
     return header && end && !b.idat.empty();
   }
 
-
  private:
   struct FreeDecompressor {
     void operator()(libdeflate_decompressor* d) const { libdeflate_free_decompressor(d); }
@@ -151,8 +150,7 @@ inline bool PngInflate::Decode(int row_end) {
           cur[i] = static_cast<unsigned char>(cur[i] + ((unsigned(cur[i - k]) + up[i]) >> 1));
         break;
       case 4:
-        for (std::size_t i = 0; i < k; ++i)
-          cur[i] = static_cast<unsigned char>(cur[i] + up[i]);  // Paeth(0, b, 0) = b
+        for (std::size_t i = 0; i < k; ++i) cur[i] = static_cast<unsigned char>(cur[i] + up[i]);  // Paeth(0, b, 0) = b
         for (std::size_t i = k; i < n; ++i) {
           const int a = cur[i - k], bb = up[i], c = up[i - k];
           const int pa = std::abs(bb - c), pb = std::abs(a - c), pc = std::abs(a + bb - 2 * c);

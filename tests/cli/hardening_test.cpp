@@ -26,12 +26,14 @@ namespace fs = std::filesystem;
 
 std::string Photorig() { return (testing::BinDir() / "photorig").string(); }
 
-int RunPhotorig(const std::string& args, std::string* out) { return testing::RunCommand(Photorig() + " " + args + " 2>&1", out); }
+int RunPhotorig(const std::string& args, std::string* out) {
+  return testing::RunCommand(Photorig() + " " + args + " 2>&1", out);
+}
 
 // A flat Lambertian sample (albedo 0.5) under `dirs` (z toward the camera): image k is
 // 0.5 · max(0, l_k.z) everywhere, times `scale` (0 gives black images). Writes set.lp.
-void WriteLpSet(const fs::path& dir, const std::vector<std::array<double, 3>>& dirs, float scale = 1.0f,
-                int width = 12, int height = 10) {
+void WriteLpSet(const fs::path& dir, const std::vector<std::array<double, 3>>& dirs, float scale = 1.0f, int width = 12,
+                int height = 10) {
   std::string lp = std::to_string(dirs.size()) + "\n";
   for (std::size_t k = 0; k < dirs.size(); ++k) {
     const auto& d = dirs[k];
@@ -44,7 +46,7 @@ void WriteLpSet(const fs::path& dir, const std::vector<std::array<double, 3>>& d
   testing::WriteText(dir / "set.lp", lp);
 }
 
-const std::vector<std::array<double, 3>> kDome = {{0, 0, 1},    {0.5, 0, 0.87},  {-0.5, 0, 0.87}, {0, 0.5, 0.87},
+const std::vector<std::array<double, 3>> kDome = {{0, 0, 1},       {0.5, 0, 0.87},  {-0.5, 0, 0.87},  {0, 0.5, 0.87},
                                                   {0, -0.5, 0.87}, {0.7, 0.7, 0.3}, {-0.7, 0.7, 0.3}, {0.7, -0.7, 0.3}};
 
 // --- item 6: numeric options ---------------------------------------------------------------
@@ -114,7 +116,8 @@ TEST(CliHardening, RenderExposureNanDoesNotAbortAndAValidOneWorks) {
   testing::TempDir dir;
   WriteLpSet(dir.path(), kDome);
   std::string out;
-  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html",
+                        &out),
             0)
       << out;
   const std::string render = "render " + (dir / "m.exr").string() + " --light 0,0,1 -o " + (dir / "r.exr").string();
@@ -213,7 +216,10 @@ TEST(CliHardening, UnfittableSetsAreRefused) {
     std::string fragment;
   };
   const std::vector<Case> cases = {
-      {"all lights below the horizon", {{0.5, 0, -0.8}, {-0.5, 0, -0.8}, {0, 0.5, -0.8}, {0, -0.5, -0.8}}, 1, "horizon"},
+      {"all lights below the horizon",
+       {{0.5, 0, -0.8}, {-0.5, 0, -0.8}, {0, 0.5, -0.8}, {0, -0.5, -0.8}},
+       1,
+       "horizon"},
       {"two lights", {{0, 0, 1}, {0.5, 0, 0.8}}, 1, "at least 3"},
       {"one light", {{0, 0, 1}}, 1, "at least 3"},
       {"all-black images", kDome, 0, "signal"},
@@ -234,7 +240,8 @@ TEST(CliHardening, UnfittableSetsAreRefused) {
   core::Image mask(12, 10, 1, 0.0f);
   core::WriteImage(dir / "mask.png", mask.view(), {.bits = 8});
   std::string out;
-  EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2)
+      << out;
   EXPECT_NE(out.find("mask selects no pixel"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(dir / "m.exr"));
 }
@@ -252,7 +259,8 @@ TEST(CliHardening, DegenerateFitsWarnInTheReport) {
     core::WriteImage(p, im.view(), {.bits = 16});
   }
   std::string out;
-  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html",
+                        &out),
             0)
       << out;
   EXPECT_NE(out.find("fewer than 3 usable lights"), std::string::npos) << out;  // the log
@@ -264,8 +272,10 @@ TEST(CliHardening, DegenerateFitsWarnInTheReport) {
   // A healthy set has none.
   testing::TempDir good;
   WriteLpSet(good.path(), kDome);
-  ASSERT_EQ(RunPhotorig("fit " + good.path().string() + " -o " + (good / "m.exr").string() + " --model lambert --no-html", &out),
-            0)
+  ASSERT_EQ(
+      RunPhotorig("fit " + good.path().string() + " -o " + (good / "m.exr").string() + " --model lambert --no-html",
+                  &out),
+      0)
       << out;
   EXPECT_TRUE(nlohmann::json::parse(core::ReadFile(good / "m.report.json"))["warnings"].empty());
 }
@@ -278,14 +288,16 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
     std::string names, dirs, intens;
     for (std::size_t k = 0; k < kDome.size(); ++k) {
       names += "i" + std::to_string(k) + ".png\n";
-      dirs += std::to_string(kDome[k][0]) + " " + std::to_string(kDome[k][1]) + " " + std::to_string(kDome[k][2]) + "\n";
+      dirs +=
+          std::to_string(kDome[k][0]) + " " + std::to_string(kDome[k][1]) + " " + std::to_string(kDome[k][2]) + "\n";
       intens += k == 1 ? "1e-300 1 1\n" : "1 1 1\n";
     }
     testing::WriteText(dir / "filenames.txt", names);
     testing::WriteText(dir / "light_directions.txt", dirs);
     testing::WriteText(dir / "light_intensities.txt", intens);
     std::string out;
-    EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2) << out;
+    EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --no-html", &out), 2)
+        << out;
     EXPECT_NE(out.find("light_intensities.txt:2"), std::string::npos) << out;
   }
   // capture.json: an LED intensity of 0; a camera size that is not the frames'; intrinsics
@@ -336,7 +348,8 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
   testing::TempDir dir;
   capture(dir.path(), [](core::CaptureSet*) {});
   std::string out;
-  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html", &out),
+  ASSERT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m.exr").string() + " --model lambert --no-html",
+                        &out),
             0)
       << out;
   core::Calibration cal;
@@ -352,7 +365,8 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
     cal.leds.push_back(led);
   }
   core::WriteCalibration(dir / "calibration.json", cal);
-  EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m2.exr").string() + " --no-html", &out), 2) << out;
+  EXPECT_EQ(RunPhotorig("fit " + dir.path().string() + " -o " + (dir / "m2.exr").string() + " --no-html", &out), 2)
+      << out;
   EXPECT_NE(out.find("intrinsics are for 640x480"), std::string::npos) << out;
 }
 

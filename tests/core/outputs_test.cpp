@@ -105,9 +105,8 @@ TEST(Outputs, CheckOutputPathRefusesDevicesInputsAndMissingFolders) {
 // --- issue 15 item 10: messages that name the real fault -----------------------------------
 
 TEST(Readers, ANonJsonProvenanceIsBlamedOnProvenance) {
-  const std::map<std::string, std::string> ok = {{"photorig:format", kMaterialFormat},
-                                                 {"photorig:params", "{\"n\": 60}"},
-                                                 {"photorig:provenance", "{}"}};
+  const std::map<std::string, std::string> ok = {
+      {"photorig:format", kMaterialFormat}, {"photorig:params", "{\"n\": 60}"}, {"photorig:provenance", "{}"}};
   EXPECT_EQ(ParseMaterialHeader(ok, "m.exr").params["n"], 60);
   auto bad = ok;
   bad["photorig:provenance"] = "not json";

@@ -231,12 +231,12 @@ TEST(ExtremesReportTest, EmptyMaskAndAllBlackImagesAreRefused) {
   o.height = 12;
   auto syn = MakeSynthetic(o);
   std::fill(syn.mask.begin(), syn.mask.end(), 0);
-  testing::ExpectInputError([&] { FitLoaded(syn.dataset, syn.stack, syn.mask, FitOptions{}); },
-                            {"mask", "selects no pixel"});
+  photorig::testing::ExpectInputError([&] { FitLoaded(syn.dataset, syn.stack, syn.mask, FitOptions{}); },
+                                      {"mask", "selects no pixel"});
   o.shade = [](int, int, int, const Eigen::Vector3d&) { return Eigen::Vector3d(0, 0, 0); };
   const auto black = MakeSynthetic(o);
-  testing::ExpectInputError([&] { FitLoaded(black.dataset, black.stack, black.mask, FitOptions{}); },
-                            {"images", "carries signal"});
+  photorig::testing::ExpectInputError([&] { FitLoaded(black.dataset, black.stack, black.mask, FitOptions{}); },
+                                      {"images", "carries signal"});
 }
 
 }  // namespace
