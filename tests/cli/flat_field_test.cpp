@@ -9,6 +9,7 @@
 #include <string>
 
 #include "core/fs.h"
+#include "core/image_io.h"
 #include "core/material.h"
 #include "tests/testing/testing.h"
 
@@ -83,12 +84,36 @@ TEST(CliFlatField, TheFitDividesByTheCalibratedFlatField) {
   const Spread without = AlbedoSpread(dir / "without.exr");
   std::printf("albedo outer/inner: without %.4f, with %.4f, streaming %.4f; CV without %.4f, with %.4f\n",
               without.outer_over_inner, with.outer_over_inner, stream.outer_over_inner, without.cv, with.cv);
-  // Without the flat field the vignetting shows (the corners are darker) ...
-  EXPECT_LT(without.outer_over_inner, 0.97);
-  // ... with it the albedo is flat, in memory and streaming alike.
-  EXPECT_LT(std::abs(with.outer_over_inner - 1), std::abs(without.outer_over_inner - 1) / 3);
-  EXPECT_LT(std::abs(stream.outer_over_inner - 1), std::abs(without.outer_over_inner - 1) / 3);
-  EXPECT_LT(with.cv, without.cv / 2);
+  // The sample covers the middle of the frame, where the simulator's vignetting (25 % at the
+  // corners) is ~1-2 %: the spread is dominated by other effects and is reported, not judged
+  // (measured: outer/inner 0.995 without, 1.006 with; CV 3.5 % both). What is judged: the
+  // fitted albedo is the uncorrected one divided by the flat field, pixel by pixel, in memory
+  // and streaming alike.
+  const core::Image flat = core::ReadImage(capture / "flat_field.exr", {core::ReadOptions::Decode::kLinear, 1});
+  float flat_max = 0;
+  for (std::size_t i = 0; i < flat.size(); ++i) flat_max = std::max(flat_max, flat.data()[i]);
+  const core::Material mw = core::ReadMaterial(dir / "with.exr"), ms = core::ReadMaterial(dir / "stream.exr");
+  const core::Material mo = core::ReadMaterial(dir / "without.exr");
+  const int a = mw.RequireChannel("albedo.G"), mk = mw.RequireChannel("mask");
+  int64_t n = 0;
+  double worst = 0, worst_stream = 0, min_flat = 1;
+  for (int y = 0; y < mw.height(); ++y)
+    for (int x = 0; x < mw.width(); ++x) {
+      if (mw.at(x, y, mk) <= 0.5 || !(mo.at(x, y, a) > 0.05)) continue;
+      const double f = flat.at(x, y) / flat_max;
+      min_flat = std::min(min_flat, f);
+      worst = std::max(worst, std::abs(mw.at(x, y, a) * f / mo.at(x, y, a) - 1));
+      worst_stream = std::max(worst_stream, std::abs(ms.at(x, y, a) * f / mo.at(x, y, a) - 1));
+      ++n;
+    }
+  std::printf(
+      "%lld sample pixels, flat field down to %.4f there; worst |with * flat / without - 1| %.2e (streaming %.2e)\n",
+      static_cast<long long>(n), min_flat, worst, worst_stream);
+  EXPECT_GT(n, 1000);
+  EXPECT_LT(min_flat, 0.995);  // there is vignetting to correct on the sample
+  EXPECT_LT(worst, 2e-3);
+  EXPECT_LT(worst_stream, 2e-3);
+  EXPECT_LT(std::abs(with.outer_over_inner - stream.outer_over_inner), 2e-3);
 }
 
 }  // namespace
