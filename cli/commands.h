@@ -17,7 +17,6 @@ void RegisterCapture(CLI::App& app);
 void RegisterLeds(CLI::App& app);
 void RegisterView(CLI::App& app);
 void RegisterDemo(CLI::App& app);
-void RegisterExport(CLI::App& app);
 
 // Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;

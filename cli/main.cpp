@@ -8,6 +8,8 @@
 
 namespace photorig::cli {
 
+void RegisterExport(CLI::App& app);  // cli/export.cpp
+
 void RegisterNotBuilt(CLI::App& app, const std::string& name, const std::string& description,
                       const std::string& issue) {
   CLI::App* sub = app.add_subcommand(name, description + " [not built yet]");

@@ -22,6 +22,8 @@ int Terms(ModelKind kind) { return kind == ModelKind::kPtmLrgb ? 6 : LinearTerms
 
 // Gauss-Newton steps of the display projection on the linear error (0 = sRGB least squares).
 constexpr int kRefineIterations = 3;
+// Relative ridge of the HSH projections (PTM: 1e-6).
+constexpr double kHshRidge = 1e-2;
 
 }  // namespace
 
@@ -91,7 +93,10 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
   }
   // Pseudo-inverse, lightly regularised (a light set that leaves a term unconstrained).
   Eigen::MatrixXd gram = basis.transpose() * basis;
-  gram.diagonal().array() += 1e-6 * std::max(1.0, gram.diagonal().maxCoeff());
+  // HSH terms cancel each other (large coefficients of opposite signs) where the lights leave
+  // them loosely constrained, and 8-bit planes cannot hold that: a ridge keeps them small.
+  const double ridge = target == ModelKind::kHsh2 || target == ModelKind::kHsh3 ? kHshRidge : 1e-6;
+  gram.diagonal().array() += ridge * std::max(1.0, gram.diagonal().maxCoeff());
   const Eigen::MatrixXf pinv = gram.ldlt().solve(basis.transpose()).cast<float>();  // m × n
   const Eigen::MatrixXf basis_f = basis.cast<float>();
 
@@ -168,7 +173,7 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
                   jt.col(k) = basis_f.row(k).transpose() * slope;
                 }
                 Eigen::MatrixXf jtj = jt * jt.transpose();
-                jtj.diagonal().array() += 1e-6f * std::max(1e-6f, jtj.diagonal().maxCoeff());
+                jtj.diagonal().array() += float(ridge) * std::max(1e-6f, jtj.diagonal().maxCoeff());
                 const Eigen::VectorXf step = jtj.ldlt().solve(jt * r);
                 if (!step.allFinite()) break;
                 // Keep the step only when it lowers the linear error (halved once otherwise).

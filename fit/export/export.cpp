@@ -282,6 +282,11 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
                            {"float_psnr_db", pf},
                            {"export_psnr_db", px},
                            {"measured_loss_db", pf - px}};
+    // Measured against the images, the loss is the data's verdict (it may be negative: the
+    // display projection clamps as the images do).
+    fidelity["loss_db"] = pf - px;
+    fidelity["loss_source"] = "measured on the data set";
+    fidelity["within_target"] = pf - px <= o.max_loss_db;
   }
   report["fidelity"] = fidelity;
   report["quantisation_seconds"] = Since(tq);

@@ -17,8 +17,8 @@
 #include "fit/export/legacy.h"
 #include "fit/export/web.h"
 #include "fit/fit.h"
-#include "synthetic.h"
-#include "testing/testing.h"
+#include "tests/fit/synthetic.h"
+#include "tests/testing/testing.h"
 
 namespace photorig::fit::exporter {
 namespace {
@@ -34,7 +34,7 @@ constexpr double kLegacyExactTol = 1e-5;
 // Renderings of a file vs the display material it quantises: 8-bit terms, ~1 sRGB8 RMSE.
 constexpr double kLegacyRmse8 = 1.5;
 
-fs::path WriteSet(const testing::Synthetic& syn, const fs::path& dir) {
+fs::path WriteSet(const fit::testing::Synthetic& syn, const fs::path& dir) {
   fs::create_directories(dir);
   std::vector<core::LpEntry> entries;
   const auto& st = syn.stack;
@@ -62,8 +62,8 @@ fs::path WriteSet(const testing::Synthetic& syn, const fs::path& dir) {
   return dir;
 }
 
-testing::SyntheticOptions Sphere() {
-  testing::SyntheticOptions o;
+fit::testing::SyntheticOptions Sphere() {
+  fit::testing::SyntheticOptions o;
   o.sphere = true;
   o.width = 40;
   o.height = 36;
@@ -74,7 +74,7 @@ testing::SyntheticOptions Sphere() {
 
 // A fitted material of `model` on a synthetic sphere (its dataset written to `dir`).
 core::Material Fitted(ModelKind model, const fs::path& dir) {
-  const auto syn = testing::MakeSynthetic(Sphere());
+  const auto syn = fit::testing::MakeSynthetic(Sphere());
   WriteSet(syn, dir);
   const core::Dataset ds = core::OpenDataset(dir);
   core::LoadStackOptions lso;
@@ -88,7 +88,7 @@ core::Material Fitted(ModelKind model, const fs::path& dir) {
 }
 
 TEST(ExportTest, WebRoundTripOfPtmAndHshMatchesWithinQuantisation) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   for (ModelKind model : {ModelKind::kPtm, ModelKind::kPtmLrgb, ModelKind::kHsh3, ModelKind::kHsh2}) {
     SCOPED_TRACE(ModelName(model));
     const core::Material m = Fitted(model, tmp / (std::string("set_") + ModelName(model)));
@@ -117,7 +117,7 @@ TEST(ExportTest, WebRoundTripOfPtmAndHshMatchesWithinQuantisation) {
 }
 
 TEST(ExportTest, DefaultQualityKeepsTheLossWithinHalfADecibel) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kHsh3, tmp / "set");
   ExportOptions o;
   o.format = ExportFormat::kWeb;
@@ -130,7 +130,7 @@ TEST(ExportTest, DefaultQualityKeepsTheLossWithinHalfADecibel) {
 }
 
 TEST(ExportTest, EvalScoresAWebExportOnTheDatasetLikeTheFloatMaterial) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kPtm, tmp / "set");
   ExportOptions o;
   o.format = ExportFormat::kWeb;
@@ -148,7 +148,7 @@ TEST(ExportTest, EvalScoresAWebExportOnTheDatasetLikeTheFloatMaterial) {
 }
 
 TEST(ExportTest, PtmAndRtiFilesReadBackWithinQuantisation) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   for (ModelKind model : {ModelKind::kPtm, ModelKind::kPtmLrgb, ModelKind::kHsh3, ModelKind::kHsh2}) {
     SCOPED_TRACE(ModelName(model));
     const core::Material m = Fitted(model, tmp / (std::string("set_") + ModelName(model)));
@@ -185,7 +185,7 @@ TEST(ExportTest, PtmAndRtiFilesReadBackWithinQuantisation) {
 }
 
 TEST(ExportTest, ALobeModelNeedsReprojectAndThenReportsTheProjection) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");
   ExportOptions o;
   o.format = ExportFormat::kWeb;
@@ -205,7 +205,7 @@ TEST(ExportTest, ALobeModelNeedsReprojectAndThenReportsTheProjection) {
 }
 
 TEST(ExportTest, RefusesAnExistingOutputUnlessForcedAndLeavesNoTemporary) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kPtm, tmp / "set");
   ExportOptions o;
   o.format = ExportFormat::kWeb;
@@ -230,7 +230,7 @@ TEST(ExportTest, RefusesAnExistingOutputUnlessForcedAndLeavesNoTemporary) {
 }
 
 TEST(ExportTest, TruncatedInfoJsonOrPlaneIsAClearError) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kHsh2, tmp / "set");
   ExportOptions o;
   o.format = ExportFormat::kWeb;
@@ -267,7 +267,7 @@ TEST(ExportTest, TruncatedInfoJsonOrPlaneIsAClearError) {
 }
 
 TEST(ExportTest, MapsAreWrittenWithTheNormalConvention) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");
   ExportOptions o;
   o.format = ExportFormat::kMaps;
@@ -287,7 +287,7 @@ TEST(ExportTest, MapsAreWrittenWithTheNormalConvention) {
 }
 
 TEST(ExportTest, MaterialPreviewChannelsAreWrittenAndIgnoredByTheReader) {
-  testing::TempDir tmp;
+  photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");
   WriteMaterialWithPreview(tmp / "m.exr", m);
   const core::ImageInfo info = core::ReadImageInfo(tmp / "m.exr");
