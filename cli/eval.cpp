@@ -49,7 +49,8 @@ void RunEval(const EvalCliOptions& o) {
 void RegisterEval(CLI::App& app) {
   auto o = std::make_shared<EvalCliOptions>();
   CLI::App* sub = app.add_subcommand("eval", "score a saved material on a multi-light set with the same geometry");
-  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")->required();
+  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")
+      ->required();
   sub->add_option("dataset", o->dataset, "capture set, .lp folder or DiLiGenT folder")->required();
   sub->add_option("--report", o->report, "write the metrics as JSON here");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");

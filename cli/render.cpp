@@ -55,7 +55,8 @@ void RunRender(const RenderCliOptions& o) {
 void RegisterRender(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
   CLI::App* sub = app.add_subcommand("render", "render a material for any light on the CPU (equation 5)");
-  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")->required();
+  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")
+      ->required();
   sub->add_option("--light", o->light, "light direction x,y,z (sample frame, toward the light)")
       ->required()
       ->delimiter(',')

@@ -261,7 +261,8 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
     for (int c = 0; c < 3; ++c) rgb_[c] = material.RequireChannel(std::string("rgb.") + kChannelLetters[c]);
   if (UsesLobe(kind_)) lobe_ = BlinnPhongParams::FromJson(material.params, source);
   const auto& params = material.params;
-  if (kind_ == ModelKind::kPtm || kind_ == ModelKind::kPtmLrgb || kind_ == ModelKind::kHsh2 || kind_ == ModelKind::kHsh3)
+  if (kind_ == ModelKind::kPtm || kind_ == ModelKind::kPtmLrgb || kind_ == ModelKind::kHsh2 ||
+      kind_ == ModelKind::kHsh3)
     srgb_ = params.is_object() && params.value("encoding", std::string("linear")) == "srgb";
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     view_ =

@@ -293,9 +293,14 @@ TEST(ExportTest, MaterialPreviewChannelsAreWrittenAndIgnoredByTheReader) {
   const core::ImageInfo info = core::ReadImageInfo(tmp / "m.exr");
   EXPECT_EQ(info.channels, m.channels() + 3);
   const core::Material back = core::ReadMaterial(tmp / "m.exr");
-  EXPECT_EQ(back.channel_names(), m.channel_names());
-  for (std::size_t i = 0; i < std::size_t(m.width()) * m.height() * m.channels(); ++i)
-    ASSERT_EQ(back.data()[i], m.data()[i]);
+  // OpenEXR sorts channels by name: compare by name, never by position.
+  ASSERT_EQ(back.channels(), m.channels());
+  for (const std::string& name : m.channel_names()) {
+    const int a = m.RequireChannel(name), b = back.RequireChannel(name);
+    for (int y = 0; y < m.height(); ++y)
+      for (int x = 0; x < m.width(); ++x) ASSERT_EQ(back.at(x, y, b), m.at(x, y, a)) << name;
+  }
+  EXPECT_EQ(back.FindChannel("R"), -1);
 }
 
 }  // namespace

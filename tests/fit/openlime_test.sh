@@ -53,7 +53,7 @@ run_case() {  # NAME DATASET MODEL [--reproject]
 for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*y)))"); do
     "$bin/photorig" render "$dir/m.exr" --light "$l" -o "$dir/site/float_$k.png" >/dev/null
     "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null
-    refs+="$([ $k -gt 0 ] && echo ,)[\"float_$k.png\",\"export_$k.png\"]"
+    sep=""; [ $k -gt 0 ] && sep=","; refs+="$sep[\"float_$k.png\",\"export_$k.png\"]"
     k=$((k + 1))
   done
   refs+="]"
