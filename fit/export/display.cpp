@@ -177,8 +177,8 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
                 const Eigen::VectorXf step = jtj.ldlt().solve(jt * r);
                 if (!step.allFinite()) break;
                 // Keep the step only when it lowers the linear error (halved once otherwise).
-                const auto cost = [&](const Eigen::VectorXf& coef) {
-                  const Eigen::VectorXf sv = basis_f * coef;
+                const auto cost = [&](const Eigen::VectorXf& cand) {
+                  const Eigen::VectorXf sv = basis_f * cand;
                   float e = 0;
                   for (int k = 0; k < n; ++k) {
                     const float d = core::SrgbToLinear(std::clamp(sv(k), 0.0f, 1.0f)) - core::SrgbToLinear(y(k, c));
