@@ -37,8 +37,8 @@ std::string Fmt(double v, int precision = 3) {
 
 std::string CircleText(const SphereCircle& c) {
   std::ostringstream s;
-  s << std::fixed << std::setprecision(2) << "(" << c.centre_px.x() << ", " << c.centre_px.y() << ") r "
-    << c.radius_px << " px";
+  s << std::fixed << std::setprecision(2) << "(" << c.centre_px.x() << ", " << c.centre_px.y() << ") r " << c.radius_px
+    << " px";
   return s.str();
 }
 
@@ -183,9 +183,10 @@ OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double s
 
 // How much a candidate circle behaves like a mirror sphere over the reduced frames: the
 // fraction of frames whose brightest spot inside it is compact (a glint, not shading), times
-// (0.5 + the glints' mean distance from the centre / radius): a dome's glints spread over the
-// whole sphere, out to its rim for low LEDs, where a larger circle around the sphere (the
-// platform it sits on) holds them in its middle only.
+// (0.5 + the glints' mean distance from the centre / radius) × (1 − the distance of the glints'
+// mean from the centre / radius): a dome's glints spread over the whole sphere, around its
+// centre and out to its rim for low LEDs, where a larger circle around the sphere (the platform
+// it sits on, or a chance circle through it) holds them in its middle or off its centre.
 double MirrorScore(const std::vector<std::vector<float>>& small, int w, int h, const SphereCircle& c) {
   const double r = c.radius_px * 0.92;
   std::vector<int> idx;
@@ -195,6 +196,7 @@ double MirrorScore(const std::vector<std::vector<float>>& small, int w, int h, c
   if (idx.size() < 20) return 0;
   int glints = 0;
   double rim = 0;
+  Eigen::Vector2d mean_glint = Eigen::Vector2d::Zero();
   std::vector<float> v(idx.size());
   for (const auto& im : small) {
     float peak = 0;
@@ -214,14 +216,33 @@ double MirrorScore(const std::vector<std::vector<float>>& small, int w, int h, c
       ++glints;
       const int px = idx[at] % w, py = idx[at] / w;
       rim += std::hypot(px - c.centre_px.x(), py - c.centre_px.y()) / c.radius_px;
+      mean_glint += Eigen::Vector2d(px, py);
     }
   }
   if (glints == 0) return 0;
-  return double(glints) / small.size() * (0.5 + rim / glints);
+  mean_glint /= glints;
+  const double off_centre = std::min(1.0, (mean_glint - c.centre_px).norm() / c.radius_px);
+  return double(glints) / small.size() * (0.5 + rim / glints) * (1 - off_centre);
+}
+
+// Whether a sphere's disc (+2 %, +2 px) lies inside the frame.
+bool InFrame(const SphereCircle& g, int width, int height) {
+  const double m = g.radius_px * 1.02 + 2;
+  return g.centre_px.x() - m >= 0 && g.centre_px.y() - m >= 0 && g.centre_px.x() + m <= width - 1 &&
+         g.centre_px.y() + m <= height - 1;
+}
+
+[[noreturn]] void ThrowAtEdge(const fs::path& file, const SphereCircle& g, int width, int height) {
+  core::ThrowInput(file, 0,
+                   "the sphere at " + CircleText(g) + " reaches past the frame's edge (" + std::to_string(width) + "x" +
+                       std::to_string(height) +
+                       "); expected every sphere wholly in view, with a margin: move it inward and capture again");
 }
 
 // Elevation of an image-aligned direction, degrees.
-double ElevationDeg(const Eigen::Vector3d& d) { return std::asin(std::clamp(d.normalized().z(), -1.0, 1.0)) * 180 / M_PI; }
+double ElevationDeg(const Eigen::Vector3d& d) {
+  return std::asin(std::clamp(d.normalized().z(), -1.0, 1.0)) * 180 / M_PI;
+}
 
 }  // namespace
 
@@ -237,7 +258,10 @@ bool CalibrateSpheresOptions::IsValid(std::string* why) const {
   if (!(focal_mm >= 0) || !(sensor_width_mm >= 0)) return fail("focal_mm, sensor_width_mm: must be >= 0");
   if (search_max_side_px < 64 || search_max_side_px > 8192) return fail("search_max_side_px: must be in [64, 8192]");
   if (!(min_confidence >= 0 && min_confidence <= 1)) return fail("min_confidence: must be in [0, 1]");
-  if (!(clipped_rim_fraction > 0 && clipped_rim_fraction <= 1)) return fail("clipped_rim_fraction: must be in (0, 1]");
+  if (!(doubled_uniqueness >= 0 && doubled_uniqueness < 1)) return fail("doubled_uniqueness: must be in [0, 1)");
+  if (!(highlight_inner_fraction > 0 && highlight_inner_fraction <= 1))
+    return fail("highlight_inner_fraction: must be in (0, 1]");
+  if (!(clipped_margin_px >= 0)) return fail("clipped_margin_px: must be >= 0");
   if (!(ring_tolerance_deg > 0)) return fail("ring_tolerance_deg: must be > 0");
   if (!(highlight_sigma_px > 0)) return fail("highlight_sigma_px: must be > 0");
   if (!(mask_sphere_margin >= 0 && mask_sphere_margin <= 1)) return fail("mask_sphere_margin: must be in [0, 1]");
@@ -248,12 +272,12 @@ bool CalibrateSpheresOptions::IsValid(std::string* why) const {
 
 std::string CalibrateSpheresSummary::BriefReport() const {
   std::ostringstream s;
-  s << (usable ? "calibrated" : "calibration failed: " + message) << "; " << images.size() << " frames " << width
-    << "x" << height << "; " << spheres.size() << " sphere(s)";
+  s << (usable ? "calibrated" : "calibration failed: " + message) << "; " << images.size() << " frames " << width << "x"
+    << height << "; " << spheres.size() << " sphere(s)";
   for (std::size_t i = 0; i < spheres.size(); ++i)
     s << "; sphere " << i << " " << CircleText(spheres[i].circle) << (spheres[i].given ? " (given)" : "");
-  s << "; " << calibration.leds.size() << " lights calibrated, " << flags.size() << " flag(s); lights: "
-    << light_model.reason;
+  s << "; " << calibration.leds.size() << " lights calibrated, " << flags.size()
+    << " flag(s); lights: " << light_model.reason;
   if (!calibration_file.empty()) s << "; wrote " << calibration_file.string();
   return s.str();
 }
@@ -293,6 +317,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate spheres options"}, why);
   CalibrateSpheresSummary s;
+  HighlightOptions ho = o.highlight;
+  ho.inner_fraction = o.highlight_inner_fraction;
   int width = 0, height = 0;
   const std::vector<fs::path> frames = ListFolderFrames(folder, &width, &height);
   const int n = static_cast<int>(frames.size());
@@ -351,17 +377,25 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
     // Strongest first, no two overlapping.
     std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    std::optional<SphereCircle> at_edge;
+    int noted = 0;
     for (const auto& [score, c] : scored) {
+      const SphereCircle full{(c.centre_px + Eigen::Vector2d::Constant(0.5)) * factor - Eigen::Vector2d::Constant(0.5),
+                              c.radius_px * factor};
+      if (++noted <= 6) s.notes.push_back("candidate " + CircleText(full) + ": mirror score " + Fmt(score, 3));
+      if (!InFrame(full, width, height)) {
+        if (!at_edge) at_edge = full;
+        continue;
+      }
       bool overlaps = false;
       for (const auto& g : guesses)
-        overlaps = overlaps || (g.centre_px / factor - c.centre_px).norm() < g.radius_px / factor + c.radius_px;
+        overlaps = overlaps || (g.centre_px - full.centre_px).norm() < g.radius_px + full.radius_px;
       if (overlaps) continue;
       // Back to full-resolution pixels: a reduced pixel j covers [j·f, (j+1)·f).
-      guesses.push_back({(c.centre_px + Eigen::Vector2d::Constant(0.5)) * factor - Eigen::Vector2d::Constant(0.5),
-                         c.radius_px * factor});
-      s.notes.push_back("sphere candidate " + CircleText(guesses.back()) + ": mirror score " + Fmt(score, 3));
+      guesses.push_back(full);
       if (static_cast<int>(guesses.size()) >= o.max_spheres) break;
     }
+    if (guesses.empty() && at_edge) ThrowAtEdge(frames[0], *at_edge, width, height);
     if (guesses.empty())
       core::ThrowInput(folder, 0,
                        "no mirror sphere found (" + std::to_string(circles.size()) +
@@ -372,18 +406,11 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     std::sort(guesses.begin(), guesses.end(),
               [](const SphereCircle& a, const SphereCircle& b) { return a.centre_px.x() < b.centre_px.x(); });
   }
-  for (const auto& g : guesses) {
-    const double m = g.radius_px * 1.02 + 2;
-    if (g.centre_px.x() - m < 0 || g.centre_px.y() - m < 0 || g.centre_px.x() + m > width - 1 ||
-        g.centre_px.y() + m > height - 1)
-      core::ThrowInput(frames[0], 0,
-                       "the sphere at " + CircleText(g) + " reaches past the frame's edge (" + std::to_string(width) +
-                           "x" + std::to_string(height) +
-                           "); expected every sphere wholly in view, with a margin: move it inward and capture again");
-  }
+  for (const auto& g : guesses)
+    if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
 
   // --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------
-  const int ns = static_cast<int>(guesses.size());
+  int ns = static_cast<int>(guesses.size());
   std::vector<Box> boxes;
   int row_min = height, row_max = 0;
   for (const auto& g : guesses) {
@@ -445,10 +472,27 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     fsph.directions.assign(n, Eigen::Vector3d::Zero());
     const SphereCircle local{circle.centre_px - Eigen::Vector2d(b.x0, b.y0), circle.radius_px};
     core::ParallelFor(n, threads, [&](int k, int) {
-      Highlight h = FindHighlight(crops[k][si], local, o.highlight);
+      Highlight h = FindHighlight(crops[k][si], local, ho);
       h.pixel += Eigen::Vector2d(b.x0, b.y0);
       fsph.highlights[k] = h;
     });
+  }
+
+  // A searched circle where most frames show no clean glint is not a mirror sphere (a glossy
+  // sample's sparkle can pass the reduced search): dropped, with a note.
+  if (o.spheres.empty()) {
+    for (int si = ns - 1; si >= 0 && ns > 1; --si) {
+      int good = 0;
+      for (const auto& h : s.spheres[si].highlights)
+        good += h.found && h.confidence / std::max(1e-6, h.uniqueness) >= o.min_confidence;
+      if (2 * good >= n) continue;
+      s.notes.push_back("candidate " + CircleText(s.spheres[si].circle) + " dropped: a clean glint in only " +
+                        std::to_string(good) + " of " + std::to_string(n) + " frames");
+      s.spheres.erase(s.spheres.begin() + si);
+      boxes.erase(boxes.begin() + si);
+      for (auto& c : crops) c.erase(c.begin() + si);
+      --ns;
+    }
   }
 
   // --- the camera, when the geometry allows ---------------------------------------------------------
@@ -508,19 +552,26 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
         flag(k, si, "missing", "no highlight: " + h.note);
         continue;
       }
-      if (h.confidence < o.min_confidence) {
-        flag(k, si, "missing", "highlight at (" + Fmt(h.pixel.x(), 6) + ", " + Fmt(h.pixel.y(), 6) +
-                                   ") too weak or ambiguous (confidence " + Fmt(h.confidence, 2) + " < " +
-                                   Fmt(o.min_confidence, 2) + "): " + h.note);
+      const double confidence = h.confidence / std::max(1e-6, h.uniqueness);
+      if (confidence < o.min_confidence) {
+        flag(k, si, "missing",
+             "highlight at (" + Fmt(h.pixel.x(), 6) + ", " + Fmt(h.pixel.y(), 6) + ") too weak (confidence " +
+                 Fmt(confidence, 2) + " < " + Fmt(o.min_confidence, 2) + "): " + h.note);
         continue;
       }
-      if (h.note.find("second bright blob") != std::string::npos) {
-        flag(k, si, "doubled", "two bright spots on the sphere; " + h.note);
+      if (h.uniqueness < o.doubled_uniqueness) {
+        flag(k, si, "doubled",
+             "a second bright spot reaches " + Fmt(100 * (1 - h.uniqueness), 3) + "% of the highlight's contrast; " +
+                 h.note);
         continue;
       }
-      if (h.rim_fraction > o.clipped_rim_fraction)
+      const double blob_r = std::sqrt(h.area_px / M_PI);
+      if ((h.rim_fraction * sp.circle.radius_px + blob_r + o.clipped_margin_px) >=
+          ho.inner_fraction * sp.circle.radius_px)
         flag(k, si, "clipped",
-             "at " + Fmt(h.rim_fraction, 3) + " of the radius: the rim cuts the glint (its centre is biased inward)");
+             "at " + Fmt(h.rim_fraction, 3) + " of the radius, its " + Fmt(2 * blob_r, 3) +
+                 " px spot cut by the search boundary (" + Fmt(ho.inner_fraction, 3) +
+                 " R): its centre is biased inward");
       std::optional<Eigen::Vector3d> d;
       if (geometry) {
         const auto refl = ReflectPerspective(intr, centres[si], radius_mm, h.pixel);
@@ -542,7 +593,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       if (sp.used[k]) elev[k] = ElevationDeg(sp.directions[k]);
     int used = 0;
     for (int k = 0; k < n; ++k) used += sp.used[k];
-    if (used >= 6) {
+    // (With near lights each sphere sees the dome from its own place: no rings; the triangulation's
+    // residual checks the highlights there.)
+    if (used >= 6 && !geometry) {
       for (int k = 0; k < n; ++k) {
         if (!sp.used[k]) continue;
         double nearest = 1e9;
@@ -634,16 +687,18 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       res[k].position = p;
       res[k].direction = p.normalized();
       res[k].source = "sphere";
-      flag(k, -1, "one-sphere", "seen on one sphere only: placed along its ray at the other LEDs' median distance (" +
-                                    Fmt(dist, 4) + " mm)");
+      flag(
+          k, -1, "one-sphere",
+          "seen on one sphere only: placed along its ray at the other LEDs' median distance (" + Fmt(dist, 4) + " mm)");
     }
   }
   // Unresolved lights: interpolated from their neighbours in capture order, or left out.
   for (int k = 0; k < n; ++k) {
     if (res[k].ok) continue;
     if (!o.fill_missing) {
-      flag(k, -1, "dropped", "no usable highlight on any sphere: left out of the calibration (give --fill-missing to "
-                             "interpolate it from its neighbours)");
+      flag(k, -1, "dropped",
+           "no usable highlight on any sphere: left out of the calibration (give --fill-missing to "
+           "interpolate it from its neighbours)");
       continue;
     }
     int prev = -1, next = -1;
@@ -687,7 +742,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     lc.source = res[k].source;
     cal.leds.push_back(lc);
     s.lights.push_back(k);
-    led_errors.push_back({{"id", k}, {"image", s.images[k]}, {"rays", rays[k].size()}, {"residual_deg", res[k].residual_deg}});
+    led_errors.push_back(
+        {{"id", k}, {"image", s.images[k]}, {"rays", rays[k].size()}, {"residual_deg", res[k].residual_deg}});
     report.leds.push_back({k, lc.direction_in_sample, res[k].residual_deg, lc.confidence, lc.source});
   }
   if (cal.leds.empty()) {
@@ -845,7 +901,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       if (scale < 1) cv::resize(bgr, bgr, cv::Size(), scale, scale, cv::INTER_AREA);
       const auto& sp = s.spheres[si];
       auto pt = [&](const Eigen::Vector2d& p) {
-        return cv::Point(static_cast<int>((p.x() - b.x0) * scale + 0.5), static_cast<int>((p.y() - b.y0) * scale + 0.5));
+        return cv::Point(static_cast<int>((p.x() - b.x0) * scale + 0.5),
+                         static_cast<int>((p.y() - b.y0) * scale + 0.5));
       };
       cv::circle(bgr, pt(sp.circle.centre_px), static_cast<int>(sp.circle.radius_px * scale), cv::Scalar(255, 200, 0),
                  1, cv::LINE_AA);
@@ -861,8 +918,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       core::Image im(bgr.cols, bgr.rows, 3);
       for (int y = 0; y < bgr.rows; ++y)
         for (int x = 0; x < bgr.cols; ++x)
-          for (int c = 0; c < 3; ++c)
-            im.at(x, y, c) = core::SrgbToLinear(bgr.at<cv::Vec3b>(y, x)[2 - c] / 255.0f);
+          for (int c = 0; c < 3; ++c) im.at(x, y, c) = core::SrgbToLinear(bgr.at<cv::Vec3b>(y, x)[2 - c] / 255.0f);
       core::WriteOptions wo;
       wo.bits = 8;
       core::WriteImage(dir / name, im.view(), wo);
@@ -876,7 +932,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       for (int y = 0; y < rh; ++y)
         for (int x = 0; x < rw; ++x) {
           const float v = std::min(1.0f, mean_small.at<float>(y, x) / static_cast<float>(std::max(1e-6, hi)));
-          const int fx = std::min(width - 1, x * factor + factor / 2), fy = std::min(height - 1, y * factor + factor / 2);
+          const int fx = std::min(width - 1, x * factor + factor / 2),
+                    fy = std::min(height - 1, y * factor + factor / 2);
           const bool on = mask.at(fx, fy) > 0.5f;
           im.at(x, y, 0) = on ? v : 0.3f * v + 0.4f;
           im.at(x, y, 1) = on ? v : 0.3f * v;
@@ -898,8 +955,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     } else {
       h << "<table><tr><th>frame</th><th>sphere</th><th>flag</th><th>detail</th></tr>\n";
       for (const auto& f : s.flags)
-        h << "<tr><td>" << HtmlEscape(f.file) << "</td><td>" << (f.sphere < 0 ? std::string("all") : std::to_string(f.sphere))
-          << "</td><td>" << HtmlEscape(f.kind) << "</td><td>" << HtmlEscape(f.detail) << "</td></tr>\n";
+        h << "<tr><td>" << HtmlEscape(f.file) << "</td><td>"
+          << (f.sphere < 0 ? std::string("all") : std::to_string(f.sphere)) << "</td><td>" << HtmlEscape(f.kind)
+          << "</td><td>" << HtmlEscape(f.detail) << "</td></tr>\n";
       h << "</table>\n";
     }
     h << "<h2>Spheres</h2>\n<p>Brightest value over all frames; every highlight marked with its frame's index "

@@ -25,12 +25,12 @@
 namespace photorig::calibration {
 
 struct CalibrateSpheresOptions {
-  std::filesystem::path output;        // calibration.json; empty = <folder>/calibration.json
-  std::vector<SphereCircle> spheres;   // given circles (full-resolution pixels); empty = search
-  int max_spheres = 4;                 // search: at most this many spheres, [1, 16]
-  double sphere_diameter_mm = 0;       // the spheres' true diameter, mm; 0 = unknown
-  double focal_mm = 0;                 // lens focal length, mm; 0 = from EXIF
-  double sensor_width_mm = 0;          // sensor width, mm; 0 = from EXIF (focal-plane resolution)
+  std::filesystem::path output;       // calibration.json; empty = <folder>/calibration.json
+  std::vector<SphereCircle> spheres;  // given circles (full-resolution pixels); empty = search
+  int max_spheres = 4;                // search: at most this many spheres, [1, 16]
+  double sphere_diameter_mm = 0;      // the spheres' true diameter, mm; 0 = unknown
+  double focal_mm = 0;                // lens focal length, mm; 0 = from EXIF
+  double sensor_width_mm = 0;         // sensor width, mm; 0 = from EXIF (focal-plane resolution)
   // A light with no usable highlight on any sphere is interpolated from its neighbours in
   // capture order (the previous and next resolved lights) only when this is set; otherwise it
   // is left out of the calibration (flagged by name either way).
@@ -38,11 +38,23 @@ struct CalibrateSpheresOptions {
   // The search decodes every frame reduced (1, 2, 4 or 8) so that its long side is at most
   // this many pixels, [64, 8192].
   int search_max_side_px = 1000;
-  // Highlights below this confidence count as missing, [0, 1].
+  // Highlights below this confidence — FindHighlight's without its uniqueness factor, which is
+  // judged apart (doubled_uniqueness) — count as missing, [0, 1].
   double min_confidence = 0.2;
-  // A highlight further out than this fraction of the radius is flagged "clipped" (the rim
-  // cuts the glint: its centre is biased inward), (0, 1].
-  double clipped_rim_fraction = 0.93;
+  // A highlight is "doubled" when the brightest pixel outside its spot reaches more than
+  // 1 − this of its contrast: a second glint of comparable brightness (two LEDs lit, a reflection
+  // off a second surface), [0, 1). A black glass sphere's faint back-surface reflection, dust and
+  // scratches stay below (on simplertidome_marble_sphere they reach about half the contrast).
+  double doubled_uniqueness = 0.2;
+  // Highlights are searched inside this fraction of the radius, (0, 1] (overrides
+  // highlight.inner_fraction): a sphere's outer rim mirrors the lit floor around it at grazing
+  // angles — a bright band that is no LED (on simplertidome_marble_sphere it starts at ~0.87 R
+  // and, searched to 0.97 R, made 30 of 40 highlights "doubled" or ambiguous). ReLight searches
+  // inside 0.77 R.
+  double highlight_inner_fraction = 0.86;
+  // A highlight whose blob reaches within this many pixels of the search boundary is flagged
+  // "clipped" (the boundary cuts the glint: its centre is biased inward), >= 0.
+  double clipped_margin_px = 1.0;
   // A direction whose elevation lies further than this from every other light's is flagged
   // "off the expected ring" (DIY domes place their LEDs on rings of equal elevation), degrees, > 0.
   double ring_tolerance_deg = 3.0;
@@ -79,9 +91,9 @@ struct FoundSphere {
   bool given = false;
   double outline_rms_px = 0;  // refined outline points about the circle
   int outline_points = 0;
-  std::vector<Highlight> highlights;   // per image (full-resolution pixels)
-  std::vector<bool> used;              // per image: the highlight gave a measurement
-  std::vector<Eigen::Vector3d> directions;  // per image: image-aligned, unit (zero when not found)
+  std::vector<Highlight> highlights;                // per image (full-resolution pixels)
+  std::vector<bool> used;                           // per image: the highlight gave a measurement
+  std::vector<Eigen::Vector3d> directions;          // per image: image-aligned, unit (zero when not found)
   std::optional<Eigen::Vector3d> centre_in_cam_mm;  // with a known geometry
 };
 
@@ -98,7 +110,7 @@ struct CalibrateSpheresSummary {
   LightModelChoice light_model;
   SphereRefineSummary sphere_refine;
   core::Calibration calibration;
-  std::vector<int> lights;  // image index of each calibrated LED (calibration.leds order)
+  std::vector<int> lights;   // image index of each calibrated LED (calibration.leds order)
   double mask_fraction = 0;  // of the frame
   std::filesystem::path calibration_file, lp_file, dome_file, mask_file, report_html;
   std::vector<std::string> notes;

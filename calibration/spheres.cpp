@@ -605,6 +605,7 @@ Highlight FindHighlight(const core::Image& image, const SphereCircle& circle, co
   const double contrast = 1.0 - std::exp(-(peak - bg) / (2.0 * needed));
   const double rim = h.rim_fraction < 0.85 ? 1.0 : std::max(0.0, 1.0 - (h.rim_fraction - 0.85) / 0.15);
   h.confidence = std::clamp(contrast * uniqueness * std::sqrt(compactness) * rim, 0.0, 1.0);
+  h.uniqueness = uniqueness;
   if (uniqueness < 0.5) h.note += "a second bright blob; ";
   if (rim < 1) h.note += "grazing (near the rim); ";
   if (sat > 0) h.note += std::to_string(sat) + " saturated pixels; ";

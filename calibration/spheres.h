@@ -130,6 +130,7 @@ struct Highlight {
   int area_px = 0;                                  // blob pixels
   int saturated_px = 0;
   double rim_fraction = 0;   // distance from the centre / radius
+  double uniqueness = 0;     // 1 − (brightest pixel outside the blob − background) / contrast, 0..1
   std::string note;          // why not found, or what lowered the confidence
   bool spot_fitted = false;  // the centre is the clipped-spot model fit's (spot_fit_min_clipped_px)
   double spot_sigma_px = 0;  // the fitted PSF σ, pixels (when spot_fitted)

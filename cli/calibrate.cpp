@@ -252,7 +252,9 @@ void RegisterSpheres(CLI::App* parent) {
       "spheres",
       "lights of a folder of photographs (one LED each) from the mirror spheres in view; writes calibration.json, "
       "sample_mask.png, calibration.lp and calibration.dome beside the images");
-  sub->add_option("folder", o->folder, "folder of photographs, one per light")->required()->check(CLI::ExistingDirectory);
+  sub->add_option("folder", o->folder, "folder of photographs, one per light")
+      ->required()
+      ->check(CLI::ExistingDirectory);
   sub->add_option("-o,--output", o->output, "calibration.json to write (default: in the folder)");
   sub->add_option("--sphere", o->spheres, "a sphere's circle CX,CY,R in pixels (repeat for each; default: searched)");
   sub->add_option("--sphere-diameter-mm", o->options.sphere_diameter_mm,

@@ -3,14 +3,13 @@
 // (docs/simulator.md).
 #include "sim/simulate.h"
 
-#include "sim/diy.h"
-
 #include <iostream>
 #include <memory>
 
 #include "cli/commands.h"
 #include "core/error.h"
 #include "rig-config/rig.h"
+#include "sim/diy.h"
 
 namespace photorig::cli {
 namespace {

@@ -19,9 +19,7 @@ struct Tiff {
   uint32_t U16(std::size_t off) const {
     return little ? uint32_t(p[off]) | uint32_t(p[off + 1]) << 8 : uint32_t(p[off]) << 8 | uint32_t(p[off + 1]);
   }
-  uint32_t U32(std::size_t off) const {
-    return little ? U16(off) | U16(off + 2) << 16 : U16(off) << 16 | U16(off + 2);
-  }
+  uint32_t U32(std::size_t off) const { return little ? U16(off) | U16(off + 2) << 16 : U16(off) << 16 | U16(off + 2); }
 };
 
 // Value of a SHORT, LONG or RATIONAL entry at `entry` (12-byte IFD entry); 0 when unreadable.
@@ -87,7 +85,8 @@ double ExifFocal::FocalPixels(int width) const {
     const double unit_mm = focal_plane_unit == 3 ? 10.0 : focal_plane_unit == 4 ? 1.0 : 25.4;
     double px_per_mm = focal_plane_x_res / unit_mm;
     // The resolution refers to the sensor's full width; a resized image scales it.
-    if (pixel_x_dimension > 0 && width > 0 && pixel_x_dimension != width) px_per_mm *= double(width) / pixel_x_dimension;
+    if (pixel_x_dimension > 0 && width > 0 && pixel_x_dimension != width)
+      px_per_mm *= double(width) / pixel_x_dimension;
     return focal_mm * px_per_mm;
   }
   if (focal_35mm > 0 && width > 0) return focal_35mm / 36.0 * width;

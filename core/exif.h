@@ -9,11 +9,11 @@
 namespace photorig::core {
 
 struct ExifFocal {
-  double focal_mm = 0;              // FocalLength (0x920A), mm; 0 = absent
-  double focal_35mm = 0;            // FocalLengthIn35mmFilm (0xA405), mm; 0 = absent
-  double focal_plane_x_res = 0;     // FocalPlaneXResolution (0xA20E), pixels per unit; 0 = absent
-  int focal_plane_unit = 2;         // FocalPlaneResolutionUnit (0xA210): 2 inch, 3 cm, 4 mm
-  int pixel_x_dimension = 0;        // PixelXDimension (0xA002): the width the resolution refers to; 0 = absent
+  double focal_mm = 0;           // FocalLength (0x920A), mm; 0 = absent
+  double focal_35mm = 0;         // FocalLengthIn35mmFilm (0xA405), mm; 0 = absent
+  double focal_plane_x_res = 0;  // FocalPlaneXResolution (0xA20E), pixels per unit; 0 = absent
+  int focal_plane_unit = 2;      // FocalPlaneResolutionUnit (0xA210): 2 inch, 3 cm, 4 mm
+  int pixel_x_dimension = 0;     // PixelXDimension (0xA002): the width the resolution refers to; 0 = absent
 
   // Focal length in pixels for an image `width` pixels wide: from the focal-plane resolution
   // when present, else from the 35 mm equivalent (36 mm wide frame); 0 when neither is known.

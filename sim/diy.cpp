@@ -105,10 +105,11 @@ DiySummary SimulateDiy(const rigconfig::Rig& rig_in, const DiyOptions& o, const 
   t["focal_mm"] = cam.intrinsics.fx * pitch;
   t["pixel_pitch_mm"] = pitch;
   const Eigen::Matrix3d r = cam.cam_from_sample.linear();
-  t["intrinsics"] = {{"fx", cam.intrinsics.fx}, {"fy", cam.intrinsics.fy}, {"cx", cam.intrinsics.cx},
-                     {"cy", cam.intrinsics.cy}};
-  t["cam_from_sample"] = {{"rotation", {{r(0, 0), r(0, 1), r(0, 2)}, {r(1, 0), r(1, 1), r(1, 2)}, {r(2, 0), r(2, 1), r(2, 2)}}},
-                          {"translation_mm", core::Vec3Json(Eigen::Vector3d(cam.cam_from_sample.translation()))}};
+  t["intrinsics"] = {
+      {"fx", cam.intrinsics.fx}, {"fy", cam.intrinsics.fy}, {"cx", cam.intrinsics.cx}, {"cy", cam.intrinsics.cy}};
+  t["cam_from_sample"] = {
+      {"rotation", {{r(0, 0), r(0, 1), r(0, 2)}, {r(1, 0), r(1, 1), r(1, 2)}, {r(2, 0), r(2, 1), r(2, 2)}}},
+      {"translation_mm", core::Vec3Json(Eigen::Vector3d(cam.cam_from_sample.translation()))}};
   const Eigen::Vector3d sample_centre(rig.sample.centre_mm.x(), rig.sample.centre_mm.y(), 0);
   t["sample_centre_in_cam_mm"] = core::Vec3Json(Eigen::Vector3d(cam.cam_from_sample * sample_centre));
   nlohmann::json spheres = nlohmann::json::array();

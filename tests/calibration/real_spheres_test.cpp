@@ -142,7 +142,8 @@ TEST(RealSpheres, MarbleFolderCalibratedWithoutAGivenCircle) {
   std::vector<double> px_err, deg_err;
   for (std::size_t k = 0; k < r.images.size(); ++k) {
     ASSERT_EQ(r.images[k], relight["images"][k]["filename"].get<std::string>());
-    const bool flagged = std::any_of(r.flags.begin(), r.flags.end(), [&](const HighlightFlag& f) { return f.image == int(k); });
+    const bool flagged =
+        std::any_of(r.flags.begin(), r.flags.end(), [&](const HighlightFlag& f) { return f.image == int(k); });
     const auto& d = relight["images"][k]["direction"];
     const Eigen::Vector3d ref_dir(d["x"].get<double>(), d["y"].get<double>(), d["z"].get<double>());
     const Eigen::Vector2d ref_px(sphere["lights"][k][0].get<double>(), sphere["lights"][k][1].get<double>());

@@ -136,7 +136,8 @@ TEST(SpheresFolder, BadInputNamesTheFileAndWhatWasExpected) {
   core::WriteOptions wo;
   wo.bits = 8;
   // Blank frames: no sphere.
-  for (int k = 0; k < 4; ++k) core::WriteImage(dir / ("f" + std::to_string(k) + ".png"), core::Image(64, 48, 3, 0.2f).view(), wo);
+  for (int k = 0; k < 4; ++k)
+    core::WriteImage(dir / ("f" + std::to_string(k) + ".png"), core::Image(64, 48, 3, 0.2f).view(), wo);
   testing::ExpectInputError([&] { CalibrateSpheres(dir.path()); }, {"no mirror sphere found", "--sphere"});
   // A given sphere at the frame's edge.
   CalibrateSpheresOptions o;

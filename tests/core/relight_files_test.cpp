@@ -1,11 +1,12 @@
 // ReLight's .dome / .relight as light sources, EXIF focal fields, and the folder data sets
 // they make (core::OpenDataset): round trips and bad input naming the file and what was expected.
+#include "core/relight_files.h"
+
 #include <gtest/gtest.h>
 
 #include "core/dataset.h"
 #include "core/exif.h"
 #include "core/image_io.h"
-#include "core/relight_files.h"
 #include "tests/testing/testing.h"
 
 namespace photorig::core {
