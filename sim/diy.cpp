@@ -77,7 +77,8 @@ DiySummary SimulateDiy(const rigconfig::Rig& rig_in, const DiyOptions& o, const 
         for (int y = std::max(0, int(p->y() - r)); y <= std::min(h - 1, int(p->y() + r)); ++y)
           for (int x = std::max(0, int(p->x() - r)); x <= std::min(w - 1, int(p->x() + r)); ++x)
             if (std::hypot(x - p->x(), y - p->y()) <= r)
-              for (int c = 0; c < 3; ++c) im.at(x, y, c) *= 0.01f;
+              for (int c = 0; c < 3; ++c)
+                im.at(x, y, c) = 0.004f;  // the glint is far over full scale: a flat dark blot
       }
     }
     std::mt19937_64 rng(so.seed * 1000003ULL + static_cast<uint64_t>(k));
