@@ -73,7 +73,7 @@ DiySummary SimulateDiy(const rigconfig::Rig& rig_in, const DiyOptions& o, const 
     core::Image im = scene.Render({k}, rig.camera.exposure_us);
     if (hidden[k]) {
       if (const auto p = scene.SphereHighlightPixel(hs, k)) {
-        const double r = std::max(4.0, 0.25 * hidden_r_px);
+        const double r = std::max(6.0, 0.5 * hidden_r_px);
         for (int y = std::max(0, int(p->y() - r)); y <= std::min(h - 1, int(p->y() + r)); ++y)
           for (int x = std::max(0, int(p->x() - r)); x <= std::min(w - 1, int(p->x() + r)); ++x)
             if (std::hypot(x - p->x(), y - p->y()) <= r)
