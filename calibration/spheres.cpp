@@ -634,6 +634,7 @@ void Confidence(const SpherePatch& p, const Blob& blob, double needed, Highlight
   const double contrast = 1.0 - std::exp(-(peak - bg) / (2.0 * needed));
   const double rim = h->rim_fraction < 0.85 ? 1.0 : std::max(0.0, 1.0 - (h->rim_fraction - 0.85) / 0.15);
   h->confidence = std::clamp(contrast * uniqueness * std::sqrt(compactness) * rim, 0.0, 1.0);
+  h->uniqueness = uniqueness;
   if (uniqueness < 0.5) h->note += "a second bright blob; ";
   if (rim < 1) h->note += "grazing (near the rim); ";
   if (blob.saturated > 0) h->note += std::to_string(blob.saturated) + " saturated pixels; ";

@@ -3,8 +3,6 @@
 // (docs/simulator.md).
 #include "sim/simulate.h"
 
-#include "sim/diy.h"
-
 #include <iostream>
 #include <memory>
 
@@ -12,6 +10,7 @@
 #include "cli/validators.h"
 #include "core/error.h"
 #include "rig-config/rig.h"
+#include "sim/diy.h"
 
 namespace photorig::cli {
 namespace {

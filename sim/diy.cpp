@@ -73,11 +73,12 @@ DiySummary SimulateDiy(const rigconfig::Rig& rig_in, const DiyOptions& o, const 
     core::Image im = scene.Render({k}, rig.camera.exposure_us);
     if (hidden[k]) {
       if (const auto p = scene.SphereHighlightPixel(hs, k)) {
-        const double r = std::max(4.0, 0.25 * hidden_r_px);
+        const double r = std::max(6.0, 0.5 * hidden_r_px);
         for (int y = std::max(0, int(p->y() - r)); y <= std::min(h - 1, int(p->y() + r)); ++y)
           for (int x = std::max(0, int(p->x() - r)); x <= std::min(w - 1, int(p->x() + r)); ++x)
             if (std::hypot(x - p->x(), y - p->y()) <= r)
-              for (int c = 0; c < 3; ++c) im.at(x, y, c) *= 0.01f;
+              for (int c = 0; c < 3; ++c)
+                im.at(x, y, c) = 0.004f;  // the glint is far over full scale: a flat dark blot
       }
     }
     std::mt19937_64 rng(so.seed * 1000003ULL + static_cast<uint64_t>(k));
@@ -105,10 +106,11 @@ DiySummary SimulateDiy(const rigconfig::Rig& rig_in, const DiyOptions& o, const 
   t["focal_mm"] = cam.intrinsics.fx * pitch;
   t["pixel_pitch_mm"] = pitch;
   const Eigen::Matrix3d r = cam.cam_from_sample.linear();
-  t["intrinsics"] = {{"fx", cam.intrinsics.fx}, {"fy", cam.intrinsics.fy}, {"cx", cam.intrinsics.cx},
-                     {"cy", cam.intrinsics.cy}};
-  t["cam_from_sample"] = {{"rotation", {{r(0, 0), r(0, 1), r(0, 2)}, {r(1, 0), r(1, 1), r(1, 2)}, {r(2, 0), r(2, 1), r(2, 2)}}},
-                          {"translation_mm", core::Vec3Json(Eigen::Vector3d(cam.cam_from_sample.translation()))}};
+  t["intrinsics"] = {
+      {"fx", cam.intrinsics.fx}, {"fy", cam.intrinsics.fy}, {"cx", cam.intrinsics.cx}, {"cy", cam.intrinsics.cy}};
+  t["cam_from_sample"] = {
+      {"rotation", {{r(0, 0), r(0, 1), r(0, 2)}, {r(1, 0), r(1, 1), r(1, 2)}, {r(2, 0), r(2, 1), r(2, 2)}}},
+      {"translation_mm", core::Vec3Json(Eigen::Vector3d(cam.cam_from_sample.translation()))}};
   const Eigen::Vector3d sample_centre(rig.sample.centre_mm.x(), rig.sample.centre_mm.y(), 0);
   t["sample_centre_in_cam_mm"] = core::Vec3Json(Eigen::Vector3d(cam.cam_from_sample * sample_centre));
   nlohmann::json spheres = nlohmann::json::array();
