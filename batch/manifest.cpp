@@ -82,23 +82,37 @@ class Reader {
     return steps;
   }
 
-  // A step's options, `--key value` pairs in key order: scalars once, lists once per element,
-  // true as a bare flag, false left out.
-  std::vector<std::string> Options(Step step, const YAML::Node& map, const std::string& where) const {
+  // A step's option mapping, checked key by key, into `merged` (a later mapping's key replaces
+  // an earlier one's: an entry's options override the defaults').
+  using Options = std::map<std::string, std::pair<YAML::Node, YAML::Node>>;  // key -> (key, value)
+  void Collect(Step step, const YAML::Node& map, const std::string& where, Options* merged) const {
     if (!map.IsMap()) Fail(map, where, "expected a mapping of " + std::string(StepName(step)) + " options");
-    std::map<std::string, std::pair<YAML::Node, YAML::Node>> sorted;
-    for (const auto& kv : map) sorted[kv.first.Scalar()] = {kv.first, kv.second};
-    std::vector<std::string> argv;
-    for (const auto& [key, nodes] : sorted) {
-      const auto& [key_node, value] = nodes;
+    for (const auto& kv : map) {
+      const std::string key = kv.first.Scalar();
       const std::string at = where + "." + key;
       if (kReserved.count(key))
-        Fail(key_node, at, "'" + key + "' is set by the batch (each entry writes into its own folder)");
+        Fail(kv.first, at, "'" + key + "' is set by the batch (each entry writes into its own folder)");
       const std::string why = check_(step, key);
-      if (!why.empty()) Fail(key_node, at, why);
+      if (!why.empty()) Fail(kv.first, at, why);
+      auto check_value = [&](const YAML::Node& v) {
+        if (!v.IsScalar()) Fail(v, at, "expected a string, number or boolean");
+      };
+      if (kv.second.IsSequence()) {
+        for (const auto& v : kv.second) check_value(v);
+      } else {
+        check_value(kv.second);
+      }
+      (*merged)[key] = {kv.first, kv.second};
+    }
+  }
+
+  // `--key value` pairs in key order: a scalar once, a list once per element, true as a bare
+  // flag, false left out.
+  static std::vector<std::string> Flatten(const Options& options) {
+    std::vector<std::string> argv;
+    for (const auto& [key, nodes] : options) {
       const std::string flag = (key.size() == 1 ? "-" : "--") + key;
       auto add = [&](const YAML::Node& v) {
-        if (!v.IsScalar()) Fail(v, at, "expected a string, number or boolean");
         const std::string s = v.Scalar();
         if (s == "true") {
           argv.push_back(flag);
@@ -107,10 +121,10 @@ class Reader {
           argv.push_back(s);
         }
       };
-      if (value.IsSequence()) {
-        for (const auto& v : value) add(v);
+      if (nodes.second.IsSequence()) {
+        for (const auto& v : nodes.second) add(v);
       } else {
-        add(value);
+        add(nodes.second);
       }
     }
     return argv;
@@ -203,14 +217,10 @@ Manifest ParseManifest(const std::string& text, const fs::path& path, const Opti
     entry.steps = (!e.IsScalar() && e["steps"]) ? r.Steps(e["steps"], where + ".steps") : default_steps;
     for (Step s : entry.steps) {
       const std::string step = std::string(StepName(s));
-      std::vector<std::string> args;
-      if (default_options.count(s)) args = r.Options(s, default_options[s], "defaults." + step);
-      if (!e.IsScalar() && e[step]) {
-        // Entry options follow the defaults: CLI11 keeps the last value of a repeated option.
-        const std::vector<std::string> more = r.Options(s, e[step], where + "." + step);
-        args.insert(args.end(), more.begin(), more.end());
-      }
-      entry.args[s] = std::move(args);
+      Reader::Options merged;
+      if (default_options.count(s)) r.Collect(s, default_options[s], "defaults." + step, &merged);
+      if (!e.IsScalar() && e[step]) r.Collect(s, e[step], where + "." + step, &merged);
+      entry.args[s] = Reader::Flatten(merged);
     }
     if (!e.IsScalar())
       for (Step s : kAllSteps)

@@ -20,7 +20,7 @@ here=$(cd "$(dirname "$0")" && pwd)
 echo "simulating $n capture sets ..." >&2
 make_sets "$photorig" "$w/sets" "$n"
 steps="[calibrate, fit]"
-"$photorig" export --help >/dev/null 2>&1 && steps="[calibrate, fit, export]"
+"$photorig" --help | grep -E "^ +export " >/dev/null && steps="[calibrate, fit, export]"
 {
   printf 'format: photorig.batch/1\noutput: OUT\ndefaults:\n  steps: %s\n  fit: {holdout: 4}\nentries:\n' "$steps"
   for i in $(seq 1 "$n"); do printf '  - sets/s%d\n' "$i"; done

@@ -66,9 +66,8 @@ entries:
   const Entry& b = m.entries[1];
   EXPECT_EQ(b.name, "bee");
   EXPECT_EQ(b.index, 1);
-  // The entry's value follows the default's, so the command's last value wins.
-  EXPECT_EQ(b.args.at(Step::kFit),
-            (std::vector<std::string>{"--holdout", "4", "--model", "auto", "--model", "phong+srf"}));
+  // The entry's value replaces the default's; the other defaults stay.
+  EXPECT_EQ(b.args.at(Step::kFit), (std::vector<std::string>{"--holdout", "4", "--model", "phong+srf"}));
   EXPECT_NE(a.key, b.key);
 }
 

@@ -14,14 +14,20 @@ here=$(cd "$(dirname "$0")" && pwd)
 . "$here/slurm_cluster.sh"
 slurm_start
 
-fail() { echo "FAIL: $*"; slurm_logs; exit 1; }
+fail() {
+  echo "FAIL: $*"
+  "$photorig" batch status "$w/batch.yaml" || true
+  for f in "$w"/out/*/failed.json "$w"/out/slurm/*.out; do [ -f "$f" ] && { echo "--- $f"; tail -n 15 "$f"; }; done
+  slurm_logs
+  exit 1
+}
 w="$SLURM_WORK/batch"
 mkdir -p "$w"
 . "$here/make_sets.sh"
 make_sets "$photorig" "$w/sets" 3
 
 steps="[calibrate, fit]"
-"$photorig" export --help >/dev/null 2>&1 && steps="[calibrate, fit, export]"
+"$photorig" --help | grep -E "^ +export " >/dev/null && steps="[calibrate, fit, export]"
 cat > "$w/batch.yaml" <<YAML
 format: photorig.batch/1
 output: out
