@@ -965,8 +965,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     for (int si = 0; si < ns; ++si)
       h << "<h3>Sphere " << si << ": " << HtmlEscape(CircleText(s.spheres[si].circle)) << "</h3><img src=\""
         << sphere_pngs[si] << "\">\n";
-    h << "<h2>Lights</h2>\n<img src=\"" << rf.dome_png.filename().string() << "\">\n";
-    if (fs::exists(rf.residuals_png)) h << "<img src=\"" << rf.residuals_png.filename().string() << "\">\n";
+    if (!rf.dome_svg.empty()) h << "<h2>Lights</h2>\n<img src=\"" << rf.dome_svg.filename().string() << "\">\n";
+    if (!rf.residuals_svg.empty()) h << "<img src=\"" << rf.residuals_svg.filename().string() << "\">\n";
     h << "<h2>Sample mask</h2>\n<p>" << Fmt(100 * s.mask_fraction, 3)
       << "% of the frame; left out (red): the spheres' discs and the background.</p><img src=\"mask.png\">\n";
     h << "</body></html>\n";

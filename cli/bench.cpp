@@ -107,7 +107,9 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--quality", l->loo.quality, "quality preset")->capture_default_str();
   AddMaskOptions(loo, &l->mask_override);
   AddDecodeOption(loo, &l->decode);
-  loo->add_option("--every", l->loo.every, "predict every N-th light only")->capture_default_str()->check(InRange(1, 1e6));
+  loo->add_option("--every", l->loo.every, "predict every N-th light only")
+      ->capture_default_str()
+      ->check(InRange(1, 1e6));
   loo->add_option("--cv-pixels", l->loo.cv_pixels, "auto: pixels used by the cross-validation")
       ->capture_default_str()
       ->check(InRange(100, 1e9));

@@ -8,7 +8,6 @@
 // replays is the simulator's. Ground truth for comparison is in DIR/sim/truth/.
 #include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -30,8 +29,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/report_pages.h"
-
-extern char** environ;
+#include "core/subprocess.h"
 
 namespace photorig::cli {
 namespace {
@@ -54,45 +52,6 @@ fs::path SelfDir() {
   return ec ? fs::path(".") : self.parent_path();
 }
 
-std::string Quote(const std::string& s) {
-  if (s.find_first_of(" \t'\"$\\") == std::string::npos) return s;
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-std::string Join(const std::vector<std::string>& argv) {
-  std::string s;
-  for (const auto& a : argv) s += (s.empty() ? "" : " ") + Quote(a);
-  return s;
-}
-
-// Spawns argv; stdout/stderr go to the terminal, or to `log` when given.
-pid_t Spawn(const std::vector<std::string>& argv, const fs::path& log = {}) {
-  std::vector<char*> args;
-  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-  args.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  if (!log.empty()) {
-    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  }
-  pid_t pid = 0;
-  const int rc = posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  if (rc != 0) core::ThrowErrno("start " + argv[0], rc);
-  return pid;
-}
-
-int Wait(pid_t pid) {
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) core::ThrowErrno("waitpid");
-  }
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
-
 class Steps {
  public:
   explicit Steps(int total) : total_(total), start_(std::chrono::steady_clock::now()) {}
@@ -100,21 +59,22 @@ class Steps {
   // Runs one command of the pipeline; a failure stops the demo with the command named.
   void Run(const std::string& title, const std::vector<std::string>& argv) {
     ++index_;
-    commands_.push_back(Join(argv));
-    std::printf("\n[%d/%d] %s\n  $ %s\n", index_, total_, title.c_str(), Join(argv).c_str());
+    commands_.push_back(core::ShellJoin(argv));
+    std::printf("\n[%d/%d] %s\n  $ %s\n", index_, total_, title.c_str(), core::ShellJoin(argv).c_str());
     std::fflush(stdout);
     const auto t0 = std::chrono::steady_clock::now();
-    const int rc = Wait(Spawn(argv));
+    const int rc = core::Wait(core::Spawn(argv));
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     timings_.push_back({title, s});
     if (rc != 0) {
-      core::ThrowErrno("demo step '" + title + "' failed (exit code " + std::to_string(rc) + "): " + Join(argv), EIO);
+      core::ThrowErrno(
+          "demo step '" + title + "' failed (exit code " + std::to_string(rc) + "): " + core::ShellJoin(argv), EIO);
     }
     std::printf("  (%.1f s)\n", s);
   }
   void Note(const std::string& title, double seconds) { timings_.push_back({title, seconds}); }
   // A command run outside Run() (the daemon, the renders), for the index page.
-  void Record(const std::vector<std::string>& argv) { commands_.push_back(Join(argv)); }
+  void Record(const std::vector<std::string>& argv) { commands_.push_back(core::ShellJoin(argv)); }
   const std::vector<std::string>& commands() const { return commands_; }
   double Elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
   const std::vector<std::pair<std::string, double>>& timings() const { return timings_; }
@@ -133,7 +93,7 @@ class Steps {
 class Daemon {
  public:
   Daemon(const std::vector<std::string>& argv, const fs::path& socket, const fs::path& log) : socket_(socket) {
-    pid_ = Spawn(argv, log);
+    pid_ = core::Spawn(argv, {.log = log, .cwd = {}, .env = {}});
     // Ready when the socket exists; give up after 20 s.
     for (int i = 0; i < 400; ++i) {
       std::error_code ec;
@@ -248,7 +208,7 @@ void RunDemo(const DemoOptions& o) {
     std::printf(
         "\n[%d/%d] start the capture daemon (replaying the recording through the fake GPIO and V4L2 devices)\n"
         "  $ %s &\n",
-        steps.next(), steps.total(), Join(daemon_argv).c_str());
+        steps.next(), steps.total(), core::ShellJoin(daemon_argv).c_str());
     const auto t0 = std::chrono::steady_clock::now();
     steps.Record(daemon_argv);
     Daemon daemon(daemon_argv, socket, out / "photorigd.log");
@@ -281,9 +241,9 @@ void RunDemo(const DemoOptions& o) {
     for (const auto& [label, l] : lights) {
       const fs::path png = out / ("relit_" + std::to_string(i++) + ".png");
       const std::vector<std::string> argv = {photorig, "render", material.string(), "--light", l, "-o", png.string()};
-      std::printf("  $ %s\n", Join(argv).c_str());
+      std::printf("  $ %s\n", core::ShellJoin(argv).c_str());
       steps.Record(argv);
-      if (Wait(Spawn(argv)) != 0) core::ThrowErrno("render failed: " + Join(argv), EIO);
+      if (core::Wait(core::Spawn(argv)) != 0) core::ThrowErrno("render failed: " + core::ShellJoin(argv), EIO);
       previews.push_back({label, png});
     }
     steps.Note("render previews", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
@@ -301,7 +261,7 @@ void RunDemo(const DemoOptions& o) {
   const char* display = std::getenv("DISPLAY");
   if (o.view && display != nullptr && *display != '\0' && isatty(STDIN_FILENO)) {
     std::printf("\nOpening the viewer (close its window to finish).\n");
-    Wait(Spawn({photorig, "view", material.string(), capture.string()}));
+    core::Wait(core::Spawn({photorig, "view", material.string(), capture.string()}));
   }
 }
 

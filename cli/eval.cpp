@@ -3,9 +3,9 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
+#include "cli/mask_option.h"
 #include "cli/validators.h"
 #include "core/dataset.h"
-#include "cli/mask_option.h"
 #include "core/fs.h"
 #include "core/material.h"
 #include "fit/export/export.h"

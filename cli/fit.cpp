@@ -10,15 +10,15 @@
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
-#include "cli/validators.h"
 #include "cli/mask_option.h"
+#include "cli/validators.h"
 #include "core/dataset.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/material.h"
+#include "core/material_model.h"
 #include "core/timer.h"
 #include "fit/export/export.h"
-#include "core/material_model.h"
 #include "fit/stream_fit.h"
 
 namespace photorig::cli {

@@ -55,7 +55,8 @@ void RunRender(const RenderCliOptions& o) {
 void RegisterRender(CLI::App& app) {
   auto o = std::make_shared<RenderCliOptions>();
   CLI::App* sub = app.add_subcommand("render", "render a material for any light on the CPU (equation 5)");
-  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")->required();
+  sub->add_option("material", o->material, "material (.exr, a web export folder or relight output, .ptm, .rti)")
+      ->required();
   AddDirectionOption(sub, "--light", &o->light, "light direction, toward the light")->required();
   AddDirectionOption(sub, "--view", &o->view, "view direction (default: the material's)");
   sub->add_option("-o,--output", o->output, "output image: .png (8-bit sRGB, clamped) or .exr (float, linear)")

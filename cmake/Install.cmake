@@ -42,7 +42,7 @@ install(FILES ${completion} DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion
 find_program(PHOTORIG_HELP2MAN help2man)
 if(PHOTORIG_HELP2MAN)
   set(pages "")
-  set(commands info simulate calibrate capture leds fit eval render bench view demo)
+  set(commands info simulate calibrate capture leds fit eval render export bench view demo batch)
   foreach(cmd "" ${commands})
     if(cmd STREQUAL "")
       set(name photorig)
@@ -51,14 +51,13 @@ if(PHOTORIG_HELP2MAN)
       set(name photorig-${cmd})
       # help2man runs one program: a wrapper that runs `photorig CMD`.
       set(wrapper ${PROJECT_BINARY_DIR}/install/${name})
-      file(WRITE ${wrapper}.in "#!/bin/sh\nexec \"@PHOTORIG_EXE@\" ${cmd} \"$@\"\n")
+      file(GENERATE OUTPUT ${wrapper} CONTENT "#!/bin/sh\nexec \"$<TARGET_FILE:photorig>\" ${cmd} \"$@\"\n"
+           FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
     endif()
     set(page ${PROJECT_BINARY_DIR}/install/man/${name}.1)
     if(NOT cmd STREQUAL "")
       add_custom_command(OUTPUT ${page}
         COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/install/man
-        COMMAND sed "s|@PHOTORIG_EXE@|$<TARGET_FILE:photorig>|" ${wrapper}.in > ${wrapper}
-        COMMAND chmod +x ${wrapper}
         COMMAND ${PHOTORIG_HELP2MAN} --no-info --no-discard-stderr --version-string=${PROJECT_VERSION}
                 --name=${cmd} --output=${page} ${wrapper}
         DEPENDS photorig COMMENT "man page ${name}.1 (help2man)")

@@ -1,7 +1,5 @@
 #include "fit/bench.h"
 
-#include "core/material_model.h"
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -11,6 +9,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/material_model.h"
 
 namespace photorig::fit {
 
@@ -249,8 +248,8 @@ std::string LooSummary::Markdown() const {
     for (const auto& [name, n] : r.chosen) ch += (ch.empty() ? "" : ", ") + name + " ×" + std::to_string(n);
     const auto kind = ParseModelName(r.model);
     md << "| " << r.model << " | " << 100 * r.stats.RelMse() << "% | " << r.stats.Rmse8() << " | " << r.stats.RmseCode()
-       << " | " << (kind ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | " << r.seconds / std::max(1, r.lights)
-       << " | " << (r.model == "auto" ? ch : std::string()) << " |\n";
+       << " | " << (kind ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | "
+       << r.seconds / std::max(1, r.lights) << " | " << (r.model == "auto" ? ch : std::string()) << " |\n";
   }
   return md.str();
 }

@@ -1,11 +1,10 @@
 #include "fit/models.h"
 
-#include "core/image_io.h"
-
 #include <algorithm>
 
 #include "core/blinn_phong.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/ward.h"
 
 namespace photorig::fit {

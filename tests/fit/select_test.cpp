@@ -275,7 +275,8 @@ TEST(SelectTest, OneStandardErrorRuleChoosesNoLargerModel) {
   const auto& sa = a.summary.report["selection"];
   const auto& sb = b.summary.report["selection"];
   EXPECT_EQ(sb["rule"], "one_se");
-  EXPECT_LE(BytesPerPixel(*ParseModelName(sb["chosen"])), BytesPerPixel(*ParseModelName(sa["chosen"])));
+  EXPECT_LE(BytesPerPixel(*ParseModelName(sb["chosen"].get<std::string>())),
+            BytesPerPixel(*ParseModelName(sa["chosen"].get<std::string>())));
   // Its choice is within one paired SE (or the tolerance) of the best.
   const auto& c = Candidate(sb, sb["chosen"], sb["chosen_lobe_fit"]);
   EXPECT_LE(
