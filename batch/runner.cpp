@@ -163,7 +163,8 @@ std::vector<std::vector<std::string>> EntryCommands(const Entry& entry, const fs
         break;
       case Step::kExport:
         c.insert(c.end(), {(folder / "material.exr").string(), "-o", (folder / "export").string()});
-        if (!HasOption(args, "--format")) c.insert(c.end(), {"--format", "web"});
+        // By default the web format, every model re-projected where web has no type of its own.
+        if (!HasOption(args, "--format")) c.insert(c.end(), {"--format", "web", "--reproject"});
         break;
     }
     c.insert(c.end(), args.begin(), args.end());

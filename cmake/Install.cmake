@@ -20,6 +20,17 @@ configure_file(${PROJECT_SOURCE_DIR}/capture/systemd/photorigd.service.in
 # systemd, sysusers.d, tmpfiles.d and udev read these under the prefix's lib/ (/usr/lib for
 # packages, /usr/local/lib is not read: install with --prefix /usr or link them).
 set(PHOTORIG_SYSTEM_LIBDIR lib)
+# `cmake --install --prefix P` sets the prefix only at install time: the unit is written again
+# then, with the paths under the prefix actually used.
+install(CODE "
+  set(PHOTORIG_BINDIR \"\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_BINDIR}\")
+  set(PHOTORIG_SYSCONFDIR \"\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_SYSCONFDIR}\")
+  if(CMAKE_INSTALL_PREFIX STREQUAL \"/usr\")
+    set(PHOTORIG_SYSCONFDIR /etc)
+  endif()
+  configure_file(\"${PROJECT_SOURCE_DIR}/capture/systemd/photorigd.service.in\"
+                 \"${PROJECT_BINARY_DIR}/install/photorigd.service\" @ONLY)
+")
 install(FILES ${PROJECT_BINARY_DIR}/install/photorigd.service DESTINATION ${PHOTORIG_SYSTEM_LIBDIR}/systemd/system)
 install(FILES ${PROJECT_SOURCE_DIR}/capture/systemd/photorig.sysusers DESTINATION ${PHOTORIG_SYSTEM_LIBDIR}/sysusers.d
         RENAME photorig.conf)

@@ -2,6 +2,7 @@
 // `photorigd --help` lists them. docs/capture.md is the operator's guide.
 
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <iostream>
 
 #include "capture/backend.h"
@@ -22,7 +23,9 @@ int main(int argc, char** argv) {
   int realtime_priority = 10;
   int png_compression = 0;
   std::vector<int64_t> drop_seq, corrupt_seq;
-  app.set_version_flag("--version", "photorigd 0.1.0");
+  // --version by hand: CLI11 2.1's version flag is not recognised once option groups exist.
+  bool version = false;
+  app.add_flag("--version", version, "print the version and exit");
   app.add_option("--rig", rig_arg, "rig description (YAML file or bundled rig name)")->capture_default_str();
   app.add_option("--backend", backend.kind, "hw (libgpiod + V4L2) or replay (fakes replaying a recording)")
       ->check(CLI::IsMember({"hw", "replay"}))
@@ -71,6 +74,10 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
+  }
+  if (version) {
+    std::printf("photorigd 0.1.0\n");
+    return 0;
   }
   if (log_level == "debug") core::SetLogLevel(core::LogLevel::kDebug);
   if (log_level == "info") core::SetLogLevel(core::LogLevel::kInfo);

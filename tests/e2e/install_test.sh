@@ -38,7 +38,8 @@ if command -v help2man >/dev/null; then
   for page in photorig photorig-fit photorigd; do
     f=$prefix/share/man/man1/$page.1
     [ -f "$f" ] || { echo "FAIL: man page $page.1 not installed"; fail=1; continue; }
-    grep -q -- '--help' "$f" || { echo "FAIL: $page.1 has no options"; fail=1; }
+    grep -qF -- '\-\-help' "$f" || { echo "FAIL: $page.1 has no options"; fail=1; }  # roff escapes '-'
+
   done
 fi
 "$prefix/bin/photorigd" --version | grep -q '^photorigd ' || { echo "FAIL: photorigd --version"; fail=1; }
