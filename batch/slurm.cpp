@@ -80,6 +80,32 @@ std::map<std::string, std::string> SlurmStates(const std::vector<std::string>& j
   return states;
 }
 
+// Submits `script` with `extra` sbatch options before the user's; returns the job id.
+std::string Sbatch(const fs::path& script, const std::vector<std::string>& extra, const SlurmOptions& o) {
+  std::vector<std::string> argv = {o.sbatch, "--parsable"};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  argv.insert(argv.end(), o.sbatch_args.begin(), o.sbatch_args.end());
+  argv.push_back(script.string());
+  int rc = 0;
+  const std::string out = core::RunCapture(argv, &rc);
+  if (rc != 0) core::ThrowErrno("sbatch failed (exit code " + std::to_string(rc) + "): " + core::ShellJoin(argv), EIO);
+  std::string id = out.substr(0, out.find_first_of(";\n"));  // --parsable: "JOBID[;CLUSTER]"
+  if (id.empty()) core::ThrowErrno("sbatch printed no job id: " + core::ShellJoin(argv), EIO);
+  return id;
+}
+
+// The #SBATCH lines every photorig job has.
+std::string CommonHeader(const std::string& name, const fs::path& log, const SlurmOptions& o) {
+  std::ostringstream s;
+  s << "#SBATCH --job-name=" << name << "\n"
+    << "#SBATCH --cpus-per-task=" << o.cpus_per_task << "\n"
+    << "#SBATCH --mem=" << o.memory_mib << "M\n"
+    << "#SBATCH --output=" << log.string() << "\n";
+  if (!o.partition.empty()) s << "#SBATCH --partition=" << o.partition << "\n";
+  if (!o.time.empty()) s << "#SBATCH --time=" << o.time << "\n";
+  return s.str();
+}
+
 }  // namespace
 
 bool SlurmOptions::IsValid(std::string* why) const {
@@ -97,14 +123,8 @@ std::string SlurmScript(const Manifest& manifest, const std::vector<int>& indice
   std::ostringstream s;
   s << "#!/bin/bash\n"
     << "# photorig batch: one task per entry of " << manifest.path.filename().string() << "\n"
-    << "#SBATCH --job-name=photorig-batch\n"
-    << "#SBATCH --array=" << ArrayList(indices) << (o.max_parallel > 0 ? "%" + std::to_string(o.max_parallel) : "")
-    << "\n"
-    << "#SBATCH --cpus-per-task=" << o.cpus_per_task << "\n"
-    << "#SBATCH --mem=" << o.memory_mib << "M\n"
-    << "#SBATCH --output=" << (logs / "task-%A_%a.out").string() << "\n";
-  if (!o.partition.empty()) s << "#SBATCH --partition=" << o.partition << "\n";
-  if (!o.time.empty()) s << "#SBATCH --time=" << o.time << "\n";
+    << CommonHeader("photorig-batch", logs / "task-%A_%a.out", o) << "#SBATCH --array=" << ArrayList(indices)
+    << (o.max_parallel > 0 ? "%" + std::to_string(o.max_parallel) : "") << "\n";
   s << "exec " << core::ShellJoin({o.photorig.string(), "batch", "run-entry", manifest.path.string(), "--index"})
     << " \"$SLURM_ARRAY_TASK_ID\" --threads \"${SLURM_CPUS_PER_TASK:-1}\"\n";
   return s.str();
@@ -120,15 +140,8 @@ SlurmSubmission SubmitSlurm(const Manifest& manifest, const std::vector<int>& in
   if (ec) core::ThrowErrno("create " + dir.string(), ec.value());
   const fs::path script = dir / "batch.sbatch";
   core::WriteFileAtomic(script, SlurmScript(manifest, indices, o));
-  std::vector<std::string> argv = {o.sbatch, "--parsable"};
-  argv.insert(argv.end(), o.sbatch_args.begin(), o.sbatch_args.end());
-  argv.push_back(script.string());
-  int rc = 0;
-  const std::string out = core::RunCapture(argv, &rc);
-  if (rc != 0) core::ThrowErrno("sbatch failed (exit code " + std::to_string(rc) + "): " + core::ShellJoin(argv), EIO);
   SlurmSubmission sub;
-  sub.job_id = out.substr(0, out.find_first_of(";\n"));  // --parsable: "JOBID[;CLUSTER]"
-  if (sub.job_id.empty()) core::ThrowErrno("sbatch printed no job id: " + core::ShellJoin(argv), EIO);
+  sub.job_id = Sbatch(script, {}, o);
   sub.indices = indices;
   sub.script = dir / ("batch-" + sub.job_id + ".sbatch");
   fs::rename(script, sub.script, ec);
@@ -168,6 +181,45 @@ std::vector<TaskState> SlurmStatus(const Manifest& manifest, const SlurmOptions&
     out.push_back(std::move(t));
   }
   return out;
+}
+
+TiledFitSubmission SubmitTiledFit(const fs::path& dir, int tiles,
+                                  const std::function<std::vector<std::string>(const std::string&)>& stage_argv,
+                                  const SlurmOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"--slurm"}, why);
+  PHOTORIG_CHECK_GE(tiles, 1);
+  TiledFitSubmission sub;
+  sub.slurm_dir = dir / "slurm";
+  std::error_code ec;
+  fs::create_directories(sub.slurm_dir, ec);
+  if (ec) core::ThrowErrno("create " + sub.slurm_dir.string(), ec.value());
+  const std::string cwd = fs::current_path().string();
+  auto script = [&](const std::string& stage, const std::string& head, const std::string& tail) {
+    const fs::path path = sub.slurm_dir / (stage + ".sbatch");
+    const std::string log = stage == "tile" ? "tile-%a.out" : stage + ".out";
+    std::ostringstream s;
+    s << "#!/bin/bash\n# photorig fit --tiles " << tiles << ": the " << stage << " stage\n"
+      << CommonHeader("photorig-fit-" + stage, sub.slurm_dir / log, o) << head << "#SBATCH --chdir=" << cwd << "\n"
+      << "exec " << core::ShellJoin(stage_argv(stage)) << tail << " --threads \"${SLURM_CPUS_PER_TASK:-1}\"\n";
+    core::WriteFileAtomic(path, s.str());
+    return path;
+  };
+  sub.globals_job = Sbatch(script("globals", "", ""), {}, o);
+  sub.tiles_job = Sbatch(script("tile",
+                                "#SBATCH --array=0-" + std::to_string(tiles - 1) +
+                                    (o.max_parallel > 0 ? "%" + std::to_string(o.max_parallel) : "") + "\n",
+                                " --tile \"$SLURM_ARRAY_TASK_ID\""),
+                         {"--dependency=afterok:" + sub.globals_job}, o);
+  sub.merge_job = Sbatch(script("merge", "", ""), {"--dependency=afterok:" + sub.tiles_job}, o);
+  core::WriteFileAtomic(sub.slurm_dir / "jobs.json", json{{"format", "photorig.fit-tiles-jobs/1"},
+                                                          {"tiles", tiles},
+                                                          {"globals", sub.globals_job},
+                                                          {"tiles_array", sub.tiles_job},
+                                                          {"merge", sub.merge_job}}
+                                                             .dump(2) +
+                                                         "\n");
+  return sub;
 }
 
 }  // namespace photorig::batch

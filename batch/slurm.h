@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -55,5 +56,18 @@ struct TaskState {
 // Every entry's state: the newest submission that included it, as Slurm reports it, and the
 // entry's own record.
 std::vector<TaskState> SlurmStatus(const Manifest& manifest, const SlurmOptions& options);
+
+// A tiled fit (fit/tiles.h, `photorig fit --tiles N --slurm`) as three jobs: the global terms;
+// a job array of one task per tile, started when the first succeeded (afterok); the merge,
+// started when every tile succeeded. `stage_argv(stage)` is the photorig command line of a
+// stage ("globals", "tile", "merge"); a tile task appends `--tile $SLURM_ARRAY_TASK_ID`. The
+// scripts, the tasks' logs and jobs.json go to DIR/slurm/.
+struct TiledFitSubmission {
+  std::string globals_job, tiles_job, merge_job;
+  std::filesystem::path slurm_dir;
+};
+TiledFitSubmission SubmitTiledFit(const std::filesystem::path& dir, int tiles,
+                                  const std::function<std::vector<std::string>(const std::string& stage)>& stage_argv,
+                                  const SlurmOptions& options);
 
 }  // namespace photorig::batch

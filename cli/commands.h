@@ -3,6 +3,8 @@
 // here only: each file turns options into the module's Options struct and calls the module.
 
 #include <CLI/CLI.hpp>
+#include <string>
+#include <vector>
 
 namespace photorig::cli {
 
@@ -21,6 +23,11 @@ void RegisterExport(CLI::App& app);
 void RegisterBatch(CLI::App& app);
 // `photorig help [COMMAND...]` (cli/main.cpp); register last, after every command.
 void RegisterHelp(CLI::App& app);
+
+// The process's arguments (argv[1..]), kept by main() before parsing: `fit --tiles N --slurm`
+// gives its stages' jobs the same command line.
+void SetCommandLine(int argc, char** argv);
+const std::vector<std::string>& CommandLine();
 
 // Exit codes shared by every subcommand.
 inline constexpr int kExitOk = 0;

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <optional>
 
+#include "batch/slurm.h"
 #include "cli/commands.h"
 #include "cli/decode_option.h"
 #include "cli/mask_option.h"
@@ -17,9 +18,11 @@
 #include "core/fs.h"
 #include "core/material.h"
 #include "core/material_model.h"
+#include "core/subprocess.h"
 #include "core/timer.h"
 #include "fit/export/export.h"
 #include "fit/stream_fit.h"
+#include "fit/tiles.h"
 
 namespace photorig::cli {
 namespace {
@@ -64,6 +67,18 @@ struct FitCliOptions {
   std::string exr_compression = "auto";
   bool exact_pass1 = false;
   int64_t metric_pixels = -1;
+  // Tiled fit (fit/tiles.h, docs/fit.md "Tiled fit").
+  int tiles = 0;
+  std::string tile_stage = "all";
+  int tile = -1;
+  std::string tile_dir;
+  bool keep_tiles = false;
+  bool slurm = false;
+  std::string partition;
+  std::string time;
+  std::vector<std::string> sbatch_args;
+  int cpus_per_task = 2;
+  int64_t mem_per_task_mib = 0;
 };
 
 using Clock = std::chrono::steady_clock;
@@ -133,6 +148,99 @@ void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, con
   std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
             << report["normals"]["reason"].get<std::string>() << ")\n";
   if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
+  std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
+}
+
+// The stage command lines of a tiled fit's Slurm jobs: this command line without the options
+// that say which stage to run or how to submit it.
+std::vector<std::string> StageCommand(const std::string& stage) {
+  static const std::vector<std::string> with_value = {"--tile-stage", "--tile",          "--partition",    "--time",
+                                                      "--sbatch-arg", "--cpus-per-task", "--mem-per-task", "--threads"};
+  std::vector<std::string> out = {core::SelfExecutable().string()};
+  const std::vector<std::string>& args = CommandLine();
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--slurm" || a == "-q" || a == "--quiet") continue;
+    const std::string name = a.substr(0, a.find('='));
+    if (std::find(with_value.begin(), with_value.end(), name) != with_value.end()) {
+      if (name == a) ++i;  // "--tile 3": skip the value too
+      continue;
+    }
+    out.push_back(a);
+  }
+  out.insert(out.end(), {"--tile-stage", stage, "-q"});
+  return out;
+}
+
+// `fit --tiles N`: all stages here, one after the other, or one stage (a cluster task), or the
+// stages submitted to Slurm.
+void RunTiledFit(const FitCliOptions& o, const fit::FitOptions& options, fit::StreamFitOptions stream,
+                 const core::Dataset& dataset, double t_open, Clock::time_point start) {
+  stream.mode = fit::StreamFitOptions::Mode::kAlways;
+  const std::filesystem::path dir = o.tile_dir.empty() ? o.output + ".tiles" : o.tile_dir;
+  const int bands = (dataset.info.height + stream.band_rows - 1) / stream.band_rows;
+  const int tiles = static_cast<int>(fit::TileBands(bands, o.tiles).size());
+  const std::string& stage = o.tile_stage;
+  if (stage != "all" && stage != "globals" && stage != "tile" && stage != "merge")
+    throw core::InputError({"", 0, 0, "--tile-stage"}, "'" + stage + "': expected all, globals, tile or merge");
+  if ((stage == "tile") != (o.tile >= 0))
+    throw core::InputError({"", 0, 0, "--tile"}, "--tile I goes with --tile-stage tile, and only with it");
+  if (o.slurm) {
+    if (stage != "all") throw core::InputError({"", 0, 0, "--slurm"}, "submits every stage: drop --tile-stage");
+    batch::SlurmOptions so;
+    so.photorig = core::SelfExecutable();
+    so.partition = o.partition, so.time = o.time, so.sbatch_args = o.sbatch_args;
+    so.cpus_per_task = o.cpus_per_task;
+    const fit::StreamDecision d = fit::DecideStreaming(dataset, options, stream);
+    // The streaming fit's own estimate, with room for the decoders and the allocator.
+    so.memory_mib = o.mem_per_task_mib > 0
+                        ? o.mem_per_task_mib
+                        : std::max<int64_t>(256, d.streaming_bytes * 3 / 2 / (int64_t(1) << 20) + 256);
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) core::ThrowErrno("create " + dir.string(), ec.value());
+    const batch::TiledFitSubmission sub =
+        batch::SubmitTiledFit(std::filesystem::absolute(dir), tiles, StageCommand, so);
+    std::cout << "submitted a tiled fit of " << tiles << " tiles: globals job " << sub.globals_job
+              << ", tiles job array " << sub.tiles_job << ", merge job " << sub.merge_job << " (" << so.memory_mib
+              << " MiB a task; scripts and logs in " << sub.slurm_dir.string() << ")\n";
+    return;
+  }
+  if (stage == "all" || stage == "globals") {
+    const auto t = Clock::now();
+    fit::FitTileGlobals(dataset, options, stream, o.tiles, dir);
+    if (stage == "globals") {
+      std::cout << "tiled fit: global terms of " << tiles << " tiles in " << Since(t) << " s -> "
+                << (dir / "globals.json").string() << "\n";
+      return;
+    }
+  }
+  if (stage == "all" || stage == "tile") {
+    const int n = stage == "tile" ? 1 : fit::TileCount(dir);
+    for (int i = 0; i < n; ++i) {
+      const int index = stage == "tile" ? o.tile : i;
+      const auto t = Clock::now();
+      fit::FitTile(dataset, options, stream, dir, index);
+      std::cout << "tiled fit: tile " << index << " in " << Since(t) << " s\n";
+    }
+    if (stage == "tile") return;
+  }
+  // merge
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  fit::StreamFitResult r = fit::MergeTiles(dataset, options, stream, dir, o.output);
+  nlohmann::json& report = r.summary.fit.report;
+  report["timings_s"]["open"] = t_open;
+  report["streaming"]["reason"] = "tiled fit (--tiles " + std::to_string(o.tiles) + ")";
+  report["material"] = std::filesystem::path(o.output).filename().string();
+  report["timings_s"]["total"] = Since(start);
+  const std::filesystem::path report_path = WriteReports(o, report, r.preview, r.preview_inputs, r.shown_lights);
+  if (!o.keep_tiles) {
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+  }
+  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
+  std::cout << r.summary.BriefReport() << " [" << report["tiles"]["count"].get<int>() << " tiles]\n";
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
@@ -233,6 +341,7 @@ void RunFit(const FitCliOptions& o) {
   }
   const double t_open = Since(t);
   const fit::StreamFitOptions stream = StreamOptions(o);
+  if (o.tiles > 0) return RunTiledFit(o, options, stream, dataset, t_open, start);
   const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
   if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
   t = Clock::now();
@@ -374,6 +483,26 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--exr-compression", o->exr_compression,
                   "streaming: material compression auto (zip up to 256 MiB, else none), zip, zips, rle, piz, none")
       ->capture_default_str();
+  sub->add_option("--tiles", o->tiles,
+                  "tiled fit: split the frame into N tiles of whole bands, fitted as separate tasks with the global "
+                  "terms fitted once (docs/fit.md \"Tiled fit\"); the material equals the streaming fit's")
+      ->check(InRange(1, 1e6));
+  sub->add_option("--tile-stage", o->tile_stage,
+                  "tiled fit: run all stages here (all), or one: globals, tile (with --tile I), merge")
+      ->capture_default_str();
+  sub->add_option("--tile", o->tile, "tiled fit: the tile of --tile-stage tile (0 .. N-1)")->check(InRange(0, 1e6));
+  sub->add_option("--tile-dir", o->tile_dir, "tiled fit: folder of the stages' files (default: OUTPUT.tiles)");
+  sub->add_flag("--keep-tiles", o->keep_tiles, "tiled fit: keep the tile folder after the merge");
+  sub->add_flag("--slurm", o->slurm,
+                "tiled fit: submit the stages to Slurm (globals, a job array of tiles, merge; sbatch dependencies)");
+  sub->add_option("--partition", o->partition, "--slurm: the partition");
+  sub->add_option("--time", o->time, "--slurm: time limit per task (Slurm's forms)");
+  sub->add_option("--sbatch-arg", o->sbatch_args, "--slurm: an extra sbatch option (repeatable)");
+  sub->add_option("--cpus-per-task", o->cpus_per_task, "--slurm: CPUs of each task")
+      ->capture_default_str()
+      ->check(InRange(1, 4096));
+  sub->add_option("--mem-per-task", o->mem_per_task_mib, "--slurm: MiB per task (default: the streaming estimate)")
+      ->check(InRange(64, 1e9));
   sub->callback([o] { RunFit(*o); });
 }
 

@@ -3,6 +3,7 @@
 // after its subcommand (`photorig capture status --socket S`), `photorig help [COMMAND...]`,
 // "unknown command 'bogus'" with the list of commands, and the help when no command is given.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <functional>
@@ -113,10 +114,19 @@ void RegisterCompletion(CLI::App& app) {
   });
 }
 
+std::vector<std::string>& MutableCommandLine() {
+  static std::vector<std::string> args;
+  return args;
+}
+
+void SetCommandLine(int argc, char** argv) { MutableCommandLine().assign(argv + std::min(argc, 1), argv + argc); }
+const std::vector<std::string>& CommandLine() { return MutableCommandLine(); }
+
 }  // namespace photorig::cli
 
 int main(int argc, char** argv) {
   using namespace photorig::cli;
+  SetCommandLine(argc, argv);
   CLI::App app{"photorig: capture, calibrate, fit and relight materials with a homemade photometric rig"};
   app.set_version_flag("--version", "photorig 0.1.0");
   app.footer("Run `photorig help COMMAND` (or `photorig COMMAND --help`) for a command's options; docs/guide.md.");

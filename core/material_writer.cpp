@@ -3,6 +3,7 @@
 #include <ImfChannelList.h>
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
+#include <ImfInputFile.h>
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
 
@@ -132,6 +133,65 @@ void MaterialWriter::Commit() {
     ThrowErrno("write " + path_.string() + ": " + e.what(), EIO);
   }
   impl_->file.Commit();
+}
+
+struct MaterialRowReader::Impl {
+  std::unique_ptr<Imf::InputFile> in;
+  int y_min = 0, x_min = 0;
+};
+
+MaterialRowReader::MaterialRowReader(const std::filesystem::path& path, std::vector<std::string> channel_names)
+    : impl_(std::make_unique<Impl>()), path_(path), names_(std::move(channel_names)) {
+  PHOTORIG_CHECK(!names_.empty());
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) ThrowInput(path, 0, "not found, or not a regular file");
+  try {
+    impl_->in = std::make_unique<Imf::InputFile>(path.c_str(), 1);
+  } catch (const std::exception& e) {
+    ThrowInput(path, 0, std::string("not a readable EXR file: ") + e.what());
+  }
+  const Imf::Header& h = impl_->in->header();
+  const Imath::Box2i dw = h.dataWindow();
+  width_ = dw.max.x - dw.min.x + 1;
+  height_ = dw.max.y - dw.min.y + 1;
+  impl_->x_min = dw.min.x, impl_->y_min = dw.min.y;
+  if (width_ <= 0 || height_ <= 0) ThrowInput(path, 0, "empty data window");
+  for (const std::string& name : names_) {
+    const Imf::Channel* c = h.channels().findChannel(name);
+    if (c == nullptr) ThrowInput(path, 0, "no channel '" + name + "'");
+    if (c->type != Imf::FLOAT || c->xSampling != 1 || c->ySampling != 1)
+      ThrowInput(path, 0, "channel '" + name + "' is not a full-resolution FLOAT channel");
+  }
+}
+
+MaterialRowReader::~MaterialRowReader() = default;
+
+std::string MaterialRowReader::Attribute(const std::string& name) const {
+  const auto* a = impl_->in->header().findTypedAttribute<Imf::StringAttribute>(name);
+  return a ? a->value() : std::string();
+}
+
+void MaterialRowReader::ReadRows(int rows, float* data) {
+  PHOTORIG_CHECK_GE(rows, 0);
+  PHOTORIG_CHECK_LE(next_row_ + rows, height_);
+  if (rows == 0) return;
+  const std::size_t pixel_bytes = sizeof(float) * names_.size();
+  const std::size_t row_bytes = pixel_bytes * std::size_t(width_);
+  // Row y (file coordinates) of the band lands at base + y · row_bytes.
+  const int y0 = impl_->y_min + next_row_;
+  const uintptr_t base =
+      reinterpret_cast<uintptr_t>(data) - uintptr_t(y0) * row_bytes - uintptr_t(impl_->x_min) * pixel_bytes;
+  Imf::FrameBuffer fb;
+  for (std::size_t c = 0; c < names_.size(); ++c)
+    fb.insert(names_[c],
+              Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(base + c * sizeof(float)), pixel_bytes, row_bytes));
+  try {
+    impl_->in->setFrameBuffer(fb);
+    impl_->in->readPixels(y0, y0 + rows - 1);
+  } catch (const std::exception& e) {
+    ThrowInput(path_, 0, std::string("truncated or corrupt EXR: ") + e.what());
+  }
+  next_row_ += rows;
 }
 
 }  // namespace photorig::core

@@ -55,4 +55,35 @@ class MaterialWriter {
   int next_row_ = 0;
 };
 
+// Reads a scanline EXR of FLOAT channels (a material as MaterialWriter writes it, or any file
+// of named float channels) band by band, top to bottom, for the tile merge of a tiled fit
+// (fit/tiles.h): memory stays bounded by the band. InputError naming the file when it cannot
+// be opened, is not a scanline file, or lacks a requested channel.
+class MaterialRowReader {
+ public:
+  // Reads `channel_names` (in that order; each must be a channel of the file).
+  MaterialRowReader(const std::filesystem::path& path, std::vector<std::string> channel_names);
+  ~MaterialRowReader();
+  MaterialRowReader(const MaterialRowReader&) = delete;
+  MaterialRowReader& operator=(const MaterialRowReader&) = delete;
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int next_row() const { return next_row_; }
+  // The file's string attribute `name` (e.g. "photorig:model"); empty when absent.
+  std::string Attribute(const std::string& name) const;
+
+  // The next `rows` rows into data (rows × width × channels floats, packed).
+  void ReadRows(int rows, float* data);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::filesystem::path path_;
+  int width_ = 0;
+  int height_ = 0;
+  std::vector<std::string> names_;
+  int next_row_ = 0;
+};
+
 }  // namespace photorig::core

@@ -124,9 +124,10 @@ NormalsSummary EstimateNormals(const NormalsOptions& options, const std::vector<
   const int bands = rows <= 0 ? 0 : (rows + band_rows - 1) / band_rows;
   std::vector<float> ps(in->normals.size(), 0.0f);
   for (std::size_t p = 0; p < ps.size() / 3; ++p) ps[3 * p + 2] = 1.0f;
-  std::vector<PsStats> stats(ResolveThreads(options.threads));
+  // Per band, summed in band order: the same figures whatever the threads (and run to run).
+  std::vector<PsStats> stats(bands);
   const int nk = static_cast<int>(lights.size());
-  ParallelFor(bands, options.threads, [&](int band, int worker) {
+  ParallelFor(bands, options.threads, [&](int band, int) {
     const int y0 = in->row_begin + band * band_rows, y1 = std::min(in->row_end, y0 + band_rows);
     std::vector<int64_t> pix;
     for (int64_t p = int64_t(y0) * width; p < int64_t(y1) * width; ++p)
@@ -145,7 +146,7 @@ NormalsSummary EstimateNormals(const NormalsOptions& options, const std::vector<
         lum[j * nk + i] = (mx >= in->validity.saturation || mx <= in->validity.black) ? -1.0f : y / 3.0f;
       }
     }
-    PsStats& st = stats[worker];
+    PsStats& st = stats[band];
     std::vector<std::pair<float, int>> order;
     for (std::size_t j = 0; j < pix.size(); ++j) {
       const int64_t p = pix[j];

@@ -203,8 +203,21 @@ std::string StreamFitSummary::BriefReport() const {
   return s.str();
 }
 
-StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
-                             const std::filesystem::path& material_path, int shown_lights_max) {
+namespace {
+
+const char* LobeModeName(LobeFitOptions::Mode m) {
+  switch (m) {
+    case LobeFitOptions::Mode::kPaper:
+      return "paper";
+    case LobeFitOptions::Mode::kPooled:
+      return "pooled";
+    case LobeFitOptions::Mode::kAuto:
+      break;
+  }
+  return "auto";
+}
+
+void CheckStreamable(const FitOptions& options, const StreamFitOptions& stream) {
   std::string why;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
   if (!stream.IsValid(&why)) throw core::InputError({"", 0, 0, "streaming options"}, why);
@@ -220,11 +233,111 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     if (!Streamable(k))
       throw core::InputError({"", 0, 0, "--candidates"},
                              std::string("model ") + ModelName(k) + " is not supported by the streaming fit");
+}
 
-  const auto start = Clock::now();
-  StreamFitResult result;
-  StreamFitSummary& summary = result.summary;
-  nlohmann::json& report = summary.fit.report;
+nlohmann::json StatsToJson(const std::vector<ErrorStats>& stats) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const ErrorStats& e : stats)
+    a.push_back({e.light, e.samples, e.sse, e.ssr, e.sse8, e.sse_code});  // raw sums: exact round trip
+  return a;
+}
+
+std::vector<ErrorStats> StatsFromJson(const nlohmann::json& a) {
+  std::vector<ErrorStats> out;
+  for (const auto& e : a) {
+    ErrorStats s;
+    s.light = e.at(0).get<int>(), s.samples = e.at(1).get<int64_t>();
+    s.sse = e.at(2).get<double>(), s.ssr = e.at(3).get<double>();
+    s.sse8 = e.at(4).get<double>(), s.sse_code = e.at(5).get<double>();
+    out.push_back(s);
+  }
+  return out;
+}
+
+}  // namespace
+
+// --- pass 1 --------------------------------------------------------------------------------------
+
+nlohmann::json StreamGlobals::ToJson() const {
+  nlohmann::json j;
+  j["fit_lights"] = fit_lights;
+  j["held_out_lights"] = held_out_lights;
+  j["reduce"] = reduce;
+  j["dct_images"] = dct_images;
+  j["model"] = ModelName(model);
+  j["lobe_mode"] = LobeModeName(lobe_mode);
+  j["lobe"] = {{"run", lobe.run},
+               {"params", lobe.params.ToJson()},
+               {"mode", lobe.mode},
+               {"observations", lobe.observations},
+               {"iterations", lobe.iterations},
+               {"initial_cost", lobe.initial_cost},
+               {"final_cost", lobe.final_cost},
+               {"termination", lobe.termination},
+               {"converged", lobe.converged},
+               {"note", lobe.lobe_note},
+               {"seconds", lobe.seconds}};
+  j["normals"] = {{"run", normals.run},
+                  {"mode", normals.mode},
+                  {"reason", normals.reason},
+                  {"mean_spread_deg", normals.mean_spread_deg},
+                  {"flat_residual", normals.flat_residual},
+                  {"ps_residual", normals.ps_residual},
+                  {"failed_pixels", normals.failed_pixels}};
+  j["uniform_paper"] = uniform_paper;
+  j["reduced_sums"] = reduced_sums;
+  j["report"] = report;
+  return j;
+}
+
+StreamGlobals StreamGlobals::FromJson(const nlohmann::json& j, const std::filesystem::path& source) {
+  StreamGlobals g;
+  try {
+    g.fit_lights = j.at("fit_lights").get<std::vector<int>>();
+    g.held_out_lights = j.at("held_out_lights").get<std::vector<int>>();
+    g.reduce = j.at("reduce").get<int>();
+    g.dct_images = j.at("dct_images").get<int>();
+    const auto model = ParseModelName(j.at("model").get<std::string>());
+    if (!model) core::ThrowInput(source, 0, "global terms: unknown model '" + j.at("model").get<std::string>() + "'");
+    g.model = *model;
+    const std::string lm = j.at("lobe_mode").get<std::string>();
+    g.lobe_mode = lm == "paper"    ? LobeFitOptions::Mode::kPaper
+                  : lm == "pooled" ? LobeFitOptions::Mode::kPooled
+                                   : LobeFitOptions::Mode::kAuto;
+    const nlohmann::json& l = j.at("lobe");
+    g.lobe.run = l.at("run").get<bool>();
+    g.lobe.params = BlinnPhongParams::FromJson(l.at("params"), source.string());
+    g.lobe.mode = l.at("mode").get<std::string>();
+    g.lobe.observations = l.at("observations").get<int64_t>();
+    g.lobe.iterations = l.at("iterations").get<int>();
+    g.lobe.initial_cost = l.at("initial_cost").get<double>();
+    g.lobe.final_cost = l.at("final_cost").get<double>();
+    g.lobe.termination = l.at("termination").get<std::string>();
+    g.lobe.converged = l.at("converged").get<bool>();
+    g.lobe.lobe_note = l.at("note").get<std::string>();
+    g.lobe.seconds = l.at("seconds").get<double>();
+    const nlohmann::json& n = j.at("normals");
+    g.normals.run = n.at("run").get<bool>();
+    g.normals.mode = n.at("mode").get<std::string>();
+    g.normals.reason = n.at("reason").get<std::string>();
+    g.normals.mean_spread_deg = n.at("mean_spread_deg").get<double>();
+    g.normals.flat_residual = n.at("flat_residual").get<double>();
+    g.normals.ps_residual = n.at("ps_residual").get<double>();
+    g.normals.failed_pixels = n.at("failed_pixels").get<int64_t>();
+    g.uniform_paper = j.at("uniform_paper").get<bool>();
+    g.reduced_sums = j.at("reduced_sums").get<std::vector<std::array<double, 4>>>();
+    g.report = j.at("report");
+  } catch (const nlohmann::json::exception& e) {
+    core::ThrowInput(source, 0, std::string("global terms: ") + e.what());
+  }
+  return g;
+}
+
+StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& options,
+                               const StreamFitOptions& stream) {
+  CheckStreamable(options, stream);
+  StreamGlobals g;
+  nlohmann::json& report = g.report;
   const int width = dataset.info.width, height = dataset.info.height, k_count = dataset.size();
   const int threads = options.threads;
   report["format"] = "photorig.fit-report/1";
@@ -238,28 +351,25 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   report["quality"] = options.quality;
 
   // Lights, as FitLoaded chooses them.
-  std::vector<int> held;
-  std::vector<int>& fit = result.fit_lights;
-  ChooseLights(k_count, options.holdout, options.light_stride, &fit, &held);
-  result.held_out_lights = held;
-  report["lights"] = {
-      {"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
+  std::vector<int>& fit = g.fit_lights;
+  ChooseLights(k_count, options.holdout, options.light_stride, &fit, &g.held_out_lights);
+  report["lights"] = {{"fit", fit},
+                      {"held_out", g.held_out_lights},
+                      {"holdout", options.holdout},
+                      {"light_stride", options.light_stride}};
   if (fit.size() < 3) {
     PHOTORIG_LOG(kWarning) << "fit: only " << fit.size() << " lights to fit";
   }
-  std::vector<int> used = fit;
-  used.insert(used.end(), held.begin(), held.end());
-  std::sort(used.begin(), used.end());
 
   const core::StackStorage storage = StorageOf(dataset);
   PrepareInputsOptions prep;
   prep.validity = options.validity;
 
-  // --- pass 1: reduced images ------------------------------------------------------------------
+  // Reduced images of the fitted lights.
   auto t = Clock::now();
   const std::vector<uint8_t> mask = core::LoadMask(dataset);
   const int reduce = ChooseReduce(stream.reduce, width, height);
-  summary.reduce = reduce;
+  g.reduce = reduce;
   const int rw = (width + reduce - 1) / reduce, rh = (height + reduce - 1) / reduce;
   core::ImageStack reduced_stack(k_count, rw, rh, 3, storage);
   std::atomic<int> dct_count{0};
@@ -278,6 +388,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
       progress.Advance();
     });
   }
+  g.dct_images = dct_count.load();
   // The flat field (vignetting), as LoadStack applies it: block means for the reduced images.
   const std::optional<core::Image> flat = core::LoadFlatField(dataset, {});
   if (flat) core::ApplyFlatField(*flat, 0, reduce, options.validity.saturation, &reduced_stack);
@@ -313,10 +424,9 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   NormalsOptions nopt = options.normals;
   if (nopt.threads == 0) nopt.threads = threads;
   const bool needs_normals = UsesNormals(options.model) || options.auto_model;
-  NormalsSummary ns;
-  std::vector<float> file_normals;  // full resolution, --normals FILE only
+  NormalsSummary& ns = g.normals;
   if (nopt.mode == NormalsOptions::Mode::kFile) {
-    file_normals = ReadNormalMap(nopt.file, width, height);
+    const std::vector<float> file_normals = ReadNormalMap(nopt.file, width, height);
     for (int ry = 0; ry < rh; ++ry)
       for (int rx = 0; rx < rw; ++rx) {
         const int x = std::min(width - 1, rx * reduce + reduce / 2), y = std::min(height - 1, ry * reduce + reduce / 2);
@@ -336,11 +446,11 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     ns.mode = "flat";
     ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
   }
-  const bool band_ps = ns.mode == "ps";
   report["timings_s"]["normals"] = Since(t);
 
   // Model selection (--model auto), on the reduced images.
-  FitOptions chosen = options;
+  g.model = options.model;
+  g.lobe_mode = options.lobe.mode;
   if (options.auto_model) {
     t = Clock::now();
     SelectOptions sel = options.select;
@@ -349,11 +459,10 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
     sel.bits_per_sample = dataset.info.bits_per_sample;
     sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
     const SelectSummary ss = SelectModel(reduced_in, fit, sel, options.lobe, options.linear);
-    chosen.model = ss.chosen;
-    chosen.auto_model = false;
+    g.model = ss.chosen;
     // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
-    if (ss.chosen_lobe_fit == "paper") chosen.lobe.mode = LobeFitOptions::Mode::kPaper;
-    if (ss.chosen_lobe_fit == "pooled") chosen.lobe.mode = LobeFitOptions::Mode::kPooled;
+    if (ss.chosen_lobe_fit == "paper") g.lobe_mode = LobeFitOptions::Mode::kPaper;
+    if (ss.chosen_lobe_fit == "pooled") g.lobe_mode = LobeFitOptions::Mode::kPooled;
     report["selection"] = ss.ToJson();
     report["selection"]["brief"] = ss.BriefReport();
     report["selection"]["note"] = "cross-validated on the pass-1 images reduced " + std::to_string(reduce) + "x";
@@ -363,268 +472,378 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
 
   // Lobe, on the reduced images.
   t = Clock::now();
-  LobeFitSummary lobe;
-  if (UsesLobe(chosen.model)) {
-    LobeFitOptions lo = chosen.lobe;
+  if (UsesLobe(g.model)) {
+    LobeFitOptions lo = options.lobe;
+    lo.mode = g.lobe_mode;
     lo.threads = std::max(1, lo.threads);
-    lobe = FitLobe(reduced_in, fit, lo);
-    report["lobe"] = {{"mode", lobe.mode},
-                      {"params", lobe.params.ToJson()},
-                      {"observations", lobe.observations},
-                      {"iterations", lobe.iterations},
-                      {"initial_cost", lobe.initial_cost},
-                      {"final_cost", lobe.final_cost},
-                      {"termination", lobe.termination},
-                      {"converged", lobe.converged},
-                      {"note", lobe.lobe_note},
+    g.lobe = FitLobe(reduced_in, fit, lo);
+    report["lobe"] = {{"mode", g.lobe.mode},
+                      {"params", g.lobe.params.ToJson()},
+                      {"observations", g.lobe.observations},
+                      {"iterations", g.lobe.iterations},
+                      {"initial_cost", g.lobe.initial_cost},
+                      {"final_cost", g.lobe.final_cost},
+                      {"termination", g.lobe.termination},
+                      {"converged", g.lobe.converged},
+                      {"note", g.lobe.lobe_note},
                       {"reduce", reduce}};
   }
   report["timings_s"]["lobe"] = Since(t);
-  chosen.given_lobe = &lobe;
-  // Residual tiles small enough for the cache at this width.
-  chosen.linear.band_rows = std::max(1, std::min(chosen.linear.band_rows, stream.tile_pixels / width));
-  const bool uniform_paper =
-      UsesLobe(chosen.model) &&
-      ResolveLobeMode(chosen.lobe.mode, reduced_in.flat_normals) == LobeFitOptions::Mode::kPaper &&
-      reduced_in.flat_normals && !band_ps && reduced_in.light_model == core::LightModel::kDirectional &&
-      !reduced_in.per_pixel_view;
-  std::vector<std::array<double, 4>> reduced_sums, exact_sums;
-  if (uniform_paper) {
-    reduced_sums = MaskSums(reduced_in, fit, threads);
-    exact_sums.assign(fit.size(), {0, 0, 0, 0});
-  }
-  // Pass-1 data are no longer needed.
-  reduced_in = FitInputs();
-  reduced_stack = core::ImageStack();
+  g.uniform_paper = UsesLobe(g.model) &&
+                    ResolveLobeMode(g.lobe_mode, reduced_in.flat_normals) == LobeFitOptions::Mode::kPaper &&
+                    reduced_in.flat_normals && ns.mode != "ps" &&
+                    reduced_in.light_model == core::LightModel::kDirectional && !reduced_in.per_pixel_view;
+  if (g.uniform_paper) g.reduced_sums = MaskSums(reduced_in, fit, threads);
+  return g;
+}
 
-  // --- header, writer, preview -----------------------------------------------------------------
+// --- pass 2 --------------------------------------------------------------------------------------
+
+void StreamBandTotals::Add(const StreamBandTotals& o) {
+  bands += o.bands;
+  if (fit_stats.empty())
+    fit_stats = o.fit_stats, held_stats = o.held_stats, exact_sums = o.exact_sums;
+  else {
+    PHOTORIG_CHECK_EQ(fit_stats.size(), o.fit_stats.size());
+    PHOTORIG_CHECK_EQ(held_stats.size(), o.held_stats.size());
+    PHOTORIG_CHECK_EQ(exact_sums.size(), o.exact_sums.size());
+    for (std::size_t i = 0; i < fit_stats.size(); ++i) fit_stats[i].Add(o.fit_stats[i]);
+    for (std::size_t i = 0; i < held_stats.size(); ++i) held_stats[i].Add(o.held_stats[i]);
+    for (std::size_t i = 0; i < exact_sums.size(); ++i)
+      for (int c = 0; c < 4; ++c) exact_sums[i][c] += o.exact_sums[i][c];
+  }
+  linear.run |= o.linear.run;
+  linear.pixels += o.linear.pixels, linear.samples += o.linear.samples;
+  linear.weighted_samples += o.linear.weighted_samples, linear.no_data_pixels += o.linear.no_data_pixels;
+  linear.ill_conditioned_pixels += o.linear.ill_conditioned_pixels;
+  linear.cond_log10_max = std::max(linear.cond_log10_max, o.linear.cond_log10_max);
+  linear.seconds += o.linear.seconds;
+  cond_sum += o.cond_sum;
+  ps_failed += o.ps_failed;
+  for (const auto& [k, v] : o.seconds.items()) seconds[k] = seconds.value(k, 0.0) + v.get<double>();
+}
+
+nlohmann::json StreamBandTotals::ToJson() const {
+  return {{"bands", bands},
+          {"fit", StatsToJson(fit_stats)},
+          {"held_out", StatsToJson(held_stats)},
+          {"linear",
+           {linear.run, linear.pixels, linear.samples, linear.weighted_samples, linear.no_data_pixels,
+            linear.ill_conditioned_pixels, linear.cond_log10_max, linear.seconds}},
+          {"cond_sum", cond_sum},
+          {"ps_failed", ps_failed},
+          {"exact_sums", exact_sums},
+          {"seconds", seconds}};
+}
+
+StreamBandTotals StreamBandTotals::FromJson(const nlohmann::json& j, const std::filesystem::path& source) {
+  StreamBandTotals t;
+  try {
+    t.bands = j.at("bands").get<int>();
+    t.fit_stats = StatsFromJson(j.at("fit"));
+    t.held_stats = StatsFromJson(j.at("held_out"));
+    const nlohmann::json& l = j.at("linear");
+    t.linear.run = l.at(0).get<bool>();
+    t.linear.pixels = l.at(1).get<int64_t>(), t.linear.samples = l.at(2).get<int64_t>();
+    t.linear.weighted_samples = l.at(3).get<int64_t>(), t.linear.no_data_pixels = l.at(4).get<int64_t>();
+    t.linear.ill_conditioned_pixels = l.at(5).get<int64_t>();
+    t.linear.cond_log10_max = l.at(6).get<double>(), t.linear.seconds = l.at(7).get<double>();
+    t.cond_sum = j.at("cond_sum").get<double>();
+    t.ps_failed = j.at("ps_failed").get<int64_t>();
+    t.exact_sums = j.at("exact_sums").get<std::vector<std::array<double, 4>>>();
+    t.seconds = j.at("seconds");
+  } catch (const nlohmann::json::exception& e) {
+    core::ThrowInput(source, 0, std::string("band totals: ") + e.what());
+  }
+  return t;
+}
+
+StreamBands::StreamBands(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+                         const StreamGlobals& globals)
+    : dataset_(dataset), options_(options), stream_(stream), globals_(globals) {
+  CheckStreamable(options, stream);
+  width_ = dataset.info.width, height_ = dataset.info.height;
+  const int k_count = dataset.size();
+  storage_ = StorageOf(dataset);
+  prep_.validity = options.validity;
+  for (int k : globals.fit_lights)
+    if (k < 0 || k >= k_count) throw core::InputError({"", 0, 0, "global terms"}, "light index out of range");
+  used_ = globals.fit_lights;
+  used_.insert(used_.end(), globals.held_out_lights.begin(), globals.held_out_lights.end());
+  std::sort(used_.begin(), used_.end());
+
+  chosen_ = options;
+  chosen_.model = globals.model;
+  chosen_.auto_model = false;
+  chosen_.lobe.mode = globals.lobe_mode;
+  chosen_.given_lobe = &globals_.lobe;
+  // Residual tiles small enough for the cache at this width.
+  chosen_.linear.band_rows = std::max(1, std::min(chosen_.linear.band_rows, stream.tile_pixels / width_));
+  nopt_ = options.normals;
+  if (nopt_.threads == 0) nopt_.threads = options.threads;
+  band_ps_ = globals.normals.mode == "ps";
+  if (nopt_.mode == NormalsOptions::Mode::kFile) file_normals_ = ReadNormalMap(nopt_.file, width_, height_);
+
+  mask_ = core::LoadMask(dataset);
+  flat_ = core::LoadFlatField(dataset, {});
+  mask_pixels_ = std::count(mask_.begin(), mask_.end(), uint8_t(1));
+  row_begin_ = height_, row_end_ = 0;
+  for (int y = 0; y < height_; ++y)
+    for (int x = 0; x < width_; ++x)
+      if (mask_[std::size_t(y) * width_ + x]) {
+        row_begin_ = std::min(row_begin_, y), row_end_ = y + 1;
+        break;
+      }
+  auto stride_for = [&](int64_t limit, int64_t at_least) {
+    return limit > 0 ? std::max<int64_t>(at_least, (mask_pixels_ + limit - 1) / limit) : at_least;
+  };
+  fit_stride_ = static_cast<int>(stride_for(stream.fit_metric_pixels, options.fit_metrics_stride));
+  held_stride_ = static_cast<int>(stride_for(stream.held_out_metric_pixels, 1));
+  bands_ = (height_ + stream.band_rows - 1) / stream.band_rows;
+
   // The material's header (params, channels) and its empty rows, from a one-row, unmasked
   // stand-in of the first row.
-  core::ImageStack proto_stack(k_count, width, 1, 3, storage);
-  FitInputs proto_in = PrepareInputs(Resampled(dataset, 1, 0, 0, width, 1), proto_stack,
-                                     std::vector<uint8_t>(std::size_t(width), 0), prep);
-  ModelFit header = FitModel(proto_in, fit, chosen);
-  const std::vector<std::string> names = header.material.channel_names();
-  const int nch = static_cast<int>(names.size());
-  nlohmann::json provenance = {{"tool", "photorig fit"},     {"dataset", dataset.root.filename().string()},
-                               {"quality", options.quality}, {"normals", ns.mode},
-                               {"holdout", options.holdout}, {"streamed", true}};
+  core::ImageStack proto_stack(k_count, width_, 1, 3, storage_);
+  FitInputs proto_in = PrepareInputs(Resampled(dataset, 1, 0, 0, width_, 1), proto_stack,
+                                     std::vector<uint8_t>(std::size_t(width_), 0), prep_);
+  header_ = FitModel(proto_in, globals.fit_lights, chosen_).material;
+  names_ = header_.channel_names();
+  nch_ = static_cast<int>(names_.size());
+  provenance_ = {{"tool", "photorig fit"},     {"dataset", dataset.root.filename().string()},
+                 {"quality", options.quality}, {"normals", globals.normals.mode},
+                 {"holdout", options.holdout}, {"streamed", true}};
   {  // The data set's lights (fit/export/ judges an export over them).
     nlohmann::json lights = nlohmann::json::array();
     for (int k = 0; k < dataset.size(); ++k) {
       const Eigen::Vector3d d = dataset.lights.lights[k].direction_in_sample;
       lights.push_back({std::round(d.x() * 1e4) / 1e4, std::round(d.y() * 1e4) / 1e4, std::round(d.z() * 1e4) / 1e4});
     }
-    provenance["lights"] = lights;
+    provenance_["lights"] = lights;
   }
-  const int64_t material_bytes = int64_t(width) * height * nch * 4;
-  summary.compression = stream.compression != "auto" ? stream.compression
-                                                     : (material_bytes <= stream.zip_max_mib * kMiB ? "zip" : "none");
-  core::MaterialWriterOptions wopt;
-  wopt.compression = summary.compression;
-  wopt.preview = exporter::PreviewFunction(header.material.model, header.material.params, names, width, height);
-  core::MaterialWriter writer(material_path, width, height, names, header.material.model, header.material.params,
-                              provenance, wopt);
+  const int64_t material_bytes = int64_t(width_) * height_ * nch_ * 4;
+  compression_ = stream.compression != "auto" ? stream.compression
+                                              : (material_bytes <= stream.zip_max_mib * kMiB ? "zip" : "none");
 
-  std::vector<int>& shown = result.shown_lights;
-  shown = held;
-  if (shown.empty() && !fit.empty()) shown = {fit.front()};
-  if (int(shown.size()) > shown_lights_max) shown.resize(std::max(0, shown_lights_max));
-  const int step = std::max(1, (width + stream.preview_width - 1) / stream.preview_width);
-  const int off_x = std::min(step / 2, width - 1), off_y = std::min(step / 2, height - 1);
-  const int pw = (width - off_x + step - 1) / step, ph = (height - off_y + step - 1) / step;
-  result.preview_stack = std::make_unique<core::ImageStack>(k_count, pw, ph, 3, storage);
-  result.preview = core::Material(pw, ph, names);
-  result.preview.model = header.material.model;
-  result.preview.params = header.material.params;
-  result.preview.provenance = provenance;
-  std::vector<uint8_t> preview_mask(std::size_t(pw) * ph, 0);
+  shown_ = globals.held_out_lights;
+  if (shown_.empty() && !globals.fit_lights.empty()) shown_ = {globals.fit_lights.front()};
+  step_ = std::max(1, (width_ + stream.preview_width - 1) / stream.preview_width);
+  off_x_ = std::min(step_ / 2, width_ - 1), off_y_ = std::min(step_ / 2, height_ - 1);
+  pw_ = (width_ - off_x_ + step_ - 1) / step_, ph_ = (height_ - off_y_ + step_ - 1) / step_;
+}
 
-  // --- pass 2: bands of rows -------------------------------------------------------------------
-  int row_begin = height, row_end = 0;
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x)
-      if (mask[std::size_t(y) * width + x]) {
-        row_begin = std::min(row_begin, y), row_end = y + 1;
-        break;
-      }
+core::MaterialWriterOptions StreamBands::WriterOptions() const {
+  core::MaterialWriterOptions w;
+  w.compression = compression_;
+  w.preview = exporter::PreviewFunction(header_.model, header_.params, names_, width_, height_);
+  return w;
+}
+
+void StreamBands::StartPreview(int shown_lights_max, StreamFitResult* result) const {
+  result->shown_lights = shown_;
+  if (int(result->shown_lights.size()) > shown_lights_max) result->shown_lights.resize(std::max(0, shown_lights_max));
+  result->fit_lights = globals_.fit_lights;
+  result->held_out_lights = globals_.held_out_lights;
+  result->preview_stack = std::make_unique<core::ImageStack>(dataset_.size(), pw_, ph_, 3, storage_);
+  result->preview = core::Material(pw_, ph_, names_);
+  result->preview.model = header_.model;
+  result->preview.params = header_.params;
+  result->preview.provenance = provenance_;
+  result->preview_mask.assign(std::size_t(pw_) * ph_, 0);
+}
+
+void StreamBands::KeepPreview(int y0, int h, const float* rows, const core::ImageStack* stack,
+                              StreamFitResult* result) const {
+  for (int y = y0; y < y0 + h; ++y) {
+    if (y < off_y_ || (y - off_y_) % step_ != 0) continue;
+    const int py = (y - off_y_) / step_;
+    for (int px = 0; px < pw_; ++px) {
+      const int x = off_x_ + px * step_;
+      const std::size_t p = std::size_t(y - y0) * width_ + x;
+      std::copy_n(rows + p * nch_, nch_, result->preview.data() + (std::size_t(py) * pw_ + px) * nch_);
+      result->preview_mask[std::size_t(py) * pw_ + px] = mask_[std::size_t(y) * width_ + x];
+      if (!stack) continue;
+      for (int k : result->shown_lights)
+        for (int c = 0; c < 3; ++c) {
+          if (storage_ == core::StackStorage::kUInt16)
+            result->preview_stack->U16(k).at(px, py, c) = stack->U16(k).at(x, y - y0, c);
+          else
+            result->preview_stack->F32(k).at(px, py, c) = stack->F32(k).at(x, y - y0, c);
+        }
+    }
+  }
+}
+
+std::pair<int, int> StreamBands::PreviewRows(int band_begin, int band_end) const {
+  const int y0 = band_begin * stream_.band_rows, y1 = std::min(height_, band_end * stream_.band_rows);
+  auto first_at_or_after = [&](int y) { return y <= off_y_ ? 0 : (y - off_y_ + step_ - 1) / step_; };
+  return {std::min(ph_, first_at_or_after(y0)), std::min(ph_, first_at_or_after(y1))};
+}
+
+StreamBandTotals StreamBands::FitBands(int band_begin, int band_end, const RowSink& sink,
+                                       StreamFitResult* result) const {
+  PHOTORIG_CHECK(0 <= band_begin && band_begin <= band_end && band_end <= bands_);
+  const int threads = options_.threads;
+  const int k_count = dataset_.size();
+  const std::vector<int>& fit = globals_.fit_lights;
+  const std::vector<int>& held = globals_.held_out_lights;
+  StreamBandTotals totals;
+  totals.fit_stats.resize(fit.size());
+  totals.held_stats.resize(held.size());
+  for (std::size_t i = 0; i < fit.size(); ++i) totals.fit_stats[i].light = fit[i];
+  for (std::size_t i = 0; i < held.size(); ++i) totals.held_stats[i].light = held[i];
+  if (globals_.uniform_paper) totals.exact_sums.assign(fit.size(), {0, 0, 0, 0});
+  double t_decode = 0, t_prepare = 0, t_normals = 0, t_model = 0, t_metrics = 0, t_open = 0;
+  std::atomic<double> t_write{0};
+  double t_write_wait = 0;
+
+  auto t = Clock::now();
   std::vector<std::unique_ptr<core::ImageRowReader>> readers(k_count);
-  for (int k : used) {
-    const float scale = dataset.exposure_scale.empty() ? 1.0f : static_cast<float>(dataset.exposure_scale[k]);
-    readers[k] = core::ImageRowReader::Open(dataset.images[k], dataset.read, width, height, storage, scale);
+  for (int k : used_) {
+    const float scale = dataset_.exposure_scale.empty() ? 1.0f : static_cast<float>(dataset_.exposure_scale[k]);
+    readers[k] = core::ImageRowReader::Open(dataset_.images[k], dataset_.read, width_, height_, storage_, scale);
   }
-  const int64_t mask_pixels = std::count(mask.begin(), mask.end(), uint8_t(1));
-  auto stride_for = [&](int64_t limit, int64_t at_least) {
-    return limit > 0 ? std::max<int64_t>(at_least, (mask_pixels + limit - 1) / limit) : at_least;
-  };
-  const int fit_stride = static_cast<int>(stride_for(stream.fit_metric_pixels, options.fit_metrics_stride));
-  const int held_stride = static_cast<int>(stride_for(stream.held_out_metric_pixels, 1));
-  std::vector<ErrorStats> fit_stats(fit.size()), held_stats(held.size());
-  for (std::size_t i = 0; i < fit.size(); ++i) fit_stats[i].light = fit[i];
-  for (std::size_t i = 0; i < held.size(); ++i) held_stats[i].light = held[i];
-  LinearFitSummary linear;
-  double cond_sum = 0;
-  int64_t ps_failed = 0;
-  double t_decode = 0, t_prepare = 0, t_normals = 0, t_model = 0, t_metrics = 0, t_write = 0;
+  t_open = Since(t);
   std::unique_ptr<core::ImageStack> band_stack;
   std::vector<float> empty_rows;
-  const int n_bands = (height + stream.band_rows - 1) / stream.band_rows;
   core::ProgressOptions popts;
-  popts.quiet = !options.progress;
-  core::Progress progress("pass 2 (bands)", n_bands, popts);
+  popts.quiet = !options_.progress;
+  core::Progress progress("pass 2 (bands)", band_end - band_begin, popts);
 
   // Each band's rows are written by a background thread while the next band is decoded and
   // fitted (the uncompressed write of a 12-MP material was ~10 % of the wall time, serial).
-  // One write in flight at a time, so the rows still reach the writer in order; the future
-  // is declared after the writer, so it is waited for before the writer is destroyed.
+  // One write in flight at a time, so the rows still reach the sink in order; the future
+  // (std::async's) is waited for by its destructor when an error unwinds, before the rows it
+  // writes are freed.
   core::Material pending_material;
   std::vector<float> pending_rows;
-  double t_write_wait = 0;
   std::future<void> pending_write;
   const auto wait_write = [&] {
     if (!pending_write.valid()) return;
     const auto tw = Clock::now();
-    pending_write.get();  // rethrows the writer's error
+    pending_write.get();  // rethrows the sink's error
     t_write_wait += Since(tw);
   };
   const auto write_async = [&](int h, const float* rows) {
-    pending_write = std::async(std::launch::async, [&writer, &t_write, h, rows] {
+    pending_write = std::async(std::launch::async, [&sink, &t_write, h, rows] {
       const auto tw = Clock::now();
-      writer.WriteRows(h, rows);
-      t_write += Since(tw);
+      sink(h, rows);
+      t_write = t_write + Since(tw);
     });
   };
 
-  auto keep_preview = [&](int y0, int h, const float* rows, const core::ImageStack* stack) {
-    for (int y = y0; y < y0 + h; ++y) {
-      if (y < off_y || (y - off_y) % step != 0) continue;
-      const int py = (y - off_y) / step;
-      for (int px = 0; px < pw; ++px) {
-        const int x = off_x + px * step;
-        const std::size_t p = std::size_t(y - y0) * width + x;
-        std::copy_n(rows + p * nch, nch, result.preview.data() + (std::size_t(py) * pw + px) * nch);
-        preview_mask[std::size_t(py) * pw + px] = mask[std::size_t(y) * width + x];
-        if (!stack) continue;
-        for (int k : shown)
-          for (int c = 0; c < 3; ++c) {
-            if (storage == core::StackStorage::kUInt16)
-              result.preview_stack->U16(k).at(px, py, c) = stack->U16(k).at(x, y - y0, c);
-            else
-              result.preview_stack->F32(k).at(px, py, c) = stack->F32(k).at(x, y - y0, c);
-          }
-      }
-    }
-  };
-
-  for (int band = 0; band < n_bands; ++band) {
-    const int y0 = band * stream.band_rows, y1 = std::min(height, y0 + stream.band_rows), h = y1 - y0;
-    if (y1 <= row_begin || y0 >= row_end) {
+  for (int band = band_begin; band < band_end; ++band) {
+    const int y0 = band * stream_.band_rows, y1 = std::min(height_, y0 + stream_.band_rows), h = y1 - y0;
+    if (y1 <= row_begin_ || y0 >= row_end_) {
       // No masked pixel: the stand-in's row, repeated (normals from the file when given).
       wait_write();
-      empty_rows.resize(std::size_t(h) * width * nch);
+      empty_rows.resize(std::size_t(h) * width_ * nch_);
       for (int y = 0; y < h; ++y) {
-        std::copy_n(header.material.data(), std::size_t(width) * nch, empty_rows.data() + std::size_t(y) * width * nch);
-        if (!file_normals.empty())
-          for (int x = 0; x < width; ++x)
-            std::copy_n(&file_normals[3 * (std::size_t(y0 + y) * width + x)], 3,
-                        &empty_rows[(std::size_t(y) * width + x) * nch + 1]);
+        std::copy_n(header_.data(), std::size_t(width_) * nch_, empty_rows.data() + std::size_t(y) * width_ * nch_);
+        if (!file_normals_.empty())
+          for (int x = 0; x < width_; ++x)
+            std::copy_n(&file_normals_[3 * (std::size_t(y0 + y) * width_ + x)], 3,
+                        &empty_rows[(std::size_t(y) * width_ + x) * nch_ + 1]);
       }
-      keep_preview(y0, h, empty_rows.data(), nullptr);
+      if (result) KeepPreview(y0, h, empty_rows.data(), nullptr, result);
       pending_rows.swap(empty_rows);
       write_async(h, pending_rows.data());
       progress.Advance();
       continue;
     }
-    ++summary.bands;
+    ++totals.bands;
     // Decode the band of every used image.
     auto tb = Clock::now();
     if (!band_stack || band_stack->height() != h)
-      band_stack = std::make_unique<core::ImageStack>(k_count, width, h, 3, storage);
-    ParallelFor(static_cast<int>(used.size()), threads, [&](int i, int) {
-      const int k = used[i];
+      band_stack = std::make_unique<core::ImageStack>(k_count, width_, h, 3, storage_);
+    ParallelFor(static_cast<int>(used_.size()), threads, [&](int i, int) {
+      const int k = used_[i];
       core::ImageRowReader& r = *readers[k];
       if (r.next_row() < y0) r.Skip(y0 - r.next_row());
-      if (storage == core::StackStorage::kUInt16)
+      if (storage_ == core::StackStorage::kUInt16)
         r.Read(h, band_stack->U16(k).data());
       else
         r.Read(h, band_stack->F32(k).data());
     });
-    if (flat) core::ApplyFlatField(*flat, y0, 1, options.validity.saturation, band_stack.get());
+    if (flat_) core::ApplyFlatField(*flat_, y0, 1, options_.validity.saturation, band_stack.get());
     t_decode += Since(tb);
     tb = Clock::now();
-    std::vector<uint8_t> band_mask(mask.begin() + std::ptrdiff_t(y0) * width,
-                                   mask.begin() + std::ptrdiff_t(y1) * width);
-    FitInputs band_in = PrepareInputs(Resampled(dataset, 1, 0, y0, width, h), *band_stack, std::move(band_mask), prep);
+    std::vector<uint8_t> band_mask(mask_.begin() + std::ptrdiff_t(y0) * width_,
+                                   mask_.begin() + std::ptrdiff_t(y1) * width_);
+    FitInputs band_in =
+        PrepareInputs(Resampled(dataset_, 1, 0, y0, width_, h), *band_stack, std::move(band_mask), prep_);
     t_prepare += Since(tb);
     tb = Clock::now();
-    if (!file_normals.empty()) {
-      std::copy_n(&file_normals[3 * std::size_t(y0) * width], 3 * std::size_t(h) * width, band_in.normals.data());
+    if (!file_normals_.empty()) {
+      std::copy_n(&file_normals_[3 * std::size_t(y0) * width_], 3 * std::size_t(h) * width_, band_in.normals.data());
       band_in.flat_normals = false;
-    } else if (band_ps) {
-      NormalsOptions bo = nopt;
+    } else if (band_ps_) {
+      NormalsOptions bo = nopt_;
       bo.mode = NormalsOptions::Mode::kPs;
-      ps_failed += EstimateNormals(bo, fit, &band_in).failed_pixels;
+      totals.ps_failed += EstimateNormals(bo, fit, &band_in).failed_pixels;
     }
     t_normals += Since(tb);
     tb = Clock::now();
-    ModelFit mf = FitModel(band_in, fit, chosen);
+    ModelFit mf = FitModel(band_in, fit, chosen_);
     t_model += Since(tb);
     if (mf.linear.run) {
+      LinearFitSummary& linear = totals.linear;
       linear.run = true;
       linear.pixels += mf.linear.pixels, linear.samples += mf.linear.samples;
       linear.weighted_samples += mf.linear.weighted_samples, linear.no_data_pixels += mf.linear.no_data_pixels;
       linear.ill_conditioned_pixels += mf.linear.ill_conditioned_pixels;
-      cond_sum += mf.linear.cond_log10_mean * double(mf.linear.pixels - mf.linear.no_data_pixels);
+      totals.cond_sum += mf.linear.cond_log10_mean * double(mf.linear.pixels - mf.linear.no_data_pixels);
       linear.cond_log10_max = std::max(linear.cond_log10_max, mf.linear.cond_log10_max);
       linear.seconds += mf.linear.seconds;
     }
     tb = Clock::now();
     const Reconstructor recon(mf.material);
-    const auto fs = ScoreLights(recon, band_in, fit, threads, fit_stride);
-    for (std::size_t i = 0; i < fit.size(); ++i) fit_stats[i].Add(fs[i]);
+    const auto fs = ScoreLights(recon, band_in, fit, threads, fit_stride_);
+    for (std::size_t i = 0; i < fit.size(); ++i) totals.fit_stats[i].Add(fs[i]);
     if (!held.empty()) {
-      const auto hs = ScoreLights(recon, band_in, held, threads, held_stride);
-      for (std::size_t i = 0; i < held.size(); ++i) held_stats[i].Add(hs[i]);
+      const auto hs = ScoreLights(recon, band_in, held, threads, held_stride_);
+      for (std::size_t i = 0; i < held.size(); ++i) totals.held_stats[i].Add(hs[i]);
     }
-    if (uniform_paper) {
+    if (globals_.uniform_paper) {
       const auto sums = MaskSums(band_in, fit, threads);
       for (std::size_t i = 0; i < fit.size(); ++i)
-        for (int c = 0; c < 4; ++c) exact_sums[i][c] += sums[i][c];
+        for (int c = 0; c < 4; ++c) totals.exact_sums[i][c] += sums[i][c];
     }
-    keep_preview(y0, h, mf.material.data(), band_stack.get());
+    if (result) KeepPreview(y0, h, mf.material.data(), band_stack.get(), result);
     t_metrics += Since(tb);
     wait_write();
     pending_material = std::move(mf.material);
     write_async(h, pending_material.data());
     progress.Advance();
   }
-  readers.clear();
-  band_stack.reset();
   wait_write();
-  t = Clock::now();
-  writer.Commit();
-  t_write += Since(t);
-  t_write_wait += Since(t);
   progress.Finish();
+  totals.seconds = {
+      {"open_readers", t_open},          {"decode", t_decode}, {"prepare", t_prepare}, {"normals_bands", t_normals},
+      {"linear", totals.linear.seconds}, {"model", t_model},   {"metrics", t_metrics}, {"write", t_write.load()},
+      {"write_wait", t_write_wait}};
+  return totals;
+}
 
-  report["timings_s"]["decode"] = t_decode;
-  report["timings_s"]["prepare"] = t_prepare;
-  report["timings_s"]["normals_bands"] = t_normals;
-  report["timings_s"]["linear"] = linear.seconds;
-  report["timings_s"]["model"] = t_model;
-  report["timings_s"]["metrics"] = t_metrics;
-  report["timings_s"]["write"] = t_write;            // in the writer thread, overlapped with the next band
-  report["timings_s"]["write_wait"] = t_write_wait;  // of which the bands waited for
-  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)},
+void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamFitResult* result) const {
+  StreamFitSummary& summary = result->summary;
+  nlohmann::json& report = summary.fit.report;
+  report = globals_.report;
+  summary.reduce = globals_.reduce;
+  summary.bands = totals.bands;
+  summary.compression = compression_;
+  for (const auto& [k, v] : totals.seconds.items()) report["timings_s"][k] = v;
+  const NormalsSummary& ns = globals_.normals;
+  report["normals"] = {{"requested", NormalsModeName(options_.normals.mode)},
                        {"used", ns.mode},
                        {"reason", ns.reason},
                        {"ps_mean_spread_deg", ns.mean_spread_deg},
                        {"flat_residual", ns.flat_residual},
                        {"ps_residual", ns.ps_residual},
-                       {"failed_pixels", band_ps ? ps_failed : ns.failed_pixels}};
-  if (linear.run) {
+                       {"failed_pixels", band_ps_ ? totals.ps_failed : ns.failed_pixels}};
+  if (totals.linear.run) {
+    LinearFitSummary linear = totals.linear;
     const int64_t solved = linear.pixels - linear.no_data_pixels;
-    linear.cond_log10_mean = solved > 0 ? cond_sum / double(solved) : 0.0;
+    linear.cond_log10_mean = solved > 0 ? totals.cond_sum / double(solved) : 0.0;
     report["linear"] = {{"pixels", linear.pixels},
                         {"samples", linear.samples},
                         {"weighted_samples", linear.weighted_samples},
@@ -632,49 +851,70 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
                         {"ill_conditioned_pixels", linear.ill_conditioned_pixels},
                         {"cond_log10_mean", linear.cond_log10_mean},
                         {"cond_log10_max", linear.cond_log10_max},
-                        {"lambda", options.linear.lambda}};
+                        {"lambda", options_.linear.lambda}};
   }
-  report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
-  report["metrics"] = MetricsJson(fit_stats, held_stats);
-  report["metrics"]["fit_pixel_stride"] = fit_stride;
-  report["metrics"]["held_out_pixel_stride"] = held_stride;
-  if (uniform_paper) {
+  report["bytes_per_pixel"] = BytesPerPixel(chosen_.model);
+  report["metrics"] = MetricsJson(totals.fit_stats, totals.held_stats);
+  report["metrics"]["fit_pixel_stride"] = fit_stride_;
+  report["metrics"]["held_out_pixel_stride"] = held_stride_;
+  if (globals_.uniform_paper) {
     double worst = 0;
-    for (std::size_t i = 0; i < fit.size(); ++i)
+    for (std::size_t i = 0; i < globals_.fit_lights.size(); ++i)
       for (int c = 0; c < 3; ++c) {
-        const double a = reduced_sums[i][3] > 0 ? reduced_sums[i][c] / reduced_sums[i][3] : 0.0;
-        const double b = exact_sums[i][3] > 0 ? exact_sums[i][c] / exact_sums[i][3] : 0.0;
+        const auto& r = globals_.reduced_sums[i];
+        const auto& e = totals.exact_sums[i];
+        const double a = r[3] > 0 ? r[c] / r[3] : 0.0;
+        const double b = e[3] > 0 ? e[c] / e[3] : 0.0;
         if (b > 1e-6) worst = std::max(worst, std::fabs(a - b) / b);
       }
     summary.lobe_mean_max_rel_diff = worst;
   }
-  const StreamDecision decision = DecideStreaming(dataset, options, stream);
-  report["streaming"] = {{"band_rows", stream.band_rows},
+  const StreamDecision decision = DecideStreaming(dataset_, options_, stream_);
+  report["streaming"] = {{"band_rows", stream_.band_rows},
                          {"bands_fitted", summary.bands},
-                         {"reduce", reduce},
-                         {"reduce_jpeg_dct_images", dct_count.load()},
-                         {"residual_tile_rows", chosen.linear.band_rows},
+                         {"reduce", globals_.reduce},
+                         {"reduce_jpeg_dct_images", globals_.dct_images},
+                         {"residual_tile_rows", chosen_.linear.band_rows},
                          {"compression", summary.compression},
-                         {"preview_step", step},
+                         {"preview_step", step_},
                          {"in_memory_bytes_estimate", decision.in_memory_bytes},
                          {"streaming_bytes_estimate", decision.streaming_bytes},
                          {"lobe_means_max_rel_diff", summary.lobe_mean_max_rel_diff}};
 
   // Preview inputs for the HTML report (point samples of the material and the shown lights).
-  result.preview_inputs =
-      PrepareInputs(Resampled(dataset, step, off_x, off_y, pw, ph), *result.preview_stack, preview_mask, prep);
-  FitInputs& pin = result.preview_inputs;
-  for (std::size_t p = 0; p < std::size_t(pw) * ph; ++p)
-    for (int a = 0; a < 3; ++a) pin.normals[3 * p + a] = result.preview.data()[p * nch + 1 + a];
-  pin.flat_normals = !band_ps && file_normals.empty();
+  result->preview_inputs = PrepareInputs(Resampled(dataset_, step_, off_x_, off_y_, pw_, ph_), *result->preview_stack,
+                                         result->preview_mask, prep_);
+  FitInputs& pin = result->preview_inputs;
+  for (std::size_t p = 0; p < std::size_t(pw_) * ph_; ++p)
+    for (int a = 0; a < 3; ++a) pin.normals[3 * p + a] = result->preview.data()[p * nch_ + 1 + a];
+  pin.flat_normals = !band_ps_ && file_normals_.empty();
 
   summary.run = true;
   summary.fit.run = true;
-  summary.fit.model = ModelName(chosen.model);
-  summary.fit.fit = Combine(fit_stats);
-  summary.fit.held_out = Combine(held_stats);
-  summary.fit.seconds = Since(start);
-  report["timings_s"]["fit_total"] = summary.fit.seconds;
+  summary.fit.model = ModelName(chosen_.model);
+  summary.fit.fit = Combine(totals.fit_stats);
+  summary.fit.held_out = Combine(totals.held_stats);
+  summary.fit.seconds = seconds;
+  report["timings_s"]["fit_total"] = seconds;
+}
+
+StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+                             const std::filesystem::path& material_path, int shown_lights_max) {
+  const auto start = Clock::now();
+  const StreamGlobals globals = FitStreamGlobals(dataset, options, stream);
+  const StreamBands bands(dataset, options, stream, globals);
+  StreamFitResult result;
+  bands.StartPreview(shown_lights_max, &result);
+  core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(), bands.header().model,
+                              bands.header().params, bands.provenance(), bands.WriterOptions());
+  StreamBandTotals totals = bands.FitBands(
+      0, bands.bands(), [&writer](int h, const float* rows) { writer.WriteRows(h, rows); }, &result);
+  auto t = Clock::now();
+  writer.Commit();
+  const double commit = Since(t);
+  totals.seconds["write"] = totals.seconds.value("write", 0.0) + commit;
+  totals.seconds["write_wait"] = totals.seconds.value("write_wait", 0.0) + commit;
+  bands.Finish(totals, Since(start), &result);
   return result;
 }
 

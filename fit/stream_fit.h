@@ -22,18 +22,26 @@
 // uniform set, the largest difference between the reduced and the exact full-resolution
 // image means, measured in pass 2); --loo is not supported.
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/dataset.h"
 #include "core/image.h"
 #include "core/material.h"
+#include "core/material_writer.h"
 #include "fit/fit.h"
 #include "fit/inputs.h"
+#include "fit/lobe_fit.h"
+#include "fit/metrics.h"
+#include "fit/normals.h"
 
 namespace photorig::fit {
 
@@ -103,15 +111,115 @@ struct StreamFitResult {
   // the measured samples of `shown_lights` only.
   core::Material preview;
   std::unique_ptr<core::ImageStack> preview_stack;
-  FitInputs preview_inputs;  // refers to *preview_stack
+  FitInputs preview_inputs;           // refers to *preview_stack
+  std::vector<uint8_t> preview_mask;  // the mask at the preview's points
   std::vector<int> fit_lights, held_out_lights, shown_lights;
 };
 
 // Fits `dataset` (as opened by core::OpenDataset) in two passes over its files and writes
 // the material to `material_path` (atomically). `shown_lights_max` limits the preview's
 // lights (held-out lights first, else the first fitted light). InputError for options the
-// streaming fit does not support (--loo).
+// streaming fit does not support (--loo). FitStreamGlobals, then StreamBands over all bands.
 StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
                              const std::filesystem::path& material_path, int shown_lights_max = 12);
+
+// --- the stages of FitStreaming, which the tiled fit (fit/tiles.h) runs as separate tasks ------
+
+// Pass 1's result: the global terms every band uses (lights, normals verdict, model, lobe) and
+// the report as pass 1 leaves it. ToJson/FromJson round-trip exactly (doubles are written with
+// 17 significant digits), so bands fitted from a file of it equal bands fitted from it.
+struct StreamGlobals {
+  std::vector<int> fit_lights, held_out_lights;
+  int reduce = 1;                          // pass-1 factor used
+  int dct_images = 0;                      // pass-1 JPEGs reduced by DCT scaling
+  ModelKind model = ModelKind::kPhongSrf;  // fitted (auto resolved)
+  LobeFitOptions::Mode lobe_mode = LobeFitOptions::Mode::kAuto;
+  LobeFitSummary lobe;                              // run = false for models without the lobe
+  NormalsSummary normals;                           // the verdict; "ps" = photometric stereo per band
+  bool uniform_paper = false;                       // reduced-vs-exact image means are measured
+  std::vector<std::array<double, 4>> reduced_sums;  // per fitted light: Σ r, g, b and count
+  nlohmann::json report;
+
+  nlohmann::json ToJson() const;
+  static StreamGlobals FromJson(const nlohmann::json& json, const std::filesystem::path& source);
+};
+StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream);
+
+// Pass 2's sums over a run of bands: what a tile hands the merge. Add() sums in order (the
+// merged metrics equal the untiled fit's within float rounding: sums associate differently).
+struct StreamBandTotals {
+  int bands = 0;  // bands with masked pixels
+  std::vector<ErrorStats> fit_stats, held_stats;
+  LinearFitSummary linear;  // cond_log10_mean unused: cond_sum / solved pixels
+  double cond_sum = 0;
+  int64_t ps_failed = 0;
+  std::vector<std::array<double, 4>> exact_sums;      // StreamGlobals::uniform_paper only
+  nlohmann::json seconds = nlohmann::json::object();  // per stage, summed
+
+  void Add(const StreamBandTotals& other);
+  nlohmann::json ToJson() const;
+  static StreamBandTotals FromJson(const nlohmann::json& json, const std::filesystem::path& source);
+};
+
+// Pass 2 of `dataset` with given global terms, in bands of StreamFitOptions::band_rows rows:
+// the material's header, the band grid, the preview's sampling and the report. The same
+// dataset, options and globals give the same bands, whichever process fits them.
+class StreamBands {
+ public:
+  // Rows go to a sink in order, `rows` × width × channels floats (from a writer thread).
+  using RowSink = std::function<void(int rows, const float* data)>;
+
+  StreamBands(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+              const StreamGlobals& globals);
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int bands() const { return bands_; }
+  int band_rows() const { return stream_.band_rows; }
+  const core::Material& header() const { return header_; }  // one row; model, params
+  const std::vector<std::string>& channel_names() const { return names_; }
+  const nlohmann::json& provenance() const { return provenance_; }
+  // The final material's writer options (compression, R,G,B preview).
+  core::MaterialWriterOptions WriterOptions() const;
+  // Preview grid rows [first, second) that bands [band_begin, band_end) hold.
+  std::pair<int, int> PreviewRows(int band_begin, int band_end) const;
+
+  // Allocates the result's preview (material, shown lights' samples) and lights.
+  void StartPreview(int shown_lights_max, StreamFitResult* result) const;
+  // Fits bands [band_begin, band_end) and hands their rows to `sink`; keeps their preview
+  // samples in `result` (StartPreview first) unless null.
+  StreamBandTotals FitBands(int band_begin, int band_end, const RowSink& sink, StreamFitResult* result) const;
+  // Point-samples the material rows y0..y0+h (and, when `stack` is given, the shown lights'
+  // samples of those rows) into the result's preview.
+  void KeepPreview(int y0, int h, const float* rows, const core::ImageStack* stack, StreamFitResult* result) const;
+  // The summary and report from the totals over every band; the preview's inputs.
+  void Finish(const StreamBandTotals& totals, double seconds, StreamFitResult* result) const;
+
+ private:
+  const core::Dataset& dataset_;
+  FitOptions options_;
+  StreamFitOptions stream_;
+  const StreamGlobals& globals_;
+  FitOptions chosen_;  // the model and lobe of the globals
+  NormalsOptions nopt_;
+  bool band_ps_ = false;
+  std::vector<float> file_normals_;  // --normals FILE, full resolution
+  int width_ = 0, height_ = 0, bands_ = 0;
+  core::StackStorage storage_ = core::StackStorage::kUInt16;
+  PrepareInputsOptions prep_;
+  std::vector<int> used_;  // fitted and held-out lights, ascending
+  std::vector<uint8_t> mask_;
+  std::optional<core::Image> flat_;
+  int64_t mask_pixels_ = 0;
+  int row_begin_ = 0, row_end_ = 0;  // rows with masked pixels
+  int fit_stride_ = 1, held_stride_ = 1;
+  core::Material header_;
+  std::vector<std::string> names_;
+  int nch_ = 0;
+  nlohmann::json provenance_;
+  std::string compression_;
+  std::vector<int> shown_;
+  int step_ = 1, off_x_ = 0, off_y_ = 0, pw_ = 0, ph_ = 0;
+};
 
 }  // namespace photorig::fit

@@ -13,6 +13,7 @@
 #include "core/image_stream.h"
 #include "core/material_writer.h"
 #include "fit/fit.h"
+#include "fit/tiles.h"
 #include "tests/fit/synthetic.h"
 #include "tests/testing/testing.h"
 
@@ -398,6 +399,133 @@ TEST(StreamFitTest, LooIsRefusedWithAReason) {
   FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
   o.loo = true;
   photorig::testing::ExpectInputError([&] { FitStreaming(d, o, Forced(8, 1), "never.exr"); }, {"--loo", "max-memory"});
+}
+
+// --- the tiled fit (fit/tiles.h) -----------------------------------------------------------------
+
+TEST(TiledFitTest, TilesCoverEveryBandOnceAndEvenly) {
+  for (int bands : {1, 2, 7, 64, 1001})
+    for (int tiles : {1, 2, 3, 4, 16, 2000}) {
+      const auto t = TileBands(bands, tiles);
+      ASSERT_EQ(int(t.size()), std::min(bands, tiles));
+      int next = 0, smallest = bands, largest = 0;
+      for (const auto& [b0, b1] : t) {
+        EXPECT_EQ(b0, next);
+        EXPECT_GT(b1, b0);
+        smallest = std::min(smallest, b1 - b0), largest = std::max(largest, b1 - b0);
+        next = b1;
+      }
+      EXPECT_EQ(next, bands);
+      EXPECT_LE(largest - smallest, 1) << bands << " bands, " << tiles << " tiles";
+    }
+}
+
+// Every stage as its own "task": globals, the tiles in reverse order, the merge — against the
+// untiled streaming fit of the same files: the same bytes.
+void ExpectTiledEqualsStreamed(const core::Dataset& d, const FitOptions& o, const StreamFitOptions& s, int tiles,
+                               const fs::path& tmp) {
+  const StreamFitResult untiled = FitStreaming(d, o, s, tmp / "streamed.exr");
+  const fs::path dir = tmp / "tiles";
+  FitTileGlobals(d, o, s, tiles, dir);
+  const int n = TileCount(dir);
+  EXPECT_EQ(n, std::min(tiles, (d.info.height + s.band_rows - 1) / s.band_rows));
+  for (int i = n - 1; i >= 0; --i) FitTile(d, o, s, dir, i);
+  FitTile(d, o, s, dir, 0);  // a task re-run after a kill: replaces its files
+  const StreamFitResult merged = MergeTiles(d, o, s, dir, tmp / "tiled.exr");
+  EXPECT_EQ(core::ReadFile(tmp / "tiled.exr"), core::ReadFile(tmp / "streamed.exr"))
+      << ModelName(o.model) << ", " << tiles << " tiles: the merged material differs from the streaming fit's";
+  const auto &a = untiled.summary.fit, &b = merged.summary.fit;
+  EXPECT_EQ(a.model, b.model);
+  EXPECT_NEAR(a.fit.RelMse(), b.fit.RelMse(), 1e-12 * std::max(1.0, a.fit.RelMse()));
+  EXPECT_EQ(a.fit.samples, b.fit.samples);
+  EXPECT_NEAR(a.held_out.RelMse(), b.held_out.RelMse(), 1e-12 * std::max(1.0, a.held_out.RelMse()));
+  if (a.report.contains("linear")) {
+    for (const char* k : {"pixels", "samples", "weighted_samples", "no_data_pixels", "ill_conditioned_pixels"})
+      EXPECT_EQ(a.report["linear"][k], b.report["linear"][k]) << k;
+    EXPECT_NEAR(a.report["linear"]["cond_log10_mean"].get<double>(),
+                b.report["linear"]["cond_log10_mean"].get<double>(), 1e-12);
+  }
+  EXPECT_EQ(a.report["normals"]["used"], b.report["normals"]["used"]);
+  EXPECT_EQ(b.report["tiles"]["count"].get<int>(), n);
+  // The report's preview: the same material samples and the same measured samples.
+  EXPECT_EQ(MaxChannelDiff(untiled.preview, merged.preview), 0.0);
+  ASSERT_EQ(untiled.shown_lights, merged.shown_lights);
+  for (int k : merged.shown_lights)
+    for (int y = 0; y < merged.preview_stack->height(); ++y)
+      for (int x = 0; x < merged.preview_stack->width(); ++x)
+        for (int c = 0; c < 3; ++c)
+          ASSERT_EQ(untiled.preview_stack->Value(k, x, y, c), merged.preview_stack->Value(k, x, y, c))
+              << "light " << k << " at " << x << "," << y;
+  EXPECT_EQ(untiled.preview_mask, merged.preview_mask);
+}
+
+TEST(TiledFitTest, MergedMaterialIsTheStreamingFitsByteForByte) {
+  photorig::testing::TempDir tmp;
+  const auto syn = MakeSynthetic(FlatTextured());
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  for (ModelKind kind : {ModelKind::kPhongSrf, ModelKind::kPtm, ModelKind::kLambert}) {
+    const fs::path t = tmp / ModelName(kind);
+    fs::create_directories(t);
+    ExpectTiledEqualsStreamed(d, Options(kind, NormalsOptions::Mode::kFlat), Forced(4, 2), 3, t);
+  }
+}
+
+TEST(TiledFitTest, SphereWithMaskAndModelSelection) {
+  // Bands outside the mask (the stand-in rows), per-band photometric stereo, --model auto.
+  photorig::testing::TempDir tmp;
+  SyntheticOptions so;
+  so.width = so.height = 56;
+  so.sphere = true;
+  so.noise = 0.001;
+  const auto syn = MakeSynthetic(so);
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto);
+  o.auto_model = true;
+  // Two pass-1 runs are compared (the untiled fit fits its own globals), so this also checks
+  // that pass 1 is reproducible on two threads (the normals' sums were once summed per worker,
+  // in the order the workers finished, which tipped the selection now and then).
+  fs::create_directories(tmp / "fit");
+  ExpectTiledEqualsStreamed(d, o, Forced(5, 2), 4, tmp / "fit");
+}
+
+TEST(TiledFitTest, RefusesAFolderMadeWithOtherOptionsAndAMissingTile) {
+  photorig::testing::TempDir tmp;
+  const auto syn = MakeSynthetic(FlatTextured());
+  const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
+  const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
+  const fs::path dir = tmp / "tiles";
+  FitTileGlobals(d, o, Forced(4, 2), 3, dir);
+  try {
+    FitTile(d, o, Forced(8, 2), dir, 0);
+    ADD_FAILURE() << "a tile with other band rows was fitted";
+  } catch (const core::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("band_rows"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(FitTile(d, o, Forced(4, 2), dir, 3), core::InputError);  // out of range
+  FitTile(d, o, Forced(4, 2), dir, 0);
+  FitTile(d, o, Forced(4, 2), dir, 2);
+  try {
+    MergeTiles(d, o, Forced(4, 2), dir, tmp / "m.exr");
+    ADD_FAILURE() << "merged without tile 1";
+  } catch (const core::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("tile 1"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(tmp / "m.exr"));
+  // A truncated tile file is an error naming it, and leaves no material.
+  FitTile(d, o, Forced(4, 2), dir, 1);
+  const fs::path rows = dir / "tile-1.exr";
+  const std::string bytes = core::ReadFile(rows);
+  {
+    std::ofstream f(rows, std::ios::binary | std::ios::trunc);
+    f.write(bytes.data(), std::streamsize(bytes.size() / 2));
+  }
+  try {
+    MergeTiles(d, o, Forced(4, 2), dir, tmp / "m.exr");
+    ADD_FAILURE() << "merged a truncated tile";
+  } catch (const core::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("tile-1.exr"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(tmp / "m.exr"));
 }
 
 }  // namespace
