@@ -190,7 +190,7 @@ TiledFitSubmission SubmitTiledFit(const fs::path& dir, int tiles,
   if (!o.IsValid(&why)) throw core::InputError({"--slurm"}, why);
   PHOTORIG_CHECK_GE(tiles, 1);
   TiledFitSubmission sub;
-  sub.slurm_dir = dir / "slurm";
+  sub.slurm_dir = dir;
   std::error_code ec;
   fs::create_directories(sub.slurm_dir, ec);
   if (ec) core::ThrowErrno("create " + sub.slurm_dir.string(), ec.value());

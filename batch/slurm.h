@@ -61,7 +61,7 @@ std::vector<TaskState> SlurmStatus(const Manifest& manifest, const SlurmOptions&
 // a job array of one task per tile, started when the first succeeded (afterok); the merge,
 // started when every tile succeeded. `stage_argv(stage)` is the photorig command line of a
 // stage ("globals", "tile", "merge"); a tile task appends `--tile $SLURM_ARRAY_TASK_ID`. The
-// scripts, the tasks' logs and jobs.json go to DIR/slurm/.
+// scripts, the tasks' logs and jobs.json go to `dir` (which outlives the tile folder).
 struct TiledFitSubmission {
   std::string globals_job, tiles_job, merge_job;
   std::filesystem::path slurm_dir;

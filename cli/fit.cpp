@@ -196,11 +196,8 @@ void RunTiledFit(const FitCliOptions& o, const fit::FitOptions& options, fit::St
     so.memory_mib = o.mem_per_task_mib > 0
                         ? o.mem_per_task_mib
                         : std::max<int64_t>(256, d.streaming_bytes * 3 / 2 / (int64_t(1) << 20) + 256);
-    std::error_code ec;
-    std::filesystem::create_directories(dir, ec);
-    if (ec) core::ThrowErrno("create " + dir.string(), ec.value());
     const batch::TiledFitSubmission sub =
-        batch::SubmitTiledFit(std::filesystem::absolute(dir), tiles, StageCommand, so);
+        batch::SubmitTiledFit(std::filesystem::absolute(o.output + ".slurm"), tiles, StageCommand, so);
     std::cout << "submitted a tiled fit of " << tiles << " tiles: globals job " << sub.globals_job
               << ", tiles job array " << sub.tiles_job << ", merge job " << sub.merge_job << " (" << so.memory_mib
               << " MiB a task; scripts and logs in " << sub.slurm_dir.string() << ")\n";

@@ -135,8 +135,8 @@ void FitTileGlobals(const core::Dataset& dataset, const FitOptions& options, con
   core::WriteFileAtomic(GlobalsPath(dir), doc.dump(1) + "\n");
 }
 
-void FitTile(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream, const fs::path& dir,
-             int tile) {
+void FitTile(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+             const fs::path& dir, int tile) {
   const auto start = Clock::now();
   const Folder f = ReadFolder(dataset, options, stream, dir);
   if (tile < 0 || tile >= int(f.tiles.size()))
@@ -154,8 +154,8 @@ void FitTile(const core::Dataset& dataset, const FitOptions& options, const Stre
   wopt.compression = "none";  // a temporary file, read once by the merge
   core::MaterialWriter rows(TileRows(dir, tile), bands.width(), y1 - y0, bands.channel_names(), bands.header().model,
                             bands.header().params, bands.provenance(), wopt);
-  const StreamBandTotals totals =
-      bands.FitBands(b0, b1, [&rows](int h, const float* data) { rows.WriteRows(h, data); }, &result);
+  const StreamBandTotals totals = bands.FitBands(
+      b0, b1, [&rows](int h, const float* data) { rows.WriteRows(h, data); }, &result);
   rows.Commit();
   // The shown lights' samples at the preview points of the tile's rows.
   const auto [p0, p1] = bands.PreviewRows(b0, b1);
@@ -176,7 +176,8 @@ void FitTile(const core::Dataset& dataset, const FitOptions& options, const Stre
     preview.WriteRows(p1 - p0, samples.data());
     preview.Commit();
   }
-  json record = {{"format", kTilesFormat},       {"tile", tile}, {"bands", {b0, b1}}, {"rows", {y0, y1}},
+  json record = {{"format", kTilesFormat},   {"tile", tile},
+                 {"bands", {b0, b1}},        {"rows", {y0, y1}},
                  {"preview_rows", {p0, p1}}, {"totals", totals.ToJson()}};
   record["seconds"] = Since(start);
   core::WriteFileAtomic(TileRecord(dir, tile), record.dump(1) + "\n");
@@ -197,8 +198,8 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
   }
   StreamFitResult result;
   bands.StartPreview(shown_lights_max, &result);
-  core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(),
-                              bands.header().model, bands.header().params, bands.provenance(), bands.WriterOptions());
+  core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(), bands.header().model,
+                              bands.header().params, bands.provenance(), bands.WriterOptions());
   StreamBandTotals totals;
   json per_tile = json::array();
   double task_seconds = f.doc.value("seconds", 0.0);
@@ -209,8 +210,8 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
     core::MaterialRowReader rows(TileRows(dir, i), bands.channel_names());
     const int y0 = b0 * bands.band_rows(), y1 = std::min(bands.height(), b1 * bands.band_rows());
     if (rows.width() != bands.width() || rows.height() != y1 - y0)
-      core::ThrowInput(TileRows(dir, i), 0, "expected " + std::to_string(bands.width()) + " x " +
-                                                std::to_string(y1 - y0) + " rows");
+      core::ThrowInput(TileRows(dir, i), 0,
+                       "expected " + std::to_string(bands.width()) + " x " + std::to_string(y1 - y0) + " rows");
     // The untiled fit's bands, in its order: the same WriteRows calls, the same bytes.
     for (int b = b0; b < b1; ++b) {
       const int by0 = b * bands.band_rows(), h = std::min(bands.height(), by0 + bands.band_rows()) - by0;
@@ -241,9 +242,8 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
     }
     totals.Add(StreamBandTotals::FromJson(records[i].at("totals"), TileRecord(dir, i)));
     task_seconds += records[i].value("seconds", 0.0);
-    per_tile.push_back({{"bands", records[i]["bands"]},
-                        {"rows", records[i]["rows"]},
-                        {"seconds", records[i].value("seconds", 0.0)}});
+    per_tile.push_back(
+        {{"bands", records[i]["bands"]}, {"rows", records[i]["rows"]}, {"seconds", records[i].value("seconds", 0.0)}});
   }
   writer.Commit();
   bands.Finish(totals, Since(start), &result);

@@ -99,3 +99,30 @@ for s in s1 s2 s3; do
   cmp "$w/out/$s/material.exr" "$w/local/$s/material.exr" || fail "entry $s: the Slurm material differs from the local one"
 done
 echo "slurm batch: 3 entries, one cancelled and re-run, materials equal to a local run"
+
+# A 4-tile fit of one set as Slurm jobs (globals, a 4-task array, merge), against the untiled
+# streaming fit here: the same material, byte for byte.
+t="$SLURM_WORK/tiled"
+mkdir -p "$t"
+fitargs=(--calibration "$w/out/s1/calibration.json" --model auto --holdout 4 --band-rows 16 --no-html)
+"$photorig" fit "$w/sets/s1" -o "$t/streamed.exr" --stream always "${fitargs[@]}" -q --threads 1 > /dev/null
+out=$("$photorig" fit "$w/sets/s1" -o "$t/tiled.exr" --tiles 4 --slurm --cpus-per-task 1 --time 20 "${fitargs[@]}")
+echo "$out"
+merge=$(echo "$out" | sed -n 's/.*merge job \([0-9]*\).*/\1/p')
+tiles_job=$(echo "$out" | sed -n 's/.*tiles job array \([0-9]*\).*/\1/p')
+[ -n "$merge" ] && [ -n "$tiles_job" ] || fail "no job ids in: $out"
+for i in $(seq 1 900); do
+  [ -z "$(squeue -h -j "$merge" -o %T 2>/dev/null)" ] && break
+  sleep 1
+done
+[ -f "$t/tiled.exr" ] || { tail -n 30 "$t"/tiled.exr.slurm/*.out; fail "the tiled fit wrote no material"; }
+for i in 0 1 2 3; do [ -f "$t/tiled.exr.slurm/tile-$i.out" ] || fail "no log of tile task $i"; done
+cmp "$t/tiled.exr" "$t/streamed.exr" || fail "the merged material differs from the untiled streaming fit's"
+python3 - "$t/tiled.report.json" <<'PY' || fail "the tiled fit's report"
+import json, sys
+r = json.load(open(sys.argv[1]))
+assert r["tiles"]["count"] == 4, r["tiles"]
+assert len(r["tiles"]["tiles"]) == 4
+PY
+[ ! -d "$t/tiled.exr.tiles" ] || fail "the tile folder was left after the merge"
+echo "slurm tiled fit: 4 tiles as a job array between a globals and a merge job; material equal to the streaming fit"
