@@ -254,6 +254,61 @@ std::vector<ErrorStats> StatsFromJson(const nlohmann::json& a) {
   return out;
 }
 
+// A reduced pixel is in the mask when its whole block is (block means mix nothing from
+// outside), or, if no block is whole, when any of it is.
+std::vector<uint8_t> ReducedMask(const std::vector<uint8_t>& mask, int width, int height, int reduce) {
+  const int rw = (width + reduce - 1) / reduce, rh = (height + reduce - 1) / reduce;
+  std::vector<uint8_t> reduced(std::size_t(rw) * rh, 0);
+  for (int pass = 0; pass < 2; ++pass) {
+    bool any = false;
+    for (int ry = 0; ry < rh; ++ry)
+      for (int rx = 0; rx < rw; ++rx) {
+        int in = 0, all = 0;
+        for (int y = ry * reduce; y < std::min(height, (ry + 1) * reduce); ++y)
+          for (int x = rx * reduce; x < std::min(width, (rx + 1) * reduce); ++x, ++all)
+            in += mask[std::size_t(y) * width + x];
+        const bool m = pass == 0 ? in == all : in > 0;
+        reduced[std::size_t(ry) * rw + rx] = m;
+        any |= m;
+      }
+    if (any) break;
+  }
+  return reduced;
+}
+
+// The normals verdict on the reduced images (and the normals the lobe sees there): from the
+// file (its centre samples), estimated (auto, ps), or flat for models without normals.
+NormalsSummary ReducedNormals(const FitOptions& options, int width, int height, int reduce, const std::vector<int>& fit,
+                              FitInputs* reduced_in) {
+  const int rw = reduced_in->width, rh = reduced_in->height;
+  NormalsOptions nopt = options.normals;
+  if (nopt.threads == 0) nopt.threads = options.threads;
+  const bool needs_normals = UsesNormals(options.model) || options.auto_model;
+  NormalsSummary ns;
+  if (nopt.mode == NormalsOptions::Mode::kFile) {
+    const std::vector<float> file_normals = ReadNormalMap(nopt.file, width, height);
+    for (int ry = 0; ry < rh; ++ry)
+      for (int rx = 0; rx < rw; ++rx) {
+        const int x = std::min(width - 1, rx * reduce + reduce / 2), y = std::min(height - 1, ry * reduce + reduce / 2);
+        std::copy_n(&file_normals[3 * (std::size_t(y) * width + x)], 3,
+                    &reduced_in->normals[3 * (std::size_t(ry) * rw + rx)]);
+      }
+    reduced_in->flat_normals = false;
+    ns.run = true;
+    ns.mode = "file";
+    ns.reason = "given: " + nopt.file.filename().string();
+  } else if (needs_normals) {
+    ns = EstimateNormals(nopt, fit, reduced_in);
+    if (nopt.mode == NormalsOptions::Mode::kAuto)
+      ns.reason += " (judged on the pass-1 images reduced " + std::to_string(reduce) + "x)";
+  } else {
+    ns.run = true;
+    ns.mode = "flat";
+    ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
+  }
+  return ns;
+}
+
 }  // namespace
 
 // --- pass 1 --------------------------------------------------------------------------------------
@@ -392,23 +447,7 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
   // The flat field (vignetting), as LoadStack applies it: block means for the reduced images.
   const std::optional<core::Image> flat = core::LoadFlatField(dataset, {});
   if (flat) core::ApplyFlatField(*flat, 0, reduce, options.validity.saturation, &reduced_stack);
-  // A reduced pixel is in the mask when its whole block is (block means mix nothing from
-  // outside), or, if no block is whole, when any of it is.
-  std::vector<uint8_t> reduced_mask(std::size_t(rw) * rh, 0);
-  for (int pass = 0; pass < 2; ++pass) {
-    bool any = false;
-    for (int ry = 0; ry < rh; ++ry)
-      for (int rx = 0; rx < rw; ++rx) {
-        int in = 0, all = 0;
-        for (int y = ry * reduce; y < std::min(height, (ry + 1) * reduce); ++y)
-          for (int x = rx * reduce; x < std::min(width, (rx + 1) * reduce); ++x, ++all)
-            in += mask[std::size_t(y) * width + x];
-        const bool m = pass == 0 ? in == all : in > 0;
-        reduced_mask[std::size_t(ry) * rw + rx] = m;
-        any |= m;
-      }
-    if (any) break;
-  }
+  const std::vector<uint8_t> reduced_mask = ReducedMask(mask, width, height, reduce);
   const double b0 = 0.5 * reduce - 0.5;
   const core::Dataset reduced_dataset = Resampled(dataset, reduce, b0, b0, rw, rh);
   FitInputs reduced_in = PrepareInputs(reduced_dataset, reduced_stack, reduced_mask, prep);
@@ -421,31 +460,8 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
 
   // Normals: decided (auto) and used for the lobe on the reduced images; per band in pass 2.
   t = Clock::now();
-  NormalsOptions nopt = options.normals;
-  if (nopt.threads == 0) nopt.threads = threads;
-  const bool needs_normals = UsesNormals(options.model) || options.auto_model;
-  NormalsSummary& ns = g.normals;
-  if (nopt.mode == NormalsOptions::Mode::kFile) {
-    const std::vector<float> file_normals = ReadNormalMap(nopt.file, width, height);
-    for (int ry = 0; ry < rh; ++ry)
-      for (int rx = 0; rx < rw; ++rx) {
-        const int x = std::min(width - 1, rx * reduce + reduce / 2), y = std::min(height - 1, ry * reduce + reduce / 2);
-        std::copy_n(&file_normals[3 * (std::size_t(y) * width + x)], 3,
-                    &reduced_in.normals[3 * (std::size_t(ry) * rw + rx)]);
-      }
-    reduced_in.flat_normals = false;
-    ns.run = true;
-    ns.mode = "file";
-    ns.reason = "given: " + nopt.file.filename().string();
-  } else if (needs_normals) {
-    ns = EstimateNormals(nopt, fit, &reduced_in);
-    if (nopt.mode == NormalsOptions::Mode::kAuto)
-      ns.reason += " (judged on the pass-1 images reduced " + std::to_string(reduce) + "x)";
-  } else {
-    ns.run = true;
-    ns.mode = "flat";
-    ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
-  }
+  g.normals = ReducedNormals(options, width, height, reduce, fit, &reduced_in);
+  const NormalsSummary& ns = g.normals;
   report["timings_s"]["normals"] = Since(t);
 
   // Model selection (--model auto), on the reduced images.
