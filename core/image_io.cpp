@@ -13,6 +13,7 @@
 #include <memory>
 #include <vector>
 
+#include "core/exr_check.h"
 #include "core/fs.h"
 #include "core/image_stream.h"
 #include "core/oiio_module.h"
@@ -26,6 +27,7 @@ namespace {
 std::unique_ptr<oiio::Input> Open(const std::filesystem::path& path) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) ThrowInput(path, 0, "image file not found");
+  CheckExrHeader(path);
   std::string err;
   auto in = oiio::Get().Open(path.string(), &err);
   if (!in) ThrowInput(path, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + err);

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/exr_check.h"
 #include "core/log.h"
 #include "core/oiio_module.h"
 
@@ -213,6 +214,7 @@ class OiioRowReader final : public ImageRowReader {
   OiioRowReader(std::filesystem::path path, const ReadOptions& read, float scale)
       : path_(std::move(path)), scale_(scale) {
     std::string err;
+    CheckExrHeader(path_);
     in_ = oiio::Get().Open(path_.string(), &err);
     if (!in_) ThrowInput(path_, 0, "not a readable image (expected PNG, JPEG, TIFF or EXR): " + err);
     const oiio::Spec& spec = in_->spec();

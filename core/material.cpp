@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "core/exr_check.h"
 #include "core/fs.h"
 #include "core/json_util.h"
 #include "core/material_writer.h"
@@ -77,6 +78,7 @@ MaterialHeader ParseMaterialHeader(const std::map<std::string, std::string>& att
 Material ReadMaterial(const std::filesystem::path& path) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) ThrowInput(path, 0, "material file not found");
+  CheckExrHeader(path);
   std::string err;
   auto in = oiio::Get().Open(path.string(), &err);
   if (!in) ThrowInput(path, 0, "not a readable image (expected a photorig material .exr): " + err);

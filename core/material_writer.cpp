@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "core/error.h"
+#include "core/exr_check.h"
 #include "core/fs.h"
 #include "core/material.h"
 
@@ -145,6 +146,7 @@ MaterialRowReader::MaterialRowReader(const std::filesystem::path& path, std::vec
   PHOTORIG_CHECK(!names_.empty());
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) ThrowInput(path, 0, "not found, or not a regular file");
+  CheckExrHeader(path);
   try {
     impl_->in = std::make_unique<Imf::InputFile>(path.c_str(), 1);
   } catch (const std::exception& e) {

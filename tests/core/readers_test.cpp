@@ -2,10 +2,16 @@
 // read, every malformed one names the file, line or key, and what was expected.
 #include <gtest/gtest.h>
 
+#include <sstream>
+
 #include "core/capture_set.h"
 #include "core/dataset.h"
 #include "core/error.h"
+#include "core/exr_check.h"
+#include "core/fs.h"
 #include "core/image_io.h"
+#include "core/material.h"
+#include "core/material_writer.h"
 #include "tests/testing/testing.h"
 
 namespace photorig::core {
@@ -169,6 +175,39 @@ TEST_F(DiligentTest, ZeroDirectionAndMissingImage) {
 TEST_F(DiligentTest, MaskOfWrongSize) {
   WritePng(dir_ / "mask.png", 4, 4, 1.0f);
   ExpectInputError([&] { OpenDataset(dir_.path()); }, {"mask.png", "4x4", "8x6"});
+}
+
+// An EXR header whose attribute declares more bytes than the file holds (found by the fuzzer:
+// OpenEXR allocated the declared 1.6 GB for a 1 KB file) is refused before OpenEXR or
+// OpenImageIO sees it, by every reader, with the attribute named.
+TEST(ExrCheckTest, AttributeLargerThanTheFileIsRefusedByEveryReader) {
+  testing::TempDir dir;
+  std::string bytes("\x76\x2f\x31\x01\x02\x00\x00\x00", 8);
+  bytes += std::string("channels\0chlist\0", 16);
+  const uint32_t n = 1633944320u;  // 1.6 GB
+  for (int i = 0; i < 4; ++i) bytes.push_back(char((n >> (8 * i)) & 0xff));
+  bytes += std::string(64, '\0');
+  const fs::path path = dir / "huge.exr";
+  WriteFileAtomic(path, bytes);
+  std::istringstream in(bytes);
+  std::string why;
+  EXPECT_FALSE(ExrAttributesFit(in, bytes.size(), &why));
+  EXPECT_NE(why.find("channels"), std::string::npos) << why;
+  ExpectInputError([&] { ReadMaterial(path); }, {"huge.exr", "channels", "1633944320"});
+  ExpectInputError([&] { ReadImage(path); }, {"huge.exr", "channels"});
+  ExpectInputError([&] { MaterialRowReader(path, {"mask"}); }, {"huge.exr", "channels"});
+}
+
+TEST(ExrCheckTest, WrittenMaterialsAndOtherFilesPass) {
+  testing::TempDir dir;
+  Material m(5, 3, {"mask", "albedo.r"});
+  m.model = "lambert";
+  m.provenance = {{"tool", "test"}, {"note", std::string(5000, 'x')}};  // a long attribute
+  WriteMaterial(dir / "m.exr", m);
+  EXPECT_NO_THROW(CheckExrHeader(dir / "m.exr"));
+  EXPECT_EQ(ReadMaterial(dir / "m.exr").width(), 5);
+  WriteFileAtomic(dir / "not.exr", "plain text");
+  EXPECT_NO_THROW(CheckExrHeader(dir / "not.exr"));  // not EXR: the reader judges it
 }
 
 }  // namespace

@@ -19,6 +19,7 @@
 #include <exception>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -27,6 +28,7 @@
 #include "core/capture_set.h"
 #include "core/dataset.h"
 #include "core/error.h"
+#include "core/exr_check.h"
 #include "core/fs.h"
 #include "core/image_io.h"
 #include "core/image_stream.h"
@@ -140,6 +142,11 @@ int FuzzMaterialHeader(std::string_view text) {
 int FuzzMaterialExr(std::string_view bytes) {
   if (bytes.size() > (1 << 20)) return 0;
   std::map<std::string, std::string> attributes;
+  {  // What every reader checks first (core/exr_check.h): OpenEXR allocates declared sizes.
+    std::istringstream in{std::string(bytes)};
+    std::string why;
+    if (!core::ExrAttributesFit(in, bytes.size(), &why)) return 0;
+  }
   try {
     MemoryStream stream(bytes);
     Imf::InputFile file(stream, 1);

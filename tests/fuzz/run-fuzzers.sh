@@ -5,7 +5,8 @@
 # line, written by photorig_add_fuzz_target in tests/fuzz/CMakeLists.txt, wherever it is
 # called). New crashers go to build-fuzz/crashes/; copy the interesting ones into the corpus
 # as regressions. Prints "runs" per target (libFuzzer's stat::number_of_executed_units) and a
-# summary table at the end; exit 1 when any target crashed.
+# summary table at the end; exit 1 when any target crashed. PHOTORIG_FUZZ_TARGETS="fuzzA fuzzB"
+# runs only those. Leaks inside third-party libraries are suppressed by tests/fuzz/lsan.supp.
 set -euo pipefail
 seconds=${1:-60}
 here=$(cd "$(dirname "$0")/../.." && pwd)
@@ -18,10 +19,12 @@ CC=clang-14 CXX=clang++-14 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_T
   "-DPHOTORIG_MODULES=${PHOTORIG_FUZZ_MODULES:-core;rig-config;sim;capture;calibration}" >/dev/null
 nice ninja -C "$build" ${PHOTORIG_FUZZ_JOBS:+-j "$PHOTORIG_FUZZ_JOBS"} fuzzers
 mkdir -p "$build/crashes"
+export LSAN_OPTIONS="suppressions=$here/tests/fuzz/lsan.supp:print_suppressions=0${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
 summary=""
 failed=0
 while read -r corpus exe; do
   [ -n "$exe" ] || continue
+  if [ -n "${PHOTORIG_FUZZ_TARGETS:-}" ] && [[ " $PHOTORIG_FUZZ_TARGETS " != *" $exe "* ]]; then continue; fi
   work="$build/corpus-$corpus"; mkdir -p "$work"; cp -n "$here/tests/fuzz/corpus/$corpus/"* "$work/" 2>/dev/null || true
   echo "== $exe ($seconds s, corpus $corpus)"
   log="$build/$exe.log"
