@@ -7,6 +7,9 @@
 # the top down to its last row: JPEG rows above it are skipped by libjpeg-turbo, Huffman-decoded
 # but not transformed).
 #
+# TILED_BIG_COMPARE=1 also runs the untiled streaming fit (`--stream always`, one process) and
+# compares the two materials byte for byte.
+#
 #   bench/fit/tiled_big.sh [BUILD_DIR=build] [TILES=8] [extra photorig fit options...]
 set -euo pipefail
 BUILD=${1:-build}
@@ -37,6 +40,13 @@ run merge --tile-stage merge --keep-tiles
 echo "load after:  $(cut -d' ' -f1-3 /proc/loadavg)"
 ls -la "$OUT/material.exr"
 du -sh "$OUT/material.exr.tiles"
+if [ "${TILED_BIG_COMPARE:-0}" = 1 ]; then
+  /usr/bin/time -f '%e %U %S %M' -o "$OUT/time.txt" "$BUILD/bin/photorig" fit "$DIR" -o "$OUT/untiled.exr" \
+    --stream always --model phong+srf -q "$@" > "$OUT/untiled.log" 2>&1 || { cat "$OUT/untiled.log"; exit 1; }
+  read -r wall user sys rss < "$OUT/time.txt"
+  printf 'untiled streaming fit\t%s\t%.1f\t%d\n' "$wall" "$(echo "$user + $sys" | bc -l)" "$((rss / 1024))"
+  if cmp -s "$OUT/material.exr" "$OUT/untiled.exr"; then echo "materials: identical"; else echo "materials: DIFFER"; fi
+fi
 python3 - "$OUT/material.report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
