@@ -415,7 +415,14 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
   simulation.Finish();
   if (options.write_truth) {
     fs::create_directories(out_dir / "truth");
-    WriteTruth(rig, scene, options.sensor, board_views, out_dir / "truth");
+    // The capture set's exposure reference: the median of the light frames' (shortest) exposures.
+    std::vector<double> exposures;
+    for (const SimState& s : states)
+      if (s.capture.kind == "light" && !s.capture.exposures_us.empty())
+        exposures.push_back(*std::min_element(s.capture.exposures_us.begin(), s.capture.exposures_us.end()));
+    std::sort(exposures.begin(), exposures.end());
+    const double reference = exposures.empty() ? kReferenceExposureUs : exposures[exposures.size() / 2];
+    WriteTruth(rig, scene, options.sensor, board_views, reference, out_dir / "truth");
   }
   summary.write_seconds += Since(t_files);
   summary.total_seconds = Since(t_start);

@@ -7,6 +7,7 @@
 #include "core/image_io.h"
 #include "core/json_util.h"
 #include "core/material.h"
+#include "core/material_model.h"
 
 namespace photorig::sim {
 namespace {
@@ -22,8 +23,75 @@ json Matrix4Json(const Eigen::Isometry3d& t) {
 
 }  // namespace
 
+std::vector<std::string> TruthMaterialChannels() {
+  std::vector<std::string> names = core::MaterialChannels(core::MaterialModel::kPhongSrfAlbedo);
+  names.push_back("height");
+  return names;
+}
+
+core::Material TruthMaterial(const Scene& scene, double light_exposure_us) {
+  const std::vector<std::string> names = TruthMaterialChannels();
+  core::Material material(scene.width(), scene.height(), names);
+  // Scene::TruthMaps' channel -> the material's (by name: the catalogue fixes the file order).
+  const std::vector<std::string> maps_names = Scene::TruthChannelNames();
+  std::vector<int> from(names.size(), -1);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    std::string want = names[i];
+    if (want.rfind("a.", 0) == 0) want = "albedo." + want.substr(2);  // a.R <- albedo.R
+    const auto it = std::find(maps_names.begin(), maps_names.end(), want);
+    if (it != maps_names.end()) from[i] = int(it - maps_names.begin());
+  }
+  const core::Image maps = scene.TruthMaps();
+  const MaterialSpec& m = scene.options().material;
+  // The capture set's units: a frame's value over its exposure relative to the median light
+  // frame's (core/dataset.h exposure_scale), the flat field and the LED's intensity relative to
+  // the mean (as calibration.json holds them) is f times this.
+  double mean_intensity = 0;
+  for (const TrueLed& l : scene.leds()) mean_intensity += l.intensity.mean();
+  mean_intensity /= double(std::max<std::size_t>(1, scene.leds().size()));
+  const double scale = scene.ExposureScale(light_exposure_us) * mean_intensity;
+  const int nc = material.channels(), mc = maps.channels();
+  std::vector<float> gain(nc, 1.0f);
+  for (int c = 0; c < nc; ++c)
+    if (names[c].rfind("a.", 0) == 0 || names[c].rfind("s.", 0) == 0) gain[c] = float(scale);
+  for (std::size_t p = 0; p < std::size_t(scene.width()) * scene.height(); ++p)
+    for (int c = 0; c < nc; ++c)
+      material.data()[p * nc + c] = from[c] >= 0 ? gain[c] * maps.data()[p * mc + from[c]] : 0.0f;
+  const core::CameraGeometry& geo = scene.camera();
+  const Eigen::Matrix3d r = geo.cam_from_sample.rotation();
+  const Eigen::Vector3d t = geo.cam_from_sample.translation();
+  nlohmann::json rotation = nlohmann::json::array();
+  for (int i = 0; i < 3; ++i) rotation.push_back({r(i, 0), r(i, 1), r(i, 2)});
+  const auto& k = geo.intrinsics;
+  const Eigen::Vector3d view = geo.CameraCentreInSample().normalized();
+  material.model = core::ModelName(core::MaterialModel::kPhongSrfAlbedo);
+  // The per-pixel albedo is a.*, so the global lobe's kd is 0: f = ks max(N.H, 0)^n + s.H +
+  // a max(N.L, 0), the simulator's f* (sim/material.h) wherever N.L > 0.
+  material.params = {{"kd", {0.0, 0.0, 0.0}},
+                     {"ks", core::Vec3Json(Eigen::Vector3d(m.ks * scale))},
+                     {"n", {m.exponent, m.exponent, m.exponent}},
+                     {"lobe", true},
+                     {"view", core::Vec3Json(view)},
+                     {"light_model", "point"},
+                     {"camera",
+                      {{"fx", k.fx},
+                       {"fy", k.fy},
+                       {"cx", k.cx},
+                       {"cy", k.cy},
+                       {"cam_from_sample", {{"rotation", rotation}, {"translation_mm", core::Vec3Json(t)}}}}},
+                     {"truth",
+                      {{"format", kTruthFormat},
+                       {"material", m.name},
+                       {"scale", scale},
+                       {"light_exposure_us", light_exposure_us},
+                       {"units",
+                        "a, s and ks are the true kd, s and ks times 'scale' (the capture set's units: "
+                        "exposure relative to the median light frame, intensities relative to their mean)"}}}};
+  return material;
+}
+
 void WriteTruth(const rigconfig::Rig& rig, const Scene& scene, const SensorOptions& sensor,
-                const std::vector<BoardViewTruth>& board_views, const fs::path& dir) {
+                const std::vector<BoardViewTruth>& board_views, double light_exposure_us, const fs::path& dir) {
   const core::CameraGeometry& geo = scene.camera();
   const Eigen::Vector3d centre = geo.CameraCentreInSample();
   double mean_intensity = 0;
@@ -106,7 +174,7 @@ void WriteTruth(const rigconfig::Rig& rig, const Scene& scene, const SensorOptio
         {"flat_field", "flat_field.exr"}}},
       {"material",
        {{"name", m.name},
-        {"kd", "albedo map (material.exr albedo.*)"},
+        {"kd", "albedo map (material.exr a.*)"},
         {"ks", core::Vec3Json(m.ks)},
         {"n", m.exponent},
         {"s_amplitude", m.s_amplitude},
@@ -114,7 +182,8 @@ void WriteTruth(const rigconfig::Rig& rig, const Scene& scene, const SensorOptio
         {"bump_radius_mm", m.bump_radius_mm},
         {"self_shadowing", m.height_amplitude_mm > 0},
         {"maps", "material.exr"},
-        {"channels", Scene::TruthChannelNames()}}},
+        {"model", kTruthModel},
+        {"channels", TruthMaterialChannels()}}},
       {"leds", leds},
       {"board", {{"family", "tag36h11"}, {"tags", tags}}},
       {"board_views", views},
@@ -129,11 +198,7 @@ void WriteTruth(const rigconfig::Rig& rig, const Scene& scene, const SensorOptio
   flat.bits = 32;
   flat.metadata = {{"DateTime", "1970:01:01 00:00:01"}};
   core::WriteImage(dir / "flat_field.exr", scene.Vignetting().view(), flat);
-  const core::Image maps = scene.TruthMaps();
-  core::Material material(scene.width(), scene.height(), Scene::TruthChannelNames());
-  std::copy(maps.data(), maps.data() + maps.size(), material.data());
-  material.model = "sim-truth";
-  material.params = {{"ks", core::Vec3Json(m.ks)}, {"n", m.exponent}, {"material", m.name}};
+  core::Material material = TruthMaterial(scene, light_exposure_us);
   material.provenance = {{"tool", "photorig simulate"}, {"rig", rig.name}, {"seed", scene.options().seed}};
   core::WriteMaterial(dir / "material.exr", material);
 }
