@@ -1,4 +1,5 @@
 // photorig view MATERIAL [DATASET]: real-time relighting, or --snapshot for an offscreen frame.
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <iostream>
@@ -38,6 +39,10 @@ struct ViewArgs {
   int frames = 0;
   bool no_vsync = false;
   bool no_overlay = false;
+  bool show_keys = false;
+  std::string zoom = "sample";
+  std::string keys;
+  std::string screenshot;
 };
 
 void ParseSize(const std::string& text, const std::string& option, int* w, int* h) {
@@ -148,6 +153,17 @@ void Run(const ViewArgs& a) {
   options.dataset = dataset;
   options.vsync = !a.no_vsync;
   options.overlay = !a.no_overlay;
+  options.help = a.show_keys;
+  options.zoom_to_sample = ParseEnum<bool>(a.zoom, "--zoom", {{"sample", true}, {"frame", false}});
+  options.keys = a.keys;
+  ParseKeys(a.keys);  // a bad key is an error before the window opens
+  if (!a.screenshot.empty()) {
+    if (a.frames == 0)
+      throw core::InputError(core::InputLocation{"", 0, 0, "--screenshot"},
+                             "needs --frames N (the screenshot is the last frame's)");
+    CheckOutputs({{"--screenshot", a.screenshot}}, {a.material});
+    options.screenshot = a.screenshot;
+  }
   options.max_frames = a.frames;
   std::string why;
   if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "--window"}, why);
@@ -161,12 +177,17 @@ void RegisterView(CLI::App& app) {
   auto args = std::make_shared<ViewArgs>();
   CLI::App* sub =
       app.add_subcommand("view", "relight a material in real time (GLFW + OpenGL 3.3), or --snapshot to a PNG");
-  sub->footer(
-      "Controls: left drag = light, right drag = view, arrows = light (Ctrl: view; Shift: fine), 1-6 or M = mode,\n"
-      "G = plane/sphere, A/D/W/S = spin the sphere, +/- = exposure, 0 = reset exposure, T = tone map,\n"
-      "[ ] = residual/error gain, C = side-by-side photo on/off, H = overlay, R = reset, Q/Esc = quit.\n"
-      "Needs a display; without one, --snapshot of --mode full falls back to the CPU renderer (as `photorig\n"
-      "render`), other modes need `xvfb-run -a`. See docs/viewer.md.");
+  std::string footer = "Keys (on screen with H or ?):\n";
+  for (std::size_t i = 1; i < viewer::KeyHelpLines().size(); ++i) {
+    std::string line = viewer::KeyHelpLines()[i];
+    for (char& c : line) c = char(std::tolower(static_cast<unsigned char>(c)));
+    footer += "  " + line + "\n";
+  }
+  footer +=
+      "--snapshot renders offscreen: through EGL without a display (Mesa's surfaceless platform), else a\n"
+      "hidden window; where no OpenGL 3.3 context can be made, --mode full on the plane falls back to the CPU\n"
+      "renderer (as `photorig render`) and says so. See docs/viewer.md.";
+  sub->footer(footer);
   sub->add_option("material", args->material, "material .exr written by `photorig fit`")->required();
   sub->add_option("dataset", args->dataset, "the captured dataset (enables side-by-side photo and error modes)");
   sub->add_option("--snapshot", args->snapshot, "render one frame offscreen to this .png (or .exr) and exit");
@@ -193,7 +214,15 @@ void RegisterView(CLI::App& app) {
   sub->add_option("--frames", args->frames, "interactive: close after this many frames (0 = run until closed)")
       ->check(InRange(0, 1e9));
   sub->add_flag("--no-vsync", args->no_vsync, "interactive: do not wait for vertical sync");
-  sub->add_flag("--no-overlay", args->no_overlay, "interactive: start with the overlay hidden");
+  sub->add_flag("--no-overlay", args->no_overlay,
+                "interactive: start with the info lines and pane labels hidden (key I)");
+  sub->add_flag("--show-keys", args->show_keys, "interactive: start with the keys shown (key H or ?)");
+  sub->add_option("--zoom", args->zoom,
+                  "interactive: start zoomed to the sample mask, or the whole frame: sample | frame")
+      ->capture_default_str();
+  sub->add_option("--keys", args->keys,
+                  "interactive: keys pressed before the first frame, comma-separated (e.g. z,h or shift+left)");
+  sub->add_option("--screenshot", args->screenshot, "interactive: write the last frame (with --frames) to this .png");
   sub->callback([args] { Run(*args); });
 }
 

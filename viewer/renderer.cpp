@@ -394,16 +394,29 @@ void Renderer::Present(bool srgb_texture, bool target_srgb, bool encode, int x, 
   glDisable(GL_FRAMEBUFFER_SRGB);
 }
 
-void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int height) {
+void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int height,
+                    const std::array<int, 4>* clip) {
+  // The scissor applies to the target's pass only (not to the intermediate's).
+  auto scissor = [clip](bool on) {
+    if (on && clip) {
+      glEnable(GL_SCISSOR_TEST);
+      glScissor((*clip)[0], (*clip)[1], (*clip)[2], (*clip)[3]);
+    } else {
+      glDisable(GL_SCISSOR_TEST);
+    }
+  };
   const bool sphere = settings.geometry == Geometry::kSphere;
   const bool one_to_one = !sphere && width == material_.width && height == material_.height;
   const bool target_srgb = DrawTargetIsSrgb();
   const bool upscale = !sphere && !one_to_one && settings.shade_at_material_size &&
                        std::int64_t(width) * height > std::int64_t(material_.width) * material_.height;
   if (!upscale) {
+    scissor(true);
     Shade(settings, one_to_one, target_srgb, x, y, width, height);
+    scissor(false);
     return;
   }
+  scissor(false);
   // Shade once per material texel into the intermediate, then one bilinear draw to the viewport.
   GLint target = 0;
   glGetIntegerv(GL_DRAW_FRAMEBUFFER_BINDING, &target);
@@ -425,7 +438,9 @@ void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int
   glBindFramebuffer(GL_FRAMEBUFFER, inter_fbo_[i]);
   Shade(settings, true, srgb_inter, 0, 0, material_.width, material_.height);
   glBindFramebuffer(GL_FRAMEBUFFER, GLuint(target));
+  scissor(true);
   Present(srgb_inter, target_srgb, settings.srgb, x, y, width, height);
+  scissor(false);
 }
 
 OffscreenTarget::OffscreenTarget(int width, int height, TargetFormat format)

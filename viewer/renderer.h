@@ -73,7 +73,10 @@ class Renderer {
 
   // Draws into the bound draw framebuffer's viewport (x, y, width, height), GL window
   // coordinates. Leaves GL_FRAMEBUFFER_SRGB disabled and the target framebuffer bound.
-  void Draw(const RenderSettings& settings, int x, int y, int width, int height);
+  // `clip` (x, y, width, height): only those target pixels are written (a zoomed view whose
+  // viewport reaches past its pane); the scissor test is left disabled.
+  void Draw(const RenderSettings& settings, int x, int y, int width, int height,
+            const std::array<int, 4>* clip = nullptr);
   // The specialisation the last Draw used (ShaderKey::ToString), for reports.
   const std::string& last_shader() const { return last_shader_; }
   // Max quantisation error of the coefficients (kQuantised), 0 otherwise.

@@ -115,7 +115,20 @@ class Overlay {
   Overlay(const Overlay&) = delete;
   Overlay& operator=(const Overlay&) = delete;
 
-  void Draw(const std::vector<std::string>& lines, int viewport_w, int viewport_h, int scale) {
+  // A box of text lines whose top-left corner is at (x, y): window pixels, origin top left.
+  struct Box {
+    std::vector<std::string> lines;
+    int x = 0, y = 0;
+  };
+  // The size of a box of these lines at this scale.
+  static std::array<int, 2> Size(const std::vector<std::string>& lines, int scale) {
+    std::size_t longest = 0;
+    for (const auto& l : lines) longest = std::max(longest, l.size());
+    const int pad = 4 * scale;
+    return {int(longest) * kCellWidth * scale + 2 * pad, int(lines.size()) * kCellHeight * scale + 2 * pad};
+  }
+
+  void Draw(const std::vector<Box>& boxes, int viewport_w, int viewport_h, int scale) {
     std::vector<float> v;
     auto quad = [&](float x0, float y0, float x1, float y1, float u0, float v0, float u1, float v1, float a) {
       const float c[4] = {1.0f, 1.0f, 1.0f, a};
@@ -125,19 +138,20 @@ class Overlay {
                                    {x1, y0, u1, v0}, {x1, y1, u1, v1}, {x0, y1, u0, v1}};
       for (const auto& k : corners) v.insert(v.end(), {k[0], k[1], k[2], k[3], col[0], col[1], col[2], col[3]});
     };
-    std::size_t longest = 0;
-    for (const auto& l : lines) longest = std::max(longest, l.size());
     const float pad = 4.0f * scale;
-    quad(0, 0, longest * kCellWidth * scale + 2 * pad, lines.size() * kCellHeight * scale + 2 * pad, -1, -1, -1, -1,
-         0.6f);
-    for (std::size_t row = 0; row < lines.size(); ++row) {
-      for (std::size_t i = 0; i < lines[row].size(); ++i) {
-        int cc = 0, cr = 0;
-        AtlasCell(lines[row][i], &cc, &cr);
-        const float x0 = pad + i * kCellWidth * scale, y0 = pad + row * kCellHeight * scale;
-        const float u0 = float(cc * kCellWidth) / atlas_w_, v0 = float(cr * kCellHeight) / atlas_h_;
-        const float u1 = float((cc + 1) * kCellWidth) / atlas_w_, v1 = float((cr + 1) * kCellHeight) / atlas_h_;
-        quad(x0, y0, x0 + kCellWidth * scale, y0 + kCellHeight * scale, u0, v0, u1, v1, 1.0f);
+    for (const Box& box : boxes) {
+      const auto size = Size(box.lines, scale);
+      const float bx = float(box.x), by = float(box.y);
+      quad(bx, by, bx + size[0], by + size[1], -1, -1, -1, -1, 0.6f);
+      for (std::size_t row = 0; row < box.lines.size(); ++row) {
+        for (std::size_t i = 0; i < box.lines[row].size(); ++i) {
+          int cc = 0, cr = 0;
+          AtlasCell(box.lines[row][i], &cc, &cr);
+          const float x0 = bx + pad + i * kCellWidth * scale, y0 = by + pad + row * kCellHeight * scale;
+          const float u0 = float(cc * kCellWidth) / atlas_w_, v0 = float(cr * kCellHeight) / atlas_h_;
+          const float u1 = float((cc + 1) * kCellWidth) / atlas_w_, v1 = float((cr + 1) * kCellHeight) / atlas_h_;
+          quad(x0, y0, x0 + kCellWidth * scale, y0 + kCellHeight * scale, u0, v0, u1, v1, 1.0f);
+        }
       }
     }
     glViewport(0, 0, viewport_w, viewport_h);
@@ -355,22 +369,87 @@ std::string ViewSummary::BriefReport() const {
   return s.str();
 }
 
+const std::vector<std::string>& KeyHelpLines() {
+  static const std::vector<std::string> lines = {
+      "KEYS         (H OR ? HIDES THIS)", "LEFT DRAG    LIGHT",
+      "ARROWS       LIGHT (SHIFT: FINE)", "RIGHT DRAG   VIEW (CTRL+ARROWS)",
+      "SCROLL       ZOOM (PGUP, PGDN)",   "MIDDLE DRAG  PAN (W A S D)",
+      "Z            ZOOM TO THE SAMPLE",  "X            WHOLE FRAME",
+      "1-6, M       MODE: FULL, PHONG,",  "             RESIDUAL, NORMALS,",
+      "             PHOTO, ERROR",        "C            SIDE-BY-SIDE PHOTO",
+      "G            PLANE / SPHERE",      "W A S D      SPIN THE SPHERE",
+      "+ - 0        EXPOSURE, RESET",     "T            TONE MAP",
+      "[ ]          RESIDUAL/ERROR GAIN", "I            INFO AND LABELS",
+      "R            RESET LIGHT, VIEW",   "Q, ESC       QUIT",
+  };
+  return lines;
+}
+
+std::vector<ScriptedKey> ParseKeys(const std::string& keys) {
+  static const std::map<std::string, int> names = {
+      {"left", GLFW_KEY_LEFT},     {"right", GLFW_KEY_RIGHT},    {"up", GLFW_KEY_UP},
+      {"down", GLFW_KEY_DOWN},     {"pageup", GLFW_KEY_PAGE_UP}, {"pagedown", GLFW_KEY_PAGE_DOWN},
+      {"escape", GLFW_KEY_ESCAPE}, {"+", GLFW_KEY_EQUAL},        {"=", GLFW_KEY_EQUAL},
+      {"-", GLFW_KEY_MINUS},       {"[", GLFW_KEY_LEFT_BRACKET}, {"]", GLFW_KEY_RIGHT_BRACKET}};
+  std::vector<ScriptedKey> out;
+  std::size_t start = 0;
+  while (start <= keys.size() && !keys.empty()) {
+    const std::size_t end = std::min(keys.find(',', start), keys.size());
+    std::string token = keys.substr(start, end - start);
+    const std::string original = token;
+    ScriptedKey k;
+    for (const auto& [prefix, bit] :
+         {std::pair<std::string, int>{"shift+", GLFW_MOD_SHIFT}, {"ctrl+", GLFW_MOD_CONTROL}})
+      if (token.size() > prefix.size() && token.compare(0, prefix.size(), prefix) == 0) {
+        k.mods |= bit;
+        token = token.substr(prefix.size());
+      }
+    std::string lower = token;
+    for (char& c : lower) c = char(std::tolower(static_cast<unsigned char>(c)));
+    if (lower == "?") {
+      k.codepoint = '?';
+    } else if (names.count(lower)) {
+      k.key = names.at(lower);
+    } else if (lower.size() == 1 && lower[0] >= 'a' && lower[0] <= 'z') {
+      k.key = GLFW_KEY_A + (lower[0] - 'a');
+    } else if (lower.size() == 1 && lower[0] >= '0' && lower[0] <= '9') {
+      k.key = GLFW_KEY_0 + (lower[0] - '0');
+    } else {
+      throw core::InputError(core::InputLocation{"", 0, 0, "--keys"},
+                             "unknown key '" + original +
+                                 "'; expected comma-separated keys: a letter, a digit, ? + - = [ ], or left, right, "
+                                 "up, down, pageup, pagedown, escape, optionally after shift+ or ctrl+");
+    }
+    out.push_back(k);
+    start = end + 1;
+  }
+  return out;
+}
+
 namespace {
 
 struct ViewState {
   RenderSettings settings;
   bool overlay = true;
+  bool help = false;
   bool compare = true;
   bool has_dataset = false;
   bool quit = false;
+  // Zoom and pan of the plane: `zoom` × the scale at which the whole material fits its pane;
+  // the material point (u right, v down, 0..1) shown at the pane's centre.
+  double zoom = 1;
+  double centre_u = 0.5, centre_v = 0.5;
+  bool fit_sample_pending = false;  // zoom to the sample mask's box at the next frame
+  double zoom_steps = 0;            // scroll / keys since the last frame (× 1.25 each)
+  bool zoom_at_cursor = false;
 };
 
-void OnKey(GLFWwindow* window, int key, int /*scancode*/, int action, int mods) {
-  if (action != GLFW_PRESS && action != GLFW_REPEAT) return;
-  auto* st = static_cast<ViewState*>(glfwGetWindowUserPointer(window));
+void ApplyKey(ViewState* st, int key, int mods) {
   RenderSettings& s = st->settings;
   const bool shift = (mods & GLFW_MOD_SHIFT) != 0;
+  const bool plane = s.geometry == Geometry::kPlane;
   const double step = shift ? 1.0 : 5.0;
+  const double pan = 0.1 / st->zoom;  // a tenth of the pane per key
   auto& target =
       (mods & GLFW_MOD_CONTROL) ? *(s.view ? &*s.view : (s.view = std::array<float, 3>{0, 0, 1}, &*s.view)) : s.light;
   switch (key) {
@@ -439,21 +518,51 @@ void OnKey(GLFWwindow* window, int key, int /*scancode*/, int action, int mods) 
       s.error_gain /= 2;
       break;
     case GLFW_KEY_A:
-      s.sphere_yaw -= 0.1f;
+      if (plane)
+        st->centre_u -= pan;
+      else
+        s.sphere_yaw -= 0.1f;
       break;
     case GLFW_KEY_D:
-      s.sphere_yaw += 0.1f;
+      if (plane)
+        st->centre_u += pan;
+      else
+        s.sphere_yaw += 0.1f;
       break;
     case GLFW_KEY_W:
-      s.sphere_pitch -= 0.1f;
+      if (plane)
+        st->centre_v -= pan;
+      else
+        s.sphere_pitch -= 0.1f;
       break;
     case GLFW_KEY_S:
-      s.sphere_pitch += 0.1f;
+      if (plane)
+        st->centre_v += pan;
+      else
+        s.sphere_pitch += 0.1f;
+      break;
+    case GLFW_KEY_PAGE_UP:
+      st->zoom_steps += 1;
+      break;
+    case GLFW_KEY_PAGE_DOWN:
+      st->zoom_steps -= 1;
+      break;
+    case GLFW_KEY_Z:
+      st->fit_sample_pending = true;
+      st->zoom_steps = 0;
+      break;
+    case GLFW_KEY_X:
+      st->zoom = 1, st->centre_u = st->centre_v = 0.5;
+      st->fit_sample_pending = false;
+      st->zoom_steps = 0;
       break;
     case GLFW_KEY_C:
       st->compare = !st->compare;
       break;
     case GLFW_KEY_H:
+      st->help = !st->help;
+      break;
+    case GLFW_KEY_I:
       st->overlay = !st->overlay;
       break;
     case GLFW_KEY_R:
@@ -464,11 +573,89 @@ void OnKey(GLFWwindow* window, int key, int /*scancode*/, int action, int mods) 
   }
 }
 
+void ApplyChar(ViewState* st, unsigned codepoint) {
+  if (codepoint == '?') st->help = !st->help;  // a character: wherever the layout puts it
+}
+
+void OnKey(GLFWwindow* window, int key, int /*scancode*/, int action, int mods) {
+  if (action != GLFW_PRESS && action != GLFW_REPEAT) return;
+  ApplyKey(static_cast<ViewState*>(glfwGetWindowUserPointer(window)), key, mods);
+}
+
+void OnChar(GLFWwindow* window, unsigned codepoint) {
+  ApplyChar(static_cast<ViewState*>(glfwGetWindowUserPointer(window)), codepoint);
+}
+
+void OnScroll(GLFWwindow* window, double /*dx*/, double dy) {
+  auto* st = static_cast<ViewState*>(glfwGetWindowUserPointer(window));
+  st->zoom_steps += dy;
+  st->zoom_at_cursor = true;
+}
+
+// The sample mask's bounding box in material uv (u0, v0, u1, v1; v down), or nullopt when the
+// mask is empty.
+std::optional<std::array<double, 4>> MaskBox(const core::Material& material) {
+  const int mask = material.FindChannel("mask");
+  if (mask < 0) return std::nullopt;
+  int x0 = material.width(), y0 = material.height(), x1 = -1, y1 = -1;
+  for (int y = 0; y < material.height(); ++y)
+    for (int x = 0; x < material.width(); ++x)
+      if (material.at(x, y, mask) > 0.5f)
+        x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+  if (x1 < 0) return std::nullopt;
+  return std::array<double, 4>{double(x0) / material.width(), double(y0) / material.height(),
+                               double(x1 + 1) / material.width(), double(y1 + 1) / material.height()};
+}
+
+// The material's rectangle in a pane (GL coordinates) at the view's zoom and centre.
+Rect ZoomedRect(int content_w, int content_h, const Rect& pane, const ViewState& st) {
+  const double scale = std::min(double(pane.width) / content_w, double(pane.height) / content_h) * st.zoom;
+  Rect r;
+  r.width = std::max(1, int(std::lround(content_w * scale)));
+  r.height = std::max(1, int(std::lround(content_h * scale)));
+  r.x = int(std::lround(pane.x + 0.5 * pane.width - st.centre_u * r.width));
+  r.y = int(std::lround(pane.y + 0.5 * pane.height - (1.0 - st.centre_v) * r.height));
+  return r;
+}
+
+const char* PaneLabel(DisplayMode mode) {
+  switch (mode) {
+    case DisplayMode::kFull:
+      return "MODEL";
+    case DisplayMode::kPhong:
+      return "MODEL: LOBE F_R ONLY";
+    case DisplayMode::kResidual:
+      return "MODEL: RESIDUAL 0.5 + S.H";
+    case DisplayMode::kNormals:
+      return "NORMALS";
+    case DisplayMode::kPhoto:
+      return "PHOTO";
+    case DisplayMode::kError:
+      return "ERROR |MODEL - PHOTO|";
+  }
+  return "?";
+}
+
+// The window's pixels (back buffer, before the swap), top row first, codes / 255.
+core::Image ReadWindow(int width, int height) {
+  std::vector<unsigned char> bytes(std::size_t(width) * height * 4);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+  glReadBuffer(GL_BACK);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glReadPixels(0, 0, width, height, GL_RGBA, GL_UNSIGNED_BYTE, bytes.data());
+  core::Image image(width, height, 3);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x)
+      for (int c = 0; c < 3; ++c) image.at(x, y, c) = bytes[(std::size_t(height - 1 - y) * width + x) * 4 + c] / 255.0f;
+  return image;
+}
+
 }  // namespace
 
 ViewSummary RunViewer(const core::Material& material, const ViewerOptions& options) {
   std::string why;
   if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "view"}, why);
+  const std::vector<ScriptedKey> script = ParseKeys(options.keys);
   ViewSummary summary;
   std::optional<core::Dataset> dataset;
   if (options.dataset) dataset = core::OpenDataset(*options.dataset);
@@ -485,15 +672,28 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
   Renderer renderer(PackForContext(material, *context, 0, nullptr), options.precision);
   Overlay overlay;
   context->ThrowOnErrors("viewer set-up");
+  GLint max_viewport[2] = {8192, 8192};
+  glGetIntegerv(GL_MAX_VIEWPORT_DIMS, max_viewport);
+  const std::optional<std::array<double, 4>> mask_box = MaskBox(material);
 
   ViewState state;
   state.settings = options.initial;
   state.settings.background = {0.08f, 0.08f, 0.09f};
   state.settings.shade_at_material_size = true;  // a material smaller than the window: shade once per texel
   state.overlay = options.overlay;
+  state.help = options.help;
   state.has_dataset = dataset.has_value();
+  state.fit_sample_pending = options.zoom_to_sample;
+  for (const ScriptedKey& k : script) {
+    if (k.codepoint)
+      ApplyChar(&state, k.codepoint);
+    else
+      ApplyKey(&state, k.key, k.mods);
+  }
   glfwSetWindowUserPointer(context->window(), &state);
   glfwSetKeyCallback(context->window(), OnKey);
+  glfwSetCharCallback(context->window(), OnChar);
+  glfwSetScrollCallback(context->window(), OnScroll);
 
   std::map<int, core::Image> photos;  // a small cache of decoded photos
   std::deque<int> photo_order;
@@ -501,6 +701,8 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
   double photo_angle = 0;
   std::deque<double> frame_ms;
   double total_ms = 0;
+  bool panning = false;
+  double pan_x = 0, pan_y = 0;
   auto last = std::chrono::steady_clock::now();
   while (!glfwWindowShouldClose(context->window()) && !state.quit &&
          (options.max_frames == 0 || summary.frames < options.max_frames)) {
@@ -509,6 +711,7 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
     glfwGetWindowSize(context->window(), &win_w, &win_h);
     glfwGetFramebufferSize(context->window(), &fb_w, &fb_h);
     if (fb_w <= 0 || fb_h <= 0) continue;  // minimised
+    const double px_per_screen = win_w > 0 ? double(fb_w) / win_w : 1.0;
     double cx = 0, cy = 0;
     glfwGetCursorPos(context->window(), &cx, &cy);
     if (glfwGetMouseButton(context->window(), GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS)
@@ -534,45 +737,150 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
       }
     }
 
+    // Panes (GL coordinates), and the zoom: only the plane zooms (the sphere fits its pane).
+    std::vector<Rect> panes;
+    if (compare)
+      panes = {Rect{0, 0, fb_w / 2, fb_h}, Rect{fb_w / 2, 0, fb_w - fb_w / 2, fb_h}};
+    else
+      panes = {Rect{0, 0, fb_w, fb_h}};
+    const bool sphere = state.settings.geometry == Geometry::kSphere;
+    const int cw = sphere ? 1 : renderer.material().width, ch = sphere ? 1 : renderer.material().height;
+    const Rect& pane0 = panes[0];
+    const double fit_scale = std::min(double(pane0.width) / cw, double(pane0.height) / ch);
+    // The largest zoom whose rectangle the GL viewport can hold.
+    const double max_zoom =
+        std::max(1.0, std::min(double(max_viewport[0]) / (cw * fit_scale), double(max_viewport[1]) / (ch * fit_scale)));
+    if (state.fit_sample_pending) {
+      state.fit_sample_pending = false;
+      state.zoom = 1, state.centre_u = state.centre_v = 0.5;
+      if (mask_box && !sphere) {
+        const auto& b = *mask_box;
+        // The box fills 95% of the pane's limiting side (never smaller than the whole frame).
+        const double s = 0.95 * std::min(pane0.width / ((b[2] - b[0]) * cw), pane0.height / ((b[3] - b[1]) * ch));
+        state.zoom = std::max(1.0, s / fit_scale);
+        if (state.zoom > 1) state.centre_u = 0.5 * (b[0] + b[2]), state.centre_v = 0.5 * (b[1] + b[3]);
+      }
+    }
+    // Cursor in GL coordinates, and the pane under it.
+    const double gx = cx * px_per_screen, gy = fb_h - cy * px_per_screen;
+    const Rect* cursor_pane = &panes[0];
+    for (const Rect& p : panes)
+      if (gx >= p.x && gx < p.x + p.width) cursor_pane = &p;
+    if (state.zoom_steps != 0 && !sphere) {
+      const double before = state.zoom;
+      state.zoom = std::clamp(state.zoom * std::pow(1.25, state.zoom_steps), 0.25, max_zoom);
+      if (state.zoom_at_cursor && state.zoom != before) {
+        // Keep the material point under the cursor where it is.
+        ViewState old = state;
+        old.zoom = before;
+        const Rect r0 = ZoomedRect(cw, ch, *cursor_pane, old);
+        const double u = (gx - r0.x) / r0.width, v = 1.0 - (gy - r0.y) / r0.height;
+        const Rect r1 = ZoomedRect(cw, ch, *cursor_pane, state);
+        const double pcx = cursor_pane->x + 0.5 * cursor_pane->width, pcy = cursor_pane->y + 0.5 * cursor_pane->height;
+        state.centre_u = u - (gx - pcx) / r1.width;
+        state.centre_v = v + (gy - pcy) / r1.height;
+      }
+    }
+    state.zoom_steps = 0;
+    state.zoom_at_cursor = false;
+    if (sphere) state.zoom = 1, state.centre_u = state.centre_v = 0.5;
+    // Middle drag pans.
+    const bool middle = glfwGetMouseButton(context->window(), GLFW_MOUSE_BUTTON_MIDDLE) == GLFW_PRESS;
+    if (middle && panning && !sphere) {
+      const Rect r = ZoomedRect(cw, ch, *cursor_pane, state);
+      state.centre_u -= (gx - pan_x) / r.width;
+      state.centre_v += (gy - pan_y) / r.height;
+    }
+    panning = middle, pan_x = gx, pan_y = gy;
+    state.centre_u = std::clamp(state.centre_u, 0.0, 1.0);
+    state.centre_v = std::clamp(state.centre_v, 0.0, 1.0);
+
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
     glViewport(0, 0, fb_w, fb_h);
     glClearColor(state.settings.background[0], state.settings.background[1], state.settings.background[2], 1.0f);
     glClear(GL_COLOR_BUFFER_BIT);
-    const bool sphere = state.settings.geometry == Geometry::kSphere;
-    const int cw = sphere ? 1 : renderer.material().width, ch = sphere ? 1 : renderer.material().height;
+    std::vector<RenderSettings> pane_settings;
     if (compare) {
       RenderSettings left = state.settings, right = state.settings;
       if (left.mode == DisplayMode::kPhoto || left.mode == DisplayMode::kError) left.mode = DisplayMode::kFull;
       right.mode = state.settings.mode == DisplayMode::kError ? DisplayMode::kError : DisplayMode::kPhoto;
-      const Rect a = FitRect(cw, ch, Rect{0, 0, fb_w / 2, fb_h});
-      const Rect b = FitRect(cw, ch, Rect{fb_w / 2, 0, fb_w - fb_w / 2, fb_h});
-      renderer.Draw(left, a.x, a.y, a.width, a.height);
-      renderer.Draw(right, b.x, b.y, b.width, b.height);
+      pane_settings = {left, right};
     } else {
       RenderSettings s = state.settings;
       if (!renderer.has_photo() && (s.mode == DisplayMode::kPhoto || s.mode == DisplayMode::kError))
         s.mode = DisplayMode::kFull;
-      const Rect r = FitRect(cw, ch, Rect{0, 0, fb_w, fb_h});
-      renderer.Draw(s, r.x, r.y, r.width, r.height);
+      pane_settings = {s};
     }
+    summary.panes.clear();
+    summary.material_rects.clear();
+    std::vector<Rect> rects;
+    for (std::size_t i = 0; i < panes.size(); ++i) {
+      const Rect r = sphere ? FitRect(cw, ch, panes[i]) : ZoomedRect(cw, ch, panes[i], state);
+      const std::array<int, 4> clip = {panes[i].x, panes[i].y, panes[i].width, panes[i].height};
+      renderer.Draw(pane_settings[i], r.x, r.y, r.width, r.height, &clip);
+      rects.push_back(r);
+      summary.panes.push_back({panes[i].x, fb_h - panes[i].y - panes[i].height, panes[i].width, panes[i].height});
+      summary.material_rects.push_back({r.x, fb_h - r.y - r.height, r.width, r.height});
+    }
+    summary.zoom = state.zoom;
+    const int text_scale = fb_h >= 1000 ? 3 : (fb_h >= 480 ? 2 : 1);
+    std::vector<Overlay::Box> boxes;
     if (state.overlay) {
       double mean = 0;
       for (double ms : frame_ms) mean += ms;
       mean = frame_ms.empty() ? 0 : mean / frame_ms.size();
-      std::ostringstream l1, l2, l3, l4;
+      std::ostringstream l1, l2, l3, l4, l5;
       l1 << "LIGHT " << FormatDirection(state.settings.light);
       l2 << "MODE " << ToString(state.settings.mode) << "  " << ModelName(renderer.material().model) << "  "
          << ToString(state.settings.geometry) << "  TONE " << ToString(state.settings.tone) << "  EV " << std::showpos
          << std::fixed << std::setprecision(2) << state.settings.exposure_ev;
       l3 << "FRAME " << std::fixed << std::setprecision(2) << mean << " MS";
       if (mean > 0) l3 << " (" << std::setprecision(0) << 1000.0 / mean << " FPS)";
-      std::vector<std::string> lines = {l1.str(), l2.str(), l3.str()};
+      l5 << "ZOOM " << std::fixed << std::setprecision(1) << state.zoom << "X   H OR ?: KEYS";
+      std::vector<std::string> lines = {l1.str(), l2.str(), l3.str(), l5.str()};
       if (state.settings.view) lines.push_back("VIEW " + FormatDirection(*state.settings.view));
       if (dataset && photo_index >= 0) {
         l4 << "PHOTO #" << photo_index << " (" << std::fixed << std::setprecision(1) << photo_angle << " DEG AWAY)";
         lines.push_back(l4.str());
       }
-      overlay.Draw(lines, fb_w, fb_h, fb_h >= 1000 ? 3 : 2);
+      boxes.push_back({lines, 0, 0});
+      // Each pane's label, at its bottom left.
+      for (std::size_t i = 0; i < panes.size(); ++i) {
+        std::string label = PaneLabel(pane_settings[i].mode);
+        if (pane_settings[i].mode == DisplayMode::kPhoto && photo_index >= 0)
+          label += " #" + std::to_string(photo_index);
+        if (pane_settings[i].mode == DisplayMode::kError) {
+          std::ostringstream g;
+          g << " X" << std::setprecision(3) << pane_settings[i].error_gain;
+          label += g.str();
+        }
+        if (pane_settings[i].mode == DisplayMode::kFull || pane_settings[i].mode == DisplayMode::kPhong ||
+            pane_settings[i].mode == DisplayMode::kResidual)
+          label += std::string(" (") + ModelName(renderer.material().model) + ")";
+        const auto size = Overlay::Size({label}, text_scale);
+        const int top = fb_h - panes[i].y - panes[i].height;  // the pane's top, window pixels
+        boxes.push_back({{label}, panes[i].x + 4 * text_scale, top + panes[i].height - size[1] - 4 * text_scale});
+      }
+    }
+    summary.help_box = {0, 0, 0, 0};
+    if (state.help) {
+      // Top right; below the info lines where the two would overlap.
+      const auto size = Overlay::Size(KeyHelpLines(), text_scale);
+      const int x = std::max(0, fb_w - size[0]);
+      int y = 0;
+      if (!boxes.empty() && x < Overlay::Size(boxes[0].lines, text_scale)[0])
+        y = Overlay::Size(boxes[0].lines, text_scale)[1] + 4 * text_scale;
+      boxes.push_back({KeyHelpLines(), x, y});
+      summary.help_box = {x, y, size[0], size[1]};
+    }
+    if (!boxes.empty()) overlay.Draw(boxes, fb_w, fb_h, text_scale);
+    const bool last_frame = options.max_frames > 0 && summary.frames + 1 >= options.max_frames;
+    if (options.screenshot && (last_frame || state.quit)) {
+      core::Image shot = ReadWindow(fb_w, fb_h);
+      core::WriteOptions write;
+      write.bits = 8;
+      write.encode = core::WriteOptions::Encode::kLinear;  // the displayed codes as they are
+      core::WriteImage(*options.screenshot, shot.view(), write);
     }
     glfwSwapBuffers(context->window());
     if (summary.frames % 60 == 0) context->ThrowOnErrors("frame " + std::to_string(summary.frames));

@@ -78,8 +78,16 @@ struct ViewerOptions {
   TexturePrecision precision = TexturePrecision::kHalf;
   std::optional<std::filesystem::path> dataset;  // enables side-by-side photo and error modes
   bool vsync = true;
-  bool overlay = true;
-  int max_frames = 0;  // > 0: close after that many frames (scripts, tests)
+  bool overlay = true;         // the status lines and the pane labels (key I)
+  bool help = false;           // the keys overlay (key H or ?)
+  bool zoom_to_sample = true;  // start zoomed to the sample mask's bounding box (key Z; X: whole frame)
+  int max_frames = 0;          // > 0: close after that many frames (scripts, tests)
+  // Keys applied before the first frame, as if pressed (scripts, tests), comma-separated: a
+  // character ("z", "?", "+", "]") or a name (left, right, up, down, pageup, pagedown, escape),
+  // optionally prefixed "shift+" or "ctrl+". ParseKeys checks them.
+  std::string keys;
+  // Writes the last frame's window contents here (8-bit PNG of the displayed codes).
+  std::optional<std::filesystem::path> screenshot;
   bool IsValid(std::string* why) const;
 };
 
@@ -88,8 +96,27 @@ struct ViewSummary {
   int frames = 0;
   double mean_frame_ms = 0;
   std::string gl_renderer;
+  // The last frame: each pane and the material's rectangle in it (x, y, width, height, window
+  // pixels, origin top left; the rectangle reaches past its pane when zoomed in), the zoom (1:
+  // the whole material fits the pane) and the keys overlay's box (all 0 when hidden).
+  std::vector<std::array<int, 4>> panes, material_rects;
+  double zoom = 1;
+  std::array<int, 4> help_box = {0, 0, 0, 0};
   std::string BriefReport() const;
 };
+
+// A key of ViewerOptions::keys: GLFW key code and modifier bits; key 0 with codepoint '?'
+// for the '?' character (typed, not a key).
+struct ScriptedKey {
+  int key = 0;
+  int mods = 0;
+  unsigned codepoint = 0;
+};
+// Parses ViewerOptions::keys; InputError naming the bad token and the accepted forms.
+std::vector<ScriptedKey> ParseKeys(const std::string& keys);
+
+// The keys overlay's lines (also `photorig view --help`'s footer source, docs/viewer.md).
+const std::vector<std::string>& KeyHelpLines();
 
 // Opens the window and runs until it is closed (or max_frames). Controls: docs/viewer.md.
 ViewSummary RunViewer(const core::Material& material, const ViewerOptions& options);

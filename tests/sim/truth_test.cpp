@@ -83,8 +83,8 @@ TEST(SimTruth, MaterialIsACatalogueModelThatReproducesTheShading) {
         for (int c = 0; c < 3; ++c) {
           // The frame is scale × vignetting × I_k (|p_k| / d)² × f; the capture set divides by
           // the flat field and by I_k relative to the mean intensity.
-          const double units = vignetting.at(x, y) * (led.intensity[c] / mean_intensity) *
-                               led.position_mm.squaredNorm() / d2;
+          const double units =
+              vignetting.at(x, y) * (led.intensity[c] / mean_intensity) * led.position_mm.squaredNorm() / d2;
           const double measured = frame.at(x, y, c) / units;
           const double err = std::abs(measured - rgb[c]) / std::max(1e-3, double(std::abs(rgb[c])));
           worst = std::max(worst, err);

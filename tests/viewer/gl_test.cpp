@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/material.h"
+#include "core/material_model.h"
 #include "tests/testing/testing.h"
 #include "tests/viewer/synthetic.h"
 #include "viewer/gl_context.h"
@@ -446,6 +447,215 @@ TEST(Cli, NearestPhotoAndErrorModesWithADataset) {
             2)
       << out;
   EXPECT_NE(out.find("needs a dataset"), std::string::npos) << out;
+}
+
+// --- the interactive viewer's screen: keys overlay, pane labels, zoom -------------------------
+
+// A smooth lambert material (albedo gradients, flat normals) whose mask is a rectangle inside
+// the frame: what a capture of a sample on a rig looks like.
+core::Material SampleInFrame() {
+  core::Material m(64, 48, core::MaterialChannels(core::MaterialModel::kLambert));
+  m.model = core::ModelName(core::MaterialModel::kLambert);
+  const int mask = m.RequireChannel("mask"), nz = m.RequireChannel("normal.z");
+  const int a[3] = {m.RequireChannel("albedo.R"), m.RequireChannel("albedo.G"), m.RequireChannel("albedo.B")};
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x) {
+      m.at(x, y, mask) = (x >= 16 && x < 40 && y >= 12 && y < 30) ? 1.0f : 0.0f;
+      m.at(x, y, nz) = 1.0f;
+      m.at(x, y, a[0]) = 0.1f + 0.8f * x / m.width();
+      m.at(x, y, a[1]) = 0.1f + 0.8f * y / m.height();
+      m.at(x, y, a[2]) = 0.5f + 0.3f * std::sin(0.2f * x + 0.15f * y);
+    }
+  return m;
+}
+
+struct Shot {
+  ViewSummary summary;
+  core::Image image;  // window codes / 255, top row first
+};
+
+Shot ViewerShot(const core::Material& m, const std::string& keys, bool overlay = false,
+                std::optional<std::filesystem::path> dataset = std::nullopt, int width = 320, int height = 240) {
+  photorig::testing::TempDir dir;
+  ViewerOptions o;
+  o.width = width;
+  o.height = height;
+  o.vsync = false;
+  o.max_frames = 2;
+  o.overlay = overlay;
+  o.zoom_to_sample = false;
+  o.keys = keys;
+  o.dataset = dataset;
+  o.screenshot = dir / "shot.png";
+  Shot shot;
+  shot.summary = RunViewer(m, o);
+  core::ReadOptions read;
+  read.decode = core::ReadOptions::Decode::kLinear;  // the codes as they are
+  read.channels = 3;
+  shot.image = core::ReadImage(dir / "shot.png", read);
+  return shot;
+}
+
+int Code(const core::Image& im, int x, int y, int c) { return int(std::lround(im.at(x, y, c) * 255.0f)); }
+
+// Pixels (any channel) that differ by more than `threshold` codes, and their bounding box.
+struct Diff {
+  int count = 0, x0 = 1 << 30, y0 = 1 << 30, x1 = -1, y1 = -1, worst = 0;
+};
+Diff Compare(const core::Image& a, const core::Image& b, int threshold) {
+  Diff d;
+  for (int y = 0; y < a.height(); ++y)
+    for (int x = 0; x < a.width(); ++x) {
+      int m = 0;
+      for (int c = 0; c < 3; ++c) m = std::max(m, std::abs(Code(a, x, y, c) - Code(b, x, y, c)));
+      d.worst = std::max(d.worst, m);
+      if (m <= threshold) continue;
+      ++d.count;
+      d.x0 = std::min(d.x0, x), d.y0 = std::min(d.y0, y), d.x1 = std::max(d.x1, x), d.y1 = std::max(d.y1, y);
+    }
+  return d;
+}
+
+TEST(Screen, KeysOverlayTogglesWithHAndQuestionMark) {
+  REQUIRE_GL();
+  const core::Material m = SampleInFrame();
+  auto shot = [&](const std::string& keys) { return ViewerShot(m, keys, false, std::nullopt, 800, 600); };
+  const Shot plain = shot("");
+  const Shot help = shot("h");
+  ASSERT_EQ(plain.image.width(), 800);
+  ASSERT_EQ(plain.image.height(), 600);
+  EXPECT_EQ(plain.summary.help_box[2], 0) << "the keys overlay is hidden by default";
+  const auto box = help.summary.help_box;
+  ASSERT_GT(box[2], 100);
+  ASSERT_GT(box[3], 100);
+  const Diff d = Compare(plain.image, help.image, 2);
+  std::printf("keys overlay: %d pixels changed within (%d,%d)-(%d,%d); box (%d,%d) %dx%d\n", d.count, d.x0, d.y0, d.x1,
+              d.y1, box[0], box[1], box[2], box[3]);
+  EXPECT_GT(d.count, box[2] * box[3] / 4) << "the box darkens what is under it and writes the keys";
+  EXPECT_EQ(box[0] + box[2], 800) << "top right";
+  EXPECT_GE(d.x0, box[0]);
+  EXPECT_GE(d.y0, box[1]);
+  EXPECT_LT(d.x1, box[0] + box[2]);
+  EXPECT_LT(d.y1, box[1] + box[3]);
+  // '?' shows the same overlay; a second 'h' hides it again.
+  EXPECT_EQ(Compare(help.image, shot("?").image, 1).count, 0);
+  EXPECT_EQ(Compare(plain.image, shot("h,h").image, 1).count, 0);
+  EXPECT_EQ(Compare(plain.image, shot("?,h").image, 1).count, 0);
+}
+
+TEST(Screen, ZoomToTheSampleShowsTheMaskBoxEnlarged) {
+  REQUIRE_GL();
+  const core::Material m = SampleInFrame();
+  const Shot whole = ViewerShot(m, "");
+  const Shot zoomed = ViewerShot(m, "z");
+  EXPECT_DOUBLE_EQ(whole.summary.zoom, 1.0);
+  ASSERT_EQ(zoomed.summary.material_rects.size(), 1u);
+  const auto ra = whole.summary.material_rects[0], rc = zoomed.summary.material_rects[0];
+  const auto pane = zoomed.summary.panes[0];
+  // The mask box (x 16..40 of 64, y 12..30 of 48) fills 95% of the pane's limiting side,
+  // centred: 320x240 pane, box 24x18 texels -> 12.67 px a texel (zoom 2.53 over the fit's 5).
+  const double texel = double(rc[2]) / m.width();
+  std::printf("zoom %.3f: material %dx%d at (%d,%d), %.3f px a texel\n", zoomed.summary.zoom, rc[2], rc[3], rc[0],
+              rc[1], texel);
+  EXPECT_NEAR(zoomed.summary.zoom, 0.95 * std::min(320.0 / 24, 240.0 / 18) / 5.0, 1e-9);
+  const double box_x0 = rc[0] + 16 * texel, box_x1 = rc[0] + 40 * texel;
+  const double box_y0 = rc[1] + 12 * texel, box_y1 = rc[1] + 30 * texel;
+  EXPECT_NEAR(0.5 * (box_x0 + box_x1), pane[0] + 0.5 * pane[2], 1.0);
+  EXPECT_NEAR(0.5 * (box_y0 + box_y1), pane[1] + 0.5 * pane[3], 1.0);
+  EXPECT_NEAR(box_x1 - box_x0, 0.95 * pane[2], 2.0);
+  // Every pixel of the zoomed box equals the whole view's pixel at the same material point
+  // (bilinear between the whole view's pixels), and differs from the whole view's own pixel.
+  const core::Image& a = whole.image;
+  const core::Image& c = zoomed.image;
+  double sum_same = 0, sum_other = 0;
+  int n = 0, worst = 0;
+  for (int y = int(box_y0) + 3; y < int(box_y1) - 3; ++y)
+    for (int x = int(box_x0) + 3; x < int(box_x1) - 3; ++x) {
+      const double u = (x + 0.5 - rc[0]) / rc[2], v = (y + 0.5 - rc[1]) / rc[3];
+      const double ax = ra[0] + u * ra[2] - 0.5, ay = ra[1] + v * ra[3] - 0.5;
+      const int x0 = int(std::floor(ax)), y0 = int(std::floor(ay));
+      const double fx = ax - x0, fy = ay - y0;
+      for (int ch = 0; ch < 3; ++ch) {
+        const double expect = (1 - fy) * ((1 - fx) * Code(a, x0, y0, ch) + fx * Code(a, x0 + 1, y0, ch)) +
+                              fy * ((1 - fx) * Code(a, x0, y0 + 1, ch) + fx * Code(a, x0 + 1, y0 + 1, ch));
+        const double d = std::abs(Code(c, x, y, ch) - expect);
+        sum_same += d;
+        worst = std::max(worst, int(std::lround(d)));
+        sum_other += std::abs(Code(c, x, y, ch) - Code(a, x, y, ch));
+        ++n;
+      }
+    }
+  ASSERT_GT(n, 3 * 200 * 150);
+  std::printf("zoomed box against the whole view's crop: mean %.3f codes, worst %d; against the unzoomed pixel %.1f\n",
+              sum_same / n, worst, sum_other / n);
+  EXPECT_LT(sum_same / n, 1.0);
+  EXPECT_LE(worst, 4);
+  EXPECT_GT(sum_other / n, 10.0);
+  // X goes back to the whole frame; PageUp zooms in about the centre.
+  EXPECT_EQ(Compare(whole.image, ViewerShot(m, "z,x").image, 1).count, 0);
+  EXPECT_NEAR(ViewerShot(m, "pageup").summary.zoom, 1.25, 1e-12);
+}
+
+TEST(Screen, PanesAreLabelledWithADataset) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  const core::Material m = SampleInFrame();
+  std::string lp = "2\n";
+  const std::vector<std::array<float, 3>> lights = {{0, 0, 1}, {0.6f, 0, 0.8f}};
+  for (std::size_t k = 0; k < lights.size(); ++k) {
+    const core::Image img = ReferenceRender(m, lights[k], std::nullopt);
+    core::WriteOptions wo;
+    wo.bits = 16;
+    core::WriteImage(dir / ("img" + std::to_string(k) + ".tif"), img.view(), wo);
+    lp += "img" + std::to_string(k) + ".tif " + std::to_string(lights[k][0]) + " " + std::to_string(lights[k][1]) +
+          " " + std::to_string(lights[k][2]) + "\n";
+  }
+  photorig::testing::WriteText(dir / "set.lp", lp);
+  const Shot bare = ViewerShot(m, "", false, dir / "set.lp");
+  const Shot labelled = ViewerShot(m, "", true, dir / "set.lp");
+  ASSERT_EQ(labelled.summary.panes.size(), 2u);
+  const auto left = labelled.summary.panes[0], right = labelled.summary.panes[1];
+  // Labels sit at each pane's bottom left; the info lines at the top left.
+  auto changed_in = [&](int x0, int y0, int x1, int y1) {
+    int n = 0;
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) n += std::abs(Code(bare.image, x, y, 0) - Code(labelled.image, x, y, 0)) > 20;
+    return n;
+  };
+  const int bottom = labelled.image.height();
+  const int left_label = changed_in(left[0], bottom - 40, left[0] + left[2] / 2, bottom);
+  const int right_label = changed_in(right[0], bottom - 40, right[0] + right[2] / 2, bottom);
+  const int info = changed_in(0, 0, left[2], 40);
+  std::printf("label pixels: left pane %d, right pane %d; info lines %d\n", left_label, right_label, info);
+  EXPECT_GT(left_label, 100);
+  EXPECT_GT(right_label, 100);
+  EXPECT_GT(info, 300);
+  // Nothing changes in the middle of the panes (the sample).
+  EXPECT_EQ(changed_in(left[0] + left[2] / 4, 100, left[0] + 3 * left[2] / 4, 180), 0);
+}
+
+TEST(Cli, ViewerKeysAndScreenshotOptionsAreChecked) {
+  REQUIRE_GL();
+  photorig::testing::TempDir dir;
+  core::WriteMaterial(dir / "m.exr", SampleInFrame());
+  std::string out;
+  EXPECT_EQ(photorig::testing::RunCommand(
+                Photorig() + " view " + (dir / "m.exr").string() + " --frames 1 --keys z,bogus", &out),
+            2);
+  EXPECT_NE(out.find("unknown key 'bogus'"), std::string::npos) << out;
+  EXPECT_EQ(photorig::testing::RunCommand(
+                Photorig() + " view " + (dir / "m.exr").string() + " --screenshot " + (dir / "s.png").string(), &out),
+            2);
+  EXPECT_NE(out.find("needs --frames"), std::string::npos) << out;
+  ASSERT_EQ(photorig::testing::RunCommand(Photorig() + " view " + (dir / "m.exr").string() +
+                                              " --frames 2 --no-vsync --window 200x150 --keys z,? --screenshot " +
+                                              (dir / "s.png").string(),
+                                          &out),
+            0)
+      << out;
+  const core::ImageInfo info = core::ReadImageInfo(dir / "s.png");
+  EXPECT_EQ(info.width, 200);
+  EXPECT_EQ(info.height, 150);
 }
 
 #ifdef PHOTORIG_HAVE_FIT
