@@ -11,6 +11,7 @@
 #include "cli/vector_option.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/log.h"
 #include "core/material.h"
 #include "fit/export/display.h"
 #include "fit/export/export.h"
@@ -102,19 +103,36 @@ void Run(const ViewArgs& a) {
   std::optional<std::filesystem::path> dataset;
   if (!a.dataset.empty()) dataset = a.dataset;
 
-  const char* x11 = std::getenv("DISPLAY");
-  const char* wayland = std::getenv("WAYLAND_DISPLAY");
-  const bool display = (x11 != nullptr && *x11 != '\0') || (wayland != nullptr && *wayland != '\0');
-  if (!a.snapshot.empty() && !display) {
-    // GLFW needs a window system even offscreen. Without one, the snapshot of the full
-    // relighting on the plane is the CPU reconstruction `photorig render` writes (the same
-    // formula; the GL path is held to it by tests/viewer). Other modes need GL.
-    if (settings.mode != DisplayMode::kFull || settings.geometry != Geometry::kPlane || !a.size.empty())
-      throw core::InputError(core::InputLocation{"", 0, 0, "--snapshot"},
-                             "no display (DISPLAY and WAYLAND_DISPLAY unset): only --mode full on the plane at the "
-                             "material's size falls back to the CPU renderer; for the others run under `xvfb-run -a`");
-    std::cerr << "photorig view: no display (DISPLAY unset): rendering the snapshot on the CPU, as `photorig render` "
-                 "does (tone map clamp)\n";
+  if (!a.snapshot.empty()) {
+    CheckOutputs({{"--snapshot", a.snapshot}}, {a.material});
+    SnapshotOptions options;
+    options.output = a.snapshot;
+    options.render = settings;
+    if (!a.size.empty()) ParseSize(a.size, "--size", &options.width, &options.height);
+    if (!a.precision.empty()) options.precision = ParseEnum(a.precision, "--precision", precisions);
+    options.max_texture_size = a.max_texture_size;
+    options.dataset = dataset;
+    std::string why;
+    if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "--snapshot"}, why);
+    try {
+      const SnapshotSummary summary = Snapshot(material, options);
+      for (const auto& m : summary.messages) std::cerr << "photorig view: " << m << "\n";
+      std::cout << "wrote " << a.snapshot << ": " << summary.BriefReport() << "\n";
+      return;
+    } catch (const GlUnavailable& e) {
+      // Neither Mesa's EGL surfaceless platform nor a (hidden) window gave a context. The
+      // full relighting on the plane is the CPU reconstruction `photorig render` writes (the
+      // same formula; tests/viewer holds the GL path to it); the other modes need GL.
+      if (settings.mode != DisplayMode::kFull || settings.geometry != Geometry::kPlane || !a.size.empty())
+        throw core::InputError(core::InputLocation{"", 0, 0, "--snapshot"},
+                               std::string(e.what()) +
+                                   "; without OpenGL only --mode full on the plane at the material's size falls back "
+                                   "to the CPU renderer (install Mesa's libegl-mesa0 and libgl1-mesa-dri, or run "
+                                   "under `xvfb-run -a`)");
+      PHOTORIG_LOG(kWarning) << e.what()
+                             << "; rendering the snapshot on the CPU instead, as `photorig render` does (tone map "
+                                "clamp, the same image within 1/255)";
+    }
     const fit::Reconstructor recon(material);
     std::optional<Eigen::Vector3f> view;
     if (settings.view)
@@ -127,23 +145,8 @@ void Run(const ViewArgs& a) {
     wo.bits = std::filesystem::path(a.snapshot).extension() == ".exr" ? 32 : 8;
     if (wo.bits == 8) wo.encode = core::WriteOptions::Encode::kSrgb;
     core::WriteImage(a.snapshot, image.view(), wo);
-    std::cout << "wrote " << a.snapshot << ": CPU rendering " << image.width() << "x" << image.height() << "\n";
-    return;
-  }
-  if (!a.snapshot.empty()) {
-    CheckOutputs({{"--snapshot", a.snapshot}}, {a.material});
-    SnapshotOptions options;
-    options.output = a.snapshot;
-    options.render = settings;
-    if (!a.size.empty()) ParseSize(a.size, "--size", &options.width, &options.height);
-    if (!a.precision.empty()) options.precision = ParseEnum(a.precision, "--precision", precisions);
-    options.max_texture_size = a.max_texture_size;
-    options.dataset = dataset;
-    std::string why;
-    if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "--snapshot"}, why);
-    const SnapshotSummary summary = Snapshot(material, options);
-    for (const auto& m : summary.messages) std::cerr << "photorig view: " << m << "\n";
-    std::cout << "wrote " << a.snapshot << ": " << summary.BriefReport() << "\n";
+    std::cout << "wrote " << a.snapshot << ": CPU rendering " << image.width() << "x" << image.height()
+              << " (no OpenGL context)\n";
     return;
   }
   ViewerOptions options;

@@ -14,7 +14,7 @@ PACKAGES=(
   libvips-dev chromium
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libfuzzer-14-dev clang-format-14 ccache
-  xvfb xauth libgl1-mesa-dri
+  xvfb xauth libgl1-mesa-dri libegl-dev libegl-mesa0
   chromium help2man slurm-wlm munge python3
 )
 

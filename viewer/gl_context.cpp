@@ -2,9 +2,12 @@
 
 #define GLFW_INCLUDE_NONE
 #include <GLFW/glfw3.h>
+#include <epoxy/egl.h>
 #include <epoxy/gl.h>
 
 #include <chrono>
+#include <cstdlib>
+#include <cstring>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
@@ -60,18 +63,95 @@ bool GlContextOptions::IsValid(std::string* why) const {
   return true;
 }
 
+namespace {
+
+bool HaveDisplay() {
+  const char* x11 = std::getenv("DISPLAY");
+  const char* wayland = std::getenv("WAYLAND_DISPLAY");
+  return (x11 != nullptr && *x11 != '\0') || (wayland != nullptr && *wayland != '\0');
+}
+
+std::string EglError(const char* step) {
+  std::ostringstream s;
+  s << step << " failed (EGL error 0x" << std::hex << eglGetError() << ")";
+  return s.str();
+}
+
+}  // namespace
+
 std::unique_ptr<GlContext> GlContext::Create(const GlContextOptions& options, std::string* why) {
   std::string reason;
   if (!options.IsValid(&reason)) {
     if (why) *why = reason;
     return nullptr;
   }
+  if (options.visible) return CreateGlfw(options, why);
+  const char* forced = std::getenv("PHOTORIG_GL");
+  const std::string force = forced ? forced : "";
+  if (force == "egl") return CreateEgl(options, why);
+  if (force == "glfw") return CreateGlfw(options, why);
+  // Offscreen: EGL first without a display, GLFW first with one; the other if that fails.
+  const bool egl_first = !HaveDisplay();
+  std::string first_why, second_why;
+  auto context = egl_first ? CreateEgl(options, &first_why) : CreateGlfw(options, &first_why);
+  if (context) return context;
+  context = egl_first ? CreateGlfw(options, &second_why) : CreateEgl(options, &second_why);
+  if (context) return context;
+  if (why)
+    *why = egl_first ? "EGL surfaceless: " + first_why + "; GLFW: " + second_why
+                     : "GLFW: " + first_why + "; EGL surfaceless: " + second_why;
+  return nullptr;
+}
+
+std::unique_ptr<GlContext> GlContext::CreateEgl(const GlContextOptions& options, std::string* why) {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return nullptr;
+  };
+  // The platform is a client extension: query it before asking for the display.
+  const char* client = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
+  if (!client || !std::strstr(client, "EGL_MESA_platform_surfaceless"))
+    return fail("libEGL has no EGL_MESA_platform_surfaceless (Mesa's libegl-mesa0 provides it)");
+  EGLDisplay display = eglGetPlatformDisplayEXT(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
+  if (display == EGL_NO_DISPLAY) return fail(EglError("eglGetPlatformDisplay(EGL_PLATFORM_SURFACELESS_MESA)"));
+  EGLint major = 0, minor = 0;
+  if (!eglInitialize(display, &major, &minor)) return fail(EglError("eglInitialize (no Mesa driver?)"));
+  if (!eglBindAPI(EGL_OPENGL_API)) return fail(EglError("eglBindAPI(EGL_OPENGL_API)"));
+  const EGLint config_attributes[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
+  EGLConfig config = nullptr;
+  EGLint configs = 0;
+  if (!eglChooseConfig(display, config_attributes, &config, 1, &configs) || configs < 1)
+    config = nullptr;  // EGL_KHR_no_config_context: a context without a config
+  const EGLint context_attributes[] = {EGL_CONTEXT_MAJOR_VERSION,
+                                       3,
+                                       EGL_CONTEXT_MINOR_VERSION,
+                                       3,
+                                       EGL_CONTEXT_OPENGL_PROFILE_MASK,
+                                       EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
+                                       EGL_CONTEXT_OPENGL_DEBUG,
+                                       options.debug ? EGL_TRUE : EGL_FALSE,
+                                       EGL_NONE};
+  EGLContext egl = eglCreateContext(display, config, EGL_NO_CONTEXT, context_attributes);
+  if (egl == EGL_NO_CONTEXT) return fail(EglError("eglCreateContext (OpenGL 3.3 core)"));
+  if (!eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, egl)) {
+    eglDestroyContext(display, egl);
+    return fail(EglError("eglMakeCurrent without a surface"));
+  }
+  std::unique_ptr<GlContext> context(new GlContext());
+  context->egl_display_ = display;
+  context->egl_context_ = egl;
+  context->backend_ = "EGL surfaceless";
+  context->Finish(options);
+  return context;
+}
+
+std::unique_ptr<GlContext> GlContext::CreateGlfw(const GlContextOptions& options, std::string* why) {
   glfwSetErrorCallback(GlfwError);
   g_glfw_error.clear();
   // An X server that resets when its last client leaves (Xvfb without -noreset) refuses
   // connections for a moment: retry briefly before giving up.
   bool initialised = glfwInit() == GLFW_TRUE;
-  for (int attempt = 0; attempt < 5 && !initialised; ++attempt) {
+  for (int attempt = 0; attempt < 5 && !initialised && HaveDisplay(); ++attempt) {
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
     initialised = glfwInit() == GLFW_TRUE;
   }
@@ -81,6 +161,8 @@ std::unique_ptr<GlContext> GlContext::Create(const GlContextOptions& options, st
   }
   ++g_glfw_users;
   std::unique_ptr<GlContext> context(new GlContext());
+  context->glfw_ = true;
+  context->backend_ = "GLFW";
   glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 3);
   glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
   glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
@@ -96,27 +178,42 @@ std::unique_ptr<GlContext> GlContext::Create(const GlContextOptions& options, st
   }
   glfwMakeContextCurrent(context->window_);
   glfwSwapInterval(options.vsync ? 1 : 0);
-  const auto* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
-  const auto* version = reinterpret_cast<const char*>(glGetString(GL_VERSION));
-  context->renderer_ = renderer ? renderer : "?";
-  context->version_ = version ? version : "?";
-  glGetIntegerv(GL_MAX_TEXTURE_SIZE, &context->max_texture_size_);
-  if (options.debug && (epoxy_gl_version() >= 43 || epoxy_has_gl_extension("GL_KHR_debug"))) {
-    glEnable(GL_DEBUG_OUTPUT);
-    glEnable(GL_DEBUG_OUTPUT_SYNCHRONOUS);
-    glDebugMessageCallback(DebugCallback, context.get());
-    context->debug_output_ = true;
-  }
-  while (glGetError() != GL_NO_ERROR) {
-  }
+  context->Finish(options);
   return context;
 }
 
-void GlContext::MakeCurrent() const { glfwMakeContextCurrent(window_); }
+void GlContext::Finish(const GlContextOptions& options) {
+  const auto* renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+  const auto* version = reinterpret_cast<const char*>(glGetString(GL_VERSION));
+  renderer_ = renderer ? renderer : "?";
+  version_ = version ? version : "?";
+  glGetIntegerv(GL_MAX_TEXTURE_SIZE, &max_texture_size_);
+  if (options.debug && (epoxy_gl_version() >= 43 || epoxy_has_gl_extension("GL_KHR_debug"))) {
+    glEnable(GL_DEBUG_OUTPUT);
+    glEnable(GL_DEBUG_OUTPUT_SYNCHRONOUS);
+    glDebugMessageCallback(DebugCallback, this);
+    debug_output_ = true;
+  }
+  while (glGetError() != GL_NO_ERROR) {
+  }
+}
+
+void GlContext::MakeCurrent() const {
+  if (egl_context_)
+    eglMakeCurrent(static_cast<EGLDisplay>(egl_display_), EGL_NO_SURFACE, EGL_NO_SURFACE,
+                   static_cast<EGLContext>(egl_context_));
+  else
+    glfwMakeContextCurrent(window_);
+}
 
 GlContext::~GlContext() {
+  if (egl_context_) {
+    auto* display = static_cast<EGLDisplay>(egl_display_);
+    eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+    eglDestroyContext(display, static_cast<EGLContext>(egl_context_));
+  }
   if (window_) glfwDestroyWindow(window_);
-  if (--g_glfw_users == 0) glfwTerminate();
+  if (glfw_ && --g_glfw_users == 0) glfwTerminate();
 }
 
 std::vector<std::string> GlContext::TakeErrors() {

@@ -18,6 +18,10 @@ struct GlContextOptions {
   bool debug = true;     // request a debug context and install the KHR_debug callback
   bool vsync = false;    // swap interval 1 (interactive use)
   std::string title = "photorig view";
+  // Offscreen contexts (visible false): Mesa's EGL surfaceless platform where there is no
+  // display (DISPLAY and WAYLAND_DISPLAY unset) or where a hidden GLFW window cannot be made;
+  // a hidden GLFW window otherwise. PHOTORIG_GL=egl or glfw in the environment forces one.
+  // An EGL context has no window (window() is nullptr): draw into framebuffer objects.
   bool IsValid(std::string* why) const;
 };
 
@@ -30,6 +34,8 @@ class GlContext {
   GlContext& operator=(const GlContext&) = delete;
 
   GLFWwindow* window() const { return window_; }
+  // How the context was made: "EGL surfaceless" or "GLFW".
+  const std::string& backend() const { return backend_; }
   void MakeCurrent() const;
   const std::string& renderer() const { return renderer_; }  // GL_RENDERER, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"
   const std::string& version() const { return version_; }    // GL_VERSION
@@ -46,7 +52,14 @@ class GlContext {
 
  private:
   GlContext() = default;
+  static std::unique_ptr<GlContext> CreateGlfw(const GlContextOptions& options, std::string* why);
+  static std::unique_ptr<GlContext> CreateEgl(const GlContextOptions& options, std::string* why);
+  void Finish(const GlContextOptions& options);  // renderer, limits and debug output, once current
   GLFWwindow* window_ = nullptr;
+  bool glfw_ = false;            // counted in GLFW's users (glfwTerminate with the last)
+  void* egl_display_ = nullptr;  // EGLDisplay / EGLContext (no EGL header here)
+  void* egl_context_ = nullptr;
+  std::string backend_;
   std::string renderer_, version_;
   int max_texture_size_ = 0;
   bool debug_output_ = false;

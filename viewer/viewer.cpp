@@ -179,7 +179,7 @@ class Overlay {
 std::unique_ptr<GlContext> RequireContext(const GlContextOptions& options) {
   std::string why;
   auto context = GlContext::Create(options, &why);
-  if (!context) throw std::runtime_error(why);
+  if (!context) throw GlUnavailable("no OpenGL 3.3 context: " + why);
   return context;
 }
 
@@ -244,8 +244,8 @@ bool SnapshotOptions::IsValid(std::string* why) const {
 std::string SnapshotSummary::BriefReport() const {
   if (!ok) return "snapshot not run";
   std::ostringstream s;
-  s << width << "x" << height << " on " << gl_renderer << " [" << shader << "] in " << std::fixed
-    << std::setprecision(1) << milliseconds << " ms";
+  s << width << "x" << height << " on " << gl_renderer << " via " << gl_backend << " [" << shader << "] in "
+    << std::fixed << std::setprecision(1) << milliseconds << " ms";
   if (downsample > 1) s << ", material downsampled by " << downsample;
   if (photo_index >= 0) s << ", photo #" << photo_index;
   return s.str();
@@ -287,6 +287,7 @@ core::Image RenderOffscreen(const core::Material& material, const SnapshotOption
   GlContext* context = &OffscreenContext();
   context->TakeErrors();  // errors of earlier users of the context are not this render's
   s.gl_renderer = context->renderer();
+  s.gl_backend = context->backend();
   PackedMaterial packed = PackForContext(material, *context, options.max_texture_size, &s.messages);
   s.downsample = packed.downsample;
   const bool sphere = options.render.geometry == Geometry::kSphere;
@@ -926,6 +927,8 @@ FrameBenchSummary BenchmarkFrames(const core::Material& material, const FrameBen
   gl.height = options.height;
   gl.debug = false;  // synchronous debug output costs time; errors are still checked below
   auto context = RequireContext(gl);
+  if (options.swap && !context->window())
+    throw GlUnavailable("benchmark --swap needs a window; the " + context->backend() + " context has none");
   summary.gl_renderer = context->renderer();
   Renderer renderer(PackForContext(material, *context, 0, nullptr),
                     options.naive ? TexturePrecision::kHalf : options.precision);

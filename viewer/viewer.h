@@ -7,6 +7,7 @@
 #include <array>
 #include <filesystem>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,13 @@ struct Dataset;
 }
 
 namespace photorig::viewer {
+
+// No OpenGL 3.3 context could be created (no display and no EGL driver, ...); what() gives
+// each way tried and why it failed.
+class GlUnavailable : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 // --- snapshot ----------------------------------------------------------------------------------
 
@@ -40,6 +48,7 @@ struct SnapshotOptions {
 struct SnapshotSummary {
   bool ok = false;          // false: not run
   std::string gl_renderer;  // GL_RENDERER of the context used
+  std::string gl_backend;   // how the context was made: "EGL surfaceless" or "GLFW"
   std::string shader;       // the shader specialisation (ShaderKey::ToString)
   int width = 0, height = 0;
   int downsample = 1;                 // > 1 when the material exceeded the texture limit
@@ -50,8 +59,8 @@ struct SnapshotSummary {
 };
 
 // Renders one frame offscreen and writes it. Throws core::InputError for bad files and
-// options, std::runtime_error (with GLFW's reason) when no GL 3.3 context can be created,
-// ShaderError on shader or GL errors.
+// options, GlUnavailable when no GL 3.3 context can be created (EGL surfaceless and GLFW both
+// tried, viewer/gl_context.h), ShaderError on shader or GL errors.
 SnapshotSummary Snapshot(const core::Material& material, const SnapshotOptions& options);
 
 // Renders to an image without writing it (same rules as Snapshot; tests and benchmarks).

@@ -327,6 +327,64 @@ TEST(Cli, SnapshotEqualsRenderWithinOneCode) {
   EXPECT_LE(max_diff(gl, rendered), 1.0f / 255 + 1e-6f) << "GL snapshot vs photorig render";
 }
 
+// Without a display, --snapshot renders through Mesa's EGL surfaceless platform (the same
+// image as `photorig render` within 1 code); without any GL driver it falls back to the CPU
+// renderer, says why, and refuses the modes only GL draws.
+TEST(Cli, SnapshotWithoutADisplay) {
+  photorig::testing::TempDir dir;
+  SyntheticOptions o;
+  o.flat = false;
+  core::WriteMaterial(dir / "m.exr", MakeMaterial(o));
+  const std::string m = (dir / "m.exr").string(), light = " --light=0.4,-0.3,0.85";
+  const std::string headless = "env -u DISPLAY -u WAYLAND_DISPLAY ";
+  std::string out;
+  ASSERT_EQ(
+      photorig::testing::RunCommand(Photorig() + " render " + m + light + " -o " + (dir / "render.png").string(), &out),
+      0)
+      << out;
+  const core::ReadOptions codes{core::ReadOptions::Decode::kLinear};
+  const core::Image rendered = core::ReadImage(dir / "render.png", codes);
+  auto max_diff = [](const core::Image& a, const core::Image& b) {
+    EXPECT_EQ(a.width(), b.width());
+    EXPECT_EQ(a.height(), b.height());
+    float worst = 0;
+    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
+      worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+    return worst;
+  };
+  // 1. EGL surfaceless.
+  ASSERT_EQ(photorig::testing::RunCommand(
+                headless + Photorig() + " view " + m + light + " --snapshot " + (dir / "egl.png").string(), &out),
+            0)
+      << out;
+  if (out.find("via EGL surfaceless") == std::string::npos) {
+    // Only a machine without Mesa's EGL may fall back here; anything else is a failure.
+    ASSERT_TRUE(out.find("libEGL has no EGL_MESA_platform_surfaceless") != std::string::npos ||
+                out.find("eglInitialize") != std::string::npos)
+        << out;
+    std::printf("no EGL surfaceless here: %s\n", out.c_str());
+  } else {
+    EXPECT_LE(max_diff(core::ReadImage(dir / "egl.png", codes), rendered), 1.0f / 255 + 1e-6f) << out;
+  }
+  // 2. No GL driver at all (Mesa finds none): the CPU renderer, with the reason in the log.
+  const std::string no_gl = headless + "LIBGL_DRIVERS_PATH=" + (dir / "no-drivers").string() + " ";
+  ASSERT_EQ(photorig::testing::RunCommand(
+                no_gl + Photorig() + " view " + m + light + " --snapshot " + (dir / "cpu.png").string(), &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("no OpenGL 3.3 context: EGL surfaceless: "), std::string::npos) << out;
+  EXPECT_NE(out.find("GLFW: "), std::string::npos) << out;
+  EXPECT_NE(out.find("rendering the snapshot on the CPU instead"), std::string::npos) << out;
+  EXPECT_NE(out.find("CPU rendering"), std::string::npos) << out;
+  EXPECT_EQ(max_diff(core::ReadImage(dir / "cpu.png", codes), rendered), 0.0f) << "the CPU fallback is render's image";
+  EXPECT_EQ(
+      photorig::testing::RunCommand(
+          no_gl + Photorig() + " view " + m + light + " --mode normals --snapshot " + (dir / "n.png").string(), &out),
+      2)
+      << out;
+  EXPECT_NE(out.find("only --mode full on the plane"), std::string::npos) << out;
+}
+
 TEST(Cli, BadFilesGetClearErrors) {
   REQUIRE_GL();
   photorig::testing::TempDir dir;
