@@ -1,7 +1,9 @@
 #include "core/log.h"
 
 #include <errno.h>  // program_invocation_short_name
+#include <sys/stat.h>
 #include <sys/time.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cstdio>
@@ -57,10 +59,20 @@ int Priority(LogLevel level) {
   }
 }
 
-// Under systemd stderr is the journal (JOURNAL_STREAM is set): it stamps time and program
-// itself and reads the level from the prefix.
+// Under systemd stderr is the journal: it stamps time and program itself and reads the level
+// from the prefix. JOURNAL_STREAM ("DEVICE:INODE") names the journal's stream; a child that
+// inherits the variable with stderr sent elsewhere (a file, a pipe) writes plain lines
+// (systemd.exec(5), "$JOURNAL_STREAM").
 bool ToJournal() {
-  static const bool journal = std::getenv("JOURNAL_STREAM") != nullptr;
+  static const bool journal = [] {
+    const char* env = std::getenv("JOURNAL_STREAM");
+    if (env == nullptr) return false;
+    unsigned long long device = 0, inode = 0;
+    if (std::sscanf(env, "%llu:%llu", &device, &inode) != 2) return false;
+    struct stat st {};
+    if (fstat(STDERR_FILENO, &st) != 0) return false;
+    return static_cast<unsigned long long>(st.st_dev) == device && static_cast<unsigned long long>(st.st_ino) == inode;
+  }();
   return journal;
 }
 
@@ -70,9 +82,11 @@ void SetLogLevel(LogLevel level) { Threshold().store(level); }
 LogLevel GetLogLevel() { return Threshold().load(); }
 
 LogMessage::~LogMessage() {
-  std::string line;
+  // Every line of a multi-line message carries the prefix (the journal makes each line an
+  // entry of its own, with the priority its own prefix gives).
+  std::string prefix;
   if (ToJournal()) {
-    line = "<" + std::to_string(Priority(level_)) + ">" + stream_.str() + "\n";
+    prefix = "<" + std::to_string(Priority(level_)) + ">";
   } else {
     // "2026-12-17 09:15:10.123 photorigd warning: text": local time, program, level.
     timeval tv{};
@@ -82,10 +96,18 @@ LogMessage::~LogMessage() {
     char stamp[40];
     const std::size_t n = std::strftime(stamp, sizeof stamp, "%Y-%m-%d %H:%M:%S", &t);
     std::snprintf(stamp + n, sizeof stamp - n, ".%03d", static_cast<int>(tv.tv_usec / 1000));
-    line =
-        std::string(stamp) + " " + program_invocation_short_name + " " + Prefix(level_) + ": " + stream_.str() + "\n";
+    prefix = std::string(stamp) + " " + program_invocation_short_name + " " + Prefix(level_) + ": ";
   }
-  std::fwrite(line.data(), 1, line.size(), stderr);
+  const std::string text = stream_.str();
+  std::string out;
+  std::size_t start = 0;
+  do {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    out += prefix + text.substr(start, end - start) + "\n";
+    start = end + 1;
+  } while (start < text.size());
+  std::fwrite(out.data(), 1, out.size(), stderr);
 }
 
 }  // namespace photorig::core

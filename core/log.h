@@ -3,8 +3,9 @@
 // The threshold comes from SetLogLevel() or the PHOTORIG_LOG_LEVEL environment
 // variable (debug|info|warning|error). Lines are written whole, so threads do not interleave.
 // A line reads "2026-12-17 09:15:10.123 photorigd warning: text" (local time, the program's
-// name, the level); under systemd (JOURNAL_STREAM set) it is "<4>text", the journal's own
-// priority prefix, and the journal adds time and program (SyslogIdentifier in the unit).
+// name, the level); when stderr is the journal (JOURNAL_STREAM names it) it is "<4>text", the
+// journal's own priority prefix, and the journal adds time and program (SyslogIdentifier in
+// the unit). Each line of a multi-line message gets the prefix.
 
 #include <sstream>
 

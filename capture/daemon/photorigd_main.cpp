@@ -102,10 +102,10 @@ int main(int argc, char** argv) {
     capture::Daemon server(rig, &devices, daemon);
     return server.Run();  // LEDs off again as devices and server go out of scope
   } catch (const core::InputError& e) {
-    std::cerr << "photorigd: " << e.what() << "\n";
+    PHOTORIG_LOG(kError) << e.what();  // timestamped, or the journal's error priority
     return 2;
   } catch (const std::exception& e) {
-    std::cerr << "photorigd: " << e.what() << "\n";
+    PHOTORIG_LOG(kError) << e.what();
     return 1;
   }
 }

@@ -159,7 +159,7 @@ int Daemon::Run() {
   if (::pipe2(stop_pipe, O_CLOEXEC | O_NONBLOCK) != 0) core::ThrowErrno("pipe");
   g_stop_fd.store(stop_pipe[1]);
   if (g_stop.load()) OnSignal(0);
-  PHOTORIG_LOG(kInfo) << "photorigd: listening on " << path << ", data root " << options_.data_root.string();
+  PHOTORIG_LOG(kInfo) << "listening on " << path << ", data root " << options_.data_root.string();
 
   bool stopping = false;
   bool more = false;  // requests left over by a turn's budget: poll without waiting
@@ -206,7 +206,7 @@ int Daemon::Run() {
                                   }),
                    clients_.end());
   }
-  PHOTORIG_LOG(kInfo) << "photorigd: stopping";
+  PHOTORIG_LOG(kInfo) << "stopping";
   abort_ = true;
   if (job_.joinable()) job_.join();
   DrainEvents();
@@ -325,7 +325,7 @@ void Daemon::Broadcast(const json& j) {
     if (!c->watching || c->closing || c->peer_gone) continue;
     Reply(*c, j);
     if (c->Unsent() > options_.max_output_bytes) {
-      PHOTORIG_LOG(kWarning) << "photorigd: a watching client has not read " << c->Unsent()
+      PHOTORIG_LOG(kWarning) << "a watching client has not read " << c->Unsent()
                              << " bytes of events; disconnecting it";
       c->peer_gone = true;  // drop what it did not read and what it sent
       c->closing = true;

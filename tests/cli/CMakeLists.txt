@@ -7,3 +7,5 @@ photorig_add_test(MODULE cli NAME flat_field SRCS flat_field_test.cpp LINK photo
 add_dependencies(test_cli_flat_field photorig)
 photorig_add_test(MODULE cli NAME commands SRCS commands_test.cpp LINK photorig_core)
 add_dependencies(test_cli_commands photorig photorigd)
+photorig_add_test(MODULE cli NAME daemon_log SRCS daemon_log_test.cpp LINK photorig_core)
+add_dependencies(test_cli_daemon_log photorigd)
