@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 #include "calibration/format.h"
 #include "core/html_report.h"
@@ -31,6 +32,19 @@ std::vector<std::string> WithoutCommonFolder(const std::vector<std::string>& nam
   return out;
 }
 
+// Bar labels for views: the file names without folder and extension ("board_view03") where
+// they tell the views apart (views from two captures share no folder), else
+// WithoutCommonFolder's. The bars' tooltips keep the whole names.
+std::vector<std::string> ViewLabels(const std::vector<std::string>& names) {
+  std::vector<std::string> stems;
+  for (const auto& n : names) stems.push_back(std::filesystem::path(n).stem().string());
+  std::vector<std::string> sorted = stems;
+  std::sort(sorted.begin(), sorted.end());
+  const bool unique = std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end();
+  const bool empty = std::any_of(stems.begin(), stems.end(), [](const std::string& s) { return s.empty(); });
+  return unique && !empty ? stems : WithoutCommonFolder(names);
+}
+
 }  // namespace
 
 ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
@@ -46,7 +60,7 @@ ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
     plot.title = "RMS reprojection error per view";
     plot.y.label = "RMS error (px)";
     plot.flag_meaning = "rejected view";
-    plot.categories = WithoutCommonFolder(d.view_names);
+    plot.categories = ViewLabels(d.view_names);
     plot.categories.resize(d.view_rms_px.size());
     core::PlotSeries bars;
     bars.style = core::PlotSeries::Style::kBars;

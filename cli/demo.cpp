@@ -12,6 +12,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -28,6 +30,8 @@
 #include "cli/validators.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/image_io.h"
+#include "core/material.h"
 #include "core/report_pages.h"
 #include "core/subprocess.h"
 
@@ -139,9 +143,45 @@ nlohmann::json ReadJsonOr(const fs::path& p) {
 
 // The demo's index page (core/report_pages.h): what ran, how long, what was found, and links
 // to each report.
+// The sample's bounding box (x0, y0, x1, y1, exclusive) in a material's mask; the whole
+// frame where the mask is empty.
+std::array<int, 4> MaskBox(const core::Material& m) {
+  const int mask = m.RequireChannel("mask");
+  std::array<int, 4> b = {m.width(), m.height(), 0, 0};
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x)
+      if (m.at(x, y, mask) > 0.5f)
+        b = {std::min(b[0], x), std::min(b[1], y), std::max(b[2], x + 1), std::max(b[3], y + 1)};
+  if (b[2] <= b[0]) b = {0, 0, m.width(), m.height()};
+  return b;
+}
+
+// Writes `from`'s crop to `box` as `to` (8-bit PNG codes kept as they are).
+void CropPng(const fs::path& from, const fs::path& to, const std::array<int, 4>& box) {
+  core::ReadOptions read;
+  read.decode = core::ReadOptions::Decode::kLinear;
+  read.channels = 3;
+  const core::Image full = core::ReadImage(from, read);
+  const int w = std::min(box[2], full.width()) - box[0], h = std::min(box[3], full.height()) - box[1];
+  core::Image crop(std::max(1, w), std::max(1, h), 3, 0.0f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c) crop.at(x, y, c) = full.at(box[0] + x, box[1] + y, c);
+  core::WriteOptions write;
+  write.bits = 8;
+  write.encode = core::WriteOptions::Encode::kLinear;
+  core::WriteImage(to, crop.view(), write);
+}
+
+struct TruthComparison {
+  std::vector<std::pair<std::string, fs::path>> previews;
+  fs::path material;
+  nlohmann::json fit_eval = nlohmann::json::object(), truth_eval = nlohmann::json::object();
+};
+
 void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, const fs::path& capture,
                 const fs::path& material_report, const fs::path& truth,
-                const std::vector<std::pair<std::string, fs::path>>& previews) {
+                const std::vector<std::pair<std::string, fs::path>>& previews, const TruthComparison& compare) {
   core::DemoPageData d;
   d.rig = o.rig;
   d.seed = o.seed;
@@ -161,6 +201,10 @@ void WriteIndex(const DemoOptions& o, const fs::path& out, const Steps& steps, c
     const fs::path cropped = files / ("relit_" + std::to_string(i) + ".png");
     d.previews.push_back({previews[i].first, fs::exists(cropped) ? cropped : previews[i].second});
   }
+  d.truth_previews = compare.previews;
+  d.truth_material = compare.material;
+  d.fit_eval = compare.fit_eval;
+  d.truth_eval = compare.truth_eval;
   core::WriteDemoPage(out / "index.html", d);
 }
 
@@ -190,7 +234,7 @@ void RunDemo(const DemoOptions& o) {
       "photorig demo: the whole pipeline on the bundled rig '%s', no hardware.\n"
       "Output: %s\n",
       o.rig.c_str(), out.c_str());
-  Steps steps(7);
+  Steps steps(9);
   steps.Run("simulate the rig: recorded device sequence + ground truth",
             {photorig, "simulate", o.rig, "-o", sim.string(), "--seed", std::to_string(o.seed)});
   {
@@ -248,7 +292,47 @@ void RunDemo(const DemoOptions& o) {
     }
     steps.Note("render previews", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
-  WriteIndex(o, out, steps, capture, report, sim / "truth", previews);
+  // The answer the simulator knows, relit under the same lights and scored the same way.
+  TruthComparison compare;
+  compare.material = sim / "truth/material.exr";
+  {
+    const int step = steps.next();
+    std::printf("\n[%d/%d] relight the ground truth (the simulator's material) under the same lights\n", step,
+                steps.total());
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::array<int, 4> box = MaskBox(core::ReadMaterial(material));
+    int i = 0;
+    for (const auto& [label, l] : lights) {
+      const fs::path png = sim / "truth" / ("relit_" + std::to_string(i) + ".png");
+      const std::vector<std::string> argv = {photorig, "render",    compare.material.string(), "--light", l,
+                                             "-o",     png.string()};
+      std::printf("  $ %s\n", core::ShellJoin(argv).c_str());
+      steps.Record(argv);
+      if (core::Wait(core::Spawn(argv)) != 0) core::ThrowErrno("render failed: " + core::ShellJoin(argv), EIO);
+      // Cropped to the fit's sample box, as the fit page crops its relit views.
+      const fs::path cropped = out / ("truth_relit_" + std::to_string(i++) + ".png");
+      CropPng(png, cropped, box);
+      compare.previews.push_back({label, cropped});
+    }
+    steps.Note("relight the ground truth",
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  // Both on the calibration's sample mask (the pixels the fit saw; the truth's own mask is
+  // the slightly larger true footprint).
+  const fs::path fit_eval = out / "material.eval.json", truth_eval = out / "truth.eval.json";
+  const fs::path sample_mask = capture / "sample_mask.png";
+  std::vector<std::string> mask_option;
+  if (fs::exists(sample_mask)) mask_option = {"--mask", sample_mask.string()};
+  auto eval = [&](const fs::path& m, const fs::path& json) {
+    std::vector<std::string> argv = {photorig, "eval", m.string(), capture.string(), "--report", json.string()};
+    argv.insert(argv.end(), mask_option.begin(), mask_option.end());
+    return argv;
+  };
+  steps.Run("score the fit on every light", eval(material, fit_eval));
+  steps.Run("score the ground truth the same way", eval(compare.material, truth_eval));
+  compare.fit_eval = ReadJsonOr(fit_eval);
+  compare.truth_eval = ReadJsonOr(truth_eval);
+  WriteIndex(o, out, steps, capture, report, sim / "truth", previews, compare);
 
   std::printf("\nphotorig demo: done in %.1f s.\n", steps.Elapsed());
   std::printf("  report        %s\n", (out / "index.html").c_str());
@@ -257,6 +341,7 @@ void RunDemo(const DemoOptions& o) {
   std::printf("  material      %s\n", material.c_str());
   std::printf("  fit report    %s\n", report.c_str());
   std::printf("  ground truth  %s\n", (sim / "truth").c_str());
+  std::printf("  compare       %s eval %s %s\n", photorig.c_str(), compare.material.c_str(), capture.c_str());
   std::printf("  relight it    %s view %s %s\n", photorig.c_str(), material.c_str(), capture.c_str());
   const char* display = std::getenv("DISPLAY");
   if (o.view && display != nullptr && *display != '\0' && isatty(STDIN_FILENO)) {

@@ -24,7 +24,9 @@ constexpr const char* kStyle =
     ".note{border-left:4px solid #4a7fb5;background:#eef4fa;padding:.5em .8em;margin:.6em 0}"
     ".note.warning{border-color:#c0392b;background:#fcefed}"
     ".figures{display:flex;flex-wrap:wrap;gap:14px;align-items:flex-start}"
-    "figure{margin:0}figcaption{color:#444;font-size:.9em;max-width:420px}"
+    // The caption wraps at its figure's width (a table caption), so that thumbnails line up.
+    "figure{margin:0;display:table}figcaption{display:table-caption;caption-side:bottom;color:#444;"
+    "font-size:.9em;max-width:420px}"
     "img{border:1px solid #ccc;display:block}img.pixelated{image-rendering:pixelated}"
     "code{background:#f4f4f4;padding:0 3px}.good{color:#1d7a1d}.bad{color:#b0281a}.muted{color:#888}"
     ".tag{font-size:.8em;background:#eee;border-radius:3px;padding:0 4px;margin-left:4px}";

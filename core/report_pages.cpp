@@ -149,8 +149,39 @@ void WriteDemoPage(const fs::path& path, const DemoPageData& d) {
   if (!d.previews.empty()) {
     page.Heading("Relit previews");
     std::vector<HtmlFigure> figs;
-    for (const auto& [caption, p] : d.previews) figs.push_back({Html::Image(rel(p), caption, 320), Html(caption)});
+    for (const auto& [caption, p] : d.previews)
+      figs.push_back({Html::Image(rel(p), caption, 320), Html("the fit: " + caption)});
     page.Figures(figs);
+    if (!d.truth_previews.empty()) {
+      figs.clear();
+      for (const auto& [caption, p] : d.truth_previews)
+        figs.push_back({Html::Image(rel(p), caption, 320), Html("the ground truth: " + caption)});
+      page.Figures(figs);
+    }
+  }
+  if (!d.fit_eval.empty() && !d.truth_eval.empty()) {
+    page.Heading("Against the ground truth");
+    page.Paragraph(Html("The simulator's own material (") +
+                   Html::Link(rel(d.truth_material), rel(d.truth_material).generic_string()) +
+                   Html(", the model phong+srf+albedo in the capture set's units) scored like the fit by ") +
+                   Html::Code("photorig eval " + rel(d.truth_material).generic_string() + " " +
+                              rel(d.calibration_report_dir.parent_path()).generic_string()) +
+                   Html(" over every light. The truth is not error-free on these frames: they hold sensor noise, "
+                        "the relief's self-shadowing and the LEDs' inverse-square falloff across the sample, which "
+                        "the fit's model of the rig leaves out. A fit near the truth's score has found what the "
+                        "frames can tell."));
+    HtmlTable t;
+    t.header = {"material", "lights", "RMSE (8-bit sRGB)", "relative MSE", "PSNR (dB)"};
+    t.numeric_columns = {1, 2, 3, 4};
+    for (const auto& [name, e] :
+         {std::pair<std::string, const json*>{"the fit (" + Str(d.fit_eval, "model") + ")", &d.fit_eval},
+          {"the ground truth (" + Str(d.truth_eval, "model") + ")", &d.truth_eval}}) {
+      const json all = e->value("overall", json::object());
+      t.AddRow({Html(name), std::to_string(e->value("per_light", json::array()).size()),
+                FormatNumber(Num(all, "rmse_srgb8"), 3), FormatPercent(Num(all, "rel_mse"), 3),
+                FormatNumber(Num(all, "psnr_db"), 3)});
+    }
+    page.Table(t);
   }
 
   page.Heading("Steps");

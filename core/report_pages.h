@@ -32,6 +32,11 @@ struct DemoPageData {
   std::filesystem::path calibration_report_dir;                         // holds report.html and its .svg plots
   std::filesystem::path truth_dir;                                      // the simulator's answer
   std::vector<std::pair<std::string, std::filesystem::path>> previews;  // caption, PNG
+  // The simulator's truth material relit under the same lights (cropped alike), and
+  // `photorig eval` of the fit and of the truth on the capture set (empty: not run).
+  std::vector<std::pair<std::string, std::filesystem::path>> truth_previews;
+  std::filesystem::path truth_material;
+  nlohmann::json fit_eval = nlohmann::json::object(), truth_eval = nlohmann::json::object();
 };
 
 // Writes the demo's index page to `path`.

@@ -11,6 +11,7 @@
 
 #include "core/calibration_file.h"
 #include "core/capture_set.h"
+#include "core/fs.h"
 #include "core/image_io.h"
 #include "core/material.h"
 #include "tests/testing/testing.h"
@@ -145,6 +146,24 @@ TEST(EndToEnd, DemoRecoversTheSimulatedTruth) {
   // Previews are real images of the material's size.
   const core::ImageInfo info = core::ReadImageInfo(out / "relit_0.png");
   EXPECT_EQ(info.width, material.width());
+
+  // The ground truth, relit and scored beside the fit on the same pixels: in the capture set's
+  // units it scores about the fit's error (1.0 % against the fit's 1.3 % when written; the
+  // truth in the true kd's units scored 59 %).
+  const nlohmann::json fit_eval = ReadJson(out / "material.eval.json");
+  const nlohmann::json truth_eval = ReadJson(out / "truth.eval.json");
+  EXPECT_EQ(truth_eval["model"], "phong+srf+albedo");
+  EXPECT_EQ(truth_eval["overall"]["samples"], fit_eval["overall"]["samples"]);
+  const double truth_rel = truth_eval["overall"]["rel_mse"].get<double>();
+  const double fit_rel = fit_eval["overall"]["rel_mse"].get<double>();
+  std::printf("every light: fit rel MSE %.4f, ground truth %.4f\n", fit_rel, truth_rel);
+  EXPECT_LT(truth_rel, 0.02);
+  EXPECT_LT(truth_rel, 2 * fit_rel);
+  EXPECT_LT(fit_rel, 2 * truth_rel);
+  const core::ImageInfo truth_preview = core::ReadImageInfo(out / "truth_relit_0.png");
+  const core::ImageInfo fit_preview = core::ReadImageInfo(out / "material.report_files/relit_0.png");
+  EXPECT_EQ(truth_preview.width, fit_preview.width) << "cropped alike";
+  EXPECT_NE(core::ReadFile(out / "index.html").find("Against the ground truth"), std::string::npos);
 }
 
 }  // namespace
