@@ -156,20 +156,24 @@ std::array<int, 4> MaskBox(const core::Material& m) {
   return b;
 }
 
-// Writes `from`'s crop to `box` as `to` (8-bit PNG codes kept as they are).
-void CropPng(const fs::path& from, const fs::path& to, const std::array<int, 4>& box) {
+// Writes `from`'s crop to `box` as `to`, pixels off `mask` light grey, as the fit page crops
+// its relit views (an sRGB PNG: decoded and encoded again, the codes unchanged).
+void CropPng(const fs::path& from, const fs::path& to, const std::array<int, 4>& box, const core::Material& mask) {
   core::ReadOptions read;
-  read.decode = core::ReadOptions::Decode::kLinear;
+  read.decode = core::ReadOptions::Decode::kSrgb;
   read.channels = 3;
   const core::Image full = core::ReadImage(from, read);
-  const int w = std::min(box[2], full.width()) - box[0], h = std::min(box[3], full.height()) - box[1];
-  core::Image crop(std::max(1, w), std::max(1, h), 3, 0.0f);
+  const int m = mask.RequireChannel("mask");
+  const int w = std::min({box[2], full.width(), mask.width()}) - box[0];
+  const int h = std::min({box[3], full.height(), mask.height()}) - box[1];
+  core::Image crop(std::max(1, w), std::max(1, h), 3, 0.6f);  // 0.6 linear: the fit page's grey
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
-      for (int c = 0; c < 3; ++c) crop.at(x, y, c) = full.at(box[0] + x, box[1] + y, c);
+      if (mask.at(box[0] + x, box[1] + y, m) > 0.5f)
+        for (int c = 0; c < 3; ++c) crop.at(x, y, c) = full.at(box[0] + x, box[1] + y, c);
   core::WriteOptions write;
   write.bits = 8;
-  write.encode = core::WriteOptions::Encode::kLinear;
+  write.encode = core::WriteOptions::Encode::kSrgb;
   core::WriteImage(to, crop.view(), write);
 }
 
@@ -300,7 +304,8 @@ void RunDemo(const DemoOptions& o) {
     std::printf("\n[%d/%d] relight the ground truth (the simulator's material) under the same lights\n", step,
                 steps.total());
     const auto t0 = std::chrono::steady_clock::now();
-    const std::array<int, 4> box = MaskBox(core::ReadMaterial(material));
+    const core::Material fitted = core::ReadMaterial(material);
+    const std::array<int, 4> box = MaskBox(fitted);
     int i = 0;
     for (const auto& [label, l] : lights) {
       const fs::path png = sim / "truth" / ("relit_" + std::to_string(i) + ".png");
@@ -311,7 +316,7 @@ void RunDemo(const DemoOptions& o) {
       if (core::Wait(core::Spawn(argv)) != 0) core::ThrowErrno("render failed: " + core::ShellJoin(argv), EIO);
       // Cropped to the fit's sample box, as the fit page crops its relit views.
       const fs::path cropped = out / ("truth_relit_" + std::to_string(i++) + ".png");
-      CropPng(png, cropped, box);
+      CropPng(png, cropped, box, fitted);
       compare.previews.push_back({label, cropped});
     }
     steps.Note("relight the ground truth",
