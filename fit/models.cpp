@@ -90,6 +90,10 @@ nlohmann::json LobesToJson(const std::vector<BlinnPhongParams>& lobes) {
 Reconstructor::Reconstructor(const core::Material& material) : material_(&material) {
   const std::string source = material.source.string();
   const auto kind = ParseModelName(material.model);
+  if (!kind && material.model == "sim-truth")
+    core::ThrowInput(source, 0,
+                     "material model 'sim-truth' is an older `photorig simulate`'s ground truth; simulate again "
+                     "(the truth is now a phong+srf+albedo material every command reads)");
   if (!kind) core::ThrowInput(source, 0, "unknown material model '" + material.model + "'");
   kind_ = *kind;
   for (const std::string& name : MaterialChannels(kind_)) material.RequireChannel(name);

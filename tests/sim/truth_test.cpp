@@ -99,6 +99,15 @@ TEST(SimTruth, MaterialIsACatalogueModelThatReproducesTheShading) {
   EXPECT_GT(sample, 400);
 }
 
+// A truth written before it was a catalogue model says what to do.
+TEST(SimTruth, AnOlderTruthSaysSimulateAgain) {
+  core::Material old(4, 4, {"albedo.R", "albedo.G", "albedo.B", "normal.x", "normal.y", "normal.z", "mask"});
+  old.model = "sim-truth";
+  old.source = "sim/truth/material.exr";
+  testing::ExpectInputError([&] { fit::Reconstructor r(old); },
+                            {"sim/truth/material.exr", "'sim-truth'", "simulate again"});
+}
+
 // The CLI reads the truth like any material: render for a light, and eval on the simulated
 // capture set calibrated with the true calibration.
 TEST(SimTruth, RenderAndEvalReadTheTruth) {
