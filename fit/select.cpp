@@ -495,21 +495,23 @@ void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io
   w << std::setprecision(4);
   const bool rmse = metric != SelectOptions::Metric::kRelMse;
   const std::string unit = metric == SelectOptions::Metric::kRmse8 ? " sRGB8" : " codes";
-  auto Pct = [rmse, unit](double e) {
+  auto Pct = [rmse, unit](double e, int digits = 4) {
     std::ostringstream q;
-    q << std::setprecision(4) << (rmse ? e : 100.0 * e) << (rmse ? unit : "%");
+    q << std::setprecision(digits) << (rmse ? e : 100.0 * e) << (rmse ? unit : "%");
     return q.str();
   };
+  auto Se = [&](double e) { return Pct(e, 2); };  // standard errors: two significant digits
   const std::string within = options.rule == SelectOptions::Rule::kOneSe
                                  ? "within one standard error (fold by fold) or " +
                                        std::to_string(int(std::lround(100.0 * options.tolerance))) + "%"
                                  : "within " + std::to_string(int(std::lround(100.0 * options.tolerance))) + "%";
   if (pick == &best) {
-    w << "lowest cross-validated error (" << Pct(best.cv_error) << " ± " << Pct(best.cv_se) << ") and no cheaper model "
+    w << "lowest cross-validated error (" << Pct(best.cv_error) << " ± " << Se(best.cv_se) << ") and no cheaper model "
       << within << " of it";
     if (scores.size() > 1 && scores[1].eligible && !scores[1].rejected)
-      w << " (next: " << CandidateName(scores[1]) << " " << Pct(scores[1].cv_error) << ", difference ± "
-        << Pct(scores[1].diff_se) << ", at " << scores[1].bytes_per_pixel << " B/px)";
+      w << " (next: " << CandidateName(scores[1]) << " " << Pct(scores[1].cv_error) << ", "
+        << Pct(scores[1].cv_error - best.cv_error, 2) << " ± " << Se(scores[1].diff_se) << " above it, at "
+        << scores[1].bytes_per_pixel << " B/px)";
   } else if (floor_decides && pick->cv_error <= out->noise_floor) {
     w << "at the noise floor (" << Pct(pick->cv_error) << " <= " << Pct(out->noise_floor)
       << ") and the cheapest there: " << pick->bytes_per_pixel << " B/px vs " << best.bytes_per_pixel << " for "
@@ -517,7 +519,8 @@ void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io
   } else {
     w << "the cheapest model " << within << " of the best cross-validated error: " << Pct(pick->cv_error) << " at "
       << pick->bytes_per_pixel << " B/px vs " << CandidateName(best) << " " << Pct(best.cv_error) << " at "
-      << best.bytes_per_pixel << " B/px (difference ± " << Pct(pick->diff_se) << ")";
+      << best.bytes_per_pixel << " B/px (" << Pct(pick->cv_error - best.cv_error, 2) << " ± " << Se(pick->diff_se)
+      << " above it)";
   }
   out->why = w.str();
   for (auto& sc : scores)
