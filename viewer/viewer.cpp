@@ -73,7 +73,9 @@ std::array<float, 3> Nudge(const std::array<float, 3>& d, double d_azimuth, doub
 
 std::string FormatDirection(const std::array<float, 3>& d) {
   std::ostringstream s;
-  s << std::fixed << std::setprecision(2) << d[0] << " " << d[1] << " " << d[2];
+  // Rounded to 2 decimals first, so that -0.001 prints as 0.00, not -0.00.
+  auto r = [](float v) { return std::round(v * 100.0f) / 100.0f + 0.0f; };
+  s << std::fixed << std::setprecision(2) << r(d[0]) << " " << r(d[1]) << " " << r(d[2]);
   const double el = std::asin(std::clamp(double(d[2]), -1.0, 1.0)) * kRadToDeg;
   const double az = std::atan2(double(d[1]), double(d[0])) * kRadToDeg;
   s << std::setprecision(0) << " (EL " << el << " AZ " << az << ")";
@@ -626,7 +628,7 @@ const char* PaneLabel(DisplayMode mode) {
     case DisplayMode::kPhong:
       return "MODEL: LOBE F_R ONLY";
     case DisplayMode::kResidual:
-      return "MODEL: RESIDUAL 0.5 + S.H";
+      return "MODEL: PER-PIXEL TERMS ONLY";
     case DisplayMode::kNormals:
       return "NORMALS";
     case DisplayMode::kPhoto:
