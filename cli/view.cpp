@@ -170,7 +170,12 @@ void Run(const ViewArgs& a) {
   options.max_frames = a.frames;
   std::string why;
   if (!options.IsValid(&why)) throw core::InputError(core::InputLocation{"", 0, 0, "--window"}, why);
-  const ViewSummary summary = RunViewer(material, options);
+  ViewSummary summary;
+  try {
+    summary = RunViewer(material, options);
+  } catch (const GlUnavailable& e) {
+    throw GlUnavailable(std::string(e.what()) + "; the window needs a display (`--snapshot FILE` does not)");
+  }
   std::cout << summary.BriefReport() << "\n";
 }
 
