@@ -155,17 +155,19 @@ std::vector<std::vector<std::string>> EntryCommands(const Entry& entry, const fs
       case Step::kFit:
         c.insert(c.end(), {entry.input.string(), "-o", (folder / "material.exr").string()});
         if (entry.Has(Step::kCalibrate)) c.insert(c.end(), {"--calibration", (folder / "calibration.json").string()});
-        if (!HasOption(args, "--threads")) {
-          const int cores = std::max(1u, std::thread::hardware_concurrency());
-          const int threads = options.threads_per_job > 0 ? options.threads_per_job : std::max(1, cores / options.jobs);
-          c.insert(c.end(), {"--threads", std::to_string(threads)});
-        }
         break;
       case Step::kExport:
         c.insert(c.end(), {(folder / "material.exr").string(), "-o", (folder / "export").string()});
         // By default the web format, every model re-projected where web has no type of its own.
         if (!HasOption(args, "--format")) c.insert(c.end(), {"--format", "web", "--reproject"});
         break;
+    }
+    // The steps that run threads of their own (fit, export) get the entry's share of the cores,
+    // so that N entries at once use the cores N single runs would (calibrate is one thread).
+    if (step != Step::kCalibrate && !HasOption(args, "--threads")) {
+      const int cores = std::max(1u, std::thread::hardware_concurrency());
+      const int threads = options.threads_per_job > 0 ? options.threads_per_job : std::max(1, cores / options.jobs);
+      c.insert(c.end(), {"--threads", std::to_string(threads)});
     }
     c.insert(c.end(), args.begin(), args.end());
     commands.push_back(std::move(c));
