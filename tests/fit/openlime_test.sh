@@ -21,17 +21,22 @@ command -v python3 >/dev/null || skip "python3 not installed"
 [ -f "$openlime/LayerRTI.js" ] || skip "OpenLIME not found at $openlime"
 [ -x "$bin/photorig" ] || { echo "FAIL: $bin/photorig not built"; exit 1; }
 
-work=$(mktemp -d)
+# PHOTORIG_OPENLIME_KEEP=DIR keeps the cases' files (screenshots openlime_K.png, renders,
+# console log) in DIR; PHOTORIG_OPENLIME_CASES="gray_ptm ..." runs only those cases.
+work=${PHOTORIG_OPENLIME_KEEP:-$(mktemp -d)}
+mkdir -p "$work"
 server_pid=""
 cleanup() {
   [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null || true
-  rm -rf "$work"
+  [ -n "${PHOTORIG_OPENLIME_KEEP:-}" ] || rm -rf "$work"
 }
 trap cleanup EXIT
 
-# Three lights (x, y; z = sqrt(1 − x² − y²)), above 8.6° of elevation, where OpenLIME's HSH
-# and photorig's agree (docs/formats.md "Web export").
-lights='[[0.35,0.25],[-0.4,0.3],[0.1,-0.5]]'
+# Three of the data set's own lights (indices n/6, n/2, 5n/6 of info.json's list): inside the
+# dome the fit saw, where the float material and its display projection agree.
+# PHOTORIG_OPENLIME_SRGB=simplified uses OpenLIME's default transfer pow(x, 2.2) instead of
+# IEC 61966-2-1 (page.html).
+srgb=${PHOTORIG_OPENLIME_SRGB:-iec}
 mean_max=3
 p99_max=12
 failures=0
@@ -40,19 +45,24 @@ ran=0
 run_case() {  # NAME DATASET MODEL [--reproject]
   local name=$1 set=$2 model=$3 extra=${4:-}
   local dir=$work/$name
+  if [ -n "${PHOTORIG_OPENLIME_CASES:-}" ] && [[ " $PHOTORIG_OPENLIME_CASES " != *" $name "* ]]; then return; fi
+  rm -rf "$dir"
   mkdir -p "$dir"
   "$bin/photorig" fit "$set" --model "$model" --quality fast --no-html -o "$dir/m.exr" >/dev/null
-  "$bin/photorig" export "$dir/m.exr" --format web $extra -o "$dir/site/export" --json >"$dir/export.json"
+  "$bin/photorig" export "$dir/m.exr" --format web $extra -o "$dir/site/export" --json >"$dir/export.json" 2>"$dir/export.log"
   ln -s "$openlime" "$dir/site/openlime"
   cp "$here/openlime/page.html" "$dir/site/index.html"
-  local w h refs="["
+  local w h lights refs="["
+  lights=$(python3 -c "import json
+l = json.load(open('$dir/site/export/info.json'))['lights']; n = len(l) // 3
+print(json.dumps([[round(l[3 * i], 4), round(l[3 * i + 1], 4)] for i in (n // 6, n // 2, 5 * n // 6)]))")
   w=$(python3 -c "import json;print(json.load(open('$dir/site/export/info.json'))['width'])")
   h=$(python3 -c "import json;print(json.load(open('$dir/site/export/info.json'))['height'])")
   local k=0
   for l in $(python3 -c "import json,math
 for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*y)))"); do
-    "$bin/photorig" render "$dir/m.exr" --light "$l" -o "$dir/site/float_$k.png" >/dev/null
-    "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null
+    "$bin/photorig" render "$dir/m.exr" --light "$l" -o "$dir/site/float_$k.png" >/dev/null 2>&1
+    "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null 2>&1
     sep=""; [ $k -gt 0 ] && sep=","; refs+="$sep[\"float_$k.png\",\"export_$k.png\"]"
     k=$((k + 1))
   done
@@ -63,7 +73,7 @@ for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*
   local port
   port=$(cat "$dir/port")
   local url
-  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
+  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
   timeout 120 "$chromium" --headless --no-sandbox --disable-gpu --use-gl=angle --use-angle=swiftshader \
     --enable-unsafe-swiftshader --disable-background-networking --disable-component-update --disable-sync \
     --no-first-run --user-data-dir="$dir/profile" --force-device-scale-factor=1 --window-size="$w,$h" \
