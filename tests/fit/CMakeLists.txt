@@ -6,6 +6,9 @@ photorig_add_test(MODULE fit NAME select SRCS select_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME extended_models SRCS extended_models_test.cpp LINK photorig_fit Ceres::ceres)
 photorig_add_test(MODULE fit NAME stream_fit SRCS stream_fit_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME export SRCS export_test.cpp LINK photorig_fit)
-# The web export in a real client: OpenLIME in headless Chromium (tests/fit/openlime_test.sh).
-# Not registered yet: its page posts no result (issue 17, open); run it by hand with
-# PHOTORIG_DATA and PHOTORIG_BIN set while it is being fixed.
+# The web export in a real client: OpenLIME (../shared/tools/openlime) in headless Chromium
+# (tests/fit/openlime_test.sh); skips without chromium, OpenLIME or the data. ~150 s.
+add_test(NAME fit/openlime_client COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/openlime_test.sh)
+set_tests_properties(fit/openlime_client PROPERTIES
+  SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "fit;client"
+  ENVIRONMENT "PHOTORIG_DATA=${PHOTORIG_DATA_DIR};PHOTORIG_BIN=${PROJECT_BINARY_DIR}/bin")

@@ -8,12 +8,14 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 
 #include "core/dataset.h"
 #include "core/fs.h"
 #include "core/image_io.h"
 #include "core/material.h"
 #include "fit/export/display.h"
+#include "fit/export/jpeg.h"
 #include "fit/export/legacy.h"
 #include "fit/export/web.h"
 #include "fit/fit.h"
@@ -271,6 +273,89 @@ TEST(ExportTest, TruncatedInfoJsonOrPlaneIsAClearError) {
   const std::string bytes = core::ReadFile(rti);
   core::WriteFileAtomic(rti, bytes.substr(0, bytes.size() - 10));
   EXPECT_THROW(ReadLegacyRti(rti), core::InputError);
+}
+
+// --tiles deepzoom: libvips writes plane_N.dzi + plane_N_files/LEVEL/COL_ROW.jpg. Read the
+// pyramid back: the descriptor's size, level 0 a single pixel, and the full-resolution level
+// stitched from its 256-pixel tiles equal to the plane (one more JPEG generation: at quality 95
+// that is ~1 code mean, a few codes at most on smooth planes).
+TEST(ExportTest, DeepZoomPyramidReadsBackAsThePlanes) {
+  photorig::testing::TempDir tmp;
+  const int w = 300, h = 270;  // 2 × 2 tiles at the top level
+  core::Material m(w, h, MaterialChannels(ModelKind::kPtm));
+  m.model = "ptm";
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      m.at(x, y, m.RequireChannel("mask")) = 1.0f;
+      m.at(x, y, m.RequireChannel("normal.z")) = 1.0f;
+      for (const char* c : {"R", "G", "B"}) {
+        const float u = float(x) / w, v = float(y) / h;
+        m.at(x, y, m.RequireChannel(std::string("ptm.") + c + ".5")) = 0.2f + 0.3f * u * v;  // constant term
+        m.at(x, y, m.RequireChannel(std::string("ptm.") + c + ".3")) = 0.2f * u;             // lu
+        m.at(x, y, m.RequireChannel(std::string("ptm.") + c + ".4")) = 0.1f * v;             // lv
+      }
+    }
+  ExportOptions o;
+  o.format = ExportFormat::kWeb;
+  o.output = tmp / "web";
+  o.quality = 95;
+  o.tiles = "deepzoom";
+  o.fidelity_pixels = 4096;
+  const nlohmann::json r = Export(m, o);
+  ASSERT_TRUE(r.contains("tiles")) << r.dump(1);
+  EXPECT_EQ(r["tiles"]["layout"], "deepzoom");
+  const std::size_t planes = r["tiles"]["files"].size();
+  ASSERT_GT(planes, 0u);
+  int levels = 0;
+  while ((1 << levels) < std::max(w, h)) ++levels;  // deepzoom: level L is ceil(size / 2^(top − L))
+  for (std::size_t i = 0; i < planes; ++i) {
+    const std::string stem = "plane_" + std::to_string(i);
+    SCOPED_TRACE(stem);
+    const std::string dzi = core::ReadFile(o.output / (stem + ".dzi"));
+    std::smatch sm;
+    ASSERT_TRUE(std::regex_search(dzi, sm, std::regex("Width=\"(\\d+)\"")));
+    EXPECT_EQ(std::stoi(sm[1]), w);
+    ASSERT_TRUE(std::regex_search(dzi, sm, std::regex("Height=\"(\\d+)\"")));
+    EXPECT_EQ(std::stoi(sm[1]), h);
+    ASSERT_TRUE(std::regex_search(dzi, sm, std::regex("TileSize=\"(\\d+)\"")));
+    const int tile = std::stoi(sm[1]);
+    const fs::path files = o.output / (stem + "_files");
+    int tw = 0, th = 0;
+    const std::string top0 = core::ReadFile(files / "0" / "0_0.jpg");
+    DecodeJpeg(std::vector<uint8_t>(top0.begin(), top0.end()), files / "0" / "0_0.jpg", 0, 0, &tw, &th);
+    EXPECT_EQ(tw, 1);
+    EXPECT_EQ(th, 1);
+    const std::string plane_bytes = core::ReadFile(o.output / (stem + ".jpg"));
+    const std::vector<uint8_t> plane =
+        DecodeJpeg(std::vector<uint8_t>(plane_bytes.begin(), plane_bytes.end()), stem + ".jpg", w, h);
+    double sum = 0;
+    int worst = 0;
+    int64_t n = 0;
+    for (int ty = 0; ty * tile < h; ++ty)
+      for (int tx = 0; tx * tile < w; ++tx) {
+        const fs::path f = files / std::to_string(levels) / (std::to_string(tx) + "_" + std::to_string(ty) + ".jpg");
+        ASSERT_TRUE(fs::exists(f)) << f;
+        const std::string b = core::ReadFile(f);
+        const std::vector<uint8_t> t = DecodeJpeg(std::vector<uint8_t>(b.begin(), b.end()), f, 0, 0, &tw, &th);
+        EXPECT_EQ(tw, std::min(tile, w - tx * tile)) << f;
+        EXPECT_EQ(th, std::min(tile, h - ty * tile)) << f;
+        for (int y = 0; y < th; ++y)
+          for (int x = 0; x < tw; ++x)
+            for (int c = 0; c < 3; ++c) {
+              const int a = t[(std::size_t(y) * tw + x) * 3 + c];
+              const int p = plane[((std::size_t(ty) * tile + y) * w + tx * tile + x) * 3 + c];
+              sum += std::abs(a - p);
+              worst = std::max(worst, std::abs(a - p));
+              ++n;
+            }
+      }
+    EXPECT_EQ(n, int64_t(w) * h * 3);
+    EXPECT_LT(sum / double(n), 1.5) << "mean |tile − plane|, 8-bit codes";
+    EXPECT_LE(worst, 8) << "max |tile − plane|, 8-bit codes";
+  }
+  // The tiled export still reads back as a material (from its plane_N.jpg).
+  const core::Material back = ReadWeb(o.output);
+  EXPECT_EQ(back.width(), w);
 }
 
 TEST(ExportTest, MapsAreWrittenWithTheNormalConvention) {
