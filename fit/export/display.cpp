@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 
 #include "core/error.h"
@@ -22,7 +23,13 @@ int Terms(ModelKind kind) { return kind == ModelKind::kPtmLrgb ? 6 : LinearTerms
 
 // Gauss-Newton steps of the display projection on the linear error (0 = sRGB least squares).
 constexpr int kRefineIterations = 3;
-// Relative ridge of the HSH projections (PTM: 1e-6).
+// Relative ridges of the projections (× the largest diagonal of the lights' Gram matrix). A
+// light set that covers a cap of the dome (uw's 12 lights: elevations 54°–84°, one side) leaves
+// the PTM's quadratic terms nearly collinear with the rest: least squares then gives large
+// coefficients of opposite signs, whose 8-bit planes cost more than the ridge's bias. PTM:
+// 3e-4 (uw gray web export 0.50 → 0.35 dB, its projection 54.75 → 53.71 dB; diligent_ball's
+// 96 spread lights unchanged to 0.001 dB; docs/benchmarks.md "Export"). HSH: 1e-2.
+constexpr double kPtmRidge = 3e-4;
 constexpr double kHshRidge = 1e-2;
 
 }  // namespace
@@ -95,7 +102,7 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
   Eigen::MatrixXd gram = basis.transpose() * basis;
   // HSH terms cancel each other (large coefficients of opposite signs) where the lights leave
   // them loosely constrained, and 8-bit planes cannot hold that: a ridge keeps them small.
-  const double ridge = target == ModelKind::kHsh2 || target == ModelKind::kHsh3 ? kHshRidge : 1e-6;
+  const double ridge = target == ModelKind::kHsh2 || target == ModelKind::kHsh3 ? kHshRidge : kPtmRidge;
   gram.diagonal().array() += ridge * std::max(1.0, gram.diagonal().maxCoeff());
   const Eigen::MatrixXf pinv = gram.ldlt().solve(basis.transpose()).cast<float>();  // m × n
   const Eigen::MatrixXf basis_f = basis.cast<float>();

@@ -56,6 +56,10 @@ std::vector<uint8_t> EncodeJpeg(const uint8_t* rgb, int width, int height, int q
   cinfo.in_color_space = JCS_RGB;
   jpeg_set_defaults(&cinfo);
   jpeg_set_quality(&cinfo, quality, TRUE);
+  // Stored as RGB (an Adobe marker with transform 0), not YCbCr: the three channels are
+  // independent coefficients, and the colour transform's rounding and its spreading of one
+  // channel's DCT error into the others cost more than the lost luma/chroma split saves.
+  jpeg_set_colorspace(&cinfo, JCS_RGB);
   for (int c = 0; c < 3; ++c) cinfo.comp_info[c].h_samp_factor = cinfo.comp_info[c].v_samp_factor = 1;
   cinfo.optimize_coding = TRUE;
   jpeg_start_compress(&cinfo, TRUE);

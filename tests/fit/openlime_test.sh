@@ -41,6 +41,8 @@ trap cleanup EXIT
 # PHOTORIG_OPENLIME_SRGB=simplified uses OpenLIME's default transfer pow(x, 2.2) instead of
 # IEC 61966-2-1 (page.html).
 srgb=${PHOTORIG_OPENLIME_SRGB:-iec}
+shots=0
+[ -n "${PHOTORIG_OPENLIME_KEEP:-}" ] && shots=1
 mean_max=3
 p99_max=12
 failures=0
@@ -78,7 +80,7 @@ for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*
   local port
   port=$(cat "$dir/port")
   local url
-  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
+  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&shots=$shots&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
   local t0=$SECONDS
   # Real time (a --virtual-time-budget run ends before the page's read-back is done): the page
   # posts its result and the browser is stopped; 60 s bound a hung page.
@@ -122,6 +124,10 @@ for entry in r["results"]:
             ok = False
         print("%s %s light %s vs photorig render of the %s material: mean %.2f p99 %d max %d /255 over %d (%s)" % (
             verdict, name, entry["light"], kind, s["mean"], s["p99"], s["max"], s["n"], kind))
+    if "photorig_export_vs_float" in entry:
+        s = entry["photorig_export_vs_float"]
+        print("   %s light %s photorig render, export vs float material: mean %.2f p99 %d max %d /255" % (
+            name, entry["light"], s["mean"], s["p99"], s["max"]))
 print("   %s export: loss %.3f dB, PSNR %.2f dB vs float, projection PSNR %.2f dB, quality %d" % (
     name, e["fidelity"]["loss_db"], e["fidelity"]["vs_float"]["psnr_db"], e["projection"]["fidelity"]["psnr_db"],
     e["fidelity"]["jpeg_quality"]))
