@@ -25,6 +25,7 @@ command -v python3 >/dev/null || skip "python3 not installed"
 [ -f "$openlime/LayerRTI.js" ] || skip "OpenLIME not found at $openlime"
 [ -x "$bin/photorig" ] || { echo "FAIL: $bin/photorig not built"; exit 1; }
 
+# PHOTORIG_OPENLIME_EXPORT_ARGS adds options to the export (e.g. "--quality 100").
 # PHOTORIG_OPENLIME_KEEP=DIR keeps the cases' files (screenshots openlime_K.png, renders,
 # console log) in DIR; PHOTORIG_OPENLIME_CASES="gray_ptm ..." runs only those cases.
 work=${PHOTORIG_OPENLIME_KEEP:-$(mktemp -d)}
@@ -56,7 +57,7 @@ run_case() {  # NAME DATASET MODEL [--reproject]
   mkdir -p "$dir"
   local t_case=$SECONDS
   "$bin/photorig" fit "$set" --model "$model" --quality fast --no-html -o "$dir/m.exr" >/dev/null
-  "$bin/photorig" export "$dir/m.exr" --format web $extra -o "$dir/site/export" --json >"$dir/export.json" 2>"$dir/export.log"
+  "$bin/photorig" export "$dir/m.exr" --format web $extra ${PHOTORIG_OPENLIME_EXPORT_ARGS:-} -o "$dir/site/export" --json >"$dir/export.json" 2>"$dir/export.log"
   ln -s "$openlime" "$dir/site/openlime"
   cp "$here/openlime/page.html" "$dir/site/index.html"
   local w h lights refs="["
