@@ -9,6 +9,9 @@
 # more; the figures against the float material are printed, and fail only with
 # PHOTORIG_OPENLIME_STRICT=1 (docs/benchmarks.md "Export": they are short of the target on
 # some lights). Each case saves its screenshots and |difference| × 8 images (PHOTORIG_OPENLIME_KEEP).
+# A `brdf` export of diligent_ball's phong+srf is also shown with LayerBRDF and compared with
+# the float material (reported only: OpenLIME's isotropic Ward lobe is not photorig's lobe);
+# every case fails when the page errs or its canvas stays black.
 # Skips (77) when chromium, python3, OpenLIME or the data are absent.
 set -euo pipefail
 
@@ -30,6 +33,7 @@ command -v python3 >/dev/null || skip "python3 not installed"
 # console log) in DIR; PHOTORIG_OPENLIME_CASES="gray_ptm ..." runs only those cases.
 work=${PHOTORIG_OPENLIME_KEEP:-$(mktemp -d)}
 mkdir -p "$work"
+rm -rf "$work/fits"
 server_pid=""
 cleanup() {
   [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null || true
@@ -49,29 +53,58 @@ p99_max=12
 failures=0
 ran=0
 
-run_case() {  # NAME DATASET MODEL [--reproject]
-  local name=$1 set=$2 model=$3 extra=${4:-}
+run_case() {  # NAME DATASET MODEL [--reproject] [web|brdf]
+  local name=$1 set=$2 model=$3 extra=${4:-} kind=${5:-web}
   local dir=$work/$name
   if [ -n "${PHOTORIG_OPENLIME_CASES:-}" ] && [[ " $PHOTORIG_OPENLIME_CASES " != *" $name "* ]]; then return; fi
   rm -rf "$dir"
   mkdir -p "$dir"
   local t_case=$SECONDS
-  "$bin/photorig" fit "$set" --model "$model" --quality fast --no-html -o "$dir/m.exr" >/dev/null
-  "$bin/photorig" export "$dir/m.exr" --format web $extra ${PHOTORIG_OPENLIME_EXPORT_ARGS:-} -o "$dir/site/export" --json >"$dir/export.json" 2>"$dir/export.log"
+  # One fit per data set and model (the brdf case reuses the phong+srf one).
+  local fit=$work/fits/$(basename "$set")-${model/+/_}.exr
+  if [ ! -f "$fit" ]; then
+    mkdir -p "$work/fits"
+    "$bin/photorig" fit "$set" --model "$model" --quality fast --no-html -o "$fit" >/dev/null
+  fi
+  ln -s "$fit" "$dir/m.exr"
+  ln -s "${fit%.exr}.report.json" "$dir/m.report.json"
+  local mask_url=export/mask.png
+  if [ "$kind" = brdf ]; then
+    # LayerBRDF's maps; the web export of the same material gives the lights, size and mask.
+    "$bin/photorig" export "$dir/m.exr" --format brdf -o "$dir/site/export" --json >"$dir/brdf.json" 2>"$dir/export.log"
+    local web_case=$work/$(basename "$set")_phongsrf
+    mkdir -p "$dir/site"
+    if [ -f "$web_case/site/export/info.json" ]; then
+      ln -s "$web_case/site/export" "$dir/site/web"
+      cp "$web_case/export.json" "$dir/export.json"
+    else
+      "$bin/photorig" export "$dir/m.exr" --format web --reproject -o "$dir/site/web" --json >"$dir/export.json" 2>>"$dir/export.log"
+    fi
+    mask_url=web/mask.png
+  else
+    "$bin/photorig" export "$dir/m.exr" --format web $extra ${PHOTORIG_OPENLIME_EXPORT_ARGS:-} -o "$dir/site/export" --json >"$dir/export.json" 2>"$dir/export.log"
+  fi
+  local info=$dir/site/export/info.json
+  [ "$kind" = brdf ] && info=$dir/site/web/info.json
   ln -s "$openlime" "$dir/site/openlime"
   cp "$here/openlime/page.html" "$dir/site/index.html"
   local w h lights refs="["
   lights=$(python3 -c "import json
-l = json.load(open('$dir/site/export/info.json'))['lights']; n = len(l) // 3
+l = json.load(open('$info'))['lights']; n = len(l) // 3
 print(json.dumps([[round(l[3 * i], 4), round(l[3 * i + 1], 4)] for i in (n // 6, n // 2, 5 * n // 6)]))")
-  w=$(python3 -c "import json;print(json.load(open('$dir/site/export/info.json'))['width'])")
-  h=$(python3 -c "import json;print(json.load(open('$dir/site/export/info.json'))['height'])")
+  w=$(python3 -c "import json;print(json.load(open('$info'))['width'])")
+  h=$(python3 -c "import json;print(json.load(open('$info'))['height'])")
   local k=0
   for l in $(python3 -c "import json,math
 for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*y)))"); do
     "$bin/photorig" render "$dir/m.exr" --light "$l" -o "$dir/site/float_$k.png" >/dev/null 2>&1
-    "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null 2>&1
-    sep=""; [ $k -gt 0 ] && sep=","; refs+="$sep[\"float_$k.png\",\"export_$k.png\"]"
+    sep=""; [ $k -gt 0 ] && sep=","
+    if [ "$kind" = brdf ]; then
+      refs+="$sep[\"float_$k.png\"]"  # photorig reads no brdf export back
+    else
+      "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null 2>&1
+      refs+="$sep[\"float_$k.png\",\"export_$k.png\"]"
+    fi
     k=$((k + 1))
   done
   refs+="]"
@@ -81,7 +114,7 @@ for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*
   local port
   port=$(cat "$dir/port")
   local url
-  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&shots=$shots&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
+  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&shots=$shots&kind=$kind&mask=$mask_url&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
   local t0=$SECONDS
   # Real time (a --virtual-time-budget run ends before the page's read-back is done): the page
   # posts its result and the browser is stopped; 60 s bound a hung page.
@@ -120,7 +153,7 @@ for entry in r["results"]:
         # The export's own bytes decoded by photorig must match OpenLIME (the client check);
         # against the float material the gap adds the display projection and the 8-bit planes,
         # reported ("short" beyond the issue's target) and failing only with STRICT=1.
-        verdict = "ok" if within else ("FAIL" if kind == "export" or strict else "short")
+        verdict = "ok" if within else ("FAIL" if kind == "export" or (strict and "brdf" not in name) else "short")
         if verdict == "FAIL":
             ok = False
         print("%s %s light %s vs photorig render of the %s material: mean %.2f p99 %d max %d /255 over %d (%s)" % (
@@ -143,6 +176,9 @@ for set in diligent_ball uw_psm_chrome/gray; do
   run_case "${tag}_ptm" "$data/$set" ptm
   run_case "${tag}_hsh3" "$data/$set" hsh3
   run_case "${tag}_phongsrf" "$data/$set" phong+srf --reproject
+  # LayerBRDF (OpenLIME's Ward lobe, kd/π) on the `brdf` maps: one set, reported only (the
+  # lobe differs from photorig's Blinn-Phong, docs/formats.md "maps/brdf").
+  [ "$tag" = diligent_ball ] && run_case "${tag}_phongsrf_brdf" "$data/$set" phong+srf "" brdf
 done
 [ "$ran" -gt 0 ] || [ "$failures" -gt 0 ] || skip "no data set found under $data"
 echo "openlime client test: $ran cases, $failures failed"
