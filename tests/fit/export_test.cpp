@@ -119,8 +119,9 @@ TEST(ExportTest, WebRoundTripOfPtmAndHshMatchesWithinQuantisation) {
 }
 
 // The export states its loss against the float material and whether it meets the target.
-// Issue 17's target (0.5 dB at default settings) is not met on this synthetic sphere yet (ptm
-// 5.3 dB, hsh3 higher; real sets: docs/benchmarks.md), so this checks the report, not the target.
+// Issue 17's target (0.5 dB at default settings) is not met on this synthetic sphere (ptm 5.2 dB,
+// hsh3 1.7 dB at quality 100): its fit error is near 0, and the loss is relative to it (real
+// sets meet it: docs/benchmarks.md "Export"), so this checks the report, not the target.
 TEST(ExportTest, ReportsTheLossAgainstItsTarget) {
   for (const ModelKind kind : {ModelKind::kPtm, ModelKind::kHsh3}) {
     photorig::testing::TempDir tmp;
