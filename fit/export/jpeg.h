@@ -2,7 +2,7 @@
 // 8-bit RGB JPEG in memory (libjpeg), for the export planes: stored as RGB (Adobe marker,
 // transform 0; no YCbCr transform, no chroma subsampling), since the three channels of a plane
 // are independent coefficients; a plane's error is then each channel's DCT quantisation alone.
-// At the same quality this loses 0.05–0.3 dB less than 4:4:4 YCbCr and picks a lower quality
+// At the same quality this loses 0.05–0.2 dB less than 4:4:4 YCbCr and picks a lower quality
 // for the same loss (docs/benchmarks.md "Export"). Browsers (Chromium, libjpeg-turbo), libvips
 // and libjpeg readers honour the marker.
 
