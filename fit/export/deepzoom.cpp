@@ -20,8 +20,8 @@ nlohmann::json WriteDeepZoom(const std::filesystem::path& dir, std::size_t plane
     VipsImage* in = vips_image_new_from_file((dir / (stem + ".jpg")).c_str(), nullptr);
     if (!in) core::ThrowErrno("libvips: cannot read " + stem + ".jpg: " + vips_error_buffer(), EIO);
     const std::string suffix = ".jpg[Q=" + std::to_string(quality) + ",subsample-mode=off]";
-    const int rc =
-        vips_dzsave(in, (dir / stem).c_str(), "tile_size", 256, "overlap", 0, "suffix", suffix.c_str(), nullptr);
+    const int rc = vips_dzsave(in, (dir / stem).c_str(), "tile_size", 256, "overlap", 0, "depth",
+                               VIPS_FOREIGN_DZ_DEPTH_ONETILE, "suffix", suffix.c_str(), nullptr);
     g_object_unref(in);
     if (rc) core::ThrowErrno("libvips dzsave failed for " + stem + ": " + vips_error_buffer(), EIO);
     files.push_back(stem + ".dzi");

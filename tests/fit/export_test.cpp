@@ -276,10 +276,11 @@ TEST(ExportTest, TruncatedInfoJsonOrPlaneIsAClearError) {
   EXPECT_THROW(ReadLegacyRti(rti), core::InputError);
 }
 
-// --tiles deepzoom: libvips writes plane_N.dzi + plane_N_files/LEVEL/COL_ROW.jpg. Read the
-// pyramid back: the descriptor's size, level 0 a single pixel, and the full-resolution level
-// stitched from its 256-pixel tiles equal to the plane (one more JPEG generation: at quality 95
-// that is ~1 code mean, a few codes at most on smooth planes).
+// --tiles deepzoom: libvips writes plane_N.dzi + plane_N_files/LEVEL/COL_ROW.jpg, down to one
+// tile (OpenLIME's "deepzoom" layout: level 0 is the one-tile level, as relight writes it).
+// Read the pyramid back: the descriptor's size, level 0 a single tile of the image halved to
+// fit, and the full-resolution level stitched from its 256-pixel tiles equal to the plane (one
+// more JPEG generation: at quality 95 ~1 code mean, a few codes at most on smooth planes).
 TEST(ExportTest, DeepZoomPyramidReadsBackAsThePlanes) {
   photorig::testing::TempDir tmp;
   const int w = 300, h = 270;  // 2 × 2 tiles at the top level
@@ -307,8 +308,6 @@ TEST(ExportTest, DeepZoomPyramidReadsBackAsThePlanes) {
   EXPECT_EQ(r["tiles"]["layout"], "deepzoom");
   const std::size_t planes = r["tiles"]["files"].size();
   ASSERT_GT(planes, 0u);
-  int levels = 0;
-  while ((1 << levels) < std::max(w, h)) ++levels;  // deepzoom: level L is ceil(size / 2^(top − L))
   for (std::size_t i = 0; i < planes; ++i) {
     const std::string stem = "plane_" + std::to_string(i);
     SCOPED_TRACE(stem);
@@ -320,12 +319,18 @@ TEST(ExportTest, DeepZoomPyramidReadsBackAsThePlanes) {
     EXPECT_EQ(std::stoi(sm[1]), h);
     ASSERT_TRUE(std::regex_search(dzi, sm, std::regex("TileSize=\"(\\d+)\"")));
     const int tile = std::stoi(sm[1]);
+    // Level L holds ceil(size / 2^(top − L)); level 0 is the first that fits one tile.
+    int top = 0;
+    while ((tile << top) < std::max(w, h)) ++top;
+    const int levels = top;
     const fs::path files = o.output / (stem + "_files");
+    EXPECT_FALSE(fs::exists(files / std::to_string(top + 1)));
     int tw = 0, th = 0;
-    const std::string top0 = core::ReadFile(files / "0" / "0_0.jpg");
-    DecodeJpeg(std::vector<uint8_t>(top0.begin(), top0.end()), files / "0" / "0_0.jpg", 0, 0, &tw, &th);
-    EXPECT_EQ(tw, 1);
-    EXPECT_EQ(th, 1);
+    const std::string root = core::ReadFile(files / "0" / "0_0.jpg");
+    DecodeJpeg(std::vector<uint8_t>(root.begin(), root.end()), files / "0" / "0_0.jpg", 0, 0, &tw, &th);
+    EXPECT_EQ(tw, (w + (1 << top) - 1) >> top);
+    EXPECT_EQ(th, (h + (1 << top) - 1) >> top);
+    EXPECT_FALSE(fs::exists(files / "0" / "1_0.jpg"));
     const std::string plane_bytes = core::ReadFile(o.output / (stem + ".jpg"));
     const std::vector<uint8_t> plane =
         DecodeJpeg(std::vector<uint8_t>(plane_bytes.begin(), plane_bytes.end()), stem + ".jpg", w, h);

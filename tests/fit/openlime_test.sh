@@ -68,7 +68,8 @@ run_case() {  # NAME DATASET MODEL [--reproject] [web|brdf]
   fi
   ln -s "$fit" "$dir/m.exr"
   ln -s "${fit%.exr}.report.json" "$dir/m.report.json"
-  local mask_url=export/mask.png
+  local mask_url=export/mask.png layout=image
+  [[ "$extra" == *deepzoom* ]] && layout=deepzoom
   if [ "$kind" = brdf ]; then
     # LayerBRDF's maps; the web export of the same material gives the lights, size and mask.
     "$bin/photorig" export "$dir/m.exr" --format brdf -o "$dir/site/export" --json >"$dir/brdf.json" 2>"$dir/export.log"
@@ -114,7 +115,7 @@ for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*
   local port
   port=$(cat "$dir/port")
   local url
-  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&shots=$shots&kind=$kind&mask=$mask_url&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
+  url="http://127.0.0.1:$port/index.html?w=$w&h=$h&srgb=$srgb&shots=$shots&kind=$kind&layout=$layout&mask=$mask_url&lights=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$lights'))")&refs=$(python3 -c "import urllib.parse;print(urllib.parse.quote('$refs'))")"
   local t0=$SECONDS
   # Real time (a --virtual-time-budget run ends before the page's read-back is done): the page
   # posts its result and the browser is stopped; 60 s bound a hung page.
@@ -179,6 +180,8 @@ for set in diligent_ball uw_psm_chrome/gray; do
   # LayerBRDF (OpenLIME's Ward lobe, kd/π) on the `brdf` maps: one set, reported only (the
   # lobe differs from photorig's Blinn-Phong, docs/formats.md "maps/brdf").
   [ "$tag" = diligent_ball ] && run_case "${tag}_phongsrf_brdf" "$data/$set" phong+srf "" brdf
+  # --tiles deepzoom in OpenLIME's deepzoom layout (the same bound as the image layout).
+  [ "$tag" = gray ] && run_case "${tag}_ptm_deepzoom" "$data/$set" ptm "--tiles deepzoom"
 done
 [ "$ran" -gt 0 ] || [ "$failures" -gt 0 ] || skip "no data set found under $data"
 echo "openlime client test: $ran cases, $failures failed"

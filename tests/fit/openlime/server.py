@@ -4,14 +4,18 @@
 Serves ROOT over HTTP; POST /result stores the request body in OUT; POST /log appends the body
 (the page's console) to OUT.log; POST /NAME.png (NAME of [a-z0-9_]) stores a canvas screenshot
 beside OUT. OpenLIME's sources import their siblings without the ".js"
-suffix (`import { Tile } from "./Tile"`, resolved by its bundler): a GET of a missing path is
-answered with PATH.js when that exists, as a bundler would resolve it. Usage:
+suffix (`import { Tile } from "./Tile"`, resolved by its bundler): such imports are rewritten to
+"./Tile.js" as the module is served (and a GET of a missing PATH is answered with PATH.js), as
+a bundler would resolve them; the files themselves are never copied or changed. Usage:
   server.py ROOT PORTFILE OUT   (prints nothing; writes the chosen port to PORTFILE)
 """
 import http.server
 import os
 import re
 import sys
+
+# `from "./X"` / `import "./X"` / `import("./X")` with a relative target.
+IMPORT = re.compile(r"""(\bfrom\s*|\bimport\s*\(?\s*)(["'])(\.{1,2}/[^"'\n]+?)\2""")
 
 
 def main():
@@ -28,6 +32,32 @@ def main():
             if not os.path.exists(local) and os.path.isfile(local + ".js"):
                 return local + ".js"
             return local
+
+        def do_GET(self):
+            # A module's extensionless relative imports are rewritten to their ".js" URL as it
+            # is served, so that every module has one URL: answering "./Layout" with Layout.js
+            # alone would load it twice (two module instances; LayoutTiles.js would then
+            # register its layouts on a Layout nobody else uses).
+            local = self.translate_path(self.path.split("?", 1)[0])
+            if not local.endswith(".js") or not os.path.isfile(local):
+                return super().do_GET()
+            with open(local, encoding="utf-8") as f:
+                text = f.read()
+            here = os.path.dirname(local)
+
+            def fix(m):
+                target = m.group(3)
+                if not target.endswith(".js") and os.path.isfile(os.path.join(here, target + ".js")):
+                    target += ".js"
+                return m.group(1) + m.group(2) + target + m.group(2)
+
+            text = IMPORT.sub(fix, text)
+            body = text.encode("utf-8")
+            self.send_response(200)
+            self.send_header("Content-Type", "text/javascript")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
 
         def do_POST(self):
             n = int(self.headers.get("Content-Length", "0"))
