@@ -7,9 +7,9 @@ photorig_add_test(MODULE fit NAME extended_models SRCS extended_models_test.cpp 
 photorig_add_test(MODULE fit NAME stream_fit SRCS stream_fit_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME export SRCS export_test.cpp LINK photorig_fit)
 # The web export in a real client: OpenLIME (../shared/tools/openlime) in headless Chromium
-# (tests/fit/openlime_test.sh); skips without chromium, OpenLIME or the data. 143 s on the
-# loaded 2-core box (7 cases: ptm, hsh3, phong+srf --reproject on diligent_ball and uw gray,
-# and LayerBRDF on diligent_ball).
+# (tests/fit/openlime_test.sh); skips without chromium, OpenLIME or the data. 120–145 s on the
+# shared 2-core box (8 cases: ptm, hsh3, phong+srf --reproject on diligent_ball and uw gray,
+# LayerBRDF on diligent_ball, --tiles deepzoom on uw gray).
 add_test(NAME fit/openlime_client COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/openlime_test.sh)
 set_tests_properties(fit/openlime_client PROPERTIES
   SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "fit;client"
