@@ -155,6 +155,24 @@ TEST(ExportTest, EvalScoresAWebExportOnTheDatasetLikeTheFloatMaterial) {
   EXPECT_GT(px, 25.0);
   // The export can only lose against the data, and not much (sRGB re-projection + 8 bits).
   EXPECT_LT(pf - px, 3.0) << "float " << pf << " dB, export " << px << " dB";
+  // The same folder as relight writes it (no mask.png, no "photorig" key, opened by its
+  // info.json): every pixel is a sample, so eval scores the whole frame unless given the data
+  // set's mask (`photorig eval FOLDER SET --mask SET/mask.png`), which scores it as above.
+  const fs::path relight = tmp / "relight";
+  fs::copy(o.output, relight);
+  fs::remove(relight / "mask.png");
+  nlohmann::json info = nlohmann::json::parse(core::ReadFile(relight / "info.json"));
+  info.erase("photorig");
+  core::WriteFileAtomic(relight / "info.json", info.dump());
+  const core::Material rl = OpenAnyMaterial(relight / "info.json");
+  EXPECT_EQ(rl.model, "ptm");
+  const auto whole = EvaluateMaterial(rl, tmp / "set", eo);
+  EXPECT_GT(whole["overall"]["samples"].get<int64_t>(), ex["overall"]["samples"].get<int64_t>());
+  EvalOptions masked = eo;
+  masked.mask = tmp / "set" / "mask.png";
+  const auto er = EvaluateMaterial(rl, tmp / "set", masked);
+  EXPECT_EQ(er["overall"]["samples"], ex["overall"]["samples"]);
+  EXPECT_NEAR(er["overall"]["psnr_db"].get<double>(), px, 0.05) << er["overall"].dump();
 }
 
 TEST(ExportTest, PtmAndRtiFilesReadBackWithinQuantisation) {
