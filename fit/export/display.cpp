@@ -24,7 +24,7 @@ int Terms(ModelKind kind) { return kind == ModelKind::kPtmLrgb ? 6 : LinearTerms
 // Gauss-Newton steps of the display projection on the linear error (0 = sRGB least squares).
 constexpr int kRefineIterations = 3;
 // Relative ridges of the projections (× the largest diagonal of the lights' Gram matrix). A
-// light set that covers a cap of the dome (uw's 12 lights: elevations 54°–84°, one side) leaves
+// light set that covers a cap of the dome (uw's 12 lights: elevations 51°–84°, one side) leaves
 // the PTM's quadratic terms nearly collinear with the rest: least squares then gives large
 // coefficients of opposite signs, whose 8-bit planes cost more than the ridge's bias. PTM:
 // 3e-4 (uw gray web export 0.50 → 0.35 dB, its projection 54.75 → 53.71 dB; diligent_ball's
