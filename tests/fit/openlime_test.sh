@@ -11,7 +11,8 @@
 # some lights). Each case saves its screenshots and |difference| × 8 images (PHOTORIG_OPENLIME_KEEP).
 # A `brdf` export of diligent_ball's phong+srf is also shown with LayerBRDF and compared with
 # the float material (reported only: OpenLIME's isotropic Ward lobe is not photorig's lobe);
-# every case fails when the page errs or its canvas stays black.
+# A `--tiles deepzoom` export of uw gray's PTM is shown with the deepzoom layout (same bounds).
+# Every case fails when the page errs or its canvas stays black.
 # Skips (77) when chromium, python3, OpenLIME or the data are absent.
 set -euo pipefail
 
@@ -42,7 +43,7 @@ cleanup() {
 trap cleanup EXIT
 
 # Three of the data set's own lights (indices n/6, n/2, 5n/6 of info.json's list): inside the
-# dome the fit saw, where the float material and its display projection agree.
+# dome the fit saw (outside it the polynomials extrapolate, and no export can follow them).
 # PHOTORIG_OPENLIME_SRGB=simplified uses OpenLIME's default transfer pow(x, 2.2) instead of
 # IEC 61966-2-1 (page.html).
 srgb=${PHOTORIG_OPENLIME_SRGB:-iec}
