@@ -41,12 +41,8 @@ bool CalibrateCaptureOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (intensity_reference != "auto" && intensity_reference != "board" && intensity_reference != "sample")
-    return fail("intensity_reference: '" + intensity_reference + "' is not auto, board or sample");
   if (!(highlight_sigma_px > 0)) return fail("highlight_sigma_px: must be > 0");
   if (!(min_confidence >= 0 && min_confidence <= 1)) return fail("min_confidence: must be in [0, 1]");
-  if (!force_light_model.empty() && force_light_model != "directional" && force_light_model != "point")
-    return fail("force_light_model: '" + force_light_model + "' is not directional or point");
   return tags.IsValid(why) && intrinsics_options.IsValid(why) && pose.IsValid(why) && highlight.IsValid(why) &&
          outline.IsValid(why) && sphere_refine.IsValid(why) && light_model.IsValid(why);
 }
@@ -83,7 +79,7 @@ struct CaptureCalibration {
   void DetectBoard() {
     board_frame = -1;
     for (std::size_t i = 0; i < set.frames.size(); ++i)
-      if (set.states[set.frames[i].state].kind == "board") board_frame = static_cast<int>(i);
+      if (set.states[set.frames[i].state].kind == core::StateKind::kBoard) board_frame = static_cast<int>(i);
     if (!o.board_file.empty()) {
       board = ReadBoard(o.board_file);
     } else if (rig && BoardFromRig(*rig)) {
@@ -128,7 +124,7 @@ struct CaptureCalibration {
       // Hand-held board views: this capture set's, then those of the other capture sets given.
       auto add_board_views = [&](const core::CaptureSet& cs, const fs::path& cs_dir, const std::string& label) {
         for (const auto& f : cs.frames) {
-          if (cs.states[f.state].kind != "board_view") continue;
+          if (cs.states[f.state].kind != core::StateKind::kBoardView) continue;
           const GreyImage g = ToGrey(core::ReadImage(cs_dir / f.file), true);
           views.push_back(BoardObservations(detector.Detect(g.view()), board, label + f.file));
         }
@@ -184,7 +180,7 @@ struct CaptureCalibration {
   void LocateSpheres() {
     for (const auto& f : set.frames) {
       const auto& st = set.states[f.state];
-      if (st.kind == "light" && st.leds.size() == 1) light_frames.push_back({st.leds[0], dir / f.file});
+      if (st.kind == core::StateKind::kLight && st.leds.size() == 1) light_frames.push_back({st.leds[0], dir / f.file});
     }
     if (light_frames.empty()) core::ThrowInput(capture_json, 0, "no single-LED light frames");
     if (rig) spheres = rig->targets.spheres;
@@ -272,9 +268,10 @@ struct CaptureCalibration {
     }
     s.light_model = measured ? ChooseLightModel(rays, o.light_model)
                              : ChooseLightModelFromPositions(rig_positions, sample_centre, sample_size, o.light_model);
-    if (!o.force_light_model.empty()) {
-      s.light_model.model = o.force_light_model == "point" ? core::LightModel::kPoint : core::LightModel::kDirectional;
-      s.light_model.reason = "forced " + o.force_light_model + " (the data said: " + s.light_model.reason + ")";
+    if (o.force_light_model) {
+      s.light_model.model = *o.force_light_model;
+      s.light_model.reason = std::string("forced ") + core::ToString(*o.force_light_model) +
+                             " (the data said: " + s.light_model.reason + ")";
     }
     cal.light_model = s.light_model.model;
     cal.light_model_reason = s.light_model.reason;
@@ -321,9 +318,11 @@ struct CaptureCalibration {
     // every LED), else the sample's robust median.
     IntensityInput in;
     std::string reference = "board paper";
-    if (o.intensity_reference != "sample") in = BoardPaperPixels(camera, board, sample_centre, sample_size);
-    if (o.intensity_reference == "sample" || (o.intensity_reference == "auto" && in.pixels.size() < 500)) {
-      if (o.intensity_reference == "auto")
+    using Reference = CalibrateCaptureOptions::IntensityReference;
+    if (o.intensity_reference != Reference::kSample) in = BoardPaperPixels(camera, board, sample_centre, sample_size);
+    if (o.intensity_reference == Reference::kSample ||
+        (o.intensity_reference == Reference::kAuto && in.pixels.size() < 500)) {
+      if (o.intensity_reference == Reference::kAuto)
         s.notes.push_back("intensities: only " + std::to_string(in.pixels.size()) +
                           " board paper pixels in view (< 500): the sample's robust median instead");
       in = IntensityInput{};
@@ -359,7 +358,7 @@ struct CaptureCalibration {
   void WriteImages() {
     // Flat field from a "white" frame, when the capture has one.
     for (const auto& f : set.frames) {
-      if (set.states[f.state].kind != "white") continue;
+      if (set.states[f.state].kind != core::StateKind::kWhite) continue;
       const FlatFieldSummary ff = FitFlatField(core::ReadImage(dir / f.file));
       s.notes.push_back(ff.BriefReport());
       if (ff.usable) {

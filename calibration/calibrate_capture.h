@@ -36,12 +36,14 @@ struct CalibrateCaptureOptions {
   std::filesystem::path lp_output;                   // also write an .lp (image-aligned frame); empty = no
   std::filesystem::path report_dir;                  // empty = <output dir>/calibration-report
   bool write_report = true;
-  std::string force_light_model;  // "", "directional" or "point"
-  // Diffuse reference for the per-LED intensities: "board" (the board's white paper around
-  // the sample), "sample" (the sample's robust median, which lends part of a glossy sample's
-  // lobe to the LEDs whose mirror direction falls on it) or "auto" (the board when at least
-  // 500 paper pixels are in view, else the sample).
-  std::string intensity_reference = "auto";
+  // The light model, forced instead of chosen by the reduced-χ² test; empty = chosen.
+  std::optional<core::LightModel> force_light_model;
+  // Diffuse reference for the per-LED intensities: kBoard (the board's white paper around
+  // the sample), kSample (the sample's robust median, which lends part of a glossy sample's
+  // lobe to the LEDs whose mirror direction falls on it) or kAuto (the board when at least
+  // 500 paper pixels are in view, else the sample). Names: auto, board, sample.
+  enum class IntensityReference { kAuto, kBoard, kSample };
+  IntensityReference intensity_reference = IntensityReference::kAuto;
   double highlight_sigma_px = 0.1;  // assumed 1σ of a highlight position, pixels, > 0
   double min_confidence = 0.2;      // highlights below this are not used, [0, 1]
   TagDetectorOptions tags;

@@ -24,12 +24,9 @@ bool ReplayOptions::IsValid(std::string* why) const {
 
 Backend::Backend(const rigconfig::Rig& rig, BackendOptions options) : rig_(rig), options_(std::move(options)) {
   const std::vector<LedLine> lines = LedLinesFromRig(rig_);
-  if (options_.kind == "hw") {
+  if (options_.kind == BackendOptions::Kind::kHw) {
     leds_ = std::make_unique<SafeLedDriver>(OpenGpiodLeds(lines), lines);
     return;
-  }
-  if (options_.kind != "replay") {
-    throw core::InputError({"", 0, 0, "--backend"}, "expected hw or replay, got \"" + options_.kind + "\"");
   }
   std::string why;
   if (!options_.replay.IsValid(&why)) throw core::InputError({"", 0, 0, "replay"}, why);
@@ -65,7 +62,7 @@ std::unique_ptr<FrameSource> Backend::OpenCamera() {
   const auto fourcc = ParseFourcc(rigconfig::ToString(rig_.camera.pixel_format));
   PHOTORIG_CHECK(fourcc.has_value());
   co.fourcc = *fourcc;
-  if (options_.kind == "hw") return std::make_unique<V4l2Camera>(co, MakeSystemV4l2Io());
+  if (options_.kind == BackendOptions::Kind::kHw) return std::make_unique<V4l2Camera>(co, MakeSystemV4l2Io());
 
   const Recording& rec = *recording_;
   // The replay camera offers the recording's format and size; the rig must ask for them.

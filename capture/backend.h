@@ -36,7 +36,11 @@ struct ReplayOptions {
 };
 
 struct BackendOptions {
-  std::string kind = "replay";  // "hw" | "replay"
+  enum class Kind {
+    kHw,      // "hw": libgpiod + V4L2
+    kReplay,  // "replay": the fakes, replaying a recording
+  };
+  Kind kind = Kind::kReplay;
   ReplayOptions replay;
   int buffer_count = 4;  // V4L2 mmap buffers
 };

@@ -6,6 +6,7 @@
 //   photorig calibrate lights IMG...      light directions from a mirror sphere (orthographic)
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -345,11 +346,13 @@ void RegisterCalibrate(CLI::App& app) {
                 "no progress on stderr (shown by default: a bar on a terminal, lines in a pipe)");
   sub->add_option("--light-model", o->light_model, "force the light model instead of choosing it")
       ->check(CLI::IsMember({"directional", "point"}));
+  using Reference = cal::CalibrateCaptureOptions::IntensityReference;
   sub->add_option(
          "--intensity-reference", o->options.intensity_reference,
          "diffuse reference for per-LED intensities: board (its white paper), sample (its robust median) or auto")
-      ->check(CLI::IsMember({"auto", "board", "sample"}))
-      ->capture_default_str();
+      ->transform(CLI::CheckedTransformer(std::map<std::string, Reference>{
+          {"auto", Reference::kAuto}, {"board", Reference::kBoard}, {"sample", Reference::kSample}}))
+      ->default_str("auto");
   AddTagOptions(sub, &o->options.tags);
   RegisterBoard(sub);
   RegisterIntrinsics(sub);
@@ -382,7 +385,8 @@ void RegisterCalibrate(CLI::App& app) {
     opt.lp_output = o->lp;
     opt.report_dir = o->report;
     opt.write_report = !o->no_report;
-    opt.force_light_model = o->light_model;
+    if (o->light_model == "point") opt.force_light_model = core::LightModel::kPoint;
+    if (o->light_model == "directional") opt.force_light_model = core::LightModel::kDirectional;
     opt.progress = !o->quiet;
     const cal::CalibrateCaptureSummary s = cal::CalibrateCapture(o->capture, opt);
     std::printf("%s\n", s.BriefReport().c_str());

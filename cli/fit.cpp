@@ -306,7 +306,9 @@ void RunFit(const FitCliOptions& o) {
     options.lobe.mode = fit::LobeFitOptions::Mode::kAuto;
   else
     throw core::InputError({"", 0, 0, "--lobe"}, "'" + o.lobe + "': expected auto, paper or pooled");
-  options.lobe.loss = o.loss;
+  const auto loss = fit::ParseLoss(o.loss);
+  if (!loss) throw core::InputError({"", 0, 0, "--loss"}, "'" + o.loss + "': expected none, huber or cauchy");
+  options.lobe.loss = *loss;
   options.lobe.shared_exponent = !o.per_channel_n;
   if (o.sample_pixels > 0) options.lobe.sample_pixels = o.sample_pixels;
   if (o.lambda >= 0) options.linear.lambda = o.lambda;

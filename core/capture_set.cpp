@@ -11,6 +11,33 @@
 #include "core/safe_path.h"
 
 namespace photorig::core {
+
+namespace {
+constexpr std::pair<StateKind, std::string_view> kStateKinds[] = {
+    {StateKind::kLight, "light"},          {StateKind::kDark, "dark"},     {StateKind::kBoard, "board"},
+    {StateKind::kBoardView, "board_view"}, {StateKind::kSphere, "sphere"}, {StateKind::kWhite, "white"},
+    {StateKind::kAmbient, "ambient"}};
+}  // namespace
+
+std::string_view StateKindName(StateKind kind) {
+  for (const auto& [k, name] : kStateKinds)
+    if (k == kind) return name;
+  return "light";
+}
+
+std::optional<StateKind> ParseStateKind(std::string_view name) {
+  for (const auto& [k, n] : kStateKinds)
+    if (n == name) return k;
+  return std::nullopt;
+}
+
+std::string StateKindNames() {
+  std::string out;
+  const std::size_t n = std::size(kStateKinds);
+  for (std::size_t i = 0; i < n; ++i)
+    out += std::string(i == 0 ? "" : (i + 1 == n ? " or " : ", ")) + std::string(kStateKinds[i].second);
+  return out;
+}
 namespace {
 
 std::string NowIso8601() {
@@ -70,7 +97,8 @@ nlohmann::json ToJson(const CaptureSet& set) {
   }
   auto& states = j["states"] = nlohmann::json::array();
   for (const auto& s : set.states) {
-    states.push_back({{"name", s.name}, {"kind", s.kind}, {"leds", s.leds}, {"exposures_us", s.exposures_us}});
+    states.push_back(
+        {{"name", s.name}, {"kind", StateKindName(s.kind)}, {"leds", s.leds}, {"exposures_us", s.exposures_us}});
   }
   auto& frames = j["frames"] = nlohmann::json::array();
   for (const auto& f : set.frames) {
@@ -136,9 +164,9 @@ CaptureSet CaptureSetFromJson(const nlohmann::json& doc, const std::filesystem::
     CaptureState state;
     state.name = s.At("name").String();
     if (!names.insert(state.name).second) s.At("name").Fail("a unique state name");
-    state.kind = s.String("kind", "light");
-    static const std::set<std::string> kKinds = {"light", "dark", "board", "board_view", "sphere", "white", "ambient"};
-    if (!kKinds.count(state.kind)) s.At("kind").Fail("one of light, dark, board, board_view, sphere, white, ambient");
+    const auto kind = ParseStateKind(s.String("kind", "light"));
+    if (!kind) s.At("kind").Fail("one of " + StateKindNames());
+    state.kind = *kind;
     if (s.Has("leds")) {
       const JsonReader lr = s.At("leds");
       for (std::size_t k = 0; k < lr.ArraySize(); ++k) {

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace photorig::core {
@@ -23,10 +24,26 @@ struct CaptureLed {
   Eigen::Vector3f intensity = Eigen::Vector3f::Ones();  // nominal RGB
 };
 
+// What a state of a capture is for: capture.json's and recording.json's "kind", one name table
+// (StateKindName), parsed once where the files are read.
+enum class StateKind {
+  kLight,      // "light": one or more LEDs lit, for the fit
+  kDark,       // "dark": every LED off (black level)
+  kBoard,      // "board": the calibration board on the sample plane, evenly lit (pose)
+  kBoardView,  // "board_view": a hand-held board view (intrinsics); not a state of the sequence
+  kSphere,     // "sphere": the mirror spheres in view (light directions)
+  kWhite,      // "white": the white reference (flat field)
+  kAmbient,    // "ambient": room light only
+};
+std::string_view StateKindName(StateKind kind);
+std::optional<StateKind> ParseStateKind(std::string_view name);
+// "light, dark, board, board_view, sphere, white or ambient", for error messages.
+std::string StateKindNames();
+
 // A planned lighting state of the sequence.
 struct CaptureState {
-  std::string name;                  // unique, also the frame file stem: "led03", "dark-start", "board"
-  std::string kind = "light";        // "light" (one or more LEDs for the fit), "dark", "board", "sphere", "white"
+  std::string name;  // unique, also the frame file stem: "led03", "dark-start", "board"
+  StateKind kind = StateKind::kLight;
   std::vector<int> leds;             // LED ids lit in this state
   std::vector<double> exposures_us;  // one per bracket; one entry when not bracketing
 };

@@ -216,7 +216,7 @@ Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   std::vector<double> exposures;
   for (const CaptureFrame& f : set.frames) {
     const CaptureState& s = set.states[f.state];
-    if (s.kind != "light" || s.leds.size() != 1) continue;
+    if (s.kind != StateKind::kLight || s.leds.size() != 1) continue;
     const fs::path image = d.root / f.file;
     if (!IsFile(image))
       ThrowInput(file, 0,

@@ -169,8 +169,6 @@ bool LobeFitOptions::IsValid(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (loss != "none" && loss != "huber" && loss != "cauchy")
-    return fail("loss = '" + loss + "': expected none, huber or cauchy");
   if (!(loss_scale > 0)) return fail("loss_scale = " + std::to_string(loss_scale) + ": expected > 0");
   if (sample_pixels < 1) return fail("sample_pixels = " + std::to_string(sample_pixels) + ": expected >= 1");
   if (max_iterations < 0) return fail("max_iterations = " + std::to_string(max_iterations) + ": expected >= 0");
@@ -195,6 +193,24 @@ std::string LobeFitSummary::BriefReport() const {
 LobeFitOptions::Mode ResolveLobeMode(LobeFitOptions::Mode mode, bool flat_normals) {
   if (mode != LobeFitOptions::Mode::kAuto) return mode;
   return flat_normals ? LobeFitOptions::Mode::kPaper : LobeFitOptions::Mode::kPooled;
+}
+
+const char* LossName(LobeFitOptions::Loss loss) {
+  switch (loss) {
+    case LobeFitOptions::Loss::kHuber:
+      return "huber";
+    case LobeFitOptions::Loss::kCauchy:
+      return "cauchy";
+    case LobeFitOptions::Loss::kNone:
+      break;
+  }
+  return "none";
+}
+
+std::optional<LobeFitOptions::Loss> ParseLoss(std::string_view name) {
+  for (auto l : {LobeFitOptions::Loss::kNone, LobeFitOptions::Loss::kHuber, LobeFitOptions::Loss::kCauchy})
+    if (name == LossName(l)) return l;
+  return std::nullopt;
 }
 
 LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, const LobeFitOptions& options) {
@@ -280,7 +296,7 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   // Pooled samples without a robust loss go in batches with an analytic Jacobian (a robust
   // loss acts per sample, so those keep one autodiff block each).
   std::vector<double> batch_targets;
-  const bool batched = mode == LobeFitOptions::Mode::kPooled && options.loss == "none";
+  const bool batched = mode == LobeFitOptions::Mode::kPooled && options.loss == LobeFitOptions::Loss::kNone;
   if (batched) {
     batch_targets.reserve(3 * o.obs.size());
     for (const auto& ob : o.obs)
@@ -303,8 +319,8 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   if (!batched) {
     for (const Observation& ob : o.obs) {
       ceres::LossFunction* loss = nullptr;
-      if (options.loss == "huber") loss = new ceres::HuberLoss(options.loss_scale);
-      if (options.loss == "cauchy") loss = new ceres::CauchyLoss(options.loss_scale);
+      if (options.loss == LobeFitOptions::Loss::kHuber) loss = new ceres::HuberLoss(options.loss_scale);
+      if (options.loss == LobeFitOptions::Loss::kCauchy) loss = new ceres::CauchyLoss(options.loss_scale);
       if (np == 1) {
         auto* f =
             new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};

@@ -14,7 +14,9 @@
 // dropped: ks = 0, n = 1 (unidentified), lobe = false, and the summary says so.
 
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fit/inputs.h"
@@ -31,9 +33,9 @@ struct LobeFitOptions {
   Mode mode = Mode::kAuto;
   // One n for R, G, B (true) or one per channel.
   bool shared_exponent = true;
-  // Robust loss on each observation: "none", "huber" or "cauchy", with scale loss_scale
-  // (radiance units).
-  std::string loss = "none";
+  // Robust loss on each observation, with scale loss_scale (radiance units).
+  enum class Loss { kNone, kHuber, kCauchy };  // "none", "huber", "cauchy" (ParseLoss)
+  Loss loss = Loss::kNone;
   double loss_scale = 0.05;
   // Pixels sampled over the mask (paper mode with varying N/L/V, and pooled mode). >= 1.
   int sample_pixels = 1024;
@@ -75,6 +77,10 @@ struct LobeFitSummary {
 
   std::string BriefReport() const;
 };
+
+// The names of LobeFitOptions::Loss ("none", "huber", "cauchy"), and the parse of --loss.
+const char* LossName(LobeFitOptions::Loss loss);
+std::optional<LobeFitOptions::Loss> ParseLoss(std::string_view name);
 
 LobeFitSummary FitLobe(const FitInputs& inputs, const std::vector<int>& lights, const LobeFitOptions& options);
 

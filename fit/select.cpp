@@ -157,7 +157,7 @@ DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint
   core::ReadOptions ro = dataset.read;
   ro.channels = 3;
   for (const core::CaptureFrame& f : set.frames) {
-    if (set.states[f.state].kind != "dark") continue;
+    if (set.states[f.state].kind != core::StateKind::kDark) continue;
     const auto path = dataset.root / f.file;
     if (!std::filesystem::is_regular_file(path)) continue;
     core::Image img = core::ReadImage(path, ro);

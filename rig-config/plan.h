@@ -20,6 +20,6 @@ std::vector<core::CaptureState> PlanStates(const Rig& rig);
 
 // Frames kept (averaged) per exposure of a state of `kind`: dark_frames for "dark" states
 // when it is > 0, frames_per_state otherwise.
-int KeptFrames(int frames_per_state, int dark_frames, std::string_view kind);
+int KeptFrames(int frames_per_state, int dark_frames, core::StateKind kind);
 
 }  // namespace photorig::rigconfig

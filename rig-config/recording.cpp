@@ -75,7 +75,9 @@ RecordingFrame ReadFrame(const JsonReader& r) {
 RecordingState ReadState(const JsonReader& r, const std::set<int64_t>& sequences) {
   RecordingState s;
   s.name = r.At("name").String();
-  s.kind = r.String("kind", s.kind);
+  const auto kind = core::ParseStateKind(r.String("kind", "light"));
+  if (!kind) r.At("kind").Fail("one of " + core::StateKindNames());
+  s.kind = *kind;
   const JsonReader leds = r.At("leds");
   for (std::size_t i = 0; i < leds.ArraySize(); ++i) s.leds.push_back(IntIn(leds.At(i), 0, 9999));
   const JsonReader frames = r.At("frames");
@@ -178,7 +180,7 @@ void WriteRecordingIndex(const fs::path& dir, const RecordingIndex& index) {
   if (c.transfer) camera["transfer"] = ToString(*c.transfer);
   json states = json::array();
   for (const RecordingState& s : index.states)
-    states.push_back({{"name", s.name}, {"kind", s.kind}, {"leds", s.leds}, {"frames", s.frames}});
+    states.push_back({{"name", s.name}, {"kind", core::StateKindName(s.kind)}, {"leds", s.leds}, {"frames", s.frames}});
   json frames = json::array();
   for (const RecordingFrame& f : index.frames) {
     json frame = {{"sequence", f.sequence}, {"timestamp_ns", f.timestamp_ns}, {"file", f.file},  {"state", f.state},

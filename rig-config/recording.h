@@ -20,6 +20,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/capture_set.h"
 #include "rig-config/rig.h"
 
 namespace photorig::rigconfig {
@@ -74,8 +75,8 @@ struct RecordingFrame {
 // A lighting state; `frames` are the sequence numbers recorded in it (in frames[]).
 struct RecordingState {
   std::string name;
-  std::string kind = "light";  // core/capture_set.h's kinds; default "light" when absent
-  std::vector<int> leds;       // ids lit; empty = all off
+  core::StateKind kind = core::StateKind::kLight;  // default "light" when absent
+  std::vector<int> leds;                           // ids lit; empty = all off
   std::vector<int64_t> frames;
 };
 

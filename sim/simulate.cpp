@@ -74,8 +74,8 @@ std::vector<SimState> PlanSimulation(const rigconfig::Rig& rig, const Scene& sce
     s.kept_frames = rigconfig::KeptFrames(rig.sequence.frames_per_state, rig.sequence.dark_frames, c.kind);
     states.push_back(s);
   }
-  const auto board =
-      std::find_if(states.begin(), states.end(), [](const SimState& s) { return s.capture.kind == "board"; });
+  const auto board = std::find_if(states.begin(), states.end(),
+                                  [](const SimState& s) { return s.capture.kind == core::StateKind::kBoard; });
   if (board == states.end() || options.board_views.count == 0) return states;
   const BoardViewOptions& bv = options.board_views;
   const auto poses = scene.HandHeldBoardPoses(bv.count, bv.min_tilt_deg, bv.max_tilt_deg, options.scene.seed);
@@ -85,7 +85,7 @@ std::vector<SimState> PlanSimulation(const rigconfig::Rig& rig, const Scene& sce
     char name[32];
     std::snprintf(name, sizeof name, "board_view%02d", static_cast<int>(v));
     view.capture.name = name;
-    view.capture.kind = "board_view";
+    view.capture.kind = core::StateKind::kBoardView;
     view.in_recording = false;
     view.cam_from_board = poses[v];
     states.push_back(view);
@@ -132,7 +132,7 @@ class LightRenderer {
 
   void Next(const SimState& state) {
     previous_ = std::move(current_);
-    if (state.capture.kind == "board") {
+    if (state.capture.kind == core::StateKind::kBoard) {
       current_ = board_sum_.Clone();  // linear superposition: every LED = the sum of each alone
     } else if (state.cam_from_board) {
       // Rendered at the reference exposure: scaled so that the frame's exposure gives the level.
@@ -140,7 +140,7 @@ class LightRenderer {
                                         board_views_.white * kReferenceExposureUs / state.capture.exposures_us.front());
     } else {
       current_ = scene_.Render(state.led_indices, kReferenceExposureUs);
-      if (state.capture.kind == "light") {
+      if (state.capture.kind == core::StateKind::kLight) {
         float* acc = board_sum_.data();
         const float* src = current_.data();
         for (std::size_t i = 0; i < board_sum_.size(); ++i) acc[i] += src[i];
@@ -418,7 +418,7 @@ SimulateSummary Simulate(const rigconfig::Rig& rig, const SimulateOptions& optio
     // The capture set's exposure reference: the median of the light frames' (shortest) exposures.
     std::vector<double> exposures;
     for (const SimState& s : states)
-      if (s.capture.kind == "light" && !s.capture.exposures_us.empty())
+      if (s.capture.kind == core::StateKind::kLight && !s.capture.exposures_us.empty())
         exposures.push_back(*std::min_element(s.capture.exposures_us.begin(), s.capture.exposures_us.end()));
     std::sort(exposures.begin(), exposures.end());
     const double reference = exposures.empty() ? kReferenceExposureUs : exposures[exposures.size() / 2];

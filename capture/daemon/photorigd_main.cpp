@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <iostream>
+#include <map>
 
 #include "capture/backend.h"
 #include "capture/daemon/protocol.h"
@@ -28,8 +29,11 @@ int main(int argc, char** argv) {
   app.add_flag("--version", version, "print the version and exit");
   app.add_option("--rig", rig_arg, "rig description (YAML file or bundled rig name)")->capture_default_str();
   app.add_option("--backend", backend.kind, "hw (libgpiod + V4L2) or replay (fakes replaying a recording)")
-      ->check(CLI::IsMember({"hw", "replay"}))
-      ->capture_default_str();
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, capture::BackendOptions::Kind>{{"hw", capture::BackendOptions::Kind::kHw},
+                                                               {"replay", capture::BackendOptions::Kind::kReplay}},
+          CLI::ignore_case))
+      ->default_str("replay");
   app.add_option("--socket", socket,
                  "Unix socket path (default $XDG_RUNTIME_DIR/photorig/photorigd.sock or /run/photorig/photorigd.sock)");
   app.add_option("--data-root", data_root,

@@ -33,7 +33,7 @@ const RecordedState* Recording::Find(const std::vector<int>& leds, double exposu
   // A "board" state (every LED lit at a short exposure) only when nothing else matches.
   for (int pass = 0; pass < 2 && best == nullptr; ++pass) {
     for (const auto& s : states) {
-      if (s.leds != want || (pass == 0) == (s.kind == "board")) continue;
+      if (s.leds != want || (pass == 0) == (s.kind == core::StateKind::kBoard)) continue;
       if (best == nullptr || std::abs(s.exposure_us - exposure_us) < std::abs(best->exposure_us - exposure_us))
         best = &s;
     }
@@ -141,7 +141,7 @@ Recording SynthesizeRecording(const rigconfig::Rig& rig, const SynthRecordingOpt
       st.leds = sets[si];
       st.exposure_us = e;
       st.name = sets[si].empty() ? std::string("dark") : rigconfig::LedStateName(sets[si][0]);
-      st.kind = sets[si].empty() ? "dark" : "light";
+      st.kind = sets[si].empty() ? core::StateKind::kDark : core::StateKind::kLight;
       // A level unique to the state (dark is near black), scaled by exposure; a pattern
       // unique to the state in x so that no two states share an image.
       const double level = sets[si].empty() ? 6.0 : 30.0 + 190.0 * double(si) / double(sets.size());

@@ -14,6 +14,7 @@
 
 #include "capture/frame.h"
 #include "capture/leds.h"
+#include "core/capture_set.h"
 #include "rig-config/rig.h"
 
 namespace photorig::capture {
@@ -29,8 +30,8 @@ struct RecordedFrame {
 // One state at one exposure (a bracketed state gives one per bracket, same name).
 struct RecordedState {
   std::string name;
-  std::string kind = "light";  // "dark", "light", "board", ...
-  std::vector<int> leds;       // ids lit, ascending; empty = dark
+  core::StateKind kind = core::StateKind::kLight;
+  std::vector<int> leds;  // ids lit, ascending; empty = dark
   double exposure_us = 0;
   std::vector<RecordedFrame> frames;  // the frames served: settled ones (all when none is)
 };

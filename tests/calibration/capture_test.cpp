@@ -45,7 +45,7 @@ TEST(Capture, CalibratesASyntheticCaptureSet) {
   const GreyImage board = testing::RenderBoardView(*BoardFromRig(rig, true), cam, 3, 0.005, 3);
   core::Image board_img(board.width, board.height, 1);
   for (std::size_t i = 0; i < board.pixels.size(); ++i) board_img.data()[i] = board.pixels[i] / 255.0f;
-  set.states.push_back({"board", "board", {}, {8000}});
+  set.states.push_back({"board", core::StateKind::kBoard, {}, {8000}});
   set.frames.push_back({0, write("board", board_img), 8000});
   std::vector<testing::SphereTruth> spheres;
   for (const auto& s : rig.targets.spheres) spheres.push_back({s.centre_mm, s.radius_mm});
@@ -54,7 +54,7 @@ TEST(Capture, CalibratesASyntheticCaptureSet) {
     cl.id = led.id;
     cl.position_mm = led.position_mm;
     set.leds.push_back(cl);
-    set.states.push_back({"led" + std::to_string(led.id), "light", {led.id}, {8000}});
+    set.states.push_back({"led" + std::to_string(led.id), core::StateKind::kLight, {led.id}, {8000}});
     set.frames.push_back(
         {static_cast<int>(set.states.size()) - 1,
          write("led" + std::to_string(led.id), testing::RenderSpheres(cam, spheres, led.position_mm, 1.0, 3)), 8000});

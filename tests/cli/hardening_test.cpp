@@ -312,7 +312,7 @@ TEST(CliHardening, UnusableIntensitiesExposuresAndSizesAreRefused) {
       led.direction = Eigen::Vector3d(kDome[id][0], kDome[id][1], kDome[id][2]).normalized();
       led.intensity = Eigen::Vector3f(1, 1, 1);
       set.leds.push_back(led);
-      set.states.push_back({"led" + std::to_string(id), "light", {id}, {10000}});
+      set.states.push_back({"led" + std::to_string(id), core::StateKind::kLight, {id}, {10000}});
       core::Image im(12, 10, 3, 0.5f * static_cast<float>(led.direction->z()));
       const std::string file = "frames/led" + std::to_string(id) + ".png";
       core::WriteImage(dir / file, im.view(), {.bits = 16});

@@ -27,9 +27,9 @@ CaptureSet SampleSet() {
     led.position_mm = Eigen::Vector3d(100.0 * (id - 1), 0, 200);
     led.intensity = Eigen::Vector3f(1, 0.9f, 0.8f);
     set.leds.push_back(led);
-    set.states.push_back({"led" + std::to_string(id), "light", {id}, {10000}});
+    set.states.push_back({"led" + std::to_string(id), core::StateKind::kLight, {id}, {10000}});
   }
-  set.states.push_back({"dark-start", "dark", {}, {10000}});
+  set.states.push_back({"dark-start", core::StateKind::kDark, {}, {10000}});
   return set;
 }
 

@@ -302,7 +302,7 @@ TEST(DarkNoiseTest, TemporalVarianceOfDarkFramesIgnoresTheFixedPattern) {
   for (int i = 0; i < 2; ++i) {
     core::CaptureState st;
     st.name = i == 0 ? "dark-start" : "dark-end";
-    st.kind = "dark";
+    st.kind = core::StateKind::kDark;
     set.states.push_back(st);
     core::Image img(w, h, 3, 0.0f);
     for (int y = 0; y < h; ++y)

@@ -32,12 +32,12 @@ TEST(Plan, DarkAtBothEndsOnlyWithDarkFramesAndTheBoardOnlyWithABoard) {
   const auto states = PlanStates(TwoLedRig(2, true));
   ASSERT_EQ(states.size(), 5u);
   EXPECT_EQ(states[0].name, "dark-start");
-  EXPECT_EQ(states[0].kind, "dark");
+  EXPECT_EQ(states[0].kind, core::StateKind::kDark);
   EXPECT_TRUE(states[0].leds.empty());
   EXPECT_EQ(states[1].name, "led01");  // sequence.order
   EXPECT_EQ(states[2].name, "led03");
   EXPECT_EQ(states[2].exposures_us, (std::vector<double>{1000, 4000}));
-  EXPECT_EQ(states[3].kind, "board");
+  EXPECT_EQ(states[3].kind, core::StateKind::kBoard);
   EXPECT_EQ(states[3].leds, (std::vector<int>{3, 1}));
   ASSERT_EQ(states[3].exposures_us.size(), 1u);
   EXPECT_EQ(states[3].exposures_us[0], TwoLedRig(2, true).BoardExposureUs());
@@ -50,10 +50,10 @@ TEST(Plan, DarkAtBothEndsOnlyWithDarkFramesAndTheBoardOnlyWithABoard) {
 }
 
 TEST(Plan, KeptFramesUseDarkFramesForDarkStatesOnly) {
-  EXPECT_EQ(KeptFrames(3, 2, "dark"), 2);
-  EXPECT_EQ(KeptFrames(3, 0, "dark"), 3);
-  EXPECT_EQ(KeptFrames(3, 2, "light"), 3);
-  EXPECT_EQ(KeptFrames(3, 2, "board"), 3);
+  EXPECT_EQ(KeptFrames(3, 2, core::StateKind::kDark), 2);
+  EXPECT_EQ(KeptFrames(3, 0, core::StateKind::kDark), 3);
+  EXPECT_EQ(KeptFrames(3, 2, core::StateKind::kLight), 3);
+  EXPECT_EQ(KeptFrames(3, 2, core::StateKind::kBoard), 3);
 }
 
 RecordingIndex SmallIndex() {
@@ -67,7 +67,7 @@ RecordingIndex SmallIndex() {
   index.camera.fps = 25;
   index.timing = RecordingTiming{};
   index.leds = {{3, "gpiochip0", 4, true}, {1, "gpiochip1", 5, false}};
-  index.states = {{"dark-start", "dark", {}, {0}}, {"led03", "light", {3}, {1, 2}}};
+  index.states = {{"dark-start", core::StateKind::kDark, {}, {0}}, {"led03", core::StateKind::kLight, {3}, {1, 2}}};
   for (int64_t q = 0; q < 3; ++q) {
     RecordingFrame f;
     f.sequence = q;
@@ -171,6 +171,8 @@ TEST(Recording, ErrorsNameTheFileAndTheKey) {
   ExpectError([](nlohmann::json* j) { (*j)["states"][1]["frames"].push_back(9); }, "/states/1/frames/2",
               "listed in frames[]");
   ExpectError([](nlohmann::json* j) { (*j)["states"] = nlohmann::json::array(); }, "/states", "non-empty");
+  ExpectError([](nlohmann::json* j) { (*j)["states"][0]["kind"] = "flash"; }, "/states/0/kind",
+              "light, dark, board, board_view, sphere, white or ambient");
 }
 
 TEST(Recording, AFrameOfTheWrongSizeIsAnError) {

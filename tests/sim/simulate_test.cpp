@@ -108,11 +108,11 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
   EXPECT_TRUE(set.complete);
   ASSERT_EQ(set.states.size(), 6u);
   EXPECT_EQ(set.states[0].name, "dark-start");
-  EXPECT_EQ(set.states[0].kind, "dark");
+  EXPECT_EQ(set.states[0].kind, core::StateKind::kDark);
   EXPECT_EQ(set.states[5].name, "dark-end");
   EXPECT_EQ(set.states[1].name, "led00");
   EXPECT_EQ(set.states[3].name, "led07");
-  EXPECT_EQ(set.states[4].kind, "board");
+  EXPECT_EQ(set.states[4].kind, core::StateKind::kBoard);
   EXPECT_TRUE(set.MissingStates().empty());
   EXPECT_EQ(set.camera.pixel_format, "YUYV");
   EXPECT_EQ(set.rig["name"], "tiny");
@@ -121,7 +121,7 @@ TEST(SimSimulate, CaptureRecordingAndTruthAreConsistent) {
     EXPECT_EQ(info.width, 96);
     EXPECT_EQ(info.bits_per_sample, 16);
     EXPECT_EQ(info.channels, 3);
-    EXPECT_EQ(f.frames_averaged, set.states[f.state].kind == "dark" ? 1 : 2);
+    EXPECT_EQ(f.frames_averaged, set.states[f.state].kind == core::StateKind::kDark ? 1 : 2);
     EXPECT_EQ(f.sequence.size(), std::size_t(f.frames_averaged));
   }
   // A lit frame is brighter than the dark one.
@@ -214,7 +214,7 @@ TEST(SimSimulate, HandHeldBoardViewsAreInTheCaptureSetOnly) {
   int64_t last_sequence = 0;
   for (int v = 0; v < 3; ++v) {
     const core::CaptureState& st = set.states[6 + v];
-    EXPECT_EQ(st.kind, "board_view");
+    EXPECT_EQ(st.kind, core::StateKind::kBoardView);
     EXPECT_EQ(st.name, "board_view0" + std::to_string(v));
     // A different picture from the board on the plane, with the print's contrast in it.
     const core::Image im = core::ReadImage(views.path() / "capture" / set.frames[set.FrameOfState(6 + v)].file);
