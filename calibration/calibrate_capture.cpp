@@ -405,11 +405,7 @@ struct CaptureCalibration {
               {"points", s.pose.points_used},
               {"rotation_sigma_deg", s.pose.rotation_sigma_deg},
               {"translation_sigma_mm", s.pose.translation_sigma_mm}}},
-            {"light_model",
-             {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
-              {"near_reduced_chi2", s.light_model.near_reduced_chi2},
-              {"directional_rms_deg", s.light_model.directional_rms_deg},
-              {"near_rms_deg", s.light_model.near_rms_deg}}},
+            {"light_model", s.light_model.ToJson()},
             {"leds", led_errors},
             {"notes", s.notes}};
   }

@@ -838,11 +838,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     flags_json.push_back({{"image", f.file}, {"sphere", f.sphere}, {"kind", f.kind}, {"detail", f.detail}});
   cal.errors = {{"spheres", spheres_json},
                 {"flags", flags_json},
-                {"light_model",
-                 {{"directional_reduced_chi2", s.light_model.directional_reduced_chi2},
-                  {"near_reduced_chi2", s.light_model.near_reduced_chi2},
-                  {"directional_rms_deg", s.light_model.directional_rms_deg},
-                  {"near_rms_deg", s.light_model.near_rms_deg}}},
+                {"light_model", s.light_model.ToJson()},
                 {"leds", led_errors},
                 {"notes", s.notes}};
   // The frames, in LED order: what makes the folder a data set (core::OpenDataset).

@@ -85,6 +85,13 @@ bool LightModelOptions::IsValid(std::string* why) const {
   return true;
 }
 
+nlohmann::json LightModelChoice::ToJson() const {
+  return {{"directional_reduced_chi2", directional_reduced_chi2},
+          {"near_reduced_chi2", near_reduced_chi2},
+          {"directional_rms_deg", directional_rms_deg},
+          {"near_rms_deg", near_rms_deg}};
+}
+
 LightModelChoice ChooseLightModel(const std::vector<std::vector<LightRay>>& rays, const LightModelOptions& o) {
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "light model options"}, why);

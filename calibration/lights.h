@@ -5,6 +5,7 @@
 // the near-light model.
 
 #include <Eigen/Core>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -59,6 +60,9 @@ struct LightModelChoice {
   double directional_rms_deg = 0;
   double near_rms_deg = 0;
   int leds_compared = 0;
+
+  // calibration.json's errors.light_model (the test's figures).
+  nlohmann::json ToJson() const;
 };
 
 // From measured rays per LED (rays[k] = all rays seen for LED k; LEDs with fewer than two
