@@ -208,15 +208,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   report["timings_s"]["linear"] = mf.linear.seconds;
   report["timings_s"]["model"] = Since(t);
   if (mf.lobe.run) {
-    report["lobe"] = {{"mode", mf.lobe.mode},
-                      {"params", mf.lobe.params.ToJson()},
-                      {"observations", mf.lobe.observations},
-                      {"iterations", mf.lobe.iterations},
-                      {"initial_cost", mf.lobe.initial_cost},
-                      {"final_cost", mf.lobe.final_cost},
-                      {"termination", mf.lobe.termination},
-                      {"converged", mf.lobe.converged},
-                      {"note", mf.lobe.lobe_note}};
+    report["lobe"] = mf.lobe.ToJson();
   }
   if (mf.linear.run) {
     report["linear"] = {{"pixels", mf.linear.pixels},

@@ -195,6 +195,37 @@ LobeFitOptions::Mode ResolveLobeMode(LobeFitOptions::Mode mode, bool flat_normal
   return flat_normals ? LobeFitOptions::Mode::kPaper : LobeFitOptions::Mode::kPooled;
 }
 
+nlohmann::json LobeFitSummary::ToJson() const {
+  return {{"mode", mode},
+          {"params", params.ToJson()},
+          {"observations", observations},
+          {"iterations", iterations},
+          {"initial_cost", initial_cost},
+          {"final_cost", final_cost},
+          {"termination", termination},
+          {"converged", converged},
+          {"note", lobe_note}};
+}
+
+LobeFitSummary LobeFitSummary::FromJson(const nlohmann::json& j, const std::string& source) {
+  LobeFitSummary s;
+  try {
+    s.run = true;
+    s.mode = j.at("mode").get<std::string>();
+    s.params = BlinnPhongParams::FromJson(j.at("params"), source);
+    s.observations = j.at("observations").get<int64_t>();
+    s.iterations = j.at("iterations").get<int>();
+    s.initial_cost = j.at("initial_cost").get<double>();
+    s.final_cost = j.at("final_cost").get<double>();
+    s.termination = j.at("termination").get<std::string>();
+    s.converged = j.at("converged").get<bool>();
+    s.lobe_note = j.at("note").get<std::string>();
+  } catch (const nlohmann::json::exception& e) {
+    core::ThrowInput(source, 0, std::string("lobe: ") + e.what());
+  }
+  return s;
+}
+
 const char* LossName(LobeFitOptions::Loss loss) {
   switch (loss) {
     case LobeFitOptions::Loss::kHuber:

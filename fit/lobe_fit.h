@@ -14,6 +14,7 @@
 // dropped: ks = 0, n = 1 (unidentified), lobe = false, and the summary says so.
 
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -76,6 +77,10 @@ struct LobeFitSummary {
   double seconds = 0;
 
   std::string BriefReport() const;
+  // The fit report's "lobe" object (mode, params, observations, iterations, costs,
+  // termination, converged, note), and back (run = true; InputError naming `source`).
+  nlohmann::json ToJson() const;
+  static LobeFitSummary FromJson(const nlohmann::json& json, const std::string& source);
 };
 
 // The names of LobeFitOptions::Loss ("none", "huber", "cauchy"), and the parse of --loss.

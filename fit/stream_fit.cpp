@@ -321,17 +321,9 @@ nlohmann::json StreamGlobals::ToJson() const {
   j["dct_images"] = dct_images;
   j["model"] = ModelName(model);
   j["lobe_mode"] = LobeModeName(lobe_mode);
-  j["lobe"] = {{"run", lobe.run},
-               {"params", lobe.params.ToJson()},
-               {"mode", lobe.mode},
-               {"observations", lobe.observations},
-               {"iterations", lobe.iterations},
-               {"initial_cost", lobe.initial_cost},
-               {"final_cost", lobe.final_cost},
-               {"termination", lobe.termination},
-               {"converged", lobe.converged},
-               {"note", lobe.lobe_note},
-               {"seconds", lobe.seconds}};
+  j["lobe"] = lobe.ToJson();
+  j["lobe"]["run"] = lobe.run;
+  j["lobe"]["seconds"] = lobe.seconds;
   j["normals"] = {{"run", normals.run},
                   {"mode", normals.mode},
                   {"reason", normals.reason},
@@ -360,16 +352,8 @@ StreamGlobals StreamGlobals::FromJson(const nlohmann::json& j, const std::filesy
                   : lm == "pooled" ? LobeFitOptions::Mode::kPooled
                                    : LobeFitOptions::Mode::kAuto;
     const nlohmann::json& l = j.at("lobe");
+    g.lobe = LobeFitSummary::FromJson(l, source.string());
     g.lobe.run = l.at("run").get<bool>();
-    g.lobe.params = BlinnPhongParams::FromJson(l.at("params"), source.string());
-    g.lobe.mode = l.at("mode").get<std::string>();
-    g.lobe.observations = l.at("observations").get<int64_t>();
-    g.lobe.iterations = l.at("iterations").get<int>();
-    g.lobe.initial_cost = l.at("initial_cost").get<double>();
-    g.lobe.final_cost = l.at("final_cost").get<double>();
-    g.lobe.termination = l.at("termination").get<std::string>();
-    g.lobe.converged = l.at("converged").get<bool>();
-    g.lobe.lobe_note = l.at("note").get<std::string>();
     g.lobe.seconds = l.at("seconds").get<double>();
     const nlohmann::json& n = j.at("normals");
     g.normals.run = n.at("run").get<bool>();
@@ -493,16 +477,8 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
     lo.mode = g.lobe_mode;
     lo.threads = std::max(1, lo.threads);
     g.lobe = FitLobe(reduced_in, fit, lo);
-    report["lobe"] = {{"mode", g.lobe.mode},
-                      {"params", g.lobe.params.ToJson()},
-                      {"observations", g.lobe.observations},
-                      {"iterations", g.lobe.iterations},
-                      {"initial_cost", g.lobe.initial_cost},
-                      {"final_cost", g.lobe.final_cost},
-                      {"termination", g.lobe.termination},
-                      {"converged", g.lobe.converged},
-                      {"note", g.lobe.lobe_note},
-                      {"reduce", reduce}};
+    report["lobe"] = g.lobe.ToJson();
+    report["lobe"]["reduce"] = reduce;
   }
   report["timings_s"]["lobe"] = Since(t);
   g.uniform_paper = UsesLobe(g.model) &&
