@@ -372,8 +372,8 @@ StreamGlobals StreamGlobals::FromJson(const nlohmann::json& j, const std::filesy
   return g;
 }
 
-StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& options,
-                               const StreamFitOptions& stream) {
+StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+                               const std::vector<uint8_t>& mask) {
   CheckStreamable(options, stream);
   StreamGlobals g;
   nlohmann::json& report = g.report;
@@ -406,7 +406,7 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
 
   // Reduced images of the fitted lights.
   auto t = Clock::now();
-  const std::vector<uint8_t> mask = core::LoadMask(dataset);
+  PHOTORIG_CHECK_EQ(mask.size(), std::size_t(width) * height);
   const int reduce = ChooseReduce(stream.reduce, width, height);
   g.reduce = reduce;
   const int rw = (width + reduce - 1) / reduce, rh = (height + reduce - 1) / reduce;
@@ -551,8 +551,8 @@ StreamBandTotals StreamBandTotals::FromJson(const nlohmann::json& j, const std::
 }
 
 StreamBands::StreamBands(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
-                         const StreamGlobals& globals)
-    : dataset_(dataset), options_(options), stream_(stream), globals_(globals) {
+                         const StreamGlobals& globals, std::vector<uint8_t> mask)
+    : dataset_(dataset), options_(options), stream_(stream), globals_(globals), mask_(std::move(mask)) {
   CheckStreamable(options, stream);
   width_ = dataset.info.width, height_ = dataset.info.height;
   const int k_count = dataset.size();
@@ -576,7 +576,7 @@ StreamBands::StreamBands(const core::Dataset& dataset, const FitOptions& options
   band_ps_ = globals.normals.mode == "ps";
   if (nopt_.mode == NormalsOptions::Mode::kFile) file_normals_ = ReadNormalMap(nopt_.file, width_, height_);
 
-  mask_ = core::LoadMask(dataset);
+  PHOTORIG_CHECK_EQ(mask_.size(), std::size_t(width_) * height_);
   flat_ = core::LoadFlatField(dataset, {});
   mask_pixels_ = std::count(mask_.begin(), mask_.end(), uint8_t(1));
   row_begin_ = height_, row_end_ = 0;
@@ -893,8 +893,9 @@ void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamF
 StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
                              const std::filesystem::path& material_path, int shown_lights_max) {
   const auto start = Clock::now();
-  const StreamGlobals globals = FitStreamGlobals(dataset, options, stream);
-  const StreamBands bands(dataset, options, stream, globals);
+  std::vector<uint8_t> mask = core::LoadMask(dataset);
+  const StreamGlobals globals = FitStreamGlobals(dataset, options, stream, mask);
+  const StreamBands bands(dataset, options, stream, globals, std::move(mask));
   StreamFitResult result;
   bands.StartPreview(shown_lights_max, &result);
   core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(), bands.header().model,

@@ -143,7 +143,9 @@ struct StreamGlobals {
   nlohmann::json ToJson() const;
   static StreamGlobals FromJson(const nlohmann::json& json, const std::filesystem::path& source);
 };
-StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream);
+// `mask`: core::LoadMask(dataset), loaded once by the caller and shared with StreamBands.
+StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
+                               const std::vector<uint8_t>& mask);
 
 // Pass 2's sums over a run of bands: what a tile hands the merge. Add() sums in order (the
 // merged metrics equal the untiled fit's within float rounding: sums associate differently).
@@ -169,8 +171,9 @@ class StreamBands {
   // Rows go to a sink in order, `rows` × width × channels floats (from a writer thread).
   using RowSink = std::function<void(int rows, const float* data)>;
 
+  // `mask`: core::LoadMask(dataset) (the one FitStreamGlobals saw).
   StreamBands(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,
-              const StreamGlobals& globals);
+              const StreamGlobals& globals, std::vector<uint8_t> mask);
 
   int width() const { return width_; }
   int height() const { return height_; }

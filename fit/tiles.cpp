@@ -118,8 +118,9 @@ void FitTileGlobals(const core::Dataset& dataset, const FitOptions& options, con
                     const fs::path& dir) {
   if (tiles < 1) throw core::InputError({"", 0, 0, "--tiles"}, "expected >= 1");
   const auto start = Clock::now();
-  const StreamGlobals globals = FitStreamGlobals(dataset, options, stream);
-  const StreamBands bands(dataset, options, stream, globals);
+  std::vector<uint8_t> mask = core::LoadMask(dataset);
+  const StreamGlobals globals = FitStreamGlobals(dataset, options, stream, mask);
+  const StreamBands bands(dataset, options, stream, globals, std::move(mask));
   json doc = {{"format", kTilesFormat}, {"key", PassTwoKey(dataset, options, stream)}};
   json ranges = json::array();
   for (const auto& [b0, b1] : TileBands(bands.bands(), tiles)) {
@@ -142,7 +143,7 @@ void FitTile(const core::Dataset& dataset, const FitOptions& options, const Stre
   if (tile < 0 || tile >= int(f.tiles.size()))
     throw core::InputError({"", 0, 0, "--tile"}, "tile " + std::to_string(tile) + ": expected 0.." +
                                                      std::to_string(f.tiles.size() - 1) + " (the folder's tiles)");
-  const StreamBands bands(dataset, options, stream, f.globals);
+  const StreamBands bands(dataset, options, stream, f.globals, core::LoadMask(dataset));
   const auto [b0, b1] = f.tiles[tile];
   const int y0 = b0 * bands.band_rows(), y1 = std::min(bands.height(), b1 * bands.band_rows());
   // A re-run (a task killed and started again) starts from nothing: the record goes first.
@@ -187,7 +188,7 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
                            const fs::path& dir, const fs::path& material_path, int shown_lights_max) {
   const auto start = Clock::now();
   const Folder f = ReadFolder(dataset, options, stream, dir);
-  const StreamBands bands(dataset, options, stream, f.globals);
+  const StreamBands bands(dataset, options, stream, f.globals, core::LoadMask(dataset));
   // Every tile done, before anything is written.
   std::vector<json> records;
   for (int i = 0; i < int(f.tiles.size()); ++i) {
