@@ -37,31 +37,7 @@ constexpr double kLegacyExactTol = 1e-5;
 constexpr double kLegacyRmse8 = 1.5;
 
 fs::path WriteSet(const fit::testing::Synthetic& syn, const fs::path& dir) {
-  fs::create_directories(dir);
-  std::vector<core::LpEntry> entries;
-  const auto& st = syn.stack;
-  for (int k = 0; k < st.count(); ++k) {
-    core::Image img(st.width(), st.height(), 3);
-    for (int y = 0; y < st.height(); ++y)
-      for (int x = 0; x < st.width(); ++x)
-        for (int c = 0; c < 3; ++c) img.at(x, y, c) = st.Value(k, x, y, c);
-    const std::string name = "img" + std::to_string(k) + ".png";
-    core::WriteOptions wo;
-    wo.bits = 16;
-    core::WriteImage(dir / name, img.view(), wo);
-    core::LpEntry e;
-    e.file = name;
-    e.direction = syn.dataset.lights.lights[k].direction_in_sample;
-    entries.push_back(e);
-  }
-  core::WriteLp(dir / "set.lp", entries);
-  core::Image m(st.width(), st.height(), 1);
-  for (std::size_t p = 0; p < syn.mask.size(); ++p) m.data()[p] = syn.mask[p];
-  core::WriteOptions wo;
-  wo.bits = 8;
-  wo.encode = core::WriteOptions::Encode::kLinear;
-  core::WriteImage(dir / "mask.png", m.view(), wo);
-  return dir;
+  return fit::testing::WriteSyntheticSet(syn, dir, ".png", 16, fit::testing::MaskFile::kAlways);
 }
 
 fit::testing::SyntheticOptions Sphere() {

@@ -34,36 +34,8 @@ constexpr double kReducedSAbsTol = 0.01;  // s within 0.01 (s amplitude 0.04)
 // JPEG DCT scaling against box means of the full decode, in 16-bit linear units.
 constexpr double kDctMeanTol = 0.01 * 65535;
 
-// Writes a synthetic stack as image files (16-bit PNG, or 8-bit sRGB `ext`) with an .lp and,
-// when the mask is not full, mask.png.
 fs::path WriteSet(const testing::Synthetic& syn, const fs::path& dir, const std::string& ext = ".png", int bits = 16) {
-  fs::create_directories(dir);
-  std::vector<core::LpEntry> entries;
-  const auto& st = syn.stack;
-  for (int k = 0; k < st.count(); ++k) {
-    core::Image img(st.width(), st.height(), 3);
-    for (int y = 0; y < st.height(); ++y)
-      for (int x = 0; x < st.width(); ++x)
-        for (int c = 0; c < 3; ++c) img.at(x, y, c) = st.Value(k, x, y, c);
-    const std::string name = "img " + std::to_string(k) + ext;  // a space, as .lp files allow
-    core::WriteOptions wo;
-    wo.bits = bits;
-    core::WriteImage(dir / name, img.view(), wo);
-    core::LpEntry e;
-    e.file = name;
-    e.direction = syn.dataset.lights.lights[k].direction_in_sample;
-    entries.push_back(e);
-  }
-  core::WriteLp(dir / "set.lp", entries);
-  if (std::find(syn.mask.begin(), syn.mask.end(), 0) != syn.mask.end()) {
-    core::Image m(st.width(), st.height(), 1);
-    for (std::size_t p = 0; p < syn.mask.size(); ++p) m.data()[p] = syn.mask[p];
-    core::WriteOptions wo;
-    wo.bits = 8;
-    wo.encode = core::WriteOptions::Encode::kLinear;
-    core::WriteImage(dir / "mask.png", m.view(), wo);
-  }
-  return dir;
+  return testing::WriteSyntheticSet(syn, dir, ext, bits);
 }
 
 FitOptions Options(ModelKind model, NormalsOptions::Mode normals) {
@@ -114,6 +86,15 @@ double MaxChannelDiff(const core::Material& a, const core::Material& b, const st
       for (int x = 0; x < a.width(); ++x) worst = std::max(worst, double(std::fabs(a.at(x, y, ca) - b.at(x, y, cb))));
   }
   return worst;
+}
+
+// A sphere filling the frame (mask = disc), with a little noise.
+SyntheticOptions SmallSphere() {
+  SyntheticOptions so;
+  so.width = so.height = 56;
+  so.sphere = true;
+  so.noise = 0.001;
+  return so;
 }
 
 SyntheticOptions FlatTextured() {
@@ -186,11 +167,7 @@ TEST(StreamFitTest, ReducedPass1KeepsTheLobeAndResidualClose) {
 
 TEST(StreamFitTest, SphereGetsTheSamePerPixelPhotometricStereo) {
   photorig::testing::TempDir tmp;
-  SyntheticOptions so;
-  so.width = so.height = 56;
-  so.sphere = true;
-  so.noise = 0.001;
-  const auto syn = MakeSynthetic(so);
+  const auto syn = MakeSynthetic(SmallSphere());
   const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
   ASSERT_TRUE(d.mask.has_value());
   const core::ImageStack stack = Load(d);
@@ -473,11 +450,7 @@ TEST(TiledFitTest, MergedMaterialIsTheStreamingFitsByteForByte) {
 TEST(TiledFitTest, SphereWithMaskAndModelSelection) {
   // Bands outside the mask (the stand-in rows), per-band photometric stereo, --model auto.
   photorig::testing::TempDir tmp;
-  SyntheticOptions so;
-  so.width = so.height = 56;
-  so.sphere = true;
-  so.noise = 0.001;
-  const auto syn = MakeSynthetic(so);
+  const auto syn = MakeSynthetic(SmallSphere());
   const core::Dataset d = core::OpenDataset(WriteSet(syn, tmp / "set"));
   FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto);
   o.auto_model = true;

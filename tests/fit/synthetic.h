@@ -4,7 +4,9 @@
 // elsewhere), optional per-pixel s maps (eq. 5), noise, clipping.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <random>
 #include <vector>
@@ -12,6 +14,7 @@
 #include "core/blinn_phong.h"
 #include "core/dataset.h"
 #include "core/image.h"
+#include "core/image_io.h"
 
 namespace photorig::fit::testing {
 
@@ -126,6 +129,41 @@ inline Synthetic MakeSynthetic(const SyntheticOptions& o) {
       }
   }
   return syn;
+}
+
+// Writes a synthetic stack as image files ("img K" + `ext`: 16-bit PNG, or 8-bit sRGB at
+// bits = 8) with set.lp, and mask.png when the mask is not full (or always). Returns `dir`.
+enum class MaskFile { kWhenPartial, kAlways };
+inline std::filesystem::path WriteSyntheticSet(const Synthetic& syn, const std::filesystem::path& dir,
+                                               const std::string& ext = ".png", int bits = 16,
+                                               MaskFile mask = MaskFile::kWhenPartial) {
+  std::filesystem::create_directories(dir);
+  std::vector<core::LpEntry> entries;
+  const auto& st = syn.stack;
+  for (int k = 0; k < st.count(); ++k) {
+    core::Image img(st.width(), st.height(), 3);
+    for (int y = 0; y < st.height(); ++y)
+      for (int x = 0; x < st.width(); ++x)
+        for (int c = 0; c < 3; ++c) img.at(x, y, c) = st.Value(k, x, y, c);
+    const std::string name = "img " + std::to_string(k) + ext;  // a space, as .lp files allow
+    core::WriteOptions wo;
+    wo.bits = bits;
+    core::WriteImage(dir / name, img.view(), wo);
+    core::LpEntry e;
+    e.file = name;
+    e.direction = syn.dataset.lights.lights[k].direction_in_sample;
+    entries.push_back(e);
+  }
+  core::WriteLp(dir / "set.lp", entries);
+  if (mask == MaskFile::kAlways || std::find(syn.mask.begin(), syn.mask.end(), 0) != syn.mask.end()) {
+    core::Image m(st.width(), st.height(), 1);
+    for (std::size_t p = 0; p < syn.mask.size(); ++p) m.data()[p] = syn.mask[p];
+    core::WriteOptions wo;
+    wo.bits = 8;
+    wo.encode = core::WriteOptions::Encode::kLinear;
+    core::WriteImage(dir / "mask.png", m.view(), wo);
+  }
+  return dir;
 }
 
 }  // namespace photorig::fit::testing
