@@ -14,37 +14,13 @@
 #include "core/error.h"
 #include "sim/material.h"
 #include "tests/fuzz/fuzz_targets.h"
+#include "tests/fuzz/fuzz_util.h"
 
 namespace photorig::fuzz {
-namespace {
-
-template <typename F>
-int Guard(F&& f) {
-  try {
-    f();
-  } catch (const core::InputError&) {
-    // Expected for malformed input.
-  }
-  return 0;
-}
-
-// A per-process temporary folder; `name` inside it holds the bytes.
-std::filesystem::path Write(std::string_view bytes, const std::string& name) {
-  static const std::filesystem::path dir = [] {
-    std::filesystem::path d =
-        std::filesystem::temp_directory_path() / ("photorig-fuzz-modules-" + std::to_string(getpid()));
-    std::filesystem::create_directories(d);
-    return d;
-  }();
-  const std::filesystem::path p = dir / name;
-  std::ofstream(p, std::ios::binary | std::ios::trunc).write(bytes.data(), std::streamsize(bytes.size()));
-  return p;
-}
-
-}  // namespace
+namespace {}  // namespace
 
 int FuzzSimMaterial(std::string_view text) {
-  const std::filesystem::path p = Write(text, "material.json");
+  const std::filesystem::path p = AsFile(text, "material.json");
   return Guard([&] {
     const sim::MaterialSpec m = sim::LoadMaterialSpec(p.string());
     std::string why;
@@ -53,7 +29,7 @@ int FuzzSimMaterial(std::string_view text) {
 }
 
 int FuzzBoardJson(std::string_view text) {
-  const std::filesystem::path p = Write(text, "board.json");
+  const std::filesystem::path p = AsFile(text, "board.json");
   return Guard([&] {
     const calibration::TagBoard b = calibration::ReadBoard(p);
     std::string why;
@@ -62,7 +38,7 @@ int FuzzBoardJson(std::string_view text) {
 }
 
 int FuzzRecording(std::string_view text) {
-  const std::filesystem::path p = Write(text, "recording.json");
+  const std::filesystem::path p = AsFile(text, "recording.json");
   return Guard([&] {
     const capture::Recording r = capture::ReadRecording(p.parent_path());
     (void)r;

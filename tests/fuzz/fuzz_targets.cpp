@@ -37,19 +37,10 @@
 #include "core/png_inflate.h"
 #include "core/text_reader.h"
 #include "rig-config/rig.h"
+#include "tests/fuzz/fuzz_util.h"
 
 namespace photorig::fuzz {
 namespace {
-
-template <typename F>
-int Guard(F&& f) {
-  try {
-    f();
-  } catch (const core::InputError&) {
-    // Expected for malformed input.
-  }
-  return 0;
-}
 
 // OpenEXR reads the file from this (no file on disk).
 class MemoryStream : public Imf::IStream {
@@ -68,18 +59,6 @@ class MemoryStream : public Imf::IStream {
   std::string_view bytes_;
   std::size_t at_ = 0;
 };
-
-// The bytes as a file (for readers that take a path), in a per-process temporary folder.
-std::filesystem::path AsFile(std::string_view bytes, const std::string& name) {
-  static const std::filesystem::path dir = [] {
-    std::filesystem::path d = std::filesystem::temp_directory_path() / ("photorig-fuzz-" + std::to_string(getpid()));
-    std::filesystem::create_directories(d);
-    return d;
-  }();
-  const std::filesystem::path p = dir / name;
-  std::ofstream(p, std::ios::binary | std::ios::trunc).write(bytes.data(), std::streamsize(bytes.size()));
-  return p;
-}
 
 }  // namespace
 
