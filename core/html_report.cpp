@@ -111,6 +111,19 @@ Html& Html::operator+=(const Html& other) {
   return *this;
 }
 
+std::string JsonText(const nlohmann::json& j, const char* key, const std::string& fallback) {
+  if (!j.is_object() || !j.contains(key)) return fallback;
+  const nlohmann::json& v = j[key];
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_number()) return FormatNumber(v.get<double>(), 4);
+  if (v.is_boolean()) return v.get<bool>() ? "yes" : "no";
+  return fallback;
+}
+
+double JsonNumber(const nlohmann::json& j, const char* key, double fallback) {
+  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : fallback;
+}
+
 std::string FormatNumber(double value, int precision) {
   if (!std::isfinite(value)) return "–";
   char buf[64];

@@ -8,7 +8,9 @@
 // `<img src=x onerror=alert(1)>` shows as that text, an output name `a".png` cannot leave an
 // `src` attribute, and a file name with `#`, `?` or `%` still links to the file.
 
+#include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -59,6 +61,12 @@ class Html {
 std::string FormatNumber(double value, int precision = 3);
 // value·100 with `decimals` and " %".
 std::string FormatPercent(double fraction, int decimals = 2);
+
+// A report's JSON field as page text: strings as they are, numbers by FormatNumber(·, 4),
+// booleans as yes / no; `fallback` when `j` is not an object or lacks the key.
+std::string JsonText(const nlohmann::json& j, const char* key, const std::string& fallback = "");
+// A numeric field, or `fallback`.
+double JsonNumber(const nlohmann::json& j, const char* key, double fallback = std::nan(""));
 
 struct HtmlTable {
   // Row kinds, each drawn apart and explained by the table's legend.

@@ -8,18 +8,6 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-std::string Str(const json& j, const char* key, const std::string& fallback = "") {
-  if (!j.is_object() || !j.contains(key)) return fallback;
-  const json& v = j[key];
-  if (v.is_string()) return v.get<std::string>();
-  if (v.is_number()) return FormatNumber(v.get<double>(), 4);
-  return fallback;
-}
-
-double Num(const json& j, const char* key) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : std::nan("");
-}
-
 // The standard error over folds of a candidate's CV error, under the names a report may use.
 double Spread(const json& c) {
   for (const json* o : {&c, c.contains("cv") ? &c["cv"] : nullptr}) {
@@ -39,8 +27,8 @@ fs::path RelativeTo(const fs::path& p, const fs::path& base) {
 }  // namespace
 
 HtmlTable FitSelectionTable(const json& s) {
-  const std::string chosen = Str(s, "chosen"), chosen_lobe = Str(s, "chosen_lobe_fit");
-  const bool rmse = Str(s, "metric", "rmse_srgb8") != "rel_mse";
+  const std::string chosen = JsonText(s, "chosen"), chosen_lobe = JsonText(s, "chosen_lobe_fit");
+  const bool rmse = JsonText(s, "metric", "rmse_srgb8") != "rel_mse";
   const json candidates = s.value("candidates", json::array());
   bool any_spread = false;
   for (const auto& c : candidates) any_spread = any_spread || std::isfinite(Spread(c));
@@ -53,7 +41,7 @@ HtmlTable FitSelectionTable(const json& s) {
   const int folds = s.value("folds", 0);
   for (const auto& c : candidates) {
     const json cv = c.value("cv", json::object());
-    const std::string model = Str(c, "model", "?"), lobe = Str(c, "lobe_fit", "given");
+    const std::string model = JsonText(c, "model", "?"), lobe = JsonText(c, "lobe_fit", "given");
     const bool is_chosen = model == chosen && (chosen_lobe.empty() || lobe == chosen_lobe);
     HtmlTable::RowKind kind = is_chosen ? HtmlTable::RowKind::kChosen : HtmlTable::RowKind::kNormal;
     std::string status = is_chosen ? "chosen" : "";
@@ -69,25 +57,25 @@ HtmlTable FitSelectionTable(const json& s) {
                                             : "above the threshold";
     }
     std::vector<Html> cells = {Html(model), Html(lobe == "given" ? "—" : lobe)};
-    cells.push_back(rmse ? FormatNumber(Num(cv, "rmse_srgb8"), 4) : FormatPercent(Num(cv, "rel_mse"), 3));
+    cells.push_back(rmse ? FormatNumber(JsonNumber(cv, "rmse_srgb8"), 4) : FormatPercent(JsonNumber(cv, "rel_mse"), 3));
     if (any_spread) {
       const double se = Spread(c);
       cells.push_back(!std::isfinite(se) ? std::string("—")
                                          : "± " + (rmse ? FormatNumber(se, 2) : FormatPercent(se, 3)));
     }
-    cells.push_back(rmse ? FormatPercent(Num(cv, "rel_mse"), 3) : FormatNumber(Num(cv, "rmse_srgb8"), 4));
-    cells.push_back(Str(c, "bytes_per_pixel", "—"));
-    cells.push_back(Str(c, "folds_scored", "—"));
-    cells.push_back(FormatNumber(Num(c, "seconds"), 3));
+    cells.push_back(rmse ? FormatPercent(JsonNumber(cv, "rel_mse"), 3) : FormatNumber(JsonNumber(cv, "rmse_srgb8"), 4));
+    cells.push_back(JsonText(c, "bytes_per_pixel", "—"));
+    cells.push_back(JsonText(c, "folds_scored", "—"));
+    cells.push_back(FormatNumber(JsonNumber(c, "seconds"), 3));
     cells.push_back(Html(status));
     t.AddRow(std::move(cells), kind);
   }
-  t.caption =
-      Html("Cross-validated over " + std::to_string(folds) + " folds of the fitted lights on " + Str(s, "pixels", "?") +
-           " pixels; acceptance threshold " + FormatNumber(Num(s, "threshold"), 4) + " (best " +
-           FormatNumber(Num(s, "best_cv"), 4) + ", noise floor " + FormatNumber(Num(s, "noise_floor"), 3) +
-           "). The chosen row is green, dropped rows grey. Lobe fit: paper (image means) or pooled (sampled "
-           "pixels); — for models without one global Blinn-Phong lobe.");
+  t.caption = Html("Cross-validated over " + std::to_string(folds) + " folds of the fitted lights on " +
+                   JsonText(s, "pixels", "?") + " pixels; acceptance threshold " +
+                   FormatNumber(JsonNumber(s, "threshold"), 4) + " (best " + FormatNumber(JsonNumber(s, "best_cv"), 4) +
+                   ", noise floor " + FormatNumber(JsonNumber(s, "noise_floor"), 3) +
+                   "). The chosen row is green, dropped rows grey. Lobe fit: paper (image means) or pooled (sampled "
+                   "pixels); — for models without one global Blinn-Phong lobe.");
   return t;
 }
 
@@ -103,25 +91,26 @@ void WriteDemoPage(const fs::path& path, const DemoPageData& d) {
   page.Heading("Model");
   const json& r = d.fit_report;
   if (r.is_object() && !r.empty()) {
-    Html line = Html("Chosen model: ") + Html::Bold(Str(r, "model", "?"));
+    Html line = Html("Chosen model: ") + Html::Bold(JsonText(r, "model", "?"));
     if (r.contains("selection")) {
-      const std::string lobe = Str(r["selection"], "chosen_lobe_fit");
+      const std::string lobe = JsonText(r["selection"], "chosen_lobe_fit");
       if (!lobe.empty() && lobe != "given") line += Html(" with the " + lobe + " lobe fit");
-      if (r["selection"].contains("why")) line += Html(" — " + Str(r["selection"], "why"));
+      if (r["selection"].contains("why")) line += Html(" — " + JsonText(r["selection"], "why"));
     }
     page.Paragraph(line);
     if (r.contains("selection") && r["selection"].contains("candidates")) page.Table(FitSelectionTable(r["selection"]));
     if (r.contains("metrics")) {
       const json& m = r["metrics"];
       const bool held = r.contains("lights") && r["lights"].contains("held_out") && !r["lights"]["held_out"].empty();
-      Html metrics = Html("Fitted lights: RMSE " + FormatNumber(Num(m.value("fit", json::object()), "rmse_srgb8"), 3) +
-                          " (8-bit sRGB), relative MSE " +
-                          FormatPercent(Num(m.value("fit", json::object()), "rel_mse"), 3) + ". ");
+      Html metrics =
+          Html("Fitted lights: RMSE " + FormatNumber(JsonNumber(m.value("fit", json::object()), "rmse_srgb8"), 3) +
+               " (8-bit sRGB), relative MSE " +
+               FormatPercent(JsonNumber(m.value("fit", json::object()), "rel_mse"), 3) + ". ");
       if (held)
-        metrics +=
-            Html("Held-out lights: RMSE " + FormatNumber(Num(m.value("held_out", json::object()), "rmse_srgb8"), 3) +
-                 ", relative MSE " + FormatPercent(Num(m.value("held_out", json::object()), "rel_mse"), 3) + ", PSNR " +
-                 FormatNumber(Num(m.value("held_out", json::object()), "psnr_db"), 3) + " dB.");
+        metrics += Html(
+            "Held-out lights: RMSE " + FormatNumber(JsonNumber(m.value("held_out", json::object()), "rmse_srgb8"), 3) +
+            ", relative MSE " + FormatPercent(JsonNumber(m.value("held_out", json::object()), "rel_mse"), 3) +
+            ", PSNR " + FormatNumber(JsonNumber(m.value("held_out", json::object()), "psnr_db"), 3) + " dB.");
       else
         metrics += Html("No held-out lights.");
       page.Paragraph(metrics);
@@ -136,8 +125,8 @@ void WriteDemoPage(const fs::path& path, const DemoPageData& d) {
 
   page.Heading("Calibration");
   if (d.calibration.is_object() && !d.calibration.empty())
-    page.Paragraph(Html("Light model: ") + Html::Bold(Str(d.calibration, "light_model", "?")) +
-                   Html(" — " + Str(d.calibration, "light_model_reason")));
+    page.Paragraph(Html("Light model: ") + Html::Bold(JsonText(d.calibration, "light_model", "?")) +
+                   Html(" — " + JsonText(d.calibration, "light_model_reason")));
   std::vector<HtmlFigure> plots;
   for (const char* plot : {"dome.svg", "reprojection.svg", "residuals.svg"})
     if (fs::exists(d.calibration_report_dir / plot))
@@ -174,12 +163,12 @@ void WriteDemoPage(const fs::path& path, const DemoPageData& d) {
     t.header = {"material", "lights", "RMSE (8-bit sRGB)", "relative MSE", "PSNR (dB)"};
     t.numeric_columns = {1, 2, 3, 4};
     for (const auto& [name, e] :
-         {std::pair<std::string, const json*>{"the fit (" + Str(d.fit_eval, "model") + ")", &d.fit_eval},
-          {"the ground truth (" + Str(d.truth_eval, "model") + ")", &d.truth_eval}}) {
+         {std::pair<std::string, const json*>{"the fit (" + JsonText(d.fit_eval, "model") + ")", &d.fit_eval},
+          {"the ground truth (" + JsonText(d.truth_eval, "model") + ")", &d.truth_eval}}) {
       const json all = e->value("overall", json::object());
       t.AddRow({Html(name), std::to_string(e->value("per_light", json::array()).size()),
-                FormatNumber(Num(all, "rmse_srgb8"), 3), FormatPercent(Num(all, "rel_mse"), 3),
-                FormatNumber(Num(all, "psnr_db"), 3)});
+                FormatNumber(JsonNumber(all, "rmse_srgb8"), 3), FormatPercent(JsonNumber(all, "rel_mse"), 3),
+                FormatNumber(JsonNumber(all, "psnr_db"), 3)});
     }
     page.Table(t);
   }

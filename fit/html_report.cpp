@@ -22,19 +22,6 @@ using core::HtmlTable;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-std::string Str(const json& j, const char* key, const std::string& fallback = "") {
-  if (!j.is_object() || !j.contains(key)) return fallback;
-  const json& v = j[key];
-  if (v.is_string()) return v.get<std::string>();
-  if (v.is_number()) return core::FormatNumber(v.get<double>(), 4);
-  if (v.is_boolean()) return v.get<bool>() ? "yes" : "no";
-  return fallback;
-}
-
-double Num(const json& j, const char* key, double fallback = std::nan("")) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : fallback;
-}
-
 double Srgb8(float v) { return 255.0 * core::LinearToSrgb(std::clamp(v, 0.0f, 1.0f)); }
 
 // The crop of the inputs to the mask's bounding box, point-sampled to at most `max_width`.
@@ -79,8 +66,9 @@ void MetricsSection(core::HtmlPage& page, const json& report) {
   t.header = {"lights", "count", "RMSE (8-bit sRGB codes)", "relative MSE", "PSNR (dB)"};
   t.numeric_columns = {1, 2, 3, 4};
   auto row = [&](const Html& name, std::size_t count, const json& s) {
-    t.AddRow({name, std::to_string(count), core::FormatNumber(Num(s, "rmse_srgb8"), 4),
-              core::FormatPercent(Num(s, "rel_mse"), 3), core::FormatNumber(Num(s, "psnr_db"), 4)});
+    t.AddRow({name, std::to_string(count), core::FormatNumber(core::JsonNumber(s, "rmse_srgb8"), 4),
+              core::FormatPercent(core::JsonNumber(s, "rel_mse"), 3),
+              core::FormatNumber(core::JsonNumber(s, "psnr_db"), 4)});
   };
   if (m.contains("fit")) row("fitted (seen by the fit)", fitted, m["fit"]);
   if (held > 0 && m.contains("held_out")) row("held out (not seen by the fit)", held, m["held_out"]);
@@ -96,13 +84,14 @@ void SelectionSection(core::HtmlPage& page, const json& report) {
   if (!report.contains("selection") || !report["selection"].is_object()) return;
   const json& s = report["selection"];
   page.Heading("Model selection");
-  const std::string chosen = Str(s, "chosen", Str(report, "model")), chosen_lobe = Str(s, "chosen_lobe_fit");
+  const std::string chosen = core::JsonText(s, "chosen", core::JsonText(report, "model")),
+                    chosen_lobe = core::JsonText(s, "chosen_lobe_fit");
   page.Paragraph(
       Html("Chosen: ") + Html::Bold(chosen) +
       (chosen_lobe.empty() || chosen_lobe == "given" ? Html() : Html(" with the " + chosen_lobe + " lobe fit")) +
-      Html(" — " + Str(s, "why")));
+      Html(" — " + core::JsonText(s, "why")));
   page.Table(core::FitSelectionTable(s));
-  if (s.contains("note")) page.Paragraph(Html::Span("muted", Str(s, "note")));
+  if (s.contains("note")) page.Paragraph(Html::Span("muted", core::JsonText(s, "note")));
 }
 
 void LightsSection(core::HtmlPage& page, const json& report, const FitInputs& in) {
@@ -316,18 +305,21 @@ void DetailsSection(core::HtmlPage& page, const json& report, const fs::path& ht
   page.Heading("Details");
   std::vector<std::pair<Html, Html>> facts;
   const json& d = report.value("dataset", json::object());
-  facts.push_back({"dataset", Html::Code(Str(d, "path", "?")) +
-                                  Html(" (" + Str(d, "format") + ", " + Str(d, "lights") + " lights, " +
-                                       Str(d, "width") + "×" + Str(d, "height") + ", " + Str(d, "transfer") + ")")});
-  facts.push_back({"material", Html::Code(Str(report, "material", "?"))});
-  facts.push_back({"model", Html(Str(report, "model", "?") + " (quality " + Str(report, "quality", "?") + ", " +
-                                 Str(report, "bytes_per_pixel", "?") + " bytes per pixel)")});
+  facts.push_back({"dataset", Html::Code(core::JsonText(d, "path", "?")) +
+                                  Html(" (" + core::JsonText(d, "format") + ", " + core::JsonText(d, "lights") +
+                                       " lights, " + core::JsonText(d, "width") + "×" + core::JsonText(d, "height") +
+                                       ", " + core::JsonText(d, "transfer") + ")")});
+  facts.push_back({"material", Html::Code(core::JsonText(report, "material", "?"))});
+  facts.push_back(
+      {"model", Html(core::JsonText(report, "model", "?") + " (quality " + core::JsonText(report, "quality", "?") +
+                     ", " + core::JsonText(report, "bytes_per_pixel", "?") + " bytes per pixel)")});
   if (report.contains("normals"))
-    facts.push_back({"normals", Html(Str(report["normals"], "used") + " — " + Str(report["normals"], "reason"))});
-  if (report.contains("lobe")) facts.push_back({"lobe", Html(Str(report["lobe"], "note"))});
+    facts.push_back({"normals", Html(core::JsonText(report["normals"], "used") + " — " +
+                                     core::JsonText(report["normals"], "reason"))});
+  if (report.contains("lobe")) facts.push_back({"lobe", Html(core::JsonText(report["lobe"], "note"))});
   if (report.contains("geometry"))
-    facts.push_back({"light geometry", Html(Str(report["geometry"], "light_model_note"))});
-  if (report.contains("streaming")) facts.push_back({"streaming", Html(Str(report["streaming"], "reason"))});
+    facts.push_back({"light geometry", Html(core::JsonText(report["geometry"], "light_model_note"))});
+  if (report.contains("streaming")) facts.push_back({"streaming", Html(core::JsonText(report["streaming"], "reason"))});
   page.Facts(facts);
   if (report.contains("timings_s") && report["timings_s"].is_object()) {
     HtmlTable t;
