@@ -1,7 +1,7 @@
 photorig_add_library(NAME photorig_core
   SRCS
     calibration_file.cpp capture_set.cpp dataset.cpp error.cpp fs.cpp image.cpp image_io.cpp
-    hdr.cpp json_util.cpp lights.cpp log.cpp material.cpp material_model.cpp progress.cpp text_reader.cpp
+    hdr.cpp json_util.cpp lights.cpp log.cpp material.cpp material_model.cpp blend.cpp progress.cpp text_reader.cpp
     image_stream.cpp material_writer.cpp oiio_loader.cpp html_report.cpp svg_plot.cpp report_pages.cpp exif.cpp relight_files.cpp subprocess.cpp exr_check.cpp
   PUBLIC_LINK Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE_LINK JPEG::JPEG PNG::PNG PkgConfig::LIBDEFLATE OpenEXR::OpenEXR ${CMAKE_DL_LIBS})

@@ -20,6 +20,8 @@
 //  phong+srf2       Blinn-Phong          H, Hx², Hy², Hx·Hy (6)       q.R.0..5, q.G.0..5, q.B.0..5
 //  ward+srf         Ward                 H (3)                        s.R.x .. s.B.z
 //  multi-phong+srf  Blinn-Phong per label H (3)                       s.R.x .. s.B.z, label
+//  blend            the parts'               the parts'                     b0.<part 0's channels>, b1.<...>, ...
+//                   (a weighted sum of 2 or 3 of the models above: core/blend.h)
 
 #include <algorithm>
 #include <optional>
@@ -43,6 +45,7 @@ enum class MaterialModel {
   kPhongSrf2,
   kWardSrf,
   kMultiPhongSrf,
+  kBlend,  // a weighted sum of other models' predictions (core/blend.h); its layout is its parts'
 };
 
 // The model's global lobe f_r, read from the material's params JSON.
@@ -146,6 +149,8 @@ inline constexpr MaterialModelInfo kMaterialModels[] = {
     {MaterialModel::kMultiPhongSrf, "multi-phong+srf", LobeKind::kBlinnPhongPerLabel, Basis::kHalfVector, false,
      "s.{c}.x s.{c}.y s.{c}.z", "label", "", true, false,
      "1..4 Blinn-Phong lobes, one per pixel cluster (label), + s(P)·H"},
+    {MaterialModel::kBlend, "blend", LobeKind::kNone, Basis::kNone, false, "", "", "", true, false,
+     "a cross-validated weighted sum of 2 or 3 models' predictions (stacking)"},
 };
 inline constexpr int kMaterialModelCount = int(sizeof(kMaterialModels) / sizeof(kMaterialModels[0]));
 static_assert(
@@ -182,6 +187,9 @@ inline bool IsExtendedModel(MaterialModel model) {
 inline bool IsResidualModel(MaterialModel model) { return IsPixelBasis(ModelInfo(model).basis); }
 // Models whose coefficients multiply a basis of the light alone: ptm, ptm-lrgb, hsh2, hsh3.
 inline bool IsLightBasisModel(MaterialModel model) { return IsLightBasis(ModelInfo(model).basis); }
+// A blend of other models (core/blend.h): its channels are mask, normals and its parts' channels
+// under the prefixes "b0.", "b1.", ... (MaterialChannels lists the fixed part only).
+inline bool IsBlend(MaterialModel model) { return model == MaterialModel::kBlend; }
 // Whether fit::FitStreaming supports the model.
 inline bool Streamable(MaterialModel model) { return ModelInfo(model).streamable; }
 

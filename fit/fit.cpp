@@ -5,6 +5,7 @@
 #include <cmath>
 #include <iomanip>
 #include <limits>
+#include <map>
 #include <sstream>
 
 #include "core/error.h"
@@ -70,7 +71,46 @@ bool ApplyQuality(const std::string& preset, FitOptions* o, std::string* why) {
   return true;
 }
 
+namespace {
+
+// A blend: each part fitted on `lights` as a model of its own (the parts with the same lobe fit
+// share one lobe fit), then put together (core::MakeBlendMaterial).
+ModelFit FitBlend(const FitInputs& inputs, const std::vector<int>& lights, const FitOptions& options) {
+  const auto start = Clock::now();
+  std::vector<core::BlendPart> parts = options.blend_parts;
+  if (parts.empty()) {
+    SelectOptions sel = options.select;
+    sel.force_blend = true;
+    if (sel.threads == 0) sel.threads = options.threads;
+    parts = SelectModel(inputs, lights, sel, options.lobe, options.linear).blend_parts;
+  }
+  ModelFit out;
+  std::vector<core::Material> materials;
+  std::map<std::string, LobeFitSummary> lobes;  // by lobe fit
+  for (const core::BlendPart& part : parts) {
+    FitOptions po = options;
+    po.model = part.model;
+    po.blend_parts.clear();
+    if (part.lobe_fit == "paper") po.lobe.mode = LobeFitOptions::Mode::kPaper;
+    if (part.lobe_fit == "pooled") po.lobe.mode = LobeFitOptions::Mode::kPooled;
+    const auto cached = lobes.find(part.lobe_fit);
+    if (UsesLobe(part.model) && cached != lobes.end()) po.given_lobe = &cached->second;
+    ModelFit mf = FitModel(inputs, lights, po);
+    if (UsesLobe(part.model) && cached == lobes.end()) lobes.emplace(part.lobe_fit, mf.lobe);
+    if (!out.lobe.run && mf.lobe.run) out.lobe = mf.lobe;
+    if (!out.linear.run && mf.linear.run) out.linear = mf.linear;
+    if (!out.extended.run && mf.extended.run) out.extended = mf.extended;
+    materials.push_back(std::move(mf.material));
+  }
+  out.material = core::MakeBlendMaterial(materials, parts);
+  out.seconds = Since(start);
+  return out;
+}
+
+}  // namespace
+
 ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const FitOptions& options) {
+  if (core::IsBlend(options.model)) return FitBlend(inputs, lights, options);
   const auto start = Clock::now();
   ModelFit out;
   out.material = NewMaterial(options.model, inputs);
@@ -177,9 +217,9 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
                        {"ps_residual", ns.ps_residual},
                        {"failed_pixels", ns.failed_pixels}};
 
-  // Model selection (--model auto): on the fitted lights only.
+  // Model selection (--model auto, and --model blend's choice of parts): on the fitted lights only.
   FitOptions chosen = options;
-  if (options.auto_model) {
+  if (options.auto_model || core::IsBlend(options.model)) {
     t = Clock::now();
     SelectOptions sel = options.select;
     if (sel.threads == 0) sel.threads = options.threads;
@@ -190,8 +230,11 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
       sel.metric = SelectOptions::Metric::kRmseCode;
     if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found)
       sel.dark_variance = dn.variance, sel.dark_source = dn.source;
+    sel.force_blend = !options.auto_model;
+    chosen.select = sel;
     const SelectSummary ss = SelectModel(in, fit, sel, options.lobe, options.linear);
     chosen.model = ss.chosen;
+    chosen.blend_parts = ss.chosen == ModelKind::kBlend ? ss.blend_parts : std::vector<core::BlendPart>();
     // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
     if (ss.chosen_lobe_fit == "paper") chosen.lobe.mode = LobeFitOptions::Mode::kPaper;
     if (ss.chosen_lobe_fit == "pooled") chosen.lobe.mode = LobeFitOptions::Mode::kPooled;
@@ -222,6 +265,16 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   }
   if (mf.extended.run) report["extended"] = mf.extended.ToJson();
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
+  if (core::IsBlend(chosen.model)) {
+    int bytes = BytesPerPixel(chosen.model);
+    nlohmann::json parts = nlohmann::json::array();
+    for (const core::BlendPart& p : chosen.blend_parts) {
+      bytes += BytesPerPixel(p.model) - BytesPerPixel(chosen.model);
+      parts.push_back({{"model", ModelName(p.model)}, {"weight", p.weight}, {"lobe_fit", p.lobe_fit}});
+    }
+    report["bytes_per_pixel"] = bytes;
+    report["blend"] = {{"parts", parts}};
+  }
   result.material = std::move(mf.material);
   result.material.provenance = {{"tool", "photorig fit"},
                                 {"dataset", dataset.root.filename().string()},

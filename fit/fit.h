@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "core/blend.h"
 #include "core/dataset.h"
 #include "core/image.h"
 #include "core/material.h"
@@ -56,6 +57,9 @@ struct FitOptions {
   // When set, FitModel uses this lobe instead of fitting one (the streaming fit fits the lobe
   // once on reduced images, then the per-pixel terms band by band; fit/stream_fit.h).
   const LobeFitSummary* given_lobe = nullptr;
+  // --model blend: its parts and weights (core/blend.h). Empty: FitModel chooses them by
+  // SelectModel on the lights it fits, with `select` and force_blend (docs/model-selection.md).
+  std::vector<core::BlendPart> blend_parts;
 
   bool IsValid(std::string* why) const;
 };

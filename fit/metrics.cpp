@@ -47,40 +47,53 @@ nlohmann::json ErrorStats::ToJson() const {
   return j;
 }
 
-std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const std::vector<int>& lights,
-                                    int threads, int pixel_stride) {
-  std::vector<ErrorStats> out(lights.size());
-  const uint8_t* table = Srgb8Table();
+std::vector<int64_t> ScoredPixels(const FitInputs& in, int pixel_stride) {
   std::vector<int64_t> pix;
   int64_t seen = 0;
   for (int64_t p = int64_t(in.row_begin) * in.width; p < int64_t(in.row_end) * in.width; ++p)
     if (in.mask[p] && (seen++ % std::max(1, pixel_stride)) == 0) pix.push_back(p);
+  return pix;
+}
+
+bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorStats* st) {
+  static const uint8_t* const table = Srgb8Table();
+  float s[3], mx = 0;
+  for (int c = 0; c < 3; ++c) mx = std::max(mx, s[c] = in.Stored(k, p, c));
+  if (mx >= in.validity.saturation) return false;
+  for (int c = 0; c < 3; ++c) {
+    const double meas = s[c] * in.gain[k][c];
+    const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
+    st->sse += (meas - pred) * (meas - pred);
+    st->ssr += meas * meas;
+    const double d8 = Srgb8(table, float(meas)) - Srgb8(table, float(pred));
+    st->sse8 += d8 * d8;
+    const float g = in.gain[k][c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
+    const double dc =
+        in.stored_srgb ? Srgb8(table, s[c]) - Srgb8(table, pred_stored) : Code8(s[c]) - Code8(pred_stored);
+    st->sse_code += dc * dc;
+  }
+  st->samples += 3;
+  return true;
+}
+
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const std::vector<int>& lights,
+                                    int threads, int pixel_stride) {
+  std::vector<ErrorStats> out(lights.size());
+  const std::vector<int64_t> pix = ScoredPixels(in, pixel_stride);
   ParallelFor(static_cast<int>(lights.size()), threads, [&](int i, int) {
     const int k = lights[i];
     ErrorStats st;
     st.light = k;
     for (int64_t p : pix) {
-      float s[3], mx = 0;
-      for (int c = 0; c < 3; ++c) mx = std::max(mx, s[c] = in.Stored(k, p, c));
+      float mx = 0;
+      for (int c = 0; c < 3; ++c) mx = std::max(mx, in.Stored(k, p, c));
       if (mx >= in.validity.saturation) continue;
       float l[3], v[3], rgb[3];
       in.LightAt(k, p, l);
       in.ViewAt(p, v);
       const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
       model.RenderPixel(x, y, l, v, rgb);
-      for (int c = 0; c < 3; ++c) {
-        const double meas = s[c] * in.gain[k][c];
-        const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
-        st.sse += (meas - pred) * (meas - pred);
-        st.ssr += meas * meas;
-        const double d8 = Srgb8(table, float(meas)) - Srgb8(table, float(pred));
-        st.sse8 += d8 * d8;
-        const float g = in.gain[k][c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
-        const double dc =
-            in.stored_srgb ? Srgb8(table, s[c]) - Srgb8(table, pred_stored) : Code8(s[c]) - Code8(pred_stored);
-        st.sse_code += dc * dc;
-      }
-      st.samples += 3;
+      AddSample(in, k, p, rgb, &st);
     }
     out[i] = st;
   });

@@ -38,6 +38,14 @@ struct ErrorStats {
   nlohmann::json ToJson() const;
 };
 
+// The masked pixels ScoreLights visits: every `pixel_stride`-th masked pixel of rows
+// row_begin .. row_end, in raster order.
+std::vector<int64_t> ScoredPixels(const FitInputs& inputs, int pixel_stride = 1);
+// Scores one sample as ScoreLights does: light k at pixel p predicted as rgb (linear, unit
+// intensity, as Reconstructor::RenderPixel gives it; non-finite = 0). Returns false and adds
+// nothing when the sample is saturated (such samples are never scored).
+bool AddSample(const FitInputs& inputs, int k, int64_t p, const float* rgb, ErrorStats* stats);
+
 // Per-light statistics for `lights`, every `pixel_stride`-th masked pixel (1 = all).
 std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs, const std::vector<int>& lights,
                                     int threads, int pixel_stride = 1);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "core/blend.h"
 #include "core/blinn_phong.h"
 #include "core/error.h"
 #include "core/image_io.h"
@@ -97,6 +98,14 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
   if (!kind) core::ThrowInput(source, 0, "unknown material model '" + material.model + "'");
   kind_ = *kind;
   for (const std::string& name : MaterialChannels(kind_)) material.RequireChannel(name);
+  if (core::IsBlend(kind_)) {
+    std::vector<core::BlendPart> spec;
+    part_materials_ = std::make_shared<const std::vector<core::Material>>(core::SplitBlendMaterial(material, &spec));
+    for (std::size_t k = 0; k < spec.size(); ++k) {
+      parts_.emplace_back((*part_materials_)[k]);
+      weights_.push_back(float(spec[k].weight));
+    }
+  }
   // EXR stores channels sorted by name: every channel is looked up, no order is assumed.
   mask_ = material.RequireChannel("mask");
   for (int a = 0; a < 3; ++a) normal_[a] = material.RequireChannel(std::string("normal.") + "xyz"[a]);
@@ -164,6 +173,15 @@ void Reconstructor::ViewAt(int x, int y, float* v) const {
 void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, float* rgb) const {
   const float* px = &material_->data()[(std::size_t(y) * material_->width() + x) * material_->channels()];
   const core::MaterialModelInfo& info = core::ModelInfo(kind_);
+  if (!parts_.empty()) {  // blend: Σ_k w_k f_k
+    rgb[0] = rgb[1] = rgb[2] = 0.0f;
+    for (std::size_t k = 0; k < parts_.size(); ++k) {
+      float part[3];
+      parts_[k].RenderPixel(x, y, l, v, part);
+      for (int c = 0; c < 3; ++c) rgb[c] += weights_[k] * part[c];
+    }
+    return;
+  }
   const float normal[3] = {px[normal_[0]], px[normal_[1]], px[normal_[2]]};
   float half[3];
   core::HalfVector(l, v, half);

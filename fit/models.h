@@ -21,12 +21,14 @@
 //  phong+srf2:  f_c = BlinnPhong(...) + Σ_j q_cj r_j(H),  r = (Hx, Hy, Hz, Hx², Hy², Hx·Hy)
 //  ward+srf:    f_c = Ward(N, L, V; kd_c, ks_c, αx, αy, φ) + s_c · H   (core/ward.h)
 //  multi-phong+srf: f_c = BlinnPhong(...; lobes[label(P)]) + s_c · H   (label = round(channel))
+//  blend:       f_c = Σ_k w_k f_k,c  (the parts' reconstructions, core/blend.h)
 // (the last five were added for model selection, docs/model-selection.md)
 // Floats, unclamped, linear RGB at unit light intensity.
 
 #include <Eigen/Core>
 #include <array>
 #include <cmath>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -113,6 +115,9 @@ class Reconstructor {
   const BlinnPhongParams& lobe() const { return lobe_; }
   const WardParams& ward() const { return ward_; }
   const std::vector<BlinnPhongParams>& lobes() const { return lobes_; }  // multi-phong+srf
+  // blend: its parts (each renders one model) and their weights; empty for other models.
+  const std::vector<Reconstructor>& parts() const { return parts_; }
+  const std::vector<float>& part_weights() const { return weights_; }
   // View direction at pixel (x, y): from params "view" or the "camera" object.
   void ViewAt(int x, int y, float* v) const;
   // Linear RGB at pixel (x, y) for unit light direction l and view v (sample frame).
@@ -126,6 +131,10 @@ class Reconstructor {
   BlinnPhongParams lobe_;
   WardParams ward_;
   std::vector<BlinnPhongParams> lobes_;
+  // blend (core/blend.h): the parts' materials (shared by copies) and their reconstructors.
+  std::shared_ptr<const std::vector<core::Material>> part_materials_;
+  std::vector<Reconstructor> parts_;
+  std::vector<float> weights_;
   int label_ = -1;
   int mask_ = -1;
   int normal_[3] = {-1, -1, -1};

@@ -1,5 +1,6 @@
 #include "fit/select.h"
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
@@ -7,6 +8,7 @@
 #include <filesystem>
 #include <iomanip>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include "core/capture_set.h"
@@ -219,12 +221,34 @@ bool SelectOptions::IsValid(std::string* why) const {
   if (fold_ward_iterations < 1) return fail("fold_ward_iterations must be >= 1");
   if (fold_lobe_sample_pixels < 0) return fail("fold_lobe_sample_pixels must be >= 0 (0 = as given)");
   if (fold_lobe_iterations < 0) return fail("fold_lobe_iterations must be >= 0 (0 = as given)");
+  if (max_samples < 0) return fail("max_samples must be >= 0 (0 = max_pixels alone)");
+  if (!(blend_min_gain >= 0 && blend_min_gain < 1)) return fail("blend_min_gain must be in [0, 1)");
+  if (blend_pool < 2 || blend_pool > 6) return fail("blend_pool = " + std::to_string(blend_pool) + ": expected 2 to 6");
   return true;
 }
 
 std::string CandidateName(const CandidateScore& c) {
+  if (core::IsBlend(c.kind) && !c.parts.empty()) {
+    std::ostringstream s;
+    s << "blend (";
+    for (std::size_t k = 0; k < c.parts.size(); ++k)
+      s << (k ? " + " : "") << std::fixed << std::setprecision(2) << c.parts[k].weight << " "
+        << ModelName(c.parts[k].model) << (c.parts[k].lobe_fit.empty() ? "" : " " + c.parts[k].lobe_fit);
+    s << ")";
+    return s.str();
+  }
   return ModelName(c.kind) + (c.lobe_fit.empty() ? std::string() : " (" + c.lobe_fit + " lobe)");
 }
+
+namespace {
+nlohmann::json BlendPartsJson(const std::vector<core::BlendPart>& parts) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& p : parts)
+    a.push_back(
+        {{"model", ModelName(p.model)}, {"weight", p.weight}, {"lobe_fit", p.lobe_fit.empty() ? "given" : p.lobe_fit}});
+  return a;
+}
+}  // namespace
 
 std::string SelectSummary::BriefReport() const {
   if (!run) return "model selection: not run";
@@ -276,6 +300,7 @@ nlohmann::json SelectSummary::ToJson() const {
   j["seconds"] = seconds;
   j["rejected"] = rejected;
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
+  if (!blend_parts.empty()) j["blend"] = {{"parts", BlendPartsJson(blend_parts)}, {"why", blend_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores) {
     nlohmann::json fold_errors = nlohmann::json::array();
@@ -297,6 +322,7 @@ nlohmann::json SelectSummary::ToJson() const {
                  {"seconds", e.seconds},
                  {"folds_scored", e.folds_scored},
                  {"rejected", e.rejected}});
+    if (!e.parts.empty()) c.back()["parts"] = BlendPartsJson(e.parts);
   }
   j["candidates"] = c;
   return j;
@@ -399,9 +425,25 @@ FoldLobes FitFoldLobes(const FitInputs& sub, const Folds& folds, const LobeFitOp
   return out;
 }
 
-// Fits candidate `sc` on fold f's training lights and scores it on its validation lights.
+// Out-of-fold predictions of the candidates on the subsample, for the blend: for candidate c,
+// pred[c][(slot(light) * pixels.size() + j) * 3 + colour], slot = the light's index in the
+// fitted lights.
+struct OutOfFold {
+  std::vector<int64_t> pixels;           // ScoredPixels of the subsample
+  std::vector<int> slot;                 // dataset light -> index among the fitted lights, or -1
+  std::vector<int> lights;               // the fitted lights
+  std::vector<std::vector<float>> pred;  // per candidate (empty: not stored)
+  float* At(int c, int light, std::size_t j) { return &pred[c][(std::size_t(slot[light]) * pixels.size() + j) * 3]; }
+  const float* At(int c, int light, std::size_t j) const {
+    return &pred[c][(std::size_t(slot[light]) * pixels.size() + j) * 3];
+  }
+};
+
+// Fits candidate `sc` on fold f's training lights and scores it on its validation lights (as
+// ScoreLights would); with `store`, keeps its predictions there.
 ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const FoldLobes& lobes, const CandidateScore& sc,
-                     ExtendedFitOptions eo, const LinearFitOptions& linear, int threads) {
+                     ExtendedFitOptions eo, const LinearFitOptions& linear, int threads, const OutOfFold& oof,
+                     float* store) {
   const BlinnPhongParams& fl = lobes.params[lobes.Index(sc)][f];
   core::Material mat = NewMaterial(sc.kind, sub);
   if (UsesLobe(sc.kind)) mat.params.update(fl.ToJson());
@@ -414,7 +456,175 @@ ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const Fold
     FitLinear(sub, folds.train[f], &fl, linear, &mat);
   }
   const Reconstructor recon(mat);
-  return Combine(ScoreLights(recon, sub, folds.val[f], threads, 1));
+  const std::vector<int>& val = folds.val[f];
+  std::vector<ErrorStats> per(val.size());
+  const std::size_t n = oof.pixels.size();
+  ParallelFor(static_cast<int>(val.size()), threads, [&](int i, int) {
+    const int k = val[i];
+    ErrorStats st;
+    st.light = k;
+    float* out = store ? store + std::size_t(oof.slot[k]) * n * 3 : nullptr;
+    for (std::size_t j = 0; j < n; ++j) {
+      const int64_t p = oof.pixels[j];
+      float l[3], v[3], rgb[3];
+      sub.LightAt(k, p, l);
+      sub.ViewAt(p, v);
+      recon.RenderPixel(static_cast<int>(p % sub.width), static_cast<int>(p / sub.width), l, v, rgb);
+      for (int c = 0; c < 3; ++c) rgb[c] = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
+      if (out) std::copy(rgb, rgb + 3, out + j * 3);
+      AddSample(sub, k, p, rgb, &st);
+    }
+    per[i] = st;
+  });
+  return Combine(per);
+}
+
+// d(metric)/d(radiance) of one sample, squared: the weight of the linearised metric the blend's
+// weights minimise (the metric itself, an RMSE of 8-bit codes, is not quadratic in them).
+double SampleWeight(const FitInputs& in, int k, int64_t p, int c, SelectOptions::Metric metric) {
+  if (metric == SelectOptions::Metric::kRelMse) return 1.0;
+  auto encode_slope = [](double x) {  // d(255 · sRGB encode)/dx on [0, 1]; 0 where clamped
+    if (!(x < 1.0)) return 0.0;
+    return x <= 0.0031308 ? 255.0 * 12.92 : 255.0 * 1.055 / 2.4 * std::pow(x, 1.0 / 2.4 - 1.0);
+  };
+  const double g = in.gain[k][c];
+  if (!(g > 0)) return 0.0;
+  const double stored = in.Stored(k, p, c);
+  double slope = 0;
+  if (metric == SelectOptions::Metric::kRmse8)
+    slope = encode_slope(stored * g);
+  else
+    slope = in.stored_srgb ? encode_slope(stored) / g : (stored < 1.0 ? 255.0 / g : 0.0);
+  return slope * slope;
+}
+
+// The blend candidate (SelectOptions::blend): from the best `blend_pool` candidates scored on
+// every fold, every subset of 2 or 3 (and of 1 with force_blend) gets weights w >= 0, Σ w = 1
+// minimising the linearised metric Σ ω (Σ_k w_k e_k)² of their out-of-fold residuals e_k; the
+// weights applied to fold f are fitted on the other folds only, so the blend's score is
+// cross-validated like every other candidate's. The best subset is the candidate, its weights
+// refitted on every fold. nullopt when no subset has valid weights.
+std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& folds,
+                                         const std::vector<CandidateScore>& scores, const OutOfFold& oof,
+                                         const SelectOptions& options, std::string* why) {
+  const auto start = Clock::now();
+  int usable = 0;
+  for (int f = 0; f < folds.count; ++f) usable += !folds.train[f].empty() && !folds.val[f].empty();
+  std::vector<int> pool;
+  for (std::size_t c = 0; c < scores.size(); ++c)
+    if (scores[c].eligible && !scores[c].rejected && scores[c].folds_scored == usable && !oof.pred[c].empty())
+      pool.push_back(int(c));
+  std::stable_sort(pool.begin(), pool.end(), [&](int a, int b) { return scores[a].cv_error < scores[b].cv_error; });
+  // One candidate per model (its best lobe fit): two lobe fits of one model differ little, and
+  // a blend gains from parts whose errors differ.
+  std::vector<int> distinct;
+  for (int c : pool)
+    if (std::none_of(distinct.begin(), distinct.end(), [&](int d) { return scores[d].kind == scores[c].kind; }))
+      distinct.push_back(c);
+  pool = distinct;
+  if (int(pool.size()) > options.blend_pool) pool.resize(options.blend_pool);
+  const int P = int(pool.size());
+  if (P < (options.force_blend ? 1 : 2)) {
+    *why = "fewer than two candidates scored on every fold: no blend";
+    return std::nullopt;
+  }
+  // Per fold, the Gram matrix of the pool's weighted out-of-fold residuals.
+  const std::size_t n = oof.pixels.size();
+  std::vector<Eigen::MatrixXd> gram(folds.count, Eigen::MatrixXd::Zero(P, P));
+  ParallelFor(folds.count, options.threads, [&](int f, int) {
+    Eigen::VectorXd e(P);
+    for (int k : folds.val[f])
+      for (std::size_t j = 0; j < n; ++j) {
+        const int64_t p = oof.pixels[j];
+        float mx = 0;
+        for (int c = 0; c < 3; ++c) mx = std::max(mx, sub.Stored(k, p, c));
+        if (mx >= sub.validity.saturation) continue;
+        for (int c = 0; c < 3; ++c) {
+          const double w = SampleWeight(sub, k, p, c, options.metric);
+          if (!(w > 0)) continue;
+          const double meas = double(sub.Stored(k, p, c)) * sub.gain[k][c];
+          for (int q = 0; q < P; ++q) e[q] = oof.At(pool[q], k, j)[c] - meas;
+          gram[f].noalias() += w * e * e.transpose();
+        }
+      }
+  });
+  Eigen::MatrixXd total = Eigen::MatrixXd::Zero(P, P);
+  for (const auto& g : gram) total += g;
+  // Weights of subset `members` (indices into pool) from Gram matrix g; false when a weight < 0.
+  auto solve = [&](const Eigen::MatrixXd& g, const std::vector<int>& members, std::vector<double>* w) {
+    const int m = int(members.size());
+    Eigen::MatrixXd a(m, m);
+    for (int i = 0; i < m; ++i)
+      for (int j = 0; j < m; ++j) a(i, j) = g(members[i], members[j]);
+    a.diagonal().array() += 1e-9 * a.trace() / m + 1e-300;
+    const Eigen::VectorXd x = a.ldlt().solve(Eigen::VectorXd::Ones(m));
+    const double sum = x.sum();
+    if (!(std::abs(sum) > 0) || !x.allFinite()) return false;
+    w->assign(m, 0.0);
+    for (int i = 0; i < m; ++i) {
+      (*w)[i] = x[i] / sum;
+      if ((*w)[i] < 0) return false;
+    }
+    return true;
+  };
+  std::vector<std::vector<int>> subsets;
+  for (int a = 0; a < P; ++a) {
+    if (options.force_blend) subsets.push_back({a});
+    for (int b = a + 1; b < P; ++b) {
+      subsets.push_back({a, b});
+      for (int c = b + 1; c < P && core::kMaxBlendParts >= 3; ++c) subsets.push_back({a, b, c});
+    }
+  }
+  std::optional<CandidateScore> best;
+  int valid = 0;
+  for (const auto& members : subsets) {
+    std::vector<double> w_all;
+    if (!solve(total, members, &w_all)) continue;
+    CandidateScore cand;
+    cand.kind = ModelKind::kBlend;
+    cand.per_fold.assign(folds.count, ErrorStats());
+    bool ok = true;
+    for (int f = 0; f < folds.count && ok; ++f) {
+      if (folds.train[f].empty() || folds.val[f].empty()) continue;
+      std::vector<double> w;
+      if (!solve(total - gram[f], members, &w)) w = w_all;  // (rare) the other folds alone give no valid weights
+      std::vector<ErrorStats> per(folds.val[f].size());
+      ParallelFor(static_cast<int>(per.size()), options.threads, [&](int i, int) {
+        const int k = folds.val[f][i];
+        for (std::size_t j = 0; j < n; ++j) {
+          float rgb[3] = {0, 0, 0};
+          for (std::size_t q = 0; q < members.size(); ++q) {
+            const float* pr = oof.At(pool[members[q]], k, j);
+            for (int c = 0; c < 3; ++c) rgb[c] += float(w[q]) * pr[c];
+          }
+          AddSample(sub, k, oof.pixels[j], rgb, &per[i]);
+        }
+      });
+      cand.per_fold[f] = Combine(per);
+      cand.cv.Add(cand.per_fold[f]);
+      ++cand.folds_scored;
+    }
+    ++valid;
+    cand.bytes_per_pixel = BytesPerPixel(ModelKind::kBlend);
+    for (std::size_t q = 0; q < members.size(); ++q) {
+      const CandidateScore& part = scores[pool[members[q]]];
+      cand.parts.push_back({part.kind, w_all[q], part.lobe_fit});
+      cand.bytes_per_pixel += part.bytes_per_pixel - BytesPerPixel(ModelKind::kBlend);
+      cand.seconds += part.seconds;
+    }
+    if (!best || MetricOf(cand.cv, options.metric) < MetricOf(best->cv, options.metric)) best = std::move(cand);
+  }
+  if (!best) {
+    *why = "no sum of the best " + std::to_string(P) + " candidates has non-negative weights: no blend";
+    return std::nullopt;
+  }
+  best->seconds += Since(start);
+  std::ostringstream w;
+  w << std::setprecision(4) << "stacking of the best " << P << " candidates' out-of-fold predictions: " << valid
+    << " of " << subsets.size() << " sums had non-negative weights; the best cross-validated one is "
+    << CandidateName(*best);
+  *why = w.str();
+  return best;
 }
 
 // Standard error over folds of the per-fold errors (and, with `ref`, of the fold-by-fold
@@ -541,10 +751,16 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   out.folds = fold_count;
   out.fit_lights = n;
 
-  const FitInputs sub = SubsamplePixels(inputs, options.max_pixels);
+  int max_pixels = options.max_pixels;
+  if (options.max_samples > 0)
+    max_pixels = int(std::min<int64_t>(max_pixels, std::max<int64_t>(1000, options.max_samples / n)));
+  const FitInputs sub = SubsamplePixels(inputs, max_pixels);
   out.pixels = sub.mask_pixels;
   const Folds folds = MakeFolds(inputs, fit_lights, fold_count, options.fold_mode);
-  const std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
+  // The single models; the blend is built from them afterwards (BuildBlend), never fitted as one.
+  std::vector<ModelKind> candidates = options.candidates.empty() ? AllModels() : options.candidates;
+  candidates.erase(std::remove(candidates.begin(), candidates.end(), ModelKind::kBlend), candidates.end());
+  if (candidates.empty()) throw core::InputError({"", 0, 0, "--model auto"}, "no single model among the candidates");
   const bool both_lobe_fits = options.try_both_lobe_fits && lobe_options.mode == LobeFitOptions::Mode::kAuto;
   std::vector<CandidateScore> scores = MakeCandidates(candidates, both_lobe_fits, folds.min_train, fold_count, options);
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
@@ -580,6 +796,16 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   // Candidates one after another (those with a Ceres lobe per fold last, so that early rejection
   // compares them with complete candidates), fold by fold.
   std::stable_partition(scores.begin(), scores.end(), [](const CandidateScore& c) { return !IsExtendedModel(c.kind); });
+  const bool blend = options.blend || options.force_blend;
+  OutOfFold oof;
+  oof.pixels = ScoredPixels(sub, 1);
+  oof.lights = fit_lights;
+  oof.slot.assign(inputs.count(), -1);
+  for (int i = 0; i < n; ++i) oof.slot[fit_lights[i]] = i;
+  oof.pred.resize(scores.size());
+  if (blend)
+    for (std::size_t c = 0; c < scores.size(); ++c)
+      if (scores[c].eligible) oof.pred[c].assign(std::size_t(n) * oof.pixels.size() * 3, 0.0f);
   const int reject_after =
       options.reject_after_folds > 0 ? options.reject_after_folds : std::max(2, (fold_count + 2) / 3);
   auto partial = [&](const CandidateScore& c, int upto) {
@@ -609,7 +835,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
     for (int f = 0; f < fold_count; ++f) {
       if (folds.train[f].empty() || folds.val[f].empty()) continue;
       const auto t = Clock::now();
-      sc.per_fold[f] = ScoreFold(sub, folds, f, lobes, sc, ceo, linear, options.threads);
+      sc.per_fold[f] = ScoreFold(sub, folds, f, lobes, sc, ceo, linear, options.threads, oof,
+                                 oof.pred[ci].empty() ? nullptr : oof.pred[ci].data());
       sc.cv.Add(sc.per_fold[f]);
       ++sc.folds_scored;
       sc.seconds +=
@@ -639,7 +866,50 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   progress.Finish();
   NoiseFloor(sub, fit_lights, options, &out);
   out.metric = MetricName(options.metric);
+  if (blend) {
+    for (auto& sc : scores) sc.cv_error = Error(sc.cv, options.metric);
+    if (auto b = BuildBlend(sub, folds, scores, oof, options, &out.blend_why)) {
+      out.blend_parts = b->parts;
+      // The blend's weights are fitted on the same out-of-fold predictions that score the single
+      // models, and a CV gain of a few percent on a few lights did not carry over to held-out
+      // lights (docs/model-selection.md, "The blend"): --model auto may choose it only when it is
+      // below the best single model by more than twice the fold-by-fold standard error of the
+      // difference and by more than blend_min_gain.
+      const CandidateScore* single = nullptr;
+      for (const auto& sc : scores)
+        if (sc.eligible && !sc.rejected && (!single || sc.cv_error < single->cv_error)) single = &sc;
+      b->cv_error = Error(b->cv, options.metric);
+      const double se = single ? FoldSe(*b, single, options.metric) : 0.0;
+      const double gain = std::max(options.tolerance, options.blend_min_gain);
+      if (!options.force_blend && single &&
+          !(b->cv_error < single->cv_error * (1.0 - gain) && single->cv_error - b->cv_error > 2.0 * se)) {
+        std::ostringstream r;
+        r << std::setprecision(3) << "not clearly below the best single model: " << single->cv_error - b->cv_error
+          << " ± " << se << " below " << CandidateName(*single) << " (needs > 2 SE and > " << 100.0 * gain << "%)";
+        b->rejected = true;
+        b->dropped_reason = r.str();
+      }
+      scores.push_back(std::move(*b));
+    }
+    oof.pred.clear();
+  }
   Decide(options, &scores, &out);
+  if (options.force_blend) {
+    const auto it =
+        std::find_if(scores.begin(), scores.end(), [](const CandidateScore& c) { return core::IsBlend(c.kind); });
+    if (it == scores.end())
+      throw core::InputError({"", 0, 0, "--model blend"}, out.blend_why + " (" + std::to_string(n) + " fitted lights)");
+    out.chosen = ModelKind::kBlend;
+    out.chosen_lobe_fit.clear();
+    out.why = "--model blend: " + out.blend_why;
+    for (auto& sc : scores) {
+      sc.acceptable = sc.acceptable || core::IsBlend(sc.kind);
+      if (core::IsBlend(sc.kind))
+        sc.dropped_reason.clear();
+      else if (sc.eligible && !sc.rejected)
+        sc.dropped_reason = "--model blend";
+    }
+  }
   out.scores = std::move(scores);
   out.run = true;
   out.seconds = Since(start);

@@ -28,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "core/blend.h"
 #include "core/dataset.h"
 #include "fit/extended_models.h"
 #include "fit/inputs.h"
@@ -54,6 +55,26 @@ struct SelectOptions {
   // Cross-validation runs on at most this many masked pixels (an even spread over the mask;
   // the per-pixel terms of every model are independent per pixel). >= 100.
   int max_pixels = 20000;
+  // ... and on at most about this many pixel-light samples: pixels = min(max_pixels,
+  // max(1000, max_samples / fitted lights)); 0 = max_pixels alone. The CV error's spread comes
+  // from the lights (folds), not from the pixels, once there are thousands of them
+  // (docs/model-selection.md, "Cost"); this bounds the selection's time and the blend's store
+  // of out-of-fold predictions (12 bytes a sample per candidate) on many-light sets.
+  int64_t max_samples = 400000;
+  // The blend (docs/model-selection.md, "The blend"): after the single candidates, weighted sums
+  // of 2 or 3 of the best `blend_pool` of them, one per model (weights >= 0 summing to 1, by stacking on their
+  // out-of-fold predictions, themselves cross-validated fold by fold) are scored, and the best
+  // is one more candidate, `blend`, at the bytes of all its parts. blend_pool in [2, 6].
+  bool blend = true;
+  int blend_pool = 6;
+  // --model auto takes the blend only when its CV error is below the best single model's by
+  // more than this fraction and by more than twice the fold-by-fold SE of the difference: the
+  // weights are fitted on the very predictions that score it, and on uw cat a 4.1 % CV gain
+  // (1.2 SE) came with a 7 % loss on the held-out lights (docs/model-selection.md, "The blend").
+  double blend_min_gain = 0.05;
+  // --model blend: the blend is chosen whatever its score; its parts may then be one candidate
+  // alone (weight 1) where no sum of two or three scores better.
+  bool force_blend = false;
   // Relative tolerance on the cross-validated error (0.01 = 1%). Range [0, 1].
   double tolerance = 0.01;
   // How the threshold T is set from the scores (docs/model-selection.md, "The criterion"):
@@ -138,6 +159,7 @@ struct CandidateScore {
   double seconds = 0;       // fitting + scoring, all folds
   int folds_scored = 0;     // folds its error `cv` covers
   bool rejected = false;    // dropped early (SelectOptions::reject_factor): cv covers folds_scored folds only
+  std::vector<core::BlendPart> parts;  // kind == kBlend: its parts and their weights (fitted on every fold)
 };
 
 struct SelectSummary {
@@ -159,6 +181,9 @@ struct SelectSummary {
   int rejected = 0;     // candidates dropped early
   int multi_lobes = 0;  // multi-phong+srf: lobes used in the folds (0 = not a candidate)
   std::string multi_why;
+  // The blend candidate's parts (empty when no blend was scored) and how they were chosen.
+  std::vector<core::BlendPart> blend_parts;
+  std::string blend_why;
   double seconds = 0;
 
   std::string BriefReport() const;  // several lines: the table and the reason

@@ -455,6 +455,7 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
     t = Clock::now();
     SelectOptions sel = options.select;
     if (sel.candidates.empty()) sel.candidates = StreamableModels();
+    sel.blend = false;  // a blend's parts are not streamed (core::Streamable)
     if (sel.threads == 0) sel.threads = threads;
     sel.bits_per_sample = dataset.info.bits_per_sample;
     sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;

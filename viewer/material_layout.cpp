@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "core/blend.h"
 #include "core/blinn_phong.h"
 #include "core/error.h"
 #include "core/ward.h"
@@ -55,6 +56,13 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
   if (material.width() < 1 || material.height() < 1) core::ThrowInput(source, 0, "material has no pixels");
   PackedMaterial out;
   out.model = *model;
+  if (core::IsBlend(*model)) {  // each part packed as a material of its own (core/blend.h)
+    std::vector<core::BlendPart> spec;
+    for (const core::Material& part : core::SplitBlendMaterial(material, &spec)) {
+      out.parts.push_back(PackMaterial(part, options, nullptr));
+      out.weights.push_back(float(spec[out.parts.size() - 1].weight));
+    }
+  }
   const int mask = material.RequireChannel("mask");
   const int normal[3] = {material.RequireChannel("normal.x"), material.RequireChannel("normal.y"),
                          material.RequireChannel("normal.z")};

@@ -59,6 +59,10 @@ struct PackedMaterial {
   // Set when every masked pixel has the same normal (a flat sample, the paper's setting):
   // then f_r is one value per frame and the shader needs no normal fetch.
   std::optional<std::array<float, 3>> flat_normal;
+  // blend (core/blend.h): its parts, each packed as a material of its own, and their weights
+  // (the blend itself then holds the shared normal and mask plane only).
+  std::vector<PackedMaterial> parts;
+  std::vector<float> weights;
 
   int coefficient_planes() const { return (coefficients + 1 + 3) / 4; }  // +1: the mask slot
 };

@@ -137,6 +137,7 @@ bool ShowsDisplayValues(DisplayMode mode) { return mode != DisplayMode::kResidua
 }  // namespace
 
 Renderer::Renderer(PackedMaterial material, TexturePrecision precision) : material_(std::move(material)) {
+  for (const PackedMaterial& part : material_.parts) parts_.push_back(std::make_unique<Renderer>(part, precision));
   const bool quantise = precision == TexturePrecision::kQuantised && BenefitsFromQuantisation(material_);
   const GLint internal = precision == TexturePrecision::kFloat ? GL_RGBA32F : GL_RGBA16F;
   textures_.resize(material_.planes.size());
@@ -174,12 +175,16 @@ Renderer::~Renderer() {
     if (inter_tex_[i]) glDeleteTextures(1, &inter_tex_[i]);
   }
   if (present_program_) glDeleteProgram(present_program_);
+  for (auto& [source, program] : combine_programs_) glDeleteProgram(program);
+  if (sum_fbo_) glDeleteFramebuffers(1, &sum_fbo_);
+  if (sum_tex_) glDeleteTextures(1, &sum_tex_);
   if (photo_) glDeleteTextures(1, &photo_);
   if (vao_) glDeleteVertexArrays(1, &vao_);
 }
 
 void Renderer::SetPhoto(const core::Image& photo) {
   PHOTORIG_CHECK_EQ(photo.channels(), 3);
+  for (auto& part : parts_) part->SetPhoto(photo);
   TextureSpec spec;
   spec.width = photo.width(), spec.height = photo.height();
   spec.internal_format = GL_RGB16F, spec.format = GL_RGB, spec.type = GL_FLOAT, spec.data = photo.data();
@@ -210,6 +215,10 @@ const Renderer::Program& Renderer::GetProgram(const ShaderKey& key) {
 
 int Renderer::CompileAll() {
   int count = 0;
+  if (!parts_.empty()) {  // a blend draws with its parts' programs (and a combine pass built on use)
+    for (auto& part : parts_) count += part->CompileAll();
+    return count;
+  }
   auto base = [&] {
     ShaderKey key;
     key.model = material_.model;
@@ -253,7 +262,7 @@ int Renderer::CompileAll() {
 }
 
 void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool target_srgb, int x, int y, int width,
-                     int height) {
+                     int height, float blend_weight) {
   const bool sphere = settings.geometry == Geometry::kSphere;
   const bool wants_photo = settings.mode == DisplayMode::kPhoto || settings.mode == DisplayMode::kError;
   ShaderKey key;
@@ -272,6 +281,8 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   const bool store_encodes =
       settings.srgb && settings.framebuffer_srgb && target_srgb && settings.hoist && ShowsDisplayValues(key.mode);
   key.encode = settings.srgb && !store_encodes;
+  key.raw = blend_weight >= 0.0f;
+  if (key.raw) key.encode = false;
   key.quantised_words = one_to_one && !words_.empty() && settings.hoist ? int(words_.size()) : 0;
   const Program& program = GetProgram(key);
   const Uniforms& u = *program.uniforms;
@@ -357,8 +368,14 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glActiveTexture(GL_TEXTURE0);
   glViewport(x, y, width, height);
   glDisable(GL_BLEND);
+  if (key.raw) {  // sum += weight · this part's output
+    glEnable(GL_BLEND);
+    glBlendColor(blend_weight, blend_weight, blend_weight, blend_weight);
+    glBlendEquation(GL_FUNC_ADD);
+    glBlendFunc(GL_CONSTANT_COLOR, GL_ONE);
+  }
   glDisable(GL_DEPTH_TEST);
-  if (store_encodes)
+  if (store_encodes && !key.raw)
     glEnable(GL_FRAMEBUFFER_SRGB);
   else
     glDisable(GL_FRAMEBUFFER_SRGB);
@@ -366,6 +383,79 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
   glBindVertexArray(0);
   glDisable(GL_FRAMEBUFFER_SRGB);
+  glDisable(GL_BLEND);
+}
+
+void Renderer::DrawBlend(const RenderSettings& settings, int x, int y, int width, int height,
+                         const std::array<int, 4>* clip) {
+  // The normal map and the photo are not sums: part 0's (every part holds the blend's normals).
+  if (settings.mode == DisplayMode::kNormals || settings.mode == DisplayMode::kPhoto) {
+    parts_[0]->Draw(settings, x, y, width, height, clip);
+    return;
+  }
+  GLint target = 0;
+  glGetIntegerv(GL_DRAW_FRAMEBUFFER_BINDING, &target);
+  if (!sum_fbo_ || sum_width_ != width || sum_height_ != height) {
+    if (sum_fbo_) glDeleteFramebuffers(1, &sum_fbo_);
+    TextureSpec spec;
+    spec.width = width, spec.height = height;
+    spec.internal_format = GL_RGBA32F, spec.format = GL_RGBA, spec.type = GL_FLOAT;
+    sum_tex_ = UploadTexture(spec, sum_tex_);
+    glGenFramebuffers(1, &sum_fbo_);
+    glBindFramebuffer(GL_FRAMEBUFFER, sum_fbo_);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, sum_tex_, 0);
+    if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+      throw ShaderError("blend sum framebuffer incomplete");
+    sum_width_ = width, sum_height_ = height;
+  }
+  glBindFramebuffer(GL_FRAMEBUFFER, sum_fbo_);
+  glDisable(GL_SCISSOR_TEST);
+  glViewport(0, 0, width, height);
+  glClearColor(0, 0, 0, 0);
+  glClear(GL_COLOR_BUFFER_BIT);
+  const bool sphere = settings.geometry == Geometry::kSphere;
+  const bool one_to_one = !sphere && width == material_.width && height == material_.height;
+  RenderSettings raw = settings;
+  if (raw.mode == DisplayMode::kError) raw.mode = DisplayMode::kFull;
+  for (std::size_t k = 0; k < parts_.size(); ++k)
+    parts_[k]->Shade(raw, one_to_one, false, 0, 0, width, height, material_.weights[k]);
+  // The combine pass into the caller's target.
+  glBindFramebuffer(GL_FRAMEBUFFER, GLuint(target));
+  const bool photo = settings.mode == DisplayMode::kError && parts_[0]->photo_ != 0;
+  const DisplayMode mode = settings.mode == DisplayMode::kError && !photo ? DisplayMode::kFull : settings.mode;
+  const std::string source = BlendCombineShader(mode, settings.tone, settings.srgb, photo);
+  auto it = combine_programs_.find(source);
+  if (it == combine_programs_.end())
+    it = combine_programs_.emplace(source, BuildProgram(RelightVertexShader(), source, "blend combine")).first;
+  const GLuint program = it->second;
+  glUseProgram(program);
+  glUniform1i(glGetUniformLocation(program, "u_sum"), 0);
+  glUniform1i(glGetUniformLocation(program, "u_photo"), 1);
+  glUniform2i(glGetUniformLocation(program, "u_origin"), x, y);
+  const std::array<float, 3>& bg = settings.background;
+  glUniform3f(glGetUniformLocation(program, "u_background"), bg[0], bg[1], bg[2]);
+  glUniform1f(glGetUniformLocation(program, "u_exposure_scale"), std::exp2(settings.exposure_ev));
+  glUniform1f(glGetUniformLocation(program, "u_residual_gain"), settings.residual_gain);
+  glUniform1f(glGetUniformLocation(program, "u_error_gain"), settings.error_gain);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, sum_tex_);
+  if (photo) {
+    glActiveTexture(GL_TEXTURE1);
+    glBindTexture(GL_TEXTURE_2D, parts_[0]->photo_);
+    glActiveTexture(GL_TEXTURE0);
+  }
+  glViewport(x, y, width, height);
+  if (clip) {
+    glEnable(GL_SCISSOR_TEST);
+    glScissor((*clip)[0], (*clip)[1], (*clip)[2], (*clip)[3]);
+  }
+  glDisable(GL_BLEND);
+  glDisable(GL_FRAMEBUFFER_SRGB);
+  glBindVertexArray(vao_);
+  glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
+  glBindVertexArray(0);
+  glDisable(GL_SCISSOR_TEST);
+  last_shader_ = "blend of " + std::to_string(parts_.size()) + " parts: " + parts_[0]->last_shader();
 }
 
 void Renderer::Present(bool srgb_texture, bool target_srgb, bool encode, int x, int y, int width, int height) {
@@ -396,6 +486,10 @@ void Renderer::Present(bool srgb_texture, bool target_srgb, bool encode, int x, 
 
 void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int height,
                     const std::array<int, 4>* clip) {
+  if (!parts_.empty()) {
+    DrawBlend(settings, x, y, width, height, clip);
+    return;
+  }
   // The scissor applies to the target's pass only (not to the intermediate's).
   auto scissor = [clip](bool on) {
     if (on && clip) {

@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "core/image.h"
 #include "viewer/material_layout.h"
@@ -95,7 +96,12 @@ class Renderer {
   };
   const Program& GetProgram(const ShaderKey& key);
   // One relighting pass into the bound framebuffer; `target_srgb`: it encodes on store.
-  void Shade(const RenderSettings& settings, bool one_to_one, bool target_srgb, int x, int y, int width, int height);
+  // blend_weight >= 0: a blend's part, its raw output added × blend_weight (ShaderKey::raw).
+  void Shade(const RenderSettings& settings, bool one_to_one, bool target_srgb, int x, int y, int width, int height,
+             float blend_weight = -1.0f);
+  // A blend: its parts' raw outputs summed with their weights into an RGBA32F target, then one
+  // combine pass (BlendCombineShader) into the bound framebuffer.
+  void DrawBlend(const RenderSettings& settings, int x, int y, int width, int height, const std::array<int, 4>* clip);
   // Draws the intermediate texture scaled into the bound framebuffer (rows flipped back).
   void Present(bool srgb_texture, bool target_srgb, bool encode, int x, int y, int width, int height);
 
@@ -115,6 +121,11 @@ class Renderer {
   unsigned int present_program_ = 0;
   int present_texture_loc_ = -1, present_encode_loc_ = -1;
   std::string last_shader_;
+  // blend: one renderer per part, the sum target and the combine programs (by shader source).
+  std::vector<std::unique_ptr<Renderer>> parts_;
+  unsigned int sum_fbo_ = 0, sum_tex_ = 0;
+  int sum_width_ = 0, sum_height_ = 0;
+  std::map<std::string, unsigned int> combine_programs_;
 };
 
 // An offscreen colour target's format: RGBA32F (snapshots: no quantisation before the file),

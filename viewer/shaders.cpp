@@ -7,6 +7,32 @@
 namespace photorig::viewer {
 namespace {
 
+// sRGB encode (mirrors core::LinearToSrgb), exposure and tone map: the relighting shader's and
+// the blend's combine pass's one Display().
+const char* const kDisplayFunctions = R"GLSL(
+float Srgb(float v) {
+  if (v <= 0.0) return 0.0;
+  return v <= 0.0031308 ? v * 12.92 : 1.055 * pow(v, 1.0 / 2.4) - 0.055;
+}
+
+vec3 Display(vec3 c) {
+  c *= u_exposure_scale;
+#if TONE == 1
+  c = c / (vec3(1.0) + max(c, vec3(0.0)));
+#elif TONE == 2  // Narkowicz's ACES fit
+  c = max(c, vec3(0.0));
+  c = (c * (2.51 * c + 0.03)) / (c * (2.43 * c + 0.59) + 0.14);
+#endif
+  c = clamp(c, 0.0, 1.0);
+#if ENCODE
+  return vec3(Srgb(c.r), Srgb(c.g), Srgb(c.b));
+#else
+  return c;
+#endif
+}
+
+)GLSL";
+
 // Shared prelude: the Blinn-Phong lobe mirrors core/blinn_phong.h guard for guard, the bases
 // mirror core/rti_basis.h (PtmBasis, HshBasis) and core/material_model.h (PixelBasis), sRGB
 // mirrors core::LinearToSrgb.
@@ -48,6 +74,11 @@ uniform mat3 u_sample_from_cam;
 uniform mat3 u_object_from_world;  // sphere spin
 
 const float kPi = 3.14159265358979;
+#if RAW
+#define OFF_COLOR vec4(0.0)
+#else
+#define OFF_COLOR vec4(u_background, 1.0)
+#endif
 
 float ClampedPow(float c, float e) { return c > 0.0 ? exp(e * log(c)) : 0.0; }
 
@@ -108,27 +139,7 @@ void HshBasis(int order, vec3 l, out float h[9]) {
   h[8] = sqrt(30.0 / kPi) * (-z + z * z) * sin(2.0 * phi);
 }
 
-float Srgb(float v) {
-  if (v <= 0.0) return 0.0;
-  return v <= 0.0031308 ? v * 12.92 : 1.055 * pow(v, 1.0 / 2.4) - 0.055;
-}
-
-vec3 Display(vec3 c) {
-  c *= u_exposure_scale;
-#if TONE == 1
-  c = c / (vec3(1.0) + max(c, vec3(0.0)));
-#elif TONE == 2  // Narkowicz's ACES fit
-  c = max(c, vec3(0.0));
-  c = (c * (2.51 * c + 0.03)) / (c * (2.43 * c + 0.59) + 0.14);
-#endif
-  c = clamp(c, 0.0, 1.0);
-#if ENCODE
-  return vec3(Srgb(c.r), Srgb(c.g), Srgb(c.b));
-#else
-  return c;
-#endif
-}
-
+DISPLAY_FUNCTIONS
 float Finite(float v) { return (isnan(v) || isinf(v)) ? 0.0 : v; }
 
 #define COEF(i) C[(i) / 4][(i) % 4]
@@ -141,7 +152,7 @@ void main() {
 #if SPHERE
   vec2 s = vec2(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0);
   float r2 = dot(s, s);
-  if (r2 > 1.0) { o_color = vec4(u_background, 1.0); return; }
+  if (r2 > 1.0) { o_color = OFF_COLOR; return; }
   vec3 no = u_object_from_world * vec3(s, sqrt(1.0 - r2));   // sphere normal, object frame
   uv = vec2(0.5 + atan(no.x, no.z) / (2.0 * kPi), acos(clamp(no.y, -1.0, 1.0)) / kPi);
   vec3 t = vec3(no.z, 0.0, -no.x);
@@ -161,7 +172,7 @@ void main() {
 #else
   vec3 N = texture(u_normal_mask, uv).xyz;
 #endif
-  if (!(mask > 0.5)) { o_color = vec4(u_background, 1.0); return; }
+  if (!(mask > 0.5)) { o_color = OFF_COLOR; return; }
 #if PER_PIXEL_VIEW && !SPHERE
   vec2 px = uv * u_source_size;
   vec3 ray = u_sample_from_cam * vec3((px.x - u_intrinsics.z) / u_intrinsics.x,
@@ -233,6 +244,16 @@ void main() {
   res = vec3(0.0);
 #endif
   f = vec3(Finite(f.r), Finite(f.g), Finite(f.b));
+#if RAW  // a blend's part: the linear quantity of the mode, summed by the combine pass (alpha = mask)
+#if MODE == 1
+  o_color = vec4(fr, 1.0);
+#elif MODE == 2
+  o_color = vec4(res, 1.0);
+#else
+  o_color = vec4(f, 1.0);
+#endif
+  return;
+#endif
   vec3 outc;
 #if MODE == 1
   outc = Display(fr);
@@ -346,6 +367,7 @@ std::string ShaderKey::ToString() const {
     << viewer::ToString(geometry) << (photo ? " +photo" : "") << (naive ? " naive" : "") << " mode "
     << viewer::ToString(mode) << " tone " << viewer::ToString(tone) << (encode ? " srgb" : " linear-out");
   if (quantised_words > 0) s << " quantised " << quantised_words;
+  if (raw) s << " raw";
   return s.str();
 }
 
@@ -386,7 +408,8 @@ std::string RelightFragmentShader(const ShaderKey& key) {
   s << "#define QUANTISED_WORDS " << key.quantised_words << "\n"
     << "#define MODE " << static_cast<int>(key.mode) << "\n"
     << "#define TONE " << static_cast<int>(key.tone) << "\n"
-    << "#define ENCODE " << (key.encode ? 1 : 0) << "\n";
+    << "#define ENCODE " << (key.encode ? 1 : 0) << "\n"
+    << "#define RAW " << (key.raw ? 1 : 0) << "\n";
   s << "#define FETCH_COEFFICIENTS";
   if (key.quantised_words > 0) {
     // One RGBA32UI fetch per nine coefficients; each 14-bit field decoded as offset + scale · code
@@ -410,7 +433,45 @@ std::string RelightFragmentShader(const ShaderKey& key) {
   }
   const bool linear = core::IsLightBasis(info.basis) || core::IsPixelBasis(info.basis);
   s << "\n#define LINEAR_MODEL " << (linear ? LinearModelCode(key.model) : std::string()) << "\n";
-  s << kRelightBody;
+  std::string body = kRelightBody;
+  body.replace(body.find("DISPLAY_FUNCTIONS"), std::string("DISPLAY_FUNCTIONS").size(), kDisplayFunctions);
+  s << body;
+  return s.str();
+}
+
+std::string BlendCombineShader(DisplayMode mode, ToneMap tone, bool encode, bool photo) {
+  std::ostringstream s;
+  s << "#version 330 core\n"
+    << "#define MODE " << static_cast<int>(mode) << "\n#define TONE " << static_cast<int>(tone) << "\n#define ENCODE "
+    << (encode ? 1 : 0) << "\n#define PHOTO " << (photo ? 1 : 0) << "\n";
+  s << R"GLSL(
+in vec2 v_uv;
+out vec4 o_color;
+uniform sampler2D u_sum;       // Σ_k w_k (part k's raw output), alpha Σ_k w_k mask = the mask
+uniform ivec2 u_origin;        // the viewport's origin: u_sum texel = fragment - origin
+uniform vec3 u_background;
+uniform float u_exposure_scale;
+uniform float u_residual_gain;
+uniform float u_error_gain;
+#if PHOTO
+uniform sampler2D u_photo;
+#endif
+)GLSL"
+    << kDisplayFunctions << R"GLSL(
+void main() {
+  vec4 sum = texelFetch(u_sum, ivec2(gl_FragCoord.xy) - u_origin, 0);
+  if (!(sum.a > 0.5)) { o_color = vec4(u_background, 1.0); return; }
+  vec3 outc;
+#if MODE == 2
+  outc = clamp(vec3(0.5) + u_residual_gain * sum.rgb, 0.0, 1.0);
+#elif MODE == 5 && PHOTO
+  outc = Display(abs(sum.rgb - texture(u_photo, v_uv).rgb) * u_error_gain);
+#else
+  outc = Display(sum.rgb);
+#endif
+  o_color = vec4(outc, 1.0);
+}
+)GLSL";
   return s.str();
 }
 

@@ -44,6 +44,9 @@ struct ShaderKey {
   bool encode = true;       // sRGB-encode in the shader (false: linear out, for an sRGB
                             // framebuffer that encodes on store, or for raw output)
   int quantised_words = 0;  // > 0: coefficients from QuantisedCoefficients (RGBA32UI texels)
+  // A blend's part (viewer::Renderer): the mode's linear quantity (f, f_r or the residual),
+  // unclamped, alpha 1 on the mask and 0 off it, for the combine pass to sum.
+  bool raw = false;
 
   bool operator==(const ShaderKey&) const = default;
   std::string ToString() const;
@@ -52,6 +55,10 @@ struct ShaderKey {
 // Full-screen quad from gl_VertexID (4 vertices, triangle strip); v_uv (0,0) = top left.
 const std::string& RelightVertexShader();
 std::string RelightFragmentShader(const ShaderKey& key);
+
+// A blend's combine pass: the weighted sum of its parts' raw outputs (RGBA32F texture u_sum)
+// shown in `mode` as the relighting shader would (Display(), residual and error views).
+std::string BlendCombineShader(DisplayMode mode, ToneMap tone, bool encode, bool photo);
 
 // Overlay text: a bitmap-font atlas (R8) drawn as textured quads in pixel coordinates.
 const std::string& TextVertexShader();

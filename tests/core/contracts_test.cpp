@@ -232,6 +232,7 @@ TEST(MaterialCatalogue, ChannelLayoutsAreTheDocumentedOnes) {
        " q.R.0 q.R.1 q.R.2 q.R.3 q.R.4 q.R.5 q.G.0 q.G.1 q.G.2 q.G.3 q.G.4 q.G.5 q.B.0 q.B.1 q.B.2 q.B.3 q.B.4 q.B.5"},
       {MaterialModel::kWardSrf, " s.R.x s.R.y s.R.z s.G.x s.G.y s.G.z s.B.x s.B.y s.B.z"},
       {MaterialModel::kMultiPhongSrf, " s.R.x s.R.y s.R.z s.G.x s.G.y s.G.z s.B.x s.B.y s.B.z label"},
+      {MaterialModel::kBlend, ""},  // its parts' channels follow under "b<k>." (core/blend.h)
   };
   ASSERT_EQ(expected.size(), AllModels().size());
   for (const auto& [model, channels] : expected) {
@@ -271,7 +272,7 @@ TEST(MaterialCatalogue, ClassesFollowTheLobeAndTheBasis) {
     // Light-basis models are the only ones that ignore the normal; the extended ones are the
     // only ones the streaming fit cannot do.
     EXPECT_EQ(UsesNormals(model), !IsLightBasis(info.basis));
-    EXPECT_EQ(Streamable(model), !IsExtendedModel(model));
+    EXPECT_EQ(Streamable(model), !IsExtendedModel(model) && !IsBlend(model));
     EXPECT_FALSE(IsLightBasis(info.basis) && IsPixelBasis(info.basis));
     EXPECT_LE(BasisTerms(info.basis), kMaxBasisTerms);
     // A lobe and basis pair the fit knows (material_model.h, MaterialModelInfo).

@@ -5,8 +5,10 @@
 // represent.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
+#include "core/blend.h"
 #include "core/blinn_phong.h"
 #include "fit/fit.h"
 #include "tests/fit/synthetic.h"
@@ -301,7 +303,108 @@ TEST(SelectTest, AGlossySphereOfOneMaterialPicksALobeModel) {
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
   const auto& sel = r.summary.report["selection"];
   const ModelKind chosen = *ParseModelName(r.summary.model);
-  EXPECT_TRUE(UsesLobe(chosen) || IsExtendedModel(chosen)) << sel["brief"].get<std::string>();
+  auto has_lobe = [](ModelKind k) { return UsesLobe(k) || IsExtendedModel(k); };
+  if (core::IsBlend(chosen)) {  // then every part carries the highlight
+    ASSERT_TRUE(sel.contains("blend"));
+    for (const auto& part : sel["blend"]["parts"])
+      EXPECT_TRUE(has_lobe(*ParseModelName(part["model"].get<std::string>()))) << sel["brief"].get<std::string>();
+  } else {
+    EXPECT_TRUE(has_lobe(chosen)) << sel["brief"].get<std::string>();
+  }
+}
+
+// --model blend: the material is the weighted sum of its parts (core/blend.h) on every pixel and
+// light, its weights are non-negative and sum to 1, and it survives the EXR round trip.
+TEST(BlendTest, ABlendIsTheWeightedSumOfItsParts) {
+  const testing::Synthetic syn = MakeTexturedGlossy(TexturedGlossySphere());
+  FitOptions o = AutoOptions();
+  o.auto_model = false;
+  o.model = ModelKind::kBlend;
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+  ASSERT_EQ(r.material.model, "blend");
+  const auto& sel = r.summary.report["selection"];
+  EXPECT_EQ(sel["chosen"], "blend");
+  std::vector<core::BlendPart> spec;
+  const std::vector<core::Material> parts = core::SplitBlendMaterial(r.material, &spec);
+  ASSERT_GE(parts.size(), 1u);
+  ASSERT_LE(int(parts.size()), core::kMaxBlendParts);
+  double sum = 0;
+  for (const auto& p : spec) {
+    EXPECT_GE(p.weight, 0.0);
+    EXPECT_FALSE(core::IsBlend(p.model));
+    sum += p.weight;
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-9);
+  // The blend scored no worse in CV than each of its parts.
+  const auto blend_row = std::find_if(sel["candidates"].begin(), sel["candidates"].end(),
+                                      [](const nlohmann::json& c) { return c["model"] == "blend"; });
+  ASSERT_NE(blend_row, sel["candidates"].end());
+  for (const auto& p : spec) {
+    const auto& part_row = Candidate(sel, ModelName(p.model), p.lobe_fit.empty() ? "given" : p.lobe_fit);
+    EXPECT_LE((*blend_row)["cv_error"].get<double>(), part_row["cv_error"].get<double>() * 1.02);
+  }
+  const Reconstructor blend(r.material);
+  std::vector<Reconstructor> each;
+  for (const auto& m : parts) each.emplace_back(m);
+  for (const Eigen::Vector3f& l : {Eigen::Vector3f(0, 0, 1), Eigen::Vector3f(0.6f, -0.3f, 0.74f).normalized()}) {
+    const float v[3] = {0, 0, 1};
+    for (int y = 0; y < r.material.height(); y += 3)
+      for (int x = 0; x < r.material.width(); x += 3) {
+        float got[3], want[3] = {0, 0, 0};
+        blend.RenderPixel(x, y, l.data(), v, got);
+        for (std::size_t k = 0; k < each.size(); ++k) {
+          float part[3];
+          each[k].RenderPixel(x, y, l.data(), v, part);
+          for (int c = 0; c < 3; ++c) want[c] += float(spec[k].weight) * part[c];
+        }
+        for (int c = 0; c < 3; ++c) ASSERT_FLOAT_EQ(got[c], want[c]) << x << "," << y;
+      }
+  }
+  // On lights it never saw, the blend is about as good as the best single model auto picks.
+  const FitResult single = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
+  EXPECT_LT(r.summary.held_out.Rmse8(), 1.1 * single.summary.held_out.Rmse8()) << r.summary.BriefReport() << "\n"
+                                                                               << single.summary.BriefReport();
+}
+
+// --model auto on an exactly Lambertian scene: the blend is scored, and not taken, since it is
+// not clearly below lambert (SelectOptions::blend_min_gain).
+TEST(BlendTest, AutoScoresTheBlendButTakesItOnlyWhenClearlyBetter) {
+  const testing::Synthetic syn = MakeLambert(LambertSphere());
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
+  const auto& sel = r.summary.report["selection"];
+  bool scored = false;
+  for (const auto& c : sel["candidates"])
+    if (c["model"] == "blend") {
+      scored = true;
+      EXPECT_TRUE(c.contains("parts"));
+      EXPECT_FALSE(c["chosen"].get<bool>());
+      EXPECT_NE(c["dropped_reason"].get<std::string>().find("not clearly below"), std::string::npos)
+          << c["dropped_reason"];
+    }
+  EXPECT_TRUE(scored) << sel["brief"].get<std::string>();
+  EXPECT_NE(sel["chosen"], "blend");
+}
+
+TEST(BlendTest, AMalformedBlendIsRefusedNamingTheFile) {
+  core::Material m(2, 2, {"mask", "normal.x", "normal.y", "normal.z"});
+  m.model = "blend";
+  m.source = "bad.exr";
+  auto message = [&] {
+    try {
+      Reconstructor r(m);
+    } catch (const core::InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message().find("bad.exr"), std::string::npos) << message();
+  EXPECT_NE(message().find("'blend'.'parts'"), std::string::npos) << message();
+  m.params["blend"] = {{"parts", {{{"model", "lambert"}, {"weight", 0.5}, {"params", nlohmann::json::object()}}}}};
+  EXPECT_NE(message().find("sum to"), std::string::npos) << message();
+  m.params["blend"]["parts"][0]["weight"] = 1.0;
+  EXPECT_NE(message().find("b0.albedo.R"), std::string::npos) << message();  // the part's channels are missing
+  m.params["blend"]["parts"][0]["model"] = "blend";
+  EXPECT_NE(message().find("cannot be a part"), std::string::npos) << message();
 }
 
 TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {

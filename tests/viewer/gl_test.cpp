@@ -202,7 +202,11 @@ TEST(Gl, EveryShaderSpecialisationCompiles) {
     o.model = model;
     o.width = 8, o.height = 8;
     const PackedMaterial packed = PackMaterial(MakeMaterial(o), PackOptions{});
-    const int expected = 16 + 5 + (BenefitsFromQuantisation(packed) ? 4 : 0);
+    int expected = 16 + 5 + (BenefitsFromQuantisation(packed) ? 4 : 0);
+    if (!packed.parts.empty()) {  // a blend compiles its parts' programs
+      expected = 0;
+      for (const PackedMaterial& part : packed.parts) expected += 16 + 5 + (BenefitsFromQuantisation(part) ? 4 : 0);
+    }
     Renderer renderer(packed, TexturePrecision::kQuantised);
     EXPECT_EQ(renderer.CompileAll(), expected) << ModelName(model);
   }
@@ -736,7 +740,14 @@ TEST(Catalogue, EveryModelRoundTripsFitExrRenderGl) {
     fo.threads = 2;
     const fit::FitResult fitted = fit::FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
     ASSERT_EQ(fitted.material.model, core::ModelName(model));
-    EXPECT_EQ(fitted.material.channel_names(), core::MaterialChannels(model));
+    if (core::IsBlend(model)) {  // the shared channels, then its parts' under "b<k>."
+      const auto& names = fitted.material.channel_names();
+      ASSERT_GE(names.size(), 5u);
+      EXPECT_EQ(std::vector<std::string>(names.begin(), names.begin() + 4), core::MaterialChannels(model));
+      for (std::size_t i = 4; i < names.size(); ++i) EXPECT_EQ(names[i][0], 'b') << names[i];
+    } else {
+      EXPECT_EQ(fitted.material.channel_names(), core::MaterialChannels(model));
+    }
     // A fit of its own model family reproduces the synthetic lobe + s·H data: every model
     // explains most of it (relative MSE well under the data's own energy).
     EXPECT_LT(fitted.summary.fit.RelMse(), 0.2) << fitted.summary.BriefReport();
@@ -748,7 +759,7 @@ TEST(Catalogue, EveryModelRoundTripsFitExrRenderGl) {
     EXPECT_EQ(back.model, fitted.material.model);
     EXPECT_EQ(back.params, fitted.material.params);
     ASSERT_EQ(back.channels(), fitted.material.channels());
-    for (const std::string& name : core::MaterialChannels(model)) {
+    for (const std::string& name : fitted.material.channel_names()) {
       const int a = fitted.material.FindChannel(name), b = back.FindChannel(name);
       ASSERT_GE(b, 0) << name;
       for (int y = 0; y < back.height(); ++y)

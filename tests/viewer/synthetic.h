@@ -7,6 +7,7 @@
 #include <random>
 #include <string>
 
+#include "core/blend.h"
 #include "core/blinn_phong.h"
 #include "core/image.h"
 #include "core/material.h"
@@ -27,6 +28,14 @@ struct SyntheticOptions {
 };
 
 inline core::Material MakeMaterial(const SyntheticOptions& o) {
+  if (core::IsBlend(o.model)) {  // 0.6 phong+srf + 0.4 ptm-lrgb, both made with these options
+    SyntheticOptions a = o, b = o;
+    a.model = Model::kPhongSrf;
+    b.model = Model::kPtmLrgb;
+    b.seed = o.seed + 1;
+    return core::MakeBlendMaterial({MakeMaterial(a), MakeMaterial(b)},
+                                   {{Model::kPhongSrf, 0.6, ""}, {Model::kPtmLrgb, 0.4, ""}});
+  }
   std::vector<std::string> names = {"mask", "normal.x", "normal.y", "normal.z"};
   for (const auto& n : CoefficientChannels(o.model)) names.push_back(n);
   if (o.model == Model::kPhongSrf) names.push_back("cond");
@@ -116,6 +125,16 @@ inline core::Material MakeMaterial(const SyntheticOptions& o) {
 inline core::Image ReferenceRender(const core::Material& m, const std::array<float, 3>& light_in,
                                    const std::optional<std::array<float, 3>>& view_in) {
   const Model model = *ParseModelName(m.model);
+  if (core::IsBlend(model)) {  // Σ_k w_k (part k's reference render)
+    std::vector<core::BlendPart> spec;
+    const std::vector<core::Material> parts = core::SplitBlendMaterial(m, &spec);
+    core::Image out(m.width(), m.height(), 3, 0.0f);
+    for (std::size_t k = 0; k < parts.size(); ++k) {
+      const core::Image part = ReferenceRender(parts[k], light_in, view_in);
+      for (std::size_t i = 0; i < out.size(); ++i) out.data()[i] += float(spec[k].weight) * part.data()[i];
+    }
+    return out;
+  }
   PackOptions po;
   const PackedMaterial p = PackMaterial(m, po);
   auto norm = [](std::array<float, 3> v) {
