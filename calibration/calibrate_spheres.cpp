@@ -515,13 +515,26 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.notes.push_back("focal length " + Fmt(s.focal_px, 6) + " px (" + s.focal_source + ")");
   else
     s.notes.push_back("focal length unknown (no EXIF focal-plane resolution; give --focal-mm and --sensor-width-mm)");
-  const bool geometry = ns >= 2 && s.focal_px > 0 && o.sphere_diameter_mm > 0;
+  // Two or more spheres give rays in 3-D, in one of three frames: with the spheres' diameter and
+  // a focal length, millimetres (perspective); with a focal length only, units of the sphere
+  // radius (perspective: directions and the per-pixel light direction are exact, only the
+  // scale is unknown); with no focal length, pixels of an orthographic view (ReLight's
+  // assumption), the spheres resting on one plane. In each the light-model test decides:
+  // directions, or LED positions — which give every pixel its own direction, between and
+  // around the spheres.
+  s.position_unit = ns < 2                                       ? ""
+                    : s.focal_px > 0 && o.sphere_diameter_mm > 0 ? "mm"
+                    : s.focal_px > 0                             ? "sphere radius"
+                                                                 : "pixel";
+  const bool geometry = ns >= 2 && s.focal_px > 0;  // perspective rays
+  const bool ortho_rays = ns >= 2 && !geometry;     // orthographic rays, pixel units
+  const bool metric = s.position_unit == "mm";
   core::CameraIntrinsics intr;
   intr.width = width, intr.height = height;
   intr.fx = intr.fy = s.focal_px > 0 ? s.focal_px : 1;
   intr.cx = (width - 1) / 2.0, intr.cy = (height - 1) / 2.0;
   core::CameraGeometry camera{intr, Eigen::Isometry3d::Identity()};
-  const double radius_mm = o.sphere_diameter_mm / 2;
+  const double radius_mm = metric ? o.sphere_diameter_mm / 2 : 1.0;
   std::vector<Eigen::Vector3d> centres;
   if (geometry) {
     double depth = 0;
@@ -534,10 +547,22 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     Eigen::Matrix3d r = Eigen::Vector3d(1, -1, -1).asDiagonal();
     camera.cam_from_sample.linear() = r;
     camera.cam_from_sample.translation() = Eigen::Vector3d(0, 0, depth + radius_mm);
-  } else if (ns >= 2) {
+    if (!metric)
+      s.notes.push_back(
+          "no --sphere-diameter-mm: the spheres' geometry in units of their radius (directions exact, scale "
+          "unknown; no joint refinement of the centres)");
+  } else if (ortho_rays) {
+    // A pinhole so far away that its rays are parallel (10^7 px: 0.006° at 1000 px off the axis)
+    // and one pixel of the sample plane is one unit: the fit's per-pixel L then comes from the
+    // LED positions in pixels.
+    const double far = 1e7;
+    intr.fx = intr.fy = far;
+    camera.intrinsics = intr;
+    camera.cam_from_sample.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
+    camera.cam_from_sample.translation() = Eigen::Vector3d(0, 0, far);
     s.notes.push_back(
-        "two or more spheres but no geometry (needs --sphere-diameter-mm and a focal length): directions per sphere, "
-        "the calibration holds their mean (per-pixel interpolation between the spheres is not implemented)");
+        "no focal length (EXIF or --focal-mm/--sensor-width-mm): rays from an orthographic view in pixel units, the "
+        "spheres resting on one plane");
   }
 
   // --- flags and directions per sphere --------------------------------------------------------------
@@ -593,9 +618,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       if (sp.used[k]) elev[k] = ElevationDeg(sp.directions[k]);
     int used = 0;
     for (int k = 0; k < n; ++k) used += sp.used[k];
-    // (With near lights each sphere sees the dome from its own place: no rings; the triangulation's
-    // residual checks the highlights there.)
-    if (used >= 6 && !geometry) {
+    // (With two or more spheres each sees the dome from its own place: no rings; the light-model
+    // test and the triangulation's residual check the highlights there.)
+    if (used >= 6 && ns == 1) {
       for (int k = 0; k < n; ++k) {
         if (!sp.used[k]) continue;
         double nearest = 1e9;
@@ -623,7 +648,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
                          ReflectionAngleSigma(s.spheres[si].circle.radius_px, h.rim_fraction, o.highlight_sigma_px),
                          std::max(1e-3, h.confidence)});
         }
-    if (o.refine_spheres) {
+    if (o.refine_spheres && metric) {
       s.sphere_refine = RefineSphereCentres(camera, std::vector<double>(ns, radius_mm), obs, &centres, o.sphere_refine);
       s.notes.push_back(s.sphere_refine.BriefReport());
     }
@@ -637,14 +662,33 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
     for (int si = 0; si < ns; ++si) s.spheres[si].centre_in_cam_mm = centres[si];
     s.light_model = ChooseLightModel(rays, o.light_model);
+  } else if (ortho_rays) {
+    // Each ray leaves the sphere's surface point under the highlight (the sphere of radius R px
+    // resting on the plane z = 0, its centre at height R), toward its orthographic reflection.
+    for (int si = 0; si < ns; ++si) {
+      const SphereCircle& c = s.spheres[si].circle;
+      const Eigen::Vector3d centre(c.centre_px.x() - intr.cx, -(c.centre_px.y() - intr.cy), c.radius_px);
+      for (int k = 0; k < n; ++k) {
+        if (!s.spheres[si].used[k]) continue;
+        const Highlight& h = s.spheres[si].highlights[k];
+        const Eigen::Vector2d q = (h.pixel - c.centre_px) / c.radius_px;
+        const Eigen::Vector3d normal(q.x(), -q.y(), std::sqrt(std::max(0.0, 1 - q.squaredNorm())));
+        rays[k].push_back({centre + c.radius_px * normal, s.spheres[si].directions[k],
+                           ReflectionAngleSigma(c.radius_px, h.rim_fraction, o.highlight_sigma_px),
+                           std::max(1e-3, h.confidence)});
+      }
+    }
+    s.light_model = ChooseLightModel(rays, o.light_model);
   } else {
-    for (int si = 0; si < ns; ++si)
-      for (int k = 0; k < n; ++k)
-        if (s.spheres[si].used[k]) rays[k].push_back({Eigen::Vector3d::Zero(), s.spheres[si].directions[k], 1e-3, 1});
+    for (int k = 0; k < n; ++k)
+      if (s.spheres[0].used[k]) rays[k].push_back({Eigen::Vector3d::Zero(), s.spheres[0].directions[k], 1e-3, 1});
     s.light_model.model = core::LightModel::kDirectional;
-    s.light_model.reason = ns == 1 ? "directional: one sphere (orthographic reflection, as ReLight)"
-                                   : "directional: the spheres' mean direction (no geometry for near lights)";
+    s.light_model.reason = "directional: one sphere (orthographic reflection, as ReLight)";
   }
+  if (!metric && s.light_model.model == core::LightModel::kPoint)
+    s.light_model.reason += "; LED positions in units of " + s.position_unit +
+                            " (per-pixel light directions between the spheres; give --sphere-diameter-mm and a focal "
+                            "length for millimetres)";
   const bool near = s.light_model.model == core::LightModel::kPoint;
   struct Resolved {
     bool ok = false;
@@ -725,7 +769,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   }
 
   core::Calibration& cal = s.calibration;
-  if (geometry) cal.camera = camera;
+  if (geometry || (ortho_rays && near)) cal.camera = camera;
   cal.light_model = s.light_model.model;
   cal.light_model_reason = s.light_model.reason;
   nlohmann::json led_errors = nlohmann::json::array();
@@ -836,11 +880,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   nlohmann::json flags_json = nlohmann::json::array();
   for (const auto& f : s.flags)
     flags_json.push_back({{"image", f.file}, {"sphere", f.sphere}, {"kind", f.kind}, {"detail", f.detail}});
-  cal.errors = {{"spheres", spheres_json},
-                {"flags", flags_json},
-                {"light_model", s.light_model.ToJson()},
-                {"leds", led_errors},
-                {"notes", s.notes}};
+  cal.errors = {{"spheres", spheres_json},          {"flags", flags_json}, {"light_model", s.light_model.ToJson()},
+                {"position_unit", s.position_unit}, {"leds", led_errors},  {"notes", s.notes}};
   // The frames, in LED order: what makes the folder a data set (core::OpenDataset).
   nlohmann::json doc = core::ToJson(cal);
   nlohmann::json images = nlohmann::json::array();
@@ -857,13 +898,14 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     std::vector<core::LpEntry> lp;
     core::RelightDome dome;
     dome.label = folder.filename().string();
-    dome.configuration = near ? "lights3d" : "directional";
+    // ReLight's positions3d are millimetres: written only when the positions are.
+    dome.configuration = near && metric ? "lights3d" : "directional";
     for (std::size_t i = 0; i < cal.leds.size(); ++i) {
       lp.push_back({images[i].get<std::string>(), cal.leds[i].direction_in_sample, 0});
       dome.directions.push_back(cal.leds[i].direction_in_sample);
       if (near && cal.leds[i].position_in_sample_mm) dome.positions_mm.push_back(*cal.leds[i].position_in_sample_mm);
     }
-    if (near && dome.positions_mm.size() == dome.directions.size()) {
+    if (near && metric && dome.positions_mm.size() == dome.directions.size()) {
       std::vector<double> d;
       for (const auto& p : dome.positions_mm) d.push_back(p.norm());
       dome.dome_diameter_mm = 2 * Median(d);

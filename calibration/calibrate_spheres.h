@@ -108,6 +108,10 @@ struct CalibrateSpheresSummary {
   double focal_px = 0;  // 0 = unknown
   std::string focal_source;
   LightModelChoice light_model;
+  // The unit of the LED positions and sphere centres with two or more spheres: "mm" (diameter
+  // and focal length known), "sphere radius" (focal length only) or "pixel" (orthographic, no
+  // focal length); empty with one sphere.
+  std::string position_unit;
   SphereRefineSummary sphere_refine;
   core::Calibration calibration;
   std::vector<int> lights;   // image index of each calibrated LED (calibration.leds order)

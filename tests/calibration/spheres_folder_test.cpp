@@ -34,8 +34,13 @@ struct Simulated {
   nlohmann::json truth;
 };
 
-void SimulateFolder(Simulated* s, const std::vector<int>& hide = {}) {
-  const rigconfig::Rig rig = rigconfig::LoadRigOrBundled("dome-24");
+// `telephoto`: the camera this many times further away, its focal length as many times longer
+// (the same frame; a view closer to orthographic).
+void SimulateFolder(Simulated* s, const std::vector<int>& hide = {}, double telephoto = 1) {
+  rigconfig::Rig rig = rigconfig::LoadRigOrBundled("dome-24");
+  rig.camera.mount.position_mm *= telephoto;
+  rig.camera.intrinsics.fx *= telephoto;
+  rig.camera.intrinsics.fy *= telephoto;
   sim::DiyOptions o;
   o.scene.threads = 2;
   o.scene.supersampling = 2;
@@ -112,6 +117,110 @@ TEST(SpheresFolder, TwoSpheresNearLightsMatchTheTruth) {
   EXPECT_TRUE(fs::exists(s.dir / "images/calibration.lp"));
   EXPECT_TRUE(fs::exists(s.dir / "images/calibration.dome"));
   EXPECT_TRUE(fs::exists(s.dir / "images/calibration-report/report.html"));
+}
+
+// The angle between each calibrated light's direction at a sample pixel and the true one
+// (true camera ray onto the sample plane, toward the true LED), over every 8th sample pixel
+// and every LED; `per_pixel` false: the light's one direction (LedCalibration) instead.
+std::vector<double> PerPixelAngles(const CalibrateSpheresSummary& r, const Simulated& s, bool per_pixel) {
+  const auto& t = s.truth;
+  core::CameraIntrinsics ti;
+  ti.width = t["width"].get<int>(), ti.height = t["height"].get<int>();
+  ti.fx = t["intrinsics"]["fx"].get<double>(), ti.fy = t["intrinsics"]["fy"].get<double>();
+  ti.cx = t["intrinsics"]["cx"].get<double>(), ti.cy = t["intrinsics"]["cy"].get<double>();
+  Eigen::Isometry3d cam_from_sample = Eigen::Isometry3d::Identity();
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) cam_from_sample.linear()(i, j) = t["cam_from_sample"]["rotation"][i][j].get<double>();
+    cam_from_sample.translation()(i) = t["cam_from_sample"]["translation_mm"][i].get<double>();
+  }
+  const core::CameraGeometry truth_camera{ti, cam_from_sample};
+  const core::Image sample = core::ReadImage(s.dir / "truth/sample.png", {core::ReadOptions::Decode::kLinear, 1});
+  const core::Calibration& cal = r.calibration;
+  // Our sample frame to the camera's image-aligned axes (x right, y up, z toward the camera).
+  const Eigen::Matrix3d image_from_cam = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  std::vector<double> out;
+  int every = 0;
+  for (int y = 0; y < sample.height(); ++y)
+    for (int x = 0; x < sample.width(); ++x) {
+      if (sample.at(x, y) < 0.5f || every++ % 8) continue;
+      const auto p = truth_camera.PointOnSample(x, y);
+      if (!p) continue;
+      const Eigen::Vector3d p_cam = cam_from_sample * *p;
+      std::optional<Eigen::Vector3d> q;
+      if (per_pixel) q = cal.camera->PointOnSample(x, y);
+      for (std::size_t i = 0; i < cal.leds.size(); ++i) {
+        const Eigen::Vector3d led = Vec(t["leds"][r.lights[i]]["position_in_cam_mm"]);
+        const Eigen::Vector3d truth = image_from_cam * (led - p_cam).normalized();
+        Eigen::Vector3d ours = cal.leds[i].direction_in_sample;
+        if (per_pixel) ours = (*cal.leds[i].position_in_sample_mm - *q).normalized();
+        // Our sample frame is image-aligned with the camera's axes (both frames here).
+        if (cal.camera) ours = image_from_cam * cal.camera->cam_from_sample.linear() * ours;
+        out.push_back(AngleBetween(ours, truth));
+      }
+    }
+  return out;
+}
+
+// No sphere diameter (a focal length from EXIF), then no focal length either (the frames as
+// PNG): the near LEDs' rays are triangulated in units of the sphere radius, or in pixels of
+// an orthographic view, and every sample pixel gets its own light direction between the
+// spheres — against one direction per light, which is what a calibration without a geometry
+// held before.
+TEST(SpheresFolder, TwoSpheresWithoutAGeometryGivePerPixelDirections) {
+  Simulated s;
+  SimulateFolder(&s);
+  CalibrateSpheresOptions o;
+  o.threads = 2;
+  o.write_report = false;
+  const CalibrateSpheresSummary r = CalibrateSpheres(s.dir / "images", o);
+  ASSERT_TRUE(r.usable) << r.message;
+  ASSERT_EQ(r.spheres.size(), 2u);
+  EXPECT_EQ(r.position_unit, "sphere radius");
+  ASSERT_EQ(r.calibration.light_model, core::LightModel::kPoint) << r.light_model.reason;
+  ASSERT_TRUE(r.calibration.camera.has_value());
+  const std::vector<double> per_pixel = PerPixelAngles(r, s, true);
+  const std::vector<double> one = PerPixelAngles(r, s, false);
+  std::printf("focal only: per-pixel directions median %.3f deg (one direction per light: %.3f deg), %zu samples\n",
+              Median(per_pixel), Median(one), per_pixel.size());
+  EXPECT_LT(Median(per_pixel), 0.5);
+  EXPECT_LT(Median(per_pixel), 0.5 * Median(one));
+  // The folder opens with the per-pixel lights (a camera and LED positions).
+  const core::Dataset d = core::OpenDataset(s.dir / "images");
+  EXPECT_EQ(d.lights.model, core::LightModel::kPoint);
+  EXPECT_TRUE(d.camera.has_value());
+  // ReLight's .dome holds millimetres only: directions here.
+  EXPECT_EQ(core::ReadFile(s.dir / "images/calibration.dome").find("lights3d"), std::string::npos);
+}
+
+// No focal length either (the frames as PNG, no EXIF): orthographic rays in pixels. On the
+// bundled dome-24 (camera 250 mm above the sample, the spheres 58 mm off its axis) the
+// orthographic reflection is ~14° off and the light-model test keeps one direction per light;
+// with the camera 4× further away (a 4× longer lens, the same frame) the rays meet.
+TEST(SpheresFolder, TwoSpheresWithoutAFocalLengthAreOrthographic) {
+  Simulated s;
+  SimulateFolder(&s, {}, 4.0);
+  testing::TempDir png;
+  for (const auto& e : fs::directory_iterator(s.dir / "images")) {
+    if (e.path().extension() != ".jpg") continue;
+    core::WriteOptions wo;
+    wo.bits = 8;
+    core::WriteImage(png / (e.path().stem().string() + ".png"),
+                     core::ReadImage(e.path(), {core::ReadOptions::Decode::kAuto, 1}).view(), wo);
+  }
+  CalibrateSpheresOptions o;
+  o.threads = 2;
+  o.write_report = false;
+  const CalibrateSpheresSummary q = CalibrateSpheres(png.path(), o);
+  ASSERT_TRUE(q.usable) << q.message;
+  EXPECT_EQ(q.position_unit, "pixel");
+  EXPECT_EQ(q.focal_px, 0);
+  ASSERT_EQ(q.calibration.light_model, core::LightModel::kPoint) << q.light_model.reason;
+  const std::vector<double> ortho = PerPixelAngles(q, s, true);
+  const std::vector<double> ortho_one = PerPixelAngles(q, s, false);
+  std::printf("orthographic: per-pixel directions median %.3f deg (one direction per light: %.3f deg)\n", Median(ortho),
+              Median(ortho_one));
+  EXPECT_LT(Median(ortho), 1.5);
+  EXPECT_LT(Median(ortho), 0.5 * Median(ortho_one));
 }
 
 TEST(SpheresFolder, HiddenHighlightsAreFlaggedByName) {
