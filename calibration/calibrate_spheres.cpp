@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -326,6 +327,15 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   for (const auto& f : frames) s.images.push_back(f.filename().string());
   const int threads = core::ResolveThreads(o.threads);
   core::ReadOptions read;
+  // Wall time per stage, for the notes (docs/benchmarks.md).
+  auto clock_start = std::chrono::steady_clock::now();
+  std::string timing;
+  auto stage = [&](const char* name) {
+    const auto now = std::chrono::steady_clock::now();
+    timing += (timing.empty() ? "" : ", ") + std::string(name) + " " +
+              Fmt(std::chrono::duration<double>(now - clock_start).count(), 3) + " s";
+    clock_start = now;
+  };
 
   // --- reduced decode of every frame: the search, the mask ----------------------------------
   int factor = 1;
@@ -350,6 +360,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
   }
 
+  stage("reduced decode");
   // --- the spheres: given, or searched on the reduced mean --------------------------------------
   std::vector<SphereCircle> guesses;
   if (!o.spheres.empty()) {
@@ -409,6 +420,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   for (const auto& g : guesses)
     if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
 
+  stage("search");
   // --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------
   int ns = static_cast<int>(guesses.size());
   std::vector<Box> boxes;
@@ -439,6 +451,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
   });
 
+  stage("full-resolution crops");
   // --- outlines (refined on the crops' mean) and highlights ---------------------------------------
   s.spheres.resize(ns);
   for (int si = 0; si < ns; ++si) {
@@ -495,6 +508,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
   }
 
+  stage("outlines and highlights");
   // --- the camera, when the geometry allows ---------------------------------------------------------
   const std::optional<core::ExifFocal> exif = core::ReadExifFocal(frames[0]);
   if (o.focal_mm > 0 && o.sensor_width_mm > 0) {
@@ -795,6 +809,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     return s;
   }
 
+  stage("lights");
   // --- the sample mask ----------------------------------------------------------------------------
   core::Image mask(width, height, 1);
   {
@@ -840,6 +855,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.mask_fraction = double(on) / (double(width) * height);
   }
 
+  stage("mask");
   // --- output -----------------------------------------------------------------------------------
   const fs::path out = o.output.empty() ? folder / "calibration.json" : o.output;
   const fs::path out_dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
@@ -920,6 +936,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     core::WriteRelightDome(s.dome_file, dome);
   }
 
+  stage("output files");
   // --- report ------------------------------------------------------------------------------------
   if (o.write_report) {
     const fs::path dir = o.report_dir.empty() ? out_dir / "calibration-report" : o.report_dir;
@@ -1011,6 +1028,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.report_html = dir / "report.html";
     core::WriteFileAtomic(s.report_html, h.str());
   }
+  stage("report");
+  s.notes.push_back("wall time per stage: " + timing);
   s.usable = true;
   s.message = "ok";
   return s;
