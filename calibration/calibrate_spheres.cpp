@@ -51,29 +51,6 @@ double Median(std::vector<double> v) {
 
 float Lum(const float* rgb) { return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2]; }
 
-std::string HtmlEscape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    switch (c) {
-      case '&':
-        o += "&amp;";
-        break;
-      case '<':
-        o += "&lt;";
-        break;
-      case '>':
-        o += "&gt;";
-        break;
-      case '"':
-        o += "&quot;";
-        break;
-      default:
-        o += c;
-    }
-  }
-  return o;
-}
-
 // The box of a sphere's crop: its circle and a ring of 25% of the radius (the outline search
 // reaches 15% out), clamped to the frame.
 struct Box {
@@ -940,9 +917,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   // --- report ------------------------------------------------------------------------------------
   if (o.write_report) {
     const fs::path dir = o.report_dir.empty() ? out_dir / "calibration-report" : o.report_dir;
+    fs::create_directories(dir);
     report.summary_lines = {s.BriefReport()};
-    const ReportFiles rf = WriteReport(dir, report);
-    std::vector<std::string> sphere_pngs;
     for (int si = 0; si < ns; ++si) {
       const Box& b = boxes[si];
       cv::Mat mx(b.h, b.w, CV_32F, cv::Scalar(0));
@@ -977,7 +953,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       core::WriteOptions wo;
       wo.bits = 8;
       core::WriteImage(dir / name, im.view(), wo);
-      sphere_pngs.push_back(name);
+      report.spheres.push_back({name, "Sphere " + std::to_string(si) + ": " + CircleText(sp.circle),
+                                "the brightest value over all frames; every highlight marked with its frame's index "
+                                "(green: used, red: flagged)"});
     }
     // The mask over the frames' mean, reduced.
     {
@@ -998,35 +976,15 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       wo.bits = 8;
       core::WriteImage(dir / "mask.png", im.view(), wo);
     }
-    std::ostringstream h;
-    h << "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>photorig calibrate spheres</title>"
-      << "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}td,th{padding:2px 8px;text-align:left}"
-      << "img{max-width:100%}</style></head><body>\n<h1>photorig calibrate spheres: "
-      << HtmlEscape(folder.filename().string()) << "</h1>\n<p>" << HtmlEscape(s.BriefReport()) << "</p>\n<ul>";
-    for (const auto& note : s.notes) h << "<li>" << HtmlEscape(note) << "</li>";
-    h << "</ul>\n<h2>Flags (" << s.flags.size() << ")</h2>\n";
-    if (s.flags.empty()) {
-      h << "<p>Every light found on every sphere.</p>\n";
-    } else {
-      h << "<table><tr><th>frame</th><th>sphere</th><th>flag</th><th>detail</th></tr>\n";
-      for (const auto& f : s.flags)
-        h << "<tr><td>" << HtmlEscape(f.file) << "</td><td>"
-          << (f.sphere < 0 ? std::string("all") : std::to_string(f.sphere)) << "</td><td>" << HtmlEscape(f.kind)
-          << "</td><td>" << HtmlEscape(f.detail) << "</td></tr>\n";
-      h << "</table>\n";
-    }
-    h << "<h2>Spheres</h2>\n<p>Brightest value over all frames; every highlight marked with its frame's index "
-         "(green: used, red: flagged).</p>\n";
-    for (int si = 0; si < ns; ++si)
-      h << "<h3>Sphere " << si << ": " << HtmlEscape(CircleText(s.spheres[si].circle)) << "</h3><img src=\""
-        << sphere_pngs[si] << "\">\n";
-    if (!rf.dome_svg.empty()) h << "<h2>Lights</h2>\n<img src=\"" << rf.dome_svg.filename().string() << "\">\n";
-    if (!rf.residuals_svg.empty()) h << "<img src=\"" << rf.residuals_svg.filename().string() << "\">\n";
-    h << "<h2>Sample mask</h2>\n<p>" << Fmt(100 * s.mask_fraction, 3)
-      << "% of the frame; left out (red): the spheres' discs and the background.</p><img src=\"mask.png\">\n";
-    h << "</body></html>\n";
-    s.report_html = dir / "report.html";
-    core::WriteFileAtomic(s.report_html, h.str());
+    report.mask.push_back({"mask.png", "sample mask",
+                           Fmt(100 * s.mask_fraction, 3) +
+                               "% of the frame, over the frames' mean; left out (red): the spheres' discs and the "
+                               "background"});
+    report.show_flags = true;
+    for (const auto& f : s.flags)
+      report.flags.push_back({f.file, f.sphere < 0 ? std::string("all") : std::to_string(f.sphere), f.kind, f.detail});
+    report.notes = s.notes;
+    s.report_html = WriteReport(dir, report).html;
   }
   stage("report");
   s.notes.push_back("wall time per stage: " + timing);

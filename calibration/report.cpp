@@ -54,6 +54,27 @@ ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
   core::HtmlPage page(d.title);
   std::vector<core::Html> lines(d.summary_lines.begin(), d.summary_lines.end());
   page.List(lines);
+  if (!d.notes.empty()) page.List(std::vector<core::Html>(d.notes.begin(), d.notes.end()));
+  if (d.show_flags) {
+    page.Heading("Flags (" + std::to_string(d.flags.size()) + ")");
+    if (d.flags.empty()) {
+      page.Paragraph("Every light found on every sphere.");
+    } else {
+      core::HtmlTable t;
+      t.header = {"frame", "sphere", "flag", "detail"};
+      for (const auto& fl : d.flags)
+        t.AddRow({fl.file, fl.sphere, fl.kind, fl.detail}, core::HtmlTable::RowKind::kFlagged);
+      t.caption = "Highlights flagged by frame name; nothing is interpolated unless --fill-missing was given.";
+      page.Table(t);
+    }
+  }
+  if (!d.spheres.empty()) {
+    page.Heading("Spheres");
+    std::vector<core::HtmlFigure> figures;
+    for (const auto& im : d.spheres)
+      figures.push_back({core::Html::Image(im.file, im.title), core::Html::Bold(im.title) + ": " + im.caption});
+    page.Figures(figures);
+  }
 
   if (!d.view_rms_px.empty()) {
     core::Plot plot;
@@ -124,6 +145,12 @@ ReportFiles WriteReport(const std::filesystem::path& dir, const ReportData& d) {
                l.confidence < 0.5 ? core::HtmlTable::RowKind::kFlagged : core::HtmlTable::RowKind::kNormal);
     t.caption = "Directions in the sample frame (unit vectors); rows in red have a confidence below 0.5.";
     page.Table(t);
+  }
+  if (!d.mask.empty()) {
+    page.Heading("Sample mask");
+    std::vector<core::HtmlFigure> figures;
+    for (const auto& im : d.mask) figures.push_back({core::Html::Image(im.file, im.title), im.caption});
+    page.Figures(figures);
   }
   page.Write(f.html);
   return f;

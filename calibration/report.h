@@ -19,9 +19,28 @@ struct ReportLed {
   std::string source;
 };
 
+// An image file beside the page, with its caption.
+struct ReportImage {
+  std::string file;  // relative to the report's folder
+  std::string title;
+  std::string caption;
+};
+
+// A highlight flagged by frame name (DIY folders).
+struct ReportFlag {
+  std::string file, sphere, kind, detail;
+};
+
 struct ReportData {
   std::string title = "photorig calibration";
   std::vector<std::string> summary_lines;  // BriefReports, the model choice and its reason
+  std::vector<std::string> notes;          // what each step did
+  // DIY folders (calibrate spheres): the flags table (shown when `show_flags`, "every light
+  // found" when empty), each sphere's image with its highlights marked, and the sample mask.
+  bool show_flags = false;
+  std::vector<ReportFlag> flags;
+  std::vector<ReportImage> spheres;
+  std::vector<ReportImage> mask;
   std::vector<std::string> view_names;
   std::vector<double> view_rms_px;
   std::vector<bool> view_kept;

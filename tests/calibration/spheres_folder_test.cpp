@@ -117,6 +117,14 @@ TEST(SpheresFolder, TwoSpheresNearLightsMatchTheTruth) {
   EXPECT_TRUE(fs::exists(s.dir / "images/calibration.lp"));
   EXPECT_TRUE(fs::exists(s.dir / "images/calibration.dome"));
   EXPECT_TRUE(fs::exists(s.dir / "images/calibration-report/report.html"));
+  // The report (core/html_report.h): each sphere with its highlights marked, the flags, the
+  // dome plot (inline SVG) and the mask, all beside the page.
+  const std::string html = core::ReadFile(s.dir / "images/calibration-report/report.html");
+  for (const char* want : {"src=\"sphere_0.png\"", "src=\"sphere_1.png\"", "src=\"mask.png\"", "Flags (0)",
+                           "Every light found", "<svg", "Sample mask"})
+    EXPECT_NE(html.find(want), std::string::npos) << want;
+  for (const char* file : {"sphere_0.png", "sphere_1.png", "mask.png", "dome.svg"})
+    EXPECT_TRUE(fs::exists(s.dir / "images/calibration-report" / file)) << file;
 }
 
 // The angle between each calibrated light's direction at a sample pixel and the true one
