@@ -444,6 +444,18 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       // Coarse (the reduced search is a few pixels off), then fine around the refined circle.
       OutlineFit fit = RefineOutline(mean, local, 0.12);
       if (fit.circle) fit = RefineOutline(mean, *fit.circle, 0.04);
+      // A sphere cut by the frame's edge can pass the search as the smaller circle inscribed in
+      // what is left of it; its outline is then missing on most rays (a whole sphere's is found
+      // on 329–360 of 360 on the simulated folders and the marble set). Near the edge that is
+      // the cut sphere: refused by name rather than calibrated from a wrong circle.
+      const bool box_at_edge = b.x0 == 0 || b.y0 == 0 || b.x0 + b.w >= width || b.y0 + b.h >= height;
+      if (box_at_edge && (!fit.circle || fit.points < 180))
+        core::ThrowInput(frames[0], 0,
+                         "the sphere near " + CircleText(circle) + " runs into the frame's edge (" +
+                             std::to_string(width) + "x" + std::to_string(height) + "): its outline is found on " +
+                             std::to_string(fit.circle ? fit.points : 0) +
+                             " of 360 rays; expected every sphere wholly in view, with a margin: move it inward and "
+                             "capture again");
       if (fit.circle && std::abs(fit.circle->radius_px - local.radius_px) < 0.15 * local.radius_px) {
         circle = {fit.circle->centre_px + Eigen::Vector2d(b.x0, b.y0), fit.circle->radius_px};
         fsph.outline_rms_px = fit.rms_px;

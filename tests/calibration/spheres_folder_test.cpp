@@ -270,5 +270,32 @@ TEST(SpheresFolder, BadInputNamesTheFileAndWhatWasExpected) {
   testing::ExpectInputError([&] { CalibrateSpheres(empty.path()); }, {"at least two photographs"});
 }
 
+// A sphere found by the search but cut by the frame's edge: its outline and rim highlights are
+// cut, so it is refused by name rather than calibrated from half a sphere.
+TEST(SpheresFolder, ASearchedSphereAtTheFrameEdgeIsRefused) {
+  testing::TempDir dir;
+  core::WriteOptions wo;
+  wo.bits = 8;
+  const int w = 320, h = 240;
+  const Eigen::Vector2d c(290, 120);  // radius 40: 10 px of it past the right edge
+  const double r = 40;
+  for (int k = 0; k < 12; ++k) {
+    core::Image im(w, h, 3, 0.35f);
+    const double a = 2 * M_PI * k / 12;
+    const Eigen::Vector2d glint = c + 0.4 * r * Eigen::Vector2d(std::cos(a), std::sin(a));
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const Eigen::Vector2d p(x, y);
+        if ((p - c).norm() > r) continue;
+        const float v = (p - glint).norm() < 2.5 ? 1.0f : 0.02f;
+        for (int ch = 0; ch < 3; ++ch) im.at(x, y, ch) = v;
+      }
+    char name[32];
+    std::snprintf(name, sizeof(name), "led_%02d.png", k);
+    core::WriteImage(dir / name, im.view(), wo);
+  }
+  testing::ExpectInputError([&] { CalibrateSpheres(dir.path()); }, {"led_00.png", "frame's edge", "320x240"});
+}
+
 }  // namespace
 }  // namespace photorig::calibration

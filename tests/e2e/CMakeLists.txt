@@ -4,6 +4,12 @@ if(TARGET photorig AND TARGET photorigd)
   add_dependencies(test_e2e_demo photorig photorigd)
 endif()
 
+# A DIY dome's folder as a new user: simulate --diy, calibrate spheres, info, fit (no options).
+if(TARGET photorig)
+  photorig_add_test(MODULE e2e NAME diy_folder SRCS diy_folder_test.cpp LINK photorig_core TIMEOUT 300)
+  add_dependencies(test_e2e_diy_folder photorig)
+endif()
+
 # Every report in a real browser (headless Chromium; skips without it): loads, draws its
 # plots, escapes hostile names, and leaves screenshots in build/screenshots/.
 if(TARGET photorig AND TARGET photorigd)
