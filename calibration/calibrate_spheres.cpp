@@ -396,6 +396,31 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   }
   for (const auto& g : guesses)
     if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
+  // A searched circle where few reduced frames show a clean glint (a glossy sample's sparkle)
+  // is dropped here, before its crop of every frame is read at full size; the full-size test
+  // below (a clean glint in half the frames) judges the rest.
+  if (o.spheres.empty() && factor > 1) {
+    for (int gi = static_cast<int>(guesses.size()) - 1; gi >= 0 && guesses.size() > 1; --gi) {
+      const SphereCircle reduced{
+          (guesses[gi].centre_px + Eigen::Vector2d::Constant(0.5)) / factor - Eigen::Vector2d::Constant(0.5),
+          guesses[gi].radius_px / factor};
+      const Box b = CropBox(reduced, rw, rh);
+      const SphereCircle local{reduced.centre_px - Eigen::Vector2d(b.x0, b.y0), reduced.radius_px};
+      std::vector<int> clean(n, 0);
+      core::ParallelFor(n, threads, [&](int k, int) {
+        core::Image crop(b.w, b.h, 1);
+        for (int y = 0; y < b.h; ++y)
+          for (int x = 0; x < b.w; ++x) crop.at(x, y) = small[k][std::size_t(b.y0 + y) * rw + b.x0 + x];
+        const Highlight h = FindHighlight(crop, local, ho);
+        clean[k] = h.found && h.confidence / std::max(1e-6, h.uniqueness) >= o.min_confidence;
+      });
+      const int good = std::accumulate(clean.begin(), clean.end(), 0);
+      if (4 * good >= n) continue;
+      s.notes.push_back("candidate " + CircleText(guesses[gi]) + " dropped: a clean glint in only " +
+                        std::to_string(good) + " of " + std::to_string(n) + " reduced frames");
+      guesses.erase(guesses.begin() + gi);
+    }
+  }
 
   stage("search");
   // --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------

@@ -159,9 +159,12 @@ TEST(RealSpheres, MarbleFolderCalibratedWithoutAGivenCircle) {
   // floor and are flagged "doubled"); every other one is flagged (asserted above).
   EXPECT_GE(px_err.size(), 20u);
   EXPECT_LT(Median(px_err), 0.5);
-  // On our circle the directions carry its difference from ReLight's clicked one (~5 px in
-  // radius: docs/calibration.md); on ReLight's circle they meet the issue's 0.35°.
-  EXPECT_LT(Median(deg_err), 4.0);
+  // The outline is found on every ray; our circle differs from ReLight's three clicked points by
+  // ~4 px in centre and ~5 px in radius, which the directions carry (2.0°; the issue asks 0.35°:
+  // not met, see docs/calibration.md "The marble's outline against ReLight's circle"); on
+  // ReLight's circle they meet it.
+  EXPECT_GE(sp.outline_points, 330);
+  EXPECT_LT(Median(deg_err), 2.5);
   CalibrateSpheresOptions given = o;
   given.spheres = {
       {{sphere["center"][0].get<double>(), sphere["center"][1].get<double>()}, sphere["radius"].get<double>()}};

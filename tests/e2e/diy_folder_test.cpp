@@ -37,8 +37,8 @@ TEST(DiyFolder, CalibrateSpheresThenFitUsesTheCalibrationAndTheMask) {
   // No option but the folder.
   ASSERT_EQ(testing::RunCommand(Photorig() + " calibrate spheres " + images.string() + " 2>&1", &out), 0) << out;
   EXPECT_NE(out.find("2 sphere(s)"), std::string::npos) << out;
-  for (const char* file : {"calibration.json", "calibration.lp", "calibration.dome", "sample_mask.png",
-                           "calibration-report/report.html"})
+  for (const char* file :
+       {"calibration.json", "calibration.lp", "calibration.dome", "sample_mask.png", "calibration-report/report.html"})
     EXPECT_TRUE(fs::exists(images / file)) << file;
   const nlohmann::json cal = ReadJson(images / "calibration.json");
   ASSERT_EQ(cal["images"].size(), 24u);
@@ -61,9 +61,8 @@ TEST(DiyFolder, CalibrateSpheresThenFitUsesTheCalibrationAndTheMask) {
 
   // `fit` with no option but the output (and the box's two threads).
   const fs::path material = dir / "m.exr";
-  ASSERT_EQ(testing::RunCommand(Photorig() + " fit " + images.string() + " -o " + material.string() +
-                                    " --threads 2 2>&1",
-                                &out),
+  ASSERT_EQ(testing::RunCommand(
+                Photorig() + " fit " + images.string() + " -o " + material.string() + " --threads 2 2>&1", &out),
             0)
       << out;
   ASSERT_TRUE(fs::exists(material));
