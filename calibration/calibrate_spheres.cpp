@@ -2,11 +2,13 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
 #include <numeric>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
@@ -320,11 +322,27 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   s.search_factor = factor;
   const int rw = (width + factor - 1) / factor, rh = (height + factor - 1) / factor;
   std::vector<std::vector<float>> small(n);
+  // A JPEG is decoded reduced by libjpeg's DCT scaling to its luma channel only (no chroma IDCT,
+  // upsampling or colour conversion: 94 against 118 ms a 12 MP frame, 1 CPU-s of 8 on 41
+  // frames), the codes linearised; other files, and a JPEG OpenCV does not give at that size,
+  // through core's reader (luminance of linear RGB).
+  std::array<float, 256> srgb_lut;
+  for (int v = 0; v < 256; ++v) srgb_lut[v] = core::SrgbToLinear(v / 255.0f);
+  const int gray_mode = factor == 2   ? cv::IMREAD_REDUCED_GRAYSCALE_2
+                        : factor == 4 ? cv::IMREAD_REDUCED_GRAYSCALE_4
+                                      : cv::IMREAD_REDUCED_GRAYSCALE_8;
   core::ParallelFor(n, threads, [&](int k, int) {
+    small[k].resize(std::size_t(rw) * rh);
+    if (factor > 1 && core::IsJpegFile(frames[k])) {
+      const cv::Mat g = cv::imread(frames[k].string(), gray_mode | cv::IMREAD_IGNORE_ORIENTATION);
+      if (g.type() == CV_8UC1 && g.cols == rw && g.rows == rh && g.isContinuous()) {
+        for (std::size_t i = 0; i < small[k].size(); ++i) small[k][i] = srgb_lut[g.data[i]];
+        return;
+      }
+    }
     std::vector<float> rgb(std::size_t(rw) * rh * 3);
     core::ReadImageReduced(frames[k], read, width, height, factor, core::StackStorage::kFloat, 1.0f, nullptr,
                            rgb.data());
-    small[k].resize(std::size_t(rw) * rh);
     for (std::size_t i = 0; i < small[k].size(); ++i) small[k][i] = Lum(&rgb[3 * i]);
   });
   cv::Mat mean_small(rh, rw, CV_32F, cv::Scalar(0)), max_small(rh, rw, CV_32F, cv::Scalar(0)),
