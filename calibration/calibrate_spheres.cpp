@@ -88,9 +88,11 @@ struct OutlineFit {
 };
 
 // The sphere's outline near `guess` in `lum` (crop coordinates): along 360 rays the strongest
-// radial step of the dominant polarity within ±`search` of the radius, sub-pixel by a parabola,
+// radial step of the dominant polarity from −`search` to +`search_out` (default `search`) of the
+// radius, sub-pixel by a parabola,
 // then a circle fitted with outliers (a highlight or shadow at the rim) dropped by a MAD rule.
-OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double search) {
+OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double search, double search_out = -1) {
+  if (search_out < 0) search_out = search;
   cv::Mat blurred;
   cv::GaussianBlur(lum, blurred, cv::Size(0, 0), 1.0);
   const int rays = 360;
@@ -105,7 +107,7 @@ OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double s
     std::vector<double> g;
     const double r_begin = guess.radius_px * (1 - search);
     bool ok = true;
-    for (double r = r_begin; r <= guess.radius_px * (1 + search) && ok; r += step) {
+    for (double r = r_begin; r <= guess.radius_px * (1 + search_out) && ok; r += step) {
       const Eigen::Vector2d pa = guess.centre_px + (r - 0.5) * dir, pb = guess.centre_px + (r + 0.5) * dir;
       const double va = Bilinear(blurred, pa.x(), pa.y(), &ok);
       const double vb = Bilinear(blurred, pb.x(), pb.y(), &ok);
@@ -437,6 +439,29 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       s.notes.push_back("candidate " + CircleText(guesses[gi]) + " dropped: a clean glint in only " +
                         std::to_string(good) + " of " + std::to_string(n) + " reduced frames");
       guesses.erase(guesses.begin() + gi);
+    }
+  }
+
+  // The outline on the reduced mean, searched further out than in (−12 %, +40 %): on a black
+  // glass sphere over a lit plane the gamma-encoded mean's strongest circle can be the inner
+  // edge of the rim band that mirrors the plane (at ~0.72 R on the simulated glass folder,
+  // `simulate --diy-glass`), while the linear mean's strongest step is the limb itself.
+  if (o.spheres.empty()) {
+    for (auto& g : guesses) {
+      const SphereCircle reduced{
+          (g.centre_px + Eigen::Vector2d::Constant(0.5)) / factor - Eigen::Vector2d::Constant(0.5),
+          g.radius_px / factor};
+      const OutlineFit fit = RefineOutline(mean_small, reduced, 0.12, 0.40);
+      if (!fit.circle || fit.points < 180 || fit.circle->radius_px < 0.85 * reduced.radius_px ||
+          fit.circle->radius_px > 1.45 * reduced.radius_px)
+        continue;
+      const SphereCircle full{
+          (fit.circle->centre_px + Eigen::Vector2d::Constant(0.5)) * factor - Eigen::Vector2d::Constant(0.5),
+          fit.circle->radius_px * factor};
+      if (std::abs(full.radius_px - g.radius_px) > 0.05 * g.radius_px)
+        s.notes.push_back("candidate " + CircleText(g) + ": its outline on the reduced mean is " + CircleText(full));
+      g = full;
+      if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
     }
   }
 

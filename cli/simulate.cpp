@@ -29,6 +29,8 @@ struct SimulateArgs {
   bool diy = false;
   double diy_scale = 1.0;
   std::vector<int> diy_hide;
+  bool diy_glass = false;
+  double diy_background = sim::DiyOptions().background_albedo;
 };
 
 void Run(const SimulateArgs& a) {
@@ -52,6 +54,8 @@ void Run(const SimulateArgs& a) {
     d.noise = !a.no_noise;
     d.scale = a.diy_scale;
     d.hide_frames = a.diy_hide;
+    d.glass_spheres = a.diy_glass;
+    d.background_albedo = a.diy_background;
     std::cout << sim::SimulateDiy(rig, d, a.out).BriefReport() << "\n";
     return;
   }
@@ -98,6 +102,11 @@ void RegisterSimulate(CLI::App& app) {
   sub->add_option("--diy-scale", args->diy_scale, "--diy: frame size and focal length x this")->capture_default_str();
   sub->add_option("--diy-hide", args->diy_hide, "--diy: frames whose highlight on sphere 0 is hidden (LED indices)")
       ->delimiter(',');
+  sub->add_flag("--diy-glass", args->diy_glass,
+                "--diy: black glass spheres (Fresnel reflectance) that mirror the lit plane and shadow it");
+  sub->add_option("--diy-background", args->diy_background, "--diy: albedo of the plane around the sample, [0, 1]")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   sub->callback([args] { Run(*args); });
 }
 

@@ -50,6 +50,7 @@ DiySummary SimulateDiy(const rigconfig::Rig& rig_in, const DiyOptions& o, const 
   in.fx *= o.scale, in.fy *= o.scale, in.cx *= o.scale, in.cy *= o.scale;
   SceneOptions so = o.scene;
   so.background_albedo = o.background_albedo;
+  so.sphere_glass = o.glass_spheres;
   const Scene scene(rig, so);
   const int w = scene.width(), h = scene.height();
   const fs::path images = out_dir / "images", truth = out_dir / "truth";

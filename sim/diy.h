@@ -22,6 +22,7 @@ struct DiyOptions {
   SceneOptions scene;               // geometry/radiometry truth; the board is removed from the rig
   double scale = 1.0;               // frame size and focal length × this, [0.25, 16]
   double background_albedo = 0.02;  // black cloth around the sample, [0, 1]
+  bool glass_spheres = false;       // black glass spheres mirroring the lit plane (SceneOptions::sphere_glass)
   double pixel_pitch_mm = 0.004;    // sensor pixel pitch written to EXIF (focal mm = fx · pitch), > 0
   bool noise = true;
   double full_well_e = 4000;  // > 0

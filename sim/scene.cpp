@@ -302,8 +302,30 @@ void Scene::BuildGBuffer() {
               const Eigen::Vector3d nrm = (hit - rig_.targets.spheres[best_s].centre_mm).normalized();
               const Eigen::Vector3d dn = d.normalized();
               const Eigen::Vector3d refl = dn - 2 * dn.dot(nrm) * nrm;
-              per_row[j].push_back({p, hit.cast<float>(), refl.cast<float>(),
-                                    Eigen::Vector2f(float((a + 0.5) / ss - 0.5), float((b + 0.5) / ss - 0.5))});
+              SphereSample smp{p, hit.cast<float>(), refl.cast<float>(),
+                               Eigen::Vector2f(float((a + 0.5) / ss - 0.5), float((b + 0.5) / ss - 0.5))};
+              if (options_.sphere_glass) {
+                // Unpolarised Fresnel reflectance of glass (n = 1.5) at this incidence.
+                const double ci = std::clamp(-dn.dot(nrm), 0.0, 1.0), n_glass = 1.5;
+                const double st2 = (1 - ci * ci) / (n_glass * n_glass), ct = std::sqrt(std::max(0.0, 1 - st2));
+                const double rs = (ci - n_glass * ct) / (ci + n_glass * ct);
+                const double rp = (n_glass * ci - ct) / (n_glass * ci + ct);
+                smp.reflectance = static_cast<float>(0.5 * (rs * rs + rp * rp));
+                if (refl.z() < 0) {
+                  const Eigen::Vector3d q = hit + (-hit.z() / refl.z()) * refl;
+                  bool blocked = false;
+                  for (std::size_t s2 = 0; s2 < rig_.targets.spheres.size(); ++s2)
+                    blocked = blocked || (static_cast<int>(s2) != best_s &&
+                                          IntersectSphere(hit, refl, rig_.targets.spheres[s2].centre_mm,
+                                                          rig_.targets.spheres[s2].radius_mm) > 0);
+                  if (!blocked) {
+                    Surface surf;
+                    smp.plane_point = q.cast<float>();
+                    smp.plane_albedo = PlaneAlbedo(q.x(), q.y(), &surf);
+                  }
+                }
+              }
+              per_row[j].push_back(smp);
               sphere_hits_centre = best_s;
               continue;
             }
@@ -373,6 +395,7 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
             const double d2 = lv.squaredNorm();
             const double nl = lv.z() / std::sqrt(d2);
             if (nl <= 0) continue;
+            if (options_.sphere_glass && SphereShadow(P, led.pos)) continue;
             colour += (static_cast<float>(nl / d2) * led.intensity).cwiseProduct(albedo_[p]);
           }
         }
@@ -399,10 +422,19 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
     std::vector<Hit> hits;
     for (const SphereSample& ss : sphere_samples_) {
       Eigen::Vector3f add = Eigen::Vector3f::Zero();
+      const float rho = options_.sphere_glass ? ss.reflectance : refl;
       for (const LitLed& led : lit) {
         if (IntersectSphere(ss.origin.cast<double>(), ss.direction.cast<double>(), led.pos, r) > 0) {
           // Radiance of a glowing sphere of radius r with intensity I·d0²: I·d0² / r².
-          add += refl * led.intensity / float(r * r);
+          add += rho * led.intensity / float(r * r);
+        }
+        if (!ss.plane_albedo.isZero()) {
+          // The lit plane, mirrored: its Lambertian radiance where the reflected ray meets it.
+          const Eigen::Vector3d q = ss.plane_point.cast<double>();
+          const Eigen::Vector3d lv = led.pos - q;
+          const double d2 = lv.squaredNorm(), nl = lv.z() / std::sqrt(d2);
+          if (nl > 0 && !SphereShadow(q, led.pos))
+            add += rho * static_cast<float>(nl / d2) * led.intensity.cwiseProduct(ss.plane_albedo);
         }
       }
       if (!add.isZero()) hits.push_back({ss.pixel, ss.offset, weight * add * scale * vignetting_[ss.pixel]});
@@ -444,6 +476,15 @@ core::Image Scene::Render(const std::vector<int>& led_indices, double exposure_u
     }
   }
   return image;
+}
+
+bool Scene::SphereShadow(const Eigen::Vector3d& p, const Eigen::Vector3d& led) const {
+  const Eigen::Vector3d d = led - p;
+  for (const auto& s : rig_.targets.spheres) {
+    const double t = IntersectSphere(p, d, s.centre_mm, s.radius_mm);
+    if (t > 0 && t < 1) return true;
+  }
+  return false;
 }
 
 std::vector<std::string> Scene::TruthChannelNames() {

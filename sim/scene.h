@@ -40,6 +40,12 @@ struct SceneOptions {
   // Targets and sample.
   double led_radius_mm = 4.0;       // LEDs as glowing spheres (what the mirror spheres reflect)
   double sphere_reflectance = 0.8;  // chrome
+  // Black glass spheres instead (a marble, as DIY domes use): the reflectance is Fresnel's for
+  // a dielectric of index 1.5 (4 % facing the camera, 100 % at the limb), and the spheres
+  // mirror the lit plane around them (reflected rays that go down see the plane's albedo lit
+  // by the LEDs) and cast shadows on it — the rim band that makes a glass sphere's outline
+  // fade into a bright floor.
+  bool sphere_glass = false;
   // The lens's point-spread function on the mirror spheres' reflections (Gaussian, 1σ, px;
   // 0 = none): an LED's reflection is hundreds of times over full scale, so the PSF's tail
   // spreads it over a few pixels, as a real lens does. The diffuse surfaces, whose blur is
@@ -156,7 +162,12 @@ class Scene {
     std::size_t pixel;
     Eigen::Vector3f origin, direction;
     Eigen::Vector2f offset;
+    float reflectance = 0;                                   // sphere_glass: Fresnel's at this sample
+    Eigen::Vector3f plane_point = Eigen::Vector3f::Zero();   // sphere_glass: where the ray meets z = 0
+    Eigen::Vector3f plane_albedo = Eigen::Vector3f::Zero();  // zero: the ray does not meet the plane
   };
+  // Whether the segment from `p` to `led` passes through a mirror sphere (its shadow).
+  bool SphereShadow(const Eigen::Vector3d& p, const Eigen::Vector3d& led) const;
   std::vector<SphereSample> sphere_samples_;
 };
 

@@ -36,7 +36,7 @@ struct Simulated {
 
 // `telephoto`: the camera this many times further away, its focal length as many times longer
 // (the same frame; a view closer to orthographic).
-void SimulateFolder(Simulated* s, const std::vector<int>& hide = {}, double telephoto = 1) {
+void SimulateFolder(Simulated* s, const std::vector<int>& hide = {}, double telephoto = 1, bool glass = false) {
   rigconfig::Rig rig = rigconfig::LoadRigOrBundled("dome-24");
   rig.camera.mount.position_mm *= telephoto;
   rig.camera.intrinsics.fx *= telephoto;
@@ -46,6 +46,10 @@ void SimulateFolder(Simulated* s, const std::vector<int>& hide = {}, double tele
   o.scene.supersampling = 2;
   o.scene.sphere_supersampling = 4;
   o.hide_frames = hide;
+  if (glass) {
+    o.glass_spheres = true;
+    o.background_albedo = 0.6;  // a white plate under black glass marbles
+  }
   sim::SimulateDiy(rig, o, s->dir.path());
   s->truth = nlohmann::json::parse(core::ReadFile(s->dir / "truth/truth.json"));
 }
@@ -229,6 +233,41 @@ TEST(SpheresFolder, TwoSpheresWithoutAFocalLengthAreOrthographic) {
               Median(ortho_one));
   EXPECT_LT(Median(ortho), 1.5);
   EXPECT_LT(Median(ortho), 0.5 * Median(ortho_one));
+}
+
+// Black glass spheres on a bright plane (`simulate --diy-glass`): the rim mirrors the lit plane
+// from ~0.72 R out, and the gamma-encoded mean's strongest circle is that band's inner edge; the
+// outline search reaches past it to the limb (before: radius 12 px = 23 % short, centres 5 px
+// off; now within 0.25 px of the true silhouette, radius and centre).
+TEST(SpheresFolder, GlassSpheresOnABrightPlaneAreFoundAtTheirLimb) {
+  Simulated s;
+  SimulateFolder(&s, {}, 1, true);
+  CalibrateSpheresOptions o;
+  o.sphere_diameter_mm = 25;
+  o.threads = 2;
+  o.write_report = false;
+  const CalibrateSpheresSummary r = CalibrateSpheres(s.dir / "images", o);
+  ASSERT_TRUE(r.usable) << r.message;
+  ASSERT_EQ(r.spheres.size(), 2u) << r.BriefReport();
+  for (int si = 0; si < 2; ++si) {
+    const auto& t = s.truth["spheres"][si];
+    const Eigen::Vector2d c(t["centre_px"][0].get<double>(), t["centre_px"][1].get<double>());
+    // (As above: the truth's radius is f·R/d, the outline ~1/cos of the angle off the axis larger.)
+    EXPECT_LT((r.spheres[si].circle.centre_px - c).norm(), 1.0) << si;
+    EXPECT_NEAR(r.spheres[si].circle.radius_px, t["radius_px"].get<double>(), 0.05 * t["radius_px"].get<double>())
+        << si;
+  }
+  EXPECT_EQ(r.calibration.leds.size(), s.truth["leds"].size()) << r.BriefReport();
+  const Eigen::Isometry3d cam_from_sample = r.calibration.camera->cam_from_sample;
+  std::vector<double> dpos;
+  for (std::size_t i = 0; i < r.calibration.leds.size(); ++i) {
+    ASSERT_TRUE(r.calibration.leds[i].position_in_sample_mm.has_value());
+    dpos.push_back((cam_from_sample * *r.calibration.leds[i].position_in_sample_mm -
+                    Vec(s.truth["leds"][r.lights[i]]["position_in_cam_mm"]))
+                       .norm());
+  }
+  std::printf("glass spheres: positions median %.3f mm, %zu flags\n", Median(dpos), r.flags.size());
+  EXPECT_LT(Median(dpos), 3.0);
 }
 
 TEST(SpheresFolder, HiddenHighlightsAreFlaggedByName) {
