@@ -5,9 +5,11 @@
 // at full resolution; every LED's highlight is found on every sphere with a confidence, and a
 // highlight that is missing, clipped by the rim, doubled or off the dome's rings of elevation
 // is flagged by the frame's name. One sphere gives a direction per LED (orthographic, as
-// ReLight); two or more with a known geometry (sphere diameter in mm and the focal length from
-// EXIF or options) give rays that the light-model test of the capture-set calibration
-// (ChooseLightModel: reduced χ²) turns into directions or near-light positions. Writes
+// ReLight); two or more give rays that the light-model test of the capture-set calibration
+// (ChooseLightModel: reduced χ²) turns into directions or near-light positions — in mm with
+// the spheres' diameter and a focal length (EXIF or options), in units of the sphere radius
+// with a focal length only, in pixels of an orthographic view with neither; positions in any
+// unit give every pixel its own light direction between the spheres. Writes
 // calibration.json beside the images (core::OpenDataset then opens the folder with it), the
 // sample mask (spheres and background left out), calibration.lp, ReLight's calibration.dome
 // and an HTML report.
