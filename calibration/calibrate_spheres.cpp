@@ -2,10 +2,13 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
 #include <numeric>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
@@ -50,29 +53,6 @@ double Median(std::vector<double> v) {
 
 float Lum(const float* rgb) { return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2]; }
 
-std::string HtmlEscape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    switch (c) {
-      case '&':
-        o += "&amp;";
-        break;
-      case '<':
-        o += "&lt;";
-        break;
-      case '>':
-        o += "&gt;";
-        break;
-      case '"':
-        o += "&quot;";
-        break;
-      default:
-        o += c;
-    }
-  }
-  return o;
-}
-
 // The box of a sphere's crop: its circle and a ring of 25% of the radius (the outline search
 // reaches 15% out), clamped to the frame.
 struct Box {
@@ -108,9 +88,11 @@ struct OutlineFit {
 };
 
 // The sphere's outline near `guess` in `lum` (crop coordinates): along 360 rays the strongest
-// radial step of the dominant polarity within ±`search` of the radius, sub-pixel by a parabola,
+// radial step of the dominant polarity from −`search` to +`search_out` (default `search`) of the
+// radius, sub-pixel by a parabola,
 // then a circle fitted with outliers (a highlight or shadow at the rim) dropped by a MAD rule.
-OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double search) {
+OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double search, double search_out = -1) {
+  if (search_out < 0) search_out = search;
   cv::Mat blurred;
   cv::GaussianBlur(lum, blurred, cv::Size(0, 0), 1.0);
   const int rays = 360;
@@ -125,7 +107,7 @@ OutlineFit RefineOutline(const cv::Mat& lum, const SphereCircle& guess, double s
     std::vector<double> g;
     const double r_begin = guess.radius_px * (1 - search);
     bool ok = true;
-    for (double r = r_begin; r <= guess.radius_px * (1 + search) && ok; r += step) {
+    for (double r = r_begin; r <= guess.radius_px * (1 + search_out) && ok; r += step) {
       const Eigen::Vector2d pa = guess.centre_px + (r - 0.5) * dir, pb = guess.centre_px + (r + 0.5) * dir;
       const double va = Bilinear(blurred, pa.x(), pa.y(), &ok);
       const double vb = Bilinear(blurred, pb.x(), pb.y(), &ok);
@@ -326,6 +308,15 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   for (const auto& f : frames) s.images.push_back(f.filename().string());
   const int threads = core::ResolveThreads(o.threads);
   core::ReadOptions read;
+  // Wall time per stage, for the notes (docs/benchmarks.md).
+  auto clock_start = std::chrono::steady_clock::now();
+  std::string timing;
+  auto stage = [&](const char* name) {
+    const auto now = std::chrono::steady_clock::now();
+    timing += (timing.empty() ? "" : ", ") + std::string(name) + " " +
+              Fmt(std::chrono::duration<double>(now - clock_start).count(), 3) + " s";
+    clock_start = now;
+  };
 
   // --- reduced decode of every frame: the search, the mask ----------------------------------
   int factor = 1;
@@ -333,11 +324,27 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   s.search_factor = factor;
   const int rw = (width + factor - 1) / factor, rh = (height + factor - 1) / factor;
   std::vector<std::vector<float>> small(n);
+  // A JPEG is decoded reduced by libjpeg's DCT scaling to its luma channel only (no chroma IDCT,
+  // upsampling or colour conversion: 94 against 118 ms a 12 MP frame, 1 CPU-s of 8 on 41
+  // frames), the codes linearised; other files, and a JPEG OpenCV does not give at that size,
+  // through core's reader (luminance of linear RGB).
+  std::array<float, 256> srgb_lut;
+  for (int v = 0; v < 256; ++v) srgb_lut[v] = core::SrgbToLinear(v / 255.0f);
+  const int gray_mode = factor == 2   ? cv::IMREAD_REDUCED_GRAYSCALE_2
+                        : factor == 4 ? cv::IMREAD_REDUCED_GRAYSCALE_4
+                                      : cv::IMREAD_REDUCED_GRAYSCALE_8;
   core::ParallelFor(n, threads, [&](int k, int) {
+    small[k].resize(std::size_t(rw) * rh);
+    if (factor > 1 && core::IsJpegFile(frames[k])) {
+      const cv::Mat g = cv::imread(frames[k].string(), gray_mode | cv::IMREAD_IGNORE_ORIENTATION);
+      if (g.type() == CV_8UC1 && g.cols == rw && g.rows == rh && g.isContinuous()) {
+        for (std::size_t i = 0; i < small[k].size(); ++i) small[k][i] = srgb_lut[g.data[i]];
+        return;
+      }
+    }
     std::vector<float> rgb(std::size_t(rw) * rh * 3);
     core::ReadImageReduced(frames[k], read, width, height, factor, core::StackStorage::kFloat, 1.0f, nullptr,
                            rgb.data());
-    small[k].resize(std::size_t(rw) * rh);
     for (std::size_t i = 0; i < small[k].size(); ++i) small[k][i] = Lum(&rgb[3 * i]);
   });
   cv::Mat mean_small(rh, rw, CV_32F, cv::Scalar(0)), max_small(rh, rw, CV_32F, cv::Scalar(0)),
@@ -350,6 +357,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
   }
 
+  stage("reduced decode");
   // --- the spheres: given, or searched on the reduced mean --------------------------------------
   std::vector<SphereCircle> guesses;
   if (!o.spheres.empty()) {
@@ -408,7 +416,56 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   }
   for (const auto& g : guesses)
     if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
+  // A searched circle where few reduced frames show a clean glint (a glossy sample's sparkle)
+  // is dropped here, before its crop of every frame is read at full size; the full-size test
+  // below (a clean glint in half the frames) judges the rest.
+  if (o.spheres.empty() && factor > 1) {
+    for (int gi = static_cast<int>(guesses.size()) - 1; gi >= 0 && guesses.size() > 1; --gi) {
+      const SphereCircle reduced{
+          (guesses[gi].centre_px + Eigen::Vector2d::Constant(0.5)) / factor - Eigen::Vector2d::Constant(0.5),
+          guesses[gi].radius_px / factor};
+      const Box b = CropBox(reduced, rw, rh);
+      const SphereCircle local{reduced.centre_px - Eigen::Vector2d(b.x0, b.y0), reduced.radius_px};
+      std::vector<int> clean(n, 0);
+      core::ParallelFor(n, threads, [&](int k, int) {
+        core::Image crop(b.w, b.h, 1);
+        for (int y = 0; y < b.h; ++y)
+          for (int x = 0; x < b.w; ++x) crop.at(x, y) = small[k][std::size_t(b.y0 + y) * rw + b.x0 + x];
+        const Highlight h = FindHighlight(crop, local, ho);
+        clean[k] = h.found && h.confidence / std::max(1e-6, h.uniqueness) >= o.min_confidence;
+      });
+      const int good = std::accumulate(clean.begin(), clean.end(), 0);
+      if (4 * good >= n) continue;
+      s.notes.push_back("candidate " + CircleText(guesses[gi]) + " dropped: a clean glint in only " +
+                        std::to_string(good) + " of " + std::to_string(n) + " reduced frames");
+      guesses.erase(guesses.begin() + gi);
+    }
+  }
 
+  // The outline on the reduced mean, searched further out than in (−12 %, +40 %): on a black
+  // glass sphere over a lit plane the gamma-encoded mean's strongest circle can be the inner
+  // edge of the rim band that mirrors the plane (at ~0.72 R on the simulated glass folder,
+  // `simulate --diy-glass`), while the linear mean's strongest step is the limb itself.
+  if (o.spheres.empty()) {
+    for (auto& g : guesses) {
+      const SphereCircle reduced{
+          (g.centre_px + Eigen::Vector2d::Constant(0.5)) / factor - Eigen::Vector2d::Constant(0.5),
+          g.radius_px / factor};
+      const OutlineFit fit = RefineOutline(mean_small, reduced, 0.12, 0.40);
+      if (!fit.circle || fit.points < 180 || fit.circle->radius_px < 0.85 * reduced.radius_px ||
+          fit.circle->radius_px > 1.45 * reduced.radius_px)
+        continue;
+      const SphereCircle full{
+          (fit.circle->centre_px + Eigen::Vector2d::Constant(0.5)) * factor - Eigen::Vector2d::Constant(0.5),
+          fit.circle->radius_px * factor};
+      if (std::abs(full.radius_px - g.radius_px) > 0.05 * g.radius_px)
+        s.notes.push_back("candidate " + CircleText(g) + ": its outline on the reduced mean is " + CircleText(full));
+      g = full;
+      if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
+    }
+  }
+
+  stage("search");
   // --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------
   int ns = static_cast<int>(guesses.size());
   std::vector<Box> boxes;
@@ -439,6 +496,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
   });
 
+  stage("full-resolution crops");
   // --- outlines (refined on the crops' mean) and highlights ---------------------------------------
   s.spheres.resize(ns);
   for (int si = 0; si < ns; ++si) {
@@ -454,6 +512,18 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       // Coarse (the reduced search is a few pixels off), then fine around the refined circle.
       OutlineFit fit = RefineOutline(mean, local, 0.12);
       if (fit.circle) fit = RefineOutline(mean, *fit.circle, 0.04);
+      // A sphere cut by the frame's edge can pass the search as the smaller circle inscribed in
+      // what is left of it; its outline is then missing on most rays (a whole sphere's is found
+      // on 329–360 of 360 on the simulated folders and the marble set). Near the edge that is
+      // the cut sphere: refused by name rather than calibrated from a wrong circle.
+      const bool box_at_edge = b.x0 == 0 || b.y0 == 0 || b.x0 + b.w >= width || b.y0 + b.h >= height;
+      if (box_at_edge && (!fit.circle || fit.points < 180))
+        core::ThrowInput(frames[0], 0,
+                         "the sphere near " + CircleText(circle) + " runs into the frame's edge (" +
+                             std::to_string(width) + "x" + std::to_string(height) + "): its outline is found on " +
+                             std::to_string(fit.circle ? fit.points : 0) +
+                             " of 360 rays; expected every sphere wholly in view, with a margin: move it inward and "
+                             "capture again");
       if (fit.circle && std::abs(fit.circle->radius_px - local.radius_px) < 0.15 * local.radius_px) {
         circle = {fit.circle->centre_px + Eigen::Vector2d(b.x0, b.y0), fit.circle->radius_px};
         fsph.outline_rms_px = fit.rms_px;
@@ -495,6 +565,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
   }
 
+  stage("outlines and highlights");
   // --- the camera, when the geometry allows ---------------------------------------------------------
   const std::optional<core::ExifFocal> exif = core::ReadExifFocal(frames[0]);
   if (o.focal_mm > 0 && o.sensor_width_mm > 0) {
@@ -515,13 +586,26 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.notes.push_back("focal length " + Fmt(s.focal_px, 6) + " px (" + s.focal_source + ")");
   else
     s.notes.push_back("focal length unknown (no EXIF focal-plane resolution; give --focal-mm and --sensor-width-mm)");
-  const bool geometry = ns >= 2 && s.focal_px > 0 && o.sphere_diameter_mm > 0;
+  // Two or more spheres give rays in 3-D, in one of three frames: with the spheres' diameter and
+  // a focal length, millimetres (perspective); with a focal length only, units of the sphere
+  // radius (perspective: directions and the per-pixel light direction are exact, only the
+  // scale is unknown); with no focal length, pixels of an orthographic view (ReLight's
+  // assumption), the spheres resting on one plane. In each the light-model test decides:
+  // directions, or LED positions — which give every pixel its own direction, between and
+  // around the spheres.
+  s.position_unit = ns < 2                                       ? ""
+                    : s.focal_px > 0 && o.sphere_diameter_mm > 0 ? "mm"
+                    : s.focal_px > 0                             ? "sphere radius"
+                                                                 : "pixel";
+  const bool geometry = ns >= 2 && s.focal_px > 0;  // perspective rays
+  const bool ortho_rays = ns >= 2 && !geometry;     // orthographic rays, pixel units
+  const bool metric = s.position_unit == "mm";
   core::CameraIntrinsics intr;
   intr.width = width, intr.height = height;
   intr.fx = intr.fy = s.focal_px > 0 ? s.focal_px : 1;
   intr.cx = (width - 1) / 2.0, intr.cy = (height - 1) / 2.0;
   core::CameraGeometry camera{intr, Eigen::Isometry3d::Identity()};
-  const double radius_mm = o.sphere_diameter_mm / 2;
+  const double radius_mm = metric ? o.sphere_diameter_mm / 2 : 1.0;
   std::vector<Eigen::Vector3d> centres;
   if (geometry) {
     double depth = 0;
@@ -534,10 +618,22 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     Eigen::Matrix3d r = Eigen::Vector3d(1, -1, -1).asDiagonal();
     camera.cam_from_sample.linear() = r;
     camera.cam_from_sample.translation() = Eigen::Vector3d(0, 0, depth + radius_mm);
-  } else if (ns >= 2) {
+    if (!metric)
+      s.notes.push_back(
+          "no --sphere-diameter-mm: the spheres' geometry in units of their radius (directions exact, scale "
+          "unknown; no joint refinement of the centres)");
+  } else if (ortho_rays) {
+    // A pinhole so far away that its rays are parallel (10^7 px: 0.006° at 1000 px off the axis)
+    // and one pixel of the sample plane is one unit: the fit's per-pixel L then comes from the
+    // LED positions in pixels.
+    const double far = 1e7;
+    intr.fx = intr.fy = far;
+    camera.intrinsics = intr;
+    camera.cam_from_sample.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
+    camera.cam_from_sample.translation() = Eigen::Vector3d(0, 0, far);
     s.notes.push_back(
-        "two or more spheres but no geometry (needs --sphere-diameter-mm and a focal length): directions per sphere, "
-        "the calibration holds their mean (per-pixel interpolation between the spheres is not implemented)");
+        "no focal length (EXIF or --focal-mm/--sensor-width-mm): rays from an orthographic view in pixel units, the "
+        "spheres resting on one plane");
   }
 
   // --- flags and directions per sphere --------------------------------------------------------------
@@ -593,9 +689,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       if (sp.used[k]) elev[k] = ElevationDeg(sp.directions[k]);
     int used = 0;
     for (int k = 0; k < n; ++k) used += sp.used[k];
-    // (With near lights each sphere sees the dome from its own place: no rings; the triangulation's
-    // residual checks the highlights there.)
-    if (used >= 6 && !geometry) {
+    // (With two or more spheres each sees the dome from its own place: no rings; the light-model
+    // test and the triangulation's residual check the highlights there.)
+    if (used >= 6 && ns == 1) {
       for (int k = 0; k < n; ++k) {
         if (!sp.used[k]) continue;
         double nearest = 1e9;
@@ -623,7 +719,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
                          ReflectionAngleSigma(s.spheres[si].circle.radius_px, h.rim_fraction, o.highlight_sigma_px),
                          std::max(1e-3, h.confidence)});
         }
-    if (o.refine_spheres) {
+    if (o.refine_spheres && metric) {
       s.sphere_refine = RefineSphereCentres(camera, std::vector<double>(ns, radius_mm), obs, &centres, o.sphere_refine);
       s.notes.push_back(s.sphere_refine.BriefReport());
     }
@@ -637,14 +733,33 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
     for (int si = 0; si < ns; ++si) s.spheres[si].centre_in_cam_mm = centres[si];
     s.light_model = ChooseLightModel(rays, o.light_model);
+  } else if (ortho_rays) {
+    // Each ray leaves the sphere's surface point under the highlight (the sphere of radius R px
+    // resting on the plane z = 0, its centre at height R), toward its orthographic reflection.
+    for (int si = 0; si < ns; ++si) {
+      const SphereCircle& c = s.spheres[si].circle;
+      const Eigen::Vector3d centre(c.centre_px.x() - intr.cx, -(c.centre_px.y() - intr.cy), c.radius_px);
+      for (int k = 0; k < n; ++k) {
+        if (!s.spheres[si].used[k]) continue;
+        const Highlight& h = s.spheres[si].highlights[k];
+        const Eigen::Vector2d q = (h.pixel - c.centre_px) / c.radius_px;
+        const Eigen::Vector3d normal(q.x(), -q.y(), std::sqrt(std::max(0.0, 1 - q.squaredNorm())));
+        rays[k].push_back({centre + c.radius_px * normal, s.spheres[si].directions[k],
+                           ReflectionAngleSigma(c.radius_px, h.rim_fraction, o.highlight_sigma_px),
+                           std::max(1e-3, h.confidence)});
+      }
+    }
+    s.light_model = ChooseLightModel(rays, o.light_model);
   } else {
-    for (int si = 0; si < ns; ++si)
-      for (int k = 0; k < n; ++k)
-        if (s.spheres[si].used[k]) rays[k].push_back({Eigen::Vector3d::Zero(), s.spheres[si].directions[k], 1e-3, 1});
+    for (int k = 0; k < n; ++k)
+      if (s.spheres[0].used[k]) rays[k].push_back({Eigen::Vector3d::Zero(), s.spheres[0].directions[k], 1e-3, 1});
     s.light_model.model = core::LightModel::kDirectional;
-    s.light_model.reason = ns == 1 ? "directional: one sphere (orthographic reflection, as ReLight)"
-                                   : "directional: the spheres' mean direction (no geometry for near lights)";
+    s.light_model.reason = "directional: one sphere (orthographic reflection, as ReLight)";
   }
+  if (!metric && s.light_model.model == core::LightModel::kPoint)
+    s.light_model.reason += "; LED positions in units of " + s.position_unit +
+                            " (per-pixel light directions between the spheres; give --sphere-diameter-mm and a focal "
+                            "length for millimetres)";
   const bool near = s.light_model.model == core::LightModel::kPoint;
   struct Resolved {
     bool ok = false;
@@ -725,7 +840,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   }
 
   core::Calibration& cal = s.calibration;
-  if (geometry) cal.camera = camera;
+  if (geometry || (ortho_rays && near)) cal.camera = camera;
   cal.light_model = s.light_model.model;
   cal.light_model_reason = s.light_model.reason;
   nlohmann::json led_errors = nlohmann::json::array();
@@ -751,6 +866,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     return s;
   }
 
+  stage("lights");
   // --- the sample mask ----------------------------------------------------------------------------
   core::Image mask(width, height, 1);
   {
@@ -796,6 +912,7 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.mask_fraction = double(on) / (double(width) * height);
   }
 
+  stage("mask");
   // --- output -----------------------------------------------------------------------------------
   const fs::path out = o.output.empty() ? folder / "calibration.json" : o.output;
   const fs::path out_dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
@@ -836,11 +953,8 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   nlohmann::json flags_json = nlohmann::json::array();
   for (const auto& f : s.flags)
     flags_json.push_back({{"image", f.file}, {"sphere", f.sphere}, {"kind", f.kind}, {"detail", f.detail}});
-  cal.errors = {{"spheres", spheres_json},
-                {"flags", flags_json},
-                {"light_model", s.light_model.ToJson()},
-                {"leds", led_errors},
-                {"notes", s.notes}};
+  cal.errors = {{"spheres", spheres_json},          {"flags", flags_json}, {"light_model", s.light_model.ToJson()},
+                {"position_unit", s.position_unit}, {"leds", led_errors},  {"notes", s.notes}};
   // The frames, in LED order: what makes the folder a data set (core::OpenDataset).
   nlohmann::json doc = core::ToJson(cal);
   nlohmann::json images = nlohmann::json::array();
@@ -857,13 +971,14 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     std::vector<core::LpEntry> lp;
     core::RelightDome dome;
     dome.label = folder.filename().string();
-    dome.configuration = near ? "lights3d" : "directional";
+    // ReLight's positions3d are millimetres: written only when the positions are.
+    dome.configuration = near && metric ? "lights3d" : "directional";
     for (std::size_t i = 0; i < cal.leds.size(); ++i) {
       lp.push_back({images[i].get<std::string>(), cal.leds[i].direction_in_sample, 0});
       dome.directions.push_back(cal.leds[i].direction_in_sample);
       if (near && cal.leds[i].position_in_sample_mm) dome.positions_mm.push_back(*cal.leds[i].position_in_sample_mm);
     }
-    if (near && dome.positions_mm.size() == dome.directions.size()) {
+    if (near && metric && dome.positions_mm.size() == dome.directions.size()) {
       std::vector<double> d;
       for (const auto& p : dome.positions_mm) d.push_back(p.norm());
       dome.dome_diameter_mm = 2 * Median(d);
@@ -878,12 +993,12 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     core::WriteRelightDome(s.dome_file, dome);
   }
 
+  stage("output files");
   // --- report ------------------------------------------------------------------------------------
   if (o.write_report) {
     const fs::path dir = o.report_dir.empty() ? out_dir / "calibration-report" : o.report_dir;
+    fs::create_directories(dir);
     report.summary_lines = {s.BriefReport()};
-    const ReportFiles rf = WriteReport(dir, report);
-    std::vector<std::string> sphere_pngs;
     for (int si = 0; si < ns; ++si) {
       const Box& b = boxes[si];
       cv::Mat mx(b.h, b.w, CV_32F, cv::Scalar(0));
@@ -918,7 +1033,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       core::WriteOptions wo;
       wo.bits = 8;
       core::WriteImage(dir / name, im.view(), wo);
-      sphere_pngs.push_back(name);
+      report.spheres.push_back({name, "Sphere " + std::to_string(si) + ": " + CircleText(sp.circle),
+                                "the brightest value over all frames; every highlight marked with its frame's index "
+                                "(green: used, red: flagged)"});
     }
     // The mask over the frames' mean, reduced.
     {
@@ -939,36 +1056,18 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       wo.bits = 8;
       core::WriteImage(dir / "mask.png", im.view(), wo);
     }
-    std::ostringstream h;
-    h << "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>photorig calibrate spheres</title>"
-      << "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}td,th{padding:2px 8px;text-align:left}"
-      << "img{max-width:100%}</style></head><body>\n<h1>photorig calibrate spheres: "
-      << HtmlEscape(folder.filename().string()) << "</h1>\n<p>" << HtmlEscape(s.BriefReport()) << "</p>\n<ul>";
-    for (const auto& note : s.notes) h << "<li>" << HtmlEscape(note) << "</li>";
-    h << "</ul>\n<h2>Flags (" << s.flags.size() << ")</h2>\n";
-    if (s.flags.empty()) {
-      h << "<p>Every light found on every sphere.</p>\n";
-    } else {
-      h << "<table><tr><th>frame</th><th>sphere</th><th>flag</th><th>detail</th></tr>\n";
-      for (const auto& f : s.flags)
-        h << "<tr><td>" << HtmlEscape(f.file) << "</td><td>"
-          << (f.sphere < 0 ? std::string("all") : std::to_string(f.sphere)) << "</td><td>" << HtmlEscape(f.kind)
-          << "</td><td>" << HtmlEscape(f.detail) << "</td></tr>\n";
-      h << "</table>\n";
-    }
-    h << "<h2>Spheres</h2>\n<p>Brightest value over all frames; every highlight marked with its frame's index "
-         "(green: used, red: flagged).</p>\n";
-    for (int si = 0; si < ns; ++si)
-      h << "<h3>Sphere " << si << ": " << HtmlEscape(CircleText(s.spheres[si].circle)) << "</h3><img src=\""
-        << sphere_pngs[si] << "\">\n";
-    if (!rf.dome_svg.empty()) h << "<h2>Lights</h2>\n<img src=\"" << rf.dome_svg.filename().string() << "\">\n";
-    if (!rf.residuals_svg.empty()) h << "<img src=\"" << rf.residuals_svg.filename().string() << "\">\n";
-    h << "<h2>Sample mask</h2>\n<p>" << Fmt(100 * s.mask_fraction, 3)
-      << "% of the frame; left out (red): the spheres' discs and the background.</p><img src=\"mask.png\">\n";
-    h << "</body></html>\n";
-    s.report_html = dir / "report.html";
-    core::WriteFileAtomic(s.report_html, h.str());
+    report.mask.push_back({"mask.png", "sample mask",
+                           Fmt(100 * s.mask_fraction, 3) +
+                               "% of the frame, over the frames' mean; left out (red): the spheres' discs and the "
+                               "background"});
+    report.show_flags = true;
+    for (const auto& f : s.flags)
+      report.flags.push_back({f.file, f.sphere < 0 ? std::string("all") : std::to_string(f.sphere), f.kind, f.detail});
+    report.notes = s.notes;
+    s.report_html = WriteReport(dir, report).html;
   }
+  stage("report");
+  s.notes.push_back("wall time per stage: " + timing);
   s.usable = true;
   s.message = "ok";
   return s;
