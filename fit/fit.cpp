@@ -332,12 +332,22 @@ bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options) {
 }
 
 nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance, bool* linear_wins) {
-  auto chosen_cv = [](const FitResult& r, double* se) {
+  auto chosen_cv = [](const FitResult& r, double* se, std::string* name) {
     const nlohmann::json& sel = r.summary.report.at("selection");
     // The chosen candidate's pooled CV error in file codes and the SE over folds of its
-    // selection-metric error, rescaled to file codes.
+    // selection-metric error, rescaled to file codes. Where a blend was chosen, the best single
+    // model's: the working space is judged by the models, the blend refines within it (on uw cat
+    // the sRGB decoding's blend scored below the linear decoding's best model in CV and was 16 %
+    // worse on the held-out lights; docs/model-selection.md, "The blend").
+    const bool blend = sel.at("chosen") == "blend";
+    const nlohmann::json* best = nullptr;
     for (const auto& c : sel.at("candidates"))
-      if (c.value("chosen", false)) {
+      if (blend && c.at("model") != "blend" && c.value("eligible", false) && !c.value("rejected", false) &&
+          (!best || c.at("cv_error").get<double>() < best->at("cv_error").get<double>()))
+        best = &c;
+    for (const auto& c : sel.at("candidates"))
+      if (blend ? &c == best : c.value("chosen", false)) {
+        *name = c.at("name").get<std::string>() + (blend ? " (the best single model; a blend was chosen)" : "");
         const double code = c.at("cv").at("rmse_code8").get<double>();
         const double err = c.at("cv_error").get<double>();
         *se = err > 0 ? c.at("cv_se").get<double>() * code / err : 0.0;
@@ -347,13 +357,13 @@ nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, do
     return std::numeric_limits<double>::infinity();
   };
   double se_s = 0, se_l = 0;
-  const double cv_s = chosen_cv(srgb, &se_s), cv_l = chosen_cv(linear, &se_l);
+  std::string name_s, name_l;
+  const double cv_s = chosen_cv(srgb, &se_s, &name_s), cv_l = chosen_cv(linear, &se_l, &name_l);
   *linear_wins = cv_l < cv_s * (1.0 - tolerance);
   std::ostringstream why;
   why << std::setprecision(4) << "--decode auto on an 8-bit set without a colour profile: both decodings were "
       << "cross-validated; " << (*linear_wins ? "linear" : "sRGB") << " codes won (CV RMSE in file codes: sRGB "
-      << srgb.summary.report["selection"]["chosen"].get<std::string>() << " " << cv_s << " ± " << se_s << ", linear "
-      << linear.summary.report["selection"]["chosen"].get<std::string>() << " " << cv_l << " ± " << se_l << "; linear "
+      << name_s << " " << cv_s << " ± " << se_s << ", linear " << name_l << " " << cv_l << " ± " << se_l << "; linear "
       << "must be lower by more than " << 100.0 * tolerance << "%)";
   nlohmann::json j;
   j["chosen"] = *linear_wins ? "linear" : "srgb";

@@ -575,8 +575,7 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
       for (int c = b + 1; c < P && core::kMaxBlendParts >= 3; ++c) subsets.push_back({a, b, c});
     }
   }
-  std::optional<CandidateScore> best;
-  int valid = 0;
+  std::vector<CandidateScore> tried;  // every subset with valid weights
   for (const auto& members : subsets) {
     std::vector<double> w_all;
     if (!solve(total, members, &w_all)) continue;
@@ -604,7 +603,6 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
       cand.cv.Add(cand.per_fold[f]);
       ++cand.folds_scored;
     }
-    ++valid;
     cand.bytes_per_pixel = BytesPerPixel(ModelKind::kBlend);
     for (std::size_t q = 0; q < members.size(); ++q) {
       const CandidateScore& part = scores[pool[members[q]]];
@@ -612,17 +610,43 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
       cand.bytes_per_pixel += part.bytes_per_pixel - BytesPerPixel(ModelKind::kBlend);
       cand.seconds += part.seconds;
     }
-    if (!best || MetricOf(cand.cv, options.metric) < MetricOf(best->cv, options.metric)) best = std::move(cand);
+    tried.push_back(std::move(cand));
   }
-  if (!best) {
+  if (tried.empty()) {
     *why = "no sum of the best " + std::to_string(P) + " candidates has non-negative weights: no blend";
     return std::nullopt;
   }
+  // The blend's parts: the subset with the lowest CV error over every fold. Its score must not
+  // profit from that choice among many subsets: for each fold f the subset is chosen again on
+  // the other folds' errors, and fold f scores that subset (nested selection of the parts).
+  auto error_without = [&](const CandidateScore& c, int f) {
+    ErrorStats e;
+    for (int g = 0; g < folds.count; ++g)
+      if (g != f) e.Add(c.per_fold[g]);
+    return MetricOf(e, options.metric);
+  };
+  std::size_t chosen = 0;
+  for (std::size_t t = 1; t < tried.size(); ++t)
+    if (MetricOf(tried[t].cv, options.metric) < MetricOf(tried[chosen].cv, options.metric)) chosen = t;
+  std::optional<CandidateScore> best = tried[chosen];
+  best->cv = ErrorStats();
+  int agree = 0;
+  for (int f = 0; f < folds.count; ++f) {
+    if (folds.train[f].empty() || folds.val[f].empty()) continue;
+    std::size_t pick = 0;
+    for (std::size_t t = 1; t < tried.size(); ++t)
+      if (error_without(tried[t], f) < error_without(tried[pick], f)) pick = t;
+    agree += pick == chosen;
+    best->per_fold[f] = tried[pick].per_fold[f];
+    best->cv.Add(best->per_fold[f]);
+  }
+  const int valid = int(tried.size());
   best->seconds += Since(start);
   std::ostringstream w;
   w << std::setprecision(4) << "stacking of the best " << P << " candidates' out-of-fold predictions: " << valid
     << " of " << subsets.size() << " sums had non-negative weights; the best cross-validated one is "
-    << CandidateName(*best);
+    << CandidateName(*best) << " (chosen again without each fold, to score it: the same parts on " << agree << " of "
+    << best->folds_scored << " folds)";
   *why = w.str();
   return best;
 }
