@@ -244,48 +244,36 @@ std::optional<LobeFitOptions::Loss> ParseLoss(std::string_view name) {
   return std::nullopt;
 }
 
-LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, const LobeFitOptions& options) {
-  std::string why;
-  PHOTORIG_CHECK(options.IsValid(&why));
-  const auto start = std::chrono::steady_clock::now();
-  LobeFitSummary summary;
-  summary.run = true;
-  const LobeFitOptions::Mode mode = ResolveLobeMode(options.mode, in.flat_normals);
-  summary.mode = mode == LobeFitOptions::Mode::kPaper ? "paper" : "pooled";
-  const Observations o = mode == LobeFitOptions::Mode::kPaper
-                             ? BuildPaper(in, lights, options.sample_pixels, options.threads)
-                             : BuildPooled(in, lights, options.sample_pixels);
-  summary.observations = static_cast<int64_t>(o.obs.size());
-  if (o.obs.empty()) {
-    summary.params.lobe = false;
-    summary.lobe_note = "no observations (empty mask or no valid samples): kd = ks = 0";
-    summary.termination = "no data";
-    return summary;
-  }
+namespace {
 
-  // Diffuse-only solution: the reference for dropping the lobe.
-  double kd0[3], cost0 = 0;
-  {
-    double dd[3] = {0, 0, 0}, dt[3] = {0, 0, 0}, tt[3] = {0, 0, 0};
-    for (const auto& ob : o.obs) {
-      double d, s;
-      Shapes(o, ob, 1.0, &d, &s);
-      for (int c = 0; c < 3; ++c) dd[c] += d * d, dt[c] += d * ob.target[c], tt[c] += ob.target[c] * ob.target[c];
-    }
-    for (int c = 0; c < 3; ++c) {
-      kd0[c] = dd[c] > 0 ? std::max(0.0, dt[c] / dd[c]) : 0.0;
-      cost0 += 0.5 * std::max(0.0, tt[c] - 2 * kd0[c] * dt[c] + kd0[c] * kd0[c] * dd[c]);
-    }
-  }
+// --- the stages of FitLobe ---------------------------------------------------------------------
 
-  // Grid over n (log-spaced, 1 .. 1e4) with kd, ks by NNLS.
+// The diffuse-only solution (kd per channel by least squares, ks = 0) and its cost: the
+// reference the lobe must beat to be kept.
+void FitDiffuseOnly(const Observations& o, double kd0[3], double* cost0) {
+  double dd[3] = {0, 0, 0}, dt[3] = {0, 0, 0}, tt[3] = {0, 0, 0};
+  for (const auto& ob : o.obs) {
+    double d, s;
+    Shapes(o, ob, 1.0, &d, &s);
+    for (int c = 0; c < 3; ++c) dd[c] += d * d, dt[c] += d * ob.target[c], tt[c] += ob.target[c] * ob.target[c];
+  }
+  *cost0 = 0;
+  for (int c = 0; c < 3; ++c) {
+    kd0[c] = dd[c] > 0 ? std::max(0.0, dt[c] / dd[c]) : 0.0;
+    *cost0 += 0.5 * std::max(0.0, tt[c] - 2 * kd0[c] * dt[c] + kd0[c] * kd0[c] * dd[c]);
+  }
+}
+
+// The LM's start: a grid over n (log-spaced, 1 .. 1e4) with kd, ks by NNLS at each n; one n for
+// the three channels (shared_exponent) or one each. u = the exponent's LM parameter.
+void GridStart(const Observations& o, bool shared_exponent, int threads, double kd[3], double ks[3], double u[3]) {
   double best_cost[3] = {1e300, 1e300, 1e300}, best_n[3] = {1, 1, 1}, best_kd[3] = {0, 0, 0}, best_ks[3] = {0, 0, 0};
   double best_shared = 1e300, shared_n = 1, shared_kd[3] = {0, 0, 0}, shared_ks[3] = {0, 0, 0};
   constexpr int kGrid = 33;
   // The grid's sums, one n per task (independent; reduced in order below, so the choice does
   // not depend on the thread count).
   std::vector<std::array<ChannelSums, 3>> grid_sums(kGrid);
-  ParallelFor(kGrid, options.threads, [&](int gi, int) {
+  ParallelFor(kGrid, threads, [&](int gi, int) {
     const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
     ChannelSums* cs = grid_sums[gi].data();
     for (const auto& ob : o.obs) {
@@ -301,27 +289,30 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   for (int gi = 0; gi < kGrid; ++gi) {
     const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
     const ChannelSums* cs = grid_sums[gi].data();
-    double total = 0, kd[3], ks[3];
+    double total = 0, gkd[3], gks[3];
     for (int c = 0; c < 3; ++c) {
       double cost;
-      Nnls2(cs[c].dd, cs[c].ds, cs[c].ss, cs[c].dt, cs[c].st, cs[c].tt, &kd[c], &ks[c], &cost);
+      Nnls2(cs[c].dd, cs[c].ds, cs[c].ss, cs[c].dt, cs[c].st, cs[c].tt, &gkd[c], &gks[c], &cost);
       total += cost;
-      if (cost < best_cost[c]) best_cost[c] = cost, best_n[c] = n, best_kd[c] = kd[c], best_ks[c] = ks[c];
+      if (cost < best_cost[c]) best_cost[c] = cost, best_n[c] = n, best_kd[c] = gkd[c], best_ks[c] = gks[c];
     }
     if (total < best_shared) {
       best_shared = total, shared_n = n;
-      for (int c = 0; c < 3; ++c) shared_kd[c] = kd[c], shared_ks[c] = ks[c];
+      for (int c = 0; c < 3; ++c) shared_kd[c] = gkd[c], shared_ks[c] = gks[c];
     }
   }
-
-  double kd[3], ks[3], u[3];
-  const int np = options.shared_exponent ? 1 : 3;
   for (int c = 0; c < 3; ++c) {
-    kd[c] = options.shared_exponent ? shared_kd[c] : best_kd[c];
-    ks[c] = options.shared_exponent ? shared_ks[c] : best_ks[c];
-    u[c] = core::ParameterFromExponent(options.shared_exponent ? shared_n : best_n[c]);
+    kd[c] = shared_exponent ? shared_kd[c] : best_kd[c];
+    ks[c] = shared_exponent ? shared_ks[c] : best_ks[c];
+    u[c] = core::ParameterFromExponent(shared_exponent ? shared_n : best_n[c]);
   }
+}
 
+// Levenberg-Marquardt (Ceres) on kd, ks >= 0 and u from the grid's start; the solver's figures
+// go into `summary`.
+void SolveLobe(const Observations& o, LobeFitOptions::Mode mode, const LobeFitOptions& options, double kd[3],
+               double ks[3], double u[3], LobeFitSummary* summary) {
+  const int np = options.shared_exponent ? 1 : 3;
   ceres::Problem::Options problem_options;
   ceres::Problem problem(problem_options);
   // Pooled samples without a robust loss go in batches with an analytic Jacobian (a robust
@@ -383,15 +374,22 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   so.minimizer_progress_to_stdout = false;
   ceres::Solver::Summary cs;
   ceres::Solve(so, &problem, &cs);
-  summary.iterations = static_cast<int>(cs.iterations.size());
-  summary.initial_cost = cs.initial_cost;
-  summary.final_cost = cs.final_cost;
-  summary.termination = cs.message;
-  summary.converged = cs.termination_type == ceres::CONVERGENCE;
+  summary->iterations = static_cast<int>(cs.iterations.size());
+  summary->initial_cost = cs.initial_cost;
+  summary->final_cost = cs.final_cost;
+  summary->termination = cs.message;
+  summary->converged = cs.termination_type == ceres::CONVERGENCE;
+}
 
+// Keeps the fitted lobe, or drops it (ks = 0, the diffuse-only kd0) when it is non-finite, explains
+// less than drop_cost_fraction of the data energy, or (pooled) fails the information criterion;
+// sets summary->params and the note saying which.
+void KeepOrDropLobe(const Observations& o, LobeFitOptions::Mode mode, const LobeFitOptions& options, const double kd[3],
+                    const double ks[3], const double u[3], const double kd0[3], double cost0, LobeFitSummary* summary) {
+  const int np = options.shared_exponent ? 1 : 3;
   bool finite = true;
   for (int c = 0; c < 3; ++c) finite &= std::isfinite(kd[c]) && std::isfinite(ks[c]) && std::isfinite(u[c]);
-  BlinnPhongParams& p = summary.params;
+  BlinnPhongParams& p = summary->params;
   // Cost comparison in plain squared error (a robust loss changes Ceres' cost scale).
   double full_cost = 0;
   if (finite) {
@@ -432,8 +430,8 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
            << 100.0 * (1.0 - std::exp(-k * std::log(m) / m)) << "%)";
     }
     note << "; ks = 0, n unidentified, fixed at 1";
-    summary.lobe_note = note.str();
-    summary.final_cost = cost0;
+    summary->lobe_note = note.str();
+    summary->final_cost = cost0;
   } else {
     for (int c = 0; c < 3; ++c) {
       p.kd[c] = kd[c];
@@ -445,8 +443,36 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
     note << "lobe kept: explains " << (energy > 0 ? 100.0 * (cost0 - full_cost) / energy : 0.0)
          << "% of the data energy, lowers the diffuse-only cost by "
          << (cost0 > 0 ? 100.0 * (cost0 - full_cost) / cost0 : 0.0) << "%";
-    summary.lobe_note = note.str();
+    summary->lobe_note = note.str();
   }
+}
+
+}  // namespace
+
+LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, const LobeFitOptions& options) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  const auto start = std::chrono::steady_clock::now();
+  LobeFitSummary summary;
+  summary.run = true;
+  const LobeFitOptions::Mode mode = ResolveLobeMode(options.mode, in.flat_normals);
+  summary.mode = mode == LobeFitOptions::Mode::kPaper ? "paper" : "pooled";
+  const Observations o = mode == LobeFitOptions::Mode::kPaper
+                             ? BuildPaper(in, lights, options.sample_pixels, options.threads)
+                             : BuildPooled(in, lights, options.sample_pixels);
+  summary.observations = static_cast<int64_t>(o.obs.size());
+  if (o.obs.empty()) {
+    summary.params.lobe = false;
+    summary.lobe_note = "no observations (empty mask or no valid samples): kd = ks = 0";
+    summary.termination = "no data";
+    return summary;
+  }
+  double kd0[3], cost0 = 0;
+  FitDiffuseOnly(o, kd0, &cost0);
+  double kd[3], ks[3], u[3];
+  GridStart(o, options.shared_exponent, options.threads, kd, ks, u);
+  SolveLobe(o, mode, options, kd, ks, u, &summary);
+  KeepOrDropLobe(o, mode, options, kd, ks, u, kd0, cost0, &summary);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
