@@ -44,35 +44,12 @@ std::string PackSummary::BriefReport() const {
   return s.str();
 }
 
-PackedMaterial PackMaterial(const core::Material& material, const PackOptions& options, PackSummary* summary) {
-  std::string why;
-  PHOTORIG_CHECK(options.IsValid(&why));
-  const std::string source = material.source.string();
-  const auto model = core::ParseModelName(material.model);
-  if (!model) {
-    core::ThrowInput(
-        source, 0, "unknown material model '" + material.model + "' (the viewer knows " + core::ModelNameList() + ")");
-  }
-  if (material.width() < 1 || material.height() < 1) core::ThrowInput(source, 0, "material has no pixels");
-  PackedMaterial out;
-  out.model = *model;
-  if (core::IsBlend(*model)) {  // each part packed as a material of its own (core/blend.h)
-    std::vector<core::BlendPart> spec;
-    for (const core::Material& part : core::SplitBlendMaterial(material, &spec)) {
-      out.parts.push_back(PackMaterial(part, options, nullptr));
-      out.weights.push_back(float(spec[out.parts.size() - 1].weight));
-    }
-  }
-  const int mask = material.RequireChannel("mask");
-  const int normal[3] = {material.RequireChannel("normal.x"), material.RequireChannel("normal.y"),
-                         material.RequireChannel("normal.z")};
-  const std::vector<std::string> coef_names = CoefficientChannels(*model);
-  std::vector<int> coef;
-  for (const auto& name : coef_names) coef.push_back(material.RequireChannel(name));
-  out.coefficients = static_cast<int>(coef.size());
+namespace {
 
-  const auto& params = material.params;
-  const core::LobeKind lobe_kind = core::ModelInfo(*model).lobe;
+// The model's global lobe(s) from the params (fit/models.h BlinnPhongParams, WardParams,
+// LobesFromJson), into out->lobe, out->ward, out->lobes.
+void ReadLobes(const nlohmann::json& params, core::LobeKind lobe_kind, const std::string& source, PackedMaterial* o) {
+  PackedMaterial& out = *o;
   if (lobe_kind == core::LobeKind::kBlinnPhong) {
     out.lobe.kd = ReadTriple(params, "kd", source);
     out.lobe.ks = ReadTriple(params, "ks", source);
@@ -109,6 +86,39 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
     while (out.lobes.size() < 4) out.lobes.push_back(out.lobes.back());
     out.lobe = out.lobes[0];
   }
+}
+
+}  // namespace
+
+PackedMaterial PackMaterial(const core::Material& material, const PackOptions& options, PackSummary* summary) {
+  std::string why;
+  PHOTORIG_CHECK(options.IsValid(&why));
+  const std::string source = material.source.string();
+  const auto model = core::ParseModelName(material.model);
+  if (!model) {
+    core::ThrowInput(
+        source, 0, "unknown material model '" + material.model + "' (the viewer knows " + core::ModelNameList() + ")");
+  }
+  if (material.width() < 1 || material.height() < 1) core::ThrowInput(source, 0, "material has no pixels");
+  PackedMaterial out;
+  out.model = *model;
+  if (core::IsBlend(*model)) {  // each part packed as a material of its own (core/blend.h)
+    std::vector<core::BlendPart> spec;
+    for (const core::Material& part : core::SplitBlendMaterial(material, &spec)) {
+      out.parts.push_back(PackMaterial(part, options, nullptr));
+      out.weights.push_back(float(spec[out.parts.size() - 1].weight));
+    }
+  }
+  const int mask = material.RequireChannel("mask");
+  const int normal[3] = {material.RequireChannel("normal.x"), material.RequireChannel("normal.y"),
+                         material.RequireChannel("normal.z")};
+  const std::vector<std::string> coef_names = CoefficientChannels(*model);
+  std::vector<int> coef;
+  for (const auto& name : coef_names) coef.push_back(material.RequireChannel(name));
+  out.coefficients = static_cast<int>(coef.size());
+
+  const auto& params = material.params;
+  ReadLobes(params, core::ModelInfo(*model).lobe, source, &out);
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     const auto v = ReadTriple(params, "view", source);
     const float norm = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
