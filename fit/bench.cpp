@@ -248,7 +248,7 @@ std::string LooSummary::Markdown() const {
     for (const auto& [name, n] : r.chosen) ch += (ch.empty() ? "" : ", ") + name + " ×" + std::to_string(n);
     const auto kind = ParseModelName(r.model);
     md << "| " << r.model << " | " << 100 * r.stats.RelMse() << "% | " << r.stats.Rmse8() << " | " << r.stats.RmseCode()
-       << " | " << (kind ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | "
+       << " | " << (kind && !core::IsBlend(*kind) ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | "
        << r.seconds / std::max(1, r.lights) << " | " << (r.model == "auto" ? ch : std::string()) << " |\n";
   }
   return md.str();
