@@ -21,8 +21,6 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 
 int Terms(ModelKind kind) { return kind == ModelKind::kPtmLrgb ? 6 : LinearTerms(kind); }
 
-// Gauss-Newton steps of the display projection on the linear error (0 = sRGB least squares).
-constexpr int kRefineIterations = 3;
 // Relative ridges of the projections (× the largest diagonal of the lights' Gram matrix). A
 // light set that covers a cap of the dome (uw's 12 lights: elevations 51°–84°, one side) leaves
 // the PTM's quadratic terms nearly collinear with the rest: least squares then gives large
@@ -31,6 +29,123 @@ constexpr int kRefineIterations = 3;
 // 96 spread lights unchanged to 0.001 dB; docs/benchmarks.md "Export"). HSH: 1e-2.
 constexpr double kPtmRidge = 3e-4;
 constexpr double kHshRidge = 1e-2;
+
+// The display projection's objective, per pixel and channel, over the lights k:
+//   Σ_k (dec(clamp(s_k)) − t_k)² + μ² (clamp(s_k) − e_k)²,   s = B a,
+// with t_k the float material's linear value (clamped to [0, 1]), e_k = enc(t_k) its display
+// value, dec/enc the sRGB transfer and clamp the client's. The first term is the linear error
+// the export's loss is scored by (docs/formats.md "Fidelity"): alone (μ = 0, 3 steps, the
+// earlier projection) it follows the bright samples and leaves the steep toe of the sRGB curve
+// (the shadow terminator) 13–15 display codes off at the 99th percentile; the second is the
+// display error a client's screen shows. μ = 1 and up to 12 Gauss-Newton steps from the display
+// least squares: projection p99 over the data set's lights 15.2/12.8/14.3/13.2 → 7.7/5.4/6.5/6.3
+// codes (diligent_ball ptm, hsh3; uw gray ptm, hsh3), PSNR vs float 54.6/56.5/53.7/48.5 →
+// 51.7/56.3/52.6/51.6 dB, every web export still ≤ 0.5 dB (μ 0, 0.05, 0.2, 0.5, 1, 2 and 3, 6,
+// 12 steps measured on both sets: docs/benchmarks.md "Export").
+constexpr float kDisplayWeight = 1.0f;
+constexpr int kRefineIterations = 12;
+
+// The sRGB decode on [0, 1] by a table with linear interpolation (error < 10⁻⁷: the display
+// projection evaluates it ~2000 times per pixel, and std::pow was 40% of a marble export).
+class FastDecode {
+ public:
+  FastDecode() {
+    for (int i = 0; i <= kSize; ++i) table_[i] = core::SrgbToLinear(float(i) / kSize);
+    table_[kSize + 1] = table_[kSize];
+  }
+  float operator()(float v01) const {  // v01 in [0, 1]
+    const float f = v01 * kSize;
+    const int i = std::min(int(f), kSize);
+    return table_[i] + (f - float(i)) * (table_[i + 1] - table_[i]);
+  }
+  // Slope of the decode at s, extended past [0, 1] (so that a clamped sample still pulls its
+  // coefficients back): 1/12.92 in the linear toe, 2.4 dec(s) / (s + 0.055) above it.
+  float Slope(float s) const {
+    if (s <= 0.04045f) return 1.0f / 12.92f;
+    const float d = s <= 1.0f ? (*this)(s) : std::pow((s + 0.055f) / 1.055f, 2.4f);
+    return 2.4f * d / (s + 0.055f);
+  }
+
+ private:
+  static constexpr int kSize = 4096;
+  float table_[kSize + 2];
+};
+
+const FastDecode& Decode() {
+  static const FastDecode d;
+  return d;
+}
+
+using SmallMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, 0, 9, 9>;
+
+template <int M>
+float DisplayCost(const Eigen::Matrix<float, M, Eigen::Dynamic>& basis_t, const Eigen::Matrix<float, M, 1>& a,
+                  const float* display, const float* target_lin) {
+  const FastDecode& dec = Decode();
+  float e = 0;
+  for (int k = 0; k < basis_t.cols(); ++k) {
+    const float cl = std::clamp(basis_t.col(k).dot(a), 0.0f, 1.0f);
+    const float d = dec(cl) - target_lin[k];
+    const float ds = kDisplayWeight * (cl - display[k]);
+    e += d * d + ds * ds;
+  }
+  return e;
+}
+
+// Gauss-Newton on DisplayCost from *a (M coefficients); basis_t is M × n. A step is kept only
+// when it lowers the cost (halved once otherwise); it stops when a step gains < 10⁻⁴ of it.
+template <int M>
+void RefineDisplay(const Eigen::Matrix<float, M, Eigen::Dynamic>& basis_t, const float* display,
+                   const float* target_lin, float ridge, Eigen::Matrix<float, M, 1>* a) {
+  using Vec = Eigen::Matrix<float, M, 1>;
+  using Mat = Eigen::Matrix<float, M, M>;
+  constexpr float mu2 = kDisplayWeight * kDisplayWeight;
+  const FastDecode& dec = Decode();
+  const int n = int(basis_t.cols());
+  float before = DisplayCost<M>(basis_t, *a, display, target_lin);
+  for (int it = 0; it < kRefineIterations; ++it) {
+    Mat jtj = Mat::Zero();
+    Vec g = Vec::Zero();
+    for (int k = 0; k < n; ++k) {
+      const Vec b = basis_t.col(k);
+      const float sk = b.dot(*a);
+      const float cl = std::clamp(sk, 0.0f, 1.0f);
+      const float slope = dec.Slope(sk);
+      const float r_lin = dec(cl) - target_lin[k];
+      const float r_disp = cl - display[k];
+      jtj.template selfadjointView<Eigen::Lower>().rankUpdate(b, slope * slope + mu2);
+      g.noalias() += (slope * r_lin + mu2 * r_disp) * b;
+    }
+    jtj.diagonal().array() += ridge * std::max(1e-6f, jtj.diagonal().maxCoeff());
+    const Vec step = jtj.template selfadjointView<Eigen::Lower>().ldlt().solve(g);
+    if (!step.allFinite()) break;
+    Vec next = *a - step;
+    float after = DisplayCost<M>(basis_t, next, display, target_lin);
+    if (after > before) {
+      next = *a - 0.5f * step;
+      after = DisplayCost<M>(basis_t, next, display, target_lin);
+      if (after > before) break;
+    }
+    *a = next;
+    const bool done = before - after < 1e-4f * before;
+    before = after;
+    if (done) break;
+  }
+}
+
+// The display projection of one pixel's channels (y: n × 3 display values, a: M × 3 from the
+// display least squares), refined in place.
+template <int M>
+void RefinePixel(const Eigen::Matrix<float, M, Eigen::Dynamic>& basis_t, const Eigen::MatrixXf& y, float ridge,
+                 Eigen::MatrixXf* target_lin, SmallMat* a) {
+  const FastDecode& dec = Decode();
+  for (int c = 0; c < 3; ++c) {
+    for (int k = 0; k < y.rows(); ++k) (*target_lin)(k, c) = dec(y(k, c));
+    Eigen::Matrix<float, M, 1> ac = a->col(c);
+    RefineDisplay<M>(basis_t, y.col(c).data(), target_lin->col(c).data(), ridge, &ac);
+    a->col(c) = ac;
+  }
+}
 
 }  // namespace
 
@@ -106,6 +221,13 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
   gram.diagonal().array() += ridge * std::max(1.0, gram.diagonal().maxCoeff());
   const Eigen::MatrixXf pinv = gram.ldlt().solve(basis.transpose()).cast<float>();  // m × n
   const Eigen::MatrixXf basis_f = basis.cast<float>();
+  // The basis as m × n (light k's terms are column k), of fixed row count for the refinement.
+  Eigen::Matrix<float, 4, Eigen::Dynamic> basis4;
+  Eigen::Matrix<float, 6, Eigen::Dynamic> basis6;
+  Eigen::Matrix<float, 9, Eigen::Dynamic> basis9;
+  if (m == 4) basis4 = basis_f.transpose();
+  if (m == 6) basis6 = basis_f.transpose();
+  if (m == 9) basis9 = basis_f.transpose();
 
   core::Material out(material.width(), material.height(), MaterialChannels(target));
   out.model = ModelName(target);
@@ -140,11 +262,13 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
   core::ParallelForRange(material.height(), threads, [&](int y0, int y1) {
     Eigen::MatrixXf y(n, 3);
     Eigen::VectorXf lum(n), yl(n);
+    Eigen::MatrixXf target_lin(n, 3);
+    SmallMat a(m, 3);
     int64_t local = 0;
     for (int yy = y0; yy < y1; ++yy)
       for (int x = 0; x < w; ++x) {
-        for (int a = 0; a < 3; ++a)
-          out.at(x, yy, n_out[a]) = n_in[a] >= 0 ? material.at(x, yy, n_in[a]) : (a == 2 ? 1.0f : 0.0f);
+        for (int i = 0; i < 3; ++i)
+          out.at(x, yy, n_out[i]) = n_in[i] >= 0 ? material.at(x, yy, n_in[i]) : (i == 2 ? 1.0f : 0.0f);
         if (!recon.Masked(x, yy)) continue;
         ++local;
         out.at(x, yy, mask_out) = mask_in >= 0 ? material.at(x, yy, mask_in) : 1.0f;
@@ -159,51 +283,10 @@ core::Material ProjectToDisplay(const core::Material& material, ModelKind target
           }
         }
         if (target != ModelKind::kPtmLrgb) {
-          Eigen::MatrixXf a = pinv * y;  // m × 3
-          // Gauss-Newton on the error that is reported (linear, after decoding): the
-          // least-squares fit in sRGB values weights dark samples ~10x more than linear error.
-          if (srgb && kRefineIterations > 0) {
-            for (int c = 0; c < 3; ++c) {
-              Eigen::VectorXf ac = a.col(c);
-              for (int it = 0; it < kRefineIterations; ++it) {
-                const Eigen::VectorXf s = basis_f * ac;
-                Eigen::MatrixXf jt(m, n);
-                Eigen::VectorXf r(n);
-                for (int k = 0; k < n; ++k) {
-                  const float sk = s(k);
-                  const float target_lin = core::SrgbToLinear(y(k, c));
-                  r(k) = core::SrgbToLinear(std::clamp(sk, 0.0f, 1.0f)) - target_lin;
-                  // Slope of the sRGB decode, extended past [0, 1] so that a clamped sample
-                  // still pulls its coefficients back.
-                  const float slope =
-                      sk <= 0.04045f ? 1.0f / 12.92f : 2.4f / 1.055f * std::pow((sk + 0.055f) / 1.055f, 1.4f);
-                  jt.col(k) = basis_f.row(k).transpose() * slope;
-                }
-                Eigen::MatrixXf jtj = jt * jt.transpose();
-                jtj.diagonal().array() += float(ridge) * std::max(1e-6f, jtj.diagonal().maxCoeff());
-                const Eigen::VectorXf step = jtj.ldlt().solve(jt * r);
-                if (!step.allFinite()) break;
-                // Keep the step only when it lowers the linear error (halved once otherwise).
-                const auto cost = [&](const Eigen::VectorXf& cand) {
-                  const Eigen::VectorXf sv = basis_f * cand;
-                  float e = 0;
-                  for (int k = 0; k < n; ++k) {
-                    const float d = core::SrgbToLinear(std::clamp(sv(k), 0.0f, 1.0f)) - core::SrgbToLinear(y(k, c));
-                    e += d * d;
-                  }
-                  return e;
-                };
-                const float before = r.squaredNorm();
-                Eigen::VectorXf next = ac - step;
-                if (cost(next) > before) {
-                  next = ac - 0.5f * step;
-                  if (cost(next) > before) break;
-                }
-                ac = next;
-              }
-              a.col(c) = ac;
-            }
-          }
+          a.noalias() = pinv.lazyProduct(y);  // m × 3: least squares on the display values
+          if (srgb && m == 6) RefinePixel<6>(basis6, y, float(ridge), &target_lin, &a);
+          if (srgb && m == 4) RefinePixel<4>(basis4, y, float(ridge), &target_lin, &a);
+          if (srgb && m == 9) RefinePixel<9>(basis9, y, float(ridge), &target_lin, &a);
           for (int c = 0; c < 3; ++c)
             for (int j = 0; j < m; ++j) out.at(x, yy, coef[c * m + j]) = a(j, c);
           continue;
@@ -240,6 +323,8 @@ nlohmann::json Fidelity::ToJson() const {
           {"psnr_db", psnr_db},
           {"rmse_srgb8", rmse_srgb8},
           {"max_abs_srgb8", max_abs_srgb8},
+          {"mean_abs_srgb8", mean_abs_srgb8},
+          {"p99_srgb8", p99_srgb8},
           {"samples", samples}};
 }
 
@@ -260,7 +345,10 @@ Fidelity CompareRenderings(const core::Material& reference, const core::Material
     for (int x = 0; x < w; ++x)
       if (a.Masked(x, y) && (i++ % stride) == 0) px.emplace_back(x, y);
   const int workers = core::ResolveThreads(threads);
-  std::vector<double> se(workers, 0.0), se8(workers, 0.0), mx(workers, 0.0);
+  std::vector<double> se(workers, 0.0), se8(workers, 0.0), mx(workers, 0.0), ae8(workers, 0.0);
+  // |d8| histogram in 0.1-code bins (the 99th percentile of the sRGB8 difference).
+  constexpr int kBins = 2561;
+  std::vector<std::vector<int64_t>> hist(workers, std::vector<int64_t>(kBins, 0));
   std::vector<Eigen::Vector3f> ls;
   for (const auto& l : lights) ls.push_back(l.normalized());
   core::ParallelFor(workers, workers, [&](int task, int) {
@@ -278,6 +366,8 @@ Fidelity CompareRenderings(const core::Material& reference, const core::Material
           se[task] += double(ca - cb) * (ca - cb);
           const double d8 = 255.0 * (core::LinearToSrgb(ca) - core::LinearToSrgb(cb));
           se8[task] += d8 * d8;
+          ae8[task] += std::abs(d8);
+          ++hist[task][std::min(kBins - 1, int(std::abs(d8) * 10.0))];
           mx[task] = std::max(mx[task], std::abs(d8));
         }
       }
@@ -285,9 +375,22 @@ Fidelity CompareRenderings(const core::Material& reference, const core::Material
   });
   Fidelity f;
   f.samples = int64_t(px.size()) * int64_t(ls.size());
-  double s = 0, s8 = 0;
-  for (int t = 0; t < workers; ++t) s += se[t], s8 += se8[t], f.max_abs_srgb8 = std::max(f.max_abs_srgb8, mx[t]);
+  double s = 0, s8 = 0, a8 = 0;
+  std::vector<int64_t> all(kBins, 0);
+  for (int t = 0; t < workers; ++t) {
+    s += se[t], s8 += se8[t], a8 += ae8[t], f.max_abs_srgb8 = std::max(f.max_abs_srgb8, mx[t]);
+    for (int bin = 0; bin < kBins; ++bin) all[bin] += hist[t][bin];
+  }
   const double count = std::max<double>(1.0, 3.0 * double(f.samples));
+  f.mean_abs_srgb8 = a8 / count;
+  int64_t below = 0;
+  for (int bin = 0; bin < kBins; ++bin) {
+    below += all[bin];
+    if (double(below) >= 0.99 * 3.0 * double(f.samples)) {
+      f.p99_srgb8 = (bin + 1) / 10.0;
+      break;
+    }
+  }
   f.mse = s / count;
   f.rmse_srgb8 = std::sqrt(s8 / count);
   f.psnr_db = f.mse > 1e-10 ? std::min(99.0, -10.0 * std::log10(f.mse)) : 99.0;

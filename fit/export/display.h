@@ -50,7 +50,9 @@ struct Fidelity {
   double psnr_db = 0;     // 10 log10(1 / mse), capped at 99
   double rmse_srgb8 = 0;  // RMSE of the sRGB-encoded 8-bit values
   double max_abs_srgb8 = 0;
-  int64_t samples = 0;  // pixel × light pairs
+  double mean_abs_srgb8 = 0;  // mean |difference| of the sRGB-encoded values, in 8-bit codes
+  double p99_srgb8 = 0;       // its 99th percentile over samples × channels (0.1-code bins)
+  int64_t samples = 0;        // pixel × light pairs
   nlohmann::json ToJson() const;
 };
 

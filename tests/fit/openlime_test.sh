@@ -5,13 +5,16 @@
 # phong+srf material are fitted, exported (--format web), loaded with LayerRTI, lit from three
 # directions, read back from the canvas and compared with `photorig render` of the same
 # material and light (mask pixels, 8-bit sRGB codes): mean ≤ 3, 99th percentile ≤ 12.
-# Fails when OpenLIME's canvas and photorig's render of the export (the same planes) differ by
-# more; the figures against the float material are printed, and fail only with
-# PHOTORIG_OPENLIME_STRICT=1 (docs/benchmarks.md "Export": they are short of the target on
-# some lights). Each case saves its screenshots and |difference| × 8 images (PHOTORIG_OPENLIME_KEEP).
-# A `brdf` export of diligent_ball's phong+srf is also shown with LayerBRDF and compared with
-# the float material (reported only: OpenLIME's isotropic Ward lobe is not photorig's lobe);
-# A `--tiles deepzoom` export of uw gray's PTM is shown with the deepzoom layout (same bounds).
+# Fails when OpenLIME's canvas differs by more from photorig's render of the export (the same
+# planes), or, for the PTM and HSH materials, when its mean differs by more than 3/255 from
+# photorig's render of the float material (the display projection, the 8-bit planes and
+# OpenLIME's 8-bit framebuffer together; docs/formats.md "Exports"); their p99 against the float
+# material (7-13/255) fails only with PHOTORIG_OPENLIME_STRICT=1, as do the re-projected phong+srf
+# (a Blinn-Phong lobe on a PTM/HSH basis) and the LayerBRDF case, which are reported
+# (docs/benchmarks.md "Export"). Each case saves its screenshots and |difference| × 8 images
+# (PHOTORIG_OPENLIME_KEEP).
+# A `brdf` export of diligent_ball's phong+srf is also shown with LayerBRDF;
+# a `--tiles deepzoom` export of uw gray's PTM is shown with the deepzoom layout (same bounds).
 # Every case fails when the page errs or its canvas stays black.
 # Skips (77) when chromium, python3, OpenLIME or the data are absent.
 set -euo pipefail
@@ -152,10 +155,18 @@ for entry in r["results"]:
     for ref, s in entry["refs"].items():
         kind = "float" if ref.startswith("float") else "export"
         within = s["mean"] <= mean_max and s["p99"] <= p99_max
-        # The export's own bytes decoded by photorig must match OpenLIME (the client check);
-        # against the float material the gap adds the display projection and the 8-bit planes,
-        # reported ("short" beyond the target) and failing only with STRICT=1.
-        verdict = "ok" if within else ("FAIL" if kind == "export" or (strict and "brdf" not in name) else "short")
+        # The export's own bytes decoded by photorig must match OpenLIME (the client check).
+        # Against the float material the gap adds the display projection and the 8-bit planes:
+        # for the PTM and HSH materials the mean is asserted (met: <= 2.3/255) and the p99 is
+        # asserted with STRICT=1 only (7-13/255: 1 code over at 3-4 of 15 views); the
+        # re-projected lobe model and LayerBRDF are reported, asserted with STRICT=1.
+        if kind == "export" or strict:
+            asserted = not within
+        elif "phongsrf" in name:
+            asserted = False
+        else:
+            asserted = s["mean"] > mean_max
+        verdict = "ok" if within else ("FAIL" if asserted else "short")
         if verdict == "FAIL":
             ok = False
         print("%s %s light %s vs photorig render of the %s material: mean %.2f p99 %d max %d /255 over %d (%s)" % (
