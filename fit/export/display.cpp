@@ -93,7 +93,8 @@ float DisplayCost(const Eigen::Matrix<float, M, Eigen::Dynamic>& basis_t, const 
 }
 
 // Gauss-Newton on DisplayCost from *a (M coefficients); basis_t is M × n. A step is kept only
-// when it lowers the cost (halved once otherwise); it stops when a step gains < 10⁻⁴ of it.
+// when it lowers the cost (halved once otherwise); it stops when a step gains < 10⁻⁴ of it or
+// the cost is tiny.
 template <int M>
 void RefineDisplay(const Eigen::Matrix<float, M, Eigen::Dynamic>& basis_t, const float* display,
                    const float* target_lin, float ridge, Eigen::Matrix<float, M, 1>* a) {
@@ -102,19 +103,27 @@ void RefineDisplay(const Eigen::Matrix<float, M, Eigen::Dynamic>& basis_t, const
   constexpr float mu2 = kDisplayWeight * kDisplayWeight;
   const FastDecode& dec = Decode();
   const int n = int(basis_t.cols());
+  // Done when the rms of the two errors is below 10⁻³ (a quarter of a display code): black
+  // background and smooth pixels stop at once.
+  const float tiny = 1e-6f * float(n);
   float before = DisplayCost<M>(basis_t, *a, display, target_lin);
-  for (int it = 0; it < kRefineIterations; ++it) {
+  for (int it = 0; it < kRefineIterations && before > tiny; ++it) {
     Mat jtj = Mat::Zero();
     Vec g = Vec::Zero();
     for (int k = 0; k < n; ++k) {
-      const Vec b = basis_t.col(k);
-      const float sk = b.dot(*a);
+      const float* b = basis_t.col(k).data();
+      const float sk = basis_t.col(k).dot(*a);
       const float cl = std::clamp(sk, 0.0f, 1.0f);
       const float slope = dec.Slope(sk);
-      const float r_lin = dec(cl) - target_lin[k];
-      const float r_disp = cl - display[k];
-      jtj.template selfadjointView<Eigen::Lower>().rankUpdate(b, slope * slope + mu2);
-      g.noalias() += (slope * r_lin + mu2 * r_disp) * b;
+      const float wk = slope * slope + mu2;
+      const float rk = slope * (dec(cl) - target_lin[k]) + mu2 * (cl - display[k]);
+      // The lower triangle of Σ w b bᵀ (an inlined loop: Eigen's rankUpdate was a call per
+      // light and 38% of the projection).
+      for (int i = 0; i < M; ++i) {
+        const float wb = wk * b[i];
+        for (int j = 0; j <= i; ++j) jtj(i, j) += wb * b[j];
+        g(i) += rk * b[i];
+      }
     }
     jtj.diagonal().array() += ridge * std::max(1e-6f, jtj.diagonal().maxCoeff());
     const Vec step = jtj.template selfadjointView<Eigen::Lower>().ldlt().solve(g);
