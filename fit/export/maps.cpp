@@ -172,8 +172,18 @@ nlohmann::json WriteBrdf(const std::filesystem::path& dir, const SurfaceMaps& m)
     }
   Write(dir / "kd.png", kd, 8, E::kSrgb);
   Write(dir / "ks.png", ks, 8, E::kSrgb);
-  Write(dir / "normals.png", Encoded(m.normal), 8, E::kLinear);
-  Write(dir / "gloss.png", m.gloss, 8, E::kLinear);
+  // normals.png and gloss.png are data, read by the shader as raw codes. A linear PNG carries
+  // gAMA 1.0, which a browser honours when it decodes the image for WebGL (Chromium turned our
+  // normals' 0.5 into 0.73: every normal tilted up-right, the sphere lit evenly and a glint on
+  // its lower-left rim at every light). Written as sRGB-tagged codes instead (the value v is
+  // pre-decoded so that the file holds round(255 v)): a browser leaves an sRGB image as it is.
+  const auto as_codes = [](core::Image img) {
+    for (std::size_t i = 0; i < img.size(); ++i)
+      img.data()[i] = core::SrgbToLinear(std::round(Clamp01(img.data()[i]) * 255.0f) / 255.0f);
+    return img;
+  };
+  Write(dir / "normals.png", as_codes(Encoded(m.normal)), 8, E::kSrgb);
+  Write(dir / "gloss.png", as_codes(m.gloss.Clone()), 8, E::kSrgb);
   nlohmann::json layer = {
       {"type", "brdf"},
       {"channels", {{"kd", "kd.png"}, {"ks", "ks.png"}, {"normals", "normals.png"}, {"gloss", "gloss.png"}}},
