@@ -151,7 +151,8 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
                            "' has no specular lobe for OpenLIME's BRDF layer; pass --reproject to export its "
                            "photometric-stereo normals and albedo (ks = 0)");
     Staging stage(o.output, true);
-    const SurfaceMaps maps = ExtractMaps(material, lights, o.threads);
+    SurfaceMaps maps = ExtractMaps(material, lights, o.threads);
+    if (o.format == ExportFormat::kBrdf) report["lobe_fit"] = FitOpenLimeLobe(material, lights, o.threads, &maps);
     report["files"] = o.format == ExportFormat::kMaps ? WriteMaps(stage.temp, maps) : WriteBrdf(stage.temp, maps);
     stage.Commit(o.force);
     report["seconds"] = Since(t0);

@@ -105,6 +105,141 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
 
 namespace {
 
+// OpenLIME's gloss → α (ShaderBRDF.js, alphaLimits [0.01, 0.5], ISO_WARD_EXPONENT 4).
+double AlphaOfGloss(double g) {
+  const double g_min = 1.0 - std::pow(0.5, 0.25), g_max = 1.0 - std::pow(0.01, 0.25);
+  return std::pow(1.0 - g * (g_max - g_min) - g_min, 4.0);
+}
+
+// The normal as OpenLIME reads it back from normals.png (8-bit (n + 1) / 2, then normalised).
+Eigen::Vector3f QuantisedNormal(const float* n) {
+  Eigen::Vector3f q;
+  for (int a = 0; a < 3; ++a)
+    q(a) = 2.0f * (float(std::lround(Clamp01(0.5f * (n[a] + 1.0f)) * 255.0f)) / 255.0f) - 1.0f;
+  return q.norm() > 0.5f ? Eigen::Vector3f(q.normalized()) : Eigen::Vector3f::UnitZ();
+}
+
+}  // namespace
+
+nlohmann::json FitOpenLimeLobe(const core::Material& material, const std::vector<Eigen::Vector3f>& lights_in,
+                               int threads, SurfaceMaps* maps) {
+  const Reconstructor recon(material);
+  const int w = material.width(), h = material.height();
+  std::vector<Eigen::Vector3f> lights;
+  for (const auto& l : lights_in)
+    if (l.z() > 1e-3f) lights.push_back(l.normalized());
+  const int n = int(lights.size());
+  std::vector<float> alpha(256);
+  for (int g = 0; g < 256; ++g) alpha[g] = float(AlphaOfGloss(g / 255.0));
+  const int workers = core::ResolveThreads(threads);
+  std::vector<double> sse(workers, 0.0);
+  std::vector<int64_t> samples(workers, 0), pixels(workers, 0);
+  core::ParallelFor(h, workers, [&](int y, int worker) {
+    std::vector<float> nl(n), tan2(n), rim(n), t(3 * n);
+    for (int x = 0; x < w; ++x) {
+      if (!recon.Masked(x, y)) continue;
+      float nf[3] = {maps->normal.at(x, y, 0), maps->normal.at(x, y, 1), maps->normal.at(x, y, 2)};
+      const Eigen::Vector3f nq = QuantisedNormal(nf);
+      float v[3];
+      recon.ViewAt(x, y, v);
+      const float nv = nq.z();  // OpenLIME's V is (0, 0, 1)
+      int used = 0;
+      for (int k = 0; k < n; ++k) {
+        float f[3];
+        recon.RenderPixel(x, y, lights[k].data(), v, f);
+        const Eigen::Vector3f hv = (lights[k] + Eigen::Vector3f::UnitZ()).normalized();
+        const float ndl = nq.dot(lights[k]), ndh = std::clamp(nq.dot(hv), -1.0f, 1.0f);
+        nl[k] = std::max(ndl, 0.0f);
+        // Ward's lobe is 0 where N·L N·V ≤ 0 or α N·H is ~0 (ShaderBRDF.js).
+        rim[k] = ndl * nv > 0 && ndh > 1e-3f ? 1.0f / std::sqrt(ndl * nv) : 0.0f;
+        tan2[k] = ndh > 1e-3f ? (1.0f - ndh * ndh) / (ndh * ndh) : 0.0f;
+        for (int c = 0; c < 3; ++c) t[3 * k + c] = Clamp01(f[c]);
+        used += nl[k] > 0;
+      }
+      // For one gloss code: kd, ks ≥ 0 per channel by least squares of
+      // t ≈ kd (N·L / π) + ks (W N·L); returns the squared error over the channels.
+      float best_kd[3], best_ks[3];
+      const auto solve = [&](int g, float* kd, float* ks) {
+        const float a = alpha[g], a2 = a * a, norm = 1.0f / (4.0f * kPi * a2);
+        double aa = 0, ab = 0, bb = 0, at[3] = {0, 0, 0}, bt[3] = {0, 0, 0}, tt[3] = {0, 0, 0};
+        for (int k = 0; k < n; ++k) {
+          const double ak = nl[k] / kPi;
+          const double bk = rim[k] > 0 ? double(norm) * rim[k] * std::exp(-tan2[k] / a2) * nl[k] : 0.0;
+          aa += ak * ak, ab += ak * bk, bb += bk * bk;
+          for (int c = 0; c < 3; ++c)
+            at[c] += ak * t[3 * k + c], bt[c] += bk * t[3 * k + c], tt[c] += double(t[3 * k + c]) * t[3 * k + c];
+        }
+        double err = 0;
+        for (int c = 0; c < 3; ++c) {
+          double d = 0, s = 0;
+          const double det = aa * bb - ab * ab;
+          if (det > 1e-12 * std::max(1e-30, aa * bb)) {
+            d = (bb * at[c] - ab * bt[c]) / det;
+            s = (aa * bt[c] - ab * at[c]) / det;
+          }
+          // Constrained to the maps' range [0, 1] (kd ≥ 0, ks ≥ 0, each ≤ 1): the best on an
+          // edge where the free optimum is outside.
+          if (!(d >= 0 && d <= 1 && s >= 0 && s <= 1)) {
+            const double d0 = aa > 0 ? std::clamp(at[c] / aa, 0.0, 1.0) : 0.0;  // ks = 0
+            const double s0 = bb > 0 ? std::clamp(bt[c] / bb, 0.0, 1.0) : 0.0;  // kd = 0
+            const auto e = [&](double dd, double ss) {
+              return tt[c] - 2 * (dd * at[c] + ss * bt[c]) + dd * dd * aa + 2 * dd * ss * ab + ss * ss * bb;
+            };
+            const double d1 = std::clamp(aa > 0 ? (at[c] - ab) / aa : 0.0, 0.0, 1.0);  // ks = 1
+            const double s1 = std::clamp(bb > 0 ? (bt[c] - ab) / bb : 0.0, 0.0, 1.0);  // kd = 1
+            double be = e(d0, 0), bd = d0, bs = 0;
+            if (e(0, s0) < be) be = e(0, s0), bd = 0, bs = s0;
+            if (e(d1, 1) < be) be = e(d1, 1), bd = d1, bs = 1;
+            if (e(1, s1) < be) be = e(1, s1), bd = 1, bs = s1;
+            d = bd, s = bs;
+          }
+          kd[c] = float(d), ks[c] = float(s);
+          err += std::max(0.0, tt[c] - 2 * (d * at[c] + s * bt[c]) + d * d * aa + 2 * d * s * ab + s * s * bb);
+        }
+        return err;
+      };
+      double best = 1e300;
+      int best_g = 0;
+      for (int g = 0; g < 256; g += 8) {
+        float kd[3], ks[3];
+        const double e = solve(g, kd, ks);
+        if (e < best) best = e, best_g = g;
+      }
+      const int g0 = best_g;
+      for (int g = std::max(0, g0 - 7); g <= std::min(255, g0 + 7); ++g) {
+        float kd[3], ks[3];
+        const double e = solve(g, kd, ks);
+        if (e <= best) best = e, best_g = g;
+      }
+      solve(best_g, best_kd, best_ks);
+      const float a = alpha[best_g];
+      for (int c = 0; c < 3; ++c) {
+        maps->albedo.at(x, y, c) = best_kd[c] / kPi;
+        maps->specular.at(x, y, c) = best_ks[c] / (4.0f * kPi * a * a);
+      }
+      maps->gloss.at(x, y, 0) = best_g / 255.0f;
+      sse[worker] += best;
+      samples[worker] += 3 * int64_t(n);
+      pixels[worker] += used > 0;
+    }
+  });
+  double s = 0;
+  int64_t count = 0, px = 0;
+  for (int t = 0; t < workers; ++t) s += sse[t], count += samples[t], px += pixels[t];
+  const double mse = count > 0 ? s / double(count) : 0.0;
+  return {
+      {"method",
+       "OpenLIME's isotropic Ward lobe fitted per pixel (gloss codes every 8th, then +-7 around the best; kd, ks by "
+       "least squares in [0, 1]) to "
+       "the material's linear rendering over the export lights"},
+      {"lights", n},
+      {"pixels", px},
+      {"rms_linear", std::sqrt(mse)},
+      {"psnr_db", mse > 1e-10 ? std::min(99.0, -10.0 * std::log10(mse)) : 99.0}};
+}
+
+namespace {
+
 void Write(const std::filesystem::path& path, const core::Image& img, int bits, core::WriteOptions::Encode encode,
            std::map<std::string, std::string> meta = {}) {
   core::WriteOptions wo;

@@ -34,6 +34,17 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
 // [0.01, 0.5] (ShaderBRDF.js): gloss = (1 − α^(1/4) − g_min) / (g_max − g_min), clamped.
 float GlossFromExponent(double n);
 
+// OpenLIME LayerBRDF's own lobe fitted to the material, per pixel (format "brdf"): its shader
+// shows f = (kd/π + ks W_α) N·L, W_α = exp(−tan²θ_h / α²) / (4π α² sqrt(N·L N·V)) (isotropic
+// Ward, ShaderBRDF.js), kd and ks decoded from 8-bit sRGB maps, α from the 8-bit gloss map and
+// N from the 8-bit normal map. For each pixel every 8th gloss code, then ±7 around the best, kd
+// and ks by non-negative least squares against the material's linear rendering (clamped to
+// [0, 1]) over the export lights; the best code wins. Replaces maps->albedo, specular and gloss
+// with values WriteBrdf writes back unchanged (albedo = kd_map / π, specular = ks_map /
+// (4π α²)). Returns the fit's figures (rms of the lobe against the rendering, linear).
+nlohmann::json FitOpenLimeLobe(const core::Material& material, const std::vector<Eigen::Vector3f>& lights, int threads,
+                               SurfaceMaps* maps);
+
 // Writes the maps (format "maps") or OpenLIME BRDF channels (format "brdf") into `dir`.
 nlohmann::json WriteMaps(const std::filesystem::path& dir, const SurfaceMaps& maps);
 nlohmann::json WriteBrdf(const std::filesystem::path& dir, const SurfaceMaps& maps);
