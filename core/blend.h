@@ -2,8 +2,9 @@
 // The blend material (model "blend", docs/model-selection.md "The blend"): a weighted sum of
 // one to three other models' predictions, f = Σ_k w_k f_k, with w_k >= 0 and Σ w_k = 1 chosen
 // by cross-validated stacking (fit/select.cpp, BuildBlend; one part where `--model blend` found
-// no sum that scored better). On disk it is one material file: the shared channels mask, normal.x|y|z, then every part's own channels (its catalogue layout,
-// core/material_model.h) under the prefix "b<k>."; params "blend" lists the parts in order,
+// no sum that scored better). On disk it is one material file: the shared channels mask,
+// normal.x|y|z, then every part's own channels (its catalogue layout, core/material_model.h)
+// under the prefix "b<k>."; params "blend" lists the parts in order,
 // each with its model, weight, lobe fit and its own params (docs/formats.md, "blend").
 // Renderers split it into its parts and sum their renderings (fit::Reconstructor,
 // viewer::Renderer).
