@@ -347,7 +347,8 @@ nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, do
         best = &c;
     for (const auto& c : sel.at("candidates"))
       if (blend ? &c == best : c.value("chosen", false)) {
-        *name = c.at("name").get<std::string>() + (blend ? " (the best single model; a blend was chosen)" : "");
+        *name = c.value("name", c.value("model", std::string("?"))) +
+                (blend ? " (the best single model; a blend was chosen)" : "");
         const double code = c.at("cv").at("rmse_code8").get<double>();
         const double err = c.at("cv_error").get<double>();
         *se = err > 0 ? c.at("cv_se").get<double>() * code / err : 0.0;

@@ -426,6 +426,16 @@ TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {
   j = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.95, 1.0), 0.01, &linear);
   EXPECT_FALSE(linear);
   EXPECT_EQ(j["chosen"], "srgb");
+  // A blend chosen in one decoding is judged by that decoding's best single model: an sRGB blend
+  // at 9.0 whose best single model is at 10.0 loses to a linear single model at 9.5.
+  FitResult with_blend = result("blend", 9.0, 1.0);
+  nlohmann::json single = {{"chosen", false},  {"cv", {{"rmse_code8", 10.0}}}, {"cv_error", 10.0},
+                           {"cv_se", 1.0},     {"model", "lambert"},           {"eligible", true},
+                           {"rejected", false}};
+  with_blend.summary.report["selection"]["candidates"].push_back(single);
+  j = CompareDecodes(with_blend, result("phong+srf", 9.5, 1.0), 0.01, &linear);
+  EXPECT_TRUE(linear) << j["why"];
+  EXPECT_NE(j["why"].get<std::string>().find("lambert (the best single model"), std::string::npos) << j["why"];
 }
 
 }  // namespace
