@@ -37,7 +37,8 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
   std::vector<Eigen::Vector3f> lights;
   for (const auto& l : lights_in)
     if (l.z() > 1e-3f) lights.push_back(l.normalized());
-  const bool model_normals = UsesNormals(kind);
+  // A blend has no one lobe to read: its maps come from its rendering, like a light-basis model's.
+  const bool model_normals = UsesNormals(kind) && !core::IsBlend(kind);
   m.method = model_normals ? "model" : "photometric stereo over " + std::to_string(lights.size()) + " lights";
   int n_c[3], albedo_c[3] = {-1, -1, -1}, a_c[3] = {-1, -1, -1};
   for (int a = 0; a < 3; ++a) n_c[a] = material.RequireChannel(std::string("normal.") + "xyz"[a]);
