@@ -226,9 +226,11 @@ void CheckStreamable(const FitOptions& options, const StreamFitOptions& stream) 
                            "leave-one-out is not supported by the streaming fit; drop --loo, or raise --max-memory so "
                            "that the set is fitted in memory");
   if (!options.auto_model && !Streamable(options.model))
-    throw core::InputError({"", 0, 0, "--model"}, std::string("model ") + ModelName(options.model) +
-                                                      " fits global terms of its own and is not supported by the "
-                                                      "streaming fit; raise --max-memory to fit it in memory");
+    throw core::InputError({"", 0, 0, "--model"},
+                           std::string("model ") + ModelName(options.model) +
+                               (core::IsBlend(options.model) ? " needs every part's out-of-fold predictions"
+                                                             : " fits global terms of its own") +
+                               " and is not supported by the streaming fit; raise --max-memory to fit it in memory");
   for (ModelKind k : options.select.candidates)
     if (!Streamable(k))
       throw core::InputError({"", 0, 0, "--candidates"},
