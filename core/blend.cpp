@@ -19,6 +19,21 @@ bool IsShared(const std::string& name) {
 
 std::string BlendChannel(int part, const std::string& channel) { return "b" + std::to_string(part) + "." + channel; }
 
+nlohmann::json BlendPartsJson(const std::vector<BlendPart>& parts) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const BlendPart& p : parts)
+    a.push_back(
+        {{"model", ModelName(p.model)}, {"weight", p.weight}, {"lobe_fit", p.lobe_fit.empty() ? "given" : p.lobe_fit}});
+  return a;
+}
+
+int BlendBytesPerPixel(const std::vector<BlendPart>& parts) {
+  const int shared = BytesPerPixel(MaterialModel::kBlend);
+  int bytes = shared;
+  for (const BlendPart& p : parts) bytes += BytesPerPixel(p.model) - shared;
+  return bytes;
+}
+
 Material MakeBlendMaterial(const std::vector<Material>& parts, const std::vector<BlendPart>& spec) {
   PHOTORIG_CHECK(!parts.empty() && int(parts.size()) <= kMaxBlendParts && parts.size() == spec.size());
   double sum = 0;
@@ -50,12 +65,8 @@ Material MakeBlendMaterial(const std::vector<Material>& parts, const std::vector
     }
   for (const char* key : {"view", "camera", "light_model"})
     if (parts[0].params.contains(key)) out.params[key] = parts[0].params[key];
-  nlohmann::json list = nlohmann::json::array();
-  for (std::size_t k = 0; k < parts.size(); ++k)
-    list.push_back({{"model", ModelName(spec[k].model)},
-                    {"weight", spec[k].weight},
-                    {"lobe_fit", spec[k].lobe_fit},
-                    {"params", parts[k].params}});
+  nlohmann::json list = BlendPartsJson(spec);
+  for (std::size_t k = 0; k < parts.size(); ++k) list[k]["params"] = parts[k].params;
   out.params["blend"] = {{"parts", list}};
   return out;
 }
@@ -85,6 +96,7 @@ std::vector<Material> SplitBlendMaterial(const Material& blend, std::vector<Blen
     p.model = *model;
     p.weight = e["weight"].get<double>();
     p.lobe_fit = e.contains("lobe_fit") && e["lobe_fit"].is_string() ? e["lobe_fit"].get<std::string>() : "";
+    if (p.lobe_fit == "given") p.lobe_fit.clear();
     if (!std::isfinite(p.weight) || p.weight < 0) fail(where + ": weight must be finite and >= 0");
     sum += p.weight;
     spec.push_back(p);

@@ -9,6 +9,7 @@
 // Renderers split it into its parts and sum their renderings (fit::Reconstructor,
 // viewer::Renderer).
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,12 @@ struct BlendPart {
 
 // "b0.s.R.x" for part 0's "s.R.x".
 std::string BlendChannel(int part, const std::string& channel);
+
+// [{model, weight, lobe_fit ("given" where empty)}, ...]: the parts as the material's params,
+// the fit report and the selection's table name them.
+nlohmann::json BlendPartsJson(const std::vector<BlendPart>& parts);
+// Bytes per pixel of a blend of `parts`: the shared mask and normals once, every part's others.
+int BlendBytesPerPixel(const std::vector<BlendPart>& parts);
 
 // One material from its parts (1 .. kMaxBlendParts): every part the same size, none a blend; weights >= 0, finite,
 // summing to 1 (within 1e-6). Mask and normals are part 0's; params "view", "camera" and

@@ -266,14 +266,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   if (mf.extended.run) report["extended"] = mf.extended.ToJson();
   report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
   if (core::IsBlend(chosen.model)) {
-    int bytes = BytesPerPixel(chosen.model);
-    nlohmann::json parts = nlohmann::json::array();
-    for (const core::BlendPart& p : chosen.blend_parts) {
-      bytes += BytesPerPixel(p.model) - BytesPerPixel(chosen.model);
-      parts.push_back({{"model", ModelName(p.model)}, {"weight", p.weight}, {"lobe_fit", p.lobe_fit}});
-    }
-    report["bytes_per_pixel"] = bytes;
-    report["blend"] = {{"parts", parts}};
+    report["bytes_per_pixel"] = core::BlendBytesPerPixel(chosen.blend_parts);
+    report["blend"] = {{"parts", core::BlendPartsJson(chosen.blend_parts)}};
   }
   result.material = std::move(mf.material);
   result.material.provenance = {{"tool", "photorig fit"},

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/error.h"
 #include "core/image_io.h"
 #include "fit/parallel.h"
 
@@ -77,22 +78,29 @@ bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorSta
 }
 
 std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const std::vector<int>& lights,
-                                    int threads, int pixel_stride) {
+                                    int threads, int pixel_stride, float* predictions, const std::vector<int>* slot) {
+  PHOTORIG_CHECK(!predictions || slot);
   std::vector<ErrorStats> out(lights.size());
   const std::vector<int64_t> pix = ScoredPixels(in, pixel_stride);
   ParallelFor(static_cast<int>(lights.size()), threads, [&](int i, int) {
     const int k = lights[i];
     ErrorStats st;
     st.light = k;
-    for (int64_t p : pix) {
-      float mx = 0;
-      for (int c = 0; c < 3; ++c) mx = std::max(mx, in.Stored(k, p, c));
-      if (mx >= in.validity.saturation) continue;
+    float* keep = predictions ? predictions + std::size_t((*slot)[k]) * pix.size() * 3 : nullptr;
+    for (std::size_t j = 0; j < pix.size(); ++j) {
+      const int64_t p = pix[j];
+      if (!keep) {  // a saturated sample is not scored: skip its rendering
+        float mx = 0;
+        for (int c = 0; c < 3; ++c) mx = std::max(mx, in.Stored(k, p, c));
+        if (mx >= in.validity.saturation) continue;
+      }
       float l[3], v[3], rgb[3];
       in.LightAt(k, p, l);
       in.ViewAt(p, v);
       const int x = static_cast<int>(p % in.width), y = static_cast<int>(p / in.width);
       model.RenderPixel(x, y, l, v, rgb);
+      if (keep)
+        for (int c = 0; c < 3; ++c) keep[j * 3 + c] = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
       AddSample(in, k, p, rgb, &st);
     }
     out[i] = st;

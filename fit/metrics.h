@@ -46,9 +46,13 @@ std::vector<int64_t> ScoredPixels(const FitInputs& inputs, int pixel_stride = 1)
 // nothing when the sample is saturated (such samples are never scored).
 bool AddSample(const FitInputs& inputs, int k, int64_t p, const float* rgb, ErrorStats* stats);
 
-// Per-light statistics for `lights`, every `pixel_stride`-th masked pixel (1 = all).
+// Per-light statistics for `lights`, every `pixel_stride`-th masked pixel (1 = all). With
+// `predictions`, also the predictions (non-finite = 0), saturated samples included:
+// predictions[(slot[k] · pixels + j) · 3 + c] for light k and the j-th ScoredPixels pixel, slot
+// indexed by dataset light.
 std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs, const std::vector<int>& lights,
-                                    int threads, int pixel_stride = 1);
+                                    int threads, int pixel_stride = 1, float* predictions = nullptr,
+                                    const std::vector<int>* slot = nullptr);
 ErrorStats Combine(const std::vector<ErrorStats>& per_light);
 // The report's "metrics" object: overall "fit" and "held_out" statistics and "per_light"
 // entries tagged with their set (docs/formats.md, "Fit report").

@@ -240,16 +240,6 @@ std::string CandidateName(const CandidateScore& c) {
   return ModelName(c.kind) + (c.lobe_fit.empty() ? std::string() : " (" + c.lobe_fit + " lobe)");
 }
 
-namespace {
-nlohmann::json BlendPartsJson(const std::vector<core::BlendPart>& parts) {
-  nlohmann::json a = nlohmann::json::array();
-  for (const auto& p : parts)
-    a.push_back(
-        {{"model", ModelName(p.model)}, {"weight", p.weight}, {"lobe_fit", p.lobe_fit.empty() ? "given" : p.lobe_fit}});
-  return a;
-}
-}  // namespace
-
 std::string SelectSummary::BriefReport() const {
   if (!run) return "model selection: not run";
   std::ostringstream s;
@@ -300,7 +290,7 @@ nlohmann::json SelectSummary::ToJson() const {
   j["seconds"] = seconds;
   j["rejected"] = rejected;
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
-  if (!blend_parts.empty()) j["blend"] = {{"parts", BlendPartsJson(blend_parts)}, {"why", blend_why}};
+  if (!blend_parts.empty()) j["blend"] = {{"parts", core::BlendPartsJson(blend_parts)}, {"why", blend_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores) {
     nlohmann::json fold_errors = nlohmann::json::array();
@@ -322,7 +312,7 @@ nlohmann::json SelectSummary::ToJson() const {
                  {"seconds", e.seconds},
                  {"folds_scored", e.folds_scored},
                  {"rejected", e.rejected}});
-    if (!e.parts.empty()) c.back()["parts"] = BlendPartsJson(e.parts);
+    if (!e.parts.empty()) c.back()["parts"] = core::BlendPartsJson(e.parts);
   }
   j["candidates"] = c;
   return j;
@@ -433,7 +423,6 @@ struct OutOfFold {
   std::vector<int> slot;                 // dataset light -> index among the fitted lights, or -1
   std::vector<int> lights;               // the fitted lights
   std::vector<std::vector<float>> pred;  // per candidate (empty: not stored)
-  float* At(int c, int light, std::size_t j) { return &pred[c][(std::size_t(slot[light]) * pixels.size() + j) * 3]; }
   const float* At(int c, int light, std::size_t j) const {
     return &pred[c][(std::size_t(slot[light]) * pixels.size() + j) * 3];
   }
@@ -456,27 +445,7 @@ ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const Fold
     FitLinear(sub, folds.train[f], &fl, linear, &mat);
   }
   const Reconstructor recon(mat);
-  const std::vector<int>& val = folds.val[f];
-  std::vector<ErrorStats> per(val.size());
-  const std::size_t n = oof.pixels.size();
-  ParallelFor(static_cast<int>(val.size()), threads, [&](int i, int) {
-    const int k = val[i];
-    ErrorStats st;
-    st.light = k;
-    float* out = store ? store + std::size_t(oof.slot[k]) * n * 3 : nullptr;
-    for (std::size_t j = 0; j < n; ++j) {
-      const int64_t p = oof.pixels[j];
-      float l[3], v[3], rgb[3];
-      sub.LightAt(k, p, l);
-      sub.ViewAt(p, v);
-      recon.RenderPixel(static_cast<int>(p % sub.width), static_cast<int>(p / sub.width), l, v, rgb);
-      for (int c = 0; c < 3; ++c) rgb[c] = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
-      if (out) std::copy(rgb, rgb + 3, out + j * 3);
-      AddSample(sub, k, p, rgb, &st);
-    }
-    per[i] = st;
-  });
-  return Combine(per);
+  return Combine(ScoreLights(recon, sub, folds.val[f], threads, 1, store, &oof.slot));
 }
 
 // d(metric)/d(radiance) of one sample, squared: the weight of the linearised metric the blend's
@@ -582,8 +551,7 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
     CandidateScore cand;
     cand.kind = ModelKind::kBlend;
     cand.per_fold.assign(folds.count, ErrorStats());
-    bool ok = true;
-    for (int f = 0; f < folds.count && ok; ++f) {
+    for (int f = 0; f < folds.count; ++f) {
       if (folds.train[f].empty() || folds.val[f].empty()) continue;
       std::vector<double> w;
       if (!solve(total - gram[f], members, &w)) w = w_all;  // (rare) the other folds alone give no valid weights
@@ -603,13 +571,12 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
       cand.cv.Add(cand.per_fold[f]);
       ++cand.folds_scored;
     }
-    cand.bytes_per_pixel = BytesPerPixel(ModelKind::kBlend);
     for (std::size_t q = 0; q < members.size(); ++q) {
       const CandidateScore& part = scores[pool[members[q]]];
       cand.parts.push_back({part.kind, w_all[q], part.lobe_fit});
-      cand.bytes_per_pixel += part.bytes_per_pixel - BytesPerPixel(ModelKind::kBlend);
       cand.seconds += part.seconds;
     }
+    cand.bytes_per_pixel = core::BlendBytesPerPixel(cand.parts);
     tried.push_back(std::move(cand));
   }
   if (tried.empty()) {
@@ -823,7 +790,6 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   const bool blend = options.blend || options.force_blend;
   OutOfFold oof;
   oof.pixels = ScoredPixels(sub, 1);
-  oof.lights = fit_lights;
   oof.slot.assign(inputs.count(), -1);
   for (int i = 0; i < n; ++i) oof.slot[fit_lights[i]] = i;
   oof.pred.resize(scores.size());

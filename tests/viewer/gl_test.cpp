@@ -31,6 +31,16 @@ using testing::MakeMaterial;
 using testing::ReferenceRender;
 using testing::SyntheticOptions;
 
+// Largest |a - b| over the samples of two images of the same size.
+float MaxAbsDifference(const core::Image& a, const core::Image& b) {
+  EXPECT_EQ(a.width(), b.width());
+  EXPECT_EQ(a.height(), b.height());
+  float worst = 0;
+  for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
+    worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+  return worst;
+}
+
 bool HaveGl(std::string* why) {
   static std::string reason;
   static const bool ok = [] { return GlContext::Create(GlContextOptions{}, &reason) != nullptr; }();
@@ -313,22 +323,14 @@ TEST(Cli, SnapshotEqualsRenderWithinOneCode) {
   wo.bits = 8;
   core::WriteImage(dir / "cpu.png", cpu.view(), wo);
   const core::Image cpu_png = core::ReadImage(dir / "cpu.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
-  auto max_diff = [](const core::Image& a, const core::Image& b) {
-    EXPECT_EQ(a.width(), b.width());
-    EXPECT_EQ(a.height(), b.height());
-    float worst = 0;
-    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
-      worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
-    return worst;
-  };
-  EXPECT_LE(max_diff(gl, cpu_png), 1.0f / 255 + 1e-6f);
+  EXPECT_LE(MaxAbsDifference(gl, cpu_png), 1.0f / 255 + 1e-6f);
   const int render_rc = photorig::testing::RunCommand(
       Photorig() + " render " + (dir / "m.exr").string() + " --light=" + light + " -o " + (dir / "render.png").string(),
       &out);
   ASSERT_EQ(render_rc, 0) << out;
   const core::Image rendered =
       core::ReadImage(dir / "render.png", core::ReadOptions{core::ReadOptions::Decode::kLinear});
-  EXPECT_LE(max_diff(gl, rendered), 1.0f / 255 + 1e-6f) << "GL snapshot vs photorig render";
+  EXPECT_LE(MaxAbsDifference(gl, rendered), 1.0f / 255 + 1e-6f) << "GL snapshot vs photorig render";
 }
 
 // Without a display, --snapshot renders through Mesa's EGL surfaceless platform (the same
@@ -348,14 +350,6 @@ TEST(Cli, SnapshotWithoutADisplay) {
       << out;
   const core::ReadOptions codes{core::ReadOptions::Decode::kLinear};
   const core::Image rendered = core::ReadImage(dir / "render.png", codes);
-  auto max_diff = [](const core::Image& a, const core::Image& b) {
-    EXPECT_EQ(a.width(), b.width());
-    EXPECT_EQ(a.height(), b.height());
-    float worst = 0;
-    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
-      worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
-    return worst;
-  };
   // 1. EGL surfaceless.
   ASSERT_EQ(photorig::testing::RunCommand(
                 headless + Photorig() + " view " + m + light + " --snapshot " + (dir / "egl.png").string(), &out),
@@ -368,7 +362,7 @@ TEST(Cli, SnapshotWithoutADisplay) {
         << out;
     std::printf("no EGL surfaceless here: %s\n", out.c_str());
   } else {
-    EXPECT_LE(max_diff(core::ReadImage(dir / "egl.png", codes), rendered), 1.0f / 255 + 1e-6f) << out;
+    EXPECT_LE(MaxAbsDifference(core::ReadImage(dir / "egl.png", codes), rendered), 1.0f / 255 + 1e-6f) << out;
   }
   // 2. No GL driver at all (Mesa finds none): the CPU renderer, with the reason in the log.
   const std::string no_gl = headless + "LIBGL_DRIVERS_PATH=" + (dir / "no-drivers").string() + " ";
@@ -380,7 +374,8 @@ TEST(Cli, SnapshotWithoutADisplay) {
   EXPECT_NE(out.find("GLFW: "), std::string::npos) << out;
   EXPECT_NE(out.find("rendering the snapshot on the CPU instead"), std::string::npos) << out;
   EXPECT_NE(out.find("CPU rendering"), std::string::npos) << out;
-  EXPECT_EQ(max_diff(core::ReadImage(dir / "cpu.png", codes), rendered), 0.0f) << "the CPU fallback is render's image";
+  EXPECT_EQ(MaxAbsDifference(core::ReadImage(dir / "cpu.png", codes), rendered), 0.0f)
+      << "the CPU fallback is render's image";
   EXPECT_EQ(
       photorig::testing::RunCommand(
           no_gl + Photorig() + " view " + m + light + " --mode normals --snapshot " + (dir / "n.png").string(), &out),
