@@ -33,7 +33,9 @@ HtmlTable FitSelectionTable(const json& s) {
   bool any_spread = false;
   for (const auto& c : candidates) any_spread = any_spread || std::isfinite(Spread(c));
   HtmlTable t;
-  t.header = {"model", "lobe fit", rmse ? "CV RMSE (8-bit sRGB)" : "CV relative MSE"};
+  const bool codes = JsonText(s, "metric", "rmse_srgb8") == "rmse_code8";  // 8-bit sets read as linear codes
+  t.header = {"model", "lobe fit",
+              rmse ? (codes ? "CV RMSE (8-bit file codes)" : "CV RMSE (8-bit sRGB)") : "CV relative MSE"};
   if (any_spread) t.header.push_back("± standard error over folds");
   t.header.push_back(rmse ? "CV relative MSE" : "CV RMSE (8-bit sRGB)");
   for (const char* h : {"bytes / pixel", "folds scored", "seconds", "status"}) t.header.push_back(h);
@@ -48,6 +50,9 @@ HtmlTable FitSelectionTable(const json& s) {
     if (!c.value("eligible", true)) {
       status = "not scored: too few lights for its terms";
       kind = HtmlTable::RowKind::kDropped;
+    } else if (c.value("rejected", false) && model == "blend") {
+      status = JsonText(c, "dropped_reason", "not clearly below the best single model");
+      kind = HtmlTable::RowKind::kDropped;
     } else if (c.value("rejected", false)) {
       status = "dropped after " + std::to_string(c.value("folds_scored", 0)) + " of " + std::to_string(folds) +
                " folds: far behind the best";
@@ -56,8 +61,11 @@ HtmlTable FitSelectionTable(const json& s) {
       status = c.value("acceptable", false) ? "within the tolerance; a simpler or smaller one was chosen"
                                             : "above the threshold";
     }
-    std::vector<Html> cells = {Html(model), Html(lobe == "given" ? "—" : lobe)};
-    cells.push_back(rmse ? FormatNumber(JsonNumber(cv, "rmse_srgb8"), 4) : FormatPercent(JsonNumber(cv, "rel_mse"), 3));
+    // A blend is named with its parts and weights.
+    std::vector<Html> cells = {Html(model == "blend" ? JsonText(c, "name", model) : model),
+                               Html(lobe == "given" ? "—" : lobe)};
+    cells.push_back(rmse ? FormatNumber(JsonNumber(cv, codes ? "rmse_code8" : "rmse_srgb8"), 4)
+                         : FormatPercent(JsonNumber(cv, "rel_mse"), 3));
     if (any_spread) {
       const double se = Spread(c);
       cells.push_back(!std::isfinite(se) ? std::string("—")
