@@ -64,13 +64,18 @@ void RunLoo(const LooCliOptions& o) {
   open.decode = ParseDecode(o.decode);
   core::Dataset dataset = core::OpenDataset(o.dataset, open);
   ApplyMaskOverride(o.mask_override, &dataset);
-  CheckOutputs({{"-o (.csv)", o.output + ".csv"}, {"-o (.md)", o.output + ".md"}}, core::DatasetFiles(dataset));
+  CheckOutputs({{"-o (.csv)", o.output + ".csv"},
+                {"-o (.md)", o.output + ".md"},
+                {"-o (.selections.json)", o.output + ".selections.json"}},
+               core::DatasetFiles(dataset));
   const fit::LooSummary s =
       fit::RunLoo(dataset, o.loo, [](int k) { std::cout << "light " << k << " done\n"
                                                         << std::flush; });
   core::WriteFileAtomic(o.output + ".csv", s.csv);
   core::WriteFileAtomic(o.output + ".md", s.Markdown());
-  std::cout << s.Markdown() << "wrote " << o.output << ".csv and " << o.output << ".md\n";
+  core::WriteFileAtomic(o.output + ".selections.json", s.selections.dump(1) + "\n");
+  std::cout << s.Markdown() << "wrote " << o.output << ".csv, " << o.output << ".md and " << o.output
+            << ".selections.json\n";
 }
 
 }  // namespace
@@ -113,6 +118,9 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--cv-pixels", l->loo.cv_pixels, "auto: pixels used by the cross-validation")
       ->capture_default_str()
       ->check(InRange(100, 1e9));
+  loo->add_option("--select-tolerance", l->loo.tolerance, "auto: relative tolerance on the CV error (0.01 = 1%)")
+      ->capture_default_str()
+      ->check(InRange(0, 1));
   loo->add_option("--threads", l->loo.threads, "worker threads (0 = all cores)")->check(Threads());
   loo->callback([l] { RunLoo(*l); });
 }

@@ -41,6 +41,7 @@ struct FitCliOptions {
   std::string select_metric = "rmse8";
   std::string cv_split = "direction";
   std::string select_rule = "tolerance";
+  std::string cv_aggregate = "geometric";
   double cv_reject = 1.25;
   std::string normals = "auto";
   std::string decode = "auto";
@@ -264,6 +265,12 @@ void RunFit(const FitCliOptions& o) {
     options.select.metric = fit::SelectOptions::Metric::kRelMse;
   else
     throw core::InputError({"", 0, 0, "--select-metric"}, "'" + o.select_metric + "': expected rmse8 or rel-mse");
+  if (o.cv_aggregate == "geometric")
+    options.select.aggregate = fit::SelectOptions::Aggregate::kGeometric;
+  else if (o.cv_aggregate == "pooled")
+    options.select.aggregate = fit::SelectOptions::Aggregate::kPooled;
+  else
+    throw core::InputError({"", 0, 0, "--cv-aggregate"}, "'" + o.cv_aggregate + "': expected geometric or pooled");
   if (o.select_rule == "tolerance")
     options.select.rule = fit::SelectOptions::Rule::kTolerance;
   else if (o.select_rule == "one-se")
@@ -431,6 +438,10 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--select-rule", o->select_rule,
                   "--model auto: tolerance (cheapest within --select-tolerance of the best CV error) or one-se "
                   "(cheapest within one fold-by-fold standard error of the best, at least the tolerance)")
+      ->capture_default_str();
+  sub->add_option("--cv-aggregate", o->cv_aggregate,
+                  "--model auto: a candidate's CV error from its folds' errors: geometric (their geometric mean: "
+                  "every fold counts alike) or pooled (over all folds' samples)")
       ->capture_default_str();
   sub->add_option("--cv-reject", o->cv_reject,
                   "--model auto: drop a costly candidate early when this many times the best (0 = never)")

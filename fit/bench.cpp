@@ -6,6 +6,7 @@
 #include <ctime>
 #include <iomanip>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "core/error.h"
@@ -26,6 +27,23 @@ double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 double CpuSeconds() { return double(std::clock()) / CLOCKS_PER_SEC; }
 
 bool KnownModel(const std::string& m) { return m == "auto" || ParseModelName(m).has_value(); }
+
+// A leave-one-out row: MODEL, or MODEL:paper / MODEL:pooled for a lobe model with that lobe fit.
+struct LooRow {
+  std::string model;
+  std::optional<LobeFitOptions::Mode> lobe;
+};
+std::optional<LooRow> ParseLooRow(const std::string& text) {
+  const std::size_t colon = text.find(':');
+  LooRow row{text.substr(0, colon), std::nullopt};
+  if (!KnownModel(row.model)) return std::nullopt;
+  if (colon == std::string::npos) return row;
+  const std::string lobe = text.substr(colon + 1);
+  const auto kind = ParseModelName(row.model);
+  if (!kind || !UsesLobe(*kind) || (lobe != "paper" && lobe != "pooled")) return std::nullopt;
+  row.lobe = lobe == "paper" ? LobeFitOptions::Mode::kPaper : LobeFitOptions::Mode::kPooled;
+  return row;
+}
 
 }  // namespace
 
@@ -172,7 +190,10 @@ core::SvgDocument TradeSummary::Chart() const {
 
 bool LooOptions::IsValid(std::string* why) const {
   for (const auto& m : models)
-    if (!KnownModel(m)) return *why = "--models: unknown model '" + m + "'", false;
+    if (!ParseLooRow(m))
+      return *why =
+                 "--models: '" + m + "': expected auto, a model name, or MODEL:paper / MODEL:pooled for a lobe model",
+             false;
   if (every < 1) return *why = "--every " + std::to_string(every) + ": expected >= 1", false;
   if (cv_pixels < 1) return *why = "--cv-pixels " + std::to_string(cv_pixels) + ": expected >= 1", false;
   if (threads < 0) return *why = "--threads must be >= 0", false;
@@ -210,15 +231,19 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
         SelectOptions sel;
         sel.threads = o.threads;
         sel.max_pixels = o.cv_pixels;
+        sel.tolerance = o.tolerance;
         sel.bits_per_sample = dataset.info.bits_per_sample;
         sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
         if (!in.stored_srgb && dataset.info.bits_per_sample <= 8) sel.metric = SelectOptions::Metric::kRmseCode;
         const SelectSummary ss = SelectModel(in, others, sel, base.lobe, base.linear);
+        out.selections.push_back({{"light", k}, {"selection", ss.ToJson()}});
         options.model = ss.chosen;
         if (ss.chosen_lobe_fit == "paper") options.lobe.mode = LobeFitOptions::Mode::kPaper;
         if (ss.chosen_lobe_fit == "pooled") options.lobe.mode = LobeFitOptions::Mode::kPooled;
       } else {
-        options.model = *ParseModelName(res.model);
+        const LooRow row = *ParseLooRow(res.model);
+        options.model = *ParseModelName(row.model);
+        if (row.lobe) options.lobe.mode = *row.lobe;
       }
       const ModelFit mf = FitModel(in, others, options);
       const Reconstructor recon(mf.material);
@@ -246,7 +271,7 @@ std::string LooSummary::Markdown() const {
   for (const auto& r : models) {
     std::string ch;
     for (const auto& [name, n] : r.chosen) ch += (ch.empty() ? "" : ", ") + name + " ×" + std::to_string(n);
-    const auto kind = ParseModelName(r.model);
+    const auto kind = ParseModelName(ParseLooRow(r.model)->model);
     md << "| " << r.model << " | " << 100 * r.stats.RelMse() << "% | " << r.stats.Rmse8() << " | " << r.stats.RmseCode()
        << " | " << (kind && !core::IsBlend(*kind) ? std::to_string(BytesPerPixel(*kind)) : std::string("-")) << " | "
        << r.seconds / std::max(1, r.lights) << " | " << (r.model == "auto" ? ch : std::string()) << " |\n";

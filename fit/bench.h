@@ -67,8 +67,9 @@ struct LooOptions {
   // multi-phong+srf: their joint fits per left-out light are slow).
   std::vector<std::string> models = AutoAndModels(/*extended=*/false);
   std::string quality = "balanced";
-  int every = 1;          // predict every N-th light only, >= 1
-  int cv_pixels = 20000;  // auto: pixels of its cross-validation
+  int every = 1;                                 // predict every N-th light only, >= 1
+  int cv_pixels = 20000;                         // auto: pixels of its cross-validation
+  double tolerance = SelectOptions().tolerance;  // auto: SelectOptions::tolerance
   int threads = 0;
 
   bool IsValid(std::string* why) const;
@@ -85,6 +86,9 @@ struct LooModelResult {
 struct LooSummary {
   std::vector<LooModelResult> models;  // in LooOptions::models order
   std::string csv;                     // light,model,chosen,rel_mse,rmse_srgb8,seconds,rmse_code8
+  // auto: every predicted light's selection, [{"light": k, "selection": SelectSummary::ToJson()}],
+  // so that a rule can be studied on the tables the selection saw.
+  nlohmann::json selections = nlohmann::json::array();
 
   std::string Markdown() const;
 };

@@ -27,6 +27,10 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using core::Since;  // core/timer.h
 
+// multi-phong+srf's lobes while it is screened, before its own choice of k (SelectModel): the
+// smallest k that differs from phong+srf.
+constexpr int kProvisionalMultiLobes = 2;
+
 // d(linear)/d(code) of the sRGB decode at code value e in [0, 1].
 double SrgbDecodeSlope(double e) {
   return e <= 0.04045 ? 1.0 / 12.92 : 2.4 / 1.055 * std::pow((e + 0.055) / 1.055, 1.4);
@@ -224,6 +228,7 @@ bool SelectOptions::IsValid(std::string* why) const {
   if (max_samples < 0) return fail("max_samples must be >= 0 (0 = max_pixels alone)");
   if (!(blend_min_gain >= 0 && blend_min_gain < 1)) return fail("blend_min_gain must be in [0, 1)");
   if (blend_pool < 2 || blend_pool > 6) return fail("blend_pool = " + std::to_string(blend_pool) + ": expected 2 to 6");
+  if (blend_shortlist < 1) return fail("blend_shortlist = " + std::to_string(blend_shortlist) + ": expected >= 1");
   return true;
 }
 
@@ -248,7 +253,8 @@ std::string SelectSummary::BriefReport() const {
     << " pixels, " << std::setprecision(3) << seconds << " s; criterion " << metric << ", rule " << rule
     << "; noise floor " << (rmse ? noise_floor : 100.0 * noise_floor) << (rmse ? " codes" : "%") << " ("
     << noise_floor_source << ")\n";
-  s << "  model                             CV rel MSE    CV RMSE  ±SE   ±SE(diff)  B/px   (RMSE: " << metric << ")\n";
+  s << "  model                             CV rel MSE    CV RMSE  ±SE   ±SE(diff)  B/px   (RMSE: " << metric
+    << (aggregate == "geometric" ? ", the geometric mean of the folds'" : ", pooled over the folds") << ")\n";
   const double scale = rmse ? 1.0 : 100.0;
   for (const auto& c : scores) {
     if (!c.eligible) {
@@ -267,6 +273,7 @@ std::string SelectSummary::BriefReport() const {
   }
   s << "  (±SE: standard error over folds of the " << (rmse ? metric : std::string("rel MSE, in %"))
     << "; ±SE(diff): of the fold-by-fold difference to the best)\n";
+  if (!lobe_fit_why.empty()) s << "  (lobe fit: " << lobe_fit_why << ")\n";
   s << "chosen: " << ModelName(chosen)
     << (chosen_lobe_fit.empty() ? std::string() : " with the " + chosen_lobe_fit + " lobe fit") << " — " << why;
   return s.str();
@@ -282,14 +289,19 @@ nlohmann::json SelectSummary::ToJson() const {
   j["fit_lights"] = fit_lights;
   j["metric"] = metric;
   j["rule"] = rule;
+  j["aggregate"] = aggregate;
   j["best_cv"] = best_cv;
   j["best_se"] = best_se;
   j["threshold"] = threshold;
   j["noise_floor"] = noise_floor;
   j["noise_floor_source"] = noise_floor_source;
   j["seconds"] = seconds;
+  nlohmann::json stages = nlohmann::json::object();
+  for (const auto& [stage, s] : stage_seconds) stages[stage] = s;
+  j["stage_seconds"] = stages;
   j["rejected"] = rejected;
   if (multi_lobes > 0) j["multi_lobes"] = {{"lobes", multi_lobes}, {"why", multi_why}};
+  if (!lobe_fit_why.empty()) j["lobe_fit_choice"] = lobe_fit_why;
   if (!blend_parts.empty()) j["blend"] = {{"parts", core::BlendPartsJson(blend_parts)}, {"why", blend_why}};
   nlohmann::json c = nlohmann::json::array();
   for (const auto& e : scores) {
@@ -471,8 +483,10 @@ double SampleWeight(const FitInputs& in, int k, int64_t p, int c, SelectOptions:
 // every fold, every subset of 2 or 3 (and of 1 with force_blend) gets weights w >= 0, Σ w = 1
 // minimising the linearised metric Σ ω (Σ_k w_k e_k)² of their out-of-fold residuals e_k; the
 // weights applied to fold f are fitted on the other folds only, so the blend's score is
-// cross-validated like every other candidate's. The best subset is the candidate, its weights
-// refitted on every fold. nullopt when no subset has valid weights.
+// cross-validated like every other candidate's. Subsets are ranked by that linearised metric
+// (from per-fold Gram matrices, no pass over the samples); the best subset is the candidate, its
+// weights refitted on every fold, and its CV error is the metric itself on the samples.
+// nullopt when no subset has valid weights.
 std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& folds,
                                          const std::vector<CandidateScore>& scores, const OutOfFold& oof,
                                          const SelectOptions& options, std::string* why) {
@@ -544,76 +558,106 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
       for (int c = b + 1; c < P && core::kMaxBlendParts >= 3; ++c) subsets.push_back({a, b, c});
     }
   }
-  std::vector<CandidateScore> tried;  // every subset with valid weights
+  // Every subset with valid weights and its linearised error wᵀ G w per fold, which the Gram
+  // matrices give without a pass over the samples.
+  struct Subset {
+    std::vector<int> members;
+    std::vector<double> w_all;                // fitted on every fold
+    std::vector<std::vector<double>> w_fold;  // fold f: fitted without fold f
+    std::vector<double> lin;                  // fold f's linearised error with w_fold[f]
+  };
+  std::vector<Subset> tried;
   for (const auto& members : subsets) {
-    std::vector<double> w_all;
-    if (!solve(total, members, &w_all)) continue;
-    CandidateScore cand;
-    cand.kind = ModelKind::kBlend;
-    cand.per_fold.assign(folds.count, ErrorStats());
+    Subset t{members, {}, std::vector<std::vector<double>>(folds.count), std::vector<double>(folds.count, 0.0)};
+    if (!solve(total, members, &t.w_all)) continue;
     for (int f = 0; f < folds.count; ++f) {
       if (folds.train[f].empty() || folds.val[f].empty()) continue;
-      std::vector<double> w;
-      if (!solve(total - gram[f], members, &w)) w = w_all;  // (rare) the other folds alone give no valid weights
-      std::vector<ErrorStats> per(folds.val[f].size());
-      ParallelFor(static_cast<int>(per.size()), options.threads, [&](int i, int) {
-        const int k = folds.val[f][i];
-        for (std::size_t j = 0; j < n; ++j) {
-          float rgb[3] = {0, 0, 0};
-          for (std::size_t q = 0; q < members.size(); ++q) {
-            const float* pr = oof.At(pool[members[q]], k, j);
-            for (int c = 0; c < 3; ++c) rgb[c] += float(w[q]) * pr[c];
-          }
-          AddSample(sub, k, oof.pixels[j], rgb, &per[i]);
-        }
-      });
-      cand.per_fold[f] = Combine(per);
-      cand.cv.Add(cand.per_fold[f]);
-      ++cand.folds_scored;
+      if (!solve(total - gram[f], members, &t.w_fold[f]))
+        t.w_fold[f] = t.w_all;  // (rare) the other folds alone give no valid weights
+      for (std::size_t i = 0; i < members.size(); ++i)
+        for (std::size_t j = 0; j < members.size(); ++j)
+          t.lin[f] += t.w_fold[f][i] * t.w_fold[f][j] * gram[f](members[i], members[j]);
     }
-    for (std::size_t q = 0; q < members.size(); ++q) {
-      const CandidateScore& part = scores[pool[members[q]]];
-      cand.parts.push_back({part.kind, w_all[q], part.lobe_fit});
-      cand.seconds += part.seconds;
-    }
-    cand.bytes_per_pixel = core::BlendBytesPerPixel(cand.parts);
-    tried.push_back(std::move(cand));
+    tried.push_back(std::move(t));
   }
   if (tried.empty()) {
     *why = "no sum of the best " + std::to_string(P) + " candidates has non-negative weights: no blend";
     return std::nullopt;
   }
+  const std::size_t valid_subsets = tried.size();
+  // The linearised metric only shortlists: it weighs a dark pixel's error by the slope of the
+  // sRGB encoding there, which overstates large errors in the shadows, and its ranking is not the
+  // metric's (on diligent_ball it preferred a blend 2 % worse in CV). The shortlist is scored on
+  // the samples, fold by fold.
+  auto lin_without = [&](const Subset& t, int f) {
+    double e = 0;
+    for (int g = 0; g < folds.count; ++g)
+      if (g != f) e += t.lin[g];
+    return e;
+  };
+  std::stable_sort(tried.begin(), tried.end(),
+                   [&](const Subset& x, const Subset& y) { return lin_without(x, -1) < lin_without(y, -1); });
+  if (int(tried.size()) > options.blend_shortlist) tried.resize(options.blend_shortlist);
+  std::vector<std::vector<ErrorStats>> exact(tried.size(), std::vector<ErrorStats>(folds.count));
+  std::vector<ErrorStats> pooled(tried.size());
+  for (std::size_t t = 0; t < tried.size(); ++t)
+    for (int f = 0; f < folds.count; ++f) {
+      if (folds.train[f].empty() || folds.val[f].empty()) continue;
+      std::vector<ErrorStats> per(folds.val[f].size());
+      ParallelFor(static_cast<int>(per.size()), options.threads, [&](int i, int) {
+        const int k = folds.val[f][i];
+        for (std::size_t j = 0; j < n; ++j) {
+          float rgb[3] = {0, 0, 0};
+          for (std::size_t q = 0; q < tried[t].members.size(); ++q) {
+            const float* pr = oof.At(pool[tried[t].members[q]], k, j);
+            for (int c = 0; c < 3; ++c) rgb[c] += float(tried[t].w_fold[f][q]) * pr[c];
+          }
+          AddSample(sub, k, oof.pixels[j], rgb, &per[i]);
+        }
+      });
+      exact[t][f] = Combine(per);
+      pooled[t].Add(exact[t][f]);
+    }
   // The blend's parts: the subset with the lowest CV error over every fold. Its score must not
   // profit from that choice among many subsets: for each fold f the subset is chosen again on
   // the other folds' errors, and fold f scores that subset (nested selection of the parts).
-  auto error_without = [&](const CandidateScore& c, int f) {
+  auto error_without = [&](std::size_t t, int f) {
     ErrorStats e;
     for (int g = 0; g < folds.count; ++g)
-      if (g != f) e.Add(c.per_fold[g]);
+      if (g != f) e.Add(exact[t][g]);
     return MetricOf(e, options.metric);
   };
   std::size_t chosen = 0;
   for (std::size_t t = 1; t < tried.size(); ++t)
-    if (MetricOf(tried[t].cv, options.metric) < MetricOf(tried[chosen].cv, options.metric)) chosen = t;
-  std::optional<CandidateScore> best = tried[chosen];
-  best->cv = ErrorStats();
+    if (MetricOf(pooled[t], options.metric) < MetricOf(pooled[chosen], options.metric)) chosen = t;
+  std::optional<CandidateScore> best = CandidateScore();
+  best->kind = ModelKind::kBlend;
+  best->per_fold.assign(folds.count, ErrorStats());
   int agree = 0;
   for (int f = 0; f < folds.count; ++f) {
     if (folds.train[f].empty() || folds.val[f].empty()) continue;
     std::size_t pick = 0;
     for (std::size_t t = 1; t < tried.size(); ++t)
-      if (error_without(tried[t], f) < error_without(tried[pick], f)) pick = t;
+      if (error_without(t, f) < error_without(pick, f)) pick = t;
     agree += pick == chosen;
-    best->per_fold[f] = tried[pick].per_fold[f];
+    best->per_fold[f] = exact[pick][f];
     best->cv.Add(best->per_fold[f]);
+    ++best->folds_scored;
   }
-  const int valid = int(tried.size());
+  for (std::size_t q = 0; q < tried[chosen].members.size(); ++q) {
+    const CandidateScore& part = scores[pool[tried[chosen].members[q]]];
+    best->parts.push_back({part.kind, tried[chosen].w_all[q], part.lobe_fit});
+    best->seconds += part.seconds;
+  }
+  best->bytes_per_pixel = core::BlendBytesPerPixel(best->parts);
+  const int valid = int(valid_subsets);
   best->seconds += Since(start);
   std::ostringstream w;
   w << std::setprecision(4) << "stacking of the best " << P << " candidates' out-of-fold predictions: " << valid
-    << " of " << subsets.size() << " sums had non-negative weights; the best cross-validated one is "
-    << CandidateName(*best) << " (chosen again without each fold, to score it: the same parts on " << agree << " of "
-    << best->folds_scored << " folds)";
+    << " of " << subsets.size() << " sums had non-negative weights, the best " << tried.size()
+    << " in the linearised metric scored; the best cross-validated one is " << CandidateName(*best)
+    << " (chosen again without each fold, to score it: the same parts on " << agree << " of " << best->folds_scored
+    << " folds)";
   *why = w.str();
   return best;
 }
@@ -631,6 +675,23 @@ double FoldSe(const CandidateScore& c, const CandidateScore* ref, SelectOptions:
   for (double x : d) mean += x / double(d.size());
   for (double x : d) var += (x - mean) * (x - mean) / double(d.size() - 1);
   return std::sqrt(var / double(d.size()));
+}
+
+// The CV error the rule compares (SelectOptions::aggregate): the geometric mean of the folds'
+// errors, or the metric pooled over every fold's samples (also where a fold's error is 0).
+double CvError(const CandidateScore& c, const SelectOptions& options) {
+  const double pooled = Error(c.cv, options.metric);
+  if (options.aggregate == SelectOptions::Aggregate::kPooled) return pooled;
+  double log_sum = 0;
+  int n = 0;
+  for (const ErrorStats& f : c.per_fold) {
+    if (f.samples == 0) continue;
+    const double e = Error(f, options.metric);
+    if (!(e > 0) || !std::isfinite(e)) return pooled;
+    log_sum += std::log(e);
+    ++n;
+  }
+  return n > 0 ? std::exp(log_sum / n) : pooled;
 }
 
 // Noise floor in the selection's metric and where it came from.
@@ -660,7 +721,7 @@ void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io
   std::vector<CandidateScore>& scores = *scores_io;
   const SelectOptions::Metric metric = options.metric;
   for (auto& sc : scores) {
-    sc.cv_error = Error(sc.cv, metric);
+    sc.cv_error = CvError(sc, options);
     sc.cv_se = FoldSe(sc, nullptr, metric);
     sc.fold_errors.clear();
     for (const ErrorStats& f : sc.per_fold)
@@ -676,6 +737,7 @@ void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io
   out->best_cv = best.cv_error;
   out->best_se = best.cv_se;
   out->rule = options.rule == SelectOptions::Rule::kOneSe ? "one_se" : "tolerance";
+  out->aggregate = options.aggregate == SelectOptions::Aggregate::kGeometric ? "geometric" : "pooled";
   out->threshold = out->best_cv * (1.0 + options.tolerance);
   const bool floor_decides = options.use_noise_floor && out->noise_floor > out->threshold;
   if (floor_decides) out->threshold = out->noise_floor;
@@ -728,6 +790,246 @@ void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io
     if (&sc == pick) sc.dropped_reason.clear();
 }
 
+// The lobe and linear options of the fits inside the selection (SelectOptions::fold_lobe_*).
+ExtendedFitOptions FoldFitOptions(const SelectOptions& options, const LobeFitOptions& lobe_options,
+                                  const LinearFitOptions& linear_options) {
+  ExtendedFitOptions eo;
+  eo.lobe = lobe_options;
+  eo.lobe.threads = std::max(1, eo.lobe.threads);
+  if (options.fold_lobe_sample_pixels > 0)
+    eo.lobe.sample_pixels = std::min(eo.lobe.sample_pixels, options.fold_lobe_sample_pixels);
+  if (options.fold_lobe_iterations > 0)
+    eo.lobe.max_iterations = std::min(eo.lobe.max_iterations, options.fold_lobe_iterations);
+  eo.linear = linear_options;
+  if (eo.linear.threads == 0) eo.linear.threads = options.threads;
+  eo.ward = options.ward;
+  eo.multi = options.multi;
+  eo.threads = options.threads;
+  return eo;
+}
+
+// SelectModel's scoring of the single candidates: one after another (the paper's model first,
+// those with a Ceres lobe per fold last, so that early rejection compares them with complete
+// candidates), fold by fold.
+class CandidateRun {
+ public:
+  CandidateRun(const FitInputs& sub, const std::vector<int>& fit_lights, const Folds& folds, const FoldLobes& lobes,
+               const SelectOptions& options, const ExtendedFitOptions& eo, std::vector<CandidateScore>* scores,
+               OutOfFold* oof, SelectSummary* out)
+      : sub_(sub),
+        fit_lights_(fit_lights),
+        folds_(folds),
+        lobes_(lobes),
+        options_(options),
+        eo_(eo),
+        scores_(*scores),
+        oof_(*oof),
+        out_(*out),
+        skipped_(scores->size(), 0) {
+    reject_after_ = options.reject_after_folds > 0 ? options.reject_after_folds : std::max(2, (folds.count + 2) / 3);
+    lobe_fit_once_ = options.lobe_fit_on_paper_model && scores_.size() >= 2 &&
+                     scores_[0].kind == ModelKind::kPhongSrf && scores_[1].kind == ModelKind::kPhongSrf &&
+                     scores_[0].eligible && scores_[1].eligible;
+    // multi-phong+srf: its number of lobes is chosen once, by its own cross-validation over the
+    // fitted lights (as the final fit will), and kept fixed in the folds (k lobe fits per fold
+    // instead of the whole choice). That choice costs as much as the rest of its score, so it is
+    // made only when the candidate survives its early-rejection check with a provisional k.
+    choose_multi_lobes_ = options.multi.lobes == 0;
+    if (choose_multi_lobes_) eo_.multi.lobes = kProvisionalMultiLobes;
+  }
+
+  // Scores every candidate; the ones skipped (the other lobe fit of the other lobe models) are
+  // erased from the scores and the out-of-fold predictions. Returns the seconds spent on
+  // multi-phong+srf's choice of k (0 when not made).
+  double Run() {
+    core::ProgressOptions progress_options;
+    progress_options.quiet = !options_.progress;
+    core::Progress progress("model selection (" + std::to_string(scores_.size()) + " candidates)",
+                            static_cast<int64_t>(scores_.size()), progress_options);
+    for (std::size_t ci = 0; ci < scores_.size(); ++ci) {
+      if (ci > 0) progress.Advance();
+      if (lobe_fit_once_ && ci == 2) DecideLobeFit();
+      Score(ci);
+    }
+    progress.Advance();
+    progress.Finish();
+    for (std::size_t ci = scores_.size(); ci-- > 0;)
+      if (skipped_[ci]) {
+        scores_.erase(scores_.begin() + std::ptrdiff_t(ci));
+        oof_.pred.erase(oof_.pred.begin() + std::ptrdiff_t(ci));
+      }
+    return multi_lobes_seconds_;
+  }
+
+ private:
+  void Score(std::size_t ci) {
+    CandidateScore& sc = scores_[ci];
+    if (!shared_lobe_fit_.empty() && sc.kind != ModelKind::kPhongSrf && !sc.lobe_fit.empty() &&
+        sc.lobe_fit != shared_lobe_fit_) {
+      skipped_[ci] = 1;
+      return;
+    }
+    if (!sc.eligible) return;
+    float* store = oof_.pred[ci].empty() ? nullptr : oof_.pred[ci].data();
+    if (sc.kind == ModelKind::kMultiPhongSrf && choose_multi_lobes_) {
+      // Screened with the provisional k on the folds before the first rejection check; a
+      // survivor gets its k chosen and is scored again from the first fold.
+      RunFolds(ci, eo_, nullptr, reject_after_,
+               " (with a provisional " + std::to_string(kProvisionalMultiLobes) + " lobes)");
+      if (sc.rejected) return;
+      multi_lobes_seconds_ = ChooseMultiLobes();
+      sc.seconds += multi_lobes_seconds_;
+      sc.per_fold.assign(folds_.count, ErrorStats());
+      sc.cv = ErrorStats();
+      sc.folds_scored = 0;
+    }
+    ExtendedFitOptions ceo = eo_;
+    WardParams ward_start;
+    if (sc.kind == ModelKind::kWardSrf && options_.warm_start) {
+      // One full Ward fit on all the fitted lights; each fold refines it (fewer, shorter solves).
+      const auto t = Clock::now();
+      const BlinnPhongParams all = FitLobe(sub_, fit_lights_, eo_.lobe).params;
+      ward_start = FitWard(sub_, fit_lights_, options_.ward, all).params;
+      ceo.ward_start = &ward_start;
+      ceo.ward.max_iterations = std::min(options_.ward.max_iterations, options_.fold_ward_iterations);
+      sc.seconds += Since(t);
+    }
+    RunFolds(ci, ceo, store, 0, "");
+  }
+
+  // Scores candidate ci fold by fold with `ceo` until `stop_after` folds are scored (0 = every
+  // fold), rejecting a costly candidate early against the complete ones before it.
+  void RunFolds(std::size_t ci, const ExtendedFitOptions& ceo, float* store, int stop_after, const std::string& note) {
+    CandidateScore& sc = scores_[ci];
+    for (int f = 0; f < folds_.count; ++f) {
+      if (folds_.train[f].empty() || folds_.val[f].empty()) continue;
+      const auto t = Clock::now();
+      sc.per_fold[f] = ScoreFold(sub_, folds_, f, lobes_, sc, ceo, ceo.linear, options_.threads, oof_, store);
+      sc.cv.Add(sc.per_fold[f]);
+      ++sc.folds_scored;
+      sc.seconds +=
+          Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobes_.seconds[lobes_.Index(sc)][f] : 0.0);
+      if (IsExtendedModel(sc.kind) && options_.reject_factor > 0 && sc.folds_scored >= reject_after_ &&
+          f + 1 < folds_.count && Reject(ci, f, note))
+        return;
+      if (stop_after > 0 && sc.folds_scored >= stop_after) return;
+    }
+  }
+
+  // Early rejection of a costly candidate (a Ceres lobe per fold) against the best candidate
+  // scored on every fold, over folds [0, f] (pooled errors).
+  bool Reject(std::size_t ci, int f, const std::string& note) {
+    CandidateScore& sc = scores_[ci];
+    double best_partial = std::numeric_limits<double>::infinity();
+    for (std::size_t cj = 0; cj < ci; ++cj)
+      if (!skipped_[cj] && scores_[cj].eligible && !scores_[cj].rejected)
+        best_partial = std::min(best_partial, Partial(scores_[cj], f));
+    if (!std::isfinite(best_partial) || Partial(sc, f) <= options_.reject_factor * best_partial) return false;
+    sc.rejected = true;
+    std::ostringstream r;
+    r << "dropped after " << sc.folds_scored << " of " << folds_.count << " folds" << note << ": "
+      << std::setprecision(4) << Partial(sc, f) << " > " << options_.reject_factor
+      << " x the best complete candidate's " << best_partial << " on them";
+    sc.dropped_reason = r.str();
+    ++out_.rejected;
+    return true;
+  }
+
+  double Partial(const CandidateScore& c, int upto) const {
+    ErrorStats e;
+    for (int f = 0; f <= upto; ++f) e.Add(c.per_fold[f]);
+    return Error(e, options_.metric);
+  }
+
+  // SelectOptions::lobe_fit_on_paper_model: phong+srf's two candidates (scores_[0, 2)) decide
+  // the other lobe models' lobe fit.
+  void DecideLobeFit() {
+    const double paper = CvError(scores_[0], options_), pooled = CvError(scores_[1], options_);
+    shared_lobe_fit_ = pooled < paper ? scores_[1].lobe_fit : scores_[0].lobe_fit;
+    std::ostringstream w;
+    w << std::setprecision(4) << shared_lobe_fit_ << ", chosen on phong+srf (CV " << scores_[0].lobe_fit << " " << paper
+      << ", " << scores_[1].lobe_fit << " " << pooled << "); the other lobe models scored with it only";
+    out_.lobe_fit_why = w.str();
+  }
+
+  double ChooseMultiLobes() {
+    const auto t = Clock::now();
+    core::Material mat = NewMaterial(ModelKind::kMultiPhongSrf, sub_);
+    ExtendedFitOptions co = eo_;
+    co.multi.lobes = 0;
+    const ExtendedFitSummary es = FitExtendedModel(sub_, fit_lights_, co, &mat);
+    eo_.multi.lobes = std::max(1, es.lobes);
+    out_.multi_lobes = eo_.multi.lobes;
+    out_.multi_why = es.why;
+    return Since(t);
+  }
+
+  const FitInputs& sub_;
+  const std::vector<int>& fit_lights_;
+  const Folds& folds_;
+  const FoldLobes& lobes_;
+  const SelectOptions& options_;
+  ExtendedFitOptions eo_;
+  std::vector<CandidateScore>& scores_;
+  OutOfFold& oof_;
+  SelectSummary& out_;
+  std::vector<char> skipped_;
+  int reject_after_ = 2;
+  bool lobe_fit_once_ = false;
+  bool choose_multi_lobes_ = false;
+  std::string shared_lobe_fit_;  // decided after phong+srf's two candidates
+  double multi_lobes_seconds_ = 0;
+};
+
+// The blend candidate, appended to `scores` when one can be built: rejected (for auto) unless
+// it is clearly below the best single model.
+void AddBlend(const FitInputs& sub, const Folds& folds, const OutOfFold& oof, const SelectOptions& options,
+              std::vector<CandidateScore>* scores, SelectSummary* out) {
+  for (auto& sc : *scores) sc.cv_error = CvError(sc, options);
+  auto b = BuildBlend(sub, folds, *scores, oof, options, &out->blend_why);
+  if (!b) return;
+  out->blend_parts = b->parts;
+  // The blend's weights are fitted on the same out-of-fold predictions that score the single
+  // models, and a CV gain of a few percent on a few lights did not carry over to held-out
+  // lights (docs/model-selection.md, "The blend"): --model auto may choose it only when it is
+  // below the best single model by more than twice the fold-by-fold standard error of the
+  // difference and by more than blend_min_gain.
+  const CandidateScore* single = nullptr;
+  for (const auto& sc : *scores)
+    if (sc.eligible && !sc.rejected && (!single || sc.cv_error < single->cv_error)) single = &sc;
+  b->cv_error = CvError(*b, options);
+  const double se = single ? FoldSe(*b, single, options.metric) : 0.0;
+  const double gain = std::max(options.tolerance, options.blend_min_gain);
+  if (!options.force_blend && single &&
+      !(b->cv_error < single->cv_error * (1.0 - gain) && single->cv_error - b->cv_error > 2.0 * se)) {
+    std::ostringstream r;
+    r << std::setprecision(3) << "not clearly below the best single model: " << single->cv_error - b->cv_error << " ± "
+      << se << " below " << CandidateName(*single) << " (needs > 2 SE and > " << 100.0 * gain << "%)";
+    b->rejected = true;
+    b->dropped_reason = r.str();
+  }
+  scores->push_back(std::move(*b));
+}
+
+// --model blend: the blend is the choice whatever the rule says.
+void ForceBlend(int fit_lights, std::vector<CandidateScore>* scores, SelectSummary* out) {
+  const auto it =
+      std::find_if(scores->begin(), scores->end(), [](const CandidateScore& c) { return core::IsBlend(c.kind); });
+  if (it == scores->end())
+    throw core::InputError({"", 0, 0, "--model blend"},
+                           out->blend_why + " (" + std::to_string(fit_lights) + " fitted lights)");
+  out->chosen = ModelKind::kBlend;
+  out->chosen_lobe_fit.clear();
+  out->why = "--model blend: " + out->blend_why;
+  for (auto& sc : *scores) {
+    sc.acceptable = sc.acceptable || core::IsBlend(sc.kind);
+    if (core::IsBlend(sc.kind))
+      sc.dropped_reason.clear();
+    else if (sc.eligible && !sc.rejected)
+      sc.dropped_reason = "--model blend";
+  }
+}
+
 }  // namespace
 
 SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
@@ -757,36 +1059,22 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   if (std::none_of(scores.begin(), scores.end(), [](const CandidateScore& c) { return c.eligible; }))
     throw core::InputError({"", 0, 0, "--model auto"}, "too few fitted lights (" + std::to_string(n) +
                                                            ") for any candidate model; fit a model by name");
-  LobeFitOptions lobe = lobe_options;
-  lobe.threads = std::max(1, lobe.threads);
-  if (options.fold_lobe_sample_pixels > 0)
-    lobe.sample_pixels = std::min(lobe.sample_pixels, options.fold_lobe_sample_pixels);
-  if (options.fold_lobe_iterations > 0)
-    lobe.max_iterations = std::min(lobe.max_iterations, options.fold_lobe_iterations);
-  LinearFitOptions linear = linear_options;
-  if (linear.threads == 0) linear.threads = options.threads;
-  ExtendedFitOptions eo;
-  eo.lobe = lobe, eo.linear = linear, eo.ward = options.ward, eo.multi = options.multi;
-  eo.threads = options.threads;
+  const ExtendedFitOptions eo = FoldFitOptions(options, lobe_options, linear_options);
 
-  // multi-phong+srf: its number of lobes is chosen once, by its own cross-validation over the
-  // fitted lights (as the final fit will), and kept fixed in the folds (k lobe fits per fold
-  // instead of the whole choice).
-  if (options.multi.lobes == 0 &&
-      std::find(candidates.begin(), candidates.end(), ModelKind::kMultiPhongSrf) != candidates.end()) {
-    core::Material mat = NewMaterial(ModelKind::kMultiPhongSrf, sub);
-    const ExtendedFitSummary es = FitExtendedModel(sub, fit_lights, eo, &mat);
-    eo.multi.lobes = std::max(1, es.lobes);
-    out.multi_lobes = eo.multi.lobes;
-    out.multi_why = es.why;
-  }
+  auto stage_start = Clock::now();
+  auto end_stage = [&](const char* stage) {
+    out.stage_seconds.emplace_back(stage, Since(stage_start));
+    stage_start = Clock::now();
+  };
   const bool any_lobe = std::any_of(candidates.begin(), candidates.end(),
                                     [](ModelKind k) { return UsesLobe(k) || k == ModelKind::kWardSrf; });
-  const FoldLobes lobes = FitFoldLobes(sub, folds, lobe, both_lobe_fits, any_lobe, options.threads);
+  const FoldLobes lobes = FitFoldLobes(sub, folds, eo.lobe, both_lobe_fits, any_lobe, options.threads);
+  end_stage("fold_lobes");
 
-  // Candidates one after another (those with a Ceres lobe per fold last, so that early rejection
-  // compares them with complete candidates), fold by fold.
   std::stable_partition(scores.begin(), scores.end(), [](const CandidateScore& c) { return !IsExtendedModel(c.kind); });
+  // The paper's model first: with lobe_fit_on_paper_model its two lobe fits decide the others'.
+  std::stable_partition(scores.begin(), scores.end(),
+                        [](const CandidateScore& c) { return c.kind == ModelKind::kPhongSrf; });
   const bool blend = options.blend || options.force_blend;
   OutOfFold oof;
   oof.pixels = ScoredPixels(sub, 1);
@@ -796,110 +1084,19 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   if (blend)
     for (std::size_t c = 0; c < scores.size(); ++c)
       if (scores[c].eligible) oof.pred[c].assign(std::size_t(n) * oof.pixels.size() * 3, 0.0f);
-  const int reject_after =
-      options.reject_after_folds > 0 ? options.reject_after_folds : std::max(2, (fold_count + 2) / 3);
-  auto partial = [&](const CandidateScore& c, int upto) {
-    ErrorStats e;
-    for (int f = 0; f <= upto; ++f) e.Add(c.per_fold[f]);
-    return Error(e, options.metric);
-  };
-  core::ProgressOptions progress_options;
-  progress_options.quiet = !options.progress;
-  core::Progress progress("model selection (" + std::to_string(scores.size()) + " candidates)",
-                          static_cast<int64_t>(scores.size()), progress_options);
-  for (std::size_t ci = 0; ci < scores.size(); ++ci) {
-    if (ci > 0) progress.Advance();
-    CandidateScore& sc = scores[ci];
-    if (!sc.eligible) continue;
-    ExtendedFitOptions ceo = eo;
-    WardParams ward_start;
-    if (sc.kind == ModelKind::kWardSrf && options.warm_start) {
-      // One full Ward fit on all the fitted lights; each fold refines it (fewer, shorter solves).
-      const auto t = Clock::now();
-      const BlinnPhongParams all = FitLobe(sub, fit_lights, lobe).params;
-      ward_start = FitWard(sub, fit_lights, options.ward, all).params;
-      ceo.ward_start = &ward_start;
-      ceo.ward.max_iterations = std::min(options.ward.max_iterations, options.fold_ward_iterations);
-      sc.seconds += Since(t);
-    }
-    for (int f = 0; f < fold_count; ++f) {
-      if (folds.train[f].empty() || folds.val[f].empty()) continue;
-      const auto t = Clock::now();
-      sc.per_fold[f] = ScoreFold(sub, folds, f, lobes, sc, ceo, linear, options.threads, oof,
-                                 oof.pred[ci].empty() ? nullptr : oof.pred[ci].data());
-      sc.cv.Add(sc.per_fold[f]);
-      ++sc.folds_scored;
-      sc.seconds +=
-          Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobes.seconds[lobes.Index(sc)][f] : 0.0);
-      // Early rejection of the costly candidates (a Ceres lobe per fold) against the best candidate
-      // scored on every fold, over the same folds.
-      if (IsExtendedModel(sc.kind) && options.reject_factor > 0 && sc.folds_scored >= reject_after &&
-          f + 1 < fold_count) {
-        double best_partial = std::numeric_limits<double>::infinity();
-        for (std::size_t cj = 0; cj < ci; ++cj)
-          if (scores[cj].eligible && !scores[cj].rejected)
-            best_partial = std::min(best_partial, partial(scores[cj], f));
-        if (std::isfinite(best_partial) && partial(sc, f) > options.reject_factor * best_partial) {
-          sc.rejected = true;
-          std::ostringstream r;
-          r << "dropped after " << sc.folds_scored << " of " << fold_count << " folds: " << std::setprecision(4)
-            << partial(sc, f) << " > " << options.reject_factor << " x the best complete candidate's " << best_partial
-            << " on them";
-          sc.dropped_reason = r.str();
-          ++out.rejected;
-          break;
-        }
-      }
-    }
-  }
-  progress.Advance();
-  progress.Finish();
+  const double multi_lobes_seconds =
+      CandidateRun(sub, fit_lights, folds, lobes, options, eo, &scores, &oof, &out).Run();
+  end_stage("candidates");
+  if (multi_lobes_seconds > 0) out.stage_seconds.emplace_back("multi_lobes (in candidates)", multi_lobes_seconds);
   NoiseFloor(sub, fit_lights, options, &out);
   out.metric = MetricName(options.metric);
   if (blend) {
-    for (auto& sc : scores) sc.cv_error = Error(sc.cv, options.metric);
-    if (auto b = BuildBlend(sub, folds, scores, oof, options, &out.blend_why)) {
-      out.blend_parts = b->parts;
-      // The blend's weights are fitted on the same out-of-fold predictions that score the single
-      // models, and a CV gain of a few percent on a few lights did not carry over to held-out
-      // lights (docs/model-selection.md, "The blend"): --model auto may choose it only when it is
-      // below the best single model by more than twice the fold-by-fold standard error of the
-      // difference and by more than blend_min_gain.
-      const CandidateScore* single = nullptr;
-      for (const auto& sc : scores)
-        if (sc.eligible && !sc.rejected && (!single || sc.cv_error < single->cv_error)) single = &sc;
-      b->cv_error = Error(b->cv, options.metric);
-      const double se = single ? FoldSe(*b, single, options.metric) : 0.0;
-      const double gain = std::max(options.tolerance, options.blend_min_gain);
-      if (!options.force_blend && single &&
-          !(b->cv_error < single->cv_error * (1.0 - gain) && single->cv_error - b->cv_error > 2.0 * se)) {
-        std::ostringstream r;
-        r << std::setprecision(3) << "not clearly below the best single model: " << single->cv_error - b->cv_error
-          << " ± " << se << " below " << CandidateName(*single) << " (needs > 2 SE and > " << 100.0 * gain << "%)";
-        b->rejected = true;
-        b->dropped_reason = r.str();
-      }
-      scores.push_back(std::move(*b));
-    }
+    AddBlend(sub, folds, oof, options, &scores, &out);
     oof.pred.clear();
+    end_stage("blend");
   }
   Decide(options, &scores, &out);
-  if (options.force_blend) {
-    const auto it =
-        std::find_if(scores.begin(), scores.end(), [](const CandidateScore& c) { return core::IsBlend(c.kind); });
-    if (it == scores.end())
-      throw core::InputError({"", 0, 0, "--model blend"}, out.blend_why + " (" + std::to_string(n) + " fitted lights)");
-    out.chosen = ModelKind::kBlend;
-    out.chosen_lobe_fit.clear();
-    out.why = "--model blend: " + out.blend_why;
-    for (auto& sc : scores) {
-      sc.acceptable = sc.acceptable || core::IsBlend(sc.kind);
-      if (core::IsBlend(sc.kind))
-        sc.dropped_reason.clear();
-      else if (sc.eligible && !sc.rejected)
-        sc.dropped_reason = "--model blend";
-    }
-  }
+  if (options.force_blend) ForceBlend(n, &scores, &out);
   out.scores = std::move(scores);
   out.run = true;
   out.seconds = Since(start);

@@ -67,6 +67,9 @@ struct SelectOptions {
   // is one more candidate, `blend`, at the bytes of all its parts. blend_pool in [2, 6].
   bool blend = true;
   int blend_pool = 6;
+  // Of those sums, the best `blend_shortlist` in the linearised metric (from the folds' Gram
+  // matrices) are scored on the samples; the rest are not. >= 1.
+  int blend_shortlist = 8;
   // --model auto takes the blend only when its CV error is below the best single model's by
   // more than this fraction and by more than twice the fold-by-fold SE of the difference: the
   // weights are fitted on the very predictions that score it, and on uw cat a 4.1 % CV gain
@@ -75,6 +78,14 @@ struct SelectOptions {
   // --model blend: the blend is chosen whatever its score; its parts may then be one candidate
   // alone (weight 1) where no sum of two or three scores better.
   bool force_blend = false;
+  // How a candidate's fold errors make its CV error (CandidateScore::cv_error), which the rule
+  // compares (docs/model-selection.md, "Pooled or per fold"): kGeometric, the geometric mean of
+  // its per-fold errors (each fold's metric over that fold's samples), so that every fold counts
+  // alike in relative terms; kPooled, the metric over all folds' samples at once, where the one
+  // or two lights that every model extrapolates worst to dominate (their fold errors are 2-4x
+  // the others' on the 12-light sets) and decide between models by a few codes there. The
+  // early rejection compares pooled partial errors either way.
+  enum class Aggregate { kPooled, kGeometric } aggregate = Aggregate::kGeometric;
   // Relative tolerance on the cross-validated error (0.01 = 1%). Range [0, 1].
   double tolerance = 0.01;
   // How the threshold T is set from the scores (docs/model-selection.md, "The criterion"):
@@ -122,7 +133,12 @@ struct SelectOptions {
   // the paper's lobe fit (image means) and with the pooled one (sampled pixels with their own N, L,
   // V), as two candidates; the chosen candidate's lobe fit is the final fit's
   // (SelectSummary::chosen_lobe_fit). A lobe fit named by the caller (kPaper, kPooled) is kept.
+  // With `lobe_fit_on_paper_model`, only the paper's model (phong+srf) is scored with both; the
+  // other lobe models are scored with the lobe fit it scores better with (they share its lobe:
+  // the lobe fit is a property of the data, and on every real set the same lobe fit won for all
+  // four models; docs/model-selection.md, "Cost").
   bool try_both_lobe_fits = true;
+  bool lobe_fit_on_paper_model = true;
   // The global lobe fits inside the selection (every fold, and the extended candidates' starts)
   // use at most this many sampled pixels and LM iterations (0 = as given; the final fit keeps
   // the given lobe options). Off by default: with the `fast` preset's 256 and 20 on diligent_ball
@@ -149,7 +165,7 @@ struct CandidateScore {
   ErrorStats cv;                     // summed over the validation lights of all folds
   std::vector<ErrorStats> per_fold;  // one per fold (samples == 0: not scored)
   std::vector<double> fold_errors;   // the metric of each scored fold (NaN: not scored)
-  double cv_error = 0;               // the metric of `cv` (pooled over the folds scored)
+  double cv_error = 0;               // SelectOptions::aggregate of the metric over the folds scored
   double cv_se = 0;                  // standard error over folds: sd(fold errors) / sqrt(folds)
   double diff_se = 0;                // SE over folds of (this − best), fold by fold (0 for the best)
   std::string dropped_reason;        // why it cannot be chosen ("" = it could)
@@ -171,6 +187,7 @@ struct SelectSummary {
   int64_t pixels = 0;  // masked pixels used
   int fit_lights = 0;
   std::string metric;      // "rel_mse", "rmse_srgb8" or "rmse_code8"
+  std::string aggregate;   // "geometric" or "pooled" (SelectOptions::aggregate)
   std::string rule;        // "tolerance" or "one_se"
   double best_cv = 0;      // E*
   double best_se = 0;      // the best candidate's cv_se
@@ -184,7 +201,13 @@ struct SelectSummary {
   // The blend candidate's parts (empty when no blend was scored) and how they were chosen.
   std::vector<core::BlendPart> blend_parts;
   std::string blend_why;
+  // SelectOptions::lobe_fit_on_paper_model: which lobe fit the lobe models were scored with, and
+  // why ("" = both, or the given one).
+  std::string lobe_fit_why;
   double seconds = 0;
+  // Wall seconds of each stage, in order ("fold_lobes", "candidates" (with "multi_lobes (in candidates)",
+  // multi-phong+srf's choice of k, when it survives its screening), "blend").
+  std::vector<std::pair<std::string, double>> stage_seconds;
 
   std::string BriefReport() const;  // several lines: the table and the reason
   nlohmann::json ToJson() const;

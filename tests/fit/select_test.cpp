@@ -254,7 +254,11 @@ TEST(SelectTest, EveryCandidateReportsItsFoldErrorsAndTheirSpread) {
     for (const auto& e : c["fold_errors"]) var += (e.get<double>() - mean) * (e.get<double>() - mean) / (folds - 1);
     EXPECT_NEAR(c["cv_se"].get<double>(), std::sqrt(var / folds), 1e-9 + 1e-6 * std::sqrt(var)) << c["name"];
     EXPECT_GE(c["diff_se"].get<double>(), 0.0);
-    EXPECT_EQ(c["cv_error"].get<double>(), c["cv"][sel["metric"].get<std::string>()].get<double>());
+    // cv_error is the geometric mean of the fold errors (the default aggregate).
+    ASSERT_EQ(sel["aggregate"], "geometric");
+    double log_mean = 0;
+    for (const auto& e : c["fold_errors"]) log_mean += std::log(e.get<double>()) / folds;
+    EXPECT_NEAR(c["cv_error"].get<double>(), std::exp(log_mean), 1e-9 * std::exp(log_mean)) << c["name"];
     if (c["chosen"].get<bool>()) {
       EXPECT_TRUE(c["dropped_reason"].get<std::string>().empty());
     } else {
@@ -265,6 +269,22 @@ TEST(SelectTest, EveryCandidateReportsItsFoldErrorsAndTheirSpread) {
   // The best candidate has no spread against itself.
   EXPECT_EQ(sel["candidates"][0]["diff_se"].get<double>(), 0.0);
   EXPECT_NE(sel["brief"].get<std::string>().find("±SE"), std::string::npos);
+}
+
+TEST(SelectTest, PooledAggregateIsTheMetricOverAllFoldsSamples) {
+  const testing::Synthetic syn = MakeTexturedGlossy(TexturedGlossySphere());
+  FitOptions options = AutoOptions();
+  options.select.aggregate = SelectOptions::Aggregate::kPooled;
+  const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, options);
+  const auto& sel = r.summary.report["selection"];
+  EXPECT_EQ(sel["aggregate"], "pooled");
+  int scored = 0;
+  for (const auto& c : sel["candidates"]) {
+    if (!c["eligible"].get<bool>()) continue;
+    EXPECT_EQ(c["cv_error"].get<double>(), c["cv"][sel["metric"].get<std::string>()].get<double>()) << c["name"];
+    ++scored;
+  }
+  EXPECT_GT(scored, 3);
 }
 
 TEST(SelectTest, OneStandardErrorRuleChoosesNoLargerModel) {
