@@ -135,8 +135,8 @@ struct SelectOptions {
   // (SelectSummary::chosen_lobe_fit). A lobe fit named by the caller (kPaper, kPooled) is kept.
   // With `lobe_fit_on_paper_model`, only the paper's model (phong+srf) is scored with both; the
   // other lobe models are scored with the lobe fit it scores better with (they share its lobe:
-  // the lobe fit is a property of the data, and on every real set the same lobe fit won for all
-  // four models; docs/model-selection.md, "Cost").
+  // the lobe fit is a property of the data; on diligent_ball and the uw sets, where all eight
+  // were scored, the same lobe fit won for all four models; docs/model-selection.md, "Cost").
   bool try_both_lobe_fits = true;
   bool lobe_fit_on_paper_model = true;
   // The global lobe fits inside the selection (every fold, and the extended candidates' starts)
