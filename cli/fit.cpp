@@ -360,6 +360,7 @@ void RunFit(const FitCliOptions& o) {
   // the decoding with the lower cross-validated error in file codes is kept (fit::CompareDecodes).
   std::optional<core::Dataset> linear_dataset;
   std::optional<core::ImageStack> linear_stack;
+  const core::Dataset* fitted = &dataset;  // opened as the kept decoding reads it
   if (fit::DecodeIsAChoice(dataset, options)) {
     core::OpenDatasetOptions lin = open;
     lin.decode = core::ReadOptions::Decode::kLinear;
@@ -368,7 +369,7 @@ void RunFit(const FitCliOptions& o) {
     fit::FitResult linear = fit::FitLoaded(*linear_dataset, *linear_stack, mask, options);
     bool linear_wins = false;
     nlohmann::json choice = fit::CompareDecodes(result, linear, options.select.tolerance, &linear_wins);
-    if (linear_wins) result = std::move(linear);
+    if (linear_wins) result = std::move(linear), fitted = &*linear_dataset;
     result.summary.report["decode_choice"] = std::move(choice);
     std::cout << result.summary.report["decode_choice"]["why"].get<std::string>() << "\n";
   }
@@ -379,7 +380,10 @@ void RunFit(const FitCliOptions& o) {
   report["memory_plan"] = decision.reason;
 
   t = Clock::now();
-  fit::exporter::WriteMaterialWithPreview(o.output, result.material);  // + R,G,B preview
+  // The file says what it holds: a fit of 8-bit codes read as linear is in display values.
+  nlohmann::json params = result.material.params, provenance = result.material.provenance;
+  if (fit::RecordEncoding(*fitted, &params, &provenance)) report["material_encoding"] = "srgb";
+  fit::exporter::WriteMaterialWithPreview(o.output, result.material, params, provenance);  // + R,G,B preview
   report["timings_s"]["write"] = Since(t);
   report["material"] = std::filesystem::path(o.output).filename().string();
   report["timings_s"]["total"] = Since(start);

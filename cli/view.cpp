@@ -13,7 +13,6 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/material.h"
-#include "fit/export/display.h"
 #include "fit/export/export.h"
 #include "fit/models.h"
 #include "viewer/viewer.h"
@@ -71,15 +70,9 @@ E ParseEnum(const std::string& text, const std::string& option, const std::map<s
 
 void Run(const ViewArgs& a) {
   using namespace photorig::viewer;
-  core::Material material = fit::exporter::OpenAnyMaterial(a.material);
-  if (fit::exporter::IsDisplayMaterial(material)) {
-    // The GL shaders know linear bases only: a web/.ptm/.rti material (sRGB display values) is
-    // re-projected onto its own basis in linear values over a dome of lights (approximate).
-    const auto kind = *fit::ParseModelName(material.model);
-    material = fit::exporter::ProjectToDisplay(material, kind, fit::exporter::DefaultLights(), 0, nullptr, false);
-    std::cerr << "photorig view: " << a.material << " holds sRGB display coefficients; shown re-projected to "
-              << "linear " << material.model << " (approximate)\n";
-  }
+  // A display-valued material (a web/.ptm/.rti read back, a fit of 8-bit codes: params
+  // "encoding": "srgb") is decoded by the shaders, as fit::Reconstructor decodes it.
+  const core::Material material = fit::exporter::OpenAnyMaterial(a.material);
   RenderSettings settings;
   settings.light = ParseDirection(a.light, "--light");
   if (!a.view.empty()) settings.view = ParseDirection(a.view, "--view");

@@ -325,6 +325,14 @@ bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options) {
          f != "jpg" && dataset.read.decode == core::ReadOptions::Decode::kAuto;
 }
 
+bool RecordEncoding(const core::Dataset& dataset, nlohmann::json* params, nlohmann::json* provenance) {
+  if (dataset.info.bits_per_sample != 8 || dataset.info.is_float || dataset.info.transfer != core::Transfer::kLinear)
+    return false;
+  (*params)["encoding"] = "srgb";
+  (*provenance)["decode"] = "linear";
+  return true;
+}
+
 nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance, bool* linear_wins) {
   auto chosen_cv = [](const FitResult& r, double* se, std::string* name) {
     const nlohmann::json& sel = r.summary.report.at("selection");
@@ -411,11 +419,20 @@ nlohmann::json EvaluateMaterial(const core::Material& material, const std::files
   FitInputs in = PrepareInputs(dataset, stack, mask, prep);
   std::vector<int> all(dataset.size());
   for (int k = 0; k < dataset.size(); ++k) all[k] = k;
-  const auto stats = ScoreLights(recon, in, all, options.threads, 1);
+  // A display-valued material (params "encoding": "srgb") is decoded to linear radiance, as
+  // the images are; with 8-bit images read as linear codes (--decode linear) its sum is compared
+  // with the codes as stored — the working space of a fit of file codes, its report's figures.
+  const bool codes = recon.display_encoded() && dataset.info.bits_per_sample == 8 && !dataset.info.is_float &&
+                     dataset.info.transfer == core::Transfer::kLinear;
+  const Reconstructor scorer(material, codes ? Reconstructor::Output::kStored : Reconstructor::Output::kLinear);
+  const auto stats = ScoreLights(scorer, in, all, options.threads, 1);
   nlohmann::json j;
   j["format"] = "photorig.eval-report/1";
   j["model"] = material.model;
   j["dataset"] = dataset.root.filename().string();
+  if (recon.display_encoded())
+    j["compared_as"] = codes ? "file codes (a display-valued material against 8-bit images read as linear codes)"
+                             : "linear radiance (the display-valued material decoded with the sRGB transfer)";
   j["overall"] = Combine(stats).ToJson();
   nlohmann::json per = nlohmann::json::array();
   for (const auto& s : stats) per.push_back(s.ToJson());

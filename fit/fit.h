@@ -113,6 +113,13 @@ nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, do
 // Whether the decode is chosen that way for `dataset` opened with --decode auto: 8-bit samples
 // that are not JPEG (JPEG files are sRGB by convention), with --model auto.
 bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options);
+// What a fit's material holds, recorded in what is written (docs/formats.md, "Encoding"): where
+// the 8-bit samples were read as linear codes (--decode linear, or the choice above) the model
+// predicts the file's codes / 255, which in an untagged 8-bit file are sRGB display values, so
+// params gain "encoding": "srgb" (fit::Reconstructor decodes the sum; an export writes it without
+// projection) and provenance "decode": "linear". Returns whether it did; other fits are
+// unchanged. The fit's own figures (report, metrics) stay in its working space.
+bool RecordEncoding(const core::Dataset& dataset, nlohmann::json* params, nlohmann::json* provenance);
 
 struct EvalOptions {
   int threads = 0;

@@ -88,7 +88,7 @@ nlohmann::json LobesToJson(const std::vector<BlinnPhongParams>& lobes) {
   return {{"lobes", a}};
 }
 
-Reconstructor::Reconstructor(const core::Material& material) : material_(&material) {
+Reconstructor::Reconstructor(const core::Material& material, Output output) : material_(&material) {
   const std::string source = material.source.string();
   const auto kind = ParseModelName(material.model);
   if (!kind && material.model == "sim-truth")
@@ -102,7 +102,7 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
     std::vector<core::BlendPart> spec;
     part_materials_ = std::make_shared<const std::vector<core::Material>>(core::SplitBlendMaterial(material, &spec));
     for (std::size_t k = 0; k < spec.size(); ++k) {
-      parts_.emplace_back((*part_materials_)[k]);
+      parts_.emplace_back((*part_materials_)[k], Output::kStored);  // decoded once, after the sum
       weights_.push_back(float(spec[k].weight));
     }
   }
@@ -130,9 +130,10 @@ Reconstructor::Reconstructor(const core::Material& material) : material_(&materi
   if (info.luminance)
     for (int c = 0; c < 3; ++c) rgb_[c] = material.RequireChannel(std::string("rgb.") + kChannelLetters[c]);
   const auto& params = material.params;
-  // PTM and HSH read back from a web, .ptm or .rti export (fit/export/) hold display values.
-  if (core::IsLightBasis(info.basis))
-    srgb_ = params.is_object() && params.value("encoding", std::string("linear")) == "srgb";
+  // Display values: PTM and HSH read back from a web, .ptm or .rti export (fit/export/), and any
+  // model fitted on 8-bit file codes (`photorig fit` with --decode linear, fit::RecordEncoding).
+  display_ = params.is_object() && params.value("encoding", std::string("linear")) == "srgb";
+  srgb_ = display_ && output == Output::kLinear;
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     view_ =
         Eigen::Vector3f(params["view"][0].get<float>(), params["view"][1].get<float>(), params["view"][2].get<float>());
@@ -171,6 +172,12 @@ void Reconstructor::ViewAt(int x, int y, float* v) const {
 }
 
 void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, float* rgb) const {
+  RenderStored(x, y, l, v, rgb);
+  if (srgb_)
+    for (int c = 0; c < 3; ++c) rgb[c] = core::SrgbToLinear(std::clamp(rgb[c], 0.0f, 1.0f));
+}
+
+void Reconstructor::RenderStored(int x, int y, const float* l, const float* v, float* rgb) const {
   const float* px = &material_->data()[(std::size_t(y) * material_->width() + x) * material_->channels()];
   const core::MaterialModelInfo& info = core::ModelInfo(kind_);
   if (!parts_.empty()) {  // blend: Σ_k w_k f_k
@@ -224,17 +231,14 @@ void Reconstructor::RenderPixel(int x, int y, const float* l, const float* v, fl
   if (info.luminance) {  // f_c = rgb_c · Σ_j a_Yj b_j
     float lum = 0;
     for (int j = 0; j < m; ++j) lum += px[coef_[j]] * b[j];
-    for (int c = 0; c < 3; ++c) {
-      const float f = px[rgb_[c]] * lum;
-      rgb[c] = srgb_ ? core::SrgbToLinear(std::clamp(f, 0.0f, 1.0f)) : f;
-    }
+    for (int c = 0; c < 3; ++c) rgb[c] = px[rgb_[c]] * lum;
     return;
   }
   for (int c = 0; c < 3; ++c) {
     const int* a = &coef_[std::size_t(m) * c];
     float f = lobe[c];
     for (int j = 0; j < m; ++j) f += px[a[j]] * b[j];
-    rgb[c] = srgb_ ? core::SrgbToLinear(std::clamp(f, 0.0f, 1.0f)) : f;
+    rgb[c] = f;
   }
 }
 

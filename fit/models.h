@@ -14,8 +14,9 @@
 //  ptm-lrgb:    f_c = rgb_c · sum_j a_Yj b_j(L)
 //  hsh:         f_c = sum_j a_cj h_j(θ, φ) of L (hemispherical harmonics; 0 below the horizon
 //               is NOT imposed: the basis is evaluated at θ clamped to 90°)
-//  (ptm, ptm-lrgb, hsh with params "encoding": "srgb" — exported or relight web/.ptm/.rti read
-//   back, fit/export/ — the sum s is an sRGB display value: f_c = SrgbToLinear(clamp(s, 0, 1)))
+//  (any model with params "encoding": "srgb" — ptm*/hsh* exported or relight web/.ptm/.rti read
+//   back, fit/export/, or a fit of 8-bit file codes, fit::RecordEncoding — the sum s above is an
+//   sRGB display value: f_c = SrgbToLinear(clamp(s, 0, 1)); a blend decodes its weighted sum)
 //  lambert:     f_c = albedo_c · max(N·L, 0)
 //  phong+srf+albedo: f_c = BlinnPhong(...) + s_c · H + a_c · max(N·L, 0)
 //  phong+srf2:  f_c = BlinnPhong(...) + Σ_j q_cj r_j(H),  r = (Hx, Hy, Hz, Hx², Hy², Hx·Hy)
@@ -106,7 +107,11 @@ void PhongLobe(const BlinnPhongParams& lobe, const float* n, const float* l, con
 // model name and channels (InputError naming material.source otherwise).
 class Reconstructor {
  public:
-  explicit Reconstructor(const core::Material& material);
+  // kLinear: RenderPixel returns linear RGB (a display-valued material's sum decoded); kStored:
+  // the model's sum as stored (file codes / 255 for a display-valued material; the same as
+  // kLinear for a linear one) — how `eval` compares such a material with linear-read codes.
+  enum class Output { kLinear, kStored };
+  explicit Reconstructor(const core::Material& material, Output output = Output::kLinear);
 
   ModelKind kind() const { return kind_; }
   int width() const { return material_->width(); }
@@ -118,10 +123,14 @@ class Reconstructor {
   // blend: its parts (each renders one model) and their weights; empty for other models.
   const std::vector<Reconstructor>& parts() const { return parts_; }
   const std::vector<float>& part_weights() const { return weights_; }
+  // Params "encoding": "srgb": the model's sum is an sRGB display value (8-bit code / 255).
+  bool display_encoded() const { return display_; }
   // View direction at pixel (x, y): from params "view" or the "camera" object.
   void ViewAt(int x, int y, float* v) const;
   // Linear RGB at pixel (x, y) for unit light direction l and view v (sample frame).
   void RenderPixel(int x, int y, const float* l, const float* v, float* rgb) const;
+  // The model's sum before any display decoding (the Output::kStored value).
+  void RenderStored(int x, int y, const float* l, const float* v, float* rgb) const;
   // A whole image for a directional light (per-pixel view where calibrated); 0 off the mask.
   core::Image Render(const Eigen::Vector3f& light, const std::optional<Eigen::Vector3f>& view) const;
 
@@ -142,7 +151,8 @@ class Reconstructor {
   int terms_ = 0;
   std::vector<int> coef_;  // channel index of coefficient j of colour c at [c * terms_ + j] (LRGB: j only)
   Eigen::Vector3f view_ = Eigen::Vector3f::UnitZ();
-  bool srgb_ = false;  // params "encoding": "srgb" (ptm*, hsh*): the sum is a display value (fit/export/)
+  bool display_ = false;  // params "encoding": "srgb": the sum is a display value
+  bool srgb_ = false;     // display_ and Output::kLinear: RenderPixel decodes the sum
   bool camera_ = false;
   Eigen::Matrix3d cam_from_sample_r_ = Eigen::Matrix3d::Identity();
   Eigen::Vector3d cam_from_sample_t_ = Eigen::Vector3d::Zero();

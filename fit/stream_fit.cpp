@@ -615,6 +615,8 @@ StreamBands::StreamBands(const core::Dataset& dataset, const FitOptions& options
     }
     provenance_["lights"] = lights;
   }
+  params_ = header_.params;
+  RecordEncoding(dataset, &params_, &provenance_);
   const int64_t material_bytes = int64_t(width_) * height_ * nch_ * 4;
   compression_ = stream.compression != "auto" ? stream.compression
                                               : (material_bytes <= stream.zip_max_mib * kMiB ? "zip" : "none");
@@ -629,7 +631,7 @@ StreamBands::StreamBands(const core::Dataset& dataset, const FitOptions& options
 core::MaterialWriterOptions StreamBands::WriterOptions() const {
   core::MaterialWriterOptions w;
   w.compression = compression_;
-  w.preview = exporter::PreviewFunction(header_.model, header_.params, names_, width_, height_);
+  w.preview = exporter::PreviewFunction(header_.model, params_, names_, width_, height_);
   return w;
 }
 
@@ -902,7 +904,7 @@ StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& opt
   StreamFitResult result;
   bands.StartPreview(shown_lights_max, &result);
   core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(), bands.header().model,
-                              bands.header().params, bands.provenance(), bands.WriterOptions());
+                              bands.material_params(), bands.provenance(), bands.WriterOptions());
   StreamBandTotals totals = bands.FitBands(
       0, bands.bands(), [&writer](int h, const float* rows) { writer.WriteRows(h, rows); }, &result);
   auto t = Clock::now();

@@ -182,6 +182,8 @@ class StreamBands {
   const core::Material& header() const { return header_; }  // one row; model, params
   const std::vector<std::string>& channel_names() const { return names_; }
   const nlohmann::json& provenance() const { return provenance_; }
+  // The final material's params: header()'s, with fit::RecordEncoding's "encoding".
+  const nlohmann::json& material_params() const { return params_; }
   // The final material's writer options (compression, R,G,B preview).
   core::MaterialWriterOptions WriterOptions() const;
   // Preview grid rows [first, second) that bands [band_begin, band_end) hold.
@@ -220,6 +222,7 @@ class StreamBands {
   std::vector<std::string> names_;
   int nch_ = 0;
   nlohmann::json provenance_;
+  nlohmann::json params_;
   std::string compression_;
   std::vector<int> shown_;
   int step_ = 1, off_x_ = 0, off_y_ = 0, pw_ = 0, ph_ = 0;

@@ -200,7 +200,7 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
   StreamFitResult result;
   bands.StartPreview(shown_lights_max, &result);
   core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(), bands.header().model,
-                              bands.header().params, bands.provenance(), bands.WriterOptions());
+                              bands.material_params(), bands.provenance(), bands.WriterOptions());
   StreamBandTotals totals;
   json per_tile = json::array();
   double task_seconds = f.doc.value("seconds", 0.0);

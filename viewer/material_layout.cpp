@@ -118,6 +118,7 @@ PackedMaterial PackMaterial(const core::Material& material, const PackOptions& o
   out.coefficients = static_cast<int>(coef.size());
 
   const auto& params = material.params;
+  out.display_encoded = params.is_object() && params.value("encoding", std::string()) == "srgb";
   ReadLobes(params, core::ModelInfo(*model).lobe, source, &out);
   if (params.contains("view") && params["view"].is_array() && params["view"].size() == 3) {
     const auto v = ReadTriple(params, "view", source);

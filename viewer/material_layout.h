@@ -63,6 +63,9 @@ struct PackedMaterial {
   // (the blend itself then holds the shared normal and mask plane only).
   std::vector<PackedMaterial> parts;
   std::vector<float> weights;
+  // params "encoding": "srgb": the model's sum is an sRGB display value (a fit of 8-bit codes, a
+  // web/.ptm/.rti read back); the shaders decode it (a blend: its weighted sum) before display.
+  bool display_encoded = false;
 
   int coefficient_planes() const { return (coefficients + 1 + 3) / 4; }  // +1: the mask slot
 };

@@ -283,6 +283,7 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   key.encode = settings.srgb && !store_encodes;
   key.raw = blend_weight >= 0.0f;
   if (key.raw) key.encode = false;
+  key.decode = material_.display_encoded && !key.raw;
   key.quantised_words = one_to_one && !words_.empty() && settings.hoist ? int(words_.size()) : 0;
   const Program& program = GetProgram(key);
   const Uniforms& u = *program.uniforms;
@@ -423,7 +424,7 @@ void Renderer::DrawBlend(const RenderSettings& settings, int x, int y, int width
   glBindFramebuffer(GL_FRAMEBUFFER, GLuint(target));
   const bool photo = settings.mode == DisplayMode::kError && parts_[0]->photo_ != 0;
   const DisplayMode mode = settings.mode == DisplayMode::kError && !photo ? DisplayMode::kFull : settings.mode;
-  const std::string source = BlendCombineShader(mode, settings.tone, settings.srgb, photo);
+  const std::string source = BlendCombineShader(mode, settings.tone, settings.srgb, photo, material_.display_encoded);
   auto it = combine_programs_.find(source);
   if (it == combine_programs_.end())
     it = combine_programs_.emplace(source, BuildProgram(RelightVertexShader(), source, "blend combine")).first;

@@ -15,6 +15,12 @@ float Srgb(float v) {
   return v <= 0.0031308 ? v * 12.92 : 1.055 * pow(v, 1.0 / 2.4) - 0.055;
 }
 
+// core::SrgbToLinear of a display value, clamped to [0, 1] first (a display-valued material).
+vec3 SrgbDecode(vec3 c) {
+  c = clamp(c, 0.0, 1.0);
+  return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), step(vec3(0.04045), c));
+}
+
 vec3 Display(vec3 c) {
   c *= u_exposure_scale;
 #if TONE == 1
@@ -244,6 +250,10 @@ void main() {
   res = vec3(0.0);
 #endif
   f = vec3(Finite(f.r), Finite(f.g), Finite(f.b));
+#if DECODE  // a display-valued material: the sum is an sRGB code / 255 (not with RAW: see the combine)
+  f = SrgbDecode(f);
+  fr = SrgbDecode(fr);
+#endif
 #if RAW  // a blend's part: the linear quantity of the mode, summed by the combine pass (alpha = mask)
 #if MODE == 1
   o_color = vec4(fr, 1.0);
@@ -368,6 +378,7 @@ std::string ShaderKey::ToString() const {
     << viewer::ToString(mode) << " tone " << viewer::ToString(tone) << (encode ? " srgb" : " linear-out");
   if (quantised_words > 0) s << " quantised " << quantised_words;
   if (raw) s << " raw";
+  if (decode) s << " decode";
   return s.str();
 }
 
@@ -409,7 +420,8 @@ std::string RelightFragmentShader(const ShaderKey& key) {
     << "#define MODE " << static_cast<int>(key.mode) << "\n"
     << "#define TONE " << static_cast<int>(key.tone) << "\n"
     << "#define ENCODE " << (key.encode ? 1 : 0) << "\n"
-    << "#define RAW " << (key.raw ? 1 : 0) << "\n";
+    << "#define RAW " << (key.raw ? 1 : 0) << "\n"
+    << "#define DECODE " << (key.decode ? 1 : 0) << "\n";
   s << "#define FETCH_COEFFICIENTS";
   if (key.quantised_words > 0) {
     // One RGBA32UI fetch per nine coefficients; each 14-bit field decoded as offset + scale · code
@@ -439,11 +451,11 @@ std::string RelightFragmentShader(const ShaderKey& key) {
   return s.str();
 }
 
-std::string BlendCombineShader(DisplayMode mode, ToneMap tone, bool encode, bool photo) {
+std::string BlendCombineShader(DisplayMode mode, ToneMap tone, bool encode, bool photo, bool decode) {
   std::ostringstream s;
   s << "#version 330 core\n"
     << "#define MODE " << static_cast<int>(mode) << "\n#define TONE " << static_cast<int>(tone) << "\n#define ENCODE "
-    << (encode ? 1 : 0) << "\n#define PHOTO " << (photo ? 1 : 0) << "\n";
+    << (encode ? 1 : 0) << "\n#define PHOTO " << (photo ? 1 : 0) << "\n#define DECODE " << (decode ? 1 : 0) << "\n";
   s << R"GLSL(
 in vec2 v_uv;
 out vec4 o_color;
@@ -461,6 +473,9 @@ uniform sampler2D u_photo;
 void main() {
   vec4 sum = texelFetch(u_sum, ivec2(gl_FragCoord.xy) - u_origin, 0);
   if (!(sum.a > 0.5)) { o_color = vec4(u_background, 1.0); return; }
+#if DECODE && MODE != 2  // a display-valued blend: its weighted sum is the display value
+  sum.rgb = SrgbDecode(sum.rgb);
+#endif
   vec3 outc;
 #if MODE == 2
   outc = clamp(vec3(0.5) + u_residual_gain * sum.rgb, 0.0, 1.0);

@@ -47,6 +47,9 @@ struct ShaderKey {
   // A blend's part (viewer::Renderer): the mode's linear quantity (f, f_r or the residual),
   // unclamped, alpha 1 on the mask and 0 off it, for the combine pass to sum.
   bool raw = false;
+  // A display-valued material (PackedMaterial::display_encoded): f and f_r are sRGB-decoded
+  // (clamped to [0, 1]) before display, as fit::Reconstructor does.
+  bool decode = false;
 
   bool operator==(const ShaderKey&) const = default;
   std::string ToString() const;
@@ -58,7 +61,7 @@ std::string RelightFragmentShader(const ShaderKey& key);
 
 // A blend's combine pass: the weighted sum of its parts' raw outputs (RGBA32F texture u_sum)
 // shown in `mode` as the relighting shader would (Display(), residual and error views).
-std::string BlendCombineShader(DisplayMode mode, ToneMap tone, bool encode, bool photo);
+std::string BlendCombineShader(DisplayMode mode, ToneMap tone, bool encode, bool photo, bool decode = false);
 
 // Overlay text: a bitmap-font atlas (R8) drawn as textured quads in pixel coordinates.
 const std::string& TextVertexShader();

@@ -365,9 +365,14 @@ std::function<void(int, int, const float*, float*)> PreviewFunction(const std::s
 }
 
 void WriteMaterialWithPreview(const std::filesystem::path& path, const core::Material& m) {
+  WriteMaterialWithPreview(path, m, m.params, m.provenance);
+}
+
+void WriteMaterialWithPreview(const std::filesystem::path& path, const core::Material& m, const nlohmann::json& params,
+                              const nlohmann::json& provenance) {
   core::MaterialWriterOptions wo;
-  wo.preview = PreviewFunction(m.model, m.params, m.channel_names(), m.width(), m.height());
-  core::MaterialWriter writer(path, m.width(), m.height(), m.channel_names(), m.model, m.params, m.provenance, wo);
+  wo.preview = PreviewFunction(m.model, params, m.channel_names(), m.width(), m.height());
+  core::MaterialWriter writer(path, m.width(), m.height(), m.channel_names(), m.model, params, provenance, wo);
   writer.WriteRows(m.height(), m.data());
   writer.Commit();
 }

@@ -57,6 +57,9 @@ core::Material OpenAnyMaterial(const std::filesystem::path& path);
 // PreviewLight(), clamped to [0, 1] (readers ignore R, G, B; core/material.h).
 Eigen::Vector3f PreviewLight();
 void WriteMaterialWithPreview(const std::filesystem::path& path, const core::Material& material);
+// The same, with the header's params and provenance given (fit::RecordEncoding's).
+void WriteMaterialWithPreview(const std::filesystem::path& path, const core::Material& material,
+                              const nlohmann::json& params, const nlohmann::json& provenance);
 // The preview hook for core::MaterialWriterOptions (streamed writes): renders rows of a band.
 std::function<void(int y0, int rows, const float* data, float* rgb)> PreviewFunction(
     const std::string& model, const nlohmann::json& params, const std::vector<std::string>& channels, int width,

@@ -39,7 +39,13 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
     if (l.z() > 1e-3f) lights.push_back(l.normalized());
   // A blend has no one lobe to read: its maps come from its rendering, like a light-basis model's.
   const bool model_normals = UsesNormals(kind) && !core::IsBlend(kind);
-  m.method = model_normals ? "model" : "photometric stereo over " + std::to_string(lights.size()) + " lights";
+  // A display-valued material (params "encoding": "srgb", e.g. a fit of 8-bit codes) keeps its
+  // normals, but its lobe is in display values: the albedo comes from its decoded rendering.
+  const bool model_lobe = model_normals && !recon.display_encoded();
+  m.method = model_lobe      ? "model"
+             : model_normals ? "model normals; albedo by least squares on the decoded rendering over " +
+                                   std::to_string(lights.size()) + " lights (display-valued material)"
+                             : "photometric stereo over " + std::to_string(lights.size()) + " lights";
   int n_c[3], albedo_c[3] = {-1, -1, -1}, a_c[3] = {-1, -1, -1};
   for (int a = 0; a < 3; ++a) n_c[a] = material.RequireChannel(std::string("normal.") + "xyz"[a]);
   const char* letters[3] = {"R", "G", "B"};
@@ -58,7 +64,7 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
         float nrm[3] = {material.at(x, y, n_c[0]), material.at(x, y, n_c[1]), material.at(x, y, n_c[2])};
         float kd[3] = {0, 0, 0}, ks[3] = {0, 0, 0};
         float gloss = 0;
-        if (!model_normals) {
+        if (!model_lobe) {
           // Lambertian least squares on the rendering's mean: I(L) ≈ g · L, n = g / |g|.
           float v[3];
           recon.ViewAt(x, y, v);
@@ -71,6 +77,7 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
           const Eigen::Vector3f g = lpinv_gram * (lmat.transpose() * f.rowwise().mean());
           Eigen::Vector3f n = g.norm() > 1e-9f ? Eigen::Vector3f(g.normalized()) : Eigen::Vector3f::UnitZ();
           if (n.z() < 0) n = Eigen::Vector3f::UnitZ();
+          if (model_normals) n = Eigen::Vector3f(nrm[0], nrm[1], nrm[2]);
           const Eigen::VectorXf shade = (lmat * n).cwiseMax(0.0f);
           const float ss = shade.squaredNorm();
           for (int c = 0; c < 3; ++c) kd[c] = ss > 1e-9f ? std::max(0.0f, f.col(c).dot(shade) / ss) : 0.0f;

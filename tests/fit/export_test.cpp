@@ -17,6 +17,7 @@
 #include "fit/export/display.h"
 #include "fit/export/jpeg.h"
 #include "fit/export/legacy.h"
+#include "fit/export/maps.h"
 #include "fit/export/web.h"
 #include "fit/fit.h"
 #include "tests/fit/synthetic.h"
@@ -185,6 +186,118 @@ TEST(ExportTest, PtmAndRtiFilesReadBackWithinQuantisation) {
     } else {
       EXPECT_EQ(bytes.rfind("#HSH1.2\n3\n", 0), 0u);
     }
+  }
+}
+
+// A fit of 8-bit files read as linear codes (--decode linear, or the decode --model auto
+// chooses on uw gray, cat and rock) predicts the codes / 255: display values. fit::RecordEncoding
+// tags it "encoding": "srgb"; then render gives back the predicted codes, eval compares like
+// with like, and an export writes the coefficients as they are (no projection).
+TEST(ExportTest, AFitOfFileCodesIsRenderedEvaluatedAndExportedAsDisplayValues) {
+  photorig::testing::TempDir tmp;
+  const auto syn = fit::testing::MakeSynthetic(Sphere());
+  fit::testing::WriteSyntheticSet(syn, tmp / "set", ".png", 8, fit::testing::MaskFile::kAlways);
+  core::OpenDatasetOptions open;
+  open.decode = core::ReadOptions::Decode::kLinear;
+  const core::Dataset ds = core::OpenDataset(tmp / "set", open);
+  core::LoadStackOptions lso;
+  lso.progress = false;
+  const core::ImageStack stack = core::LoadStack(ds, lso);
+  FitOptions fo;
+  fo.model = ModelKind::kPtm;
+  fo.normals.mode = NormalsOptions::Mode::kPs;
+  const core::Material codes = FitLoaded(ds, stack, core::LoadMask(ds), fo).material;  // untagged
+  core::Material m = codes;
+  ASSERT_TRUE(RecordEncoding(ds, &m.params, &m.provenance));
+  EXPECT_EQ(m.params["encoding"], "srgb");
+  EXPECT_EQ(m.provenance["decode"], "linear");
+  {  // The same files sRGB-decoded (the default) are not tagged: those materials do not change.
+    nlohmann::json params = codes.params, provenance = codes.provenance;
+    EXPECT_FALSE(RecordEncoding(core::OpenDataset(tmp / "set"), &params, &provenance));
+    EXPECT_EQ(params, codes.params);
+    EXPECT_EQ(provenance, codes.provenance);
+  }
+  // render: the sRGB encoding of the rendering is the fitted prediction of the codes.
+  std::string src;
+  const auto lights = ExportLights(m, &src);
+  const Reconstructor decoded(m), stored(m, Reconstructor::Output::kStored), untagged(codes);
+  EXPECT_TRUE(decoded.display_encoded());
+  double worst = 0, spread = 0;
+  for (int y = 0; y < m.height(); ++y)
+    for (int x = 0; x < m.width(); ++x) {
+      if (!decoded.Masked(x, y)) continue;
+      float v[3];
+      decoded.ViewAt(x, y, v);
+      for (const auto& l : lights) {
+        float a[3], b[3], c[3];
+        decoded.RenderPixel(x, y, l.data(), v, a);
+        stored.RenderPixel(x, y, l.data(), v, b);
+        untagged.RenderPixel(x, y, l.data(), v, c);
+        for (int k = 0; k < 3; ++k) {
+          worst = std::max(worst, 255.0 * std::abs(core::LinearToSrgb(a[k]) - std::clamp(c[k], 0.0f, 1.0f)));
+          spread = std::max(spread, double(std::abs(b[k] - c[k])));
+        }
+      }
+    }
+  EXPECT_LT(worst, 0.01);  // codes, float rounding only
+  EXPECT_EQ(spread, 0.0);
+  // eval with --decode linear compares its sum with the codes: the fit's own figures; with the
+  // default decoding, its decoded rendering with the decoded images: the same code error (the
+  // clamp to [0, 1] aside).
+  EvalOptions eo;
+  eo.decode = core::ReadOptions::Decode::kLinear;
+  const auto e_codes = EvaluateMaterial(m, tmp / "set", eo);
+  const auto e_untagged = EvaluateMaterial(codes, tmp / "set", eo);
+  EXPECT_EQ(e_codes["compared_as"].get<std::string>().rfind("file codes", 0), 0u);
+  EXPECT_DOUBLE_EQ(e_codes["overall"]["rmse_code8"].get<double>(), e_untagged["overall"]["rmse_code8"].get<double>());
+  EXPECT_DOUBLE_EQ(e_codes["overall"]["psnr_db"].get<double>(), e_untagged["overall"]["psnr_db"].get<double>());
+  const auto e_decoded = EvaluateMaterial(m, tmp / "set", EvalOptions{});
+  EXPECT_EQ(e_decoded["compared_as"].get<std::string>().rfind("linear radiance", 0), 0u);
+  EXPECT_NEAR(e_decoded["overall"]["rmse_code8"].get<double>(), e_untagged["overall"]["rmse_code8"].get<double>(), 0.1);
+  // web (quality 100) and .ptm: no projection; they read back as the coefficients within the
+  // formats' quantisation (sRGB8 differences of decoded renderings = code differences).
+  for (const ExportFormat f : {ExportFormat::kWeb, ExportFormat::kPtm}) {
+    ExportOptions o;
+    o.format = f;
+    o.output = tmp / (f == ExportFormat::kWeb ? "web" : "m.ptm");
+    o.quality = 100;
+    const nlohmann::json r = Export(m, o);
+    EXPECT_EQ(r["projection"]["kind"], "none (already display-encoded)") << r.dump(1);
+    const core::Material back = OpenAnyMaterial(o.output);
+    const Fidelity fid = CompareRenderings(m, back, lights, 0, 0);
+    EXPECT_LT(fid.rmse_srgb8, f == ExportFormat::kWeb ? kWebRoundTripRmse8 : kLegacyRmse8) << fid.ToJson().dump();
+    EXPECT_LT(fid.p99_srgb8, 4.0) << fid.ToJson().dump();
+  }
+  // maps of a lobe model fitted on the codes: its normals; the albedo of the decoded rendering
+  // (its kd is a display value).
+  fo.model = ModelKind::kPhongSrf;
+  core::Material lobe = FitLoaded(ds, stack, core::LoadMask(ds), fo).material;
+  const SurfaceMaps as_codes = ExtractMaps(lobe, lights, 0);
+  ASSERT_TRUE(RecordEncoding(ds, &lobe.params, &lobe.provenance));
+  const SurfaceMaps maps = ExtractMaps(lobe, lights, 0);
+  EXPECT_NE(maps.method.find("decoded rendering"), std::string::npos) << maps.method;
+  double normal_diff = 0, mean_codes = 0, mean_decoded = 0;
+  for (int y = 0; y < lobe.height(); ++y)
+    for (int x = 0; x < lobe.width(); ++x)
+      for (int c = 0; c < 3; ++c) {
+        normal_diff = std::max(normal_diff, double(std::abs(maps.normal.at(x, y, c) - as_codes.normal.at(x, y, c))));
+        mean_codes += as_codes.albedo.at(x, y, c), mean_decoded += maps.albedo.at(x, y, c);
+      }
+  EXPECT_EQ(normal_diff, 0.0);
+  {  // against the same sphere fitted on the sRGB-decoded files
+    const core::Dataset sd = core::OpenDataset(tmp / "set");
+    const core::ImageStack ss = core::LoadStack(sd, lso);
+    const core::Material lin = FitLoaded(sd, ss, core::LoadMask(sd), fo).material;
+    const SurfaceMaps ml = ExtractMaps(lin, lights, 0);
+    double mean_lin = 0;
+    for (int y = 0; y < lobe.height(); ++y)
+      for (int x = 0; x < lobe.width(); ++x)
+        for (int c = 0; c < 3; ++c) mean_lin += ml.albedo.at(x, y, c);
+    // The decoded albedo is nearer the linear fit's kd than the codes' kd is (sums over the
+    // sphere: codes 768, decoded 1061, sRGB-decoded fit 941; the decoded one is a least-squares
+    // albedo of the whole rendering, the lobe's share included).
+    EXPECT_LT(std::abs(mean_decoded - mean_lin), std::abs(mean_codes - mean_lin))
+        << "codes kd " << mean_codes << ", decoded " << mean_decoded << ", sRGB-decoded fit " << mean_lin;
   }
 }
 

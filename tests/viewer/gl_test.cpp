@@ -153,6 +153,36 @@ INSTANTIATE_TEST_SUITE_P(AllModels, Parity, ::testing::ValuesIn(AllCases()), [](
          ToString(test_info.param.precision) + (test_info.param.target == TargetFormat::kSrgb8 ? "_srgb8" : "");
 });
 
+#ifdef PHOTORIG_HAVE_FIT
+// A display-valued material (params "encoding": "srgb": a fit of 8-bit codes, a web/.ptm/.rti
+// read back) is drawn as fit::Reconstructor renders it: the sum decoded (a blend: the weighted
+// sum), not shown as linear radiance.
+TEST(Gl, DisplayValuedMaterialIsDecodedAsTheCpuDecodesIt) {
+  REQUIRE_GL();
+  for (Model model : {Model::kPhongSrf, Model::kPtm, Model::kHsh3, Model::kMultiPhongSrf, Model::kBlend}) {
+    SCOPED_TRACE(ModelName(model));
+    SyntheticOptions o;
+    o.model = model;
+    o.flat = false;
+    core::Material m = MakeMaterial(o);
+    const core::Material linear = m;
+    m.params["encoding"] = "srgb";
+    for (const auto& l : std::vector<std::array<float, 3>>{{0, 0, 1}, {0.5f, 0.3f, 0.8f}, {-0.7f, 0.1f, 0.3f}}) {
+      SnapshotOptions so;
+      so.render.light = l;
+      const core::Image gl = RenderOffscreen(m, so, nullptr);
+      const Eigen::Vector3f el = Eigen::Vector3f(l[0], l[1], l[2]).normalized();
+      const core::Image cpu = fit::Reconstructor(m).Render(el, std::nullopt);
+      std::string where;
+      EXPECT_LE(MaxCodeDifference(gl, cpu, &where), 1) << where;
+      // And it is not the linear reading of the same numbers (the decode is there to see).
+      const core::Image as_linear = fit::Reconstructor(linear).Render(el, std::nullopt);
+      EXPECT_GE(MaxCodeDifference(gl, as_linear, &where), 10) << where;
+    }
+  }
+}
+#endif
+
 TEST(Gl, ContextIsCoreProfileWithErrorReporting) {
   REQUIRE_GL();
   std::string why;
