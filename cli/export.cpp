@@ -22,6 +22,7 @@ struct ExportCliOptions {
   double clip = 0.0;
   std::string tiles = "none";
   std::string dataset;
+  std::string projection;
   int threads = 0;
   bool json = false;
 };
@@ -42,6 +43,7 @@ void RunExport(const ExportCliOptions& o) {
   e.clip = o.clip;
   e.tiles = o.tiles;
   e.dataset = o.dataset;
+  e.projection_output = o.projection;
   e.threads = o.threads;
   std::string why;
   if (!e.IsValid(&why)) throw core::InputError({"", 0, 0, "export"}, why);
@@ -96,6 +98,8 @@ void RegisterExport(CLI::App& app) {
   sub->add_option("--clip", o->clip, "quantile of each plane clipped by its scale/bias (default 0)");
   sub->add_option("--tiles", o->tiles, "web planes as: none or deepzoom (libvips pyramids)");
   sub->add_option("--dataset", o->dataset, "also measure the loss against this data set's images");
+  sub->add_option("--write-projection", o->projection,
+                  "web/ptm/rti: also write the float display material (before 8-bit quantisation) to this .exr");
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)");
   sub->add_flag("--json", o->json, "print the export report as JSON");
   sub->callback([o] { RunExport(*o); });

@@ -124,6 +124,10 @@ bool ExportOptions::IsValid(std::string* why) const {
   if (tiles != "none" && tiles != "deepzoom") return fail("--tiles '" + tiles + "': expected none or deepzoom");
   if (tiles == "deepzoom" && format != ExportFormat::kWeb) return fail("--tiles deepzoom applies to --format web");
   if (fidelity_pixels < 0) return fail("fidelity pixels must be >= 0");
+  if (!projection_output.empty() && (format == ExportFormat::kMaps || format == ExportFormat::kBrdf))
+    return fail("--write-projection applies to --format web, ptm and rti");
+  if (!projection_output.empty() && projection_output.extension() != ".exr")
+    return fail("--write-projection '" + projection_output.string() + "': expected a .exr path");
   return true;
 }
 
@@ -136,6 +140,8 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
   std::error_code ec;
   if (std::filesystem::exists(o.output, ec) && !o.force)
     core::ThrowInput(o.output, 0, "output exists; pass --force to replace it");
+  if (!o.projection_output.empty() && std::filesystem::exists(o.projection_output, ec) && !o.force)
+    core::ThrowInput(o.projection_output, 0, "--write-projection: file exists; pass --force to replace it");
   std::string light_source;
   const auto lights = ExportLights(material, &light_source);
   nlohmann::json report = {{"format", "photorig.export-report/1"},
@@ -222,12 +228,22 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
   const Fidelity proj_fid = CompareRenderings(material, display, lights, o.fidelity_pixels, o.threads);
   projection["fidelity"] = proj_fid.ToJson();
   projection["seconds"] = Since(tp);
+  if (!o.projection_output.empty()) {
+    core::WriteMaterial(o.projection_output, display);
+    projection["written_to"] = o.projection_output.filename().string();
+  }
   report["projection"] = projection;
 
   // --- quantisation, with the quality search ------------------------------------------------------
   double fit_mse = FitMseFromReport(material);
   std::string fit_mse_source = fit_mse > 0 ? "fit report" : "assumed (no fit report beside the material)";
   if (!(fit_mse > 0)) fit_mse = kAssumedFitMse;
+  // The loss compares like with like: a display-valued material's fit error is in its working
+  // space, display values (a fit of 8-bit codes), so the export's error is taken there too.
+  const bool display_space = recon.display_encoded();
+  const auto export_mse = [display_space](const Fidelity& f) {
+    return display_space ? (f.rmse_srgb8 / 255.0) * (f.rmse_srgb8 / 255.0) : f.mse;
+  };
   const auto score = [&](int quality, int64_t pixels) {
     Scored s;
     s.quality = quality;
@@ -240,7 +256,7 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
       s.quantized = QuantizeRti(display, o.clip, &s.bytes);
     }
     s.fidelity = CompareRenderings(material, s.quantized, lights, pixels, o.threads);
-    s.loss_db = LossDb(s.fidelity.mse, fit_mse);
+    s.loss_db = LossDb(export_mse(s.fidelity), fit_mse);
     return s;
   };
   const auto tq = std::chrono::steady_clock::now();
@@ -257,18 +273,22 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
   }
   // The reported figures: on the full fidelity pixel budget.
   chosen.fidelity = CompareRenderings(material, chosen.quantized, lights, o.fidelity_pixels, o.threads);
-  chosen.loss_db = LossDb(chosen.fidelity.mse, fit_mse);
+  chosen.loss_db = LossDb(export_mse(chosen.fidelity), fit_mse);
   const Fidelity quant_only = CompareRenderings(display, chosen.quantized, lights, o.fidelity_pixels, o.threads);
-  nlohmann::json fidelity = {{"vs_float", chosen.fidelity.ToJson()},
-                             {"quantisation_only", quant_only.ToJson()},
-                             {"fit_mse", fit_mse},
-                             {"fit_mse_source", fit_mse_source},
-                             {"loss_db", chosen.loss_db},
-                             {"max_loss_db", o.max_loss_db},
-                             {"within_target", chosen.loss_db <= o.max_loss_db},
-                             {"definition",
-                              "loss_db = 10 log10(1 + mse(export, float) / mse(float, data)); renderings linear, "
-                              "clamped to [0, 1], over the lights"}};
+  nlohmann::json fidelity = {
+      {"vs_float", chosen.fidelity.ToJson()},
+      {"quantisation_only", quant_only.ToJson()},
+      {"fit_mse", fit_mse},
+      {"fit_mse_source", fit_mse_source},
+      {"loss_db", chosen.loss_db},
+      {"max_loss_db", o.max_loss_db},
+      {"within_target", chosen.loss_db <= o.max_loss_db},
+      {"definition", display_space
+                         ? "loss_db = 10 log10(1 + mse(export, float) / mse(float, data)); in display values "
+                           "(the material's working space: 8-bit codes / 255), clamped to [0, 1], over the "
+                           "lights"
+                         : "loss_db = 10 log10(1 + mse(export, float) / mse(float, data)); renderings linear, "
+                           "clamped to [0, 1], over the lights"}};
   if (o.format == ExportFormat::kWeb) {
     fidelity["jpeg_quality"] = chosen.quality;
     fidelity["search"] = search;

@@ -37,6 +37,9 @@ struct ExportOptions {
   std::string tiles = "none";  // web: "none" or "deepzoom" (libvips dzsave pyramids)
   // Optional data set to measure the loss against (PSNR of float and export vs the images).
   std::filesystem::path dataset;
+  // web/ptm/rti: also write the float display material (the projection, before the 8-bit
+  // quantisation) to this .exr, to tell the planes' share of a difference from the projection's.
+  std::filesystem::path projection_output;
   int threads = 0;
   // Pixels scored for the reported fidelity (every N-th masked pixel; 0 = all).
   int64_t fidelity_pixels = int64_t(1) << 18;

@@ -268,6 +268,26 @@ core::Image Encoded(const core::Image& normal) {
   return out;
 }
 
+// Drops a PNG's colour chunks (gAMA, cHRM, sRGB, iCCP): what is left is an untagged PNG, whose
+// codes every reader takes as they are. A normal map is data, not an image: tagged gAMA 1.0
+// (what core::WriteImage writes for linear values) a colour-managed reader re-encodes it —
+// Chromium does before WebGL, which tilted every normal of the brdf export — and tagged sRGB it
+// would claim a transfer it does not have.
+void StripColourChunks(const std::filesystem::path& path) {
+  const std::string in = core::ReadFile(path);
+  PHOTORIG_CHECK(in.size() >= 8 && in.compare(1, 3, "PNG") == 0);
+  std::string out = in.substr(0, 8);
+  for (std::size_t at = 8; at + 12 <= in.size();) {
+    const auto byte = [&](std::size_t i) { return uint32_t(static_cast<unsigned char>(in[i])); };
+    const uint32_t length = byte(at) << 24 | byte(at + 1) << 16 | byte(at + 2) << 8 | byte(at + 3);
+    PHOTORIG_CHECK(at + 12 + std::size_t(length) <= in.size());
+    const std::string type = in.substr(at + 4, 4);
+    if (type != "gAMA" && type != "cHRM" && type != "sRGB" && type != "iCCP") out += in.substr(at, 12 + length);
+    at += 12 + length;
+  }
+  core::WriteFileAtomic(path, out);
+}
+
 const char* kNormalConvention =
     "OpenGL tangent-space convention: rgb = (n + 1) / 2, +X right, +Y up, +Z toward the viewer (photorig sample "
     "frame)";
@@ -279,6 +299,7 @@ nlohmann::json WriteMaps(const std::filesystem::path& dir, const SurfaceMaps& m)
   const std::map<std::string, std::string> meta = {{"ImageDescription", kNormalConvention},
                                                    {"photorig:normal_convention", "opengl+y"}};
   Write(dir / "normal.png", Encoded(m.normal), 16, E::kLinear, meta);
+  StripColourChunks(dir / "normal.png");  // data: untagged, read as raw codes everywhere
   Write(dir / "normal.exr", m.normal, 32, E::kLinear, meta);
   core::Image albedo = m.albedo.Clone(), specular = m.specular.Clone();
   Write(dir / "albedo.png", albedo, 16, E::kLinear, {{"ImageDescription", "linear diffuse albedo (f = albedo N.L)"}});

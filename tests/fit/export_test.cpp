@@ -489,6 +489,23 @@ TEST(ExportTest, MapsAreWrittenWithTheNormalConvention) {
   const core::Image n = core::ReadImage(o.output / "normal.exr");
   EXPECT_GT(n.at(n.width() / 2, n.height() / 5, 1), 0.3f);
   EXPECT_LT(n.at(n.width() / 2, 4 * n.height() / 5, 1), -0.3f);
+  // What the file says: normal.png is data, untagged (no gAMA, cHRM, sRGB or iCCP chunk: a
+  // colour-managed reader passes its codes through), holding (n + 1) / 2 as 16-bit codes; the
+  // colour maps stay tagged linear (gAMA 1.0).
+  const auto has_chunk = [](const std::string& bytes, const char* type) {
+    return bytes.find(std::string(type)) != std::string::npos;
+  };
+  const std::string png = core::ReadFile(o.output / "normal.png");
+  for (const char* chunk : {"gAMA", "cHRM", "sRGB", "iCCP"}) EXPECT_FALSE(has_chunk(png, chunk)) << chunk;
+  EXPECT_TRUE(has_chunk(png, "tEXt"));
+  EXPECT_TRUE(has_chunk(core::ReadFile(o.output / "albedo.png"), "gAMA"));
+  core::ReadOptions raw;
+  raw.decode = core::ReadOptions::Decode::kLinear;
+  const core::Image codes = core::ReadImage(o.output / "normal.png", raw);
+  for (int c = 0; c < 3; ++c) {
+    const int x = n.width() / 2, y = n.height() / 5;
+    EXPECT_NEAR(codes.at(x, y, c), 0.5f * (n.at(x, y, c) + 1.0f), 1.0f / 65535.0f) << c;
+  }
 }
 
 TEST(ExportTest, MaterialPreviewChannelsAreWrittenAndIgnoredByTheReader) {

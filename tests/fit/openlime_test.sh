@@ -2,7 +2,8 @@
 # A real client for photorig's web export: OpenLIME (../shared/tools/openlime, GPL-3.0, served
 # from its pinned copy, never copied into the project) in headless Chromium, over a local HTTP
 # server on 127.0.0.1. For diligent_ball and uw gray, a PTM, an HSH and a re-projected
-# phong+srf material are fitted, exported (--format web), loaded with LayerRTI, lit from three
+# phong+srf material are fitted (uw gray on its file codes, as its default fit is; and that
+# default fit, --model auto, re-projected), exported (--format web), loaded with LayerRTI, lit from three
 # directions, read back from the canvas and compared with `photorig render` of the same
 # material and light (mask pixels, 8-bit sRGB codes): mean ≤ 3, 99th percentile ≤ 12.
 # Fails when OpenLIME's canvas differs by more from photorig's render of the export (the same
@@ -57,7 +58,7 @@ p99_max=12
 failures=0
 ran=0
 
-run_case() {  # NAME DATASET MODEL [--reproject] [web|brdf]
+run_case() {  # NAME DATASET MODEL [--reproject] [web|brdf]  (fit options: $fit_args)
   local name=$1 set=$2 model=$3 extra=${4:-} kind=${5:-web}
   local dir=$work/$name
   if [ -n "${PHOTORIG_OPENLIME_CASES:-}" ] && [[ " $PHOTORIG_OPENLIME_CASES " != *" $name "* ]]; then return; fi
@@ -65,10 +66,12 @@ run_case() {  # NAME DATASET MODEL [--reproject] [web|brdf]
   mkdir -p "$dir"
   local t_case=$SECONDS
   # One fit per data set and model (the brdf case reuses the phong+srf one).
-  local fit=$work/fits/$(basename "$set")-${model/+/_}.exr
+  local decode_tag=${fit_args//[^a-z]/}
+  local fit=$work/fits/$(basename "$set")-${model/+/_}${decode_tag:+-$decode_tag}.exr
   if [ ! -f "$fit" ]; then
     mkdir -p "$work/fits"
-    "$bin/photorig" fit "$set" --model "$model" --quality fast --no-html -o "$fit" >/dev/null
+    # shellcheck disable=SC2086
+    "$bin/photorig" fit "$set" --model "$model" $fit_args --quality fast --no-html -o "$fit" >/dev/null
   fi
   ln -s "$fit" "$dir/m.exr"
   ln -s "${fit%.exr}.report.json" "$dir/m.report.json"
@@ -87,7 +90,9 @@ run_case() {  # NAME DATASET MODEL [--reproject] [web|brdf]
     fi
     mask_url=web/mask.png
   else
-    "$bin/photorig" export "$dir/m.exr" --format web $extra ${PHOTORIG_OPENLIME_EXPORT_ARGS:-} -o "$dir/site/export" --json >"$dir/export.json" 2>"$dir/export.log"
+    # shellcheck disable=SC2086
+    "$bin/photorig" export "$dir/m.exr" --format web $extra ${PHOTORIG_OPENLIME_EXPORT_ARGS:-} -o "$dir/site/export" \
+      --write-projection "$dir/projection.exr" --json >"$dir/export.json" 2>"$dir/export.log"
   fi
   local info=$dir/site/export/info.json
   [ "$kind" = brdf ] && info=$dir/site/web/info.json
@@ -108,7 +113,10 @@ for x,y in json.loads('$lights'): print('%g,%g,%.9g' % (x, y, math.sqrt(1-x*x-y*
       refs+="$sep[\"float_$k.png\"]"  # photorig reads no brdf export back
     else
       "$bin/photorig" render "$dir/site/export" --light "$l" -o "$dir/site/export_$k.png" >/dev/null 2>&1
-      refs+="$sep[\"float_$k.png\",\"export_$k.png\"]"
+      # The float display material (the projection before the 8-bit planes): OpenLIME against
+      # it isolates the planes (and OpenLIME's framebuffer) from the projection.
+      "$bin/photorig" render "$dir/projection.exr" --light "$l" -o "$dir/site/proj_$k.png" >/dev/null 2>&1
+      refs+="$sep[\"float_$k.png\",\"export_$k.png\",\"proj_$k.png\"]"
     fi
     k=$((k + 1))
   done
@@ -153,16 +161,18 @@ e = json.load(open(export))
 ok = True
 for entry in r["results"]:
     for ref, s in entry["refs"].items():
-        kind = "float" if ref.startswith("float") else "export"
+        kind = "float" if ref.startswith("float") else ("projection" if ref.startswith("proj") else "export")
         within = s["mean"] <= mean_max and s["p99"] <= p99_max
         # The export's own bytes decoded by photorig must match OpenLIME (the client check).
         # Against the float material the gap adds the display projection and the 8-bit planes:
         # for the PTM and HSH materials the mean is asserted (met: <= 2.3/255) and the p99 is
         # asserted with STRICT=1 only (7-13/255: 1 code over at 3-4 of 15 views); the
         # re-projected lobe model and LayerBRDF are reported, asserted with STRICT=1.
-        if kind == "export" or strict:
+        # Against the float projection (what the web type carries) the gap is the 8-bit planes
+        # and OpenLIME's framebuffer alone: asserted like the export's own bytes.
+        if kind in ("export", "projection") or strict:
             asserted = not within
-        elif "phongsrf" in name:
+        elif "phongsrf" in name or "auto" in name:
             asserted = False
         else:
             asserted = s["mean"] > mean_max
@@ -175,6 +185,10 @@ for entry in r["results"]:
         s = entry["photorig_export_vs_float"]
         print("   %s light %s photorig render, export vs float material: mean %.2f p99 %d max %d /255" % (
             name, entry["light"], s["mean"], s["p99"], s["max"]))
+    if "photorig_projection_vs_float" in entry:
+        s = entry["photorig_projection_vs_float"]
+        print("   %s light %s photorig render, float projection vs float material: mean %.2f p99 %d max %d /255" % (
+            name, entry["light"], s["mean"], s["p99"], s["max"]))
 print("   %s export: loss %.3f dB, PSNR %.2f dB vs float, projection PSNR %.2f dB, quality %d" % (
     name, e["fidelity"]["loss_db"], e["fidelity"]["vs_float"]["psnr_db"], e["projection"]["fidelity"]["psnr_db"],
     e["fidelity"]["jpeg_quality"]))
@@ -186,6 +200,14 @@ PY
 for set in diligent_ball uw_psm_chrome/gray; do
   [ -d "$data/$set" ] || { echo "no data set $data/$set"; continue; }
   tag=$(basename "$set")
+  # Each set in its default working space: uw gray's 8-bit untagged PNGs are fitted on their
+  # codes (--decode linear, what `--model auto` chooses there: docs/model-selection.md), which
+  # makes them display-valued materials (docs/formats.md "Encoding"); PHOTORIG_OPENLIME_GRAY_DECODE
+  # =srgb fits them sRGB-decoded instead. diligent_ball is 16-bit linear.
+  fit_args=""
+  [ "$tag" = gray ] && fit_args="--decode ${PHOTORIG_OPENLIME_GRAY_DECODE:-linear}"
+  # The set's default fit (--model auto), re-projected: a multi-phong+srf on uw gray.
+  [ "$tag" = gray ] && fit_args="" run_case "${tag}_auto" "$data/$set" auto --reproject
   run_case "${tag}_ptm" "$data/$set" ptm
   run_case "${tag}_hsh3" "$data/$set" hsh3
   run_case "${tag}_phongsrf" "$data/$set" phong+srf --reproject
