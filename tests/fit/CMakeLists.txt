@@ -7,10 +7,11 @@ photorig_add_test(MODULE fit NAME extended_models SRCS extended_models_test.cpp 
 photorig_add_test(MODULE fit NAME stream_fit SRCS stream_fit_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME export SRCS export_test.cpp LINK photorig_fit)
 # The web export in a real client: OpenLIME (../shared/tools/openlime) in headless Chromium
-# (tests/fit/openlime_test.sh); skips without chromium, OpenLIME or the data. 120–145 s on the
-# shared 2-core box (8 cases: ptm, hsh3, phong+srf --reproject on diligent_ball and uw gray,
-# LayerBRDF on diligent_ball, --tiles deepzoom on uw gray).
+# (tests/fit/openlime_test.sh); skips without chromium, OpenLIME or the data. 9 cases: ptm,
+# hsh3, phong+srf --reproject on diligent_ball and uw gray, uw gray's default fit (--model auto)
+# re-projected, LayerBRDF on diligent_ball, --tiles deepzoom on uw gray (120–145 s with 8 cases
+# on the shared 2-core box; up to 340 s at load 5–7).
 add_test(NAME fit/openlime_client COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/openlime_test.sh)
 set_tests_properties(fit/openlime_client PROPERTIES
-  SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "fit;client"
+  SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS "fit;client"
   ENVIRONMENT "PHOTORIG_DATA=${PHOTORIG_DATA_DIR};PHOTORIG_BIN=${PROJECT_BINARY_DIR}/bin")

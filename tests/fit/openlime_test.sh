@@ -7,11 +7,13 @@
 # directions, read back from the canvas and compared with `photorig render` of the same
 # material and light (mask pixels, 8-bit sRGB codes): mean ≤ 3, 99th percentile ≤ 12.
 # Fails when OpenLIME's canvas differs by more from photorig's render of the export (the same
-# planes), or, for the PTM and HSH materials, when its mean differs by more than 3/255 from
-# photorig's render of the float material (the display projection, the 8-bit planes and
-# OpenLIME's 8-bit framebuffer together; docs/formats.md "Exports"); their p99 against the float
-# material (7-13/255) fails only with PHOTORIG_OPENLIME_STRICT=1, as do the re-projected phong+srf
-# (a Blinn-Phong lobe on a PTM/HSH basis) and the LayerBRDF case, which are reported
+# planes) or of the float projection (`export --write-projection`: what the web type carries,
+# before the 8-bit planes — the comparison that isolates the planes and OpenLIME's framebuffer),
+# or, for the PTM and HSH materials, when its mean differs by more than 3/255 from photorig's
+# render of the float material (the display projection, the 8-bit planes and OpenLIME's 8-bit
+# framebuffer together; docs/formats.md "Exports"); their p99 against the float material
+# (3-13/255) fails only with PHOTORIG_OPENLIME_STRICT=1, as do the re-projected models (a
+# Blinn-Phong lobe on a PTM/HSH basis) and the LayerBRDF case, which are reported
 # (docs/benchmarks.md "Export"). Each case saves its screenshots and |difference| × 8 images
 # (PHOTORIG_OPENLIME_KEEP).
 # A `brdf` export of diligent_ball's phong+srf is also shown with LayerBRDF;
