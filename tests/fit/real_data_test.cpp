@@ -139,5 +139,53 @@ TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
   EXPECT_NE(out.find("--quality"), std::string::npos) << out;
 }
 
+// uw gray's default fit (--model auto) is fitted on its file codes (the decode choice): the
+// material file says it holds display values, and render and eval read it so; an sRGB-decoded
+// fit of the same set is a linear material (no "encoding" key, as before).
+TEST(RealDataTest, CliDefaultFitOfAnUntagged8BitSetRecordsItsDisplayEncoding) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const auto bin = ::photorig::testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  ::photorig::testing::TempDir tmp;
+  const std::string set = (uw / "gray").string();
+  std::string out;
+  ASSERT_EQ(
+      ::photorig::testing::RunCommand(
+          bin.string() + " fit " + set + " -o " + (tmp / "auto.exr").string() + " --quality fast --no-html -q", &out),
+      0)
+      << out;
+  const core::Material m = core::ReadMaterial(tmp / "auto.exr");
+  const nlohmann::json report = nlohmann::json::parse(core::ReadFile(tmp / "auto.report.json"));
+  ASSERT_EQ(report["decode_choice"]["chosen"], "linear") << report["decode_choice"].dump();
+  EXPECT_EQ(m.params.value("encoding", std::string()), "srgb") << m.params.dump();
+  EXPECT_EQ(m.provenance.value("decode", std::string()), "linear");
+  EXPECT_EQ(report.value("material_encoding", std::string()), "srgb");
+  // eval: the decoded rendering against the sRGB-decoded images, and the sum against the codes:
+  // the same error in file codes.
+  double code8[2] = {0, 0};
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_EQ(
+        ::photorig::testing::RunCommand(bin.string() + " eval " + (tmp / "auto.exr").string() + " " + set +
+                                            (i ? " --decode linear" : "") + " --report " + (tmp / "eval.json").string(),
+                                        &out),
+        0)
+        << out;
+    const nlohmann::json e = nlohmann::json::parse(core::ReadFile(tmp / "eval.json"));
+    code8[i] = e["overall"]["rmse_code8"].get<double>();
+    EXPECT_TRUE(e.contains("compared_as"));
+  }
+  EXPECT_NEAR(code8[0], code8[1], 0.05);
+  EXPECT_LT(code8[0], 8.0);  // the fit's own error in codes is ~4
+  // An explicitly sRGB-decoded fit is linear radiance, untagged.
+  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + set + " -o " + (tmp / "srgb.exr").string() +
+                                                " --model ptm --decode srgb --quality fast --no-html -q",
+                                            &out),
+            0)
+      << out;
+  const core::Material s = core::ReadMaterial(tmp / "srgb.exr");
+  EXPECT_FALSE(s.params.contains("encoding")) << s.params.dump();
+  EXPECT_FALSE(s.provenance.contains("decode"));
+}
+
 }  // namespace
 }  // namespace photorig::fit
