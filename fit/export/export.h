@@ -37,6 +37,9 @@ struct ExportOptions {
   std::string tiles = "none";  // web: "none" or "deepzoom" (libvips dzsave pyramids)
   // Optional data set to measure the loss against (PSNR of float and export vs the images).
   std::filesystem::path dataset;
+  // web/ptm/rti: also write the float display material (the projection, before the 8-bit
+  // quantisation) to this .exr, to tell the planes' share of a difference from the projection's.
+  std::filesystem::path projection_output;
   int threads = 0;
   // Pixels scored for the reported fidelity (every N-th masked pixel; 0 = all).
   int64_t fidelity_pixels = int64_t(1) << 18;
@@ -57,6 +60,9 @@ core::Material OpenAnyMaterial(const std::filesystem::path& path);
 // PreviewLight(), clamped to [0, 1] (readers ignore R, G, B; core/material.h).
 Eigen::Vector3f PreviewLight();
 void WriteMaterialWithPreview(const std::filesystem::path& path, const core::Material& material);
+// The same, with the header's params and provenance given (fit::RecordEncoding's).
+void WriteMaterialWithPreview(const std::filesystem::path& path, const core::Material& material,
+                              const nlohmann::json& params, const nlohmann::json& provenance);
 // The preview hook for core::MaterialWriterOptions (streamed writes): renders rows of a band.
 std::function<void(int y0, int rows, const float* data, float* rgb)> PreviewFunction(
     const std::string& model, const nlohmann::json& params, const std::vector<std::string>& channels, int width,

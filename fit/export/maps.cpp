@@ -39,7 +39,13 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
     if (l.z() > 1e-3f) lights.push_back(l.normalized());
   // A blend has no one lobe to read: its maps come from its rendering, like a light-basis model's.
   const bool model_normals = UsesNormals(kind) && !core::IsBlend(kind);
-  m.method = model_normals ? "model" : "photometric stereo over " + std::to_string(lights.size()) + " lights";
+  // A display-valued material (params "encoding": "srgb", e.g. a fit of 8-bit codes) keeps its
+  // normals, but its lobe is in display values: the albedo comes from its decoded rendering.
+  const bool model_lobe = model_normals && !recon.display_encoded();
+  m.method = model_lobe      ? "model"
+             : model_normals ? "model normals; albedo by least squares on the decoded rendering over " +
+                                   std::to_string(lights.size()) + " lights (display-valued material)"
+                             : "photometric stereo over " + std::to_string(lights.size()) + " lights";
   int n_c[3], albedo_c[3] = {-1, -1, -1}, a_c[3] = {-1, -1, -1};
   for (int a = 0; a < 3; ++a) n_c[a] = material.RequireChannel(std::string("normal.") + "xyz"[a]);
   const char* letters[3] = {"R", "G", "B"};
@@ -58,7 +64,7 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
         float nrm[3] = {material.at(x, y, n_c[0]), material.at(x, y, n_c[1]), material.at(x, y, n_c[2])};
         float kd[3] = {0, 0, 0}, ks[3] = {0, 0, 0};
         float gloss = 0;
-        if (!model_normals) {
+        if (!model_lobe) {
           // Lambertian least squares on the rendering's mean: I(L) ≈ g · L, n = g / |g|.
           float v[3];
           recon.ViewAt(x, y, v);
@@ -71,6 +77,7 @@ SurfaceMaps ExtractMaps(const core::Material& material, const std::vector<Eigen:
           const Eigen::Vector3f g = lpinv_gram * (lmat.transpose() * f.rowwise().mean());
           Eigen::Vector3f n = g.norm() > 1e-9f ? Eigen::Vector3f(g.normalized()) : Eigen::Vector3f::UnitZ();
           if (n.z() < 0) n = Eigen::Vector3f::UnitZ();
+          if (model_normals) n = Eigen::Vector3f(nrm[0], nrm[1], nrm[2]);
           const Eigen::VectorXf shade = (lmat * n).cwiseMax(0.0f);
           const float ss = shade.squaredNorm();
           for (int c = 0; c < 3; ++c) kd[c] = ss > 1e-9f ? std::max(0.0f, f.col(c).dot(shade) / ss) : 0.0f;
@@ -261,6 +268,26 @@ core::Image Encoded(const core::Image& normal) {
   return out;
 }
 
+// Drops a PNG's colour chunks (gAMA, cHRM, sRGB, iCCP): what is left is an untagged PNG, whose
+// codes every reader takes as they are. A normal map is data, not an image: tagged gAMA 1.0
+// (what core::WriteImage writes for linear values) a colour-managed reader re-encodes it —
+// Chromium does before WebGL, which tilted every normal of the brdf export — and tagged sRGB it
+// would claim a transfer it does not have.
+void StripColourChunks(const std::filesystem::path& path) {
+  const std::string in = core::ReadFile(path);
+  PHOTORIG_CHECK(in.size() >= 8 && in.compare(1, 3, "PNG") == 0);
+  std::string out = in.substr(0, 8);
+  for (std::size_t at = 8; at + 12 <= in.size();) {
+    const auto byte = [&](std::size_t i) { return uint32_t(static_cast<unsigned char>(in[i])); };
+    const uint32_t length = byte(at) << 24 | byte(at + 1) << 16 | byte(at + 2) << 8 | byte(at + 3);
+    PHOTORIG_CHECK(at + 12 + std::size_t(length) <= in.size());
+    const std::string type = in.substr(at + 4, 4);
+    if (type != "gAMA" && type != "cHRM" && type != "sRGB" && type != "iCCP") out += in.substr(at, 12 + length);
+    at += 12 + length;
+  }
+  core::WriteFileAtomic(path, out);
+}
+
 const char* kNormalConvention =
     "OpenGL tangent-space convention: rgb = (n + 1) / 2, +X right, +Y up, +Z toward the viewer (photorig sample "
     "frame)";
@@ -272,6 +299,7 @@ nlohmann::json WriteMaps(const std::filesystem::path& dir, const SurfaceMaps& m)
   const std::map<std::string, std::string> meta = {{"ImageDescription", kNormalConvention},
                                                    {"photorig:normal_convention", "opengl+y"}};
   Write(dir / "normal.png", Encoded(m.normal), 16, E::kLinear, meta);
+  StripColourChunks(dir / "normal.png");  // data: untagged, read as raw codes everywhere
   Write(dir / "normal.exr", m.normal, 32, E::kLinear, meta);
   core::Image albedo = m.albedo.Clone(), specular = m.specular.Clone();
   Write(dir / "albedo.png", albedo, 16, E::kLinear, {{"ImageDescription", "linear diffuse albedo (f = albedo N.L)"}});
