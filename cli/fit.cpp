@@ -107,13 +107,15 @@ fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
 
 // Writes the report JSON (default: beside the material) and, unless --no-html, the HTML page
 // beside it; returns the report's path.
-std::filesystem::path WriteReports(const FitCliOptions& o, const nlohmann::json& report, const core::Material& preview,
-                                   const fit::FitInputs& preview_inputs, const std::vector<int>& shown_lights) {
+std::filesystem::path WriteReports(const FitCliOptions& o, const fit::FitSummary& summary,
+                                   const core::Material& preview, const fit::FitInputs& preview_inputs,
+                                   const std::vector<int>& shown_lights) {
   std::filesystem::path report_path = o.report;
   if (report_path.empty()) {
     report_path = o.output;
     report_path.replace_extension(".report.json");
   }
+  const nlohmann::json report = summary.ToJson();
   core::WriteFileAtomic(report_path, report.dump(2) + "\n");
   if (!o.no_html) {
     std::filesystem::path html = o.html;
@@ -126,6 +128,12 @@ std::filesystem::path WriteReports(const FitCliOptions& o, const nlohmann::json&
   return report_path;
 }
 
+void PrintNormalsAndLobe(const fit::FitSummary& summary) {
+  if (summary.normals)
+    std::cout << "normals: " << summary.normals->used.mode << " (" << summary.normals->used.reason << ")\n";
+  if (summary.lobe) std::cout << "lobe: " << summary.lobe->lobe_note << "\n";
+}
+
 // The two-pass streaming fit: it writes the material itself, band by band.
 void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, const fit::StreamFitOptions& stream,
                      const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
@@ -136,18 +144,16 @@ void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, con
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   fit::StreamFitResult r = fit::FitStreaming(dataset, options, stream, o.output);
-  nlohmann::json& report = r.summary.fit.report;
-  report["timings_s"]["open"] = t_open;
-  report["streaming"]["reason"] = decision.reason;
-  report["material"] = std::filesystem::path(o.output).filename().string();
-  report["timings_s"]["total"] = Since(start);
-  const std::filesystem::path report_path = WriteReports(o, report, r.preview, r.preview_inputs, r.shown_lights);
-  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
+  fit::FitSummary& summary = r.summary.fit;
+  summary.timings_s["open"] = t_open;
+  summary.streaming->reason = decision.reason;
+  summary.material = std::filesystem::path(o.output).filename().string();
+  summary.timings_s["total"] = Since(start);
+  const std::filesystem::path report_path = WriteReports(o, summary, r.preview, r.preview_inputs, r.shown_lights);
+  if (summary.selection) std::cout << summary.selection->brief << "\n";
   std::cout << r.summary.BriefReport() << "\n";
   std::cout << "memory: " << decision.reason << "\n";
-  std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
-            << report["normals"]["reason"].get<std::string>() << ")\n";
-  if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
+  PrintNormalsAndLobe(summary);
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
@@ -226,18 +232,18 @@ void RunTiledFit(const FitCliOptions& o, const fit::FitOptions& options, fit::St
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   fit::StreamFitResult r = fit::MergeTiles(dataset, options, stream, dir, o.output);
-  nlohmann::json& report = r.summary.fit.report;
-  report["timings_s"]["open"] = t_open;
-  report["streaming"]["reason"] = "tiled fit (--tiles " + std::to_string(o.tiles) + ")";
-  report["material"] = std::filesystem::path(o.output).filename().string();
-  report["timings_s"]["total"] = Since(start);
-  const std::filesystem::path report_path = WriteReports(o, report, r.preview, r.preview_inputs, r.shown_lights);
+  fit::FitSummary& summary = r.summary.fit;
+  summary.timings_s["open"] = t_open;
+  summary.streaming->reason = "tiled fit (--tiles " + std::to_string(o.tiles) + ")";
+  summary.material = std::filesystem::path(o.output).filename().string();
+  summary.timings_s["total"] = Since(start);
+  const std::filesystem::path report_path = WriteReports(o, summary, r.preview, r.preview_inputs, r.shown_lights);
   if (!o.keep_tiles) {
     std::error_code ec;
     std::filesystem::remove_all(dir, ec);
   }
-  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
-  std::cout << r.summary.BriefReport() << " [" << report["tiles"]["count"].get<int>() << " tiles]\n";
+  if (summary.selection) std::cout << summary.selection->brief << "\n";
+  std::cout << r.summary.BriefReport() << " [" << summary.tiles->tiles.size() << " tiles]\n";
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
@@ -366,34 +372,31 @@ void RunFit(const FitCliOptions& o) {
     linear_dataset = core::OpenDataset(o.dataset, lin);
     linear_stack = core::LoadStack(*linear_dataset, load);
     fit::FitResult linear = fit::FitLoaded(*linear_dataset, *linear_stack, mask, options);
-    bool linear_wins = false;
-    nlohmann::json choice = fit::CompareDecodes(result, linear, options.select.tolerance, &linear_wins);
-    if (linear_wins) result = std::move(linear);
-    result.summary.report["decode_choice"] = std::move(choice);
-    std::cout << result.summary.report["decode_choice"]["why"].get<std::string>() << "\n";
+    fit::DecodeChoice choice = fit::CompareDecodes(result, linear, options.select.tolerance);
+    if (choice.linear) result = std::move(linear);
+    std::cout << choice.why << "\n";
+    result.summary.decode_choice = std::move(choice);
   }
-  nlohmann::json& report = result.summary.report;
-  report["timings_s"]["open"] = t_open;
-  report["timings_s"]["decode"] = t_decode;
-  report["stack_bytes"] = stack.bytes();
-  report["memory_plan"] = decision.reason;
+  fit::FitSummary& summary = result.summary;
+  summary.timings_s["open"] = t_open;
+  summary.timings_s["decode"] = t_decode;
+  summary.stack_bytes = stack.bytes();
+  summary.memory_plan = decision.reason;
 
   t = Clock::now();
   fit::exporter::WriteMaterialWithPreview(o.output, result.material);  // + R,G,B preview
-  report["timings_s"]["write"] = Since(t);
-  report["material"] = std::filesystem::path(o.output).filename().string();
-  report["timings_s"]["total"] = Since(start);
+  summary.timings_s["write"] = Since(t);
+  summary.material = std::filesystem::path(o.output).filename().string();
+  summary.timings_s["total"] = Since(start);
 
   std::vector<int> shown = result.held_out_lights;
   if (shown.empty() && !result.fit_lights.empty()) shown = {result.fit_lights.front()};
   if (shown.size() > 12) shown.resize(12);
-  const std::filesystem::path report_path = WriteReports(o, report, result.material, result.inputs, shown);
-  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
-  std::cout << result.summary.BriefReport() << "\n";
-  std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
-            << report["normals"]["reason"].get<std::string>() << ")\n";
-  if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
-  std::cout << "geometry: " << report["geometry"]["light_model_note"].get<std::string>() << "\n";
+  const std::filesystem::path report_path = WriteReports(o, summary, result.material, result.inputs, shown);
+  if (summary.selection) std::cout << summary.selection->brief << "\n";
+  std::cout << summary.BriefReport() << "\n";
+  PrintNormalsAndLobe(summary);
+  std::cout << "geometry: " << summary.geometry.light_model_note << "\n";
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 

@@ -100,7 +100,7 @@ TradeSummary RunTrade(const core::Dataset& dataset, const TradeOptions& o,
         row.held_rmse8 = r.summary.held_out.Rmse8();
         row.held_rmse_code = r.summary.held_out.RmseCode();
         row.cpu_seconds = CpuSeconds() - cpu0;
-        row.bytes_per_pixel = r.summary.report.value("bytes_per_pixel", 0);
+        row.bytes_per_pixel = r.summary.bytes_per_pixel;
         row.chosen = r.summary.model;
         out.rows.push_back(row);
         if (on_row) on_row(row);

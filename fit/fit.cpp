@@ -146,54 +146,36 @@ ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const
   return out;
 }
 
-std::string FitSummary::BriefReport() const {
-  if (!run) return "fit: not run";
-  std::ostringstream s;
-  s << "fit " << model << ": fitted lights rel MSE " << 100.0 * fit.RelMse() << "% (PSNR " << fit.Psnr() << " dB, RMSE "
-    << fit.Rmse8() << " sRGB8)";
-  if (held_out.samples > 0)
-    s << "; held-out rel MSE " << 100.0 * held_out.RelMse() << "% (PSNR " << held_out.Psnr() << " dB, RMSE "
-      << held_out.Rmse8() << ")";
-  if (loo.samples > 0) s << "; leave-one-out rel MSE " << 100.0 * loo.RelMse() << "%";
-  s << "; " << seconds << " s";
-  return s.str();
-}
-
 FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack, const std::vector<uint8_t>& mask,
                     const FitOptions& options) {
   std::string why;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
   const auto start = Clock::now();
   FitResult result;
-  nlohmann::json& report = result.summary.report;
-  report["format"] = "photorig.fit-report/1";
-  report["dataset"] = {{"path", dataset.root.filename().string()},
-                       {"format", core::ToString(dataset.format)},
-                       {"lights", dataset.size()},
-                       {"width", stack.width()},
-                       {"height", stack.height()},
-                       {"transfer", core::ToString(dataset.info.transfer)}};
-  report["model"] = ModelName(options.model);
-  report["quality"] = options.quality;
+  FitSummary& summary = result.summary;
+  summary.dataset = {dataset.root.filename().string(),
+                     core::ToString(dataset.format),
+                     core::ToString(dataset.info.transfer),
+                     dataset.size(),
+                     stack.width(),
+                     stack.height()};
+  summary.model = ModelName(options.model);
+  summary.quality = options.quality;
 
   PrepareInputsOptions prep;
   prep.validity = options.validity;
   auto t = Clock::now();
   result.inputs = PrepareInputs(dataset, stack, mask, prep);
   FitInputs& in = result.inputs;
-  report["timings_s"]["prepare"] = Since(t);
-  report["geometry"] = {{"light_model", core::ToString(in.light_model)},
-                        {"light_model_note", in.light_model_note},
-                        {"per_pixel_view", in.per_pixel_view},
-                        {"mask_pixels", in.mask_pixels}};
+  summary.timings_s["prepare"] = Since(t);
+  summary.geometry = {core::ToString(in.light_model), in.light_model_note, in.per_pixel_view, in.mask_pixels};
 
   std::vector<int> held;
   std::vector<int>& fit = result.fit_lights;
   ChooseLights(dataset.size(), options.holdout, options.light_stride, &fit, &held);
   result.held_out_lights = held;
-  report["lights"] = {
-      {"fit", fit}, {"held_out", held}, {"holdout", options.holdout}, {"light_stride", options.light_stride}};
-  report["warnings"] = CheckFittable(in, fit);
+  summary.lights = {fit, held, options.holdout, options.light_stride};
+  summary.warnings = CheckFittable(in, fit);
 
   // Normals.
   t = Clock::now();
@@ -208,14 +190,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     ns.mode = "flat";
     ns.reason = std::string("model ") + ModelName(options.model) + " does not use normals";
   }
-  report["timings_s"]["normals"] = Since(t);
-  report["normals"] = {{"requested", NormalsModeName(options.normals.mode)},
-                       {"used", ns.mode},
-                       {"reason", ns.reason},
-                       {"ps_mean_spread_deg", ns.mean_spread_deg},
-                       {"flat_residual", ns.flat_residual},
-                       {"ps_residual", ns.ps_residual},
-                       {"failed_pixels", ns.failed_pixels}};
+  summary.timings_s["normals"] = Since(t);
+  summary.normals = FitSummary::Normals{NormalsModeName(options.normals.mode), ns};
 
   // Model selection (--model auto, and --model blend's choice of parts): on the fitted lights only.
   FitOptions chosen = options;
@@ -238,36 +214,24 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
     if (ss.chosen_lobe_fit == "paper") chosen.lobe.mode = LobeFitOptions::Mode::kPaper;
     if (ss.chosen_lobe_fit == "pooled") chosen.lobe.mode = LobeFitOptions::Mode::kPooled;
-    report["selection"] = ss.ToJson();
-    report["selection"]["brief"] = ss.BriefReport();
-    report["model"] = ModelName(ss.chosen);
-    report["timings_s"]["selection"] = Since(t);
+    summary.selection = FitSummary::Selection{ss.ToJson(), ss.BriefReport(), ""};
+    summary.timings_s["selection"] = Since(t);
   }
+  summary.model = ModelName(chosen.model);
 
   // Model.
   t = Clock::now();
   ModelFit mf = FitModel(in, fit, chosen);
-  report["timings_s"]["lobe"] = mf.lobe.seconds;
-  report["timings_s"]["linear"] = mf.linear.seconds;
-  report["timings_s"]["model"] = Since(t);
-  if (mf.lobe.run) {
-    report["lobe"] = mf.lobe.ToJson();
-  }
-  if (mf.linear.run) {
-    report["linear"] = {{"pixels", mf.linear.pixels},
-                        {"samples", mf.linear.samples},
-                        {"weighted_samples", mf.linear.weighted_samples},
-                        {"no_data_pixels", mf.linear.no_data_pixels},
-                        {"ill_conditioned_pixels", mf.linear.ill_conditioned_pixels},
-                        {"cond_log10_mean", mf.linear.cond_log10_mean},
-                        {"cond_log10_max", mf.linear.cond_log10_max},
-                        {"lambda", options.linear.lambda}};
-  }
-  if (mf.extended.run) report["extended"] = mf.extended.ToJson();
-  report["bytes_per_pixel"] = BytesPerPixel(chosen.model);
+  summary.timings_s["lobe"] = mf.lobe.seconds;
+  summary.timings_s["linear"] = mf.linear.seconds;
+  summary.timings_s["model"] = Since(t);
+  if (mf.lobe.run) summary.lobe = mf.lobe;
+  if (mf.linear.run) summary.linear = FitSummary::Linear{mf.linear, options.linear.lambda};
+  if (mf.extended.run) summary.extended = mf.extended;
+  summary.bytes_per_pixel = BytesPerPixel(chosen.model);
   if (core::IsBlend(chosen.model)) {
-    report["bytes_per_pixel"] = core::BlendBytesPerPixel(chosen.blend_parts);
-    report["blend"] = {{"parts", core::BlendPartsJson(chosen.blend_parts)}};
+    summary.bytes_per_pixel = core::BlendBytesPerPixel(chosen.blend_parts);
+    summary.blend_parts = chosen.blend_parts;
   }
   result.material = std::move(mf.material);
   result.material.provenance = {{"tool", "photorig fit"},
@@ -287,17 +251,17 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   // Metrics.
   t = Clock::now();
   const Reconstructor recon(result.material);
-  const auto fit_stats = ScoreLights(recon, in, fit, options.threads, options.fit_metrics_stride);
-  const auto held_stats = ScoreLights(recon, in, held, options.threads, 1);
-  report["metrics"] = MetricsJson(fit_stats, held_stats);
-  report["metrics"]["fit_pixel_stride"] = options.fit_metrics_stride;
-  result.summary.fit = Combine(fit_stats);
-  result.summary.held_out = Combine(held_stats);
-  report["timings_s"]["metrics"] = Since(t);
+  FitSummary::Metrics& metrics = summary.metrics.emplace();
+  metrics.fit = ScoreLights(recon, in, fit, options.threads, options.fit_metrics_stride);
+  metrics.held_out = ScoreLights(recon, in, held, options.threads, 1);
+  metrics.fit_pixel_stride = options.fit_metrics_stride;
+  summary.fit = Combine(metrics.fit);
+  summary.held_out = Combine(metrics.held_out);
+  summary.timings_s["metrics"] = Since(t);
 
   if (options.loo) {
     t = Clock::now();
-    std::vector<ErrorStats> loo_stats;
+    std::vector<ErrorStats>& loo_stats = metrics.loo.emplace();
     for (int k : held) {
       std::vector<int> others;
       for (int j = 0; j < dataset.size(); ++j)
@@ -306,16 +270,12 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
       const Reconstructor r(one.material);
       loo_stats.push_back(ScoreLights(r, in, {k}, options.threads, 1)[0]);
     }
-    result.summary.loo = Combine(loo_stats);
-    nlohmann::json per = nlohmann::json::array();
-    for (const auto& s : loo_stats) per.push_back(s.ToJson());
-    report["metrics"]["loo"] = {{"overall", result.summary.loo.ToJson()}, {"per_light", per}};
-    report["timings_s"]["loo"] = Since(t);
+    summary.loo = Combine(loo_stats);
+    summary.timings_s["loo"] = Since(t);
   }
-  result.summary.run = true;
-  result.summary.model = ModelName(chosen.model);
-  result.summary.seconds = Since(start);
-  report["timings_s"]["fit_total"] = result.summary.seconds;
+  summary.run = true;
+  summary.seconds = Since(start);
+  summary.timings_s["fit_total"] = summary.seconds;
   return result;
 }
 
@@ -325,9 +285,10 @@ bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options) {
          f != "jpg" && dataset.read.decode == core::ReadOptions::Decode::kAuto;
 }
 
-nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance, bool* linear_wins) {
+DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance) {
   auto chosen_cv = [](const FitResult& r, double* se, std::string* name) {
-    const nlohmann::json& sel = r.summary.report.at("selection");
+    PHOTORIG_CHECK(r.summary.selection.has_value());  // the selection ran on both decodings
+    const nlohmann::json& sel = r.summary.selection->table;
     // The chosen candidate's pooled CV error in file codes and the SE over folds of its
     // selection-metric error, rescaled to file codes. Where a blend was chosen, the best single
     // model's: the working space is judged by the models, the blend refines within it (on uw cat
@@ -354,29 +315,21 @@ nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, do
   double se_s = 0, se_l = 0;
   std::string name_s, name_l;
   const double cv_s = chosen_cv(srgb, &se_s, &name_s), cv_l = chosen_cv(linear, &se_l, &name_l);
-  *linear_wins = cv_l < cv_s * (1.0 - tolerance);
+  DecodeChoice choice;
+  choice.linear = cv_l < cv_s * (1.0 - tolerance);
   std::ostringstream why;
   why << std::setprecision(4) << "--decode auto on an 8-bit set without a colour profile: both decodings were "
-      << "cross-validated; " << (*linear_wins ? "linear" : "sRGB") << " codes won (CV RMSE in file codes: sRGB "
+      << "cross-validated; " << (choice.linear ? "linear" : "sRGB") << " codes won (CV RMSE in file codes: sRGB "
       << name_s << " " << cv_s << " ± " << se_s << ", linear " << name_l << " " << cv_l << " ± " << se_l << "; linear "
       << "must be lower by more than " << 100.0 * tolerance << "%)";
-  nlohmann::json j;
-  j["chosen"] = *linear_wins ? "linear" : "srgb";
-  j["why"] = why.str();
-  j["metric"] = "rmse_code8";
+  choice.why = why.str();
   // The losing decoding's whole selection, so that a reader sees both tables.
-  j["other_selection"] = (*linear_wins ? srgb : linear).summary.report.at("selection");
-  j["candidates"] = nlohmann::json::array({{{"decode", "srgb"},
-                                            {"model", srgb.summary.report["selection"]["chosen"]},
-                                            {"cv_error", cv_s},
-                                            {"cv_se", se_s},
-                                            {"held_out_rmse_code8", srgb.summary.held_out.RmseCode()}},
-                                           {{"decode", "linear"},
-                                            {"model", linear.summary.report["selection"]["chosen"]},
-                                            {"cv_error", cv_l},
-                                            {"cv_se", se_l},
-                                            {"held_out_rmse_code8", linear.summary.held_out.RmseCode()}}});
-  return j;
+  choice.other_selection = (choice.linear ? srgb : linear).summary.selection->ToJson();
+  choice.candidates = {{{"srgb", srgb.summary.selection->table.at("chosen").get<std::string>(), cv_s, se_s,
+                         srgb.summary.held_out.RmseCode()},
+                        {"linear", linear.summary.selection->table.at("chosen").get<std::string>(), cv_l, se_l,
+                         linear.summary.held_out.RmseCode()}}};
+  return choice;
 }
 
 nlohmann::json EvaluateMaterial(const core::Material& material, const std::filesystem::path& dataset_path,

@@ -18,6 +18,7 @@
 #include "core/image.h"
 #include "core/material.h"
 #include "fit/extended_models.h"
+#include "fit/fit_report.h"
 #include "fit/inputs.h"
 #include "fit/linear_fit.h"
 #include "fit/lobe_fit.h"
@@ -78,18 +79,6 @@ struct ModelFit {
 };
 ModelFit FitModel(const FitInputs& inputs, const std::vector<int>& lights, const FitOptions& options);
 
-struct FitSummary {
-  bool run = false;
-  std::string model;
-  ErrorStats fit;         // aggregate over fitted lights
-  ErrorStats held_out;    // aggregate over held-out lights (samples 0 when none)
-  ErrorStats loo;         // aggregate over held-out lights, leave-one-out (when requested)
-  double seconds = 0;     // wall, whole pipeline
-  nlohmann::json report;  // everything (docs/formats.md "Fit report")
-
-  std::string BriefReport() const;
-};
-
 struct FitResult {
   core::Material material;
   FitSummary summary;
@@ -108,8 +97,8 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
 // candidate has the lower cross-validated RMSE in the file's own codes (ErrorStats::sse_code,
 // the one error both decodings measure alike) wins; sRGB (the convention for untagged 8-bit
 // files) is kept unless linear is lower by more than `tolerance` (relative). Both selections
-// must have run. Returns the report's "decode_choice" object; *linear_wins says which.
-nlohmann::json CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance, bool* linear_wins);
+// must have run. Returns the report's "decode_choice" (DecodeChoice::linear says which won).
+DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance);
 // Whether the decode is chosen that way for `dataset` opened with --decode auto: 8-bit samples
 // that are not JPEG (JPEG files are sRGB by convention), with --model auto.
 bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options);

@@ -335,7 +335,7 @@ nlohmann::json StreamGlobals::ToJson() const {
                   {"failed_pixels", normals.failed_pixels}};
   j["uniform_paper"] = uniform_paper;
   j["reduced_sums"] = reduced_sums;
-  j["report"] = report;
+  j["report"] = report.ToJson();
   return j;
 }
 
@@ -367,7 +367,7 @@ StreamGlobals StreamGlobals::FromJson(const nlohmann::json& j, const std::filesy
     g.normals.failed_pixels = n.at("failed_pixels").get<int64_t>();
     g.uniform_paper = j.at("uniform_paper").get<bool>();
     g.reduced_sums = j.at("reduced_sums").get<std::vector<std::array<double, 4>>>();
-    g.report = j.at("report");
+    g.report = FitSummary::FromJson(j.at("report"), source);
   } catch (const nlohmann::json::exception& e) {
     core::ThrowInput(source, 0, std::string("global terms: ") + e.what());
   }
@@ -378,26 +378,22 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
                                const std::vector<uint8_t>& mask) {
   CheckStreamable(options, stream);
   StreamGlobals g;
-  nlohmann::json& report = g.report;
+  FitSummary& report = g.report;
   const int width = dataset.info.width, height = dataset.info.height, k_count = dataset.size();
   const int threads = options.threads;
-  report["format"] = "photorig.fit-report/1";
-  report["dataset"] = {{"path", dataset.root.filename().string()},
-                       {"format", core::ToString(dataset.format)},
-                       {"lights", k_count},
-                       {"width", width},
-                       {"height", height},
-                       {"transfer", core::ToString(dataset.info.transfer)}};
-  report["model"] = ModelName(options.model);
-  report["quality"] = options.quality;
+  report.dataset = {dataset.root.filename().string(),
+                    core::ToString(dataset.format),
+                    core::ToString(dataset.info.transfer),
+                    k_count,
+                    width,
+                    height};
+  report.model = ModelName(options.model);
+  report.quality = options.quality;
 
   // Lights, as FitLoaded chooses them.
   std::vector<int>& fit = g.fit_lights;
   ChooseLights(k_count, options.holdout, options.light_stride, &fit, &g.held_out_lights);
-  report["lights"] = {{"fit", fit},
-                      {"held_out", g.held_out_lights},
-                      {"holdout", options.holdout},
-                      {"light_stride", options.light_stride}};
+  report.lights = {fit, g.held_out_lights, options.holdout, options.light_stride};
   if (fit.size() < 3) {
     PHOTORIG_LOG(kWarning) << "fit: only " << fit.size() << " lights to fit";
   }
@@ -437,18 +433,16 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
   const double b0 = 0.5 * reduce - 0.5;
   const core::Dataset reduced_dataset = Resampled(dataset, reduce, b0, b0, rw, rh);
   FitInputs reduced_in = PrepareInputs(reduced_dataset, reduced_stack, reduced_mask, prep);
-  report["warnings"] = CheckFittable(reduced_in, fit);
-  report["timings_s"]["pass1_decode"] = Since(t);
-  report["geometry"] = {{"light_model", core::ToString(reduced_in.light_model)},
-                        {"light_model_note", reduced_in.light_model_note},
-                        {"per_pixel_view", reduced_in.per_pixel_view},
-                        {"mask_pixels", std::count(mask.begin(), mask.end(), uint8_t(1))}};
+  report.warnings = CheckFittable(reduced_in, fit);
+  report.timings_s["pass1_decode"] = Since(t);
+  report.geometry = {core::ToString(reduced_in.light_model), reduced_in.light_model_note, reduced_in.per_pixel_view,
+                     std::count(mask.begin(), mask.end(), uint8_t(1))};
 
   // Normals: decided (auto) and used for the lobe on the reduced images; per band in pass 2.
   t = Clock::now();
   g.normals = ReducedNormals(options, width, height, reduce, fit, &reduced_in);
   const NormalsSummary& ns = g.normals;
-  report["timings_s"]["normals"] = Since(t);
+  report.timings_s["normals"] = Since(t);
 
   // Model selection (--model auto), on the reduced images.
   g.model = options.model;
@@ -466,11 +460,10 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
     // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
     if (ss.chosen_lobe_fit == "paper") g.lobe_mode = LobeFitOptions::Mode::kPaper;
     if (ss.chosen_lobe_fit == "pooled") g.lobe_mode = LobeFitOptions::Mode::kPooled;
-    report["selection"] = ss.ToJson();
-    report["selection"]["brief"] = ss.BriefReport();
-    report["selection"]["note"] = "cross-validated on the pass-1 images reduced " + std::to_string(reduce) + "x";
-    report["model"] = ModelName(ss.chosen);
-    report["timings_s"]["selection"] = Since(t);
+    report.selection = FitSummary::Selection{
+        ss.ToJson(), ss.BriefReport(), "cross-validated on the pass-1 images reduced " + std::to_string(reduce) + "x"};
+    report.model = ModelName(ss.chosen);
+    report.timings_s["selection"] = Since(t);
   }
 
   // Lobe, on the reduced images.
@@ -480,10 +473,10 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
     lo.mode = g.lobe_mode;
     lo.threads = std::max(1, lo.threads);
     g.lobe = FitLobe(reduced_in, fit, lo);
-    report["lobe"] = g.lobe.ToJson();
-    report["lobe"]["reduce"] = reduce;
+    report.lobe = g.lobe;
+    report.lobe_reduce = reduce;
   }
-  report["timings_s"]["lobe"] = Since(t);
+  report.timings_s["lobe"] = Since(t);
   g.uniform_paper = UsesLobe(g.model) &&
                     ResolveLobeMode(g.lobe_mode, reduced_in.flat_normals) == LobeFitOptions::Mode::kPaper &&
                     reduced_in.flat_normals && ns.mode != "ps" &&
@@ -821,37 +814,27 @@ StreamBandTotals StreamBands::FitBands(int band_begin, int band_end, const RowSi
 
 void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamFitResult* result) const {
   StreamFitSummary& summary = result->summary;
-  nlohmann::json& report = summary.fit.report;
+  FitSummary& report = summary.fit;
   report = globals_.report;
   summary.reduce = globals_.reduce;
   summary.bands = totals.bands;
   summary.compression = compression_;
-  for (const auto& [k, v] : totals.seconds.items()) report["timings_s"][k] = v;
-  const NormalsSummary& ns = globals_.normals;
-  report["normals"] = {{"requested", NormalsModeName(options_.normals.mode)},
-                       {"used", ns.mode},
-                       {"reason", ns.reason},
-                       {"ps_mean_spread_deg", ns.mean_spread_deg},
-                       {"flat_residual", ns.flat_residual},
-                       {"ps_residual", ns.ps_residual},
-                       {"failed_pixels", band_ps_ ? totals.ps_failed : ns.failed_pixels}};
+  for (const auto& [k, v] : totals.seconds.items()) report.timings_s[k] = v.get<double>();
+  NormalsSummary ns = globals_.normals;
+  if (band_ps_) ns.failed_pixels = totals.ps_failed;
+  report.normals = FitSummary::Normals{NormalsModeName(options_.normals.mode), ns};
   if (totals.linear.run) {
     LinearFitSummary linear = totals.linear;
     const int64_t solved = linear.pixels - linear.no_data_pixels;
     linear.cond_log10_mean = solved > 0 ? totals.cond_sum / double(solved) : 0.0;
-    report["linear"] = {{"pixels", linear.pixels},
-                        {"samples", linear.samples},
-                        {"weighted_samples", linear.weighted_samples},
-                        {"no_data_pixels", linear.no_data_pixels},
-                        {"ill_conditioned_pixels", linear.ill_conditioned_pixels},
-                        {"cond_log10_mean", linear.cond_log10_mean},
-                        {"cond_log10_max", linear.cond_log10_max},
-                        {"lambda", options_.linear.lambda}};
+    report.linear = FitSummary::Linear{linear, options_.linear.lambda};
   }
-  report["bytes_per_pixel"] = BytesPerPixel(chosen_.model);
-  report["metrics"] = MetricsJson(totals.fit_stats, totals.held_stats);
-  report["metrics"]["fit_pixel_stride"] = fit_stride_;
-  report["metrics"]["held_out_pixel_stride"] = held_stride_;
+  report.bytes_per_pixel = BytesPerPixel(chosen_.model);
+  FitSummary::Metrics& metrics = report.metrics.emplace();
+  metrics.fit = totals.fit_stats;
+  metrics.held_out = totals.held_stats;
+  metrics.fit_pixel_stride = fit_stride_;
+  metrics.held_out_pixel_stride = held_stride_;
   if (globals_.uniform_paper) {
     double worst = 0;
     for (std::size_t i = 0; i < globals_.fit_lights.size(); ++i)
@@ -865,16 +848,17 @@ void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamF
     summary.lobe_mean_max_rel_diff = worst;
   }
   const StreamDecision decision = DecideStreaming(dataset_, options_, stream_);
-  report["streaming"] = {{"band_rows", stream_.band_rows},
-                         {"bands_fitted", summary.bands},
-                         {"reduce", globals_.reduce},
-                         {"reduce_jpeg_dct_images", globals_.dct_images},
-                         {"residual_tile_rows", chosen_.linear.band_rows},
-                         {"compression", summary.compression},
-                         {"preview_step", step_},
-                         {"in_memory_bytes_estimate", decision.in_memory_bytes},
-                         {"streaming_bytes_estimate", decision.streaming_bytes},
-                         {"lobe_means_max_rel_diff", summary.lobe_mean_max_rel_diff}};
+  report.streaming = FitSummary::Streaming{"",
+                                           stream_.band_rows,
+                                           summary.bands,
+                                           globals_.reduce,
+                                           globals_.dct_images,
+                                           chosen_.linear.band_rows,
+                                           summary.compression,
+                                           step_,
+                                           decision.in_memory_bytes,
+                                           decision.streaming_bytes,
+                                           summary.lobe_mean_max_rel_diff};
 
   // Preview inputs for the HTML report (point samples of the material and the shown lights).
   result->preview_inputs = PrepareInputs(Resampled(dataset_, step_, off_x_, off_y_, pw_, ph_), *result->preview_stack,
@@ -885,12 +869,12 @@ void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamF
   pin.flat_normals = !band_ps_ && file_normals_.empty();
 
   summary.run = true;
-  summary.fit.run = true;
-  summary.fit.model = ModelName(chosen_.model);
-  summary.fit.fit = Combine(totals.fit_stats);
-  summary.fit.held_out = Combine(totals.held_stats);
-  summary.fit.seconds = seconds;
-  report["timings_s"]["fit_total"] = seconds;
+  report.run = true;
+  report.model = ModelName(chosen_.model);
+  report.fit = Combine(totals.fit_stats);
+  report.held_out = Combine(totals.held_stats);
+  report.seconds = seconds;
+  report.timings_s["fit_total"] = seconds;
 }
 
 StreamFitResult FitStreaming(const core::Dataset& dataset, const FitOptions& options, const StreamFitOptions& stream,

@@ -138,7 +138,7 @@ struct StreamGlobals {
   NormalsSummary normals;                           // the verdict; "ps" = photometric stereo per band
   bool uniform_paper = false;                       // reduced-vs-exact image means are measured
   std::vector<std::array<double, 4>> reduced_sums;  // per fitted light: Σ r, g, b and count
-  nlohmann::json report;
+  FitSummary report;                                // pass 1's fields (FitSummary::FromJson reads them back)
 
   nlohmann::json ToJson() const;
   static StreamGlobals FromJson(const nlohmann::json& json, const std::filesystem::path& source);

@@ -202,7 +202,7 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
   core::MaterialWriter writer(material_path, bands.width(), bands.height(), bands.channel_names(), bands.header().model,
                               bands.header().params, bands.provenance(), bands.WriterOptions());
   StreamBandTotals totals;
-  json per_tile = json::array();
+  FitSummary::Tiles tiled;
   double task_seconds = f.doc.value("seconds", 0.0);
   const int nch = static_cast<int>(bands.channel_names().size());
   std::vector<float> band;
@@ -243,17 +243,15 @@ StreamFitResult MergeTiles(const core::Dataset& dataset, const FitOptions& optio
     }
     totals.Add(StreamBandTotals::FromJson(records[i].at("totals"), TileRecord(dir, i)));
     task_seconds += records[i].value("seconds", 0.0);
-    per_tile.push_back(
-        {{"bands", records[i]["bands"]}, {"rows", records[i]["rows"]}, {"seconds", records[i].value("seconds", 0.0)}});
+    tiled.tiles.push_back({records[i].at("bands").get<std::array<int, 2>>(),
+                           records[i].at("rows").get<std::array<int, 2>>(), records[i].value("seconds", 0.0)});
   }
   writer.Commit();
   bands.Finish(totals, Since(start), &result);
-  json& report = result.summary.fit.report;
-  report["tiles"] = {{"count", f.tiles.size()},
-                     {"globals_seconds", f.doc.value("seconds", 0.0)},
-                     {"tiles", per_tile},
-                     {"merge_seconds", Since(start)},
-                     {"task_seconds", task_seconds + Since(start)}};
+  tiled.globals_seconds = f.doc.value("seconds", 0.0);
+  tiled.merge_seconds = Since(start);
+  tiled.task_seconds = task_seconds + Since(start);
+  result.summary.fit.tiles = std::move(tiled);
   return result;
 }
 

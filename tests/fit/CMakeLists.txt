@@ -5,6 +5,7 @@ photorig_add_test(MODULE fit NAME real_data SRCS real_data_test.cpp LINK photori
 photorig_add_test(MODULE fit NAME select SRCS select_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME extended_models SRCS extended_models_test.cpp LINK photorig_fit Ceres::ceres)
 photorig_add_test(MODULE fit NAME stream_fit SRCS stream_fit_test.cpp LINK photorig_fit)
+photorig_add_test(MODULE fit NAME fit_report SRCS fit_report_test.cpp LINK photorig_fit)
 photorig_add_test(MODULE fit NAME export SRCS export_test.cpp LINK photorig_fit)
 # The web export in a real client: OpenLIME (../shared/tools/openlime) in headless Chromium
 # (tests/fit/openlime_test.sh); skips without chromium, OpenLIME or the data. 120–145 s on the

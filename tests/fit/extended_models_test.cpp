@@ -214,8 +214,8 @@ TEST(WardTest, FitRecoversAKnownAnisotropicLobe) {
 TEST(MultiLobeTest, FindsTwoMaterialsAndTheirLabels) {
   const testing::Synthetic syn = MakeTwoMaterials();
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(ModelKind::kMultiPhongSrf));
-  ASSERT_TRUE(r.summary.report.contains("extended"));
-  EXPECT_EQ(r.material.params["lobe_count"].get<int>(), 2) << r.summary.report["extended"].dump();
+  ASSERT_TRUE(r.summary.ToJson().contains("extended"));
+  EXPECT_EQ(r.material.params["lobe_count"].get<int>(), 2) << r.summary.ToJson()["extended"].dump();
   const int label = r.material.RequireChannel("label");
   // The two halves get two labels (up to their order).
   int agree = 0, total = 0;
@@ -240,7 +240,7 @@ TEST(MultiLobeTest, OneMaterialNeedsOneLobe) {
   const testing::Synthetic syn = MakeBrushed(40, 0.002);  // one material (anisotropic, but uniform)
   FitOptions o = Named(ModelKind::kMultiPhongSrf);
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
-  EXPECT_EQ(r.material.params["lobe_count"].get<int>(), 1) << r.summary.report["extended"].dump();
+  EXPECT_EQ(r.material.params["lobe_count"].get<int>(), 1) << r.summary.ToJson()["extended"].dump();
 }
 
 TEST(ExtendedModelsTest, SavedMaterialsRenderAsFitted) {
@@ -286,7 +286,7 @@ TEST(ExtendedModelsTest, AutoChoosesTheLobeTheSampleNeeds) {
     o.select.max_pixels = 400;
     o.select.candidates = {ModelKind::kPhongSrf, ModelKind::kPtm, ModelKind::kWardSrf, ModelKind::kMultiPhongSrf};
     const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
-    const auto& sel = r.summary.report["selection"];
+    const auto sel = r.summary.ToJson()["selection"];
     EXPECT_EQ(r.summary.model, brushed ? "ward+srf" : "multi-phong+srf") << sel["brief"].get<std::string>();
   }
 }

@@ -135,7 +135,7 @@ TEST_P(ExtremesTest, EveryModelStaysFiniteAndReports) {
     }
     EXPECT_EQ(bad, 0);
     EXPECT_LT(max_abs, kMaxAbsCoefficient);
-    ExpectFiniteReport(r.summary.report, "report");
+    ExpectFiniteReport(r.summary.ToJson(), "report");
     EXPECT_TRUE(std::isfinite(r.summary.fit.RelMse()));
     if (kind == ModelKind::kPhongSrf || kind == ModelKind::kPhong) {
       const auto lobe = BlinnPhongParams::FromJson(m.params, "material");
@@ -145,12 +145,12 @@ TEST_P(ExtremesTest, EveryModelStaysFiniteAndReports) {
         EXPECT_GE(lobe.n[ch], 1.0);
         EXPECT_LE(lobe.n[ch], 1e4);
       }
-      EXPECT_FALSE(r.summary.report["lobe"]["note"].get<std::string>().empty());
+      EXPECT_FALSE(r.summary.ToJson()["lobe"]["note"].get<std::string>().empty());
     }
     if (kind == ModelKind::kPhongSrf) {
       // Conditioning is reported: a map in the material and a summary in the report.
       EXPECT_GE(m.FindChannel("cond"), 0);
-      EXPECT_TRUE(r.summary.report["linear"].contains("cond_log10_max"));
+      EXPECT_TRUE(r.summary.ToJson()["linear"].contains("cond_log10_max"));
     }
   }
 }
@@ -169,7 +169,7 @@ TEST(ExtremesReportTest, KsZeroDropsTheLobeAndSaysSo) {
   fo.normals.mode = NormalsOptions::Mode::kFlat;
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
   EXPECT_FALSE(r.material.params["lobe"].get<bool>());
-  EXPECT_NE(r.summary.report["lobe"]["note"].get<std::string>().find("dropped"), std::string::npos);
+  EXPECT_NE(r.summary.ToJson()["lobe"]["note"].get<std::string>().find("dropped"), std::string::npos);
   for (int c = 0; c < 3; ++c) EXPECT_EQ(r.material.params["ks"][c].get<double>(), 0.0);
 }
 
@@ -204,10 +204,10 @@ TEST(ExtremesReportTest, PooledLobeMustPayForItsParameters) {
     return FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
   };
   const FitResult matte = fit(0.0, 0.004);
-  EXPECT_FALSE(matte.material.params["lobe"].get<bool>()) << matte.summary.report["lobe"]["note"];
-  EXPECT_NE(matte.summary.report["lobe"]["note"].get<std::string>().find("dropped"), std::string::npos);
+  EXPECT_FALSE(matte.material.params["lobe"].get<bool>()) << matte.summary.ToJson()["lobe"]["note"];
+  EXPECT_NE(matte.summary.ToJson()["lobe"]["note"].get<std::string>().find("dropped"), std::string::npos);
   const FitResult shiny = fit(0.3, 0.02);
-  EXPECT_TRUE(shiny.material.params["lobe"].get<bool>()) << shiny.summary.report["lobe"]["note"];
+  EXPECT_TRUE(shiny.material.params["lobe"].get<bool>()) << shiny.summary.ToJson()["lobe"]["note"];
   EXPECT_NEAR(shiny.material.params["n"][0].get<double>(), 40.0, 8.0);
 }
 
@@ -220,8 +220,8 @@ TEST(ExtremesReportTest, RankDeficientLightsAreReportedIllConditioned) {
   FitOptions fo;
   fo.normals.mode = NormalsOptions::Mode::kFlat;
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
-  EXPECT_GT(r.summary.report["linear"]["ill_conditioned_pixels"].get<int64_t>(), 0);
-  EXPECT_GT(r.summary.report["linear"]["cond_log10_max"].get<double>(), 2.0);
+  EXPECT_GT(r.summary.ToJson()["linear"]["ill_conditioned_pixels"].get<int64_t>(), 0);
+  EXPECT_GT(r.summary.ToJson()["linear"]["cond_log10_max"].get<double>(), 2.0);
 }
 
 // What cannot be fitted is refused (issue 15 item 8): an empty mask, all-black images.

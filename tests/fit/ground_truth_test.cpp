@@ -38,7 +38,7 @@ TEST(GroundTruthTest, PaperModelRecoversLobeAndResidualOnAFlatSample) {
   const FitResult r =
       FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat));
   const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
-  ASSERT_TRUE(lobe.lobe) << r.summary.report["lobe"].dump();
+  ASSERT_TRUE(lobe.lobe) << r.summary.ToJson()["lobe"].dump();
   for (int c = 0; c < 3; ++c) {
     EXPECT_NEAR(lobe.kd[c], so.kd[c], kLobeRelTol * so.kd[c]) << "channel " << c;
     EXPECT_NEAR(lobe.ks[c], so.ks[c], kLobeRelTol * so.ks[c]) << "channel " << c;
@@ -73,7 +73,7 @@ TEST(GroundTruthTest, PhotometricStereoRecoversSphereNormalsAndAutoPicksThem) {
   const auto syn = MakeSynthetic(so);
   const FitResult r =
       FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto));
-  EXPECT_EQ(r.summary.report["normals"]["used"], "ps") << r.summary.report["normals"].dump();
+  EXPECT_EQ(r.summary.ToJson()["normals"]["used"], "ps") << r.summary.ToJson()["normals"].dump();
   double sum = 0;
   int64_t count = 0;
   for (int64_t p = 0; p < r.inputs.pixels(); ++p) {
@@ -94,8 +94,8 @@ TEST(GroundTruthTest, AutoKeepsFlatNormalsOnAFlatSample) {
   const auto syn = MakeSynthetic(so);
   const FitResult r =
       FitLoaded(syn.dataset, syn.stack, syn.mask, Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto));
-  EXPECT_EQ(r.summary.report["normals"]["used"], "flat") << r.summary.report["normals"].dump();
-  EXPECT_FALSE(r.summary.report["normals"]["reason"].get<std::string>().empty());
+  EXPECT_EQ(r.summary.ToJson()["normals"]["used"], "flat") << r.summary.ToJson()["normals"].dump();
+  EXPECT_FALSE(r.summary.ToJson()["normals"]["reason"].get<std::string>().empty());
 }
 
 TEST(GroundTruthTest, PooledLobeFitRecoversTheLobeOnASphereWithKnownNormals) {
@@ -205,7 +205,7 @@ TEST(GroundTruthTest, ResidualFastKernelMatchesTheGeneralOne) {
       const auto syn = MakeSynthetic(so);
       FitOptions o = Options(ModelKind::kPhongSrf, sphere ? NormalsOptions::Mode::kPs : NormalsOptions::Mode::kFlat);
       const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
-      ASSERT_TRUE(r.summary.report.contains("lobe"));
+      ASSERT_TRUE(r.summary.ToJson().contains("lobe"));
       const auto lobe = BlinnPhongParams::FromJson(r.material.params, "test");
       FitInputs general = r.inputs;
       general.per_pixel_view = true;

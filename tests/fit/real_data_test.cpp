@@ -50,7 +50,7 @@ TEST(RealDataTest, DiligentBallNormalsMatchGroundTruth) {
   PHOTORIG_REQUIRE_DATA(ball, "diligent_ball");
   const Loaded l = Load(ball);
   const FitResult r = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPhongSrf, 8));
-  ASSERT_EQ(r.summary.report["normals"]["used"], "ps") << r.summary.report["normals"].dump();
+  ASSERT_EQ(r.summary.ToJson()["normals"]["used"], "ps") << r.summary.ToJson()["normals"].dump();
   const std::vector<float> gt = ReadNormalMap(ball / "Normal_gt.png", r.inputs.width, r.inputs.height);
   double sum = 0;
   int64_t count = 0;
@@ -100,7 +100,7 @@ TEST(RealDataTest, UwGrayPooledLobeHasNoNeedle) {
   std::cout << "uw gray pooled holdout 4: " << r.summary.BriefReport() << "\n";
   EXPECT_LT(r.summary.held_out.RelMse(), kGrayPaperTol);
   const auto& params = r.material.params;
-  for (int c = 0; c < 3; ++c) EXPECT_LT(params["ks"][c].get<double>(), 2.0) << r.summary.report["lobe"].dump();
+  for (int c = 0; c < 3; ++c) EXPECT_LT(params["ks"][c].get<double>(), 2.0) << r.summary.ToJson()["lobe"].dump();
 }
 
 TEST(RealDataTest, CliFitRenderEvalEndToEnd) {

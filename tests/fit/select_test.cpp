@@ -145,8 +145,8 @@ TEST(SelectTest, AlbedoAndQuadraticResidualsReproduceATexturedGlossySphere) {
 TEST(SelectTest, AutoChoosesTheCheapestModelWithinToleranceOfTheBest) {
   const testing::Synthetic syn = MakeLambert(LambertSphere());
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
-  ASSERT_TRUE(r.summary.report.contains("selection"));
-  const auto& sel = r.summary.report["selection"];
+  ASSERT_TRUE(r.summary.ToJson().contains("selection"));
+  const auto sel = r.summary.ToJson()["selection"];
   const std::string chosen = sel["chosen"];
   EXPECT_EQ(r.summary.model, chosen);
   const double best = sel["best_cv"];
@@ -170,7 +170,7 @@ TEST(SelectTest, AutoPrefersTheAlbedoTermOnATexturedGlossySphere) {
   o.select.metric = SelectOptions::Metric::kRelMse;
   o.select.fold_mode = SelectOptions::FoldMode::kInterleaved;
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
-  const auto& sel = r.summary.report["selection"];
+  const auto sel = r.summary.ToJson()["selection"];
   const std::string chosen = sel["chosen"];
   // Neither a global lobe nor a texture without a lobe fits; the paper's s·H cannot carry an
   // albedo texture. The winner must beat the paper's model on held-out lights.
@@ -191,8 +191,8 @@ TEST(SelectTest, EarlyRejectionAndWarmStartKeepTheExhaustiveChoice) {
   full.select.warm_start = false;  // the full Ward procedure in every fold
   const FitResult rf = FitLoaded(syn.dataset, syn.stack, syn.mask, fast);
   const FitResult rx = FitLoaded(syn.dataset, syn.stack, syn.mask, full);
-  const auto& sf = rf.summary.report["selection"];
-  const auto& sx = rx.summary.report["selection"];
+  const auto sf = rf.summary.ToJson()["selection"];
+  const auto sx = rx.summary.ToJson()["selection"];
   EXPECT_EQ(sf["chosen"], sx["chosen"]) << sf["brief"].get<std::string>() << "\n" << sx["brief"].get<std::string>();
   EXPECT_EQ(sf["chosen_lobe_fit"], sx["chosen_lobe_fit"]);
   EXPECT_EQ(sx["rejected"].get<int>(), 0);
@@ -224,8 +224,8 @@ TEST(SelectTest, HeldOutLightsNeverInfluenceTheSelection) {
   const FitResult ra = FitLoaded(a.dataset, a.stack, a.mask, o);
   const FitResult rb = FitLoaded(b.dataset, b.stack, b.mask, o);
   // Normals are estimated from the fitted lights only, so the whole selection is identical.
-  const auto& sa = ra.summary.report["selection"]["candidates"];
-  const auto& sb = rb.summary.report["selection"]["candidates"];
+  const auto sa = ra.summary.ToJson()["selection"]["candidates"];
+  const auto sb = rb.summary.ToJson()["selection"]["candidates"];
   ASSERT_EQ(sa.size(), sb.size());
   for (std::size_t i = 0; i < sa.size(); ++i) {
     EXPECT_EQ(sa[i]["model"], sb[i]["model"]);
@@ -238,7 +238,7 @@ TEST(SelectTest, HeldOutLightsNeverInfluenceTheSelection) {
 TEST(SelectTest, EveryCandidateReportsItsFoldErrorsAndTheirSpread) {
   const testing::Synthetic syn = MakeLambert(LambertSphere());
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
-  const auto& sel = r.summary.report["selection"];
+  const auto sel = r.summary.ToJson()["selection"];
   const int folds = sel["folds"];
   int chosen = 0;
   for (const auto& c : sel["candidates"]) {
@@ -274,8 +274,8 @@ TEST(SelectTest, OneStandardErrorRuleChoosesNoLargerModel) {
   one_se.select.rule = SelectOptions::Rule::kOneSe;
   const FitResult a = FitLoaded(syn.dataset, syn.stack, syn.mask, tol);
   const FitResult b = FitLoaded(syn.dataset, syn.stack, syn.mask, one_se);
-  const auto& sa = a.summary.report["selection"];
-  const auto& sb = b.summary.report["selection"];
+  const auto sa = a.summary.ToJson()["selection"];
+  const auto sb = b.summary.ToJson()["selection"];
   EXPECT_EQ(sb["rule"], "one_se");
   EXPECT_LE(BytesPerPixel(*ParseModelName(sb["chosen"].get<std::string>())),
             BytesPerPixel(*ParseModelName(sa["chosen"].get<std::string>())));
@@ -301,7 +301,7 @@ TEST(SelectTest, AGlossySphereOfOneMaterialPicksALobeModel) {
   };
   const testing::Synthetic syn = MakeSynthetic(so);
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
-  const auto& sel = r.summary.report["selection"];
+  const auto sel = r.summary.ToJson()["selection"];
   const ModelKind chosen = *ParseModelName(r.summary.model);
   auto has_lobe = [](ModelKind k) { return UsesLobe(k) || IsExtendedModel(k); };
   if (core::IsBlend(chosen)) {  // then every part carries the highlight
@@ -322,7 +322,7 @@ TEST(BlendTest, ABlendIsTheWeightedSumOfItsParts) {
   o.model = ModelKind::kBlend;
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
   ASSERT_EQ(r.material.model, "blend");
-  const auto& sel = r.summary.report["selection"];
+  const auto sel = r.summary.ToJson()["selection"];
   EXPECT_EQ(sel["chosen"], "blend");
   std::vector<core::BlendPart> spec;
   const std::vector<core::Material> parts = core::SplitBlendMaterial(r.material, &spec);
@@ -371,7 +371,7 @@ TEST(BlendTest, ABlendIsTheWeightedSumOfItsParts) {
 TEST(BlendTest, AutoScoresTheBlendButTakesItOnlyWhenClearlyBetter) {
   const testing::Synthetic syn = MakeLambert(LambertSphere());
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, AutoOptions());
-  const auto& sel = r.summary.report["selection"];
+  const auto sel = r.summary.ToJson()["selection"];
   bool scored = false;
   for (const auto& c : sel["candidates"])
     if (c["model"] == "blend") {
@@ -412,19 +412,21 @@ TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {
     FitResult r;
     nlohmann::json c = {
         {"chosen", true}, {"cv", {{"rmse_code8", code}}}, {"cv_error", code}, {"cv_se", se}, {"model", model}};
-    r.summary.report["selection"] = {{"chosen", model}, {"candidates", nlohmann::json::array({c})}};
+    r.summary.selection =
+        FitSummary::Selection{{{"chosen", model}, {"candidates", nlohmann::json::array({c})}}, "", ""};
     return r;
   };
-  bool linear = true;
   // Linear lower by 5%: linear.
-  nlohmann::json j = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.5, 1.0), 0.01, &linear);
-  EXPECT_TRUE(linear);
+  DecodeChoice choice = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.5, 1.0), 0.01);
+  nlohmann::json j = choice.ToJson();
+  EXPECT_TRUE(choice.linear);
   EXPECT_EQ(j["chosen"], "linear");
   EXPECT_EQ(j["candidates"].size(), 2u);
   EXPECT_EQ(j["other_selection"]["chosen"], "ptm-lrgb");
   // Within the tolerance: sRGB, the convention, stays.
-  j = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.95, 1.0), 0.01, &linear);
-  EXPECT_FALSE(linear);
+  choice = CompareDecodes(result("ptm-lrgb", 10.0, 1.0), result("phong+srf", 9.95, 1.0), 0.01);
+  j = choice.ToJson();
+  EXPECT_FALSE(choice.linear);
   EXPECT_EQ(j["chosen"], "srgb");
   // A blend chosen in one decoding is judged by that decoding's best single model: an sRGB blend
   // at 9.0 whose best single model is at 10.0 loses to a linear single model at 9.5.
@@ -432,9 +434,10 @@ TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {
   nlohmann::json single = {{"chosen", false},  {"cv", {{"rmse_code8", 10.0}}}, {"cv_error", 10.0},
                            {"cv_se", 1.0},     {"model", "lambert"},           {"eligible", true},
                            {"rejected", false}};
-  with_blend.summary.report["selection"]["candidates"].push_back(single);
-  j = CompareDecodes(with_blend, result("phong+srf", 9.5, 1.0), 0.01, &linear);
-  EXPECT_TRUE(linear) << j["why"];
+  with_blend.summary.selection->table["candidates"].push_back(single);
+  choice = CompareDecodes(with_blend, result("phong+srf", 9.5, 1.0), 0.01);
+  j = choice.ToJson();
+  EXPECT_TRUE(choice.linear) << j["why"];
   EXPECT_NE(j["why"].get<std::string>().find("lambert (the best single model"), std::string::npos) << j["why"];
 }
 

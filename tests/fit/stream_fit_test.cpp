@@ -134,8 +134,9 @@ TEST(StreamFitTest, MatchesTheInMemoryFitExactlyAtFullSizePass1) {
   // The image means the paper lobe saw are the exact ones.
   EXPECT_LT(str.summary.lobe_mean_max_rel_diff, 1e-9);
   // The report has every key the in-memory report has.
-  for (const auto& [key, value] : mem.summary.report.items()) EXPECT_TRUE(str.summary.fit.report.contains(key)) << key;
-  EXPECT_TRUE(str.summary.fit.report.contains("streaming"));
+  const nlohmann::json mem_report = mem.summary.ToJson(), str_report = str.summary.fit.ToJson();
+  for (const auto& [key, value] : mem_report.items()) EXPECT_TRUE(str_report.contains(key)) << key;
+  EXPECT_TRUE(str_report.contains("streaming"));
 }
 
 TEST(StreamFitTest, ReducedPass1KeepsTheLobeAndResidualClose) {
@@ -173,9 +174,9 @@ TEST(StreamFitTest, SphereGetsTheSamePerPixelPhotometricStereo) {
   const core::ImageStack stack = Load(d);
   const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kAuto);
   const FitResult mem = InMemory(d, stack, o);
-  ASSERT_EQ(mem.summary.report["normals"]["used"], "ps");
+  ASSERT_EQ(mem.summary.ToJson()["normals"]["used"], "ps");
   const StreamFitResult str = FitStreaming(d, o, Forced(9, 2), tmp / "m.exr");
-  EXPECT_EQ(str.summary.fit.report["normals"]["used"], "ps") << str.summary.fit.report["normals"].dump();
+  EXPECT_EQ(str.summary.fit.ToJson()["normals"]["used"], "ps") << str.summary.fit.ToJson()["normals"].dump();
   const core::Material m = core::ReadMaterial(tmp / "m.exr");
   // PS is per pixel: band by band it gives the same normals.
   EXPECT_LT(MaxChannelDiff(mem.material, m, "normal."), 1e-5);
@@ -196,7 +197,7 @@ TEST(StreamFitTest, CalibratedCameraViewsMatchBandByBand) {
   const core::ImageStack stack = Load(d);
   const FitOptions o = Options(ModelKind::kPhongSrf, NormalsOptions::Mode::kFlat);
   const FitResult mem = InMemory(d, stack, o);
-  ASSERT_TRUE(mem.summary.report["geometry"]["per_pixel_view"].get<bool>());
+  ASSERT_TRUE(mem.summary.ToJson()["geometry"]["per_pixel_view"].get<bool>());
   const StreamFitResult str = FitStreaming(d, o, Forced(5, 1), tmp / "m.exr");
   const core::Material m = core::ReadMaterial(tmp / "m.exr");
   EXPECT_EQ(m.params["camera"], mem.material.params["camera"]);
@@ -416,14 +417,20 @@ void ExpectTiledEqualsStreamed(const core::Dataset& d, const FitOptions& o, cons
   EXPECT_NEAR(a.fit.RelMse(), b.fit.RelMse(), 1e-12 * std::max(1.0, a.fit.RelMse()));
   EXPECT_EQ(a.fit.samples, b.fit.samples);
   EXPECT_NEAR(a.held_out.RelMse(), b.held_out.RelMse(), 1e-12 * std::max(1.0, a.held_out.RelMse()));
-  if (a.report.contains("linear")) {
-    for (const char* k : {"pixels", "samples", "weighted_samples", "no_data_pixels", "ill_conditioned_pixels"})
-      EXPECT_EQ(a.report["linear"][k], b.report["linear"][k]) << k;
-    EXPECT_NEAR(a.report["linear"]["cond_log10_mean"].get<double>(),
-                b.report["linear"]["cond_log10_mean"].get<double>(), 1e-12);
+  ASSERT_EQ(a.linear.has_value(), b.linear.has_value());
+  if (a.linear) {
+    const LinearFitSummary &la = a.linear->fit, &lb = b.linear->fit;
+    EXPECT_EQ(la.pixels, lb.pixels);
+    EXPECT_EQ(la.samples, lb.samples);
+    EXPECT_EQ(la.weighted_samples, lb.weighted_samples);
+    EXPECT_EQ(la.no_data_pixels, lb.no_data_pixels);
+    EXPECT_EQ(la.ill_conditioned_pixels, lb.ill_conditioned_pixels);
+    EXPECT_NEAR(la.cond_log10_mean, lb.cond_log10_mean, 1e-12);
   }
-  EXPECT_EQ(a.report["normals"]["used"], b.report["normals"]["used"]);
-  EXPECT_EQ(b.report["tiles"]["count"].get<int>(), n);
+  ASSERT_TRUE(a.normals && b.normals);
+  EXPECT_EQ(a.normals->used.mode, b.normals->used.mode);
+  ASSERT_TRUE(b.tiles.has_value());
+  EXPECT_EQ(static_cast<int>(b.tiles->tiles.size()), n);
   // The report's preview: the same material samples and the same measured samples.
   EXPECT_EQ(MaxChannelDiff(untiled.preview, merged.preview), 0.0);
   ASSERT_EQ(untiled.shown_lights, merged.shown_lights);
