@@ -247,8 +247,8 @@ void RunTiledFit(const FitCliOptions& o, const fit::FitOptions& options, fit::St
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
-void RunFit(const FitCliOptions& o) {
-  const auto start = Clock::now();
+// The command line's options as the fit's (InputError naming the option).
+fit::FitOptions FitOptionsOf(const FitCliOptions& o) {
   fit::FitOptions options;
   std::string why;
   if (!fit::ApplyQuality(o.quality, &options, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
@@ -327,29 +327,15 @@ void RunFit(const FitCliOptions& o) {
   options.progress = !o.quiet;
   options.select.progress = !o.quiet;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
+  return options;
+}
 
+// The in-memory fit: decode the set once, fit (on both decodings where the decode is a choice),
+// write the material and the reports.
+void RunInMemoryFit(const FitCliOptions& o, const fit::FitOptions& options, const core::OpenDatasetOptions& open,
+                    const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
+                    Clock::time_point start) {
   auto t = Clock::now();
-  core::OpenDatasetOptions open;
-  open.decode = ParseDecode(o.decode);
-  open.calibration = o.calibration;
-  core::Dataset dataset = core::OpenDataset(o.dataset, open);
-  ApplyMaskOverride(o.mask_override, &dataset);
-  // Every output is checked before any work: nothing is written unless all can be.
-  {
-    std::vector<std::filesystem::path> inputs = core::DatasetFiles(dataset);
-    if (options.normals.mode == fit::NormalsOptions::Mode::kFile) inputs.push_back(options.normals.file);
-    std::filesystem::path report_path = o.report, html = o.html;
-    if (report_path.empty()) report_path = std::filesystem::path(o.output).replace_extension(".report.json");
-    if (html.empty()) html = std::filesystem::path(report_path).replace_extension(".html");
-    if (o.no_html) html.clear();
-    CheckOutputs({{"-o", o.output}, {"--report", report_path}, {"--html", html}}, inputs);
-  }
-  const double t_open = Since(t);
-  const fit::StreamFitOptions stream = StreamOptions(o);
-  if (o.tiles > 0) return RunTiledFit(o, options, stream, dataset, t_open, start);
-  const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
-  if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
-  t = Clock::now();
   const std::vector<uint8_t> mask = core::LoadMask(dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
@@ -398,6 +384,33 @@ void RunFit(const FitCliOptions& o) {
   PrintNormalsAndLobe(summary);
   std::cout << "geometry: " << summary.geometry.light_model_note << "\n";
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
+}
+
+void RunFit(const FitCliOptions& o) {
+  const auto start = Clock::now();
+  const fit::FitOptions options = FitOptionsOf(o);
+  auto t = Clock::now();
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  open.calibration = o.calibration;
+  core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  ApplyMaskOverride(o.mask_override, &dataset);
+  // Every output is checked before any work: nothing is written unless all can be.
+  {
+    std::vector<std::filesystem::path> inputs = core::DatasetFiles(dataset);
+    if (options.normals.mode == fit::NormalsOptions::Mode::kFile) inputs.push_back(options.normals.file);
+    std::filesystem::path report_path = o.report, html = o.html;
+    if (report_path.empty()) report_path = std::filesystem::path(o.output).replace_extension(".report.json");
+    if (html.empty()) html = std::filesystem::path(report_path).replace_extension(".html");
+    if (o.no_html) html.clear();
+    CheckOutputs({{"-o", o.output}, {"--report", report_path}, {"--html", html}}, inputs);
+  }
+  const double t_open = Since(t);
+  const fit::StreamFitOptions stream = StreamOptions(o);
+  if (o.tiles > 0) return RunTiledFit(o, options, stream, dataset, t_open, start);
+  const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
+  if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
+  RunInMemoryFit(o, options, open, dataset, decision, t_open, start);
 }
 
 }  // namespace

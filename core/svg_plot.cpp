@@ -242,6 +242,74 @@ bool Overlaps(const SvgTextBox& a, double x0, double y0, double x1, double y1) {
   return a.x0 < x1 && x0 < a.x1 && a.y0 < y1 && y0 < a.y1;
 }
 
+// The plot's horizontal grid lines with their y tick labels, for points and lines the vertical
+// ones with their x tick labels (thinned so that neighbours do not touch), and the frame.
+void DrawGridAndTicks(Canvas& c, const Scale& xs, const Scale& ys, bool bars, double left, double plot_w,
+                      double plot_top, double plot_bottom) {
+  for (double t : ys.ticks) {
+    const double y = ys(t);
+    c.raw() << "<line x1=\"" << Num(left) << "\" y1=\"" << Num(y) << "\" x2=\"" << Num(left + plot_w) << "\" y2=\""
+            << Num(y) << "\" stroke=\"" << kGrid << "\"/>\n";
+    c.Text(left - 6, y + 4, ys.Label(t), kFont, Canvas::Anchor::kEnd);
+  }
+  if (!bars) {
+    // Labels of neighbouring x ticks must not touch: thin them out when they would.
+    double xw = 0;
+    for (double t : xs.ticks) xw = std::max(xw, TextWidth(xs.Label(t), kFont));
+    const double spacing = xs.ticks.size() > 1 ? (xs(xs.ticks[1]) - xs(xs.ticks[0])) : plot_w;
+    const int xevery = std::max(1, static_cast<int>(std::ceil((xw + 6) / std::max(1.0, std::fabs(spacing)))));
+    for (std::size_t i = 0; i < xs.ticks.size(); ++i) {
+      const double x = xs(xs.ticks[i]);
+      c.raw() << "<line x1=\"" << Num(x) << "\" y1=\"" << Num(plot_top) << "\" x2=\"" << Num(x) << "\" y2=\""
+              << Num(plot_bottom) << "\" stroke=\"" << kGrid << "\"/>\n";
+      if (i % xevery == 0) c.Text(x, plot_bottom + 8 + kFont, xs.Label(xs.ticks[i]), kFont, Canvas::Anchor::kMiddle);
+    }
+  }
+  c.raw() << "<rect x=\"" << Num(left) << "\" y=\"" << Num(plot_top) << "\" width=\"" << Num(plot_w) << "\" height=\""
+          << Num(plot_bottom - plot_top) << "\" fill=\"none\" stroke=\"#999\"/>\n";
+}
+
+// Every series: bars side by side in their category slots, lines as polylines with points, points
+// as circles (flagged samples in the flag colour, tips as titles).
+void DrawSeries(Canvas& c, const Plot& p, const Scale& xs, const Scale& ys, double left, double slot, int n) {
+  const int bar_series = static_cast<int>(std::count_if(
+      p.series.begin(), p.series.end(), [](const PlotSeries& s) { return s.style == PlotSeries::Style::kBars; }));
+  int bar_index = 0;
+  for (std::size_t si = 0; si < p.series.size(); ++si) {
+    const auto& s = p.series[si];
+    const std::string color = s.color.empty() ? kPalette[si % 8] : s.color;
+    auto tip = [&](std::size_t i) {
+      return i < s.tips.size() && !s.tips[i].empty() ? "<title>" + EscapeHtml(s.tips[i]) + "</title>" : std::string();
+    };
+    auto flagged = [&](std::size_t i) { return i < s.flagged.size() && s.flagged[i]; };
+    if (s.style == PlotSeries::Style::kBars) {
+      const double bw = slot * 0.72 / std::max(1, bar_series);
+      for (std::size_t i = 0; i < s.y.size() && int(i) < std::max(n, 1); ++i) {
+        if (!std::isfinite(s.y[i])) continue;
+        const double x = left + slot * i + slot * 0.14 + bw * bar_index;
+        const double y0 = ys(std::max(ys.lo, 0.0)), y1 = ys(s.y[i]);
+        c.raw() << "<rect x=\"" << Num(x) << "\" y=\"" << Num(std::min(y0, y1)) << "\" width=\"" << Num(bw)
+                << "\" height=\"" << Num(std::fabs(y0 - y1)) << "\" fill=\"" << (flagged(i) ? kFlag : color) << "\">"
+                << tip(i) << "</rect>\n";
+      }
+      ++bar_index;
+      continue;
+    }
+    if (s.style == PlotSeries::Style::kLine) {
+      c.raw() << "<polyline fill=\"none\" stroke=\"" << color << "\" stroke-width=\"1.8\" points=\"";
+      for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i)
+        if (std::isfinite(s.x[i]) && std::isfinite(s.y[i])) c.raw() << Num(xs(s.x[i])) << "," << Num(ys(s.y[i])) << " ";
+      c.raw() << "\"/>\n";
+    }
+    for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
+      if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i])) continue;
+      c.raw() << "<circle cx=\"" << Num(xs(s.x[i])) << "\" cy=\"" << Num(ys(s.y[i])) << "\" r=\""
+              << (s.style == PlotSeries::Style::kLine ? "3" : "4.5") << "\" fill=\"" << (flagged(i) ? kFlag : color)
+              << "\" fill-opacity=\"0.85\">" << tip(i) << "</circle>\n";
+    }
+  }
+}
+
 }  // namespace
 
 void WriteSvg(const std::filesystem::path& path, const SvgDocument& doc) {
@@ -357,67 +425,8 @@ SvgDocument RenderPlot(const Plot& p) {
     xs_.p0 = left, xs_.p1 = left + plot_w;
   }
 
-  // Grid and ticks.
-  for (double t : ys_.ticks) {
-    const double y = ys_(t);
-    c.raw() << "<line x1=\"" << Num(left) << "\" y1=\"" << Num(y) << "\" x2=\"" << Num(left + plot_w) << "\" y2=\""
-            << Num(y) << "\" stroke=\"" << kGrid << "\"/>\n";
-    c.Text(left - 6, y + 4, ys_.Label(t), kFont, Canvas::Anchor::kEnd);
-  }
-  if (!bars) {
-    // Labels of neighbouring x ticks must not touch: thin them out when they would.
-    double xw = 0;
-    for (double t : xs_.ticks) xw = std::max(xw, TextWidth(xs_.Label(t), kFont));
-    const double spacing = xs_.ticks.size() > 1 ? (xs_(xs_.ticks[1]) - xs_(xs_.ticks[0])) : plot_w;
-    const int xevery = std::max(1, static_cast<int>(std::ceil((xw + 6) / std::max(1.0, std::fabs(spacing)))));
-    for (std::size_t i = 0; i < xs_.ticks.size(); ++i) {
-      const double x = xs_(xs_.ticks[i]);
-      c.raw() << "<line x1=\"" << Num(x) << "\" y1=\"" << Num(plot_top) << "\" x2=\"" << Num(x) << "\" y2=\""
-              << Num(plot_bottom) << "\" stroke=\"" << kGrid << "\"/>\n";
-      if (i % xevery == 0) c.Text(x, plot_bottom + 8 + kFont, xs_.Label(xs_.ticks[i]), kFont, Canvas::Anchor::kMiddle);
-    }
-  }
-  c.raw() << "<rect x=\"" << Num(left) << "\" y=\"" << Num(plot_top) << "\" width=\"" << Num(plot_w) << "\" height=\""
-          << Num(plot_bottom - plot_top) << "\" fill=\"none\" stroke=\"#999\"/>\n";
-
-  // Data.
-  const int bar_series = static_cast<int>(std::count_if(
-      p.series.begin(), p.series.end(), [](const PlotSeries& s) { return s.style == PlotSeries::Style::kBars; }));
-  int bar_index = 0;
-  for (std::size_t si = 0; si < p.series.size(); ++si) {
-    const auto& s = p.series[si];
-    const std::string color = s.color.empty() ? kPalette[si % 8] : s.color;
-    auto tip = [&](std::size_t i) {
-      return i < s.tips.size() && !s.tips[i].empty() ? "<title>" + EscapeHtml(s.tips[i]) + "</title>" : std::string();
-    };
-    auto flagged = [&](std::size_t i) { return i < s.flagged.size() && s.flagged[i]; };
-    if (s.style == PlotSeries::Style::kBars) {
-      const double bw = slot * 0.72 / std::max(1, bar_series);
-      for (std::size_t i = 0; i < s.y.size() && int(i) < std::max(n, 1); ++i) {
-        if (!std::isfinite(s.y[i])) continue;
-        const double x = left + slot * i + slot * 0.14 + bw * bar_index;
-        const double y0 = ys_(std::max(ys_.lo, 0.0)), y1 = ys_(s.y[i]);
-        c.raw() << "<rect x=\"" << Num(x) << "\" y=\"" << Num(std::min(y0, y1)) << "\" width=\"" << Num(bw)
-                << "\" height=\"" << Num(std::fabs(y0 - y1)) << "\" fill=\"" << (flagged(i) ? kFlag : color) << "\">"
-                << tip(i) << "</rect>\n";
-      }
-      ++bar_index;
-      continue;
-    }
-    if (s.style == PlotSeries::Style::kLine) {
-      c.raw() << "<polyline fill=\"none\" stroke=\"" << color << "\" stroke-width=\"1.8\" points=\"";
-      for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i)
-        if (std::isfinite(s.x[i]) && std::isfinite(s.y[i]))
-          c.raw() << Num(xs_(s.x[i])) << "," << Num(ys_(s.y[i])) << " ";
-      c.raw() << "\"/>\n";
-    }
-    for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
-      if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i])) continue;
-      c.raw() << "<circle cx=\"" << Num(xs_(s.x[i])) << "\" cy=\"" << Num(ys_(s.y[i])) << "\" r=\""
-              << (s.style == PlotSeries::Style::kLine ? "3" : "4.5") << "\" fill=\"" << (flagged(i) ? kFlag : color)
-              << "\" fill-opacity=\"0.85\">" << tip(i) << "</circle>\n";
-    }
-  }
+  DrawGridAndTicks(c, xs_, ys_, bars, left, plot_w, plot_top, plot_bottom);
+  DrawSeries(c, p, xs_, ys_, left, slot, n);
 
   // Category labels.
   if (bars) {

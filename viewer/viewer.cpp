@@ -653,6 +653,150 @@ core::Image ReadWindow(int width, int height) {
   return image;
 }
 
+// The photos shown beside the model: the one of the light nearest to the model's, decoded once
+// (the last 16 kept).
+struct PhotoCache {
+  std::map<int, core::Image> photos;
+  std::deque<int> order;
+  int index = -1;    // the photo shown (dataset light), -1 = none yet
+  double angle = 0;  // degrees between its light and the model's
+
+  void Show(const core::Dataset& dataset, const std::array<float, 3>& light, Renderer* renderer) {
+    const int k = NearestLight(dataset, light, &angle);
+    if (k == index || k < 0) return;
+    auto it = photos.find(k);
+    if (it == photos.end()) {
+      NearestPhoto p = LoadNearestPhoto(dataset, light);
+      it = photos.emplace(k, std::move(p.image)).first;
+      order.push_back(k);
+      if (order.size() > 16) photos.erase(order.front()), order.pop_front();
+    }
+    renderer->SetPhoto(it->second);
+    index = k;
+  }
+};
+
+// A middle-button drag: whether it was down at the last frame, and where (GL coordinates).
+struct PanDrag {
+  bool active = false;
+  double x = 0, y = 0;
+};
+
+// The frame's zoom and pan of the plane (the sphere fits its pane): the pending zoom to the
+// sample's box, the scroll / key steps about the cursor (gx, gy: GL coordinates), the middle
+// drag; the centre clamped to the material.
+void UpdateZoomAndPan(const std::vector<Rect>& panes, int cw, int ch, bool sphere, const GLint max_viewport[2],
+                      const std::optional<std::array<double, 4>>& mask_box, double gx, double gy, bool middle,
+                      PanDrag* pan, ViewState* state) {
+  ViewState& st = *state;
+  const Rect& pane0 = panes[0];
+  const double fit_scale = std::min(double(pane0.width) / cw, double(pane0.height) / ch);
+  // The largest zoom whose rectangle the GL viewport can hold.
+  const double max_zoom =
+      std::max(1.0, std::min(double(max_viewport[0]) / (cw * fit_scale), double(max_viewport[1]) / (ch * fit_scale)));
+  if (st.fit_sample_pending) {
+    st.fit_sample_pending = false;
+    st.zoom = 1, st.centre_u = st.centre_v = 0.5;
+    if (mask_box && !sphere) {
+      const auto& b = *mask_box;
+      // The box fills 95% of the pane's limiting side (never smaller than the whole frame).
+      const double s = 0.95 * std::min(pane0.width / ((b[2] - b[0]) * cw), pane0.height / ((b[3] - b[1]) * ch));
+      st.zoom = std::max(1.0, s / fit_scale);
+      if (st.zoom > 1) st.centre_u = 0.5 * (b[0] + b[2]), st.centre_v = 0.5 * (b[1] + b[3]);
+    }
+  }
+  // The pane under the cursor.
+  const Rect* cursor_pane = &panes[0];
+  for (const Rect& p : panes)
+    if (gx >= p.x && gx < p.x + p.width) cursor_pane = &p;
+  if (st.zoom_steps != 0 && !sphere) {
+    const double before = st.zoom;
+    st.zoom = std::clamp(st.zoom * std::pow(1.25, st.zoom_steps), 0.25, max_zoom);
+    if (st.zoom_at_cursor && st.zoom != before) {
+      // Keep the material point under the cursor where it is.
+      ViewState old = st;
+      old.zoom = before;
+      const Rect r0 = ZoomedRect(cw, ch, *cursor_pane, old);
+      const double u = (gx - r0.x) / r0.width, v = 1.0 - (gy - r0.y) / r0.height;
+      const Rect r1 = ZoomedRect(cw, ch, *cursor_pane, st);
+      const double pcx = cursor_pane->x + 0.5 * cursor_pane->width, pcy = cursor_pane->y + 0.5 * cursor_pane->height;
+      st.centre_u = u - (gx - pcx) / r1.width;
+      st.centre_v = v + (gy - pcy) / r1.height;
+    }
+  }
+  st.zoom_steps = 0;
+  st.zoom_at_cursor = false;
+  if (sphere) st.zoom = 1, st.centre_u = st.centre_v = 0.5;
+  // Middle drag pans.
+  if (middle && pan->active && !sphere) {
+    const Rect r = ZoomedRect(cw, ch, *cursor_pane, st);
+    st.centre_u -= (gx - pan->x) / r.width;
+    st.centre_v += (gy - pan->y) / r.height;
+  }
+  pan->active = middle, pan->x = gx, pan->y = gy;
+  st.centre_u = std::clamp(st.centre_u, 0.0, 1.0);
+  st.centre_v = std::clamp(st.centre_v, 0.0, 1.0);
+}
+
+// The overlay's boxes: the info lines and each pane's label (when the overlay is on), the key
+// help (top right, below the info where they would overlap; its box in *help_box, else 0s).
+// `photo`: the photos when a data set is shown.
+std::vector<Overlay::Box> OverlayBoxes(const ViewState& st, core::MaterialModel model,
+                                       const std::deque<double>& frame_ms, const PhotoCache* photo,
+                                       const std::vector<Rect>& panes, const std::vector<RenderSettings>& pane_settings,
+                                       int fb_w, int fb_h, int text_scale, std::array<int, 4>* help_box) {
+  std::vector<Overlay::Box> boxes;
+  if (st.overlay) {
+    double mean = 0;
+    for (double ms : frame_ms) mean += ms;
+    mean = frame_ms.empty() ? 0 : mean / frame_ms.size();
+    std::ostringstream l1, l2, l3, l4, l5;
+    l1 << "LIGHT " << FormatDirection(st.settings.light);
+    l2 << "MODE " << ToString(st.settings.mode) << "  " << ModelName(model) << "  " << ToString(st.settings.geometry)
+       << "  TONE " << ToString(st.settings.tone) << "  EV " << std::showpos << std::fixed << std::setprecision(2)
+       << st.settings.exposure_ev;
+    l3 << "FRAME " << std::fixed << std::setprecision(2) << mean << " MS";
+    if (mean > 0) l3 << " (" << std::setprecision(0) << 1000.0 / mean << " FPS)";
+    l5 << "ZOOM " << std::fixed << std::setprecision(1) << st.zoom << "X   H OR ?: KEYS";
+    std::vector<std::string> lines = {l1.str(), l2.str(), l3.str(), l5.str()};
+    if (st.settings.view) lines.push_back("VIEW " + FormatDirection(*st.settings.view));
+    if (photo && photo->index >= 0) {
+      l4 << "PHOTO #" << photo->index << " (" << std::fixed << std::setprecision(1) << photo->angle << " DEG AWAY)";
+      lines.push_back(l4.str());
+    }
+    boxes.push_back({lines, 0, 0});
+    // Each pane's label, at its bottom left.
+    for (std::size_t i = 0; i < panes.size(); ++i) {
+      std::string label = PaneLabel(pane_settings[i].mode);
+      if (pane_settings[i].mode == DisplayMode::kPhoto && photo && photo->index >= 0)
+        label += " #" + std::to_string(photo->index);
+      if (pane_settings[i].mode == DisplayMode::kError) {
+        std::ostringstream g;
+        g << " X" << std::setprecision(3) << pane_settings[i].error_gain;
+        label += g.str();
+      }
+      if (pane_settings[i].mode == DisplayMode::kFull || pane_settings[i].mode == DisplayMode::kPhong ||
+          pane_settings[i].mode == DisplayMode::kResidual)
+        label += std::string(" (") + ModelName(model) + ")";
+      const auto size = Overlay::Size({label}, text_scale);
+      const int top = fb_h - panes[i].y - panes[i].height;  // the pane's top, window pixels
+      boxes.push_back({{label}, panes[i].x + 4 * text_scale, top + panes[i].height - size[1] - 4 * text_scale});
+    }
+  }
+  *help_box = {0, 0, 0, 0};
+  if (st.help) {
+    // Top right; below the info lines where the two would overlap.
+    const auto size = Overlay::Size(KeyHelpLines(), text_scale);
+    const int x = std::max(0, fb_w - size[0]);
+    int y = 0;
+    if (!boxes.empty() && x < Overlay::Size(boxes[0].lines, text_scale)[0])
+      y = Overlay::Size(boxes[0].lines, text_scale)[1] + 4 * text_scale;
+    boxes.push_back({KeyHelpLines(), x, y});
+    *help_box = {x, y, size[0], size[1]};
+  }
+  return boxes;
+}
+
 }  // namespace
 
 ViewSummary RunViewer(const core::Material& material, const ViewerOptions& options) {
@@ -698,14 +842,10 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
   glfwSetCharCallback(context->window(), OnChar);
   glfwSetScrollCallback(context->window(), OnScroll);
 
-  std::map<int, core::Image> photos;  // a small cache of decoded photos
-  std::deque<int> photo_order;
-  int photo_index = -1;
-  double photo_angle = 0;
+  PhotoCache photo;
   std::deque<double> frame_ms;
   double total_ms = 0;
-  bool panning = false;
-  double pan_x = 0, pan_y = 0;
+  PanDrag pan;
   auto last = std::chrono::steady_clock::now();
   while (!glfwWindowShouldClose(context->window()) && !state.quit &&
          (options.max_frames == 0 || summary.frames < options.max_frames)) {
@@ -723,22 +863,7 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
       state.settings.view = HemisphereFromCursor(cx, cy, win_w, win_h);
 
     const bool compare = dataset && state.compare;
-    if (dataset) {
-      double angle = 0;
-      const int k = NearestLight(*dataset, state.settings.light, &angle);
-      photo_angle = angle;
-      if (k != photo_index && k >= 0) {
-        auto it = photos.find(k);
-        if (it == photos.end()) {
-          NearestPhoto p = LoadNearestPhoto(*dataset, state.settings.light);
-          it = photos.emplace(k, std::move(p.image)).first;
-          photo_order.push_back(k);
-          if (photo_order.size() > 16) photos.erase(photo_order.front()), photo_order.pop_front();
-        }
-        renderer.SetPhoto(it->second);
-        photo_index = k;
-      }
-    }
+    if (dataset) photo.Show(*dataset, state.settings.light, &renderer);
 
     // Panes (GL coordinates), and the zoom: only the plane zooms (the sphere fits its pane).
     std::vector<Rect> panes;
@@ -748,55 +873,10 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
       panes = {Rect{0, 0, fb_w, fb_h}};
     const bool sphere = state.settings.geometry == Geometry::kSphere;
     const int cw = sphere ? 1 : renderer.material().width, ch = sphere ? 1 : renderer.material().height;
-    const Rect& pane0 = panes[0];
-    const double fit_scale = std::min(double(pane0.width) / cw, double(pane0.height) / ch);
-    // The largest zoom whose rectangle the GL viewport can hold.
-    const double max_zoom =
-        std::max(1.0, std::min(double(max_viewport[0]) / (cw * fit_scale), double(max_viewport[1]) / (ch * fit_scale)));
-    if (state.fit_sample_pending) {
-      state.fit_sample_pending = false;
-      state.zoom = 1, state.centre_u = state.centre_v = 0.5;
-      if (mask_box && !sphere) {
-        const auto& b = *mask_box;
-        // The box fills 95% of the pane's limiting side (never smaller than the whole frame).
-        const double s = 0.95 * std::min(pane0.width / ((b[2] - b[0]) * cw), pane0.height / ((b[3] - b[1]) * ch));
-        state.zoom = std::max(1.0, s / fit_scale);
-        if (state.zoom > 1) state.centre_u = 0.5 * (b[0] + b[2]), state.centre_v = 0.5 * (b[1] + b[3]);
-      }
-    }
-    // Cursor in GL coordinates, and the pane under it.
+    // Cursor in GL coordinates.
     const double gx = cx * px_per_screen, gy = fb_h - cy * px_per_screen;
-    const Rect* cursor_pane = &panes[0];
-    for (const Rect& p : panes)
-      if (gx >= p.x && gx < p.x + p.width) cursor_pane = &p;
-    if (state.zoom_steps != 0 && !sphere) {
-      const double before = state.zoom;
-      state.zoom = std::clamp(state.zoom * std::pow(1.25, state.zoom_steps), 0.25, max_zoom);
-      if (state.zoom_at_cursor && state.zoom != before) {
-        // Keep the material point under the cursor where it is.
-        ViewState old = state;
-        old.zoom = before;
-        const Rect r0 = ZoomedRect(cw, ch, *cursor_pane, old);
-        const double u = (gx - r0.x) / r0.width, v = 1.0 - (gy - r0.y) / r0.height;
-        const Rect r1 = ZoomedRect(cw, ch, *cursor_pane, state);
-        const double pcx = cursor_pane->x + 0.5 * cursor_pane->width, pcy = cursor_pane->y + 0.5 * cursor_pane->height;
-        state.centre_u = u - (gx - pcx) / r1.width;
-        state.centre_v = v + (gy - pcy) / r1.height;
-      }
-    }
-    state.zoom_steps = 0;
-    state.zoom_at_cursor = false;
-    if (sphere) state.zoom = 1, state.centre_u = state.centre_v = 0.5;
-    // Middle drag pans.
     const bool middle = glfwGetMouseButton(context->window(), GLFW_MOUSE_BUTTON_MIDDLE) == GLFW_PRESS;
-    if (middle && panning && !sphere) {
-      const Rect r = ZoomedRect(cw, ch, *cursor_pane, state);
-      state.centre_u -= (gx - pan_x) / r.width;
-      state.centre_v += (gy - pan_y) / r.height;
-    }
-    panning = middle, pan_x = gx, pan_y = gy;
-    state.centre_u = std::clamp(state.centre_u, 0.0, 1.0);
-    state.centre_v = std::clamp(state.centre_v, 0.0, 1.0);
+    UpdateZoomAndPan(panes, cw, ch, sphere, max_viewport, mask_box, gx, gy, middle, &pan, &state);
 
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
     glViewport(0, 0, fb_w, fb_h);
@@ -827,55 +907,9 @@ ViewSummary RunViewer(const core::Material& material, const ViewerOptions& optio
     }
     summary.zoom = state.zoom;
     const int text_scale = fb_h >= 1000 ? 3 : (fb_h >= 480 ? 2 : 1);
-    std::vector<Overlay::Box> boxes;
-    if (state.overlay) {
-      double mean = 0;
-      for (double ms : frame_ms) mean += ms;
-      mean = frame_ms.empty() ? 0 : mean / frame_ms.size();
-      std::ostringstream l1, l2, l3, l4, l5;
-      l1 << "LIGHT " << FormatDirection(state.settings.light);
-      l2 << "MODE " << ToString(state.settings.mode) << "  " << ModelName(renderer.material().model) << "  "
-         << ToString(state.settings.geometry) << "  TONE " << ToString(state.settings.tone) << "  EV " << std::showpos
-         << std::fixed << std::setprecision(2) << state.settings.exposure_ev;
-      l3 << "FRAME " << std::fixed << std::setprecision(2) << mean << " MS";
-      if (mean > 0) l3 << " (" << std::setprecision(0) << 1000.0 / mean << " FPS)";
-      l5 << "ZOOM " << std::fixed << std::setprecision(1) << state.zoom << "X   H OR ?: KEYS";
-      std::vector<std::string> lines = {l1.str(), l2.str(), l3.str(), l5.str()};
-      if (state.settings.view) lines.push_back("VIEW " + FormatDirection(*state.settings.view));
-      if (dataset && photo_index >= 0) {
-        l4 << "PHOTO #" << photo_index << " (" << std::fixed << std::setprecision(1) << photo_angle << " DEG AWAY)";
-        lines.push_back(l4.str());
-      }
-      boxes.push_back({lines, 0, 0});
-      // Each pane's label, at its bottom left.
-      for (std::size_t i = 0; i < panes.size(); ++i) {
-        std::string label = PaneLabel(pane_settings[i].mode);
-        if (pane_settings[i].mode == DisplayMode::kPhoto && photo_index >= 0)
-          label += " #" + std::to_string(photo_index);
-        if (pane_settings[i].mode == DisplayMode::kError) {
-          std::ostringstream g;
-          g << " X" << std::setprecision(3) << pane_settings[i].error_gain;
-          label += g.str();
-        }
-        if (pane_settings[i].mode == DisplayMode::kFull || pane_settings[i].mode == DisplayMode::kPhong ||
-            pane_settings[i].mode == DisplayMode::kResidual)
-          label += std::string(" (") + ModelName(renderer.material().model) + ")";
-        const auto size = Overlay::Size({label}, text_scale);
-        const int top = fb_h - panes[i].y - panes[i].height;  // the pane's top, window pixels
-        boxes.push_back({{label}, panes[i].x + 4 * text_scale, top + panes[i].height - size[1] - 4 * text_scale});
-      }
-    }
-    summary.help_box = {0, 0, 0, 0};
-    if (state.help) {
-      // Top right; below the info lines where the two would overlap.
-      const auto size = Overlay::Size(KeyHelpLines(), text_scale);
-      const int x = std::max(0, fb_w - size[0]);
-      int y = 0;
-      if (!boxes.empty() && x < Overlay::Size(boxes[0].lines, text_scale)[0])
-        y = Overlay::Size(boxes[0].lines, text_scale)[1] + 4 * text_scale;
-      boxes.push_back({KeyHelpLines(), x, y});
-      summary.help_box = {x, y, size[0], size[1]};
-    }
+    const std::vector<Overlay::Box> boxes =
+        OverlayBoxes(state, renderer.material().model, frame_ms, dataset ? &photo : nullptr, panes, pane_settings, fb_w,
+                     fb_h, text_scale, &summary.help_box);
     if (!boxes.empty()) overlay.Draw(boxes, fb_w, fb_h, text_scale);
     const bool last_frame = options.max_frames > 0 && summary.frames + 1 >= options.max_frames;
     if (options.screenshot && (last_frame || state.quit)) {
