@@ -295,35 +295,91 @@ std::vector<fs::path> ListFolderFrames(const fs::path& folder, int* width, int* 
   return frames;
 }
 
-CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const CalibrateSpheresOptions& o) {
-  std::string why;
-  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate spheres options"}, why);
+namespace {
+
+// One run of CalibrateSpheres: the state its stages share (the frames, the reduced images, the
+// spheres' crops, the camera, the rays and lights, the mask), one member function a stage, in
+// the order Run() calls them.
+struct SpheresRun {
+  const fs::path& folder;
+  const CalibrateSpheresOptions& o;
   CalibrateSpheresSummary s;
-  HighlightOptions ho = o.highlight;
-  ho.inner_fraction = o.highlight_inner_fraction;
-  int width = 0, height = 0;
-  const std::vector<fs::path> frames = ListFolderFrames(folder, &width, &height);
-  const int n = static_cast<int>(frames.size());
-  s.width = width, s.height = height;
-  for (const auto& f : frames) s.images.push_back(f.filename().string());
-  const int threads = core::ResolveThreads(o.threads);
+  HighlightOptions ho;
+  std::vector<fs::path> frames;
+  int n = 0, width = 0, height = 0, threads = 1;
   core::ReadOptions read;
   // Wall time per stage, for the notes (docs/benchmarks.md).
-  auto clock_start = std::chrono::steady_clock::now();
+  std::chrono::steady_clock::time_point clock_start = std::chrono::steady_clock::now();
   std::string timing;
-  auto stage = [&](const char* name) {
+  // The reduced frames (luminance) and their mean, maximum and minimum.
+  int factor = 1, rw = 0, rh = 0;
+  std::vector<std::vector<float>> small;
+  cv::Mat mean_small, max_small, min_small;
+  // The spheres: their circles, then their crop boxes and every frame's crops of them.
+  std::vector<SphereCircle> guesses;
+  int ns = 0;
+  std::vector<Box> boxes;
+  std::vector<std::vector<core::Image>> crops;  // [frame][sphere]
+  // The camera (when the geometry allows) and the spheres' centres in it.
+  bool geometry = false, ortho_rays = false, metric = false;
+  core::CameraIntrinsics intr;
+  core::CameraGeometry camera;
+  double radius_mm = 1.0;
+  std::vector<Eigen::Vector3d> centres;
+  // The lights: every frame's rays, and what they resolve to.
+  struct Resolved {
+    bool ok = false;
+    Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
+    std::optional<Eigen::Vector3d> position;
+    std::optional<double> sigma;
+    double confidence = 0, residual_deg = 0;
+    std::string source;
+  };
+  std::vector<std::vector<LightRay>> rays;
+  bool near = false;
+  std::vector<Resolved> res;
+  nlohmann::json led_errors;
+  ReportData report;
+  core::Image mask;
+  fs::path out_dir;
+
+  SpheresRun(const fs::path& folder_in, const CalibrateSpheresOptions& options) : folder(folder_in), o(options) {}
+  CalibrateSpheresSummary Run();
+
+  void stage(const char* name) {
     const auto now = std::chrono::steady_clock::now();
     timing += (timing.empty() ? "" : ", ") + std::string(name) + " " +
               Fmt(std::chrono::duration<double>(now - clock_start).count(), 3) + " s";
     clock_start = now;
-  };
+  }
+  void flag(int k, int si, const std::string& kind, const std::string& detail) {
+    s.flags.push_back({k, s.images[k], si, kind, detail});
+  }
+  void DecodeReduced();
+  void FindSpheres();
+  void DropGlintlessReduced();
+  void RefineReducedOutlines();
+  void ReadCrops();
+  void OutlinesAndHighlights();
+  void DropGlintless();
+  void SetUpCamera();
+  void FlagHighlights();
+  void CollectRays();
+  void ResolveLights();
+  void FillMissing();
+  bool AssembleCalibration();
+  void SampleMask();
+  void WriteOutputs();
+  void WriteSpheresReport();
+};
 
-  // --- reduced decode of every frame: the search, the mask ----------------------------------
-  int factor = 1;
+// --- reduced decode of every frame: the search, the mask ----------------------------------
+void SpheresRun::DecodeReduced() {
+  factor = 1;
   while (factor < 8 && std::max(width, height) / factor > o.search_max_side_px) factor *= 2;
   s.search_factor = factor;
-  const int rw = (width + factor - 1) / factor, rh = (height + factor - 1) / factor;
-  std::vector<std::vector<float>> small(n);
+  rw = (width + factor - 1) / factor, rh = (height + factor - 1) / factor;
+  small.assign(n, {});
   // A JPEG is decoded reduced by libjpeg's DCT scaling to its luma channel only (no chroma IDCT,
   // upsampling or colour conversion: 94 against 118 ms a 12 MP frame, 1 CPU-s of 8 on 41
   // frames), the codes linearised; other files, and a JPEG OpenCV does not give at that size,
@@ -347,8 +403,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
                            rgb.data());
     for (std::size_t i = 0; i < small[k].size(); ++i) small[k][i] = Lum(&rgb[3 * i]);
   });
-  cv::Mat mean_small(rh, rw, CV_32F, cv::Scalar(0)), max_small(rh, rw, CV_32F, cv::Scalar(0)),
-      min_small(rh, rw, CV_32F, cv::Scalar(1e9));
+  mean_small = cv::Mat(rh, rw, CV_32F, cv::Scalar(0));
+  max_small = cv::Mat(rh, rw, CV_32F, cv::Scalar(0));
+  min_small = cv::Mat(rh, rw, CV_32F, cv::Scalar(1e9));
   for (const auto& im : small) {
     for (int i = 0; i < rw * rh; ++i) {
       mean_small.ptr<float>()[i] += im[i] / n;
@@ -356,10 +413,10 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       min_small.ptr<float>()[i] = std::min(min_small.ptr<float>()[i], im[i]);
     }
   }
+}
 
-  stage("reduced decode");
-  // --- the spheres: given, or searched on the reduced mean --------------------------------------
-  std::vector<SphereCircle> guesses;
+// --- the spheres: given, or searched on the reduced mean --------------------------------------
+void SpheresRun::FindSpheres() {
   if (!o.spheres.empty()) {
     guesses = o.spheres;
   } else {
@@ -416,6 +473,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   }
   for (const auto& g : guesses)
     if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
+}
+
+void SpheresRun::DropGlintlessReduced() {
   // A searched circle where few reduced frames show a clean glint (a glossy sample's sparkle)
   // is dropped here, before its crop of every frame is read at full size; the full-size test
   // below (a clean glint in half the frames) judges the rest.
@@ -441,7 +501,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       guesses.erase(guesses.begin() + gi);
     }
   }
+}
 
+void SpheresRun::RefineReducedOutlines() {
   // The outline on the reduced mean, searched further out than in (−12 %, +40 %): on a black
   // glass sphere over a lit plane the gamma-encoded mean's strongest circle can be the inner
   // edge of the rim band that mirrors the plane (at ~0.72 R on the simulated glass folder,
@@ -464,18 +526,19 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       if (!InFrame(g, width, height)) ThrowAtEdge(frames[0], g, width, height);
     }
   }
+}
 
-  stage("search");
-  // --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------
-  int ns = static_cast<int>(guesses.size());
-  std::vector<Box> boxes;
+// --- full resolution: each sphere's crop of every frame, in one pass of row reads ----------------
+void SpheresRun::ReadCrops() {
+  ns = static_cast<int>(guesses.size());
   int row_min = height, row_max = 0;
   for (const auto& g : guesses) {
     boxes.push_back(CropBox(g, width, height));
     row_min = std::min(row_min, boxes.back().y0);
     row_max = std::max(row_max, boxes.back().y0 + boxes.back().h);
   }
-  std::vector<std::vector<core::Image>> crops(n);
+  crops.clear();
+  crops.resize(n);
   for (auto& c : crops) c.resize(ns);
   core::ParallelFor(n, threads, [&](int k, int) {
     auto reader = core::ImageRowReader::Open(frames[k], read, width, height, core::StackStorage::kFloat);
@@ -495,9 +558,10 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       }
     }
   });
+}
 
-  stage("full-resolution crops");
-  // --- outlines (refined on the crops' mean) and highlights ---------------------------------------
+// --- outlines (refined on the crops' mean) and highlights ---------------------------------------
+void SpheresRun::OutlinesAndHighlights() {
   s.spheres.resize(ns);
   for (int si = 0; si < ns; ++si) {
     FoundSphere& fsph = s.spheres[si];
@@ -547,7 +611,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       fsph.highlights[k] = h;
     });
   }
+}
 
+void SpheresRun::DropGlintless() {
   // A searched circle where most frames show no clean glint is not a mirror sphere (a glossy
   // sample's sparkle can pass the reduced search): dropped, with a note.
   if (o.spheres.empty()) {
@@ -564,9 +630,10 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       --ns;
     }
   }
+}
 
-  stage("outlines and highlights");
-  // --- the camera, when the geometry allows ---------------------------------------------------------
+// --- the camera, when the geometry allows ---------------------------------------------------------
+void SpheresRun::SetUpCamera() {
   const std::optional<core::ExifFocal> exif = core::ReadExifFocal(frames[0]);
   if (o.focal_mm > 0 && o.sensor_width_mm > 0) {
     s.focal_px = o.focal_mm / o.sensor_width_mm * width;
@@ -597,16 +664,14 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
                     : s.focal_px > 0 && o.sphere_diameter_mm > 0 ? "mm"
                     : s.focal_px > 0                             ? "sphere radius"
                                                                  : "pixel";
-  const bool geometry = ns >= 2 && s.focal_px > 0;  // perspective rays
-  const bool ortho_rays = ns >= 2 && !geometry;     // orthographic rays, pixel units
-  const bool metric = s.position_unit == "mm";
-  core::CameraIntrinsics intr;
+  geometry = ns >= 2 && s.focal_px > 0;  // perspective rays
+  ortho_rays = ns >= 2 && !geometry;     // orthographic rays, pixel units
+  metric = s.position_unit == "mm";
   intr.width = width, intr.height = height;
   intr.fx = intr.fy = s.focal_px > 0 ? s.focal_px : 1;
   intr.cx = (width - 1) / 2.0, intr.cy = (height - 1) / 2.0;
-  core::CameraGeometry camera{intr, Eigen::Isometry3d::Identity()};
-  const double radius_mm = metric ? o.sphere_diameter_mm / 2 : 1.0;
-  std::vector<Eigen::Vector3d> centres;
+  camera = core::CameraGeometry{intr, Eigen::Isometry3d::Identity()};
+  radius_mm = metric ? o.sphere_diameter_mm / 2 : 1.0;
   if (geometry) {
     double depth = 0;
     for (const auto& sp : s.spheres) {
@@ -635,11 +700,10 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
         "no focal length (EXIF or --focal-mm/--sensor-width-mm): rays from an orthographic view in pixel units, the "
         "spheres resting on one plane");
   }
+}
 
-  // --- flags and directions per sphere --------------------------------------------------------------
-  auto flag = [&](int k, int si, const std::string& kind, const std::string& detail) {
-    s.flags.push_back({k, s.images[k], si, kind, detail});
-  };
+// --- flags and directions per sphere --------------------------------------------------------------
+void SpheresRun::FlagHighlights() {
   for (int si = 0; si < ns; ++si) {
     FoundSphere& sp = s.spheres[si];
     for (int k = 0; k < n; ++k) {
@@ -706,9 +770,11 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
       }
     }
   }
+}
 
-  // --- lights ----------------------------------------------------------------------------------
-  std::vector<std::vector<LightRay>> rays(n);
+// --- lights ----------------------------------------------------------------------------------
+void SpheresRun::CollectRays() {
+  rays.assign(n, {});
   if (geometry) {
     std::vector<SphereHighlightObservation> obs;
     for (int si = 0; si < ns; ++si)
@@ -760,16 +826,11 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.light_model.reason += "; LED positions in units of " + s.position_unit +
                             " (per-pixel light directions between the spheres; give --sphere-diameter-mm and a focal "
                             "length for millimetres)";
-  const bool near = s.light_model.model == core::LightModel::kPoint;
-  struct Resolved {
-    bool ok = false;
-    Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
-    std::optional<Eigen::Vector3d> position;
-    std::optional<double> sigma;
-    double confidence = 0, residual_deg = 0;
-    std::string source;
-  };
-  std::vector<Resolved> res(n);
+}
+
+void SpheresRun::ResolveLights() {
+  near = s.light_model.model == core::LightModel::kPoint;
+  res.assign(n, {});
   std::vector<double> distances;
   for (int k = 0; k < n; ++k) {
     if (rays[k].empty()) continue;
@@ -807,6 +868,9 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
           "seen on one sphere only: placed along its ray at the other LEDs' median distance (" + Fmt(dist, 4) + " mm)");
     }
   }
+}
+
+void SpheresRun::FillMissing() {
   // Unresolved lights: interpolated from their neighbours in capture order, or left out.
   for (int k = 0; k < n; ++k) {
     if (res[k].ok) continue;
@@ -838,13 +902,15 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     flag(k, -1, "filled",
          "interpolated from its neighbours " + s.images[prev] + " and " + s.images[next] + " (--fill-missing)");
   }
+}
 
+// The calibration from the resolved lights; false when there is none.
+bool SpheresRun::AssembleCalibration() {
   core::Calibration& cal = s.calibration;
   if (geometry || (ortho_rays && near)) cal.camera = camera;
   cal.light_model = s.light_model.model;
   cal.light_model_reason = s.light_model.reason;
-  nlohmann::json led_errors = nlohmann::json::array();
-  ReportData report;
+  led_errors = nlohmann::json::array();
   report.title = "photorig calibrate spheres";
   for (int k = 0; k < n; ++k) {
     if (!res[k].ok) continue;
@@ -863,12 +929,14 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
   }
   if (cal.leds.empty()) {
     s.message = "no light found on any sphere";
-    return s;
+    return false;
   }
+  return true;
+}
 
-  stage("lights");
-  // --- the sample mask ----------------------------------------------------------------------------
-  core::Image mask(width, height, 1);
+// --- the sample mask ----------------------------------------------------------------------------
+void SpheresRun::SampleMask() {
+  mask = core::Image(width, height, 1);
   {
     std::vector<float> maxima;
     std::vector<uint8_t> in_sphere_small(std::size_t(rw) * rh, 0);
@@ -911,12 +979,14 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     }
     s.mask_fraction = double(on) / (double(width) * height);
   }
+}
 
-  stage("mask");
-  // --- output -----------------------------------------------------------------------------------
+// --- output -----------------------------------------------------------------------------------
+void SpheresRun::WriteOutputs() {
   const fs::path out = o.output.empty() ? folder / "calibration.json" : o.output;
-  const fs::path out_dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
+  out_dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
   fs::create_directories(out_dir);
+  core::Calibration& cal = s.calibration;
   if (o.write_mask && s.mask_fraction > 0) {
     s.mask_file = out_dir / "sample_mask.png";
     core::WriteOptions wo;
@@ -992,10 +1062,12 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     s.dome_file = out_dir / "calibration.dome";
     core::WriteRelightDome(s.dome_file, dome);
   }
+}
 
-  stage("output files");
-  // --- report ------------------------------------------------------------------------------------
-  if (o.write_report) {
+// --- report ------------------------------------------------------------------------------------
+void SpheresRun::WriteSpheresReport() {
+  if (!o.write_report) return;
+  {
     const fs::path dir = o.report_dir.empty() ? out_dir / "calibration-report" : o.report_dir;
     fs::create_directories(dir);
     report.summary_lines = {s.BriefReport()};
@@ -1066,11 +1138,53 @@ CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const Calibrate
     report.notes = s.notes;
     s.report_html = WriteReport(dir, report).html;
   }
+}
+
+CalibrateSpheresSummary SpheresRun::Run() {
+  ho = o.highlight;
+  ho.inner_fraction = o.highlight_inner_fraction;
+  frames = ListFolderFrames(folder, &width, &height);
+  n = static_cast<int>(frames.size());
+  s.width = width, s.height = height;
+  for (const auto& f : frames) s.images.push_back(f.filename().string());
+  threads = core::ResolveThreads(o.threads);
+  clock_start = std::chrono::steady_clock::now();
+  DecodeReduced();
+  stage("reduced decode");
+  FindSpheres();
+  DropGlintlessReduced();
+  RefineReducedOutlines();
+  stage("search");
+  ReadCrops();
+  stage("full-resolution crops");
+  OutlinesAndHighlights();
+  DropGlintless();
+  stage("outlines and highlights");
+  SetUpCamera();
+  FlagHighlights();
+  CollectRays();
+  ResolveLights();
+  FillMissing();
+  if (!AssembleCalibration()) return s;
+  stage("lights");
+  SampleMask();
+  stage("mask");
+  WriteOutputs();
+  stage("output files");
+  WriteSpheresReport();
   stage("report");
   s.notes.push_back("wall time per stage: " + timing);
   s.usable = true;
   s.message = "ok";
   return s;
+}
+
+}  // namespace
+
+CalibrateSpheresSummary CalibrateSpheres(const fs::path& folder, const CalibrateSpheresOptions& o) {
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "calibrate spheres options"}, why);
+  return SpheresRun(folder, o).Run();
 }
 
 }  // namespace photorig::calibration

@@ -11,3 +11,7 @@ endforeach()
 # Style: every tracked C++ file as .clang-format makes it (skips with 77 without clang-format).
 add_test(NAME style/clang-format COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-format.sh)
 set_tests_properties(style/clang-format PROPERTIES SKIP_RETURN_CODE 77 LABELS style)
+# Style: no function of product code over 150 lines but those scripts/long-functions.allow names.
+add_test(NAME style/long-functions COMMAND ${CMAKE_SOURCE_DIR}/scripts/long-functions.sh --allow
+                                           ${CMAKE_SOURCE_DIR}/scripts/long-functions.allow)
+set_tests_properties(style/long-functions PROPERTIES LABELS style)
