@@ -202,7 +202,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     sel.bits_per_sample = dataset.info.bits_per_sample;
     sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
     // An 8-bit set read as linear codes: its codes are the display values; score in them.
-    if (sel.metric == SelectOptions::Metric::kRmse8 && !in.stored_srgb && dataset.info.bits_per_sample <= 8)
+    if (sel.metric == SelectOptions::Metric::kRmse8 && ScoresInFileCodes(in, dataset.info.bits_per_sample))
       sel.metric = SelectOptions::Metric::kRmseCode;
     if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found)
       sel.dark_variance = dn.variance, sel.dark_source = dn.source;
@@ -255,6 +255,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   metrics.fit = ScoreLights(recon, in, fit, options.threads, options.fit_metrics_stride);
   metrics.held_out = ScoreLights(recon, in, held, options.threads, 1);
   metrics.fit_pixel_stride = options.fit_metrics_stride;
+  metrics.file_codes = ScoresInFileCodes(in, dataset.info.bits_per_sample);
   summary.fit = Combine(metrics.fit);
   summary.held_out = Combine(metrics.held_out);
   summary.timings_s["metrics"] = Since(t);

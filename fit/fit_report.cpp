@@ -57,8 +57,8 @@ std::string FitSummary::BriefReport() const {
 nlohmann::json FitSummary::ToJson() const {
   nlohmann::json r;
   r["format"] = kFitReportFormat;
-  r["dataset"] = {{"path", dataset.path},     {"format", dataset.format}, {"lights", dataset.lights},
-                  {"width", dataset.width},   {"height", dataset.height}, {"transfer", dataset.transfer}};
+  r["dataset"] = {{"path", dataset.path},   {"format", dataset.format}, {"lights", dataset.lights},
+                  {"width", dataset.width}, {"height", dataset.height}, {"transfer", dataset.transfer}};
   r["model"] = model;
   r["quality"] = quality;
   r["lights"] = {{"fit", lights.fit},
@@ -102,6 +102,7 @@ nlohmann::json FitSummary::ToJson() const {
   if (metrics) {
     r["metrics"] = MetricsJson(metrics->fit, metrics->held_out);
     r["metrics"]["fit_pixel_stride"] = metrics->fit_pixel_stride;
+    r["metrics"]["rmse_metric"] = metrics->file_codes ? "rmse_code8" : "rmse_srgb8";
     if (metrics->held_out_pixel_stride) r["metrics"]["held_out_pixel_stride"] = *metrics->held_out_pixel_stride;
     if (metrics->loo) r["metrics"]["loo"] = {{"overall", loo.ToJson()}, {"per_light", PerLight(*metrics->loo)}};
   }
@@ -121,7 +122,8 @@ nlohmann::json FitSummary::ToJson() const {
   }
   if (tiles) {
     nlohmann::json per = nlohmann::json::array();
-    for (const Tiles::Tile& t : tiles->tiles) per.push_back({{"bands", t.bands}, {"rows", t.rows}, {"seconds", t.seconds}});
+    for (const Tiles::Tile& t : tiles->tiles)
+      per.push_back({{"bands", t.bands}, {"rows", t.rows}, {"seconds", t.seconds}});
     r["tiles"] = {{"count", tiles->tiles.size()},
                   {"globals_seconds", tiles->globals_seconds},
                   {"tiles", per},
@@ -142,9 +144,9 @@ FitSummary FitSummary::FromJson(const nlohmann::json& j, const std::filesystem::
     if (j.at("format") != kFitReportFormat)
       core::ThrowInput(source, 0, std::string("report: expected format ") + kFitReportFormat);
     const nlohmann::json& d = j.at("dataset");
-    s.dataset = {d.at("path").get<std::string>(), d.at("format").get<std::string>(),
-                 d.at("transfer").get<std::string>(), d.at("lights").get<int>(),
-                 d.at("width").get<int>(),         d.at("height").get<int>()};
+    s.dataset = {
+        d.at("path").get<std::string>(), d.at("format").get<std::string>(), d.at("transfer").get<std::string>(),
+        d.at("lights").get<int>(),       d.at("width").get<int>(),          d.at("height").get<int>()};
     s.model = j.at("model").get<std::string>();
     s.quality = j.at("quality").get<std::string>();
     const nlohmann::json& l = j.at("lights");

@@ -83,15 +83,18 @@ struct FitSummary {
     LinearFitSummary fit;
     double lambda = 0;
   };
-  std::optional<Linear> linear;                 // models with per-pixel terms
-  std::optional<ExtendedFitSummary> extended;   // ward+srf, multi-phong+srf
-  int bytes_per_pixel = 0;                      // of the material (0: not known yet, pass 1)
-  std::vector<core::BlendPart> blend_parts;     // a blend's parts ("blend": {"parts"}); empty otherwise
+  std::optional<Linear> linear;                // models with per-pixel terms
+  std::optional<ExtendedFitSummary> extended;  // ward+srf, multi-phong+srf
+  int bytes_per_pixel = 0;                     // of the material (0: not known yet, pass 1)
+  std::vector<core::BlendPart> blend_parts;    // a blend's parts ("blend": {"parts"}); empty otherwise
   struct Metrics {
     std::vector<ErrorStats> fit, held_out;  // per light
     int fit_pixel_stride = 1;
-    std::optional<int> held_out_pixel_stride;           // the streaming fit
-    std::optional<std::vector<ErrorStats>> loo;         // --loo: per held-out light (aggregate: FitSummary::loo)
+    // "rmse_metric": the RMSE the fit is judged in, rmse_code8 (the file's codes: an 8-bit set
+    // read as linear codes, ScoresInFileCodes) or rmse_srgb8.
+    bool file_codes = false;
+    std::optional<int> held_out_pixel_stride;    // the streaming fit
+    std::optional<std::vector<ErrorStats>> loo;  // --loo: per held-out light (aggregate: FitSummary::loo)
   };
   std::optional<Metrics> metrics;
   struct Streaming {

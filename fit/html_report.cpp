@@ -56,17 +56,28 @@ double ElevationDeg(const std::array<double, 3>& d) {
   return n > 0 ? std::asin(std::clamp(d[2] / n, -1.0, 1.0)) * 180 / M_PI : 90;
 }
 
+// The RMSE the fit is judged in (the report's metrics.rmse_metric: rmse_code8 for an 8-bit set
+// read as linear codes; rmse_srgb8 otherwise and in reports written before it), and its label.
+std::string RmseMetric(const json& report) {
+  const std::string m = core::JsonText(report.value("metrics", json::object()), "rmse_metric", "rmse_srgb8");
+  return m == "rmse_code8" ? m : "rmse_srgb8";
+}
+std::string RmseLabel(const std::string& metric) {
+  return metric == "rmse_code8" ? "RMSE (8-bit file codes)" : "RMSE (8-bit sRGB codes)";
+}
+
 void MetricsSection(core::HtmlPage& page, const json& report) {
   page.Heading("Error");
   const json& m = report.value("metrics", json::object());
   const json& lights = report.value("lights", json::object());
   const std::size_t held = lights.contains("held_out") && lights["held_out"].is_array() ? lights["held_out"].size() : 0;
   const std::size_t fitted = lights.contains("fit") && lights["fit"].is_array() ? lights["fit"].size() : 0;
+  const std::string rmse = RmseMetric(report);
   HtmlTable t;
-  t.header = {"lights", "count", "RMSE (8-bit sRGB codes)", "relative MSE", "PSNR (dB)"};
+  t.header = {"lights", "count", RmseLabel(rmse), "relative MSE", "PSNR (dB)"};
   t.numeric_columns = {1, 2, 3, 4};
   auto row = [&](const Html& name, std::size_t count, const json& s) {
-    t.AddRow({name, std::to_string(count), core::FormatNumber(core::JsonNumber(s, "rmse_srgb8"), 4),
+    t.AddRow({name, std::to_string(count), core::FormatNumber(core::JsonNumber(s, rmse.c_str()), 4),
               core::FormatPercent(core::JsonNumber(s, "rel_mse"), 3),
               core::FormatNumber(core::JsonNumber(s, "psnr_db"), 4)});
   };
@@ -117,7 +128,8 @@ void LightsSection(core::HtmlPage& page, const json& report, const FitInputs& in
   core::Plot plot;
   plot.title = "Error per light against its elevation";
   plot.x.label = "light elevation (deg)";
-  plot.y.label = "RMSE (8-bit sRGB codes)";
+  const std::string rmse = RmseMetric(report);
+  plot.y.label = RmseLabel(rmse);
   core::PlotSeries fitted, held;
   fitted.name = "fitted";
   held.name = "held out";
@@ -137,11 +149,11 @@ void LightsSection(core::HtmlPage& page, const json& report, const FitInputs& in
       for (const auto& k : lights[set]) add_light(k.get<int>(), std::string(set) == "fit" ? 0 : 1);
   for (const auto& e : per) {
     const int k = e.value("light", -1);
-    if (k < 0 || k >= in.count() || !e.contains("rmse_srgb8")) continue;
+    if (k < 0 || k >= in.count() || !e.contains(rmse)) continue;
     const double el = ElevationDeg(LightDirection(in, k, centre));
     core::PlotSeries& s = e.value("set", std::string("fit")) == "held_out" ? held : fitted;
     s.x.push_back(el);
-    s.y.push_back(e["rmse_srgb8"].get<double>());
+    s.y.push_back(e[rmse].get<double>());
     s.tips.push_back("light " + std::to_string(k) + ": " + core::FormatNumber(s.y.back(), 3) + " at " +
                      core::FormatNumber(el, 3) + "°");
   }

@@ -56,6 +56,10 @@ std::vector<int64_t> ScoredPixels(const FitInputs& in, int pixel_stride) {
   return pix;
 }
 
+bool ScoresInFileCodes(const FitInputs& inputs, int bits_per_sample) {
+  return !inputs.stored_srgb && bits_per_sample <= 8;
+}
+
 bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorStats* st) {
   static const uint8_t* const table = Srgb8Table();
   float s[3], mx = 0;

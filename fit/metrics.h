@@ -45,6 +45,10 @@ std::vector<int64_t> ScoredPixels(const FitInputs& inputs, int pixel_stride = 1)
 // intensity, as Reconstructor::RenderPixel gives it; non-finite = 0). Returns false and adds
 // nothing when the sample is saturated (such samples are never scored).
 bool AddSample(const FitInputs& inputs, int k, int64_t p, const float* rgb, ErrorStats* stats);
+// Whether a fit of `inputs` (decoded from samples of `bits_per_sample` bits) is judged in the
+// file's own codes (ErrorStats::RmseCode, "rmse_code8") rather than in sRGB8: an 8-bit set read
+// as linear codes, whose codes are the display values. The selection's RMSE and the fit page's.
+bool ScoresInFileCodes(const FitInputs& inputs, int bits_per_sample);
 
 // Per-light statistics for `lights`, every `pixel_stride`-th masked pixel (1 = all). With
 // `predictions`, also the predictions (non-finite = 0), saturated samples included:

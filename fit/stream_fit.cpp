@@ -867,6 +867,7 @@ void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamF
   for (std::size_t p = 0; p < std::size_t(pw_) * ph_; ++p)
     for (int a = 0; a < 3; ++a) pin.normals[3 * p + a] = result->preview.data()[p * nch_ + 1 + a];
   pin.flat_normals = !band_ps_ && file_normals_.empty();
+  metrics.file_codes = ScoresInFileCodes(pin, dataset_.info.bits_per_sample);
 
   summary.run = true;
   report.run = true;

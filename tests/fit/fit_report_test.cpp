@@ -69,8 +69,8 @@ TEST(FitReportTest, FromJsonNamesTheFileOnABadReport) {
 
 TEST(FitReportTest, EveryBlockUnderItsKey) {
   FitSummary s = Pass1();
-  const std::set<std::string> pass1 = {"format", "dataset", "model", "quality", "lights", "warnings",
-                                       "geometry", "selection", "lobe", "timings_s"};
+  const std::set<std::string> pass1 = {"format",   "dataset",  "model",     "quality", "lights",
+                                       "warnings", "geometry", "selection", "lobe",    "timings_s"};
   EXPECT_EQ(Keys(s.ToJson()), pass1);
   s.run = true;
   s.normals = FitSummary::Normals{"auto", {}};
@@ -91,6 +91,9 @@ TEST(FitReportTest, EveryBlockUnderItsKey) {
               "decode_choice", "material", "stack_bytes", "memory_plan"});
   EXPECT_EQ(Keys(j), all);
   EXPECT_EQ(j["metrics"]["loo"]["per_light"].size(), 0u);
+  EXPECT_EQ(j["metrics"]["rmse_metric"], "rmse_srgb8");
+  s.metrics->file_codes = true;  // an 8-bit set read as linear codes
+  EXPECT_EQ(s.ToJson()["metrics"]["rmse_metric"], "rmse_code8");
   EXPECT_EQ(j["streaming"]["reason"], "tiled fit");
   EXPECT_EQ(j["tiles"]["count"], 1);
   EXPECT_EQ(j["tiles"]["tiles"][0]["rows"], nlohmann::json({0, 128}));

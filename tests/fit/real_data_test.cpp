@@ -103,6 +103,30 @@ TEST(RealDataTest, UwGrayPooledLobeHasNoNeedle) {
   for (int c = 0; c < 3; ++c) EXPECT_LT(params["ks"][c].get<double>(), 2.0) << r.summary.ToJson()["lobe"].dump();
 }
 
+// An 8-bit set read as linear codes is judged in its file codes: the report says so and the
+// page's error table and per-light plot are headed and filled with them (they said sRGB8).
+TEST(RealDataTest, LinearCodesPageShowsFileCodes) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const auto bin = ::photorig::testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  ::photorig::testing::TempDir tmp;
+  for (const char* decode : {"linear", "srgb"}) {
+    const auto mat = tmp / (std::string(decode) + ".exr");
+    std::string out;
+    ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
+                                                  " --holdout 4 --model lambert -q --decode " + decode,
+                                              &out),
+              0)
+        << out;
+    const bool linear = std::string(decode) == "linear";
+    const auto report = nlohmann::json::parse(core::ReadFile(tmp / (std::string(decode) + ".report.json")));
+    EXPECT_EQ(report["metrics"]["rmse_metric"], linear ? "rmse_code8" : "rmse_srgb8");
+    const std::string html = core::ReadFile(tmp / (std::string(decode) + ".report.html"));
+    EXPECT_EQ(html.find("RMSE (8-bit file codes)") != std::string::npos, linear) << decode;
+    EXPECT_EQ(html.find("RMSE (8-bit sRGB codes)") != std::string::npos, !linear) << decode;
+  }
+}
+
 TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
   PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
   const auto bin = ::photorig::testing::BinDir() / "photorig";
