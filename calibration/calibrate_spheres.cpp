@@ -1171,11 +1171,12 @@ CalibrateSpheresSummary SpheresRun::Run() {
   stage("mask");
   WriteOutputs();
   stage("output files");
+  // Written: the calibration is usable (the report's summary says so).
+  s.usable = true;
+  s.message = "ok";
   WriteSpheresReport();
   stage("report");
   s.notes.push_back("wall time per stage: " + timing);
-  s.usable = true;
-  s.message = "ok";
   return s;
 }
 

@@ -127,6 +127,9 @@ TEST(SpheresFolder, TwoSpheresNearLightsMatchTheTruth) {
   for (const char* want : {"src=\"sphere_0.png\"", "src=\"sphere_1.png\"", "src=\"mask.png\"", "Flags (0)",
                            "Every light found", "<svg", "Sample mask"})
     EXPECT_NE(html.find(want), std::string::npos) << want;
+  // Its summary is the calibration's (it said "calibration failed: not run" of a good one).
+  EXPECT_NE(html.find("calibrated; "), std::string::npos);
+  EXPECT_EQ(html.find("calibration failed"), std::string::npos);
   for (const char* file : {"sphere_0.png", "sphere_1.png", "mask.png", "dome.svg"})
     EXPECT_TRUE(fs::exists(s.dir / "images/calibration-report" / file)) << file;
 }
