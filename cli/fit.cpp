@@ -108,13 +108,15 @@ fit::StreamFitOptions StreamOptions(const FitCliOptions& o) {
 
 // Writes the report JSON (default: beside the material) and, unless --no-html, the HTML page
 // beside it; returns the report's path.
-std::filesystem::path WriteReports(const FitCliOptions& o, const nlohmann::json& report, const core::Material& preview,
-                                   const fit::FitInputs& preview_inputs, const std::vector<int>& shown_lights) {
+std::filesystem::path WriteReports(const FitCliOptions& o, const fit::FitSummary& summary,
+                                   const core::Material& preview, const fit::FitInputs& preview_inputs,
+                                   const std::vector<int>& shown_lights) {
   std::filesystem::path report_path = o.report;
   if (report_path.empty()) {
     report_path = o.output;
     report_path.replace_extension(".report.json");
   }
+  const nlohmann::json report = summary.ToJson();
   core::WriteFileAtomic(report_path, report.dump(2) + "\n");
   if (!o.no_html) {
     std::filesystem::path html = o.html;
@@ -127,6 +129,12 @@ std::filesystem::path WriteReports(const FitCliOptions& o, const nlohmann::json&
   return report_path;
 }
 
+void PrintNormalsAndLobe(const fit::FitSummary& summary) {
+  if (summary.normals)
+    std::cout << "normals: " << summary.normals->used.mode << " (" << summary.normals->used.reason << ")\n";
+  if (summary.lobe) std::cout << "lobe: " << summary.lobe->lobe_note << "\n";
+}
+
 // The two-pass streaming fit: it writes the material itself, band by band.
 void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, const fit::StreamFitOptions& stream,
                      const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
@@ -137,18 +145,16 @@ void RunStreamingFit(const FitCliOptions& o, const fit::FitOptions& options, con
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   fit::StreamFitResult r = fit::FitStreaming(dataset, options, stream, o.output);
-  nlohmann::json& report = r.summary.fit.report;
-  report["timings_s"]["open"] = t_open;
-  report["streaming"]["reason"] = decision.reason;
-  report["material"] = std::filesystem::path(o.output).filename().string();
-  report["timings_s"]["total"] = Since(start);
-  const std::filesystem::path report_path = WriteReports(o, report, r.preview, r.preview_inputs, r.shown_lights);
-  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
+  fit::FitSummary& summary = r.summary.fit;
+  summary.timings_s["open"] = t_open;
+  summary.streaming->reason = decision.reason;
+  summary.material = std::filesystem::path(o.output).filename().string();
+  summary.timings_s["total"] = Since(start);
+  const std::filesystem::path report_path = WriteReports(o, summary, r.preview, r.preview_inputs, r.shown_lights);
+  if (summary.selection) std::cout << summary.selection->brief << "\n";
   std::cout << r.summary.BriefReport() << "\n";
   std::cout << "memory: " << decision.reason << "\n";
-  std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
-            << report["normals"]["reason"].get<std::string>() << ")\n";
-  if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
+  PrintNormalsAndLobe(summary);
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
@@ -227,23 +233,23 @@ void RunTiledFit(const FitCliOptions& o, const fit::FitOptions& options, fit::St
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   fit::StreamFitResult r = fit::MergeTiles(dataset, options, stream, dir, o.output);
-  nlohmann::json& report = r.summary.fit.report;
-  report["timings_s"]["open"] = t_open;
-  report["streaming"]["reason"] = "tiled fit (--tiles " + std::to_string(o.tiles) + ")";
-  report["material"] = std::filesystem::path(o.output).filename().string();
-  report["timings_s"]["total"] = Since(start);
-  const std::filesystem::path report_path = WriteReports(o, report, r.preview, r.preview_inputs, r.shown_lights);
+  fit::FitSummary& summary = r.summary.fit;
+  summary.timings_s["open"] = t_open;
+  summary.streaming->reason = "tiled fit (--tiles " + std::to_string(o.tiles) + ")";
+  summary.material = std::filesystem::path(o.output).filename().string();
+  summary.timings_s["total"] = Since(start);
+  const std::filesystem::path report_path = WriteReports(o, summary, r.preview, r.preview_inputs, r.shown_lights);
   if (!o.keep_tiles) {
     std::error_code ec;
     std::filesystem::remove_all(dir, ec);
   }
-  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
-  std::cout << r.summary.BriefReport() << " [" << report["tiles"]["count"].get<int>() << " tiles]\n";
+  if (summary.selection) std::cout << summary.selection->brief << "\n";
+  std::cout << r.summary.BriefReport() << " [" << summary.tiles->tiles.size() << " tiles]\n";
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
-void RunFit(const FitCliOptions& o) {
-  const auto start = Clock::now();
+// The command line's options as the fit's (InputError naming the option).
+fit::FitOptions FitOptionsOf(const FitCliOptions& o) {
   fit::FitOptions options;
   std::string why;
   if (!fit::ApplyQuality(o.quality, &options, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
@@ -328,29 +334,15 @@ void RunFit(const FitCliOptions& o) {
   options.progress = !o.quiet;
   options.select.progress = !o.quiet;
   if (!options.IsValid(&why)) throw core::InputError({"", 0, 0, "fit options"}, why);
+  return options;
+}
 
+// The in-memory fit: decode the set once, fit (on both decodings where the decode is a choice),
+// write the material and the reports.
+void RunInMemoryFit(const FitCliOptions& o, const fit::FitOptions& options, const core::OpenDatasetOptions& open,
+                    const core::Dataset& dataset, const fit::StreamDecision& decision, double t_open,
+                    Clock::time_point start) {
   auto t = Clock::now();
-  core::OpenDatasetOptions open;
-  open.decode = ParseDecode(o.decode);
-  open.calibration = o.calibration;
-  core::Dataset dataset = core::OpenDataset(o.dataset, open);
-  ApplyMaskOverride(o.mask_override, &dataset);
-  // Every output is checked before any work: nothing is written unless all can be.
-  {
-    std::vector<std::filesystem::path> inputs = core::DatasetFiles(dataset);
-    if (options.normals.mode == fit::NormalsOptions::Mode::kFile) inputs.push_back(options.normals.file);
-    std::filesystem::path report_path = o.report, html = o.html;
-    if (report_path.empty()) report_path = std::filesystem::path(o.output).replace_extension(".report.json");
-    if (html.empty()) html = std::filesystem::path(report_path).replace_extension(".html");
-    if (o.no_html) html.clear();
-    CheckOutputs({{"-o", o.output}, {"--report", report_path}, {"--html", html}}, inputs);
-  }
-  const double t_open = Since(t);
-  const fit::StreamFitOptions stream = StreamOptions(o);
-  if (o.tiles > 0) return RunTiledFit(o, options, stream, dataset, t_open, start);
-  const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
-  if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
-  t = Clock::now();
   const std::vector<uint8_t> mask = core::LoadMask(dataset);
   core::LoadStackOptions load;
   load.threads = o.threads;
@@ -374,38 +366,62 @@ void RunFit(const FitCliOptions& o) {
     linear_dataset = core::OpenDataset(o.dataset, lin);
     linear_stack = core::LoadStack(*linear_dataset, load);
     fit::FitResult linear = fit::FitLoaded(*linear_dataset, *linear_stack, mask, options);
-    bool linear_wins = false;
-    nlohmann::json choice = fit::CompareDecodes(result, linear, options.select.tolerance, &linear_wins);
-    if (linear_wins) result = std::move(linear), fitted = &*linear_dataset;
-    result.summary.report["decode_choice"] = std::move(choice);
-    std::cout << result.summary.report["decode_choice"]["why"].get<std::string>() << "\n";
+    fit::DecodeChoice choice = fit::CompareDecodes(result, linear, options.select.tolerance);
+    if (choice.linear) result = std::move(linear), fitted = &*linear_dataset;
+    std::cout << choice.why << "\n";
+    result.summary.decode_choice = std::move(choice);
   }
-  nlohmann::json& report = result.summary.report;
-  report["timings_s"]["open"] = t_open;
-  report["timings_s"]["decode"] = t_decode;
-  report["stack_bytes"] = stack.bytes();
-  report["memory_plan"] = decision.reason;
+  fit::FitSummary& summary = result.summary;
+  summary.timings_s["open"] = t_open;
+  summary.timings_s["decode"] = t_decode;
+  summary.stack_bytes = stack.bytes();
+  summary.memory_plan = decision.reason;
 
   t = Clock::now();
   // The file says what it holds: a fit of 8-bit codes read as linear is in display values.
   nlohmann::json params = result.material.params, provenance = result.material.provenance;
-  if (fit::RecordEncoding(*fitted, &params, &provenance)) report["material_encoding"] = "srgb";
+  if (fit::RecordEncoding(*fitted, &params, &provenance)) summary.material_encoding = "srgb";
   fit::exporter::WriteMaterialWithPreview(o.output, result.material, params, provenance);  // + R,G,B preview
-  report["timings_s"]["write"] = Since(t);
-  report["material"] = std::filesystem::path(o.output).filename().string();
-  report["timings_s"]["total"] = Since(start);
+  summary.timings_s["write"] = Since(t);
+  summary.material = std::filesystem::path(o.output).filename().string();
+  summary.timings_s["total"] = Since(start);
 
   std::vector<int> shown = result.held_out_lights;
   if (shown.empty() && !result.fit_lights.empty()) shown = {result.fit_lights.front()};
   if (shown.size() > 12) shown.resize(12);
-  const std::filesystem::path report_path = WriteReports(o, report, result.material, result.inputs, shown);
-  if (report.contains("selection")) std::cout << report["selection"]["brief"].get<std::string>() << "\n";
-  std::cout << result.summary.BriefReport() << "\n";
-  std::cout << "normals: " << report["normals"]["used"].get<std::string>() << " ("
-            << report["normals"]["reason"].get<std::string>() << ")\n";
-  if (report.contains("lobe")) std::cout << "lobe: " << report["lobe"]["note"].get<std::string>() << "\n";
-  std::cout << "geometry: " << report["geometry"]["light_model_note"].get<std::string>() << "\n";
+  const std::filesystem::path report_path = WriteReports(o, summary, result.material, result.inputs, shown);
+  if (summary.selection) std::cout << summary.selection->brief << "\n";
+  std::cout << summary.BriefReport() << "\n";
+  PrintNormalsAndLobe(summary);
+  std::cout << "geometry: " << summary.geometry.light_model_note << "\n";
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
+}
+
+void RunFit(const FitCliOptions& o) {
+  const auto start = Clock::now();
+  const fit::FitOptions options = FitOptionsOf(o);
+  auto t = Clock::now();
+  core::OpenDatasetOptions open;
+  open.decode = ParseDecode(o.decode);
+  open.calibration = o.calibration;
+  core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  ApplyMaskOverride(o.mask_override, &dataset);
+  // Every output is checked before any work: nothing is written unless all can be.
+  {
+    std::vector<std::filesystem::path> inputs = core::DatasetFiles(dataset);
+    if (options.normals.mode == fit::NormalsOptions::Mode::kFile) inputs.push_back(options.normals.file);
+    std::filesystem::path report_path = o.report, html = o.html;
+    if (report_path.empty()) report_path = std::filesystem::path(o.output).replace_extension(".report.json");
+    if (html.empty()) html = std::filesystem::path(report_path).replace_extension(".html");
+    if (o.no_html) html.clear();
+    CheckOutputs({{"-o", o.output}, {"--report", report_path}, {"--html", html}}, inputs);
+  }
+  const double t_open = Since(t);
+  const fit::StreamFitOptions stream = StreamOptions(o);
+  if (o.tiles > 0) return RunTiledFit(o, options, stream, dataset, t_open, start);
+  const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
+  if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
+  RunInMemoryFit(o, options, open, dataset, decision, t_open, start);
 }
 
 }  // namespace

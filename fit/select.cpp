@@ -479,18 +479,11 @@ double SampleWeight(const FitInputs& in, int k, int64_t p, int c, SelectOptions:
   return slope * slope;
 }
 
-// The blend candidate (SelectOptions::blend): from the best `blend_pool` candidates scored on
-// every fold, every subset of 2 or 3 (and of 1 with force_blend) gets weights w >= 0, Σ w = 1
-// minimising the linearised metric Σ ω (Σ_k w_k e_k)² of their out-of-fold residuals e_k; the
-// weights applied to fold f are fitted on the other folds only, so the blend's score is
-// cross-validated like every other candidate's. Subsets are ranked by that linearised metric
-// (from per-fold Gram matrices, no pass over the samples); the best subset is the candidate, its
-// weights refitted on every fold, and its CV error is the metric itself on the samples.
-// nullopt when no subset has valid weights.
-std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& folds,
-                                         const std::vector<CandidateScore>& scores, const OutOfFold& oof,
-                                         const SelectOptions& options, std::string* why) {
-  const auto start = Clock::now();
+// The blend's pool: the candidates scored on every fold, best first, one per model (its best
+// lobe fit: two lobe fits of one model differ little, and a blend gains from parts whose errors
+// differ), at most blend_pool of them.
+std::vector<int> BlendPool(const Folds& folds, const std::vector<CandidateScore>& scores, const OutOfFold& oof,
+                           const SelectOptions& options) {
   int usable = 0;
   for (int f = 0; f < folds.count; ++f) usable += !folds.train[f].empty() && !folds.val[f].empty();
   std::vector<int> pool;
@@ -498,20 +491,19 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
     if (scores[c].eligible && !scores[c].rejected && scores[c].folds_scored == usable && !oof.pred[c].empty())
       pool.push_back(int(c));
   std::stable_sort(pool.begin(), pool.end(), [&](int a, int b) { return scores[a].cv_error < scores[b].cv_error; });
-  // One candidate per model (its best lobe fit): two lobe fits of one model differ little, and
-  // a blend gains from parts whose errors differ.
   std::vector<int> distinct;
   for (int c : pool)
     if (std::none_of(distinct.begin(), distinct.end(), [&](int d) { return scores[d].kind == scores[c].kind; }))
       distinct.push_back(c);
-  pool = distinct;
-  if (int(pool.size()) > options.blend_pool) pool.resize(options.blend_pool);
+  if (int(distinct.size()) > options.blend_pool) distinct.resize(options.blend_pool);
+  return distinct;
+}
+
+// Per fold, the Gram matrix of the pool's out-of-fold residuals, each sample weighted by the
+// linearised metric (SampleWeight); saturated samples are left out.
+std::vector<Eigen::MatrixXd> FoldGrams(const FitInputs& sub, const Folds& folds, const OutOfFold& oof,
+                                       const std::vector<int>& pool, const SelectOptions& options) {
   const int P = int(pool.size());
-  if (P < (options.force_blend ? 1 : 2)) {
-    *why = "fewer than two candidates scored on every fold: no blend";
-    return std::nullopt;
-  }
-  // Per fold, the Gram matrix of the pool's weighted out-of-fold residuals.
   const std::size_t n = oof.pixels.size();
   std::vector<Eigen::MatrixXd> gram(folds.count, Eigen::MatrixXd::Zero(P, P));
   ParallelFor(folds.count, options.threads, [&](int f, int) {
@@ -531,25 +523,50 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
         }
       }
   });
+  return gram;
+}
+
+// Weights w >= 0, Σ w = 1 of subset `members` (indices into the pool) minimising wᵀ g w; false
+// when the unconstrained minimiser has a negative weight.
+bool SolveBlendWeights(const Eigen::MatrixXd& g, const std::vector<int>& members, std::vector<double>* w) {
+  const int m = int(members.size());
+  Eigen::MatrixXd a(m, m);
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < m; ++j) a(i, j) = g(members[i], members[j]);
+  a.diagonal().array() += 1e-9 * a.trace() / m + 1e-300;
+  const Eigen::VectorXd x = a.ldlt().solve(Eigen::VectorXd::Ones(m));
+  const double sum = x.sum();
+  if (!(std::abs(sum) > 0) || !x.allFinite()) return false;
+  w->assign(m, 0.0);
+  for (int i = 0; i < m; ++i) {
+    (*w)[i] = x[i] / sum;
+    if ((*w)[i] < 0) return false;
+  }
+  return true;
+}
+
+// The blend candidate (SelectOptions::blend): from the best `blend_pool` candidates scored on
+// every fold, every subset of 2 or 3 (and of 1 with force_blend) gets weights w >= 0, Σ w = 1
+// minimising the linearised metric Σ ω (Σ_k w_k e_k)² of their out-of-fold residuals e_k; the
+// weights applied to fold f are fitted on the other folds only, so the blend's score is
+// cross-validated like every other candidate's. Subsets are ranked by that linearised metric
+// (from per-fold Gram matrices, no pass over the samples); the best subset is the candidate, its
+// weights refitted on every fold, and its CV error is the metric itself on the samples.
+// nullopt when no subset has valid weights.
+std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& folds,
+                                         const std::vector<CandidateScore>& scores, const OutOfFold& oof,
+                                         const SelectOptions& options, std::string* why) {
+  const auto start = Clock::now();
+  const std::vector<int> pool = BlendPool(folds, scores, oof, options);
+  const int P = int(pool.size());
+  if (P < (options.force_blend ? 1 : 2)) {
+    *why = "fewer than two candidates scored on every fold: no blend";
+    return std::nullopt;
+  }
+  const std::size_t n = oof.pixels.size();
+  const std::vector<Eigen::MatrixXd> gram = FoldGrams(sub, folds, oof, pool, options);
   Eigen::MatrixXd total = Eigen::MatrixXd::Zero(P, P);
   for (const auto& g : gram) total += g;
-  // Weights of subset `members` (indices into pool) from Gram matrix g; false when a weight < 0.
-  auto solve = [&](const Eigen::MatrixXd& g, const std::vector<int>& members, std::vector<double>* w) {
-    const int m = int(members.size());
-    Eigen::MatrixXd a(m, m);
-    for (int i = 0; i < m; ++i)
-      for (int j = 0; j < m; ++j) a(i, j) = g(members[i], members[j]);
-    a.diagonal().array() += 1e-9 * a.trace() / m + 1e-300;
-    const Eigen::VectorXd x = a.ldlt().solve(Eigen::VectorXd::Ones(m));
-    const double sum = x.sum();
-    if (!(std::abs(sum) > 0) || !x.allFinite()) return false;
-    w->assign(m, 0.0);
-    for (int i = 0; i < m; ++i) {
-      (*w)[i] = x[i] / sum;
-      if ((*w)[i] < 0) return false;
-    }
-    return true;
-  };
   std::vector<std::vector<int>> subsets;
   for (int a = 0; a < P; ++a) {
     if (options.force_blend) subsets.push_back({a});
@@ -569,10 +586,10 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
   std::vector<Subset> tried;
   for (const auto& members : subsets) {
     Subset t{members, {}, std::vector<std::vector<double>>(folds.count), std::vector<double>(folds.count, 0.0)};
-    if (!solve(total, members, &t.w_all)) continue;
+    if (!SolveBlendWeights(total, members, &t.w_all)) continue;
     for (int f = 0; f < folds.count; ++f) {
       if (folds.train[f].empty() || folds.val[f].empty()) continue;
-      if (!solve(total - gram[f], members, &t.w_fold[f]))
+      if (!SolveBlendWeights(total - gram[f], members, &t.w_fold[f]))
         t.w_fold[f] = t.w_all;  // (rare) the other folds alone give no valid weights
       for (std::size_t i = 0; i < members.size(); ++i)
         for (std::size_t j = 0; j < members.size(); ++j)

@@ -50,7 +50,7 @@ TEST(RealDataTest, DiligentBallNormalsMatchGroundTruth) {
   PHOTORIG_REQUIRE_DATA(ball, "diligent_ball");
   const Loaded l = Load(ball);
   const FitResult r = FitLoaded(l.dataset, l.stack, l.mask, Options(ModelKind::kPhongSrf, 8));
-  ASSERT_EQ(r.summary.report["normals"]["used"], "ps") << r.summary.report["normals"].dump();
+  ASSERT_EQ(r.summary.ToJson()["normals"]["used"], "ps") << r.summary.ToJson()["normals"].dump();
   const std::vector<float> gt = ReadNormalMap(ball / "Normal_gt.png", r.inputs.width, r.inputs.height);
   double sum = 0;
   int64_t count = 0;
@@ -100,7 +100,31 @@ TEST(RealDataTest, UwGrayPooledLobeHasNoNeedle) {
   std::cout << "uw gray pooled holdout 4: " << r.summary.BriefReport() << "\n";
   EXPECT_LT(r.summary.held_out.RelMse(), kGrayPaperTol);
   const auto& params = r.material.params;
-  for (int c = 0; c < 3; ++c) EXPECT_LT(params["ks"][c].get<double>(), 2.0) << r.summary.report["lobe"].dump();
+  for (int c = 0; c < 3; ++c) EXPECT_LT(params["ks"][c].get<double>(), 2.0) << r.summary.ToJson()["lobe"].dump();
+}
+
+// An 8-bit set read as linear codes is judged in its file codes: the report says so and the
+// page's error table and per-light plot are headed and filled with them (they said sRGB8).
+TEST(RealDataTest, LinearCodesPageShowsFileCodes) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const auto bin = ::photorig::testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  ::photorig::testing::TempDir tmp;
+  for (const char* decode : {"linear", "srgb"}) {
+    const auto mat = tmp / (std::string(decode) + ".exr");
+    std::string out;
+    ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
+                                                  " --holdout 4 --model lambert -q --decode " + decode,
+                                              &out),
+              0)
+        << out;
+    const bool linear = std::string(decode) == "linear";
+    const auto report = nlohmann::json::parse(core::ReadFile(tmp / (std::string(decode) + ".report.json")));
+    EXPECT_EQ(report["metrics"]["rmse_metric"], linear ? "rmse_code8" : "rmse_srgb8");
+    const std::string html = core::ReadFile(tmp / (std::string(decode) + ".report.html"));
+    EXPECT_EQ(html.find("RMSE (8-bit file codes)") != std::string::npos, linear) << decode;
+    EXPECT_EQ(html.find("RMSE (8-bit sRGB codes)") != std::string::npos, !linear) << decode;
+  }
 }
 
 TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
