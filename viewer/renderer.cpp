@@ -376,7 +376,12 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
     glBlendFunc(GL_CONSTANT_COLOR, GL_ONE);
   }
   glDisable(GL_DEPTH_TEST);
-  if (store_encodes && !key.raw)
+  DrawQuad(store_encodes && !key.raw);
+  glDisable(GL_BLEND);
+}
+
+void Renderer::DrawQuad(bool encode_srgb) {
+  if (encode_srgb)
     glEnable(GL_FRAMEBUFFER_SRGB);
   else
     glDisable(GL_FRAMEBUFFER_SRGB);
@@ -384,7 +389,6 @@ void Renderer::Shade(const RenderSettings& settings, bool one_to_one, bool targe
   glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
   glBindVertexArray(0);
   glDisable(GL_FRAMEBUFFER_SRGB);
-  glDisable(GL_BLEND);
 }
 
 void Renderer::DrawBlend(const RenderSettings& settings, int x, int y, int width, int height,
@@ -451,10 +455,7 @@ void Renderer::DrawBlend(const RenderSettings& settings, int x, int y, int width
     glScissor((*clip)[0], (*clip)[1], (*clip)[2], (*clip)[3]);
   }
   glDisable(GL_BLEND);
-  glDisable(GL_FRAMEBUFFER_SRGB);
-  glBindVertexArray(vao_);
-  glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
-  glBindVertexArray(0);
+  DrawQuad(false);
   glDisable(GL_SCISSOR_TEST);
   last_shader_ = "blend of " + std::to_string(parts_.size()) + " parts: " + parts_[0]->last_shader();
 }
@@ -475,14 +476,7 @@ void Renderer::Present(bool srgb_texture, bool target_srgb, bool encode, int x, 
   glBindTexture(GL_TEXTURE_2D, inter_tex_[srgb_texture ? 1 : 0]);
   glViewport(x, y, width, height);
   glDisable(GL_BLEND);
-  if (store_encodes)
-    glEnable(GL_FRAMEBUFFER_SRGB);
-  else
-    glDisable(GL_FRAMEBUFFER_SRGB);
-  glBindVertexArray(vao_);
-  glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
-  glBindVertexArray(0);
-  glDisable(GL_FRAMEBUFFER_SRGB);
+  DrawQuad(store_encodes);
 }
 
 void Renderer::Draw(const RenderSettings& settings, int x, int y, int width, int height,

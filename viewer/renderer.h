@@ -102,6 +102,9 @@ class Renderer {
   // A blend: its parts' raw outputs summed with their weights into an RGBA32F target, then one
   // combine pass (BlendCombineShader) into the bound framebuffer.
   void DrawBlend(const RenderSettings& settings, int x, int y, int width, int height, const std::array<int, 4>* clip);
+  // The full-screen quad with the bound program, the framebuffer's sRGB encoding on store on
+  // or off; leaves it off.
+  void DrawQuad(bool encode_srgb);
   // Draws the intermediate texture scaled into the bound framebuffer (rows flipped back).
   void Present(bool srgb_texture, bool target_srgb, bool encode, int x, int y, int width, int height);
 
