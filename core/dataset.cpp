@@ -123,12 +123,22 @@ void CheckImages(Dataset* d, const OpenDatasetOptions& options) {
   }
 }
 
-Dataset OpenLp(const fs::path& lp, const OpenDatasetOptions& options) {
+// A dataset of `format` described by `descriptor`, its images found relative to `root`.
+Dataset NewDataset(DatasetFormat format, const fs::path& descriptor, const fs::path& root,
+                   const OpenDatasetOptions& options) {
   Dataset d;
-  d.format = DatasetFormat::kLp;
-  d.descriptor = lp;
-  d.root = lp.has_parent_path() ? lp.parent_path() : fs::path(".");
+  d.format = format;
+  d.descriptor = descriptor;
+  d.root = root;
   d.read.decode = options.decode;
+  return d;
+}
+
+// The folder of a descriptor file ("." for a bare file name).
+fs::path FolderOf(const fs::path& file) { return file.has_parent_path() ? file.parent_path() : fs::path("."); }
+
+Dataset OpenLp(const fs::path& lp, const OpenDatasetOptions& options) {
+  Dataset d = NewDataset(DatasetFormat::kLp, lp, FolderOf(lp), options);
   for (const LpEntry& e : ReadLp(lp)) {
     fs::path image = fs::path(e.file).is_absolute() ? fs::path(e.file) : d.root / e.file;
     if (!IsFile(image))
@@ -149,11 +159,7 @@ std::vector<Eigen::Vector3d> ReadTriples(const fs::path& file, const std::string
 }
 
 Dataset OpenDiligent(const fs::path& dir, const OpenDatasetOptions& options) {
-  Dataset d;
-  d.format = DatasetFormat::kDiligent;
-  d.root = dir;
-  d.descriptor = dir / "light_directions.txt";
-  d.read.decode = options.decode;
+  Dataset d = NewDataset(DatasetFormat::kDiligent, dir / "light_directions.txt", dir, options);
   const fs::path names_file = dir / "filenames.txt";
   std::vector<TextLine> names = ReadTextLines(names_file);
   const auto dirs = ReadTriples(d.descriptor, "light direction x y z", true);
@@ -195,11 +201,7 @@ Dataset OpenDiligent(const fs::path& dir, const OpenDatasetOptions& options) {
 
 Dataset OpenCapture(const fs::path& file, const OpenDatasetOptions& options) {
   const CaptureSet set = ReadCaptureSet(file);
-  Dataset d;
-  d.format = DatasetFormat::kCaptureSet;
-  d.descriptor = file;
-  d.root = file.parent_path();
-  d.read.decode = options.decode;
+  Dataset d = NewDataset(DatasetFormat::kCaptureSet, file, file.parent_path(), options);
   // Calibration: the one the set names, else calibration.json beside it.
   std::optional<Calibration> calibration;
   fs::path cal_path = set.calibration.empty() ? d.root / "calibration.json" : d.root / set.calibration;
@@ -301,11 +303,7 @@ Dataset OpenImageFolder(const fs::path& json_path, const OpenDatasetOptions& opt
   if (images.ArraySize() != cal.leds.size())
     images.Fail(std::to_string(cal.leds.size()) + " image names (one per LED of \"leds\"), found " +
                 std::to_string(images.ArraySize()));
-  Dataset d;
-  d.format = DatasetFormat::kImageFolder;
-  d.descriptor = json_path;
-  d.root = json_path.has_parent_path() ? json_path.parent_path() : fs::path(".");
-  d.read.decode = options.decode;
+  Dataset d = NewDataset(DatasetFormat::kImageFolder, json_path, FolderOf(json_path), options);
   std::vector<int> ids;
   for (std::size_t i = 0; i < images.ArraySize(); ++i) {
     const std::string name = images.At(i).String();
@@ -338,11 +336,7 @@ bool IsImageFolderCalibration(const fs::path& json_path) {
 // ReLight's light files: a .relight project names its images; a .dome holds only directions,
 // one per image of its folder in name order.
 Dataset OpenRelight(const fs::path& file, const OpenDatasetOptions& options) {
-  Dataset d;
-  d.format = DatasetFormat::kRelight;
-  d.descriptor = file;
-  d.root = file.has_parent_path() ? file.parent_path() : fs::path(".");
-  d.read.decode = options.decode;
+  Dataset d = NewDataset(DatasetFormat::kRelight, file, FolderOf(file), options);
   auto add = [&](const fs::path& image, const Eigen::Vector3d& direction) {
     d.images.push_back(image);
     Light light;
