@@ -131,41 +131,28 @@ bool ExportOptions::IsValid(std::string* why) const {
   return true;
 }
 
-nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
-  const auto t0 = std::chrono::steady_clock::now();
-  std::string why;
-  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "export"}, why);
-  const Reconstructor recon(material);  // validates the model
-  const ModelKind kind = recon.kind();
-  std::error_code ec;
-  if (std::filesystem::exists(o.output, ec) && !o.force)
-    core::ThrowInput(o.output, 0, "output exists; pass --force to replace it");
-  if (!o.projection_output.empty() && std::filesystem::exists(o.projection_output, ec) && !o.force)
-    core::ThrowInput(o.projection_output, 0, "--write-projection: file exists; pass --force to replace it");
-  std::string light_source;
-  const auto lights = ExportLights(material, &light_source);
-  nlohmann::json report = {{"format", "photorig.export-report/1"},
-                           {"export", ExportFormatName(o.format)},
-                           {"model", material.model},
-                           {"output", o.output.filename().string()},
-                           {"lights", {{"source", light_source}, {"count", lights.size()}}}};
+namespace {
 
-  if (o.format == ExportFormat::kMaps || o.format == ExportFormat::kBrdf) {
-    if (o.format == ExportFormat::kBrdf && !UsesLobe(kind) && !IsExtendedModel(kind) && !o.reproject)
-      core::ThrowInput(material.source, 0,
-                       "model '" + material.model +
-                           "' has no specular lobe for OpenLIME's BRDF layer; pass --reproject to export its "
-                           "photometric-stereo normals and albedo (ks = 0)");
-    Staging stage(o.output, true);
-    SurfaceMaps maps = ExtractMaps(material, lights, o.threads);
-    if (o.format == ExportFormat::kBrdf) report["lobe_fit"] = FitOpenLimeLobe(material, lights, o.threads, &maps);
-    report["files"] = o.format == ExportFormat::kMaps ? WriteMaps(stage.temp, maps) : WriteBrdf(stage.temp, maps);
-    stage.Commit(o.force);
-    report["seconds"] = Since(t0);
-    return report;
-  }
+using Lights = std::vector<Eigen::Vector3f>;  // ExportLights
 
-  // --- the target basis --------------------------------------------------------------------------
+// `maps` and `brdf`: the surface maps of the material (and OpenLIME's lobe for brdf).
+void ExportSurfaceMaps(const core::Material& material, ModelKind kind, const Lights& lights, const ExportOptions& o,
+                       nlohmann::json* report) {
+  if (o.format == ExportFormat::kBrdf && !UsesLobe(kind) && !IsExtendedModel(kind) && !o.reproject)
+    core::ThrowInput(material.source, 0,
+                     "model '" + material.model +
+                         "' has no specular lobe for OpenLIME's BRDF layer; pass --reproject to export its "
+                         "photometric-stereo normals and albedo (ks = 0)");
+  Staging stage(o.output, true);
+  SurfaceMaps maps = ExtractMaps(material, lights, o.threads);
+  if (o.format == ExportFormat::kBrdf) (*report)["lobe_fit"] = FitOpenLimeLobe(material, lights, o.threads, &maps);
+  (*report)["files"] = o.format == ExportFormat::kMaps ? WriteMaps(stage.temp, maps) : WriteBrdf(stage.temp, maps);
+  stage.Commit(o.force);
+}
+
+// The basis the format carries the material in: its own where the format has it (or --type
+// names it), nullopt for "choose by projection" (--reproject); refused otherwise.
+std::optional<ModelKind> TargetBasis(const core::Material& material, ModelKind kind, const ExportOptions& o) {
   std::optional<ModelKind> target = DirectTarget(o.format, kind);
   if (o.type != "auto") {
     const ModelKind t = *TypeOption(o.type);
@@ -182,28 +169,30 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
       if (!target) target = t;
     }
   }
-  if (!target) {
-    if (!o.reproject)
-      core::ThrowInput(material.source, 0,
-                       "model '" + material.model + "' cannot be written as " + ExportFormatName(o.format) +
-                           " directly (" +
-                           (o.format == ExportFormat::kPtm   ? "ptm carries ptm and ptm-lrgb"
-                            : o.format == ExportFormat::kRti ? "rti carries hsh2 and hsh3"
-                                                             : "web carries ptm, ptm-lrgb, hsh2 and hsh3") +
-                           "); pass --reproject to project it onto the format's basis (its error is reported)");
-  }
+  if (!target && !o.reproject)
+    core::ThrowInput(material.source, 0,
+                     "model '" + material.model + "' cannot be written as " + ExportFormatName(o.format) +
+                         " directly (" +
+                         (o.format == ExportFormat::kPtm   ? "ptm carries ptm and ptm-lrgb"
+                          : o.format == ExportFormat::kRti ? "rti carries hsh2 and hsh3"
+                                                           : "web carries ptm, ptm-lrgb, hsh2 and hsh3") +
+                         "); pass --reproject to project it onto the format's basis (its error is reported)");
+  return target;
+}
 
-  // --- projection onto the display domain ----------------------------------------------------
+// The material in display values in the target basis (the best of the format's bases when
+// *target is nullopt; *target is set to the one used), with the projection's report.
+core::Material ProjectForExport(const core::Material& material, ModelKind kind, const Lights& lights,
+                                const ExportOptions& o, std::optional<ModelKind>* target, nlohmann::json* projection) {
   const auto tp = std::chrono::steady_clock::now();
   core::Material display;
-  nlohmann::json projection;
-  if (target && IsDisplayMaterial(material) && material.model == ModelName(*target)) {
+  if (*target && IsDisplayMaterial(material) && material.model == ModelName(**target)) {
     display = material;
-    projection = {{"kind", "none (already display-encoded)"}};
+    *projection = {{"kind", "none (already display-encoded)"}};
   } else {
     std::vector<ModelKind> candidates;
-    if (target) {
-      candidates = {*target};
+    if (*target) {
+      candidates = {**target};
     } else if (o.format == ExportFormat::kPtm) {
       candidates = {ModelKind::kPtm};
     } else if (o.format == ExportFormat::kRti) {
@@ -218,29 +207,33 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
       core::Material d = ProjectToDisplay(material, c, lights, o.threads, &ps);
       const Fidelity f = CompareRenderings(material, d, lights, int64_t(1) << 16, o.threads);
       tried.push_back({{"target", ps.target}, {"psnr_db", f.psnr_db}, {"rmse_srgb8", f.rmse_srgb8}});
-      if (f.mse < best) best = f.mse, display = std::move(d), target = c;
+      if (f.mse < best) best = f.mse, display = std::move(d), *target = c;
     }
-    projection = {{"kind", DirectTarget(o.format, kind) ? "srgb (the model's own basis, in display values)"
-                                                        : "reprojection onto another basis"},
-                  {"target", ModelName(*target)},
-                  {"candidates", tried}};
+    *projection = {{"kind", DirectTarget(o.format, kind) ? "srgb (the model's own basis, in display values)"
+                                                         : "reprojection onto another basis"},
+                   {"target", ModelName(**target)},
+                   {"candidates", tried}};
   }
   const Fidelity proj_fid = CompareRenderings(material, display, lights, o.fidelity_pixels, o.threads);
-  projection["fidelity"] = proj_fid.ToJson();
-  projection["seconds"] = Since(tp);
+  (*projection)["fidelity"] = proj_fid.ToJson();
+  (*projection)["seconds"] = Since(tp);
   if (!o.projection_output.empty()) {
     core::WriteMaterial(o.projection_output, display);
-    projection["written_to"] = o.projection_output.filename().string();
+    (*projection)["written_to"] = o.projection_output.filename().string();
   }
-  report["projection"] = projection;
+  return display;
+}
 
-  // --- quantisation, with the quality search ------------------------------------------------------
+// Quantises the display material to the format (web: the JPEG quality searched up to the loss
+// budget) and measures the loss against the float material: the chosen export and its
+// fidelity report.
+Scored QuantizeForExport(const core::Material& material, bool display_space, const core::Material& display,
+                         const Lights& lights, const ExportOptions& o, nlohmann::json* fidelity_out) {
   double fit_mse = FitMseFromReport(material);
   std::string fit_mse_source = fit_mse > 0 ? "fit report" : "assumed (no fit report beside the material)";
   if (!(fit_mse > 0)) fit_mse = kAssumedFitMse;
   // The loss compares like with like: a display-valued material's fit error is in its working
   // space, display values (a fit of 8-bit codes), so the export's error is taken there too.
-  const bool display_space = recon.display_encoded();
   const auto export_mse = [display_space](const Fidelity& f) {
     return display_space ? (f.rmse_srgb8 / 255.0) * (f.rmse_srgb8 / 255.0) : f.mse;
   };
@@ -259,7 +252,6 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
     s.loss_db = LossDb(export_mse(s.fidelity), fit_mse);
     return s;
   };
-  const auto tq = std::chrono::steady_clock::now();
   Scored chosen;
   nlohmann::json search = nlohmann::json::array();
   if (o.format == ExportFormat::kWeb && o.quality == 0) {
@@ -309,13 +301,16 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
     fidelity["loss_source"] = "measured on the data set";
     fidelity["within_target"] = pf - px <= o.max_loss_db;
   }
-  report["fidelity"] = fidelity;
-  report["quantisation_seconds"] = Since(tq);
+  *fidelity_out = std::move(fidelity);
+  return chosen;
+}
 
-  // --- write -------------------------------------------------------------------------------------
+// Writes the chosen export under o.output (staged: nothing under the final name until whole).
+void WriteExport(const core::Material& material, ModelKind target, const Scored& chosen, const Lights& lights,
+                 const ExportOptions& o, nlohmann::json* report) {
   const nlohmann::json extra = {{"format", "photorig.web-export/1"},
                                 {"model", material.model},
-                                {"projected_to", ModelName(*target)},
+                                {"projected_to", ModelName(target)},
                                 {"loss_db", chosen.loss_db},
                                 {"psnr_vs_float_db", chosen.fidelity.psnr_db}};
   if (o.format == ExportFormat::kWeb) {
@@ -325,21 +320,59 @@ nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
       for (const auto& v : l) flat.push_back(v);
     const nlohmann::json info = WebInfo(chosen.planes, flat, extra);
     WriteWebFiles(stage.temp, chosen.planes, info);
-    if (o.tiles == "deepzoom") report["tiles"] = WriteDeepZoom(stage.temp, chosen.planes.jpegs.size(), chosen.quality);
+    if (o.tiles == "deepzoom")
+      (*report)["tiles"] = WriteDeepZoom(stage.temp, chosen.planes.jpegs.size(), chosen.quality);
     stage.Commit(o.force);
-    report["web"] = {{"type", chosen.planes.type()},
-                     {"colorspace", chosen.planes.colorspace()},
-                     {"nplanes", chosen.planes.nplanes()},
-                     {"quality", chosen.quality}};
+    (*report)["web"] = {{"type", chosen.planes.type()},
+                        {"colorspace", chosen.planes.colorspace()},
+                        {"nplanes", chosen.planes.nplanes()},
+                        {"quality", chosen.quality}};
     int64_t bytes = 0;
     for (const auto& j : chosen.planes.jpegs) bytes += int64_t(j.size());
-    report["bytes"] = bytes;
+    (*report)["bytes"] = bytes;
   } else {
     Staging stage(o.output, false);
     core::WriteFileAtomic(stage.temp, chosen.bytes);
     stage.Commit(o.force);
-    report["bytes"] = chosen.bytes.size();
+    (*report)["bytes"] = chosen.bytes.size();
   }
+}
+
+}  // namespace
+
+nlohmann::json Export(const core::Material& material, const ExportOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string why;
+  if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "export"}, why);
+  const Reconstructor recon(material);  // validates the model
+  const ModelKind kind = recon.kind();
+  std::error_code ec;
+  if (std::filesystem::exists(o.output, ec) && !o.force)
+    core::ThrowInput(o.output, 0, "output exists; pass --force to replace it");
+  if (!o.projection_output.empty() && std::filesystem::exists(o.projection_output, ec) && !o.force)
+    core::ThrowInput(o.projection_output, 0, "--write-projection: file exists; pass --force to replace it");
+  std::string light_source;
+  const auto lights = ExportLights(material, &light_source);
+  nlohmann::json report = {{"format", "photorig.export-report/1"},
+                           {"export", ExportFormatName(o.format)},
+                           {"model", material.model},
+                           {"output", o.output.filename().string()},
+                           {"lights", {{"source", light_source}, {"count", lights.size()}}}};
+  if (o.format == ExportFormat::kMaps || o.format == ExportFormat::kBrdf) {
+    ExportSurfaceMaps(material, kind, lights, o, &report);
+    report["seconds"] = Since(t0);
+    return report;
+  }
+  std::optional<ModelKind> target = TargetBasis(material, kind, o);
+  nlohmann::json projection;
+  const core::Material display = ProjectForExport(material, kind, lights, o, &target, &projection);
+  report["projection"] = projection;
+  const auto tq = std::chrono::steady_clock::now();
+  nlohmann::json fidelity;
+  const Scored chosen = QuantizeForExport(material, recon.display_encoded(), display, lights, o, &fidelity);
+  report["fidelity"] = fidelity;
+  report["quantisation_seconds"] = Since(tq);
+  WriteExport(material, *target, chosen, lights, o, &report);
   report["seconds"] = Since(t0);
   return report;
 }
