@@ -265,31 +265,18 @@ fit::FitOptions FitOptionsOf(const FitCliOptions& o) {
   options.select.max_pixels = o.cv_pixels;
   options.select.tolerance = o.select_tolerance;
   options.select.use_noise_floor = !o.no_noise_floor;
-  if (o.select_metric == "rmse8")
-    options.select.metric = fit::SelectOptions::Metric::kRmse8;
-  else if (o.select_metric == "rel-mse")
-    options.select.metric = fit::SelectOptions::Metric::kRelMse;
-  else
-    throw core::InputError({"", 0, 0, "--select-metric"}, "'" + o.select_metric + "': expected rmse8 or rel-mse");
-  if (o.cv_aggregate == "geometric")
-    options.select.aggregate = fit::SelectOptions::Aggregate::kGeometric;
-  else if (o.cv_aggregate == "pooled")
-    options.select.aggregate = fit::SelectOptions::Aggregate::kPooled;
-  else
-    throw core::InputError({"", 0, 0, "--cv-aggregate"}, "'" + o.cv_aggregate + "': expected geometric or pooled");
-  if (o.select_rule == "tolerance")
-    options.select.rule = fit::SelectOptions::Rule::kTolerance;
-  else if (o.select_rule == "one-se")
-    options.select.rule = fit::SelectOptions::Rule::kOneSe;
-  else
-    throw core::InputError({"", 0, 0, "--select-rule"}, "'" + o.select_rule + "': expected tolerance or one-se");
+  using Select = fit::SelectOptions;
+  options.select.metric = ParseChoice<Select::Metric>(
+      "--select-metric", o.select_metric, {{"rmse8", Select::Metric::kRmse8}, {"rel-mse", Select::Metric::kRelMse}});
+  options.select.aggregate = ParseChoice<Select::Aggregate>(
+      "--cv-aggregate", o.cv_aggregate,
+      {{"geometric", Select::Aggregate::kGeometric}, {"pooled", Select::Aggregate::kPooled}});
+  options.select.rule = ParseChoice<Select::Rule>(
+      "--select-rule", o.select_rule, {{"tolerance", Select::Rule::kTolerance}, {"one-se", Select::Rule::kOneSe}});
   options.select.reject_factor = o.cv_reject;
-  if (o.cv_split == "direction")
-    options.select.fold_mode = fit::SelectOptions::FoldMode::kDirection;
-  else if (o.cv_split == "interleaved")
-    options.select.fold_mode = fit::SelectOptions::FoldMode::kInterleaved;
-  else
-    throw core::InputError({"", 0, 0, "--cv-split"}, "'" + o.cv_split + "': expected direction or interleaved");
+  options.select.fold_mode = ParseChoice<Select::FoldMode>(
+      "--cv-split", o.cv_split,
+      {{"direction", Select::FoldMode::kDirection}, {"interleaved", Select::FoldMode::kInterleaved}});
   for (std::size_t at = 0; !o.candidates.empty() && at <= o.candidates.size();) {
     const std::size_t comma = std::min(o.candidates.find(',', at), o.candidates.size());
     const std::string name = o.candidates.substr(at, comma - at);

@@ -14,9 +14,11 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <initializer_list>
 #include <limits>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -102,6 +104,21 @@ inline void CheckOutputs(const std::vector<std::pair<std::string, std::filesyste
           std::filesystem::weakly_canonical(outputs[j].second) == std::filesystem::weakly_canonical(path))
         throw core::InputError({path.string(), 0, 0, option}, "the same file as " + outputs[j].first);
   }
+}
+
+// The value of an option that names one of `choices` (e.g. --select-rule tolerance|one-se); a
+// name not among them is refused naming the option and the names ("'x': expected a or b").
+template <typename E>
+E ParseChoice(const std::string& option, const std::string& value,
+              std::initializer_list<std::pair<const char*, E>> choices) {
+  std::string names;
+  std::size_t i = 0;
+  for (const auto& [name, e] : choices) {
+    if (value == name) return e;
+    names += (i == 0 ? "" : (i + 1 == choices.size() ? " or " : ", ")) + std::string(name);
+    ++i;
+  }
+  throw core::InputError({"", 0, 0, option}, "'" + value + "': expected " + names);
 }
 
 }  // namespace photorig::cli
