@@ -861,6 +861,8 @@ void StreamBands::Finish(const StreamBandTotals& totals, double seconds, StreamF
                                            decision.in_memory_bytes,
                                            decision.streaming_bytes,
                                            summary.lobe_mean_max_rel_diff};
+  // As the in-memory fit's report: the material holds display values (RecordEncoding).
+  if (params_.value("encoding", std::string()) == "srgb") report.material_encoding = "srgb";
 
   // Preview inputs for the HTML report (point samples of the material and the shown lights).
   result->preview_inputs = PrepareInputs(Resampled(dataset_, step_, off_x_, off_y_, pw_, ph_), *result->preview_stack,
