@@ -34,8 +34,12 @@ HtmlTable FitSelectionTable(const json& s) {
   for (const auto& c : candidates) any_spread = any_spread || std::isfinite(Spread(c));
   HtmlTable t;
   const bool codes = JsonText(s, "metric", "rmse_srgb8") == "rmse_code8";  // 8-bit sets read as linear codes
+  // The column the rule compares: cv_error, the selection's aggregate of the fold errors
+  // (fit::SelectOptions::aggregate); reports without it pool over the folds.
+  const bool geometric = JsonText(s, "aggregate", "pooled") == "geometric";
   t.header = {"model", "lobe fit",
-              rmse ? (codes ? "CV RMSE (8-bit file codes)" : "CV RMSE (8-bit sRGB)") : "CV relative MSE"};
+              std::string(rmse ? (codes ? "CV RMSE (8-bit file codes" : "CV RMSE (8-bit sRGB") : "CV relative MSE (") +
+                  (geometric ? (rmse ? ", " : "") + std::string("geometric mean over folds)") : (rmse ? ")" : "pooled)"))};
   if (any_spread) t.header.push_back("± standard error over folds");
   t.header.push_back(rmse ? "CV relative MSE" : "CV RMSE (8-bit sRGB)");
   for (const char* h : {"bytes / pixel", "folds scored", "seconds", "status"}) t.header.push_back(h);
@@ -64,14 +68,19 @@ HtmlTable FitSelectionTable(const json& s) {
     // A blend is named with its parts and weights.
     std::vector<Html> cells = {Html(model == "blend" ? JsonText(c, "name", model) : model),
                                Html(lobe == "given" ? "—" : lobe)};
-    cells.push_back(rmse ? FormatNumber(JsonNumber(cv, codes ? "rmse_code8" : "rmse_srgb8"), 4)
-                         : FormatPercent(JsonNumber(cv, "rel_mse"), 3));
+    const bool scored = c.value("eligible", true) && c.value("folds_scored", 1) > 0;
+    const double primary = c.contains("cv_error") && c["cv_error"].is_number()
+                               ? c["cv_error"].get<double>()
+                               : JsonNumber(cv, rmse ? (codes ? "rmse_code8" : "rmse_srgb8") : "rel_mse");
+    cells.push_back(!scored ? std::string("—") : rmse ? FormatNumber(primary, 4) : FormatPercent(primary, 3));
     if (any_spread) {
       const double se = Spread(c);
-      cells.push_back(!std::isfinite(se) ? std::string("—")
-                                         : "± " + (rmse ? FormatNumber(se, 2) : FormatPercent(se, 3)));
+      cells.push_back(!scored || !std::isfinite(se) ? std::string("—")
+                                                    : "± " + (rmse ? FormatNumber(se, 2) : FormatPercent(se, 3)));
     }
-    cells.push_back(rmse ? FormatPercent(JsonNumber(cv, "rel_mse"), 3) : FormatNumber(JsonNumber(cv, "rmse_srgb8"), 4));
+    cells.push_back(!scored ? std::string("—")
+                    : rmse  ? FormatPercent(JsonNumber(cv, "rel_mse"), 3)
+                            : FormatNumber(JsonNumber(cv, "rmse_srgb8"), 4));
     cells.push_back(JsonText(c, "bytes_per_pixel", "—"));
     cells.push_back(JsonText(c, "folds_scored", "—"));
     cells.push_back(FormatNumber(JsonNumber(c, "seconds"), 3));
