@@ -37,9 +37,10 @@ HtmlTable FitSelectionTable(const json& s) {
   // The column the rule compares: cv_error, the selection's aggregate of the fold errors
   // (fit::SelectOptions::aggregate); reports without it pool over the folds.
   const bool geometric = JsonText(s, "aggregate", "pooled") == "geometric";
-  t.header = {"model", "lobe fit",
-              std::string(rmse ? (codes ? "CV RMSE (8-bit file codes" : "CV RMSE (8-bit sRGB") : "CV relative MSE (") +
-                  (geometric ? (rmse ? ", " : "") + std::string("geometric mean over folds)") : (rmse ? ")" : "pooled)"))};
+  t.header = {
+      "model", "lobe fit",
+      std::string(rmse ? (codes ? "CV RMSE (8-bit file codes" : "CV RMSE (8-bit sRGB") : "CV relative MSE (") +
+          (geometric ? (rmse ? ", " : "") + std::string("geometric mean over folds)") : (rmse ? ")" : "pooled)"))};
   if (any_spread) t.header.push_back("± standard error over folds");
   t.header.push_back(rmse ? "CV relative MSE" : "CV RMSE (8-bit sRGB)");
   for (const char* h : {"bytes / pixel", "folds scored", "seconds", "status"}) t.header.push_back(h);
