@@ -107,12 +107,94 @@ WardParams ToWardParams(const WardStart& x) {
   return w;
 }
 
+// α = WardAlphaFromParameter(u) and dα/du.
+double WardAlphaAndSlope(double u, double* slope) {
+  const double range = std::log(core::kMaxWardAlpha / core::kMinWardAlpha);
+  const double sigmoid = 1.0 / (1.0 + std::exp(-u));
+  const double alpha = core::kMinWardAlpha * std::exp(sigmoid * range);
+  *slope = alpha * range * sigmoid * (1.0 - sigmoid);
+  return alpha;
+}
+
+// The cost function of SolveWard: EvaluateWardCost.
+class WardCostFunction final : public ceres::SizedCostFunction<3, 3, 3, 3> {
+ public:
+  explicit WardCostFunction(const WardCost& cost) : cost_(cost) {}
+  bool Evaluate(double const* const* x, double* residual, double** jacobians) const override {
+    EvaluateWardCost(cost_, x[0], x[1], x[2], residual, jacobians ? jacobians[0] : nullptr,
+                     jacobians ? jacobians[1] : nullptr, jacobians ? jacobians[2] : nullptr);
+    return true;
+  }
+
+ private:
+  WardCost cost_;
+};
+
+}  // namespace
+
+void EvaluateWardCost(const WardCost& f, const double* kd, const double* ks, const double* shape, double* residual,
+                      double* jacobian_kd, double* jacobian_ks, double* jacobian_shape) {
+  // As WardCost::operator(): e = (hx²/αx² + hy²/αy²) / |t⊥|² / (H·N)², S = Σ scale · exp(−e).
+  double dax = 0, day = 0;
+  const double ax = WardAlphaAndSlope(shape[0], &dax);
+  const double ay = f.anisotropic ? WardAlphaAndSlope(shape[1], &day) : ax;
+  if (!f.anisotropic) day = dax;  // α_y = α_x: both follow u_x
+  const double inv_ax2 = 1.0 / (ax * ax), inv_ay2 = 1.0 / (ay * ay);
+  const double da = -2.0 * inv_ax2 / ax * dax, db = -2.0 * inv_ay2 / ay * day;  // d(1/α²)/du
+  const double c = std::cos(shape[2]), s = std::sin(shape[2]);
+  double spec = 0, dspec[3] = {0, 0, 0};
+  for (int i = 0; i < f.samples_count; ++i) {
+    const WardSample& w = f.samples[i];
+    double tx = c, ty = s;
+    double d = tx * w.n_x + ty * w.n_y;
+    double norm2 = 1.0 - 2.0 * d * d + d * d * w.n2;
+    if (!(norm2 > 1e-8)) {
+      tx = -s, ty = c;
+      d = tx * w.n_x + ty * w.n_y;
+      norm2 = 1.0 - 2.0 * d * d + d * d * w.n2;
+    }
+    const double inv_norm2 = 1.0 / norm2;
+    const double hx = tx * w.h_x + ty * w.h_y - d * w.h_dot_n;
+    const double hy = tx * w.c_x + ty * w.c_y;
+    const double q = hx * hx * inv_ax2 + hy * hy * inv_ay2, k = inv_norm2 * w.inv_hn2;
+    const double e = q * k;
+    if (e > core::kMaxWardExponent) continue;
+    const double term = w.spec_scale * std::exp(-e);
+    spec += term;
+    if (!jacobian_shape) continue;
+    // d(tx, ty)/dφ = (−ty, tx) for either axis.
+    const double dtx = -ty, dty = tx;
+    const double dd = dtx * w.n_x + dty * w.n_y;
+    const double dnorm2 = (-4.0 * d + 2.0 * d * w.n2) * dd;
+    const double dhx = dtx * w.h_x + dty * w.h_y - dd * w.h_dot_n, dhy = dtx * w.c_x + dty * w.c_y;
+    const double de_dphi =
+        2.0 * (hx * dhx * inv_ax2 + hy * dhy * inv_ay2) * k - q * w.inv_hn2 * dnorm2 * inv_norm2 * inv_norm2;
+    const double de_da = hx * hx * k, de_db = hy * hy * k;
+    if (f.anisotropic) {
+      dspec[0] -= term * de_da * da;
+      dspec[1] -= term * de_db * db;
+    } else {
+      dspec[0] -= term * (de_da * da + de_db * db);
+    }
+    dspec[2] -= term * de_dphi;
+  }
+  const double inv = 1.0 / f.count;
+  for (int ch = 0; ch < 3; ++ch) residual[ch] = kd[ch] * f.mean_n_dot_l + ks[ch] * spec * inv - f.target[ch];
+  for (int ch = 0; ch < 3; ++ch)
+    for (int j = 0; j < 3; ++j) {
+      if (jacobian_kd) jacobian_kd[3 * ch + j] = ch == j ? f.mean_n_dot_l : 0.0;
+      if (jacobian_ks) jacobian_ks[3 * ch + j] = ch == j ? spec * inv : 0.0;
+      if (jacobian_shape) jacobian_shape[3 * ch + j] = ks[ch] * dspec[j] * inv;
+    }
+}
+
+namespace {
+
 double SolveWard(const WardObservations& o, const WardFitOptions& options, bool anisotropic, int threads, WardStart* x,
                  int* iterations, std::string* termination) {
   ceres::Problem problem;
   for (std::size_t i = 0; i < o.target.size(); ++i) {
-    auto* f = new WardCost(MakeWardCost(o, i, anisotropic));
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3>(f), nullptr, x->kd, x->ks, x->shape);
+    problem.AddResidualBlock(new WardCostFunction(MakeWardCost(o, i, anisotropic)), nullptr, x->kd, x->ks, x->shape);
   }
   for (int c = 0; c < 3; ++c) {
     problem.SetParameterLowerBound(x->kd, c, 0.0);
@@ -232,6 +314,7 @@ bool WardFitOptions::IsValid(std::string* why) const {
   if (max_iterations < 1) return fail("ward max_iterations must be >= 1");
   if (!(function_tolerance > 0) || !(parameter_tolerance > 0)) return fail("ward tolerances must be > 0");
   if (phi_starts < 1) return fail("ward phi_starts must be >= 1");
+  if (threads < 0) return fail("ward threads must be >= 0");
   return true;
 }
 
@@ -313,14 +396,19 @@ WardFitSummary FitWard(const FitInputs& in, const std::vector<int>& lights, cons
   WardStart best = iso;
   if (options.anisotropic) {
     const double a = core::WardAlphaFromParameter(iso.shape[0]);
-    for (int s = 0; s < options.phi_starts; ++s) {
-      WardStart x = iso;
-      x.shape[0] = core::WardParameterFromAlpha(a * 1.5);
-      x.shape[1] = core::WardParameterFromAlpha(a / 1.5);
-      x.shape[2] = kPi * s / options.phi_starts;
-      std::string term;
-      const double cost = SolveWard(obs, options, true, threads, &x, &out.iterations, &term);
-      if (cost < best_cost) best_cost = cost, best = x, out.termination = term;
+    std::vector<WardStart> x(options.phi_starts, iso);
+    std::vector<double> cost(options.phi_starts);
+    std::vector<int> iterations(options.phi_starts, 0);
+    std::vector<std::string> term(options.phi_starts);
+    ParallelFor(options.phi_starts, options.threads, [&](int s, int) {
+      x[s].shape[0] = core::WardParameterFromAlpha(a * 1.5);
+      x[s].shape[1] = core::WardParameterFromAlpha(a / 1.5);
+      x[s].shape[2] = kPi * s / options.phi_starts;
+      cost[s] = SolveWard(obs, options, true, threads, &x[s], &iterations[s], &term[s]);
+    });
+    for (int s = 0; s < options.phi_starts; ++s) {  // in order: the serial loop's choice on ties
+      out.iterations += iterations[s];
+      if (cost[s] < best_cost) best_cost = cost[s], best = x[s], out.termination = term[s];
     }
   }
   out.params = ToWardParams(best);

@@ -44,6 +44,9 @@ struct WardFitOptions {
   bool anisotropic = true;
   // Starting tangent angles tried (evenly over [0, π)); the lowest final cost wins. >= 1.
   int phi_starts = 4;
+  // Threads for the starting angles' solves (each solve is serial, so the result does not
+  // depend on it); 0 = all cores.
+  int threads = 0;
 
   bool IsValid(std::string* why) const;
 };
@@ -134,6 +137,13 @@ struct WardCost {
     return true;
   }
 };
+
+// WardCost's residual and its Jacobian written out (row-major 3 × 3 each for kd, ks and shape;
+// any may be null): the solves' cost function. Autodiff carried 9 dual numbers through every
+// sample's exponential; this is ~4x less work per LM iteration for the same values (checked
+// against the autodiff Jacobian in tests/fit/extended_models_test.cpp).
+void EvaluateWardCost(const WardCost& cost, const double* kd, const double* ks, const double* shape, double* residual,
+                      double* jacobian_kd, double* jacobian_ks, double* jacobian_shape);
 
 struct MultiLobeOptions {
   // Largest number of lobes (clusters) tried, 1..kMaxLobes.

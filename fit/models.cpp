@@ -200,8 +200,14 @@ void Reconstructor::RenderStored(int x, int y, const float* l, const float* v, f
     case core::LobeKind::kBlinnPhong: {
       const float nl = core::Dot3(normal, l);
       const float nh = core::Dot3(normal, half);
-      for (int c = 0; c < 3; ++c)
-        lobe[c] = core::BlinnPhongFromCosines(nl, nh, float(lobe_.kd[c]), float(lobe_.ks[c]), float(lobe_.n[c]));
+      if (!(nl > 0.0f)) break;
+      // One power for the three channels when they share n (the default), as
+      // core::BlinnPhongFromCosines computes it.
+      const float n0 = float(lobe_.n[0]), p0 = core::ClampedPow(nh, n0);
+      for (int c = 0; c < 3; ++c) {
+        const float n = float(lobe_.n[c]);
+        lobe[c] = float(lobe_.kd[c]) * nl + float(lobe_.ks[c]) * (n == n0 ? p0 : core::ClampedPow(nh, n));
+      }
       break;
     }
     case core::LobeKind::kWard:

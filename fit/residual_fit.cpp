@@ -90,9 +90,14 @@ LinearFitSummary FitResidual(const FitInputs& in, const std::vector<int>& lights
         int q = 0;
         for (int r = 0; r < m; ++r)
           for (int c2 = r; c2 < m; ++c2) a[q++] += double(b[r]) * b[c2];
+        float spec[3] = {0, 0, 0};
+        if (uses_lobe) {  // one power for the channels that share n (all, by default)
+          spec[0] = core::ClampedPow(nh, ne[0]);
+          for (int c = 1; c < 3; ++c) spec[c] = ne[c] == ne[0] ? spec[0] : core::ClampedPow(nh, ne[c]);
+        }
         for (int c = 0; c < 3; ++c) {
           float t = s[c] * g[c];
-          if (uses_lobe) t -= kd[c] * nl + ks[c] * core::ClampedPow(nh, ne[c]);
+          if (uses_lobe) t -= kd[c] * nl + ks[c] * spec[c];
           for (int r = 0; r < m; ++r) a[kSym + c * kMaxTerms + r] += double(b[r]) * t;
         }
         a[kStride - 1] += 1.0;

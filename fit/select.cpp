@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <iomanip>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <sstream>
 
@@ -334,20 +335,61 @@ namespace {
 
 // --- the stages of SelectModel -----------------------------------------------------------------
 
-// Every stride-th masked pixel of `inputs`, at most max_pixels of them.
-FitInputs SubsamplePixels(const FitInputs& inputs, int max_pixels) {
-  FitInputs sub = inputs;
+// Every stride-th masked pixel of `inputs`, at most max_pixels of them, gathered into a
+// compact frame of kSubsampleWidth columns (in the masked pixels' row-major order; the last
+// row's tail unmasked) with its own stack: every fold fit, material and scoring pass of the
+// selection then touches the subsample only, not the whole frame (on diligent_ball, 3948 of
+// 313344 pixels). Per-pixel models see the same pixels in the same order, so every score is
+// the one the subsample would give in place.
+constexpr int kSubsampleWidth = 32;
+struct Subsample {
+  core::ImageStack stack;
+  FitInputs in;
+};
+std::unique_ptr<Subsample> SubsamplePixels(const FitInputs& inputs, int max_pixels) {
   const int64_t stride = std::max<int64_t>(1, (inputs.mask_pixels + max_pixels - 1) / max_pixels);
-  int64_t seen = 0, kept = 0;
-  for (int64_t p = 0; p < sub.pixels(); ++p) {
-    if (!sub.mask[p]) continue;
-    if (seen++ % stride == 0)
-      ++kept;
-    else
-      sub.mask[p] = 0;
-  }
-  sub.mask_pixels = kept;
-  return sub;
+  std::vector<int64_t> kept;
+  int64_t seen = 0;
+  for (int64_t p = int64_t(inputs.row_begin) * inputs.width; p < int64_t(inputs.row_end) * inputs.width; ++p)
+    if (inputs.mask[p] && seen++ % stride == 0) kept.push_back(p);
+  const int n = int(kept.size());
+  const int w = std::max(1, std::min(kSubsampleWidth, n)), h = std::max(1, (n + w - 1) / w);
+  auto out = std::make_unique<Subsample>();
+  out->stack = core::ImageStack(inputs.count(), w, h, 3, inputs.stack->storage());
+  const bool u16 = inputs.stack->storage() == core::StackStorage::kUInt16;
+  const std::size_t ppi = inputs.stack->pixels_per_image(), sub_ppi = out->stack.pixels_per_image();
+  const int64_t row_off = int64_t(inputs.stack_row0) * inputs.width;
+  for (int k = 0; k < inputs.count(); ++k)
+    for (int i = 0; i < n; ++i) {
+      const std::size_t from = (std::size_t(k) * ppi + std::size_t(kept[i] - row_off)) * 3;
+      const std::size_t to = (std::size_t(k) * sub_ppi + std::size_t(i)) * 3;
+      for (int c = 0; c < 3; ++c)
+        if (u16)
+          out->stack.U16(0).data()[to + c] = inputs.stack->U16(0).data()[from + c];
+        else
+          out->stack.F32(0).data()[to + c] = inputs.stack->F32(0).data()[from + c];
+    }
+  FitInputs& sub = out->in;
+  sub = inputs;
+  sub.stack = &out->stack;
+  sub.stack_row0 = 0;
+  sub.width = w, sub.height = h;
+  sub.row_begin = 0, sub.row_end = h;
+  sub.mask_pixels = n;
+  sub.mask.assign(std::size_t(w) * h, 0);
+  auto gather3 = [&](const std::vector<float>& from) {
+    if (from.empty()) return from;
+    std::vector<float> to(std::size_t(w) * h * 3, 0.0f);
+    for (int i = 0; i < n; ++i)
+      for (int a = 0; a < 3; ++a) to[3 * std::size_t(i) + a] = from[3 * std::size_t(kept[i]) + a];
+    return to;
+  };
+  sub.views = gather3(inputs.views);
+  sub.points_mm = gather3(inputs.points_mm);
+  sub.normals = gather3(inputs.normals);
+  sub.camera.reset();  // the compact frame's pixels are not the camera's (the views are gathered)
+  for (int i = 0; i < n; ++i) sub.mask[i] = 1;
+  return out;
 }
 
 // The candidates: a model, and for the one-lobe models under the automatic lobe fit, one per lobe
@@ -820,6 +862,7 @@ ExtendedFitOptions FoldFitOptions(const SelectOptions& options, const LobeFitOpt
   eo.linear = linear_options;
   if (eo.linear.threads == 0) eo.linear.threads = options.threads;
   eo.ward = options.ward;
+  if (eo.ward.threads == 0) eo.ward.threads = options.threads;
   eo.multi = options.multi;
   eo.threads = options.threads;
   return eo;
@@ -906,7 +949,7 @@ class CandidateRun {
       // One full Ward fit on all the fitted lights; each fold refines it (fewer, shorter solves).
       const auto t = Clock::now();
       const BlinnPhongParams all = FitLobe(sub_, fit_lights_, eo_.lobe).params;
-      ward_start = FitWard(sub_, fit_lights_, options_.ward, all).params;
+      ward_start = FitWard(sub_, fit_lights_, eo_.ward, all).params;
       ceo.ward_start = &ward_start;
       ceo.ward.max_iterations = std::min(options_.ward.max_iterations, options_.fold_ward_iterations);
       sc.seconds += Since(t);
@@ -915,21 +958,47 @@ class CandidateRun {
   }
 
   // Scores candidate ci fold by fold with `ceo` until `stop_after` folds are scored (0 = every
-  // fold), rejecting a costly candidate early against the complete ones before it.
+  // fold), rejecting a costly candidate early against the complete ones before it. The folds are
+  // independent: they run in parallel, one fold per thread (the Ceres solves of the lobe models
+  // are serial, so this keeps both cores busy where a parallel loop inside a fold did not), in
+  // batches that end where a rejection check falls. The checks are then made fold by fold in
+  // order, so the scores and decisions are the serial loop's; a fold computed past a rejection
+  // is dropped.
   void RunFolds(std::size_t ci, const ExtendedFitOptions& ceo, float* store, int stop_after, const std::string& note) {
     CandidateScore& sc = scores_[ci];
-    for (int f = 0; f < folds_.count; ++f) {
-      if (folds_.train[f].empty() || folds_.val[f].empty()) continue;
-      const auto t = Clock::now();
-      sc.per_fold[f] = ScoreFold(sub_, folds_, f, lobes_, sc, ceo, ceo.linear, options_.threads, oof_, store);
-      sc.cv.Add(sc.per_fold[f]);
-      ++sc.folds_scored;
-      sc.seconds +=
-          Since(t) + (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobes_.seconds[lobes_.Index(sc)][f] : 0.0);
-      if (IsExtendedModel(sc.kind) && options_.reject_factor > 0 && sc.folds_scored >= reject_after_ &&
-          f + 1 < folds_.count && Reject(ci, f, note))
-        return;
-      if (stop_after > 0 && sc.folds_scored >= stop_after) return;
+    std::vector<int> todo;
+    for (int f = 0; f < folds_.count; ++f)
+      if (!folds_.train[f].empty() && !folds_.val[f].empty()) todo.push_back(f);
+    const bool checks = IsExtendedModel(sc.kind) && options_.reject_factor > 0;
+    const int workers = std::max(1, ResolveThreads(options_.threads));
+    ExtendedFitOptions one = ceo;
+    one.threads = 1, one.linear.threads = 1, one.lobe.threads = 1, one.ward.threads = 1;
+    const ExtendedFitOptions& fold_options = workers > 1 ? one : ceo;
+    std::size_t next = 0;
+    while (next < todo.size()) {
+      const int first_stop = stop_after > 0 ? stop_after : (checks ? reject_after_ : int(todo.size()));
+      const std::size_t size = sc.folds_scored < first_stop ? std::size_t(first_stop - sc.folds_scored)
+                                                            : std::size_t(checks ? workers : int(todo.size()));
+      const std::size_t end = std::min(todo.size(), next + size);
+      std::vector<ErrorStats> part(end - next);
+      std::vector<double> seconds(end - next, 0.0);
+      ParallelFor(int(end - next), workers, [&](int i, int) {
+        const auto t = Clock::now();
+        part[i] = ScoreFold(sub_, folds_, todo[next + i], lobes_, sc, fold_options, fold_options.linear,
+                            workers > 1 ? 1 : options_.threads, oof_, store);
+        seconds[i] = Since(t);
+      });
+      for (std::size_t i = 0; i < part.size(); ++i) {
+        const int f = todo[next + i];
+        sc.per_fold[f] = part[i];
+        sc.cv.Add(sc.per_fold[f]);
+        ++sc.folds_scored;
+        sc.seconds += seconds[i] +
+                      (UsesLobe(sc.kind) || sc.kind == ModelKind::kWardSrf ? lobes_.seconds[lobes_.Index(sc)][f] : 0.0);
+        if (checks && sc.folds_scored >= reject_after_ && f + 1 < folds_.count && Reject(ci, f, note)) return;
+        if (stop_after > 0 && sc.folds_scored >= stop_after) return;
+      }
+      next = end;
     }
   }
 
@@ -1064,7 +1133,8 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   int max_pixels = options.max_pixels;
   if (options.max_samples > 0)
     max_pixels = int(std::min<int64_t>(max_pixels, std::max<int64_t>(1000, options.max_samples / n)));
-  const FitInputs sub = SubsamplePixels(inputs, max_pixels);
+  const std::unique_ptr<Subsample> subsample = SubsamplePixels(inputs, max_pixels);
+  const FitInputs& sub = subsample->in;
   out.pixels = sub.mask_pixels;
   const Folds folds = MakeFolds(inputs, fit_lights, fold_count, options.fold_mode);
   // The single models; the blend is built from them afterwards (BuildBlend), never fitted as one.

@@ -157,6 +157,50 @@ TEST(WardTest, CostDerivativesMatchNumericOnes) {
   }
 }
 
+TEST(WardTest, WrittenOutJacobianMatchesAutodiff) {
+  // EvaluateWardCost (the solves' cost) against WardCost's autodiff, value and Jacobian, at
+  // random parameters over the whole range of α and φ, both models, on 64 random pixels
+  // (including a normal along the tangent, which takes the perpendicular axis).
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-1, 1);
+  const int pixels = 64;
+  std::vector<float> n(3 * pixels), l(3 * pixels), v(3 * pixels);
+  auto unit = [&](float* p, float min_z) {
+    do {
+      p[0] = u(rng), p[1] = u(rng), p[2] = u(rng);
+    } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 ||
+             p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
+    const float r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+    for (int a = 0; a < 3; ++a) p[a] /= r;
+  };
+  for (int i = 0; i < pixels; ++i) unit(&n[3 * i], 0.3f), unit(&l[3 * i], 0.05f), unit(&v[3 * i], 0.2f);
+  n[0] = 0.6f, n[1] = 0, n[2] = 0.8f;  // along φ = 0's tangent
+  const WardPatch patch = MakePatch(n.data(), l.data(), v.data(), pixels);
+  ASSERT_GT(patch.samples.size(), 40u);
+  std::uniform_real_distribution<double> shape_u(-6, 6), phi_u(0, kPi), k_u(0, 2);
+  int compared = 0;
+  for (bool aniso : {true, false})
+    for (int trial = 0; trial < 50; ++trial) {
+      WardCost f = CostOf(patch, aniso);
+      f.target[0] = 0.2, f.target[1] = 0.3, f.target[2] = 0.1;
+      double kd[3] = {k_u(rng), k_u(rng), k_u(rng)}, ks[3] = {k_u(rng), k_u(rng), k_u(rng)};
+      double shape[3] = {shape_u(rng), shape_u(rng), trial == 0 ? 0.0 : phi_u(rng)};
+      const double* params[3] = {kd, ks, shape};
+      double r_auto[3], j_auto[3][9], r[3], j[3][9];
+      double* jac_auto[3] = {j_auto[0], j_auto[1], j_auto[2]};
+      ceres::AutoDiffCostFunction<WardCost, 3, 3, 3, 3> autodiff(new WardCost(f));
+      ASSERT_TRUE(autodiff.Evaluate(params, r_auto, jac_auto));
+      EvaluateWardCost(f, kd, ks, shape, r, j[0], j[1], j[2]);
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(r[c], r_auto[c], 1e-12 * (1 + std::abs(r_auto[c])));
+      for (int b = 0; b < 3; ++b)
+        for (int e = 0; e < 9; ++e) {
+          EXPECT_NEAR(j[b][e], j_auto[b][e], 1e-9 * (1 + std::abs(j_auto[b][e]))) << "block " << b << " entry " << e;
+          ++compared;
+        }
+    }
+  EXPECT_GT(compared, 2000);
+}
+
 TEST(WardTest, PrecomputedCostMatchesTheFormula) {
   // The fit's rearranged cost (WardSample) against core::Ward, the one formula, on random
   // normals, lights and views, including lights below the horizon and a normal along the axis.
