@@ -136,6 +136,22 @@ void Shapes(const Observations& o, const Observation& ob, double n, double* d, d
   *s = ss / ob.count;
 }
 
+// Shapes with ln(N·H) given per sample (`log_nh`, as ClampedPow takes it): the grid's 33
+// exponents share one logarithm per sample. The same values as Shapes.
+void ShapesFromLogs(const Observations& o, const std::vector<double>& log_nh, const Observation& ob, double n,
+                    double* d, double* s) {
+  double sd = 0, ss = 0;
+  const double cut = std::exp(-20.0 / n);
+  for (int j = 0; j < ob.count; ++j) {
+    const double nl = o.nl[ob.offset + j], nh = o.nh[ob.offset + j];
+    if (!(nl > 0)) continue;
+    sd += nl;
+    if (nh > cut) ss += std::exp(n * log_nh[ob.offset + j]);
+  }
+  *d = sd / ob.count;
+  *s = ss / ob.count;
+}
+
 // min Σ (kd d + ks s − t)² with kd, ks >= 0, from the 2×2 normal equations.
 void Nnls2(double dd, double ds, double ss, double dt, double st, double tt, double* kd, double* ks, double* cost) {
   auto eval = [&](double a, double b) {
@@ -273,12 +289,15 @@ void GridStart(const Observations& o, bool shared_exponent, int threads, double 
   // The grid's sums, one n per task (independent; reduced in order below, so the choice does
   // not depend on the thread count).
   std::vector<std::array<ChannelSums, 3>> grid_sums(kGrid);
+  std::vector<double> log_nh(o.nh.size(), 0.0);
+  for (std::size_t i = 0; i < o.nh.size(); ++i)
+    if (double(o.nh[i]) > 0) log_nh[i] = std::log(double(o.nh[i]));
   ParallelFor(kGrid, threads, [&](int gi, int) {
     const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
     ChannelSums* cs = grid_sums[gi].data();
     for (const auto& ob : o.obs) {
       double d, s;
-      Shapes(o, ob, n, &d, &s);
+      ShapesFromLogs(o, log_nh, ob, n, &d, &s);
       for (int c = 0; c < 3; ++c) {
         const double t = ob.target[c];
         cs[c].dd += d * d, cs[c].ds += d * s, cs[c].ss += s * s, cs[c].dt += d * t, cs[c].st += s * t,

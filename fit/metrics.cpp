@@ -25,7 +25,26 @@ inline int Srgb8(const uint8_t* table, float v) {
   return table[static_cast<int>(c * 65535.0f + 0.5f)];
 }
 
-inline int Code8(float v) { return static_cast<int>(std::lround(255.0f * std::min(1.0f, std::max(0.0f, v)))); }
+// std::lround(255 v) on [0, 255] (half away from zero), without the library call: y − ⌊y⌋ is
+// exact in float there.
+inline int Code8(float v) {
+  const float y = 255.0f * std::min(1.0f, std::max(0.0f, v));
+  const int r = static_cast<int>(y);
+  return y - float(r) >= 0.5f ? r + 1 : r;
+}
+
+// The three stored channels of light k at pixel p (FitInputs::Stored, one index for the three).
+inline void StoredRgb(const FitInputs& in, int k, int64_t p, float* s) {
+  const std::size_t i =
+      (std::size_t(k) * in.stack->pixels_per_image() + std::size_t(p - int64_t(in.stack_row0) * in.width)) * 3;
+  if (in.stack->storage() == core::StackStorage::kUInt16) {
+    const uint16_t* q = in.stack->U16(0).data() + i;
+    for (int c = 0; c < 3; ++c) s[c] = q[c] * (1.0f / 65535.0f);
+  } else {
+    const float* q = in.stack->F32(0).data() + i;
+    for (int c = 0; c < 3; ++c) s[c] = q[c];
+  }
+}
 
 }  // namespace
 
@@ -62,9 +81,9 @@ bool ScoresInFileCodes(const FitInputs& inputs, int bits_per_sample) {
 
 bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorStats* st) {
   static const uint8_t* const table = Srgb8Table();
-  float s[3], mx = 0;
-  for (int c = 0; c < 3; ++c) mx = std::max(mx, s[c] = in.Stored(k, p, c));
-  if (mx >= in.validity.saturation) return false;
+  float s[3];
+  StoredRgb(in, k, p, s);
+  if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) return false;
   for (int c = 0; c < 3; ++c) {
     const double meas = s[c] * in.gain[k][c];
     const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
@@ -94,9 +113,9 @@ std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs&
     for (std::size_t j = 0; j < pix.size(); ++j) {
       const int64_t p = pix[j];
       if (!keep) {  // a saturated sample is not scored: skip its rendering
-        float mx = 0;
-        for (int c = 0; c < 3; ++c) mx = std::max(mx, in.Stored(k, p, c));
-        if (mx >= in.validity.saturation) continue;
+        float s[3];
+        StoredRgb(in, k, p, s);
+        if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
       }
       float l[3], v[3], rgb[3];
       in.LightAt(k, p, l);

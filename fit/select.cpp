@@ -504,7 +504,7 @@ ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const Fold
 
 // d(metric)/d(radiance) of one sample, squared: the weight of the linearised metric the blend's
 // weights minimise (the metric itself, an RMSE of 8-bit codes, is not quadratic in them).
-double SampleWeight(const FitInputs& in, int k, int64_t p, int c, SelectOptions::Metric metric) {
+double SampleWeight(const FitInputs& in, int k, int c, float stored, SelectOptions::Metric metric) {
   if (metric == SelectOptions::Metric::kRelMse) return 1.0;
   auto encode_slope = [](double x) {  // d(255 · sRGB encode)/dx on [0, 1]; 0 where clamped
     if (!(x < 1.0)) return 0.0;
@@ -512,7 +512,6 @@ double SampleWeight(const FitInputs& in, int k, int64_t p, int c, SelectOptions:
   };
   const double g = in.gain[k][c];
   if (!(g > 0)) return 0.0;
-  const double stored = in.Stored(k, p, c);
   double slope = 0;
   if (metric == SelectOptions::Metric::kRmse8)
     slope = encode_slope(stored * g);
@@ -553,13 +552,13 @@ std::vector<Eigen::MatrixXd> FoldGrams(const FitInputs& sub, const Folds& folds,
     for (int k : folds.val[f])
       for (std::size_t j = 0; j < n; ++j) {
         const int64_t p = oof.pixels[j];
-        float mx = 0;
-        for (int c = 0; c < 3; ++c) mx = std::max(mx, sub.Stored(k, p, c));
-        if (mx >= sub.validity.saturation) continue;
+        float s[3];
+        for (int c = 0; c < 3; ++c) s[c] = sub.Stored(k, p, c);
+        if (std::max(s[0], std::max(s[1], s[2])) >= sub.validity.saturation) continue;
         for (int c = 0; c < 3; ++c) {
-          const double w = SampleWeight(sub, k, p, c, options.metric);
+          const double w = SampleWeight(sub, k, c, s[c], options.metric);
           if (!(w > 0)) continue;
-          const double meas = double(sub.Stored(k, p, c)) * sub.gain[k][c];
+          const double meas = double(s[c]) * sub.gain[k][c];
           for (int q = 0; q < P; ++q) e[q] = oof.At(pool[q], k, j)[c] - meas;
           gram[f].noalias() += w * e * e.transpose();
         }
