@@ -228,13 +228,10 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
       const auto t0 = Clock::now();
       FitOptions options = base;
       if (res.model == "auto") {
-        SelectOptions sel;
-        sel.threads = o.threads;
+        SelectOptions sel = base.select;
         sel.max_pixels = o.cv_pixels;
         sel.tolerance = o.tolerance;
-        sel.bits_per_sample = dataset.info.bits_per_sample;
-        sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
-        if (!in.stored_srgb && dataset.info.bits_per_sample <= 8) sel.metric = SelectOptions::Metric::kRmseCode;
+        sel = SelectOptionsFor(sel, in, dataset, o.threads);
         const SelectSummary ss = SelectModel(in, others, sel, base.lobe, base.linear);
         out.selections.push_back({{"light", k}, {"selection", ss.ToJson()}});
         options.model = ss.chosen;

@@ -197,13 +197,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   FitOptions chosen = options;
   if (options.auto_model || core::IsBlend(options.model)) {
     t = Clock::now();
-    SelectOptions sel = options.select;
-    if (sel.threads == 0) sel.threads = options.threads;
-    sel.bits_per_sample = dataset.info.bits_per_sample;
-    sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
-    // An 8-bit set read as linear codes: its codes are the display values; score in them.
-    if (sel.metric == SelectOptions::Metric::kRmse8 && ScoresInFileCodes(in, dataset.info.bits_per_sample))
-      sel.metric = SelectOptions::Metric::kRmseCode;
+    SelectOptions sel = SelectOptionsFor(options.select, in, dataset, options.threads);
     if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found)
       sel.dark_variance = dn.variance, sel.dark_source = dn.source;
     sel.force_blend = !options.auto_model;

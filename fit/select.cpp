@@ -1117,6 +1117,15 @@ void ForceBlend(int fit_lights, std::vector<CandidateScore>* scores, SelectSumma
 
 }  // namespace
 
+SelectOptions SelectOptionsFor(SelectOptions base, const FitInputs& inputs, const core::Dataset& dataset, int threads) {
+  if (base.threads == 0) base.threads = threads;
+  base.bits_per_sample = dataset.info.bits_per_sample;
+  base.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+  if (base.metric == SelectOptions::Metric::kRmse8 && ScoresInFileCodes(inputs, dataset.info.bits_per_sample))
+    base.metric = SelectOptions::Metric::kRmseCode;
+  return base;
+}
+
 SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_lights, const SelectOptions& options,
                           const LobeFitOptions& lobe_options, const LinearFitOptions& linear_options) {
   std::string why;

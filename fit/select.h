@@ -229,6 +229,13 @@ struct DarkNoise {
 };
 DarkNoise EstimateDarkNoise(const core::Dataset& dataset, const std::vector<uint8_t>& mask);
 
+// The selection's options for a fit of `dataset` on `inputs`, the one preparation the
+// in-memory, streaming and tiled fits and bench loo share: `base` with the data set's sample
+// depth and transfer, threads resolved (0 = `threads`), and the sRGB8 metric scored in the
+// file's own codes where an 8-bit set is read as linear codes (those codes are its display
+// values: ScoresInFileCodes).
+SelectOptions SelectOptionsFor(SelectOptions base, const FitInputs& inputs, const core::Dataset& dataset, int threads);
+
 // Scores the candidates on `inputs` (normals already estimated) over `fit_lights`.
 // `lobe` and `linear` are the fit options used for every candidate.
 // The candidate's name in reports: the model name, then " (paper lobe)" / " (pooled lobe)" where

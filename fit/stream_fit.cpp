@@ -452,9 +452,7 @@ StreamGlobals FitStreamGlobals(const core::Dataset& dataset, const FitOptions& o
     SelectOptions sel = options.select;
     if (sel.candidates.empty()) sel.candidates = StreamableModels();
     sel.blend = false;  // a blend's parts are not streamed (core::Streamable)
-    if (sel.threads == 0) sel.threads = threads;
-    sel.bits_per_sample = dataset.info.bits_per_sample;
-    sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
+    sel = SelectOptionsFor(sel, reduced_in, dataset, threads);
     const SelectSummary ss = SelectModel(reduced_in, fit, sel, options.lobe, options.linear);
     g.model = ss.chosen;
     // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).

@@ -127,6 +127,27 @@ TEST(RealDataTest, LinearCodesPageShowsFileCodes) {
   }
 }
 
+// The streaming fit's selection scores an 8-bit set read as linear codes in its file codes, as
+// the in-memory fit's does (both take SelectOptionsFor; the streaming one kept sRGB8).
+TEST(RealDataTest, StreamingSelectionOfLinearCodesScoresFileCodes) {
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const auto bin = ::photorig::testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  ::photorig::testing::TempDir tmp;
+  for (const char* stream : {"always", "never"}) {
+    const auto mat = tmp / (std::string(stream) + ".exr");
+    std::string out;
+    ASSERT_EQ(::photorig::testing::RunCommand(
+                  bin.string() + " fit " + (uw / "gray").string() + " -o " + mat.string() +
+                      " --holdout 4 --candidates lambert,ptm-lrgb -q --no-html --decode linear" + " --stream " + stream,
+                  &out),
+              0)
+        << out;
+    const auto report = nlohmann::json::parse(core::ReadFile(tmp / (std::string(stream) + ".report.json")));
+    EXPECT_EQ(report["selection"]["metric"], "rmse_code8") << stream;
+  }
+}
+
 TEST(RealDataTest, CliFitRenderEvalEndToEnd) {
   PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
   const auto bin = ::photorig::testing::BinDir() / "photorig";
