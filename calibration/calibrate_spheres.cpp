@@ -361,6 +361,7 @@ struct SpheresRun {
   void RefineReducedOutlines();
   void ReadCrops();
   void OutlinesAndHighlights();
+  void GlassLimb(int si, const cv::Mat& mean, const Box& b, SphereCircle* circle);
   void DropGlintless();
   void SetUpCamera();
   void FlagHighlights();
@@ -595,6 +596,7 @@ void SpheresRun::OutlinesAndHighlights() {
         s.notes.push_back("sphere " + std::to_string(si) + ": outline refined at full resolution to " +
                           CircleText(circle) + " (" + std::to_string(fit.points) + " of 360 rays, rms " +
                           Fmt(fit.rms_px) + " px)");
+        GlassLimb(si, mean, b, &circle);
       } else {
         s.notes.push_back("sphere " + std::to_string(si) + ": outline not refined (no clean edge): the search's " +
                           CircleText(circle));
@@ -611,6 +613,36 @@ void SpheresRun::OutlinesAndHighlights() {
       fsph.highlights[k] = h;
     });
   }
+}
+
+// A black glass sphere's rim mirrors the plane ever more brightly toward the limb (Fresnel), so
+// the plane's step there vanishes and, blurred, the steepest step lies inside the limb by about
+// the blur's σ (simplertidome marble: 2.3 px). When the rim model of a glass sphere explains the
+// crops' mean better than a metal's (FitRimModel), its limb radius replaces the step's; the centre
+// is the step's (the ramp is the same all around). A chrome sphere's step is its limb: kept.
+void SpheresRun::GlassLimb(int si, const cv::Mat& mean, const Box& b, SphereCircle* circle) {
+  if (!o.glass_limb) return;
+  core::Image lum(b.w, b.h, 1);
+  for (int y = 0; y < b.h; ++y)
+    for (int x = 0; x < b.w; ++x) lum.at(x, y) = mean.at<float>(y, x);
+  const SphereCircle local{circle->centre_px - Eigen::Vector2d(b.x0, b.y0), circle->radius_px};
+  const RimFit rim = FitRimModel(lum, local);
+  const std::string name = "sphere " + std::to_string(si) + ": ";
+  if (!rim.ok) {
+    s.notes.push_back(name + "rim model not fitted (" + rim.note + "): the outline's step is kept");
+    return;
+  }
+  const std::string models = "rim rms " + Fmt(rim.glass_rms, 3) + " as black glass (limb r " +
+                             Fmt(rim.glass_radius_px, 5) + " px, blur σ " + Fmt(rim.glass_sigma_px, 3) + " px), " +
+                             Fmt(rim.metal_rms, 3) + " as metal (k " + Fmt(rim.metal_k, 2) + ", limb r " +
+                             Fmt(rim.metal_radius_px, 5) + " px)";
+  if (!rim.glass) {
+    s.notes.push_back(name + models + ": a metal's rim, the outline's step is kept");
+    return;
+  }
+  s.notes.push_back(name + models + ": a glass sphere's rim, radius " + Fmt(circle->radius_px, 5) + " -> " +
+                    Fmt(rim.glass_radius_px, 5) + " px");
+  circle->radius_px = rim.glass_radius_px;
 }
 
 void SpheresRun::DropGlintless() {

@@ -72,7 +72,10 @@ struct CalibrateSpheresOptions {
   bool write_report = true;
   std::filesystem::path report_dir;  // empty = <output dir>/calibration-report
   bool refine_spheres = true;        // RefineSphereCentres with two or more spheres
-  int threads = 0;                   // 0 = all cores
+  // A searched sphere whose rim the black-glass model explains better than a metal's
+  // (FitRimModel) gets that model's limb radius instead of the steepest step's.
+  bool glass_limb = true;
+  int threads = 0;  // 0 = all cores
   HighlightOptions highlight;
   SphereRefineOptions sphere_refine;
   LightModelOptions light_model;

@@ -411,6 +411,174 @@ SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraI
   return out;
 }
 
+namespace {
+
+double FresnelGlass(double cos_i) {
+  const double n = 1.5, st2 = (1 - cos_i * cos_i) / (n * n), ct = std::sqrt(std::max(0.0, 1 - st2));
+  const double rs = (cos_i - n * ct) / (cos_i + n * ct), rp = (n * cos_i - ct) / (n * cos_i + ct);
+  return 0.5 * (rs * rs + rp * rp);
+}
+
+// Where the mirrored ray of the sphere point at ρ (orthographic view from above, the sphere
+// resting on the plane) meets the plane, in radii from the centre's foot; below ρ = 1/√2 the ray
+// goes up. Capped at `cap`.
+double MirroredPlaneRadius(double rho, double cap) {
+  const double nz = std::sqrt(std::max(0.0, 1 - rho * rho)), down = 1 - 2 * nz * nz;
+  if (down <= 0) return cap;
+  return std::min(cap, rho + 2 * nz * rho * (1 + nz) / down);
+}
+
+}  // namespace
+
+RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
+  RimFit out;
+  const double r0 = circle.radius_px, dr = 0.5, cap = 1.2, sigma_max = 5;
+  const int rays = 120;
+  // Samples along each ray: the profile from 0.9 R − 3σmax − 3 px to R + 15 px, and the plane
+  // out to `cap` R (for the mirrored points).
+  const double lo = 0.9 * r0 - 3 * sigma_max - 3, hi = cap * r0 + 2;
+  const int n = static_cast<int>((hi - lo) / dr) + 1;
+  auto sample = [&](double x, double y, bool* ok) {
+    const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
+    if (ix < 0 || iy < 0 || ix + 1 >= image.width() || iy + 1 >= image.height()) {
+      *ok = false;
+      return 0.0;
+    }
+    const double fx = x - ix, fy = y - iy;
+    return (1 - fy) * ((1 - fx) * image.at(ix, iy) + fx * image.at(ix + 1, iy)) +
+           fy * ((1 - fx) * image.at(ix, iy + 1) + fx * image.at(ix + 1, iy + 1));
+  };
+  struct Ray {
+    std::vector<double> v;  // profile at lo + i·dr
+    double plane = 0;       // the plane's level beyond the limb
+  };
+  std::vector<Ray> prof;
+  std::vector<double> planes, insides;
+  for (int k = 0; k < rays; ++k) {
+    const double a = 2 * M_PI * k / rays;
+    const Eigen::Vector2d u(std::cos(a), std::sin(a));
+    Ray ray;
+    ray.v.resize(n);
+    bool ok = true;
+    for (int i = 0; i < n && ok; ++i) {
+      const Eigen::Vector2d p = circle.centre_px + (lo + i * dr) * u;
+      ray.v[i] = sample(p.x(), p.y(), &ok);
+    }
+    if (!ok) continue;
+    std::vector<double> beyond;
+    for (double r = r0 + 6; r <= r0 + 15; r += 1) beyond.push_back(ray.v[static_cast<int>((r - lo) / dr)]);
+    std::nth_element(beyond.begin(), beyond.begin() + beyond.size() / 2, beyond.end());
+    ray.plane = beyond[beyond.size() / 2];
+    if (!(ray.plane > 0)) continue;
+    planes.push_back(ray.plane);
+    insides.push_back(ray.v[static_cast<int>((0.9 * r0 - lo) / dr)]);
+    prof.push_back(std::move(ray));
+  }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  if (prof.size() < rays / 2) {
+    out.note = "the rim runs out of the image on most rays";
+    return out;
+  }
+  if (!(median(planes) > 1.5 * median(insides))) {
+    out.note = "the sphere is not darker than the plane around it";
+    return out;
+  }
+  // Residuals over r in [0.9 R0, R0 + 5]; the model at each sample is the average over its cell
+  // of the piecewise model (inside: reflectance × mirrored plane; outside: the plane's level).
+  const int i0 = static_cast<int>(std::ceil((0.9 * r0 - lo) / dr)), i1 = static_cast<int>((r0 + 5 - lo) / dr);
+  // The piecewise model at every sample of every ray for one radius (inside: reflectance ×
+  // mirrored plane, `a`; outside: the plane's level, `b`), over the residuals' span widened by
+  // the widest blur; then the blurred residual for each σ. Metal: the constant reflectance k
+  // solved by least squares per (R, σ).
+  const int wide = static_cast<int>(std::ceil(3 * sigma_max / dr)), m0 = i0 - wide, m1 = i1 + wide;
+  std::vector<double> a(prof.size() * (m1 - m0 + 1)), b(a.size());
+  auto build = [&](double radius, bool glass) {
+    for (std::size_t ri = 0; ri < prof.size(); ++ri) {
+      const Ray& ray = prof[ri];
+      double* pa = &a[ri * (m1 - m0 + 1)];
+      double* pb = &b[ri * (m1 - m0 + 1)];
+      for (int i = m0; i <= m1; ++i) {
+        const double r = lo + i * dr, inside = std::clamp((radius - (r - 0.5 * dr)) / dr, 0.0, 1.0);
+        if (inside <= 0) {
+          pa[i - m0] = 0;
+          pb[i - m0] = ray.plane;
+          continue;
+        }
+        const double rho = std::min(r, radius - 1e-6) / radius;
+        const double qi = std::clamp((MirroredPlaneRadius(rho, cap) * radius - lo) / dr, 0.0, n - 1.001);
+        const int qf = static_cast<int>(qi);
+        const double mirrored = ray.v[qf] + (qi - qf) * (ray.v[qf + 1] - ray.v[qf]);
+        const double refl = glass ? FresnelGlass(std::sqrt(std::max(0.0, 1 - rho * rho))) : 1.0;
+        pa[i - m0] = inside * refl * mirrored;
+        pb[i - m0] = (1 - inside) * ray.plane;
+      }
+    }
+  };
+  std::vector<double> ga((i1 - i0 + 1) * prof.size()), gb(ga.size());
+  auto cost = [&](double sigma, bool glass, double* k_out) {
+    const int taps = static_cast<int>(std::ceil(3 * sigma / dr));
+    std::vector<double> g(2 * taps + 1);
+    double gs = 0;
+    for (int t = -taps; t <= taps; ++t) gs += g[t + taps] = std::exp(-0.5 * std::pow(t * dr / sigma, 2));
+    for (double& x : g) x /= gs;
+    double saa = 0, sab = 0;
+    for (std::size_t ri = 0; ri < prof.size(); ++ri) {
+      const Ray& ray = prof[ri];
+      const double* pa = &a[ri * (m1 - m0 + 1)];
+      const double* pb = &b[ri * (m1 - m0 + 1)];
+      for (int i = i0; i <= i1; ++i) {
+        double sa = 0, sb = 0;
+        for (int t = -taps; t <= taps; ++t) sa += g[t + taps] * pa[i + t - m0], sb += g[t + taps] * pb[i + t - m0];
+        const std::size_t j = ri * (i1 - i0 + 1) + (i - i0);
+        ga[j] = sa / ray.plane;
+        gb[j] = (ray.v[i] - sb) / ray.plane;  // what the inside part must explain
+        saa += ga[j] * ga[j];
+        sab += ga[j] * gb[j];
+      }
+    }
+    const double k = glass ? 1.0 : std::clamp(sab / std::max(1e-12, saa), 0.0, 1.0);
+    double e = 0;
+    for (std::size_t j = 0; j < ga.size(); ++j) {
+      const double res = std::abs(gb[j] - k * ga[j]), h = 0.1;  // Huber: glints and dust
+      e += res < h ? res * res : h * (2 * res - h);
+    }
+    if (k_out) *k_out = k;
+    return std::sqrt(e / std::max<std::size_t>(1, ga.size()));
+  };
+  for (const bool glass : {true, false}) {
+    double best = 1e30, best_r = r0, best_s = 1, k = 0;
+    // Coarse grid, then finer around the best.
+    for (double d = -3; d <= 6; d += 0.5) {
+      build(r0 + d, glass);
+      for (double sg = 0.5; sg <= sigma_max; sg += 0.5) {
+        const double c = cost(sg, glass, nullptr);
+        if (c < best) best = c, best_r = r0 + d, best_s = sg;
+      }
+    }
+    const double cr = best_r, cs = best_s;
+    for (double d = -0.5; d <= 0.5 + 1e-9; d += 0.125) {
+      build(cr + d, glass);
+      for (double sg = std::max(0.25, cs - 0.5); sg <= std::min(sigma_max, cs + 0.5) + 1e-9; sg += 0.125) {
+        const double c = cost(sg, glass, nullptr);
+        if (c < best) best = c, best_r = cr + d, best_s = sg;
+      }
+    }
+    build(best_r, glass);
+    cost(best_s, glass, &k);
+    if (glass) {
+      out.glass_radius_px = best_r, out.glass_sigma_px = best_s, out.glass_rms = best;
+    } else {
+      out.metal_radius_px = best_r, out.metal_sigma_px = best_s, out.metal_rms = best, out.metal_k = k;
+    }
+  }
+  out.ok = true;
+  out.glass = out.glass_rms < out.metal_rms;
+  return out;
+}
+
 bool HighlightOptions::IsValid(std::string* why) const {
   if (!(inner_fraction > 0 && inner_fraction <= 1)) return Fail(why, "inner_fraction: must be in (0, 1]");
   if (!(threshold_fraction > 0 && threshold_fraction < 1)) return Fail(why, "threshold_fraction: must be in (0, 1)");

@@ -85,6 +85,26 @@ struct SphereOutline {
 SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraIntrinsics& intrinsics,
                                    const SphereCircle& predicted, const SphereOutlineOptions& options = {});
 
+// The limb of a sphere whose rim mirrors the plane it rests on, from the rim of the frames'
+// mean (linear luminance, one channel) by a forward model: inside the limb each pixel at ρ = r/R
+// is the reflectance × the plane where its mirrored ray meets it (orthographic view, the sphere
+// resting on the plane: that point lies on the same ray from the centre, read from the image
+// itself, up to 1.2 R), outside it the plane's level; blurred by a Gaussian of σ. Two
+// reflectances: black glass (unpolarised Fresnel, n 1.5: 4 % face on, → 1 at grazing, so the
+// rim brightens toward the limb and the plane's step there vanishes) and metal (constant k,
+// fitted). The centre is kept; the radius and σ are searched, 0.125 px steps, from −3 to +6 px
+// of `circle`'s. A blurred glass rim's steepest step lies inside the limb by about σ (the
+// simplertidome marble: 2.3 px at σ ≈ 3 px; docs/calibration.md "The limb of a black glass
+// sphere"); a metal's does not.
+struct RimFit {
+  bool ok = false;     // the sphere is darker than the plane around it and both models were fitted
+  std::string note;    // why not ok
+  bool glass = false;  // the glass model leaves the smaller residual
+  double glass_radius_px = 0, glass_sigma_px = 0, glass_rms = 0;  // rms: fraction of the plane's level
+  double metal_radius_px = 0, metal_sigma_px = 0, metal_rms = 0, metal_k = 0;
+};
+RimFit FitRimModel(const core::Image& mean_lum, const SphereCircle& circle);
+
 struct HighlightOptions {
   // Search inside radius × inner_fraction (the rim reflects grazing light badly), (0, 1].
   double inner_fraction = 0.97;

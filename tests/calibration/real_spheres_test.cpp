@@ -69,6 +69,15 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
   // outline (steepest edge of the mean image). They differ by a few pixels.
   EXPECT_LT(centre_err, 10.0);
   EXPECT_LT(std::abs(radius_err), 10.0);
+  // Which centre does the rim's physics support? The black-glass rim model (FitRimModel: Fresnel
+  // reflection of the floor, blurred) on the mean with our centre and with ReLight's.
+  const RimFit rim_ours = FitRimModel(mean_image, *found), rim_relight = FitRimModel(mean_image, reference);
+  ASSERT_TRUE(rim_ours.ok && rim_relight.ok) << rim_ours.note << rim_relight.note;
+  std::printf("rim model, our centre: limb r %.2f, σ %.2f, rms %.4f; ReLight's centre: limb r %.2f, σ %.2f, rms %.4f\n",
+              rim_ours.glass_radius_px, rim_ours.glass_sigma_px, rim_ours.glass_rms, rim_relight.glass_radius_px,
+              rim_relight.glass_sigma_px, rim_relight.glass_rms);
+  EXPECT_TRUE(rim_ours.glass);
+  EXPECT_LT(rim_ours.glass_rms, rim_relight.glass_rms);
 
   std::vector<double> px_err, deg_err, deg_err_ref_circle;
   int found_count = 0;
@@ -160,11 +169,18 @@ TEST(RealSpheres, MarbleFolderCalibratedWithoutAGivenCircle) {
   EXPECT_GE(px_err.size(), 20u);
   EXPECT_LT(Median(px_err), 0.5);
   // The outline is found on every ray; our circle differs from ReLight's three clicked points by
-  // ~4 px in centre and ~5 px in radius, which the directions carry (2.0°; the issue asks 0.35°:
-  // not met, see docs/calibration.md "The marble's outline against ReLight's circle"); on
-  // ReLight's circle they meet it.
+  // 5.8 px in centre and 4 px in radius, which the directions carry (1.9°; the issue asks 0.35°:
+  // not met — the rim's physics puts the centre at ours, not ReLight's: docs/calibration.md
+  // "The marble's outline against ReLight's circle"); on ReLight's circle they meet it.
   EXPECT_GE(sp.outline_points, 330);
   EXPECT_LT(Median(deg_err), 2.5);
+  // The rim is black glass's (FitRimModel): the limb 1.5 px outside the steepest step (319.82 px).
+  const bool glass_note = std::any_of(r.notes.begin(), r.notes.end(), [](const std::string& n) {
+    return n.find("a glass sphere's rim") != std::string::npos;
+  });
+  EXPECT_TRUE(glass_note) << r.BriefReport();
+  EXPECT_GT(sp.circle.radius_px, 320.5);
+  EXPECT_LT(sp.circle.radius_px, 323.5);
   CalibrateSpheresOptions given = o;
   given.spheres = {
       {{sphere["center"][0].get<double>(), sphere["center"][1].get<double>()}, sphere["radius"].get<double>()}};

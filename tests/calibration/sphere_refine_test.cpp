@@ -1,6 +1,7 @@
 // Near-light accuracy pieces with exact ground truth (always runs): the saturated-spot fit of a
-// highlight (HighlightOptions::spot_fit_min_clipped_px) and the joint refinement of the spheres'
-// centres from all their reflections (RefineSphereCentres).
+// highlight (HighlightOptions::spot_fit_min_clipped_px), the joint refinement of the spheres'
+// centres from all their reflections (RefineSphereCentres) and the rim model of a sphere's limb
+// (FitRimModel).
 #include "calibration/sphere_refine.h"
 
 #include <gtest/gtest.h>
@@ -35,6 +36,126 @@ core::Image SaturatedSpot(const Eigen::Vector2d& at, double amplitude, double si
     }
   }
   return img;
+}
+
+// A sphere of limb radius `radius` resting on a textured plane, seen from above (orthographic),
+// 4×4 samples a pixel, then blurred by a Gaussian of `blur` px: inside the limb the reflectance
+// (black glass: Fresnel n 1.5; else the constant `metal_k`) × the plane where the mirrored ray
+// meets it; outside, the plane.
+core::Image RimScene(const Eigen::Vector2d& centre, double radius, double blur, bool glass, double metal_k = 0.6) {
+  const int size = 420;
+  auto plane = [&](const Eigen::Vector2d& p) {
+    return 0.5 + 0.06 * std::sin(p.x() / 7.0) * std::cos(p.y() / 5.0) + 0.04 * std::sin((p.x() + p.y()) / 23.0);
+  };
+  std::vector<double> img(std::size_t(size) * size);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      double sum = 0;
+      for (int sy = 0; sy < 4; ++sy)
+        for (int sx = 0; sx < 4; ++sx) {
+          const Eigen::Vector2d p(x - 0.375 + 0.25 * sx, y - 0.375 + 0.25 * sy);
+          const Eigen::Vector2d d = p - centre;
+          const double rho = d.norm() / radius;
+          if (rho >= 1) {
+            sum += plane(p);
+            continue;
+          }
+          const double nz = std::sqrt(1 - rho * rho), down = 1 - 2 * nz * nz;
+          if (down <= 0) continue;  // the ray goes up: the dark room
+          const double q = rho + 2 * nz * rho * (1 + nz) / down;
+          const double n = 1.5, st2 = (1 - nz * nz) / (n * n), ct = std::sqrt(1 - st2);
+          const double rs = (nz - n * ct) / (nz + n * ct), rp = (n * nz - ct) / (n * nz + ct);
+          const double refl = glass ? 0.5 * (rs * rs + rp * rp) : metal_k;
+          sum += refl * plane(centre + d / rho * q);
+        }
+      img[std::size_t(y) * size + x] = sum / 16;
+    }
+  // Separable Gaussian blur (edges clamped).
+  const int taps = static_cast<int>(std::ceil(4 * blur));
+  std::vector<double> g(2 * taps + 1), tmp(img.size());
+  double gs = 0;
+  for (int t = -taps; t <= taps; ++t) gs += g[t + taps] = std::exp(-0.5 * t * t / (blur * blur));
+  for (double& v : g) v /= gs;
+  auto at = [&](const std::vector<double>& m, int x, int y) {
+    return m[std::size_t(std::clamp(y, 0, size - 1)) * size + std::clamp(x, 0, size - 1)];
+  };
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      double v = 0;
+      for (int t = -taps; t <= taps; ++t) v += g[t + taps] * at(img, x + t, y);
+      tmp[std::size_t(y) * size + x] = v;
+    }
+  core::Image out(size, size, 1);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      double v = 0;
+      for (int t = -taps; t <= taps; ++t) v += g[t + taps] * at(tmp, x, y + t);
+      out.at(x, y) = static_cast<float>(v);
+    }
+  return out;
+}
+
+// Mean radius of the steepest radial step (the outline rule's, without its circle fit).
+double SteepestStepRadius(const core::Image& img, const Eigen::Vector2d& c, double r0) {
+  std::vector<double> rs;
+  for (int k = 0; k < 90; ++k) {
+    const double a = 2 * M_PI * k / 90;
+    double best = -1, best_r = 0;
+    for (double r = 0.88 * r0; r <= 1.12 * r0; r += 0.25) {
+      auto at = [&](double rr) {
+        const Eigen::Vector2d p = c + rr * Eigen::Vector2d(std::cos(a), std::sin(a));
+        const int ix = static_cast<int>(std::floor(p.x())), iy = static_cast<int>(std::floor(p.y()));
+        const double fx = p.x() - ix, fy = p.y() - iy;
+        return (1 - fy) * ((1 - fx) * img.at(ix, iy) + fx * img.at(ix + 1, iy)) +
+               fy * ((1 - fx) * img.at(ix, iy + 1) + fx * img.at(ix + 1, iy + 1));
+      };
+      const double g = at(r + 0.5) - at(r - 0.5);
+      if (g > best) best = g, best_r = r;
+    }
+    rs.push_back(best_r);
+  }
+  return Median(rs);
+}
+
+// Black glass: the rim brightens toward the limb (Fresnel → 1 at grazing), so the blurred
+// steepest step lies inside it; the glass model finds the limb and is preferred to a metal's.
+// Chrome: the step is the limb, and the metal model is preferred (its radius kept).
+TEST(RimModel, GlassLimbUnderBlurAndMetalStep) {
+  const Eigen::Vector2d c(210.3, 209.6);
+  const double radius = 150;
+  for (const double blur : {1.0, 3.0}) {
+    const core::Image glass = RimScene(c, radius, blur, true);
+    const double step = SteepestStepRadius(glass, c, radius);
+    const RimFit g = FitRimModel(glass, {c, step});
+    ASSERT_TRUE(g.ok) << g.note;
+    std::printf(
+        "glass, blur %.1f px: steepest step %+.2f px from the limb; rim model %+.3f px (σ %.2f), rms %.4f "
+        "glass vs %.4f metal\n",
+        blur, step - radius, g.glass_radius_px - radius, g.glass_sigma_px, g.glass_rms, g.metal_rms);
+    EXPECT_TRUE(g.glass);
+    EXPECT_NEAR(g.glass_radius_px, radius, 0.3);
+    if (blur >= 3) {
+      EXPECT_LT(step, radius - 0.75);  // the bias the model removes
+    }
+    const core::Image metal = RimScene(c, radius, blur, false);
+    const double mstep = SteepestStepRadius(metal, c, radius);
+    const RimFit m = FitRimModel(metal, {c, mstep});
+    ASSERT_TRUE(m.ok) << m.note;
+    std::printf(
+        "metal, blur %.1f px: steepest step %+.2f px; rim model %+.3f px (k %.3f), rms %.4f glass vs %.4f "
+        "metal\n",
+        blur, mstep - radius, m.metal_radius_px - radius, m.metal_k, m.glass_rms, m.metal_rms);
+    EXPECT_FALSE(m.glass);
+    EXPECT_NEAR(mstep, radius, 0.5);
+    EXPECT_NEAR(m.metal_radius_px, radius, 0.3);
+    EXPECT_NEAR(m.metal_k, 0.6, 0.05);
+  }
+  // A sphere brighter than its surround is not this model's.
+  core::Image bright(100, 100, 1, 0.1f);
+  for (int y = 0; y < 100; ++y)
+    for (int x = 0; x < 100; ++x)
+      if (std::hypot(x - 50, y - 50) < 30) bright.at(x, y) = 0.8f;
+  EXPECT_FALSE(FitRimModel(bright, {{50, 50}, 30}).ok);
 }
 
 TEST(SpotFit, SaturatedGlintToAFewHundredthsOfAPixel) {

@@ -269,8 +269,23 @@ TEST(SpheresFolder, GlassSpheresOnABrightPlaneAreFoundAtTheirLimb) {
                     Vec(s.truth["leds"][r.lights[i]]["position_in_cam_mm"]))
                        .norm());
   }
-  std::printf("glass spheres: positions median %.3f mm, %zu flags\n", Median(dpos), r.flags.size());
+  std::printf("glass spheres: positions median %.3f mm, %zu flags; radii %.3f, %.3f px\n", Median(dpos), r.flags.size(),
+              r.spheres[0].circle.radius_px, r.spheres[1].circle.radius_px);
   EXPECT_LT(Median(dpos), 3.0);
+  // The glass rim model (FitRimModel) moves the limb out from the steepest step; without it:
+  CalibrateSpheresOptions step_only = o;
+  step_only.glass_limb = false;
+  const CalibrateSpheresSummary q = CalibrateSpheres(s.dir / "images", step_only);
+  ASSERT_TRUE(q.usable) << q.message;
+  std::vector<double> qpos;
+  for (std::size_t i = 0; i < q.calibration.leds.size(); ++i)
+    qpos.push_back((q.calibration.camera->cam_from_sample * *q.calibration.leds[i].position_in_sample_mm -
+                    Vec(s.truth["leds"][q.lights[i]]["position_in_cam_mm"]))
+                       .norm());
+  std::printf("glass spheres, steepest step only: positions median %.3f mm; radii %.3f, %.3f px\n", Median(qpos),
+              q.spheres[0].circle.radius_px, q.spheres[1].circle.radius_px);
+  for (int si = 0; si < 2; ++si) EXPECT_GE(r.spheres[si].circle.radius_px, q.spheres[si].circle.radius_px) << si;
+  EXPECT_LT(Median(dpos), Median(qpos) + 0.3);
 }
 
 TEST(SpheresFolder, HiddenHighlightsAreFlaggedByName) {
