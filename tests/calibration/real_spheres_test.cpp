@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <future>
 #include <nlohmann/json.hpp>
@@ -71,7 +72,11 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
   EXPECT_LT(std::abs(radius_err), 10.0);
   // Which centre does the rim's physics support? The black-glass rim model (FitRimModel: Fresnel
   // reflection of the floor, blurred) on the mean with our centre and with ReLight's.
-  const RimFit rim_ours = FitRimModel(mean_image, *found), rim_relight = FitRimModel(mean_image, reference);
+  const auto t0 = std::chrono::steady_clock::now();
+  const RimFit rim_ours = FitRimModel(mean_image, *found);
+  const double rim_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const RimFit rim_relight = FitRimModel(mean_image, reference);
+  std::printf("rim model: %.2f s\n", rim_s);
   ASSERT_TRUE(rim_ours.ok && rim_relight.ok) << rim_ours.note << rim_relight.note;
   std::printf("rim model, our centre: limb r %.2f, σ %.2f, rms %.4f; ReLight's centre: limb r %.2f, σ %.2f, rms %.4f\n",
               rim_ours.glass_radius_px, rim_ours.glass_sigma_px, rim_ours.glass_rms, rim_relight.glass_radius_px,
