@@ -320,6 +320,7 @@ struct SpheresRun {
   int ns = 0;
   std::vector<Box> boxes;
   std::vector<std::vector<core::Image>> crops;  // [frame][sphere]
+  std::vector<int> outline_rays;                // per sphere: rays its refined outline was found on (searched)
   // The camera (when the geometry allows) and the spheres' centres in it.
   bool geometry = false, ortho_rays = false, metric = false;
   core::CameraIntrinsics intr;
@@ -564,6 +565,7 @@ void SpheresRun::ReadCrops() {
 // --- outlines (refined on the crops' mean) and highlights ---------------------------------------
 void SpheresRun::OutlinesAndHighlights() {
   s.spheres.resize(ns);
+  outline_rays.assign(ns, 360);
   for (int si = 0; si < ns; ++si) {
     FoundSphere& fsph = s.spheres[si];
     const Box& b = boxes[si];
@@ -589,6 +591,7 @@ void SpheresRun::OutlinesAndHighlights() {
                              std::to_string(fit.circle ? fit.points : 0) +
                              " of 360 rays; expected every sphere wholly in view, with a margin: move it inward and "
                              "capture again");
+      outline_rays[si] = fit.circle ? fit.points : 0;
       if (fit.circle && std::abs(fit.circle->radius_px - local.radius_px) < 0.15 * local.radius_px) {
         circle = {fit.circle->centre_px + Eigen::Vector2d(b.x0, b.y0), fit.circle->radius_px};
         fsph.outline_rms_px = fit.rms_px;
@@ -646,6 +649,32 @@ void SpheresRun::GlassLimb(int si, const cv::Mat& mean, const Box& b, SphereCirc
 }
 
 void SpheresRun::DropGlintless() {
+  // A searched circle whose outline is found on fewer than half of the rays is no sphere's (a
+  // whole sphere's is found on 329–360 of 360 on the simulated folders and the marble set): on
+  // uw_psm_chrome, a chrome sphere invisible against black but for its glint, the search's only
+  // candidate was a 10 px circle around a glint and gave 7 wrong lights. Dropped, with a note;
+  // none left is the error of no sphere found.
+  if (o.spheres.empty()) {
+    std::string dropped;
+    for (int si = ns - 1; si >= 0; --si) {
+      if (2 * outline_rays[si] >= 360) continue;
+      const std::string what = "candidate " + CircleText(s.spheres[si].circle) + " (its outline found on " +
+                               std::to_string(outline_rays[si]) + " of 360 rays)";
+      s.notes.push_back(what + " dropped");
+      dropped += (dropped.empty() ? "" : "; ") + what;
+      s.spheres.erase(s.spheres.begin() + si);
+      boxes.erase(boxes.begin() + si);
+      for (auto& c : crops) c.erase(c.begin() + si);
+      outline_rays.erase(outline_rays.begin() + si);
+      --ns;
+    }
+    if (ns == 0)
+      core::ThrowInput(folder, 0,
+                       "no mirror sphere found: no candidate circle has an outline on at least half of its rays (" +
+                           dropped +
+                           "); expected a chrome or black glass sphere standing out from its surround, or give its "
+                           "circle with --sphere CX,CY,R (pixels)");
+  }
   // A searched circle where most frames show no clean glint is not a mirror sphere (a glossy
   // sample's sparkle can pass the reduced search): dropped, with a note.
   if (o.spheres.empty()) {
@@ -659,6 +688,7 @@ void SpheresRun::DropGlintless() {
       s.spheres.erase(s.spheres.begin() + si);
       boxes.erase(boxes.begin() + si);
       for (auto& c : crops) c.erase(c.begin() + si);
+      outline_rays.erase(outline_rays.begin() + si);
       --ns;
     }
   }

@@ -238,5 +238,43 @@ TEST(RealSpheres, ChromeDirectionsAgainstAnotherImplementation) {
   EXPECT_LT(Median(diffs), 10.0);
 }
 
+// The uw chrome sphere is invisible against its black surround but for the glint: the search
+// has no outline to find and must say so (it once calibrated 7 lights on a 10 px circle around a
+// glint); with the mask's circle given, the folder calibrates.
+TEST(RealSpheres, UwChromeFolderNeedsItsCircle) {
+  PHOTORIG_REQUIRE_DATA(dir, "uw_psm_chrome");
+  testing::TempDir out;
+  CalibrateSpheresOptions o;
+  o.output = out / "calibration.json";
+  o.threads = 2;
+  o.write_report = false;
+  testing::ExpectInputError([&] { CalibrateSpheres(dir / "chrome", o); },
+                            {"no mirror sphere found", "of 360 rays", "--sphere"});
+  const core::Image mask = core::ReadImage(dir / "chrome" / "chrome.mask.png", {core::ReadOptions::Decode::kLinear, 1});
+  const auto circle = CircleFromMask(mask.view());
+  ASSERT_TRUE(circle.has_value());
+  o.spheres = {*circle};
+  const CalibrateSpheresSummary r = CalibrateSpheres(dir / "chrome", o);
+  ASSERT_TRUE(r.usable) << r.message;
+  const std::string text = core::ReadFile(dir / "reference_lights_xiumingzhang.txt");
+  std::istringstream in(text);
+  int count = 0;
+  in >> count;
+  std::vector<Eigen::Vector3d> ref(count);
+  for (auto& v : ref) in >> v.x() >> v.y() >> v.z();
+  std::vector<double> deg;
+  for (std::size_t k = 0; k < r.images.size(); ++k) {
+    if (!r.spheres[0].used[k]) continue;
+    const std::string& f = r.images[k];  // chrome.N.png, sorted by name
+    const int index = std::stoi(f.substr(7, f.size() - 11));
+    deg.push_back(AngleDeg(r.spheres[0].directions[k], ref.at(index).normalized()));
+  }
+  std::printf(
+      "uw_psm_chrome folder on the mask's circle: %zu/%zu used, %zu flags; median %.2f deg from the reference\n",
+      deg.size(), r.images.size(), r.flags.size(), Median(deg));
+  EXPECT_GE(deg.size(), 8u);
+  EXPECT_LT(Median(deg), 10.0);
+}
+
 }  // namespace
 }  // namespace photorig::calibration
