@@ -619,10 +619,10 @@ void SpheresRun::OutlinesAndHighlights() {
 }
 
 // A black glass sphere's rim mirrors the plane ever more brightly toward the limb (Fresnel), so
-// the plane's step there vanishes and, blurred, the steepest step lies inside the limb by about
-// the blur's σ (simplertidome marble: 2.3 px). When the rim model of a glass sphere explains the
-// crops' mean better than a metal's (FitRimModel), its limb radius replaces the step's; the centre
-// is the step's (the ramp is the same all around). A chrome sphere's step is its limb: kept.
+// the plane's step there vanishes and, blurred, the steepest step lies inside the limb by a
+// fraction of the blur's σ (simplertidome marble: 1.5 px at σ 3.6 px). When the rim model of a glass sphere explains
+// the crops' mean better than a metal's (FitRimModel), its limb radius replaces the step's; the centre is the step's
+// (the ramp is the same all around). A chrome sphere's step is its limb: kept.
 void SpheresRun::GlassLimb(int si, const cv::Mat& mean, const Box& b, SphereCircle* circle) {
   if (!o.glass_limb) return;
   core::Image lum(b.w, b.h, 1);

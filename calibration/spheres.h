@@ -93,9 +93,9 @@ SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraI
 // reflectances: black glass (unpolarised Fresnel, n 1.5: 4 % face on, → 1 at grazing, so the
 // rim brightens toward the limb and the plane's step there vanishes) and metal (constant k,
 // fitted). The centre is kept; the radius and σ are searched, 0.125 px steps, from −3 to +6 px
-// of `circle`'s. A blurred glass rim's steepest step lies inside the limb by about σ (the
-// simplertidome marble: 2.3 px at σ ≈ 3 px; docs/calibration.md "The limb of a black glass
-// sphere"); a metal's does not.
+// of `circle`'s. A blurred glass rim's steepest step lies inside the limb by a fraction of σ
+// (synthetic: 0.5 px at σ 1 px, 1.0 px at σ 3 px; the simplertidome marble: 1.5 px at σ 3.6 px;
+// docs/calibration.md "The limb of a black glass sphere"); a metal's does not.
 struct RimFit {
   bool ok = false;     // the sphere is darker than the plane around it and both models were fitted
   std::string note;    // why not ok
