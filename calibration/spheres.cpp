@@ -428,16 +428,17 @@ double MirroredPlaneRadius(double rho, double cap) {
   return std::min(cap, rho + 2 * nz * rho * (1 + nz) / down);
 }
 
-}  // namespace
-
-RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
-  RimFit out;
-  const double r0 = circle.radius_px, dr = 0.5, cap = 1.2, sigma_max = 5;
-  const int rays = 120;
-  // Samples along each ray: the profile from 0.9 R − 3σmax − 3 px to R + 15 px, and the plane
-  // out to `cap` R (for the mirrored points).
-  const double lo = 0.9 * r0 - 3 * sigma_max - 3, hi = cap * r0 + 2;
-  const int n = static_cast<int>((hi - lo) / dr) + 1;
+// FitRimModel's samples along `rays` rays from `circle`'s centre, at lo + i·dr (i < n), bilinear;
+// each ray's plane level (the median over R + 6…15 px) and its value at 0.9 R. Rays that leave
+// the image, or whose plane is not bright, are left out.
+struct RimRay {
+  std::vector<double> v;  // profile at lo + i·dr
+  double plane = 0;       // the plane's level beyond the limb
+  double inside = 0;      // at 0.9 R
+};
+std::vector<RimRay> SampleRimRays(const core::Image& image, const SphereCircle& circle, int rays, double lo, double dr,
+                                  int n) {
+  const double r0 = circle.radius_px;
   auto sample = [&](double x, double y, bool* ok) {
     const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
     if (ix < 0 || iy < 0 || ix + 1 >= image.width() || iy + 1 >= image.height()) {
@@ -448,16 +449,11 @@ RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
     return (1 - fy) * ((1 - fx) * image.at(ix, iy) + fx * image.at(ix + 1, iy)) +
            fy * ((1 - fx) * image.at(ix, iy + 1) + fx * image.at(ix + 1, iy + 1));
   };
-  struct Ray {
-    std::vector<double> v;  // profile at lo + i·dr
-    double plane = 0;       // the plane's level beyond the limb
-  };
-  std::vector<Ray> prof;
-  std::vector<double> planes, insides;
+  std::vector<RimRay> prof;
   for (int k = 0; k < rays; ++k) {
     const double a = 2 * M_PI * k / rays;
     const Eigen::Vector2d u(std::cos(a), std::sin(a));
-    Ray ray;
+    RimRay ray;
     ray.v.resize(n);
     bool ok = true;
     for (int i = 0; i < n && ok; ++i) {
@@ -470,10 +466,29 @@ RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
     std::nth_element(beyond.begin(), beyond.begin() + beyond.size() / 2, beyond.end());
     ray.plane = beyond[beyond.size() / 2];
     if (!(ray.plane > 0)) continue;
-    planes.push_back(ray.plane);
-    insides.push_back(ray.v[static_cast<int>((0.9 * r0 - lo) / dr)]);
+    ray.inside = ray.v[static_cast<int>((0.9 * r0 - lo) / dr)];
     prof.push_back(std::move(ray));
   }
+  return prof;
+}
+
+}  // namespace
+
+RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
+  RimFit out;
+  const double r0 = circle.radius_px, dr = 0.5, cap = 1.2, sigma_max = 5;
+  const int rays = 120;
+  if (!(r0 >= 25)) {
+    out.note = "the sphere is under 25 px in radius";
+    return out;
+  }
+  // Samples along each ray: the profile from 0.9 R − 3σmax − 3 px to R + 15 px, and the plane
+  // out to `cap` R (for the mirrored points).
+  const double lo = 0.9 * r0 - 3 * sigma_max - 3, hi = cap * r0 + 2;
+  const int n = static_cast<int>((hi - lo) / dr) + 1;
+  const std::vector<RimRay> prof = SampleRimRays(image, circle, rays, lo, dr, n);
+  std::vector<double> planes, insides;
+  for (const RimRay& ray : prof) planes.push_back(ray.plane), insides.push_back(ray.inside);
   auto median = [](std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
     return v[v.size() / 2];
@@ -497,7 +512,7 @@ RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
   std::vector<double> a(prof.size() * (m1 - m0 + 1)), b(a.size());
   auto build = [&](double radius, bool glass) {
     for (std::size_t ri = 0; ri < prof.size(); ++ri) {
-      const Ray& ray = prof[ri];
+      const RimRay& ray = prof[ri];
       double* pa = &a[ri * (m1 - m0 + 1)];
       double* pb = &b[ri * (m1 - m0 + 1)];
       for (int i = m0; i <= m1; ++i) {
@@ -526,7 +541,7 @@ RimFit FitRimModel(const core::Image& image, const SphereCircle& circle) {
     for (double& x : g) x /= gs;
     double saa = 0, sab = 0;
     for (std::size_t ri = 0; ri < prof.size(); ++ri) {
-      const Ray& ray = prof[ri];
+      const RimRay& ray = prof[ri];
       const double* pa = &a[ri * (m1 - m0 + 1)];
       const double* pb = &b[ri * (m1 - m0 + 1)];
       for (int i = i0; i <= i1; ++i) {

@@ -97,7 +97,7 @@ SphereOutline MeasureSphereOutline(const core::Image& image, const core::CameraI
 // (synthetic: 0.5 px at σ 1 px, 1.0 px at σ 3 px; the simplertidome marble: 1.5 px at σ 3.6 px;
 // docs/calibration.md "The limb of a black glass sphere"); a metal's does not.
 struct RimFit {
-  bool ok = false;     // the sphere is darker than the plane around it and both models were fitted
+  bool ok = false;     // both models were fitted: r >= 25 px, the sphere darker than the plane around it
   std::string note;    // why not ok
   bool glass = false;  // the glass model leaves the smaller residual
   double glass_radius_px = 0, glass_sigma_px = 0, glass_rms = 0;  // rms: fraction of the plane's level
