@@ -320,6 +320,7 @@ struct SpheresRun {
   int ns = 0;
   std::vector<Box> boxes;
   std::vector<std::vector<core::Image>> crops;  // [frame][sphere]
+  std::vector<int> outline_rays;                // per sphere: rays its refined outline was found on (searched)
   // The camera (when the geometry allows) and the spheres' centres in it.
   bool geometry = false, ortho_rays = false, metric = false;
   core::CameraIntrinsics intr;
@@ -361,6 +362,7 @@ struct SpheresRun {
   void RefineReducedOutlines();
   void ReadCrops();
   void OutlinesAndHighlights();
+  void GlassLimb(int si, const cv::Mat& mean, const Box& b, SphereCircle* circle);
   void DropGlintless();
   void SetUpCamera();
   void FlagHighlights();
@@ -563,6 +565,7 @@ void SpheresRun::ReadCrops() {
 // --- outlines (refined on the crops' mean) and highlights ---------------------------------------
 void SpheresRun::OutlinesAndHighlights() {
   s.spheres.resize(ns);
+  outline_rays.assign(ns, 360);
   for (int si = 0; si < ns; ++si) {
     FoundSphere& fsph = s.spheres[si];
     const Box& b = boxes[si];
@@ -588,6 +591,7 @@ void SpheresRun::OutlinesAndHighlights() {
                              std::to_string(fit.circle ? fit.points : 0) +
                              " of 360 rays; expected every sphere wholly in view, with a margin: move it inward and "
                              "capture again");
+      outline_rays[si] = fit.circle ? fit.points : 0;
       if (fit.circle && std::abs(fit.circle->radius_px - local.radius_px) < 0.15 * local.radius_px) {
         circle = {fit.circle->centre_px + Eigen::Vector2d(b.x0, b.y0), fit.circle->radius_px};
         fsph.outline_rms_px = fit.rms_px;
@@ -595,6 +599,7 @@ void SpheresRun::OutlinesAndHighlights() {
         s.notes.push_back("sphere " + std::to_string(si) + ": outline refined at full resolution to " +
                           CircleText(circle) + " (" + std::to_string(fit.points) + " of 360 rays, rms " +
                           Fmt(fit.rms_px) + " px)");
+        GlassLimb(si, mean, b, &circle);
       } else {
         s.notes.push_back("sphere " + std::to_string(si) + ": outline not refined (no clean edge): the search's " +
                           CircleText(circle));
@@ -613,7 +618,63 @@ void SpheresRun::OutlinesAndHighlights() {
   }
 }
 
+// A black glass sphere's rim mirrors the plane ever more brightly toward the limb (Fresnel), so
+// the plane's step there vanishes and, blurred, the steepest step lies inside the limb by a
+// fraction of the blur's σ (simplertidome marble: 1.5 px at σ 3.6 px). When the rim model of a glass sphere explains
+// the crops' mean better than a metal's (FitRimModel), its limb radius replaces the step's; the centre is the step's
+// (the ramp is the same all around). A chrome sphere's step is its limb: kept.
+void SpheresRun::GlassLimb(int si, const cv::Mat& mean, const Box& b, SphereCircle* circle) {
+  if (!o.glass_limb) return;
+  core::Image lum(b.w, b.h, 1);
+  for (int y = 0; y < b.h; ++y)
+    for (int x = 0; x < b.w; ++x) lum.at(x, y) = mean.at<float>(y, x);
+  const SphereCircle local{circle->centre_px - Eigen::Vector2d(b.x0, b.y0), circle->radius_px};
+  const RimFit rim = FitRimModel(lum, local);
+  const std::string name = "sphere " + std::to_string(si) + ": ";
+  if (!rim.ok) {
+    s.notes.push_back(name + "rim model not fitted (" + rim.note + "): the outline's step is kept");
+    return;
+  }
+  const std::string models = "rim rms " + Fmt(rim.glass_rms, 3) + " as black glass (limb r " +
+                             Fmt(rim.glass_radius_px, 5) + " px, blur σ " + Fmt(rim.glass_sigma_px, 3) + " px), " +
+                             Fmt(rim.metal_rms, 3) + " as metal (k " + Fmt(rim.metal_k, 2) + ", limb r " +
+                             Fmt(rim.metal_radius_px, 5) + " px)";
+  if (!rim.glass) {
+    s.notes.push_back(name + models + ": a metal's rim, the outline's step is kept");
+    return;
+  }
+  s.notes.push_back(name + models + ": a glass sphere's rim, radius " + Fmt(circle->radius_px, 5) + " -> " +
+                    Fmt(rim.glass_radius_px, 5) + " px");
+  circle->radius_px = rim.glass_radius_px;
+}
+
 void SpheresRun::DropGlintless() {
+  // A searched circle whose outline is found on fewer than half of the rays is no sphere's (a
+  // whole sphere's is found on 329–360 of 360 on the simulated folders and the marble set): on
+  // uw_psm_chrome, a chrome sphere invisible against black but for its glint, the search's only
+  // candidate was a 10 px circle around a glint and gave 7 wrong lights. Dropped, with a note;
+  // none left is the error of no sphere found.
+  if (o.spheres.empty()) {
+    std::string dropped;
+    for (int si = ns - 1; si >= 0; --si) {
+      if (2 * outline_rays[si] >= 360) continue;
+      const std::string what = "candidate " + CircleText(s.spheres[si].circle) + " (its outline found on " +
+                               std::to_string(outline_rays[si]) + " of 360 rays)";
+      s.notes.push_back(what + " dropped");
+      dropped += (dropped.empty() ? "" : "; ") + what;
+      s.spheres.erase(s.spheres.begin() + si);
+      boxes.erase(boxes.begin() + si);
+      for (auto& c : crops) c.erase(c.begin() + si);
+      outline_rays.erase(outline_rays.begin() + si);
+      --ns;
+    }
+    if (ns == 0)
+      core::ThrowInput(folder, 0,
+                       "no mirror sphere found: no candidate circle has an outline on at least half of its rays (" +
+                           dropped +
+                           "); expected a chrome or black glass sphere standing out from its surround, or give its "
+                           "circle with --sphere CX,CY,R (pixels)");
+  }
   // A searched circle where most frames show no clean glint is not a mirror sphere (a glossy
   // sample's sparkle can pass the reduced search): dropped, with a note.
   if (o.spheres.empty()) {
@@ -627,6 +688,7 @@ void SpheresRun::DropGlintless() {
       s.spheres.erase(s.spheres.begin() + si);
       boxes.erase(boxes.begin() + si);
       for (auto& c : crops) c.erase(c.begin() + si);
+      outline_rays.erase(outline_rays.begin() + si);
       --ns;
     }
   }

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <future>
 #include <nlohmann/json.hpp>
@@ -69,6 +70,19 @@ TEST(RealSpheres, MarbleHighlightsAndDirectionsAgreeWithReLight) {
   // outline (steepest edge of the mean image). They differ by a few pixels.
   EXPECT_LT(centre_err, 10.0);
   EXPECT_LT(std::abs(radius_err), 10.0);
+  // Which centre does the rim's physics support? The black-glass rim model (FitRimModel: Fresnel
+  // reflection of the floor, blurred) on the mean with our centre and with ReLight's.
+  const auto t0 = std::chrono::steady_clock::now();
+  const RimFit rim_ours = FitRimModel(mean_image, *found);
+  const double rim_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const RimFit rim_relight = FitRimModel(mean_image, reference);
+  std::printf("rim model: %.2f s\n", rim_s);
+  ASSERT_TRUE(rim_ours.ok && rim_relight.ok) << rim_ours.note << rim_relight.note;
+  std::printf("rim model, our centre: limb r %.2f, σ %.2f, rms %.4f; ReLight's centre: limb r %.2f, σ %.2f, rms %.4f\n",
+              rim_ours.glass_radius_px, rim_ours.glass_sigma_px, rim_ours.glass_rms, rim_relight.glass_radius_px,
+              rim_relight.glass_sigma_px, rim_relight.glass_rms);
+  EXPECT_TRUE(rim_ours.glass);
+  EXPECT_LT(rim_ours.glass_rms, rim_relight.glass_rms);
 
   std::vector<double> px_err, deg_err, deg_err_ref_circle;
   int found_count = 0;
@@ -160,11 +174,18 @@ TEST(RealSpheres, MarbleFolderCalibratedWithoutAGivenCircle) {
   EXPECT_GE(px_err.size(), 20u);
   EXPECT_LT(Median(px_err), 0.5);
   // The outline is found on every ray; our circle differs from ReLight's three clicked points by
-  // ~4 px in centre and ~5 px in radius, which the directions carry (2.0°; the issue asks 0.35°:
-  // not met, see docs/calibration.md "The marble's outline against ReLight's circle"); on
-  // ReLight's circle they meet it.
+  // 5.8 px in centre and 4 px in radius, which the directions carry (1.9°; the issue asks 0.35°:
+  // not met — the rim's physics puts the centre at ours, not ReLight's: docs/calibration.md
+  // "The marble's outline against ReLight's circle"); on ReLight's circle they meet it.
   EXPECT_GE(sp.outline_points, 330);
   EXPECT_LT(Median(deg_err), 2.5);
+  // The rim is black glass's (FitRimModel): the limb 1.5 px outside the steepest step (319.82 px).
+  const bool glass_note = std::any_of(r.notes.begin(), r.notes.end(), [](const std::string& n) {
+    return n.find("a glass sphere's rim") != std::string::npos;
+  });
+  EXPECT_TRUE(glass_note) << r.BriefReport();
+  EXPECT_GT(sp.circle.radius_px, 320.5);
+  EXPECT_LT(sp.circle.radius_px, 323.5);
   CalibrateSpheresOptions given = o;
   given.spheres = {
       {{sphere["center"][0].get<double>(), sphere["center"][1].get<double>()}, sphere["radius"].get<double>()}};
@@ -215,6 +236,44 @@ TEST(RealSpheres, ChromeDirectionsAgainstAnotherImplementation) {
   // Another implementation, not the truth: a loose bound that still catches a wrong frame or a
   // missed highlight (those give tens of degrees).
   EXPECT_LT(Median(diffs), 10.0);
+}
+
+// The uw chrome sphere is invisible against its black surround but for the glint: the search
+// has no outline to find and must say so (it once calibrated 7 lights on a 10 px circle around a
+// glint); with the mask's circle given, the folder calibrates.
+TEST(RealSpheres, UwChromeFolderNeedsItsCircle) {
+  PHOTORIG_REQUIRE_DATA(dir, "uw_psm_chrome");
+  testing::TempDir out;
+  CalibrateSpheresOptions o;
+  o.output = out / "calibration.json";
+  o.threads = 2;
+  o.write_report = false;
+  testing::ExpectInputError([&] { CalibrateSpheres(dir / "chrome", o); },
+                            {"no mirror sphere found", "of 360 rays", "--sphere"});
+  const core::Image mask = core::ReadImage(dir / "chrome" / "chrome.mask.png", {core::ReadOptions::Decode::kLinear, 1});
+  const auto circle = CircleFromMask(mask.view());
+  ASSERT_TRUE(circle.has_value());
+  o.spheres = {*circle};
+  const CalibrateSpheresSummary r = CalibrateSpheres(dir / "chrome", o);
+  ASSERT_TRUE(r.usable) << r.message;
+  const std::string text = core::ReadFile(dir / "reference_lights_xiumingzhang.txt");
+  std::istringstream in(text);
+  int count = 0;
+  in >> count;
+  std::vector<Eigen::Vector3d> ref(count);
+  for (auto& v : ref) in >> v.x() >> v.y() >> v.z();
+  std::vector<double> deg;
+  for (std::size_t k = 0; k < r.images.size(); ++k) {
+    if (!r.spheres[0].used[k]) continue;
+    const std::string& f = r.images[k];  // chrome.N.png, sorted by name
+    const int index = std::stoi(f.substr(7, f.size() - 11));
+    deg.push_back(AngleDeg(r.spheres[0].directions[k], ref.at(index).normalized()));
+  }
+  std::printf(
+      "uw_psm_chrome folder on the mask's circle: %zu/%zu used, %zu flags; median %.2f deg from the reference\n",
+      deg.size(), r.images.size(), r.flags.size(), Median(deg));
+  EXPECT_GE(deg.size(), 8u);
+  EXPECT_LT(Median(deg), 10.0);
 }
 
 }  // namespace
