@@ -122,6 +122,21 @@ class PooledLobeCostFunction final : public ceres::CostFunction {
   PooledLobeBatch<kNParams> batch_;
 };
 
+// One observation (a mean over pixels, or one sample under a robust loss): LobeCost::Evaluate.
+template <int kNParams>
+class LobeCostFunction final : public ceres::SizedCostFunction<3, 3, 3, kNParams> {
+ public:
+  explicit LobeCostFunction(const LobeCost<kNParams>& cost) : cost_(cost) {}
+  bool Evaluate(double const* const* params, double* residuals, double** jacobians) const override {
+    cost_.Evaluate(params[0], params[1], params[2], residuals, jacobians ? jacobians[0] : nullptr,
+                   jacobians ? jacobians[1] : nullptr, jacobians ? jacobians[2] : nullptr);
+    return true;
+  }
+
+ private:
+  LobeCost<kNParams> cost_;
+};
+
 // Means of the diffuse and specular shapes of one observation for exponent n.
 void Shapes(const Observations& o, const Observation& ob, double n, double* d, double* s) {
   double sd = 0, ss = 0;
@@ -363,13 +378,11 @@ void SolveLobe(const Observations& o, LobeFitOptions::Mode mode, const LobeFitOp
       if (options.loss == LobeFitOptions::Loss::kHuber) loss = new ceres::HuberLoss(options.loss_scale);
       if (options.loss == LobeFitOptions::Loss::kCauchy) loss = new ceres::CauchyLoss(options.loss_scale);
       if (np == 1) {
-        auto* f =
-            new LobeCost<1>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<1>, 3, 3, 3, 1>(f), loss, kd, ks, u);
+        const LobeCost<1> f{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        problem.AddResidualBlock(new LobeCostFunction<1>(f), loss, kd, ks, u);
       } else {
-        auto* f =
-            new LobeCost<3>{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LobeCost<3>, 3, 3, 3, 3>(f), loss, kd, ks, u);
+        const LobeCost<3> f{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        problem.AddResidualBlock(new LobeCostFunction<3>(f), loss, kd, ks, u);
       }
     }
   }

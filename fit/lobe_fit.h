@@ -104,6 +104,11 @@ struct LobeCost {
 
   template <typename T>
   bool operator()(const T* kd, const T* ks, const T* u, T* residual) const;
+  // The same residual with its Jacobian written out (row-major 3 × 3, 3 × 3, 3 × kNParams; any
+  // may be null): the solver's cost function. Autodiff carried 7 (or 9) dual numbers through
+  // every sample's power; checked against it in tests/fit/blinn_phong_test.cpp.
+  void Evaluate(const double* kd, const double* ks, const double* u, double* residual, double* jacobian_kd,
+                double* jacobian_ks, double* jacobian_u) const;
 };
 
 // Pooled mode's batched cost without a robust loss: `count` samples, each its own 3

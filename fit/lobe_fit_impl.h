@@ -41,6 +41,58 @@ bool LobeCost<kNParams>::operator()(const T* kd, const T* ks, const T* u, T* res
 }
 
 template <int kNParams>
+void LobeCost<kNParams>::Evaluate(const double* kd, const double* ks, const double* u, double* residual,
+                                  double* jacobian_kd, double* jacobian_ks, double* jacobian_u) const {
+  double n[3], cut[3], dn_du[3];
+  for (int c = 0; c < 3; ++c) {
+    const double uc = u[kNParams == 1 ? 0 : c];
+    const double sigmoid = 1.0 / (1.0 + std::exp(-uc));
+    n[c] = core::ExponentFromParameter(uc);
+    dn_du[c] = n[c] * std::log(core::kMaxExponent) * sigmoid * (1.0 - sigmoid);
+    cut[c] = std::exp(-20.0 / n[c]);
+  }
+  // As operator(): Σ over the lit samples of kd·N·L + ks·(N·H)^n (0 below the cut).
+  double sum[3] = {0, 0, 0}, diffuse = 0, spec[3] = {0, 0, 0}, spec_log[3] = {0, 0, 0};
+  for (int i = 0; i < count; ++i) {
+    if (!(nl[i] > 0.0f)) continue;
+    const double cl = static_cast<double>(nl[i]), ch = static_cast<double>(nh[i]);
+    diffuse += cl;
+    if (kNParams == 1) {
+      if (ch > cut[0]) {
+        const double log_h = std::log(ch), p = std::exp(n[0] * log_h);
+        for (int c = 0; c < 3; ++c) sum[c] += kd[c] * cl + ks[c] * p;
+        spec[0] += p, spec_log[0] += p * log_h;
+      } else {
+        for (int c = 0; c < 3; ++c) sum[c] += kd[c] * cl;
+      }
+    } else {
+      for (int c = 0; c < 3; ++c) {
+        if (ch > cut[c]) {
+          const double log_h = std::log(ch), p = std::exp(n[c] * log_h);
+          sum[c] += kd[c] * cl + ks[c] * p;
+          spec[c] += p, spec_log[c] += p * log_h;
+        } else {
+          sum[c] += kd[c] * cl;
+        }
+      }
+    }
+  }
+  const double inv = 1.0 / count;
+  for (int c = 0; c < 3; ++c) residual[c] = sum[c] * inv - target[c];
+  for (int c = 0; c < 3; ++c) {
+    const int e = kNParams == 1 ? 0 : c;
+    for (int j = 0; j < 3; ++j) {
+      if (jacobian_kd) jacobian_kd[3 * c + j] = j == c ? diffuse * inv : 0.0;
+      if (jacobian_ks) jacobian_ks[3 * c + j] = j == c ? spec[e] * inv : 0.0;
+    }
+    if (jacobian_u) {
+      for (int j = 0; j < kNParams; ++j) jacobian_u[kNParams * c + j] = 0.0;
+      jacobian_u[kNParams * c + e] = ks[c] * spec_log[e] * dn_du[c] * inv;
+    }
+  }
+}
+
+template <int kNParams>
 void PooledLobeBatch<kNParams>::Evaluate(const double* kd, const double* ks, const double* u, double* residuals,
                                          double* jacobian_kd, double* jacobian_ks, double* jacobian_u) const {
   double n[3], cut[3], dn_du[3];

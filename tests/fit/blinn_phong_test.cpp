@@ -159,5 +159,38 @@ TEST(LobeCostTest, PooledBatchMatchesTheAutodiffCost) {
   }
 }
 
+// LobeCost::Evaluate (the solver's cost of an observation, a mean over pixels) is the autodiff
+// LobeCost, value and Jacobian, over lit, unlit, below-the-cut and near-mirror samples.
+template <int kN>
+void ExpectWrittenOutMatchesAutodiff(const double* u) {
+  const float nl[6] = {0.9f, 0.5f, 0.2f, -0.1f, 0.7f, 0.3f};
+  const float nh[6] = {0.999f, 0.95f, 0.7f, 0.4f, 0.05f, 0.99999f};
+  double kd[3] = {0.4, 0.3, 0.2}, ks[3] = {0.2, 0.25, 0.3}, uu[3] = {u[0], u[1], u[2]};
+  const fit::LobeCost<kN> f{nl, nh, 6, {0.3, 0.2, 0.1}};
+  double r[3], jkd[9], jks[9], ju[3 * kN];
+  f.Evaluate(kd, ks, uu, r, jkd, jks, ju);
+  ceres::AutoDiffCostFunction<fit::LobeCost<kN>, 3, 3, 3, kN> cost(new fit::LobeCost<kN>(f));
+  const double* params[3] = {kd, ks, uu};
+  double r1[3], a[9], b[9], c[3 * kN];
+  double* jac[3] = {a, b, c};
+  ASSERT_TRUE(cost.Evaluate(params, r1, jac));
+  for (int row = 0; row < 3; ++row) {
+    EXPECT_NEAR(r[row], r1[row], kTight);
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_NEAR(jkd[row * 3 + j], a[row * 3 + j], kTight);
+      EXPECT_NEAR(jks[row * 3 + j], b[row * 3 + j], kTight);
+    }
+    for (int j = 0; j < kN; ++j) EXPECT_NEAR(ju[row * kN + j], c[row * kN + j], 1e-9 * (1 + std::abs(c[row * kN + j])));
+  }
+}
+
+TEST(LobeCostTest, WrittenOutJacobianMatchesTheAutodiffCost) {
+  for (double u0 : {-3.0, 0.3, 2.5}) {  // n ≈ 1.6, 170, 5900
+    const double u[3] = {u0, u0 - 0.5, u0 + 0.4};
+    ExpectWrittenOutMatchesAutodiff<1>(u);
+    ExpectWrittenOutMatchesAutodiff<3>(u);
+  }
+}
+
 }  // namespace
 }  // namespace photorig::core
