@@ -25,6 +25,13 @@ struct Observation {
 struct Observations {
   std::vector<Observation> obs;
   std::vector<float> nl, nh;
+  std::vector<double> log_nh;  // ln(nh) where nh > 0 (else 0): the costs' and the grid's powers
+
+  void FillLogs() {
+    log_nh.assign(nh.size(), 0.0);
+    for (std::size_t i = 0; i < nh.size(); ++i)
+      if (double(nh[i]) > 0) log_nh[i] = std::log(double(nh[i]));
+  }
 };
 
 void Cosines(const FitInputs& in, int k, int64_t p, float* nl, float* nh) {
@@ -137,7 +144,9 @@ class LobeCostFunction final : public ceres::SizedCostFunction<3, 3, 3, kNParams
   LobeCost<kNParams> cost_;
 };
 
-// Means of the diffuse and specular shapes of one observation for exponent n.
+// Means of the diffuse and specular shapes of one observation for exponent n (the powers from
+// the observations' ln(N·H), as ClampedPow computes them: the grid's 33 exponents and every
+// cost evaluation share one logarithm per sample).
 void Shapes(const Observations& o, const Observation& ob, double n, double* d, double* s) {
   double sd = 0, ss = 0;
   const double cut = std::exp(-20.0 / n);  // below: term < 2e-9, skipped (as LobeCost does)
@@ -145,23 +154,7 @@ void Shapes(const Observations& o, const Observation& ob, double n, double* d, d
     const double nl = o.nl[ob.offset + j], nh = o.nh[ob.offset + j];
     if (!(nl > 0)) continue;
     sd += nl;
-    if (nh > cut) ss += core::ClampedPow(nh, n);
-  }
-  *d = sd / ob.count;
-  *s = ss / ob.count;
-}
-
-// Shapes with ln(N·H) given per sample (`log_nh`, as ClampedPow takes it): the grid's 33
-// exponents share one logarithm per sample. The same values as Shapes.
-void ShapesFromLogs(const Observations& o, const std::vector<double>& log_nh, const Observation& ob, double n,
-                    double* d, double* s) {
-  double sd = 0, ss = 0;
-  const double cut = std::exp(-20.0 / n);
-  for (int j = 0; j < ob.count; ++j) {
-    const double nl = o.nl[ob.offset + j], nh = o.nh[ob.offset + j];
-    if (!(nl > 0)) continue;
-    sd += nl;
-    if (nh > cut) ss += std::exp(n * log_nh[ob.offset + j]);
+    if (nh > cut) ss += std::exp(n * o.log_nh[ob.offset + j]);
   }
   *d = sd / ob.count;
   *s = ss / ob.count;
@@ -304,15 +297,12 @@ void GridStart(const Observations& o, bool shared_exponent, int threads, double 
   // The grid's sums, one n per task (independent; reduced in order below, so the choice does
   // not depend on the thread count).
   std::vector<std::array<ChannelSums, 3>> grid_sums(kGrid);
-  std::vector<double> log_nh(o.nh.size(), 0.0);
-  for (std::size_t i = 0; i < o.nh.size(); ++i)
-    if (double(o.nh[i]) > 0) log_nh[i] = std::log(double(o.nh[i]));
   ParallelFor(kGrid, threads, [&](int gi, int) {
     const double n = std::pow(core::kMaxExponent, double(gi) / (kGrid - 1));
     ChannelSums* cs = grid_sums[gi].data();
     for (const auto& ob : o.obs) {
       double d, s;
-      ShapesFromLogs(o, log_nh, ob, n, &d, &s);
+      Shapes(o, ob, n, &d, &s);
       for (int c = 0; c < 3; ++c) {
         const double t = ob.target[c];
         cs[c].dd += d * d, cs[c].ds += d * s, cs[c].ss += s * s, cs[c].dt += d * t, cs[c].st += s * t,
@@ -362,13 +352,13 @@ void SolveLobe(const Observations& o, LobeFitOptions::Mode mode, const LobeFitOp
       const int count = static_cast<int>(std::min<std::size_t>(kBatch, o.obs.size() - b));
       const int offset = o.obs[b].offset;  // pooled samples are stored in order, one each
       if (np == 1) {
-        problem.AddResidualBlock(
-            new PooledLobeCostFunction<1>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}), nullptr, kd,
-            ks, u);
+        problem.AddResidualBlock(new PooledLobeCostFunction<1>(
+                                     {&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count, &o.log_nh[offset]}),
+                                 nullptr, kd, ks, u);
       } else {
-        problem.AddResidualBlock(
-            new PooledLobeCostFunction<3>({&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count}), nullptr, kd,
-            ks, u);
+        problem.AddResidualBlock(new PooledLobeCostFunction<3>(
+                                     {&o.nl[offset], &o.nh[offset], &batch_targets[3 * b], count, &o.log_nh[offset]}),
+                                 nullptr, kd, ks, u);
       }
     }
   }
@@ -378,10 +368,18 @@ void SolveLobe(const Observations& o, LobeFitOptions::Mode mode, const LobeFitOp
       if (options.loss == LobeFitOptions::Loss::kHuber) loss = new ceres::HuberLoss(options.loss_scale);
       if (options.loss == LobeFitOptions::Loss::kCauchy) loss = new ceres::CauchyLoss(options.loss_scale);
       if (np == 1) {
-        const LobeCost<1> f{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        const LobeCost<1> f{&o.nl[ob.offset],
+                            &o.nh[ob.offset],
+                            ob.count,
+                            {ob.target[0], ob.target[1], ob.target[2]},
+                            &o.log_nh[ob.offset]};
         problem.AddResidualBlock(new LobeCostFunction<1>(f), loss, kd, ks, u);
       } else {
-        const LobeCost<3> f{&o.nl[ob.offset], &o.nh[ob.offset], ob.count, {ob.target[0], ob.target[1], ob.target[2]}};
+        const LobeCost<3> f{&o.nl[ob.offset],
+                            &o.nh[ob.offset],
+                            ob.count,
+                            {ob.target[0], ob.target[1], ob.target[2]},
+                            &o.log_nh[ob.offset]};
         problem.AddResidualBlock(new LobeCostFunction<3>(f), loss, kd, ks, u);
       }
     }
@@ -489,9 +487,9 @@ LobeFitSummary FitLobe(const FitInputs& in, const std::vector<int>& lights, cons
   summary.run = true;
   const LobeFitOptions::Mode mode = ResolveLobeMode(options.mode, in.flat_normals);
   summary.mode = mode == LobeFitOptions::Mode::kPaper ? "paper" : "pooled";
-  const Observations o = mode == LobeFitOptions::Mode::kPaper
-                             ? BuildPaper(in, lights, options.sample_pixels, options.threads)
-                             : BuildPooled(in, lights, options.sample_pixels);
+  Observations o = mode == LobeFitOptions::Mode::kPaper ? BuildPaper(in, lights, options.sample_pixels, options.threads)
+                                                        : BuildPooled(in, lights, options.sample_pixels);
+  o.FillLogs();
   summary.observations = static_cast<int64_t>(o.obs.size());
   if (o.obs.empty()) {
     summary.params.lobe = false;

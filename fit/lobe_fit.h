@@ -101,6 +101,7 @@ struct LobeCost {
   const float* nh = nullptr;
   int count = 1;
   double target[3] = {0, 0, 0};
+  const double* log_nh = nullptr;  // Evaluate: ln(nh) per sample where nh > 0 (precomputed), or null
 
   template <typename T>
   bool operator()(const T* kd, const T* ks, const T* u, T* residual) const;
@@ -123,6 +124,7 @@ struct PooledLobeBatch {
   const float* nh = nullptr;
   const double* targets = nullptr;
   int count = 0;
+  const double* log_nh = nullptr;  // ln(nh) per sample where nh > 0 (precomputed), or null
 
   void Evaluate(const double* kd, const double* ks, const double* u, double* residuals, double* jacobian_kd,
                 double* jacobian_ks, double* jacobian_u) const;

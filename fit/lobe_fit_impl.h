@@ -59,7 +59,7 @@ void LobeCost<kNParams>::Evaluate(const double* kd, const double* ks, const doub
     diffuse += cl;
     if (kNParams == 1) {
       if (ch > cut[0]) {
-        const double log_h = std::log(ch), p = std::exp(n[0] * log_h);
+        const double log_h = log_nh ? log_nh[i] : std::log(ch), p = std::exp(n[0] * log_h);
         for (int c = 0; c < 3; ++c) sum[c] += kd[c] * cl + ks[c] * p;
         spec[0] += p, spec_log[0] += p * log_h;
       } else {
@@ -68,7 +68,7 @@ void LobeCost<kNParams>::Evaluate(const double* kd, const double* ks, const doub
     } else {
       for (int c = 0; c < 3; ++c) {
         if (ch > cut[c]) {
-          const double log_h = std::log(ch), p = std::exp(n[c] * log_h);
+          const double log_h = log_nh ? log_nh[i] : std::log(ch), p = std::exp(n[c] * log_h);
           sum[c] += kd[c] * cl + ks[c] * p;
           spec[c] += p, spec_log[c] += p * log_h;
         } else {
@@ -110,7 +110,7 @@ void PooledLobeBatch<kNParams>::Evaluate(const double* kd, const double* ks, con
       const int row = 3 * i + c;
       double spec = 0.0, dspec_dn = 0.0;
       if (lit && ch > cut[c]) {
-        const double log_h = std::log(ch);
+        const double log_h = log_nh ? log_nh[i] : std::log(ch);
         spec = std::exp(n[c] * log_h);
         dspec_dn = spec * log_h;
       }
