@@ -45,6 +45,7 @@ struct FitCliOptions {
   double cv_reject = 1.25;
   std::string normals = "auto";
   std::string decode = "auto";
+  std::string working_space = "auto";
   std::string quality = "balanced";
   std::string report;
   std::string html;
@@ -384,14 +385,48 @@ void RunInMemoryFit(const FitCliOptions& o, const fit::FitOptions& options, cons
   std::cout << "wrote " << o.output << " and " << report_path.string() << " (total " << Since(start) << " s)\n";
 }
 
+// --working-space (docs/formats.md "Encoding"): on an 8-bit set it is the decode (display: the
+// codes, --decode linear; linear: --decode srgb), which `dataset` is reopened with; on a deeper
+// or float set, display fits the sRGB encoding of the radiance (fit::FitOptions::WorkingSpace),
+// in memory only.
+void ApplyWorkingSpace(const FitCliOptions& o, fit::FitOptions* options, core::OpenDatasetOptions* open,
+                       core::Dataset* dataset) {
+  enum class Space { kAuto, kLinear, kDisplay };
+  const Space space =
+      ParseChoice<Space>("--working-space", o.working_space,
+                         {{"auto", Space::kAuto}, {"linear", Space::kLinear}, {"display", Space::kDisplay}});
+  if (space == Space::kAuto) return;
+  if (dataset->info.bits_per_sample == 8 && !dataset->info.is_float) {
+    const bool display = space == Space::kDisplay;
+    if (o.decode == (display ? "srgb" : "linear"))
+      throw core::InputError({"", 0, 0, "--working-space"},
+                             "'" + o.working_space + "' with --decode " + o.decode + " on an 8-bit set: " +
+                                 (display ? "display values are the files' codes (--decode linear)"
+                                          : "a fit of the codes read as linear holds display values") +
+                                 "; expected --decode auto or " + (display ? "linear" : "srgb") +
+                                 " (docs/formats.md \"Encoding\")");
+    open->decode = display ? core::ReadOptions::Decode::kLinear : core::ReadOptions::Decode::kSrgb;
+    *dataset = core::OpenDataset(o.dataset, *open);  // the mask override follows (RunFit)
+    return;
+  }
+  if (space == Space::kDisplay) {
+    if (o.tiles > 0 || o.stream == "always")
+      throw core::InputError({"", 0, 0, "--working-space"},
+                             "'display' on a " + std::to_string(dataset->info.bits_per_sample) +
+                                 "-bit set is fitted in memory only; expected no --tiles and --stream auto or never");
+    options->working_space = fit::FitOptions::WorkingSpace::kDisplay;
+  }
+}
+
 void RunFit(const FitCliOptions& o) {
   const auto start = Clock::now();
-  const fit::FitOptions options = FitOptionsOf(o);
+  fit::FitOptions options = FitOptionsOf(o);
   auto t = Clock::now();
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
   open.calibration = o.calibration;
   core::Dataset dataset = core::OpenDataset(o.dataset, open);
+  ApplyWorkingSpace(o, &options, &open, &dataset);
   ApplyMaskOverride(o.mask_override, &dataset);
   // Every output is checked before any work: nothing is written unless all can be.
   {
@@ -407,6 +442,11 @@ void RunFit(const FitCliOptions& o) {
   const fit::StreamFitOptions stream = StreamOptions(o);
   if (o.tiles > 0) return RunTiledFit(o, options, stream, dataset, t_open, start);
   const fit::StreamDecision decision = fit::DecideStreaming(dataset, options, stream);
+  if (decision.stream && options.working_space == fit::FitOptions::WorkingSpace::kDisplay)
+    throw core::InputError(
+        {"", 0, 0, "--working-space"},
+        "'display' on a deeper than 8-bit set is fitted in memory only, and this one would stream (" + decision.reason +
+            "); expected more --max-memory, or --stream never");
   if (decision.stream) return RunStreamingFit(o, options, stream, dataset, decision, t_open, start);
   RunInMemoryFit(o, options, open, dataset, decision, t_open, start);
 }
@@ -454,6 +494,12 @@ void RegisterFit(CLI::App& app) {
                   "--model auto: drop a costly candidate early when this many times the best (0 = never)")
       ->capture_default_str();
   AddDecodeOption(sub, &o->decode);
+  sub->add_option("--working-space", o->working_space,
+                  "values the model is fitted to: auto (as read: linear radiance; an 8-bit set's codes with --decode "
+                  "linear or where --model auto chooses them), linear, or display (the sRGB encoding of the radiance, "
+                  "as relight fits: a display-valued material that web/ptm/rti exports carry without projection; on "
+                  "8-bit sets the codes, = --decode linear); docs/formats.md \"Encoding\"")
+      ->capture_default_str();
   AddMaskOptions(sub, &o->mask_override);
   sub->add_option("--normals", o->normals, "auto, flat, ps or a normal-map FILE")->capture_default_str();
   sub->add_option("--holdout", o->holdout, "keep lights 0, K, 2K, ... out of the fit and score them apart (0 = none)")

@@ -6,6 +6,7 @@
 #include <iomanip>
 #include <limits>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "core/error.h"
@@ -193,6 +194,18 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   summary.timings_s["normals"] = Since(t);
   summary.normals = FitSummary::Normals{NormalsModeName(options.normals.mode), ns};
 
+  // --working-space display: the model is fitted to the sRGB encoding of the radiance (the
+  // normals above, and the metrics below, on the linear samples).
+  core::ImageStack display_stack;
+  std::optional<FitInputs> display_in;
+  if (options.working_space == FitOptions::WorkingSpace::kDisplay && DisplayNeedsEncoding(dataset)) {
+    t = Clock::now();
+    display_in = DisplayInputs(in, &display_stack, options.threads);
+    summary.timings_s["display_encode"] = Since(t);
+    summary.working_space = "display";
+  }
+  const FitInputs& fit_in = display_in ? *display_in : in;
+
   // Model selection (--model auto, and --model blend's choice of parts): on the fitted lights only.
   FitOptions chosen = options;
   if (options.auto_model || core::IsBlend(options.model)) {
@@ -200,15 +213,18 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     SelectOptions sel = options.select;
     if (sel.threads == 0) sel.threads = options.threads;
     sel.bits_per_sample = dataset.info.bits_per_sample;
-    sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear;
-    // An 8-bit set read as linear codes: its codes are the display values; score in them.
-    if (sel.metric == SelectOptions::Metric::kRmse8 && ScoresInFileCodes(in, dataset.info.bits_per_sample))
+    sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear && !display_in;
+    // An 8-bit set read as linear codes: its codes are the display values; score in them (and
+    // the display values' 8-bit codes of a display-space fit).
+    if (sel.metric == SelectOptions::Metric::kRmse8 &&
+        (display_in || ScoresInFileCodes(in, dataset.info.bits_per_sample)))
       sel.metric = SelectOptions::Metric::kRmseCode;
-    if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found)
+    // The dark frames' noise is linear: no floor in display values.
+    if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found && !display_in)
       sel.dark_variance = dn.variance, sel.dark_source = dn.source;
     sel.force_blend = !options.auto_model;
     chosen.select = sel;
-    const SelectSummary ss = SelectModel(in, fit, sel, options.lobe, options.linear);
+    const SelectSummary ss = SelectModel(fit_in, fit, sel, options.lobe, options.linear);
     chosen.model = ss.chosen;
     chosen.blend_parts = ss.chosen == ModelKind::kBlend ? ss.blend_parts : std::vector<core::BlendPart>();
     // The selection may choose the lobe fit too (SelectOptions::try_both_lobe_fits).
@@ -221,7 +237,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
 
   // Model.
   t = Clock::now();
-  ModelFit mf = FitModel(in, fit, chosen);
+  ModelFit mf = FitModel(fit_in, fit, chosen);
   summary.timings_s["lobe"] = mf.lobe.seconds;
   summary.timings_s["linear"] = mf.linear.seconds;
   summary.timings_s["model"] = Since(t);
@@ -247,6 +263,11 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
     }
     result.material.provenance["lights"] = lights;
   }
+  if (display_in) {  // display values, tagged as a fit of 8-bit codes is (RecordEncoding)
+    result.material.params["encoding"] = "srgb";
+    result.material.provenance["working_space"] = "display";
+    summary.material_encoding = "srgb";
+  }
 
   // Metrics.
   t = Clock::now();
@@ -267,7 +288,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
       std::vector<int> others;
       for (int j = 0; j < dataset.size(); ++j)
         if (j != k) others.push_back(j);
-      ModelFit one = FitModel(in, others, chosen);
+      ModelFit one = FitModel(fit_in, others, chosen);
       const Reconstructor r(one.material);
       loo_stats.push_back(ScoreLights(r, in, {k}, options.threads, 1)[0]);
     }
@@ -292,6 +313,44 @@ bool RecordEncoding(const core::Dataset& dataset, nlohmann::json* params, nlohma
   (*params)["encoding"] = "srgb";
   (*provenance)["decode"] = "linear";
   return true;
+}
+
+bool DisplayNeedsEncoding(const core::Dataset& dataset) {
+  return dataset.info.bits_per_sample != 8 || dataset.info.is_float || dataset.info.transfer != core::Transfer::kLinear;
+}
+
+FitInputs DisplayInputs(const FitInputs& in, core::ImageStack* display, int threads) {
+  const core::ImageStack& src = *in.stack;
+  PHOTORIG_CHECK_EQ(src.channels(), 3);
+  *display = core::ImageStack(src.count(), src.width(), src.height(), 3, core::StackStorage::kFloat);
+  float gain_max = 0;
+  for (const auto& g : in.gain) gain_max = std::max({gain_max, g[0], g[1], g[2]});
+  // Above every valid sample's display value (its channels are below the saturation).
+  const float saturated = 2.0f * core::LinearToSrgb(in.validity.saturation * gain_max) + 1.0f;
+  const bool u16 = src.storage() == core::StackStorage::kUInt16;
+  const int rows0 = std::max(0, in.row_begin - in.stack_row0);
+  const int rows1 = std::min(src.height(), in.row_end - in.stack_row0);
+  ParallelFor(src.count(), threads, [&](int k, int) {
+    float* out = display->F32(k).data();
+    const uint16_t* s16 = u16 ? src.U16(k).data() : nullptr;
+    const float* s32 = u16 ? nullptr : src.F32(k).data();
+    const std::array<float, 3>& g = in.gain[k];
+    for (std::size_t i = std::size_t(rows0) * src.width(); i < std::size_t(std::max(rows0, rows1)) * src.width(); ++i) {
+      float v[3], mx = -std::numeric_limits<float>::infinity();
+      for (int c = 0; c < 3; ++c) mx = std::max(mx, v[c] = u16 ? s16[3 * i + c] * (1.0f / 65535.0f) : s32[3 * i + c]);
+      for (int c = 0; c < 3; ++c)
+        out[3 * i + c] = mx >= in.validity.saturation ? saturated
+                         : mx <= in.validity.black    ? 0.0f
+                                                      : core::LinearToSrgb(v[c] * g[c]);
+    }
+  });
+  FitInputs d = in;
+  d.stack = display;
+  for (auto& g : d.gain) g = {1.0f, 1.0f, 1.0f};
+  d.validity.saturation = saturated;
+  d.validity.black = 0.0f;
+  d.stored_srgb = false;  // the stored values are the display values: their codes are Code8(stored)
+  return d;
 }
 
 DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance) {

@@ -37,6 +37,18 @@ struct FitOptions {
   WardFitOptions ward;     // ward+srf
   MultiLobeOptions multi;  // multi-phong+srf
   SampleValidity validity;
+  // The values the model is fitted to (docs/formats.md "Encoding"). kAsRead: the samples as the
+  // set was read (linear radiance; for an 8-bit set read as linear codes, its codes, which
+  // fit::RecordEncoding tags as display values). kDisplay (`--working-space display`): the sRGB
+  // encoding of the linear radiance (stored × gain), as relight fits its PTMs and HSHs, so the
+  // material holds display values (params "encoding": "srgb", provenance "working_space":
+  // "display") and a web/.ptm/.rti export writes it without projection. Normals are estimated on
+  // the linear samples; sample validity is judged on them too (the same samples are fitted);
+  // the metrics score the decoded rendering against the linear samples (comparable with a
+  // linear fit's); the selection scores the display values' 8-bit codes. An 8-bit set read as
+  // linear codes is display-valued already: kDisplay changes nothing there.
+  enum class WorkingSpace { kAsRead, kDisplay };
+  WorkingSpace working_space = WorkingSpace::kAsRead;
   // Lights 0, K, 2K, ... are held out of the fit and scored apart (0 = none; K >= 2).
   int holdout = 0;
   // Leave-one-out: each held-out light is predicted by a fit on ALL other lights (needs
@@ -109,6 +121,15 @@ bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options);
 // projection) and provenance "decode": "linear". Returns whether it did; other fits are
 // unchanged. The fit's own figures (report, metrics) stay in its working space.
 bool RecordEncoding(const core::Dataset& dataset, nlohmann::json* params, nlohmann::json* provenance);
+// Whether FitOptions::WorkingSpace::kDisplay re-encodes `dataset`'s samples: all but an 8-bit
+// set read as linear codes (whose codes are the display values already).
+bool DisplayNeedsEncoding(const core::Dataset& dataset);
+// The inputs of a display-space fit (FitOptions::WorkingSpace::kDisplay): `in`'s masked rows
+// with every sample the sRGB encoding of stored × gain, in `display` (float storage, allocated
+// here; the result points at it), gain 1. Validity is that of `in`'s stored samples, carried by
+// value: a saturated sample's channels are set above every valid value (the copy's saturation
+// threshold), a black one's (zero weight in the fits) to 0 with black threshold 0.
+FitInputs DisplayInputs(const FitInputs& in, core::ImageStack* display, int threads);
 
 struct EvalOptions {
   int threads = 0;

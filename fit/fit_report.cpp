@@ -134,6 +134,7 @@ nlohmann::json FitSummary::ToJson() const {
   r["timings_s"] = timings_s;
   if (!material.empty()) r["material"] = material;
   if (material_encoding) r["material_encoding"] = *material_encoding;
+  if (working_space) r["working_space"] = *working_space;
   if (stack_bytes) r["stack_bytes"] = *stack_bytes;
   if (memory_plan) r["memory_plan"] = *memory_plan;
   return r;

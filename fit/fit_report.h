@@ -122,8 +122,10 @@ struct FitSummary {
   // Set by the CLI.
   std::string material;  // the material's file name
   // "srgb" when the material holds display values (a fit of 8-bit codes read as linear;
-  // fit::RecordEncoding, docs/formats.md "Encoding").
+  // fit::RecordEncoding, docs/formats.md "Encoding"; or a --working-space display fit).
   std::optional<std::string> material_encoding;
+  // "display" for a --working-space display fit of a linear set (FitOptions::WorkingSpace).
+  std::optional<std::string> working_space;
   std::optional<int64_t> stack_bytes;      // the in-memory fit's decoded stack
   std::optional<std::string> memory_plan;  // the in-memory fit: why it did not stream
 

@@ -419,6 +419,12 @@ double FitMseFromReport(const core::Material& material) {
   if (!std::filesystem::exists(report, ec)) return -1;
   try {
     const auto j = nlohmann::json::parse(core::ReadFile(report));
+    // A --working-space display fit of a linear set reports linear radiance (its decoded
+    // rendering against the linear samples); its display-value error is the sRGB8 RMSE.
+    if (j.value("working_space", std::string()) == "display") {
+      const double rmse8 = j.at("metrics").at("fit").at("rmse_srgb8").get<double>() / 255.0;
+      return std::isfinite(rmse8) && rmse8 > 0 ? rmse8 * rmse8 : -1;
+    }
     const double psnr = j.at("metrics").at("fit").at("psnr_db").get<double>();
     if (!std::isfinite(psnr)) return -1;
     return std::pow(10.0, -psnr / 10.0);

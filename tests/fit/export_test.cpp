@@ -301,6 +301,119 @@ TEST(ExportTest, AFitOfFileCodesIsRenderedEvaluatedAndExportedAsDisplayValues) {
   }
 }
 
+// --working-space display (FitOptions::WorkingSpace::kDisplay) on a linear set: the model is
+// fitted to the sRGB encoding of the radiance (stored × gain) and the material is tagged as a fit
+// of 8-bit codes is. DisplayInputs carries the stored samples' validity by value.
+TEST(ExportTest, DisplayInputsEncodeTheRadianceAndKeepTheSamplesValidity) {
+  core::ImageStack stack(1, 3, 1, 3, core::StackStorage::kUInt16);
+  const uint16_t values[9] = {65535, 1000, 1000, 100, 50, 0, 30000, 20000, 10000};  // saturated, black, valid
+  std::copy(values, values + 9, stack.U16(0).data());
+  FitInputs in;
+  in.stack = &stack;
+  in.width = 3, in.height = 1, in.row_begin = 0, in.row_end = 1, in.mask.assign(3, 1), in.mask_pixels = 3;
+  in.gain = {{0.5f, 2.0f, 1.0f}};
+  core::ImageStack display;
+  const FitInputs d = DisplayInputs(in, &display, 1);
+  EXPECT_EQ(d.stack, &display);
+  EXPECT_EQ(d.gain[0], (std::array<float, 3>{1.0f, 1.0f, 1.0f}));
+  for (int p = 0; p < 3; ++p) {
+    float mx = 0, mx_in = 0;
+    for (int c = 0; c < 3; ++c) mx = std::max(mx, d.Stored(0, p, c)), mx_in = std::max(mx_in, in.Stored(0, p, c));
+    EXPECT_EQ(mx >= d.validity.saturation, mx_in >= in.validity.saturation) << p;
+    EXPECT_EQ(mx <= d.validity.black, mx_in <= in.validity.black) << p;
+  }
+  for (int c = 0; c < 3; ++c)
+    EXPECT_FLOAT_EQ(d.Stored(0, 2, c), core::LinearToSrgb(in.Stored(0, 2, c) * in.gain[0][c])) << c;
+  EXPECT_GT(d.validity.saturation, core::LinearToSrgb(2.0f));  // above any valid value (gain 2)
+}
+
+TEST(ExportTest, ADisplaySpaceFitOfALinearSetRendersTheLinearFitAndIsTaggedSrgb) {
+  // Six lights, a PTM's six terms, no ridge: both fits interpolate the samples, so at the fitted
+  // lights the display fit's decoded rendering is the linear fit's rendering (float rounding).
+  // Per-light RGB intensities (gain != 1, as DiLiGenT's): the radiance is what is encoded.
+  fit::testing::SyntheticOptions so;
+  so.lights = 6;
+  so.min_elevation_deg = 35;
+  so.max_elevation_deg = 80;
+  so.s_amplitude = 0.05;
+  auto syn = fit::testing::MakeSynthetic(so);
+  for (int k = 0; k < 6; ++k) syn.dataset.lights.lights[k].intensity = Eigen::Vector3f(1.0f + 0.1f * k, 1.3f, 0.8f);
+  FitOptions fo;
+  fo.model = ModelKind::kPtm;
+  fo.linear.lambda = 0;
+  fo.fit_metrics_stride = 1;
+  const FitResult lin = FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
+  fo.working_space = FitOptions::WorkingSpace::kDisplay;
+  const FitResult disp = FitLoaded(syn.dataset, syn.stack, syn.mask, fo);
+  EXPECT_EQ(disp.material.params["encoding"], "srgb");
+  EXPECT_EQ(disp.material.provenance["working_space"], "display");
+  EXPECT_EQ(disp.summary.material_encoding, "srgb");
+  EXPECT_EQ(disp.summary.working_space, "display");
+  EXPECT_EQ(disp.summary.ToJson()["working_space"], "display");
+  EXPECT_FALSE(lin.material.params.contains("encoding"));
+  EXPECT_FALSE(lin.summary.working_space.has_value());
+  const Reconstructor rl(lin.material), rd(disp.material), sums(disp.material, Reconstructor::Output::kStored);
+  ASSERT_TRUE(rd.display_encoded());
+  double worst8 = 0, worst_sum = 0;
+  const FitInputs& in = lin.inputs;
+  for (int y = 0; y < syn.stack.height(); ++y)
+    for (int x = 0; x < syn.stack.width(); ++x)
+      for (int k = 0; k < 6; ++k) {
+        const int64_t p = int64_t(y) * syn.stack.width() + x;
+        float l[3], v[3], a[3], b[3], s[3];
+        in.LightAt(k, p, l);
+        in.ViewAt(p, v);
+        rl.RenderPixel(x, y, l, v, a);
+        rd.RenderPixel(x, y, l, v, b);
+        sums.RenderPixel(x, y, l, v, s);
+        for (int c = 0; c < 3; ++c) {
+          worst8 = std::max(worst8, 255.0 * std::abs(core::LinearToSrgb(a[c]) - core::LinearToSrgb(b[c])));
+          // The stored sum is the display value of the radiance (stored × gain).
+          const float radiance = in.Stored(k, p, c) * in.gain[k][c];
+          worst_sum = std::max(worst_sum, 255.0 * std::abs(s[c] - core::LinearToSrgb(radiance)));
+        }
+      }
+  EXPECT_LT(worst8, 0.05) << "display fit vs linear fit, sRGB8 codes";
+  EXPECT_LT(worst_sum, 0.05) << "display fit's sum vs sRGB(radiance)";
+  // Its metrics are linear radiance (the decoded rendering), like the linear fit's: both ~exact.
+  EXPECT_GT(disp.summary.fit.Psnr(), 60.0);
+  EXPECT_GT(lin.summary.fit.Psnr(), 60.0);
+}
+
+TEST(ExportTest, ADisplaySpaceFitIsEvaluatedAsItsReportSaysAndExportedWithoutProjection) {
+  photorig::testing::TempDir tmp;
+  const auto syn = fit::testing::MakeSynthetic(Sphere());
+  WriteSet(syn, tmp / "set");  // 16-bit linear PNGs
+  const core::Dataset ds = core::OpenDataset(tmp / "set");
+  core::LoadStackOptions lso;
+  lso.progress = false;
+  const core::ImageStack stack = core::LoadStack(ds, lso);
+  FitOptions fo;
+  fo.model = ModelKind::kHsh3;
+  fo.fit_metrics_stride = 1;
+  fo.working_space = FitOptions::WorkingSpace::kDisplay;
+  const FitResult disp = FitLoaded(ds, stack, core::LoadMask(ds), fo);
+  fo.working_space = FitOptions::WorkingSpace::kAsRead;
+  const FitResult lin = FitLoaded(ds, stack, core::LoadMask(ds), fo);
+  // eval decodes it and scores the set's radiance on every light (all fitted here): the report's
+  // own figures.
+  const auto e = EvaluateMaterial(disp.material, tmp / "set", EvalOptions{});
+  EXPECT_EQ(e["compared_as"].get<std::string>().rfind("linear radiance", 0), 0u) << e.dump();
+  EXPECT_NEAR(e["overall"]["psnr_db"].get<double>(), disp.summary.fit.Psnr(), 1e-6);
+  EXPECT_NEAR(e["overall"]["rmse_srgb8"].get<double>(), disp.summary.fit.Rmse8(), 1e-6);
+  // web and .rti carry it as it is; the linear fit's HSH is re-projected onto display values.
+  for (const ExportFormat f : {ExportFormat::kWeb, ExportFormat::kRti}) {
+    ExportOptions o;
+    o.format = f;
+    o.output = tmp / (f == ExportFormat::kWeb ? "web" : "m.rti");
+    const nlohmann::json r = Export(disp.material, o);
+    EXPECT_EQ(r["projection"]["kind"], "none (already display-encoded)") << r.dump(1);
+    o.output = tmp / (f == ExportFormat::kWeb ? "web_lin" : "lin.rti");
+    const nlohmann::json rl = Export(lin.material, o);
+    EXPECT_NE(rl["projection"]["kind"], "none (already display-encoded)") << rl.dump(1);
+  }
+}
+
 TEST(ExportTest, ALobeModelNeedsReprojectAndThenReportsTheProjection) {
   photorig::testing::TempDir tmp;
   const core::Material m = Fitted(ModelKind::kPhongSrf, tmp / "set");

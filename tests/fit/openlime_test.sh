@@ -2,20 +2,26 @@
 # A real client for photorig's web export: OpenLIME (../shared/tools/openlime, GPL-3.0, served
 # from its pinned copy, never copied into the project) in headless Chromium, over a local HTTP
 # server on 127.0.0.1. For diligent_ball and uw gray, a PTM, an HSH and a re-projected
-# phong+srf material are fitted (uw gray on its file codes, as its default fit is; and that
-# default fit, --model auto, re-projected), exported (--format web), loaded with LayerRTI, lit from three
-# directions, read back from the canvas and compared with `photorig render` of the same
-# material and light (mask pixels, 8-bit sRGB codes): mean ≤ 3, 99th percentile ≤ 12.
-# Fails when OpenLIME's canvas differs by more from photorig's render of the export (the same
-# planes) or of the float projection (`export --write-projection`: what the web type carries,
-# before the 8-bit planes — the comparison that isolates the planes and OpenLIME's framebuffer),
-# or, for the PTM and HSH materials, when its mean differs by more than 3/255 from photorig's
-# render of the float material (the display projection, the 8-bit planes and OpenLIME's 8-bit
-# framebuffer together; docs/formats.md "Exports"); their p99 against the float material
-# (3-13/255) fails only with PHOTORIG_OPENLIME_STRICT=1, as do the re-projected models (a
-# Blinn-Phong lobe on a PTM/HSH basis) and the LayerBRDF case, which are reported
-# (docs/benchmarks.md "Export"). Each case saves its screenshots and |difference| × 8 images
-# (PHOTORIG_OPENLIME_KEEP).
+# phong+srf material are fitted, exported (--format web), loaded with LayerRTI, lit from three
+# directions, read back from the canvas and compared with `photorig render` (mask pixels, 8-bit
+# sRGB codes): mean <= 3, 99th percentile <= 12.
+# Two kinds of material, told apart by the export's "projection" (export.json):
+# - display-valued (projection "none"): a PTM/HSH fitted on display values — uw gray on its
+#   file codes (--decode linear, what its default fit chooses), diligent_ball (16-bit linear)
+#   with --working-space display (the sRGB encoding of its radiance, as relight fits). The web
+#   type carries the material as it is: OpenLIME's canvas is asserted against photorig's render
+#   of the float material itself (the 8-bit planes and OpenLIME's 8-bit framebuffer are the
+#   whole difference; docs/formats.md "Exports").
+# - re-projected (projection "srgb ..."): a linear PTM/HSH (diligent_ball's default working
+#   space) or a lobe model (phong+srf, uw gray's --model auto) is re-projected onto the web
+#   type's basis in display values, which cannot follow a linear material everywhere (a
+#   degree-2 polynomial of display values misses a linear PTM's shadow terminator). Its canvas
+#   is asserted against photorig's render of the float projection (`export --write-projection`,
+#   what the export reports as the projection error: the planes and the framebuffer alone);
+#   against the float material a PTM/HSH's mean is asserted, its p99 and a lobe model's figures
+#   reported (all asserted with PHOTORIG_OPENLIME_STRICT=1).
+# Every case is also asserted against photorig's render of the export's own bytes (the client
+# check). Each case saves its screenshots and |difference| x 8 images (PHOTORIG_OPENLIME_KEEP).
 # A `brdf` export of diligent_ball's phong+srf is also shown with LayerBRDF;
 # a `--tiles deepzoom` export of uw gray's PTM is shown with the deepzoom layout (same bounds).
 # Every case fails when the page errs or its canvas stays black.
@@ -165,14 +171,13 @@ for entry in r["results"]:
     for ref, s in entry["refs"].items():
         kind = "float" if ref.startswith("float") else ("projection" if ref.startswith("proj") else "export")
         within = s["mean"] <= mean_max and s["p99"] <= p99_max
-        # The export's own bytes decoded by photorig must match OpenLIME (the client check).
-        # Against the float material the gap adds the display projection and the 8-bit planes:
-        # for the PTM and HSH materials the mean is asserted (met: <= 2.3/255) and the p99 is
-        # asserted with STRICT=1 only (7-13/255: 1 code over at 3-4 of 15 views); the
-        # re-projected lobe model and LayerBRDF are reported, asserted with STRICT=1.
-        # Against the float projection (what the web type carries) the gap is the 8-bit planes
-        # and OpenLIME's framebuffer alone: asserted like the export's own bytes.
-        if kind in ("export", "projection") or strict:
+        # Asserted: the export's own bytes decoded by photorig (the client check); the float
+        # projection (what the web type carries, before the 8-bit planes); the float material
+        # when the export carries it without projection (display-valued) or with STRICT=1.
+        # A re-projected PTM/HSH against its float original: its mean is asserted, its p99
+        # reported ("short" when over); a re-projected lobe model and LayerBRDF: reported.
+        display_valued = e["projection"]["kind"].startswith("none")
+        if kind != "float" or display_valued or strict:
             asserted = not within
         elif "phongsrf" in name or "auto" in name:
             asserted = False
@@ -212,6 +217,9 @@ for set in diligent_ball uw_psm_chrome/gray; do
   [ "$tag" = gray ] && fit_args="" run_case "${tag}_auto" "$data/$set" auto --reproject
   run_case "${tag}_ptm" "$data/$set" ptm
   run_case "${tag}_hsh3" "$data/$set" hsh3
+  # diligent_ball fitted on display values (--working-space display): the web type maps directly.
+  [ "$tag" = diligent_ball ] && fit_args="--working-space display" run_case "${tag}_ptm_display" "$data/$set" ptm
+  [ "$tag" = diligent_ball ] && fit_args="--working-space display" run_case "${tag}_hsh3_display" "$data/$set" hsh3
   run_case "${tag}_phongsrf" "$data/$set" phong+srf --reproject
   # LayerBRDF (OpenLIME's Ward lobe, kd/π) on the `brdf` maps: one set, reported only (the
   # lobe differs from photorig's Blinn-Phong, docs/formats.md "maps/brdf").

@@ -3,6 +3,7 @@
 // reference figures of issue 3, and the CLI end to end (fit, render, eval).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/dataset.h"
@@ -209,6 +210,65 @@ TEST(RealDataTest, CliDefaultFitOfAnUntagged8BitSetRecordsItsDisplayEncoding) {
   const core::Material s = core::ReadMaterial(tmp / "srgb.exr");
   EXPECT_FALSE(s.params.contains("encoding")) << s.params.dump();
   EXPECT_FALSE(s.provenance.contains("decode"));
+}
+
+// --working-space display on a 16-bit linear set (diligent_ball): a PTM of display values,
+// tagged as a fit of 8-bit codes is; eval decodes it and scores the set's radiance (the report's
+// own figures); a web export carries it without projection. On an 8-bit set it is --decode
+// linear; contradicting options and unknown values exit 2 naming --working-space.
+TEST(RealDataTest, CliDisplayWorkingSpaceFitsDisplayValuesOfALinearSet) {
+  PHOTORIG_REQUIRE_DATA(ball, "diligent_ball");
+  PHOTORIG_REQUIRE_DATA(uw, "uw_psm_chrome");
+  const auto bin = ::photorig::testing::BinDir() / "photorig";
+  if (!std::filesystem::exists(bin)) GTEST_SKIP() << "photorig binary not built at " << bin;
+  ::photorig::testing::TempDir tmp;
+  std::string out;
+  const std::string fit = bin.string() + " fit " + ball.string() + " --model ptm --quality fast --no-html -q -o ";
+  ASSERT_EQ(::photorig::testing::RunCommand(fit + (tmp / "d.exr").string() + " --working-space display", &out), 0)
+      << out;
+  const core::Material m = core::ReadMaterial(tmp / "d.exr");
+  EXPECT_EQ(m.params.value("encoding", std::string()), "srgb") << m.params.dump();
+  EXPECT_EQ(m.provenance.value("working_space", std::string()), "display");
+  const nlohmann::json report = nlohmann::json::parse(core::ReadFile(tmp / "d.report.json"));
+  EXPECT_EQ(report.value("working_space", std::string()), "display");
+  EXPECT_EQ(report.value("material_encoding", std::string()), "srgb");
+  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " eval " + (tmp / "d.exr").string() + " " + ball.string() +
+                                                " --report " + (tmp / "eval.json").string(),
+                                            &out),
+            0)
+      << out;
+  const nlohmann::json e = nlohmann::json::parse(core::ReadFile(tmp / "eval.json"));
+  EXPECT_EQ(e.value("compared_as", std::string()).rfind("linear radiance", 0), 0u) << e.dump();
+  // every light was fitted; the report scores every 16th pixel (--quality fast), eval all
+  EXPECT_NEAR(e["overall"]["rmse_srgb8"].get<double>(), report["metrics"]["fit"]["rmse_srgb8"].get<double>(), 0.1);
+  EXPECT_LT(e["overall"]["rmse_srgb8"].get<double>(), 4.0);  // 3.22 measured (linear PTM: 3.27)
+  ASSERT_EQ(::photorig::testing::RunCommand(bin.string() + " export " + (tmp / "d.exr").string() +
+                                                " --format web --json -o " + (tmp / "web").string(),
+                                            &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("none (already display-encoded)"), std::string::npos) << out;
+  // The default stays a linear material.
+  ASSERT_EQ(::photorig::testing::RunCommand(fit + (tmp / "l.exr").string(), &out), 0) << out;
+  EXPECT_FALSE(core::ReadMaterial(tmp / "l.exr").params.contains("encoding"));
+  // 8-bit: display is --decode linear, the same material.
+  const std::string gray = bin.string() + " fit " + (uw / "gray").string() + " --model ptm --quality fast --no-html -q";
+  ASSERT_EQ(::photorig::testing::RunCommand(gray + " --working-space display -o " + (tmp / "g1.exr").string(), &out), 0)
+      << out;
+  ASSERT_EQ(::photorig::testing::RunCommand(gray + " --decode linear -o " + (tmp / "g2.exr").string(), &out), 0) << out;
+  const core::Material g1 = core::ReadMaterial(tmp / "g1.exr"), g2 = core::ReadMaterial(tmp / "g2.exr");
+  EXPECT_EQ(g1.params, g2.params);
+  EXPECT_EQ(g1.params.value("encoding", std::string()), "srgb");
+  ASSERT_EQ(g1.channel_names(), g2.channel_names());
+  ASSERT_EQ(g1.width(), g2.width());
+  ASSERT_EQ(g1.height(), g2.height());
+  EXPECT_TRUE(std::equal(g1.data(), g1.data() + std::size_t(g1.width()) * g1.height() * g1.channels(), g2.data()));
+  for (const std::string bad : {" --working-space displayed", " --working-space display --decode srgb",
+                                " --working-space linear --decode linear"}) {
+    EXPECT_EQ(::photorig::testing::RunCommand(gray + bad + " -o " + (tmp / "bad.exr").string(), &out), 2) << bad;
+    EXPECT_NE(out.find("--working-space"), std::string::npos) << out;
+    EXPECT_FALSE(std::filesystem::exists(tmp / "bad.exr"));
+  }
 }
 
 }  // namespace
