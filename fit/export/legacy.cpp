@@ -47,6 +47,14 @@ void CopyGeometry(const core::Material& from, core::Material* to) {
   }
 }
 
+// `to`'s index of each of `from`'s channels by name (-1 where `to` has none): a display-valued
+// material exported as it is has its own channel layout, not EmptyDisplay's.
+std::vector<int> ChannelMap(const core::Material& from, const core::Material& to) {
+  std::vector<int> map;
+  for (const std::string& name : from.channel_names()) map.push_back(to.FindChannel(name));
+  return map;
+}
+
 std::string Bytes(const std::vector<uint8_t>& v) {
   return std::string(reinterpret_cast<const char*>(v.data()), v.size());
 }
@@ -79,6 +87,7 @@ core::Material QuantizePtm(const core::Material& display, double clip, std::stri
   }
   core::Material q = EmptyDisplay(*kind, w, h);
   CopyGeometry(display, &q);
+  const std::vector<int> to_q = ChannelMap(display, q);
   std::ostringstream head;
   head << "PTM_1.2\n" << (lrgb ? "PTM_FORMAT_LRGB" : "PTM_FORMAT_RGB") << "\n" << w << "\n" << h << "\n";
   head.precision(9);
@@ -95,7 +104,7 @@ core::Material QuantizePtm(const core::Material& display, double clip, std::stri
           const int ch = groups[j].channels[lrgb ? 0 : c];
           const uint8_t code = Quantize(display.at(x, row, ch), groups[j]);
           data.push_back(code);
-          q.at(x, row, ch) = Dequantize(code, groups[j]);
+          q.at(x, row, to_q[ch]) = Dequantize(code, groups[j]);
         }
   if (lrgb) {
     int rgb[3];
@@ -128,6 +137,7 @@ core::Material QuantizeRti(const core::Material& display, double clip, std::stri
   }
   core::Material q = EmptyDisplay(*kind, w, h);
   CopyGeometry(display, &q);
+  const std::vector<int> to_q = ChannelMap(display, q);
   std::ostringstream head;
   head << "#HSH1.2\n3\n" << w << " " << h << " 3\n" << terms << " 2 1\n";
   std::string out = head.str();
@@ -145,7 +155,7 @@ core::Material QuantizeRti(const core::Material& display, double clip, std::stri
           const int ch = groups[j].channels[c];
           const uint8_t code = Quantize(display.at(x, row, ch), groups[j]);
           data.push_back(code);
-          q.at(x, row, ch) = (code / 255.0f) * sc[j] + bi[j];
+          q.at(x, row, to_q[ch]) = (code / 255.0f) * sc[j] + bi[j];
         }
   if (bytes) *bytes = out + Bytes(data);
   q.provenance = display.provenance;

@@ -263,6 +263,11 @@ TEST(ExportTest, AFitOfFileCodesIsRenderedEvaluatedAndExportedAsDisplayValues) {
     o.quality = 100;
     const nlohmann::json r = Export(m, o);
     EXPECT_EQ(r["projection"]["kind"], "none (already display-encoded)") << r.dump(1);
+    // The export's own figures are of what it wrote (a .ptm's dequantised copy once put the
+    // coefficients in the wrong channels: the file was right, its reported loss 1 dB on uw gray).
+    EXPECT_LT(r["fidelity"]["vs_float"]["rmse_srgb8"].get<double>(),
+              f == ExportFormat::kWeb ? kWebRoundTripRmse8 : kLegacyRmse8)
+        << r["fidelity"].dump();
     const core::Material back = OpenAnyMaterial(o.output);
     const Fidelity fid = CompareRenderings(m, back, lights, 0, 0);
     EXPECT_LT(fid.rmse_srgb8, f == ExportFormat::kWeb ? kWebRoundTripRmse8 : kLegacyRmse8) << fid.ToJson().dump();
@@ -408,6 +413,12 @@ TEST(ExportTest, ADisplaySpaceFitIsEvaluatedAsItsReportSaysAndExportedWithoutPro
     o.output = tmp / (f == ExportFormat::kWeb ? "web" : "m.rti");
     const nlohmann::json r = Export(disp.material, o);
     EXPECT_EQ(r["projection"]["kind"], "none (already display-encoded)") << r.dump(1);
+    EXPECT_LT(r["fidelity"]["vs_float"]["rmse_srgb8"].get<double>(),
+              f == ExportFormat::kWeb ? kWebRoundTripRmse8 : kLegacyRmse8)
+        << r["fidelity"].dump();
+    const core::Material back = OpenAnyMaterial(o.output);
+    EXPECT_LT(CompareRenderings(disp.material, back, ExportLights(disp.material, nullptr), 0, 0).rmse_srgb8,
+              f == ExportFormat::kWeb ? kWebRoundTripRmse8 : kLegacyRmse8);
     o.output = tmp / (f == ExportFormat::kWeb ? "web_lin" : "lin.rti");
     const nlohmann::json rl = Export(lin.material, o);
     EXPECT_NE(rl["projection"]["kind"], "none (already display-encoded)") << rl.dump(1);
