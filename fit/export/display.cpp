@@ -419,10 +419,15 @@ double FitMseFromReport(const core::Material& material) {
   if (!std::filesystem::exists(report, ec)) return -1;
   try {
     const auto j = nlohmann::json::parse(core::ReadFile(report));
-    // A --working-space display fit of a linear set reports linear radiance (its decoded
-    // rendering against the linear samples); its display-value error is the sRGB8 RMSE.
-    if (j.value("working_space", std::string()) == "display") {
-      const double rmse8 = j.at("metrics").at("fit").at("rmse_srgb8").get<double>() / 255.0;
+    // A display-valued material's export error is the 8-bit RMSE of clamped renderings (display
+    // values), so its fit error is taken the same way: a fit of 8-bit codes reports it as
+    // rmse_code8 (its rmse_metric), a --working-space display fit of a linear set, whose metrics
+    // are linear radiance, as rmse_srgb8 (the decoded rendering's codes). Its PSNR counts the
+    // unclamped sums (a PTM's negative shadows: uw gray 4.9 codes against 3.4 clamped).
+    const nlohmann::json& metrics = j.at("metrics");
+    const bool codes = metrics.value("rmse_metric", std::string()) == "rmse_code8";
+    if (codes || j.value("working_space", std::string()) == "display") {
+      const double rmse8 = metrics.at("fit").at(codes ? "rmse_code8" : "rmse_srgb8").get<double>() / 255.0;
       return std::isfinite(rmse8) && rmse8 > 0 ? rmse8 * rmse8 : -1;
     }
     const double psnr = j.at("metrics").at("fit").at("psnr_db").get<double>();

@@ -66,8 +66,9 @@ Fidelity CompareRenderings(const core::Material& reference, const core::Material
 double LossDb(double mse_export_vs_float, double mse_float_vs_data);
 
 // The float material's MSE against its data (linear, peak 1) from the fit report beside it
-// (MATERIAL.report.json, metrics.fit.psnr_db; for a --working-space display fit, whose metrics
-// are linear, its display-value error (metrics.fit.rmse_srgb8 / 255)^2), or < 0 when there is none.
+// (MATERIAL.report.json, metrics.fit.psnr_db; for a display-valued fit its clamped 8-bit error,
+// (rmse / 255)^2: rmse_code8 for a fit of 8-bit codes, rmse_srgb8 for a --working-space display
+// fit of a linear set), or < 0 when there is none.
 double FitMseFromReport(const core::Material& material);
 
 // JSON of lights as [[x, y, z], ...] (4 decimals), and back (InputError naming `source`).

@@ -295,11 +295,20 @@ Scored QuantizeForExport(const core::Material& material, bool display_space, con
                            {"float_psnr_db", pf},
                            {"export_psnr_db", px},
                            {"measured_loss_db", pf - px}};
+    double measured = pf - px;
+    if (display_space) {  // in display values, as the estimate: the PSNR of the sRGB8 RMSE against the images
+      const double rf = ef["overall"]["rmse_srgb8"].get<double>(), rx = ex["overall"]["rmse_srgb8"].get<double>();
+      measured = rf > 0 && rx > 0 ? 20.0 * std::log10(rx / rf) : 0.0;
+      fidelity["dataset"]["float_rmse_srgb8"] = rf;
+      fidelity["dataset"]["export_rmse_srgb8"] = rx;
+      fidelity["dataset"]["measured_loss_db"] = measured;
+      fidelity["dataset"]["measured_in"] = "display values: 20 log10(export / float sRGB8 RMSE against the images)";
+    }
     // Measured against the images, the loss is the data's verdict (it may be negative: the
     // display projection clamps as the images do).
-    fidelity["loss_db"] = pf - px;
+    fidelity["loss_db"] = measured;
     fidelity["loss_source"] = "measured on the data set";
-    fidelity["within_target"] = pf - px <= o.max_loss_db;
+    fidelity["within_target"] = measured <= o.max_loss_db;
   }
   *fidelity_out = std::move(fidelity);
   return chosen;

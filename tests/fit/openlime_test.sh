@@ -8,11 +8,12 @@
 # Two kinds of material, told apart by the export's "projection" (export.json):
 # - display-valued (projection "none"): a PTM/HSH fitted on display values — uw gray on its
 #   file codes (--decode linear, what its default fit chooses), diligent_ball (16-bit linear)
-#   with --working-space display (the sRGB encoding of its radiance, as relight fits). The web
+#   with --working-space display (the sRGB encoding of its radiance, as relight fits; its
+#   phong+srf too, re-projected below as display values onto display values). The web
 #   type carries the material as it is: OpenLIME's canvas is asserted against photorig's render
 #   of the float material itself (the 8-bit planes and OpenLIME's 8-bit framebuffer are the
 #   whole difference; docs/formats.md "Exports").
-# - re-projected (projection "srgb ..."): a linear PTM/HSH (diligent_ball's default working
+# - re-projected (any other projection kind): a linear PTM/HSH (diligent_ball's default working
 #   space) or a lobe model (phong+srf, uw gray's --model auto) is re-projected onto the web
 #   type's basis in display values, which cannot follow a linear material everywhere (a
 #   degree-2 polynomial of display values misses a linear PTM's shadow terminator). Its canvas
@@ -221,6 +222,9 @@ for set in diligent_ball uw_psm_chrome/gray; do
   [ "$tag" = diligent_ball ] && fit_args="--working-space display" run_case "${tag}_ptm_display" "$data/$set" ptm
   [ "$tag" = diligent_ball ] && fit_args="--working-space display" run_case "${tag}_hsh3_display" "$data/$set" hsh3
   run_case "${tag}_phongsrf" "$data/$set" phong+srf --reproject
+  # ... and its phong+srf on display values: re-projected display onto display values.
+  [ "$tag" = diligent_ball ] &&
+    fit_args="--working-space display" run_case "${tag}_phongsrf_display" "$data/$set" phong+srf --reproject
   # LayerBRDF (OpenLIME's Ward lobe, kd/π) on the `brdf` maps: one set, reported only (the
   # lobe differs from photorig's Blinn-Phong, docs/formats.md "maps/brdf").
   [ "$tag" = diligent_ball ] && run_case "${tag}_phongsrf_brdf" "$data/$set" phong+srf "" brdf
