@@ -23,6 +23,25 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using core::Since;  // core/timer.h
 
+// The model selection's options for a fit of `in` (its linear inputs), scored in the fit's
+// working space (`display`: FitOptions::WorkingSpace::kDisplay).
+SelectOptions SelectionOptions(const core::Dataset& dataset, const FitInputs& in, const FitOptions& options,
+                               bool display) {
+  SelectOptions sel = options.select;
+  if (sel.threads == 0) sel.threads = options.threads;
+  sel.bits_per_sample = dataset.info.bits_per_sample;
+  sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear && !display;
+  // An 8-bit set read as linear codes: its codes are the display values; score in them (and
+  // the display values' 8-bit codes of a display-space fit).
+  if (sel.metric == SelectOptions::Metric::kRmse8 && (display || ScoresInFileCodes(in, dataset.info.bits_per_sample)))
+    sel.metric = SelectOptions::Metric::kRmseCode;
+  // The dark frames' noise is linear: no floor in display values.
+  if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found && !display)
+    sel.dark_variance = dn.variance, sel.dark_source = dn.source;
+  sel.force_blend = !options.auto_model;
+  return sel;
+}
+
 }  // namespace
 
 bool FitOptions::IsValid(std::string* why) const {
@@ -210,19 +229,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
   FitOptions chosen = options;
   if (options.auto_model || core::IsBlend(options.model)) {
     t = Clock::now();
-    SelectOptions sel = options.select;
-    if (sel.threads == 0) sel.threads = options.threads;
-    sel.bits_per_sample = dataset.info.bits_per_sample;
-    sel.srgb = dataset.read.decode != core::ReadOptions::Decode::kLinear && !display_in;
-    // An 8-bit set read as linear codes: its codes are the display values; score in them (and
-    // the display values' 8-bit codes of a display-space fit).
-    if (sel.metric == SelectOptions::Metric::kRmse8 &&
-        (display_in || ScoresInFileCodes(in, dataset.info.bits_per_sample)))
-      sel.metric = SelectOptions::Metric::kRmseCode;
-    // The dark frames' noise is linear: no floor in display values.
-    if (const DarkNoise dn = EstimateDarkNoise(dataset, in.mask); dn.found && !display_in)
-      sel.dark_variance = dn.variance, sel.dark_source = dn.source;
-    sel.force_blend = !options.auto_model;
+    const SelectOptions sel = SelectionOptions(dataset, in, options, display_in.has_value());
     chosen.select = sel;
     const SelectSummary ss = SelectModel(fit_in, fit, sel, options.lobe, options.linear);
     chosen.model = ss.chosen;
@@ -289,6 +296,7 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
       for (int j = 0; j < dataset.size(); ++j)
         if (j != k) others.push_back(j);
       ModelFit one = FitModel(fit_in, others, chosen);
+      if (display_in) one.material.params["encoding"] = "srgb";  // scored decoded, as the fit is
       const Reconstructor r(one.material);
       loo_stats.push_back(ScoreLights(r, in, {k}, options.threads, 1)[0]);
     }

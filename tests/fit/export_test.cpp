@@ -406,6 +406,15 @@ TEST(ExportTest, ADisplaySpaceFitIsEvaluatedAsItsReportSaysAndExportedWithoutPro
   EXPECT_EQ(e["compared_as"].get<std::string>().rfind("linear radiance", 0), 0u) << e.dump();
   EXPECT_NEAR(e["overall"]["psnr_db"].get<double>(), disp.summary.fit.Psnr(), 1e-6);
   EXPECT_NEAR(e["overall"]["rmse_srgb8"].get<double>(), disp.summary.fit.Rmse8(), 1e-6);
+  // Leave-one-out refits are scored as the fit is (decoded): near the held-out error (an
+  // undecoded display sum would be off by tens of codes).
+  fo.working_space = FitOptions::WorkingSpace::kDisplay;
+  fo.holdout = 4;
+  fo.loo = true;
+  const FitResult loo = FitLoaded(ds, stack, core::LoadMask(ds), fo);
+  ASSERT_GT(loo.summary.loo.samples, 0);
+  EXPECT_LT(loo.summary.loo.Rmse8(), 1.5 * loo.summary.held_out.Rmse8() + 0.5)
+      << "loo " << loo.summary.loo.Rmse8() << ", held out " << loo.summary.held_out.Rmse8();
   // web and .rti carry it as it is; the linear fit's HSH is re-projected onto display values.
   for (const ExportFormat f : {ExportFormat::kWeb, ExportFormat::kRti}) {
     ExportOptions o;
