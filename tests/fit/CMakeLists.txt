@@ -12,7 +12,7 @@ photorig_add_test(MODULE fit NAME export SRCS export_test.cpp LINK photorig_fit)
 # hsh3, phong+srf --reproject on diligent_ball and uw gray, diligent_ball's ptm, hsh3 and
 # phong+srf fitted with --working-space display, uw gray's default fit (--model auto)
 # re-projected, LayerBRDF on diligent_ball, --tiles deepzoom on uw gray (120–145 s with 8 cases
-# on the shared 2-core box; 9 cases: 348 s at load 7; 12 cases: about 470 s at load 5–7).
+# on the shared 2-core box; 9 cases: 348 s at load 7; 12 cases: 292 s (ctest, 21:48) to about 470 s at load 5–7).
 add_test(NAME fit/openlime_client COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/openlime_test.sh)
 set_tests_properties(fit/openlime_client PROPERTIES
   SKIP_RETURN_CODE 77 TIMEOUT 900 LABELS "fit;client"
