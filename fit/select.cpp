@@ -764,13 +764,14 @@ void NoiseFloor(const FitInputs& sub, const std::vector<int>& fit_lights, const 
         options.dark_source + " plus quantisation of " + std::to_string(options.bits_per_sample) + "-bit samples";
     return;
   }
-  out->noise_floor = QuantisationFloor(sub, fit_lights, options);
   std::ostringstream src;
   src << "no repeated or dark frames in this dataset: quantisation of " << options.bits_per_sample << "-bit"
       << (options.bits_per_sample <= 8 && options.srgb ? " sRGB" : "") << " samples (a lower bound)";
   out->noise_floor_source = src.str();
-  // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones).
-  if (rmse8) out->noise_floor = options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0;
+  // In sRGB8 codes the quantisation floor is 1/√12 code for 8-bit files (≈ 0 for deeper ones);
+  // in relative MSE it is measured over the samples.
+  out->noise_floor = rmse8 ? (options.bits_per_sample <= 8 ? 1.0 / std::sqrt(12.0) : 0.0)
+                           : QuantisationFloor(sub, fit_lights, options);
 }
 
 // The rule: sorts `scores` (scored on every fold by error, then the dropped, then the not scored),
