@@ -40,10 +40,10 @@ bool LobeCost<kNParams>::operator()(const T* kd, const T* ks, const T* u, T* res
   return true;
 }
 
+// Per channel from the exponent's LM parameter u: n = ExponentFromParameter(u), dn/du, and
+// the N·H below which the lobe is < e^-20 of ks (skipped, as operator() skips it).
 template <int kNParams>
-void LobeCost<kNParams>::Evaluate(const double* kd, const double* ks, const double* u, double* residual,
-                                  double* jacobian_kd, double* jacobian_ks, double* jacobian_u) const {
-  double n[3], cut[3], dn_du[3];
+void LobeExponents(const double* u, double* n, double* cut, double* dn_du) {
   for (int c = 0; c < 3; ++c) {
     const double uc = u[kNParams == 1 ? 0 : c];
     const double sigmoid = 1.0 / (1.0 + std::exp(-uc));
@@ -51,6 +51,13 @@ void LobeCost<kNParams>::Evaluate(const double* kd, const double* ks, const doub
     dn_du[c] = n[c] * std::log(core::kMaxExponent) * sigmoid * (1.0 - sigmoid);
     cut[c] = std::exp(-20.0 / n[c]);
   }
+}
+
+template <int kNParams>
+void LobeCost<kNParams>::Evaluate(const double* kd, const double* ks, const double* u, double* residual,
+                                  double* jacobian_kd, double* jacobian_ks, double* jacobian_u) const {
+  double n[3], cut[3], dn_du[3];
+  LobeExponents<kNParams>(u, n, cut, dn_du);
   // As operator(): Σ over the lit samples of kd·N·L + ks·(N·H)^n (0 below the cut).
   double sum[3] = {0, 0, 0}, diffuse = 0, spec[3] = {0, 0, 0}, spec_log[3] = {0, 0, 0};
   for (int i = 0; i < count; ++i) {
@@ -96,13 +103,7 @@ template <int kNParams>
 void PooledLobeBatch<kNParams>::Evaluate(const double* kd, const double* ks, const double* u, double* residuals,
                                          double* jacobian_kd, double* jacobian_ks, double* jacobian_u) const {
   double n[3], cut[3], dn_du[3];
-  for (int c = 0; c < 3; ++c) {
-    const double uc = u[kNParams == 1 ? 0 : c];
-    const double sigmoid = 1.0 / (1.0 + std::exp(-uc));
-    n[c] = core::ExponentFromParameter(uc);
-    dn_du[c] = n[c] * std::log(core::kMaxExponent) * sigmoid * (1.0 - sigmoid);
-    cut[c] = std::exp(-20.0 / n[c]);
-  }
+  LobeExponents<kNParams>(u, n, cut, dn_du);
   for (int i = 0; i < count; ++i) {
     const double cl = nl[i], ch = nh[i];
     const bool lit = cl > 0.0;  // below the horizon f_r = 0

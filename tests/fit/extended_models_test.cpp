@@ -157,22 +157,25 @@ TEST(WardTest, CostDerivativesMatchNumericOnes) {
   }
 }
 
+// A random unit vector with z >= min_z (rejection sampling in the unit ball).
+void RandomUnit(std::mt19937& rng, float min_z, float* p) {
+  std::uniform_real_distribution<float> u(-1, 1);
+  do {
+    p[0] = u(rng), p[1] = u(rng), p[2] = u(rng);
+  } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 ||
+           p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
+  const float r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+  for (int a = 0; a < 3; ++a) p[a] /= r;
+}
+
 TEST(WardTest, WrittenOutJacobianMatchesAutodiff) {
   // EvaluateWardCost (the solves' cost) against WardCost's autodiff, value and Jacobian, at
   // random parameters over the whole range of α and φ, both models, on 64 random pixels
   // (including a normal along the tangent, which takes the perpendicular axis).
   std::mt19937 rng(11);
-  std::uniform_real_distribution<float> u(-1, 1);
   const int pixels = 64;
   std::vector<float> n(3 * pixels), l(3 * pixels), v(3 * pixels);
-  auto unit = [&](float* p, float min_z) {
-    do {
-      p[0] = u(rng), p[1] = u(rng), p[2] = u(rng);
-    } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 ||
-             p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
-    const float r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
-    for (int a = 0; a < 3; ++a) p[a] /= r;
-  };
+  auto unit = [&](float* p, float min_z) { RandomUnit(rng, min_z, p); };
   for (int i = 0; i < pixels; ++i) unit(&n[3 * i], 0.3f), unit(&l[3 * i], 0.05f), unit(&v[3 * i], 0.2f);
   n[0] = 0.6f, n[1] = 0, n[2] = 0.8f;  // along φ = 0's tangent
   const WardPatch patch = MakePatch(n.data(), l.data(), v.data(), pixels);
@@ -205,17 +208,9 @@ TEST(WardTest, PrecomputedCostMatchesTheFormula) {
   // The fit's rearranged cost (WardSample) against core::Ward, the one formula, on random
   // normals, lights and views, including lights below the horizon and a normal along the axis.
   std::mt19937 rng(7);
-  std::uniform_real_distribution<float> u(-1, 1);
   const int pixels = 64;
   std::vector<float> n(3 * pixels), l(3 * pixels), v(3 * pixels);
-  auto unit = [&](float* p, float min_z) {
-    do {
-      p[0] = u(rng), p[1] = u(rng), p[2] = u(rng);
-    } while (p[2] < min_z || p[0] * p[0] + p[1] * p[1] + p[2] * p[2] > 1 ||
-             p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.01f);
-    const float r = std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
-    for (int a = 0; a < 3; ++a) p[a] /= r;
-  };
+  auto unit = [&](float* p, float min_z) { RandomUnit(rng, min_z, p); };
   for (int i = 0; i < pixels; ++i) unit(&n[3 * i], 0.3f), unit(&l[3 * i], -0.5f), unit(&v[3 * i], 0.2f);
   // Pixel 0: normal exactly along the tangent axis of φ = 0 (the frame's fall-back axis).
   n[0] = 1, n[1] = 0, n[2] = 0;
