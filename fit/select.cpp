@@ -6,11 +6,14 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <future>
 #include <iomanip>
 #include <limits>
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <tuple>
+#include <utility>
 
 #include "core/capture_set.h"
 #include "core/error.h"
@@ -656,26 +659,29 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
   std::stable_sort(tried.begin(), tried.end(),
                    [&](const Subset& x, const Subset& y) { return lin_without(x, -1) < lin_without(y, -1); });
   if (int(tried.size()) > options.blend_shortlist) tried.resize(options.blend_shortlist);
+  // One task per (subset, fold): its lights are scored in order and combined as Combine would.
   std::vector<std::vector<ErrorStats>> exact(tried.size(), std::vector<ErrorStats>(folds.count));
+  ParallelFor(int(tried.size()) * folds.count, options.threads, [&](int task, int) {
+    const std::size_t t = std::size_t(task / folds.count);
+    const int f = task % folds.count;
+    if (folds.train[f].empty() || folds.val[f].empty()) return;
+    std::vector<ErrorStats> per(folds.val[f].size());
+    for (std::size_t i = 0; i < per.size(); ++i) {
+      const int k = folds.val[f][i];
+      for (std::size_t j = 0; j < n; ++j) {
+        float rgb[3] = {0, 0, 0};
+        for (std::size_t q = 0; q < tried[t].members.size(); ++q) {
+          const float* pr = oof.At(pool[tried[t].members[q]], k, j);
+          for (int c = 0; c < 3; ++c) rgb[c] += float(tried[t].w_fold[f][q]) * pr[c];
+        }
+        AddSample(sub, k, oof.pixels[j], rgb, &per[i]);
+      }
+    }
+    exact[t][f] = Combine(per);
+  });
   std::vector<ErrorStats> pooled(tried.size());
   for (std::size_t t = 0; t < tried.size(); ++t)
-    for (int f = 0; f < folds.count; ++f) {
-      if (folds.train[f].empty() || folds.val[f].empty()) continue;
-      std::vector<ErrorStats> per(folds.val[f].size());
-      ParallelFor(static_cast<int>(per.size()), options.threads, [&](int i, int) {
-        const int k = folds.val[f][i];
-        for (std::size_t j = 0; j < n; ++j) {
-          float rgb[3] = {0, 0, 0};
-          for (std::size_t q = 0; q < tried[t].members.size(); ++q) {
-            const float* pr = oof.At(pool[tried[t].members[q]], k, j);
-            for (int c = 0; c < 3; ++c) rgb[c] += float(tried[t].w_fold[f][q]) * pr[c];
-          }
-          AddSample(sub, k, oof.pixels[j], rgb, &per[i]);
-        }
-      });
-      exact[t][f] = Combine(per);
-      pooled[t].Add(exact[t][f]);
-    }
+    for (int f = 0; f < folds.count; ++f) pooled[t].Add(exact[t][f]);
   // The blend's parts: the subset with the lowest CV error over every fold. Its score must not
   // profit from that choice among many subsets: for each fold f the subset is chosen again on
   // the other folds' errors, and fold f scores that subset (nested selection of the parts).
@@ -906,6 +912,7 @@ class CandidateRun {
     progress_options.quiet = !options_.progress;
     core::Progress progress("model selection (" + std::to_string(scores_.size()) + " candidates)",
                             static_cast<int64_t>(scores_.size()), progress_options);
+    StartWardWarmStart();
     for (std::size_t ci = 0; ci < scores_.size(); ++ci) {
       if (ci > 0) progress.Advance();
       if (lobe_fit_once_ && ci == 2) DecideLobeFit();
@@ -945,16 +952,35 @@ class CandidateRun {
     }
     ExtendedFitOptions ceo = eo_;
     WardParams ward_start;
-    if (sc.kind == ModelKind::kWardSrf && options_.warm_start) {
-      // One full Ward fit on all the fitted lights; each fold refines it (fewer, shorter solves).
-      const auto t = Clock::now();
-      const BlinnPhongParams all = FitLobe(sub_, fit_lights_, eo_.lobe).params;
-      ward_start = FitWard(sub_, fit_lights_, eo_.ward, all).params;
+    if (sc.kind == ModelKind::kWardSrf && ward_warm_start_.valid()) {
+      double seconds = 0;
+      std::tie(ward_start, seconds) = ward_warm_start_.get();
       ceo.ward_start = &ward_start;
       ceo.ward.max_iterations = std::min(options_.ward.max_iterations, options_.fold_ward_iterations);
-      sc.seconds += Since(t);
+      sc.seconds += seconds;
     }
     RunFolds(ci, ceo, store, 0, "");
+  }
+
+  // ward+srf's warm start (SelectOptions::warm_start): one full Ward fit on all the fitted
+  // lights, which each fold refines (fewer, shorter solves). It depends on no other candidate and
+  // its solves are serial, so it runs on a thread of its own while the candidates before it are
+  // scored (on diligent_ball it was 0.25 s of the selection's wall time, one core idle); the
+  // result is the same whenever it runs.
+  void StartWardWarmStart() {
+    if (!options_.warm_start) return;
+    const bool wanted = std::any_of(scores_.begin(), scores_.end(), [](const CandidateScore& c) {
+      return c.kind == ModelKind::kWardSrf && c.eligible;
+    });
+    if (!wanted) return;
+    ward_warm_start_ = std::async(std::launch::async, [this] {
+      const auto t = Clock::now();
+      WardFitOptions ward = eo_.ward;
+      ward.threads = 1;
+      const BlinnPhongParams all = FitLobe(sub_, fit_lights_, eo_.lobe).params;
+      const WardParams start = FitWard(sub_, fit_lights_, ward, all).params;
+      return std::make_pair(start, Since(t));
+    });
   }
 
   // Scores candidate ci fold by fold with `ceo` until `stop_after` folds are scored (0 = every
@@ -1065,6 +1091,7 @@ class CandidateRun {
   bool choose_multi_lobes_ = false;
   std::string shared_lobe_fit_;  // decided after phong+srf's two candidates
   double multi_lobes_seconds_ = 0;
+  std::future<std::pair<WardParams, double>> ward_warm_start_;  // StartWardWarmStart
 };
 
 // The blend candidate, appended to `scores` when one can be built: rejected (for auto) unless
