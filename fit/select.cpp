@@ -973,7 +973,9 @@ class CandidateRun {
       return c.kind == ModelKind::kWardSrf && c.eligible;
     });
     if (!wanted) return;
-    ward_warm_start_ = std::async(std::launch::async, [this] {
+    // One thread (--threads 1): deferred, run where ward+srf is scored.
+    const auto policy = ResolveThreads(options_.threads) > 1 ? std::launch::async : std::launch::deferred;
+    ward_warm_start_ = std::async(policy, [this] {
       const auto t = Clock::now();
       WardFitOptions ward = eo_.ward;
       ward.threads = 1;
