@@ -99,6 +99,18 @@ struct FitInputs {
     return stack->storage() == core::StackStorage::kUInt16 ? stack->U16(0).data()[i] * (1.0f / 65535.0f)
                                                            : stack->F32(0).data()[i];
   }
+  // Stored values of the three channels of light k at pixel p, with one index (scoring loops).
+  void StoredRgb(int k, int64_t p, float* s) const {
+    const std::size_t i =
+        (std::size_t(k) * stack->pixels_per_image() + std::size_t(p - int64_t(stack_row0) * width)) * 3;
+    if (stack->storage() == core::StackStorage::kUInt16) {
+      const uint16_t* q = stack->U16(0).data() + i;
+      for (int c = 0; c < 3; ++c) s[c] = q[c] * (1.0f / 65535.0f);
+    } else {
+      const float* q = stack->F32(0).data() + i;
+      for (int c = 0; c < 3; ++c) s[c] = q[c];
+    }
+  }
 };
 
 struct PrepareInputsOptions {

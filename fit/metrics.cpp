@@ -33,19 +33,6 @@ inline int Code8(float v) {
   return y - float(r) >= 0.5f ? r + 1 : r;
 }
 
-// The three stored channels of light k at pixel p (FitInputs::Stored, one index for the three).
-inline void StoredRgb(const FitInputs& in, int k, int64_t p, float* s) {
-  const std::size_t i =
-      (std::size_t(k) * in.stack->pixels_per_image() + std::size_t(p - int64_t(in.stack_row0) * in.width)) * 3;
-  if (in.stack->storage() == core::StackStorage::kUInt16) {
-    const uint16_t* q = in.stack->U16(0).data() + i;
-    for (int c = 0; c < 3; ++c) s[c] = q[c] * (1.0f / 65535.0f);
-  } else {
-    const float* q = in.stack->F32(0).data() + i;
-    for (int c = 0; c < 3; ++c) s[c] = q[c];
-  }
-}
-
 }  // namespace
 
 double ErrorStats::Psnr() const {
@@ -82,7 +69,7 @@ bool ScoresInFileCodes(const FitInputs& inputs, int bits_per_sample) {
 bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorStats* st) {
   static const uint8_t* const table = Srgb8Table();
   float s[3];
-  StoredRgb(in, k, p, s);
+  in.StoredRgb(k, p, s);
   if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) return false;
   for (int c = 0; c < 3; ++c) {
     const double meas = s[c] * in.gain[k][c];
@@ -114,7 +101,7 @@ std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs&
       const int64_t p = pix[j];
       if (!keep) {  // a saturated sample is not scored: skip its rendering
         float s[3];
-        StoredRgb(in, k, p, s);
+        in.StoredRgb(k, p, s);
         if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
       }
       float l[3], v[3], rgb[3];

@@ -556,7 +556,7 @@ std::vector<Eigen::MatrixXd> FoldGrams(const FitInputs& sub, const Folds& folds,
       for (std::size_t j = 0; j < n; ++j) {
         const int64_t p = oof.pixels[j];
         float s[3];
-        for (int c = 0; c < 3; ++c) s[c] = sub.Stored(k, p, c);
+        sub.StoredRgb(k, p, s);
         if (std::max(s[0], std::max(s[1], s[2])) >= sub.validity.saturation) continue;
         for (int c = 0; c < 3; ++c) {
           const double w = SampleWeight(sub, k, c, s[c], options.metric);
