@@ -87,11 +87,53 @@ bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorSta
   return true;
 }
 
-std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const std::vector<int>& lights,
-                                    int threads, int pixel_stride, float* predictions, const std::vector<int>* slot) {
+MeasuredSamples::MeasuredSamples(const FitInputs& in, std::vector<int64_t> pixels)
+    : pixels_(std::move(pixels)), gain_(in.gain), stored_srgb_(in.stored_srgb) {
+  static const uint8_t* const table = Srgb8Table();
+  samples_.resize(std::size_t(in.count()) * pixels_.size());
+  for (int k = 0; k < in.count(); ++k)
+    for (std::size_t j = 0; j < pixels_.size(); ++j) {
+      Sample& m = samples_[std::size_t(k) * pixels_.size() + j];
+      float s[3];
+      in.StoredRgb(k, pixels_[j], s);
+      m.scored = std::max(s[0], std::max(s[1], s[2])) < in.validity.saturation;
+      for (int c = 0; c < 3; ++c) {
+        m.radiance[c] = s[c] * in.gain[k][c];
+        m.srgb8[c] = uint8_t(Srgb8(table, m.radiance[c]));
+        m.code[c] = uint8_t(stored_srgb_ ? Srgb8(table, s[c]) : Code8(s[c]));
+      }
+    }
+}
+
+bool MeasuredSamples::Add(int k, std::size_t j, const float* rgb, ErrorStats* st) const {
+  static const uint8_t* const table = Srgb8Table();
+  const Sample& m = At(k, j);
+  if (!m.scored) return false;
+  for (int c = 0; c < 3; ++c) {  // AddSample's arithmetic, in its order
+    const double meas = m.radiance[c];
+    const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
+    st->sse += (meas - pred) * (meas - pred);
+    st->ssr += meas * meas;
+    const double d8 = int(m.srgb8[c]) - Srgb8(table, float(pred));
+    st->sse8 += d8 * d8;
+    const float g = gain_[k][c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
+    const double dc = int(m.code[c]) - (stored_srgb_ ? Srgb8(table, pred_stored) : Code8(pred_stored));
+    st->sse_code += dc * dc;
+  }
+  st->samples += 3;
+  return true;
+}
+
+namespace {
+
+// ScoreLights' loop over `pix`: skip(k, j) says a sample is not scored (its rendering is
+// skipped unless predictions are kept), add(k, j, rgb, stats) scores one.
+template <typename Skip, typename Add>
+std::vector<ErrorStats> ScoreAt(const Reconstructor& model, const FitInputs& in, const std::vector<int64_t>& pix,
+                                const std::vector<int>& lights, int threads, float* predictions,
+                                const std::vector<int>* slot, Skip skip, Add add) {
   PHOTORIG_CHECK(!predictions || slot);
   std::vector<ErrorStats> out(lights.size());
-  const std::vector<int64_t> pix = ScoredPixels(in, pixel_stride);
   ParallelFor(static_cast<int>(lights.size()), threads, [&](int i, int) {
     const int k = lights[i];
     ErrorStats st;
@@ -99,11 +141,7 @@ std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs&
     float* keep = predictions ? predictions + std::size_t((*slot)[k]) * pix.size() * 3 : nullptr;
     for (std::size_t j = 0; j < pix.size(); ++j) {
       const int64_t p = pix[j];
-      if (!keep) {  // a saturated sample is not scored: skip its rendering
-        float s[3];
-        in.StoredRgb(k, p, s);
-        if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
-      }
+      if (!keep && skip(k, j)) continue;  // a saturated sample is not scored: skip its rendering
       float l[3], v[3], rgb[3];
       in.LightAt(k, p, l);
       in.ViewAt(p, v);
@@ -111,11 +149,35 @@ std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs&
       model.RenderPixel(x, y, l, v, rgb);
       if (keep)
         for (int c = 0; c < 3; ++c) keep[j * 3 + c] = std::isfinite(rgb[c]) ? rgb[c] : 0.0f;
-      AddSample(in, k, p, rgb, &st);
+      add(k, j, rgb, &st);
     }
     out[i] = st;
   });
   return out;
+}
+
+}  // namespace
+
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const std::vector<int>& lights,
+                                    int threads, int pixel_stride, float* predictions, const std::vector<int>* slot) {
+  const std::vector<int64_t> pix = ScoredPixels(in, pixel_stride);
+  return ScoreAt(
+      model, in, pix, lights, threads, predictions, slot,
+      [&](int k, std::size_t j) {
+        float s[3];
+        in.StoredRgb(k, pix[j], s);
+        return std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation;
+      },
+      [&](int k, std::size_t j, const float* rgb, ErrorStats* st) { AddSample(in, k, pix[j], rgb, st); });
+}
+
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& in, const MeasuredSamples& measured,
+                                    const std::vector<int>& lights, int threads, float* predictions,
+                                    const std::vector<int>* slot) {
+  return ScoreAt(
+      model, in, measured.pixels(), lights, threads, predictions, slot,
+      [&](int k, std::size_t j) { return measured.Saturated(k, j); },
+      [&](int k, std::size_t j, const float* rgb, ErrorStats* st) { measured.Add(k, j, rgb, st); });
 }
 
 ErrorStats Combine(const std::vector<ErrorStats>& per_light) {

@@ -5,6 +5,7 @@
 // (stored sample × gain), Î the model's Reconstructor::RenderPixel. Saturated samples are
 // not scored (their true value is unknown); black samples are.
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <nlohmann/json.hpp>
@@ -57,6 +58,37 @@ bool ScoresInFileCodes(const FitInputs& inputs, int bits_per_sample);
 std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs, const std::vector<int>& lights,
                                     int threads, int pixel_stride = 1, float* predictions = nullptr,
                                     const std::vector<int>* slot = nullptr);
+
+// AddSample's measured side — the radiance, whether the sample is scored, its sRGB8 and file
+// codes — for every light at fixed pixels, computed once: the selection scores the same samples
+// for every candidate, fold and blend. Add(k, j, rgb) is AddSample(inputs, k, pixels()[j], rgb),
+// bit for bit, with half its table lookups and none of its reads of the stack.
+class MeasuredSamples {
+ public:
+  MeasuredSamples(const FitInputs& inputs, std::vector<int64_t> pixels);
+  const std::vector<int64_t>& pixels() const { return pixels_; }
+  bool Saturated(int k, std::size_t j) const { return !At(k, j).scored; }
+  bool Add(int k, std::size_t j, const float* rgb, ErrorStats* stats) const;
+
+ private:
+  struct Sample {
+    float radiance[3];  // stored × gain
+    uint8_t srgb8[3];   // of the radiance
+    uint8_t code[3];    // the stored sample in the file's own codes
+    bool scored;        // not saturated
+  };
+  const Sample& At(int k, std::size_t j) const { return samples_[std::size_t(k) * pixels_.size() + j]; }
+
+  std::vector<int64_t> pixels_;
+  std::vector<std::array<float, 3>> gain_;
+  bool stored_srgb_ = false;
+  std::vector<Sample> samples_;
+};
+// ScoreLights over `measured`'s pixels (ScoredPixels of `inputs` at stride 1 or any other
+// choice), scoring through MeasuredSamples::Add.
+std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs& inputs,
+                                    const MeasuredSamples& measured, const std::vector<int>& lights, int threads,
+                                    float* predictions = nullptr, const std::vector<int>* slot = nullptr);
 ErrorStats Combine(const std::vector<ErrorStats>& per_light);
 // The report's "metrics" object: overall "fit" and "held_out" statistics and "per_light"
 // entries tagged with their set (docs/formats.md, "Fit report").

@@ -476,12 +476,15 @@ FoldLobes FitFoldLobes(const FitInputs& sub, const Folds& folds, const LobeFitOp
 // pred[c][(slot(light) * pixels.size() + j) * 3 + colour], slot = the light's index in the
 // fitted lights.
 struct OutOfFold {
-  std::vector<int64_t> pixels;           // ScoredPixels of the subsample
+  // The subsample's ScoredPixels with their measured samples: every score of the selection is
+  // made through it.
+  std::unique_ptr<const MeasuredSamples> measured;
+  const std::vector<int64_t>& pixels() const { return measured->pixels(); }
   std::vector<int> slot;                 // dataset light -> index among the fitted lights, or -1
   std::vector<int> lights;               // the fitted lights
   std::vector<std::vector<float>> pred;  // per candidate (empty: not stored)
   const float* At(int c, int light, std::size_t j) const {
-    return &pred[c][(std::size_t(slot[light]) * pixels.size() + j) * 3];
+    return &pred[c][(std::size_t(slot[light]) * pixels().size() + j) * 3];
   }
 };
 
@@ -502,7 +505,7 @@ ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const Fold
     FitLinear(sub, folds.train[f], &fl, linear, &mat);
   }
   const Reconstructor recon(mat);
-  return Combine(ScoreLights(recon, sub, folds.val[f], threads, 1, store, &oof.slot));
+  return Combine(ScoreLights(recon, sub, *oof.measured, folds.val[f], threads, store, &oof.slot));
 }
 
 // d(metric)/d(radiance) of one sample, squared: the weight of the linearised metric the blend's
@@ -548,13 +551,13 @@ std::vector<int> BlendPool(const Folds& folds, const std::vector<CandidateScore>
 std::vector<Eigen::MatrixXd> FoldGrams(const FitInputs& sub, const Folds& folds, const OutOfFold& oof,
                                        const std::vector<int>& pool, const SelectOptions& options) {
   const int P = int(pool.size());
-  const std::size_t n = oof.pixels.size();
+  const std::size_t n = oof.pixels().size();
   std::vector<Eigen::MatrixXd> gram(folds.count, Eigen::MatrixXd::Zero(P, P));
   ParallelFor(folds.count, options.threads, [&](int f, int) {
     Eigen::VectorXd e(P);
     for (int k : folds.val[f])
       for (std::size_t j = 0; j < n; ++j) {
-        const int64_t p = oof.pixels[j];
+        const int64_t p = oof.pixels()[j];
         float s[3];
         sub.StoredRgb(k, p, s);
         if (std::max(s[0], std::max(s[1], s[2])) >= sub.validity.saturation) continue;
@@ -607,7 +610,7 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
     *why = "fewer than two candidates scored on every fold: no blend";
     return std::nullopt;
   }
-  const std::size_t n = oof.pixels.size();
+  const std::size_t n = oof.pixels().size();
   const std::vector<Eigen::MatrixXd> gram = FoldGrams(sub, folds, oof, pool, options);
   Eigen::MatrixXd total = Eigen::MatrixXd::Zero(P, P);
   for (const auto& g : gram) total += g;
@@ -674,7 +677,7 @@ std::optional<CandidateScore> BuildBlend(const FitInputs& sub, const Folds& fold
           const float* pr = oof.At(pool[tried[t].members[q]], k, j);
           for (int c = 0; c < 3; ++c) rgb[c] += float(tried[t].w_fold[f][q]) * pr[c];
         }
-        AddSample(sub, k, oof.pixels[j], rgb, &per[i]);
+        oof.measured->Add(k, j, rgb, &per[i]);
       }
     }
     exact[t][f] = Combine(per);
@@ -1202,13 +1205,13 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
                         [](const CandidateScore& c) { return c.kind == ModelKind::kPhongSrf; });
   const bool blend = options.blend || options.force_blend;
   OutOfFold oof;
-  oof.pixels = ScoredPixels(sub, 1);
+  oof.measured = std::make_unique<const MeasuredSamples>(sub, ScoredPixels(sub, 1));
   oof.slot.assign(inputs.count(), -1);
   for (int i = 0; i < n; ++i) oof.slot[fit_lights[i]] = i;
   oof.pred.resize(scores.size());
   if (blend)
     for (std::size_t c = 0; c < scores.size(); ++c)
-      if (scores[c].eligible) oof.pred[c].assign(std::size_t(n) * oof.pixels.size() * 3, 0.0f);
+      if (scores[c].eligible) oof.pred[c].assign(std::size_t(n) * oof.pixels().size() * 3, 0.0f);
   const double multi_lobes_seconds =
       CandidateRun(sub, fit_lights, folds, lobes, options, eo, &scores, &oof, &out).Run();
   end_stage("candidates");

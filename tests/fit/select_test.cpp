@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "core/blend.h"
 #include "core/blinn_phong.h"
@@ -111,6 +112,45 @@ TEST(SelectTest, NewModelsHaveDistinctNamesAndChannelLayouts) {
     EXPECT_EQ(BytesPerPixel(k), 4 * (4 + 3 * LinearTerms(k)));
   }
   EXPECT_LT(BytesPerPixel(ModelKind::kLambert), BytesPerPixel(ModelKind::kPhongSrf));
+}
+
+// The selection scores through MeasuredSamples; its sums must be AddSample's to the last bit, for
+// both storages, both encodings, gains, saturated, black and non-finite samples.
+TEST(SelectTest, MeasuredSamplesScoreExactlyAsAddSample) {
+  for (bool u16 : {true, false})
+    for (bool srgb : {false, true}) {
+      SyntheticOptions so = LambertSphere();
+      so.lights = 6;
+      so.u16 = u16;
+      so.noise = 0.05;  // some samples clip to black
+      testing::Synthetic syn = MakeLambert(so);
+      FitInputs in = PrepareInputs(syn.dataset, syn.stack, syn.mask);
+      in.stored_srgb = srgb;
+      in.validity.saturation = 0.3f;  // the brightest samples count as saturated
+      for (int k = 0; k < in.count(); ++k) in.gain[k] = {0.5f + 0.25f * k, 1.0f, k == 2 ? 0.0f : 1.7f};
+      const std::vector<int64_t> pix = ScoredPixels(in, 3);
+      const MeasuredSamples measured(in, pix);
+      std::mt19937 rng(11);
+      std::uniform_real_distribution<float> pred(-0.2f, 1.3f);
+      int saturated = 0;
+      for (int k = 0; k < in.count(); ++k) {
+        ErrorStats a, b;
+        for (std::size_t j = 0; j < pix.size(); ++j) {
+          float rgb[3] = {pred(rng), pred(rng), j % 17 == 0 ? NAN : pred(rng)};
+          const bool added = AddSample(in, k, pix[j], rgb, &a);
+          EXPECT_EQ(added, measured.Add(k, j, rgb, &b));
+          EXPECT_EQ(!added, measured.Saturated(k, j));
+          saturated += !added;
+        }
+        EXPECT_EQ(a.samples, b.samples);
+        EXPECT_EQ(a.sse, b.sse);
+        EXPECT_EQ(a.ssr, b.ssr);
+        EXPECT_EQ(a.sse8, b.sse8);
+        EXPECT_EQ(a.sse_code, b.sse_code);
+        EXPECT_GT(a.samples, 0);
+      }
+      EXPECT_GT(saturated, 0) << "the test must see saturated samples";
+    }
 }
 
 TEST(SelectTest, LambertReproducesATexturedLambertianSphere) {
