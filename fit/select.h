@@ -59,8 +59,10 @@ struct SelectOptions {
   // max(1000, max_samples / fitted lights)); 0 = max_pixels alone. The CV error's spread comes
   // from the lights (folds), not from the pixels, once there are thousands of them
   // (docs/model-selection.md, "Cost"); this bounds the selection's time and the blend's store
-  // of out-of-fold predictions (12 bytes a sample per candidate) on many-light sets.
-  int64_t max_samples = 400000;
+  // of out-of-fold predictions (12 bytes a sample per candidate) on many-light sets. 200 000
+  // (was 400 000): every real set's choice is the same at both (docs/model-selection.md, "The
+  // sample budget"), at 0.6 of the selection's time on diligent_ball.
+  int64_t max_samples = 200000;
   // The blend (docs/model-selection.md, "The blend"): after the single candidates, weighted sums
   // of 2 or 3 of the best `blend_pool` of them, one per model (weights >= 0 summing to 1, by stacking on their
   // out-of-fold predictions, themselves cross-validated fold by fold) are scored, and the best
