@@ -12,10 +12,13 @@
 //  BM_DecodeMaskRows/threads  the same, only the mask's bounding rows (what `photorig fit` decodes)
 //  BM_LobeFit                 the Ceres paper-mode lobe fit
 //  BM_FitEndToEnd             decode + normals + lobe + residual + metrics
+//  BM_DefaultOverPaper        decode + fit, --model auto against phong+srf, alternately; counter ratio
 // items_per_second = pixel-samples (one pixel of one image, RGB) per second.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdlib>
 #include <memory>
 #include <vector>
@@ -223,6 +226,37 @@ void BM_FitEndToEnd(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_FitEndToEnd)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// Issue 14's target: the default fit (--model auto) against the paper's model, decode included,
+// in one run: each iteration fits phong+srf and then auto on all lights, alternately, so both see
+// the same machine state. Counters: each one's seconds per fit and their ratio (target <= 3).
+void BM_DefaultOverPaper(benchmark::State& state) {
+  Fixture& f = Get();
+  if (!f.real) {
+    state.SkipWithError("diligent_ball absent");
+    return;
+  }
+  double seconds[2] = {0, 0};
+  for (auto _ : state) {
+    for (int m = 0; m < 2; ++m) {
+      const auto t = std::chrono::steady_clock::now();
+      FitOptions o;
+      o.auto_model = m == 1;
+      core::LoadStackOptions lo;
+      lo.progress = false;
+      core::MaskRows(f.mask, f.dataset.info.width, &lo.row_begin, &lo.row_end);
+      const core::ImageStack s = core::LoadStack(f.dataset, lo);
+      const FitResult r = FitLoaded(f.dataset, s, f.mask, o);
+      benchmark::DoNotOptimize(r.summary.fit.sse);
+      seconds[m] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+    }
+  }
+  const double n = double(state.iterations());
+  state.counters["paper_s"] = seconds[0] / n;
+  state.counters["auto_s"] = seconds[1] / n;
+  state.counters["ratio"] = seconds[1] / std::max(1e-9, seconds[0]);
+}
+BENCHMARK(BM_DefaultOverPaper)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(5);
 
 }  // namespace
 }  // namespace photorig::fit
