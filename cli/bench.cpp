@@ -57,9 +57,13 @@ struct LooCliOptions {
   fit::LooOptions loo;
   MaskOverride mask_override;
   std::string decode = "auto";
+  std::string cv_correction = "none";
 };
 
-void RunLoo(const LooCliOptions& o) {
+void RunLoo(LooCliOptions o) {
+  o.loo.cv_correction = ParseChoice<fit::SelectOptions::CvCorrection>(
+      "--cv-correction", o.cv_correction,
+      {{"none", fit::SelectOptions::CvCorrection::kNone}, {"burman", fit::SelectOptions::CvCorrection::kBurman}});
   core::OpenDatasetOptions open;
   open.decode = ParseDecode(o.decode);
   core::Dataset dataset = core::OpenDataset(o.dataset, open);
@@ -121,6 +125,9 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--select-tolerance", l->loo.tolerance, "auto: relative tolerance on the CV error (0.01 = 1%)")
       ->capture_default_str()
       ->check(InRange(0, 1));
+  loo->add_option("--cv-correction", l->cv_correction,
+                  "auto: bias correction of the fold errors, none or burman (as photorig fit --cv-correction)")
+      ->capture_default_str();
   loo->add_option("--threads", l->loo.threads, "worker threads (0 = all cores)")->check(Threads());
   loo->callback([l] { RunLoo(*l); });
 }

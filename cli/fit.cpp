@@ -42,6 +42,8 @@ struct FitCliOptions {
   std::string cv_split = "direction";
   std::string select_rule = "tolerance";
   std::string cv_aggregate = "geometric";
+  std::string cv_correction = "none";
+  int cv_correction_stride = 1;
   double cv_reject = 1.25;
   std::string normals = "auto";
   std::string decode = "auto";
@@ -274,6 +276,10 @@ fit::FitOptions FitOptionsOf(const FitCliOptions& o) {
       {{"geometric", Select::Aggregate::kGeometric}, {"pooled", Select::Aggregate::kPooled}});
   options.select.rule = ParseChoice<Select::Rule>(
       "--select-rule", o.select_rule, {{"tolerance", Select::Rule::kTolerance}, {"one-se", Select::Rule::kOneSe}});
+  options.select.cv_correction = ParseChoice<Select::CvCorrection>(
+      "--cv-correction", o.cv_correction,
+      {{"none", Select::CvCorrection::kNone}, {"burman", Select::CvCorrection::kBurman}});
+  options.select.correction_stride = o.cv_correction_stride;
   options.select.reject_factor = o.cv_reject;
   options.select.fold_mode = ParseChoice<Select::FoldMode>(
       "--cv-split", o.cv_split,
@@ -490,6 +496,15 @@ void RegisterFit(CLI::App& app) {
                   "--model auto: a candidate's CV error from its folds' errors: geometric (their geometric mean: "
                   "every fold counts alike) or pooled (over all folds' samples)")
       ->capture_default_str();
+  sub->add_option("--cv-correction", o->cv_correction,
+                  "--model auto: bias correction of the fold errors for fitting on (k-1)/k of the lights: none or "
+                  "burman (each fold's MSE + mse_all(fit on all) - mse_all(fold fit), over every fitted light; "
+                  "docs/model-selection.md)")
+      ->capture_default_str();
+  sub->add_option("--cv-correction-stride", o->cv_correction_stride,
+                  "--cv-correction burman: score its all-light terms on every N-th CV pixel")
+      ->capture_default_str()
+      ->check(InRange(1, 1e6));
   sub->add_option("--cv-reject", o->cv_reject,
                   "--model auto: drop a costly candidate early when this many times the best (0 = never)")
       ->capture_default_str();

@@ -231,6 +231,7 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
         SelectOptions sel = base.select;
         sel.max_pixels = o.cv_pixels;
         sel.tolerance = o.tolerance;
+        sel.cv_correction = o.cv_correction;
         sel = SelectOptionsFor(sel, in, dataset, o.threads);
         const SelectSummary ss = SelectModel(in, others, sel, base.lobe, base.linear);
         out.selections.push_back({{"light", k}, {"selection", ss.ToJson()}});

@@ -233,6 +233,8 @@ bool SelectOptions::IsValid(std::string* why) const {
   if (!(blend_min_gain >= 0 && blend_min_gain < 1)) return fail("blend_min_gain must be in [0, 1)");
   if (blend_pool < 2 || blend_pool > 6) return fail("blend_pool = " + std::to_string(blend_pool) + ": expected 2 to 6");
   if (blend_shortlist < 1) return fail("blend_shortlist = " + std::to_string(blend_shortlist) + ": expected >= 1");
+  if (correction_stride < 1)
+    return fail("correction_stride = " + std::to_string(correction_stride) + ": expected >= 1");
   return true;
 }
 
@@ -258,7 +260,8 @@ std::string SelectSummary::BriefReport() const {
     << "; noise floor " << (rmse ? noise_floor : 100.0 * noise_floor) << (rmse ? " codes" : "%") << " ("
     << noise_floor_source << ")\n";
   s << "  model                             CV rel MSE    CV RMSE  ±SE   ±SE(diff)  B/px   (RMSE: " << metric
-    << (aggregate == "geometric" ? ", the geometric mean of the folds'" : ", pooled over the folds") << ")\n";
+    << (aggregate == "geometric" ? ", the geometric mean of the folds'" : ", pooled over the folds")
+    << (cv_correction == "burman" ? "; folds Burman-corrected" : "") << ")\n";
   const double scale = rmse ? 1.0 : 100.0;
   for (const auto& c : scores) {
     if (!c.eligible) {
@@ -294,6 +297,7 @@ nlohmann::json SelectSummary::ToJson() const {
   j["metric"] = metric;
   j["rule"] = rule;
   j["aggregate"] = aggregate;
+  j["cv_correction"] = cv_correction;
   j["best_cv"] = best_cv;
   j["best_se"] = best_se;
   j["threshold"] = threshold;
@@ -329,6 +333,12 @@ nlohmann::json SelectSummary::ToJson() const {
                  {"folds_scored", e.folds_scored},
                  {"rejected", e.rejected}});
     if (!e.parts.empty()) c.back()["parts"] = core::BlendPartsJson(e.parts);
+    if (!e.fold_corrections.empty()) {
+      nlohmann::json corrections = nlohmann::json::array();
+      for (double d : e.fold_corrections)
+        corrections.push_back(std::isfinite(d) ? nlohmann::json(d) : nlohmann::json(nullptr));
+      c.back()["fold_corrections"] = corrections;
+    }
   }
   j["candidates"] = c;
   return j;
@@ -488,24 +498,85 @@ struct OutOfFold {
   }
 };
 
-// Fits candidate `sc` on fold f's training lights and scores it on its validation lights (as
-// ScoreLights would); with `store`, keeps its predictions there.
-ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const FoldLobes& lobes, const CandidateScore& sc,
-                     ExtendedFitOptions eo, const LinearFitOptions& linear, int threads, const OutOfFold& oof,
-                     float* store) {
-  const BlinnPhongParams& fl = lobes.params[lobes.Index(sc)][f];
+// Candidate `sc` fitted on `train`, with the global lobe `fl` (its lobe fit's) and `given` (the
+// given lobe fit's: the extended models' start).
+core::Material FitCandidate(const FitInputs& sub, const std::vector<int>& train, const BlinnPhongParams& fl,
+                            const BlinnPhongParams& given, const CandidateScore& sc, ExtendedFitOptions eo,
+                            const LinearFitOptions& linear) {
   core::Material mat = NewMaterial(sc.kind, sub);
   if (UsesLobe(sc.kind)) mat.params.update(fl.ToJson());
   if (IsExtendedModel(sc.kind)) {
-    eo.phong_start = &lobes.params[lobes.given][f];
-    FitExtendedModel(sub, folds.train[f], eo, &mat);
+    eo.phong_start = &given;
+    FitExtendedModel(sub, train, eo, &mat);
   } else if (IsResidualModel(sc.kind)) {
-    FitResidual(sub, folds.train[f], &fl, linear, &mat);
+    FitResidual(sub, train, &fl, linear, &mat);
   } else if (LinearTerms(sc.kind) > 0) {
-    FitLinear(sub, folds.train[f], &fl, linear, &mat);
+    FitLinear(sub, train, &fl, linear, &mat);
   }
+  return mat;
+}
+
+// SelectOptions::cv_correction: each fold fit is also scored on every fitted light, on these
+// samples, into out[f].
+struct FoldOnAll {
+  const MeasuredSamples* measured = nullptr;
+  const std::vector<int>* lights = nullptr;
+  std::vector<ErrorStats>* out = nullptr;
+  std::vector<double>* seconds = nullptr;  // of that scoring, per fold
+};
+
+// Fits candidate `sc` on fold f's training lights and scores it on its validation lights (as
+// ScoreLights would); with `store`, keeps its predictions there; with `all`, scores it on all
+// the fitted lights too.
+ErrorStats ScoreFold(const FitInputs& sub, const Folds& folds, int f, const FoldLobes& lobes, const CandidateScore& sc,
+                     const ExtendedFitOptions& eo, const LinearFitOptions& linear, int threads, const OutOfFold& oof,
+                     float* store, const FoldOnAll* all = nullptr) {
+  const core::Material mat =
+      FitCandidate(sub, folds.train[f], lobes.params[lobes.Index(sc)][f], lobes.params[lobes.given][f], sc, eo, linear);
   const Reconstructor recon(mat);
+  if (all) {
+    const auto t = Clock::now();
+    (*all->out)[f] = Combine(ScoreLights(recon, sub, *all->measured, *all->lights, threads));
+    (*all->seconds)[f] = Since(t);
+  }
   return Combine(ScoreLights(recon, sub, *oof.measured, folds.val[f], threads, store, &oof.slot));
+}
+
+// The metric of `e` in its squared scale (SelectOptions::cv_correction): the MSE of the codes
+// for the RMSE metrics, the relative MSE itself; and back.
+double SquaredMetric(const ErrorStats& e, SelectOptions::Metric metric) {
+  switch (metric) {
+    case SelectOptions::Metric::kRelMse:
+      return e.RelMse();
+    case SelectOptions::Metric::kRmse8:
+      return e.samples > 0 ? e.sse8 / double(e.samples) : 0.0;
+    case SelectOptions::Metric::kRmseCode:
+      return e.samples > 0 ? e.sse_code / double(e.samples) : 0.0;
+  }
+  return e.RelMse();
+}
+double FromSquared(double squared, SelectOptions::Metric metric) {
+  const double x = std::max(0.0, squared);
+  return metric == SelectOptions::Metric::kRelMse ? x : std::sqrt(x);
+}
+
+// Fold f's error, with its correction where the candidate has one.
+double FoldError(const CandidateScore& c, std::size_t f, SelectOptions::Metric metric) {
+  if (c.fold_corrections.empty() || !std::isfinite(c.fold_corrections[f])) return Error(c.per_fold[f], metric);
+  return FromSquared(SquaredMetric(c.per_fold[f], metric) + c.fold_corrections[f], metric);
+}
+
+// The error pooled over the folds, corrected by the folds' corrections weighted by their share
+// of the pooled sum's denominator (samples; Σ I² for the relative MSE).
+double PooledError(const CandidateScore& c, SelectOptions::Metric metric) {
+  if (c.fold_corrections.empty()) return Error(c.cv, metric);
+  const bool rel = metric == SelectOptions::Metric::kRelMse;
+  const double total = rel ? c.cv.ssr : double(c.cv.samples);
+  double d = 0;
+  for (std::size_t f = 0; f < c.per_fold.size() && total > 0; ++f)
+    if (c.per_fold[f].samples > 0 && std::isfinite(c.fold_corrections[f]))
+      d += (rel ? c.per_fold[f].ssr : double(c.per_fold[f].samples)) / total * c.fold_corrections[f];
+  return FromSquared(SquaredMetric(c.cv, metric) + d, metric);
 }
 
 // d(metric)/d(radiance) of one sample, squared: the weight of the linearised metric the blend's
@@ -735,7 +806,7 @@ double FoldSe(const CandidateScore& c, const CandidateScore* ref, SelectOptions:
   std::vector<double> d;
   for (std::size_t f = 0; f < c.per_fold.size(); ++f) {
     if (c.per_fold[f].samples == 0 || (ref && ref->per_fold[f].samples == 0)) continue;
-    d.push_back(Error(c.per_fold[f], metric) - (ref ? Error(ref->per_fold[f], metric) : 0.0));
+    d.push_back(FoldError(c, f, metric) - (ref ? FoldError(*ref, f, metric) : 0.0));
   }
   if (d.size() < 2) return 0.0;
   double mean = 0, var = 0;
@@ -747,13 +818,13 @@ double FoldSe(const CandidateScore& c, const CandidateScore* ref, SelectOptions:
 // The CV error the rule compares (SelectOptions::aggregate): the geometric mean of the folds'
 // errors, or the metric pooled over every fold's samples (also where a fold's error is 0).
 double CvError(const CandidateScore& c, const SelectOptions& options) {
-  const double pooled = Error(c.cv, options.metric);
+  const double pooled = PooledError(c, options.metric);
   if (options.aggregate == SelectOptions::Aggregate::kPooled) return pooled;
   double log_sum = 0;
   int n = 0;
-  for (const ErrorStats& f : c.per_fold) {
-    if (f.samples == 0) continue;
-    const double e = Error(f, options.metric);
+  for (std::size_t f = 0; f < c.per_fold.size(); ++f) {
+    if (c.per_fold[f].samples == 0) continue;
+    const double e = FoldError(c, f, options.metric);
     if (!(e > 0) || !std::isfinite(e)) return pooled;
     log_sum += std::log(e);
     ++n;
@@ -792,8 +863,9 @@ void Decide(const SelectOptions& options, std::vector<CandidateScore>* scores_io
     sc.cv_error = CvError(sc, options);
     sc.cv_se = FoldSe(sc, nullptr, metric);
     sc.fold_errors.clear();
-    for (const ErrorStats& f : sc.per_fold)
-      sc.fold_errors.push_back(f.samples > 0 ? Error(f, metric) : std::numeric_limits<double>::quiet_NaN());
+    for (std::size_t f = 0; f < sc.per_fold.size(); ++f)
+      sc.fold_errors.push_back(sc.per_fold[f].samples > 0 ? FoldError(sc, f, metric)
+                                                          : std::numeric_limits<double>::quiet_NaN());
   }
   std::stable_sort(scores.begin(), scores.end(), [](const CandidateScore& a, const CandidateScore& b) {
     if (a.eligible != b.eligible) return a.eligible;
@@ -905,7 +977,12 @@ class CandidateRun {
     // made only when the candidate survives its early-rejection check with a provisional k.
     choose_multi_lobes_ = options.multi.lobes == 0;
     if (choose_multi_lobes_) eo_.multi.lobes = kProvisionalMultiLobes;
+    if (options.cv_correction == SelectOptions::CvCorrection::kBurman)
+      on_all_ = std::make_unique<const MeasuredSamples>(sub_, ScoredPixels(sub_, options.correction_stride));
   }
+
+  // Seconds spent on SelectOptions::cv_correction (the full fits and the scoring on every light).
+  double correction_seconds() const { return correction_seconds_; }
 
   // Scores every candidate; the ones skipped (the other lobe fit of the other lobe models) are
   // erased from the scores and the out-of-fold predictions. Returns the seconds spent on
@@ -963,6 +1040,40 @@ class CandidateRun {
       sc.seconds += seconds;
     }
     RunFolds(ci, ceo, store, 0, "");
+    if (on_all_ && !sc.rejected) Correct(ci, ceo);
+  }
+
+  // SelectOptions::cv_correction kBurman: candidate ci fitted on every fitted light as its folds
+  // were (options `ceo`), and each fold's correction mse_all(that fit) − mse_all(fold fit), both
+  // on every fitted light at on_all_'s pixels (RunFolds scored the fold fits there).
+  void Correct(std::size_t ci, const ExtendedFitOptions& ceo) {
+    const auto t = Clock::now();
+    CandidateScore& sc = scores_[ci];
+    const bool lobe = UsesLobe(sc.kind) || IsExtendedModel(sc.kind);
+    const BlinnPhongParams none;
+    const core::Material mat = FitCandidate(sub_, fit_lights_, lobe ? FullLobe(lobes_.Index(sc)) : none,
+                                            lobe ? FullLobe(lobes_.given) : none, sc, ceo, ceo.linear);
+    const ErrorStats full = Combine(ScoreLights(Reconstructor(mat), sub_, *on_all_, fit_lights_, options_.threads));
+    const double full_mse = SquaredMetric(full, options_.metric);
+    sc.fold_corrections.assign(folds_.count, std::numeric_limits<double>::quiet_NaN());
+    double seconds = Since(t);
+    for (int f = 0; f < folds_.count; ++f) {
+      if (sc.per_fold[f].samples == 0 || fold_on_all_[f].samples == 0) continue;
+      sc.fold_corrections[f] = full_mse - SquaredMetric(fold_on_all_[f], options_.metric);
+      seconds += fold_on_all_seconds_[f];
+    }
+    sc.seconds += Since(t);
+    correction_seconds_ += seconds;
+  }
+
+  // The global lobe fitted on every fitted light with lobe fit m (0 paper, 1 pooled), as the folds' (FitFoldLobes).
+  const BlinnPhongParams& FullLobe(int m) {
+    if (!full_lobe_[m]) {
+      LobeFitOptions lo = eo_.lobe;
+      lo.mode = m == 0 ? LobeFitOptions::Mode::kPaper : LobeFitOptions::Mode::kPooled;
+      full_lobe_[m] = FitLobe(sub_, fit_lights_, lo).params;
+    }
+    return *full_lobe_[m];
   }
 
   // ward+srf's warm start (SelectOptions::warm_start): one full Ward fit on all the fitted
@@ -1005,6 +1116,13 @@ class CandidateRun {
     ExtendedFitOptions one = ceo;
     one.threads = 1, one.linear.threads = 1, one.lobe.threads = 1, one.ward.threads = 1;
     const ExtendedFitOptions& fold_options = workers > 1 ? one : ceo;
+    // SelectOptions::cv_correction: the fold fits scored on every light too (not while screening).
+    const bool on_all = on_all_ && stop_after == 0;
+    if (on_all) {
+      fold_on_all_.assign(folds_.count, ErrorStats());
+      fold_on_all_seconds_.assign(folds_.count, 0.0);
+    }
+    const FoldOnAll on_all_folds{on_all_.get(), &fit_lights_, &fold_on_all_, &fold_on_all_seconds_};
     std::size_t next = 0;
     while (next < todo.size()) {
       const int first_stop = stop_after > 0 ? stop_after : (checks ? reject_after_ : int(todo.size()));
@@ -1016,7 +1134,7 @@ class CandidateRun {
       ParallelFor(int(end - next), workers, [&](int i, int) {
         const auto t = Clock::now();
         part[i] = ScoreFold(sub_, folds_, todo[next + i], lobes_, sc, fold_options, fold_options.linear,
-                            workers > 1 ? 1 : options_.threads, oof_, store);
+                            workers > 1 ? 1 : options_.threads, oof_, store, on_all ? &on_all_folds : nullptr);
         seconds[i] = Since(t);
       });
       for (std::size_t i = 0; i < part.size(); ++i) {
@@ -1097,6 +1215,13 @@ class CandidateRun {
   std::string shared_lobe_fit_;  // decided after phong+srf's two candidates
   double multi_lobes_seconds_ = 0;
   std::future<std::pair<WardParams, double>> ward_warm_start_;  // StartWardWarmStart
+  // SelectOptions::cv_correction (null: off): the samples every fit is scored on over all the
+  // fitted lights, the current candidate's fold fits' scores there, the full lobes.
+  std::unique_ptr<const MeasuredSamples> on_all_;
+  std::vector<ErrorStats> fold_on_all_;
+  std::vector<double> fold_on_all_seconds_;
+  std::optional<BlinnPhongParams> full_lobe_[2];
+  double correction_seconds_ = 0;
 };
 
 // The blend candidate, appended to `scores` when one can be built: rejected (for auto) unless
@@ -1212,14 +1337,23 @@ SelectSummary SelectModel(const FitInputs& inputs, const std::vector<int>& fit_l
   if (blend)
     for (std::size_t c = 0; c < scores.size(); ++c)
       if (scores[c].eligible) oof.pred[c].assign(std::size_t(n) * oof.pixels().size() * 3, 0.0f);
-  const double multi_lobes_seconds =
-      CandidateRun(sub, fit_lights, folds, lobes, options, eo, &scores, &oof, &out).Run();
+  CandidateRun run(sub, fit_lights, folds, lobes, options, eo, &scores, &oof, &out);
+  const double multi_lobes_seconds = run.Run();
   end_stage("candidates");
   if (multi_lobes_seconds > 0) out.stage_seconds.emplace_back("multi_lobes (in candidates)", multi_lobes_seconds);
+  const bool corrected = options.cv_correction == SelectOptions::CvCorrection::kBurman;
+  if (corrected) {
+    out.cv_correction = "burman";
+    out.stage_seconds.emplace_back("cv_correction (in candidates)", run.correction_seconds());
+  }
   NoiseFloor(sub, fit_lights, options, &out);
   out.metric = MetricName(options.metric);
   if (blend) {
+    // The blend is built and gated on the uncorrected errors (SelectOptions::cv_correction).
+    std::vector<std::vector<double>> corrections(scores.size());
+    for (std::size_t c = 0; c < scores.size(); ++c) corrections[c].swap(scores[c].fold_corrections);
     AddBlend(sub, folds, oof, options, &scores, &out);
+    for (std::size_t c = 0; c < corrections.size(); ++c) scores[c].fold_corrections.swap(corrections[c]);
     oof.pred.clear();
     end_stage("blend");
   }

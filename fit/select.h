@@ -92,6 +92,16 @@ struct SelectOptions {
   // kTolerance: T = E*·(1 + tolerance); kOneSe: T = E* + the standard error over folds of the
   // difference between a candidate and the best (paired, fold by fold), at least E*·(1 + tolerance).
   enum class Rule { kTolerance, kOneSe } rule = Rule::kTolerance;
+  // Bias correction of the fold errors (docs/model-selection.md, "Burman's correction"): each
+  // fold is fitted on (k−1)/k of the lights, which penalises the models with more terms. kBurman
+  // (Burman 1989): fold f's error, in the metric's squared scale (MSE of codes, or the relative
+  // MSE), gets mse_all(fit on every light) − mse_all(fit without fold f), mse_all over every
+  // fitted light of the selection on every `correction_stride`-th subsample pixel (one pixel set
+  // for all the fits, so the difference is paired); the per-fold error is then sqrt(max(0, ·))
+  // (pooled: the correction weighted by the folds' samples). One more fit per candidate. The early
+  // rejection and the blend use the uncorrected errors. kNone = off (the default). stride >= 1.
+  enum class CvCorrection { kNone, kBurman } cv_correction = CvCorrection::kNone;
+  int correction_stride = 1;
   // The error compared: relative MSE in linear radiance (kRelMse, dominated by the brightest
   // samples, i.e. highlights) or RMSE in 8-bit sRGB codes (kRmse8, closer to what a viewer
   // shows and to what RTI tools report).
@@ -176,6 +186,9 @@ struct CandidateScore {
   int folds_scored = 0;     // folds its error `cv` covers
   bool rejected = false;    // dropped early (SelectOptions::reject_factor): cv covers folds_scored folds only
   std::vector<core::BlendPart> parts;  // kind == kBlend: its parts and their weights (fitted on every fold)
+  // SelectOptions::cv_correction kBurman: each fold's correction, in the metric's squared scale
+  // (NaN: not scored); empty = uncorrected (off, a dropped candidate, the blend).
+  std::vector<double> fold_corrections;
 };
 
 struct SelectSummary {
@@ -186,13 +199,14 @@ struct SelectSummary {
   int folds = 0;
   int64_t pixels = 0;  // masked pixels used
   int fit_lights = 0;
-  std::string metric;      // "rel_mse", "rmse_srgb8" or "rmse_code8"
-  std::string aggregate;   // "geometric" or "pooled" (SelectOptions::aggregate)
-  std::string rule;        // "tolerance" or "one_se"
-  double best_cv = 0;      // E*
-  double best_se = 0;      // the best candidate's cv_se
-  double threshold = 0;    // T
-  double noise_floor = 0;  // relative MSE
+  std::string metric;                  // "rel_mse", "rmse_srgb8" or "rmse_code8"
+  std::string aggregate;               // "geometric" or "pooled" (SelectOptions::aggregate)
+  std::string rule;                    // "tolerance" or "one_se"
+  std::string cv_correction = "none";  // "none" or "burman" (SelectOptions::cv_correction)
+  double best_cv = 0;                  // E*
+  double best_se = 0;                  // the best candidate's cv_se
+  double threshold = 0;                // T
+  double noise_floor = 0;              // relative MSE
   std::string noise_floor_source;
   std::string why;      // one sentence: why the chosen model
   int rejected = 0;     // candidates dropped early

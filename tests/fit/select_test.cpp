@@ -101,6 +101,9 @@ TEST(SelectTest, OptionsAreValidated) {
   o.tolerance = 0.01;
   o.max_pixels = 10;
   EXPECT_FALSE(o.IsValid(&why));
+  o.max_pixels = 20000;
+  o.correction_stride = 0;
+  EXPECT_FALSE(o.IsValid(&why));
 }
 
 TEST(SelectTest, NewModelsHaveDistinctNamesAndChannelLayouts) {
@@ -344,6 +347,52 @@ TEST(SelectTest, OneStandardErrorRuleChoosesNoLargerModel) {
   EXPECT_LE(
       c["cv_error"].get<double>(),
       std::max(sb["best_cv"].get<double>() * 1.01, sb["best_cv"].get<double>() + c["diff_se"].get<double>()) + 1e-12);
+}
+
+// --cv-correction burman (SelectOptions::cv_correction) on exactly Lambertian data plus noise:
+// each fold's error is the uncorrected one plus its correction, in the metric's squared scale
+// (relative MSE here); for a least-squares model the fit on every light has the lower error on
+// every light, so the correction is <= 0; the correction (larger for the models with more terms)
+// does not make a larger model win over the exact one.
+TEST(SelectTest, BurmanCorrectionIsFiniteNonPositiveForLeastSquaresAndKeepsTheExactModel) {
+  const testing::Synthetic syn = MakeLambert(LambertSphere());
+  FitOptions plain = AutoOptions();
+  plain.select.metric = SelectOptions::Metric::kRelMse;
+  plain.select.candidates = {ModelKind::kLambert, ModelKind::kPtm, ModelKind::kHsh2, ModelKind::kPhongSrf2};
+  FitOptions burman = plain;
+  burman.select.cv_correction = SelectOptions::CvCorrection::kBurman;
+  const auto sp = FitLoaded(syn.dataset, syn.stack, syn.mask, plain).summary.ToJson()["selection"];
+  const auto sb = FitLoaded(syn.dataset, syn.stack, syn.mask, burman).summary.ToJson()["selection"];
+  EXPECT_EQ(sp["cv_correction"], "none");
+  ASSERT_EQ(sb["cv_correction"], "burman");
+  EXPECT_NE(sb["brief"].get<std::string>().find("Burman-corrected"), std::string::npos);
+  const int folds = sb["folds"];
+  int corrected = 0, least_squares = 0;
+  for (const auto& c : sb["candidates"]) {
+    if (!c["eligible"].get<bool>() || c["rejected"].get<bool>() || c["model"] == "blend") continue;
+    ASSERT_TRUE(c.contains("fold_corrections")) << c["name"];
+    ASSERT_EQ(int(c["fold_corrections"].size()), folds);
+    const auto& u = Candidate(sp, c["model"], c["lobe_fit"]);
+    EXPECT_EQ(u.count("fold_corrections"), 0u);
+    EXPECT_TRUE(std::isfinite(c["cv_error"].get<double>())) << c["name"];
+    for (int f = 0; f < folds; ++f) {
+      const double d = c["fold_corrections"][f].get<double>();
+      const double e = u["fold_errors"][f].get<double>();
+      ASSERT_TRUE(std::isfinite(d)) << c["name"];
+      EXPECT_NEAR(c["fold_errors"][f].get<double>(), std::max(0.0, e + d), 1e-12) << c["name"] << " fold " << f;
+      // Linear least squares on every light (no lobe fitted first): a lower error there than any
+      // fit on fewer lights.
+      if (!UsesLobe(*ParseModelName(c["model"].get<std::string>()))) {
+        EXPECT_LE(d, 1e-9 * e) << c["name"] << " fold " << f;
+        ++least_squares;
+      }
+    }
+    ++corrected;
+  }
+  EXPECT_GE(corrected, 3);
+  EXPECT_GE(least_squares, 2 * folds);
+  EXPECT_EQ(sp["chosen"], "lambert") << sp["brief"].get<std::string>();
+  EXPECT_EQ(sb["chosen"], "lambert") << sb["brief"].get<std::string>();
 }
 
 TEST(SelectTest, AGlossySphereOfOneMaterialPicksALobeModel) {
