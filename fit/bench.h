@@ -67,10 +67,11 @@ struct LooOptions {
   // multi-phong+srf: their joint fits per left-out light are slow).
   std::vector<std::string> models = AutoAndModels(/*extended=*/false);
   std::string quality = "balanced";
-  int every = 1;                                                              // predict every N-th light only, >= 1
-  int cv_pixels = 20000;                                                      // auto: pixels of its cross-validation
-  double tolerance = SelectOptions().tolerance;                               // auto: SelectOptions::tolerance
-  SelectOptions::CvCorrection cv_correction = SelectOptions().cv_correction;  // auto: SelectOptions::cv_correction
+  int every = 1;                                 // predict every N-th light only, >= 1
+  int cv_pixels = 20000;                         // auto: pixels of its cross-validation
+  double tolerance = SelectOptions().tolerance;  // auto: SelectOptions::tolerance
+  // auto: SelectOptions::cv_correction
+  SelectOptions::CvCorrection cv_correction = SelectOptions().cv_correction;
   int threads = 0;
 
   bool IsValid(std::string* why) const;

@@ -199,15 +199,16 @@ struct SelectSummary {
   int folds = 0;
   int64_t pixels = 0;  // masked pixels used
   int fit_lights = 0;
-  std::string metric;                  // "rel_mse", "rmse_srgb8" or "rmse_code8"
-  std::string aggregate;               // "geometric" or "pooled" (SelectOptions::aggregate)
-  std::string rule;                    // "tolerance" or "one_se"
-  std::string cv_correction = "none";  // "none" or "burman" (SelectOptions::cv_correction)
-  double best_cv = 0;                  // E*
-  double best_se = 0;                  // the best candidate's cv_se
-  double threshold = 0;                // T
-  double noise_floor = 0;              // relative MSE
+  std::string metric;      // "rel_mse", "rmse_srgb8" or "rmse_code8"
+  std::string aggregate;   // "geometric" or "pooled" (SelectOptions::aggregate)
+  std::string rule;        // "tolerance" or "one_se"
+  double best_cv = 0;      // E*
+  double best_se = 0;      // the best candidate's cv_se
+  double threshold = 0;    // T
+  double noise_floor = 0;  // relative MSE
   std::string noise_floor_source;
+  // "none" or "burman" (SelectOptions::cv_correction)
+  std::string cv_correction = "none";
   std::string why;      // one sentence: why the chosen model
   int rejected = 0;     // candidates dropped early
   int multi_lobes = 0;  // multi-phong+srf: lobes used in the folds (0 = not a candidate)
