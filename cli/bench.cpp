@@ -128,6 +128,10 @@ void RegisterBench(CLI::App& app) {
   loo->add_option("--cv-correction", l->cv_correction,
                   "auto: bias correction of the fold errors, none or burman (as photorig fit --cv-correction)")
       ->capture_default_str();
+  loo->add_option("--cv-correction-stride", l->loo.correction_stride,
+                  "--cv-correction burman: score its all-light terms on every N-th CV pixel")
+      ->capture_default_str()
+      ->check(InRange(1, 1e6));
   loo->add_option("--threads", l->loo.threads, "worker threads (0 = all cores)")->check(Threads());
   loo->callback([l] { RunLoo(*l); });
 }

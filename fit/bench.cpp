@@ -197,6 +197,8 @@ bool LooOptions::IsValid(std::string* why) const {
   if (every < 1) return *why = "--every " + std::to_string(every) + ": expected >= 1", false;
   if (cv_pixels < 1) return *why = "--cv-pixels " + std::to_string(cv_pixels) + ": expected >= 1", false;
   if (threads < 0) return *why = "--threads must be >= 0", false;
+  if (correction_stride < 1)
+    return *why = "--cv-correction-stride " + std::to_string(correction_stride) + ": expected >= 1", false;
   return true;
 }
 
@@ -232,6 +234,7 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
         sel.max_pixels = o.cv_pixels;
         sel.tolerance = o.tolerance;
         sel.cv_correction = o.cv_correction;
+        sel.correction_stride = o.correction_stride;
         sel = SelectOptionsFor(sel, in, dataset, o.threads);
         const SelectSummary ss = SelectModel(in, others, sel, base.lobe, base.linear);
         out.selections.push_back({{"light", k}, {"selection", ss.ToJson()}});

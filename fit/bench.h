@@ -72,6 +72,7 @@ struct LooOptions {
   double tolerance = SelectOptions().tolerance;  // auto: SelectOptions::tolerance
   // auto: SelectOptions::cv_correction
   SelectOptions::CvCorrection cv_correction = SelectOptions().cv_correction;
+  int correction_stride = SelectOptions().correction_stride;  // auto: SelectOptions::correction_stride
   int threads = 0;
 
   bool IsValid(std::string* why) const;
