@@ -981,7 +981,8 @@ class CandidateRun {
       on_all_ = std::make_unique<const MeasuredSamples>(sub_, ScoredPixels(sub_, options.correction_stride));
   }
 
-  // Seconds spent on SelectOptions::cv_correction (the full fits and the scoring on every light).
+  // Seconds spent on SelectOptions::cv_correction: the full fits' wall time plus the fold fits'
+  // scoring on every light, summed over the threads that ran the folds.
   double correction_seconds() const { return correction_seconds_; }
 
   // Scores every candidate; the ones skipped (the other lobe fit of the other lobe models) are
