@@ -70,6 +70,9 @@ struct LooOptions {
   int every = 1;                                 // predict every N-th light only, >= 1
   int cv_pixels = 20000;                         // auto: pixels of its cross-validation
   double tolerance = SelectOptions().tolerance;  // auto: SelectOptions::tolerance
+  // auto: SelectOptions::cv_correction
+  SelectOptions::CvCorrection cv_correction = SelectOptions().cv_correction;
+  int correction_stride = SelectOptions().correction_stride;  // auto: SelectOptions::correction_stride
   int threads = 0;
 
   bool IsValid(std::string* why) const;
