@@ -12,15 +12,21 @@
 //  BM_DecodeMaskRows/threads  the same, only the mask's bounding rows (what `photorig fit` decodes)
 //  BM_LobeFit                 the Ceres paper-mode lobe fit
 //  BM_FitEndToEnd             decode + normals + lobe + residual + metrics
-//  BM_DefaultOverPaper        decode + fit, --model auto against phong+srf, alternately; counter ratio
+//  BM_DefaultOverPaper        the command `photorig fit diligent_ball` (auto) against --model phong+srf,
+//                             alternately; counters paper_s, auto_s, ratio
 // items_per_second = pixel-samples (one pixel of one image, RGB) per second.
 #include <benchmark/benchmark.h>
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/dataset.h"
@@ -227,30 +233,53 @@ void BM_FitEndToEnd(benchmark::State& state) {
 }
 BENCHMARK(BM_FitEndToEnd)->UseRealTime()->Unit(benchmark::kMillisecond)->Iterations(3);
 
-// Issue 14's target: the default fit (--model auto) against the paper's model, decode included,
-// in one run: each iteration fits phong+srf and then auto on all lights, alternately, so both see
-// the same machine state. Counters: each one's seconds per fit and their ratio (target <= 3).
+// Issue 14's target: `photorig fit diligent_ball -o m.exr` (the default, --model auto) against
+// `--model phong+srf`, as a user runs them (the photorig binary, start-up, decode, fit, the EXR and
+// the report written; --no-html), alternately in one run so both see the same machine state.
+// Counters: each command's seconds and their ratio (target <= 3).
+int RunCommand(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) return -1;
+  int status = 0;
+  if (waitpid(pid, &status, 0) != pid) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
 void BM_DefaultOverPaper(benchmark::State& state) {
-  Fixture& f = Get();
-  if (!f.real) {
+  const auto ball = DataDir() / "diligent_ball";
+  if (!std::filesystem::exists(ball)) {
     state.SkipWithError("diligent_ball absent");
     return;
   }
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("photorig-bench-default-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
   double seconds[2] = {0, 0};
   for (auto _ : state) {
     for (int m = 0; m < 2; ++m) {
+      std::vector<std::string> args = {PHOTORIG_BINARY,          "fit",      ball.string(), "-o",
+                                       (dir / "m.exr").string(), "--no-html"};
+      if (m == 0) args.insert(args.end(), {"--model", "phong+srf"});
       const auto t = std::chrono::steady_clock::now();
-      FitOptions o;
-      o.auto_model = m == 1;
-      core::LoadStackOptions lo;
-      lo.progress = false;
-      core::MaskRows(f.mask, f.dataset.info.width, &lo.row_begin, &lo.row_end);
-      const core::ImageStack s = core::LoadStack(f.dataset, lo);
-      const FitResult r = FitLoaded(f.dataset, s, f.mask, o);
-      benchmark::DoNotOptimize(r.summary.fit.sse);
+      const int rc = RunCommand(args);
       seconds[m] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+      if (rc != 0) {
+        state.SkipWithError("photorig fit failed");
+        std::filesystem::remove_all(dir);
+        return;
+      }
     }
   }
+  std::filesystem::remove_all(dir);
   const double n = double(state.iterations());
   state.counters["paper_s"] = seconds[0] / n;
   state.counters["auto_s"] = seconds[1] / n;
