@@ -2,7 +2,9 @@
 // This file parses the options and writes what fit/bench returns.
 #include "fit/bench.h"
 
+#include <algorithm>
 #include <iostream>
+#include <optional>
 
 #include "cli/commands.h"
 #include "cli/decode_option.h"
@@ -72,9 +74,23 @@ void RunLoo(LooCliOptions o) {
                 {"-o (.md)", o.output + ".md"},
                 {"-o (.selections.json)", o.output + ".selections.json"}},
                core::DatasetFiles(dataset));
-  const fit::LooSummary s =
-      fit::RunLoo(dataset, o.loo, [](int k) { std::cout << "light " << k << " done\n"
-                                                        << std::flush; });
+  // As photorig fit --decode auto: an untagged 8-bit set's auto rows choose their decoding.
+  std::optional<core::Dataset> linear;
+  fit::FitOptions auto_fit;
+  auto_fit.auto_model = true;
+  if (fit::DecodeIsAChoice(dataset, auto_fit) &&
+      std::find(o.loo.models.begin(), o.loo.models.end(), "auto") != o.loo.models.end()) {
+    core::OpenDatasetOptions lin = open;
+    lin.decode = core::ReadOptions::Decode::kLinear;
+    linear = core::OpenDataset(o.dataset, lin);
+    ApplyMaskOverride(o.mask_override, &*linear);
+    std::cout << "auto rows: the decoding (sRGB or linear codes) is chosen for every predicted light, as photorig "
+                 "fit --decode auto does; compare the rows in file codes\n";
+  }
+  const fit::LooSummary s = fit::RunLoo(
+      dataset, o.loo, [](int k) { std::cout << "light " << k << " done\n"
+                                            << std::flush; },
+      linear ? &*linear : nullptr);
   core::WriteFileAtomic(o.output + ".csv", s.csv);
   core::WriteFileAtomic(o.output + ".md", s.Markdown());
   core::WriteFileAtomic(o.output + ".selections.json", s.selections.dump(1) + "\n");

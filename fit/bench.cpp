@@ -202,7 +202,8 @@ bool LooOptions::IsValid(std::string* why) const {
   return true;
 }
 
-LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::function<void(int)>& on_light) {
+LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::function<void(int)>& on_light,
+                  const core::Dataset* linear_codes) {
   std::string why;
   if (!o.IsValid(&why)) throw core::InputError({"", 0, 0, "bench loo"}, why);
   core::LoadStackOptions load;
@@ -213,6 +214,15 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
   if (!ApplyQuality(o.quality, &base, &why)) throw core::InputError({"", 0, 0, "--quality"}, why);
   base.threads = o.threads;
   const FitInputs prepared = PrepareInputs(dataset, stack, mask);
+  // The decode as a choice (photorig fit's --decode auto on an untagged 8-bit set): the auto
+  // rows are selected on both decodings and fitted on the one CompareSelections keeps.
+  const bool any_auto = std::find(o.models.begin(), o.models.end(), "auto") != o.models.end();
+  std::optional<core::ImageStack> linear_stack;
+  std::optional<FitInputs> linear_prepared;
+  if (linear_codes && any_auto) {
+    linear_stack.emplace(core::LoadStack(*linear_codes, load));
+    linear_prepared.emplace(PrepareInputs(*linear_codes, *linear_stack, mask));
+  }
   LooSummary out;
   std::map<std::string, std::map<std::string, int>> chosen;
   for (const auto& m : o.models) out.models.push_back({m, {}, 0, 0, {}});
@@ -226,18 +236,37 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
     NormalsOptions nopt = base.normals;
     nopt.threads = o.threads;
     EstimateNormals(nopt, others, &in);
+    std::optional<FitInputs> linear_in;
+    if (linear_prepared) {
+      linear_in.emplace(*linear_prepared);
+      EstimateNormals(nopt, others, &*linear_in);
+    }
     for (auto& res : out.models) {
       const auto t0 = Clock::now();
       FitOptions options = base;
+      const FitInputs* fitted = &in;
       if (res.model == "auto") {
         SelectOptions sel = base.select;
         sel.max_pixels = o.cv_pixels;
         sel.tolerance = o.tolerance;
         sel.cv_correction = o.cv_correction;
         sel.correction_stride = o.correction_stride;
-        sel = SelectOptionsFor(sel, in, dataset, o.threads);
-        const SelectSummary ss = SelectModel(in, others, sel, base.lobe, base.linear);
-        out.selections.push_back({{"light", k}, {"selection", ss.ToJson()}});
+        SelectSummary ss =
+            SelectModel(in, others, SelectOptionsFor(sel, in, dataset, o.threads), base.lobe, base.linear);
+        nlohmann::json entry = {{"light", k}, {"selection", ss.ToJson()}};
+        if (linear_in) {
+          SelectSummary lin = SelectModel(
+              *linear_in, others, SelectOptionsFor(sel, *linear_in, *linear_codes, o.threads), base.lobe, base.linear);
+          const DecodeComparison d = CompareSelections(entry["selection"], lin.ToJson(), sel.tolerance);
+          entry["decode"] = d.linear ? "linear" : "srgb";
+          entry["decode_why"] = d.why;
+          if (d.linear) {
+            entry["selection"] = lin.ToJson();
+            ss = std::move(lin);
+            fitted = &*linear_in;
+          }
+        }
+        out.selections.push_back(std::move(entry));
         options.model = ss.chosen;
         if (ss.chosen_lobe_fit == "paper") options.lobe.mode = LobeFitOptions::Mode::kPaper;
         if (ss.chosen_lobe_fit == "pooled") options.lobe.mode = LobeFitOptions::Mode::kPooled;
@@ -246,9 +275,9 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
         options.model = *ParseModelName(row.model);
         if (row.lobe) options.lobe.mode = *row.lobe;
       }
-      const ModelFit mf = FitModel(in, others, options);
+      const ModelFit mf = FitModel(*fitted, others, options);
       const Reconstructor recon(mf.material);
-      const ErrorStats e = ScoreLights(recon, in, {k}, o.threads, 1)[0];
+      const ErrorStats e = ScoreLights(recon, *fitted, {k}, o.threads, 1)[0];
       const double sec = Since(t0);
       res.stats.Add(e);
       res.seconds += sec;

@@ -97,8 +97,13 @@ struct LooSummary {
 };
 
 // For each predicted light k: normals, model selection (auto) and the fit see only the other
-// lights; k is scored on every masked pixel. `on_light` (optional) after each light.
+// lights; k is scored on every masked pixel. `on_light` (optional) after each light. With
+// `linear_codes` (the same set opened with --decode linear; for an untagged 8-bit set opened
+// with --decode auto, fit::DecodeIsAChoice), the auto rows choose the decoding for every
+// predicted light as `photorig fit` does (fit::CompareSelections) and are fitted and scored in
+// it; their "selections" entries say which ("decode", "decode_why"). Compare rows by their
+// file-code RMSE then: rel MSE and sRGB8 are of each row's own decoding.
 LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& options,
-                  const std::function<void(int light)>& on_light = {});
+                  const std::function<void(int light)>& on_light = {}, const core::Dataset* linear_codes = nullptr);
 
 }  // namespace photorig::fit

@@ -360,10 +360,8 @@ FitInputs DisplayInputs(const FitInputs& in, core::ImageStack* display, int thre
   return d;
 }
 
-DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance) {
-  auto chosen_cv = [](const FitResult& r, double* se, std::string* name) {
-    PHOTORIG_CHECK(r.summary.selection.has_value());  // the selection ran on both decodings
-    const nlohmann::json& sel = r.summary.selection->table;
+DecodeComparison CompareSelections(const nlohmann::json& srgb, const nlohmann::json& linear, double tolerance) {
+  auto chosen_cv = [](const nlohmann::json& sel, double* se, std::string* name) {
     // The chosen candidate's pooled CV error in file codes and the SE over folds of its
     // selection-metric error, rescaled to file codes. Where a blend was chosen, the best single
     // model's: the working space is judged by the models, the blend refines within it (on uw cat
@@ -387,22 +385,31 @@ DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, doub
     *se = 0;
     return std::numeric_limits<double>::infinity();
   };
-  double se_s = 0, se_l = 0;
-  std::string name_s, name_l;
-  const double cv_s = chosen_cv(srgb, &se_s, &name_s), cv_l = chosen_cv(linear, &se_l, &name_l);
-  DecodeChoice choice;
-  choice.linear = cv_l < cv_s * (1.0 - tolerance);
+  DecodeComparison d;
+  d.cv[0] = chosen_cv(srgb, &d.se[0], &d.name[0]);
+  d.cv[1] = chosen_cv(linear, &d.se[1], &d.name[1]);
+  d.linear = d.cv[1] < d.cv[0] * (1.0 - tolerance);
   std::ostringstream why;
   why << std::setprecision(4) << "--decode auto on an 8-bit set without a colour profile: both decodings were "
-      << "cross-validated; " << (choice.linear ? "linear" : "sRGB") << " codes won (CV RMSE in file codes: sRGB "
-      << name_s << " " << cv_s << " ± " << se_s << ", linear " << name_l << " " << cv_l << " ± " << se_l << "; linear "
-      << "must be lower by more than " << 100.0 * tolerance << "%)";
-  choice.why = why.str();
+      << "cross-validated; " << (d.linear ? "linear" : "sRGB") << " codes won (CV RMSE in file codes: sRGB "
+      << d.name[0] << " " << d.cv[0] << " ± " << d.se[0] << ", linear " << d.name[1] << " " << d.cv[1] << " ± "
+      << d.se[1] << "; linear must be lower by more than " << 100.0 * tolerance << "%)";
+  d.why = why.str();
+  return d;
+}
+
+DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance) {
+  PHOTORIG_CHECK(srgb.summary.selection.has_value() && linear.summary.selection.has_value());  // both ran
+  const DecodeComparison d =
+      CompareSelections(srgb.summary.selection->table, linear.summary.selection->table, tolerance);
+  DecodeChoice choice;
+  choice.linear = d.linear;
+  choice.why = d.why;
   // The losing decoding's whole selection, so that a reader sees both tables.
   choice.other_selection = (choice.linear ? srgb : linear).summary.selection->ToJson();
-  choice.candidates = {{{"srgb", srgb.summary.selection->table.at("chosen").get<std::string>(), cv_s, se_s,
+  choice.candidates = {{{"srgb", srgb.summary.selection->table.at("chosen").get<std::string>(), d.cv[0], d.se[0],
                          srgb.summary.held_out.RmseCode()},
-                        {"linear", linear.summary.selection->table.at("chosen").get<std::string>(), cv_l, se_l,
+                        {"linear", linear.summary.selection->table.at("chosen").get<std::string>(), d.cv[1], d.se[1],
                          linear.summary.held_out.RmseCode()}}};
   return choice;
 }

@@ -111,6 +111,16 @@ FitResult FitLoaded(const core::Dataset& dataset, const core::ImageStack& stack,
 // files) is kept unless linear is lower by more than `tolerance` (relative). Both selections
 // must have run. Returns the report's "decode_choice" (DecodeChoice::linear says which won).
 DecodeChoice CompareDecodes(const FitResult& srgb, const FitResult& linear, double tolerance);
+// The same decision on two selections' tables (SelectSummary::ToJson) alone, as `bench loo`
+// makes it for every predicted light: the chosen candidates' CV errors in file codes (index 0 =
+// sRGB, 1 = linear), their SEs and names, whether linear won and the sentence saying why.
+struct DecodeComparison {
+  bool linear = false;
+  double cv[2] = {0, 0}, se[2] = {0, 0};
+  std::string name[2];
+  std::string why;
+};
+DecodeComparison CompareSelections(const nlohmann::json& srgb, const nlohmann::json& linear, double tolerance);
 // Whether the decode is chosen that way for `dataset` opened with --decode auto: 8-bit samples
 // that are not JPEG (JPEG files are sRGB by convention), with --model auto.
 bool DecodeIsAChoice(const core::Dataset& dataset, const FitOptions& options);

@@ -4,13 +4,16 @@
 // lights held out by --holdout never influence it; each new model reproduces data it can
 // represent.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <random>
 
 #include "core/blend.h"
 #include "core/blinn_phong.h"
+#include "fit/bench.h"
 #include "fit/fit.h"
 #include "tests/fit/synthetic.h"
 
@@ -514,6 +517,50 @@ TEST(BlendTest, AMalformedBlendIsRefusedNamingTheFile) {
   EXPECT_NE(message().find("b0.albedo.R"), std::string::npos) << message();  // the part's channels are missing
   m.params["blend"]["parts"][0]["model"] = "blend";
   EXPECT_NE(message().find("cannot be a part"), std::string::npos) << message();
+}
+
+// bench loo's auto rows choose the decoding of an untagged 8-bit set for every predicted light,
+// as photorig fit --decode auto does: a Lambertian scene stored as linear codes is fitted on
+// them, the same scene stored as sRGB codes is not.
+TEST(SelectTest, LeaveOneOutChoosesTheDecodingAsTheFitDoes) {
+  const auto tmp = std::filesystem::temp_directory_path() / ("photorig-loo-decode-" + std::to_string(getpid()));
+  for (bool stored_linear : {true, false}) {
+    SyntheticOptions so = LambertSphere();
+    so.lights = 12;
+    const testing::Synthetic syn = MakeLambert(so);
+    const auto dir = testing::WriteSyntheticSet(
+        syn, tmp / (stored_linear ? "linear" : "srgb"), ".png", 8, testing::MaskFile::kWhenPartial,
+        stored_linear ? core::WriteOptions::Encode::kLinear : core::WriteOptions::Encode::kSrgb);
+    const core::Dataset dataset = core::OpenDataset(dir / "set.lp");
+    core::OpenDatasetOptions lin;
+    lin.decode = core::ReadOptions::Decode::kLinear;
+    const core::Dataset linear = core::OpenDataset(dir / "set.lp", lin);
+    FitOptions auto_fit;
+    auto_fit.auto_model = true;
+    ASSERT_TRUE(DecodeIsAChoice(dataset, auto_fit));
+    LooOptions o;
+    o.models = {"auto", "lambert"};
+    o.every = 12;  // light 0
+    o.cv_pixels = 400;
+    o.threads = 2;
+    const LooSummary s = RunLoo(dataset, o, {}, &linear);
+    ASSERT_EQ(s.selections.size(), 1u);
+    for (const auto& e : s.selections) {
+      EXPECT_EQ(e.at("decode"), stored_linear ? "linear" : "srgb") << e.at("decode_why");
+      EXPECT_NE(e.at("decode_why").get<std::string>().find("codes won"), std::string::npos);
+    }
+    // In file codes the auto row is then at least as good as lambert fitted on the sRGB decoding.
+    ASSERT_EQ(s.models.size(), 2u);
+    if (stored_linear) {
+      EXPECT_LT(s.models[0].stats.RmseCode(), s.models[1].stats.RmseCode());
+    }
+    // Without the linear copy nothing is chosen: the rows stay in the given decoding.
+    o.models = {"auto"};
+    const LooSummary plain = RunLoo(dataset, o);
+    ASSERT_EQ(plain.selections.size(), 1u);
+    EXPECT_FALSE(plain.selections[0].contains("decode"));
+  }
+  std::filesystem::remove_all(tmp);
 }
 
 TEST(SelectTest, TheDecodeWithTheLowerErrorInFileCodesWins) {

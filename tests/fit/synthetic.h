@@ -132,11 +132,13 @@ inline Synthetic MakeSynthetic(const SyntheticOptions& o) {
 }
 
 // Writes a synthetic stack as image files ("img K" + `ext`: 16-bit PNG, or 8-bit sRGB at
-// bits = 8) with set.lp, and mask.png when the mask is not full (or always). Returns `dir`.
+// bits = 8, unless `encode` says otherwise) with set.lp, and mask.png when the mask is not full (or always). Returns
+// `dir`.
 enum class MaskFile { kWhenPartial, kAlways };
 inline std::filesystem::path WriteSyntheticSet(const Synthetic& syn, const std::filesystem::path& dir,
                                                const std::string& ext = ".png", int bits = 16,
-                                               MaskFile mask = MaskFile::kWhenPartial) {
+                                               MaskFile mask = MaskFile::kWhenPartial,
+                                               core::WriteOptions::Encode encode = core::WriteOptions::Encode::kAuto) {
   std::filesystem::create_directories(dir);
   std::vector<core::LpEntry> entries;
   const auto& st = syn.stack;
@@ -148,6 +150,7 @@ inline std::filesystem::path WriteSyntheticSet(const Synthetic& syn, const std::
     const std::string name = "img " + std::to_string(k) + ext;  // a space, as .lp files allow
     core::WriteOptions wo;
     wo.bits = bits;
+    wo.encode = encode;
     core::WriteImage(dir / name, img.view(), wo);
     core::LpEntry e;
     e.file = name;
