@@ -47,7 +47,47 @@ struct WardObservations {
   int per = 0;  // pixels in each light's mean
 };
 
-WardObservations BuildWardObservations(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
+constexpr std::size_t kMaxPooledWardObservations = 4096;
+
+// Pooled observations (WardFitOptions::mode): one per sampled pixel and light, its own
+// radiance as the target (count 1).
+WardObservations BuildPooledWardObservations(const FitInputs& in, const std::vector<int>& lights, int sample_pixels) {
+  WardObservations o;
+  const std::vector<int64_t> px = EvenMaskedPixels(in, sample_pixels);
+  o.per = 1;
+  // At most kMaxPooledWardObservations (light, pixel) pairs: every stride-th of the light-major
+  // grid, so each light sees its own rotating subset of the pixels (on 84 lights × 512 pixels,
+  // 47 pixels a light; Ceres' cost grows with the residuals, the lobe's 9 parameters do not need
+  // more).
+  const std::size_t pairs = lights.size() * px.size();
+  const std::size_t stride =
+      std::max<std::size_t>(1, (pairs + kMaxPooledWardObservations - 1) / kMaxPooledWardObservations);
+  std::size_t q = 0;
+  for (int k : lights)
+    for (int64_t p : px) {
+      if (q++ % stride != 0) continue;
+      float s[3];
+      in.StoredRgb(k, p, s);
+      if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
+      float l[3], v[3];
+      in.LightAt(k, p, l);
+      in.ViewAt(p, v);
+      WardSample w;
+      double nl = 0;
+      o.begin.push_back(o.samples.size());
+      if (MakeWardSample(in.NormalAt(p), l, v, &w, &nl)) o.samples.push_back(w);
+      o.size.push_back(o.samples.size() - o.begin.back());
+      o.mean_n_dot_l.push_back(nl);
+      o.target.push_back({double(s[0]) * in.gain[k][0], double(s[1]) * in.gain[k][1], double(s[2]) * in.gain[k][2]});
+    }
+  return o;
+}
+
+WardObservations BuildWardObservations(const FitInputs& in, const std::vector<int>& lights,
+                                       const WardFitOptions& options) {
+  const int sample_pixels = options.sample_pixels;
+  if (ResolveLobeMode(options.mode, in.flat_normals) == LobeFitOptions::Mode::kPooled)
+    return BuildPooledWardObservations(in, lights, sample_pixels);
   WardObservations o;
   const bool uniform = in.flat_normals && in.light_model == core::LightModel::kDirectional && !in.per_pixel_view;
   const std::vector<int64_t> model_px = EvenMaskedPixels(in, uniform ? 1 : sample_pixels);
@@ -130,6 +170,27 @@ class WardCostFunction final : public ceres::SizedCostFunction<3, 3, 3, 3> {
   WardCost cost_;
 };
 
+// Pooled observations in batches: one residual block of 3 × size residuals, each observation's
+// as WardCostFunction's (Ceres' cost per block dominates at one observation a block).
+class WardBatchCostFunction final : public ceres::CostFunction {
+ public:
+  explicit WardBatchCostFunction(std::vector<WardCost> costs) : costs_(std::move(costs)) {
+    set_num_residuals(3 * int(costs_.size()));
+    for (int b = 0; b < 3; ++b) mutable_parameter_block_sizes()->push_back(3);
+  }
+  bool Evaluate(double const* const* x, double* residual, double** jacobians) const override {
+    for (std::size_t i = 0; i < costs_.size(); ++i)
+      EvaluateWardCost(costs_[i], x[0], x[1], x[2], residual + 3 * i,
+                       jacobians && jacobians[0] ? jacobians[0] + 9 * i : nullptr,
+                       jacobians && jacobians[1] ? jacobians[1] + 9 * i : nullptr,
+                       jacobians && jacobians[2] ? jacobians[2] + 9 * i : nullptr);
+    return true;
+  }
+
+ private:
+  std::vector<WardCost> costs_;
+};
+
 }  // namespace
 
 void EvaluateWardCost(const WardCost& f, const double* kd, const double* ks, const double* shape, double* residual,
@@ -193,8 +254,17 @@ namespace {
 double SolveWard(const WardObservations& o, const WardFitOptions& options, bool anisotropic, int threads, WardStart* x,
                  int* iterations, std::string* termination) {
   ceres::Problem problem;
-  for (std::size_t i = 0; i < o.target.size(); ++i) {
-    problem.AddResidualBlock(new WardCostFunction(MakeWardCost(o, i, anisotropic)), nullptr, x->kd, x->ks, x->shape);
+  if (o.per == 1) {  // pooled: many one-sample observations, in batches
+    constexpr std::size_t kBatch = 256;
+    for (std::size_t b = 0; b < o.target.size(); b += kBatch) {
+      std::vector<WardCost> batch;
+      for (std::size_t i = b; i < std::min(o.target.size(), b + kBatch); ++i)
+        batch.push_back(MakeWardCost(o, i, anisotropic));
+      problem.AddResidualBlock(new WardBatchCostFunction(std::move(batch)), nullptr, x->kd, x->ks, x->shape);
+    }
+  } else {
+    for (std::size_t i = 0; i < o.target.size(); ++i)
+      problem.AddResidualBlock(new WardCostFunction(MakeWardCost(o, i, anisotropic)), nullptr, x->kd, x->ks, x->shape);
   }
   for (int c = 0; c < 3; ++c) {
     problem.SetParameterLowerBound(x->kd, c, 0.0);
@@ -208,7 +278,8 @@ double SolveWard(const WardObservations& o, const WardFitOptions& options, bool 
   }
   if (!anisotropic) problem.SetManifold(x->shape, new ceres::SubsetManifold(3, {1, 2}));
   ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
+  // Pooled: thousands of residuals for 9 parameters, where the normal equations are the cheap way.
+  so.linear_solver_type = o.per == 1 ? ceres::DENSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
   so.max_num_iterations = options.max_iterations;
   so.function_tolerance = options.function_tolerance;
   so.parameter_tolerance = options.parameter_tolerance;
@@ -285,7 +356,7 @@ WardFitSummary RefineWard(const FitInputs& in, const std::vector<int>& lights, c
   PHOTORIG_CHECK(options.IsValid(&why));
   const auto start = Clock::now();
   WardFitSummary out;
-  const WardObservations obs = BuildWardObservations(in, lights, options.sample_pixels);
+  const WardObservations obs = BuildWardObservations(in, lights, options);
   out.observations = int64_t(obs.target.size());
   out.params = from;
   out.run = true;
@@ -364,7 +435,7 @@ WardFitSummary FitWard(const FitInputs& in, const std::vector<int>& lights, cons
   PHOTORIG_CHECK(options.IsValid(&why));
   const auto start = Clock::now();
   WardFitSummary out;
-  const WardObservations obs = BuildWardObservations(in, lights, options.sample_pixels);
+  const WardObservations obs = BuildWardObservations(in, lights, options);
   out.observations = int64_t(obs.target.size());
   if (obs.target.empty()) {
     out.run = true;
@@ -633,11 +704,13 @@ ExtendedFitSummary FitExtendedModel(const FitInputs& in, const std::vector<int>&
   if (linear.threads == 0) linear.threads = options.threads;
 
   if (core::ModelInfo(*kind).lobe == core::LobeKind::kWard) {
+    WardFitOptions ward = options.ward;
+    if (ward.mode == LobeFitOptions::Mode::kAuto) ward.mode = options.lobe.mode;  // --lobe paper|pooled
     if (options.ward_start) {
-      out.ward = RefineWard(in, lights, options.ward, *options.ward_start);
+      out.ward = RefineWard(in, lights, ward, *options.ward_start);
     } else {
       const BlinnPhongParams init = options.phong_start ? *options.phong_start : FitLobe(in, lights, lobe).params;
-      out.ward = FitWard(in, lights, options.ward, init);
+      out.ward = FitWard(in, lights, ward, init);
     }
     const WardParams w = out.ward.params;
     material->params.update(w.ToJson());

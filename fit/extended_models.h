@@ -36,6 +36,12 @@ struct WardFitOptions {
   // Pixels over the mask whose mean radiance per light is the observation (the paper's
   // procedure, as LobeFitOptions::Mode::kPaper; 1 pixel suffices on a flat sample). >= 1.
   int sample_pixels = 512;
+  // The observations, as the Blinn-Phong lobe fit's (LobeFitOptions::Mode): kPaper = each
+  // light's mean over the sampled pixels; kPooled = each sampled pixel under each light, with
+  // its own N, L and V (saturated samples left out); kAuto = paper on flat normals, pooled on
+  // curved ones. On a curved sample the image means leave the lobe unidentified: on uw cat the
+  // paper-mode Ward lobe ran to αx = 1, ks ≈ 3.9 and a held-out error of 48.8 codes.
+  LobeFitOptions::Mode mode = LobeFitOptions::Mode::kAuto;
   // LM stopping (Ceres semantics).
   int max_iterations = 100;
   double function_tolerance = 1e-10;

@@ -1094,6 +1094,7 @@ class CandidateRun {
       const auto t = Clock::now();
       WardFitOptions ward = eo_.ward;
       ward.threads = 1;
+      if (ward.mode == LobeFitOptions::Mode::kAuto) ward.mode = eo_.lobe.mode;  // as FitExtendedModel
       const BlinnPhongParams all = FitLobe(sub_, fit_lights_, eo_.lobe).params;
       const WardParams start = FitWard(sub_, fit_lights_, ward, all).params;
       return std::make_pair(start, Since(t));

@@ -250,6 +250,48 @@ TEST(WardTest, FitRecoversAKnownAnisotropicLobe) {
   EXPECT_GT(paper.summary.held_out.RelMse(), 5 * r.summary.held_out.RelMse());
 }
 
+// On a curved sample the observations are pooled (each sampled pixel under each light, with its
+// own N): a brushed sphere with its true normals gives back its lobe, and WardFitOptions' kAuto
+// picks the pooled observations there (the paper's image means on the same sphere are counted).
+TEST(WardTest, PooledObservationsRecoverTheLobeOfACurvedSample) {
+  SyntheticOptions so;
+  so.width = 40, so.height = 40;
+  so.sphere = true;
+  so.lights = 60;
+  so.noise = 0.0005;
+  so.min_elevation_deg = 20;
+  const double cx = so.width / 2.0, cy = so.height / 2.0, r = so.width / 2.0 - 1;
+  so.shade = [=](int x, int y, int, const Eigen::Vector3d& l) {
+    const double u = (x + 0.5 - cx) / r, v = -(y + 0.5 - cy) / r;
+    const double n[3] = {u, v, std::sqrt(std::max(0.0, 1 - u * u - v * v))}, view[3] = {0, 0, 1};
+    Eigen::Vector3d rgb;
+    for (int c = 0; c < 3; ++c) rgb[c] = core::Ward<double>(n, l.data(), view, kKd[c], kKs[c], kAx, kAy, kPhi);
+    return rgb;
+  };
+  const testing::Synthetic syn = MakeSynthetic(so);
+  FitInputs in = PrepareInputs(syn.dataset, syn.stack, syn.mask);
+  for (int64_t p = 0; p < in.pixels(); ++p)
+    for (int a = 0; a < 3; ++a) in.normals[3 * p + a] = float(syn.normals[p][a]);
+  in.flat_normals = false;
+  std::vector<int> lights(in.count());
+  for (int k = 0; k < in.count(); ++k) lights[k] = k;
+  LobeFitOptions lobe;
+  lobe.mode = LobeFitOptions::Mode::kPooled;
+  const BlinnPhongParams start = FitLobe(in, lights, lobe).params;
+  WardFitOptions wo;  // kAuto: pooled on these curved normals
+  const WardFitSummary fit = FitWard(in, lights, wo, start);
+  EXPECT_GT(fit.observations, in.count()) << "pooled: more observations than lights";
+  EXPECT_NEAR(fit.params.alpha_x, kAx, 0.03);
+  EXPECT_NEAR(fit.params.alpha_y, kAy, 0.01);
+  EXPECT_NEAR(fit.params.phi, kPhi, 5 * kPi / 180);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(fit.params.kd[c], kKd[c], 0.02);
+    EXPECT_NEAR(fit.params.ks[c], kKs[c], 0.1);
+  }
+  wo.mode = LobeFitOptions::Mode::kPaper;
+  EXPECT_EQ(FitWard(in, lights, wo, start).observations, in.count());
+}
+
 TEST(MultiLobeTest, FindsTwoMaterialsAndTheirLabels) {
   const testing::Synthetic syn = MakeTwoMaterials();
   const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, Named(ModelKind::kMultiPhongSrf));
