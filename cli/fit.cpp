@@ -527,7 +527,8 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(Threads());
   sub->add_option(
          "--lobe", o->lobe,
-         "lobe fit: paper (image means), pooled (sampled pixels) or auto (paper on flat normals, pooled on curved)")
+         "lobe fit (Blinn-Phong and ward+srf's Ward lobe): paper (image means), pooled (sampled pixels) or auto "
+         "(paper on flat normals, pooled on curved)")
       ->capture_default_str();
   sub->add_option("--loss", o->loss, "robust loss of the lobe fit: none, huber, cauchy")->capture_default_str();
   sub->add_flag("--per-channel-n", o->per_channel_n, "one Phong exponent per colour channel");
