@@ -44,7 +44,8 @@ struct WardObservations {
   std::vector<std::size_t> begin, size;  // per light: its samples
   std::vector<double> mean_n_dot_l;      // per light
   std::vector<std::array<double, 3>> target;
-  int per = 0;  // pixels in each light's mean
+  int per = 0;          // pixels in each light's mean (1 for pooled observations)
+  bool pooled = false;  // one observation per sampled pixel and light (WardFitOptions::mode)
 };
 
 constexpr std::size_t kMaxPooledWardObservations = 4096;
@@ -55,6 +56,7 @@ WardObservations BuildPooledWardObservations(const FitInputs& in, const std::vec
   WardObservations o;
   const std::vector<int64_t> px = EvenMaskedPixels(in, sample_pixels);
   o.per = 1;
+  o.pooled = true;
   // At most kMaxPooledWardObservations (light, pixel) pairs: every stride-th of the light-major
   // grid, so each light sees its own rotating subset of the pixels (on 84 lights × 512 pixels,
   // 47 pixels a light; Ceres' cost grows with the residuals, the lobe's 9 parameters do not need
@@ -254,7 +256,7 @@ namespace {
 double SolveWard(const WardObservations& o, const WardFitOptions& options, bool anisotropic, int threads, WardStart* x,
                  int* iterations, std::string* termination) {
   ceres::Problem problem;
-  if (o.per == 1) {  // pooled: many one-sample observations, in batches
+  if (o.pooled) {  // many one-sample observations, in batches
     constexpr std::size_t kBatch = 256;
     for (std::size_t b = 0; b < o.target.size(); b += kBatch) {
       std::vector<WardCost> batch;
@@ -279,7 +281,7 @@ double SolveWard(const WardObservations& o, const WardFitOptions& options, bool 
   if (!anisotropic) problem.SetManifold(x->shape, new ceres::SubsetManifold(3, {1, 2}));
   ceres::Solver::Options so;
   // Pooled: thousands of residuals for 9 parameters, where the normal equations are the cheap way.
-  so.linear_solver_type = o.per == 1 ? ceres::DENSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
+  so.linear_solver_type = o.pooled ? ceres::DENSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
   so.max_num_iterations = options.max_iterations;
   so.function_tolerance = options.function_tolerance;
   so.parameter_tolerance = options.parameter_tolerance;
