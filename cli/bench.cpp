@@ -131,7 +131,9 @@ void RegisterBench(CLI::App& app) {
       ->delimiter(',');
   loo->add_option("--quality", l->loo.quality, "quality preset")->capture_default_str();
   AddMaskOptions(loo, &l->mask_override);
-  AddDecodeOption(loo, &l->decode);
+  AddDecodeOption(loo, &l->decode,
+                  "sRGB; the auto rows of an untagged 8-bit set that is not JPEG choose sRGB or linear codes "
+                  "for every predicted light, as fit does");
   loo->add_option("--every", l->loo.every, "predict every N-th light only")
       ->capture_default_str()
       ->check(InRange(1, 1e6));

@@ -8,11 +8,12 @@
 
 namespace photorig::cli {
 
-// Adds "--decode auto|srgb|linear" (auto: 8-bit files are sRGB, deeper ones linear).
-inline void AddDecodeOption(CLI::App* sub, std::string* value) {
+// Adds "--decode auto|srgb|linear" (auto: 8-bit files are sRGB, deeper ones linear, unless
+// `auto_means` says what else auto does for this command).
+inline void AddDecodeOption(CLI::App* sub, std::string* value, const std::string& auto_means = "sRGB") {
   sub->add_option("--decode", *value,
-                  "8-bit transfer: auto (sRGB), srgb or linear (for 8-bit sets stored linear, e.g. "
-                  "many photometric-stereo sets)")
+                  "8-bit transfer: auto (" + auto_means +
+                      "), srgb or linear (for 8-bit sets stored linear, e.g. many photometric-stereo sets)")
       ->check(CLI::IsMember({"auto", "srgb", "linear"}))
       ->capture_default_str();
 }

@@ -508,7 +508,9 @@ void RegisterFit(CLI::App& app) {
   sub->add_option("--cv-reject", o->cv_reject,
                   "--model auto: drop a costly candidate early when this many times the best (0 = never)")
       ->capture_default_str();
-  AddDecodeOption(sub, &o->decode);
+  AddDecodeOption(sub, &o->decode,
+                  "sRGB; with --model auto on an untagged 8-bit set that is not JPEG, sRGB or linear codes, "
+                  "chosen by cross-validation");
   sub->add_option("--working-space", o->working_space,
                   "values the model is fitted to: auto (as read: linear radiance; an 8-bit set's codes with --decode "
                   "linear or where --model auto chooses them), linear, or display (the sRGB encoding of the radiance, "

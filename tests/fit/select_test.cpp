@@ -159,6 +159,36 @@ TEST(SelectTest, MeasuredSamplesScoreExactlyAsAddSample) {
     }
 }
 
+// The selection's subsample keeps to its budget: pixels = min(max_pixels, max(1000, max_samples /
+// fitted lights)), taken as every stride-th masked pixel (docs/model-selection.md, "The sample
+// budget"); max_samples = 0 leaves max_pixels alone.
+TEST(SelectTest, TheSubsampleKeepsToItsSampleBudget) {
+  SyntheticOptions so = LambertSphere();
+  so.width = 96, so.height = 80;
+  so.lights = 20;
+  const testing::Synthetic syn = MakeLambert(so);
+  const int64_t mask = std::count(syn.mask.begin(), syn.mask.end(), 1);
+  ASSERT_GT(mask, 4000);
+  for (int64_t max_samples : {int64_t(0), int64_t(16) * 1500, int64_t(16) * 500}) {
+    FitOptions o = AutoOptions();
+    o.holdout = 5;  // lights 0, 5, 10, 15 held out: 16 fitted
+    o.select.max_pixels = 100000;
+    o.select.max_samples = max_samples;
+    o.select.candidates = {ModelKind::kLambert, ModelKind::kPtm};
+    o.select.blend = false;
+    const FitResult r = FitLoaded(syn.dataset, syn.stack, syn.mask, o);
+    ASSERT_TRUE(r.summary.selection.has_value());
+    const nlohmann::json& sel = r.summary.selection->table;
+    ASSERT_EQ(sel.at("fit_lights").get<int>(), 16);
+    const int64_t cap = max_samples == 0
+                            ? o.select.max_pixels
+                            : std::min<int64_t>(o.select.max_pixels, std::max<int64_t>(1000, max_samples / 16));
+    const int64_t stride = std::max<int64_t>(1, (mask + cap - 1) / cap);
+    EXPECT_EQ(sel.at("pixels").get<int64_t>(), (mask + stride - 1) / stride) << "max_samples " << max_samples;
+    EXPECT_LE(sel.at("pixels").get<int64_t>(), cap);
+  }
+}
+
 TEST(SelectTest, LambertReproducesATexturedLambertianSphere) {
   const testing::Synthetic syn = MakeLambert(LambertSphere());
   FitOptions o = AutoOptions();
