@@ -70,7 +70,7 @@ WardObservations BuildPooledWardObservations(const FitInputs& in, const std::vec
       if (q++ % stride != 0) continue;
       float s[3];
       in.StoredRgb(k, p, s);
-      if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
+      if (in.validity.Saturated(s)) continue;
       float l[3], v[3];
       in.LightAt(k, p, l);
       in.ViewAt(p, v);
@@ -504,7 +504,7 @@ std::vector<float> PixelFeatures(const FitInputs& in, const std::vector<int>& li
       for (int k : lights) {
         float s[3];
         for (int c = 0; c < 3; ++c) s[c] = in.Stored(k, p, c);
-        if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) {
+        if (in.validity.Saturated(s)) {
           peak = std::max(peak, 3.0);  // a saturated highlight: strongly specular
           continue;
         }

@@ -27,6 +27,10 @@ namespace photorig::fit {
 struct SampleValidity {
   // A sample whose largest stored channel is >= this is saturated (zero weight, not scored).
   float saturation = 0.995f;
+  // Whether a sample, its three stored channels, is saturated.
+  bool Saturated(const float* stored) const {
+    return std::max(stored[0], std::max(stored[1], stored[2])) >= saturation;
+  }
   // A sample whose largest stored channel is <= this is black (cast shadow or no signal):
   // zero weight in fits, still scored by the metrics.
   float black = 0.002f;

@@ -66,61 +66,65 @@ bool ScoresInFileCodes(const FitInputs& inputs, int bits_per_sample) {
   return !inputs.stored_srgb && bits_per_sample <= 8;
 }
 
-bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorStats* st) {
+namespace {
+
+// The measured side of light k's stored sample s (three channels).
+MeasuredSamples::Sample Measure(const FitInputs& in, int k, const float* s) {
   static const uint8_t* const table = Srgb8Table();
-  float s[3];
-  in.StoredRgb(k, p, s);
-  if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) return false;
+  MeasuredSamples::Sample m;
+  m.scored = !in.validity.Saturated(s);
   for (int c = 0; c < 3; ++c) {
-    const double meas = s[c] * in.gain[k][c];
-    const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
-    st->sse += (meas - pred) * (meas - pred);
-    st->ssr += meas * meas;
-    const double d8 = Srgb8(table, float(meas)) - Srgb8(table, float(pred));
-    st->sse8 += d8 * d8;
-    const float g = in.gain[k][c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
-    const double dc =
-        in.stored_srgb ? Srgb8(table, s[c]) - Srgb8(table, pred_stored) : Code8(s[c]) - Code8(pred_stored);
-    st->sse_code += dc * dc;
+    m.radiance[c] = s[c] * in.gain[k][c];
+    m.srgb8[c] = uint8_t(Srgb8(table, m.radiance[c]));
+    m.code[c] = uint8_t(in.stored_srgb ? Srgb8(table, s[c]) : Code8(s[c]));
   }
-  st->samples += 3;
-  return true;
+  return m;
 }
 
-MeasuredSamples::MeasuredSamples(const FitInputs& in, std::vector<int64_t> pixels)
-    : pixels_(std::move(pixels)), gain_(in.gain), stored_srgb_(in.stored_srgb) {
+// Adds the prediction rgb of a scored sample m of a light with `gain`: AddSample's statistics.
+void AddMeasured(const MeasuredSamples::Sample& m, const std::array<float, 3>& gain, bool stored_srgb, const float* rgb,
+                 ErrorStats* st) {
   static const uint8_t* const table = Srgb8Table();
-  samples_.resize(std::size_t(in.count()) * pixels_.size());
-  for (int k = 0; k < in.count(); ++k)
-    for (std::size_t j = 0; j < pixels_.size(); ++j) {
-      Sample& m = samples_[std::size_t(k) * pixels_.size() + j];
-      float s[3];
-      in.StoredRgb(k, pixels_[j], s);
-      m.scored = std::max(s[0], std::max(s[1], s[2])) < in.validity.saturation;
-      for (int c = 0; c < 3; ++c) {
-        m.radiance[c] = s[c] * in.gain[k][c];
-        m.srgb8[c] = uint8_t(Srgb8(table, m.radiance[c]));
-        m.code[c] = uint8_t(stored_srgb_ ? Srgb8(table, s[c]) : Code8(s[c]));
-      }
-    }
-}
-
-bool MeasuredSamples::Add(int k, std::size_t j, const float* rgb, ErrorStats* st) const {
-  static const uint8_t* const table = Srgb8Table();
-  const Sample& m = At(k, j);
-  if (!m.scored) return false;
-  for (int c = 0; c < 3; ++c) {  // AddSample's arithmetic, in its order
+  for (int c = 0; c < 3; ++c) {
     const double meas = m.radiance[c];
     const double pred = std::isfinite(rgb[c]) ? rgb[c] : 0.0;
     st->sse += (meas - pred) * (meas - pred);
     st->ssr += meas * meas;
     const double d8 = int(m.srgb8[c]) - Srgb8(table, float(pred));
     st->sse8 += d8 * d8;
-    const float g = gain_[k][c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
-    const double dc = int(m.code[c]) - (stored_srgb_ ? Srgb8(table, pred_stored) : Code8(pred_stored));
+    const float g = gain[c], pred_stored = g > 0 ? float(pred) / g : 0.0f;
+    const double dc = int(m.code[c]) - (stored_srgb ? Srgb8(table, pred_stored) : Code8(pred_stored));
     st->sse_code += dc * dc;
   }
   st->samples += 3;
+}
+
+}  // namespace
+
+bool AddSample(const FitInputs& in, int k, int64_t p, const float* rgb, ErrorStats* st) {
+  float s[3];
+  in.StoredRgb(k, p, s);
+  const MeasuredSamples::Sample m = Measure(in, k, s);
+  if (!m.scored) return false;
+  AddMeasured(m, in.gain[k], in.stored_srgb, rgb, st);
+  return true;
+}
+
+MeasuredSamples::MeasuredSamples(const FitInputs& in, std::vector<int64_t> pixels)
+    : pixels_(std::move(pixels)), gain_(in.gain), stored_srgb_(in.stored_srgb) {
+  samples_.resize(std::size_t(in.count()) * pixels_.size());
+  for (int k = 0; k < in.count(); ++k)
+    for (std::size_t j = 0; j < pixels_.size(); ++j) {
+      float s[3];
+      in.StoredRgb(k, pixels_[j], s);
+      samples_[std::size_t(k) * pixels_.size() + j] = Measure(in, k, s);
+    }
+}
+
+bool MeasuredSamples::Add(int k, std::size_t j, const float* rgb, ErrorStats* st) const {
+  const Sample& m = At(k, j);
+  if (!m.scored) return false;
+  AddMeasured(m, gain_[k], stored_srgb_, rgb, st);
   return true;
 }
 
@@ -166,7 +170,7 @@ std::vector<ErrorStats> ScoreLights(const Reconstructor& model, const FitInputs&
       [&](int k, std::size_t j) {
         float s[3];
         in.StoredRgb(k, pix[j], s);
-        return std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation;
+        return in.validity.Saturated(s);
       },
       [&](int k, std::size_t j, const float* rgb, ErrorStats* st) { AddSample(in, k, pix[j], rgb, st); });
 }

@@ -70,13 +70,15 @@ class MeasuredSamples {
   bool Saturated(int k, std::size_t j) const { return !At(k, j).scored; }
   bool Add(int k, std::size_t j, const float* rgb, ErrorStats* stats) const;
 
- private:
+  // One sample's measured side (AddSample computes it on the fly).
   struct Sample {
     float radiance[3];  // stored × gain
     uint8_t srgb8[3];   // of the radiance
     uint8_t code[3];    // the stored sample in the file's own codes
     bool scored;        // not saturated
   };
+
+ private:
   const Sample& At(int k, std::size_t j) const { return samples_[std::size_t(k) * pixels_.size() + j]; }
 
   std::vector<int64_t> pixels_;

@@ -58,7 +58,7 @@ void DarkFloor(const FitInputs& in, const std::vector<int>& lights, const Select
       if (!in.mask[p]) continue;
       float s[3];
       for (int c = 0; c < 3; ++c) s[c] = in.Stored(k, p, c);
-      if (std::max(s[0], std::max(s[1], s[2])) >= in.validity.saturation) continue;
+      if (in.validity.Saturated(s)) continue;
       for (int c = 0; c < 3; ++c) {
         const double slope = srgb ? SrgbDecodeSlope(SrgbEncode(s[c])) : 1.0;
         const double var = std::max(0.0, o.dark_variance[c]) + (slope * step) * (slope * step) / 12.0;
@@ -631,7 +631,7 @@ std::vector<Eigen::MatrixXd> FoldGrams(const FitInputs& sub, const Folds& folds,
         const int64_t p = oof.pixels()[j];
         float s[3];
         sub.StoredRgb(k, p, s);
-        if (std::max(s[0], std::max(s[1], s[2])) >= sub.validity.saturation) continue;
+        if (sub.validity.Saturated(s)) continue;
         for (int c = 0; c < 3; ++c) {
           const double w = SampleWeight(sub, k, c, s[c], options.metric);
           if (!(w > 0)) continue;
