@@ -257,11 +257,12 @@ LooSummary RunLoo(const core::Dataset& dataset, const LooOptions& o, const std::
         if (linear_in) {
           SelectSummary lin = SelectModel(
               *linear_in, others, SelectOptionsFor(sel, *linear_in, *linear_codes, o.threads), base.lobe, base.linear);
-          const DecodeComparison d = CompareSelections(entry["selection"], lin.ToJson(), sel.tolerance);
+          nlohmann::json lin_table = lin.ToJson();
+          const DecodeComparison d = CompareSelections(entry["selection"], lin_table, sel.tolerance);
           entry["decode"] = d.linear ? "linear" : "srgb";
           entry["decode_why"] = d.why;
           if (d.linear) {
-            entry["selection"] = lin.ToJson();
+            entry["selection"] = std::move(lin_table);
             ss = std::move(lin);
             fitted = &*linear_in;
           }
